@@ -495,19 +495,59 @@ def _split_rotor(
     hub sphere had to be cut out.
 
     Candidates: the plain connected components (no cut), then the mesh with the faces
-    whose centroid lies within ``factor·scale`` of the hub estimate (the centre of the
-    minimum enclosing sphere) removed. The winner frees the most blades, of the most
-    equal lengths (a rotor's blades are alike): too small a sphere leaves blades joined
-    through the hub or the nacelle (parts that merely touch at a vertex are joined
-    too), too large a one shortens them. Ties go to the smallest sphere. Faces are
-    removed whole, without subdividing: in a fused mesh the hub faces around a blade
-    root are small and a long blade face stays with its blade, keeping its true root.
+    whose centroid lies within ``factor·scale`` of a hub estimate removed. The winner
+    frees the most blades, of the most equal lengths (a rotor's blades are alike): too
+    small a sphere leaves blades joined through the hub or the nacelle (parts that
+    merely touch at a vertex are joined too), too large a one shortens them. Ties go to
+    the smallest sphere. Faces are removed whole, without subdividing: in a fused mesh
+    the hub faces around a blade root are small and a long blade face stays with its
+    blade, keeping its true root.
+
+    The first hub estimate is the centre of the minimum enclosing sphere of the rest.
+    That sphere is often not unique (a rotor is nearly planar), so its centre moves
+    with the algorithm's version and can sit off the rotor axis by a fraction of the
+    hub radius, leaving hub faces on some blades only. The split is therefore redone
+    about the least-squares intersection of the blades found (which depends on the
+    blades, not on the sphere algorithm), and the redone split is kept when it frees
+    at least as many blades.
     """
     from trimesh.nsphere import minimum_nsphere
 
     centre, _ = minimum_nsphere(rest.vertices)
+    best = _best_cut(rest, np.asarray(centre, dtype=float), scale)
+    if best is None:
+        raise GeometryError(
+            f"structure.mesh.path: {label}: found no blades (expected at least two long, "
+            "thin parts radiating from a hub)"
+        )
+    axes = [_axis(best.pieces[i]) for i in best.blades]
+    refined = _best_cut(rest, _hub_centre([a[0] for a in axes], [a[1][0] for a in axes]), scale)
+    if refined is not None and len(refined.blades) >= len(best.blades):
+        best = refined
+    parts: dict[str, trimesh.Trimesh] = {}
+    if best.cut.any():
+        parts["hub"] = _submesh(rest, best.cut)
+    others = [p for i, p in enumerate(best.pieces) if i not in best.blades]
+    for k, other in enumerate(others):
+        parts[f"rest_{k}"] = other
+    for k, i in enumerate(best.blades):
+        parts[f"blade_?{k}"] = best.pieces[i]
+    return parts, bool(best.cut.any())
+
+
+@dataclass(frozen=True)
+class _Cut:
+    """One candidate split of the rotor: the removed faces, the pieces left, the blades."""
+
+    cut: np.ndarray
+    pieces: list[trimesh.Trimesh]
+    blades: list[int]
+
+
+def _best_cut(rest: trimesh.Trimesh, centre: np.ndarray, scale: float) -> _Cut | None:
+    """The best split of ``rest`` with hub spheres about ``centre`` (see :func:`_split_rotor`)."""
     dist = np.linalg.norm(rest.triangles_center - centre, axis=1)
-    best: tuple[tuple[int, float], np.ndarray, list[trimesh.Trimesh], list[int]] | None = None
+    best: tuple[tuple[int, float], _Cut] | None = None
     for factor in (0.0, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0):
         cut = dist <= factor * scale if factor > 0 else np.zeros(len(dist), bool)
         pieces = _components(_submesh(rest, ~cut))
@@ -521,22 +561,8 @@ def _split_rotor(
             or score[0] > best[0][0]
             or (score[0] == best[0][0] and score[1] < best[0][1] - 1e-3)
         ):
-            best = (score, cut, pieces, blades)
-    if best is None:
-        raise GeometryError(
-            f"structure.mesh.path: {label}: found no blades (expected at least two long, "
-            "thin parts radiating from a hub)"
-        )
-    _, cut, pieces, blades = best
-    parts: dict[str, trimesh.Trimesh] = {}
-    if cut.any():
-        parts["hub"] = _submesh(rest, cut)
-    others = [p for i, p in enumerate(pieces) if i not in blades]
-    for k, other in enumerate(others):
-        parts[f"rest_{k}"] = other
-    for k, i in enumerate(blades):
-        parts[f"blade_?{k}"] = pieces[i]
-    return parts, bool(cut.any())
+            best = (score, _Cut(cut, pieces, blades))
+    return None if best is None else best[1]
 
 
 def segment_mesh(

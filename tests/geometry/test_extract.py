@@ -46,7 +46,9 @@ CASES = [(n, k) for n in NAMES for k in ("parametric", "stl")]
 
 
 def _scale(m: Mission) -> float:
-    """Tolerance of a distance: 1e-4 relative (STL stores float32 coordinates)."""
+    """Tolerance of a distance: 1e-5 of the workspace diagonal. STL stores float32
+    coordinates (about 6e-8 relative); area sums, PCA and the proximity queries amplify
+    that round-off by far less than the factor of about 100 this leaves."""
     lo, hi = np.array(m.workspace.lo), np.array(m.workspace.hi)
     return 1e-5 * float(np.linalg.norm(hi - lo))
 
