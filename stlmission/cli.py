@@ -75,16 +75,15 @@ def guarded(command: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
-def _version(value: bool) -> None:
-    if value:
-        print(f"stlmission {__version__}")
-        raise typer.Exit()
-
-
-@app.callback()
+@app.callback(invoke_without_command=True)
 def main_options(
+    ctx: typer.Context,
     version: Annotated[
-        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version.")
+        bool,
+        typer.Option(
+            "--version",
+            help="Print the version (with -v: also Python's and the numeric libraries').",
+        ),
     ] = False,
     debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of errors.")] = False,
     verbose: Annotated[int, typer.Option("-v", "--verbose", count=True, help="More output.")] = 0,
@@ -93,6 +92,17 @@ def main_options(
     """Global options."""
     _Options.debug = debug
     _Options.verbosity = 0 if quiet else 1 + verbose
+    if version:
+        print(f"stlmission {__version__}")
+        if verbose:
+            from stlmission.artefacts.documents import library_versions
+
+            for name, installed in library_versions().items():
+                print(f"  {name} {installed}")
+        raise typer.Exit()
+    if ctx.invoked_subcommand is None:
+        print("stlmission: error: missing command (see 'stlmission --help')", file=sys.stderr)
+        raise typer.Exit(2)
 
 
 InputPath = Annotated[str, typer.Argument(help="Input file, or '-' for stdin.")]

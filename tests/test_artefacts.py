@@ -115,3 +115,16 @@ def test_atomic_write_leaves_no_partial_file(tmp_path: Path) -> None:
 def test_write_into_missing_folder_is_an_input_error(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="does not exist"):
         write_text_atomic("x", tmp_path / "nope" / "a.json")
+
+
+def test_provenance_records_the_numeric_library_versions() -> None:
+    """Any library that can change an artefact's numbers is named with its version."""
+    import platform
+    from importlib import metadata
+
+    from stlmission.artefacts.documents import make_provenance
+
+    libraries = make_provenance("targets")["libraries"]
+    assert libraries["python"] == platform.python_version()
+    for name in ("numpy", "scipy", "trimesh", "casadi", "highspy", "cvxpy", "pyvrp"):
+        assert libraries[name] == metadata.version(name)

@@ -14,6 +14,26 @@ def test_version(cli) -> None:  # type: ignore[no-untyped-def]
     assert result.stdout.strip() == f"stlmission {__version__}"
 
 
+def test_version_verbose_lists_the_numeric_libraries(cli) -> None:  # type: ignore[no-untyped-def]
+    from importlib import metadata
+
+    for args in (("--version", "--verbose"), ("-v", "--version")):
+        result = cli(*args)
+        assert result.returncode == 0
+        lines = result.stdout.splitlines()
+        assert lines[0] == f"stlmission {__version__}"
+        listed = dict(line.split() for line in lines[1:])
+        assert listed["numpy"] == metadata.version("numpy")
+        assert listed["casadi"] == metadata.version("casadi")
+        assert {"python", "scipy", "trimesh", "highspy", "cvxpy", "pyvrp"} <= set(listed)
+
+
+def test_global_options_without_a_command_are_a_usage_error(cli) -> None:  # type: ignore[no-untyped-def]
+    result = cli("--debug")
+    assert result.returncode == 2
+    assert result.stderr.strip() == "stlmission: error: missing command (see 'stlmission --help')"
+
+
 def test_help_lists_every_command(cli) -> None:  # type: ignore[no-untyped-def]
     from stlmission.cli import app
 

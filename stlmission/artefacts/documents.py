@@ -20,11 +20,11 @@ from stlmission.errors import ArtefactError
 
 #: The current schema version written for each artefact kind.
 SCHEMA_VERSIONS: dict[str, str] = {
-    "targets": "1.0",
-    "allocation": "1.0",
-    "plan": "1.1",
-    "report": "1.0",
-    "simulation": "1.0",
+    "targets": "1.1",
+    "allocation": "1.1",
+    "plan": "1.2",
+    "report": "1.1",
+    "simulation": "1.1",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"
@@ -115,6 +115,28 @@ def load_document(path: str | Path, expected_kind: str | None = None) -> Documen
     return parse_document(read_json(path), source, expected_kind)
 
 
+#: The libraries whose versions can change an artefact's numbers (geometry, solvers, linear
+#: algebra), recorded in every artefact's provenance and printed by ``--version --verbose``.
+NUMERIC_LIBRARIES = ("numpy", "scipy", "trimesh", "casadi", "highspy", "cvxpy", "pyvrp")
+
+
+def library_versions() -> dict[str, str]:
+    """The Python version and the installed version of each of :data:`NUMERIC_LIBRARIES`.
+
+    Read from the installed distributions' metadata, so nothing heavy is imported.
+    """
+    import platform
+    from importlib import metadata
+
+    versions = {"python": platform.python_version()}
+    for name in NUMERIC_LIBRARIES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
 def make_provenance(
     command: str,
     inputs: dict[str, Document | dict[str, Any]] | None = None,
@@ -128,7 +150,8 @@ def make_provenance(
     ``inputs`` maps a role (``"targets"``, ``"mission"``...) to the input document; its
     canonical sha256 is recorded so that ``stlmission validate`` can check a chain.
     Paths and timestamps are deliberately not recorded: they would make the output depend
-    on where and when it was made.
+    on where and when it was made; the versions of the numeric libraries are, because they
+    can change the numbers (a plan is reproducible bit for bit only with the same ones).
     """
     hashes = {}
     for role, doc in (inputs or {}).items():
@@ -140,6 +163,7 @@ def make_provenance(
         "inputs": hashes,
         "options": options or {},
         "solvers": solvers or {},
+        "libraries": library_versions(),
     }
     if seed is not None:
         provenance["seed"] = seed
