@@ -32,7 +32,11 @@ from stlmission.stl import (
 )
 from stlmission.stl.printer import fmt_number
 
-rtamt = pytest.importorskip("rtamt")
+rtamt = pytest.importorskip(
+    "rtamt",
+    reason="rtamt (the reference STL monitor) is not installed; it does not install on "
+    "Python 3.13, so the cross-check against it runs on 3.10-3.12 only",
+)
 
 _OUR_TO_RTAMT = {v: k for k, v in RTAMT_VARS.items()}
 
