@@ -1,9 +1,15 @@
-"""Collect the study's cases into a CSV, and draw the study figure from it.
+"""Collect the study's cases and flights into one CSV, and draw the study figures.
 
-    python collect.py csv OUT.csv CASE_DIR...     one row per case folder
-    python collect.py figure IN.csv OUT.png       robustness (whole formula and
-                                                  separation clauses) and mission
-                                                  duration vs fleet size, one line per Γ_dis
+    python collect.py csv OUT.csv [--root DIR] --cases CASE_DIR... [--flights STATUS...]
+        one row per case folder (kind "plan") and per flight status file (kind "flight");
+        with --root, a row's case is the folder's path under DIR and its mission the
+        first part of that path
+    python collect.py figure IN.csv OUT.png [--mission M] [--horizon T]
+        robustness (whole formula and separation clauses) and mission duration vs fleet
+        size, one line per Γ_dis, for the plans of one mission and deadline
+    python collect.py flights IN.csv OUT.png [--mission M] [--horizon T]
+        the flown robustness and the share of satisfied flights vs fleet size, one line
+        per wind level (median over seeds and Γ_dis, min-max band)
 
 A case folder holds mission.yaml and, per stage, ``<stage>.status`` (one line: stage,
 exit code or ``skipped``, wall seconds; see run_stage.sh) next to the stage's artefact.
@@ -15,16 +21,25 @@ makespan and MILP; plan: robustness after the MILP guess and after the NLP, refi
 time from its ``timings``; report: exact robustness, mission duration, minimum
 separation, the robustness of the separation clauses alone and the clause that sets the
 robustness, ``binding_clause``), so a CSV cell is empty when the stage that makes it did not run.
+
+A flight is ``flights/<wind>_seed<k>.status`` in its case folder (the same format, stage
+``simulate``) next to the simulation JSON; its ``status`` is ``ok`` (exit 0: the flown
+trace satisfies the spec), ``unsatisfied`` (exit 4), ``infeasible`` (exit 3) or
+``skipped`` (no plan to fly), and its numbers come from the simulation's ``final`` and
+``replans``.
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import math
 import os
+import statistics
 import sys
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,16 +48,18 @@ import yaml
 STAGES = ("targets", "allocate", "refine", "report")
 ARTEFACT = {"allocate": "allocation.json", "refine": "plan.json", "report": "report.json"}
 COLUMNS = [
-    "case", "drones", "separation_m", "horizon_s", "status", "reason", "makespan_s",
+    "kind", "case", "mission", "drones", "separation_m", "horizon_s", "wind", "seed",
+    "status", "reason", "makespan_s",
     "duration_s", "initial_robustness", "robustness", "report_robustness", "satisfied",
     "min_separation_m", "separation_robustness", "binding_clause", "milp_status", "milp_gap",
     "milp_s", "refine_s", "ipopt_status", "ipopt_iterations", "targets_wall_s",
-    "allocate_wall_s", "refine_wall_s", "report_wall_s",
+    "allocate_wall_s", "refine_wall_s", "report_wall_s", "flown_robustness",
+    "flown_satisfied", "replans", "triggers", "excluded_tasks", "flown_binding_clause",
+    "simulate_wall_s",
 ]  # fmt: skip
 
 
-def _status(folder: Path, stage: str) -> tuple[str, float | None]:
-    path = folder / f"{stage}.status"
+def _read_status(path: Path) -> tuple[str, float | None]:
     if not path.exists():
         return "missing", None
     parts = path.read_text().split()
@@ -51,8 +68,11 @@ def _status(folder: Path, stage: str) -> tuple[str, float | None]:
     return code, wall
 
 
-def _reason(folder: Path, stage: str) -> str:
-    log = folder / f"{stage}.log"
+def _status(folder: Path, stage: str) -> tuple[str, float | None]:
+    return _read_status(folder / f"{stage}.status")
+
+
+def _last_line(log: Path) -> str:
     lines = (
         [ln.strip() for ln in log.read_text().splitlines() if ln.strip()] if log.exists() else []
     )
@@ -60,19 +80,32 @@ def _reason(folder: Path, stage: str) -> str:
     return text.removeprefix("stlmission: error: ")
 
 
+def _reason(folder: Path, stage: str) -> str:
+    return _last_line(folder / f"{stage}.log")
+
+
+def _case_keys(folder: Path, root: Path | None) -> dict[str, Any]:
+    mission = yaml.safe_load((folder / "mission.yaml").read_text())
+    name = folder.name
+    if root is not None:
+        name = folder.resolve().relative_to(root.resolve()).as_posix()
+    return {
+        "case": name,
+        "mission": name.split("/")[0] if root is not None else mission.get("name", ""),
+        "drones": len(mission["fleet"]),
+        "separation_m": mission["safety"]["separation_m"],
+        "horizon_s": mission["horizon_s"],
+    }
+
+
 def _load(folder: Path, stage: str) -> dict[str, Any] | None:
     path = folder / ARTEFACT[stage]
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def case_row(folder: Path) -> dict[str, Any]:
-    mission = yaml.safe_load((folder / "mission.yaml").read_text())
-    row: dict[str, Any] = {
-        "case": folder.name,
-        "drones": len(mission["fleet"]),
-        "separation_m": mission["safety"]["separation_m"],
-        "horizon_s": mission["horizon_s"],
-    }
+def case_row(folder: Path, root: Path | None = None) -> dict[str, Any]:
+    """The plan row of one case folder."""
+    row: dict[str, Any] = {"kind": "plan", **_case_keys(folder, root)}
     codes = {}
     for stage in STAGES:
         code, wall = _status(folder, stage)
@@ -122,6 +155,41 @@ def case_row(folder: Path) -> dict[str, Any]:
     return row
 
 
+FLIGHT_STATUS = {"0": "ok", "3": "infeasible", "4": "unsatisfied", "skipped": "skipped"}
+
+
+def flight_row(status: Path, root: Path | None = None) -> dict[str, Any]:
+    """The row of one flight, ``CASE/flights/<wind>_seed<k>.status``."""
+    wind, _, seed = status.name.removesuffix(".status").rpartition("_seed")
+    row: dict[str, Any] = {
+        "kind": "flight",
+        **_case_keys(status.parent.parent, root),
+        "wind": wind,
+        "seed": seed,
+    }
+    code, wall = _read_status(status)
+    row["status"] = FLIGHT_STATUS.get(code, "missing")
+    row["simulate_wall_s"] = wall
+    if code != "0":
+        row["reason"] = _last_line(status.with_suffix(".log"))
+    sim_path = status.with_suffix(".json")
+    if code in ("0", "4") and sim_path.exists():
+        sim = json.loads(sim_path.read_text())
+        final = sim["final"]
+        clauses = [c for c in final.get("clauses", []) if c["robustness"] is not None]
+        row.update(
+            flown_robustness=final["robustness"],
+            flown_satisfied=final["satisfied"],
+            replans=len(sim["replans"]),
+            triggers=len(sim["triggers"]),
+            excluded_tasks=len(final.get("excluded_tasks", [])),
+            flown_binding_clause=(
+                min(clauses, key=lambda c: c["robustness"])["name"] if clauses else None
+            ),
+        )
+    return row
+
+
 def _write_atomic(path: Path, write: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
@@ -134,8 +202,20 @@ def _write_atomic(path: Path, write: Any) -> None:
             os.unlink(tmp)
 
 
-def write_csv(out: Path, folders: list[Path]) -> list[dict[str, Any]]:
-    rows = sorted((case_row(f) for f in folders), key=lambda r: (r["separation_m"], r["drones"]))
+def write_csv(
+    out: Path, folders: Sequence[Path], flights: Sequence[Path] = (), root: Path | None = None
+) -> list[dict[str, Any]]:
+    """Write one row per case folder, then one per flight status file; return the rows."""
+    plans = sorted(
+        (case_row(f, root) for f in folders),
+        key=lambda r: (r["mission"], r["horizon_s"], r["separation_m"], r["drones"]),
+    )
+    flown = sorted(
+        (flight_row(f, root) for f in flights),
+        key=lambda r: (r["mission"], r["horizon_s"], r["separation_m"], r["drones"], r["wind"],
+                       int(r["seed"]) if r["seed"].isdigit() else 0),
+    )  # fmt: skip
+    rows = plans + flown
 
     def write(tmp: str) -> None:
         with open(tmp, "w", newline="") as fh:
@@ -151,14 +231,32 @@ def _num(text: str) -> float:
     return float(text) if text not in ("", None) else math.nan
 
 
-def draw_figure(csv_path: Path, out: Path) -> None:
+def _rows(csv_path: Path, kind: str, mission: str | None, horizon: str | None) -> list[dict]:
+    """The CSV's rows of one kind, for one mission and deadline (None: every one)."""
+    with open(csv_path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return [
+        r
+        for r in rows
+        if r.get("kind", "plan") == kind
+        and (mission is None or r.get("mission") == mission)
+        and (horizon is None or float(r["horizon_s"]) == float(horizon))
+    ]
+
+
+def draw_figure(
+    csv_path: Path, out: Path, mission: str | None = None, horizon: str | None = None
+) -> None:
+    """The plans of one mission and deadline: robustness, separation margin, duration."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with open(csv_path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    rows = _rows(csv_path, "plan", mission, horizon)
+    if not rows:
+        raise SystemExit(f"{csv_path}: no plan rows for mission {mission} horizon {horizon}")
+    title = mission or rows[0].get("mission") or "study"
     seps = sorted({float(r["separation_m"]) for r in rows})
     fig, (ax_r, ax_s, ax_d) = plt.subplots(1, 3, figsize=(14, 4.4), constrained_layout=True)
     # Cases often coincide (same duration): a marker and size per Γ_dis keeps every line
@@ -224,27 +322,94 @@ def draw_figure(csv_path: Path, out: Path) -> None:
     ax_r.legend(fontsize=8, loc="upper right")
     ax_s.legend(fontsize=8, loc="best")
     ax_d.legend(fontsize=8, loc="lower left")
-    fig.suptitle("NREL-5MW inspection: fleet size and drone separation Γ_dis"
+    fig.suptitle(f"{title}: fleet size and drone separation Γ_dis"
                  " (x: case not satisfied)", fontsize=11)  # fmt: skip
     _write_atomic(out, lambda tmp: fig.savefig(tmp, dpi=120, format=out.suffix.lstrip(".")))
     plt.close(fig)
 
 
+def draw_flights(
+    csv_path: Path, out: Path, mission: str | None = None, horizon: str | None = None
+) -> None:
+    """The flights of one mission and deadline: flown robustness (median over seeds and
+    Γ_dis, min-max band) and the share of flights satisfied, vs fleet size, per wind."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = _rows(csv_path, "flight", mission, horizon)
+    if not rows:
+        raise SystemExit(f"{csv_path}: no flight rows for mission {mission} horizon {horizon}")
+    title = mission or rows[0].get("mission") or "study"
+    fig, (ax_r, ax_s) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    fleets = sorted({int(r["drones"]) for r in rows})
+    for wind in sorted({r["wind"] for r in rows}):
+        mine = [r for r in rows if r["wind"] == wind]
+        xs, med, lo, hi, share = [], [], [], [], []
+        for n in fleets:
+            flown = [r for r in mine if int(r["drones"]) == n]
+            rho = [v for v in (_num(r["flown_robustness"]) for r in flown) if not math.isnan(v)]
+            if not flown:
+                continue
+            xs.append(n)
+            med.append(statistics.median(rho) if rho else math.nan)
+            lo.append(min(rho) if rho else math.nan)
+            hi.append(max(rho) if rho else math.nan)
+            # Skipped flights (no plan) count as not satisfied: the case failed before.
+            share.append(sum(r["status"] == "ok" for r in flown) / len(flown))
+        (line,) = ax_r.plot(xs, med, marker="o", label=f"wind {wind}")
+        ax_r.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.2)
+        ax_s.plot(xs, share, marker="o", color=line.get_color(), label=f"wind {wind}")
+    seeds = len({r["seed"] for r in rows})
+    ax_r.set_title(f"flown robustness (median, min-max over {seeds} seeds and every Γ_dis)",
+                   fontsize=9)  # fmt: skip
+    ax_r.set_ylabel("exact robustness of the flown trace [m]")
+    ax_r.axhline(0.0, color="black", lw=0.8)
+    ax_s.set_title("flights whose flown trace satisfies the spec", fontsize=10)
+    ax_s.set_ylabel("share of flights")
+    ax_s.set_ylim(-0.05, 1.05)
+    for ax in (ax_r, ax_s):
+        ax.set_xlabel("fleet size (drones)")
+        ax.set_xticks(fleets)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+    fig.suptitle(f"{title}: Monte-Carlo flights (stlmission simulate)", fontsize=11)
+    _write_atomic(out, lambda tmp: fig.savefig(tmp, dpi=120, format=out.suffix.lstrip(".")))
+    plt.close(fig)
+
+
 def main(argv: list[str]) -> int:
-    if len(argv) >= 3 and argv[0] == "csv":
-        rows = write_csv(Path(argv[1]), [Path(a) for a in argv[2:]])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_csv = sub.add_parser("csv", help="collect the CSV")
+    p_csv.add_argument("out")
+    p_csv.add_argument("--root", default=None, help="the study's output folder")
+    p_csv.add_argument("--cases", nargs="+", required=True, help="case folders")
+    p_csv.add_argument("--flights", nargs="*", default=[], help="flight status files")
+    for name in ("figure", "flights"):
+        p_fig = sub.add_parser(name, help=f"draw the {name} figure")
+        p_fig.add_argument("csv")
+        p_fig.add_argument("out")
+        p_fig.add_argument("--mission", default=None)
+        p_fig.add_argument("--horizon", default=None)
+    args = parser.parse_args(argv)
+    if args.command == "csv":
+        root = Path(args.root) if args.root else None
+        rows = write_csv(
+            Path(args.out), [Path(a) for a in args.cases], [Path(a) for a in args.flights], root
+        )
         counts: dict[str, int] = {}
         for r in rows:
-            counts[r["status"]] = counts.get(r["status"], 0) + 1
+            key = f"{r['kind']} {r['status']}"
+            counts[key] = counts.get(key, 0) + 1
         summary = ", ".join(f"{v} {k}" for k, v in sorted(counts.items()))
-        print(f"{argv[1]}: {len(rows)} cases ({summary})", file=sys.stderr)
+        print(f"{args.out}: {len(rows)} rows ({summary})", file=sys.stderr)
         return 0
-    if len(argv) == 3 and argv[0] == "figure":
-        draw_figure(Path(argv[1]), Path(argv[2]))
-        print(f"{argv[2]}: written", file=sys.stderr)
-        return 0
-    print(__doc__, file=sys.stderr)
-    return 2
+    draw = draw_figure if args.command == "figure" else draw_flights
+    draw(Path(args.csv), Path(args.out), args.mission, args.horizon)
+    print(f"{args.out}: written", file=sys.stderr)
+    return 0
 
 
 if __name__ == "__main__":

@@ -2,14 +2,16 @@
 another drone separation Γ_dis (``safety.separation_m``).
 
     python make_case.py BASE.yaml OUT.yaml --drones N --separation S [--horizon T]
-                        [--home-spacing D]
+                        [--home-spacing D] [--home-y Y] [--home-z Z] [--workspace-margin M]
 
 The fleet cycles over the base mission's airframes (uav1, uav2, uav3, uav1, ...: same
-per-axis limits), named uav1..uavN, with homes on the line y = -45 m, z = 2 m, centred on
-x = 0 and ``--home-spacing`` apart (default 25 m, the same for every case so that only
-the fleet size and Γ_dis change; it must be at least 2 x the separation). Everything
-else, tasks included, is the base mission's. Loaded and written with yaml.safe_load /
-yaml.safe_dump, written atomically (a temporary file, then a rename).
+per-axis limits), named uav1..uavN, with homes on the line y = ``--home-y``, z =
+``--home-z`` (defaults -45 m and 2 m: the NREL-5MW missions), centred on x = 0 and
+``--home-spacing`` apart (default 25 m, the same for every case so that only the fleet
+size and Γ_dis change; it must be at least 2 x the separation). The workspace is widened
+in x, if needed, to ``--workspace-margin`` (default 20 m) beyond the outermost home.
+Everything else, tasks included, is the base mission's. Loaded and written with
+yaml.safe_load / yaml.safe_dump, written atomically (a temporary file, then a rename).
 """
 
 from __future__ import annotations
@@ -25,7 +27,13 @@ import yaml
 
 
 def make_case(
-    base: dict, drones: int, separation_m: float, horizon_s: float | None, spacing_m: float
+    base: dict,
+    drones: int,
+    separation_m: float,
+    horizon_s: float | None,
+    spacing_m: float,
+    home_yz_m: tuple[float, float] = (-45.0, 2.0),
+    workspace_margin_m: float = 20.0,
 ) -> dict:
     if drones < 1:
         raise ValueError("--drones must be >= 1")
@@ -42,14 +50,16 @@ def make_case(
         frame = airframes[k % len(airframes)]
         drone = {
             "name": f"uav{k + 1}",
-            "home_m": [round(spacing_m * (k - (drones - 1) / 2), 6), -45.0, 2.0],
+            "home_m": [round(spacing_m * (k - (drones - 1) / 2), 6), *home_yz_m],
             "max_velocity_mps": list(frame["max_velocity_mps"]),
             "max_acceleration_mps2": list(frame["max_acceleration_mps2"]),
         }
         if "endurance_s" in frame:
             drone["endurance_s"] = frame["endurance_s"]
         fleet.append(drone)
-    half_width = max(abs(fleet[0]["home_m"][0]) + 20.0, -base["workspace"]["min_m"][0])
+    half_width = max(
+        abs(fleet[0]["home_m"][0]) + workspace_margin_m, -base["workspace"]["min_m"][0]
+    )
     mission["workspace"]["min_m"][0] = min(base["workspace"]["min_m"][0], -half_width)
     mission["workspace"]["max_m"][0] = max(base["workspace"]["max_m"][0], half_width)
     mission["fleet"] = fleet
@@ -68,10 +78,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--separation", type=float, required=True, help="Γ_dis in metres")
     parser.add_argument("--horizon", type=float, default=None, help="horizon_s (default: base)")
     parser.add_argument("--home-spacing", type=float, default=25.0, help="metres between homes")
+    parser.add_argument("--home-y", type=float, default=-45.0, help="y of the homes, metres")
+    parser.add_argument("--home-z", type=float, default=2.0, help="z of the homes, metres")
+    parser.add_argument(
+        "--workspace-margin", type=float, default=20.0, help="x margin beyond the outer homes"
+    )
     args = parser.parse_args(argv)
     base = yaml.safe_load(Path(args.base).read_text())
     try:
-        mission = make_case(base, args.drones, args.separation, args.horizon, args.home_spacing)
+        mission = make_case(
+            base,
+            args.drones,
+            args.separation,
+            args.horizon,
+            args.home_spacing,
+            (args.home_y, args.home_z),
+            args.workspace_margin,
+        )
     except ValueError as exc:
         parser.error(str(exc))
     text = (

@@ -1,9 +1,10 @@
 #!/bin/sh
 # One pipeline stage of one study case, through the installed CLI.
 #
-#   run_stage.sh STLMISSION STAGE INPUT OUTPUT STATUS [UPSTREAM_STATUS]
+#   run_stage.sh STLMISSION STAGE INPUT OUTPUT STATUS [UPSTREAM_STATUS [OPTION...]]
 #
-# Runs "$STLMISSION -q STAGE INPUT -o OUTPUT" (stderr to STATUS's .log) and writes the
+# Runs "$STLMISSION -q STAGE INPUT -o OUTPUT OPTION..." (stderr to STATUS's .log; an
+# UPSTREAM_STATUS of "" or "-" means none) and writes the
 # status file STATUS, one line: "STAGE EXIT_CODE WALL_SECONDS". Exit codes 3 (infeasible)
 # and 4 (unsatisfied: the artefact is still written) are results, not failures: the
 # status records them and this script succeeds, so make carries on with the study.
@@ -13,6 +14,8 @@
 # artefact of an earlier run survives.
 set -u
 cli=$1 stage=$2 input=$3 output=$4 status=$5 upstream=${6:-}
+shift $(($# < 6 ? $# : 6))
+[ "$upstream" = - ] && upstream=
 log=${status%.status}.log
 tmp=$status.tmp.$$
 
@@ -29,7 +32,7 @@ if [ -n "$upstream" ]; then
 fi
 
 start=$(date +%s.%N)
-$cli -q "$stage" "$input" -o "$output" 2> "$log"
+$cli -q "$stage" "$input" -o "$output" "$@" 2> "$log"
 code=$?
 end=$(date +%s.%N)
 case $code in
