@@ -1,9 +1,13 @@
-"""Fast checks of the benchmark and study helpers in scripts/ (no solver runs)."""
+"""Checks of the benchmark and study helpers in scripts/: fast ones without solver runs,
+and (slow) a two-cell Snakemake study of the mock-up mission through the installed CLI."""
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import itertools
+import json
+import os
 import shutil
 import subprocess
 import sys
@@ -25,6 +29,7 @@ def _module(path: Path) -> ModuleType:
     spec = importlib.util.spec_from_file_location(f"_test_{path.stem}", path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -37,6 +42,11 @@ def bench() -> ModuleType:
 @pytest.fixture(scope="module")
 def collect() -> ModuleType:
     return _module(STUDY / "collect.py")
+
+
+@pytest.fixture(scope="module")
+def study_config() -> ModuleType:
+    return _module(STUDY / "study_config.py")
 
 
 @pytest.mark.parametrize(("drones", "tasks"), [(2, 10), (4, 40), (8, 100)])
@@ -137,16 +147,302 @@ def test_collect_reads_statuses(collect: ModuleType, tmp_path: Path) -> None:
     assert rows[0]["status"] == "infeasible"
     assert rows[0]["reason"] == "uav1 would return at 524 s"
     assert rows[0]["drones"] == 1 and rows[0]["separation_m"] == 5.0
-    assert out.read_text().startswith("case,drones,separation_m")
+    assert out.read_text().startswith("kind,case,mission,drones,separation_m")
     pytest.importorskip("matplotlib")
     collect.draw_figure(out, tmp_path / "study.png")
     assert (tmp_path / "study.png").stat().st_size > 0
 
 
-@pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
-def test_makefile_quick_cases() -> None:
-    out = subprocess.run(
-        ["make", "-s", "-C", str(STUDY), "list", "QUICK=1"], capture_output=True, text=True
+def test_run_stage_passes_options(tmp_path: Path) -> None:
+    cli = tmp_path / "echo_cli"
+    cli.write_text(f'#!/bin/sh\necho "$@" > {tmp_path}/args\n')
+    cli.chmod(0o755)
+    status = tmp_path / "simulate.status"
+    subprocess.run(
+        ["sh", str(STUDY / "run_stage.sh"), str(cli), "simulate", "plan.json", "sim.json",
+         str(status), "-", "--seed", "3", "--events", "wind.yaml"],
+        check=True,
+    )  # fmt: skip
+    assert (tmp_path / "args").read_text().split() == [
+        "-q", "simulate", "plan.json", "-o", "sim.json", "--seed", "3", "--events", "wind.yaml"
+    ]  # fmt: skip
+    assert status.read_text().split()[:2] == ["simulate", "0"]
+
+
+def test_make_case_home_layout(tmp_path: Path) -> None:
+    out = tmp_path / "mission.yaml"
+    subprocess.run(
+        [sys.executable, str(STUDY / "make_case.py"), str(ROOT / "missions" / "mockup_2uav.yaml"),
+         str(out), "--drones", "3", "--separation", "0.8", "--home-spacing", "2", "--home-y",
+         "-4", "--home-z", "0.5", "--workspace-margin", "1"],
+        check=True,
+    )  # fmt: skip
+    mission = load_mission(out)
+    assert [tuple(d.home_m) for d in mission.fleet] == [
+        (-2.0, -4.0, 0.5), (0.0, -4.0, 0.5), (2.0, -4.0, 0.5)
+    ]  # fmt: skip
+    # The homes fit in the arena: the workspace stays the base mission's.
+    assert tuple(mission.workspace.lo) == (-6.0, -6.0, 0.0)
+
+
+def test_make_scenario_is_a_valid_scenario(tmp_path: Path) -> None:
+    from stlmission.simulate import load_scenario
+
+    out = tmp_path / "strong.yaml"
+    cmd = [sys.executable, str(STUDY / "make_scenario.py"), str(out), "--name", "strong"]
+    subprocess.run([*cmd, "--gust-std", "0.2", "0.2", "0.1", "--mean", "0.3", "0", "0"],
+                   check=True)  # fmt: skip
+    scenario = load_scenario(out)
+    assert scenario.name == "strong" and scenario.events == ()
+    assert scenario.wind.gust_std_mps2 == (0.2, 0.2, 0.1)
+    assert scenario.wind.mean_mps2 == (0.3, 0.0, 0.0)
+    bad = subprocess.run([*cmd, "--gust-std", "-1", "0", "0"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--gust-std" in bad.stderr
+
+
+def test_shipped_study_config(study_config: ModuleType) -> None:
+    source = STUDY / "study.yaml"
+    study = study_config.load_study(yaml.safe_load(source.read_text()), str(source), ROOT)
+    assert len(study.cases) == 5 * 4  # the fleet-size x separation study
+    assert {c.path for c in study.cases} >= {"nrel5mw/h600/d1_s3", "nrel5mw/h600/d6_s12"}
+    assert len(study.flights()) == 20 * len(study.winds) * len(study.seeds) > 0
+    case = study.case("nrel5mw", "600", "4", "8")
+    assert (case.drones, case.separation_m, case.horizon_s) == (4, 8.0, 600.0)
+    assert case.mission.tasks == 13
+    # Estimates grow with the mission size, and a flight (up to 5 replans) is the longest.
+    small, big = study.case("nrel5mw", "600", "1", "3"), study.case("nrel5mw", "600", "6", "3")
+    for stage in ("allocate", "refine", "report", "simulate"):
+        assert study_config.runtime_minutes(stage, small) <= study_config.runtime_minutes(
+            stage, big
+        )
+        assert study_config.memory_mb(stage, small) <= study_config.memory_mb(stage, big)
+    assert study_config.runtime_minutes("simulate", big) > study_config.runtime_minutes(
+        "refine", big
     )
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["d2_s5", "d3_s5", "d2_s12", "d3_s12"]
+    quick = STUDY / "study-quick.yaml"
+    q = study_config.load_study(yaml.safe_load(quick.read_text()), str(quick), ROOT)
+    assert [c.path for c in q.cases] == [
+        "nrel5mw/h600/d2_s5", "nrel5mw/h600/d3_s5", "nrel5mw/h600/d2_s12", "nrel5mw/h600/d3_s12"
+    ]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"fleets": [2, 0]}, "study.yaml: fleets[1]: expected an integer >= 1, got 0"),
+        ({"separations_m": [3, "x"]}, "study.yaml: separations_m[1]: expected a number > 0"),
+        ({"fleet": [2]}, "study.yaml: fleet: unknown key"),
+        ({"flights": {"winds": {"a b": {"gust_std_mps2": [0, 0, 0]}}, "seeds": [1]}},
+         "study.yaml: flights.winds.a b: a wind name is letters"),
+        ({"flights": {"winds": {"w": {"gust_std_mps2": [0, -1, 0]}}, "seeds": [1]}},
+         "study.yaml: flights.winds.w.gust_std_mps2[1]: expected a number >= 0"),
+        ({"missions": {"m": {"base": "missions/none.yaml"}}}, "study.yaml: missions.m.base:"),
+        ({"missions": {"m": {"base": "missions/nrel5mw_3uav.yaml", "home_spacing_m": 10}}},
+         "study.yaml: missions.m.home_spacing_m: expected >= 2 x the largest separation"),
+        ({"options": {"refine": "--max-iterations 5"}},
+         "study.yaml: options.refine: expected a list of CLI arguments"),
+    ],
+)  # fmt: skip
+def test_study_config_errors(study_config: ModuleType, change: dict, message: str) -> None:
+    config = yaml.safe_load((STUDY / "study.yaml").read_text())
+    config.update(change)
+    with pytest.raises(study_config.StudyConfigError) as err:
+        study_config.load_study(config, "study.yaml", ROOT)
+    assert str(err.value).startswith(message)
+    assert "\n" not in str(err.value)
+
+
+def test_collect_flight_rows(collect: ModuleType, tmp_path: Path) -> None:
+    root = tmp_path / "out"
+    case = root / "nrel5mw" / "h600" / "d2_s5"
+    (case / "flights").mkdir(parents=True)
+    subprocess.run(
+        [sys.executable, str(STUDY / "make_case.py"), str(BASE), str(case / "mission.yaml"),
+         "--drones", "2", "--separation", "5", "--horizon", "600"],
+        check=True,
+    )  # fmt: skip
+    for stage in ("targets", "allocate"):
+        (case / f"{stage}.status").write_text(f"{stage} 0 1.0\n")
+    (case / "allocation.json").write_text(
+        json.dumps({"makespan_s": 293.0, "milp": {"status": "optimal", "gap": 0.0},
+                    "timings": {"milp_s": 1.0}})
+    )  # fmt: skip
+    (case / "refine.status").write_text("refine 3 2.0\n")
+    (case / "refine.log").write_text("stlmission: error: no feasible plan\n")
+    (case / "report.status").write_text("report skipped refine:3\n")
+    flights = case / "flights"
+    (flights / "strong_seed2.status").write_text("simulate 4 12.5\n")
+    (flights / "strong_seed2.log").write_text("stlmission: error: the flown trace violates\n")
+    final = {
+        "robustness": -0.45,
+        "satisfied": False,
+        "excluded_tasks": ["pylon_1"],
+        "clauses": [{"name": "a", "robustness": 0.2}, {"name": "sep", "robustness": -0.45}],
+    }
+    (flights / "strong_seed2.json").write_text(
+        json.dumps({"final": final, "replans": [{}, {}], "triggers": [{}, {}, {}]})
+    )  # fmt: skip
+    (flights / "light_seed10.status").write_text("simulate skipped refine:3\n")
+    out = tmp_path / "results.csv"
+    rows = collect.write_csv(
+        out, [case], [flights / "strong_seed2.status", flights / "light_seed10.status"], root
+    )
+    plan, light, strong = rows
+    assert (plan["kind"], plan["case"], plan["mission"]) == (
+        "plan",
+        "nrel5mw/h600/d2_s5",
+        "nrel5mw",
+    )
+    assert plan["status"] == "infeasible" and plan["reason"] == "no feasible plan"
+    assert (light["kind"], light["wind"], light["seed"], light["status"]) == (
+        "flight", "light", "10", "skipped"
+    )  # fmt: skip
+    assert light["reason"] == "no plan to fly: case infeasible (no feasible plan)"
+    assert strong["status"] == "unsatisfied" and strong["simulate_wall_s"] == 12.5
+    assert (strong["flown_robustness"], strong["replans"], strong["triggers"]) == (-0.45, 2, 3)
+    assert strong["excluded_tasks"] == 1 and strong["flown_binding_clause"] == "sep"
+    with open(out, newline="") as fh:
+        assert [r["kind"] for r in csv.DictReader(fh)] == ["plan", "flight", "flight"]
+    pytest.importorskip("matplotlib")
+    collect.draw_flights(out, tmp_path / "flights.png", "nrel5mw", "600")
+    assert (tmp_path / "flights.png").stat().st_size > 0
+
+
+# --------------------------------------------------------------------- Snakemake runs
+
+SNAKEMAKE = shutil.which("snakemake") or (
+    str(Path(sys.executable).with_name("snakemake"))
+    if Path(sys.executable).with_name("snakemake").exists()
+    else None
+)
+needs_snakemake = pytest.mark.skipif(
+    SNAKEMAKE is None, reason="snakemake is not installed (pip install '.[study]')"
+)
+
+
+def _mockup_study(tmp_path: Path, **extra: object) -> Path:
+    """Two cells of the mock-up mission: 2 drones with a 60 s deadline (plans) and with a
+    20 s deadline (infeasible: exit 3), each flown once in light wind."""
+    config = {
+        "out": str(tmp_path / "out"),
+        "missions": {
+            "mockup": {"base": "missions/mockup_2uav.yaml", "home_spacing_m": 2,
+                       "home_y_m": -4, "home_z_m": 0.5, "workspace_margin_m": 1},
+        },
+        "fleets": [2],
+        "separations_m": [0.8],
+        "horizons_s": [60, 20],
+        "flights": {"winds": {"light": {"gust_std_mps2": [0.05, 0.05, 0.02]}}, "seeds": [1]},
+        **extra,
+    }  # fmt: skip
+    path = tmp_path / "study.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+def _snakemake(
+    tmp_path: Path, config: Path, *args: str, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess[str]:
+    assert SNAKEMAKE is not None
+    return subprocess.run(
+        [SNAKEMAKE, "-s", str(STUDY / "Snakefile"), "--cores", "2", "--configfile", str(config),
+         "--directory", str(tmp_path), *args],
+        capture_output=True, text=True, env=env, timeout=900,
+    )  # fmt: skip
+
+
+def _jobs(dry_run_output: str) -> dict[str, int]:
+    """The "Job stats" table of a dry run: rule -> count."""
+    lines = dry_run_output.split("Job stats:")[-1].splitlines()
+    jobs = {}
+    for line in lines[3:]:
+        parts = line.split()
+        if len(parts) != 2 or not parts[1].isdigit():
+            break
+        jobs[parts[0]] = int(parts[1])
+    return jobs
+
+
+@needs_snakemake
+def test_snakefile_dry_run_declares_jobs_and_resources(tmp_path: Path) -> None:
+    run = _snakemake(tmp_path, _mockup_study(tmp_path), "--dry-run")
+    assert run.returncode == 0, run.stderr + run.stdout
+    out = run.stdout + run.stderr
+    assert _jobs(out) == {
+        "mission": 2, "targets": 2, "allocate": 2, "refine": 2, "report": 2, "scenario": 1,
+        "simulate": 2, "collect": 1, "figure": 2, "flight_figure": 2, "all": 1, "total": 19,
+    }  # fmt: skip
+    assert "runtime=" in out and "mem_mb=" in out
+    assert "Using workflow specific profile" in out  # keep-going from profiles/default
+
+
+@needs_snakemake
+def test_snakefile_stops_a_branch_on_exit_2(tmp_path: Path) -> None:
+    """A CLI exit 2 (bad input, a bug) fails that job and what depends on it; the other
+    case runs to the end (keep-going) and the failed stage's log stays."""
+    cli = tmp_path / "fake_cli"
+    cli.write_text(
+        "#!/bin/sh\n"
+        'stage=$2 input=$3 out=$5\n'
+        'case $stage-$input in refine-*/h20/*)\n'
+        '  echo "stlmission: error: bad input" >&2; exit 2;;\n'
+        'esac\n'
+        'echo "{}" > "$out"\n'
+    )  # fmt: skip
+    cli.chmod(0o755)
+    config = _mockup_study(tmp_path, stlmission=str(cli), flights={})
+    run = _snakemake(tmp_path, config)
+    assert run.returncode != 0
+    out = tmp_path / "out" / "mockup"
+    assert (out / "h60" / "d2_s0.8" / "report.status").read_text().split()[:2] == ["report", "0"]
+    failed = out / "h20" / "d2_s0.8"
+    assert not (failed / "refine.status").exists() and not (failed / "report.status").exists()
+    assert "bad input" in (failed / "refine.log").read_text()
+    assert not (tmp_path / "out" / "results.csv").exists()
+
+
+@pytest.mark.slow
+@needs_snakemake
+def test_snakemake_two_cell_study(tmp_path: Path) -> None:
+    """The mock-up study end to end through the installed CLI: a plan, an infeasible case
+    (a row with its reason, not a broken workflow), flights, the CSV and the figures;
+    then a changed refine option re-runs only refine and what follows."""
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    config = _mockup_study(tmp_path)
+    run = _snakemake(tmp_path, config, env=env)
+    assert run.returncode == 0, run.stderr[-3000:]
+    out = tmp_path / "out"
+    with open(out / "results.csv", newline="") as fh:
+        rows = {(r["kind"], r["case"]): r for r in csv.DictReader(fh)}
+    assert set(rows) == {
+        ("plan", "mockup/h60/d2_s0.8"), ("plan", "mockup/h20/d2_s0.8"),
+        ("flight", "mockup/h60/d2_s0.8"), ("flight", "mockup/h20/d2_s0.8"),
+    }  # fmt: skip
+    ok = rows["plan", "mockup/h60/d2_s0.8"]
+    report = json.loads((out / "mockup/h60/d2_s0.8/report.json").read_text())
+    assert ok["status"] == "ok" and ok["satisfied"] == "True"
+    assert float(ok["report_robustness"]) == pytest.approx(report["robustness"], abs=1e-9)
+    assert float(ok["report_robustness"]) >= 0.05 and float(ok["drones"]) == 2
+    bad = rows["plan", "mockup/h20/d2_s0.8"]
+    assert bad["status"] == "infeasible" and "deadline" in bad["reason"]
+    flown = rows["flight", "mockup/h60/d2_s0.8"]
+    sim = json.loads((out / "mockup/h60/d2_s0.8/flights/light_seed1.json").read_text())
+    assert flown["status"] == ("ok" if sim["final"]["satisfied"] else "unsatisfied")
+    assert float(flown["flown_robustness"]) == pytest.approx(sim["final"]["robustness"])
+    assert (flown["wind"], flown["seed"]) == ("light", "1")
+    skipped = rows["flight", "mockup/h20/d2_s0.8"]
+    assert skipped["status"] == "skipped" and "infeasible" in skipped["reason"]
+    for name in ("mockup_h60", "mockup_h20", "mockup_h60_flights", "mockup_h20_flights"):
+        assert (out / "figures" / f"{name}.png").stat().st_size > 0
+    # Nothing changed: nothing to do.
+    again = _snakemake(tmp_path, config, "--dry-run", env=env)
+    assert "Nothing to be done" in again.stdout + again.stderr
+    # A new refine option re-runs refine, report and the flights, not targets or allocate.
+    changed = _snakemake(
+        tmp_path, config, "--dry-run", "--config", "options={refine: [--max-iterations, '50']}",
+        env=env,
+    )  # fmt: skip
+    jobs = _jobs(changed.stdout + changed.stderr)
+    assert {k: jobs.get(k, 0) for k in ("targets", "allocate", "refine", "report", "simulate")} == {
+        "targets": 0, "allocate": 0, "refine": 2, "report": 2, "simulate": 2
+    }  # fmt: skip

@@ -170,7 +170,13 @@ def flight_row(status: Path, root: Path | None = None) -> dict[str, Any]:
     code, wall = _read_status(status)
     row["status"] = FLIGHT_STATUS.get(code, "missing")
     row["simulate_wall_s"] = wall
-    if code != "0":
+    if code == "skipped":
+        # Name the cause: the case's own failure, not "upstream refine skipped".
+        plan = case_row(status.parent.parent, root)
+        row["reason"] = f"no plan to fly: case {plan['status']}" + (
+            f" ({plan['reason']})" if plan.get("reason") else ""
+        )
+    elif code != "0":
         row["reason"] = _last_line(status.with_suffix(".log"))
     sim_path = status.with_suffix(".json")
     if code in ("0", "4") and sim_path.exists():

@@ -139,8 +139,20 @@ def _where(source: str, field: str) -> str:
     return f"{source}: {field}"
 
 
+def _coerce(value: Any) -> Any:
+    """A number given as text (snakemake --config fleets=[1,2] gives '1', '2') as a number."""
+    if isinstance(value, str):
+        for kind in (int, float):
+            try:
+                return kind(value)
+            except ValueError:
+                pass
+    return value
+
+
 def _number(value: Any, source: str, field: str, minimum: float | None = None,
             positive: bool = False) -> float:  # fmt: skip
+    value = _coerce(value)
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
     if ok and positive and not value > 0:
         ok = False
@@ -163,6 +175,7 @@ def _list(value: Any, source: str, field: str) -> list[Any]:
 def _integers(value: Any, source: str, field: str, minimum: int) -> tuple[int, ...]:
     out = []
     for k, v in enumerate(_list(value, source, field)):
+        v = _coerce(v)
         if not isinstance(v, int) or isinstance(v, bool) or v < minimum:
             raise StudyConfigError(
                 f"{_where(source, f'{field}[{k}]')}: expected an integer >= {minimum}, got {v!r}"
@@ -177,9 +190,7 @@ def _positives(value: Any, source: str, field: str) -> tuple[float, ...]:
     return tuple(dict.fromkeys(out))
 
 
-def _vec3(
-    value: Any, source: str, field: str, minimum: float | None
-) -> tuple[float, float, float]:
+def _vec3(value: Any, source: str, field: str, minimum: float | None) -> tuple[float, float, float]:
     if not isinstance(value, list) or len(value) != 3:
         raise StudyConfigError(f"{_where(source, field)}: expected 3 numbers, got {value!r}")
     x, y, z = (_number(v, source, f"{field}[{k}]", minimum) for k, v in enumerate(value))
