@@ -355,8 +355,10 @@ def load_study(config: dict[str, Any], source: str, root: Path) -> Study:
 # Wall seconds per drone x task x 300 s of horizon, measured on this project's loaded 2-core
 # machine in the NREL-5MW study (refine 11-13 s at 1 x 13 tasks and 63 s at 4 x 13 with a
 # 600 s horizon; report 5-19 s; allocate 2-15 s), and peak memory (a 4-drone flight with 5
-# replans: 363 MB). The request is this times a safety factor: a cluster kills a job that
-# outlives its runtime request, and other machines and missions differ.
+# replans: 363 MB). The request is this times a safety factor, at least 5 minutes: a
+# cluster kills a job that outlives its request, and other machines and missions differ.
+# It is sized for a job with a core of its own: on this machine at a load of 13-16 on 2
+# cores refine ran at up to 5 s per unit, past the request (a retry asks for twice).
 _SECONDS_PER_UNIT = {"targets": 0.02, "allocate": 0.15, "refine": 0.6, "report": 0.6}
 _SAFETY = 5.0
 _BASE_MEMORY_MB = {"targets": 400, "allocate": 400, "refine": 500, "report": 400}
@@ -376,7 +378,7 @@ def runtime_minutes(stage: str, case: Case, max_replans: int = 5) -> int:
         seconds = (max_replans + 1) * _SECONDS_PER_UNIT["refine"] * _units(case)
     else:
         seconds = _SECONDS_PER_UNIT[stage] * _units(case)
-    return max(2, math.ceil(_SAFETY * (seconds + 5.0) / 60.0))
+    return max(5, math.ceil(_SAFETY * (seconds + 5.0) / 60.0))
 
 
 def memory_mb(stage: str, case: Case) -> int:
