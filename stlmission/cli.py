@@ -599,6 +599,8 @@ def replan(
     result, new_doc = replan_stage(doc, loaded, parsed, progress=progress, source=event)
     _save(new_doc, output)
     log(result.summary())
+    if result.info.get("warning"):
+        log(result.info["warning"]["message"])
     if result.impossible:
         raise UnsatisfiedError(
             "the remaining mission cannot be satisfied: cannot be done: "
@@ -643,6 +645,7 @@ def simulate(
         replanning=not no_replan,
         progress=log if _Options.verbosity >= 2 else None,
         source=events or "<scenario>",
+        warn=log,
     )
     _save(sim_doc, output)
     log(result.summary())

@@ -839,14 +839,40 @@ def _within_limits(plan: Plan, event: Event) -> Event:
     return dataclasses.replace(event, states=states)
 
 
+def _stretched(allocation: RemainingAllocation, stretch: float) -> tuple[RemainingRoute, ...]:
+    """The re-allocated tours re-timed with every flight time multiplied by ``stretch``."""
+    return tuple(
+        RemainingRoute(
+            r.drone,
+            allocation.remaining.route(allocation.graph, d, allocation.tours[d], stretch),
+            r.available_s,
+        )
+        for d, r in enumerate(allocation.routes)
+    )
+
+
 def replan(
     plan: Plan,
     event: Event,
     settings: ReplanSettings | None = None,
     progress: Progress | None = None,
     source: str = "<event>",
+    *,
+    reallocate: bool = False,
+    stretch: float = 1.0,
+    drop: Mapping[str, str] | None = None,
 ) -> ReplanResult:
     """Continue ``plan`` from ``event`` (see the module docs).
+
+    Parameters
+    ----------
+    reallocate
+        Build the tours afresh instead of seeding them with the old plan's order.
+    stretch
+        Factor (>= 1) on the remaining schedule's flight times: the task windows move
+        later within the slack before the deadline (ignored if it would end after it).
+    drop
+        Tasks to leave out on purpose, each with the reason to report.
 
     Returns
     -------
@@ -871,19 +897,25 @@ def replan(
     recorded = event
     event = _within_limits(plan, event)
     t0 = event.time_s
-    blocked = _blocked_tasks(plan.scene, event)
+    blocked = {**_blocked_tasks(plan.scene, event), **(drop or {})}
     scene = remaining_scene(plan.scene, event, tuple(blocked))
     mission = scene.mission
     T = mission.solver.segment_time_s
     segments = max(1, math.ceil((mission.horizon_s - t0) / T - 1e-9))
-    allocation = allocate_remaining(scene, event, plan.windows)
+    allocation = allocate_remaining(scene, event, () if reallocate else plan.windows)
     routes = allocation.routes
+    if stretch > 1.0:
+        relaxed = _stretched(allocation, stretch)
+        limit = mission.horizon_s - mission.home_hold_s - t0
+        if all(r.route.return_s <= limit + 1e-9 for r in relaxed):
+            routes = relaxed
+        else:
+            stretch = 1.0
     impossible = dict(sorted({**blocked, **allocation.impossible}.items()))
     t_alloc = time.perf_counter()
     if impossible:
         scene = remaining_scene(plan.scene, event, tuple(impossible))
     delays = event.delays
-    stretch = 1.0
     for attempt in range(MAX_STRETCHES + 1):
         try:
             guesses = {
@@ -908,14 +940,7 @@ def replan(
             )
         stretch *= STRETCH
         limit = mission.horizon_s - mission.home_hold_s - t0
-        stretched = tuple(
-            RemainingRoute(
-                r.drone,
-                allocation.remaining.route(allocation.graph, d, allocation.tours[d], stretch),
-                r.available_s,
-            )
-            for d, r in enumerate(routes)
-        )
+        stretched = _stretched(allocation, stretch)
         if any(r.route.return_s > limit + 1e-9 for r in stretched):
             raise InfeasibleError(
                 f"replan at t = {t0:g} s: no initial-guess trajectory fits the remaining "
@@ -1032,15 +1057,17 @@ def replan_stage(
     progress: Progress | None = None,
     source: str = "<event>",
 ) -> tuple[ReplanResult, Any]:
-    """Replan and build the new ``plan`` artefact (``stlmission replan``).
+    """Replan, retrying below ζ (:func:`stlmission.replan_policy.assured_replan`), and
+    build the new ``plan`` artefact (``stlmission replan``).
 
     Its provenance records the parent plan's hash (input ``plan``) and the canonical
     hash of the normalised event (input ``event``, :meth:`Event.to_dict`).
     """
     from stlmission.artefacts import make_provenance
+    from stlmission.replan_policy import assured_replan
 
     settings = settings or ReplanSettings()
-    result = replan(plan, event, settings, progress, source)
+    result = assured_replan(plan, event, settings, progress=progress, source=source).result
     provenance = make_provenance(
         "replan",
         {"plan": plan_doc, "event": event.to_dict()},

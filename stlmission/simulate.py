@@ -117,6 +117,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from stlmission._fields import Fields
+from stlmission.braking import BrakeReference, box_clearance
 from stlmission.replan import (
     DelayedDrone,
     DroneState,
@@ -134,6 +135,7 @@ from stlmission.replan import (
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan
+    from stlmission.replan_policy import ReplanAttempt, ReplanWarning
     from stlmission.scene import Scene
     from stlmission.spec import MissionSpec
     from stlmission.stl import Environment, Formula
@@ -437,12 +439,17 @@ class ReplanRecord:
     plan: Plan | None
     wall_s: float
     superseded: bool = False
+    reasons: tuple[str, ...] = ()
+    attempts: tuple[ReplanAttempt, ...] = ()
+    warning: ReplanWarning | None = None
+    braking: dict[str, BrakeReference] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
             "trigger_time_s": self.trigger_time_s,
             "start_time_s": self.start_time_s,
             "reason": self.reason,
+            "reasons": list(self.reasons or (self.reason,)),
             "robustness_before": self.robustness_before,
             "robustness_after": self.robustness_after,
             "satisfied": self.satisfied,
@@ -453,6 +460,9 @@ class ReplanRecord:
             ],
             "error": self.error,
             "superseded": self.superseded,
+            "attempts": [a.to_dict() for a in self.attempts],
+            "warning": self.warning.to_dict() if self.warning else None,
+            "braking": [{"drone": n, **b.to_dict()} for n, b in sorted(self.braking.items())],
             "windows": [],
             "drones": [],
         }
@@ -462,6 +472,20 @@ class ReplanRecord:
                 {"name": d.name, "waypoints": d.waypoints.to_dict()} for d in self.plan.drones
             ]
         return out
+
+
+@dataclass(frozen=True)
+class SimulationWarning:
+    """Something the operator must know when it happens (``kind``: ``below_threshold``,
+    a replan adopted below ζ; ``braking``, a drone braked during a replan's latency)."""
+
+    time_s: float
+    kind: str
+    drone: str | None
+    message: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -485,6 +509,7 @@ class SimulationResult:
     final_clauses: tuple[tuple[str, float], ...]
     excluded_tasks: tuple[str, ...]
     timings: dict[str, float]
+    warnings: tuple[SimulationWarning, ...] = ()
 
     @property
     def satisfied(self) -> bool:
@@ -501,12 +526,14 @@ class SimulationResult:
             if self.excluded_tasks
             else ""
         )
+        warned = f"; {len(self.warnings)} warning(s)" if self.warnings else ""
         return (
             f"simulation {self.scenario.name!r} (seed {self.seed}, replanning "
             f"{'on' if self.replanning else 'off'}): flown trace {verdict}, robustness "
             f"{self.final_robustness:.4g}; {len(self.triggers)} triggers, {len(done)} replans"
             + (f" ({times} s)" if done else "")
             + excluded
+            + warned
             + tail
         )
 
@@ -533,6 +560,7 @@ class SimulationResult:
             "events": [e.to_dict() for e in self.events],
             "triggers": [t.to_dict() for t in self.triggers],
             "replans": [r.to_dict() for r in self.replans],
+            "warnings": [w.to_dict() for w in self.warnings],
             "final": {
                 "robustness": self.final_robustness,
                 "satisfied": self.satisfied,
@@ -586,8 +614,10 @@ class _Simulation:
         replanning: bool,
         step: float,
         progress: Progress | None,
+        warn: Progress | None = None,
     ) -> None:
         self.plan0 = plan
+        self.warn = warn
         self.scenario = scenario
         self.replanning = replanning
         self.progress = progress
@@ -623,7 +653,11 @@ class _Simulation:
         self.replans: list[ReplanRecord] = []
         self.last_replan_s = -math.inf
         self.pending: tuple[float, Plan] | None = None
-        self.force_monitor = False
+        # Triggers raised during the current step, answered together by one replan.
+        self.requests: list[tuple[str, str | None, str]] = []
+        # Drones braking during a replan's latency (until the new plan starts).
+        self.brakes: dict[str, BrakeReference] = {}
+        self.warnings: list[SimulationWarning] = []
         # Robustness triggers fire on a downward crossing of the threshold (or again
         # under a new plan), not at every check while it stays below.
         self.monitor_armed = True
@@ -642,6 +676,7 @@ class _Simulation:
     # ------------------------------------------------------------------ plans
     def _install(self, plan: Plan) -> None:
         self.monitor_armed = True
+        self.brakes = {}
         self.plan = plan
         self.t_plan = min(d.waypoints.start_time_s for d in plan.drones)
         k_plan = round(self.t_plan / self.h)
@@ -756,37 +791,49 @@ class _Simulation:
         return tuple(sorted(done))
 
     # ------------------------------------------------------------------ replans
-    def trigger(
-        self, k: int, reason: str, drone: str | None, detail: str, rho: float | None
-    ) -> None:
+    def answer(self, k: int, requests: list[tuple[str, str | None, str, float | None]]) -> None:
+        """Record the triggers raised at step ``k`` and answer them with one replan.
+
+        A replan is computed during its latency (from now to its start on the segment
+        grid); scripted events arriving meanwhile are merged into a new replan that
+        restarts now, so every replan's start is its last trigger plus the latency.
+        """
         t = k * self.h
         trig = self.scenario.triggers
-        # Losing a drone, a new task or a delay cannot wait for a pending replan, which
-        # did not know about them: it is superseded.
-        mandatory = reason != "robustness"
+        mandatory = any(reason != "robustness" for reason, *_ in requests)
+        adopted = len([r for r in self.replans if r.error is None and not r.superseded])
         acted = (
-            self.replanning
-            and (self.pending is None or mandatory)
-            and len([r for r in self.replans if r.error is None and not r.superseded])
-            < trig.max_replans
+            self.replanning and (self.pending is None or mandatory) and adopted < trig.max_replans
         )
         t_r = self.T * math.ceil((t + self.latency) / self.T - 1e-9)
-        if t_r > self.mission.horizon_s - self.T + 1e-9:
-            acted = False
-            detail += "; too late to replan"
-        if rho is None and self.pending is None and (k - self.k_start) % self.m == 0:
-            rho = self.predicted_robustness(k)
-        self.triggers.append(TriggerRecord(t, reason, drone, detail, rho, acted))
-        if self.progress:
-            self.progress(
-                f"t = {t:g} s: trigger {reason} ({detail})" + ("" if acted else ", not acted on")
-            )
+        late = t_r > self.mission.horizon_s - self.T + 1e-9
+        acted = acted and not late
+        now = None
+        if (
+            any(rho is None for *_, rho in requests)
+            and self.pending is None
+            and (k - self.k_start) % self.m == 0
+        ):
+            now = self.predicted_robustness(k)
+        for reason, drone, detail, rho in requests:
+            detail += "; too late to replan" if late else ""
+            rho = now if rho is None else rho
+            self.triggers.append(TriggerRecord(t, reason, drone, detail, rho, acted))
+            if self.progress:
+                tail = "" if acted else ", not acted on"
+                self.progress(f"t = {t:g} s: trigger {reason} ({detail}){tail}")
         if not acted:
             return
+        reasons = tuple(dict.fromkeys(reason for reason, *_ in requests))
         if self.pending is not None:
             self.pending = None
-            self.replans[-1] = dataclasses.replace(self.replans[-1], superseded=True)
-        self._replan(k, t_r, reason, rho)
+            merged = self.replans[-1]
+            self.replans[-1] = dataclasses.replace(merged, superseded=True)
+            reasons = tuple(dict.fromkeys(merged.reasons + reasons))
+            if self.progress:
+                self.progress(f"t = {t:g} s: merged into the replan being computed, restarted")
+        first = requests[0][3] if requests[0][3] is not None else now
+        self._replan(k, t_r, reasons, first)
 
     def _predict(self, name: str, k: int, times: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Predicted positions and velocities at ``times`` (> now): the reference plus
@@ -796,9 +843,14 @@ class _Simulation:
 
         i = self.index[name]
         t_now = k * self.h
+        held = self.hold.get(name)
+        brake = self.brakes.get(name)
+        if brake is not None and (held is None or held[1] <= t_now):
+            # Braking starts from the measured state: the reference is what it does.
+            P, V, _ = brake.at(times)
+            return P, V
         wp = self.plan.drone(name).waypoints
         start_t, p0, v0 = t_now, self.p[i], self.v[i]
-        held = self.hold.get(name)
         if held is not None and held[1] > t_now:
             start_t, p0, v0 = held[1], held[2], np.zeros(3)
         r0 = wp.evaluate(np.array([start_t]))
@@ -819,13 +871,61 @@ class _Simulation:
             P[j], V[j] = ref.p[j] + state[0], ref.v[j] + state[1]
         return P, V
 
-    def _replan(self, k: int, t_r: float, reason: str, rho: float | None) -> None:
+    def _warn(self, t: float, kind: str, drone: str | None, message: str) -> None:
+        self.warnings.append(SimulationWarning(t, kind, drone, message))
+        if self.warn:
+            self.warn(message)
+
+    def _brake_if_unsafe(self, k: int, t_r: float, names: list[str]) -> dict[str, BrakeReference]:
+        """Make the drones whose latency stretch (flying the current plan from now to
+        ``t_r``) comes closer than ζ to an obstacle the plan does not know brake instead,
+        if braking keeps them farther from it (see :mod:`stlmission.braking`)."""
+        t = k * self.h
+        known = {o.name for o in self.plan.scene.obstacles}
+        new = [o for o, _ in self.obstacles if o.name not in known]
+        if t_r <= t + 1e-9 or not new:
+            return {}
+        zeta = self.mission.robustness_threshold
+        steps = max(1, round((t_r - t) / self.h))
+        times: FloatArray = t + self.h * np.arange(1, steps + 1, dtype=float)
+        out: dict[str, BrakeReference] = {}
+        for name in names:
+            i = self.index[name]
+            held = self.hold.get(name)
+            if name in self.brakes or (held is not None and held[1] > t - 1e-9):
+                continue
+
+            def clearance(P: FloatArray) -> float:
+                return min(box_clearance(P, np.asarray(o.lo), np.asarray(o.hi)) for o in new)
+
+            flying = clearance(np.vstack([self.p[i], self._predict(name, k, times)[0]]))
+            if flying >= zeta:
+                continue
+            brake = BrakeReference.from_state(t, self.p[i], self.v[i], self.amax[i])
+            stopping = clearance(np.vstack([self.p[i], brake.at(times)[0]]))
+            if stopping <= flying:
+                continue
+            self.brakes[name] = brake
+            out[name] = brake
+            self._warn(
+                t,
+                "braking",
+                name,
+                f"t = {t:g} s: {name} brakes (at rest at t = {t + brake.stop_s:.3g} s): flying "
+                f"its plan until the replan starts at t = {t_r:g} s would bring it within "
+                f"{flying:.3g} m of the new obstacle (threshold {zeta:g} m); braking keeps "
+                f"{stopping:.3g} m",
+            )
+        return out
+
+    def _replan(self, k: int, t_r: float, reasons: tuple[str, ...], rho: float | None) -> None:
         from stlmission.errors import StlMissionError
-        from stlmission.replan import replan
+        from stlmission.replan_policy import assured_replan
 
         t = k * self.h
         names = [d.name for d in self.plan.drones]
         lost = tuple(n for n in names if n in self.lost_at)
+        braking = self._brake_if_unsafe(k, t_r, [n for n in names if n not in lost])
         states = {}
         for name in names:
             if name in lost:
@@ -853,18 +953,42 @@ class _Simulation:
         ]
         plan_done = tuple(d for d in done if d in self.plan.scene.task_names)
         event = Event(t_r, states, plan_done, tuple(happened))
+        record: dict[str, Any] = {
+            "trigger_time_s": t,
+            "start_time_s": t_r,
+            "reason": reasons[0],
+            "reasons": reasons,
+            "robustness_before": rho,
+            "done_tasks": done,
+            "lost_drones": lost,
+            "braking": braking,
+        }
         began = time.perf_counter()
         try:
-            result = replan(self.plan, event, self.scenario.replan, source=f"replan at t = {t:g} s")
+            assured = assured_replan(
+                self.plan,
+                event,
+                self.scenario.replan,
+                progress=self.progress,
+                source=f"replan at t = {t:g} s",
+            )
         except StlMissionError as exc:
             wall = time.perf_counter() - began
             self.replans.append(
-                ReplanRecord(t, t_r, reason, rho, None, False, done, lost, {}, str(exc), None, wall)
+                ReplanRecord(
+                    **record,
+                    robustness_after=None,
+                    satisfied=False,
+                    impossible_tasks={},
+                    error=str(exc),
+                    plan=None,
+                    wall_s=wall,
+                )
             )
-            if self.progress:
-                self.progress(f"  replan failed: {exc}")
+            self._warn(t, "replan_failed", None, f"t = {t:g} s: replan failed: {exc}")
             return
         wall = time.perf_counter() - began
+        result = assured.result
         self.impossible.update(result.impossible)
         # This replan knew about every delay so far: they need no trigger of their own.
         self.delay_triggered |= {h.drone for h in happened if isinstance(h, DelayedDrone)}
@@ -872,25 +996,26 @@ class _Simulation:
         self.last_replan_s = t
         self.replans.append(
             ReplanRecord(
-                t,
-                t_r,
-                reason,
-                rho,
-                result.plan.robustness,
-                result.satisfied,
-                done,
-                lost,
-                dict(result.impossible),
-                None,
-                result.plan,
-                wall,
+                **record,
+                robustness_after=result.plan.robustness,
+                satisfied=result.satisfied,
+                impossible_tasks=dict(result.impossible),
+                error=None,
+                plan=result.plan,
+                wall_s=wall,
+                attempts=assured.attempts,
+                warning=assured.warning,
             )
         )
         if self.progress:
             self.progress(f"  replanned from t = {t_r:g} s in {wall:.2f} s: {result.summary()}")
+        if assured.warning is not None:
+            w = assured.warning
+            self._warn(t, "below_threshold", w.drone, f"t = {t:g} s: {w.message}")
 
     # ------------------------------------------------------------------- events
     def fire(self, k: int, event: ScriptedEvent) -> None:
+        """Apply a scripted event; lost drones, obstacles and tasks request a replan."""
         t = k * self.h
         self.fired.append(event)
         what = event.what
@@ -898,7 +1023,7 @@ class _Simulation:
             self.progress(f"t = {t:g} s: event {what.to_dict()}")
         if isinstance(what, LostDrone):
             self.lost_at[what.drone] = t
-            self.trigger(k, "lost", what.drone, f"{what.drone} lost", None)
+            self.requests.append(("lost", what.drone, f"{what.drone} lost"))
         elif isinstance(what, DelayedDrone):
             if what.drone not in self.lost_at:
                 i = self.index[what.drone]
@@ -914,11 +1039,11 @@ class _Simulation:
                 self.fired[-1] = ScriptedEvent(event.time_s, what)
             self.obstacles.append((what, t))
             self._monitor_cache = None
-            self.force_monitor = True
+            self.requests.append(("obstacle", None, f"obstacle {what.name} appeared"))
         elif isinstance(what, NewPylon):
             self.pylons.append((what, t))
             self._monitor_cache = None
-            self.trigger(k, "task_added", None, f"task {what.name} added", None)
+            self.requests.append(("task_added", None, f"task {what.name} added"))
         else:
             self.gusts.append((what, t))
 
@@ -933,9 +1058,6 @@ class _Simulation:
     # --------------------------------------------------------------------- loop
     def run(self) -> None:
         events = list(self.scenario.events)
-        tracking = self.scenario.tracking
-        phi = math.exp(-self.h / self.scenario.wind.correlation_time_s)
-        spread = math.sqrt(1.0 - phi * phi)
         for k in range(self.k_start, self.K + 1):
             t = k * self.h
             if self.pending is not None and t >= self.pending[0] - 1e-9:
@@ -956,42 +1078,58 @@ class _Simulation:
                     and t - start >= self.scenario.triggers.delay_s - 1e-9
                 ):
                     self.delay_triggered.add(name)
-                    self.trigger(k, "delay", name, f"{name} held for {t - start:g} s", None)
-            on_grid = (k - self.k_start) % self.m == 0
-            if (
-                on_grid
-                and self.pending is None
-                and (self.force_monitor or (k - self.k_start) % self.monitor_every == 0)
-            ):
-                self.force_monitor = False
-                rho = self.predicted_robustness(k)
-                recent = t - self.last_replan_s < self.scenario.triggers.min_interval_s - 1e-9
-                if rho >= self.threshold:
-                    self.monitor_armed = True
-                elif self.monitor_armed and not recent:
-                    self.monitor_armed = False
-                    self.trigger(
-                        k,
-                        "robustness",
-                        None,
-                        f"predicted robustness {rho:.4g} below {self.threshold:g}",
-                        rho,
-                    )
-            mean, std = self.wind(t)
-            xi = self.rng.standard_normal((len(self.names), 3))
-            for i, name in enumerate(self.names):
-                if name in self.lost_at:
-                    continue
-                held = self.hold.get(name)
-                if held is not None and held[0] - 1e-9 <= t < held[1] - 1e-9:
-                    pr, vr, ar = held[2], np.zeros(3), np.zeros(3)
-                else:
-                    pr, vr, ar = self._reference(name, k)
-                u = ar + tracking.kp * (pr - self.p[i]) + tracking.kd * (vr - self.v[i])
-                acc = np.clip(u, -self.amax[i], self.amax[i]) + mean + self.gust[i]
-                self.p[i] = self.p[i] + self.h * self.v[i] + 0.5 * self.h**2 * acc
-                self.v[i] = self.v[i] + self.h * acc
-            self.gust = phi * self.gust + spread * std[None, :] * xi
+                    self.requests.append(("delay", name, f"{name} held for {t - start:g} s"))
+            if self.requests:
+                # Scripted events are answered at once, all of this step's together.
+                requests, self.requests = self.requests, []
+                self.answer(k, [(r, d, x, None) for r, d, x in requests])
+            else:
+                self._monitor(k)
+            self._advance(k)
+
+    def _monitor(self, k: int) -> None:
+        """The robustness trigger: at most once every ``min_interval_s``."""
+        t = k * self.h
+        if (
+            (k - self.k_start) % self.m != 0
+            or self.pending is not None
+            or (k - self.k_start) % self.monitor_every != 0
+        ):
+            return
+        rho = self.predicted_robustness(k)
+        recent = t - self.last_replan_s < self.scenario.triggers.min_interval_s - 1e-9
+        if rho >= self.threshold:
+            self.monitor_armed = True
+        elif self.monitor_armed and not recent:
+            self.monitor_armed = False
+            detail = f"predicted robustness {rho:.4g} below {self.threshold:g}"
+            self.answer(k, [("robustness", None, detail, rho)])
+
+    def _advance(self, k: int) -> None:
+        """One integration step of every flying drone (module docs)."""
+        t = k * self.h
+        tracking = self.scenario.tracking
+        phi = math.exp(-self.h / self.scenario.wind.correlation_time_s)
+        spread = math.sqrt(1.0 - phi * phi)
+        mean, std = self.wind(t)
+        xi = self.rng.standard_normal((len(self.names), 3))
+        for i, name in enumerate(self.names):
+            if name in self.lost_at:
+                continue
+            held = self.hold.get(name)
+            brake = self.brakes.get(name)
+            if held is not None and held[0] - 1e-9 <= t < held[1] - 1e-9:
+                pr, vr, ar = held[2], np.zeros(3), np.zeros(3)
+            elif brake is not None:
+                P, V, _ = brake.at(np.array([t]))
+                pr, vr, ar = P[0], V[0], brake.at(np.array([t + 0.5 * self.h]))[2][0]
+            else:
+                pr, vr, ar = self._reference(name, k)
+            u = ar + tracking.kp * (pr - self.p[i]) + tracking.kd * (vr - self.v[i])
+            acc = np.clip(u, -self.amax[i], self.amax[i]) + mean + self.gust[i]
+            self.p[i] = self.p[i] + self.h * self.v[i] + 0.5 * self.h**2 * acc
+            self.v[i] = self.v[i] + self.h * acc
+        self.gust = phi * self.gust + spread * std[None, :] * xi
 
     # ------------------------------------------------------------------ final
     def final(self) -> tuple[float, tuple[tuple[str, float], ...]]:
@@ -1103,6 +1241,7 @@ def simulate(
     replanning: bool = True,
     progress: Progress | None = None,
     source: str = "<scenario>",
+    warn: Progress | None = None,
 ) -> SimulationResult:
     """Fly ``plan`` through ``scenario`` (see the module docs).
 
@@ -1116,6 +1255,11 @@ def simulate(
         Seed of the gusts' random generator (default: the scenario's).
     replanning
         ``False`` records triggers but never replans (the baseline to compare with).
+    progress
+        Called with a line per event, trigger and replan.
+    warn
+        Called at once with each warning (a replan adopted below ζ, a drone braking
+        during a replan's latency, a failed replan), also kept in the result.
 
     Raises
     ------
@@ -1125,7 +1269,7 @@ def simulate(
     began = time.perf_counter()
     step = check_scenario(plan, scenario, source)
     seed = scenario.seed if seed is None else seed
-    sim = _Simulation(plan, scenario, seed, replanning, step, progress)
+    sim = _Simulation(plan, scenario, seed, replanning, step, progress, warn)
     sim.run()
     total, clauses = sim.final()
     P, V = sim._flown()
@@ -1151,6 +1295,7 @@ def simulate(
         final_clauses=clauses,
         excluded_tasks=tuple(sorted(sim.impossible)),
         timings=timings,
+        warnings=tuple(sim.warnings),
     )
 
 
@@ -1163,13 +1308,20 @@ def simulate_stage(
     replanning: bool = True,
     progress: Progress | None = None,
     source: str = "<scenario>",
+    warn: Progress | None = None,
 ) -> tuple[SimulationResult, Any]:
     """Simulate and build the ``simulation`` artefact (``stlmission simulate``)."""
     from stlmission.artefacts import make_provenance
     from stlmission.replan import _artefact, solver_versions
 
     result = simulate(
-        plan, scenario, seed=seed, replanning=replanning, progress=progress, source=source
+        plan,
+        scenario,
+        seed=seed,
+        replanning=replanning,
+        progress=progress,
+        source=source,
+        warn=warn,
     )
     provenance = make_provenance(
         "simulate",

@@ -1,0 +1,222 @@
+r"""A replan that is not adopted below ζ without trying harder, and never silently.
+
+:func:`stlmission.replan.replan` returns its plan whatever its certified robustness
+:math:`\rho`. :func:`assured_replan` accepts it only if :math:`\rho \ge \zeta` (the
+mission's ``robustness_threshold``); otherwise it retries, in this order, with what
+helps most often and costs least:
+
+1. **more iterations**: ``max_iterations`` times :attr:`RetryPolicy.iteration_factor`,
+   two more refinement rounds and twice the prune distance (more obstacle and
+   separation terms from the first round);
+2. **re-allocation**: the tours built afresh instead of keeping the old plan's order;
+3. **relaxed windows**: every flight time of the remaining schedule multiplied by each
+   factor of :attr:`RetryPolicy.stretches` in turn, which moves the task windows later
+   within the slack before the deadline (skipped when it would end after it);
+4. **one task dropped**: the remaining task of lowest weight (``weights`` in the
+   mission, default 1; ties go to the task whose clause is worst in the best plan so
+   far, then by name), named as impossible with the reason.
+
+The first attempt that reaches ζ is adopted. If none does, the one with the highest
+:math:`\rho` is adopted and a :class:`ReplanWarning` names the worst clause of that
+plan and its shortfall :math:`\zeta - \rho_{clause}` in metres. Every attempt is
+recorded (label, robustness, wall time) in the plan's ``replan`` section.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from stlmission.plan import Plan
+    from stlmission.replan import Event, ReplanResult, ReplanSettings
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class RetryPolicy:
+    """How hard :func:`assured_replan` tries before adopting a plan below ζ.
+
+    Parameters
+    ----------
+    iteration_factor
+        The retries' IPOPT iteration limit, as a multiple of the first attempt's.
+    stretches
+        Factors (> 1) on the remaining schedule's flight times, tried in order.
+    drop_task
+        Whether the last resort drops the lowest-weight remaining task.
+    """
+
+    iteration_factor: int = 3
+    stretches: tuple[float, ...] = (1.15, 1.3)
+    drop_task: bool = True
+
+    def __post_init__(self) -> None:
+        if self.iteration_factor < 1:
+            raise ValueError("Expected iteration_factor >= 1.")
+        if any(not s > 1.0 for s in self.stretches):
+            raise ValueError("Expected every stretch > 1.")
+
+
+@dataclass(frozen=True)
+class ReplanAttempt:
+    """One try of :func:`assured_replan`: ``robustness`` is ``None`` if it failed."""
+
+    label: str
+    robustness: float | None
+    wall_s: float
+    error: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class ReplanWarning:
+    """The adopted replan is below ζ: its worst clause and the shortfall in metres."""
+
+    time_s: float
+    robustness_m: float
+    threshold_m: float
+    clause: str
+    drone: str | None
+    clause_robustness_m: float
+    shortfall_m: float
+
+    @property
+    def message(self) -> str:
+        who = f" ({self.drone})" if self.drone else ""
+        return (
+            f"WARNING: the replan from t = {self.time_s:g} s is adopted below the threshold: "
+            f"robustness {self.robustness_m:.4g} m < {self.threshold_m:g} m, worst clause "
+            f"{self.clause}{who} at {self.clause_robustness_m:.4g} m, "
+            f"{self.shortfall_m:.4g} m short"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self), "message": self.message}
+
+
+@dataclass(frozen=True, eq=False)
+class AssuredReplan:
+    """The adopted replan (its ``info`` carries ``attempts`` and ``warning``)."""
+
+    result: ReplanResult
+    attempts: tuple[ReplanAttempt, ...]
+    warning: ReplanWarning | None
+
+
+def _warning(result: ReplanResult) -> ReplanWarning:
+    from stlmission.spec import build_spec, evaluate_clauses, plan_trace
+
+    plan = result.plan
+    t0 = float(result.info["start_time_s"])
+    values = evaluate_clauses(build_spec(plan.scene, t0), plan_trace(plan))
+    worst = min(values, key=lambda v: v.robustness)
+    return ReplanWarning(
+        time_s=t0,
+        robustness_m=plan.robustness,
+        threshold_m=plan.threshold,
+        clause=worst.clause.name,
+        drone=worst.clause.drone,
+        clause_robustness_m=worst.robustness,
+        shortfall_m=plan.threshold - min(worst.robustness, plan.robustness),
+    )
+
+
+def _task_to_drop(result: ReplanResult) -> str | None:
+    """The remaining task of lowest weight; ties: worst clause, then name."""
+    from stlmission.spec import build_spec, evaluate_clauses, plan_trace
+
+    plan = result.plan
+    tasks = list(result.info["remaining_tasks"])
+    if not tasks:
+        return None
+    values = evaluate_clauses(
+        build_spec(plan.scene, float(result.info["start_time_s"])), plan_trace(plan)
+    )
+    clause = {v.clause.name: v.robustness for v in values}
+    weights = plan.scene.mission.weights
+    return min(tasks, key=lambda t: (weights.get(t, 1.0), clause.get(t, 0.0), t))
+
+
+def assured_replan(
+    plan: Plan,
+    event: Event,
+    settings: ReplanSettings | None = None,
+    policy: RetryPolicy | None = None,
+    progress: Progress | None = None,
+    source: str = "<event>",
+) -> AssuredReplan:
+    """Replan, retrying below ζ, and warn if the adopted plan is still below (module docs).
+
+    Raises
+    ------
+    EventError, InfeasibleError
+        As :func:`stlmission.replan.replan`, from the first attempt only (a failed retry
+        is recorded and the next one tried).
+    """
+    from stlmission.errors import StlMissionError
+    from stlmission.replan import ReplanSettings, replan
+
+    settings = settings or ReplanSettings()
+    policy = policy or RetryPolicy()
+    threshold = plan.scene.mission.robustness_threshold
+    attempts: list[ReplanAttempt] = []
+    results: list[ReplanResult] = []
+
+    def attempt(label: str, using: ReplanSettings, first: bool = False, **options: Any) -> bool:
+        began = time.perf_counter()
+        try:
+            result = replan(plan, event, using, progress, source, **options)
+        except StlMissionError as exc:
+            if first:
+                raise
+            attempts.append(ReplanAttempt(label, None, time.perf_counter() - began, str(exc)))
+            return False
+        wall = time.perf_counter() - began
+        attempts.append(ReplanAttempt(label, result.plan.robustness, wall))
+        results.append(result)
+        if progress:
+            progress(f"  replan attempt '{label}': robustness {result.plan.robustness:.4g}")
+        return result.plan.robustness >= threshold
+
+    more = dataclasses.replace(
+        settings,
+        max_iterations=settings.max_iterations * policy.iteration_factor,
+        max_rounds=settings.max_rounds + 2,
+        prune_fraction=2.0 * settings.prune_fraction,
+    )
+    ladder: list[tuple[str, dict[str, Any]]] = [
+        ("more iterations", {}),
+        ("re-allocated", {"reallocate": True}),
+    ]
+    ladder += [(f"windows relaxed x{s:g}", {"stretch": s}) for s in policy.stretches]
+    reached = attempt("as set", settings, first=True)
+    for label, options in ladder:
+        if reached:
+            break
+        reached = attempt(label, more, **options)
+    if not reached and policy.drop_task:
+        best = max(results, key=lambda r: r.plan.robustness)
+        task = _task_to_drop(best)
+        if task is not None:
+            weight = plan.scene.mission.weights.get(task, 1.0)
+            reason = (
+                f"dropped to reach the threshold: lowest-weight task (weight {weight:g}); "
+                f"with it the best replan reached robustness {best.plan.robustness:.4g} m "
+                f"< {threshold:g} m"
+            )
+            reached = attempt(f"without {task}", more, drop={task: reason})
+    chosen = results[-1] if reached else max(results, key=lambda r: r.plan.robustness)
+    warning = None if reached else _warning(chosen)
+    info = {
+        **chosen.info,
+        "attempts": [a.to_dict() for a in attempts],
+        "warning": warning.to_dict() if warning else None,
+    }
+    return AssuredReplan(dataclasses.replace(chosen, info=info), tuple(attempts), warning)
