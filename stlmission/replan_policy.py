@@ -72,7 +72,8 @@ class ReplanAttempt:
     error: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """Without the wall time, which goes under the artefact's ``timings``."""
+        return {"label": self.label, "robustness": self.robustness, "error": self.error}
 
 
 @dataclass(frozen=True)
@@ -219,4 +220,7 @@ def assured_replan(
         "attempts": [a.to_dict() for a in attempts],
         "warning": warning.to_dict() if warning else None,
     }
-    return AssuredReplan(dataclasses.replace(chosen, info=info), tuple(attempts), warning)
+    walls = {f"replan_attempt_{i}_s": a.wall_s for i, a in enumerate(attempts, start=1)}
+    plan_out = dataclasses.replace(chosen.plan, timings={**chosen.plan.timings, **walls})
+    chosen = dataclasses.replace(chosen, plan=plan_out, info=info)
+    return AssuredReplan(chosen, tuple(attempts), warning)

@@ -1277,6 +1277,8 @@ def simulate(
     timings = {"total_s": time.perf_counter() - began}
     for i, r in enumerate(sim.replans, start=1):
         timings[f"replan_{i}_s"] = r.wall_s
+        for j, a in enumerate(r.attempts, start=1):
+            timings[f"replan_{i}_attempt_{j}_s"] = a.wall_s
     return SimulationResult(
         mission=plan.scene.mission.name,
         scenario=scenario,
