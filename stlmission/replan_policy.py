@@ -16,6 +16,11 @@ helps most often and costs least:
    mission, default 1; ties go to the task whose clause is worst in the best plan so
    far, then by name), named as impossible with the reason.
 
+No retry is made when the first attempt's robustness is already what its start state
+allows: the minimum, at the start, of the "always" clauses (workspace, obstacles,
+separation), since every attempt starts from the same measured state (a drone that
+braked to rest 3 cm from a new box cannot do better than 3 cm).
+
 The first attempt that reaches ζ is adopted. If none does, the one with the highest
 :math:`\rho` is adopted and a :class:`ReplanWarning` names the worst clause of that
 plan and its shortfall :math:`\zeta - \rho_{clause}` in metres. Every attempt is
@@ -87,15 +92,17 @@ class ReplanWarning:
     drone: str | None
     clause_robustness_m: float
     shortfall_m: float
+    limited_by_start: bool = False
 
     @property
     def message(self) -> str:
         who = f" ({self.drone})" if self.drone else ""
+        why = "; set by the start state, no retry can help" if self.limited_by_start else ""
         return (
             f"WARNING: the replan from t = {self.time_s:g} s is adopted below the threshold: "
             f"robustness {self.robustness_m:.4g} m < {self.threshold_m:g} m, worst clause "
             f"{self.clause}{who} at {self.clause_robustness_m:.4g} m, "
-            f"{self.shortfall_m:.4g} m short"
+            f"{self.shortfall_m:.4g} m short{why}"
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -111,7 +118,27 @@ class AssuredReplan:
     warning: ReplanWarning | None
 
 
-def _warning(result: ReplanResult) -> ReplanWarning:
+def start_bound(result: ReplanResult) -> float:
+    """The least robustness, at the replan's start, of its "always" clauses (workspace,
+    obstacles, separation): no plan from the same start state can exceed it."""
+    from stlmission.spec import build_spec, plan_trace
+    from stlmission.stl import Always, robustness_signal
+
+    plan = result.plan
+    spec = build_spec(plan.scene, float(result.info["start_time_s"]))
+    trace = plan_trace(plan)
+    bound = float("inf")
+    for c in spec.clauses:
+        f = c.formula
+        always = isinstance(f, Always) and f.interval.lo == 0.0
+        if always and c.kind in ("workspace", "obstacles", "separation"):
+            assert isinstance(f, Always)
+            child = robustness_signal(f.child, trace, spec.environment)
+            bound = min(bound, float(child[0]))
+    return bound
+
+
+def _warning(result: ReplanResult, limited_by_start: bool) -> ReplanWarning:
     from stlmission.spec import build_spec, evaluate_clauses, plan_trace
 
     plan = result.plan
@@ -126,6 +153,7 @@ def _warning(result: ReplanResult) -> ReplanWarning:
         drone=worst.clause.drone,
         clause_robustness_m=worst.robustness,
         shortfall_m=plan.threshold - min(worst.robustness, plan.robustness),
+        limited_by_start=limited_by_start,
     )
 
 
@@ -198,11 +226,12 @@ def assured_replan(
     ]
     ladder += [(f"windows relaxed x{s:g}", {"stretch": s}) for s in policy.stretches]
     reached = attempt("as set", settings, first=True)
+    stuck = not reached and results[0].plan.robustness >= start_bound(results[0]) - 1e-6
     for label, options in ladder:
-        if reached:
+        if reached or stuck:
             break
         reached = attempt(label, more, **options)
-    if not reached and policy.drop_task:
+    if not reached and not stuck and policy.drop_task:
         best = max(results, key=lambda r: r.plan.robustness)
         task = _task_to_drop(best)
         if task is not None:
@@ -214,7 +243,7 @@ def assured_replan(
             )
             reached = attempt(f"without {task}", more, drop={task: reason})
     chosen = results[-1] if reached else max(results, key=lambda r: r.plan.robustness)
-    warning = None if reached else _warning(chosen)
+    warning = None if reached else _warning(chosen, stuck)
     info = {
         **chosen.info,
         "attempts": [a.to_dict() for a in attempts],
