@@ -47,15 +47,25 @@ now and, after now, the reference plus the predicted error
 :math:`A = \begin{bmatrix}0 & 1\\ -\omega^2 & -2\zeta\omega\end{bmatrix}` (a held drone
 stays where it is until its delay ends). A replan is triggered when
 
-* a drone is lost (``lost`` event), or a task is added (``pylon_task`` event): at once;
-* a drone has been held by a delay for more than ``delay_s``;
+* a drone is lost (``lost``), an obstacle appears (``obstacle``, ``obstacle_on_path``)
+  or a task is added (``pylon_task``): at once;
+* a drone has been held by a delay for more than ``delay_s``: at once;
 * :math:`\hat\rho < \zeta_{trig}` (``robustness_below_m``, default the mission's ζ),
-  at most once every ``min_interval_s``;
+  at most once every ``min_interval_s`` (which throttles only this trigger);
 
-and at most ``max_replans`` times. The replan (:func:`stlmission.replan.replan`) is
-computed from the state predicted ``latency_s`` ahead, rounded up to the segment grid
-(:math:`t_r`); the drones follow the old plan until :math:`t_r`, then the new one.
-Done tasks are those whose clause holds on the samples flown so far. With
+and at most ``max_replans`` times. All the triggers of one step are answered by one
+replan. The replan (:func:`stlmission.replan_policy.assured_replan`: retried below ζ,
+adopted below it only with a warning) is computed from the state predicted
+``latency_s`` ahead, rounded up to the segment grid (:math:`t_r`); the drones follow the
+old plan until :math:`t_r`, then the new one. A scripted event arriving while a replan
+is being computed (before its :math:`t_r`) is merged into it: the computation restarts
+with everything known and its :math:`t_r` is counted from the new trigger; the first
+one is recorded as ``superseded``. Before replanning, each drone's stretch until
+:math:`t_r` is predicted; if it comes closer than ζ to an obstacle the current plan
+does not know, and braking keeps it farther, the drone brakes
+(:mod:`stlmission.braking`) and the replan starts from the braking state. Warnings
+(a replan below ζ, a drone braking, a failed replan) go to ``warn`` at once and into
+the result. Done tasks are those whose clause holds on the samples flown so far. With
 ``replanning`` off, triggers are still recorded but nothing is done.
 
 Final robustness
