@@ -22,9 +22,9 @@ from stlmission.errors import ArtefactError
 SCHEMA_VERSIONS: dict[str, str] = {
     "targets": "1.0",
     "allocation": "1.0",
-    "plan": "1.2",
+    "plan": "1.3",
     "report": "1.0",
-    "simulation": "1.1",
+    "simulation": "1.2",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"

@@ -12,6 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from stlmission.artefacts.documents import SCHEMA_VERSIONS
 from stlmission.braking import BrakeReference, box_clearance
 from stlmission.simulate import SimulationResult, load_scenario, simulate
 
@@ -183,7 +184,7 @@ def test_cli_prints_the_braking_warning_when_it_happens(
     summary = [i for i, line in enumerate(lines) if line.startswith("simulation ")]
     assert braking and summary and braking[0] < summary[0]
     data = json.loads(out.read_text())
-    assert data["schema_version"] == "1.1"
+    assert data["schema_version"] == SCHEMA_VERSIONS["simulation"]
     assert data["warnings"][0]["kind"] == "braking"
     assert data["replans"][0]["braking"][0]["drone"] == "uav1"
     assert cli("validate", str(out)).returncode == 0
