@@ -17,7 +17,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from stlmission import __version__
-from stlmission.errors import exit_code_for
+from stlmission.errors import describe_os_error, exit_code_for
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -28,7 +28,8 @@ app = typer.Typer(
         "specifications.\n\n"
         "Pipeline: targets -> allocate -> refine -> report -> plot, each stage reading "
         "the previous stage's JSON artefact; 'run' does it all. Use '-' for stdin/stdout. "
-        "Exit codes: 0 ok, 1 internal error, 2 bad input, 3 infeasible, 4 spec not satisfied."
+        "Exit codes: 0 ok, 1 internal error, 2 bad input, 3 infeasible, 4 spec not satisfied, "
+        "5 environment (I/O, permissions, disk full, broken pipe)."
     ),
     no_args_is_help=True,
     add_completion=False,
@@ -65,8 +66,14 @@ def guarded(command: F) -> F:
             if _Options.debug:
                 raise
             code = exit_code_for(exc)
+            if isinstance(exc, BrokenPipeError):
+                from stlmission._files import silence_stdout
+
+                silence_stdout()  # or the interpreter's last flush fails again, noisily
             if code == 1:
                 message = f"internal error: {type(exc).__name__}: {exc} (rerun with --debug)"
+            elif isinstance(exc, (OSError, MemoryError)):
+                message = describe_os_error(exc) if isinstance(exc, OSError) else "out of memory"
             else:
                 message = str(exc)
             print(f"stlmission: error: {message}", file=sys.stderr)

@@ -14,7 +14,13 @@ code   meaning
        inside the structure, solver proved infeasibility)
 4      planned, but the specification is not satisfied (robustness below zeta);
        the artefact is still written and marked ``"satisfied": false``
+5      environment: a file cannot be read or written for a reason outside the
+       input (permission denied, read-only filesystem, disk full, closed pipe)
 =====  ==========================================================================
+
+An input that would exhaust the machine (nesting too deep, a number too large, a
+formula or sample grid too big) is refused by an explicit limit with exit 2 before any
+work is done; only real bugs give exit 1.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
 EXIT_INFEASIBLE = 3
 EXIT_UNSATISFIED = 4
+EXIT_ENVIRONMENT = 5
 
 
 class StlMissionError(Exception):
@@ -70,8 +77,34 @@ class UnsatisfiedError(StlMissionError):
     exit_code = EXIT_UNSATISFIED
 
 
+class EnvironmentFailure(StlMissionError):
+    """A file could not be read or written for a reason outside the input itself.
+
+    Permission denied, a read-only filesystem, a full disk, a reader that closed its
+    pipe: the input may be fine, the machine is not.
+    """
+
+    exit_code = EXIT_ENVIRONMENT
+
+
+def describe_os_error(error: OSError) -> str:
+    """One line for an ``OSError``: the file it concerns and the system's reason."""
+    reason = error.strerror or type(error).__name__
+    if isinstance(error, BrokenPipeError):
+        return "the output pipe was closed by its reader (broken pipe)"
+    where = f"{error.filename}: " if error.filename is not None else ""
+    return f"{where}{reason} [errno {error.errno}]" if error.errno else f"{where}{reason}"
+
+
 def exit_code_for(error: BaseException) -> int:
-    """Return the process exit code for ``error`` (1 for anything unexpected)."""
+    """Return the process exit code for ``error`` (1 for anything unexpected).
+
+    An ``OSError`` that no reader turned into an :class:`InputError` (a missing file is
+    bad input, exit 2) is an environment failure, exit 5: every I/O error not caught at
+    its source is mapped here, and only here.
+    """
     if isinstance(error, StlMissionError):
         return error.exit_code
+    if isinstance(error, (OSError, MemoryError)):
+        return EXIT_ENVIRONMENT
     return EXIT_INTERNAL

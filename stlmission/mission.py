@@ -412,24 +412,18 @@ def load_mission(path: str | Path) -> Mission:
     MissionError
         With ``file: field.path: what was expected`` for the first problem found.
     """
-    import yaml
-
-    from stlmission.artefacts.io import read_text
+    from stlmission._files import read_input_text
+    from stlmission._yaml import load_yaml
+    from stlmission.errors import InputError
 
     source = "<stdin>" if str(path) == "-" else str(path)
     try:
-        text = read_text(path)
+        text = read_input_text(path)
     except MissionError:
         raise
-    except Exception as exc:  # read_text raises InputError; keep the mission class.
+    except InputError as exc:  # keep the mission class (exit 2); I/O failures stay exit 5
         raise MissionError(str(exc)) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise MissionError(f"{source}{where}: invalid YAML: {problem}") from None
+    data = load_yaml(text, source, MissionError)
     base_dir = "." if str(path) == "-" else str(Path(path).resolve().parent)
     return mission_from_dict(data, source, base_dir)
 

@@ -245,20 +245,17 @@ def _vec3(values: tuple[float, ...]) -> Vec3:
 
 
 def read_yaml(path: str | Path, error: type[InputError] = EventError) -> Any:
-    """``yaml.safe_load`` of ``path`` with one-line errors naming the file."""
-    import yaml
+    """The YAML file ``path``, read and parsed within the limits of :mod:`stlmission._yaml`."""
+    from stlmission._files import read_input_text
+    from stlmission._yaml import load_yaml
 
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except OSError as exc:
-        raise error(f"{path}: cannot read: {exc.strerror or exc}") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise error(f"{path}: not valid YAML{where}: {problem}") from None
+        text = read_input_text(path)
+    except error:
+        raise
+    except InputError as exc:  # keep the event class (exit 2); I/O failures stay exit 5
+        raise error(str(exc)) from None
+    return load_yaml(text, str(path), error)
 
 
 def check_format_version(f: Fields) -> None:

@@ -11,13 +11,11 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
-from stlmission.errors import ArtefactError, InputError
+from stlmission._files import read_input_text, write_output
+from stlmission.errors import ArtefactError
 
 FLOAT_SIGNIFICANT_DIGITS = 11
 _INDENT = "  "
@@ -104,46 +102,50 @@ def write_text_atomic(text: str, path: str | Path) -> None:
 
     The text goes to a temporary file in the destination folder, which is then renamed
     over the destination: readers never see a half-written file, and a failure leaves
-    any previous file untouched.
+    any previous file untouched. An existing special file (``/dev/null``, a FIFO) is
+    written into instead of replaced; see :func:`stlmission._files.write_output`.
     """
-    if str(path) == "-":
-        sys.stdout.write(text)
-        sys.stdout.flush()
-        return
-    target = Path(path)
-    folder = target.parent if str(target.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"{target}: the folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        # mkstemp creates the file 0600; give it the mode a plain open() would.
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
+    write_output(text, path)
 
 
 def read_text(path: str | Path) -> str:
-    """Read a text file, or stdin when ``path`` is ``-``."""
-    if str(path) == "-":
-        return sys.stdin.read()
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a folder, expected a file") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not UTF-8 text") from None
+    """Read a regular UTF-8 text file, or stdin when ``path`` is ``-``."""
+    return read_input_text(path)
+
+
+#: Deepest nesting of arrays/objects accepted in a JSON artefact (real ones nest < 10).
+MAX_NESTING_DEPTH = 64
+#: Longest integer literal accepted (digits): larger ones are no physical quantity.
+MAX_INTEGER_DIGITS = 18
+
+
+def _parse_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INTEGER_DIGITS:
+        raise ValueError(f"integer of {len(text)} digits (the limit is {MAX_INTEGER_DIGITS})")
+    return int(text)
+
+
+def _parse_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"number {text[:20]} overflows a double")
+    return value
+
+
+def nesting_depth(value: Any, limit: int) -> int:
+    """Depth of nested lists/dicts of ``value``, without recursion; stops past ``limit``."""
+    depth = 0
+    stack = [(value, 1)]
+    while stack:
+        item, level = stack.pop()
+        if isinstance(item, (list, dict)):
+            depth = max(depth, level)
+            if depth > limit:
+                return depth
+            children = item.values() if isinstance(item, dict) else item
+            nested = (c for c in children if isinstance(c, (list, dict)))
+            stack.extend((child, level + 1) for child in nested)
+    return depth
 
 
 def _reject_constant(name: str) -> float:
@@ -151,12 +153,28 @@ def _reject_constant(name: str) -> float:
 
 
 def read_json(path: str | Path) -> Any:
-    """Parse the JSON file at ``path`` (``-`` for stdin); NaN/Infinity are refused."""
+    """Parse the JSON file at ``path`` (``-`` for stdin).
+
+    NaN/Infinity, numbers overflowing a double, integers of more than
+    :data:`MAX_INTEGER_DIGITS` digits and nesting deeper than :data:`MAX_NESTING_DEPTH`
+    are refused.
+    """
     text = read_text(path)
     name = "<stdin>" if str(path) == "-" else str(path)
+    too_deep = ArtefactError(f"{name}: nested deeper than {MAX_NESTING_DEPTH} levels")
     try:
-        return json.loads(text, parse_constant=_reject_constant)
+        data = json.loads(
+            text,
+            parse_constant=_reject_constant,
+            parse_int=_parse_int,
+            parse_float=_parse_float,
+        )
     except json.JSONDecodeError as exc:
         raise ArtefactError(f"{name}:{exc.lineno}:{exc.colno}: invalid JSON: {exc.msg}") from None
     except ValueError as exc:
         raise ArtefactError(f"{name}: invalid JSON: {exc}") from None
+    except RecursionError:
+        raise too_deep from None
+    if nesting_depth(data, MAX_NESTING_DEPTH) > MAX_NESTING_DEPTH:
+        raise too_deep
+    return data
