@@ -16,6 +16,13 @@ from stlmission.errors import InputError
 T = TypeVar("T")
 _MISSING: Any = object()
 
+#: Largest magnitude of any number in an input file (metres, seconds, m/s...): 1000 km
+#: or 11 days is beyond any inspection mission, and keeps every product of two inputs
+#: far from overflow (``hub_height_m: 1e300`` would otherwise break the geometry).
+MAX_MAGNITUDE = 1e6
+#: Largest integer field (iterations, counts, seeds).
+MAX_INTEGER = 10**9
+
 
 class Fields:
     """A view of one mapping of an input file that knows where it is.
@@ -107,6 +114,8 @@ class Fields:
             self.fail(f"expected an integer, got {_describe(value)}", key)
         if minimum is not None and value < minimum:
             self.fail(f"expected an integer >= {minimum}, got {value}", key)
+        if abs(value) > MAX_INTEGER:
+            self.fail(f"expected an integer of magnitude <= {MAX_INTEGER:.0e}", key)
         return value
 
     def string(self, key: str, default: Any = _MISSING, *, choices: Sequence[str] = ()) -> str:
@@ -191,9 +200,14 @@ def _number(
     where = key if index is None else f"{key}[{index}]"
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         fields.fail(f"expected a number, got {_describe(value)}", where)
-    number = float(value)
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
     if not math.isfinite(number):
-        fields.fail(f"expected a finite number, got {value}", where)
+        fields.fail(f"expected a finite number, got {_describe(value)[:60]}", where)
+    if abs(number) > MAX_MAGNITUDE:
+        fields.fail(f"expected a number within ±{MAX_MAGNITUDE:g}, got {number:g}", where)
     if minimum is not None and number < minimum:
         fields.fail(f"expected a number >= {minimum:g}, got {number:g}", where)
     if exclusive_minimum is not None and number <= exclusive_minimum:

@@ -198,7 +198,7 @@ def make_temp(folder: Path, name: str, suffix: str = ".tmp") -> tuple[int, str]:
 def remove_stale_temps(folder: Path, name: str) -> list[Path]:
     """Remove ``.<name>.<pid>.*.tmp`` files of ``folder`` whose process no longer runs."""
     pattern = re.compile(rf"^\.{re.escape(name)}\.(\d+)\.[A-Za-z0-9_]+(\.[a-z]+)?\.tmp$")
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(os.scandir(folder))
     except OSError:

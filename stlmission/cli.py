@@ -418,9 +418,29 @@ def _load_plan(path: str) -> tuple[Any, Any]:
 
     doc = load_document(path, "plan")
     try:
-        return doc, Plan.from_dict(doc.data, path)
+        plan = Plan.from_dict(doc.data, path)
     except (KeyError, ValueError) as exc:
         raise ArtefactError(f"{path}: not a usable plan: {exc}") from None
+    return doc, _with_mesh_folder(plan, path)
+
+
+def _with_mesh_folder(plan: Any, path: str) -> Any:
+    """The plan with its mesh mission's folder set: where the mesh file (recorded by its
+    sha256) is found, trying the current folder, the plan's folder and the one above."""
+    import dataclasses
+
+    from stlmission.mission import MeshStructure
+
+    if not isinstance(plan.scene.mission.structure, MeshStructure):
+        return plan
+    from stlmission.geometry.structure import locate_mesh_folder
+
+    here = Path(path).resolve().parent if path != "-" else Path.cwd()
+    folder = locate_mesh_folder(plan.scene, [".", str(here), str(here.parent)])
+    if folder is None:
+        return plan
+    mission = dataclasses.replace(plan.scene.mission, base_dir=folder)
+    return dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, mission=mission))
 
 
 @app.command()
@@ -462,7 +482,9 @@ def report(
     if not rate_hz > 0:
         raise InputError(f"--rate-hz: expected a rate > 0, got {rate_hz:g}")
     doc, loaded = _load_plan(plan)
-    result, report_doc = report_stage(loaded, doc, rate_hz=rate_hz, mesh_path=mesh)
+    result, report_doc = report_stage(
+        loaded, doc, rate_hz=rate_hz, mesh_path=mesh, source="<stdin>" if plan == "-" else plan
+    )
     if fmt != "json" and output == "-":
         write_text_atomic(render(result, fmt), "-")
     else:

@@ -636,8 +636,36 @@ def _solver(f: Fields) -> SolverSettings:
     return solver
 
 
+#: Most drone-samples (``(horizon_s / sample_period_s + 1) × drones``) a mission may
+#: ask the trajectory optimiser for; the largest shipped mission needs 2,166.
+MAX_DRONE_SAMPLES = 100_000
+#: Rough memory of the optimisation problem per drone-sample (CasADi graph, IPOPT).
+BYTES_PER_DRONE_SAMPLE = 20_000
+#: Most operator clauses (each is added to the optimisation problem).
+MAX_EXTRA_CLAUSES = 100
+
+
+def _check_size(m: Mission, top: Fields) -> None:
+    """Refuse, before any work, a mission whose problem would exhaust the machine."""
+    samples = (m.horizon_s / m.solver.sample_period_s + 1) * len(m.fleet)
+    if samples > MAX_DRONE_SAMPLES:
+        gigabytes = samples * BYTES_PER_DRONE_SAMPLE / 1e9
+        top.fail(
+            f"horizon_s / sample_period_s x {len(m.fleet)} drones = {samples:,.0f} samples "
+            f"(roughly {gigabytes:,.0f} GB to optimise), more than the limit of "
+            f"{MAX_DRONE_SAMPLES:,}: use a longer period",
+            "solver.sample_period_s",
+        )
+    if len(m.extra_clauses) > MAX_EXTRA_CLAUSES:
+        top.fail(
+            f"{len(m.extra_clauses)} clauses, more than the limit of {MAX_EXTRA_CLAUSES}",
+            "extra_clauses",
+        )
+
+
 def _check_consistency(m: Mission, top: Fields) -> None:
     """Checks that involve several sections."""
+    _check_size(m, top)
     names = [d.name for d in m.fleet]
     for i, drone in enumerate(m.fleet):
         if names.index(drone.name) != i:
@@ -689,3 +717,16 @@ def _check_consistency(m: Mission, top: Fields) -> None:
     step = m.solver.segment_time_s
     if abs(m.horizon_s / step - round(m.horizon_s / step)) > 1e-9:
         top.fail(f"expected a multiple of solver.segment_time_s = {step:g}", "horizon_s")
+    # The formula's intervals are evaluated on the sample grid: a dwell between two
+    # samples would leave an interval with no sample in it, found only at refine.
+    period = m.solver.sample_period_s
+    timed = [("tasks.home_hold_s", m.home_hold_s)]
+    timed += [("tasks.pylon.dwell_s", m.pylon.dwell_s)] if m.pylon else []
+    timed += [("tasks.blades.dwell_s", m.blades.dwell_s)] if m.blades else []
+    for where, value in timed:
+        if abs(value / period - round(value / period)) > 1e-9:
+            top.fail(
+                f"{value:g} s is not a multiple of solver.sample_period_s = {period:g} "
+                "(task times must fall on the sample grid)",
+                where,
+            )

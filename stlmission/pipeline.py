@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 from importlib import metadata
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stlmission.artefacts import Document, make_document, make_provenance, parse_document
@@ -125,12 +124,14 @@ def report_stage(
     *,
     rate_hz: float = 100.0,
     mesh_path: str | None = None,
+    source: str = "plan",
 ) -> tuple[Report, Document]:
-    """Certify a plan independently (``stlmission report``)."""
+    """Certify a plan independently (``stlmission report``); ``source`` names its file."""
+    from stlmission._files import read_input_bytes
     from stlmission.report import make_report
 
-    result = make_report(plan, rate_hz=rate_hz, mesh_path=mesh_path)
+    result = make_report(plan, rate_hz=rate_hz, mesh_path=mesh_path, source=source)
     provenance = make_provenance("report", {"plan": plan_doc}, options={"rate_hz": rate_hz})
     if mesh_path is not None:
-        provenance["inputs"]["mesh"] = hashlib.sha256(Path(mesh_path).read_bytes()).hexdigest()
+        provenance["inputs"]["mesh"] = hashlib.sha256(read_input_bytes(mesh_path)).hexdigest()
     return result, _document("report", result.to_dict(), provenance)

@@ -3,12 +3,12 @@ r"""Independent verification of a plan: ``stlmission report``.
 :func:`make_report` re-checks a :class:`~stlmission.plan.Plan` without trusting the
 optimiser. It does two things:
 
-1. **Exact robustness** of the plan's own formula text (``plan.formula``, parsed again)
-   and of each of its top-level clauses, on the plan's sample grid
-   (``plan.sample_period_s``, the grid the formula semantics are defined on), with the
-   regions stored in the plan. Clauses are named and classified by matching them with
-   :func:`stlmission.spec.build_spec` of the plan's scene; a clause of the plan that the
-   spec does not know is reported as ``clause_<i>`` of kind ``extra``.
+1. **Exact robustness** of the mission specification rebuilt from the plan's embedded
+   scene (:func:`stlmission.certificate.certified_spec`, which calls
+   :func:`stlmission.spec.build_spec` and refuses a plan whose ``formula``, ``regions``,
+   limits, threshold or period differ from it: exit 2) and of each of its top-level
+   clauses, on the plan's sample grid (``plan.sample_period_s``, the grid the formula
+   semantics are defined on).
 
 2. **Independent checks** on a fine re-sampling of every drone's motion primitive
    (``rate_hz``, default 100 Hz, from the waypoints with
@@ -620,22 +620,30 @@ def _profile(node: Formula, signals: dict[Formula, FloatArray], n: int, dt: floa
     return out
 
 
-def evaluate_clauses(plan: Plan) -> tuple[ClauseEvaluation, list[str]]:
-    """Exact robustness of ``plan.formula`` and of each of its top-level clauses.
+def evaluate_clauses(plan: Plan, source: str = "plan") -> tuple[ClauseEvaluation, list[str]]:
+    """Exact robustness of the plan's specification and of each of its top-level clauses.
+
+    The specification is rebuilt from the plan's scene
+    (:func:`stlmission.certificate.certified_spec`), never taken from the plan's
+    editable ``formula``/``regions``, which must agree with it.
 
     Returns the evaluation and notes (e.g. clauses the spec does not know).
 
     Raises
     ------
+    ArtefactError
+        The plan's formula or regions differ from the rebuilt specification.
     SpecError
         The formula does not parse, names an unknown region, or its horizon exceeds
         the plan's trajectories.
     """
-    from stlmission.spec import environment_from_dict, plan_trace
-    from stlmission.stl import parse, robustness_signals
+    from stlmission.certificate import certified_spec
+    from stlmission.spec import plan_trace
+    from stlmission.stl import robustness_signals
 
-    formula = parse(plan.formula, source="plan.json formula")
-    env = environment_from_dict(plan.regions)
+    spec = certified_spec(plan, source)
+    formula = spec.formula
+    env = spec.environment
     trace = plan_trace(plan)
     signals = robustness_signals(formula, trace, env)
     labelled, notes = _label_clauses(plan, formula)
@@ -920,8 +928,14 @@ def structure_mesh_of(plan: Plan, mesh_path: str | Path | None = None) -> trimes
     from stlmission.errors import GeometryError
 
     if mesh_path is not None:
+        import io
+
+        from stlmission._files import read_input_bytes
+
+        data = read_input_bytes(mesh_path)  # a regular file: a FIFO must not block
+        kind = Path(mesh_path).suffix.lower().lstrip(".") or "stl"
         try:
-            loaded = trimesh.load(str(mesh_path), force="mesh")
+            loaded = trimesh.load(io.BytesIO(data), file_type=kind, force="mesh")
         except Exception as exc:  # trimesh raises many kinds
             raise GeometryError(f"{mesh_path}: cannot load the mesh: {exc}") from None
         if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
@@ -1062,6 +1076,7 @@ def make_report(
     mesh: trimesh.Trimesh | None = None,
     mesh_path: str | Path | None = None,
     check_structure: bool = True,
+    source: str = "plan",
 ) -> Report:
     """Re-check ``plan`` independently (see the module docstring for every rule).
 
@@ -1076,20 +1091,23 @@ def make_report(
         the plan's scene, or loaded from ``mesh_path``.
     mesh_path : path, optional
         A mesh file (metres, world frame) to check clearance against.
+    source : str
+        The plan's file name, for error messages.
     check_structure : bool
         Measure the clearance to the structure mesh at all. When the mesh cannot be
-        obtained the check is skipped with a note rather than failing the report.
+        obtained (a mesh mission's file is not found) the report fails: a certificate
+        without the clearance check would not be one.
 
     Raises
     ------
     SpecError
         The plan's formula cannot be evaluated on its trajectories.
     GeometryError
-        ``mesh_path`` does not load.
+        ``mesh_path`` does not load, or the scene's mesh file is not found or changed.
     """
     clock = time.perf_counter
     t0 = clock()
-    evaluation, notes = evaluate_clauses(plan)
+    evaluation, notes = evaluate_clauses(plan, source)
     t1 = clock()
     fine = fine_samples(plan, rate_hz)
     dynamics = _dynamics_checks(plan, fine)
@@ -1107,7 +1125,11 @@ def make_report(
             except GeometryError as exc:
                 if mesh_path is not None:
                     raise
-                notes.append(f"structure clearance not checked: {exc}")
+                # No certificate without the clearance check: say what is missing.
+                raise GeometryError(
+                    f"{exc}; the structure clearance cannot be checked without it: run from "
+                    "the mission's folder or give the mesh with --mesh"
+                ) from None
         if mesh is not None:
             structure = _structure(plan, fine, mesh)
     t3 = clock()

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from stlmission.artefacts import Document, load_document
+from stlmission.artefacts import canonical_sha256, load_document
 from stlmission.errors import ArtefactError
-from stlmission.mission import load_mission
+from stlmission.mission import Mission, load_mission
 
 
 def _is_mission(path: str) -> bool:
@@ -27,22 +27,52 @@ def validate_files(paths: list[str]) -> list[str]:
         The first invalid file or broken link.
     """
     lines = []
-    seen: dict[str, tuple[str, Document]] = {}
+    seen: dict[str, tuple[str, str]] = {}  # kind -> (path, canonical sha256)
     for path in paths:
         if _is_mission(path):
             mission = load_mission(path)
+            check_mission_spec(mission, path)
+            seen["mission"] = (path, canonical_sha256(mission.to_dict()))
             lines.append(f"{path}: ok (mission {mission.name!r}, {len(mission.fleet)} drones)")
             continue
         doc = load_document(path)
         for role, digest in doc.provenance["inputs"].items():
-            if role in seen and seen[role][1].sha256 != digest:
-                expected = seen[role][1].sha256
+            if role in seen and seen[role][1] != digest:
+                expected = seen[role][1]
                 raise ArtefactError(
                     f"{path}: $.provenance.inputs.{role}: was made from another {role} "
                     f"than {seen[role][0]} (hash {digest[:12]}... != {expected[:12]}...)"
                 )
-        seen[doc.kind] = (path, doc)
+        seen[doc.kind] = (path, doc.sha256)
         linked = [r for r in doc.provenance["inputs"] if r in seen and r != doc.kind]
         suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
         lines.append(f"{path}: ok ({doc.kind} {doc.schema_version}{suffix})")
     return lines
+
+
+def check_mission_spec(mission: Mission, source: str) -> None:
+    """What can be checked of a mission's specification without solving.
+
+    Every ``extra_clauses`` entry must parse (errors give the clause index, line and
+    column), then the scene is extracted (geometry only) and the specification built
+    with :func:`stlmission.spec.build_spec`, which checks that each clause names only
+    drones of the fleet and regions the specification defines.
+
+    Raises
+    ------
+    SpecError
+        ``file: extra_clauses[i]...`` for the first bad clause.
+    GeometryError
+        The structure cannot be extracted.
+    """
+    from stlmission.errors import SpecError
+    from stlmission.geometry import extract_scene
+    from stlmission.spec import build_spec
+    from stlmission.stl import parse
+
+    for i, text in enumerate(mission.extra_clauses):
+        parse(text, source=f"{source}: extra_clauses[{i}]")
+    try:
+        build_spec(extract_scene(mission))
+    except SpecError as exc:
+        raise SpecError(f"{source}: {exc}") from None

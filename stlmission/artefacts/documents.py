@@ -106,7 +106,31 @@ def parse_document(data: Any, source: str, expected_kind: str | None = None) -> 
             f"stlmission {__version__} (reads {supported}.x)"
         )
     _validate(data, f"{kind}-{major}", source)
+    _check_embedded(data, source)
     return Document(kind, version, data["provenance"], data)
+
+
+#: Embedded inputs and the provenance role whose hash each must match.
+_EMBEDDED = {"mission": "mission", "scene": "scene"}
+
+
+def _check_embedded(data: dict[str, Any], source: str) -> None:
+    """The embedded mission (targets) or scene (allocation, plan) must have the hash its
+    provenance recorded when the file was written.
+
+    This makes an edit of the copy a later stage works from (a drone's limits, a target
+    box) detectable by every reader: validate, refine, report. It detects edits, it is
+    no signature: whoever edits and re-hashes can forge it.
+    """
+    inputs = data["provenance"]["inputs"]
+    for key, role in _EMBEDDED.items():
+        if key in data and role in inputs:
+            digest = canonical_sha256(data[key])
+            if digest != inputs[role]:
+                raise ArtefactError(
+                    f"{source}: $.{key}: was edited after the file was written (sha256 "
+                    f"{digest[:12]}... != $.provenance.inputs.{role} {inputs[role][:12]}...)"
+                )
 
 
 def load_document(path: str | Path, expected_kind: str | None = None) -> Document:
@@ -153,6 +177,9 @@ def make_document(kind: str, body: dict[str, Any], provenance: dict[str, Any]) -
     reserved = {"schema", "schema_version", "provenance"} & set(body)
     if reserved:
         raise ValueError(f"Expected a body without the reserved keys {sorted(reserved)}.")
+    if "scene" in body:  # record the embedded scene's hash, checked by every reader
+        inputs = {**provenance["inputs"], "scene": canonical_sha256(body["scene"])}
+        provenance = {**provenance, "inputs": inputs}
     return {
         "schema": _PREFIX + kind,
         "schema_version": SCHEMA_VERSIONS[kind],

@@ -154,19 +154,47 @@ def resolve_mesh_path(structure: MeshStructure, base_dir: str) -> Path:
     return path if path.is_absolute() else Path(base_dir) / path
 
 
+#: Most triangles accepted in a structure mesh (the shipped meshes have < 100,000).
+MAX_MESH_FACES = 2_000_000
+
+
 def _read_bytes(path: Path, written: str) -> bytes:
+    from stlmission._files import read_input_bytes
+    from stlmission.errors import EnvironmentFailure, InputError
+
     try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise GeometryError(
-            f"structure.mesh.path: {written}: no such file (looked for {path})"
-        ) from None
-    except IsADirectoryError:
-        raise GeometryError(
-            f"structure.mesh.path: {written}: is a folder, expected a mesh file"
-        ) from None
-    except OSError as exc:
-        raise GeometryError(f"structure.mesh.path: {written}: cannot read ({exc})") from None
+        return read_input_bytes(path)
+    except EnvironmentFailure:
+        raise
+    except InputError as exc:
+        if not path.exists():
+            raise GeometryError(
+                f"structure.mesh.path: {written}: no such file (looked for {path})"
+            ) from None
+        raise GeometryError(f"structure.mesh.path: {written}: {exc}") from None
+
+
+def locate_mesh_folder(scene: Scene, candidates: list[str]) -> str | None:
+    """The first folder of ``candidates`` against which the scene's mesh file is found
+    with the sha256 recorded at extraction (None if none, or not a mesh structure).
+
+    Artefacts record no paths (they would make the bytes depend on where they were made),
+    so a later stage looks for the mesh where it usually is; the hash makes a wrong file
+    impossible to pick up.
+    """
+    structure = scene.mission.structure
+    if not isinstance(structure, MeshStructure) or scene.structure.sha256 is None:
+        return None
+    for folder in candidates:
+        path = resolve_mesh_path(structure, folder)
+        try:
+            if path.is_file() and hashlib.sha256(path.read_bytes()).hexdigest() == (
+                scene.structure.sha256
+            ):
+                return folder
+        except OSError:
+            continue
+    return None
 
 
 def mesh_transform(structure: MeshStructure) -> np.ndarray:
@@ -193,12 +221,16 @@ def _load_mesh(
             f"expected one of {', '.join(MESH_SUFFIXES)}"
         )
     try:
-        loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], process=True)
+        # process=False: processing silently drops faces with NaN/inf vertices.
+        loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], process=False)
     except Exception as exc:  # trimesh raises many types for corrupt files.
         detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if isinstance(exc, ImportError):  # an ASCII fallback wanting an optional module
+            detail = "truncated or corrupt file"
         raise GeometryError(
             f"{where}: not a readable {suffix[1:].upper()} mesh ({detail})"
         ) from None
+    _check_raw_meshes(loaded, where)
     transform = mesh_transform(structure)
     meshes: list[tuple[str, trimesh.Trimesh]] = []
     if isinstance(loaded, trimesh.Scene):
@@ -211,6 +243,8 @@ def _load_mesh(
                 meshes.append((f"{node} {geom_name}", mesh))
     elif isinstance(loaded, trimesh.Trimesh) and len(loaded.faces):
         meshes.append(("", loaded.copy()))
+    for _, mesh in meshes:
+        mesh.process()  # what process=True would have done, once the vertices are checked
     if not meshes:
         raise GeometryError(f"{where}: the file holds no triangles (empty or not a surface mesh)")
     for _, mesh in meshes:
@@ -221,6 +255,24 @@ def _load_mesh(
         raise GeometryError(f"{where}: the mesh has non-finite vertex coordinates")
     named = _named_parts(meshes)
     return named, whole
+
+
+def _check_raw_meshes(loaded: Any, where: str) -> None:
+    """Refuse non-finite vertex coordinates and too many faces, before any processing."""
+    parts = list(loaded.geometry.values()) if isinstance(loaded, trimesh.Scene) else [loaded]
+    faces = 0
+    for part in parts:
+        vertices = getattr(part, "vertices", None)
+        if vertices is not None and len(vertices) and not np.all(np.isfinite(vertices)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(vertices), axis=1))[0])
+            raise GeometryError(
+                f"{where}: vertex {bad} has a non-finite coordinate (NaN or infinity)"
+            )
+        faces += len(getattr(part, "faces", ()))
+    if faces > MAX_MESH_FACES:
+        raise GeometryError(
+            f"{where}: {faces:,} triangles, more than the limit of {MAX_MESH_FACES:,}"
+        )
 
 
 def _named_parts(meshes: list[tuple[str, trimesh.Trimesh]]) -> dict[str, trimesh.Trimesh] | None:

@@ -95,12 +95,21 @@ class _Token:
     pos: int
 
 
+#: Deepest nesting of operators and parentheses in one formula.
+MAX_FORMULA_DEPTH = 100
+#: Most tokens in one formula (names, numbers, operators).
+MAX_FORMULA_TOKENS = 20_000
+#: Largest magnitude of a number in a formula (metres, seconds, m/s: 1e9 is no place).
+MAX_FORMULA_NUMBER = 1e9
+
+
 class _Parser:
     def __init__(self, text: str, source: str) -> None:
         self.text = text
         self.source = source
         self.tokens = self._tokenize()
         self.i = 0
+        self.depth = 0
 
     # ------------------------------------------------------------------ infrastructure
 
@@ -127,6 +136,8 @@ class _Parser:
             assert kind is not None
             if kind != "ws":
                 tokens.append(_Token(kind, match.group(), pos))
+                if len(tokens) > MAX_FORMULA_TOKENS:
+                    self.error(f"formula longer than {MAX_FORMULA_TOKENS:,} tokens", pos)
             pos = match.end()
         tokens.append(_Token("end", "", len(self.text)))
         return tokens
@@ -175,8 +186,8 @@ class _Parser:
         if self.tok.kind != "number":
             self.error(f"expected {what}, found {self.describe(self.tok)}", self.tok.pos)
         value = sign * float(self.advance().text)
-        if not math.isfinite(value):
-            self.error(f"{what} is out of range", start)
+        if not abs(value) <= MAX_FORMULA_NUMBER:
+            self.error(f"{what} is out of range (|x| <= {MAX_FORMULA_NUMBER:g})", start)
         return value
 
     def name(self, what: str) -> str:
@@ -263,6 +274,15 @@ class _Parser:
         return left
 
     def unary(self) -> Formula:
+        self.depth += 1
+        try:
+            if self.depth > MAX_FORMULA_DEPTH:
+                self.error(f"formula nested deeper than {MAX_FORMULA_DEPTH} levels", self.tok.pos)
+            return self._unary()
+        finally:
+            self.depth -= 1
+
+    def _unary(self) -> Formula:
         token = self.tok
         if self.at("!"):
             self.advance()
@@ -420,8 +440,8 @@ class _Parser:
         token = self.tok
         if token.kind == "number":
             coef = float(self.advance().text)
-            if not math.isfinite(coef):
-                self.error("number is out of range", token.pos)
+            if not abs(coef) <= MAX_FORMULA_NUMBER:
+                self.error(f"number is out of range (|x| <= {MAX_FORMULA_NUMBER:g})", token.pos)
             if self.at("*"):
                 self.advance()
                 return coef, self.signal()

@@ -318,7 +318,10 @@ class _Compiler:
 
     def _compile(self, node: Formula, lower: bool) -> Expr:
         ca = self.ca
-        m = self.n - self.horizon(node)
+        # Clamped at 0 as the exact evaluator does: a subformula whose horizon exceeds
+        # the trace has an empty signal (it can only be an unused operand, e.g. the left
+        # one of U[0, 0]; a negative length would make casadi's slices disagree).
+        m = max(0, self.n - self.horizon(node))
         if isinstance(node, Compare):
             lhs = self._linexpr(node.lhs)
             rhs = self._linexpr(node.rhs)
@@ -386,9 +389,10 @@ class _Compiler:
         raise SpecError(f"cannot compile formula node {type(node).__name__}")
 
     def _until(self, node: Until, m: int, lower: bool) -> Expr:
-        left = self.compile(node.left, lower)
-        right = self.compile(node.right, lower)
         a_idx, b_idx = interval_samples(node.interval, self.trace.dt)
+        right = self.compile(node.right, lower)
+        # With b = 0 the left operand is never consulted (the horizon leaves it out too).
+        left = self.compile(node.left, lower) if b_idx >= 1 else right
         k = self.s.sharpness("until", b_idx + 1)
         # Pairwise soft-mins bound the true running min from the right side at every
         # step, and for LSE they are exactly the n-ary soft-min (LSE is associative).

@@ -1,0 +1,92 @@
+"""What a plan is certified against: the specification rebuilt from its embedded scene.
+
+A plan carries its formula as text and its regions as boxes, for other tools to read;
+both are editable, so the certificate (``stlmission report``) never trusts them. It
+rebuilds the specification by calling :func:`stlmission.spec.build_spec` on the scene
+embedded in the plan (itself checked against the hash in the plan's provenance when the
+document is read) and refuses a plan whose formula, regions, limits, threshold or sample
+period differ from what the mission says: that plan was edited, or made by another
+version of the spec builder, and a certificate of it would certify something else.
+
+A mismatch is an :class:`~stlmission.errors.ArtefactError`, exit 2 (bad input), not
+exit 4: exit 4 says "this mission's plan misses its spec", a statement about the
+mission that a tampered file does not support.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+from stlmission.errors import ArtefactError
+
+if TYPE_CHECKING:
+    from stlmission.plan import Plan
+    from stlmission.spec import MissionSpec
+
+_RTOL = 1e-7  # artefacts round floats to 11 significant digits
+
+
+def certified_spec(plan: Plan, source: str = "plan") -> MissionSpec:
+    """The mission specification of ``plan``, rebuilt from its scene and cross-checked.
+
+    Raises
+    ------
+    ArtefactError
+        The plan's formula, regions, drone limits, threshold or sample period are not
+        those of its embedded mission (the message names the first difference).
+    """
+    from stlmission.spec import build_spec
+    from stlmission.stl import And, parse
+
+    mission = plan.scene.mission
+
+    def fail(field: str, detail: str) -> None:
+        raise ArtefactError(
+            f"{source}: $.{field}: {detail}, unlike the plan's own mission and scene "
+            "(the file was edited, or made by another version): re-run refine"
+        )
+
+    start = min((d.waypoints.start_time_s for d in plan.drones), default=0.0)
+    spec = build_spec(plan.scene, start)
+    claimed = parse(plan.formula, source=f"{source} $.formula")
+    operands = claimed.operands if isinstance(claimed, And) else (claimed,)
+    for clause in spec.clauses:
+        if not any(same_tree(clause.formula, op) for op in operands):
+            fail("formula", f"clause {clause.name} is missing or changed")
+    if len(operands) != len(spec.clauses) or not same_tree(spec.formula, claimed):
+        fail("formula", f"{len(operands)} clauses instead of {len(spec.clauses)}")
+    rebuilt = spec.regions_dict()
+    for name in sorted(set(rebuilt) | set(plan.regions)):
+        if not same_tree(rebuilt.get(name), plan.regions.get(name)):
+            fail(f"regions.{name}", "differs" if name in rebuilt else "is not a mission region")
+    if not math.isclose(plan.threshold, mission.robustness_threshold, rel_tol=_RTOL):
+        fail("robustness_threshold", f"{plan.threshold:g} != {mission.robustness_threshold:g}")
+    if not math.isclose(plan.sample_period_s, mission.solver.sample_period_s, rel_tol=_RTOL):
+        fail("sample_period_s", f"{plan.sample_period_s:g} s")
+    fleet = {d.name: d for d in mission.fleet}
+    for i, d in enumerate(plan.drones):
+        if d.name not in fleet:
+            fail(f"drones[{i}].name", f"{d.name!r} is not in the fleet")
+        limits = (d.limits.max_velocity_mps, d.limits.max_acceleration_mps2)
+        expected = (fleet[d.name].max_velocity_mps, fleet[d.name].max_acceleration_mps2)
+        if not same_tree(limits, expected):
+            fail(f"drones[{i}].limits", f"{limits} instead of the fleet's {expected}")
+    return spec
+
+
+def same_tree(a: Any, b: Any) -> bool:
+    """Structural equality of formulas/JSON values; floats equal to 1e-7 relative."""
+    import dataclasses
+
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return math.isclose(a, b, rel_tol=_RTOL, abs_tol=1e-9)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(same_tree(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(same_tree(a[k], b[k]) for k in a)
+    if dataclasses.is_dataclass(a) and type(a) is type(b):
+        return all(same_tree(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+    return bool(a == b)
