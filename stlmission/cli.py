@@ -303,6 +303,14 @@ def refine(
     hessian: Annotated[
         str, typer.Option("--hessian", help="exact | limited-memory (IPOPT's L-BFGS).")
     ] = "exact",
+    time_limit: Annotated[
+        float | None,
+        typer.Option(
+            "--time-limit",
+            help="Wall-clock limit of the optimisation (s); when reached the iterate is "
+            "written, satisfied: false, exit 4.",
+        ),
+    ] = None,
 ) -> None:
     """Optimise every drone's trajectory for the STL robustness of the allocated mission,
     then certify the exact robustness of the full formula into plan.json.
@@ -321,6 +329,7 @@ def refine(
         raise InputError(f"--hessian: expected exact or limited-memory, got {hessian!r}")
     if max_iterations is not None and max_iterations < 1:
         raise InputError(f"--max-iterations: expected an integer >= 1, got {max_iterations}")
+    _check_time_limit(time_limit)
     doc = load_document(allocation_file, "allocation")
     alloc = Allocation.from_dict(doc.data, allocation_file)
     solver = alloc.scene.mission.solver
@@ -328,12 +337,20 @@ def refine(
         max_iterations=max_iterations or solver.max_iterations,
         smoothing=solver.smoothing,
         hessian=hessian,
+        time_limit_s=time_limit,
     )
     plan, plan_doc = refine_stage(alloc, doc, settings, _progress())
     _save(plan_doc, output)
     log(plan.summary())
     if not plan.satisfied:
         raise UnsatisfiedError(plan.reason or "the plan does not satisfy its specification")
+
+
+def _check_time_limit(time_limit: float | None) -> None:
+    from stlmission.errors import InputError
+
+    if time_limit is not None and not 0 < time_limit < float("inf"):
+        raise InputError(f"--time-limit: expected a positive number of seconds, got {time_limit}")
 
 
 def _progress() -> Callable[[str], None] | None:
@@ -349,6 +366,10 @@ def run(
         bool, typer.Option("--exact", help="Allocate with lazy subtour cuts (proven optimal).")
     ] = False,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Draw the figures.")] = True,
+    time_limit: Annotated[
+        float | None,
+        typer.Option("--time-limit", help="Wall-clock limit of refine (s), as in refine."),
+    ] = None,
 ) -> None:
     """Plan a mission end to end: targets, allocate, refine, report and plot, writing
     targets.json, allocation.json, plan.json, report.json and figures/ into OUTDIR.
@@ -357,17 +378,25 @@ def run(
     when not (every artefact is still written), 3 when the mission is infeasible.
     Example: stlmission run missions/mockup_2uav.yaml -o out/
     """
+    from stlmission._files import folder_lock, prepare_output_folder
+    from stlmission.mission import load_mission
+
+    _check_time_limit(time_limit)
+    loaded = load_mission(mission)
+    folder = prepare_output_folder(output)
+    with folder_lock(folder, "run"):
+        _run_chain(loaded, folder, exact=exact, plots=plots, time_limit=time_limit)
+
+
+def _run_chain(
+    loaded: Any, folder: Path, *, exact: bool, plots: bool, time_limit: float | None
+) -> None:
+    """The stages of ``run``, once the output folder is locked."""
     import time
 
-    from stlmission.errors import InputError, UnsatisfiedError
-    from stlmission.mission import load_mission
+    from stlmission.errors import UnsatisfiedError
     from stlmission.pipeline import allocate_stage, refine_stage, report_stage, targets_stage
 
-    folder = Path(output)
-    if folder.exists() and not folder.is_dir():
-        raise InputError(f"{output}: exists and is not a folder")
-    loaded = load_mission(mission)
-    folder.mkdir(parents=True, exist_ok=True)
     times: dict[str, float] = {}
 
     def stage(name: str, started: float) -> None:
@@ -385,7 +414,17 @@ def run(
     stage("allocate", started)
     log(f"  {alloc.summary()}")
     started = time.perf_counter()
-    plan, plan_doc = refine_stage(alloc, alloc_doc, progress=_progress())
+    settings = None
+    if time_limit is not None:
+        from stlmission.refine import RefineSettings
+
+        solver = loaded.solver
+        settings = RefineSettings(
+            max_iterations=solver.max_iterations,
+            smoothing=solver.smoothing,
+            time_limit_s=time_limit,
+        )
+    plan, plan_doc = refine_stage(alloc, alloc_doc, settings, progress=_progress())
     _save(plan_doc, folder / "plan.json")
     stage("refine", started)
     started = time.perf_counter()
@@ -516,11 +555,10 @@ def plot(
 
     if fmt not in FIGURE_FORMATS:
         raise InputError(f"--format: expected one of {', '.join(FIGURE_FORMATS)}, got {fmt!r}")
+    from stlmission._files import prepare_output_folder
+
     _, loaded = _load_plan(plan)
-    folder = Path(output)
-    if folder.exists() and not folder.is_dir():
-        raise InputError(f"{output}: exists and is not a folder")
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = prepare_output_folder(output)
     for path in make_figures(loaded, folder, fmt, mesh_path=mesh):
         log(f"wrote {path}")
 

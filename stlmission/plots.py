@@ -22,13 +22,15 @@ sizes and DPI: the same plan always gives images of the same pixel size.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from stlmission._files import make_temp, remove_stale_temps
+from stlmission.errors import EnvironmentFailure
 
 if TYPE_CHECKING:
     import trimesh
@@ -544,12 +546,18 @@ def make_figures(
     try:
         with _style():
             for stem, fig in figures.items():
-                fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{stem}.", suffix=f".{fmt}.tmp")
+                # Named and moded as the JSON artefacts' temp files (0644 under umask 022;
+                # a killed run's leftovers are removed by the next one).
+                remove_stale_temps(folder, f"{stem}.{fmt}")
+                fd, tmp = make_temp(folder, f"{stem}.{fmt}")
                 os.close(fd)
                 pending.append((tmp, folder / f"{stem}.{fmt}"))
                 fig.savefig(tmp, format=fmt, dpi=DPI, metadata=metadata)
         for tmp, target in pending:
-            os.replace(tmp, target)
+            try:
+                os.replace(tmp, target)
+            except OSError as exc:
+                raise EnvironmentFailure(f"{target}: cannot write: {exc.strerror}") from None
     finally:
         for tmp, _ in pending:
             Path(tmp).unlink(missing_ok=True)

@@ -95,6 +95,10 @@ class RefineSettings:
         re-checks at 100 Hz): the formula is defined on the samples, but two drones or a
         drone and a box can come closer *between* samples. After each solve the whole
         fine grid is checked and the terms found too close are added.
+    time_limit_s
+        Wall-clock budget of the whole refinement (``None``: none). When it runs out,
+        IPOPT stops at its current iterate (``max_wall_time``) and no further round
+        starts; the plan is that iterate, certified as usual and marked not satisfied.
     """
 
     max_iterations: int = 500
@@ -105,8 +109,11 @@ class RefineSettings:
     hessian: str = "exact"
     tolerance: float = 1e-6
     check_rate_hz: float = 100.0
+    time_limit_s: float | None = None
 
     def __post_init__(self) -> None:
+        if self.time_limit_s is not None and not (0 < self.time_limit_s < math.inf):
+            raise ValueError("Expected time_limit_s > 0.")
         if self.max_iterations < 1:
             raise ValueError("Expected max_iterations >= 1.")
         if not self.smoothing > 0:
@@ -286,6 +293,8 @@ class _FixedNLP:
         self.problem = problem
         self.settings = settings
         self.progress = progress
+        #: perf_counter time at which solving must stop (RefineSettings.time_limit_s).
+        self.deadline: float | None = None
         scene = problem.scene
         self.mission = scene.mission
         solver = self.mission.solver
@@ -545,6 +554,9 @@ class _FixedNLP:
         return len(new)
 
     # ---------------------------------------------------------------------- solving
+    def out_of_time(self) -> bool:
+        return self.deadline is not None and time.perf_counter() >= self.deadline
+
     def set_initial(self, trajectories: Mapping[str, Waypoints], r0: float) -> None:
         x0 = np.zeros(self.model.x.numel())
         for name in self.names:
@@ -567,6 +579,8 @@ class _FixedNLP:
             "ipopt.hessian_approximation": self.settings.hessian,
             "ipopt.mu_strategy": "adaptive",
         }
+        if self.deadline is not None:
+            options["ipopt.max_wall_time"] = max(1e-3, self.deadline - time.perf_counter())
         x = model.x
         obstacle_g, obstacle_lb = self._obstacle_constraints()
         g = ca.vertcat(model.g, obstacle_g)
@@ -721,7 +735,11 @@ def refine(
     total_iterations = 0
     n_fine = len(nlp.fine_times)
     previous_r = -np.inf
+    if settings.time_limit_s is not None:
+        nlp.deadline = started + settings.time_limit_s
     for round_index in range(settings.max_rounds):
+        if round_index > 0 and nlp.out_of_time():
+            break
         nlp.set_initial(current, r_value)
         if progress:
             progress(
@@ -755,8 +773,15 @@ def refine(
         solver_stats.objective,
     )
     robustness, reason = _certify(spec, current, dt)
-    satisfied = solver_stats.success and robustness >= mission.robustness_threshold
-    if not solver_stats.success:
+    timed_out = nlp.out_of_time()
+    satisfied = (
+        solver_stats.success and robustness >= mission.robustness_threshold and not timed_out
+    )
+    if timed_out:
+        reason = f"the time limit of {settings.time_limit_s:g} s ran out; this is the " + (
+            f"solver's iterate at that time ({solver_stats.status})"
+        )
+    elif not solver_stats.success:
         reason = f"IPOPT did not converge ({solver_stats.status})" + (
             f"; {reason}" if reason else ""
         )

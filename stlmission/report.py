@@ -82,6 +82,10 @@ CONTINUITY_TOL_MPS = 1e-6
 #: Below this speed a drone outside its task windows counts as idle (m/s).
 IDLE_SPEED_MPS = 0.05
 REPORT_FORMATS = ("json", "text", "markdown")
+#: Most fine drone-samples (duration × rate × drones) of the independent checks, and the
+#: memory each takes at the peak (positions, velocities, accelerations, distances).
+MAX_FINE_SAMPLES = 20_000_000
+BYTES_PER_FINE_SAMPLE = 400
 
 
 # --------------------------------------------------------------------------- results
@@ -709,6 +713,15 @@ def fine_samples(plan: Plan, rate_hz: float = DEFAULT_RATE_HZ) -> FineSamples:
         raise ValueError(f"Expected rate_hz > 0, got {rate_hz}.")
     start = min(d.waypoints.start_time_s for d in plan.drones)
     end = max(d.waypoints.end_time_s for d in plan.drones)
+    samples = ((end - start) * rate_hz + 1) * len(plan.drones)
+    if samples > MAX_FINE_SAMPLES:
+        from stlmission.errors import InputError
+
+        raise InputError(
+            f"--rate-hz: {rate_hz:g} Hz over {end - start:g} s x {len(plan.drones)} drones is "
+            f"{samples:,.0f} samples (about {samples * BYTES_PER_FINE_SAMPLE / 1e9:,.1f} GB), "
+            f"more than the limit of {MAX_FINE_SAMPLES:,}"
+        )
     count = max(1, math.ceil((end - start) * rate_hz - 1e-9))
     t = start + np.arange(count + 1) / rate_hz
     t[-1] = end  # the last sample is the end exactly, whatever the rate
