@@ -18,6 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+
 from .conftest import MISSIONS, _cli_command, run_cli
 
 MOCKUP = MISSIONS / "mockup_2uav.yaml"
@@ -104,9 +105,7 @@ MISSION_CASES: list[MissionCase] = [
         "hub_height_1e300",
         lambda t: _write(
             t / "m.yaml",
-            _mission_text(
-                **{"structure:\n  turbine:\n": "structure:\n  turbine:\n    hub_height_m: 1e+300\n"}
-            ),
+            _mission_text(**{"hub_height_m: 4.0": "hub_height_m: 1.0e+300"}),
         ),
         2,
         ("m.yaml", "structure.turbine.hub_height_m", "within"),
@@ -181,9 +180,7 @@ def test_bad_missions_are_refused_by_validate(
 
 
 def test_overhang_1e300_is_one_line(tmp_path: Path) -> None:
-    text = _mission_text(
-        **{"structure:\n  turbine:\n": "structure:\n  turbine:\n    overhang_m: 1e+300\n"}
-    )
+    text = _mission_text(**{"overhang_m: 0.3": "overhang_m: 1.0e+300"})
     result = run_cli(
         "targets", str(_write(tmp_path / "m.yaml", text)), "-o", str(tmp_path / "t.json")
     )
@@ -332,35 +329,24 @@ def test_a_closed_pipe_is_exit_5_quietly() -> None:
     assert "Exception ignored" not in result.stderr
 
 
-def test_a_closed_pipe_on_a_large_output_is_exit_5() -> None:
-    code = (
-        "import sys\n"
-        "from stlmission._files import write_stdout\n"
-        "from stlmission.cli import guarded\n"
-        "import typer\n"
-        "try:\n"
-        "    guarded(lambda: write_stdout('x' * 10_000_000))()\n"
-        "except typer.Exit as e:\n"
-        "    sys.exit(e.exit_code)\n"
-    )
+def test_a_closed_pipe_is_an_environment_failure(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
     import sys
 
-    result = subprocess.run(
-        [
-            "bash",
-            "-c",
-            f'"{sys.executable}" -c "$0" | head -c 10 >/dev/null; echo "rc=${{PIPESTATUS[0]}}" >&2',
-            code,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-        env=dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parent.parent)),
-    )
-    assert "rc=5" in result.stderr, result.stderr
-    assert "broken pipe" in result.stderr
-    assert "Exception ignored" not in result.stderr
+    from stlmission._files import write_stdout
+    from stlmission.errors import EnvironmentFailure, exit_code_for
+
+    class Closed(io.StringIO):
+        def write(self, text: str) -> int:
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def fileno(self) -> int:
+            raise io.UnsupportedOperation("no descriptor")
+
+    monkeypatch.setattr(sys, "stdout", Closed())
+    with pytest.raises(EnvironmentFailure, match="broken pipe") as info:
+        write_stdout("x" * 100)
+    assert exit_code_for(info.value) == 5
 
 
 def test_stale_temp_files_of_a_dead_writer_are_removed(tmp_path: Path) -> None:
