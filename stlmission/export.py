@@ -767,6 +767,9 @@ def export_plan(
         # Names come from an input file and become file names: no path tricks.
         if not _NAME.match(d.name):
             raise InputError(f"drone name {d.name!r} is not an identifier; cannot name a file")
+    from stlmission._files import check_output_name
+
+    check_output_name(folder)
     out = Path(folder)
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a folder")

@@ -373,8 +373,6 @@ def write_structure_mesh(mission: Mission, path: str | Path) -> StructureModel:
     GLB/GLTF keep one named node per part, STL and PLY hold one anonymous mesh. The
     file is written atomically.
     """
-    import os
-    import tempfile
 
     target = Path(path)
     suffix = target.suffix.lower()
@@ -398,18 +396,9 @@ def write_structure_mesh(mission: Mission, path: str | Path) -> StructureModel:
     if isinstance(data, dict):  # a .gltf export also returns side files
         raise GeometryError(f"{path}: write .glb rather than .gltf (one self-contained file)")
     raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(raw)
-        # mkstemp creates the file private (0600); give it the usual umask permissions.
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from stlmission._files import write_output
+
+    write_output(raw, target)  # atomic by rename; a device or FIFO is written into
     return model
 
 
