@@ -205,7 +205,7 @@ def _number(
     except OverflowError:
         number = math.inf
     if not math.isfinite(number):
-        fields.fail(f"expected a finite number, got {_describe(value)[:60]}", where)
+        fields.fail(f"expected a finite number, got {value}", where)
     if abs(number) > MAX_MAGNITUDE:
         fields.fail(f"expected a number within ±{MAX_MAGNITUDE:g}, got {number:g}", where)
     if minimum is not None and number < minimum:

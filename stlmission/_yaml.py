@@ -68,13 +68,15 @@ def _loader_class() -> Any:
     return StrictLoader
 
 
-def load_yaml(text: str, source: str, error: type[InputError] = InputError) -> Any:
+def load_yaml(
+    text: str, source: str, error: type[InputError] = InputError, invalid: str = "invalid YAML"
+) -> Any:
     """Parse ``text`` (read from ``source``) within the limits above.
 
     Raises
     ------
     InputError
-        Of class ``error``: ``source:line:column: invalid YAML: problem``.
+        Of class ``error``: ``source:line:column: <invalid>: problem``.
     """
     import yaml
 
@@ -84,12 +86,12 @@ def load_yaml(text: str, source: str, error: type[InputError] = InputError) -> A
         mark = getattr(exc, "problem_mark", None)
         where = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise error(f"{source}{where}: invalid YAML: {problem}") from None
+        raise error(f"{source}{where}: {invalid}: {problem}") from None
     except RecursionError:
-        raise error(f"{source}: invalid YAML: nested deeper than {MAX_YAML_DEPTH} levels") from None
+        raise error(f"{source}: {invalid}: nested deeper than {MAX_YAML_DEPTH} levels") from None
     if _count_values(data, MAX_YAML_VALUES) > MAX_YAML_VALUES:
         raise error(
-            f"{source}: invalid YAML: expands (aliases included) to more than "
+            f"{source}: {invalid}: expands (aliases included) to more than "
             f"{MAX_YAML_VALUES:,} values"
         )
     return data

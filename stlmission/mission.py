@@ -661,6 +661,10 @@ def _check_size(m: Mission, top: Fields) -> None:
             f"{len(m.extra_clauses)} clauses, more than the limit of {MAX_EXTRA_CLAUSES}",
             "extra_clauses",
         )
+    from stlmission.stl.parser import MAX_CLAUSE_NUMBER, parse
+
+    for i, text in enumerate(m.extra_clauses):  # SpecError: file, clause, line and column
+        parse(text, source=f"{top.source}: extra_clauses[{i}]", max_magnitude=MAX_CLAUSE_NUMBER)
 
 
 def _check_consistency(m: Mission, top: Fields) -> None:

@@ -255,7 +255,7 @@ def read_yaml(path: str | Path, error: type[InputError] = EventError) -> Any:
         raise
     except InputError as exc:  # keep the event class (exit 2); I/O failures stay exit 5
         raise error(str(exc)) from None
-    return load_yaml(text, str(path), error)
+    return load_yaml(text, str(path), error, invalid="not valid YAML")
 
 
 def check_format_version(f: Fields) -> None:

@@ -53,10 +53,10 @@ def validate_files(paths: list[str]) -> list[str]:
 def check_mission_spec(mission: Mission, source: str) -> None:
     """What can be checked of a mission's specification without solving.
 
-    Every ``extra_clauses`` entry must parse (errors give the clause index, line and
-    column), then the scene is extracted (geometry only) and the specification built
-    with :func:`stlmission.spec.build_spec`, which checks that each clause names only
-    drones of the fleet and regions the specification defines.
+    Every ``extra_clauses`` entry parses (checked on loading, errors give the clause
+    index, line and column); here the scene is extracted (geometry only) and the
+    specification built with :func:`stlmission.spec.build_spec`, which checks that
+    each clause names only drones of the fleet and regions the specification defines.
 
     Raises
     ------
@@ -68,10 +68,8 @@ def check_mission_spec(mission: Mission, source: str) -> None:
     from stlmission.errors import SpecError
     from stlmission.geometry import extract_scene
     from stlmission.spec import build_spec
-    from stlmission.stl import parse
 
-    for i, text in enumerate(mission.extra_clauses):
-        parse(text, source=f"{source}: extra_clauses[{i}]")
+    # Each clause was parsed (within the limits) when the mission was loaded.
     try:
         build_spec(extract_scene(mission))
     except SpecError as exc:

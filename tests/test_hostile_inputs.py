@@ -128,13 +128,13 @@ MISSION_CASES: list[MissionCase] = [
         "formula_900_not",
         lambda t: _extra(t, "!" * 900 + "x(uav1) >= 0"),
         2,
-        ("m.yaml", "extra_clauses[0]", "nested deeper than 100"),
+        ("m.yaml", "extra_clauses[0]", "nested too deeply"),
     ),
     (
         "formula_800_G",
         lambda t: _extra(t, "G[0, 1] " * 800 + "x(uav1) >= 0"),
         2,
-        ("m.yaml", "extra_clauses[0]", "nested deeper than 100"),
+        ("m.yaml", "extra_clauses[0]", "nested too deeply"),
     ),
     (
         "formula_1e308",

@@ -98,15 +98,17 @@ class _Token:
 #: Deepest nesting of operators and parentheses in one formula.
 MAX_FORMULA_DEPTH = 100
 #: Most tokens in one formula (names, numbers, operators).
-MAX_FORMULA_TOKENS = 20_000
-#: Largest magnitude of a number in a formula (metres, seconds, m/s: 1e9 is no place).
-MAX_FORMULA_NUMBER = 1e9
+MAX_FORMULA_TOKENS = 1_000_000
+#: Largest magnitude of a number in a user's clause (metres, seconds, m/s: 1e9 is no
+#: place; ``z(d) - 1e308 >= 1e308`` would overflow the robustness).
+MAX_CLAUSE_NUMBER = 1e9
 
 
 class _Parser:
-    def __init__(self, text: str, source: str) -> None:
+    def __init__(self, text: str, source: str, max_magnitude: float = math.inf) -> None:
         self.text = text
         self.source = source
+        self.max_magnitude = max_magnitude
         self.tokens = self._tokenize()
         self.i = 0
         self.depth = 0
@@ -186,8 +188,8 @@ class _Parser:
         if self.tok.kind != "number":
             self.error(f"expected {what}, found {self.describe(self.tok)}", self.tok.pos)
         value = sign * float(self.advance().text)
-        if not abs(value) <= MAX_FORMULA_NUMBER:
-            self.error(f"{what} is out of range (|x| <= {MAX_FORMULA_NUMBER:g})", start)
+        if not (math.isfinite(value) and abs(value) <= self.max_magnitude):
+            self.error(f"{what} is out of range (|x| <= {self.max_magnitude:g})", start)
         return value
 
     def name(self, what: str) -> str:
@@ -277,7 +279,10 @@ class _Parser:
         self.depth += 1
         try:
             if self.depth > MAX_FORMULA_DEPTH:
-                self.error(f"formula nested deeper than {MAX_FORMULA_DEPTH} levels", self.tok.pos)
+                self.error(
+                    f"formula is nested too deeply (more than {MAX_FORMULA_DEPTH} levels)",
+                    self.tok.pos,
+                )
             return self._unary()
         finally:
             self.depth -= 1
@@ -440,8 +445,8 @@ class _Parser:
         token = self.tok
         if token.kind == "number":
             coef = float(self.advance().text)
-            if not abs(coef) <= MAX_FORMULA_NUMBER:
-                self.error(f"number is out of range (|x| <= {MAX_FORMULA_NUMBER:g})", token.pos)
+            if not (math.isfinite(coef) and abs(coef) <= self.max_magnitude):
+                self.error(f"number is out of range (|x| <= {self.max_magnitude:g})", token.pos)
             if self.at("*"):
                 self.advance()
                 return coef, self.signal()
@@ -482,8 +487,11 @@ class _Parser:
         return self.build(token.pos, lambda: Signal(drone, var))  # type: ignore[arg-type]
 
 
-def parse(text: str, source: str = "formula") -> Formula:
+def parse(text: str, source: str = "formula", max_magnitude: float = math.inf) -> Formula:
     """Parse STL formula ``text`` into a :class:`~stlmission.stl.formula.Formula`.
+
+    Formulas nested deeper than :data:`MAX_FORMULA_DEPTH` or longer than
+    :data:`MAX_FORMULA_TOKENS` tokens are refused.
 
     Parameters
     ----------
@@ -491,10 +499,12 @@ def parse(text: str, source: str = "formula") -> Formula:
         The formula, in the syntax described in this module's docstring.
     source : str
         Name used in error locations (e.g. ``"mission.yaml:extra_clauses[2]"``).
+    max_magnitude : float
+        Largest ``|x|`` of a number (mission clauses use :data:`MAX_CLAUSE_NUMBER`).
 
     Raises
     ------
     SpecError
         With ``source:line:column: message``, the offending line and a caret.
     """
-    return _Parser(text, source).parse()
+    return _Parser(text, source, max_magnitude).parse()

@@ -53,8 +53,12 @@ def handmade_plan(
     base = load_mission(MISSIONS / "mockup_2uav.yaml")
     uav1_home = (-3.0, -3.0, 2.0)
     uav2_home = (-0.5, -2.0 - offset_m, 2.0)
+    accel = base.fleet[0].max_acceleration_mps2
     fleet = (
-        dataclasses.replace(base.fleet[0], home_m=uav1_home),
+        # The mission's limit itself: report refuses a plan whose limits differ from it.
+        dataclasses.replace(
+            base.fleet[0], home_m=uav1_home, max_acceleration_mps2=(accel_limit_x, *accel[1:])
+        ),
         dataclasses.replace(base.fleet[1], home_m=uav2_home),
     )
     mission = dataclasses.replace(base, horizon_s=horizon_s, fleet=fleet, home_hold_s=5.0)
