@@ -56,12 +56,13 @@ def read_input_bytes(path: str | Path) -> bytes:
         raise InputError(f"{path}: is a folder, expected a file") from None
     except OSError as exc:
         raise _env_error(path, "read", exc) from None
-    with os.fdopen(fd, "rb") as handle:
-        mode = os.fstat(fd).st_mode
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
         if stat.S_ISDIR(mode):
             raise InputError(f"{path}: is a folder, expected a file")
-        if not stat.S_ISREG(mode):
-            raise InputError(f"{path}: is a {_kind(mode)}, expected a regular file (or '-')")
+        raise InputError(f"{path}: is a {_kind(mode)}, expected a regular file (or '-')")
+    with os.fdopen(fd, "rb") as handle:
         try:
             return _bounded(handle.read(MAX_INPUT_BYTES + 1), str(path))
         except OSError as exc:

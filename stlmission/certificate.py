@@ -57,9 +57,16 @@ def certified_spec(plan: Plan, source: str = "plan") -> MissionSpec:
     if len(operands) != len(spec.clauses) or not same_tree(spec.formula, claimed):
         fail("formula", f"{len(operands)} clauses instead of {len(spec.clauses)}")
     rebuilt = spec.regions_dict()
-    for name in sorted(set(rebuilt) | set(plan.regions)):
-        if not same_tree(rebuilt.get(name), plan.regions.get(name)):
-            fail(f"regions.{name}", "differs" if name in rebuilt else "is not a mission region")
+    for kind in sorted(set(rebuilt) | set(plan.regions)):
+        ours, theirs = rebuilt.get(kind, {}), plan.regions.get(kind, {})
+        if not isinstance(ours, dict) or not isinstance(theirs, dict):
+            if not same_tree(ours, theirs):
+                fail(f"regions.{kind}", "differs")
+            continue
+        for name in sorted(set(ours) | set(theirs)):
+            if not same_tree(ours.get(name), theirs.get(name)):
+                detail = "differs" if name in ours else "is not a mission region"
+                fail(f"regions.{kind}.{name}", detail if name in theirs else "is missing")
     if not math.isclose(plan.threshold, mission.robustness_threshold, rel_tol=_RTOL):
         fail("robustness_threshold", f"{plan.threshold:g} != {mission.robustness_threshold:g}")
     if not math.isclose(plan.sample_period_s, mission.solver.sample_period_s, rel_tol=_RTOL):
