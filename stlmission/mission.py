@@ -412,24 +412,18 @@ def load_mission(path: str | Path) -> Mission:
     MissionError
         With ``file: field.path: what was expected`` for the first problem found.
     """
-    import yaml
-
-    from stlmission.artefacts.io import read_text
+    from stlmission._files import read_input_text
+    from stlmission._yaml import load_yaml
+    from stlmission.errors import InputError
 
     source = "<stdin>" if str(path) == "-" else str(path)
     try:
-        text = read_text(path)
+        text = read_input_text(path)
     except MissionError:
         raise
-    except Exception as exc:  # read_text raises InputError; keep the mission class.
+    except InputError as exc:  # keep the mission class (exit 2); I/O failures stay exit 5
         raise MissionError(str(exc)) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise MissionError(f"{source}{where}: invalid YAML: {problem}") from None
+    data = load_yaml(text, source, MissionError)
     base_dir = "." if str(path) == "-" else str(Path(path).resolve().parent)
     return mission_from_dict(data, source, base_dir)
 
@@ -642,8 +636,40 @@ def _solver(f: Fields) -> SolverSettings:
     return solver
 
 
+#: Most drone-samples (``(horizon_s / sample_period_s + 1) × drones``) a mission may
+#: ask the trajectory optimiser for; the largest shipped mission needs 2,166.
+MAX_DRONE_SAMPLES = 100_000
+#: Rough memory of the optimisation problem per drone-sample (CasADi graph, IPOPT).
+BYTES_PER_DRONE_SAMPLE = 20_000
+#: Most operator clauses (each is added to the optimisation problem).
+MAX_EXTRA_CLAUSES = 100
+
+
+def _check_size(m: Mission, top: Fields) -> None:
+    """Refuse, before any work, a mission whose problem would exhaust the machine."""
+    samples = (m.horizon_s / m.solver.sample_period_s + 1) * len(m.fleet)
+    if samples > MAX_DRONE_SAMPLES:
+        gigabytes = samples * BYTES_PER_DRONE_SAMPLE / 1e9
+        top.fail(
+            f"horizon_s / sample_period_s x {len(m.fleet)} drones = {samples:,.0f} samples "
+            f"(roughly {gigabytes:,.0f} GB to optimise), more than the limit of "
+            f"{MAX_DRONE_SAMPLES:,}: use a longer period",
+            "solver.sample_period_s",
+        )
+    if len(m.extra_clauses) > MAX_EXTRA_CLAUSES:
+        top.fail(
+            f"{len(m.extra_clauses)} clauses, more than the limit of {MAX_EXTRA_CLAUSES}",
+            "extra_clauses",
+        )
+    from stlmission.stl.parser import MAX_CLAUSE_NUMBER, parse
+
+    for i, text in enumerate(m.extra_clauses):  # SpecError: file, clause, line and column
+        parse(text, source=f"{top.source}: extra_clauses[{i}]", max_magnitude=MAX_CLAUSE_NUMBER)
+
+
 def _check_consistency(m: Mission, top: Fields) -> None:
     """Checks that involve several sections."""
+    _check_size(m, top)
     names = [d.name for d in m.fleet]
     for i, drone in enumerate(m.fleet):
         if names.index(drone.name) != i:
@@ -695,3 +721,16 @@ def _check_consistency(m: Mission, top: Fields) -> None:
     step = m.solver.segment_time_s
     if abs(m.horizon_s / step - round(m.horizon_s / step)) > 1e-9:
         top.fail(f"expected a multiple of solver.segment_time_s = {step:g}", "horizon_s")
+    # The formula's intervals are evaluated on the sample grid: a dwell between two
+    # samples would leave an interval with no sample in it, found only at refine.
+    period = m.solver.sample_period_s
+    timed = [("tasks.home_hold_s", m.home_hold_s)]
+    timed += [("tasks.pylon.dwell_s", m.pylon.dwell_s)] if m.pylon else []
+    timed += [("tasks.blades.dwell_s", m.blades.dwell_s)] if m.blades else []
+    for where, value in timed:
+        if abs(value / period - round(value / period)) > 1e-9:
+            top.fail(
+                f"{value:g} s is not a multiple of solver.sample_period_s = {period:g} "
+                "(task times must fall on the sample grid)",
+                where,
+            )
