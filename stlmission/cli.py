@@ -9,6 +9,7 @@ cvxpy, trimesh, matplotlib) are imported inside the commands, so ``--help`` is i
 from __future__ import annotations
 
 import functools
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -733,8 +734,21 @@ def simulate(
         )
 
 
+#: Thread-count variables of the BLAS/OpenMP runtimes numpy, scipy and IPOPT's MUMPS use.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def main() -> None:
-    """Console entry point."""
+    """Console entry point.
+
+    Linear algebra runs on one thread unless the caller sets these variables: OpenBLAS
+    splits its work by thread count, which changes the last digits of a plan (seen
+    between 1 and 2 threads), and an artefact must be the same bytes for the same inputs
+    on any machine. Our matrices are small, so the extra threads gained little anyway.
+    The variables must be set before numpy is first imported, hence here.
+    """
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
     app()
 
 

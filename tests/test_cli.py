@@ -64,3 +64,17 @@ def test_internal_errors_hide_the_traceback_unless_debug(cli, tmp_path) -> None:
     assert "no such file" in result.stderr
     result = cli("--debug", "validate", str(missing))
     assert "Traceback" in result.stderr
+
+
+def test_blas_runs_on_one_thread_unless_the_caller_says(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Artefacts must not depend on the machine's core count (OpenBLAS blocking)."""
+    import os
+
+    from stlmission import cli as cli_module
+
+    monkeypatch.setattr(cli_module, "app", lambda: None)
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "4")
+    cli_module.main()
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
+    assert os.environ["OMP_NUM_THREADS"] == "4"
