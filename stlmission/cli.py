@@ -653,6 +653,81 @@ def simulate(
         )
 
 
+# -- command: fly (the plan on a rotorpy multirotor model)
+
+
+@app.command()
+@guarded
+def fly(
+    plan: InputPath,
+    output: OutputPath,
+    vehicle: Annotated[
+        str,
+        typer.Option(
+            "--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."
+        ),
+    ] = "crazyflie",
+    wind: Annotated[
+        str,
+        typer.Option(
+            "--wind", help="none, constant:VX,VY,VZ or dryden:MEAN,INTENSITY[,HEADING_DEG] (m/s)."
+        ),
+    ] = "none",
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the wind gusts.")] = 0,
+    rate_hz: Annotated[
+        float, typer.Option("--rate-hz", help="Control, simulation and sample rate (Hz).")
+    ] = 100.0,
+    integrator: Annotated[
+        str, typer.Option("--integrator", help="rk4 (fixed step) or rk45 (rotorpy's own step).")
+    ] = "rk4",
+    plots: Annotated[
+        str | None,
+        typer.Option("--plots", help="Folder for figures: planned vs flown, error, robustness."),
+    ] = None,
+) -> None:
+    """Fly every drone of a plan on rotorpy's quadrotor model with its SE(3) controller,
+    in wind, and evaluate the exact robustness of the plan's formula on the flown
+    trajectory. Needs the fly extra (pip install '.[fly]').
+
+    Exit 3 when a drone's limits need more thrust or tilt than the vehicle has, 4 when
+    the flown trajectory violates the spec (artefact still written).
+    Example: stlmission fly plan.json --wind dryden:2,0.5 --seed 1 -o flight.json
+    """
+    from stlmission.errors import InputError, UnsatisfiedError
+    from stlmission.fly import require_rotorpy
+
+    require_rotorpy()
+    from stlmission.fly.flight import INTEGRATORS, FlightOptions, fly_stage
+    from stlmission.fly.vehicle import load_vehicle
+    from stlmission.fly.wind import parse_wind
+
+    if seed < 0:
+        raise InputError(f"--seed: expected an integer >= 0, got {seed}")
+    if not 10.0 <= rate_hz <= 2000.0:
+        raise InputError(f"--rate-hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
+    if integrator not in INTEGRATORS:
+        raise InputError(
+            f"--integrator: expected one of {', '.join(INTEGRATORS)}, got {integrator!r}"
+        )
+    options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator)
+    chosen = load_vehicle(vehicle)
+    doc, loaded = _load_plan(plan)
+    progress = log if _Options.verbosity >= 2 else None
+    result, flight_doc = fly_stage(doc, loaded, chosen, options, progress)
+    _save(flight_doc, output)
+    log(result.summary())
+    if plots is not None:
+        from stlmission.fly.plots import make_flight_figures
+
+        for path in make_flight_figures(loaded, result, Path(plots)):
+            log(f"wrote {path}")
+    if not result.satisfied:
+        raise UnsatisfiedError(
+            f"the flown trajectory violates the specification (robustness "
+            f"{result.flown_robustness:.4g}); see {output}"
+        )
+
+
 def main() -> None:
     """Console entry point."""
     app()

@@ -620,10 +620,12 @@ def _profile(node: Formula, signals: dict[Formula, FloatArray], n: int, dt: floa
     return out
 
 
-def evaluate_clauses(plan: Plan) -> tuple[ClauseEvaluation, list[str]]:
+def evaluate_clauses(plan: Plan, trace: Any = None) -> tuple[ClauseEvaluation, list[str]]:
     """Exact robustness of ``plan.formula`` and of each of its top-level clauses.
 
-    Returns the evaluation and notes (e.g. clauses the spec does not know).
+    On the plan's own trace, or on ``trace`` (an :class:`~stlmission.stl.Trace` of the
+    same drones, e.g. a flown one on the plan's sample grid). Returns the evaluation and
+    notes (e.g. clauses the spec does not know).
 
     Raises
     ------
@@ -636,7 +638,7 @@ def evaluate_clauses(plan: Plan) -> tuple[ClauseEvaluation, list[str]]:
 
     formula = parse(plan.formula, source="plan.json formula")
     env = environment_from_dict(plan.regions)
-    trace = plan_trace(plan)
+    trace = plan_trace(plan) if trace is None else trace
     signals = robustness_signals(formula, trace, env)
     labelled, notes = _label_clauses(plan, formula)
     dt = trace.dt

@@ -25,6 +25,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "plan": "1.1",
     "report": "1.0",
     "simulation": "1.0",
+    "flight": "1.0",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"

@@ -1,0 +1,459 @@
+r"""Fly a plan on rotorpy's multirotor model: ``stlmission fly``.
+
+Every drone of the plan is flown, independently, by rotorpy's rigid-body quadrotor
+(rotor thrust and yaw torque, rotor H-force drag, parasitic body drag, first-order
+motor lag, wind through the airspeed) under rotorpy's SE(3) geometric controller
+(Lee, Leok, McClamroch 2010) commanding motor speeds, tracking the flat outputs of
+the drone's minimum-jerk primitive (:mod:`stlmission.fly.flat`).
+
+Loop
+----
+On the grid :math:`t_i = t_0 + i h`, :math:`h = 1/` ``rate_hz``, from the plan's
+earliest start to its latest end (the grid of ``report``'s 100 Hz checks): the wind of
+step :math:`i` is written into the state, the controller computes motor-speed
+commands from the state and the flat outputs at :math:`t_i`, and the vehicle is
+integrated over :math:`[t_i, t_{i+1}]` with the command held (zero-order hold, as in
+rotorpy's own ``simulate``). The integrator is rotorpy's vehicle ODE
+(``Multirotor._s_dot_fn``) with classic RK4 on ``ceil(2h/τ_m)`` sub-steps (``rk4``,
+the default: 2–3× faster) or rotorpy's own ``Multirotor.step`` (``rk45``: scipy's
+adaptive RK45 per step); the tests cross-check the two. A drone starts on its first
+waypoint, level, rotors at hover speed. A drone whose position error exceeds
+:data:`DIVERGED_M` or whose state stops being finite is stopped there and marked
+``diverged`` (its remaining samples hold its last state).
+
+Robustness
+----------
+The flown positions and velocities are sampled on the plan's own grid
+(``sample_period_s``, linear interpolation between flight samples, exact when the
+period is a multiple of :math:`h`), and the plan's full formula is evaluated on them,
+clause by clause, with :func:`stlmission.report.evaluate_clauses`: the same code and
+semantics as the planned robustness it is reported beside. The flight *satisfies the
+specification* when the flown robustness is >= 0 and no drone diverged; it is *within
+margin* when the flown robustness is still >= ζ. The planned robustness minus the
+flown one is the share of the margin that tracking ate.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from stlmission.dynamics import FloatArray
+from stlmission.fly.flat import FlatOutputs, flat_outputs
+from stlmission.fly.vehicle import Vehicle, check_demand, check_limits
+from stlmission.fly.wind import WindSpec, wind_models
+
+if TYPE_CHECKING:
+    from stlmission.plan import DronePlan, Plan
+
+#: A drone further than this from its reference (m) is out of control (rotorpy's limit).
+DIVERGED_M = 20.0
+INTEGRATORS = ("rk4", "rk45")
+
+
+@dataclass(frozen=True)
+class FlightOptions:
+    """How to fly: sample/control rate, wind, its seed, integrator."""
+
+    rate_hz: float = 100.0
+    wind: WindSpec = field(default_factory=lambda: WindSpec("none"))
+    seed: int = 0
+    integrator: str = "rk4"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate_hz) and 10.0 <= self.rate_hz <= 2000.0):
+            raise ValueError("Expected 10 <= rate_hz <= 2000.")
+        if self.seed < 0:
+            raise ValueError("Expected seed >= 0.")
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"Expected integrator in {INTEGRATORS}.")
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """Position tracking error |p_flown − p_ref| of one drone (m)."""
+
+    max_m: float
+    rms_m: float
+    max_time_s: float
+    planned_at_max_m: tuple[float, float, float]
+    flown_at_max_m: tuple[float, float, float]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "max_m": self.max_m,
+            "rms_m": self.rms_m,
+            "max_time_s": self.max_time_s,
+            "planned_at_max_m": list(self.planned_at_max_m),
+            "flown_at_max_m": list(self.flown_at_max_m),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class DroneFlight:
+    """One drone's flight: states on the grid ``t`` and its tracking error."""
+
+    name: str
+    status: str
+    t: FloatArray
+    p: FloatArray
+    v: FloatArray
+    q: FloatArray
+    reference: FloatArray
+    error_m: FloatArray
+    tracking: Tracking
+    peak_tilt_deg: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "status": self.status,
+            "tracking": self.tracking.to_dict(),
+            "peak_tilt_deg": self.peak_tilt_deg,
+            "samples": {
+                "t": self.t,
+                "p": self.p,
+                "v": self.v,
+                "q": self.q,
+                "error_m": self.error_m,
+            },
+        }
+
+
+@dataclass(frozen=True)
+class ClauseFlight:
+    """A clause's exact robustness, planned and flown (``None``: ±∞)."""
+
+    name: str
+    kind: str
+    drone: str | None
+    planned: float | None
+    flown: float | None
+    satisfied: bool
+    worst_time_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "drone": self.drone,
+            "planned_robustness": self.planned,
+            "flown_robustness": self.flown,
+            "satisfied": self.satisfied,
+            "worst_time_s": self.worst_time_s,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class FlightResult:
+    """What ``fly`` produced: the body of ``flight.json`` (see :meth:`to_dict`)."""
+
+    mission: str
+    vehicle: Vehicle
+    options: FlightOptions
+    threshold: float
+    planned_robustness: float
+    flown_robustness: float
+    clauses: tuple[ClauseFlight, ...]
+    drones: tuple[DroneFlight, ...]
+    notes: tuple[str, ...] = ()
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def diverged(self) -> tuple[str, ...]:
+        return tuple(d.name for d in self.drones if d.status != "complete")
+
+    @property
+    def satisfied(self) -> bool:
+        """The flown trajectory satisfies the specification (robustness >= 0)."""
+        return bool(self.flown_robustness >= 0.0 and not self.diverged)
+
+    @property
+    def within_margin(self) -> bool:
+        """The flown robustness is still at least ζ."""
+        return bool(self.flown_robustness >= self.threshold and not self.diverged)
+
+    @property
+    def max_tracking_error_m(self) -> float:
+        return max(d.tracking.max_m for d in self.drones)
+
+    def summary(self) -> str:
+        verdict = "satisfies" if self.satisfied else "VIOLATES"
+        worst = max(self.drones, key=lambda d: d.tracking.max_m)
+        text = (
+            f"flight on {self.vehicle.name} (wind {self.options.wind.text()}, seed "
+            f"{self.options.seed}) {verdict} the spec: flown robustness "
+            f"{self.flown_robustness:.4g} (planned {self.planned_robustness:.4g}, ζ "
+            f"{self.threshold:g}); max tracking error {worst.tracking.max_m:.3g} m "
+            f"({worst.name} at t = {worst.tracking.max_time_s:.2f} s)"
+        )
+        if self.diverged:
+            text += f"; diverged: {', '.join(self.diverged)}"
+        return text
+
+    def to_dict(self) -> dict[str, Any]:
+        def finite(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+
+        return {
+            "mission": self.mission,
+            "vehicle": self.vehicle.to_dict(),
+            "wind": self.options.wind.to_dict(),
+            "seed": self.options.seed,
+            "rate_hz": self.options.rate_hz,
+            "integrator": self.options.integrator,
+            "controller": "rotorpy.controllers.quadrotor_control.SE3Control",
+            "robustness_threshold": self.threshold,
+            "planned_robustness": finite(self.planned_robustness),
+            "flown_robustness": finite(self.flown_robustness),
+            "satisfied": self.satisfied,
+            "within_margin": self.within_margin,
+            "max_tracking_error_m": self.max_tracking_error_m,
+            "clauses": [c.to_dict() for c in self.clauses],
+            "drones": [d.to_dict() for d in self.drones],
+            "notes": list(self.notes),
+            "timings": self.timings,
+        }
+
+
+# ------------------------------------------------------------------ one drone
+
+
+def _substeps(step_s: float, vehicle: Vehicle) -> int:
+    return max(1, math.ceil(2.0 * step_s / float(vehicle.params["tau_m"]) - 1e-9))
+
+
+def _rk4_step(model: Any, state: dict[str, Any], control: dict[str, Any], h: float, m: int) -> Any:
+    """rotorpy's vehicle ODE over ``h`` with the command held, RK4 on ``m`` sub-steps."""
+    from rotorpy.vehicles.multirotor import Multirotor
+
+    cmd = np.clip(
+        model.get_cmd_motor_speeds(state, control), model.rotor_speed_min, model.rotor_speed_max
+    )
+    s = Multirotor._pack_state(state)
+    dt = h / m
+    for _ in range(m):
+        k1 = model._s_dot_fn(0.0, s, cmd)
+        k2 = model._s_dot_fn(0.0, s + 0.5 * dt * k1, cmd)
+        k3 = model._s_dot_fn(0.0, s + 0.5 * dt * k2, cmd)
+        k4 = model._s_dot_fn(0.0, s + dt * k3, cmd)
+        s = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    new = {k: np.array(v) for k, v in Multirotor._unpack_state(s).items()}
+    new["q"] = new["q"] / np.linalg.norm(new["q"])
+    new["rotor_speeds"] = np.clip(new["rotor_speeds"], model.rotor_speed_min, model.rotor_speed_max)
+    return new
+
+
+def _tilt_of(q: FloatArray) -> FloatArray:
+    """Angle (deg) between the body z axis and the vertical, for quaternions [x, y, z, w]."""
+    x, y = q[:, 0], q[:, 1]
+    cos_tilt = np.clip(1.0 - 2.0 * (x**2 + y**2), -1.0, 1.0)
+    return np.asarray(np.degrees(np.arccos(cos_tilt)), dtype=float)
+
+
+def fly_drone(
+    vehicle: Vehicle,
+    flat: FlatOutputs,
+    wind: Any,
+    integrator: str = "rk4",
+) -> tuple[str, FloatArray, FloatArray, FloatArray]:
+    """Fly one drone along ``flat`` (on its grid); returns status, p, v, q (n × 3/4).
+
+    ``wind`` follows rotorpy's wind interface and is called once per step.
+    """
+    from rotorpy.controllers.quadrotor_control import SE3Control
+    from rotorpy.vehicles.multirotor import Multirotor
+
+    n = flat.t.shape[0]
+    hover = vehicle.hover_rotor_speed
+    state: dict[str, Any] = {
+        "x": flat.p[0].copy(),
+        "v": flat.v[0].copy(),
+        "q": np.array([0.0, 0.0, 0.0, 1.0]),
+        "w": np.zeros(3),
+        "wind": np.zeros(3),
+        "rotor_speeds": np.full(4, hover),
+    }
+    model = Multirotor(vehicle.params, initial_state=state, control_abstraction="cmd_motor_speeds")
+    controller = SE3Control(vehicle.params)
+    p = np.empty((n, 3))
+    v = np.empty((n, 3))
+    q = np.empty((n, 4))
+    status = "complete"
+    substeps = _substeps(float(flat.t[1] - flat.t[0]) if n > 1 else 1.0, vehicle)
+    last = 0
+    for i in range(n):
+        p[i], v[i], q[i] = state["x"], state["v"], state["q"]
+        last = i
+        finite = all(np.isfinite(state[k]).all() for k in ("x", "v", "q", "w"))
+        if not finite or np.linalg.norm(state["x"] - flat.p[i]) > DIVERGED_M:
+            status = f"diverged at t = {flat.t[i]:.2f} s"
+            break
+        if i == n - 1:
+            break
+        h = float(flat.t[i + 1] - flat.t[i])
+        state["wind"] = np.asarray(wind.update(float(flat.t[i]), state["x"]), dtype=float)
+        control = controller.update(float(flat.t[i]), state, flat.at(i))
+        if integrator == "rk45":
+            state = model.step(state, control, h)
+        else:
+            state = _rk4_step(model, state, control, h, substeps)
+    if last < n - 1:
+        good = last - 1 if last > 0 else 0
+        p[last:], v[last:], q[last:] = p[good], v[good], q[good]
+    return status, p, v, q
+
+
+# ------------------------------------------------------------------ the plan
+
+
+def _tracking(t: FloatArray, ref: FloatArray, p: FloatArray) -> tuple[FloatArray, Tracking]:
+    error = np.linalg.norm(p - ref, axis=1)
+    i = int(np.argmax(error))
+    tracking = Tracking(
+        float(error[i]),
+        float(np.sqrt(np.mean(error**2))),
+        float(t[i]),
+        (float(ref[i, 0]), float(ref[i, 1]), float(ref[i, 2])),
+        (float(p[i, 0]), float(p[i, 1]), float(p[i, 2])),
+    )
+    return error, tracking
+
+
+def _flown_trace(plan: Plan, flights: tuple[DroneFlight, ...]) -> Any:
+    """The flown states on the plan's own sample grid (what the formula is defined on)."""
+    from stlmission.spec import plan_trace
+    from stlmission.stl import Trace
+
+    planned = plan_trace(plan)
+    times = planned.t0 + planned.dt * np.arange(planned.n_samples)
+
+    def resample(t: FloatArray, x: FloatArray) -> FloatArray:
+        return np.stack([np.interp(times, t, x[:, j]) for j in range(3)], axis=1)
+
+    return Trace(
+        dt=planned.dt,
+        positions={f.name: resample(f.t, f.p) for f in flights},
+        velocities={f.name: resample(f.t, f.v) for f in flights},
+        t0=planned.t0,
+    )
+
+
+def check_vehicle(plan: Plan, vehicle: Vehicle, wind: WindSpec, rate_hz: float) -> None:
+    """Refuse the flight if a drone's limits or plan need more than the vehicle has."""
+    from stlmission.report import fine_samples
+
+    fine = fine_samples(plan, rate_hz)
+    for drone in plan.drones:
+        check_limits(drone.name, drone.limits, vehicle)
+        s = fine.drones[drone.name]
+        check_demand(drone.name, s.t, s.v, s.a, vehicle, np.asarray(wind.mean_mps))
+
+
+def _mean_altitude(plan: Plan) -> float:
+    return float(np.mean([d.waypoints.positions[:, 2].mean() for d in plan.drones]))
+
+
+def _fly_one(
+    drone: DronePlan, t: FloatArray, vehicle: Vehicle, wind: Any, integrator: str
+) -> DroneFlight:
+    flat = flat_outputs(drone.waypoints, t)
+    status, p, v, q = fly_drone(vehicle, flat, wind, integrator)
+    error, tracking = _tracking(t, flat.p, p)
+    tilt = float(np.max(_tilt_of(q)))
+    return DroneFlight(drone.name, status, t, p, v, q, flat.p, error, tracking, tilt)
+
+
+def fly_plan(
+    plan: Plan,
+    vehicle: Vehicle,
+    options: FlightOptions | None = None,
+    progress: Any = None,
+) -> FlightResult:
+    """Fly every drone of ``plan`` on ``vehicle`` and evaluate the flown robustness.
+
+    Raises
+    ------
+    InfeasibleError
+        A drone's limits or plan need more thrust or tilt than the vehicle delivers.
+    """
+    from stlmission.report import evaluate_clauses, fine_samples
+
+    options = options or FlightOptions()
+    started = time.perf_counter()
+    check_vehicle(plan, vehicle, options.wind, options.rate_hz)
+    t = fine_samples(plan, options.rate_hz).t
+    winds = wind_models(
+        options.wind, len(plan.drones), _mean_altitude(plan), 1.0 / options.rate_hz, options.seed
+    )
+    flights = []
+    timings: dict[str, float] = {}
+    for drone, wind in zip(plan.drones, winds):
+        t0 = time.perf_counter()
+        flights.append(_fly_one(drone, t, vehicle, wind, options.integrator))
+        timings[f"fly_{drone.name}_s"] = time.perf_counter() - t0
+        if progress is not None:
+            progress(
+                f"  {drone.name}: {flights[-1].status}, max error "
+                f"{flights[-1].tracking.max_m:.3g} m"
+            )
+    planned, notes = evaluate_clauses(plan)
+    flown, _ = evaluate_clauses(plan, _flown_trace(plan, tuple(flights)))
+    clauses = tuple(
+        ClauseFlight(
+            f.name,
+            f.kind,
+            f.drone,
+            p.robustness,
+            f.robustness,
+            f.satisfied,
+            f.worst_time_s,
+        )
+        for p, f in zip(planned.clauses, flown.clauses)
+    )
+    timings["total_s"] = time.perf_counter() - started
+    return FlightResult(
+        mission=plan.scene.mission.name,
+        vehicle=vehicle,
+        options=options,
+        threshold=plan.threshold,
+        planned_robustness=planned.robustness,
+        flown_robustness=flown.robustness,
+        clauses=clauses,
+        drones=tuple(flights),
+        notes=tuple(notes),
+        timings=timings,
+    )
+
+
+def fly_stage(
+    plan_doc: Any,
+    plan: Plan,
+    vehicle: Vehicle,
+    options: FlightOptions,
+    progress: Any = None,
+) -> tuple[FlightResult, Any]:
+    """Fly and build the ``flight`` artefact (``stlmission fly``)."""
+    from importlib import metadata
+
+    from stlmission.artefacts import make_provenance
+    from stlmission.replan import _artefact
+
+    result = fly_plan(plan, vehicle, options, progress)
+    provenance = make_provenance(
+        "fly",
+        {"plan": plan_doc},
+        options={
+            "vehicle": vehicle.name,
+            "wind": options.wind.text(),
+            "rate_hz": options.rate_hz,
+            "integrator": options.integrator,
+        },
+        solvers={"rotorpy": metadata.version("rotorpy"), "numpy": np.__version__},
+        seed=options.seed,
+    )
+    return result, _artefact("flight", result.to_dict(), provenance)
