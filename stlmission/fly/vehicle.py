@@ -38,8 +38,9 @@ while accelerating sideways). :func:`check_limits` refuses a drone when
 for the tracking controller) or :math:`\theta > \theta_{max}`. :func:`check_demand`
 does the same along the plan's own reference, adding the drag the vehicle meets at
 its airspeed :math:`u = v_{ref} - w_{mean}`: per unit mass
-:math:`(n k_d \omega_h + c_D |u|)\,u / m` (rotor "H-force" at hover rotor speed
-:math:`\omega_h` plus parasitic drag with the largest body coefficient).
+:math:`-(n k_d \omega_h + c_{D,j} |u|)\,u_j / m` on axis :math:`j` (rotor
+"H-force" at hover rotor speed :math:`\omega_h` plus parasitic drag, body axes taken
+level).
 """
 
 from __future__ import annotations
@@ -169,13 +170,17 @@ class Vehicle:
         return math.sqrt(self.mass_kg * GRAVITY_MPS2 / (p["num_rotors"] * p["k_eta"]))
 
     def drag_accel(self, airspeed: np.ndarray) -> np.ndarray:
-        """Drag acceleration (m/s², opposing ``airspeed`` rows, m/s) of the level vehicle."""
+        """Drag acceleration (m/s²) of the level vehicle at ``airspeed`` rows (m/s).
+
+        Rotor H-force at hover rotor speed plus parasitic drag with the body axes
+        taken level (x, y, z coefficients per world axis); it opposes the airspeed.
+        """
         p = self.params
         u = np.atleast_2d(np.asarray(airspeed, dtype=float))
         rotor = p["num_rotors"] * p.get("k_d", 0.0) * self.hover_rotor_speed
-        parasitic = max(p.get("c_Dx", 0.0), p.get("c_Dy", 0.0), p.get("c_Dz", 0.0))
+        parasitic = np.array([p.get("c_Dx", 0.0), p.get("c_Dy", 0.0), p.get("c_Dz", 0.0)])
         speed = np.linalg.norm(u, axis=1, keepdims=True)
-        out: np.ndarray = (rotor + parasitic * speed) * u / self.mass_kg
+        out: np.ndarray = -(rotor + parasitic[None, :] * speed) * u / self.mass_kg
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -289,7 +294,8 @@ def check_demand(
     """Refuse a drone whose reference needs more tilt or thrust than the vehicle has,
     counting drag at its airspeed in the mean wind (see the module docstring)."""
     airspeed = velocity - np.asarray(mean_wind_mps, dtype=float)[None, :]
-    force = acceleration + vehicle.drag_accel(airspeed)
+    # The thrust must give the reference acceleration, hold gravity and cancel the drag.
+    force = acceleration - vehicle.drag_accel(airspeed)
     force[:, 2] += GRAVITY_MPS2
     tilt = _tilt_deg(force)
     worst = int(np.argmax(tilt))

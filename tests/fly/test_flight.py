@@ -1,0 +1,195 @@
+"""Flying on rotorpy: hover and straight legs with known behaviour, integrator
+cross-check, determinism under a seed, the flown robustness, and the CLI end to end.
+
+Skipped (with the reason) when the fly extra (rotorpy) is not installed.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")
+
+from stlmission.artefacts import load_document, make_document, make_provenance, write_document
+from stlmission.dynamics import Waypoints, velocities_from_positions
+from stlmission.fly.flat import flat_outputs
+from stlmission.fly.flight import FlightOptions, fly_drone, fly_plan
+from stlmission.fly.vehicle import builtin_vehicle
+from stlmission.fly.wind import ConstantAir, WindSpec, wind_models
+from stlmission.report import evaluate_clauses
+from tests.report.handmade import handmade_plan
+
+RATE_HZ = 100.0
+
+
+def _grid(duration_s: float) -> np.ndarray:
+    return np.arange(round(duration_s * RATE_HZ) + 1) / RATE_HZ
+
+
+def _hover(duration_s: float, at: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> Waypoints:
+    p = np.tile(np.array(at), (round(duration_s) + 1, 1))
+    return Waypoints(1.0, 0.0, p, np.zeros_like(p))
+
+
+def _straight_leg(length_m: float) -> Waypoints:
+    """Rest at x = 0 for 1 s, a two-segment rest-to-rest leg along x, rest for 4 s."""
+    # From rest, Δ_0 = 8L/15 gives v_1 = L/T and Δ_1 = −Δ_0 brings it back to rest at L.
+    x = [0.0, 0.0, 8.0 * length_m / 15.0, length_m] + [length_m] * 4
+    p = np.column_stack([x, np.zeros(len(x)), np.ones(len(x))])
+    v = velocities_from_positions(p, np.zeros(3), 1.0)
+    assert np.allclose(v[3:], 0.0)
+    return Waypoints(1.0, 0.0, p, v)
+
+
+def test_hover_is_an_exact_equilibrium() -> None:
+    vehicle = builtin_vehicle("crazyflie")
+    w = _hover(3.0)
+    status, p, v, q = fly_drone(vehicle, flat_outputs(w, _grid(3.0)), ConstantAir(np.zeros(3)))
+    assert status == "complete"
+    assert np.max(np.abs(p - [0.0, 0.0, 1.0])) < 1e-9 and np.max(np.abs(v)) < 1e-9
+    assert np.allclose(q, [0.0, 0.0, 0.0, 1.0], atol=1e-9)
+
+
+def test_hover_in_constant_wind_drifts_by_drag_over_position_gain() -> None:
+    # Steady state of the SE(3) loop: k_p e = drag / m, with the rotor H-force
+    # n k_d ω_h W the only drag of the Crazyflie model (c_D = 0): e = n k_d ω_h W / (m k_p).
+    vehicle = builtin_vehicle("crazyflie")
+    wind = 1.0
+    params = vehicle.params
+    expected = 4 * params["k_d"] * vehicle.hover_rotor_speed * wind / (params["mass"] * 6.5)
+    w = _hover(8.0)
+    status, p, _, _ = fly_drone(
+        vehicle, flat_outputs(w, _grid(8.0)), ConstantAir(np.array([wind, 0.0, 0.0]))
+    )
+    assert status == "complete"
+    assert p[-1, 0] == pytest.approx(expected, rel=0.03)  # blown downwind (+x)
+    assert abs(p[-1, 1]) < 1e-3 and abs(p[-1, 2] - 1.0) < 5e-3
+
+
+def test_straight_leg_stays_on_its_line_lags_then_settles_on_the_target() -> None:
+    vehicle = builtin_vehicle("crazyflie")
+    w = _straight_leg(0.5)
+    t = _grid(w.end_time_s)
+    flat = flat_outputs(w, t)
+    status, p, _, _ = fly_drone(vehicle, flat, ConstantAir(np.zeros(3)))
+    assert status == "complete"
+    # The motion is along x only: y stays 0 by symmetry, z within millimetres (tilt
+    # costs vertical thrust until the controller answers).
+    assert np.max(np.abs(p[:, 1])) < 1e-6
+    assert np.max(np.abs(p[:, 2] - 1.0)) < 5e-3
+    error = p[:, 0] - flat.p[:, 0]
+    accelerating = (t > 1.0) & (t < 1.5)
+    assert np.all(error[accelerating][10:] < 0.0)  # motor lag: behind the reference
+    assert 1e-3 < np.max(np.abs(error)) < 0.05
+    assert abs(p[-1, 0] - 0.5) < 1e-3  # settled on the target after 4 s of hold
+
+
+def test_fixed_step_rk4_matches_rotorpys_adaptive_step() -> None:
+    vehicle = builtin_vehicle("crazyflie")
+    w = _straight_leg(1.0)
+    flat = flat_outputs(w, _grid(4.0))
+    _, p4, v4, _ = fly_drone(vehicle, flat, ConstantAir(np.zeros(3)), "rk4")
+    _, p45, v45, _ = fly_drone(vehicle, flat, ConstantAir(np.zeros(3)), "rk45")
+    assert np.max(np.abs(p4 - p45)) < 1e-4
+    assert np.max(np.abs(v4 - v45)) < 1e-3
+
+
+def test_gusts_are_deterministic_under_a_seed() -> None:
+    vehicle = builtin_vehicle("crazyflie")
+    flat = flat_outputs(_hover(2.0), _grid(2.0))
+    spec = WindSpec("dryden", (1.0, 0.0, 0.0), 0.5)
+
+    def flight(seed: int) -> np.ndarray:
+        wind = wind_models(spec, 1, 1.0, 1.0 / RATE_HZ, seed)[0]
+        return fly_drone(vehicle, flat, wind)[1]
+
+    first = flight(3)
+    assert np.array_equal(first, flight(3))
+    assert not np.allclose(first, flight(4))
+    assert np.max(np.abs(first[:, :2])) > 1e-3  # the gusts did push
+
+
+def test_flown_robustness_is_the_report_machinery_on_the_flown_trace() -> None:
+    plan = handmade_plan()
+    result = fly_plan(plan, builtin_vehicle("crazyflie"), FlightOptions())
+    planned, _ = evaluate_clauses(plan)
+    assert result.planned_robustness == planned.robustness
+    assert [c.name for c in result.clauses] == [c.name for c in planned.clauses]
+    # uav2 hovers exactly: its clauses are flown as planned.
+    hover = result.drones[1]
+    assert hover.name == "uav2" and hover.tracking.max_m < 1e-9
+    for clause in result.clauses:
+        if clause.drone == "uav2" and clause.kind != "separation":
+            assert clause.flown == pytest.approx(clause.planned, abs=1e-9)
+    # Robustness of these predicates is 1-Lipschitz in position: tracking cannot cost
+    # more margin than the largest tracking error.
+    moving = result.drones[0]
+    assert 0 < moving.tracking.max_m < 0.05
+    assert result.flown_robustness >= result.planned_robustness - moving.tracking.max_m - 1e-9
+    assert result.satisfied and result.within_margin
+
+
+def _write_plan(path: Path) -> Path:
+    plan = handmade_plan()
+    write_document(make_document("plan", plan.to_dict(), make_provenance("refine")), path)
+    return path
+
+
+def test_cli_flies_a_plan_and_writes_a_valid_flight(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
+    plan = _write_plan(tmp_path / "plan.json")
+    out = tmp_path / "flight.json"
+    args = ["fly", str(plan), "-o", str(out), "--wind", "dryden:1,0.3", "--seed", "5"]
+    run = cli(*args, "--plots", str(tmp_path / "figs"))
+    assert run.returncode == 0, run.stderr
+    assert "flight on crazyflie (wind dryden:1,0.3,0, seed 5) satisfies the spec" in run.stderr
+    doc = load_document(out, "flight")
+    data = doc.data
+    assert data["provenance"]["seed"] == 5
+    assert data["provenance"]["options"]["vehicle"] == "crazyflie"
+    drone = data["drones"][0]
+    n = len(drone["samples"]["t"])
+    assert n == round(20.0 * RATE_HZ) + 1 and len(drone["samples"]["q"]) == n
+    assert drone["tracking"]["max_m"] == pytest.approx(max(drone["samples"]["error_m"]))
+    assert data["flown_robustness"] == min(  # the formula is the conjunction of its clauses
+        c["flown_robustness"] for c in data["clauses"] if c["flown_robustness"] is not None
+    )
+    assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == [
+        "flight_error.png", "flight_paths.png", "flight_robustness.png"]  # fmt: skip
+    again = tmp_path / "again.json"
+    assert cli(*args[:3], str(again), *args[4:]).returncode == 0
+    strip = lambda d: {k: v for k, v in d.items() if k != "timings"}  # noqa: E731
+    assert strip(json.loads(again.read_text())) == strip(json.loads(out.read_text()))
+    assert cli("validate", str(plan), str(out)).returncode == 0
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--vehicle", "jumbo"], "unknown vehicle 'jumbo'"),
+        (["--wind", "dryden:fast,1"], "--wind: expected numbers"),
+        (["--wind", "gale:3"], "--wind: expected none, constant"),
+        (["--seed", "-1"], "--seed: expected an integer >= 0"),
+        (["--rate-hz", "1"], "--rate-hz: expected a rate in [10, 2000] Hz"),
+        (["--integrator", "euler"], "--integrator: expected one of rk4, rk45"),
+    ],
+)
+def test_cli_bad_inputs_exit_2_with_one_line(tmp_path: Path, cli, args, message) -> None:  # type: ignore[no-untyped-def]
+    plan = _write_plan(tmp_path / "plan.json")
+    run = cli("fly", str(plan), "-o", str(tmp_path / "f.json"), *args)
+    assert run.returncode == 2
+    assert message in run.stderr and len(run.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "f.json").exists()
+
+
+def test_cli_refuses_a_vehicle_too_weak_for_the_limits(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
+    plan = handmade_plan(accel_limit_x=5.0)  # 5 m/s² sideways needs 29° of tilt
+    path = tmp_path / "plan.json"
+    write_document(make_document("plan", plan.to_dict(), make_provenance("refine")), path)
+    run = cli("fly", str(path), "-o", str(tmp_path / "f.json"))
+    assert run.returncode == 3
+    assert "drone uav1: its acceleration limits need" in run.stderr
+    assert "the crazyflie allows 20°" in run.stderr
