@@ -13,7 +13,7 @@ Writes ``flights.csv`` (one row per flight), ``cells.csv`` (one row per cell) an
 ``success_vs_wind.png`` into ``--out``.
 
     /work/venv311/bin/python scripts/fly_margin.py --quick        # 2 cells x 2 seeds
-    /work/venv311/bin/python scripts/fly_margin.py --jobs 2       # the README's table
+    /work/venv311/bin/python scripts/fly_margin.py --jobs 2 --cells 2:1,3:1,4:1,3:0.5  # README
     /work/venv311/bin/python scripts/fly_margin.py --plan out/plan.json --vehicle inspection
 """
 
@@ -196,6 +196,9 @@ def main() -> None:
         default=90.0,
         help="direction the wind blows towards, deg from +x",
     )
+    parser.add_argument(
+        "--cells", help="explicit MEAN:INTENSITY,... cells instead of --means x --intensities"
+    )
     parser.add_argument("--seeds", type=int, default=20, help="seeds a cell")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--quick", action="store_true", help="2 cells x 2 seeds (smoke run)")
@@ -204,8 +207,13 @@ def main() -> None:
     means = [float(x) for x in args.means.split(",")]
     intensities = [float(x) for x in args.intensities.split(",")]
     seeds = args.seeds
+    pairs = list(itertools.product(means, intensities))
+    if args.cells:
+        pairs = [(float(c.split(":")[0]), float(c.split(":")[1])) for c in args.cells.split(",")]
     if args.quick:
-        means, intensities, seeds = [0.0, 2.0], [0.5], 2
+        pairs, seeds = [(0.0, 0.5), (2.0, 0.5)], 2
+    means = sorted({m for m, _ in pairs})
+    intensities = sorted({i for _, i in pairs})
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plan = str(_plan_path(args))
@@ -215,20 +223,34 @@ def main() -> None:
     )
     print(
         f"plan {plan}, vehicle {args.vehicle}, wind heading {args.heading_deg:g} deg, "
-        f"{len(means)} x {len(intensities)} cells x {seeds} seeds"
+        f"{len(pairs)} cells x {seeds} seeds"
     )
     tasks = [
-        (plan, args.vehicle, args.heading_deg, m, i, s)
-        for m, i, s in itertools.product(means, intensities, range(seeds))
+        (plan, args.vehicle, args.heading_deg, m, i, s) for (m, i) in pairs for s in range(seeds)
     ]
     started = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        rows = list(pool.map(_fly, tasks))
+    rows = []
+    # Rows are appended as flights finish, so an interrupted study keeps what it flew.
+    with (
+        ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool,
+        (out / "flights.csv").open("w", newline="") as handle,
+    ):
+        writer = csv.DictWriter(handle, fieldnames=list(FIELDS))
+        writer.writeheader()
+        for row in pool.map(_fly, tasks):
+            rows.append(row)
+            writer.writerow({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in row.items()})
+            handle.flush()
+            print(
+                f"  [{len(rows)}/{len(tasks)}] mean {row['mean_mps']:g} σ "
+                f"{row['intensity_mps']:g} seed {row['seed']}: ρ {row['flown_robustness']:.4f}, "
+                f"max error {row['max_error_m']:.3f} m",
+                flush=True,
+            )
     from stlmission.artefacts import load_document
 
     zeta = float(load_document(plan, "plan").data["robustness_threshold"])
     cells = _cells(rows, zeta)
-    _write_csv(out / "flights.csv", rows)
     _write_csv(out / "cells.csv", cells)
     _figure(
         cells,

@@ -11,8 +11,9 @@ accepts (``max_tilt_deg``). Built-in sets:
     sized for a lab arena (``missions/mockup_2uav.yaml``).
 ``hummingbird``
     rotorpy's AscTec Hummingbird (0.5 kg, thrust-to-weight ≈ 10). Tilt limit 30°
-    (assumed; a typical position-mode limit). Its large rotor drag (``k_d``) makes it
-    unfit for the NREL missions' 8 m/s legs (refused: the drag alone needs > 30° tilt).
+    (assumed; a typical position-mode limit). A lab vehicle: it passes the checks of
+    the NREL plans (26° peak tilt with drag, from its large rotor drag ``k_d``), but
+    nobody inspects a 126 m rotor with it; use ``inspection`` there.
 ``inspection``
     A derived parameter set of an industrial inspection quadrotor of the DJI
     Matrice 300 class, for the NREL missions (``missions/nrel5mw_*.yaml``). It is *not*
