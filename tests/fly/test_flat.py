@@ -162,3 +162,35 @@ def test_vehicle_files_load_and_bad_ones_say_what_is_wrong(tmp_path: Path) -> No
         load_vehicle(str(tmp_path / "missing.yaml"))
     with pytest.raises(InputError, match=r"unknown vehicle 'jumbo'; expected one of crazyflie"):
         load_vehicle("jumbo")
+
+
+def test_without_rotorpy_fly_says_how_to_install_it_and_exits_2(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    # A meta-path finder that hides rotorpy, then the CLI as a user would run it.
+    code = (
+        "import sys\n"
+        "class Hide:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'rotorpy' or name.startswith('rotorpy.'):\n"
+        "            raise ModuleNotFoundError(name)\n"
+        "sys.meta_path.insert(0, Hide())\n"
+        "import importlib.util\n"
+        "importlib.util.find_spec = lambda name, *a: None if name == 'rotorpy' else 1\n"
+        "from stlmission.cli import main\n"
+        f"sys.argv = ['stlmission', 'fly', {str(tmp_path / 'plan.json')!r}, '-o', 'x.json']\n"
+        "main()\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert run.returncode == 2
+    assert "pip install '.[fly]'" in run.stderr and "Traceback" not in run.stderr
+
+
+def test_importing_the_cli_does_not_import_rotorpy() -> None:
+    import subprocess
+    import sys
+
+    code = "import sys, stlmission.cli, stlmission.fly\nprint('rotorpy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
