@@ -2,7 +2,9 @@
 
 For one plan (by default ``missions/mockup_2uav.yaml`` planned by ``stlmission run``),
 every cell of mean wind speed × gust intensity is flown with ``--seeds`` seeds of
-Dryden gusts (``stlmission.fly``: rotorpy vehicle and SE(3) controller, 100 Hz), and
+Dryden gusts (``stlmission.fly``: rotorpy vehicle and SE(3) controller, 100 Hz; the
+seeds of a cell flown together by :mod:`stlmission.fly.batch`, rotorpy's model
+vectorised, which the tests check against rotorpy flight for flight), and
 for each flight the exact robustness of the plan's full formula on the flown
 trajectory is recorded. Per cell it prints the success rate (flown robustness >= 0:
 the flown trajectory satisfies the specification), the rate still within ζ, the
@@ -72,33 +74,40 @@ def _plan_path(args: argparse.Namespace) -> Path:
 _PLAN: Any = None
 
 
-def _fly(task: tuple[str, str, float, float, float, int]) -> dict[str, Any]:
-    """One flight (in a worker process; the plan is loaded once per worker)."""
+def _fly_cell(task: tuple[str, str, float, float, float, int]) -> list[dict[str, Any]]:
+    """Every seed of one cell, batched (in a worker; the plan is loaded once per worker)."""
     global _PLAN
     from stlmission.artefacts import load_document
-    from stlmission.fly.flight import FlightOptions, fly_plan
+    from stlmission.fly.batch import fly_plan_seeds
+    from stlmission.fly.flight import FlightOptions
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
     from stlmission.plan import Plan
 
-    plan_path, vehicle_name, heading, mean, intensity, seed = task
+    plan_path, vehicle_name, heading, mean, intensity, seeds = task
     if _PLAN is None:
         _PLAN = Plan.from_dict(load_document(plan_path, "plan").data, plan_path)
     wind = parse_wind(f"dryden:{mean},{intensity},{heading}")
     started = time.perf_counter()
-    result = fly_plan(_PLAN, load_vehicle(vehicle_name), FlightOptions(wind=wind, seed=seed))
-    return {
-        "mean_mps": mean,
-        "intensity_mps": intensity,
-        "seed": seed,
-        "flown_robustness": result.flown_robustness,
-        "planned_robustness": result.planned_robustness,
-        "satisfied": int(result.satisfied),
-        "within_margin": int(result.within_margin),
-        "max_error_m": result.max_tracking_error_m,
-        "rms_error_m": max(d.tracking.rms_m for d in result.drones),
-        "wall_s": time.perf_counter() - started,
-    }
+    results = fly_plan_seeds(
+        _PLAN, load_vehicle(vehicle_name), FlightOptions(wind=wind), list(range(seeds))
+    )
+    wall = (time.perf_counter() - started) / seeds
+    return [
+        {
+            "mean_mps": mean,
+            "intensity_mps": intensity,
+            "seed": result.options.seed,
+            "flown_robustness": result.flown_robustness,
+            "planned_robustness": result.planned_robustness,
+            "satisfied": int(result.satisfied),
+            "within_margin": int(result.within_margin),
+            "max_error_m": result.max_tracking_error_m,
+            "rms_error_m": max(d.tracking.rms_m for d in result.drones),
+            "wall_s": wall,
+        }
+        for result in results
+    ]
 
 
 def _cells(rows: list[dict[str, Any]], zeta: float) -> list[dict[str, Any]]:
@@ -225,26 +234,28 @@ def main() -> None:
         f"plan {plan}, vehicle {args.vehicle}, wind heading {args.heading_deg:g} deg, "
         f"{len(pairs)} cells x {seeds} seeds"
     )
-    tasks = [
-        (plan, args.vehicle, args.heading_deg, m, i, s) for (m, i) in pairs for s in range(seeds)
-    ]
+    tasks = [(plan, args.vehicle, args.heading_deg, m, i, seeds) for (m, i) in pairs]
     started = time.perf_counter()
-    rows = []
-    # Rows are appended as flights finish, so an interrupted study keeps what it flew.
+    rows: list[dict[str, Any]] = []
+    # Rows are appended as cells finish, so an interrupted study keeps what it flew.
     with (
         ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool,
         (out / "flights.csv").open("w", newline="") as handle,
     ):
         writer = csv.DictWriter(handle, fieldnames=list(FIELDS))
         writer.writeheader()
-        for row in pool.map(_fly, tasks):
-            rows.append(row)
-            writer.writerow({k: f"{v:.6g}" if isinstance(v, float) else v for k, v in row.items()})
+        for cell in pool.map(_fly_cell, tasks):
+            rows.extend(cell)
+            for row in cell:
+                writer.writerow(
+                    {k: f"{v:.6g}" if isinstance(v, float) else v for k, v in row.items()}
+                )
             handle.flush()
+            rho = [r["flown_robustness"] for r in cell]
             print(
-                f"  [{len(rows)}/{len(tasks)}] mean {row['mean_mps']:g} σ "
-                f"{row['intensity_mps']:g} seed {row['seed']}: ρ {row['flown_robustness']:.4f}, "
-                f"max error {row['max_error_m']:.3f} m",
+                f"  cell mean {cell[0]['mean_mps']:g} m/s, σ {cell[0]['intensity_mps']:g} m/s: "
+                f"{sum(r['satisfied'] for r in cell)}/{len(cell)} satisfied, ρ min "
+                f"{min(rho):.4f}",
                 flush=True,
             )
     from stlmission.artefacts import load_document
@@ -260,7 +271,7 @@ def main() -> None:
     )
     print(
         f"\n{len(rows)} flights in {time.perf_counter() - started:.0f} s "
-        f"(median {np.median([r['wall_s'] for r in rows]):.1f} s a flight); ζ = {zeta:g} m"
+        f"({np.median([r['wall_s'] for r in rows]):.2f} s a flight, batched); ζ = {zeta:g} m"
     )
     print(
         "| mean wind m/s | gust σ m/s | flights | ρ ≥ 0 | ρ ≥ ζ | ρ median | ρ 5 % | "

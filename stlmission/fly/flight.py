@@ -381,7 +381,7 @@ def fly_plan(
     InfeasibleError
         A drone's limits or plan need more thrust or tilt than the vehicle delivers.
     """
-    from stlmission.report import evaluate_clauses, fine_samples
+    from stlmission.report import fine_samples
 
     options = options or FlightOptions()
     started = time.perf_counter()
@@ -401,21 +401,28 @@ def fly_plan(
                 f"  {drone.name}: {flights[-1].status}, max error "
                 f"{flights[-1].tracking.max_m:.3g} m"
             )
+    timings["total_s"] = time.perf_counter() - started
+    return flight_result(plan, vehicle, options, tuple(flights), timings)
+
+
+def flight_result(
+    plan: Plan,
+    vehicle: Vehicle,
+    options: FlightOptions,
+    flights: tuple[DroneFlight, ...],
+    timings: dict[str, float],
+) -> FlightResult:
+    """Score flown drones: the plan's formula, clause by clause, planned and flown."""
+    from stlmission.report import evaluate_clauses
+
     planned, notes = evaluate_clauses(plan)
-    flown, _ = evaluate_clauses(plan, _flown_trace(plan, tuple(flights)))
+    flown, _ = evaluate_clauses(plan, _flown_trace(plan, flights))
     clauses = tuple(
         ClauseFlight(
-            f.name,
-            f.kind,
-            f.drone,
-            p.robustness,
-            f.robustness,
-            f.satisfied,
-            f.worst_time_s,
+            f.name, f.kind, f.drone, p.robustness, f.robustness, f.satisfied, f.worst_time_s
         )
         for p, f in zip(planned.clauses, flown.clauses)
     )
-    timings["total_s"] = time.perf_counter() - started
     return FlightResult(
         mission=plan.scene.mission.name,
         vehicle=vehicle,
@@ -424,7 +431,7 @@ def fly_plan(
         planned_robustness=planned.robustness,
         flown_robustness=flown.robustness,
         clauses=clauses,
-        drones=tuple(flights),
+        drones=flights,
         notes=tuple(notes),
         timings=timings,
     )

@@ -16,6 +16,7 @@ pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip insta
 
 from stlmission.artefacts import load_document, make_document, make_provenance, write_document
 from stlmission.dynamics import Waypoints, velocities_from_positions
+from stlmission.fly.batch import fly_batch, fly_plan_seeds
 from stlmission.fly.flat import flat_outputs
 from stlmission.fly.flight import FlightOptions, fly_drone, fly_plan
 from stlmission.fly.vehicle import builtin_vehicle
@@ -131,6 +132,26 @@ def test_flown_robustness_is_the_report_machinery_on_the_flown_trace() -> None:
     assert 0 < moving.tracking.max_m < 0.05
     assert result.flown_robustness >= result.planned_robustness - moving.tracking.max_m - 1e-9
     assert result.satisfied and result.within_margin
+    # The batched port of rotorpy (the margin study's) gives the same flight.
+    (batched,) = fly_plan_seeds(plan, builtin_vehicle("crazyflie"), FlightOptions(), [0])
+    assert batched.flown_robustness == pytest.approx(result.flown_robustness, abs=1e-9)
+    assert np.max(np.abs(batched.drones[0].p - moving.p)) < 1e-9
+
+
+@pytest.mark.parametrize("name", ["crazyflie", "hummingbird"])
+def test_batched_flights_are_rotorpys_flight_for_flight(name: str) -> None:
+    vehicle = builtin_vehicle(name)
+    flat = flat_outputs(_straight_leg(0.5), _grid(3.0))
+    spec = WindSpec("dryden", (2.0, 1.0, 0.0), 0.7)
+    seeds = [0, 1, 2]
+    statuses, p, v, q = fly_batch(
+        vehicle, flat, [wind_models(spec, 1, 1.0, 1.0 / RATE_HZ, s)[0] for s in seeds]
+    )
+    for b, seed in enumerate(seeds):
+        status, p1, v1, q1 = fly_drone(vehicle, flat, wind_models(spec, 1, 1.0, 0.01, seed)[0])
+        assert statuses[b] == status == "complete"
+        assert np.max(np.abs(p[b] - p1)) < 1e-9 and np.max(np.abs(v[b] - v1)) < 1e-9
+        assert np.max(np.abs(q[b] - q1)) < 1e-9
 
 
 def _write_plan(path: Path) -> Path:

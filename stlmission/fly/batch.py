@@ -1,0 +1,250 @@
+r"""Many flights of one drone at once: rotorpy's vehicle and SE(3) controller, vectorised.
+
+The margin study flies the same reference under many gust seeds. rotorpy's
+``Multirotor`` and ``SE3Control`` work on one vehicle at a time (about 1 ms a step here,
+mostly Python overhead); rotorpy's batched classes need torch. This module is a numpy
+transcription of exactly those two pieces — ``Multirotor._s_dot_fn`` /
+``compute_body_wrench`` (aero on, no ground) and ``SE3Control.update`` — over a batch
+axis, with every constant (inertia, drag matrices, rotor geometry, allocation matrix,
+gains) read from rotorpy's own objects, and the same loop as
+:func:`stlmission.fly.flight.fly_drone` (zero-order hold, RK4 sub-steps, quaternion
+renormalised, rotor speeds clipped). ``tests/fly`` checks that it reproduces
+:func:`~stlmission.fly.flight.fly_drone` flight for flight to 1e-9 m.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from stlmission.dynamics import FloatArray
+from stlmission.fly.flat import FlatOutputs
+from stlmission.fly.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from stlmission.fly.flight import FlightOptions, FlightResult
+    from stlmission.plan import Plan
+
+
+def _rotation(q: FloatArray) -> FloatArray:
+    """Rotation matrices (B, 3, 3) of quaternions [x, y, z, w] (normalised first, as scipy)."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=1,
+    )
+
+
+class BatchedQuadrotor:
+    """rotorpy's quadrotor model and SE(3) controller over a batch of B flights."""
+
+    def __init__(self, vehicle: Vehicle) -> None:
+        from rotorpy.controllers.quadrotor_control import SE3Control
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        model = Multirotor(vehicle.params, control_abstraction="cmd_motor_speeds")
+        ctrl = SE3Control(vehicle.params)
+        self.mass = float(model.mass)
+        self.g = float(model.g)
+        self.inertia = np.asarray(model.inertia, dtype=float)
+        self.inv_inertia = np.asarray(model.inv_inertia, dtype=float)
+        self.drag = np.diag(model.drag_matrix).astype(float)
+        self.rotor_drag = np.diag(model.rotor_drag_matrix).astype(float)
+        self.rotors = np.asarray(model.rotor_geometry, dtype=float)  # (4, 3)
+        self.rotor_dir = np.asarray(model.rotor_dir, dtype=float)
+        self.k_eta, self.k_m, self.k_h = float(model.k_eta), float(model.k_m), float(model.k_h)
+        self.k_flap = float(model.k_flap)
+        self.tau_m = float(model.tau_m)
+        self.speed_min = float(model.rotor_speed_min)
+        self.speed_max = float(model.rotor_speed_max)
+        self.aero = bool(model.aero)
+        self.kp_pos, self.kd_pos = np.asarray(ctrl.kp_pos), np.asarray(ctrl.kd_pos)
+        self.kp_att, self.kd_att = float(ctrl.kp_att), float(ctrl.kd_att)
+        self.ctrl_inertia = np.asarray(ctrl.inertia, dtype=float)
+        self.tm_to_f = np.asarray(ctrl.TM_to_f, dtype=float)
+        self.ctrl_k_eta = float(ctrl.k_eta)
+        self.ctrl_mass = float(ctrl.mass)
+
+    # ------------------------------------------------------------------ controller
+
+    def command(
+        self, x: FloatArray, v: FloatArray, q: FloatArray, w: FloatArray, flat: dict[str, Any]
+    ) -> FloatArray:
+        """SE3Control.update's motor speeds (B, 4) for the flat outputs of one time."""
+        pos_err = x - flat["x"]
+        dpos_err = v - flat["x_dot"]
+        f_des = self.ctrl_mass * (
+            -self.kp_pos * pos_err
+            - self.kd_pos * dpos_err
+            + flat["x_ddot"]
+            + np.array([0.0, 0.0, self.g])
+        )
+        R = _rotation(q)
+        u1 = np.einsum("bi,bi->b", f_des, R[:, :, 2])
+        b3 = f_des / np.linalg.norm(f_des, axis=1, keepdims=True)
+        yaw = flat["yaw"]
+        c1 = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        b2 = np.cross(b3, c1)
+        b2 = b2 / np.linalg.norm(b2, axis=1, keepdims=True)
+        b1 = np.cross(b2, b3)
+        R_des = np.stack([b1, b2, b3], axis=2)  # columns b1, b2, b3
+        S = 0.5 * (np.einsum("bji,bjk->bik", R_des, R) - np.einsum("bji,bjk->bik", R, R_des))
+        att_err = np.stack([-S[:, 1, 2], S[:, 0, 2], -S[:, 0, 1]], axis=1)
+        w_err = w - np.array([0.0, 0.0, flat["yaw_dot"]])
+        Iw = w @ self.ctrl_inertia.T
+        u2 = (-self.kp_att * att_err - self.kd_att * w_err) @ self.ctrl_inertia.T + np.cross(w, Iw)
+        TM = np.concatenate([u1[:, None], u2], axis=1)
+        thrusts = TM @ self.tm_to_f.T
+        speeds = thrusts / self.ctrl_k_eta
+        return np.asarray(np.sign(speeds) * np.sqrt(np.abs(speeds)), dtype=float)
+
+    # ------------------------------------------------------------------ dynamics
+
+    def derivative(self, s: FloatArray, cmd: FloatArray) -> FloatArray:
+        """Multirotor._s_dot_fn over the batch: s (B, 20) = x, v, q, w, wind, rotor speeds."""
+        v, q, w, wind, rotor = s[:, 3:6], s[:, 6:10], s[:, 10:13], s[:, 13:16], s[:, 16:20]
+        R = _rotation(q)
+        out = np.zeros_like(s)
+        out[:, 0:3] = v
+        q0, q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+        wx, wy, wz = w[:, 0], w[:, 1], w[:, 2]
+        # quat_dot = 0.5 G^T ω with rotorpy's G (Graf).
+        out[:, 6] = 0.5 * (q3 * wx - q2 * wy + q1 * wz)
+        out[:, 7] = 0.5 * (q2 * wx + q3 * wy - q0 * wz)
+        out[:, 8] = 0.5 * (-q1 * wx + q0 * wy + q3 * wz)
+        out[:, 9] = 0.5 * (-q0 * wx - q1 * wy - q2 * wz)
+        airspeed = np.einsum("bji,bj->bi", R, v - wind)  # body frame
+        # Local airspeed at each rotor: airspeed + ω × r_k, shape (B, 4, 3).
+        local = airspeed[:, None, :] + np.cross(w[:, None, :], self.rotors[None, :, :])
+        force = np.zeros((s.shape[0], 4, 3))
+        force[:, :, 2] = self.k_eta * rotor**2
+        moment_extra = np.zeros((s.shape[0], 3))
+        if self.aero:
+            speed = np.linalg.norm(airspeed, axis=1, keepdims=True)
+            drag = -speed * self.drag * airspeed
+            force += -rotor[:, :, None] * self.rotor_drag * local
+            flap = np.stack([local[:, :, 1], -local[:, :, 0], np.zeros_like(rotor)], axis=2)
+            moment_extra += np.sum(-self.k_flap * rotor[:, :, None] * flap, axis=1)
+            force[:, :, 2] += self.k_h * (local[:, :, 0] ** 2 + local[:, :, 1] ** 2)
+        else:
+            drag = np.zeros_like(airspeed)
+        moment = np.sum(np.cross(self.rotors[None, :, :], force), axis=1)
+        moment[:, 2] += np.sum(self.rotor_dir * self.k_m * rotor**2, axis=1)
+        moment += moment_extra
+        total_body = np.sum(force, axis=1) + drag
+        total = np.einsum("bij,bj->bi", R, total_body)
+        out[:, 3:6] = (total + np.array([0.0, 0.0, -self.mass * self.g])) / self.mass
+        Iw = w @ self.inertia.T
+        out[:, 10:13] = (moment - np.cross(w, Iw)) @ self.inv_inertia.T
+        out[:, 16:20] = (cmd - rotor) / self.tau_m
+        return out
+
+
+def fly_batch(
+    vehicle: Vehicle, flat: FlatOutputs, winds: list[Any]
+) -> tuple[list[str], FloatArray, FloatArray, FloatArray]:
+    """Fly one reference under ``len(winds)`` winds at once (see the module docstring).
+
+    Returns per-flight statuses and p, v (B, n, 3), q (B, n, 4).
+    """
+    from stlmission.fly.flight import DIVERGED_M, _substeps
+
+    quad = BatchedQuadrotor(vehicle)
+    B, n = len(winds), flat.t.shape[0]
+    s = np.zeros((B, 20))
+    s[:, 0:3] = flat.p[0]
+    s[:, 3:6] = flat.v[0]
+    s[:, 9] = 1.0
+    s[:, 16:20] = vehicle.hover_rotor_speed
+    p, v, q = np.empty((B, n, 3)), np.empty((B, n, 3)), np.empty((B, n, 4))
+    status = ["complete"] * B
+    alive = np.ones(B, dtype=bool)
+    substeps = _substeps(float(flat.t[1] - flat.t[0]) if n > 1 else 1.0, vehicle)
+    for i in range(n):
+        live = alive.copy()
+        p[live, i], v[live, i], q[live, i] = s[live, 0:3], s[live, 3:6], s[live, 6:10]
+        finite = np.isfinite(s[:, :13]).all(axis=1)
+        far = np.linalg.norm(s[:, 0:3] - flat.p[i], axis=1) > DIVERGED_M
+        for b in np.flatnonzero(alive & (~finite | far)):
+            status[b] = f"diverged at t = {flat.t[i]:.2f} s"
+            alive[b] = False
+            good = i - 1 if i > 0 else 0
+            p[b, i:], v[b, i:], q[b, i:] = p[b, good], v[b, good], q[b, good]
+            s[b] = np.nan_to_num(s[b])  # no longer recorded; keep the batch's arithmetic finite
+            s[b, 6:10] = (0.0, 0.0, 0.0, 1.0)
+        if i == n - 1 or not alive.any():
+            break
+        h = float(flat.t[i + 1] - flat.t[i])
+        for k in range(B):  # every wind advances every step, flown or not
+            s[k, 13:16] = winds[k].update(float(flat.t[i]), s[k, 0:3])
+        ref = flat.at(i)
+        cmd = quad.command(s[:, 0:3], s[:, 3:6], s[:, 6:10], s[:, 10:13], ref)
+        cmd = np.clip(cmd, quad.speed_min, quad.speed_max)
+        dt = h / substeps
+        for _ in range(substeps):
+            k1 = quad.derivative(s, cmd)
+            k2 = quad.derivative(s + 0.5 * dt * k1, cmd)
+            k3 = quad.derivative(s + 0.5 * dt * k2, cmd)
+            k4 = quad.derivative(s + dt * k3, cmd)
+            s = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        s[:, 6:10] /= np.linalg.norm(s[:, 6:10], axis=1, keepdims=True)
+        s[:, 16:20] = np.clip(s[:, 16:20], quad.speed_min, quad.speed_max)
+    return status, p, v, q
+
+
+def fly_plan_seeds(
+    plan: Plan, vehicle: Vehicle, options: FlightOptions, seeds: list[int]
+) -> list[FlightResult]:
+    """:func:`~stlmission.fly.flight.fly_plan` for every seed in ``seeds`` (the other
+    options fixed), each drone's flights batched; the same results, faster."""
+    import dataclasses
+    import time
+
+    from stlmission.fly.flat import flat_outputs
+    from stlmission.fly.flight import (
+        DroneFlight,
+        _mean_altitude,
+        _tilt_of,
+        _tracking,
+        check_vehicle,
+        flight_result,
+    )
+    from stlmission.fly.wind import wind_models
+    from stlmission.report import fine_samples
+
+    started = time.perf_counter()
+    check_vehicle(plan, vehicle, options.wind, options.rate_hz)
+    t = fine_samples(plan, options.rate_hz).t
+    step = 1.0 / options.rate_hz
+    altitude = _mean_altitude(plan)
+    streams = [wind_models(options.wind, len(plan.drones), altitude, step, seed) for seed in seeds]
+    per_seed: list[list[DroneFlight]] = [[] for _ in seeds]
+    for j, drone in enumerate(plan.drones):
+        flat = flat_outputs(drone.waypoints, t)
+        statuses, p, v, q = fly_batch(vehicle, flat, [winds[j] for winds in streams])
+        for b in range(len(seeds)):
+            error, tracking = _tracking(t, flat.p, p[b])
+            tilt = float(np.max(_tilt_of(q[b])))
+            per_seed[b].append(
+                DroneFlight(
+                    drone.name, statuses[b], t, p[b], v[b], q[b], flat.p, error, tracking, tilt
+                )
+            )
+    elapsed = (time.perf_counter() - started) / max(1, len(seeds))
+    return [
+        flight_result(
+            plan,
+            vehicle,
+            dataclasses.replace(options, seed=seed),
+            tuple(flights),
+            {"total_s": elapsed},
+        )
+        for seed, flights in zip(seeds, per_seed)
+    ]
