@@ -260,14 +260,17 @@ def main() -> None:
             )
     from stlmission.artefacts import load_document
 
-    zeta = float(load_document(plan, "plan").data["robustness_threshold"])
+    plan_data = load_document(plan, "plan").data
+    zeta = float(plan_data["robustness_threshold"])
+    mission = plan_data["scene"]["mission"]["name"]
     cells = _cells(rows, zeta)
     _write_csv(out / "cells.csv", cells)
     _figure(
         cells,
         rows,
         out / "success_vs_wind.png",
-        f"{Path(plan).parent.name}: {args.vehicle}, Dryden gusts, {seeds} seeds a cell",
+        f"{mission}: {args.vehicle}, Dryden gusts towards {args.heading_deg:g}°, "
+        f"{seeds} seeds a cell",
     )
     print(
         f"\n{len(rows)} flights in {time.perf_counter() - started:.0f} s "
