@@ -15,9 +15,9 @@ commands from the state and the flat outputs at :math:`t_i`, and the vehicle is
 integrated over :math:`[t_i, t_{i+1}]` with the command held (zero-order hold, as in
 rotorpy's own ``simulate``). The integrator is rotorpy's vehicle ODE
 (``Multirotor._s_dot_fn``) with classic RK4 on ``ceil(2h/τ_m)`` sub-steps (``rk4``,
-the default: 2–3× faster) or rotorpy's own ``Multirotor.step`` (``rk45``: scipy's
-adaptive RK45 per step); the tests cross-check the two. A drone starts on its first
-waypoint, level, rotors at hover speed. A drone whose position error exceeds
+the default, about 1.7× faster in one run) or rotorpy's own ``Multirotor.step``
+(``rk45``: scipy's adaptive RK45 per step); the tests cross-check the two. A drone
+starts on its first waypoint, level, rotors at hover speed. A drone whose position error exceeds
 :data:`DIVERGED_M` or whose state stops being finite is stopped there and marked
 ``diverged`` (its remaining samples hold its last state).
 
