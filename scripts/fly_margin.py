@@ -294,10 +294,9 @@ def main() -> None:
         ok = [c["mean_mps"] for c in mine if c["success_rate"] >= 0.95]
         first = min(below) if below else math.inf
         text = f"{first:g} m/s" if below else f"never within {max(means):g} m/s"
-        print(
-            f"gust σ {intensity:g} m/s: success rate below 95 % from mean wind {text} "
-            f"(>= 95 % up to {max([m for m in ok if m < first], default=math.nan):g} m/s)"
-        )
+        held = [m for m in ok if m < first]
+        upto = f">= 95 % up to {max(held):g} m/s" if held else "no lower cell at >= 95 %"
+        print(f"gust σ {intensity:g} m/s: success rate below 95 % from mean wind {text} ({upto})")
 
 
 if __name__ == "__main__":
