@@ -179,7 +179,10 @@ def test_cli_flies_a_plan_and_writes_a_valid_flight(tmp_path: Path, cli) -> None
         c["flown_robustness"] for c in data["clauses"] if c["flown_robustness"] is not None
     )
     assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == [
-        "flight_error.png", "flight_paths.png", "flight_robustness.png"]  # fmt: skip
+        "flight_error.png",
+        "flight_paths.png",
+        "flight_robustness.png",
+    ]
     again = tmp_path / "again.json"
     assert cli(*args[:3], str(again), *args[4:]).returncode == 0
     strip = lambda d: {k: v for k, v in d.items() if k != "timings"}  # noqa: E731
@@ -214,3 +217,38 @@ def test_cli_refuses_a_vehicle_too_weak_for_the_limits(tmp_path: Path, cli) -> N
     assert run.returncode == 3
     assert "drone uav1: its acceleration limits need" in run.stderr
     assert "the crazyflie allows 20°" in run.stderr
+
+
+def test_margin_study_quick_mode_writes_its_table(tmp_path: Path) -> None:
+    import csv
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    plan = _write_plan(tmp_path / "plan.json")
+    out = tmp_path / "study"
+    run = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "fly_margin.py"),
+            "--quick",
+            "--plan",
+            str(plan),
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+        env={**os.environ, "MPLBACKEND": "Agg"},
+    )
+    assert run.returncode == 0, run.stderr
+    assert "| mean wind m/s | gust σ m/s | flights |" in run.stdout
+    rows = list(csv.DictReader((out / "flights.csv").read_text().splitlines()))
+    assert len(rows) == 4 and {r["seed"] for r in rows} == {"0", "1"}
+    cells = list(csv.DictReader((out / "cells.csv").read_text().splitlines()))
+    assert [float(c["mean_mps"]) for c in cells] == [0.0, 2.0]
+    assert all(0.0 <= float(c["success_rate"]) <= 1.0 for c in cells)
+    assert (out / "success_vs_wind.png").stat().st_size > 10_000
