@@ -416,7 +416,7 @@ def flight_result(
     from stlmission.report import evaluate_clauses
 
     planned, notes = evaluate_clauses(plan)
-    flown, _ = evaluate_clauses(plan, _flown_trace(plan, flights))
+    flown, _ = evaluate_clauses(plan, trace=_flown_trace(plan, flights))
     clauses = tuple(
         ClauseFlight(
             f.name, f.kind, f.drone, p.robustness, f.robustness, f.satisfied, f.worst_time_s
