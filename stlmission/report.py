@@ -624,14 +624,18 @@ def _profile(node: Formula, signals: dict[Formula, FloatArray], n: int, dt: floa
     return out
 
 
-def evaluate_clauses(plan: Plan, source: str = "plan") -> tuple[ClauseEvaluation, list[str]]:
+def evaluate_clauses(
+    plan: Plan, source: str = "plan", trace: Any = None
+) -> tuple[ClauseEvaluation, list[str]]:
     """Exact robustness of the plan's specification and of each of its top-level clauses.
 
     The specification is rebuilt from the plan's scene
     (:func:`stlmission.certificate.certified_spec`), never taken from the plan's
     editable ``formula``/``regions``, which must agree with it.
 
-    Returns the evaluation and notes (e.g. clauses the spec does not know).
+    On the plan's own trace, or on ``trace`` (an :class:`~stlmission.stl.Trace` of the
+    same drones, e.g. a flown one on the plan's sample grid). Returns the evaluation and
+    notes (e.g. clauses the spec does not know).
 
     Raises
     ------
@@ -648,7 +652,7 @@ def evaluate_clauses(plan: Plan, source: str = "plan") -> tuple[ClauseEvaluation
     spec = certified_spec(plan, source)
     formula = spec.formula
     env = spec.environment
-    trace = plan_trace(plan)
+    trace = plan_trace(plan) if trace is None else trace
     signals = robustness_signals(formula, trace, env)
     labelled, notes = _label_clauses(plan, formula)
     dt = trace.dt
