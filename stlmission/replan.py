@@ -10,8 +10,10 @@ lost, a drone is delayed, an obstacle box appeared, a pylon task was added).
    (they are written in mission time; the simulation checks them on the flown trace).
 2. **Re-allocation** from the current states. Per flying drone :math:`d` the task graph
    of :mod:`stlmission.allocation.graph` is built on the points *start* :math:`s_d`
-   (its current position), the task end points and *home* :math:`h_d`; the MILP of
-   :mod:`stlmission.allocation.milp` (makespan objective) runs on the weights
+   (its current position), the task end points and *home* :math:`h_d`; the allocator
+   of ``stlmission allocate`` (:func:`stlmission.allocation.heuristic.solve_routing`,
+   makespan objective, started from the old plan's remaining order) runs on the
+   schedule's grid-rounded times of the weights
 
    .. math::
 
@@ -27,7 +29,7 @@ lost, a drone is delayed, an obstacle box appeared, a pylon task was added).
    home clause holds it there for the last :math:`T_{hold}` seconds). A task that no
    drone can reach, do and get home from in time is dropped first; then, while a tour
    is late, the task of the latest drone whose removal saves it the most time is
-   dropped and the MILP re-solved. Dropped tasks are reported as impossible; the plan is
+   dropped and the allocator re-run. Dropped tasks are reported as impossible; the plan is
    built for the rest (and marked not satisfied).
 4. **Initial guess**: the allocation's LP (:func:`stlmission.allocation.guess.guess_bounds`)
    on the shifted time axis :math:`t - t_0`, with waypoint 0 fixed to the current state
@@ -59,7 +61,6 @@ Event file (YAML; every field checked, unknown keys are errors)::
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -76,6 +77,7 @@ from stlmission.errors import InfeasibleError, InputError
 
 if TYPE_CHECKING:
     from stlmission.allocation.graph import TaskGraph
+    from stlmission.allocation.heuristic import RoutingProblem
     from stlmission.allocation.schedule import Route
     from stlmission.dynamics import Waypoints
     from stlmission.mission import Drone
@@ -542,17 +544,26 @@ class _Remaining:
             scene_fleet_limits(self.scene), self.points, nodes, tasks, node_task, self.routes
         )
 
-    def weights(self, graph: TaskGraph) -> FloatArray:
-        """Graph weights with the depot split into start (leave) and home (return)."""
-        w = graph.weights.copy()
+    def problem(self, graph: TaskGraph, limit_s: float, stretch: float = 1.0) -> RoutingProblem:
+        """The routing problem on the schedule's times of :meth:`route`: depot = the
+        current position on the way out (after the hold or braking time), the home on
+        the way back; staying idle still means flying home."""
+        from stlmission.allocation.heuristic import RoutingProblem, grid_weights
+
+        flight = graph.flight.copy()
         for d in range(len(self.fleet)):
             h = self.home_points[d]
             for k, node in enumerate(graph.nodes, start=1):
-                w[d, k, 0] = graph.point_times[d, node.exit, h] + graph.ramps[d, k]
-            w[d, 0, 1:] += self.available[d]
-            # Staying idle still means flying home.
-            w[d, 0, 0] = self.available[d] + graph.point_times[d, d, self.home_points[d]]
-        return w
+                flight[d, k, 0] = graph.point_times[d, node.exit, h] + graph.ramps[d, k]
+            flight[d, 0, 0] = graph.point_times[d, d, h]
+        windows = np.concatenate([[0.0], [node.window_s for node in graph.nodes]])
+        return RoutingProblem(
+            grid_weights(flight, windows, self.T, stretch, self.available),
+            np.asarray(graph.node_task, dtype=np.int64),
+            graph.twins(),
+            np.full(len(self.fleet), limit_s),
+            self.T,
+        )
 
     def route(self, graph: TaskGraph, d: int, tour: tuple[int, ...], stretch: float) -> Route:
         """Time drone ``d``'s tour from the replan start (relative seconds)."""
@@ -575,6 +586,7 @@ class _Remaining:
                 stretch,
                 float(graph.ramps[d, prev]),
                 float(graph.ramps[d, local]),
+                d,
             )
             start = ceil_to_grid(leg.arrive_s, self.T)
             visits.append(
@@ -594,6 +606,7 @@ class _Remaining:
             stretch,
             float(graph.ramps[d, prev]),
             0.0,
+            d,
         )
         legs.append(leg)
         flight = float(sum(x.flight_s for x in legs))
@@ -631,79 +644,6 @@ class RemainingAllocation:
     remaining: _Remaining
 
 
-def _tour_cost(w: FloatArray, tour: tuple[int, ...]) -> float:
-    stops = (0, *tour, 0)
-    return float(sum(w[a, b] for a, b in itertools.pairwise(stops)))
-
-
-def _best_insertion(
-    w: FloatArray,
-    tours: list[tuple[int, ...]],
-    options: tuple[int, ...],
-) -> tuple[tuple[float, float], int, tuple[int, ...]]:
-    """Cheapest way to add one task (any of its nodes ``options``) to some tour.
-
-    The score is (makespan, total) of all tours after the insertion, compared
-    lexicographically, so the fleet's latest return decides and total time breaks ties.
-    """
-    costs = [_tour_cost(w[d], t) for d, t in enumerate(tours)]
-    best: tuple[tuple[float, float], int, tuple[int, ...]] | None = None
-    for d, tour in enumerate(tours):
-        others = max((c for e, c in enumerate(costs) if e != d), default=0.0)
-        rest = sum(costs) - costs[d]
-        for node in options:
-            for k in range(len(tour) + 1):
-                candidate = (*tour[:k], node, *tour[k:])
-                c = _tour_cost(w[d], candidate)
-                score = (max(others, c), rest + c)
-                if best is None or score < best[0]:
-                    best = (score, d, candidate)
-    assert best is not None
-    return best
-
-
-def insertion_tours(
-    w: FloatArray, seeds: list[tuple[int, ...]], nodes_of: Mapping[str, tuple[int, ...]]
-) -> list[tuple[int, ...]]:
-    """Tours covering every task of ``nodes_of``, built by insertion and improved.
-
-    ``seeds`` are the drones' tours to start from (the old plan's remaining order, kept
-    as long as nothing better is found); each task not in them is inserted where it
-    raises (makespan, total) least, the task with the largest best cost first. Then
-    every task in turn is taken out and re-inserted at its best place while that
-    improves the score (at most 50 passes). Deterministic: ties go to the first
-    drone, position and node in order.
-    """
-
-    def score(tours: list[tuple[int, ...]]) -> tuple[float, float]:
-        costs = [_tour_cost(w[d], t) for d, t in enumerate(tours)]
-        return (max(costs), sum(costs))
-
-    tours = [tuple(t) for t in seeds]
-    placed = {n for t in tours for n in t}
-    missing = [task for task, nodes in nodes_of.items() if not placed & set(nodes)]
-    while missing:
-        picks = [(_best_insertion(w, tours, nodes_of[task]), task) for task in missing]
-        (_, d, tour), task = max(picks, key=lambda x: (x[0][0], [-ord(c) for c in x[1]]))
-        tours[d] = tour
-        missing.remove(task)
-    current = score(tours)
-    for _ in range(50):
-        improved = False
-        for nodes in nodes_of.values():
-            without = [tuple(n for n in t if n not in nodes) for t in tours]
-            _, d, tour = _best_insertion(w, without, nodes)
-            trial = list(without)
-            trial[d] = tour
-            if score(trial) < (current[0] - 1e-9, math.inf) or (
-                abs(score(trial)[0] - current[0]) <= 1e-9 and score(trial)[1] < current[1] - 1e-9
-            ):
-                tours, current, improved = trial, score(trial), True
-        if not improved:
-            break
-    return tours
-
-
 def allocate_remaining(
     scene: Scene,
     event: Event,
@@ -714,6 +654,8 @@ def allocate_remaining(
     ``previous`` are the old plan's windows: each drone's remaining tasks in their old
     order (and direction) seed its tour.
     """
+    from stlmission.allocation.heuristic import solve_routing
+
     mission = scene.mission
     t0 = event.time_s
     deadline = mission.horizon_s - mission.home_hold_s
@@ -724,7 +666,8 @@ def allocate_remaining(
     D = len(rem.fleet)
     # Tasks that no drone can do on its own and still be home in time.
     graph = rem.graph(keep)
-    w = rem.weights(graph)
+    problem = rem.problem(graph, limit)
+    w = problem.weights
     need: dict[str, float] = {}
     for k, node in enumerate(graph.nodes, start=1):
         alone = min(float(w[d, 0, k] + w[d, k, 0]) for d in range(D))
@@ -738,7 +681,7 @@ def allocate_remaining(
             )
     while True:
         graph = rem.graph(keep)
-        w = rem.weights(graph)
+        problem = rem.problem(graph, limit)
         nodes_of: dict[str, tuple[int, ...]] = {}
         for k, node in enumerate(graph.nodes, start=1):
             nodes_of[node.task] = (*nodes_of.get(node.task, ()), k)
@@ -752,7 +695,8 @@ def allocate_remaining(
                     if graph.nodes[k - 1].reversed == window.reversed:
                         seed.append(k)
             seeds.append(tuple(seed))
-        tours = insertion_tours(w, seeds, nodes_of)
+        # The allocator of `stlmission allocate`, from the old plan's remaining order.
+        tours = solve_routing(problem, start=seeds).tours
         routes = [rem.route(graph, d, tours[d], 1.0) for d in range(D)]
         late = [d for d in range(D) if routes[d].return_s > limit + 1e-9]
         if not late:
@@ -762,7 +706,7 @@ def allocate_remaining(
         best_task, best_return = "", math.inf
         for k in range(len(tours[d])):
             shorter = tours[d][:k] + tours[d][k + 1 :]
-            back = rem.route(graph, d, shorter, 1.0).return_s
+            back = problem.tour_cost(d, shorter)
             if back < best_return:
                 best_task, best_return = graph.nodes[tours[d][k] - 1].task, back
         keep.discard(best_task)
@@ -977,7 +921,7 @@ def replan(
         ],
         "stretch_factor": stretch,
         "allocation": {
-            "method": "insertion",
+            "method": "pyvrp",
             "routes": [
                 {
                     "drone": r.drone,

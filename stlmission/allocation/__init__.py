@@ -6,27 +6,34 @@ Pipeline of :func:`allocate`:
 1. :mod:`~stlmission.allocation.graph` — task graph (a depot per drone, one node per
    pylon target, two per blade scan), collision-free routes around the obstacle boxes
    and per-drone edge weights :math:`w_{ij|d}` = flight time + the task's window.
-2. :mod:`~stlmission.allocation.milp` — the seed paper's MILP (4) with a makespan
-   objective, optional endurance, default subtour repair or exact lazy cuts (the full
-   formulation is written out there).
-3. :mod:`~stlmission.allocation.schedule` — task windows on the segment grid; every
-   drone must be home by the horizon (and within its endurance).
-4. :mod:`~stlmission.allocation.guess` — an LP per drone: waypoints over the whole
+2. :mod:`~stlmission.allocation.problem` — the routing problem on the schedule's own
+   grid-rounded times, each drone limited by min(endurance, horizon); what is provably
+   infeasible (exit 3) is decided there, from bounds, never from a solver giving up.
+3. :mod:`~stlmission.allocation.heuristic` — the default allocator: PyVRP's iterated
+   local search with a fixed seed and iteration budgets, min–max makespan by a descent
+   on the common duration limit. Deterministic on any machine.
+4. :mod:`~stlmission.allocation.milp` — ``--exact`` only: the seed paper's MILP (4)
+   with lazy subtour cuts, warm-started from the heuristic's tours, for a proof of
+   optimality (small instances) or a lower bound (the gap reported in allocation.json).
+5. :mod:`~stlmission.allocation.schedule` — task windows on the segment grid.
+6. :mod:`~stlmission.allocation.guess` — an LP per drone: waypoints over the whole
    horizon under the exact motion-primitive limits, inside the task regions during
    their windows. If an LP is infeasible, the flight times are stretched by
-   ``STRETCH`` and the schedule rebuilt, up to ``MAX_STRETCHES`` times.
-5. :mod:`~stlmission.allocation.result` — the frozen :class:`Allocation` and the
+   ``STRETCH`` and the schedule rebuilt, up to ``MAX_STRETCHES`` times; when the
+   stretched tours no longer fit a drone's limit, they are re-allocated on the
+   stretched times first.
+7. :mod:`~stlmission.allocation.result` — the frozen :class:`Allocation` and the
    layout of ``allocation.json``.
 
 Work sharing: minimising the total flight time alone gives every task to the fastest
 drone (nothing in the model rewards parallelism). The default objective is therefore
-``makespan`` (the latest return), which balances the fleet; ``total`` adds each drone's
-deadline :math:`T_N` (and endurance) as a constraint, which is then the only reason to
-share.
+``makespan`` (the latest return), which balances the fleet; under ``total`` each
+drone's limit (horizon :math:`T_N`, endurance) is then the only reason to share.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import TYPE_CHECKING
 
@@ -34,6 +41,8 @@ from stlmission.allocation.result import Allocation, InitialGuess, MilpStats
 from stlmission.allocation.schedule import Leg, Route, Visit
 
 if TYPE_CHECKING:
+    from stlmission.allocation.graph import TaskGraph
+    from stlmission.allocation.heuristic import HeuristicSettings, RoutingProblem
     from stlmission.allocation.milp import Backend, Objective
     from stlmission.scene import Scene
 
@@ -61,6 +70,7 @@ def allocate(
     exact: bool = False,
     time_limit_s: float | None = None,
     backend: Backend = "highspy",
+    settings: HeuristicSettings | None = None,
 ) -> Allocation:
     """Allocate the scene's tasks to its fleet and build initial-guess trajectories.
 
@@ -70,116 +80,62 @@ def allocate(
         The extracted inspection problem (``targets.json``).
     objective
         ``"makespan"`` (latest return; shares work) or ``"total"`` (sum of tour times,
-        deadline as a constraint). Default: ``scene.mission.solver.allocation_objective``.
+        the limits as constraints). Default: ``scene.mission.solver.allocation_objective``.
     exact
-        Lazy subtour-elimination cuts until the solution has none (proves optimality of
-        the model); otherwise subtours are repaired by cheapest insertion.
+        After the heuristic, the MILP with lazy subtour cuts, warm-started from its
+        tours: proves optimality when it finishes, else reports its bound.
     time_limit_s
-        Wall-clock limit of the MILP (all rounds). Default:
-        ``scene.mission.solver.allocation_time_limit_s``.
+        Wall-clock limit of the MILP (``--exact`` only; the default allocator has an
+        iteration budget). Default: ``scene.mission.solver.allocation_time_limit_s``.
     backend
-        ``"highspy"`` (default: the sparse model passed to HiGHS directly) or
-        ``"cvxpy"`` (the same model through cvxpy, also solved by HiGHS).
+        MILP backend: ``"highspy"`` (default) or ``"cvxpy"`` (also solved by HiGHS).
+    settings
+        Budget of the default allocator (seed, iterations).
 
     Returns
     -------
     Allocation
+        When the best tours found exceed a drone's limit although that is not proven
+        necessary, they are returned all the same, with the shortfall named in
+        ``notes`` (which drone, by how much).
 
     Raises
     ------
     InfeasibleError
-        A drone cannot be home by ``horizon_s`` (or within its endurance) — the message
-        names the drone and by how much —, a target is unreachable, or no initial guess
-        exists even with the schedule stretched.
+        Provably infeasible: a task no drone can do and be home within its limit, a
+        lower bound beyond the horizon, an unreachable target, the MILP's proof; or no
+        initial guess exists even with the schedule stretched.
     """
     from stlmission.allocation.graph import build_task_graph
-    from stlmission.allocation.guess import GuessInfeasible, solve_guess
-    from stlmission.allocation.milp import solve_allocation
-    from stlmission.allocation.schedule import build_routes, check_deadlines
-    from stlmission.errors import InfeasibleError
+    from stlmission.allocation.heuristic import lower_bound, solve_routing
+    from stlmission.allocation.problem import check_possible, routing_problem, shortfall_text
 
     began = time.perf_counter()
     mission = scene.mission
     objective = objective or mission.solver.allocation_objective
     limit = time_limit_s if time_limit_s is not None else mission.solver.allocation_time_limit_s
     graph = build_task_graph(scene)
+    problem = routing_problem(scene, graph)
+    check_possible(scene, graph, problem)
     t_graph = time.perf_counter()
-    endurance = [d.endurance_s for d in mission.fleet]
-    common = dict(objective=objective, exact=exact, time_limit_s=limit, backend=backend)
+    found = solve_routing(problem, objective=objective, settings=settings)
+    tours = found.tours
     notes: list[str] = []
-    try:
-        outcome = solve_allocation(
-            graph.weights,
-            graph.node_task,
-            graph.twins(),
-            endurance_s=endurance,
-            deadline_s=mission.horizon_s if objective == "total" else None,
-            **common,  # type: ignore[arg-type]
-        )
-    except InfeasibleError:
-        if objective != "total":
-            raise
-        # Without the deadline the MILP is feasible; the schedule check below then says
-        # which drone misses it and by how much.
-        outcome = solve_allocation(
-            graph.weights,
-            graph.node_task,
-            graph.twins(),
-            endurance_s=endurance,
-            **common,  # type: ignore[arg-type]
-        )
+    bound = lower_bound(problem)
+    stats = _heuristic_stats(problem, tours, objective, bound, found.runs, backend)
+    if exact:
+        stats, tours = _exact(problem, tours, objective, limit, backend, notes)
     t_milp = time.perf_counter()
-    if outcome.subtours_repaired:
+    routes, guesses, stretch, tours = _guesses(scene, graph, problem, tours, objective, notes)
+    short = shortfall_text(scene, routing_problem(scene, graph, stretch), tours)
+    if short:
         notes.append(
-            f"{outcome.subtours_repaired} subtours of the MILP solution were spliced into "
-            "their drone's depot tour by cheapest insertion"
+            "no allocation found within every drone's limit (not proven impossible): " + short
         )
-    if outcome.relocations:
-        notes.append(f"{outcome.relocations} tasks relocated by the local search after the repair")
-    if not outcome.proven_optimal:
-        notes.append(f"MILP not proven optimal (status {outcome.status}, gap {outcome.gap:.3g})")
-    routes = build_routes(scene, graph, outcome.tours)
-    check_deadlines(scene, routes)
-    stretch = 1.0
-    reason = ""
-    for attempt in range(MAX_STRETCHES + 1):
-        try:
-            guesses = tuple(
-                InitialGuess(drone.name, solve_guess(scene, drone, route))
-                for drone, route in zip(mission.fleet, routes)
-            )
-            break
-        except GuessInfeasible as exc:
-            reason = str(exc)
-            failed = exc
-        if attempt == MAX_STRETCHES:
-            raise InfeasibleError(
-                f"no initial-guess trajectory fits the schedule even stretched x{stretch:.3g}: "
-                f"{failed}"
-            )
-        candidate = build_routes(scene, graph, outcome.tours, stretch * STRETCH)
-        if max(r.return_s for r in candidate) > mission.horizon_s + 1e-9:
-            raise InfeasibleError(
-                f"no initial-guess trajectory fits the schedule ({reason}) and stretching it "
-                f"x{stretch * STRETCH:.3g} would end after horizon_s = {mission.horizon_s:g} s"
-            )
-        notes.append(f"initial-guess LP infeasible at stretch x{stretch:.3g} ({reason}); retried")
-        stretch *= STRETCH
-        routes = candidate
     t_guess = time.perf_counter()
-    stats = MilpStats(
-        status=outcome.status,
-        proven_optimal=outcome.proven_optimal,
-        objective_value=outcome.objective_value,
-        model_objective=outcome.model_objective,
-        bound=outcome.bound if _finite(outcome.bound) else None,
-        gap=outcome.gap if _finite(outcome.gap) else None,
-        subtours_repaired=outcome.subtours_repaired,
-        relocations=outcome.relocations,
-        cuts_added=outcome.cuts_added,
-        solves=outcome.solves,
-        backend=backend,
-    )
+    value = _value(problem, tours, objective)
+    lower = max(stats.bound if stats.bound is not None else -math.inf, bound)
+    lower = min(lower, value)
     return Allocation(
         scene=scene,
         objective=objective,
@@ -195,10 +151,162 @@ def allocate(
             "guess_s": t_guess - t_milp,
             "total_s": t_guess - began,
         },
+        lower_bound_s=lower,
+        gap=max(0.0, (value - lower) / value) if value > 0 else 0.0,
+        allocator={
+            "method": "pyvrp+milp" if exact else "pyvrp",
+            "seed": (settings or _default_settings()).seed,
+            "runs": found.runs,
+            "iterations": found.iterations,
+        },
+    )
+
+
+def _default_settings() -> HeuristicSettings:
+    from stlmission.allocation.heuristic import HeuristicSettings
+
+    return HeuristicSettings()
+
+
+def _value(problem: RoutingProblem, tours: tuple[tuple[int, ...], ...], objective: str) -> float:
+    costs = problem.costs(tours)
+    return float(sum(costs)) if objective == "total" else float(max(costs, default=0.0))
+
+
+def _heuristic_stats(
+    problem: RoutingProblem,
+    tours: tuple[tuple[int, ...], ...],
+    objective: str,
+    bound: float,
+    runs: int,
+    backend: str,
+) -> MilpStats:
+    """The ``milp`` section in default mode: no MILP is solved; status "heuristic"."""
+    from stlmission.allocation.milp import objective_of
+
+    value = objective_of(problem.weights, tours, objective)  # type: ignore[arg-type]
+    return MilpStats(
+        status="heuristic",
+        proven_optimal=False,
+        objective_value=value,
+        model_objective=value,
+        bound=bound,
+        gap=max(0.0, (value - bound) / value) if value > 0 else 0.0,
+        subtours_repaired=0,
+        relocations=0,
+        cuts_added=0,
+        solves=max(runs, 1),
+        backend=backend,
+    )
+
+
+def _exact(
+    problem: RoutingProblem,
+    tours: tuple[tuple[int, ...], ...],
+    objective: str,
+    limit: float,
+    backend: Backend,
+    notes: list[str],
+) -> tuple[MilpStats, tuple[tuple[int, ...], ...]]:
+    """The MILP with lazy cuts on the schedule's times, warm-started from ``tours``
+    (HiGHS starts from them, so a time limit returns them or better, never nothing)."""
+    from stlmission.allocation.milp import solve_allocation
+    from stlmission.allocation.problem import makespan_bound_from_milp
+
+    limits = [float(x) if math.isfinite(x) else None for x in problem.limit_s]
+    outcome = solve_allocation(
+        problem.weights,
+        problem.node_task,
+        problem.twins,
+        objective=objective,  # type: ignore[arg-type]
+        exact=True,
+        time_limit_s=limit,
+        endurance_s=limits,
+        backend=backend,
+        start_tours=tours,
+    )
+    if not outcome.proven_optimal:
+        notes.append(
+            f"MILP not proven optimal within {limit:g} s (status {outcome.status}); "
+            "the best tours found are kept and its bound reported"
+        )
+    bound = outcome.bound
+    if objective == "makespan":
+        bound = makespan_bound_from_milp(bound, problem.drones)
+    step = problem.step_s
+    # Tour times are multiples of the grid step, so the bound rounds up to it.
+    bound = step * math.ceil(bound / step - 1e-6) if math.isfinite(bound) else bound
+    stats = MilpStats(
+        status=outcome.status,
+        proven_optimal=outcome.proven_optimal,
+        objective_value=outcome.objective_value,
+        model_objective=outcome.model_objective,
+        bound=bound if _finite(bound) else None,
+        gap=outcome.gap if _finite(outcome.gap) else None,
+        subtours_repaired=outcome.subtours_repaired,
+        relocations=outcome.relocations,
+        cuts_added=outcome.cuts_added,
+        solves=outcome.solves,
+        backend=backend,
+    )
+    candidate = outcome.tours
+    better = _value(problem, candidate, objective) < _value(problem, tours, objective) - 1e-9
+    if better and not any(problem.shortfall(candidate)):
+        tours = candidate
+    return stats, tours
+
+
+def _guesses(
+    scene: Scene,
+    graph: TaskGraph,
+    problem: RoutingProblem,
+    tours: tuple[tuple[int, ...], ...],
+    objective: str,
+    notes: list[str],
+) -> tuple[tuple[Route, ...], tuple[InitialGuess, ...], float, tuple[tuple[int, ...], ...]]:
+    """Initial guesses, stretching the schedule (and re-allocating on the stretched
+    times when the tours no longer fit a drone's limit) while an LP is infeasible."""
+    from stlmission.allocation.guess import GuessInfeasible, solve_guess
+    from stlmission.allocation.heuristic import solve_routing
+    from stlmission.allocation.problem import routing_problem, shortfall_text
+    from stlmission.allocation.schedule import build_routes
+    from stlmission.errors import InfeasibleError
+
+    mission = scene.mission
+    stretch = 1.0
+    routes = build_routes(scene, graph, tours)
+    for attempt in range(MAX_STRETCHES + 1):
+        try:
+            guesses = tuple(
+                InitialGuess(drone.name, solve_guess(scene, drone, route))
+                for drone, route in zip(mission.fleet, routes)
+            )
+            return routes, guesses, stretch, tours
+        except GuessInfeasible as exc:
+            failed = exc
+        if attempt == MAX_STRETCHES:
+            break
+        stretched = routing_problem(scene, graph, stretch * STRETCH)
+        fits = shortfall_text(scene, problem, tours) is not None or (
+            shortfall_text(scene, stretched, tours) is None
+        )
+        if not fits:
+            again = solve_routing(stretched, objective=objective, start=tours)
+            if shortfall_text(scene, stretched, again.tours) is not None:
+                raise InfeasibleError(
+                    f"no initial-guess trajectory fits the schedule ({failed}) and "
+                    f"stretched x{stretch * STRETCH:.3g} the tours no longer fit: "
+                    f"{shortfall_text(scene, stretched, again.tours)}"
+                )
+            tours = again.tours
+            notes.append(f"tours re-allocated on the times stretched x{stretch * STRETCH:.3g}")
+        notes.append(f"initial-guess LP infeasible at stretch x{stretch:.3g} ({failed}); retried")
+        stretch *= STRETCH
+        routes = build_routes(scene, graph, tours, stretch)
+    raise InfeasibleError(
+        f"no initial-guess trajectory fits the schedule even stretched x{stretch:.3g}: {failed}"
     )
 
 
 def _finite(value: float) -> bool:
-    import math
-
     return math.isfinite(value)

@@ -31,6 +31,16 @@ the *waypoint-level* acceleration (:data:`~stlmission.dynamics.VELOCITY_STEP_FAC
 times :math:`a_{max}`), so it is an achievable duration for the primitives, not the
 optimistic lower bound ``rest_to_rest_time_s``.
 
+Metric times. Rest-to-rest timing at via-points breaks the triangle inequality (up to
+4 s on a turbine): flying to another task's point, stopping there and going on can be
+quicker than the direct route with its bends. So :math:`\tau_d` is then replaced by the
+*shortest path over the points* (Floyd–Warshall per drone on the route times), and that
+drone's route becomes the chain of routes through the intermediate points (each a
+via-point at rest, so the schedule's timing of the polyline is exactly the shortest-path
+time, and every piece is collision-free). The resulting :math:`\tau_d` obey the
+triangle inequality; the task weights then too, up to a scan's sweep being timed as a
+window rather than a rest-to-rest flight.
+
 Routing around the structure
 ----------------------------
 Obstacle boxes are already inflated by the mission's obstacle margin. A segment
@@ -50,6 +60,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import Literal
 
 import numpy as np
@@ -101,7 +112,11 @@ class TaskGraph:
         ``routes[a][b]`` is the (m, 3) array of via-points from point ``a`` to ``b``
         (empty for a straight leg).
     point_times
-        (D, P, P) flight time of drone ``d`` from point ``a`` to ``b`` along the route.
+        (D, P, P) flight time of drone ``d`` from point ``a`` to ``b`` along its route
+        (shortest paths over the points: a metric).
+    shortcuts
+        Per drone, ``{(a, b): via-points}`` where its route from ``a`` to ``b`` is a chain
+        through other points (the metric closure), overriding ``routes[a][b]``.
     weights
         (D, n+1, n+1) edge weights :math:`w_{ij|d}` over the local nodes (0 = depot);
         ``weights[d, 0, 0] = 0`` is the "stay home" self-loop.
@@ -121,6 +136,7 @@ class TaskGraph:
     weights: FloatArray
     flight: FloatArray
     ramps: FloatArray
+    shortcuts: tuple[dict[tuple[int, int], FloatArray], ...] = ()
 
     @property
     def drones(self) -> int:
@@ -324,9 +340,42 @@ def leg_times(deltas: FloatArray, max_velocity: FloatArray, max_accel: FloatArra
     return np.where(dist > 0, t, 0.0)
 
 
-def route_polyline(graph: TaskGraph, a: int, b: int) -> FloatArray:
-    """The route from point ``a`` to ``b`` as a polyline including both ends."""
-    return np.vstack([graph.points[a], graph.routes[a][b], graph.points[b]])
+def route_polyline(graph: TaskGraph, a: int, b: int, drone: int | None = None) -> FloatArray:
+    """Drone ``drone``'s route from point ``a`` to ``b`` as a polyline including both ends
+    (without a drone: the shortest geometric route, before the metric closure)."""
+    via = graph.routes[a][b]
+    if drone is not None and drone < len(graph.shortcuts):
+        via = graph.shortcuts[drone].get((a, b), via)
+    return np.vstack([graph.points[a], via, graph.points[b]])
+
+
+def metric_closure(
+    point_times: FloatArray, points: FloatArray, routes: tuple[tuple[FloatArray, ...], ...]
+) -> tuple[FloatArray, tuple[dict[tuple[int, int], FloatArray], ...]]:
+    """Shortest paths over the points per drone, and the chained routes that realise
+    them where they beat the direct route (see the module docs, "Metric times")."""
+    from scipy.sparse.csgraph import floyd_warshall
+
+    out = point_times.copy()
+    shortcuts: list[dict[tuple[int, int], FloatArray]] = []
+    for d in range(point_times.shape[0]):
+        dist, pred = floyd_warshall(point_times[d], directed=True, return_predecessors=True)
+        better = dist < point_times[d] - 1e-9
+        chains: dict[tuple[int, int], FloatArray] = {}
+        for a, b in zip(*np.nonzero(better)):
+            path = [int(b)]
+            while path[-1] != a:
+                path.append(int(pred[a, path[-1]]))
+            path.reverse()
+            pieces = []
+            for u, v in pairwise(path):
+                pieces.append(routes[u][v])
+                if v != b:
+                    pieces.append(points[v][None, :])
+            chains[(int(a), int(b))] = np.vstack(pieces)
+        out[d] = np.where(better, dist, point_times[d])
+        shortcuts.append(chains)
+    return out, tuple(shortcuts)
 
 
 def polyline_times(poly: FloatArray, max_velocity: FloatArray, max_accel: FloatArray) -> FloatArray:
@@ -454,6 +503,7 @@ def graph_from_routes(
         for d, (vmax, amax) in enumerate(limits):
             t = np.bincount(idx, weights=leg_times(seg, vmax, amax), minlength=n_points**2)
             point_times[d] = t.reshape(n_points, n_points)
+    point_times, shortcuts = metric_closure(point_times, np.asarray(points, float), routes)
     n = len(nodes)
     flight = np.zeros((n_drones, n + 1, n + 1))
     window = np.concatenate([[0.0], [node.window_s for node in nodes]])
@@ -473,4 +523,6 @@ def graph_from_routes(
     flight = flight + ramps[:, :, None] + ramps[:, None, :]
     weights = flight + window[None, None, :]
     weights[:, 0, 0] = 0.0
-    return TaskGraph(points, nodes, tasks, node_task, routes, point_times, weights, flight, ramps)
+    return TaskGraph(
+        points, nodes, tasks, node_task, routes, point_times, weights, flight, ramps, shortcuts
+    )

@@ -18,8 +18,8 @@ plus the window of :math:`j`, see :mod:`stlmission.allocation.graph`):
     \text{s.t.}\;
     & \textstyle\sum_i z_{ij|d} = \sum_k z_{jk|d} && \forall d, j \ge 1
         \;\text{(flow conservation)} \\
-    & \textstyle\sum_d \sum_{j\in\mathcal N(t)} \sum_i z_{ij|d} \ge 1 && \forall t
-        \;\text{(coverage: either direction of a scan)} \\
+    & \textstyle\sum_d \sum_{j\in\mathcal N(t)} \sum_i z_{ij|d} = 1 && \forall t
+        \;\text{(coverage: exactly once, either direction of a scan)} \\
     & \textstyle\sum_{j\in\mathcal N(t)} \sum_i z_{ij|d} \le 1 && \forall d, t
         \;\text{(a drone does a task at most once)} \\
     & \textstyle\sum_j z_{0j|d} = 1,\; \sum_i z_{i0|d} = 1 && \forall d
@@ -245,8 +245,10 @@ def _build(
     mask = task_of_head >= 0
     for d in range(drones):
         add(row + task_of_head[mask], d * n_arcs + arc_idx[mask], np.ones(int(mask.sum())))
+    # Exactly once ("= 1", not the seed's ">= 1"): with ">= 1" a solution stopped early
+    # can give a task to two drones, and relocation then puts the copies side by side.
     lo += [1.0] * n_tasks
-    hi += [math.inf] * n_tasks
+    hi += [1.0] * n_tasks
     row += n_tasks
     for d in range(drones):
         tour = costs[d]
@@ -602,6 +604,21 @@ def _encode(
     return x
 
 
+def _known_tours(
+    weights: FloatArray,
+    node_task: IntArray,
+    twins: IntArray,
+    start_tours: Sequence[Sequence[int]] | None,
+) -> list[list[int]]:
+    from stlmission.allocation.heuristic import RoutingProblem, insertion_start
+
+    if start_tours is not None:
+        return [list(t) for t in start_tours]
+    drones = weights.shape[0]
+    problem = RoutingProblem(weights, node_task, twins, np.full(drones, math.inf), 1.0)
+    return insertion_start(problem)
+
+
 def solve_allocation(
     weights: FloatArray,
     node_task: IntArray,
@@ -614,6 +631,7 @@ def solve_allocation(
     deadline_s: float | None = None,
     backend: Backend = "highspy",
     improve: bool = True,
+    start_tours: Sequence[Sequence[int]] | None = None,
 ) -> MilpOutcome:
     """Solve the allocation MILP on the weights ``(D, n+1, n+1)`` (see module docs).
 
@@ -635,11 +653,16 @@ def solve_allocation(
     backend
         ``"highspy"`` builds the sparse model once and adds cuts in place; ``"cvxpy"``
         builds the same model through cvxpy (re-built every round).
+    start_tours
+        A known solution (every task once), passed to HiGHS as its first incumbent and
+        returned when the solver finds nothing better within its limits. Without it, the
+        makespan-aware insertion of :func:`~stlmission.allocation.heuristic.
+        insertion_start` is used, so a time or node limit never means "no solution".
 
     Raises
     ------
     InfeasibleError
-        The model has no solution (endurance or deadline limits too tight).
+        HiGHS proved the model infeasible (endurance or deadline limits too tight).
     """
     from stlmission.errors import InfeasibleError
 
@@ -656,10 +679,11 @@ def solve_allocation(
     solver = _Solver(model, backend)
     if objective == "makespan" and not exact:
         solver.node_limit = DEFAULT_MAKESPAN_NODES
-    start: FloatArray | None = None
+    known = _known_tours(weights, node_task, twins, start_tours)
+    start: FloatArray | None = _encode(model, known, weights, objective)
     cuts = solves = repaired_total = relocations = 0
-    best_tours: list[list[int]] | None = None
-    best_value = math.inf
+    best_tours: list[list[int]] | None = known
+    best_value = objective_of(weights, known, objective)
     status, model_obj, bound = "unknown", math.nan, -math.inf
     proven = False
     n_arcs = len(model.tails)
@@ -682,10 +706,9 @@ def solve_allocation(
                     "no allocation satisfies the limits: a drone's tour would exceed its "
                     "endurance_s" + (" or the deadline horizon_s" if deadline_s else "")
                 )
-            raise InfeasibleError(
-                f"the allocation MILP found no solution within {time_limit_s:g} s "
-                f"(HiGHS status {status}); raise solver.allocation_time_limit_s"
-            )
+            # A limit hit before HiGHS found anything: the known tours stand.
+            status = "time_limit" if status == "optimal" else status
+            break
         tours, subs, repaired = _repair(model, x, weights, twins)
         if improve and not (exact and status == "optimal" and not any(subs)):
             tours, moved = improve_tours(weights, tours, twins, objective)

@@ -17,9 +17,16 @@ Layout of the body (all times in seconds, positions in metres)::
     stretch_factor  >= 1, factor applied to the flight times for the initial guess
     notes           [str]
     timings         {graph_s, milp_s, guess_s, total_s}: the only wall-clock times
+    lower_bound_s   (1.1) lower bound of the objective (makespan or total), in seconds
+    gap             (1.1) (objective - lower_bound_s) / objective of the routes
+    allocator       (1.1) {method: "pyvrp" | "pyvrp+milp", seed, runs, iterations}
 
-Everything but ``timings`` is deterministic for given inputs (provided the MILP is
-solved to optimality within its time limit).
+In default mode ``milp`` describes the heuristic run (status ``"heuristic"``, ``solves``
+= PyVRP runs, ``bound`` the combinatorial lower bound); no MILP is solved.
+
+Everything but ``timings`` is deterministic for given inputs in default mode (an
+iteration budget, no wall-clock limit); ``--exact`` is deterministic when the MILP
+finishes within its time limit.
 """
 
 from __future__ import annotations
@@ -116,6 +123,9 @@ class Allocation:
     stretch_factor: float
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict)
+    lower_bound_s: float | None = None
+    gap: float | None = None
+    allocator: dict[str, Any] | None = None
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Allocation):
@@ -155,6 +165,11 @@ class Allocation:
             else f"{100 * self.milp.gap:.2f} %"
         )
         proven = "proven optimal" if self.milp.proven_optimal else "not proven optimal"
+        bound = (
+            f"; lower bound {self.lower_bound_s:g} s (gap {100 * (self.gap or 0.0):.1f} %)"
+            if self.lower_bound_s is not None
+            else ""
+        )
         total = self.timings.get("total_s")
         timing = f" in {total:.2f} s" if total is not None else ""
         stretch = (
@@ -169,7 +184,7 @@ class Allocation:
             f"allocation ({self.objective}, {self.mode} mode): makespan {self.makespan_s:g} s; "
             f"tasks per drone: {per}; MILP {self.milp.status}, {proven}, objective "
             f"{self.milp.objective_value:.6g}, gap {gap}{repaired}, "
-            f"{self.milp.cuts_added} cuts{stretch}; done{timing}"
+            f"{self.milp.cuts_added} cuts{stretch}{bound}; done{timing}"
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -184,6 +199,9 @@ class Allocation:
             "stretch_factor": self.stretch_factor,
             "notes": list(self.notes),
             "timings": dict(self.timings),
+            **({} if self.lower_bound_s is None else {"lower_bound_s": self.lower_bound_s}),
+            **({} if self.gap is None else {"gap": self.gap}),
+            **({} if self.allocator is None else {"allocator": dict(self.allocator)}),
         }
 
     @classmethod
@@ -198,4 +216,7 @@ class Allocation:
             stretch_factor=d["stretch_factor"],
             notes=tuple(d["notes"]),
             timings=dict(d.get("timings", {})),
+            lower_bound_s=d.get("lower_bound_s"),
+            gap=d.get("gap"),
+            allocator=d.get("allocator"),
         )

@@ -139,8 +139,9 @@ def timed_leg(
     stretch: float,
     ramp_out: float,
     ramp_in: float,
+    drone: int | None = None,
 ) -> Leg:
-    poly = route_polyline(graph, a, b)
+    poly = route_polyline(graph, a, b, drone)
     times = polyline_times(poly, vmax, amax) + ramp_out
     times[-1] += ramp_in
     times = stretch * times
@@ -178,6 +179,7 @@ def build_routes(
                 stretch,
                 float(graph.ramps[d, prev]),
                 float(graph.ramps[d, local]),
+                d,
             )
             start = ceil_to_grid(leg.arrive_s, step)
             end = start + node.window_s
@@ -195,6 +197,7 @@ def build_routes(
                 stretch,
                 float(graph.ramps[d, prev]),
                 0.0,
+                d,
             )
             legs.append(leg)
             back = ceil_to_grid(leg.arrive_s, step)

@@ -82,7 +82,7 @@ def check_allocation(scene: Scene, alloc: Allocation) -> None:
         for visit, leg in zip(route.visits, route.legs):
             node = graph.nodes[node_of[(visit.task, visit.reversed)] - 1]
             estimate = polyline_times(
-                route_polyline(graph, prev_exit, node.entry),
+                route_polyline(graph, prev_exit, node.entry, d),
                 np.asarray(drone.max_velocity_mps),
                 np.asarray(drone.max_acceleration_mps2),
             )[-1]
@@ -161,11 +161,12 @@ def test_slower_drone_gets_less_work() -> None:
 def test_deadline_too_short(mockup: Scene) -> None:
     short = dataclasses.replace(mockup.mission, horizon_s=20.0)
     scene = dataclasses.replace(mockup, mission=short)
+    # Proven: a task no drone can do and be home within the horizon.
     with pytest.raises(
-        InfeasibleError, match=r"uav\d would return at .* s after the deadline horizon_s = 20 s"
+        InfeasibleError, match=r"task \w+ cannot be done: .*uav\d, .* s needed, horizon_s = 20 s"
     ):
         allocate(scene)
-    with pytest.raises(InfeasibleError, match="after the deadline"):
+    with pytest.raises(InfeasibleError, match="horizon_s = 20 s"):
         allocate(scene, objective="total")
 
 
@@ -230,7 +231,7 @@ def test_cli_infeasible_deadline(mockup: Scene, tmp_path: Path) -> None:
     proc = run_cli("allocate", str(targets), "-o", str(out))
     assert proc.returncode == 3
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("stlmission: error")]
-    assert len(lines) == 1 and "after the deadline horizon_s = 20 s" in lines[0]
+    assert len(lines) == 1 and "horizon_s = 20 s" in lines[0]
     assert not out.exists()
 
 
@@ -275,6 +276,7 @@ def test_hand_made_nrel_scene_routes_clear_obstacles() -> None:
     hi = np.array([o.hi for o in scene.obstacles])
     for a in range(len(graph.points)):
         for b in range(len(graph.points)):
-            if a != b:
-                poly = route_polyline(graph, a, b)
-                assert not segments_hit_boxes(poly[:-1], poly[1:], lo, hi).any()
+            for d in (None, *range(graph.drones)):
+                if a != b:
+                    poly = route_polyline(graph, a, b, d)
+                    assert not segments_hit_boxes(poly[:-1], poly[1:], lo, hi).any()

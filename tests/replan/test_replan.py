@@ -14,7 +14,6 @@ from stlmission.replan import (
     LostDrone,
     NewObstacle,
     NewPylon,
-    insertion_tours,
     replan,
     replan_stage,
 )
@@ -126,14 +125,17 @@ def test_impossible_remainder_is_reported(mock_plan: Any, tmp_path: Any, cli: An
     assert cli("validate", str(out)).returncode == 0
 
 
-def test_insertion_balances_and_keeps_seeds() -> None:
-    # Two identical drones, four tasks of 10 s each at zero distance: two each.
+def test_shared_allocator_balances_from_seeds() -> None:
+    from stlmission.allocation.heuristic import RoutingProblem, solve_routing
+
+    # Two identical drones, four tasks of 10 s each at zero distance: two each, also
+    # when the old plan's order gave one drone a task already.
     w = np.full((2, 5, 5), 10.0)
     w[:, :, 0] = 0.0
-    nodes = {f"t{i}": (i,) for i in range(1, 5)}
-    tours = insertion_tours(w, [(1,), ()], nodes)
+    problem = RoutingProblem(w, np.arange(4), np.full(5, -1), np.full(2, np.inf), 1.0)
+    tours = solve_routing(problem, start=[(1,), ()]).tours
     assert sorted(len(t) for t in tours) == [2, 2]
-    assert 1 in tours[0]
+    assert sorted(k for t in tours for k in t) == [1, 2, 3, 4]
 
 
 @pytest.mark.parametrize("time_s", [0.0, 14.0])
