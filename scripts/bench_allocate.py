@@ -1,31 +1,53 @@
-"""Benchmark of the allocation MILP (not a test).
+"""Benchmark of the default allocator against plain PyVRP and the lower bound (not a test).
 
-Random instances: D drones x n pylon-like point tasks in a turbine-sized box
-(200 x 200 x 160 m) around a tower obstacle, heterogeneous per-axis limits, 10 s dwell.
-For each instance and objective (total, makespan) it reports the MILP wall time (median
-of ``--repeats`` runs) and the gap, in default mode and - where it is worth trying -
-exact mode, and compares the min-sum objective with PyVRP's (heterogeneous fleet as
-vehicle types, each with its own duration matrix; PyVRP is optional: pip install pyvrp).
+Every instance is the allocator's own routing problem (per-drone grid-rounded schedule
+times with windows and scan ramps, own depots, both scan directions, limits): the
+shipped NREL 5-MW missions (geometry extraction) and generated D x n instances (point
+tasks with a 10 s dwell in a turbine-sized box around a tower, mixed fleet), each also
+with an endurance variant (every drone's endurance = 1.03 x our makespan without it,
+so a solution is known to exist). Columns:
 
-    /work/venv/bin/python scripts/bench_allocate.py            # 3/5/10 drones x 20/50/100
-    /work/venv/bin/python scripts/bench_allocate.py --quick    # a small sweep
+* ours: :func:`stlmission.allocation.heuristic.solve_routing` with its default budget
+  (deterministic), the makespan in seconds on the schedule's times, and its wall time
+  (median of ``--repeats`` runs; the task graph is built once beforehand);
+* peer: plain PyVRP with default parameters given ``--peer-seconds`` of wall time
+  (set-up included): min-max by bisection on a common shift-duration limit between 0
+  and its min-sum makespan, 8 runs warm-started from the best feasible one;
+* lb: the combinatorial lower bound (``--exact`` adds the MILP's);
+* dup: tasks visited more than once; fit: every drone within its limit.
+
+    python scripts/bench_allocate.py            # shipped missions + 4x40 .. 10x100
+    python scripts/bench_allocate.py --quick    # 3x13, 4x40, 8x40 only
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 
 from stlmission.allocation.graph import TaskGraph, TaskNode, graph_from_routes, plan_routes
-from stlmission.allocation.milp import Backend, MilpOutcome, Objective, solve_allocation
+from stlmission.allocation.heuristic import (
+    RoutingProblem,
+    _data,
+    _to_ms,
+    _tours_of,
+    grid_weights,
+    lower_bound,
+    solve_routing,
+)
 
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 WS_LO = np.array([-100.0, -100.0, 0.0])
 WS_HI = np.array([100.0, 100.0, 160.0])
 TOWER_LO = np.array([-4.0, -4.0, 0.0])
 TOWER_HI = np.array([4.0, 4.0, 92.0])
+ENDURANCE_FACTOR = 1.03
 
 
 def instance(drones: int, tasks: int, seed: int) -> TaskGraph:
@@ -53,101 +75,145 @@ def instance(drones: int, tasks: int, seed: int) -> TaskGraph:
     )
 
 
-def run(
-    g: TaskGraph, objective: Objective, exact: bool, limit: float, repeats: int, backend: Backend
-) -> tuple[float, MilpOutcome]:
-    times, out = [], None
-    for _ in range(repeats):
-        began = time.perf_counter()
-        out = solve_allocation(
-            g.weights,
-            g.node_task,
-            g.twins(),
-            objective=objective,
-            exact=exact,
-            time_limit_s=limit,
-            backend=backend,
+def problem_of(graph: TaskGraph, step: float, limit: float = math.inf) -> RoutingProblem:
+    windows = np.concatenate([[0.0], [n.window_s for n in graph.nodes]])
+    return RoutingProblem(
+        grid_weights(graph.flight, windows, step),
+        graph.node_task,
+        graph.twins(),
+        np.full(graph.drones, limit),
+        step,
+    )
+
+
+def shipped(name: str) -> tuple[TaskGraph, float, float]:
+    from stlmission import geometry
+    from stlmission.allocation.graph import build_task_graph
+    from stlmission.mission import load_mission
+
+    scene = geometry.extract_scene(load_mission(MISSIONS / name))
+    mission = scene.mission
+    return build_task_graph(scene), mission.solver.segment_time_s, mission.horizon_s
+
+
+def pyvrp_peer(problem: RoutingProblem, seconds: float, runs: int = 8) -> float:
+    """Plain PyVRP's makespan (see the module docs); inf when it finds nothing feasible."""
+    from pyvrp import Route, Solution, solve
+    from pyvrp.stop import MaxRuntime
+
+    drones = problem.drones
+    each = seconds / runs
+
+    def data(cap: float) -> object:
+        return _data(problem, [_to_ms(min(cap, float(lim))) for lim in problem.limit_s])
+
+    first = data(math.inf)
+    result = solve(first, MaxRuntime(each), seed=0, display=False, collect_stats=False)
+    if not result.is_feasible():
+        return math.inf
+    best = _tours_of(result.best, drones)
+    high, low = max(problem.costs(best)), 0.0
+    for _ in range(runs - 1):
+        cap = problem.step_s * math.floor((low + high) / 2 / problem.step_s)
+        d = data(cap)
+        init = Solution(d, [Route(d, [k - 1 for k in t], v) for v, t in enumerate(best) if t])
+        result = solve(
+            d, MaxRuntime(each), seed=0, display=False, collect_stats=False, initial_solution=init
         )
-        times.append(time.perf_counter() - began)
+        tours = _tours_of(result.best, drones)
+        value = max(problem.costs(tours))
+        if result.is_feasible() and value <= cap + 1e-9:
+            best, high = tours, value
+        else:
+            low = cap
+    return high
+
+
+def duplicates(problem: RoutingProblem, tours: tuple[tuple[int, ...], ...]) -> int:
+    counts = np.bincount(
+        [int(problem.node_task[k - 1]) for t in tours for k in t], minlength=problem.n_tasks
+    )
+    return int((counts > 1).sum() + (counts == 0).sum())
+
+
+def unrounded(graph: TaskGraph, tours: tuple[tuple[int, ...], ...]) -> float:
+    from stlmission.allocation.milp import tour_cost
+
+    return max(tour_cost(graph.weights[d], t) for d, t in enumerate(tours))
+
+
+def row(name: str, graph: TaskGraph, problem: RoutingProblem, args: argparse.Namespace) -> float:
+    walls, out = [], None
+    for _ in range(args.repeats):
+        began = time.perf_counter()
+        out = solve_routing(problem)
+        walls.append(time.perf_counter() - began)
     assert out is not None
-    return statistics.median(times), out
+    peer = pyvrp_peer(problem, args.peer_seconds)
+    bound = lower_bound(problem)
+    if args.exact:
+        from stlmission.allocation.milp import solve_allocation
 
-
-def pyvrp_total(g: TaskGraph, seconds: float) -> float | None:
-    """PyVRP's min-sum objective on the same weights (None when PyVRP is absent)."""
-    try:
-        from pyvrp import Model
-        from pyvrp.stop import MaxRuntime
-    except ImportError:
-        return None
-    scale = 1000.0
-    m = Model()
-    drones = g.drones
-    n = len(g.nodes)
-    locs = [m.add_location(float(p[0]), float(p[1])) for p in g.points]
-    depots = [m.add_depot(locs[d]) for d in range(drones)]
-    for k in range(n):
-        m.add_client(locs[drones + k])
-    profiles = [m.add_profile() for _ in range(drones)]
-    for d in range(drones):
-        m.add_vehicle_type(1, start_depot=depots[d], end_depot=depots[d], profile=profiles[d])
-    # Location order: depots 0..D-1, clients D..D+n-1; the drone's own depot is local 0.
-    for d in range(drones):
-        for a in range(drones + n):
-            for b in range(drones + n):
-                if a == b:
-                    continue
-                la = 0 if a == d else (a - drones + 1 if a >= drones else None)
-                lb = 0 if b == d else (b - drones + 1 if b >= drones else None)
-                cost = 10**9 if la is None or lb is None else round(scale * g.weights[d, la, lb])
-                m.add_edge(locs[a], locs[b], distance=cost, profile=profiles[d])
-    result = m.solve(stop=MaxRuntime(seconds), display=False, seed=0)
-    return float(result.cost()) / scale
+        limits = [float(x) if math.isfinite(x) else None for x in problem.limit_s]
+        milp = solve_allocation(
+            problem.weights,
+            problem.node_task,
+            problem.twins,
+            exact=True,
+            time_limit_s=args.exact,
+            endurance_s=limits,
+            start_tours=out.tours,
+        )
+        bound = max(bound, milp.bound / (1 + 1e-3))
+    bound = problem.step_s * math.ceil(bound / problem.step_s - 1e-6)
+    ratio = out.makespan_s / peer if math.isfinite(peer) else math.nan
+    gap = (out.makespan_s - bound) / out.makespan_s
+    limit = float(problem.limit_s.min())
+    print(
+        f"{name:>22} {limit if math.isfinite(limit) else '-':>7} {out.makespan_s:8.1f} "
+        f"{unrounded(graph, out.tours):9.1f} {statistics.median(walls):7.2f} {peer:8.1f} "
+        f"{ratio:7.3f} {bound:7.1f} {100 * gap:6.1f}% {duplicates(problem, out.tours):>4} "
+        f"{'yes' if out.feasible else 'NO':>4}",
+        flush=True,
+    )
+    return out.makespan_s
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="3/5 drones x 20/50 tasks")
+    parser.add_argument("--quick", action="store_true", help="3x13, 4x40 and 8x40 only")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--time-limit", type=float, default=30.0)
-    parser.add_argument("--backend", choices=["highspy", "cvxpy"], default="highspy")
-    parser.add_argument("--pyvrp-seconds", type=float, default=5.0)
+    parser.add_argument("--peer-seconds", type=float, default=2.0)
+    parser.add_argument("--exact", type=float, default=0.0, help="MILP bound, seconds")
     args = parser.parse_args()
-    drones_list = [3, 5] if args.quick else [3, 5, 10]
-    tasks_list = [20, 50] if args.quick else [20, 50, 100]
+    cases: list[tuple[str, TaskGraph, float, float]] = []
+    for mission in ["nrel5mw_3uav.yaml"] + ([] if args.quick else ["nrel5mw_6uav_large.yaml"]):
+        graph, step, horizon = shipped(mission)
+        cases.append(
+            (
+                f"{mission.removesuffix('.yaml')} {graph.drones}x{len(graph.tasks)}",
+                graph,
+                step,
+                horizon,
+            )
+        )
+    sizes = [(4, 40), (8, 40)] + ([] if args.quick else [(4, 100), (10, 100)])
+    for drones, tasks in sizes:
+        cases.append(
+            (f"{drones}x{tasks}", instance(drones, tasks, drones * 1000 + tasks), 1.0, math.inf)
+        )
     header = (
-        f"{'D':>3} {'n':>4} {'objective':>9} {'mode':>7} {'time_s':>8} {'status':>11} "
-        f"{'gap':>8} {'subt':>5} {'cuts':>5} {'ours/pyvrp':>10}"
+        f"{'instance':>22} {'endur.':>7} {'ours':>8} {'unround.':>9} {'wall_s':>7} "
+        f"{'peer':>8} {'o/peer':>7} {'lb':>7} {'gap':>7} {'dup':>4} {'fit':>4}"
     )
     print(header)
     print("-" * len(header))
-    for drones in drones_list:
-        for tasks in tasks_list:
-            g = instance(drones, tasks, seed=drones * 1000 + tasks)
-            reference = pyvrp_total(g, args.pyvrp_seconds)
-            for objective in ("total", "makespan"):
-                modes = [False]
-                # Exact mode where it makes sense: min-sum up to 60-ish tasks x few drones;
-                # makespan only on the smallest instances.
-                if (objective == "total" and drones * tasks <= 300) or (
-                    objective == "makespan" and drones * tasks <= 60
-                ):
-                    modes.append(True)
-                for exact in modes:
-                    repeats = args.repeats if not exact else max(1, args.repeats // 3)
-                    t, out = run(g, objective, exact, args.time_limit, repeats, args.backend)  # type: ignore[arg-type]
-                    ratio = (
-                        f"{out.objective_value / reference:10.4f}"
-                        if reference and objective == "total"
-                        else f"{'-':>10}"
-                    )
-                    print(
-                        f"{drones:>3} {tasks:>4} {objective:>9} "
-                        f"{'exact' if exact else 'default':>7} {t:8.2f} {out.status:>11} "
-                        f"{100 * out.gap:7.2f}% {out.subtours_repaired:>5} {out.cuts_added:>5} "
-                        f"{ratio}",
-                        flush=True,
-                    )
+    for name, graph, step, horizon in cases:
+        free = row(name, graph, problem_of(graph, step, horizon), args)
+        endurance = step * math.ceil(ENDURANCE_FACTOR * free / step)
+        row(
+            name, graph, dataclasses.replace(problem_of(graph, step, min(horizon, endurance))), args
+        )
 
 
 if __name__ == "__main__":

@@ -80,7 +80,11 @@ def allocate_stage(
         else solver.allocation_time_limit_s,
     }
     # The package version, not Highs().version(): making a Highs object prints a banner.
-    versions = {"highs": metadata.version("highspy"), "cvxpy": cvxpy.__version__}
+    versions = {
+        "highs": metadata.version("highspy"),
+        "cvxpy": cvxpy.__version__,
+        "pyvrp": metadata.version("pyvrp"),
+    }
     provenance = make_provenance(
         "allocate", {"targets": targets}, options=options, solvers=versions
     )

@@ -161,7 +161,8 @@ def lower_bound(problem: RoutingProblem) -> float:
     costs (replanning); (iii) the fleet's total work over the drones: each task node
     visited is entered once, so the total is at least
     :math:`\sum_t \min_{d, k \in \mathcal N(t), i} R_{ik|d}`, and the makespan at least
-    that divided by :math:`|\mathcal D|`.
+    that divided by :math:`|\mathcal D|`; (iv) the assignment LP of
+    :func:`_assignment_bound`, which accounts for the drones' different speeds.
     """
     w = problem.weights
     drones = problem.drones
@@ -187,7 +188,42 @@ def lower_bound(problem: RoutingProblem) -> float:
     if np.any(idle > 0):
         each = np.minimum(idle, there_back.min(axis=1))
         bound = max(bound, float(each.max()))
-    return max(bound, total / max(drones, 1))
+    bound = max(bound, total / max(drones, 1))
+    return max(bound, _assignment_bound(problem, enter))
+
+
+def _assignment_bound(problem: RoutingProblem, enter: FloatArray) -> float:
+    r"""The LP :math:`\min M` s.t. :math:`\sum_d x_{td} = 1`,
+    :math:`\sum_t e_{td} x_{td} \le M`, :math:`x \ge 0`, with :math:`e_{td}` drone
+    :math:`d`'s cheapest way into task :math:`t` (any predecessor, either direction): a
+    drone's tour costs at least the entries of its tasks, so this relaxes the makespan
+    problem and weighs the drones' speeds, unlike the total over the fleet size.
+    """
+    from scipy.optimize import linprog
+
+    drones = problem.drones
+    nodes_of = problem.task_nodes()
+    tasks = len(nodes_of)
+    cost = np.array(
+        [[float(enter[d][:, nodes].min()) for d in range(drones)] for nodes in nodes_of]
+    )  # (tasks, D)
+    if not np.isfinite(cost).all():
+        return 0.0
+    n_x = tasks * drones
+    c = np.zeros(n_x + 1)
+    c[-1] = 1.0
+    a_eq = np.zeros((tasks, n_x + 1))
+    for t in range(tasks):
+        a_eq[t, t * drones : (t + 1) * drones] = 1.0
+    a_ub = np.zeros((drones, n_x + 1))
+    for d in range(drones):
+        a_ub[d, d:n_x:drones] = cost[:, d]
+        a_ub[d, -1] = -1.0
+    result = linprog(
+        c, A_ub=a_ub, b_ub=np.zeros(drones), A_eq=a_eq, b_eq=np.ones(tasks), method="highs"
+    )
+    # The dual bound of an LP solved to optimality; round-off is covered by the margin.
+    return float(result.fun) * (1 - 1e-9) if result.status == 0 else 0.0
 
 
 def _data(problem: RoutingProblem, cap_ms: Sequence[int]) -> Any:

@@ -185,6 +185,7 @@ class Allocation:
             f"tasks per drone: {per}; MILP {self.milp.status}, {proven}, objective "
             f"{self.milp.objective_value:.6g}, gap {gap}{repaired}, "
             f"{self.milp.cuts_added} cuts{stretch}{bound}; done{timing}"
+            + "".join(f"; WARNING: {n}" for n in self.notes if n.startswith("no allocation"))
         )
 
     def to_dict(self) -> dict[str, Any]:

@@ -217,7 +217,12 @@ def test_cli_allocate(mockup: Scene, tmp_path: Path) -> None:
     assert "allocation (total, default mode)" in proc.stderr
     doc = load_document(out, "allocation")
     assert doc.provenance["inputs"]["targets"] == load_document(targets).sha256
-    assert set(doc.provenance["solvers"]) == {"highs", "cvxpy"}
+    assert set(doc.provenance["solvers"]) == {"highs", "cvxpy", "pyvrp"}
+    assert doc.schema_version == "1.1"
+    body = doc.data
+    assert 0 <= body["lower_bound_s"] <= sum(r["return_s"] for r in body["routes"])
+    assert 0 <= body["gap"] <= 1
+    assert body["allocator"]["method"] == "pyvrp" and body["milp"]["status"] == "heuristic"
     assert run_cli("validate", str(targets), str(out)).returncode == 0
     piped = run_cli("allocate", str(targets), "-o", "-", "--exact", "--objective", "total")
     assert piped.returncode == 0

@@ -5,9 +5,11 @@ determinism under load."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -89,14 +91,30 @@ def visits_per_task(g: TaskGraph, tours: tuple[tuple[int, ...], ...]) -> list[in
 # ------------------------------------------------------------------- defect 1: duplicates
 
 
-def test_time_limited_milp_never_duplicates_nor_gives_up() -> None:
-    # Issue #14: with coverage ">= 1", a time-limited solve gave tasks to two drones
-    # (2-5 duplicates at 8 x 40), and at 100 tasks "no solution" became exit 3.
-    g = turbine_graph(8, 40, seed=8040)
+def test_milp_covers_each_task_exactly_once() -> None:
+    # Issue #14: the coverage row was ">= 1"; wherever a second visit pays under the
+    # weights, the model takes it. Here each drone has its own task (2 or 3) and gets
+    # home far quicker via task 1 (weights need not be metric for the model), so
+    # ">= 1" sends both drones through task 1.
+    w = np.full((2, 4, 4), 100.0)
+    for d, own in ((0, 2), (1, 3)):
+        w[d, 0, own], w[d, own, 0], w[d, own, 1], w[d, 1, 0] = 5.0, 50.0, 1.0, 1.0
+    for objective in ("total", "makespan"):
+        out = solve_allocation(w, np.arange(3), np.full(4, -1), objective=objective, exact=True)  # type: ignore[arg-type]
+        assert sorted(k for t in out.tours for k in t) == [1, 2, 3], objective
+
+
+def test_time_limit_is_not_infeasible() -> None:
+    # Issue #14: "MILP found no solution within the time limit" was exit 3 on feasible
+    # missions (at 100 tasks on the issue's machine; whether HiGHS has an incumbent by
+    # then depends on the machine). Now the known tours (here the insertion start) are
+    # HiGHS' first incumbent and always stand.
+    g = turbine_graph(4, 100, seed=4100)
     out = solve_allocation(
-        g.weights, g.node_task, g.twins(), objective="makespan", time_limit_s=1.0
+        g.weights, g.node_task, g.twins(), objective="makespan", time_limit_s=0.01
     )
-    assert visits_per_task(g, out.tours) == [1] * 40
+    assert visits_per_task(g, out.tours) == [1] * 100
+    assert not out.proven_optimal
 
 
 def test_heuristic_visits_every_task_once() -> None:
@@ -132,16 +150,53 @@ def test_tour_cost_is_the_schedules_return_time() -> None:
     ]
 
 
-def test_endurance_equal_to_the_makespan_fits() -> None:
-    # Issue #14: endurance within a few seconds of the optimum gave a false exit 3 (the
-    # MILP used unrounded times, the check the grid-rounded return).
-    scene = nrel_scene()
-    free = allocate(scene)
-    fleet = tuple(dataclasses.replace(d, endurance_s=free.makespan_s) for d in scene.mission.fleet)
-    tight = dataclasses.replace(scene, mission=dataclasses.replace(scene.mission, fleet=fleet))
-    alloc = allocate(tight)
-    assert max(r.return_s for r in alloc.routes) <= free.makespan_s
-    assert not any("limit" in n for n in alloc.notes)
+@pytest.fixture(scope="module")
+def shipped_nrel() -> Scene:
+    geometry = pytest.importorskip("stlmission.geometry")
+    from stlmission.mission import load_mission
+    from tests.conftest import MISSIONS
+
+    return geometry.extract_scene(load_mission(MISSIONS / "nrel5mw_3uav.yaml"))
+
+
+@pytest.mark.parametrize("endurance", [215.0, 218.0])
+def test_shipped_nrel_with_endurance_is_not_infeasible(
+    shipped_nrel: Scene, endurance: float
+) -> None:
+    # Issue #14: endurance 213-220 s exited 3 ("uav1 would return at 226 s"), though the
+    # optimum fits: endurance was only in the MILP, on unrounded times.
+    fleet = tuple(dataclasses.replace(d, endurance_s=endurance) for d in shipped_nrel.mission.fleet)
+    scene = dataclasses.replace(
+        shipped_nrel, mission=dataclasses.replace(shipped_nrel.mission, fleet=fleet)
+    )
+    alloc = allocate(scene)
+    assert alloc.makespan_s <= endurance
+    assert not any("not proven impossible" in n for n in alloc.notes)
+    assert sorted(t for r in alloc.routes for t in r.tasks) == sorted(scene.task_names)
+
+
+def test_shipped_nrel_times_obey_the_triangle_inequality(shipped_nrel: Scene) -> None:
+    # Issue #14: rest-to-rest via-points broke it by up to 4.2 s.
+    g = build_task_graph(shipped_nrel)
+    assert max_triangle_violation(g.weights, g.twins()) <= 1e-6
+    assert max_triangle_violation(routing_problem(shipped_nrel, g).weights, g.twins()) <= 1e-6
+
+
+def max_triangle_violation(w: np.ndarray, twins: np.ndarray) -> float:
+    """max over drones and distinct nodes i, j, k (j not the twin of i or k) of
+    w_ik - (w_ij + w_jk)."""
+    worst = 0.0
+    n1 = w.shape[1]
+    for d in range(w.shape[0]):
+        excess = w[d][:, None, :] - (w[d][:, :, None] + w[d][None, :, :])  # [i, j, k]
+        for j in range(n1):
+            mask = np.ones((n1, n1), dtype=bool)
+            mask[j, :] = mask[:, j] = False
+            if twins[j] >= 0:
+                mask[twins[j], :] = mask[:, twins[j]] = False
+            np.fill_diagonal(mask, False)
+            worst = max(worst, float(excess[:, j, :][mask].max(initial=0.0)))
+    return worst
 
 
 def test_endurance_forces_sharing() -> None:
@@ -178,6 +233,20 @@ def test_unproven_shortfall_is_named_not_infeasible() -> None:
         allocate(scene, exact=True, time_limit_s=20)
 
 
+def test_cli_writes_the_shortfall_and_exits_0(tmp_path: Path) -> None:
+    from tests.allocation.test_allocate import _targets_file
+    from tests.conftest import run_cli
+
+    targets = _targets_file(_two_far_pylons(), tmp_path / "targets.json")
+    out = tmp_path / "allocation.json"
+    proc = run_cli("allocate", str(targets), "-o", str(out))
+    assert proc.returncode == 0, proc.stderr
+    notes = json.loads(out.read_text())["notes"]
+    assert any("solo would be home at" in n for n in notes)
+    proc = run_cli("allocate", str(targets), "-o", str(out), "--exact")
+    assert proc.returncode == 3, proc.stderr
+
+
 def test_task_out_of_reach_is_proven_infeasible() -> None:
     scene = _two_far_pylons()
     fleet = (dataclasses.replace(scene.mission.fleet[0], endurance_s=8.0),)
@@ -189,21 +258,11 @@ def test_task_out_of_reach_is_proven_infeasible() -> None:
 # --------------------------------------------------------------- defect 4: metric times
 
 
-def test_times_obey_the_triangle_inequality() -> None:
+def test_hand_made_times_obey_the_triangle_inequality() -> None:
     scene = nrel_scene()
     g = build_task_graph(scene)
-    problem = routing_problem(scene, g)
-    twins = g.twins()
-    for w in (g.weights, problem.weights):
-        for d in range(g.drones):
-            via = w[d][:, :, None] + w[d][None, :, :]  # i -> j -> k
-            n1 = w.shape[1]
-            for j in range(n1):
-                for i in range(n1):
-                    for k in range(n1):
-                        if len({i, j, k}) < 3 or twins[j] in (i, k) or (i == 0 and k == 0):
-                            continue
-                        assert w[d, i, k] <= via[i, j, k] + 1e-6, (d, i, j, k)
+    assert max_triangle_violation(g.weights, g.twins()) <= 1e-6
+    assert max_triangle_violation(routing_problem(scene, g).weights, g.twins()) <= 1e-6
 
 
 # ----------------------------------------------------------------- optimality and bounds

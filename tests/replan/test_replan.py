@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from typing import Any
 
@@ -72,8 +73,16 @@ def test_delay_is_compensated_within_limits(mock_plan: Any) -> None:
 
 def test_new_obstacle_is_avoided(mock_plan: Any) -> None:
     _, plan, _ = mock_plan
-    # A 0.3 m cube where uav1 is planned to be at 17.5 s, on its way to blade 1.
-    centre = plan.drones[0].waypoints.evaluate(np.array([17.5])).p[0]
+    # A 0.3 m cube where uav1 is planned to be in the middle of its first transit after
+    # 15 s (between two task windows, so no task becomes impossible).
+    name = plan.drones[0].name
+    own = sorted((w for w in plan.windows if w.drone == name), key=lambda w: w.start_s)
+    gap = next(
+        (a.end_s, b.start_s)
+        for a, b in itertools.pairwise(own)
+        if a.end_s >= 15.0 and b.start_s - a.end_s >= 2.0
+    )
+    centre = plan.drones[0].waypoints.evaluate(np.array([sum(gap) / 2])).p[0]
     box = NewObstacle("reel", tuple(centre - 0.15), tuple(centre + 0.15))
     flown = plan.drones[0].waypoints.sample(0.05).p
     assert _inside(flown, box.lo, box.hi).any(), "the old plan must cross the box"
