@@ -8,11 +8,13 @@ with an endurance variant (every drone's endurance = 1.03 x our makespan without
 so a solution is known to exist). Columns:
 
 * ours: :func:`stlmission.allocation.heuristic.solve_routing` with its default budget
-  (deterministic), the makespan in seconds on the schedule's times, and its wall time
-  (median of ``--repeats`` runs; the task graph is built once beforehand);
-* peer: plain PyVRP with default parameters given ``--peer-seconds`` of wall time
-  (set-up included): min-max by bisection on a common shift-duration limit between 0
-  and its min-sum makespan, 8 runs warm-started from the best feasible one;
+  (deterministic), the makespan in seconds on the schedule's times (and the same tours'
+  makespan before grid rounding), its wall and CPU time (medians of ``--repeats`` runs;
+  the task graph is built once beforehand);
+* peer: plain PyVRP with default parameters given ``--peer-seconds`` of *CPU* time
+  (set-up included; CPU, not wall, so that a loaded machine does not starve it):
+  min-max by bisection on a common shift-duration limit between 0 and its min-sum
+  makespan, 8 runs warm-started from the best feasible one;
 * lb: the combinatorial lower bound (``--exact`` adds the MILP's);
 * dup: tasks visited more than once; fit: every drone within its limit.
 
@@ -96,10 +98,19 @@ def shipped(name: str) -> tuple[TaskGraph, float, float]:
     return build_task_graph(scene), mission.solver.segment_time_s, mission.horizon_s
 
 
+class CpuTime:
+    """PyVRP stopping criterion: this process's CPU time since creation."""
+
+    def __init__(self, seconds: float) -> None:
+        self.until = time.process_time() + seconds
+
+    def __call__(self, best_cost: float) -> bool:
+        return time.process_time() >= self.until
+
+
 def pyvrp_peer(problem: RoutingProblem, seconds: float, runs: int = 8) -> float:
     """Plain PyVRP's makespan (see the module docs); inf when it finds nothing feasible."""
     from pyvrp import Route, Solution, solve
-    from pyvrp.stop import MaxRuntime
 
     drones = problem.drones
     each = seconds / runs
@@ -108,7 +119,7 @@ def pyvrp_peer(problem: RoutingProblem, seconds: float, runs: int = 8) -> float:
         return _data(problem, [_to_ms(min(cap, float(lim))) for lim in problem.limit_s])
 
     first = data(math.inf)
-    result = solve(first, MaxRuntime(each), seed=0, display=False, collect_stats=False)
+    result = solve(first, CpuTime(each), seed=0, display=False, collect_stats=False)
     if not result.is_feasible():
         return math.inf
     best = _tours_of(result.best, drones)
@@ -118,7 +129,7 @@ def pyvrp_peer(problem: RoutingProblem, seconds: float, runs: int = 8) -> float:
         d = data(cap)
         init = Solution(d, [Route(d, [k - 1 for k in t], v) for v, t in enumerate(best) if t])
         result = solve(
-            d, MaxRuntime(each), seed=0, display=False, collect_stats=False, initial_solution=init
+            d, CpuTime(each), seed=0, display=False, collect_stats=False, initial_solution=init
         )
         tours = _tours_of(result.best, drones)
         value = max(problem.costs(tours))
@@ -143,11 +154,12 @@ def unrounded(graph: TaskGraph, tours: tuple[tuple[int, ...], ...]) -> float:
 
 
 def row(name: str, graph: TaskGraph, problem: RoutingProblem, args: argparse.Namespace) -> float:
-    walls, out = [], None
+    walls, cpus, out = [], [], None
     for _ in range(args.repeats):
-        began = time.perf_counter()
+        began, cpu = time.perf_counter(), time.process_time()
         out = solve_routing(problem)
         walls.append(time.perf_counter() - began)
+        cpus.append(time.process_time() - cpu)
     assert out is not None
     peer = pyvrp_peer(problem, args.peer_seconds)
     bound = lower_bound(problem)
@@ -171,7 +183,8 @@ def row(name: str, graph: TaskGraph, problem: RoutingProblem, args: argparse.Nam
     limit = float(problem.limit_s.min())
     print(
         f"{name:>22} {limit if math.isfinite(limit) else '-':>7} {out.makespan_s:8.1f} "
-        f"{unrounded(graph, out.tours):9.1f} {statistics.median(walls):7.2f} {peer:8.1f} "
+        f"{unrounded(graph, out.tours):9.1f} {statistics.median(walls):7.2f} "
+        f"{statistics.median(cpus):6.2f} {peer:8.1f} "
         f"{ratio:7.3f} {bound:7.1f} {100 * gap:6.1f}% {duplicates(problem, out.tours):>4} "
         f"{'yes' if out.feasible else 'NO':>4}",
         flush=True,
@@ -203,7 +216,7 @@ def main() -> None:
             (f"{drones}x{tasks}", instance(drones, tasks, drones * 1000 + tasks), 1.0, math.inf)
         )
     header = (
-        f"{'instance':>22} {'endur.':>7} {'ours':>8} {'unround.':>9} {'wall_s':>7} "
+        f"{'instance':>22} {'endur.':>7} {'ours':>8} {'unround.':>9} {'wall_s':>7} {'cpu_s':>6} "
         f"{'peer':>8} {'o/peer':>7} {'lb':>7} {'gap':>7} {'dup':>4} {'fit':>4}"
     )
     print(header)

@@ -94,7 +94,7 @@ def test_infeasible_deadline_exits_3_and_writes_no_allocation(tmp_path: Path) ->
     out = tmp_path / "out"
     result = run_cli("run", str(path), "-o", str(out))
     assert result.returncode == 3, result.stderr
-    assert "after the deadline" in result.stderr
+    assert "cannot be done" in result.stderr and "horizon_s = 12 s" in result.stderr
     assert "Traceback" not in result.stderr
     assert not (out / "allocation.json").exists()
 

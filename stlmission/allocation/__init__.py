@@ -287,10 +287,11 @@ def _guesses(
         if attempt == MAX_STRETCHES:
             break
         stretched = routing_problem(scene, graph, stretch * STRETCH)
-        fits = shortfall_text(scene, problem, tours) is not None or (
-            shortfall_text(scene, stretched, tours) is None
+        # Re-allocate when stretching breaks a limit the unstretched tours met.
+        breaks = shortfall_text(scene, problem, tours) is None and (
+            shortfall_text(scene, stretched, tours) is not None
         )
-        if not fits:
+        if breaks:
             again = solve_routing(stretched, objective=objective, start=tours)
             if shortfall_text(scene, stretched, again.tours) is not None:
                 raise InfeasibleError(

@@ -30,6 +30,7 @@ and under any load.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import pairwise
@@ -370,15 +371,19 @@ def solve_routing(
         init = Solution(
             data, [Route(data, [k - 1 for k in t], d) for d, t in enumerate(initial) if t]
         )
-        result = solve(
-            data,
-            stop,
-            seed=settings.seed,
-            collect_stats=False,
-            display=False,
-            params=params,
-            initial_solution=init,
-        )
+        with warnings.catch_warnings():
+            # Expected whenever a limit below the optimum is tried: PyVRP then warns
+            # that its penalties hit their maximum. The outcome is checked below.
+            warnings.simplefilter("ignore")
+            result = solve(
+                data,
+                stop,
+                seed=settings.seed,
+                collect_stats=False,
+                display=False,
+                params=params,
+                initial_solution=init,
+            )
         runs += 1
         iterations += int(result.num_iterations)
         return _tours_of(result.best, drones)
