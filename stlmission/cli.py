@@ -247,7 +247,10 @@ def allocate(
     targets_file: InputPath,
     output: OutputPath = "-",
     exact: Annotated[
-        bool, typer.Option("--exact", help="Lazy subtour cuts until proven optimal.")
+        bool,
+        typer.Option(
+            "--exact", help="Then the MILP (lazy subtour cuts): optimality proof or bound."
+        ),
     ] = False,
     objective: Annotated[
         str | None,
@@ -256,11 +259,12 @@ def allocate(
         ),
     ] = None,
     time_limit: Annotated[
-        float | None, typer.Option("--time-limit", help="MILP wall-clock limit in seconds.")
+        float | None,
+        typer.Option("--time-limit", help="Wall-clock limit of the --exact MILP, seconds."),
     ] = None,
 ) -> None:
-    """Allocate tasks to drones (MILP), schedule their windows and build initial-guess
-    trajectories into allocation.json.
+    """Allocate tasks to drones (PyVRP, deterministic; --exact adds the MILP), schedule
+    their windows and build initial-guess trajectories into allocation.json.
 
     Example: stlmission allocate out/targets.json -o out/allocation.json --exact
     """

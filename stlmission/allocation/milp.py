@@ -1,5 +1,11 @@
 r"""The allocation MILP (the seed paper's formulation (4), extended), on cost matrices.
 
+``stlmission allocate --exact`` runs it in exact mode on the schedule's grid-rounded
+times, warm-started from the default allocator's tours
+(:mod:`~stlmission.allocation.heuristic`); every solve starts from known tours (given,
+or a makespan-aware insertion), so a time or node limit returns them or better, never
+"no solution". Default mode (subtour repair) is kept for benchmarks.
+
 Per drone :math:`d \in \mathcal D` the local nodes are :math:`0` (its depot
 :math:`o_d`) and the task nodes :math:`1..n` (a pylon target is one node, a blade scan
 two, one per direction; :math:`\mathcal N(t)` are the nodes of task :math:`t`). The arcs
