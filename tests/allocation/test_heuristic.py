@@ -296,7 +296,7 @@ def test_allocation_is_byte_identical_under_cpu_load() -> None:
     scene = mockup_scene()
 
     def body() -> str:
-        data = allocate(scene, settings=HeuristicSettings(iterations=300)).to_dict()
+        data = allocate(scene).to_dict()  # the default budget
         data.pop("timings")
         return dumps(data)
 
