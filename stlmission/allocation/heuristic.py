@@ -49,7 +49,7 @@ FORBIDDEN = 10**12
 #: First step of the makespan descent, as a fraction of the start's makespan.
 JUMP_FRACTION = 0.05
 #: Granular neighbourhood size of PyVRP's local search.
-NEIGHBOURS = 30
+NEIGHBOURS = 20
 
 
 @dataclass(frozen=True)
