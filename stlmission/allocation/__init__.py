@@ -135,7 +135,8 @@ def allocate(
     t_guess = time.perf_counter()
     value = _value(problem, tours, objective)
     lower = max(stats.bound if stats.bound is not None else -math.inf, bound)
-    lower = min(lower, value)
+    # Every tour time is a multiple of the grid step, so is the objective: round up.
+    lower = min(problem.step_s * math.ceil(lower / problem.step_s - 1e-6), value)
     return Allocation(
         scene=scene,
         objective=objective,
