@@ -21,7 +21,7 @@ from stlmission.errors import ArtefactError
 #: The current schema version written for each artefact kind.
 SCHEMA_VERSIONS: dict[str, str] = {
     "targets": "1.1",
-    "allocation": "1.1",
+    "allocation": "1.2",
     "plan": "1.3",
     "report": "1.1",
     "simulation": "1.2",

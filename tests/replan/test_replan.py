@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from typing import Any
 
@@ -15,7 +16,6 @@ from stlmission.replan import (
     LostDrone,
     NewObstacle,
     NewPylon,
-    insertion_tours,
     replan,
     replan_stage,
 )
@@ -75,8 +75,16 @@ def test_delay_is_compensated_within_limits(mock_plan: Any) -> None:
 
 def test_new_obstacle_is_avoided(mock_plan: Any) -> None:
     _, plan, _ = mock_plan
-    # A 0.3 m cube where uav1 is planned to be at 17.5 s, on its way to blade 1.
-    centre = plan.drones[0].waypoints.evaluate(np.array([17.5])).p[0]
+    # A 0.3 m cube where uav1 is planned to be in the middle of its first transit after
+    # 15 s (between two task windows, so no task becomes impossible).
+    name = plan.drones[0].name
+    own = sorted((w for w in plan.windows if w.drone == name), key=lambda w: w.start_s)
+    gap = next(
+        (a.end_s, b.start_s)
+        for a, b in itertools.pairwise(own)
+        if a.end_s >= 15.0 and b.start_s - a.end_s >= 2.0
+    )
+    centre = plan.drones[0].waypoints.evaluate(np.array([sum(gap) / 2])).p[0]
     box = NewObstacle("reel", tuple(centre - 0.15), tuple(centre + 0.15))
     flown = plan.drones[0].waypoints.sample(0.05).p
     assert _inside(flown, box.lo, box.hi).any(), "the old plan must cross the box"
@@ -128,14 +136,17 @@ def test_impossible_remainder_is_reported(mock_plan: Any, tmp_path: Any, cli: An
     assert cli("validate", str(out)).returncode == 0
 
 
-def test_insertion_balances_and_keeps_seeds() -> None:
-    # Two identical drones, four tasks of 10 s each at zero distance: two each.
+def test_shared_allocator_balances_from_seeds() -> None:
+    from stlmission.allocation.heuristic import RoutingProblem, solve_routing
+
+    # Two identical drones, four tasks of 10 s each at zero distance: two each, also
+    # when the old plan's order gave one drone a task already.
     w = np.full((2, 5, 5), 10.0)
     w[:, :, 0] = 0.0
-    nodes = {f"t{i}": (i,) for i in range(1, 5)}
-    tours = insertion_tours(w, [(1,), ()], nodes)
+    problem = RoutingProblem(w, np.arange(4), np.full(5, -1), np.full(2, np.inf), 1.0)
+    tours = solve_routing(problem, start=[(1,), ()]).tours
     assert sorted(len(t) for t in tours) == [2, 2]
-    assert 1 in tours[0]
+    assert sorted(k for t in tours for k in t) == [1, 2, 3, 4]
 
 
 @pytest.mark.parametrize("time_s", [0.0, 14.0])
