@@ -2,7 +2,7 @@
 """The lock of tested versions (``constraints.txt``): regenerate it, or check the newest.
 
 ``constraints.txt`` pins every package that ``pip install '.[test,fly,study]'`` brings,
-for each supported Python (3.10-3.13), with environment markers where the versions
+for each supported Python (3.11-3.13), with environment markers where the versions
 differ between Pythons. pip applies it with ``-c``; pyproject keeps only honest lower
 bounds, so the package still installs beside other projects, while our installs, CI and
 plans use exactly what was tested.
@@ -11,10 +11,10 @@ Usage (from the repository's root)::
 
     python scripts/lock.py update            # resolve the newest releases on every Python
                                              # and rewrite constraints.txt (then run the
-                                             # tests on them: .ci/run does, on 3.10/3.11/3.13)
+                                             # tests on them: .ci/run does, on 3.11 and 3.13)
     python scripts/lock.py check-latest      # install the newest releases in a fresh venv,
          [--python 3.13] [-- PYTEST ARGS]    # print what differs from the lock, run the tests
-    python scripts/lock.py which 3.10        # print the interpreter used for Python 3.10
+    python scripts/lock.py which 3.13        # print the interpreter used for Python 3.13
 
 ``check-latest`` never changes the lock; it is how a new upstream release is found by us
 before a user finds it. Its exit code is the test run's (non-blocking: CI does not run it).
@@ -35,7 +35,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 LOCK = ROOT / "constraints.txt"
-PYTHONS = ("3.10", "3.11", "3.12", "3.13")
+PYTHONS = ("3.11", "3.12", "3.13")
 EXTRAS = "test,fly,study"
 HEADER = """\
 # Tested versions of every dependency, per Python (pip constraints: pip install -c constraints.txt).
@@ -44,7 +44,7 @@ HEADER = """\
 
 
 def find_python(version: str) -> str:
-    """The interpreter for ``version`` (e.g. ``"3.10"``): ``python3.10`` on PATH when it
+    """The interpreter for ``version`` (e.g. ``"3.13"``): ``python3.13`` on PATH when it
     runs, else a pyenv installation of that version."""
     name = f"python{version}"
     found = shutil.which(name)
