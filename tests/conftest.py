@@ -9,6 +9,15 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# Property tests check values, not speed: on a shared 2-core machine an example can take
+# far longer than hypothesis's 200 ms default without anything being wrong. In CI the
+# examples are derandomised, so main goes red only for a reason that reproduces; local
+# runs keep exploring new examples.
+settings.register_profile("ci", deadline=None, derandomize=True, print_blob=True)
+settings.register_profile("dev", deadline=None, print_blob=True)
+settings.load_profile("ci" if os.environ.get("CI") else "dev")
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "missions"
