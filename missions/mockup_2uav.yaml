@@ -37,6 +37,7 @@ structure:
     blade_tip_chord_m: 0.08
     blade_thickness_ratio: 0.3
     rotor_azimuth_deg: 0       # blade 1 points down along the tower
+    rotation: clockwise        # seen from upwind, as utility turbines turn: decides the leading edge
 
 tasks:
   home_half_size_m: 0.25

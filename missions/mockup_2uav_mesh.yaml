@@ -28,6 +28,7 @@ structure:
     scale_m_per_unit: 1.0
     position_m: [0.0, 0.0, 0.0]
     yaw_deg: 0.0
+    rotation: clockwise               # seen from upwind (symmetric blades: not checkable)
 
 tasks:
   home_half_size_m: 0.25

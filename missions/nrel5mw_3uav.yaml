@@ -42,6 +42,7 @@ structure:
     blade_tip_chord_m: 1.42
     blade_thickness_ratio: 0.3
     rotor_azimuth_deg: 0
+    rotation: clockwise      # seen from upwind, as the NREL 5-MW turns: decides the leading edge
 
 tasks:
   home_half_size_m: 1.0

@@ -25,6 +25,9 @@ MISSION_FORMAT_VERSION = "1.0"
 Vec3 = tuple[float, float, float]
 BladeSide = Literal["leading", "trailing", "pressure", "suction"]
 BLADE_SIDES: tuple[BladeSide, ...] = ("leading", "trailing", "pressure", "suction")
+#: Rotor rotation sense, as seen by an observer upwind of the rotor looking at it.
+RotationSense = Literal["clockwise", "counterclockwise"]
+ROTATION_SENSES: tuple[RotationSense, ...] = ("clockwise", "counterclockwise")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 
@@ -50,6 +53,11 @@ def _finite(obj: object, *names: str) -> None:
         values = value if isinstance(value, tuple) else (value,)
         if not all(math.isfinite(v) for v in values):
             raise FieldError(name, f"Expected finite {name}.")
+
+
+def _rotation(value: str) -> None:
+    if value not in ROTATION_SENSES:
+        raise FieldError("rotation", f"Expected rotation in {ROTATION_SENSES}.")
 
 
 def _identifier(name: str, what: str) -> None:
@@ -117,6 +125,9 @@ class Turbine:
     the hub centre is ``overhang_m`` ahead of the tower axis at ``hub_height_m``.
     ``rotor_azimuth_deg`` is the angle of blade 1 in the rotor plane, measured from
     straight down (0 = blade 1 points down along the tower: the usual parked "Y").
+    ``rotation`` is the sense the rotor turns in, seen from upwind; utility turbines
+    (NREL 5-MW, IEA 15-MW) turn clockwise. It decides which edge of a blade leads (see
+    :func:`stlmission.geometry.turbine.side_normal`).
     The nacelle size is not in the NREL definition; the default box is our choice.
     """
 
@@ -136,8 +147,10 @@ class Turbine:
     blade_tip_chord_m: float = 1.42
     blade_thickness_ratio: float = 0.3
     rotor_azimuth_deg: float = 0.0
+    rotation: RotationSense = "clockwise"
 
     def __post_init__(self) -> None:
+        _rotation(self.rotation)
         _finite(self, "position_m", "yaw_deg", "rotor_azimuth_deg")
         _positive(
             self,
@@ -179,14 +192,18 @@ class MeshStructure:
 
     ``path`` is resolved against the mission file's folder. Vertices are multiplied by
     ``scale_m_per_unit``, rotated by ``yaw_deg`` about +z, then moved by ``position_m``.
+    ``rotation`` is the rotor's sense of rotation seen from upwind; the blunt (leading)
+    edge of every blade found in the mesh must face that way (checked when loading).
     """
 
     path: str
     scale_m_per_unit: float = 1.0
     position_m: Vec3 = (0.0, 0.0, 0.0)
     yaw_deg: float = 0.0
+    rotation: RotationSense = "clockwise"
 
     def __post_init__(self) -> None:
+        _rotation(self.rotation)
         _positive(self, "scale_m_per_unit")
         _finite(self, "position_m", "yaw_deg")
 
@@ -522,6 +539,7 @@ def _structure(f: Fields) -> Structure:
             blade_tip_chord_m=t.number("blade_tip_chord_m", d.blade_tip_chord_m),
             blade_thickness_ratio=t.number("blade_thickness_ratio", d.blade_thickness_ratio),
             rotor_azimuth_deg=t.number("rotor_azimuth_deg", d.rotor_azimuth_deg),
+            rotation=t.string("rotation", d.rotation, choices=ROTATION_SENSES),
         )
         t.finish()
         f.finish()
@@ -535,6 +553,7 @@ def _structure(f: Fields) -> Structure:
         scale_m_per_unit=m.number("scale_m_per_unit", 1.0, exclusive_minimum=0),
         position_m=m.vector("position_m", [0.0, 0.0, 0.0]),
         yaw_deg=m.number("yaw_deg", 0.0),
+        rotation=m.string("rotation", "clockwise", choices=ROTATION_SENSES),
     )
     m.finish()
     f.finish()

@@ -281,7 +281,7 @@ def _scan_task(
             f"tasks.blades.span_end_m: {s1:g} m is beyond the tip of blade {blade.number} "
             f"({blade.length:.4g} m from its root)"
         )
-    v = side_normal(model.rotor_axis, blade.direction, scan.side)
+    v = side_normal(model.rotor_axis, blade.direction, scan.side, model.rotation)
     r0, r1 = half_extent(blade, s0, v), half_extent(blade, s1, v)
     worst, at = 0.0, s0
     for s in np.linspace(s0, s1, _LINEAR_STATIONS + 2)[1:-1]:

@@ -38,9 +38,15 @@ oriented away from the hub). The rotor axis is the horizontal direction from the
 axis to the hub (the overhang); when the hub is over the tower axis, the normal of the
 blades' plane, pointing away from the nacelle. A blade's span 0 (its root) is its
 innermost point along its axis. Blades are numbered by azimuth from straight down, in
-the rotation sense of :mod:`stlmission.geometry.turbine`, so blade 1 is the first at or
+the sense of growing azimuth of :mod:`stlmission.geometry.turbine` (counter-clockwise
+seen from upwind, whatever the rotor's ``rotation``), so blade 1 is the first at or
 after "straight down"; this matches the parametric numbering when
 ``0 <= rotor_azimuth_deg < 360/B``, unless named parts carry numbers.
+
+Leading edge. A mesh's ``rotation`` (clockwise seen from upwind by default) is checked
+against the blades' geometry: the blunt nose of every blade found
+(:mod:`stlmission.geometry.edges`) must face the way the blade moves in that rotation,
+otherwise loading fails naming the blade. Blades with symmetric sections pass.
 
 Limits: the tower must be vertical and the lowest part of the mesh, blades must be
 straight enough for a PCA axis, and there must be at least two of them (a one-blade
@@ -112,6 +118,8 @@ class StructureModel:
     #: Volume enclosed by the structure mesh (m³): the sum of the closed shells' volumes,
     #: so overlapping parts are counted twice where they overlap.
     volume: float
+    #: The rotor's sense of rotation seen from upwind (decides the leading edge).
+    rotation: str = "clockwise"
 
     @property
     def mesh(self) -> trimesh.Trimesh:
@@ -145,7 +153,11 @@ def load_structure(mission: Mission) -> StructureModel:
     data = _read_bytes(path, structure.path)
     named, whole = _load_mesh(path, structure, data)
     source = StructureSource("mesh", structure.path, hashlib.sha256(data).hexdigest())
-    return segment_mesh(whole, named, source, label=structure.path)
+    model = segment_mesh(whole, named, source, label=structure.path, rotation=structure.rotation)
+    from stlmission.geometry.edges import check_leading_edges
+
+    check_leading_edges(model.blades, model.rotor_axis, structure.rotation, structure.path)
+    return model
 
 
 def resolve_mesh_path(structure: MeshStructure, base_dir: str) -> Path:
@@ -280,6 +292,7 @@ def _parametric_model(turbine: Turbine) -> StructureModel:
         StructureSource("parametric"),
         "parametric",
         float(sum(p.volume for p in parts.values())),
+        turbine.rotation,
     )
 
 
@@ -544,6 +557,7 @@ def segment_mesh(
     named: dict[str, trimesh.Trimesh] | None,
     source: StructureSource,
     label: str = "<mesh>",
+    rotation: str = "clockwise",
 ) -> StructureModel:
     """Split a structure mesh into parts and find its tower axis and rotor frame.
 
@@ -616,7 +630,7 @@ def segment_mesh(
     for k, key in enumerate(sorted(parts)):
         out_parts[f"other_{k + 1}"] = parts[key]
     volume = abs(float(whole.volume))
-    return StructureModel(out_parts, tower, models, rotor, hub, source, method, volume)
+    return StructureModel(out_parts, tower, models, rotor, hub, source, method, volume, rotation)
 
 
 def _segment_geometrically(

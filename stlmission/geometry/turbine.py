@@ -18,9 +18,16 @@ Conventions (consistent with :class:`stlmission.mission.Turbine`), world frame z
   blade down along the tower (the parked "Y" for B = 3).
 * The blade root (span 0) is on the hub surface, ``h + hub_radius·b_i``; span ``s`` is
   the distance from the root along ``b_i``, up to ``blade_length_m`` at the tip.
-* Chord direction ``c_i = n × b_i`` (in the rotor plane). Blade sides and their outward
-  normals: ``leading`` = +c_i, ``trailing`` = −c_i, ``pressure`` = +n (upwind face),
-  ``suction`` = −n (the face towards the tower).
+* Chord direction ``c_i = n × b_i`` (in the rotor plane): the direction in which blade
+  ``i`` moves when the azimuth grows, i.e. when the rotor turns counter-clockwise seen
+  from upwind. The ``rotation`` of the turbine decides which edge leads: the leading
+  edge is the one that moves first, so its outward normal is ``σ·c_i`` with ``σ = −1``
+  for ``rotation: clockwise`` (the default; utility turbines such as the NREL 5-MW and
+  the IEA 15-MW turn clockwise seen from upwind) and ``σ = +1`` for
+  ``counterclockwise``. Blade sides and their outward normals: ``leading`` = σ·c_i,
+  ``trailing`` = −σ·c_i, ``pressure`` = +n (upwind face), ``suction`` = −n (the face
+  towards the tower). Example: yaw 180° (rotor facing −x), blade 1 pointing down,
+  clockwise: the leading edge faces +y.
 * Blade cross-section at span s: an ellipse with semi-axes ``chord(s)/2`` along ``c_i``
   and ``thickness_ratio·chord(s)/2`` along ``n``, as a 32-gon whose vertices include the
   four apexes (±c, ±n), so each side's extreme surface line is a mesh edge line.
@@ -77,14 +84,28 @@ def rotor_frame(turbine: Turbine) -> RotorFrame:
     return RotorFrame(n, lateral, hub, tuple(dirs))
 
 
-def side_normal(rotor_axis: np.ndarray, blade_direction: np.ndarray, side: str) -> np.ndarray:
-    """Outward unit normal of a blade side: leading +c, trailing −c, pressure +n,
-    suction −n, with ``c = n × b`` and ``n`` made orthogonal to ``b``."""
+def rotation_sign(rotation: str) -> float:
+    """σ of the module docstring: +1 when the rotor turns counter-clockwise seen from
+    upwind (the azimuth grows), −1 when it turns clockwise."""
+    if rotation not in ("clockwise", "counterclockwise"):
+        raise ValueError("Expected rotation in ('clockwise', 'counterclockwise').")
+    return 1.0 if rotation == "counterclockwise" else -1.0
+
+
+def side_normal(
+    rotor_axis: np.ndarray,
+    blade_direction: np.ndarray,
+    side: str,
+    rotation: str = "clockwise",
+) -> np.ndarray:
+    """Outward unit normal of a blade side: leading σ·c, trailing −σ·c, pressure +n,
+    suction −n, with ``c = n × b``, ``n`` made orthogonal to ``b`` and σ
+    (:func:`rotation_sign`) from the rotor's sense of rotation seen from upwind."""
     b = blade_direction / np.linalg.norm(blade_direction)
     n = rotor_axis - np.dot(rotor_axis, b) * b
     n = n / np.linalg.norm(n)
-    c = np.cross(n, b)
-    normals = {"leading": c, "trailing": -c, "pressure": n, "suction": -n}
+    motion = rotation_sign(rotation) * np.cross(n, b)
+    normals = {"leading": motion, "trailing": -motion, "pressure": n, "suction": -n}
     return normals[side]
 
 

@@ -100,6 +100,8 @@ def two_blade() -> dict[str, Any]:
         "blade_tip_chord_m": 0.5,
         "blade_thickness_ratio": 0.25,
         "rotor_azimuth_deg": 20.0,
+        # The scans were laid out for a rotor turning this way (the edges swap otherwise).
+        "rotation": "counterclockwise",
     }
     scans = [(1, "pressure"), (1, "leading"), (2, "pressure"), (2, "trailing"), (2, "leading")]
     return _variant(
@@ -134,8 +136,10 @@ def four_blade() -> dict[str, Any]:
         "blade_tip_chord_m": 1.0,
         "blade_thickness_ratio": 0.3,
         "rotor_azimuth_deg": 10.0,
+        "rotation": "counterclockwise",
     }
-    # Blade 1 hangs 10° off the tower: its trailing-side scan would sweep in front of it.
+    # Blade 1 hangs 10° off the tower: its trailing-side scan (turning counterclockwise)
+    # would sweep in front of it.
     scans = [(1, "pressure"), (1, "leading")]
     scans += [(b, s) for b in (2, 3, 4) for s in ("pressure", "leading", "trailing")]
     return _variant(
@@ -173,6 +177,9 @@ def modified(name: str, path: list[Any], value: Any) -> dict[str, Any]:
 def as_mesh_mission(data: dict[str, Any], mesh_path: str, **pose: Any) -> dict[str, Any]:
     """The mission with its structure replaced by a mesh file."""
     out = copy.deepcopy(data)
+    rotation = data["structure"].get("turbine", {}).get("rotation")
+    if rotation is not None:
+        pose = {"rotation": rotation, **pose}
     out["structure"] = {"mesh": {"path": mesh_path, **pose}}
     return out
 

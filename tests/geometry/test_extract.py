@@ -30,7 +30,9 @@ def _case(name: str, kind: str, folder: Path) -> tuple[Mission, Scene, trimesh.T
 
             write_structure_mesh(m, folder / f"{name}.stl")
             m = dataclasses.replace(
-                m, structure=MeshStructure(path=f"{name}.stl"), base_dir=str(folder)
+                m,
+                structure=MeshStructure(path=f"{name}.stl", rotation=m.structure.rotation),
+                base_dir=str(folder),
             )
         scene = extract_scene(m)
         _CACHE[key] = (m, scene, structure_mesh(m))

@@ -35,8 +35,27 @@ def test_rotor_conventions() -> None:
     b = frame.blade_directions[0]
     np.testing.assert_allclose(side_normal(frame.axis, b, "pressure"), frame.axis, atol=1e-12)
     np.testing.assert_allclose(side_normal(frame.axis, b, "suction"), -frame.axis, atol=1e-12)
-    np.testing.assert_allclose(side_normal(frame.axis, b, "leading"), np.cross(frame.axis, b))
-    np.testing.assert_allclose(side_normal(frame.axis, b, "trailing"), -np.cross(frame.axis, b))
+    # Clockwise seen from upwind (the default) the blade moves against growing azimuth.
+    motion = -np.cross(frame.axis, b)
+    np.testing.assert_allclose(side_normal(frame.axis, b, "leading"), motion)
+    np.testing.assert_allclose(side_normal(frame.axis, b, "trailing"), -motion)
+    ccw = "counterclockwise"
+    np.testing.assert_allclose(side_normal(frame.axis, b, "leading", ccw), -motion)
+    np.testing.assert_allclose(side_normal(frame.axis, b, "pressure", ccw), frame.axis, atol=1e-12)
+
+
+def test_leading_edge_of_the_parked_rotor_facing_minus_x() -> None:
+    """The mesh README's example: rotor facing −x (yaw 180°), blade 1 down, clockwise
+    seen from upwind: blade 1's leading edge faces +y; blade 2 (at 120°, up and towards
+    −y: at 2 o'clock seen from upwind) moves down and to the right (−y), towards 4."""
+    t = Turbine(yaw_deg=180.0)
+    frame = rotor_frame(t)
+    b1, b2 = frame.blade_directions[:2]
+    np.testing.assert_allclose(side_normal(frame.axis, b1, "leading"), [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(side_normal(frame.axis, b1, "pressure"), [-1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(b2, [0, -np.sin(np.radians(120)), 0.5], atol=1e-12)
+    lead2 = side_normal(frame.axis, b2, "leading")
+    np.testing.assert_allclose(lead2, [0, -0.5, -np.sin(np.radians(120))], atol=1e-12)
 
 
 def test_dimensions_of_the_nrel_turbine() -> None:
