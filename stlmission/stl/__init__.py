@@ -8,7 +8,7 @@
   imported lazily, only when compiling).
 """
 
-from stlmission.stl.environment import Box, Environment, Segment
+from stlmission.stl.environment import Box, Environment, Path, Segment
 from stlmission.stl.exact import robustness, robustness_signal, robustness_signals
 from stlmission.stl.formula import (
     Always,
@@ -31,6 +31,7 @@ from stlmission.stl.formula import (
     Signal,
     Speed,
     TrueF,
+    Tube,
     Until,
     conj,
     disj,
@@ -69,6 +70,7 @@ __all__ = [
     "Not",
     "Or",
     "OutBox",
+    "Path",
     "Predicate",
     "Segment",
     "Signal",
@@ -77,6 +79,7 @@ __all__ = [
     "SymbolicTrace",
     "Trace",
     "TrueF",
+    "Tube",
     "Until",
     "conj",
     "disj",

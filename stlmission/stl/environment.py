@@ -1,4 +1,4 @@
-"""Named regions (boxes and tapered segments) that predicates refer to by name.
+"""Named regions (boxes, tapered segments, paths) that predicates refer to by name.
 
 A formula may name a region (``in_box(d1, target_4)``) instead of spelling it out, so the
 same text can be re-checked against the geometry it was planned for. The names are
@@ -7,6 +7,7 @@ resolved at evaluation time through an :class:`Environment`.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -88,6 +89,55 @@ class Segment:
         object.__setattr__(self, "rb", rb)
 
 
+@dataclass(frozen=True)
+class Path:
+    r"""A curve parametrised by a span coordinate: the reference of a ``tube`` predicate.
+
+    The span coordinate of a point p is :math:`\sigma(p) = (p - o)\cdot u` (``origin`` o,
+    unit ``direction`` u). The curve passes through ``points`` :math:`P_j` at span
+    coordinates ``spans`` :math:`\sigma_0 < \sigma_1 < \dots` (each point's own span
+    coordinate is σ_j, checked to 1e-6 m) and is linear in σ in between:
+
+    .. math::
+
+        P(\sigma) = P_0 + \sum_j (P_{j+1} - P_j)\,
+            \mathrm{clip}\Big(\frac{\sigma - \sigma_j}{\sigma_{j+1} - \sigma_j}, 0, 1\Big),
+
+    held at :math:`P_0` below σ_0 and at the last point beyond the last span. So for σ(p)
+    inside the spans, :math:`p - P(\sigma(p))` is orthogonal to u: the offset of p from
+    the curve in the plane of its own span station.
+    """
+
+    origin: Vec3
+    direction: Vec3
+    spans: tuple[float, ...]
+    points: tuple[Vec3, ...]
+
+    def __post_init__(self) -> None:
+        origin = _vec3(self.origin, "path origin")
+        u = _vec3(self.direction, "path direction")
+        norm = math.sqrt(sum(c * c for c in u))
+        if abs(norm - 1.0) > 1e-6:
+            raise SpecError(f"path direction must be a unit vector, got length {norm:.6g}")
+        spans = tuple(_finite(s, "path span") for s in self.spans)
+        points = tuple(_vec3(p, "path point") for p in self.points)
+        if len(spans) < 2 or len(spans) != len(points):
+            raise SpecError(
+                f"a path needs as many spans as points, at least 2 (got {len(spans)} "
+                f"spans and {len(points)} points)"
+            )
+        if any(b <= a for a, b in itertools.pairwise(spans)):
+            raise SpecError("path spans must increase strictly")
+        for s, p in zip(spans, points, strict=True):
+            along = sum((pc - oc) * uc for pc, oc, uc in zip(p, origin, u, strict=True))
+            if abs(along - s) > 1e-6 * max(1.0, abs(s)):
+                raise SpecError(f"path point {p} has span coordinate {along:.9g}, expected {s:.9g}")
+        object.__setattr__(self, "origin", origin)
+        object.__setattr__(self, "direction", u)
+        object.__setattr__(self, "spans", spans)
+        object.__setattr__(self, "points", points)
+
+
 def _as_box(value: Box | tuple[Iterable[float], Iterable[float]]) -> Box:
     if isinstance(value, Box):
         return value
@@ -112,16 +162,29 @@ class Environment:
     ----------
     boxes : mapping name -> Box or (lo, hi)
     segments : mapping name -> Segment or (a, b, ra, rb)
+    paths : mapping name -> Path
     """
 
     boxes: Mapping[str, Box] = field(default_factory=dict, hash=False)
     segments: Mapping[str, Segment] = field(default_factory=dict, hash=False)
+    paths: Mapping[str, Path] = field(default_factory=dict, hash=False)
 
     def __post_init__(self) -> None:
         boxes = {str(k): _as_box(v) for k, v in dict(self.boxes).items()}
         segments = {str(k): _as_segment(v) for k, v in dict(self.segments).items()}
+        paths = {str(k): v for k, v in dict(self.paths).items()}
+        if not all(isinstance(v, Path) for v in paths.values()):
+            raise SpecError("paths must be Path objects")
         object.__setattr__(self, "boxes", MappingProxyType(boxes))
         object.__setattr__(self, "segments", MappingProxyType(segments))
+        object.__setattr__(self, "paths", MappingProxyType(paths))
+
+    def path(self, name: str) -> Path:
+        """The path of that name."""
+        try:
+            return self.paths[name]
+        except KeyError:
+            raise SpecError(f"unknown path region '{name}'") from None
 
     def box(self, region: str | Box) -> Box:
         """Return ``region`` itself if it is a literal, else the box of that name."""

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from stlmission.errors import SpecError
-from stlmission.stl.environment import Box, Environment, Segment
+from stlmission.stl.environment import Box, Environment, Path, Segment
 from stlmission.stl.formula import (
     Always,
     And,
@@ -53,6 +53,7 @@ from stlmission.stl.formula import (
     OutBox,
     Speed,
     TrueF,
+    Tube,
     Until,
     horizon_samples,
     interval_samples,
@@ -86,6 +87,18 @@ def segment_distance(p: FloatArray, seg: Segment) -> FloatArray:
     result: FloatArray = np.sqrt(np.einsum("ij,ij->i", offset, offset)) - (
         seg.ra + s * (seg.rb - seg.ra)
     )
+    return result
+
+
+def path_offset(p: FloatArray, path: Path) -> FloatArray:
+    """``p − P(σ(p))`` for points p (n, 3): the offset from ``path`` at each point's own
+    span coordinate (clamped to the path's ends), by linear interpolation (np.interp)."""
+    u = np.asarray(path.direction)
+    sigma = (p - np.asarray(path.origin)) @ u
+    spans = np.asarray(path.spans)
+    points = np.asarray(path.points)
+    on_path = np.column_stack([np.interp(sigma, spans, points[:, j]) for j in range(3)])
+    result: FloatArray = p - on_path
     return result
 
 
@@ -148,7 +161,11 @@ class _Evaluator:
             return dist - node.bound if node.op in (">=", ">") else node.bound - dist
         if isinstance(node, Speed):
             speed = _norm(self.trace.velocity(node.drone))
-            return speed - node.bound if node.op in (">=", ">") else node.bound - speed
+            margin = speed - node.bound if node.op in (">=", ">") else node.bound - speed
+            return node.time_constant_s * margin
+        if isinstance(node, Tube):
+            offset = path_offset(self.trace.position(node.drone), self.env.path(node.path))
+            return node.radius - _norm(offset)
         if isinstance(node, Band):
             dist = segment_distance(self.trace.position(node.drone), self.env.segment(node.segment))
             return np.minimum(dist - node.lo, node.hi - dist)

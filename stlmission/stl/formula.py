@@ -19,8 +19,12 @@ predicate                    robustness ρ
 ``out_box(d, B)``            −ρ(in_box) = max_j max(lo_j − p_j, p_j − hi_j)
 ``dist(d1, d2) >= r``        ‖p1 − p2‖ − r  (``<=``: r − ‖p1 − p2‖)
 ``speed(d) <= v``            v − ‖v_d‖      (``>=``: ‖v_d‖ − v)
+``speed(d, τ) <= v``         τ·(v − ‖v_d‖): a speed margin in metres, τ in seconds
 ``band(d, S, lo, hi)``       min(δ − lo, hi − δ), δ the distance to the surface of S
                              (see :class:`~stlmission.stl.environment.Segment`)
+``tube(d, P, r)``            r − ‖p − P(σ(p))‖, the offset from the path P at the
+                             drone's own span coordinate σ
+                             (see :class:`~stlmission.stl.environment.Path`)
 ===========================  =========================================================
 """
 
@@ -261,16 +265,26 @@ class Dist(Predicate):
 
 @dataclass(frozen=True)
 class Speed(Predicate):
-    """``speed(d) <= v`` (ρ = v − ‖v_d‖) or ``>= v`` (ρ = ‖v_d‖ − v)."""
+    """``speed(d) <= v`` (ρ = v − ‖v_d‖) or ``>= v`` (ρ = ‖v_d‖ − v).
+
+    With a time constant τ (``speed(d, τ) <= v``) the robustness is τ times that: the
+    margin in metres that a speed margin buys over τ seconds, so that it can be compared
+    with distance margins (the mission's scan-speed clause uses τ = the segment time).
+    """
 
     drone: str
     op: Comparison
     bound: float
+    time_constant_s: float = 1.0
 
     def __post_init__(self) -> None:
         _check_name(self.drone, "drone name")
         _check_op(self.op)
         object.__setattr__(self, "bound", _check_number(self.bound, "speed bound"))
+        tau = _check_number(self.time_constant_s, "speed time constant")
+        if tau <= 0:
+            raise SpecError(f"speed time constant must be > 0, got {tau}")
+        object.__setattr__(self, "time_constant_s", tau)
 
     def drones(self) -> tuple[str, ...]:
         return (self.drone,)
@@ -298,6 +312,29 @@ class Band(Predicate):
             raise SpecError(f"band lower bound {lo} exceeds its upper bound {hi}")
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
+
+    def drones(self) -> tuple[str, ...]:
+        return (self.drone,)
+
+
+@dataclass(frozen=True)
+class Tube(Predicate):
+    """``tube(d, P, r)``: the drone is within ``r`` of the path P at its span station.
+
+    ρ = r − ‖p − P(σ(p))‖ (:class:`~stlmission.stl.environment.Path`); P is named.
+    """
+
+    drone: str
+    path: str
+    radius: float
+
+    def __post_init__(self) -> None:
+        _check_name(self.drone, "drone name")
+        _check_name(self.path, "path name")
+        radius = _check_number(self.radius, "tube radius")
+        if radius <= 0:
+            raise SpecError(f"tube radius must be > 0, got {radius}")
+        object.__setattr__(self, "radius", radius)
 
     def drones(self) -> tuple[str, ...]:
         return (self.drone,)

@@ -19,10 +19,11 @@ Grammar (tightest binding first: unary ``! G F X`` > ``U`` > ``&`` > ``|`` > ``-
 
     predicate  := linexpr cmp linexpr                 e.g. x(d1) - 2*y(d1) <= 3.5
                 | 'dist' '(' drone ',' drone ')' cmp number
-                | 'speed' '(' drone ')' cmp number
+                | 'speed' '(' drone [',' number] ')' cmp number   (number: τ, seconds)
                 | 'in_box' '(' drone ',' box ')' | 'out_box' '(' drone ',' box ')'
                 | 'in_ws' '(' drone ')'               = in_box(drone, workspace)
                 | 'band' '(' drone ',' segment ',' number ',' number ')'
+                | 'tube' '(' drone ',' NAME ',' number ')'          a named path, radius
     cmp        := '<=' | '<' | '>=' | '>'
     linexpr    := sign? term ( ('+' | '-') term )*
     term       := number ( '*' signal )? | signal ( '*' number )?
@@ -70,6 +71,7 @@ from stlmission.stl.formula import (
     Signal,
     Speed,
     TrueF,
+    Tube,
     Until,
 )
 
@@ -305,6 +307,8 @@ class _Parser:
                 return self.build(token.pos, lambda: InBox(drone, "workspace"))
             if token.text == "band":
                 return self.band()
+            if token.text == "tube":
+                return self.tube()
             if token.text in ("dist", "speed"):
                 return self.norm_predicate()
         if token.kind in ("number", "ident") or self.at("-") or self.at("+"):
@@ -340,6 +344,17 @@ class _Parser:
         self.expect(")", f"to close '{token.text}('")
         ctor = InBox if token.text == "in_box" else OutBox
         return self.build(token.pos, lambda: ctor(drone, box))
+
+    def tube(self) -> Formula:
+        token = self.advance()
+        self.expect("(", "after 'tube'")
+        drone = self.name("a drone name")
+        self.expect(",", "after the drone name")
+        path = self.name("a path name")
+        self.expect(",", "after the path name")
+        radius = self.number("the tube radius")
+        self.expect(")", "to close 'tube('")
+        return self.build(token.pos, lambda: Tube(drone, path, radius))
 
     def band(self) -> Formula:
         token = self.advance()
@@ -381,15 +396,19 @@ class _Parser:
         self.expect("(", f"after '{token.text}'")
         first = self.name("a drone name")
         second = ""
+        tau = 1.0
         if token.text == "dist":
             self.expect(",", "between the two drones of 'dist'")
             second = self.name("a drone name")
+        elif self.at(","):
+            self.advance()
+            tau = self.number("the time constant of 'speed' (seconds)")
         self.expect(")", f"to close '{token.text}('")
         op = self.comparison_op()
         bound = self.number("a numeric bound")
         if token.text == "dist":
             return self.build(token.pos, lambda: Dist(first, second, op, bound))
-        return self.build(token.pos, lambda: Speed(first, op, bound))
+        return self.build(token.pos, lambda: Speed(first, op, bound, tau))
 
     def comparison(self) -> Formula:
         start = self.tok.pos
@@ -450,7 +469,7 @@ class _Parser:
                 self.error(
                     f"unknown predicate or signal '{token.text}' (signals: "
                     f"{', '.join(SIGNAL_VARS)}; predicates: in_box, out_box, in_ws, dist, "
-                    "speed, band)",
+                    "speed, band, tube)",
                     token.pos,
                 )
             self.error(f"expected a signal, found {self.describe(token)}", token.pos)

@@ -29,6 +29,7 @@ from stlmission.stl.formula import (
     OutBox,
     Speed,
     TrueF,
+    Tube,
     Until,
 )
 
@@ -121,7 +122,10 @@ def to_text(node: Formula) -> str:
     if isinstance(node, Dist):
         return f"dist({node.drone1}, {node.drone2}) {node.op} {fmt_number(node.bound)}"
     if isinstance(node, Speed):
-        return f"speed({node.drone}) {node.op} {fmt_number(node.bound)}"
+        tau = "" if node.time_constant_s == 1.0 else f", {fmt_number(node.time_constant_s)}"
+        return f"speed({node.drone}{tau}) {node.op} {fmt_number(node.bound)}"
+    if isinstance(node, Tube):
+        return f"tube({node.drone}, {node.path}, {fmt_number(node.radius)})"
     if isinstance(node, Band):
         return (
             f"band({node.drone}, {_segment(node.segment)}, "

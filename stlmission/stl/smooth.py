@@ -48,8 +48,10 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Literal
 
+import numpy as np
+
 from stlmission.errors import SpecError
-from stlmission.stl.environment import Box, Environment, Segment
+from stlmission.stl.environment import Box, Environment, Path, Segment
 from stlmission.stl.formula import (
     Always,
     And,
@@ -68,6 +70,7 @@ from stlmission.stl.formula import (
     OutBox,
     Speed,
     TrueF,
+    Tube,
     Until,
     horizon_samples,
     interval_samples,
@@ -210,6 +213,23 @@ def _fold_constants(node: Formula) -> Formula:
     return node
 
 
+def path_offset_expr(p: Expr, path: Path) -> Expr:
+    """``p − P(σ(p))`` (:class:`~stlmission.stl.environment.Path`) for the rows of a CasADi
+    (n, 3) expression, as the clipped-ramp sum of the Path docstring: exact, and smooth
+    except at the stations."""
+    import casadi as ca
+
+    n = p.shape[0]
+    sigma = ca.mtimes(p - ca.repmat(ca.DM(path.origin).T, n, 1), ca.DM(path.direction))
+    points = np.asarray(path.points)
+    on_path = ca.repmat(ca.DM(points[0]).T, n, 1)
+    for j in range(len(path.spans) - 1):
+        s0, s1 = path.spans[j], path.spans[j + 1]
+        w = ca.fmin(ca.fmax((sigma - s0) / (s1 - s0), 0.0), 1.0)
+        on_path = on_path + ca.mtimes(w, ca.DM(points[j + 1] - points[j]).T)
+    return p - on_path
+
+
 class _Compiler:
     def __init__(self, trace: SymbolicTrace, env: Environment, smoothing: Smoothing) -> None:
         import casadi
@@ -317,6 +337,12 @@ class _Compiler:
         return self.soft_min([low_side, high_side], self.s.sharpness("predicate", 2), lower)
 
     def _compile(self, node: Formula, lower: bool) -> Expr:
+        if isinstance(node, Tube):
+            offset = path_offset_expr(self._states(node.drone, False), self.env.path(node.path))
+            return node.radius - self.norm(self.ca.sum2(offset * offset), not lower)
+        return self._compile_other(node, lower)
+
+    def _compile_other(self, node: Formula, lower: bool) -> Expr:
         ca = self.ca
         m = self.n - self.horizon(node)
         if isinstance(node, Compare):
@@ -337,9 +363,10 @@ class _Compiler:
         if isinstance(node, Speed):
             v = self._states(node.drone, True)
             squared = ca.sum2(v * v)
+            tau = node.time_constant_s
             if node.op in (">=", ">"):
-                return self.norm(squared, lower) - node.bound
-            return node.bound - self.norm(squared, not lower)
+                return tau * (self.norm(squared, lower) - node.bound)
+            return tau * (node.bound - self.norm(squared, not lower))
         if isinstance(node, Band):
             p = self._states(node.drone, False)
             return self._band(p, self.env.segment(node.segment), node, lower)

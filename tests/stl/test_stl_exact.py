@@ -217,3 +217,48 @@ def test_constants() -> None:
     tr = line_trace(X)
     assert robustness(parse("true"), tr) == math.inf
     assert robustness(parse("G[0,1] false"), tr) == -math.inf
+
+
+def test_speed_time_constant_scales_the_margin_into_metres() -> None:
+    p = np.zeros((2, 3))
+    v = np.array([[3.0, 4.0, 0.0], [0.0, 1.0, 0.0]])
+    tr = Trace(0.1, {"d1": p}, {"d1": v})
+    np.testing.assert_allclose(signal("speed(d1, 2.5) <= 4", tr), [-2.5, 7.5])
+    np.testing.assert_allclose(signal("speed(d1, 0.5) >= 4", tr), [0.5, -1.5])
+    with pytest.raises(SpecError, match="time constant must be > 0"):
+        parse("speed(d1, 0) <= 1")
+
+
+def _bent_path() -> object:
+    from stlmission.stl import Path
+
+    # Along +x from x = 0 to 10, bending up: z = 0, 1, 1.5 at x = 0, 5, 10; y = 2.
+    return Path((0, 0, 0), (1, 0, 0), (0.0, 5.0, 10.0), ((0, 2, 0), (5, 2, 1), (10, 2, 1.5)))
+
+
+def test_tube_is_the_offset_from_the_path_at_the_drones_span() -> None:
+    env = Environment(paths={"edge": _bent_path()})  # type: ignore[dict-item]
+    p = np.array(
+        [
+            [2.5, 2.0, 0.5],  # on the path (half way up the first piece)
+            [7.5, 3.0, 1.25],  # 1 m off it in y
+            [5.0, 2.0, 4.0],  # 3 m above the knee
+            [-3.0, 2.0, 4.0],  # before the start: offset from P_0 = (−3, 0, 4)
+            [12.0, 2.0, 1.5],  # beyond the end: offset (2, 0, 0)
+        ]
+    )
+    tr = Trace(1.0, {"d1": p}, {"d1": np.zeros_like(p)})
+    np.testing.assert_allclose(signal("tube(d1, edge, 1.5)", tr, env), [1.5, 0.5, -1.5, -3.5, -0.5])
+    with pytest.raises(SpecError, match="unknown path region 'nope'"):
+        robustness(parse("tube(d1, nope, 1)"), tr, env)
+
+
+def test_path_checks_its_stations() -> None:
+    from stlmission.stl import Path
+
+    with pytest.raises(SpecError, match="span coordinate"):
+        Path((0, 0, 0), (1, 0, 0), (0.0, 1.0), ((0, 0, 0), (2, 0, 0)))
+    with pytest.raises(SpecError, match="increase strictly"):
+        Path((0, 0, 0), (1, 0, 0), (1.0, 1.0), ((1, 0, 0), (1, 0, 0)))
+    with pytest.raises(SpecError, match="unit vector"):
+        Path((0, 0, 0), (2, 0, 0), (0.0, 1.0), ((0, 0, 0), (1, 0, 0)))

@@ -152,3 +152,12 @@ def test_error_on_a_later_line_names_its_line_and_source() -> None:
 def test_deep_nesting_is_an_error_not_a_crash() -> None:
     with pytest.raises(SpecError, match="nested too deeply"):
         parse("!" * 100000 + "in_box(d1, a)")
+
+
+def test_tube_and_speed_time_constant_round_trip() -> None:
+    from stlmission.stl import Tube
+
+    assert parse("tube(d1, edge_path, 0.75)") == Tube("d1", "edge_path", 0.75)
+    assert parse("speed(d1, 2) <= 1.5") == Speed("d1", "<=", 1.5, 2.0)
+    for text in ("G[0, 4] (tube(d1, p, 1) & speed(d1, 2) <= 1.5)", "speed(d1) >= 0.5"):
+        assert parse(text).to_text() == text

@@ -201,3 +201,23 @@ def test_signal_and_errors() -> None:
 def test_import_does_not_load_casadi() -> None:
     code = "import sys, stlmission.stl; assert 'casadi' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_tube_compiles_to_the_exact_value() -> None:
+    """The CasADi path offset (clipped ramps) and the exact one (np.interp) agree."""
+    from stlmission.stl import Path
+    from stlmission.stl import robustness_signal as stl_signal
+
+    path = Path(
+        (0, 0, 0), (0, 1, 0), (-1.0, 0.5, 2.5), ((0.3, -1, 1), (0.1, 0.5, 1.4), (0, 2.5, 1))
+    )
+    env = Environment(paths={"p": path})
+    formula = parse("tube(d1, p, 1.2)")
+    for seed in range(3):
+        trace = random_trace(seed)
+        exact = stl_signal(formula, trace, env)
+        smooth = np.asarray(
+            smooth_robustness_signal(formula, numeric(trace), env, Smoothing(mode="sound"))
+        ).ravel()
+        assert np.all(smooth <= exact + 1e-12)
+        np.testing.assert_allclose(smooth, exact, atol=Smoothing().eps + 1e-12)
