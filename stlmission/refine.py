@@ -59,7 +59,8 @@ from stlmission.scene import Scene
 from stlmission.spec import (
     build_spec,
     evaluate_clauses,
-    scan_side_threshold,
+    scan_body,
+    scan_ends,
     trace_of,
 )
 
@@ -381,7 +382,6 @@ class _FixedNLP:
         return {name: w / mean for name, w in weights.items()}
 
     def _tasks(self) -> None:
-        ca = self.ca
         scene = self.problem.scene
         pylons = {t.name: t for t in scene.pylons}
         scans = {s.name: s for s in scene.scans}
@@ -389,38 +389,25 @@ class _FixedNLP:
         for w in self.problem.windows:
             if w.drone not in self.S:
                 continue
-            S, W = self.S[w.drone], self.W[w.drone]
+            S = self.S[w.drone]
             r = self.r * weights.get(w.task, 1.0)
             if w.task in pylons:
                 t = pylons[w.task]
                 idx = self._window_samples(w.start_s, w.start_s + t.dwell_s)
                 self._in_box(S, idx, t.lo, t.hi, r)
                 continue
+            # The spec's own scan predicates (spec.scan_body, spec.scan_ends), unfolded
+            # through □ and ∧ by _require, so the NLP and the exact evaluator agree.
             scan = scans[w.task]
             idx = self._window_samples(w.start_s, w.start_s + scan.dwell_s)
-            self._in_box(S, idx, scan.lo, scan.hi, r)
-            first, last = (scan.end_m, scan.start_m) if w.reversed else (scan.start_m, scan.end_m)
-            eps = scan.tolerance_m
-            for i, point in ((idx[:1], first), (idx[-1:], last)):
-                p = np.asarray(point)
-                self._in_box(S, i, p - eps, p + eps, r)
-            rows, vel = S[idx.tolist(), :], W[idx.tolist(), :]
-            a = np.asarray(scan.axis_start_m)
-            axis = np.asarray(scan.axis_end_m) - a
-            length = float(np.linalg.norm(axis))
-            u = axis / length
-            q = rows - ca.repmat(ca.DM(a).T, idx.size, 1)
-            along = q @ ca.DM(u)
-            radial = q - along @ ca.DM(u).T
-            s = along / length
-            radius = scan.radius_start_m + s * (scan.radius_end_m - scan.radius_start_m)
-            gap = ca.sqrt(ca.sum2(radial**2) + 1e-9) - radius
-            self.model.at_least(gap - (scan.standoff_m - scan.tolerance_m), r)
-            self.model.at_least(scan.standoff_m + scan.tolerance_m - gap, r)
-            side = rows @ ca.DM(scan.side_normal) - scan_side_threshold(scan)
-            self.model.at_least(side, r)
-            speed = ca.sqrt(ca.sum2(vel**2) + 1e-9)
-            self.model.at_least(scan.max_scan_speed_mps - speed, r)
+            if idx.size == 0:
+                continue
+            body = scan_body(scan, w.drone, self.T)
+            for i in idx:
+                self._require(body, int(i), r)
+            first, last = scan_ends(scan, w.drone, w.reversed)
+            self._require(first, int(idx[0]), r)
+            self._require(last, int(idx[-1]), r)
 
     def _home(self) -> None:
         h = self.mission.home_half_size_m
@@ -432,44 +419,69 @@ class _FixedNLP:
             self._in_box(self.S[name], idx, home - h, home + h)
 
     def _extra_clauses(self) -> None:
-        if not self.mission.extra_clauses:
+        from stlmission.stl import parse
+
+        for text in self.mission.extra_clauses:
+            self._require(parse(text), 0)
+
+    def _symbolic(self) -> None:
+        """The environment and symbolic trace that _require compiles predicates on."""
+        if hasattr(self, "_env"):
             return
-        from stlmission.stl import Smoothing, SymbolicTrace, parse
+        from stlmission.stl import Smoothing, SymbolicTrace
 
         self._env = build_spec(self.problem.scene).environment
         self._trace = SymbolicTrace(self.dt, positions=self.S, velocities=self.W)
         self._smoothing = Smoothing(k=self.settings.smoothing, mode="sound")
         self._signals: dict[Any, Any] = {}
-        for text in self.mission.extra_clauses:
-            self._require(parse(text), 0)
 
-    def _require(self, formula: Any, index: int) -> None:
-        """Constrain ``r <= ρ(formula, t_index)``, exactly where the formula is a minimum.
+    def _require(self, formula: Any, index: int, bound: Any = None) -> None:
+        """Constrain ``bound <= ρ(formula, t_index)`` (``bound`` = r by default), exactly
+        where the formula is a minimum.
 
         Conjunctions and □ are unfolded into one constraint per operand and sample (the
-        exact epigraph of a min); predicates are exact; only what remains (∨, ◇, ¬, U,
+        exact epigraph of a min); predicates are exact (``tube``: in squared form,
+        ``(ρ − bound)² ≥ ‖p − P(σ)‖²`` with ``ρ − bound ≥ 0``; norms elsewhere carry the
+        smooth ε of :class:`~stlmission.stl.Smoothing`); only what remains (∨, ◇, ¬, U,
         →) uses the sound smooth robustness, whose bias then stays local.
         """
-        from stlmission.stl import Always, And, InBox, interval_samples, smooth_robustness_signal
+        from stlmission.stl import (
+            Always,
+            And,
+            InBox,
+            Tube,
+            interval_samples,
+            smooth_robustness_signal,
+        )
+        from stlmission.stl.smooth import path_offset_expr
 
+        self._symbolic()
+        bound = self.r if bound is None else bound
         if isinstance(formula, InBox):
             box = self._env.box(formula.box)
-            self._in_box(self.S[formula.drone], np.array([index]), box.lo, box.hi)
+            self._in_box(self.S[formula.drone], np.array([index]), box.lo, box.hi, bound)
+            return
+        if isinstance(formula, Tube):
+            row = self.S[formula.drone][index, :]
+            offset = path_offset_expr(row, self._env.path(formula.path))
+            slack = formula.radius - bound
+            self.model.at_least(slack, 0.0)
+            self.model.at_least(slack * slack - self.ca.sumsqr(offset), 0.0)
             return
         if isinstance(formula, And):
             for child in formula.operands:
-                self._require(child, index)
+                self._require(child, index, bound)
             return
         if isinstance(formula, Always):
             lo, hi = interval_samples(formula.interval, self.dt)
             for offset in range(lo, hi + 1):
-                self._require(formula.child, index + offset)
+                self._require(formula.child, index + offset, bound)
             return
         if formula not in self._signals:
             self._signals[formula] = smooth_robustness_signal(
                 formula, self._trace, self._env, self._smoothing
             )
-        self.model.at_least(self._signals[formula][index], self.r)
+        self.model.at_least(self._signals[formula][index], bound)
 
     # ------------------------------------------------------------ pruned safety terms
     def fine_rows(self, name: str, indices: Sequence[int]) -> Any:

@@ -100,6 +100,15 @@ class BladeScanTask:
     vector from the axis towards the scanned side; ``[lo, hi]`` is a box around the scan
     line, inflated by the tolerance. ``measured_standoff_m`` is the mesh distance of the
     scan line's midpoint, measured when the task was extracted.
+
+    The scan *path* is what the specification uses: ``path_m`` are points at the standoff
+    from the scanned side at span coordinates ``path_spans_m`` along the blade axis
+    (origin ``span_origin_m``, unit ``span_direction``), a polyline that follows the
+    blade's taper, twist and pre-bend (:class:`~stlmission.stl.environment.Path`). The
+    drone must stay within ``tube_radius_m`` of it at its own span station and sweep the
+    span coordinate from ``span_start_m`` to ``span_end_m`` (either way). Tasks written
+    without a path (older files) get the straight scan line as their path, with the
+    tolerance as tube radius.
     """
 
     name: str
@@ -119,8 +128,61 @@ class BladeScanTask:
     tolerance_m: float
     max_scan_speed_mps: float
     measured_standoff_m: float
+    path_spans_m: tuple[float, ...] = ()
+    path_m: tuple[Vec3, ...] = ()
+    span_origin_m: Vec3 | None = None
+    span_direction: Vec3 | None = None
+    span_start_m: float | None = None
+    span_end_m: float | None = None
+    tube_radius_m: float | None = None
+
+    def _axis_frame(self) -> tuple[Vec3, Vec3, float, float]:
+        """(origin, unit direction, span start, span end) of the span coordinate."""
+        if (
+            self.span_origin_m is not None
+            and self.span_direction is not None
+            and self.span_start_m is not None
+            and self.span_end_m is not None
+        ):
+            return self.span_origin_m, self.span_direction, self.span_start_m, self.span_end_m
+        a = [float(c) for c in self.axis_start_m]
+        d = [float(b - c) for b, c in zip(self.axis_end_m, a)]
+        length = sum(c * c for c in d) ** 0.5
+        return _vec(a), _vec([c / length for c in d]), 0.0, length
+
+    def span_window(self) -> tuple[float, float]:
+        """The span coordinates the sweep must cover, from start to end."""
+        _, _, s0, s1 = self._axis_frame()
+        return s0, s1
+
+    def tube_radius(self) -> float:
+        """The radius of the tube around the path (the tolerance for an old task)."""
+        return self.tolerance_m if self.tube_radius_m is None else self.tube_radius_m
+
+    def path(self) -> Any:
+        """The scan path as a :class:`~stlmission.stl.environment.Path`."""
+        from stlmission.stl import Path
+
+        origin, direction, s0, s1 = self._axis_frame()
+        if self.path_m:
+            return Path(origin, direction, self.path_spans_m, self.path_m)
+        return Path(origin, direction, (s0, s1), (self.start_m, self.end_m))
 
     def to_dict(self) -> dict[str, Any]:
+        out = self._base_dict()
+        if self.path_m:
+            out.update(
+                path_spans_m=list(self.path_spans_m),
+                path_m=[list(p) for p in self.path_m],
+                span_origin_m=list(self.span_origin_m or ()),
+                span_direction=list(self.span_direction or ()),
+                span_start_m=self.span_start_m,
+                span_end_m=self.span_end_m,
+                tube_radius_m=self.tube_radius_m,
+            )
+        return out
+
+    def _base_dict(self) -> dict[str, Any]:
         return {
             "name": self.name,
             "blade": self.blade,
@@ -161,6 +223,13 @@ class BladeScanTask:
             tolerance_m=d["tolerance_m"],
             max_scan_speed_mps=d["max_scan_speed_mps"],
             measured_standoff_m=d["measured_standoff_m"],
+            path_spans_m=tuple(float(s) for s in d.get("path_spans_m", ())),
+            path_m=tuple(_vec(p) for p in d.get("path_m", ())),
+            span_origin_m=_vec(d["span_origin_m"]) if "span_origin_m" in d else None,
+            span_direction=_vec(d["span_direction"]) if "span_direction" in d else None,
+            span_start_m=d.get("span_start_m"),
+            span_end_m=d.get("span_end_m"),
+            tube_radius_m=d.get("tube_radius_m"),
         )
 
 

@@ -13,21 +13,30 @@ of the design brief (§6). With :math:`\mathcal D` the drones, :math:`T_N` the h
       \wedge \bigwedge_{q} \lozenge_{[0,T_N-T_{bla}]} \bigvee_d \mathrm{scan}_q(d)
       \wedge \bigwedge_{d} \square_{[T_N-T_{hold},T_N]} \mathrm{in\_box}(d, \mathrm{hm}_d)
 
-where a blade scan by drone d is (ends A, B of the scan line, either direction)
+where a blade scan by drone d is (span window :math:`[s^0_q, s^1_q]`, either direction)
 
 .. math::
 
-    \mathrm{scan}_q(d) = \square_{[0,T_{bla}]}\big(\mathrm{in\_box}(d, R_q)
-        \wedge \mathrm{band}(d, S_q, \Gamma_{bla}-\varepsilon, \Gamma_{bla}+\varepsilon)
-        \wedge n_q \cdot p_d \ge c_q \wedge \lVert v_d \rVert \le v_{scan}\big)
-        \wedge \big((\mathrm{in\_box}(d, A_q) \wedge \lozenge_{[T_{bla},T_{bla}]}
-        \mathrm{in\_box}(d, B_q)) \vee (\mathrm{in\_box}(d, B_q) \wedge
-        \lozenge_{[T_{bla},T_{bla}]} \mathrm{in\_box}(d, A_q))\big)
+    \mathrm{scan}_q(d) = \square_{[0,T_{bla}]}\big(\mathrm{tube}(d, P_q, \rho_q)
+        \wedge \tau\,(v_{scan} - \lVert v_d \rVert) \ge 0\big)
+        \wedge \big((\sigma_q(p_d) \le s^0_q \wedge \lozenge_{[T_{bla},T_{bla}]}
+        \sigma_q(p_d) \ge s^1_q) \vee (\sigma_q(p_d) \ge s^1_q \wedge
+        \lozenge_{[T_{bla},T_{bla}]} \sigma_q(p_d) \le s^0_q)\big)
 
-i.e. the drone sweeps the side from one end to the other (A_q, B_q are cubes of
-half-size ε around the scan line's ends), stays in the band around the blade surface,
-on the scanned side (the half-space :math:`n_q\cdot p \ge c_q` halfway between the axis
-and the scan line) and under the maximum scan speed.
+with :math:`\sigma_q(p) = (p - o_q)\cdot u_q` the span coordinate along the blade axis
+(root :math:`o_q`, direction :math:`u_q`) and :math:`P_q` the scan path: points at the
+standoff :math:`\Gamma_{bla}` from the scanned side, measured on the mesh, at span
+stations (:class:`~stlmission.scene.BladeScanTask`). The drone stays within
+:math:`\rho_q` of the path at its own span station, so (the distance to a surface being
+1-Lipschitz) its distance to the blade is within :math:`\Gamma_{bla} \pm (\rho_q +
+\delta_q)`, where :math:`\delta_q` is the path's largest measured deviation from the
+standoff and :math:`\rho_q = \varepsilon - \delta_q` (ε the tolerance): the band
+:math:`\Gamma_{bla} \pm \varepsilon` holds. It starts at or before one end of the span
+window and ends at or beyond the other, so it covers the whole window whatever the
+blade's orientation. The speed term is in metres: the speed margin times
+:math:`\tau` = ``solver.segment_time_s``, the distance a drone at the speed limit moves
+in one segment beyond a drone at the scan speed; every clause's robustness, and so ζ,
+is then a distance in metres.
 
 The home clause differs from the seed's
 :math:`\lozenge_{[1,T_N]}\mathrm{hm} \wedge \square_{[1,T_N-1]}(\mathrm{hm} \Rightarrow
@@ -51,7 +60,6 @@ from stlmission.scene import BladeScanTask, Scene
 from stlmission.stl import (
     Always,
     And,
-    Band,
     Box,
     Compare,
     Dist,
@@ -63,9 +71,11 @@ from stlmission.stl import (
     LinExpr,
     Or,
     OutBox,
+    Path,
     Segment,
     Signal,
     Speed,
+    Tube,
     conj,
     parse,
 )
@@ -130,6 +140,15 @@ class MissionSpec:
                 }
                 for name, s in sorted(self.environment.segments.items())
             },
+            "paths": {
+                name: {
+                    "origin_m": list(p.origin),
+                    "direction": list(p.direction),
+                    "spans_m": list(p.spans),
+                    "points_m": [list(q) for q in p.points],
+                }
+                for name, p in sorted(self.environment.paths.items())
+            },
         }
 
 
@@ -142,6 +161,15 @@ def environment_from_dict(regions: dict[str, Any]) -> Environment:
                 tuple(s["start_m"]), tuple(s["end_m"]), s["radius_start_m"], s["radius_end_m"]
             )
             for n, s in regions["segments"].items()
+        },
+        paths={
+            n: Path(
+                tuple(p["origin_m"]),
+                tuple(p["direction"]),
+                tuple(p["spans_m"]),
+                tuple(tuple(q) for q in p["points_m"]),
+            )
+            for n, p in regions.get("paths", {}).items()
         },
     )
 
@@ -163,38 +191,49 @@ def scan_side_threshold(scan: BladeScanTask) -> float:
     return float(n @ axis_mid + offset)
 
 
-def scan_body(scan: BladeScanTask, drone: str) -> Formula:
-    """The per-sample condition of a scan: region, band, side and speed."""
-    region, _, _, axis = scan_region_names(scan.name)
-    axes: tuple[SignalVar, ...] = ("x", "y", "z")
-    # Rounded so that the printed formula reads "y(uav1) >= 0.81", not "6.1e-17*x(uav1) +
-    # y(uav1) >= 0.8067968750000001": the half-space is far from binding by design.
-    normal = [round(float(c), 9) for c in scan.side_normal]
-    side = Compare(
-        LinExpr(tuple((c, Signal(drone, v)) for c, v in zip(normal, axes) if c)),
-        ">=",
-        LinExpr((), round(scan_side_threshold(scan), 6)),
-    )
+def scan_path_name(scan: str) -> str:
+    """Name of a scan's path region."""
+    return f"{scan}_path"
+
+
+def scan_body(scan: BladeScanTask, drone: str, time_constant_s: float = 1.0) -> Formula:
+    """The per-sample condition of a scan: near the path, and under the scan speed."""
     return conj(
-        InBox(drone, region),
-        Band(drone, axis, scan.standoff_m - scan.tolerance_m, scan.standoff_m + scan.tolerance_m),
-        side,
-        Speed(drone, "<=", scan.max_scan_speed_mps),
+        Tube(drone, scan_path_name(scan.name), scan.tube_radius()),
+        Speed(drone, "<=", scan.max_scan_speed_mps, time_constant_s),
     )
 
 
-def scan_by(scan: BladeScanTask, drone: str) -> Formula:
+def _span_is(scan: BladeScanTask, drone: str, op: str, value: float) -> Formula:
+    """``σ_q(p_d) op value`` as a linear predicate (rounded, so that the printed formula
+    reads "y(uav1) >= 12.5", not "6.1e-17*x(uav1) + y(uav1) >= 12.500000000000002")."""
+    path = scan.path()
+    axes: tuple[SignalVar, ...] = ("x", "y", "z")
+    u = [round(float(c), 9) for c in path.direction]
+    offset = sum(c * o for c, o in zip(u, path.origin))
+    lhs = LinExpr(tuple((c, Signal(drone, v)) for c, v in zip(u, axes) if c))
+    return Compare(lhs, op, LinExpr((), round(value + offset, 6)))  # type: ignore[arg-type]
+
+
+def scan_ends(scan: BladeScanTask, drone: str, reversed_: bool) -> tuple[Formula, Formula]:
+    """The conditions at the first and last sample of a sweep (forward: start at or
+    before the span window's start, end at or beyond its end)."""
+    s0, s1 = scan.span_window()
+    before, beyond = _span_is(scan, drone, "<=", s0), _span_is(scan, drone, ">=", s1)
+    if reversed_:
+        return _span_is(scan, drone, ">=", s1), _span_is(scan, drone, "<=", s0)
+    return before, beyond
+
+
+def scan_by(scan: BladeScanTask, drone: str, time_constant_s: float = 1.0) -> Formula:
     """``scan_q(d)`` of the module docstring, evaluated at the scan's start time."""
-    _, end_a, end_b, _ = scan_region_names(scan.name)
     hold = Interval(0.0, scan.dwell_s)
     at_end = Interval(scan.dwell_s, scan.dwell_s)
-    sweep = Or(
-        (
-            And((InBox(drone, end_a), Eventually(at_end, InBox(drone, end_b)))),
-            And((InBox(drone, end_b), Eventually(at_end, InBox(drone, end_a)))),
-        )
-    )
-    return And((Always(hold, scan_body(scan, drone)), sweep))
+    sweeps = []
+    for reversed_ in (False, True):
+        first, last = scan_ends(scan, drone, reversed_)
+        sweeps.append(And((first, Eventually(at_end, last))))
+    return And((Always(hold, scan_body(scan, drone, time_constant_s)), Or(tuple(sweeps))))
 
 
 def _any_drone(formulas: list[Formula]) -> Formula:
@@ -222,7 +261,8 @@ def build_environment(scene: Scene) -> Environment:
             p = np.asarray(point)
             boxes[name] = Box(tuple(p - eps), tuple(p + eps))
         segments[axis] = Segment(s.axis_start_m, s.axis_end_m, s.radius_start_m, s.radius_end_m)
-    return Environment(boxes=boxes, segments=segments)
+    paths = {scan_path_name(s.name): s.path() for s in scene.scans}
+    return Environment(boxes=boxes, segments=segments, paths=paths)
 
 
 def build_spec(scene: Scene, start_time_s: float = 0.0) -> MissionSpec:
@@ -270,7 +310,8 @@ def build_spec(scene: Scene, start_time_s: float = 0.0) -> MissionSpec:
             )
         )
     for s in scene.scans:
-        done = _any_drone([scan_by(s, d) for d in drones])
+        tau = m.solver.segment_time_s
+        done = _any_drone([scan_by(s, d, tau) for d in drones])
         clauses.append(
             Clause(
                 s.name,
@@ -303,7 +344,7 @@ def _check_names(formula: Formula, drones: list[str], env: Environment, where: s
         for name in names:
             if name not in drones:
                 raise SpecError(f"{where}: unknown drone {name!r} (drones: {', '.join(drones)})")
-        for attr, table in (("box", env.boxes), ("segment", env.segments)):
+        for attr, table in (("box", env.boxes), ("segment", env.segments), ("path", env.paths)):
             value = getattr(node, attr, None)
             if isinstance(value, str) and value not in table:
                 raise SpecError(

@@ -20,9 +20,9 @@ from stlmission.errors import ArtefactError
 
 #: The current schema version written for each artefact kind.
 SCHEMA_VERSIONS: dict[str, str] = {
-    "targets": "1.0",
+    "targets": "1.1",
     "allocation": "1.0",
-    "plan": "1.1",
+    "plan": "1.2",
     "report": "1.0",
     "simulation": "1.0",
 }

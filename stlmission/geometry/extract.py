@@ -49,6 +49,7 @@ radius ``tolerance_m`` around the scan line misses every obstacle box.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -63,7 +64,8 @@ from stlmission.scene import BladeScanTask, Obstacle, PylonTask, Scene
 
 INITIAL_MAX_SLABS = 24
 MAX_SLABS = 64
-_LINEAR_STATIONS = 9
+#: At most this many scan path stations per span window (plus the two beyond its ends).
+PATH_MAX_STATIONS = 40
 
 
 def _vec(a: np.ndarray) -> tuple[float, float, float]:
@@ -283,24 +285,18 @@ def _scan_task(
         )
     v = side_normal(model.rotor_axis, blade.direction, scan.side, model.rotation)
     r0, r1 = half_extent(blade, s0, v), half_extent(blade, s1, v)
-    worst, at = 0.0, s0
-    for s in np.linspace(s0, s1, _LINEAR_STATIONS + 2)[1:-1]:
-        w = (s - s0) / (s1 - s0)
-        deviation = abs(half_extent(blade, float(s), v) - ((1 - w) * r0 + w * r1))
-        if deviation > worst:
-            worst, at = deviation, float(s)
-    if worst > 0.25 * tasks.tolerance_m:
-        raise MissionError(
-            f"tasks.blades.span_start_m: the {scan.side} side of blade {blade.number} is not "
-            f"straight between span_start_m = {s0:g} and span_end_m = {s1:g} (off by "
-            f"{worst:.3g} m at span {at:.3g} m, more than tolerance_m/4); scan outboard of "
-            "the max-chord station"
-        )
     a0 = blade.root + s0 * blade.direction
     a1 = blade.root + s1 * blade.direction
-    p0 = a0 + (r0 + tasks.standoff_m) * v
-    p1 = a1 + (r1 + tasks.standoff_m) * v
-    length = float(np.linalg.norm(p1 - p0))
+    path = scan_path(blade, v, s0, s1, tasks.standoff_m, tasks.tolerance_m)
+    if path.deviation_m > 0.5 * tasks.tolerance_m:
+        raise MissionError(
+            f"tasks.blades.tolerance_m: the {scan.side} side of blade {blade.number} bends "
+            f"too sharply for a tolerance of {tasks.tolerance_m:g} m: its scan path strays "
+            f"{path.deviation_m:.3g} m from the standoff between span stations (expected at "
+            "most half the tolerance)"
+        )
+    p0, p1 = path.at(s0), path.at(s1)
+    length = path.length_between(s0, s1)
     speed = length / tasks.dwell_s
     if speed > tasks.max_scan_speed_mps:
         raise MissionError(
@@ -309,16 +305,19 @@ def _scan_task(
             f"{tasks.max_scan_speed_mps:g} (expected dwell_s >= "
             f"{length / tasks.max_scan_speed_mps:.4g})"
         )
-    mid = 0.5 * (p0 + p1)
     tol = tasks.tolerance_m
-    distances = whole.on_surface(np.array([p0, mid, p1]))[1]
+    inside = [p for s, p in zip(path.spans, path.points) if s0 <= s <= s1]
+    mid = path.at(0.5 * (s0 + s1))
+    checked = np.array([p0, mid, p1, *inside, *path.midpoints()])
+    distances = whole.on_surface(checked)[1]
     measured = float(distances[1])
     if float(distances.min()) < tasks.standoff_m - tol:
         raise InfeasibleError(
-            f"{where} ({scan.name}): the scan line comes {float(distances.min()):.3g} m from "
+            f"{where} ({scan.name}): the scan path comes {float(distances.min()):.3g} m from "
             f"the structure, closer than tasks.blades.standoff_m − tolerance_m = "
             f"{tasks.standoff_m - tol:g} m (another part is in the way)"
         )
+    box_points = np.array([p0, p1, *inside])
     return BladeScanTask(
         name=scan.name,
         blade=blade.number,
@@ -330,14 +329,90 @@ def _scan_task(
         radius_start_m=r0,
         radius_end_m=r1,
         side_normal=_vec(v),
-        lo=_vec(np.minimum(p0, p1) - tol),
-        hi=_vec(np.maximum(p0, p1) + tol),
+        lo=_vec(box_points.min(axis=0) - tol),
+        hi=_vec(box_points.max(axis=0) + tol),
         dwell_s=tasks.dwell_s,
         standoff_m=tasks.standoff_m,
         tolerance_m=tol,
         max_scan_speed_mps=tasks.max_scan_speed_mps,
         measured_standoff_m=measured,
+        path_spans_m=tuple(float(s) for s in path.spans),
+        path_m=tuple(_vec(p) for p in path.points),
+        span_origin_m=_vec(blade.root),
+        span_direction=_vec(blade.direction),
+        span_start_m=float(s0),
+        span_end_m=float(s1),
+        tube_radius_m=float(tol - path.deviation_m),
     )
+
+
+@dataclass(frozen=True, eq=False)
+class ScanPath:
+    """Points ``points[j]`` at the standoff from one side of a blade at span coordinate
+    ``spans[j]``, linear in the span in between; ``deviation_m`` is the largest
+    difference from the standoff of the blade distance measured on the path (at the
+    stations and half-way between them)."""
+
+    spans: np.ndarray
+    points: np.ndarray
+    deviation_m: float
+
+    def at(self, span: float) -> np.ndarray:
+        return np.array([np.interp(span, self.spans, self.points[:, j]) for j in range(3)])
+
+    def midpoints(self) -> np.ndarray:
+        return 0.5 * (self.points[1:] + self.points[:-1])
+
+    def length_between(self, s0: float, s1: float) -> float:
+        inner = [p for s, p in zip(self.spans, self.points) if s0 < s < s1]
+        pts = np.array([self.at(s0), *inner, self.at(s1)])
+        return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+
+def scan_path(
+    blade: BladeGeometry,
+    normal: np.ndarray,
+    s0: float,
+    s1: float,
+    standoff: float,
+    tolerance: float,
+) -> ScanPath:
+    """The scan path of one blade side over the span window ``[s0, s1]``.
+
+    Stations every ``max(tolerance, (s1 − s0)/PATH_MAX_STATIONS)`` metres of span over
+    ``[s0 − tolerance, s1 + tolerance]`` (clipped to the blade), so that the tube around
+    the path reaches past both ends of the window. At each station σ the point is
+    ``A(σ) + (r(σ) + standoff)·v`` (``r`` the side's half-extent on the section, so the
+    point faces the side's extreme surface line whatever the twist and pre-bend), then
+    moved along ``v`` until its distance to the blade mesh is the standoff (a few
+    fixed-point steps, to 1e-6 relative). Moving along ``v ⊥ b`` keeps its span
+    coordinate σ.
+    """
+    query = trimesh.proximity.ProximityQuery(blade.mesh)
+    eps = 1e-3 * blade.length
+    lo = max(s0 - tolerance, eps)
+    hi = min(s1 + tolerance, blade.length - eps)
+    step = max(tolerance, (s1 - s0) / PATH_MAX_STATIONS)
+    count = max(2, math.ceil((hi - lo) / step - 1e-9) + 1)
+    spans = np.unique(np.concatenate([np.linspace(lo, hi, count), [s0, s1]]))
+    points = np.array(
+        [
+            blade.root
+            + s * blade.direction
+            + (half_extent(blade, float(s), normal) + standoff) * normal
+            for s in spans
+        ]
+    )
+    for _ in range(20):
+        distance = query.on_surface(points)[1]
+        error = standoff - distance
+        if np.abs(error).max() <= 1e-6 * standoff:
+            break
+        points = points + error[:, None] * normal
+    between = query.on_surface(0.5 * (points[1:] + points[:-1]))[1]
+    final = query.on_surface(points)[1]
+    deviation = float(max(np.abs(between - standoff).max(), np.abs(final - standoff).max()))
+    return ScanPath(spans, points, deviation)
 
 
 # --------------------------------------------------------------------------- obstacles
@@ -504,16 +579,20 @@ def _conflicts(
                 )
             )
     for i, s in enumerate(scans):
-        d = _segment_box_distance(np.array(s.start_m), np.array(s.end_m), lo, hi)
-        for j in np.flatnonzero(d < s.tolerance_m):
+        points = np.array(s.path_m) if s.path_m else np.array([s.start_m, s.end_m])
+        d = np.min(
+            [_segment_box_distance(a, b, lo, hi) for a, b in itertools.pairwise(points)], axis=0
+        )
+        for j in np.flatnonzero(d < s.tube_radius()):
             found.append(
                 (
                     s.name,
                     int(j),
-                    f"tasks.blades.scans[{i}] ({s.name}): the scan line passes {d[j]:.3g} m from "
+                    f"tasks.blades.scans[{i}] ({s.name}): the scan path passes {d[j]:.3g} m from "
                     f"obstacle {boxes[j][0]} (the {boxes[j][1]} inflated by "
-                    f"safety.obstacle_margin_m = {margin:g} m), closer than "
-                    f"tasks.blades.tolerance_m = {s.tolerance_m:g}",
+                    f"safety.obstacle_margin_m = {margin:g} m), closer than its tube radius "
+                    f"{s.tube_radius():.3g} m (tasks.blades.tolerance_m = {s.tolerance_m:g} "
+                    "less the path's deviation)",
                 )
             )
     return found

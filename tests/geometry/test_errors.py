@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import trimesh
 
@@ -126,13 +127,31 @@ def test_scan_too_fast_for_its_dwell() -> None:
     )
 
 
-def test_scan_across_the_max_chord_station() -> None:
+def test_scan_across_the_max_chord_station_follows_the_kink() -> None:
+    """Straight scan lines could not cross the max-chord station; scan paths bend there."""
+    from stlmission.geometry import load_structure
+
+    data = modified("nrel5mw_3uav", ["tasks", "blades", "span_start_m"], 5.0)
+    m = mission_from_dict(data, "<test>")
+    scene = extract_scene(m)
+    model = load_structure(m)
+    for scan in scene.scans:
+        blade = model.blades[scan.blade - 1].mesh
+        points = np.array(scan.path_m)
+        d = trimesh.proximity.ProximityQuery(blade).on_surface(points)[1]
+        np.testing.assert_allclose(d, 8.0, rtol=1e-5)
+        assert scan.tube_radius_m is not None and scan.tube_radius_m > 0.5
+        # The straight line between the ends misses the kink by more than the tolerance.
+        a, b = points[0], points[-1]
+        t = (points - a) @ (b - a) / ((b - a) @ (b - a))
+        off = np.linalg.norm(points - (a + np.outer(t, b - a)), axis=1)
+        if scan.side != "pressure":
+            assert off.max() > 0.1
+
+
+def test_scan_to_the_root_meets_the_hub() -> None:
     data = modified("nrel5mw_3uav", ["tasks", "blades", "span_start_m"], 0.0)
-    _raises(
-        MissionError,
-        r"tasks\.blades\.span_start_m: the leading side of blade 1 is not straight",
-        data,
-    )
+    _raises(InfeasibleError, r"scans\[\d\] \(blade1_\w+\): the scan path comes", data)
 
 
 def test_suction_side_behind_a_blade_along_the_tower() -> None:
