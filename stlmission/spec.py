@@ -260,7 +260,10 @@ def build_environment(scene: Scene) -> Environment:
         for name, point in ((end_a, s.start_m), (end_b, s.end_m)):
             p = np.asarray(point)
             boxes[name] = Box(tuple(p - eps), tuple(p + eps))
-        segments[axis] = Segment(s.axis_start_m, s.axis_end_m, s.radius_start_m, s.radius_end_m)
+        # The side's half-extent is negative where a pre-bent blade's section lies wholly
+        # on the other side of its straight axis; the (informative) segment keeps >= 0.
+        radii = max(0.0, s.radius_start_m), max(0.0, s.radius_end_m)
+        segments[axis] = Segment(s.axis_start_m, s.axis_end_m, *radii)
     paths = {scan_path_name(s.name): s.path() for s in scene.scans}
     return Environment(boxes=boxes, segments=segments, paths=paths)
 
