@@ -225,11 +225,16 @@ def _pylon_task(
         )
     measured = float(whole.on_surface(centre[None, :])[1][0])
     half = tasks.half_size_m
-    if measured < wanted - half:
+    part, distance, inside = nearest_part(model, centre, exclude="tower")
+    if inside:
         raise InfeasibleError(
-            f"{where} ({target.name}): the target is {measured:.3g} m from the structure "
-            f"(another part than the tower is closer than tasks.pylon.standoff_m − "
-            f"half_size_m = {wanted - half:g} m); move the target"
+            f"{where} ({target.name}): the target centre is inside the {part}; move the target"
+        )
+    if distance < wanted * (1 - 1e-6):
+        raise InfeasibleError(
+            f"{where} ({target.name}): the target is {distance:.3g} m from the {part}, closer "
+            f"than tasks.pylon.standoff_m = {wanted:g} m (the standoff is to the nearest "
+            "surface); move the target"
         )
     return PylonTask(
         name=target.name,
@@ -240,6 +245,25 @@ def _pylon_task(
         standoff_m=tasks.standoff_m,
         measured_standoff_m=measured,
     )
+
+
+def nearest_part(
+    model: StructureModel, point: np.ndarray, exclude: str | None = None
+) -> tuple[str, float, bool]:
+    """The part nearest to ``point`` (other than ``exclude``), the distance to its surface
+    and whether the point is inside it (a closed part's signed distance is > 0 inside)."""
+    best = ("", math.inf, False)
+    for name, mesh in model.parts.items():
+        if name == exclude:
+            continue
+        query = trimesh.proximity.ProximityQuery(mesh)
+        signed = float(query.signed_distance(point[None, :])[0])
+        inside = signed > 0 and mesh.is_watertight
+        if inside:
+            return name, abs(signed), True
+        if abs(signed) < best[1]:
+            best = (name, abs(signed), False)
+    return best
 
 
 # --------------------------------------------------------------------------- blade scans

@@ -92,8 +92,42 @@ def test_target_near_another_part() -> None:
     data = modified(
         "nrel5mw_3uav", ["tasks", "pylon", "targets"], [{"height_m": 60.0, "azimuth_deg": 0}]
     )
-    with pytest.raises(InfeasibleError, match=r"tasks\.pylon\.targets\[0\]"):
+    with pytest.raises(
+        InfeasibleError,
+        match=r"tasks\.pylon\.targets\[0\] \(pylon_1\): the target (centre is inside the "
+        r"blade_1|is [0-9.]+ m from the blade_1)",
+    ):
         _extract(data)
+
+
+def test_target_inside_a_blade_is_named_inside() -> None:
+    # The tower is 2.5 m in radius at 40 m; blade 1 hangs 5 m in front of its axis, so a
+    # target 2.5 m from the tower on the rotor side is inside the blade.
+    data = modified("nrel5mw_3uav", ["tasks", "pylon", "standoff_m"], 2.5)
+    data["tasks"]["pylon"]["targets"] = [{"height_m": 40.0, "azimuth_deg": 0}]
+    _raises(
+        InfeasibleError,
+        r"tasks\.pylon\.targets\[0\] \(pylon_1\): the target centre is inside the blade_1",
+        data,
+    )
+
+
+def test_target_closer_to_a_blade_than_the_standoff() -> None:
+    """The standoff is to the nearest surface: a target 10 m from the tower but under
+    10 m from a blade is refused (even if its box would clear the blade's obstacles)."""
+    from stlmission.geometry import load_structure
+    from stlmission.geometry.extract import nearest_part
+
+    data = modified("nrel5mw_3uav", ["tasks", "pylon", "standoff_m"], 10.0)
+    data["tasks"]["pylon"]["targets"] = [{"height_m": 40.0, "azimuth_deg": 40}]
+    m = mission_from_dict(data, "<test>")
+    with pytest.raises(
+        InfeasibleError, match=r"the target is ([0-9.]+) m from the blade_1, closer"
+    ):
+        extract_scene(m)
+    model = load_structure(m)
+    part, _distance, inside = nearest_part(model, np.array([0.0, -5.0, 40.0]), exclude="tower")
+    assert (part, inside) == ("blade_1", True)
 
 
 def test_target_outside_the_workspace() -> None:
