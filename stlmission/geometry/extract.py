@@ -375,7 +375,7 @@ class ScanPath:
     """Points ``points[j]`` at the standoff from one side of a blade at span coordinate
     ``spans[j]``, linear in the span in between; ``deviation_m`` is the largest
     difference from the standoff of the blade distance measured on the path (at the
-    stations and half-way between them)."""
+    stations and at the quarter points between them)."""
 
     spans: np.ndarray
     points: np.ndarray
@@ -433,7 +433,10 @@ def scan_path(
         if np.abs(error).max() <= 1e-6 * standoff:
             break
         points = points + error[:, None] * normal
-    between = query.on_surface(0.5 * (points[1:] + points[:-1]))[1]
+    # Between stations, at the quarter points of every piece.
+    w = np.array([0.25, 0.5, 0.75])[None, :, None]
+    inner = (points[:-1, None] * (1 - w) + points[1:, None] * w).reshape(-1, 3)
+    between = query.on_surface(inner)[1]
     final = query.on_surface(points)[1]
     deviation = float(max(np.abs(between - standoff).max(), np.abs(final - standoff).max()))
     return ScanPath(spans, points, deviation)
