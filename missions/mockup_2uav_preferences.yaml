@@ -52,7 +52,7 @@ tasks:
   blades:
     standoff_m: 1.0
     tolerance_m: 0.25
-    dwell_s: 4.0
+    dwell_s: 5.0             # 4 s left < 0.05 m of margin once sweeps must cover the span ends exactly
     max_scan_speed_mps: 0.5
     span_start_m: 0.4
     span_end_m: 1.9
