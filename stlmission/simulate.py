@@ -1092,7 +1092,7 @@ def _environment(
         boxes[o.name] = Box(o.lo, o.hi)
     for p, _ in pylons:
         boxes[p.name] = Box(p.lo(), p.hi())
-    return Environment(boxes=boxes, segments=dict(env.segments))
+    return Environment(boxes=boxes, segments=dict(env.segments), paths=dict(env.paths))
 
 
 def simulate(

@@ -38,8 +38,8 @@ def test_lost_drone_tasks_are_taken_over(mock_plan: Any) -> None:
     assert orphans <= {w.task for w in new.windows}
     assert all(w.start_s >= 14.0 for w in new.windows)
     assert result.satisfied and new.robustness >= new.threshold
-    # The continued plan is a valid plan 1.1 linked to its parent and to the event.
-    assert new_doc.schema_version == "1.1"
+    # The continued plan is a valid plan 1.2 linked to its parent and to the event.
+    assert new_doc.schema_version == "1.2"
     assert new_doc.provenance["inputs"]["plan"] == doc.sha256
     assert len(new_doc.provenance["inputs"]["event"]) == 64
     assert new_doc.data["replan"]["lost_drones"] == [lost]
