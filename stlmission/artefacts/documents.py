@@ -20,9 +20,9 @@ from stlmission.errors import ArtefactError
 
 #: The current schema version written for each artefact kind.
 SCHEMA_VERSIONS: dict[str, str] = {
-    "targets": "1.1",
+    "targets": "1.2",
     "allocation": "1.2",
-    "plan": "1.3",
+    "plan": "1.4",
     "report": "1.1",
     "simulation": "1.2",
     "flight": "1.0",

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import trimesh
 
@@ -91,8 +92,42 @@ def test_target_near_another_part() -> None:
     data = modified(
         "nrel5mw_3uav", ["tasks", "pylon", "targets"], [{"height_m": 60.0, "azimuth_deg": 0}]
     )
-    with pytest.raises(InfeasibleError, match=r"tasks\.pylon\.targets\[0\]"):
+    with pytest.raises(
+        InfeasibleError,
+        match=r"tasks\.pylon\.targets\[0\] \(pylon_1\): the target (centre is inside the "
+        r"blade_1|is [0-9.]+ m from the blade_1)",
+    ):
         _extract(data)
+
+
+def test_target_inside_a_blade_is_named_inside() -> None:
+    # The tower is 2.5 m in radius at 40 m; blade 1 hangs 5 m in front of its axis, so a
+    # target 2.5 m from the tower on the rotor side is inside the blade.
+    data = modified("nrel5mw_3uav", ["tasks", "pylon", "standoff_m"], 2.5)
+    data["tasks"]["pylon"]["targets"] = [{"height_m": 40.0, "azimuth_deg": 0}]
+    _raises(
+        InfeasibleError,
+        r"tasks\.pylon\.targets\[0\] \(pylon_1\): the target centre is inside the blade_1",
+        data,
+    )
+
+
+def test_target_closer_to_a_blade_than_the_standoff() -> None:
+    """The standoff is to the nearest surface: a target 10 m from the tower but under
+    10 m from a blade is refused (even if its box would clear the blade's obstacles)."""
+    from stlmission.geometry import load_structure
+    from stlmission.geometry.extract import nearest_part
+
+    data = modified("nrel5mw_3uav", ["tasks", "pylon", "standoff_m"], 10.0)
+    data["tasks"]["pylon"]["targets"] = [{"height_m": 40.0, "azimuth_deg": 40}]
+    m = mission_from_dict(data, "<test>")
+    with pytest.raises(
+        InfeasibleError, match=r"the target is ([0-9.]+) m from the blade_1, closer"
+    ):
+        extract_scene(m)
+    model = load_structure(m)
+    part, _distance, inside = nearest_part(model, np.array([0.0, -5.0, 40.0]), exclude="tower")
+    assert (part, inside) == ("blade_1", True)
 
 
 def test_target_outside_the_workspace() -> None:
@@ -126,13 +161,31 @@ def test_scan_too_fast_for_its_dwell() -> None:
     )
 
 
-def test_scan_across_the_max_chord_station() -> None:
+def test_scan_across_the_max_chord_station_follows_the_kink() -> None:
+    """Straight scan lines could not cross the max-chord station; scan paths bend there."""
+    from stlmission.geometry import load_structure
+
+    data = modified("nrel5mw_3uav", ["tasks", "blades", "span_start_m"], 5.0)
+    m = mission_from_dict(data, "<test>")
+    scene = extract_scene(m)
+    model = load_structure(m)
+    for scan in scene.scans:
+        blade = model.blades[scan.blade - 1].mesh
+        points = np.array(scan.path_m)
+        d = trimesh.proximity.ProximityQuery(blade).on_surface(points)[1]
+        np.testing.assert_allclose(d, 8.0, rtol=1e-5)
+        assert scan.tube_radius_m is not None and scan.tube_radius_m > 0.5
+        # The straight line between the ends misses the kink by more than the tolerance.
+        a, b = points[0], points[-1]
+        t = (points - a) @ (b - a) / ((b - a) @ (b - a))
+        off = np.linalg.norm(points - (a + np.outer(t, b - a)), axis=1)
+        if scan.side != "pressure":
+            assert off.max() > 0.1
+
+
+def test_scan_to_the_root_meets_the_hub() -> None:
     data = modified("nrel5mw_3uav", ["tasks", "blades", "span_start_m"], 0.0)
-    _raises(
-        MissionError,
-        r"tasks\.blades\.span_start_m: the leading side of blade 1 is not straight",
-        data,
-    )
+    _raises(InfeasibleError, r"scans\[\d\] \(blade1_\w+\): the scan path comes", data)
 
 
 def test_suction_side_behind_a_blade_along_the_tower() -> None:
