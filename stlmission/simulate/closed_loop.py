@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.braking import BrakeReference, box_clearance
+from stlmission.braking import BrakeReference, choose_braking
 from stlmission.replan import (
     DelayedDrone,
     DroneState,
@@ -41,7 +41,6 @@ FloatArray = NDArray[np.float64]
 Vec3 = tuple[float, float, float]
 Progress = Callable[[str], None]
 
-#: Where a lost drone's samples are put after its loss, beyond the workspace (metres).
 #: Where a lost drone's samples are put after its loss, beyond the workspace (metres).
 LOST_OFFSET_M = 1.0e4
 
@@ -341,9 +340,10 @@ class _Simulation:
             self.warn(message)
 
     def _brake_if_unsafe(self, k: int, t_r: float, names: list[str]) -> dict[str, BrakeReference]:
-        """Make the drones whose latency stretch (flying the current plan from now to
-        ``t_r``) comes closer than ζ to an obstacle the plan does not know brake instead,
-        if braking keeps them farther from it (see :mod:`stlmission.braking`)."""
+        """Make the drones for which flying the current plan until ``t_r`` and stopping
+        from there comes closer than ζ to an obstacle the plan does not know brake now,
+        with the gentlest response that keeps ζ, else the one keeping the most clearance
+        (see :mod:`stlmission.braking`); warn, saying so when none keeps ζ."""
         t = k * self.h
         known = {o.name for o in self.plan.scene.obstacles}
         new = [o for o, _ in self.obstacles if o.name not in known]
@@ -353,32 +353,36 @@ class _Simulation:
         steps = max(1, round((t_r - t) / self.h))
         times: FloatArray = t + self.h * np.arange(1, steps + 1, dtype=float)
         out: dict[str, BrakeReference] = {}
+        boxes = [(np.asarray(o.lo), np.asarray(o.hi)) for o in new]
         for name in names:
             i = self.index[name]
             held = self.hold.get(name)
             if name in self.brakes or (held is not None and held[1] > t - 1e-9):
                 continue
-
-            def clearance(P: FloatArray) -> float:
-                return min(box_clearance(P, np.asarray(o.lo), np.asarray(o.hi)) for o in new)
-
-            flying = clearance(np.vstack([self.p[i], self._predict(name, k, times)[0]]))
-            if flying >= zeta:
+            P, V = self._predict(name, k, times)
+            response = choose_braking(
+                t, self.p[i], self.v[i], self.amax[i], P, V[-1], boxes, zeta, self.h
+            )
+            if response is None:
                 continue
-            brake = BrakeReference.from_state(t, self.p[i], self.v[i], self.amax[i])
-            stopping = clearance(np.vstack([self.p[i], brake.at(times)[0]]))
-            if stopping <= flying:
-                continue
+            brake, flying, stopping = response
             self.brakes[name] = brake
             out[name] = brake
+            honest = (
+                ""
+                if stopping >= zeta
+                else f"; NO braking within its limits keeps {zeta:g} m ({zeta - stopping:.3g} m "
+                "short): it will enter the obstacle's margin unless the replan evades"
+            )
             self._warn(
                 t,
                 "braking",
                 name,
-                f"t = {t:g} s: {name} brakes (at rest at t = {t + brake.stop_s:.3g} s): flying "
-                f"its plan until the replan starts at t = {t_r:g} s would bring it within "
-                f"{flying:.3g} m of the new obstacle (threshold {zeta:g} m); braking keeps "
-                f"{stopping:.3g} m",
+                f"t = {t:g} s: {name} brakes {brake.description} (at rest at t = "
+                f"{t + brake.stop_s:.3g} s): flying its plan until the replan starts at "
+                f"t = {t_r:g} s and stopping there would bring it within {flying:.3g} m of "
+                f"the new obstacle (threshold {zeta:g} m); braking keeps {stopping:.3g} m"
+                + honest,
             )
         return out
 
