@@ -381,8 +381,7 @@ class _Simulation:
                 f"t = {t:g} s: {name} brakes {brake.description} (at rest at t = "
                 f"{t + brake.stop_s:.3g} s): flying its plan until the replan starts at "
                 f"t = {t_r:g} s and stopping there would bring it within {flying:.3g} m of "
-                f"the new obstacle (threshold {zeta:g} m); braking keeps {stopping:.3g} m"
-                + honest,
+                f"the new obstacle (threshold {zeta:g} m); braking keeps {stopping:.3g} m" + honest,
             )
         return out
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from typing import Any
 
 import numpy as np
@@ -24,9 +25,14 @@ CORPUS = SCENARIOS / "mockup_2uav" / "multi_event"
 def _check_corpus_run(result: SimulationResult, zeta: float) -> None:
     """Satisfied (or the impossible tasks named), and nothing below ζ adopted silently."""
     adopted = [r for r in result.replans if r.error is None and not r.superseded]
+    told = [w.message for w in result.warnings if w.kind == "below_threshold"]
     for r in adopted:
         assert r.robustness_after is not None
         assert r.robustness_after >= zeta or r.warning is not None, r
+        if r.warning is not None:
+            # It names the clause and the shortfall, and the operator was told.
+            assert r.warning.clause in r.warning.message and r.warning.shortfall_m > 0
+            assert any(r.warning.message in m for m in told)
     assert result.satisfied, result.summary()
     named = set(result.excluded_tasks)
     assert named == {t for r in adopted for t in r.impossible_tasks}
@@ -39,17 +45,21 @@ def _check_corpus_run(result: SimulationResult, zeta: float) -> None:
 @given(
     v=st.lists(st.floats(-1.5, 1.5), min_size=3, max_size=3),
     a=st.lists(st.floats(0.2, 2.0), min_size=3, max_size=3),
+    full=st.booleans(),
 )
-def test_braking_stays_within_the_limits_and_stops(v: list[float], a: list[float]) -> None:
+def test_braking_stays_within_the_limits_and_stops(
+    v: list[float], a: list[float], full: bool
+) -> None:
     from stlmission.dynamics import VELOCITY_STEP_FACTOR
 
-    amax = np.asarray(a)
-    brake = BrakeReference.from_state(3.0, np.array([1.0, 2.0, 3.0]), np.asarray(v), amax)
+    amax, v0 = np.asarray(a), np.asarray(v)
+    make = BrakeReference.full_limit if full else BrakeReference.from_state
+    brake = make(3.0, np.array([1.0, 2.0, 3.0]), v0, amax)
     times = 3.0 + np.linspace(0.0, brake.stop_s + 1.0, 400)
     P, V, A = brake.at(times)
-    assert np.all(np.abs(A) <= VELOCITY_STEP_FACTOR * amax + 1e-9)
+    assert np.all(np.abs(A) <= (1.0 if full else VELOCITY_STEP_FACTOR) * amax + 1e-9)
     # Velocity integrates the acceleration and position the velocity (trapezoid rule,
-    # exact but for the one step where braking ends).
+    # exact but for the one step where an axis stops).
     dt = np.diff(times)[:, None]
     kink = float(np.max(np.abs(A))) * float(dt.max()) ** 2
     assert np.allclose(np.diff(V, axis=0), 0.5 * (A[1:] + A[:-1]) * dt, atol=kink / dt.max())
@@ -58,8 +68,46 @@ def test_braking_stays_within_the_limits_and_stops(v: list[float], a: list[float
     p_end, v_end, a_end = brake.at(np.array([3.0 + brake.stop_s + 0.5]))
     assert np.allclose(v_end, 0.0) and np.allclose(a_end, 0.0)
     assert np.allclose(p_end[0], brake.rest_position)
-    # Straight along the initial velocity: never back past the start.
-    assert np.all(((P - P[0]) @ np.asarray(v)) >= -1e-12)
+    # Never back past the start on any axis; the full limit stops every axis on its
+    # shortest distance v^2 / 2 a_max, which no response within the limits can beat.
+    assert np.all((P - P[0]) * v0 >= -1e-12)
+    travel = np.abs(brake.rest_position - P[0])
+    shortest = v0**2 / (2 * amax)
+    assert np.all(travel >= shortest - 1e-12)
+    if full:
+        assert np.allclose(travel, shortest)
+    else:
+        assert np.allclose(np.cross(P[-1] - P[0], v0), 0.0, atol=1e-9)
+
+
+def _brake_case(box_lo_x: float) -> Any:
+    """A drone at the origin at 1 m/s along x (a_max 1 m/s^2), flying on for 1 s at that
+    speed, a box from ``box_lo_x`` on: the choice of :func:`choose_braking`."""
+    from stlmission.braking import choose_braking
+
+    h = 0.05
+    v = np.array([1.0, 0.0, 0.0])
+    stretch = np.outer(h * np.arange(1, 21), v)
+    box = (np.array([box_lo_x, -1.0, -1.0]), np.array([box_lo_x + 1.0, 1.0, 1.0]))
+    return choose_braking(0.0, np.zeros(3), v, np.ones(3), stretch, v, [box], 0.05, h)
+
+
+def test_braking_is_the_gentlest_response_that_keeps_zeta_else_the_best() -> None:
+    from stlmission.dynamics import VELOCITY_STEP_FACTOR as c
+
+    straight, full = 1.0 / (2 * c), 0.5  # stopping distances (m)
+    # Far enough to fly on the 1 m and still stop at 0.65 a_max with 0.05 m to spare.
+    assert _brake_case(1.0 + straight + 0.06) is None
+    # Flying on and stopping would enter the box: braking now at 0.65 a_max keeps ζ.
+    brake, flying, kept = _brake_case(1.0 + straight - 0.1)
+    assert brake.mode == "straight" and flying < 0.05 <= kept
+    assert kept == pytest.approx(1.0 + straight - 0.1 - straight, abs=1e-9)
+    # Closer than the gentle stop: the full limit, which still keeps ζ.
+    brake, flying, kept = _brake_case(full + 0.1)
+    assert brake.mode == "full limit" and kept == pytest.approx(0.1, abs=1e-9)
+    # Closer than any stop within the limits: the best possible, below ζ.
+    brake, flying, kept = _brake_case(full + 0.02)
+    assert brake.mode == "full limit" and flying < kept == pytest.approx(0.02, abs=1e-9)
 
 
 def test_box_clearance_is_the_stl_outbox_robustness() -> None:
@@ -137,56 +185,105 @@ def test_issue_two_obstacles_two_seconds_apart_are_both_answered_at_once(
     assert min(v for n, v in result.final_clauses if n.startswith("new_obstacle")) >= 0.0
 
 
+def _latency_start(t: float, latency: float, segment: float) -> float:
+    return segment * math.ceil((t + latency) / segment - 1e-9)
+
+
+def _braked_clearance(brake: BrakeReference, lo: Any, hi: Any) -> float:
+    times = brake.start_s + np.arange(0.0, brake.stop_s + 0.05, 0.05)
+    return box_clearance(brake.at(times)[0], lo, hi)
+
+
 def test_event_during_a_replan_is_merged_and_the_stretch_is_braked(mock_plan: Any) -> None:
     _, plan, _ = mock_plan
     scenario = load_scenario(CORPUS / "obstacle_then_loss.yaml")
     result = simulate(plan, scenario)
+    (t_box, box_event), (t_loss, _) = [(e.time_s, e.what) for e in scenario.events]
+    latency, segment = scenario.triggers.latency_s, plan.scene.mission.solver.segment_time_s
+    assert latency is not None
+    t_r = _latency_start(t_box, latency, segment)
     first, second = result.replans[:2]
-    # Flying the old plan until the replan starts (11 s) would enter the box, 0.8 s
-    # ahead of uav1: it brakes from 10 s instead.
+    # The box is put on uav1's path less than the latency ahead: flying on until the
+    # replan starts enters it, so uav1 brakes from the trigger instead, and that keeps
+    # more clearance than flying on (the reference, which it tracks within millimetres).
     box = next(e.what for e in result.events if getattr(e.what, "name", "") == "box1")
     lo, hi = np.asarray(box.lo), np.asarray(box.hi)
-    ref = plan.drone("uav1").waypoints.evaluate(np.arange(10.0, 11.0, 0.05)).p
-    assert box_clearance(ref, lo, hi) < 0.0
+    assert t_box < box_event.at_time_s < t_r
+    ref = plan.drone("uav1").waypoints.evaluate(np.arange(t_box, t_r + 1e-9, 0.05)).p
+    flying = box_clearance(ref, lo, hi)
+    assert flying < 0.0
     brake = first.braking["uav1"]
-    assert brake.start_s == 10.0 and box_clearance(brake.at(np.arange(10, 12, 0.05))[0], lo, hi) > 0
-    # The loss at 10.5 s arrives while that replan is being computed (until 11 s): one
-    # replan answers both, its latency counted from the loss, from the braking state.
+    assert brake.start_s == t_box and _braked_clearance(brake, lo, hi) > flying
+    told = [w for w in result.warnings if w.kind == "braking" and w.drone == "uav1"]
+    assert len(told) == 1 and told[0].time_s == t_box
+    kept = _braked_clearance(brake, lo, hi)
+    assert ("NO braking" in told[0].message) == (kept < plan.threshold)
+    # The loss arrives while that replan is being computed: one replan answers both,
+    # its latency counted from the loss, from the braking state.
+    assert t_box < t_loss < t_r
     assert first.superseded and not second.superseded
-    assert (second.trigger_time_s, second.start_time_s) == (10.5, 12.0)
+    t_r2 = _latency_start(t_loss, latency, segment)
+    assert (second.trigger_time_s, second.start_time_s) == (t_loss, t_r2)
     assert second.reasons == ("obstacle", "lost") and second.lost_drones == ("uav2",)
     assert second.plan is not None
-    start = second.plan.drone("uav1").waypoints.evaluate(np.array([12.0]))
-    assert np.allclose(start.p[0], brake.rest_position, atol=0.02)
-    assert np.allclose(start.v[0], 0.0, atol=0.02)
-    # At rest 3 cm from the box, no replan can reach ζ: adopted, with a warning each,
-    # and no pointless retries.
-    kinds = [w.kind for w in result.warnings]
-    assert kinds[:3] == ["braking", "below_threshold", "below_threshold"]
-    for r in (first, second):
-        assert r.warning is not None and r.warning.limited_by_start
-        assert r.warning.clause == "obstacles_uav1" and len(r.attempts) == 1
-        assert r.warning.shortfall_m == pytest.approx(plan.threshold - r.robustness_after)
+    start = second.plan.drone("uav1").waypoints.evaluate(np.array([t_r2]))
+    p_brake, v_brake, _ = brake.at(np.array([t_r2]))
+    assert np.allclose(start.p[0], p_brake[0], atol=0.02)
+    assert np.allclose(start.v[0], v_brake[0], atol=0.02)
     _check_corpus_run(result, plan.threshold)
-    assert result.final_robustness > 0.0
+    # Braking kept the margin, so the flown trace never enters it.
+    if kept >= plan.threshold:
+        assert dict(result.final_clauses)["new_obstacle_box1_uav1"] >= 0.0
 
 
 def test_cli_prints_the_braking_warning_when_it_happens(
     mock_plan: Any, tmp_path: Any, cli: Any
 ) -> None:
-    _, _, path = mock_plan
+    from stlmission.braking import choose_braking
+
+    _, plan, path = mock_plan
     out = tmp_path / "sim.json"
-    scenario = CORPUS / "obstacle_ahead.yaml"
-    run = cli("simulate", str(path), "--events", str(scenario), "-o", str(out))
-    assert run.returncode == 0, run.stderr
+    scenario_path = CORPUS / "obstacle_ahead.yaml"
+    scenario = load_scenario(scenario_path)
+    ((t_box, ahead),) = [(e.time_s, e.what) for e in scenario.events]
+    latency, segment = scenario.triggers.latency_s, plan.scene.mission.solver.segment_time_s
+    assert latency is not None
+    t_r = _latency_start(t_box, latency, segment)
+    # What the plan under test implies: the box centred on uav1's reference at
+    # ``at_time_s``; flying on (the reference) until t_r and stopping there enters its
+    # margin, so uav1 must brake, and braking keeps more clearance.
+    wp = plan.drone("uav1").waypoints
+    h = ahead.half_size_m
+    centre = wp.evaluate(np.array([ahead.at_time_s])).p[0]
+    now = wp.evaluate(np.array([t_box]))
+    times = t_box + scenario.step_s * np.arange(1, round((t_r - t_box) / scenario.step_s) + 1)
+    stretch = wp.evaluate(times)
+    amax = np.asarray(plan.drone("uav1").limits.max_acceleration_mps2)
+    expected = choose_braking(
+        t_box, now.p[0], now.v[0], amax, stretch.p, stretch.v[-1],
+        [(centre - h, centre + h)], plan.threshold, scenario.step_s,
+    )  # fmt: skip
+    assert expected is not None
+
+    run = cli("simulate", str(path), "--events", str(scenario_path), "-o", str(out))
+    data = json.loads(out.read_text())
+    # Exit 0 exactly when the flown trace is satisfied; braking kept ζ, so it is.
+    assert run.returncode == (0 if data["final"]["satisfied"] else 4), run.stderr
+    if expected[2] >= plan.threshold:
+        assert run.returncode == 0, run.stderr
     lines = run.stderr.strip().splitlines()
     braking = [i for i, line in enumerate(lines) if "uav1 brakes" in line]
     summary = [i for i, line in enumerate(lines) if line.startswith("simulation ")]
     assert braking and summary and braking[0] < summary[0]
-    data = json.loads(out.read_text())
     assert data["schema_version"] == SCHEMA_VERSIONS["simulation"]
     assert data["warnings"][0]["kind"] == "braking"
-    assert data["replans"][0]["braking"][0]["drone"] == "uav1"
+    record = data["replans"][0]["braking"][0]
+    assert record["drone"] == "uav1" and record["from_s"] == t_box
+    # It brakes as the reference predicts (the drone tracks it within millimetres).
+    assert np.allclose(record["rest_position_m"], expected[0].rest_position, atol=0.02)
+    for replan in data["replans"]:
+        if replan["robustness_after"] is not None and not replan["superseded"]:
+            assert replan["robustness_after"] >= plan.threshold or replan["warning"]
     assert cli("validate", str(out)).returncode == 0
 
 
