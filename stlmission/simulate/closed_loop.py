@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.braking import BrakeReference, choose_braking
+from stlmission.braking import BrakeReference, box_clearance, choose_braking
 from stlmission.replan import (
     DelayedDrone,
     DroneState,
@@ -500,9 +500,7 @@ class _Simulation:
             if isinstance(what, ObstacleOnPath):
                 if what.drone not in self.ref:
                     return
-                centre = self._reference(what.drone, round(what.at_time_s / self.h))[0]
-                h = what.half_size_m
-                what = NewObstacle(what.name, _vec3(tuple(centre - h)), _vec3(tuple(centre + h)))
+                what = self._on_path(k, what)
                 self.fired[-1] = ScriptedEvent(event.time_s, what)
             self.obstacles.append((what, t))
             self._monitor_cache = None
@@ -513,6 +511,26 @@ class _Simulation:
             self.requests.append(("task_added", None, f"task {what.name} added"))
         else:
             self.gusts.append((what, t))
+
+    def _on_path(self, k: int, where: ObstacleOnPath) -> NewObstacle:
+        """The box centred on the drone's current reference at ``at_time_s``, or, if that
+        would put it on the drone (closer than ζ to where it is now, as when it hovers
+        for a task), at the first later reference point that is not: a box ahead."""
+        i, h = self.index[where.drone], where.half_size_m
+        zeta = self.mission.robustness_threshold
+        k_at = round(where.at_time_s / self.h)
+        centre = self._reference(where.drone, k_at)[0]
+        for k_on in range(k_at, self.K + 1):
+            c = self._reference(where.drone, k_on)[0]
+            if box_clearance(self.p[i], c - h, c + h) >= zeta:
+                centre = c
+                if k_on > k_at and self.progress:
+                    self.progress(
+                        f"t = {k * self.h:g} s: {where.name} moved to {where.drone}'s path at "
+                        f"{k_on * self.h:g} s (at {where.at_time_s:g} s it would be on it)"
+                    )
+                break
+        return NewObstacle(where.name, _vec3(tuple(centre - h)), _vec3(tuple(centre + h)))
 
     def wind(self, t: float) -> tuple[FloatArray, FloatArray]:
         mean = np.asarray(self.scenario.wind.mean_mps2, dtype=float)

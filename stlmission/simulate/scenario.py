@@ -111,7 +111,10 @@ class Gust:
 @dataclass(frozen=True)
 class ObstacleOnPath:
     """A cube of half-size ``half_size_m`` centred where ``drone``'s current plan puts it
-    at ``at_time_s``: an obstacle scenario that stays on the path whatever the plan."""
+    at ``at_time_s``: an obstacle scenario that stays on the path whatever the plan. If
+    that would put the box on the drone itself (closer than ζ to where it is when the
+    box appears, e.g. hovering for a task until then), it goes to the first later point
+    of the path that is not, so that it is always *ahead* of the drone."""
 
     name: str
     drone: str
