@@ -61,9 +61,10 @@ old plan until :math:`t_r`, then the new one. A scripted event arriving while a 
 is being computed (before its :math:`t_r`) is merged into it: the computation restarts
 with everything known and its :math:`t_r` is counted from the new trigger; the first
 one is recorded as ``superseded``. Before replanning, each drone's stretch until
-:math:`t_r` is predicted; if it comes closer than ζ to an obstacle the current plan
-does not know, and braking keeps it farther, the drone brakes
-(:mod:`stlmission.braking`) and the replan starts from the braking state. Warnings
+:math:`t_r`, and a stop from the state it reaches there, are predicted; if they come
+closer than ζ to an obstacle the current plan does not know, the drone brakes now, with
+the gentlest response that keeps ζ, else the one keeping the most clearance
+(:mod:`stlmission.braking`), and the replan starts from the braking state. Warnings
 (a replan below ζ, a drone braking, a failed replan) go to ``warn`` at once and into
 the result. Done tasks are those whose clause holds on the samples flown so far. With
 ``replanning`` off, triggers are still recorded but nothing is done.

@@ -1,6 +1,6 @@
-# uav2 lost and a box over pylon_3's target 2 s later: pylon_3 must be named impossible
+# uav2 lost and a box over pylon_3's target 2 s later: pylon_3 is impossible unless already inspected
 name: loss_and_blocked_task
-description: "uav2 lost and a box over pylon_3's target 2 s later: pylon_3 must be named impossible"
+description: "uav2 lost and a box over pylon_3's target 2 s later: pylon_3 is impossible unless already inspected"
 format_version: "1.0"
 mission: mockup_2uav
 seed: 1
