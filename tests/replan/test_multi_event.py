@@ -287,6 +287,34 @@ def test_cli_prints_the_braking_warning_when_it_happens(
     assert cli("validate", str(out)).returncode == 0
 
 
+def test_braking_warning_says_when_no_response_keeps_the_margin(
+    mock_plan: Any, tmp_path: Any
+) -> None:
+    _, plan, _ = mock_plan
+    # The box 0.45 s ahead of uav1: closer than it can stop at 0.65 a_max.
+    text = (
+        (CORPUS / "obstacle_ahead.yaml").read_text().replace("at_time_s: 11.5", "at_time_s: 10.45")
+    )
+    (tmp_path / "close.yaml").write_text(text)
+    result = simulate(plan, load_scenario(tmp_path / "close.yaml"))
+    box = next(e.what for e in result.events if getattr(e.what, "name", "") == "box1")
+    lo, hi = np.asarray(box.lo), np.asarray(box.hi)
+    told = [w for w in result.warnings if w.kind == "braking"]
+    braked = {n: b for r in result.replans for n, b in r.braking.items()}
+    assert braked and [w.drone for w in told] == list(braked)
+    for w in told:
+        brake = braked[w.drone or ""]
+        kept = _braked_clearance(brake, lo, hi)
+        # No response can beat the full limit's stop on any axis: if even that misses
+        # ζ, the operator is told by how much.
+        assert ("NO braking" in w.message) == (kept < plan.threshold), w.message
+        if kept < plan.threshold:
+            assert brake.mode == "full limit"
+            assert f"{plan.threshold - kept:.3g} m short" in w.message
+    failed = [r for r in result.replans if r.error is not None]
+    assert len(failed) == len([w for w in result.warnings if w.kind == "replan_failed"])
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("path", sorted(CORPUS.glob("*.yaml")), ids=lambda p: p.stem)
 def test_multi_event_corpus(mock_plan: Any, path: Any) -> None:
