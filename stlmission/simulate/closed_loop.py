@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.braking import BrakeReference, box_clearance
+from stlmission.braking import BrakeReference, box_clearance, choose_braking
 from stlmission.replan import (
     DelayedDrone,
     DroneState,
@@ -41,7 +41,6 @@ FloatArray = NDArray[np.float64]
 Vec3 = tuple[float, float, float]
 Progress = Callable[[str], None]
 
-#: Where a lost drone's samples are put after its loss, beyond the workspace (metres).
 #: Where a lost drone's samples are put after its loss, beyond the workspace (metres).
 LOST_OFFSET_M = 1.0e4
 
@@ -341,9 +340,10 @@ class _Simulation:
             self.warn(message)
 
     def _brake_if_unsafe(self, k: int, t_r: float, names: list[str]) -> dict[str, BrakeReference]:
-        """Make the drones whose latency stretch (flying the current plan from now to
-        ``t_r``) comes closer than ζ to an obstacle the plan does not know brake instead,
-        if braking keeps them farther from it (see :mod:`stlmission.braking`)."""
+        """Make the drones for which flying the current plan until ``t_r`` and stopping
+        from there comes closer than ζ to an obstacle the plan does not know brake now,
+        with the gentlest response that keeps ζ, else the one keeping the most clearance
+        (see :mod:`stlmission.braking`); warn, saying so when none keeps ζ."""
         t = k * self.h
         known = {o.name for o in self.plan.scene.obstacles}
         new = [o for o, _ in self.obstacles if o.name not in known]
@@ -353,32 +353,35 @@ class _Simulation:
         steps = max(1, round((t_r - t) / self.h))
         times: FloatArray = t + self.h * np.arange(1, steps + 1, dtype=float)
         out: dict[str, BrakeReference] = {}
+        boxes = [(np.asarray(o.lo), np.asarray(o.hi)) for o in new]
         for name in names:
             i = self.index[name]
             held = self.hold.get(name)
             if name in self.brakes or (held is not None and held[1] > t - 1e-9):
                 continue
-
-            def clearance(P: FloatArray) -> float:
-                return min(box_clearance(P, np.asarray(o.lo), np.asarray(o.hi)) for o in new)
-
-            flying = clearance(np.vstack([self.p[i], self._predict(name, k, times)[0]]))
-            if flying >= zeta:
+            P, V = self._predict(name, k, times)
+            response = choose_braking(
+                t, self.p[i], self.v[i], self.amax[i], P, V[-1], boxes, zeta, self.h
+            )
+            if response is None:
                 continue
-            brake = BrakeReference.from_state(t, self.p[i], self.v[i], self.amax[i])
-            stopping = clearance(np.vstack([self.p[i], brake.at(times)[0]]))
-            if stopping <= flying:
-                continue
+            brake, flying, stopping = response
             self.brakes[name] = brake
             out[name] = brake
+            honest = (
+                ""
+                if stopping >= zeta
+                else f"; NO braking within its limits keeps {zeta:g} m ({zeta - stopping:.3g} m "
+                "short): it will enter the obstacle's margin unless the replan evades"
+            )
             self._warn(
                 t,
                 "braking",
                 name,
-                f"t = {t:g} s: {name} brakes (at rest at t = {t + brake.stop_s:.3g} s): flying "
-                f"its plan until the replan starts at t = {t_r:g} s would bring it within "
-                f"{flying:.3g} m of the new obstacle (threshold {zeta:g} m); braking keeps "
-                f"{stopping:.3g} m",
+                f"t = {t:g} s: {name} brakes {brake.description} (at rest at t = "
+                f"{t + brake.stop_s:.3g} s): flying its plan until the replan starts at "
+                f"t = {t_r:g} s and stopping there would bring it within {flying:.3g} m of "
+                f"the new obstacle (threshold {zeta:g} m); braking keeps {stopping:.3g} m" + honest,
             )
         return out
 
@@ -497,9 +500,7 @@ class _Simulation:
             if isinstance(what, ObstacleOnPath):
                 if what.drone not in self.ref:
                     return
-                centre = self._reference(what.drone, round(what.at_time_s / self.h))[0]
-                h = what.half_size_m
-                what = NewObstacle(what.name, _vec3(tuple(centre - h)), _vec3(tuple(centre + h)))
+                what = self._on_path(k, what)
                 self.fired[-1] = ScriptedEvent(event.time_s, what)
             self.obstacles.append((what, t))
             self._monitor_cache = None
@@ -510,6 +511,26 @@ class _Simulation:
             self.requests.append(("task_added", None, f"task {what.name} added"))
         else:
             self.gusts.append((what, t))
+
+    def _on_path(self, k: int, where: ObstacleOnPath) -> NewObstacle:
+        """The box centred on the drone's current reference at ``at_time_s``, or, if that
+        would put it on the drone (closer than ζ to where it is now, as when it hovers
+        for a task), at the first later reference point that is not: a box ahead."""
+        i, h = self.index[where.drone], where.half_size_m
+        zeta = self.mission.robustness_threshold
+        k_at = round(where.at_time_s / self.h)
+        centre = self._reference(where.drone, k_at)[0]
+        for k_on in range(k_at, self.K + 1):
+            c = self._reference(where.drone, k_on)[0]
+            if box_clearance(self.p[i], c - h, c + h) >= zeta:
+                centre = c
+                if k_on > k_at and self.progress:
+                    self.progress(
+                        f"t = {k * self.h:g} s: {where.name} moved to {where.drone}'s path at "
+                        f"{k_on * self.h:g} s (at {where.at_time_s:g} s it would be on it)"
+                    )
+                break
+        return NewObstacle(where.name, _vec3(tuple(centre - h)), _vec3(tuple(centre + h)))
 
     def wind(self, t: float) -> tuple[FloatArray, FloatArray]:
         mean = np.asarray(self.scenario.wind.mean_mps2, dtype=float)
