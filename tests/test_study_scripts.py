@@ -424,7 +424,7 @@ def test_snakemake_two_cell_study(tmp_path: Path) -> None:
     assert float(ok["report_robustness"]) == pytest.approx(report["robustness"], abs=1e-9)
     assert float(ok["report_robustness"]) >= 0.05 and float(ok["drones"]) == 2
     bad = rows["plan", "mockup/h20/d2_s0.8"]
-    assert bad["status"] == "infeasible" and "deadline" in bad["reason"]
+    assert bad["status"] == "infeasible" and "horizon_s" in bad["reason"]
     flown = rows["flight", "mockup/h60/d2_s0.8"]
     sim = json.loads((out / "mockup/h60/d2_s0.8/flights/light_seed1.json").read_text())
     assert flown["status"] == ("ok" if sim["final"]["satisfied"] else "unsatisfied")

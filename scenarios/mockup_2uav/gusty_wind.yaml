@@ -1,8 +1,8 @@
-# Light turbulence all along, and a 4 s gust pushing +x at 5-9 s, beyond what the
-# older uav2 (0.6 m/s^2 in x) can hold: it is blown off course on its way to blade 3
-# (window 12-16 s) and misses the old schedule.
+# Light turbulence all along, and a 4 s gust pushing +x at 10-14 s, beyond what the
+# older uav2 (0.6 m/s^2 in x) can hold: it is blown off course on its way from pylon_1
+# to pylon_2 (window 13-16 s in the PyVRP allocation) and misses the old schedule.
 name: gusty_wind
-description: strong +x gust 5-9 s
+description: strong +x gust 10-14 s
 format_version: "1.0"
 mission: mockup_2uav
 seed: 1
@@ -24,4 +24,4 @@ wind:
   gust_std_mps2: [0.05, 0.05, 0.03]
   correlation_time_s: 3.0
 events:
-  - {time_s: 5.0, type: gust, duration_s: 4.0, mean_mps2: [0.45, 0.0, 0.0], std_mps2: [0.25, 0.25, 0.1]}
+  - {time_s: 10.0, type: gust, duration_s: 4.0, mean_mps2: [0.45, 0.0, 0.0], std_mps2: [0.25, 0.25, 0.1]}
