@@ -39,10 +39,10 @@ from stlmission.allocation.heuristic import (
     _data,
     _to_ms,
     _tours_of,
-    grid_weights,
     lower_bound,
     solve_routing,
 )
+from stlmission.allocation.problem import graph_problem
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 WS_LO = np.array([-100.0, -100.0, 0.0])
@@ -77,15 +77,9 @@ def instance(drones: int, tasks: int, seed: int) -> TaskGraph:
     )
 
 
-def problem_of(graph: TaskGraph, step: float, limit: float = math.inf) -> RoutingProblem:
-    windows = np.concatenate([[0.0], [n.window_s for n in graph.nodes]])
-    return RoutingProblem(
-        grid_weights(graph.flight, windows, step),
-        graph.node_task,
-        graph.twins(),
-        np.full(graph.drones, limit),
-        step,
-    )
+def problem_of(graph: TaskGraph, step: float = 1.0, limit: float = math.inf) -> RoutingProblem:
+    """The generated instance's routing problem, every drone with the same limit."""
+    return graph_problem(graph, step, np.full(graph.drones, limit))
 
 
 def shipped(name: str) -> tuple[TaskGraph, float, float]:

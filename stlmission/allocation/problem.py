@@ -40,14 +40,21 @@ def drone_limits(scene: Scene) -> np.ndarray:
 
 def routing_problem(scene: Scene, graph: TaskGraph, stretch: float = 1.0) -> RoutingProblem:
     """The routing problem of ``scene`` on its schedule's grid-rounded times."""
-    step = scene.mission.solver.segment_time_s
+    return graph_problem(graph, scene.mission.solver.segment_time_s, drone_limits(scene), stretch)
+
+
+def graph_problem(
+    graph: TaskGraph, step_s: float, limits_s: np.ndarray, stretch: float = 1.0
+) -> RoutingProblem:
+    """The routing problem of a task graph on a ``step_s`` grid, with per-drone limits
+    (also for graphs built without a scene: benchmarks, tests)."""
     windows = np.concatenate([[0.0], [node.window_s for node in graph.nodes]])
     return RoutingProblem(
-        grid_weights(graph.flight, windows, step, stretch),
+        grid_weights(graph.flight, windows, step_s, stretch),
         np.asarray(graph.node_task, dtype=np.int64),
         graph.twins(),
-        drone_limits(scene),
-        step,
+        np.asarray(limits_s, dtype=float),
+        step_s,
     )
 
 

@@ -5,6 +5,7 @@ determinism under load."""
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import math
 import subprocess
@@ -17,15 +18,10 @@ import pytest
 from stlmission.allocation import allocate
 from stlmission.allocation.graph import (
     TaskGraph,
-    TaskNode,
     build_task_graph,
-    graph_from_routes,
-    plan_routes,
 )
 from stlmission.allocation.heuristic import (
     HeuristicSettings,
-    RoutingProblem,
-    grid_weights,
     lower_bound,
     solve_routing,
 )
@@ -40,44 +36,15 @@ from tests.allocation.bruteforce import brute_force
 from tests.allocation.scenes import mockup_scene, nrel_scene
 from tests.allocation.test_milp import random_graph
 
-
-def turbine_graph(drones: int, tasks: int, seed: int) -> TaskGraph:
-    """Point tasks (10 s dwell) in a turbine-sized box around a tower, mixed fleet."""
-    rng = np.random.default_rng(seed)
-    homes = np.column_stack(
-        [np.linspace(-40, 40, drones), np.full(drones, -45.0), np.full(drones, 2.0)]
-    )
-    pts = []
-    while len(pts) < tasks:
-        p = rng.uniform([-60, -60, 5], [60, 60, 150])
-        if not (np.abs(p[:2]) < 12).all():
-            pts.append(p)
-    points = np.vstack([homes, np.array(pts)])
-    lo, hi = np.array([[-4.0, -4.0, 0.0]]), np.array([[4.0, 4.0, 92.0]])
-    routes = plan_routes(
-        points, lo, hi, np.array([-100, -100, 0.0]), np.array([100, 100, 160.0]), 1.0
-    )
-    limits = []
-    for _ in range(drones):
-        v, a = rng.uniform(4, 9), rng.uniform(1.5, 3.5)
-        limits.append((np.array([v, v, v / 2]), np.array([a, a, a * 0.7])))
-    nodes = tuple(
-        TaskNode(f"t{i}", "pylon", False, drones + i, drones + i, 10.0) for i in range(tasks)
-    )
-    return graph_from_routes(
-        limits, points, nodes, tuple(n.task for n in nodes), np.arange(tasks), routes
-    )
-
-
-def problem_of(g: TaskGraph, step: float = 1.0, limit: float = math.inf) -> RoutingProblem:
-    windows = np.concatenate([[0.0], [n.window_s for n in g.nodes]])
-    return RoutingProblem(
-        grid_weights(g.flight, windows, step),
-        g.node_task,
-        g.twins(),
-        np.full(g.drones, limit),
-        step,
-    )
+# The generated instances and their problems are the benchmark's (one generator for both).
+_bench_spec = importlib.util.spec_from_file_location(
+    "bench_allocate", Path(__file__).resolve().parents[2] / "scripts" / "bench_allocate.py"
+)
+assert _bench_spec is not None and _bench_spec.loader is not None
+_bench = importlib.util.module_from_spec(_bench_spec)
+_bench_spec.loader.exec_module(_bench)
+turbine_graph = _bench.instance
+problem_of = _bench.problem_of
 
 
 def visits_per_task(g: TaskGraph, tours: tuple[tuple[int, ...], ...]) -> list[int]:
