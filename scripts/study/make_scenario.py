@@ -15,12 +15,12 @@ accepts the plan of any study case. Written atomically (a temporary file, then a
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import yaml
+
+from stlmission.artefacts.io import write_text_atomic
 
 
 def make_scenario(
@@ -65,10 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, out)
+    write_text_atomic(text, out)
     return 0
 
 
