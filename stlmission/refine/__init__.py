@@ -1,0 +1,212 @@
+r"""Trajectory refinement: maximise STL robustness over motion primitives (seed problem (3)).
+
+Decision variables are every drone's waypoints :math:`p_k, v_k` every ``segment_time_s``
+(:mod:`stlmission.dynamics`); the robustness is evaluated on samples every
+``sample_period_s`` that are *linear* in the waypoints, so every predicate is a cheap
+expression of the variables.
+
+Fixed-allocation mode (the default)
+-----------------------------------
+The allocation fixes which drone does which task and when, so the ◇ and ∨ of the
+mission formula collapse to known drones and windows and the formula becomes a
+conjunction of □ clauses, i.e. a *minimum* over (clause, sample) terms. Instead of
+smoothing that minimum (whose log-sum-exp bias grows with log(n)/k over thousands of
+samples), we maximise it exactly in epigraph form:
+
+.. math::
+
+    \max_{p, v, r} \; r - \mu R(p, v) \quad \text{s.t.} \quad
+        r \le \rho_i(p, v) \;\; \forall \text{ terms } i, \quad
+        \text{dynamics and limits (linear, exact)},
+
+where :math:`R` is a small acceleration-effort regulariser that makes the optimum
+unique. Every term is exact: the only maxima left are ``out_box`` (outside across one of
+six faces), where each (sample, obstacle) term keeps the face its reference sample is
+furthest out on — a linear constraint implying the exact one, as fixing the binaries of
+a big-M MILP would — and user clauses, which are unfolded through their ∧ and □ and use
+the *sound* smooth under-approximation of :mod:`stlmission.stl.smooth` only for what
+remains (∨, ◇, ¬, U). Hence the optimum's :math:`r` is a lower bound of the exact
+robustness of the fixed formula, itself a lower bound of the full formula's (◇/∨ only
+take maxima). The threshold ζ is not a constraint: the NLP stays feasible, and a plan
+below ζ is still produced and reported as such.
+
+Obstacle and separation terms far from the initial guess are left out of the NLP
+(pruning), then checked exactly on the solution; terms that turned out active are added,
+obstacle faces are re-selected from the solution, and the NLP is re-solved,
+warm-started, until no term is missing and new faces no longer raise r.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from stlmission.dynamics import Limits, Waypoints
+from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
+from stlmission.refine.model import sampling_matrices
+from stlmission.refine.nlp import _FixedNLP
+from stlmission.refine.problem import Progress, RefineProblem, RefineSettings, StartState
+from stlmission.refine.safety import _active_terms, _widen, default_prune_distance
+from stlmission.spec import build_spec, evaluate_clauses, trace_of
+
+__all__ = [
+    "Progress",
+    "RefineProblem",
+    "RefineSettings",
+    "StartState",
+    "default_prune_distance",
+    "problem_from_allocation",
+    "refine",
+    "sampling_matrices",
+]
+
+
+def refine(
+    problem: RefineProblem,
+    settings: RefineSettings | None = None,
+    progress: Progress | None = None,
+) -> Plan:
+    """Optimise the trajectories of ``problem`` and certify them on the full formula.
+
+    Returns a :class:`~stlmission.plan.Plan` whether or not it satisfies the spec; its
+    ``satisfied`` flag and ``reason`` say which.
+    """
+    settings = settings or RefineSettings(
+        max_iterations=problem.scene.mission.solver.max_iterations,
+        smoothing=problem.scene.mission.solver.smoothing,
+    )
+    started = time.perf_counter()
+    scene = problem.scene
+    mission = scene.mission
+    spec = build_spec(scene, problem.start_time_s)
+    dt = mission.solver.sample_period_s
+    guesses = dict(problem.guesses)
+    initial = _certify(spec, guesses, dt)
+    built = time.perf_counter()
+    nlp = _FixedNLP(problem, settings, progress)
+    prune = settings.prune_distance_m or default_prune_distance(scene)
+    coarse = {name: w.sample(dt).p for name, w in guesses.items()}
+    obstacle, separation = _active_terms(coarse, scene, prune, nlp.fine_ratio)
+    nlp.select_faces(obstacle, nlp.fine_positions(guesses))
+    nlp.add_separation_terms(separation)
+    build_s = time.perf_counter() - built
+    current, r_value = guesses, min(initial[0], 0.0)
+    solver_stats: SolverStats | None = None
+    total_iterations = 0
+    n_fine = len(nlp.fine_times)
+    previous_r = -np.inf
+    if settings.time_limit_s is not None:
+        nlp.deadline = started + settings.time_limit_s
+    for round_index in range(settings.max_rounds):
+        if round_index > 0 and nlp.out_of_time():
+            break
+        nlp.set_initial(current, r_value)
+        if progress:
+            progress(
+                f"refine round {round_index + 1}: {len(nlp.obstacle_faces)} obstacle and "
+                f"{len(nlp.separation_terms)} separation terms"
+            )
+        current, solver_stats, r_value = nlp.solve()
+        total_iterations += solver_stats.iterations
+        # The whole fine grid: what the NLP left out, and what dips between samples.
+        fine = nlp.fine_positions(current)
+        # Between samples a term may dip a little below r; only add the ones that dip by
+        # more than a tenth of the margin, so rounds do not chase round-off.
+        below = r_value - max(1e-6, 0.1 * abs(r_value))
+        missing_obstacle, missing_separation = _active_terms(fine, scene, below)
+        width = nlp.fine_ratio
+        missing_obstacle = _widen(missing_obstacle - nlp.obstacle_terms, n_fine, width)
+        missing_separation = _widen(missing_separation - nlp.separation_terms, n_fine, width)
+        changed = nlp.select_faces(nlp.obstacle_terms | missing_obstacle, fine)
+        # Another round only if terms were missing, or new faces may still raise r.
+        stalled = r_value <= previous_r + 1e-6
+        if not missing_obstacle and not missing_separation and (not changed or stalled):
+            break
+        previous_r = r_value
+        nlp.add_separation_terms(missing_separation)
+    assert solver_stats is not None
+    solver_stats = SolverStats(
+        solver_stats.name,
+        solver_stats.status,
+        solver_stats.success,
+        total_iterations,
+        solver_stats.objective,
+    )
+    robustness, reason = _certify(spec, current, dt)
+    timed_out = nlp.out_of_time()
+    satisfied = (
+        solver_stats.success and robustness >= mission.robustness_threshold and not timed_out
+    )
+    if timed_out:
+        reason = f"the time limit of {settings.time_limit_s:g} s ran out; this is the " + (
+            f"solver's iterate at that time ({solver_stats.status})"
+        )
+    elif not solver_stats.success:
+        reason = f"IPOPT did not converge ({solver_stats.status})" + (
+            f"; {reason}" if reason else ""
+        )
+    elif robustness < mission.robustness_threshold and reason is None:
+        reason = (
+            f"robustness {robustness:.4g} is below the threshold {mission.robustness_threshold:g}"
+        )
+    drones = tuple(
+        DronePlan(
+            d.name,
+            Limits(d.max_velocity_mps, d.max_acceleration_mps2),
+            current[d.name],
+        )
+        for d in mission.fleet
+        if d.name in current
+    )
+    return Plan(
+        scene=scene,
+        mode="fixed",
+        formula=spec.formula.to_text(),
+        regions=spec.regions_dict(),
+        windows=problem.windows,
+        drones=drones,
+        sample_period_s=dt,
+        robustness=robustness,
+        threshold=mission.robustness_threshold,
+        satisfied=satisfied,
+        initial_robustness=initial[0],
+        smooth_robustness=r_value,
+        solver=solver_stats,
+        reason=None if satisfied else reason,
+        timings={"build_s": build_s, "total_s": time.perf_counter() - started},
+    )
+
+
+def _certify(
+    spec: Any, trajectories: Mapping[str, Waypoints], dt: float
+) -> tuple[float, str | None]:
+    """Exact robustness of the full formula and, if below zero or the threshold, why."""
+    from stlmission.stl import robustness
+
+    trace = trace_of(dict(trajectories), dt)
+    value = float(robustness(spec.formula, trace, spec.environment))
+    values = evaluate_clauses(spec, trace)
+    worst = min(values, key=lambda v: v.robustness)
+    reason = None
+    if worst.robustness < 0:
+        who = f" ({worst.clause.drone})" if worst.clause.drone else ""
+        reason = f"clause {worst.clause.name}{who} is violated: robustness {worst.robustness:.4g}"
+    return value, reason
+
+
+def problem_from_allocation(allocation: Any) -> RefineProblem:
+    """The refinement problem seeded by an :class:`~stlmission.allocation.Allocation`."""
+    windows = tuple(
+        TaskWindow(v.task, v.kind, route.drone, v.start_s, v.end_s, v.reversed)
+        for route in allocation.routes
+        for v in route.visits
+    )
+    return RefineProblem(
+        scene=allocation.scene,
+        windows=windows,
+        guesses={g.drone: g.waypoints for g in allocation.initial_guess},
+        home_from_s={r.drone: r.return_s for r in allocation.routes},
+    )

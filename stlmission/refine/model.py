@@ -1,0 +1,130 @@
+"""A minimal SX modelling layer and the sampling matrices of the motion primitive."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from stlmission.dynamics import shape_coefficients
+
+FloatArray = NDArray[np.float64]
+
+
+def sampling_matrices(
+    segments: int, per_segment: int, segment_time_s: float
+) -> tuple[Any, Any, Any, Any]:
+    """Sparse maps from waypoints to samples: ``S = Ap @ P + Av @ V``, ``W = Bp @ P + Bv @ V``.
+
+    S and W are the positions and velocities at the ``segments·per_segment + 1`` sample
+    times. Inside segment k at :math:`\\tau`, with :math:`\\Delta = p_{k+1} - p_k - T v_k`:
+    :math:`p = p_k(1 - s) + p_{k+1}s + v_k T(\\tau - s)` and
+    :math:`v = v_k(1 - s') + (p_{k+1} - p_k)s'/T` where :math:`s' = ds/d\\tau`.
+    """
+    import scipy.sparse as sp
+
+    T = segment_time_s
+    n = segments * per_segment + 1
+    tau = np.arange(per_segment) / per_segment
+    s, ds, _ = shape_coefficients(tau)
+    rows, cols = [], []
+    ap, av, bp, bv = [], [], [], []
+    for k in range(segments):
+        for j in range(per_segment):
+            i = k * per_segment + j
+            rows += [i, i]
+            cols += [k, k + 1]
+            ap += [1.0 - s[j], s[j]]
+            av += [T * (tau[j] - s[j]), 0.0]
+            bp += [-ds[j] / T, ds[j] / T]
+            bv += [1.0 - ds[j], 0.0]
+    rows += [n - 1]
+    cols += [segments]
+    ap += [1.0]
+    av += [0.0]
+    bp += [0.0]
+    bv += [1.0]
+    shape = (n, segments + 1)
+
+    def build(values: list[float]) -> Any:
+        return sp.csc_matrix((values, (rows, cols)), shape=shape)
+
+    return build(ap), build(av), build(bp), build(bv)
+
+
+class _SXModel:
+    """A minimal modelling layer over CasADi SX: variables with bounds and constraints.
+
+    casadi.Opti builds MX graphs; expanding them to SX for IPOPT cost more than the solve
+    itself on our problems (18 s of 26 s on the mock-up), so the NLP is built in SX
+    directly.
+    """
+
+    def __init__(self, ca: Any) -> None:
+        self.ca = ca
+        self._vars: list[Any] = []
+        self._lbx: list[FloatArray] = []
+        self._ubx: list[FloatArray] = []
+        self._g: list[Any] = []
+        self._lbg: list[FloatArray] = []
+        self._ubg: list[FloatArray] = []
+
+    def variable(self, rows: int, cols: int = 1, lower: Any = -np.inf, upper: Any = np.inf) -> Any:
+        sym = self.ca.SX.sym(f"x{len(self._vars)}", rows, cols)
+        self._vars.append(sym)
+        # CasADi vectorises column-major.
+        self._lbx.append(np.broadcast_to(np.asarray(lower, dtype=float), (rows, cols)).flatten("F"))
+        self._ubx.append(np.broadcast_to(np.asarray(upper, dtype=float), (rows, cols)).flatten("F"))
+        return sym
+
+    def fix(self, sym: Any, row: int, values: Sequence[float]) -> None:
+        """Fix one row of a matrix variable through its bounds."""
+        index = next(i for i, v in enumerate(self._vars) if v is sym)
+        rows = sym.shape[0]
+        for j, value in enumerate(values):
+            self._lbx[index][j * rows + row] = value
+            self._ubx[index][j * rows + row] = value
+
+    def constrain(self, expr: Any, lower: float = 0.0, upper: float = np.inf) -> None:
+        flat = self.ca.vec(expr)
+        if flat.numel() == 0:
+            return
+        self._g.append(flat)
+        self._lbg.append(np.full(flat.numel(), lower))
+        self._ubg.append(np.full(flat.numel(), upper))
+
+    def at_least(self, expr: Any, bound: Any) -> None:
+        """``expr >= bound`` elementwise (``bound`` may be the robustness variable)."""
+        self.constrain(expr - bound)
+
+    def equal(self, lhs: Any, rhs: Any) -> None:
+        self.constrain(lhs - rhs, 0.0, 0.0)
+
+    def bounded(self, lower: float, expr: Any, upper: float) -> None:
+        self.constrain(expr, lower, upper)
+
+    @property
+    def x(self) -> Any:
+        return self.ca.vertcat(*(self.ca.vec(v) for v in self._vars))
+
+    @property
+    def g(self) -> Any:
+        return self.ca.vertcat(*self._g)
+
+    def bounds(self) -> dict[str, FloatArray]:
+        return {
+            "lbx": np.concatenate(self._lbx),
+            "ubx": np.concatenate(self._ubx),
+            "lbg": np.concatenate(self._lbg),
+            "ubg": np.concatenate(self._ubg),
+        }
+
+    def offsets(self, sym: Any) -> slice:
+        start = 0
+        for v in self._vars:
+            if v is sym:
+                return slice(start, start + v.numel())
+            start += v.numel()
+        raise KeyError("not a variable of this model")

@@ -1,0 +1,403 @@
+"""The epigraph NLP of the fixed-allocation formula (transcription, clauses, solving)."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from stlmission.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, Waypoints
+from stlmission.plan import SolverStats
+from stlmission.refine.model import _SXModel, sampling_matrices
+from stlmission.refine.problem import Progress, RefineProblem, RefineSettings, StartState
+from stlmission.refine.safety import _box_faces
+from stlmission.spec import build_spec, scan_body, scan_ends
+
+FloatArray = NDArray[np.float64]
+
+
+class _FixedNLP:
+    """The epigraph NLP of the fixed-allocation formula, built with casadi.Opti."""
+
+    def __init__(
+        self, problem: RefineProblem, settings: RefineSettings, progress: Progress | None
+    ) -> None:
+        import casadi as ca
+
+        self.ca = ca
+        self.problem = problem
+        self.settings = settings
+        self.progress = progress
+        #: perf_counter time at which solving must stop (RefineSettings.time_limit_s).
+        self.deadline: float | None = None
+        scene = problem.scene
+        self.mission = scene.mission
+        solver = self.mission.solver
+        self.T = solver.segment_time_s
+        self.per_segment = solver.samples_per_segment
+        self.dt = solver.sample_period_s
+        first = next(iter(problem.guesses.values()))
+        self.segments = first.segments
+        self.times = problem.start_time_s + self.dt * np.arange(
+            self.segments * self.per_segment + 1
+        )
+        maps = sampling_matrices(self.segments, self.per_segment, self.T)
+        self.Ap, self.Av, self.Bp, self.Bv = (ca.DM(m) for m in maps)
+        # The fine grid of the safety terms; every sample is on it (``fine_ratio`` apart).
+        wanted = math.ceil(self.T * settings.check_rate_hz - 1e-9)
+        self.fine_ratio = max(1, math.ceil(wanted / self.per_segment))
+        fine_per_segment = self.fine_ratio * self.per_segment
+        self.fine_times: FloatArray = problem.start_time_s + (
+            self.T / fine_per_segment
+        ) * np.arange(self.segments * fine_per_segment + 1, dtype=float)
+        self.fine_maps = sampling_matrices(self.segments, fine_per_segment, self.T)[:2]
+        self.names = [d.name for d in self.mission.fleet if d.name in problem.guesses]
+        self.model = _SXModel(ca)
+        self.r = self.model.variable(1)
+        self.P: dict[str, Any] = {}
+        self.V: dict[str, Any] = {}
+        self.S: dict[str, Any] = {}
+        self.W: dict[str, Any] = {}
+        self.effort: list[Any] = []
+        self.obstacle_faces: dict[tuple[str, int, int], int] = {}
+        self.separation_terms: set[tuple[str, str, int]] = set()
+        for name in self.names:
+            self._drone(name)
+        self._tasks()
+        self._home()
+        self._extra_clauses()
+
+    # ------------------------------------------------------------------ construction
+    def _drone(self, name: str) -> None:
+        ca, model = self.ca, self.model
+        drone = self.mission.drone(name)
+        N, T = self.segments, self.T
+        vmax = np.asarray(drone.max_velocity_mps)
+        P = model.variable(N + 1, 3)
+        V = model.variable(N + 1, 3, lower=-vmax, upper=vmax)
+        start = self.problem.start.get(name, StartState(drone.home_m))
+        model.fix(P, 0, start.position_m)
+        model.fix(V, 0, start.velocity_mps)
+        hold = self.problem.hold_until_s.get(name, -np.inf)
+        for k in range(1, N + 1):
+            if self.problem.start_time_s + k * T > hold + 1e-9:
+                break
+            model.fix(P, k, start.position_m)
+            model.fix(V, k, (0.0, 0.0, 0.0))
+        delta = P[1:, :] - P[:-1, :] - T * V[:-1, :]
+        model.equal(V[1:, :], V[:-1, :] + (VELOCITY_GAIN / T) * delta)
+        for j in range(3):
+            dmax = ACCEL_DELTA_FACTOR * drone.max_acceleration_mps2[j] * T**2
+            model.bounded(-dmax, delta[:, j], dmax)
+            self.effort.append(ca.sumsqr(delta[:, j] / dmax) / N)
+        S = self.Ap @ P + self.Av @ V
+        W = self.Bp @ P + self.Bv @ V
+        ws = self.mission.workspace
+        for j in range(3):
+            model.at_least(S[:, j] - ws.lo[j], self.r)
+            model.at_least(ws.hi[j] - S[:, j], self.r)
+        self.P[name], self.V[name], self.S[name], self.W[name] = P, V, S, W
+
+    def _window_samples(self, start_s: float, end_s: float) -> NDArray[np.int64]:
+        tol = 1e-9 * max(1.0, abs(end_s))
+        return np.flatnonzero((self.times >= start_s - tol) & (self.times <= end_s + tol))
+
+    def _in_box(self, S: Any, idx: NDArray[np.int64], lo: Any, hi: Any, bound: Any = None) -> None:
+        if idx.size == 0:
+            return
+        rows = S[idx.tolist(), :]
+        for j in range(3):
+            self.model.at_least(rows[:, j] - lo[j], self.r if bound is None else bound)
+            self.model.at_least(hi[j] - rows[:, j], self.r if bound is None else bound)
+
+    def _task_weights(self) -> dict[str, float]:
+        """Each task's weight over the mean weight of all top-level clauses.
+
+        Weighted STL (see :mod:`stlmission.stl.weights`) scales a positive robustness by
+        1/w̄ inside a conjunction, so requiring ``ρ/w̄ >= r`` means ``ρ >= w̄·r``: a
+        heavier task must be satisfied with a larger margin. (For r < 0 the weighted
+        semantics would be ``ρ >= r/w̄``; we keep the linear form, which only matters
+        for plans that fail anyway, and the certificate uses the exact semantics.)
+        """
+        spec = build_spec(self.problem.scene)
+        weights = {c.name: c.weight for c in spec.clauses}
+        mean = sum(weights.values()) / len(weights)
+        return {name: w / mean for name, w in weights.items()}
+
+    def _tasks(self) -> None:
+        scene = self.problem.scene
+        pylons = {t.name: t for t in scene.pylons}
+        scans = {s.name: s for s in scene.scans}
+        weights = self._task_weights()
+        for w in self.problem.windows:
+            if w.drone not in self.S:
+                continue
+            S = self.S[w.drone]
+            r = self.r * weights.get(w.task, 1.0)
+            if w.task in pylons:
+                t = pylons[w.task]
+                idx = self._window_samples(w.start_s, w.start_s + t.dwell_s)
+                self._in_box(S, idx, t.lo, t.hi, r)
+                continue
+            # The spec's own scan predicates (spec.scan_body, spec.scan_ends), unfolded
+            # through □ and ∧ by _require, so the NLP and the exact evaluator agree.
+            scan = scans[w.task]
+            idx = self._window_samples(w.start_s, w.start_s + scan.dwell_s)
+            if idx.size == 0:
+                continue
+            body = scan_body(scan, w.drone, self.T)
+            for i in idx:
+                self._require(body, int(i), r)
+            first, last = scan_ends(scan, w.drone, w.reversed)
+            self._require(first, int(idx[0]), r)
+            self._require(last, int(idx[-1]), r)
+
+    def _home(self) -> None:
+        h = self.mission.home_half_size_m
+        for name in self.names:
+            home = np.asarray(self.mission.drone(name).home_m)
+            start = self.problem.home_from_s.get(name, self.times[-1])
+            end_from = self.mission.horizon_s - self.mission.home_hold_s
+            idx = self._window_samples(min(start, end_from), self.times[-1])
+            self._in_box(self.S[name], idx, home - h, home + h)
+
+    def _extra_clauses(self) -> None:
+        from stlmission.stl import parse
+
+        for text in self.mission.extra_clauses:
+            self._require(parse(text), 0)
+
+    def _symbolic(self) -> None:
+        """The environment and symbolic trace that _require compiles predicates on."""
+        if hasattr(self, "_env"):
+            return
+        from stlmission.stl import Smoothing, SymbolicTrace
+
+        self._env = build_spec(self.problem.scene).environment
+        self._trace = SymbolicTrace(self.dt, positions=self.S, velocities=self.W)
+        self._smoothing = Smoothing(k=self.settings.smoothing, mode="sound")
+        self._signals: dict[Any, Any] = {}
+
+    def _require(self, formula: Any, index: int, bound: Any = None) -> None:
+        """Constrain ``bound <= ρ(formula, t_index)`` (``bound`` = r by default), exactly
+        where the formula is a minimum.
+
+        Conjunctions and □ are unfolded into one constraint per operand and sample (the
+        exact epigraph of a min); predicates are exact (``tube``: in squared form,
+        ``(ρ − bound)² ≥ ‖p − P(σ)‖²`` with ``ρ − bound ≥ 0``; norms elsewhere carry the
+        smooth ε of :class:`~stlmission.stl.Smoothing`); only what remains (∨, ◇, ¬, U,
+        →) uses the sound smooth robustness, whose bias then stays local.
+        """
+        from stlmission.stl import (
+            Always,
+            And,
+            InBox,
+            Tube,
+            interval_samples,
+            smooth_robustness_signal,
+        )
+        from stlmission.stl.smooth import path_offset_expr
+
+        self._symbolic()
+        bound = self.r if bound is None else bound
+        if isinstance(formula, InBox):
+            box = self._env.box(formula.box)
+            self._in_box(self.S[formula.drone], np.array([index]), box.lo, box.hi, bound)
+            return
+        if isinstance(formula, Tube):
+            row = self.S[formula.drone][index, :]
+            offset = path_offset_expr(row, self._env.path(formula.path))
+            slack = formula.radius - bound
+            self.model.at_least(slack, 0.0)
+            self.model.at_least(slack * slack - self.ca.sumsqr(offset), 0.0)
+            return
+        if isinstance(formula, And):
+            for child in formula.operands:
+                self._require(child, index, bound)
+            return
+        if isinstance(formula, Always):
+            lo, hi = interval_samples(formula.interval, self.dt)
+            for offset in range(lo, hi + 1):
+                self._require(formula.child, index + offset, bound)
+            return
+        if formula not in self._signals:
+            self._signals[formula] = smooth_robustness_signal(
+                formula, self._trace, self._env, self._smoothing
+            )
+        self.model.at_least(self._signals[formula][index], bound)
+
+    # ------------------------------------------------------------ pruned safety terms
+    def fine_rows(self, name: str, indices: Sequence[int]) -> Any:
+        """Positions of drone ``name`` at fine-grid ``indices``, linear in its waypoints."""
+        ca = self.ca
+        ap, av = (m[list(indices)] for m in self.fine_maps)
+        return ca.DM(ap) @ self.P[name] + ca.DM(av) @ self.V[name]
+
+    def fine_positions(self, trajectories: Mapping[str, Waypoints]) -> dict[str, FloatArray]:
+        return {name: w.evaluate(self.fine_times).p for name, w in trajectories.items()}
+
+    def select_faces(
+        self, terms: set[tuple[str, int, int]], reference: Mapping[str, FloatArray]
+    ) -> int:
+        """Choose, for each (drone, obstacle index, fine sample) term, the face to clear.
+
+        ``out_box`` is a maximum over the box's six faces, i.e. a disjunction "outside
+        across some face". Each term keeps the face on which its ``reference`` sample
+        (the initial guess, or the previous round's solution) lies furthest out, and
+        constrains that face alone: a linear constraint that implies the exact one (the
+        maximum is at least any of its terms), as fixing the binaries of a big-M MILP
+        would. Re-selecting from a solution keeps that solution feasible (its chosen
+        face can only be replaced by one it clears by more), so robustness never drops
+        from round to round. Returns how many faces changed.
+        """
+        obstacles = self.problem.scene.obstacles
+        by_key: dict[tuple[str, int], list[int]] = {}
+        for name, o, i in terms:
+            by_key.setdefault((name, o), []).append(i)
+        changed = 0
+        for (name, o), samples in by_key.items():
+            box = obstacles[o]
+            faces = _box_faces(reference[name][samples], np.asarray(box.lo), np.asarray(box.hi))
+            for i, face in zip(samples, np.argmax(faces, axis=1)):
+                if self.obstacle_faces.get((name, o, i)) != int(face):
+                    changed += 1
+                    self.obstacle_faces[(name, o, i)] = int(face)
+        return changed
+
+    def _obstacle_constraints(self) -> tuple[Any, FloatArray]:
+        """The chosen-face constraints ``face(p) - r >= 0``, grouped for vectorisation."""
+        ca = self.ca
+        groups: dict[tuple[str, int, int], list[int]] = {}
+        for (name, o, i), face in sorted(self.obstacle_faces.items()):
+            groups.setdefault((name, o, face), []).append(i)
+        rows = []
+        for (name, o, face), samples in groups.items():
+            box = self.problem.scene.obstacles[o]
+            j = face % 3
+            coordinate = self.fine_rows(name, samples)[:, j]
+            # faces 0..2: below the box (lo_j - p_j), 3..5: above it (p_j - hi_j).
+            rows.append((box.lo[j] - coordinate) if face < 3 else (coordinate - box.hi[j]))
+        if not rows:
+            return ca.SX(0, 1), np.zeros(0)
+        g = ca.vertcat(*rows) - self.r
+        return g, np.zeros(g.numel())
+
+    @property
+    def obstacle_terms(self) -> set[tuple[str, int, int]]:
+        return set(self.obstacle_faces)
+
+    def add_separation_terms(self, terms: set[tuple[str, str, int]]) -> int:
+        ca = self.ca
+        new = sorted(terms - self.separation_terms)
+        gamma = self.mission.safety.separation_m
+        by_pair: dict[tuple[str, str], list[int]] = {}
+        for a, b, i in new:
+            by_pair.setdefault((a, b), []).append(i)
+        for (a, b), samples in by_pair.items():
+            diff = self.fine_rows(a, samples) - self.fine_rows(b, samples)
+            self.model.at_least(ca.sqrt(ca.sum2(diff**2) + 1e-9) - gamma, self.r)
+        self.separation_terms |= set(new)
+        return len(new)
+
+    # ---------------------------------------------------------------------- solving
+    def out_of_time(self) -> bool:
+        return self.deadline is not None and time.perf_counter() >= self.deadline
+
+    def set_initial(self, trajectories: Mapping[str, Waypoints], r0: float) -> None:
+        x0 = np.zeros(self.model.x.numel())
+        for name in self.names:
+            x0[self.model.offsets(self.P[name])] = trajectories[name].positions.flatten("F")
+            x0[self.model.offsets(self.V[name])] = trajectories[name].velocities.flatten("F")
+        x0[self.model.offsets(self.r)] = r0
+        self.x0 = x0
+
+    def solve(self) -> tuple[dict[str, Waypoints], SolverStats, float]:
+        ca, model = self.ca, self.model
+        mu = self.settings.regularisation
+        objective = -self.r + mu * ca.sum1(ca.vertcat(*self.effort)) / len(self.names)
+        options: dict[str, Any] = {
+            "print_time": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": self.settings.max_iterations,
+            "ipopt.tol": self.settings.tolerance,
+            "ipopt.linear_solver": "mumps",
+            "ipopt.hessian_approximation": self.settings.hessian,
+            "ipopt.mu_strategy": "adaptive",
+        }
+        if self.deadline is not None:
+            options["ipopt.max_wall_time"] = max(1e-3, self.deadline - time.perf_counter())
+        x = model.x
+        obstacle_g, obstacle_lb = self._obstacle_constraints()
+        g = ca.vertcat(model.g, obstacle_g)
+        bounds = model.bounds()
+        bounds["lbg"] = np.concatenate([bounds["lbg"], obstacle_lb])
+        bounds["ubg"] = np.concatenate([bounds["ubg"], np.full(obstacle_lb.size, np.inf)])
+        if self.progress is not None:
+            options["iteration_callback"] = _progress_callback(
+                x.numel(), g.numel(), model.offsets(self.r).start, self.progress
+            )
+        solver = ca.nlpsol("refine", "ipopt", {"x": x, "f": objective, "g": g}, options)
+        result = solver(x0=self.x0, **bounds)
+        stats = solver.stats()
+        values = np.asarray(result["x"], dtype=float).ravel()
+        trajectories = {
+            name: Waypoints(
+                self.T,
+                self.problem.start_time_s,
+                values[model.offsets(self.P[name])].reshape(3, -1).T,
+                values[model.offsets(self.V[name])].reshape(3, -1).T,
+            )
+            for name in self.names
+        }
+        solver_stats = SolverStats(
+            name="ipopt",
+            status=str(stats.get("return_status", "unknown")),
+            success=bool(stats.get("success", False)),
+            iterations=int(stats.get("iter_count", 0)),
+            objective=float(result["f"]),
+        )
+        return trajectories, solver_stats, float(values[model.offsets(self.r)][0])
+
+
+def _progress_callback(nx: int, ng: int, r_index: int, report: Progress) -> Any:
+    """An IPOPT iteration callback that reports the robustness variable every 25 iterations.
+
+    The class is defined here so that casadi is imported only when refinement runs.
+    """
+    import casadi as ca
+
+    class IpoptProgress(ca.Callback):
+        def __init__(self) -> None:
+            ca.Callback.__init__(self)
+            self.iteration = 0
+            self.construct("progress", {})
+
+        def get_n_in(self) -> int:
+            return int(ca.nlpsol_n_out())
+
+        def get_n_out(self) -> int:
+            return 1
+
+        def get_name_in(self, i: int) -> str:
+            return str(ca.nlpsol_out(i))
+
+        def get_name_out(self, i: int) -> str:
+            return "ret"
+
+        def get_sparsity_in(self, i: int) -> Any:
+            sizes = {"f": 1, "x": nx, "lam_x": nx, "g": ng, "lam_g": ng}
+            name = str(ca.nlpsol_out(i))
+            return ca.Sparsity.dense(sizes[name]) if name in sizes else ca.Sparsity(0, 0)
+
+        def eval(self, arg: Any) -> Any:
+            if self.iteration % 25 == 0:
+                report(f"  ipopt iteration {self.iteration}: r = {float(arg[0][r_index]):.4g}")
+            self.iteration += 1
+            return [0]
+
+    return IpoptProgress()

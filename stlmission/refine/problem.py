@@ -1,0 +1,106 @@
+"""The refinement problem and its settings (no CasADi here)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+from stlmission.dynamics import Waypoints
+from stlmission.plan import TaskWindow
+from stlmission.scene import Scene
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class RefineSettings:
+    """Settings of the refinement NLP.
+
+    Parameters
+    ----------
+    max_iterations
+        IPOPT iteration limit per round.
+    smoothing
+        Sharpness k (1/m) of the sound smooth robustness used for the parts of user
+        clauses that are not conjunctions or □.
+    regularisation
+        Weight μ of the normalised acceleration effort against robustness (metres).
+    prune_distance_m
+        Obstacle and separation terms whose initial-guess value exceeds this are left
+        out of the first round (``None``: a tenth of the workspace diagonal, at least
+        five separations).
+    max_rounds
+        Solve rounds that add back pruned terms found active.
+    hessian
+        ``"exact"`` or ``"limited-memory"`` (IPOPT's L-BFGS).
+    tolerance
+        IPOPT's convergence tolerance.
+    check_rate_hz
+        Obstacle and separation terms live on a grid at least this fine (the report
+        re-checks at 100 Hz): the formula is defined on the samples, but two drones or a
+        drone and a box can come closer *between* samples. After each solve the whole
+        fine grid is checked and the terms found too close are added.
+    time_limit_s
+        Wall-clock budget of the whole refinement (``None``: none). When it runs out,
+        IPOPT stops at its current iterate (``max_wall_time``) and no further round
+        starts; the plan is that iterate, certified as usual and marked not satisfied.
+    """
+
+    max_iterations: int = 500
+    smoothing: float = 10.0
+    regularisation: float = 1e-3
+    prune_distance_m: float | None = None
+    max_rounds: int = 4
+    hessian: str = "exact"
+    tolerance: float = 1e-6
+    check_rate_hz: float = 100.0
+    time_limit_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.time_limit_s is not None and not (0 < self.time_limit_s < math.inf):
+            raise ValueError("Expected time_limit_s > 0.")
+        if self.max_iterations < 1:
+            raise ValueError("Expected max_iterations >= 1.")
+        if not self.smoothing > 0:
+            raise ValueError("Expected smoothing > 0.")
+        if not self.regularisation >= 0:
+            raise ValueError("Expected regularisation >= 0.")
+        if self.prune_distance_m is not None and not self.prune_distance_m > 0:
+            raise ValueError("Expected prune_distance_m > 0.")
+        if self.max_rounds < 1:
+            raise ValueError("Expected max_rounds >= 1.")
+        if self.hessian not in ("exact", "limited-memory"):
+            raise ValueError("Expected hessian 'exact' or 'limited-memory'.")
+        if not self.tolerance > 0:
+            raise ValueError("Expected tolerance > 0.")
+        if not self.check_rate_hz > 0:
+            raise ValueError("Expected check_rate_hz > 0.")
+
+
+@dataclass(frozen=True)
+class StartState:
+    """Where a drone is when the plan starts (home at rest for a new mission)."""
+
+    position_m: tuple[float, float, float]
+    velocity_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class RefineProblem:
+    """What refinement needs: the scene, the fixed task windows and the initial guess.
+
+    ``home_from_s`` maps each drone to the time from which it rests at home (its planned
+    return); ``start_time_s`` and ``start`` allow planning from any state (replanning).
+    ``hold_until_s`` maps a drone to the time until which it must hover where it
+    starts (a delayed drone): its waypoints up to then are fixed there at rest, so its
+    start velocity must be zero.
+    """
+
+    scene: Scene
+    windows: tuple[TaskWindow, ...]
+    guesses: Mapping[str, Waypoints]
+    home_from_s: Mapping[str, float]
+    start_time_s: float = 0.0
+    start: Mapping[str, StartState] = field(default_factory=dict)
+    hold_until_s: Mapping[str, float] = field(default_factory=dict)

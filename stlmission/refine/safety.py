@@ -1,0 +1,66 @@
+"""The pruned safety terms: obstacle and separation terms checked exactly on a grid."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from stlmission.scene import Scene
+
+FloatArray = NDArray[np.float64]
+
+
+def _box_faces(points: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    return np.concatenate([lo - points, points - hi], axis=1)
+
+
+def _active_terms(
+    points: Mapping[str, FloatArray], scene: Scene, below: float, stride: int = 1
+) -> tuple[set[tuple[str, int, int]], set[tuple[str, str, int]]]:
+    """Obstacle and separation terms whose exact value is below ``below``.
+
+    ``points`` are positions on a grid ``stride`` fine samples apart; the terms name
+    fine-grid indices.
+    """
+    obstacle: set[tuple[str, int, int]] = set()
+    for name, p in points.items():
+        if not scene.obstacles:
+            break
+        rows, cols = np.nonzero(_obstacle_values(p, scene) < below)
+        obstacle |= {(name, int(o), int(i) * stride) for i, o in zip(rows, cols)}
+    separation: set[tuple[str, str, int]] = set()
+    names = list(points)
+    gamma = scene.mission.safety.separation_m
+    for x, a in enumerate(names):
+        for b in names[x + 1 :]:
+            gap = np.linalg.norm(points[a] - points[b], axis=1) - gamma
+            separation |= {(a, b, int(i) * stride) for i in np.flatnonzero(gap < below)}
+    return obstacle, separation
+
+
+def _obstacle_values(points: FloatArray, scene: Scene) -> FloatArray:
+    """Exact out_box robustness of each sample for each obstacle, shape (n, n_obstacles)."""
+    values = np.empty((points.shape[0], len(scene.obstacles)))
+    for o, box in enumerate(scene.obstacles):
+        values[:, o] = _box_faces(points, np.asarray(box.lo), np.asarray(box.hi)).max(axis=1)
+    return values
+
+
+def _widen(terms: set[Any], n_samples: int, width: int) -> set[Any]:
+    """Add each term's neighbouring samples: the solution moves between rounds."""
+    out = set()
+    for term in terms:
+        *key, i = term
+        for j in range(max(0, i - width), min(n_samples, i + width + 1)):
+            out.add((*key, j))
+    return out
+
+
+def default_prune_distance(scene: Scene) -> float:
+    ws = scene.mission.workspace
+    diagonal = math.dist(ws.lo, ws.hi)
+    return max(0.1 * diagonal, 5.0 * scene.mission.safety.separation_m)
