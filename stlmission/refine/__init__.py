@@ -121,6 +121,7 @@ def refine(
         missing_obstacle = _widen(missing_obstacle - nlp.obstacle_terms, n_fine, width)
         missing_separation = _widen(missing_separation - nlp.separation_terms, n_fine, width)
         changed = nlp.select_faces(nlp.obstacle_terms | missing_obstacle, fine)
+        changed += nlp.recentre_tubes({name: fine[name][:: nlp.fine_ratio] for name in fine})
         # Another round only if terms were missing, or new faces may still raise r.
         stalled = r_value <= previous_r + 1e-6
         if not missing_obstacle and not missing_separation and (not changed or stalled):

@@ -29,26 +29,20 @@ def sampling_matrices(
     n = segments * per_segment + 1
     tau = np.arange(per_segment) / per_segment
     s, ds, _ = shape_coefficients(tau)
-    rows, cols = [], []
-    ap, av, bp, bv = [], [], [], []
-    for k in range(segments):
-        for j in range(per_segment):
-            i = k * per_segment + j
-            rows += [i, i]
-            cols += [k, k + 1]
-            ap += [1.0 - s[j], s[j]]
-            av += [T * (tau[j] - s[j]), 0.0]
-            bp += [-ds[j] / T, ds[j] / T]
-            bv += [1.0 - ds[j], 0.0]
-    rows += [n - 1]
-    cols += [segments]
-    ap += [1.0]
-    av += [0.0]
-    bp += [0.0]
-    bv += [1.0]
+    k = np.repeat(np.arange(segments), per_segment)
+    j = np.tile(np.arange(per_segment), segments)
+    i = k * per_segment + j
+    zero = np.zeros(i.size)
+    # Two entries per sample (columns k and k + 1), then the last sample at the end.
+    rows = np.concatenate([i, i, [n - 1]])
+    cols = np.concatenate([k, k + 1, [segments]])
+    ap = np.concatenate([1.0 - s[j], s[j], [1.0]])
+    av = np.concatenate([T * (tau[j] - s[j]), zero, [0.0]])
+    bp = np.concatenate([-ds[j] / T, ds[j] / T, [0.0]])
+    bv = np.concatenate([1.0 - ds[j], zero, [1.0]])
     shape = (n, segments + 1)
 
-    def build(values: list[float]) -> Any:
+    def build(values: FloatArray) -> Any:
         return sp.csc_matrix((values, (rows, cols)), shape=shape)
 
     return build(ap), build(av), build(bp), build(bv)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -16,8 +17,45 @@ from stlmission.refine.model import _SXModel, sampling_matrices
 from stlmission.refine.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refine.safety import _box_faces
 from stlmission.spec import build_spec, scan_body, scan_ends
+from stlmission.stl.environment import Path
+from stlmission.stl.smooth import (
+    WINDOW_SEGMENT_VALUES,
+    path_window_first,
+    path_window_offset_expr,
+    path_window_values,
+)
 
 FloatArray = NDArray[np.float64]
+
+#: Path segments a tube row's window spans (it is re-centred on every solution).
+TUBE_WINDOW_SEGMENTS = 7
+
+#: IPOPT starts from the given point and multipliers, with a small barrier parameter:
+#: the first round starts from the allocation's guess (multipliers zero), every later
+#: round from the previous round's primal-dual solution, which is optimal but for the
+#: few faces, windows and terms that changed. A tenth of IPOPT's default barrier would
+#: push that solution back into the interior; 1e-3 keeps it (19 instead of 47 iterations
+#: on nrel5mw_3uav, 28 instead of 37 on mockup_2uav, same robustness).
+WARM_START_OPTIONS = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-6,
+    "ipopt.warm_start_mult_bound_push": 1e-6,
+    "ipopt.mu_init": 1e-3,
+}
+
+
+@dataclass(eq=False)
+class _TubeRow:
+    """One sample's ``tube`` predicate: rows ``slack >= 0``, ``slack² >= ‖offset‖²`` and
+    ``lo <= σ <= hi`` over a window of path segments given by the parameters ``values``."""
+
+    drone: str
+    index: int
+    path: Path
+    count: int
+    first: int
+    values: Any
+    g: Any
 
 
 class _FixedNLP:
@@ -65,6 +103,24 @@ class _FixedNLP:
         self.effort: list[Any] = []
         self.obstacle_faces: dict[tuple[str, int, int], int] = {}
         self.separation_terms: set[tuple[str, str, int]] = set()
+        # Fine-grid maps as CSR: row slicing is what fine_rows does.
+        self._fine_csr = tuple(m.tocsr() for m in self.fine_maps)
+        #: Sample positions the tube windows are first centred on (the initial guess).
+        self.reference = {
+            name: problem.guesses[name].evaluate(np.asarray(self.times, dtype=float)).p
+            for name in self.names
+        }
+        self.tubes: list[_TubeRow] = []
+        #: The mission's spec from time 0: task weights and the regions of predicates.
+        self._spec = build_spec(scene)
+        # Obstacle rows in the order they were added: (terms, face parameters, rows).
+        self._obstacle_blocks: list[tuple[list[tuple[str, int, int]], Any, Any]] = []
+        self._solver: Any = None
+        self._solver_key: tuple[int, int] | None = None
+        self._warm: dict[str, FloatArray] | None = None
+        self._layout: tuple[int, ...] = ()
+        #: How many nlpsol objects were built (one per change of structure).
+        self.builds = 0
         for name in self.names:
             self._drone(name)
         self._tasks()
@@ -123,7 +179,7 @@ class _FixedNLP:
         semantics would be ``ρ >= r/w̄``; we keep the linear form, which only matters
         for plans that fail anyway, and the certificate uses the exact semantics.)
         """
-        spec = build_spec(self.problem.scene)
+        spec = self._spec
         weights = {c.name: c.weight for c in spec.clauses}
         mean = sum(weights.values()) / len(weights)
         return {name: w / mean for name, w in weights.items()}
@@ -177,7 +233,7 @@ class _FixedNLP:
             return
         from stlmission.stl import Smoothing, SymbolicTrace
 
-        self._env = build_spec(self.problem.scene).environment
+        self._env = self._spec.environment
         self._trace = SymbolicTrace(self.dt, positions=self.S, velocities=self.W)
         self._smoothing = Smoothing(k=self.settings.smoothing, mode="sound")
         self._signals: dict[Any, Any] = {}
@@ -187,8 +243,8 @@ class _FixedNLP:
         where the formula is a minimum.
 
         Conjunctions and □ are unfolded into one constraint per operand and sample (the
-        exact epigraph of a min); predicates are exact (``tube``: in squared form,
-        ``(ρ − bound)² ≥ ‖p − P(σ)‖²`` with ``ρ − bound ≥ 0``; norms elsewhere carry the
+        exact epigraph of a min); predicates are exact (``tube``: see :meth:`_tube`;
+        norms elsewhere carry the
         smooth ε of :class:`~stlmission.stl.Smoothing`); only what remains (∨, ◇, ¬, U,
         →) uses the sound smooth robustness, whose bias then stays local.
         """
@@ -200,7 +256,6 @@ class _FixedNLP:
             interval_samples,
             smooth_robustness_signal,
         )
-        from stlmission.stl.smooth import path_offset_expr
 
         self._symbolic()
         bound = self.r if bound is None else bound
@@ -209,11 +264,7 @@ class _FixedNLP:
             self._in_box(self.S[formula.drone], np.array([index]), box.lo, box.hi, bound)
             return
         if isinstance(formula, Tube):
-            row = self.S[formula.drone][index, :]
-            offset = path_offset_expr(row, self._env.path(formula.path))
-            slack = formula.radius - bound
-            self.model.at_least(slack, 0.0)
-            self.model.at_least(slack * slack - self.ca.sumsqr(offset), 0.0)
+            self._tube(formula, index, bound)
             return
         if isinstance(formula, And):
             for child in formula.operands:
@@ -230,11 +281,69 @@ class _FixedNLP:
             )
         self.model.at_least(self._signals[formula][index], bound)
 
+    def _tube(self, formula: Any, index: int, bound: Any) -> None:
+        """``bound <= radius − ‖p − P(σ(p))‖`` at sample ``index``, exactly and smoothly
+        in squared form: ``(radius − bound)² ≥ ‖p − P(σ)‖²`` with ``radius − bound ≥ 0``.
+
+        P is written over a window of :data:`TUBE_WINDOW_SEGMENTS` path segments centred
+        on the reference sample, with σ(p) constrained to the window's span interval,
+        where the window's P *is* the path's (see
+        :func:`~stlmission.stl.smooth.path_window_offset_expr`): every row is exact, with a
+        few ramps instead of one per path station. The window's segments are parameters
+        of the NLP, so :meth:`recentre_tubes` moves it along the path without a rebuild.
+        """
+        ca = self.ca
+        path = self._env.path(formula.path)
+        count = min(TUBE_WINDOW_SEGMENTS, len(path.spans) - 1)
+        values = ca.SX.sym(f"tube{len(self.tubes)}", 3 + WINDOW_SEGMENT_VALUES * count)
+        row = self.S[formula.drone][index, :]
+        offset, sigma = path_window_offset_expr(row, path, values, count)
+        slack = formula.radius - bound
+        g = ca.vertcat(slack, slack * slack - ca.sumsqr(offset), sigma)
+        reference = self.reference[formula.drone][index] - np.asarray(path.origin)
+        sigma_ref = float(np.dot(reference, path.direction))
+        first = path_window_first(path, sigma_ref, count)
+        self.tubes.append(_TubeRow(formula.drone, index, path, count, first, values, g))
+
+    def recentre_tubes(self, positions: Mapping[str, FloatArray]) -> int:
+        """Centre every tube window on the sample of ``positions`` (sample grid).
+
+        The solution stays exact in its new window (its σ lies in both), so robustness
+        cannot drop. Returns how many windows had σ on a bound that the move opens, i.e.
+        where the window may have held the solution back.
+        """
+        tight = 0
+        for tube in self.tubes:
+            p = positions[tube.drone][tube.index]
+            sigma = float(np.dot(p - tube.path.origin, tube.path.direction))
+            _, lo, hi = path_window_values(tube.path, tube.first, tube.count)
+            first = path_window_first(tube.path, sigma, tube.count)
+            if first != tube.first and min(abs(sigma - lo), abs(hi - sigma)) < 1e-4:
+                tight += 1
+            tube.first = first
+        return tight
+
+    def _tube_rows(self) -> tuple[Any, Any, FloatArray, FloatArray, FloatArray]:
+        """The tube rows, their parameters, bounds and parameter values."""
+        ca = self.ca
+        if not self.tubes:
+            empty = np.zeros(0)
+            return ca.SX(0, 1), ca.SX(0, 1), empty, empty, empty
+        lbg, ubg, values = [], [], []
+        for tube in self.tubes:
+            v, lo, hi = path_window_values(tube.path, tube.first, tube.count)
+            values.append(v)
+            lbg += [0.0, 0.0, lo]
+            ubg += [np.inf, np.inf, hi]
+        g = ca.vertcat(*(t.g for t in self.tubes))
+        p = ca.vertcat(*(t.values for t in self.tubes))
+        return g, p, np.array(lbg), np.array(ubg), np.concatenate(values)
+
     # ------------------------------------------------------------ pruned safety terms
     def fine_rows(self, name: str, indices: Sequence[int]) -> Any:
         """Positions of drone ``name`` at fine-grid ``indices``, linear in its waypoints."""
         ca = self.ca
-        ap, av = (m[list(indices)] for m in self.fine_maps)
+        ap, av = (m[list(indices)] for m in self._fine_csr)
         return ca.DM(ap) @ self.P[name] + ca.DM(av) @ self.V[name]
 
     def fine_positions(self, trajectories: Mapping[str, Waypoints]) -> dict[str, FloatArray]:
@@ -268,23 +377,40 @@ class _FixedNLP:
                     self.obstacle_faces[(name, o, i)] = int(face)
         return changed
 
-    def _obstacle_constraints(self) -> tuple[Any, FloatArray]:
-        """The chosen-face constraints ``face(p) - r >= 0``, grouped for vectorisation."""
+    def _obstacle_rows(self) -> tuple[Any, Any, FloatArray, FloatArray]:
+        """The chosen-face rows ``c·p − r >= b``, their parameters, bounds and values.
+
+        A face is a signed axis c (faces 0..2: below the box, ``−p_j >= −lo_j``; 3..5:
+        above it, ``p_j >= hi_j``), held in parameters so that re-selecting faces only
+        changes parameter values and bounds. Terms are added as blocks, in the order
+        they arrive, so the rows of earlier rounds keep their place.
+        """
         ca = self.ca
-        groups: dict[tuple[str, int, int], list[int]] = {}
-        for (name, o, i), face in sorted(self.obstacle_faces.items()):
-            groups.setdefault((name, o, face), []).append(i)
-        rows = []
-        for (name, o, face), samples in groups.items():
-            box = self.problem.scene.obstacles[o]
-            j = face % 3
-            coordinate = self.fine_rows(name, samples)[:, j]
-            # faces 0..2: below the box (lo_j - p_j), 3..5: above it (p_j - hi_j).
-            rows.append((box.lo[j] - coordinate) if face < 3 else (coordinate - box.hi[j]))
-        if not rows:
-            return ca.SX(0, 1), np.zeros(0)
-        g = ca.vertcat(*rows) - self.r
-        return g, np.zeros(g.numel())
+        known = {t for terms, _, _ in self._obstacle_blocks for t in terms}
+        new = sorted(set(self.obstacle_faces) - known)
+        by_drone: dict[str, list[tuple[str, int, int]]] = {}
+        for term in new:
+            by_drone.setdefault(term[0], []).append(term)
+        for name, terms in by_drone.items():
+            c = ca.SX.sym(f"face{len(self._obstacle_blocks)}", len(terms), 3)
+            rows = self.fine_rows(name, [i for _, _, i in terms])
+            self._obstacle_blocks.append((terms, c, ca.sum2(c * rows) - self.r))
+        if not self._obstacle_blocks:
+            empty = np.zeros(0)
+            return ca.SX(0, 1), ca.SX(0, 1), empty, empty
+        obstacles = self.problem.scene.obstacles
+        lower, values = [], []
+        for terms, _, _ in self._obstacle_blocks:
+            c = np.zeros((len(terms), 3))
+            for k, (name, o, i) in enumerate(terms):
+                face = self.obstacle_faces[(name, o, i)]
+                j = face % 3
+                c[k, j] = -1.0 if face < 3 else 1.0
+                lower.append(-obstacles[o].lo[j] if face < 3 else obstacles[o].hi[j])
+            values.append(c.flatten("F"))
+        g = ca.vertcat(*(block for _, _, block in self._obstacle_blocks))
+        p = ca.vertcat(*(ca.vec(c) for _, c, _ in self._obstacle_blocks))
+        return g, p, np.array(lower), np.concatenate(values)
 
     @property
     def obstacle_terms(self) -> set[tuple[str, int, int]]:
@@ -315,10 +441,23 @@ class _FixedNLP:
         x0[self.model.offsets(self.r)] = r0
         self.x0 = x0
 
-    def solve(self) -> tuple[dict[str, Waypoints], SolverStats, float]:
+    def _build(self) -> None:
+        """Build the IPOPT solver for the current rows, unless the last one still fits.
+
+        Faces and tube windows are parameters and bounds, so only new safety terms (new
+        rows) need a new solver; building one (CasADi's derivatives and sparsity) is
+        the costly step of a round.
+        """
         ca, model = self.ca, self.model
+        obstacle_g, obstacle_p, _, _ = self._obstacle_rows()
+        key = (len(model._g), int(obstacle_g.numel()))
+        if self._solver is not None and key == self._solver_key:
+            return
+        tube_g, tube_p, _, _, _ = self._tube_rows()
         mu = self.settings.regularisation
         objective = -self.r + mu * ca.sum1(ca.vertcat(*self.effort)) / len(self.names)
+        x = model.x
+        g = ca.vertcat(model.g, tube_g, obstacle_g)
         options: dict[str, Any] = {
             "print_time": False,
             "ipopt.print_level": 0,
@@ -329,21 +468,44 @@ class _FixedNLP:
             "ipopt.hessian_approximation": self.settings.hessian,
             "ipopt.mu_strategy": "adaptive",
         }
+        options.update(WARM_START_OPTIONS)
         if self.deadline is not None:
             options["ipopt.max_wall_time"] = max(1e-3, self.deadline - time.perf_counter())
-        x = model.x
-        obstacle_g, obstacle_lb = self._obstacle_constraints()
-        g = ca.vertcat(model.g, obstacle_g)
-        bounds = model.bounds()
-        bounds["lbg"] = np.concatenate([bounds["lbg"], obstacle_lb])
-        bounds["ubg"] = np.concatenate([bounds["ubg"], np.full(obstacle_lb.size, np.inf)])
-        if self.progress is not None:
-            options["iteration_callback"] = _progress_callback(
-                x.numel(), g.numel(), model.offsets(self.r).start, self.progress
+        self._callback = None
+        if self.progress is not None or self.deadline is not None:
+            self._callback = _progress_callback(
+                x.numel(), g.numel(), model.offsets(self.r).start, self.progress, self.deadline
             )
-        solver = ca.nlpsol("refine", "ipopt", {"x": x, "f": objective, "g": g}, options)
-        result = solver(x0=self.x0, **bounds)
-        stats = solver.stats()
+            options["iteration_callback"] = self._callback
+        nlp = {"x": x, "f": objective, "g": g, "p": ca.vertcat(tube_p, obstacle_p)}
+        self._solver = ca.nlpsol("refine", "ipopt", nlp, options)
+        self._solver_key = key
+        layout = (int(model.g.numel()), int(tube_g.numel()), int(obstacle_g.numel()))
+        if self._warm is not None:
+            self._warm["lam_g0"] = _grown_multipliers(self._warm["lam_g0"], self._layout, layout)
+        self._layout = layout
+        self.builds += 1
+
+    def solve(self) -> tuple[dict[str, Waypoints], SolverStats, float]:
+        """Solve from ``x0``; the solver is re-used while the rows stay the same."""
+        model = self.model
+        self._build()
+        _, _, obstacle_lb, obstacle_values = self._obstacle_rows()
+        _, _, tube_lb, tube_ub, tube_values = self._tube_rows()
+        bounds = model.bounds()
+        bounds["lbg"] = np.concatenate([bounds["lbg"], tube_lb, obstacle_lb])
+        bounds["ubg"] = np.concatenate([bounds["ubg"], tube_ub, np.full(obstacle_lb.size, np.inf)])
+        if self._callback is not None:
+            self._callback.iteration = 0
+        warm = self._warm or {}
+        result = self._solver(
+            x0=self.x0, p=np.concatenate([tube_values, obstacle_values]), **warm, **bounds
+        )
+        self._warm = {
+            "lam_x0": np.asarray(result["lam_x"], dtype=float).ravel(),
+            "lam_g0": np.asarray(result["lam_g"], dtype=float).ravel(),
+        }
+        stats = self._solver.stats()
         values = np.asarray(result["x"], dtype=float).ravel()
         trajectories = {
             name: Waypoints(
@@ -354,9 +516,12 @@ class _FixedNLP:
             )
             for name in self.names
         }
+        status = str(stats.get("return_status", "unknown"))
+        if status == "User_Requested_Stop" and self.out_of_time():
+            status = "Maximum_WallTime_Exceeded"
         solver_stats = SolverStats(
             name="ipopt",
-            status=str(stats.get("return_status", "unknown")),
+            status=status,
             success=bool(stats.get("success", False)),
             iterations=int(stats.get("iter_count", 0)),
             objective=float(result["f"]),
@@ -364,8 +529,25 @@ class _FixedNLP:
         return trajectories, solver_stats, float(values[model.offsets(self.r)][0])
 
 
-def _progress_callback(nx: int, ng: int, r_index: int, report: Progress) -> Any:
-    """An IPOPT iteration callback that reports the robustness variable every 25 iterations.
+def _grown_multipliers(lam: FloatArray, old: tuple[int, ...], new: tuple[int, ...]) -> FloatArray:
+    """Constraint multipliers of a solve laid out for a solver with more rows.
+
+    Rows come in groups (model, tube, obstacle); each group only grows by rows appended
+    at its end, whose multipliers start at zero.
+    """
+    parts, start = [], 0
+    for before, after in zip(old, new, strict=True):
+        parts += [lam[start : start + before], np.zeros(after - before)]
+        start += before
+    return np.concatenate(parts)
+
+
+def _progress_callback(
+    nx: int, ng: int, r_index: int, report: Progress | None, deadline: float | None
+) -> Any:
+    """An IPOPT iteration callback that reports the robustness variable every 25 iterations
+    and stops the solver at ``deadline`` (a ``perf_counter`` time; a re-used solver keeps
+    the ``max_wall_time`` of its first solve).
 
     The class is defined here so that casadi is imported only when refinement runs.
     """
@@ -395,9 +577,9 @@ def _progress_callback(nx: int, ng: int, r_index: int, report: Progress) -> Any:
             return ca.Sparsity.dense(sizes[name]) if name in sizes else ca.Sparsity(0, 0)
 
         def eval(self, arg: Any) -> Any:
-            if self.iteration % 25 == 0:
+            if report is not None and self.iteration % 25 == 0:
                 report(f"  ipopt iteration {self.iteration}: r = {float(arg[0][r_index]):.4g}")
             self.iteration += 1
-            return [0]
+            return [int(deadline is not None and time.perf_counter() >= deadline)]
 
     return IpoptProgress()

@@ -44,9 +44,13 @@ def _active_terms(
 
 def _obstacle_values(points: FloatArray, scene: Scene) -> FloatArray:
     """Exact out_box robustness of each sample for each obstacle, shape (n, n_obstacles)."""
+    lo = np.array([box.lo for box in scene.obstacles], dtype=float)
+    hi = np.array([box.hi for box in scene.obstacles], dtype=float)
     values = np.empty((points.shape[0], len(scene.obstacles)))
-    for o, box in enumerate(scene.obstacles):
-        values[:, o] = _box_faces(points, np.asarray(box.lo), np.asarray(box.hi)).max(axis=1)
+    for j in range(3):
+        p = points[:, j : j + 1]
+        axis = np.maximum(lo[:, j] - p, p - hi[:, j])
+        values = axis if j == 0 else np.maximum(values, axis, out=values)
     return values
 
 

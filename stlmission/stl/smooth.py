@@ -49,6 +49,7 @@ from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from stlmission.errors import SpecError
 from stlmission.stl.environment import Box, Environment, Path, Segment
@@ -80,6 +81,7 @@ from stlmission.stl.weights import normalized, time_weights
 #: Operator kinds whose sharpness :class:`Smoothing` can override.
 KINDS = ("and", "or", "always", "eventually", "until", "predicate")
 
+FloatArray = NDArray[np.float64]
 Expr = Any  # a casadi SX / MX / DM column vector; casadi ships no type stubs
 
 
@@ -228,6 +230,69 @@ def path_offset_expr(p: Expr, path: Path) -> Expr:
         w = ca.fmin(ca.fmax((sigma - s0) / (s1 - s0), 0.0), 1.0)
         on_path = on_path + ca.mtimes(w, ca.DM(points[j + 1] - points[j]).T)
     return p - on_path
+
+
+#: Values per window segment in :func:`path_window_values`: start span, 1/length, step.
+WINDOW_SEGMENT_VALUES = 5
+
+
+def path_window_first(path: Path, sigma: float, count: int) -> int:
+    """First segment of the ``count``-segment window of ``path`` centred on span ``sigma``.
+
+    The window always holds ``min(count, segments)`` whole segments of the path.
+    """
+    segments = len(path.spans) - 1
+    count = min(count, segments)
+    j = int(np.clip(np.searchsorted(path.spans, sigma, side="right") - 1, 0, segments - 1))
+    return int(np.clip(j - (count - 1) // 2, 0, segments - count))
+
+
+def path_window_values(path: Path, first: int, count: int) -> tuple[FloatArray, float, float]:
+    """Parameters of segments ``first .. first+count-1`` of ``path`` for
+    :func:`path_window_offset_expr`, and the span interval where they are exact.
+
+    Returns ``(values, lo, hi)``: ``values`` holds the window's base point
+    :math:`P_{first}` then, per segment j, :math:`\\sigma_j`, :math:`1/(\\sigma_{j+1} -
+    \\sigma_j)` and :math:`P_{j+1} - P_j`; ``[lo, hi]`` is the span interval
+    :math:`[\\sigma_{first}, \\sigma_{first+count}]`, open (``-inf`` / ``inf``) at an end of
+    the path, where the path is held at its end point.
+    """
+    spans = np.asarray(path.spans, dtype=float)
+    points = np.asarray(path.points, dtype=float)
+    last = first + count
+    if first < 0 or count < 1 or last > len(spans) - 1:
+        raise ValueError(f"window {first}..{last} is not inside the path's segments")
+    rows = [points[first]]
+    for j in range(first, last):
+        rows.append(np.array([spans[j], 1.0 / (spans[j + 1] - spans[j])]))
+        rows.append(points[j + 1] - points[j])
+    lo = -np.inf if first == 0 else float(spans[first])
+    hi = np.inf if last == len(spans) - 1 else float(spans[last])
+    return np.concatenate(rows), lo, hi
+
+
+def path_window_offset_expr(p: Expr, path: Path, values: Expr, count: int) -> tuple[Expr, Expr]:
+    """``(p − P(σ(p)), σ(p))`` for a (1, 3) CasADi row ``p``, with P built from a window of
+    ``count`` path segments whose parameters ``values`` (a column of
+    ``3 + WINDOW_SEGMENT_VALUES·count`` entries, possibly symbolic) are given by
+    :func:`path_window_values`.
+
+    Exact — equal to :func:`path_offset_expr` — whenever σ(p) lies in the window's span
+    interval: the ramps of the segments before the window are then 1 and those after it
+    0, so the path's base point and the window's clipped ramps are the whole sum. The
+    caller constrains σ(p) to that interval, so a row that satisfies the constraint
+    satisfies the exact tube predicate. Only ``count`` ramps per row instead of one per
+    path segment, and the window can move along the path by changing ``values`` alone.
+    """
+    import casadi as ca
+
+    sigma = ca.mtimes(p - ca.DM(path.origin).T, ca.DM(path.direction))
+    on_path = values[0:3].T
+    for j in range(count):
+        at = 3 + WINDOW_SEGMENT_VALUES * j
+        w = ca.fmin(ca.fmax((sigma - values[at]) * values[at + 1], 0.0), 1.0)
+        on_path = on_path + w * values[at + 2 : at + 5].T
+    return p - on_path, sigma
 
 
 class _Compiler:
