@@ -12,13 +12,15 @@ missions
     makespan and the report's mission duration. ``x mockup``: total time over
     ``mockup_2uav``'s, measured in the same run.
 sweep
-    Generated NREL-5MW missions: D drones (2, 4, 8) x n tasks (10, 40, 100: pylon
+    Generated NREL-5MW missions: D drones (2, 4, 8, 10) x n tasks (10, 40, 100: pylon
     targets at several heights and azimuths 90-270 deg plus up to 11 blade sides). Each
     cell runs in a child process with a wall-clock budget (``--cell-timeout``); a cell is
     skipped when a smaller one (fewer drones or fewer tasks) ran over ``--cell-budget``
     or timed out, and once the sweep has used ``--sweep-budget``. Infeasible (exit 3 in
     the CLI) and unsatisfied (exit 4) cells are recorded, not fatal. ``x 2x10``: total
-    time over the 2 x 10 cell's.
+    time over the 2 x 10 cell's. Per cell: every stage's wall time, refine's CPU time and
+    IPOPT iterations, ρ of the initial guess and of the plan; below the table, the fitted
+    growth exponent of refine time (wall and CPU) in drones x samples.
 stl
     scripts/bench_stl.py's mission-like formula and random trace: stlmission's exact
     robustness vs rtamt's discrete-time offline monitor, same formula and raw signals.
@@ -203,14 +205,15 @@ def run_pipeline(mission_path: Path, plots: bool = True) -> dict[str, Any]:
     from stlmission.mission import load_mission
     from stlmission.pipeline import allocate_stage, refine_stage, report_stage, targets_stage
 
-    out: dict[str, Any] = {"status": "ok", "times": {}}
-    times = out["times"]
+    out: dict[str, Any] = {"status": "ok", "times": {}, "cpu": {}}
+    times, cpu = out["times"], out["cpu"]
 
     @contextlib.contextmanager
     def stage(name: str) -> Iterator[None]:
-        began = time.perf_counter()
+        began, began_cpu = time.perf_counter(), time.process_time()
         yield
         times[name] = time.perf_counter() - began
+        cpu[name] = time.process_time() - began_cpu
 
     try:
         with stage("targets"):
@@ -220,6 +223,9 @@ def run_pipeline(mission_path: Path, plots: bool = True) -> dict[str, Any]:
             len(tasks.blades.scans) if tasks.blades else 0
         )
         out["drones"] = len(scene.mission.fleet)
+        dt = scene.mission.solver.sample_period_s
+        # Samples x drones: the size the refinement NLP grows with.
+        out["drone_samples"] = out["drones"] * (round(scene.mission.horizon_s / dt) + 1)
         with stage("allocate"):
             alloc, adoc = allocate_stage(scene, tdoc)
         out["makespan_s"] = alloc.makespan_s
@@ -256,6 +262,7 @@ def run_pipeline(mission_path: Path, plots: bool = True) -> dict[str, Any]:
         out["status"] = f"error(exit {exc.exit_code})"
         out["reason"] = str(exc)
     times["total"] = sum(times.values())
+    cpu["total"] = sum(cpu.values())
     return out
 
 
@@ -265,6 +272,7 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     summary: dict[str, Any] = {
         "runs": len(runs),
         "times": {s: median([r["times"].get(s) for r in runs]) for s in (*STAGES, "total")},
+        "cpu": {s: median([r.get("cpu", {}).get(s) for r in runs]) for s in (*STAGES, "total")},
     }
     for key in keys:
         summary[key] = median([r.get(key) for r in runs])
@@ -273,7 +281,10 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
             summary[f"{key}_range"] = [min(vals), max(vals)]
     statuses = {r["status"] for r in runs}
     summary["status"] = statuses.pop() if len(statuses) == 1 else "mixed"
-    for key in ("milp_status", "ipopt_status", "reason", "satisfied", "tasks", "drones"):
+    for key in (
+        "milp_status", "ipopt_status", "ipopt_iterations", "reason", "satisfied", "tasks",
+        "drones", "drone_samples",
+    ):  # fmt: skip
         summary[key] = runs[-1].get(key)
     times = [r["times"]["total"] for r in runs]
     summary["total_min_s"], summary["total_max_s"] = min(times), max(times)
@@ -513,8 +524,9 @@ def bench_sweep(
 
 def print_sweep(rows: list[dict[str, Any]], base_cell: str) -> None:
     cols = [
-        ("D x n", 7), ("horizon", 7), ("runs", 4), ("alloc_s", 8), ("refine_s", 8),
-        ("report_s", 8), ("total_s", 8), (f"x {base_cell}", 7), ("milp", 10), ("gap", 7),
+        ("D x n", 7), ("horizon", 7), ("D*samples", 9), ("runs", 4), ("targ_s", 7),
+        ("alloc_s", 8), ("refine_s", 8), ("ref_cpu", 8), ("iters", 5), ("report_s", 8),
+        ("total_s", 8), (f"x {base_cell}", 7), ("milp", 10), ("gap", 7),
         ("rho_milp", 9), ("rho_nlp", 8), ("makespan", 8), ("duration", 8), ("status", 13),
     ]  # fmt: skip
     table = []
@@ -524,9 +536,13 @@ def print_sweep(rows: list[dict[str, Any]], base_cell: str) -> None:
         gap = r.get("milp_gap")
         table.append(
             [
-                f"{r['cell']:<7}", fmt(r["horizon_s"], ".0f", 7), fmt(r.get("runs"), "d", 4),
+                f"{r['cell']:<7}", fmt(r["horizon_s"], ".0f", 7),
+                fmt(r.get("drone_samples"), "d", 9), fmt(r.get("runs"), "d", 4),
+                fmt(None if skipped else t.get("targets"), ".2f", 7),
                 fmt(None if skipped else t.get("allocate")),
                 fmt(None if skipped else t.get("refine")),
+                fmt(None if skipped else r.get("cpu", {}).get("refine")),
+                fmt(r.get("ipopt_iterations"), "d", 5),
                 fmt(None if skipped else t.get("report")),
                 fmt(None if skipped else t.get("total"), ".1f"),
                 fmt(r.get("x_base"), ".2f", 7), fmt(r.get("milp_status"), "", 10),
@@ -545,6 +561,32 @@ def print_sweep(rows: list[dict[str, Any]], base_cell: str) -> None:
     for r in rows:
         if r["status"] != "ok" and r.get("reason"):
             print(f"  {r['cell']}: {r['status']}: {r['reason']}")
+    for clock in ("times", "cpu"):
+        fit = growth_exponent(rows, clock)
+        if fit is not None:
+            exponent, cells = fit
+            what = "wall" if clock == "times" else "CPU"
+            print(f"  refine {what} time ~ (drones x samples)^{exponent:.2f} "
+                  f"(least squares in log-log over {cells} cells)")  # fmt: skip
+
+
+def growth_exponent(rows: list[dict[str, Any]], clock: str = "cpu") -> tuple[float, int] | None:
+    """Slope of log(refine time) against log(drones x samples) over the cells that ran
+    (``clock``: ``"times"`` for wall, ``"cpu"``), and how many cells it used; ``None``
+    with fewer than two distinct sizes."""
+    points = [
+        (math.log(r["drone_samples"]), math.log(r[clock]["refine"]))
+        for r in rows
+        if r["status"] != "skipped"
+        and r.get("drone_samples")
+        and (r.get(clock) or {}).get("refine")
+    ]
+    xs = [x for x, _ in points]
+    if len(set(xs)) < 2:
+        return None
+    mx, my = statistics.fmean(xs), statistics.fmean(y for _, y in points)
+    slope = sum((x - mx) * (y - my) for x, y in points) / sum((x - mx) ** 2 for x in xs)
+    return slope, len(points)
 
 
 # -- section: stl --------------------------------------------------------------------
@@ -773,7 +815,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.disable(logging.CRITICAL)  # the stages' progress lines are not benchmark output
     sections = args.only or list(SECTIONS)
     runs = 1 if args.quick else args.runs
-    drones_list = [2, 4] if args.quick else [2, 4, 8]
+    drones_list = [2, 4] if args.quick else [2, 4, 8, 10]
     tasks_list = [10] if args.quick else [10, 40, 100]
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -820,7 +862,8 @@ def main(argv: list[str] | None = None) -> int:
             repeat_under_s=45.0,
             folder=folder,
         )
-        result["sweep"] = {"summary": rows, "runs": raw}
+        fits = {c: growth_exponent(rows, c) for c in ("times", "cpu")}
+        result["sweep"] = {"summary": rows, "runs": raw, "refine_growth_exponent": fits}
         print_sweep(rows, f"{drones_list[0]}x{tasks_list[0]}")
         write_csv(out_dir / "sweep.csv", [_flat(r) for r in rows])
 
@@ -862,8 +905,11 @@ def main(argv: list[str] | None = None) -> int:
 def _flat(row: dict[str, Any]) -> dict[str, Any]:
     """A CSV row: the per-stage times as ``<stage>_s`` columns."""
     flat = {k: v for k, v in row.items() if k != "times"}
+    flat.pop("cpu", None)
     for stage, t in row.get("times", {}).items():
         flat[f"{stage}_s"] = t
+    for stage, t in row.get("cpu", {}).items():
+        flat[f"{stage}_cpu_s"] = t
     return flat
 
 

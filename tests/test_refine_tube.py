@@ -37,10 +37,10 @@ def exact_offset(path: Path, points: np.ndarray) -> np.ndarray:
 
 def window_offset(path: Path, point: np.ndarray, first: int, count: int):  # type: ignore[no-untyped-def]
     p = ca.SX.sym("p", 1, 3)
-    v = ca.SX.sym("v", 3 + WINDOW_SEGMENT_VALUES * count)
+    v = ca.SX.sym("v", 1, 3 + WINDOW_SEGMENT_VALUES * count)
     offset, sigma = path_window_offset_expr(p, path, v, count)
     values, lo, hi = path_window_values(path, first, count)
-    out = ca.Function("f", [p, v], [offset, sigma])(point.reshape(1, 3), values)
+    out = ca.Function("f", [p, v], [offset, sigma])(point.reshape(1, 3), values.reshape(1, -1))
     return np.asarray(out[0], dtype=float).ravel(), float(out[1]), lo, hi
 
 

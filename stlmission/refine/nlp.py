@@ -46,16 +46,17 @@ WARM_START_OPTIONS = {
 
 @dataclass(eq=False)
 class _TubeRow:
-    """One sample's ``tube`` predicate: rows ``slack >= 0``, ``slack² >= ‖offset‖²`` and
-    ``lo <= σ <= hi`` over a window of path segments given by the parameters ``values``."""
+    """One sample's ``tube`` predicate ``bound <= radius − ‖p − P(σ(p))‖``, encoded over
+    the window of ``count`` path segments that starts at segment ``first``."""
 
     drone: str
     index: int
+    path_name: str
     path: Path
     count: int
+    radius: float
+    bound: Any
     first: int
-    values: Any
-    g: Any
 
 
 class _FixedNLP:
@@ -111,6 +112,9 @@ class _FixedNLP:
             for name in self.names
         }
         self.tubes: list[_TubeRow] = []
+        self._tube_g: Any = None
+        self._tube_p: Any = None
+        self._tube_groups: list[list[int]] = []
         #: The mission's spec from time 0: task weights and the regions of predicates.
         self._spec = build_spec(scene)
         # Obstacle rows in the order they were added: (terms, face parameters, rows).
@@ -291,19 +295,40 @@ class _FixedNLP:
         :func:`~stlmission.stl.smooth.path_window_offset_expr`): every row is exact, with a
         few ramps instead of one per path station. The window's segments are parameters
         of the NLP, so :meth:`recentre_tubes` moves it along the path without a rebuild.
+        The rows are built in :meth:`_tube_symbols`, vectorised per drone and path.
         """
-        ca = self.ca
         path = self._env.path(formula.path)
         count = min(TUBE_WINDOW_SEGMENTS, len(path.spans) - 1)
-        values = ca.SX.sym(f"tube{len(self.tubes)}", 3 + WINDOW_SEGMENT_VALUES * count)
-        row = self.S[formula.drone][index, :]
-        offset, sigma = path_window_offset_expr(row, path, values, count)
-        slack = formula.radius - bound
-        g = ca.vertcat(slack, slack * slack - ca.sumsqr(offset), sigma)
         reference = self.reference[formula.drone][index] - np.asarray(path.origin)
-        sigma_ref = float(np.dot(reference, path.direction))
-        first = path_window_first(path, sigma_ref, count)
-        self.tubes.append(_TubeRow(formula.drone, index, path, count, first, values, g))
+        first = path_window_first(path, float(np.dot(reference, path.direction)), count)
+        self.tubes.append(
+            _TubeRow(formula.drone, index, formula.path, path, count, formula.radius, bound, first)
+        )
+
+    def _tube_symbols(self) -> None:
+        """Build the tube rows once: per (drone, path), slack rows, squared-distance rows
+        and σ rows, over a parameter matrix of one window per row."""
+        if self._tube_g is not None:
+            return
+        ca = self.ca
+        groups: dict[tuple[str, str], list[int]] = {}
+        for k, tube in enumerate(self.tubes):
+            groups.setdefault((tube.drone, tube.path_name), []).append(k)
+        g: list[Any] = []
+        p: list[Any] = []
+        for (drone, _), members in groups.items():
+            first = self.tubes[members[0]]
+            rows = self.S[drone][[self.tubes[k].index for k in members], :]
+            values = ca.SX.sym(
+                f"tube{len(p)}", len(members), 3 + WINDOW_SEGMENT_VALUES * first.count
+            )
+            offset, sigma = path_window_offset_expr(rows, first.path, values, first.count)
+            slack = ca.vertcat(*(self.tubes[k].radius - self.tubes[k].bound for k in members))
+            g.append(ca.vertcat(slack, slack * slack - ca.sum2(offset * offset), sigma))
+            p.append(ca.vec(values))
+        self._tube_groups = list(groups.values())
+        self._tube_g = ca.vertcat(*g) if g else ca.SX(0, 1)
+        self._tube_p = ca.vertcat(*p) if p else ca.SX(0, 1)
 
     def recentre_tubes(self, positions: Mapping[str, FloatArray]) -> int:
         """Centre every tube window on the sample of ``positions`` (sample grid).
@@ -325,19 +350,20 @@ class _FixedNLP:
 
     def _tube_rows(self) -> tuple[Any, Any, FloatArray, FloatArray, FloatArray]:
         """The tube rows, their parameters, bounds and parameter values."""
-        ca = self.ca
-        if not self.tubes:
-            empty = np.zeros(0)
-            return ca.SX(0, 1), ca.SX(0, 1), empty, empty, empty
-        lbg, ubg, values = [], [], []
-        for tube in self.tubes:
-            v, lo, hi = path_window_values(tube.path, tube.first, tube.count)
-            values.append(v)
-            lbg += [0.0, 0.0, lo]
-            ubg += [np.inf, np.inf, hi]
-        g = ca.vertcat(*(t.g for t in self.tubes))
-        p = ca.vertcat(*(t.values for t in self.tubes))
-        return g, p, np.array(lbg), np.array(ubg), np.concatenate(values)
+        self._tube_symbols()
+        lbg: list[float] = []
+        ubg: list[float] = []
+        values = []
+        for members in self._tube_groups:
+            windows = [
+                path_window_values(self.tubes[k].path, self.tubes[k].first, self.tubes[k].count)
+                for k in members
+            ]
+            values.append(np.array([v for v, _, _ in windows]).flatten("F"))
+            lbg += [0.0] * (2 * len(members)) + [lo for _, lo, _ in windows]
+            ubg += [np.inf] * (2 * len(members)) + [hi for _, _, hi in windows]
+        flat = np.concatenate(values) if values else np.zeros(0)
+        return self._tube_g, self._tube_p, np.array(lbg), np.array(ubg), flat
 
     # ------------------------------------------------------------ pruned safety terms
     def fine_rows(self, name: str, indices: Sequence[int]) -> Any:

@@ -272,9 +272,9 @@ def path_window_values(path: Path, first: int, count: int) -> tuple[FloatArray, 
 
 
 def path_window_offset_expr(p: Expr, path: Path, values: Expr, count: int) -> tuple[Expr, Expr]:
-    """``(p − P(σ(p)), σ(p))`` for a (1, 3) CasADi row ``p``, with P built from a window of
-    ``count`` path segments whose parameters ``values`` (a column of
-    ``3 + WINDOW_SEGMENT_VALUES·count`` entries, possibly symbolic) are given by
+    """``(p − P(σ(p)), σ(p))`` for the rows of an (n, 3) CasADi expression ``p``, each
+    row with its own window of ``count`` path segments: row i of the (n,
+    ``3 + WINDOW_SEGMENT_VALUES·count``) ``values`` (possibly symbolic) is given by
     :func:`path_window_values`.
 
     Exact — equal to :func:`path_offset_expr` — whenever σ(p) lies in the window's span
@@ -286,12 +286,13 @@ def path_window_offset_expr(p: Expr, path: Path, values: Expr, count: int) -> tu
     """
     import casadi as ca
 
-    sigma = ca.mtimes(p - ca.DM(path.origin).T, ca.DM(path.direction))
-    on_path = values[0:3].T
+    n = p.shape[0]
+    sigma = ca.mtimes(p - ca.repmat(ca.DM(path.origin).T, n, 1), ca.DM(path.direction))
+    on_path = values[:, 0:3]
     for j in range(count):
         at = 3 + WINDOW_SEGMENT_VALUES * j
-        w = ca.fmin(ca.fmax((sigma - values[at]) * values[at + 1], 0.0), 1.0)
-        on_path = on_path + w * values[at + 2 : at + 5].T
+        w = ca.fmin(ca.fmax((sigma - values[:, at]) * values[:, at + 1], 0.0), 1.0)
+        on_path = on_path + ca.repmat(w, 1, 3) * values[:, at + 2 : at + 5]
     return p - on_path, sigma
 
 
