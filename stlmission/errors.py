@@ -65,6 +65,14 @@ class GeometryError(InputError):
     """A mesh does not load, or the structure it describes is unusable."""
 
 
+class EventError(InputError):
+    """An event or scenario file is malformed, or does not fit the plan."""
+
+
+class ScenarioError(EventError):
+    """A scenario file is malformed or does not fit the plan."""
+
+
 class InfeasibleError(StlMissionError):
     """The mission cannot be planned as specified (e.g. the deadline is too short)."""
 

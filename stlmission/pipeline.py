@@ -13,10 +13,9 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 from importlib import metadata
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from stlmission.artefacts import Document, make_document, make_provenance, parse_document
-from stlmission.artefacts.io import dumps
+from stlmission.artefacts import Document, make_provenance, validated_document
 
 if TYPE_CHECKING:
     from stlmission.allocation import Allocation
@@ -25,14 +24,6 @@ if TYPE_CHECKING:
     from stlmission.refine import Progress, RefineSettings
     from stlmission.report import Report
     from stlmission.scene import Scene
-
-
-def _document(kind: str, body: dict[str, Any], provenance: dict[str, Any]) -> Document:
-    """Validate a new artefact exactly as it will be written (floats rounded)."""
-    import json
-
-    text = dumps(make_document(kind, body, provenance))
-    return parse_document(json.loads(text), f"{kind} (being written)")
 
 
 def targets_stage(mission: Mission) -> tuple[Scene, Document]:
@@ -44,7 +35,7 @@ def targets_stage(mission: Mission) -> tuple[Scene, Document]:
     provenance = make_provenance(
         "targets", {"mission": mission.to_dict()}, solvers={"trimesh": metadata.version("trimesh")}
     )
-    doc = _document("targets", scene.to_dict(), provenance)
+    doc = validated_document("targets", scene.to_dict(), provenance)
     read = Scene.from_dict(doc.data, "targets")
     # The mesh path of a mesh structure is resolved against the mission file's folder.
     mission_read = dataclasses.replace(read.mission, base_dir=mission.base_dir)
@@ -87,7 +78,7 @@ def allocate_stage(
     provenance = make_provenance(
         "allocate", {"targets": targets}, options=options, solvers=versions
     )
-    doc = _document("allocation", alloc.to_dict(), provenance)
+    doc = validated_document("allocation", alloc.to_dict(), provenance)
     read = Allocation.from_dict(doc.data, "allocation")
     return dataclasses.replace(read, scene=scene, timings=alloc.timings), doc
 
@@ -117,7 +108,7 @@ def refine_stage(
             "linear_solver": "mumps",
         },
     )
-    doc = _document("plan", plan.to_dict(), provenance)
+    doc = validated_document("plan", plan.to_dict(), provenance)
     read = Plan.from_dict(doc.data, "plan")
     return dataclasses.replace(read, scene=allocation.scene, timings=plan.timings), doc
 
@@ -138,4 +129,4 @@ def report_stage(
     provenance = make_provenance("report", {"plan": plan_doc}, options={"rate_hz": rate_hz})
     if mesh_path is not None:
         provenance["inputs"]["mesh"] = hashlib.sha256(read_input_bytes(mesh_path)).hexdigest()
-    return result, _document("report", result.to_dict(), provenance)
+    return result, validated_document("report", result.to_dict(), provenance)

@@ -36,8 +36,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from stlmission.events import Event
     from stlmission.plan import Plan
-    from stlmission.replan import Event, ReplanResult, ReplanSettings
+    from stlmission.replan import ReplanResult, ReplanSettings
 
 Progress = Callable[[str], None]
 

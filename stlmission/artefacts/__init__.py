@@ -14,6 +14,7 @@ from stlmission.artefacts.documents import (
     make_document,
     make_provenance,
     parse_document,
+    validated_document,
     write_document,
 )
 from stlmission.artefacts.io import (
@@ -36,6 +37,7 @@ __all__ = [
     "make_provenance",
     "parse_document",
     "read_json",
+    "validated_document",
     "write_document",
     "write_text_atomic",
 ]

@@ -213,6 +213,16 @@ def make_document(kind: str, body: dict[str, Any], provenance: dict[str, Any]) -
     }
 
 
+def validated_document(kind: str, body: dict[str, Any], provenance: dict[str, Any]) -> Document:
+    """A new artefact of ``kind``, validated exactly as it will be written (floats rounded).
+
+    Every stage builds its artefact here (:mod:`stlmission.pipeline`, replan, simulate,
+    fly): the returned Document holds what a reader of the written file will see.
+    """
+    text = dumps(make_document(kind, body, provenance))
+    return parse_document(json.loads(text), f"{kind} (being written)")
+
+
 def write_document(document: dict[str, Any], path: str | Path) -> Document:
     """Validate ``document`` against its own schema, then write it atomically.
 

@@ -447,8 +447,7 @@ def fly_stage(
     """Fly and build the ``flight`` artefact (``stlmission fly``)."""
     from importlib import metadata
 
-    from stlmission.artefacts import make_provenance
-    from stlmission.replan import _artefact
+    from stlmission.artefacts import make_provenance, validated_document
 
     result = fly_plan(plan, vehicle, options, progress)
     provenance = make_provenance(
@@ -463,4 +462,4 @@ def fly_stage(
         solvers={"rotorpy": metadata.version("rotorpy"), "numpy": np.__version__},
         seed=options.seed,
     )
-    return result, _artefact("flight", result.to_dict(), provenance)
+    return result, validated_document("flight", result.to_dict(), provenance)

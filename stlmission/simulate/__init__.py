@@ -256,8 +256,8 @@ def simulate_stage(
     warn: Progress | None = None,
 ) -> tuple[SimulationResult, Any]:
     """Simulate and build the ``simulation`` artefact (``stlmission simulate``)."""
-    from stlmission.artefacts import make_provenance
-    from stlmission.replan import _artefact, solver_versions
+    from stlmission.artefacts import make_provenance, validated_document
+    from stlmission.replan import solver_versions
 
     result = simulate(
         plan,
@@ -275,4 +275,4 @@ def simulate_stage(
         solvers={"numpy": np.__version__, **(solver_versions() if result.replans else {})},
         seed=result.seed,
     )
-    return result, _artefact("simulation", result.to_dict(), provenance)
+    return result, validated_document("simulation", result.to_dict(), provenance)

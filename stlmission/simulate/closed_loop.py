@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from stlmission.braking import BrakeReference, box_clearance, choose_braking
-from stlmission.replan import (
+from stlmission.events import (
     DelayedDrone,
     DroneState,
     Event,

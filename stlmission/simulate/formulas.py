@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.replan import (
+from stlmission.events import (
     NewObstacle,
     NewPylon,
 )

@@ -13,18 +13,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from stlmission._fields import Fields
-from stlmission.replan import (
+from stlmission.errors import ScenarioError
+from stlmission.events import (
     DelayedDrone,
-    EventError,
     Happening,
     LostDrone,
     NewObstacle,
     NewPylon,
-    ReplanSettings,
     check_format_version,
     parse_happening,
     read_yaml,
 )
+from stlmission.replan import ReplanSettings
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan
@@ -32,10 +32,6 @@ if TYPE_CHECKING:
 FloatArray = NDArray[np.float64]
 Vec3 = tuple[float, float, float]
 Progress = Callable[[str], None]
-
-
-class ScenarioError(EventError):
-    """A scenario file is malformed or does not fit the plan."""
 
 
 # ------------------------------------------------------------------------ scenario

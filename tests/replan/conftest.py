@@ -30,7 +30,7 @@ def mock_plan(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, Any, Path]
 
 def states_at(plan: Any, t: float, lost: tuple[str, ...] = ()) -> dict[str, Any]:
     """Every flying drone exactly on its reference at ``t``."""
-    from stlmission.replan import DroneState
+    from stlmission.events import DroneState
 
     out = {}
     for d in plan.drones:

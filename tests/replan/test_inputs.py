@@ -6,7 +6,8 @@ from typing import Any
 
 import pytest
 
-from stlmission.replan import EventError, event_from_dict
+from stlmission.errors import EventError
+from stlmission.events import event_from_dict
 from stlmission.simulate import ScenarioError, scenario_from_dict
 
 EVENTS = {

@@ -129,7 +129,7 @@ def test_box_clearance_is_the_stl_outbox_robustness() -> None:
 
 
 def test_replan_below_threshold_is_retried_then_adopted_with_a_warning(mock_plan: Any) -> None:
-    from stlmission.replan import NewObstacle
+    from stlmission.events import NewObstacle
     from stlmission.replan_policy import RetryPolicy, assured_replan
     from stlmission.spec import build_spec, evaluate_clauses, plan_trace
 
@@ -138,7 +138,7 @@ def test_replan_below_threshold_is_retried_then_adopted_with_a_warning(mock_plan
     mission = dataclasses.replace(plan.scene.mission, robustness_threshold=0.5)
     strict = dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, mission=mission))
     box = NewObstacle("crate", (-1.6, -2.6, 1.0), (-1.3, -2.3, 1.4))
-    from stlmission.replan import Event
+    from stlmission.events import Event
 
     event = Event(10.0, states_at(plan, 10.0), done_by(plan, 10.0), (box,))
     policy = RetryPolicy(iteration_factor=1, stretches=(1.15,))

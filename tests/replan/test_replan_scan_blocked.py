@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from stlmission.events import DroneState, Event, NewObstacle
 from stlmission.geometry import extract_scene
 from stlmission.mission import load_mission
-from stlmission.replan import DroneState, Event, NewObstacle, _blocked_tasks
+from stlmission.replan import blocked_tasks
 
 from ..conftest import MISSIONS
 
@@ -19,6 +20,6 @@ def test_obstacle_on_a_scan_line_blocks_that_scan_only() -> None:
         (mid[0] + 0.05, mid[1] + 0.05, mid[2] + 0.05),
     )
     event = Event(10.0, {d.name: DroneState(d.home_m) for d in scene.mission.fleet}, (), (crate,))
-    blocked = _blocked_tasks(scene, event)
+    blocked = blocked_tasks(scene, event)
     assert list(blocked) == [scan.name]
     assert "scan line passes through the new obstacle crate" in blocked[scan.name]

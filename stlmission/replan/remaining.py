@@ -1,0 +1,343 @@
+r"""The remaining problem of a replan: its scene, and its re-allocation.
+
+Steps 1-3 of :mod:`stlmission.replan`: the scene without the done, dropped and lost
+parts and with what the event added (:func:`remaining_scene`), the tasks a new obstacle
+makes impossible (:func:`blocked_tasks`), and the re-allocation of the rest among the
+drones still flying from their current states (:func:`allocate_remaining`), timed on
+the segment grid from the replan start.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from stlmission.allocation.schedule import ceil_to_grid, timed_leg
+from stlmission.errors import InfeasibleError
+from stlmission.events import Event, NewPylon, strictly_inside
+
+if TYPE_CHECKING:
+    from stlmission.allocation.graph import TaskGraph
+    from stlmission.allocation.heuristic import RoutingProblem
+    from stlmission.allocation.schedule import Route
+    from stlmission.plan import TaskWindow
+    from stlmission.scene import Obstacle, PylonTask, Scene
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RemainingRoute:
+    """A flying drone's re-allocated tour, times relative to the replan start."""
+
+    drone: str
+    route: Route
+    available_s: float
+
+
+def remaining_scene(scene: Scene, event: Event, drop: tuple[str, ...] = ()) -> Scene:
+    """The scene of the remaining problem (see the module docs, step 1)."""
+    from stlmission.scene import Obstacle
+
+    mission = scene.mission
+    lost = set(event.lost)
+    gone = set(event.done_tasks) | set(drop)
+    fleet = tuple(d for d in mission.fleet if d.name not in lost)
+    if not fleet:
+        raise InfeasibleError("every drone is lost: nothing can be replanned")
+    mission = dataclasses.replace(mission, fleet=fleet, extra_clauses=())
+    obstacles = scene.obstacles + tuple(
+        Obstacle(o.name, "event", o.lo, o.hi) for o in event.obstacles
+    )
+    pylons = tuple(p for p in scene.pylons if p.name not in gone)
+    pylons += tuple(_pylon_task(p, obstacles) for p in event.pylons if p.name not in gone)
+    scans = tuple(s for s in scene.scans if s.name not in gone)
+    return dataclasses.replace(
+        scene, mission=mission, obstacles=obstacles, pylons=pylons, scans=scans
+    )
+
+
+def _pylon_task(p: NewPylon, obstacles: tuple[Obstacle, ...]) -> PylonTask:
+    from stlmission.scene import PylonTask
+
+    centre = np.asarray(p.centre_m)
+    # The task's "standoff" is its clearance to the nearest obstacle box.
+    gaps = [
+        float(np.linalg.norm(np.maximum(np.maximum(np.asarray(o.lo) - centre, centre - o.hi), 0)))
+        for o in obstacles
+    ]
+    clearance = min(gaps, default=1.0)
+    return PylonTask(p.name, p.centre_m, p.lo(), p.hi(), p.dwell_s, max(clearance, 1e-6), clearance)
+
+
+class RemainingRouting:
+    """Routes and weights of the remaining problem, built once; tasks can be dropped."""
+
+    def __init__(self, scene: Scene, event: Event, t0: float) -> None:
+        from stlmission.allocation.graph import plan_routes, task_points
+        from stlmission.dynamics import VELOCITY_STEP_FACTOR
+
+        self.scene = scene
+        mission = scene.mission
+        self.T = mission.solver.segment_time_s
+        self.fleet = mission.fleet
+        D = len(self.fleet)
+        lo = np.asarray([o.lo for o in scene.obstacles], dtype=float).reshape(-1, 3)
+        hi = np.asarray([o.hi for o in scene.obstacles], dtype=float).reshape(-1, 3)
+        delays = event.delays
+        starts, self.available = [], []
+        for d in self.fleet:
+            state = event.states[d.name]
+            starts.append(_outside(np.asarray(state.position_m, dtype=float), lo, hi, mission))
+            amax = np.asarray(d.max_acceleration_mps2)
+            held = delays.get(d.name, 0.0)
+            # A held drone is at rest; a moving one first has to brake.
+            brake = (
+                0.0
+                if held
+                else float(np.max(np.abs(state.velocity_mps) / (VELOCITY_STEP_FACTOR * amax)))
+            )
+            self.available.append(held + brake)
+        found = task_points(scene, len(starts))
+        points: list[Any] = list(starts) + list(found.points)
+        names = [f"current position of {d.name}" for d in self.fleet] + list(found.names)
+        self.home_points = list(range(len(points), len(points) + D))
+        points.extend(d.home_m for d in self.fleet)
+        names.extend(f"home of {d.name}" for d in self.fleet)
+        self.points = np.asarray(points, dtype=float)
+        self.routes = plan_routes(
+            self.points,
+            lo,
+            hi,
+            np.asarray(mission.workspace.lo),
+            np.asarray(mission.workspace.hi),
+            mission.safety.obstacle_margin_m,
+            names,
+        )
+        self.nodes = found.nodes
+        self.tasks = found.tasks
+        self.node_task = np.asarray(found.node_task, dtype=np.int64)
+
+    def graph(self, keep: set[str]) -> TaskGraph:
+        """The task graph over the kept tasks (depot = current position)."""
+        from stlmission.allocation.graph import graph_from_routes, scene_fleet_limits
+
+        nodes = tuple(n for n in self.nodes if n.task in keep)
+        tasks = tuple(t for t in self.tasks if t in keep)
+        node_task = np.asarray([tasks.index(n.task) for n in nodes], dtype=np.int64)
+        return graph_from_routes(
+            scene_fleet_limits(self.scene), self.points, nodes, tasks, node_task, self.routes
+        )
+
+    def problem(self, graph: TaskGraph, limit_s: float, stretch: float = 1.0) -> RoutingProblem:
+        """The routing problem on the schedule's times of :meth:`route`: depot = the
+        current position on the way out (after the hold or braking time), the home on
+        the way back; staying idle still means flying home."""
+        from stlmission.allocation.heuristic import RoutingProblem, grid_weights
+
+        flight = graph.flight.copy()
+        for d in range(len(self.fleet)):
+            h = self.home_points[d]
+            for k, node in enumerate(graph.nodes, start=1):
+                flight[d, k, 0] = graph.point_times[d, node.exit, h] + graph.ramps[d, k]
+            flight[d, 0, 0] = graph.point_times[d, d, h]
+        windows = np.concatenate([[0.0], [node.window_s for node in graph.nodes]])
+        return RoutingProblem(
+            grid_weights(flight, windows, self.T, stretch, self.available),
+            np.asarray(graph.node_task, dtype=np.int64),
+            graph.twins(),
+            np.full(len(self.fleet), limit_s),
+            self.T,
+        )
+
+    def route(self, graph: TaskGraph, d: int, tour: tuple[int, ...], stretch: float) -> Route:
+        """Time drone ``d``'s tour from the replan start (relative seconds)."""
+        from stlmission.allocation.schedule import Route, Visit
+
+        drone = self.fleet[d]
+        vmax = np.asarray(drone.max_velocity_mps)
+        amax = np.asarray(drone.max_acceleration_mps2)
+        t, exit_point, prev = self.available[d], d, 0
+        visits, legs = [], []
+        for local in tour:
+            node = graph.nodes[local - 1]
+            leg = timed_leg(
+                graph,
+                exit_point,
+                node.entry,
+                t,
+                vmax,
+                amax,
+                stretch,
+                float(graph.ramps[d, prev]),
+                float(graph.ramps[d, local]),
+                d,
+            )
+            start = ceil_to_grid(leg.arrive_s, self.T)
+            visits.append(
+                Visit(
+                    node.task, node.kind, node.reversed, leg.arrive_s, start, start + node.window_s
+                )
+            )
+            legs.append(leg)
+            t, exit_point, prev = start + node.window_s, node.exit, local
+        leg = timed_leg(
+            graph,
+            exit_point,
+            self.home_points[d],
+            t,
+            vmax,
+            amax,
+            stretch,
+            float(graph.ramps[d, prev]),
+            0.0,
+            d,
+        )
+        legs.append(leg)
+        flight = float(sum(x.flight_s for x in legs))
+        return Route(
+            drone.name, tuple(visits), tuple(legs), ceil_to_grid(leg.arrive_s, self.T), flight
+        )
+
+
+def _outside(p: FloatArray, lo: FloatArray, hi: FloatArray, mission: Any) -> FloatArray:
+    """``p``, moved just out of any obstacle box it is in (for routing only)."""
+    delta = 0.2 * mission.safety.obstacle_margin_m + 1e-6
+    for _ in range(4):
+        if not len(lo):
+            break
+        inside = np.flatnonzero(((p > lo) & (p < hi)).all(axis=1))
+        if not len(inside):
+            break
+        q = inside[0]
+        gaps = np.concatenate([p - lo[q], hi[q] - p])
+        j = int(np.argmin(gaps))
+        p = p.copy()
+        p[j % 3] = lo[q][j % 3] - delta if j < 3 else hi[q][j % 3] + delta
+    return p
+
+
+@dataclass(frozen=True, eq=False)
+class RemainingAllocation:
+    """The re-allocation: routes (times relative to the replan start), the tasks that
+    cannot be done and why, and what is needed to re-time the tours."""
+
+    routes: tuple[RemainingRoute, ...]
+    impossible: dict[str, str]
+    tours: tuple[tuple[int, ...], ...]
+    graph: TaskGraph
+    remaining: RemainingRouting
+
+
+def allocate_remaining(
+    scene: Scene,
+    event: Event,
+    previous: tuple[TaskWindow, ...] = (),
+) -> RemainingAllocation:
+    """Re-allocate the remaining tasks (module docs, steps 2 and 3).
+
+    ``previous`` are the old plan's windows: each drone's remaining tasks in their old
+    order (and direction) seed its tour.
+    """
+    from stlmission.allocation.heuristic import solve_routing
+
+    mission = scene.mission
+    t0 = event.time_s
+    deadline = mission.horizon_s - mission.home_hold_s
+    limit = deadline - t0
+    rem = RemainingRouting(scene, event, t0)
+    impossible: dict[str, str] = {}
+    keep = set(rem.tasks)
+    D = len(rem.fleet)
+    # Tasks that no drone can do on its own and still be home in time.
+    graph = rem.graph(keep)
+    problem = rem.problem(graph, limit)
+    w = problem.weights
+    need: dict[str, float] = {}
+    for k, node in enumerate(graph.nodes, start=1):
+        alone = min(float(w[d, 0, k] + w[d, k, 0]) for d in range(D))
+        need[node.task] = min(need.get(node.task, math.inf), alone)
+    for task, alone in need.items():
+        if alone > limit + 1e-9:
+            keep.discard(task)
+            impossible[task] = (
+                f"no drone can do it and be home by {deadline:g} s (needs {alone:.1f} s "
+                f"from t = {t0:g} s, {limit:.1f} s left)"
+            )
+    while True:
+        graph = rem.graph(keep)
+        problem = rem.problem(graph, limit)
+        nodes_of: dict[str, tuple[int, ...]] = {}
+        for k, node in enumerate(graph.nodes, start=1):
+            nodes_of[node.task] = (*nodes_of.get(node.task, ()), k)
+        seeds = []
+        for drone in rem.fleet:
+            seed = []
+            for window in sorted(previous, key=lambda x: x.start_s):
+                if window.drone != drone.name or window.task not in nodes_of:
+                    continue
+                for k in nodes_of[window.task]:
+                    if graph.nodes[k - 1].reversed == window.reversed:
+                        seed.append(k)
+            seeds.append(tuple(seed))
+        # The allocator of `stlmission allocate`, from the old plan's remaining order.
+        tours = solve_routing(problem, start=seeds).tours
+        routes = [rem.route(graph, d, tours[d], 1.0) for d in range(D)]
+        late = [d for d in range(D) if routes[d].return_s > limit + 1e-9]
+        if not late:
+            break
+        d = max(late, key=lambda i: (routes[i].return_s, -i))
+        # Drop the task whose removal brings this drone home earliest.
+        best_task, best_return = "", math.inf
+        for k in range(len(tours[d])):
+            shorter = tours[d][:k] + tours[d][k + 1 :]
+            back = problem.tour_cost(d, shorter)
+            if back < best_return:
+                best_task, best_return = graph.nodes[tours[d][k] - 1].task, back
+        keep.discard(best_task)
+        impossible[best_task] = (
+            f"the drones still flying cannot fit it in the time left ({rem.fleet[d].name} "
+            f"would be home at {t0 + routes[d].return_s:.1f} s, after {deadline:g} s)"
+        )
+    out = tuple(RemainingRoute(rem.fleet[d].name, routes[d], rem.available[d]) for d in range(D))
+    return RemainingAllocation(out, impossible, tuple(tours), graph, rem)
+
+
+def blocked_tasks(scene: Scene, event: Event) -> dict[str, str]:
+    """Tasks a new obstacle makes impossible: a pylon target's centre inside it, or a
+    scan line passing through it (a box merely grazing the tolerance tube around the
+    line may leave the scan feasible with a smaller margin; the optimiser decides)."""
+    from stlmission.allocation.graph import segments_hit_boxes
+
+    out: dict[str, str] = {}
+    done = set(event.done_tasks)
+    targets = [(p.name, p.centre_m) for p in scene.pylons]
+    targets += [(p.name, p.centre_m) for p in event.pylons]
+    for o in event.obstacles:
+        for name, centre in targets:
+            if name not in done and name not in out and strictly_inside(centre, o.lo, o.hi):
+                out[name] = f"its target is inside the new obstacle {o.name}"
+        for scan in scene.scans:
+            if scan.name in done or scan.name in out:
+                continue
+            a, b = np.asarray([scan.start_m]), np.asarray([scan.end_m])
+            if segments_hit_boxes(a, b, np.asarray([o.lo]), np.asarray([o.hi]))[0]:
+                out[scan.name] = f"its scan line passes through the new obstacle {o.name}"
+    return out
+
+
+def stretched_routes(allocation: RemainingAllocation, stretch: float) -> tuple[RemainingRoute, ...]:
+    """The re-allocated tours re-timed with every flight time multiplied by ``stretch``."""
+    return tuple(
+        RemainingRoute(
+            r.drone,
+            allocation.remaining.route(allocation.graph, d, allocation.tours[d], stretch),
+            r.available_s,
+        )
+        for d, r in enumerate(allocation.routes)
+    )

@@ -1,0 +1,444 @@
+"""A replan: settings, the steps of :func:`replan`, its result and its artefact."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from stlmission.errors import InfeasibleError
+from stlmission.events import DroneState, Event, check_event, vec3
+from stlmission.replan.remaining import (
+    RemainingAllocation,
+    RemainingRoute,
+    allocate_remaining,
+    blocked_tasks,
+    remaining_scene,
+    stretched_routes,
+)
+
+if TYPE_CHECKING:
+    from stlmission.allocation.schedule import Route
+    from stlmission.dynamics import Waypoints
+    from stlmission.mission import Drone, Mission
+    from stlmission.plan import Plan
+    from stlmission.refine import RefineProblem, RefineSettings
+    from stlmission.scene import Scene
+
+Progress = Callable[[str], None]
+
+#: Factor applied to the flight times of the remaining schedule when the initial-guess
+#: LP is infeasible, and how often (as in :mod:`stlmission.allocation`).
+STRETCH = 1.15
+MAX_STRETCHES = 3
+
+
+@dataclass(frozen=True)
+class ReplanSettings:
+    """Settings of a replan.
+
+    Parameters
+    ----------
+    max_iterations
+        IPOPT iteration limit per refinement round.
+    tolerance
+        IPOPT's convergence tolerance (looser than a full solve: speed matters).
+    max_rounds
+        Refinement rounds that add back pruned obstacle/separation terms.
+    prune_fraction
+        Obstacle and separation terms farther than this fraction of the workspace
+        diagonal (at least two separations) from the initial guess are left out of the
+        first round (a full solve keeps a tenth): the NLP is smaller and builds faster,
+        and terms that turn out active are added back in the next round.
+    """
+
+    max_iterations: int = 300
+    tolerance: float = 1e-4
+    max_rounds: int = 2
+    prune_fraction: float = 0.04
+
+    def __post_init__(self) -> None:
+        if self.max_iterations < 1:
+            raise ValueError("Expected max_iterations >= 1.")
+        if not self.tolerance > 0:
+            raise ValueError("Expected tolerance > 0.")
+        if self.max_rounds < 1:
+            raise ValueError("Expected max_rounds >= 1.")
+        if not self.prune_fraction > 0:
+            raise ValueError("Expected prune_fraction > 0.")
+
+
+@dataclass(frozen=True, eq=False)
+class ReplanResult:
+    """The continued plan and what the replan found out.
+
+    ``impossible`` maps each task that cannot be done any more to why; ``info`` is the
+    ``replan`` section of the plan artefact.
+    """
+
+    plan: Plan
+    impossible: Mapping[str, str]
+    info: dict[str, Any]
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def satisfied(self) -> bool:
+        return self.plan.satisfied and not self.impossible
+
+    def summary(self) -> str:
+        lost = self.info["lost_drones"]
+        text = (
+            f"replan from t = {self.info['start_time_s']:g} s: "
+            f"{len(self.info['remaining_tasks'])} tasks left for "
+            f"{len(self.plan.drones)} drones"
+            + (f" ({', '.join(lost)} lost)" if lost else "")
+            + f"; {self.plan.summary()}"
+        )
+        if self.impossible:
+            text += "; cannot be done: " + "; ".join(
+                f"{k} ({v})" for k, v in self.impossible.items()
+            )
+        return text
+
+    def body(self) -> dict[str, Any]:
+        """The plan artefact's body with its ``replan`` section."""
+        out = self.plan.to_dict()
+        out["replan"] = self.info
+        return out
+
+
+def _guess(
+    scene: Scene,
+    drone: Drone,
+    route: Route,
+    start_state: DroneState,
+    hold_s: float,
+    t0: float,
+    segments: int,
+) -> Waypoints:
+    """The initial-guess LP of :mod:`stlmission.allocation.guess` from the current state."""
+    from stlmission.allocation.guess import bounded_trajectory, guess_bounds
+
+    T = scene.mission.solver.segment_time_s
+    shifted = dataclasses.replace(
+        scene, mission=dataclasses.replace(scene.mission, horizon_s=segments * T)
+    )
+    P_lo, P_hi, V_lo, V_hi = guess_bounds(shifted, drone, route)
+    p0 = np.asarray(start_state.position_m, dtype=float)
+    v0 = np.zeros(3) if hold_s > 0 else np.asarray(start_state.velocity_mps, dtype=float)
+    held = [k for k in range(segments + 1) if k * T <= hold_s + 1e-9]
+    for k in held:
+        P_lo[k] = P_hi[k] = p0
+        V_lo[k] = V_hi[k] = 0.0
+    P_lo[0] = P_hi[0] = p0
+    V_lo[0] = V_hi[0] = v0
+    return bounded_trajectory(drone, T, t0, (P_lo, P_hi, V_lo, V_hi), v0)
+
+
+def _within_limits(plan: Plan, event: Event) -> Event:
+    """The event with every start velocity clipped to the drone's limits.
+
+    The motion primitives cannot represent a faster start (a gust may blow a drone
+    beyond its speed limit); the tracking loop absorbs the difference.
+    """
+    states = {}
+    for name, state in event.states.items():
+        vmax = np.asarray(plan.drone(name).limits.max_velocity_mps) * (1 - 1e-6)
+        v = np.clip(np.asarray(state.velocity_mps, dtype=float), -vmax, vmax)
+        states[name] = DroneState(state.position_m, vec3(tuple(v)))
+    return dataclasses.replace(event, states=states)
+
+
+@dataclass(frozen=True, eq=False)
+class _Remainder:
+    """What is left to plan (steps 1-3): the scene without the impossible tasks, the
+    re-allocation, its (possibly stretched) routes and the tasks that cannot be done."""
+
+    scene: Scene
+    allocation: RemainingAllocation
+    routes: tuple[RemainingRoute, ...]
+    stretch: float
+    impossible: dict[str, str]
+
+
+def _remainder(
+    plan: Plan,
+    event: Event,
+    reallocate: bool,
+    stretch: float,
+    drop: Mapping[str, str] | None,
+) -> _Remainder:
+    """Steps 1-3: the remaining scene and its re-allocation, stretched if asked and if
+    the stretched tours still end before the deadline (else ``stretch`` falls to 1)."""
+    blocked = {**blocked_tasks(plan.scene, event), **(drop or {})}
+    scene = remaining_scene(plan.scene, event, tuple(blocked))
+    mission = scene.mission
+    allocation = allocate_remaining(scene, event, () if reallocate else plan.windows)
+    routes = allocation.routes
+    if stretch > 1.0:
+        relaxed = stretched_routes(allocation, stretch)
+        limit = mission.horizon_s - mission.home_hold_s - event.time_s
+        if all(r.route.return_s <= limit + 1e-9 for r in relaxed):
+            routes = relaxed
+        else:
+            stretch = 1.0
+    impossible = dict(sorted({**blocked, **allocation.impossible}.items()))
+    if impossible:
+        scene = remaining_scene(plan.scene, event, tuple(impossible))
+    return _Remainder(scene, allocation, routes, stretch, impossible)
+
+
+def _segments(mission: Mission, t0: float) -> int:
+    """Segments of the remaining horizon ``[t0, horizon_s]`` (at least one)."""
+    T = mission.solver.segment_time_s
+    return max(1, math.ceil((mission.horizon_s - t0) / T - 1e-9))
+
+
+def _initial_guesses(
+    rest: _Remainder, event: Event
+) -> tuple[tuple[RemainingRoute, ...], float, dict[str, Waypoints]]:
+    """Step 4: every flying drone's initial guess, stretching the schedule (times
+    :data:`STRETCH`, at most :data:`MAX_STRETCHES` times) while the guess LP is
+    infeasible; returns the routes used, their stretch factor and the guesses."""
+    from stlmission.allocation.guess import GuessInfeasible
+
+    scene, mission, t0 = rest.scene, rest.scene.mission, event.time_s
+    segments = _segments(mission, t0)
+    routes, stretch = rest.routes, rest.stretch
+    delays = event.delays
+    for attempt in range(MAX_STRETCHES + 1):
+        try:
+            guesses = {
+                r.drone: _guess(
+                    scene,
+                    mission.drone(r.drone),
+                    r.route,
+                    event.states[r.drone],
+                    delays.get(r.drone, 0.0),
+                    t0,
+                    segments,
+                )
+                for r in routes
+            }
+            return routes, stretch, guesses
+        except GuessInfeasible as exc:
+            failed = exc
+        if attempt == MAX_STRETCHES:
+            raise InfeasibleError(
+                f"replan at t = {t0:g} s: no initial-guess trajectory fits the remaining "
+                f"schedule even stretched x{stretch:.3g}: {failed}"
+            )
+        stretch *= STRETCH
+        limit = mission.horizon_s - mission.home_hold_s - t0
+        stretched = stretched_routes(rest.allocation, stretch)
+        if any(r.route.return_s > limit + 1e-9 for r in stretched):
+            raise InfeasibleError(
+                f"replan at t = {t0:g} s: no initial-guess trajectory fits the remaining "
+                f"schedule ({failed}) and stretching it would end after the deadline"
+            )
+        routes = stretched
+    raise AssertionError("unreachable: the loop returns or raises")
+
+
+def _refine_problem(
+    scene: Scene,
+    event: Event,
+    routes: tuple[RemainingRoute, ...],
+    guesses: Mapping[str, Waypoints],
+) -> RefineProblem:
+    """Step 5's problem: the routes' windows in mission time, the current states, the
+    holds of delayed drones (at rest, so their reported velocity is ignored)."""
+    from stlmission.plan import TaskWindow
+    from stlmission.refine import RefineProblem, StartState
+
+    t0, delays = event.time_s, event.delays
+    windows = tuple(
+        TaskWindow(v.task, v.kind, r.drone, t0 + v.start_s, t0 + v.end_s, v.reversed)
+        for r in routes
+        for v in r.route.visits
+    )
+    start = {
+        r.drone: StartState(
+            event.states[r.drone].position_m,
+            (0.0, 0.0, 0.0) if r.drone in delays else event.states[r.drone].velocity_mps,
+        )
+        for r in routes
+    }
+    return RefineProblem(
+        scene=scene,
+        windows=windows,
+        guesses=guesses,
+        home_from_s={r.drone: t0 + r.route.return_s for r in routes},
+        start_time_s=t0,
+        start=start,
+        hold_until_s={name: t0 + d for name, d in delays.items()},
+    )
+
+
+def _refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettings:
+    """Step 5's settings: the replan's looser limits, the mission's smoothing."""
+    from stlmission.refine import RefineSettings
+
+    return RefineSettings(
+        max_iterations=settings.max_iterations,
+        smoothing=mission.solver.smoothing,
+        tolerance=settings.tolerance,
+        max_rounds=settings.max_rounds,
+        prune_distance_m=max(
+            settings.prune_fraction * math.dist(mission.workspace.lo, mission.workspace.hi),
+            2.0 * mission.safety.separation_m,
+        ),
+    )
+
+
+def _info(
+    recorded: Event,
+    event: Event,
+    rest: _Remainder,
+    routes: tuple[RemainingRoute, ...],
+    stretch: float,
+) -> dict[str, Any]:
+    """The ``replan`` section of the plan artefact."""
+    t0 = event.time_s
+    return {
+        "start_time_s": t0,
+        "event": recorded.to_dict(),
+        "done_tasks": sorted(event.done_tasks),
+        "lost_drones": sorted(event.lost),
+        "remaining_tasks": sorted(rest.scene.task_names),
+        "impossible_tasks": [
+            {"task": name, "reason": reason} for name, reason in sorted(rest.impossible.items())
+        ],
+        "stretch_factor": stretch,
+        "allocation": {
+            "method": "pyvrp",
+            "routes": [
+                {
+                    "drone": r.drone,
+                    "available_s": t0 + r.available_s,
+                    "tasks": list(r.route.tasks),
+                    "return_s": t0 + r.route.return_s,
+                }
+                for r in routes
+            ],
+        },
+    }
+
+
+def replan(
+    plan: Plan,
+    event: Event,
+    settings: ReplanSettings | None = None,
+    progress: Progress | None = None,
+    source: str = "<event>",
+    *,
+    reallocate: bool = False,
+    stretch: float = 1.0,
+    drop: Mapping[str, str] | None = None,
+) -> ReplanResult:
+    """Continue ``plan`` from ``event`` (see :mod:`stlmission.replan`).
+
+    Parameters
+    ----------
+    reallocate
+        Build the tours afresh instead of seeding them with the old plan's order.
+    stretch
+        Factor (>= 1) on the remaining schedule's flight times: the task windows move
+        later within the slack before the deadline (ignored if it would end after it).
+    drop
+        Tasks to leave out on purpose, each with the reason to report.
+
+    Returns
+    -------
+    ReplanResult
+        Always a plan when at least one drone flies; ``impossible`` names the tasks
+        left out and why.
+
+    Raises
+    ------
+    EventError
+        The event does not fit the plan (unknown drone or task, time out of range...).
+    InfeasibleError
+        Every drone is lost, or no initial guess exists even with the schedule stretched.
+    """
+    from stlmission.refine import refine
+
+    settings = settings or ReplanSettings()
+    check_event(plan, event, source)
+    began = time.perf_counter()
+    recorded = event
+    event = _within_limits(plan, event)
+    rest = _remainder(plan, event, reallocate, stretch, drop)
+    t_alloc = time.perf_counter()
+    routes, stretch, guesses = _initial_guesses(rest, event)
+    t_guess = time.perf_counter()
+    problem = _refine_problem(rest.scene, event, routes, guesses)
+    new = refine(problem, _refine_settings(rest.scene.mission, settings), progress)
+    impossible = rest.impossible
+    if impossible:
+        new = dataclasses.replace(
+            new,
+            satisfied=False,
+            reason=(
+                f"{len(impossible)} task(s) cannot be done in the time left: "
+                + ", ".join(sorted(impossible))
+                + (f"; {new.reason}" if new.reason else "")
+            ),
+        )
+    done = time.perf_counter()
+    info = _info(recorded, event, rest, routes, stretch)
+    timings = {
+        "allocate_s": t_alloc - began,
+        "guess_s": t_guess - t_alloc,
+        "refine_s": done - t_guess,
+        "total_s": done - began,
+    }
+    new = dataclasses.replace(new, timings={**new.timings, "replan_total_s": done - began})
+    return ReplanResult(new, dict(sorted(impossible.items())), info, timings)
+
+
+def solver_versions() -> dict[str, str]:
+    """Versions of the solvers a replan uses, for the provenance."""
+    from importlib import metadata
+
+    import casadi
+
+    return {
+        "casadi": str(getattr(casadi, "__version__", "unknown")),
+        "ipopt": "casadi-bundled",
+        "linear_solver": "mumps",
+        "highs": metadata.version("highspy"),
+    }
+
+
+def replan_stage(
+    plan_doc: Any,
+    plan: Plan,
+    event: Event,
+    settings: ReplanSettings | None = None,
+    progress: Progress | None = None,
+    source: str = "<event>",
+) -> tuple[ReplanResult, Any]:
+    """Replan, retrying below ζ (:func:`stlmission.replan_policy.assured_replan`), and
+    build the new ``plan`` artefact (``stlmission replan``).
+
+    Its provenance records the parent plan's hash (input ``plan``) and the canonical
+    hash of the normalised event (input ``event``, :meth:`Event.to_dict`).
+    """
+    from stlmission.artefacts import make_provenance, validated_document
+    from stlmission.replan_policy import assured_replan
+
+    settings = settings or ReplanSettings()
+    result = assured_replan(plan, event, settings, progress=progress, source=source).result
+    provenance = make_provenance(
+        "replan",
+        {"plan": plan_doc, "event": event.to_dict()},
+        options=dataclasses.asdict(settings),
+        solvers=solver_versions(),
+    )
+    return result, validated_document("plan", result.body(), provenance)
