@@ -221,11 +221,15 @@ def assured_replan(
         max_rounds=settings.max_rounds + 2,
         prune_fraction=2.0 * settings.prune_fraction,
     )
+    # The retries re-plan every drone: the first attempt's local replan (the drones the
+    # event does not touch kept on the old plan) may be what held it back.
     ladder: list[tuple[str, dict[str, Any]]] = [
-        ("more iterations", {}),
-        ("re-allocated", {"reallocate": True}),
+        ("more iterations", {"local": False}),
+        ("re-allocated", {"reallocate": True, "local": False}),
     ]
-    ladder += [(f"windows relaxed x{s:g}", {"stretch": s}) for s in policy.stretches]
+    ladder += [
+        (f"windows relaxed x{s:g}", {"stretch": s, "local": False}) for s in policy.stretches
+    ]
     reached = attempt("as set", settings, first=True)
     stuck = not reached and results[0].plan.robustness >= start_bound(results[0]) - 1e-6
     for label, options in ladder:
@@ -242,7 +246,7 @@ def assured_replan(
                 f"with it the best replan reached robustness {best.plan.robustness:.4g} m "
                 f"< {threshold:g} m"
             )
-            reached = attempt(f"without {task}", more, drop={task: reason})
+            reached = attempt(f"without {task}", more, drop={task: reason}, local=False)
     chosen = results[-1] if reached else max(results, key=lambda r: r.plan.robustness)
     warning = None if reached else _warning(chosen, stuck)
     info = {

@@ -21,6 +21,7 @@ from stlmission.replan.remaining import (
     remaining_scene,
     stretched_routes,
 )
+from stlmission.replan.warm import Joined, home_time, local_replan
 
 if TYPE_CHECKING:
     from stlmission.allocation.schedule import Route
@@ -296,38 +297,152 @@ def _refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettin
     )
 
 
-def _info(
+def _route_records(t0: float, routes: tuple[RemainingRoute, ...]) -> list[dict[str, Any]]:
+    """The ``allocation.routes`` of the ``replan`` section (mission times)."""
+    return [
+        {
+            "drone": r.drone,
+            "available_s": t0 + r.available_s,
+            "tasks": list(r.route.tasks),
+            "return_s": t0 + r.route.return_s,
+        }
+        for r in routes
+    ]
+
+
+def _result(
     recorded: Event,
     event: Event,
-    rest: _Remainder,
-    routes: tuple[RemainingRoute, ...],
-    stretch: float,
-) -> dict[str, Any]:
-    """The ``replan`` section of the plan artefact."""
-    t0 = event.time_s
-    return {
-        "start_time_s": t0,
+    outcome: _Outcome,
+    timings: dict[str, float],
+) -> ReplanResult:
+    """The replan's result: the plan (not satisfied if a task is impossible), its
+    ``replan`` section and the wall times."""
+    new, impossible = outcome.plan, outcome.impossible
+    if impossible:
+        new = dataclasses.replace(
+            new,
+            satisfied=False,
+            reason=(
+                f"{len(impossible)} task(s) cannot be done in the time left: "
+                + ", ".join(sorted(impossible))
+                + (f"; {new.reason}" if new.reason else "")
+            ),
+        )
+    info = {
+        "start_time_s": event.time_s,
         "event": recorded.to_dict(),
         "done_tasks": sorted(event.done_tasks),
         "lost_drones": sorted(event.lost),
-        "remaining_tasks": sorted(rest.scene.task_names),
+        "remaining_tasks": sorted(outcome.plan.scene.task_names),
         "impossible_tasks": [
-            {"task": name, "reason": reason} for name, reason in sorted(rest.impossible.items())
+            {"task": name, "reason": reason} for name, reason in sorted(impossible.items())
         ],
-        "stretch_factor": stretch,
-        "allocation": {
-            "method": "pyvrp",
-            "routes": [
-                {
-                    "drone": r.drone,
-                    "available_s": t0 + r.available_s,
-                    "tasks": list(r.route.tasks),
-                    "return_s": t0 + r.route.return_s,
-                }
-                for r in routes
-            ],
-        },
+        "stretch_factor": outcome.stretch,
+        "allocation": {"method": "pyvrp", "routes": outcome.routes},
     }
+    new = dataclasses.replace(new, timings={**new.timings, "replan_total_s": timings["total_s"]})
+    return ReplanResult(new, dict(sorted(impossible.items())), info, timings)
+
+
+@dataclass(frozen=True, eq=False)
+class _Outcome:
+    """A replanned remainder: the plan, the tasks that cannot be done, the routes of
+    the ``replan`` section and the stretch factor of the schedule."""
+
+    plan: Plan
+    impossible: dict[str, str]
+    routes: list[dict[str, Any]]
+    stretch: float
+
+
+def _whole(
+    plan: Plan,
+    event: Event,
+    settings: ReplanSettings,
+    progress: Progress | None,
+    options: dict[str, Any],
+) -> tuple[_Outcome, dict[str, float]]:
+    """Steps 1-5 on the whole remaining problem: every drone re-allocated and refined."""
+    from stlmission.refine import refine
+
+    began = time.perf_counter()
+    rest = _remainder(plan, event, options["reallocate"], options["stretch"], options["drop"])
+    t_alloc = time.perf_counter()
+    routes, stretch, guesses = _initial_guesses(rest, event)
+    t_guess = time.perf_counter()
+    problem = _refine_problem(rest.scene, event, routes, guesses)
+    new = refine(problem, _refine_settings(rest.scene.mission, settings), progress)
+    done = time.perf_counter()
+    timings = {
+        "allocate_s": t_alloc - began,
+        "guess_s": t_guess - t_alloc,
+        "refine_s": done - t_guess,
+    }
+    outcome = _Outcome(new, rest.impossible, _route_records(event.time_s, routes), stretch)
+    return outcome, timings
+
+
+def _local(
+    plan: Plan,
+    event: Event,
+    settings: ReplanSettings,
+    progress: Progress | None,
+) -> _Outcome | None:
+    """Re-plan only the drones the event touches (:mod:`stlmission.replan.warm`);
+    ``None`` if their tasks do not fit among them or a task is blocked."""
+    from stlmission.refine import refine
+
+    if blocked_tasks(plan.scene, event):
+        return None
+    scene = remaining_scene(plan.scene, event)
+    t0 = event.time_s
+
+    def refine_one(sub: Scene, allocation: RemainingAllocation, joined: Joined) -> Any:
+        from stlmission.refine import StartState
+
+        rest = _Remainder(sub, allocation, allocation.routes, 1.0, {})
+        routes, _, guesses = _initial_guesses(rest, event)
+        problem = _refine_problem(sub, event, routes, guesses)
+        if joined.windows:
+            home = sub.mission.drone
+            problem = dataclasses.replace(
+                problem,
+                windows=problem.windows + tuple(w for ws in joined.windows.values() for w in ws),
+                guesses={**problem.guesses, **joined.guesses},
+                home_from_s={
+                    **problem.home_from_s,
+                    **{n: home_time(g, home(n).home_m) for n, g in joined.guesses.items()},
+                },
+                start={
+                    **problem.start,
+                    **{
+                        n: StartState(event.states[n].position_m, event.states[n].velocity_mps)
+                        for n in joined.guesses
+                    },
+                },
+            )
+        refined = refine(problem, _refine_settings(sub.mission, settings), progress)
+        return refined, problem.windows, {**guesses, **joined.guesses}
+
+    local = local_replan(plan, event, scene, refine_one, progress)
+    if local is None:
+        return None
+    moved = local.allocation.routes if local.allocation else ()
+    records = _route_records(t0, moved)
+    for name in local.fixed:
+        w = local.plan.drone(name).waypoints
+        records.append(
+            {
+                "drone": name,
+                "available_s": t0,
+                "tasks": [x.task for x in local.windows[name]],
+                "return_s": home_time(w, scene.mission.drone(name).home_m),
+            }
+        )
+    order = [d.name for d in scene.mission.fleet]
+    records.sort(key=lambda r: order.index(r["drone"]))
+    return _Outcome(local.plan, {}, records, 1.0)
 
 
 def replan(
@@ -340,6 +455,7 @@ def replan(
     reallocate: bool = False,
     stretch: float = 1.0,
     drop: Mapping[str, str] | None = None,
+    local: bool = True,
 ) -> ReplanResult:
     """Continue ``plan`` from ``event`` (see :mod:`stlmission.replan`).
 
@@ -352,6 +468,10 @@ def replan(
         later within the slack before the deadline (ignored if it would end after it).
     drop
         Tasks to leave out on purpose, each with the reason to report.
+    local
+        First re-plan only the drones the event touches, the others fixed on the old
+        plan (:mod:`stlmission.replan.warm`), and adopt that plan if it reaches ζ; only
+        when no option above is given.
 
     Returns
     -------
@@ -366,40 +486,30 @@ def replan(
     InfeasibleError
         Every drone is lost, or no initial guess exists even with the schedule stretched.
     """
-    from stlmission.refine import refine
-
     settings = settings or ReplanSettings()
     check_event(plan, event, source)
     began = time.perf_counter()
     recorded = event
     event = _within_limits(plan, event)
-    rest = _remainder(plan, event, reallocate, stretch, drop)
-    t_alloc = time.perf_counter()
-    routes, stretch, guesses = _initial_guesses(rest, event)
-    t_guess = time.perf_counter()
-    problem = _refine_problem(rest.scene, event, routes, guesses)
-    new = refine(problem, _refine_settings(rest.scene.mission, settings), progress)
-    impossible = rest.impossible
-    if impossible:
-        new = dataclasses.replace(
-            new,
-            satisfied=False,
-            reason=(
-                f"{len(impossible)} task(s) cannot be done in the time left: "
-                + ", ".join(sorted(impossible))
-                + (f"; {new.reason}" if new.reason else "")
-            ),
-        )
+    options = {"reallocate": reallocate, "stretch": stretch, "drop": drop}
+    tried: _Outcome | None = None
+    if local and not reallocate and stretch == 1.0 and not drop:
+        tried = _local(plan, event, settings, progress)
+        threshold = plan.scene.mission.robustness_threshold
+        if tried is not None and tried.plan.satisfied and tried.plan.robustness >= threshold:
+            total = time.perf_counter() - began
+            return _result(recorded, event, tried, {"local_s": total, "total_s": total})
+        if progress and tried is not None:
+            progress(f"replan: local plan at {tried.plan.robustness:.4g}; re-planning all")
+    t_local = time.perf_counter()
+    outcome, timings = _whole(plan, event, settings, progress, options)
+    if tried is not None and tried.plan.robustness > outcome.plan.robustness:
+        outcome = tried
     done = time.perf_counter()
-    info = _info(recorded, event, rest, routes, stretch)
-    timings = {
-        "allocate_s": t_alloc - began,
-        "guess_s": t_guess - t_alloc,
-        "refine_s": done - t_guess,
-        "total_s": done - began,
-    }
-    new = dataclasses.replace(new, timings={**new.timings, "replan_total_s": done - began})
-    return ReplanResult(new, dict(sorted(impossible.items())), info, timings)
+    timings = {"local_s": t_local - began, **timings, "total_s": done - began}
+    if tried is None and not local:
+        del timings["local_s"]
+    return _result(recorded, event, outcome, timings)
 
 
 def solver_versions() -> dict[str, str]:

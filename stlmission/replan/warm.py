@@ -1,0 +1,371 @@
+r"""A local replan: the old plan continued for every drone the event leaves valid.
+
+Before the whole remaining problem is re-allocated and refined, :func:`local_replan`
+tries to change only what the event touches:
+
+1. Every flying drone's **continued** trajectory (:func:`continued`): the waypoints of
+   the old plan at :math:`t_0 + kT`, waypoint 0 at the measured state and the
+   velocities re-derived from the dynamics (a deviation of the start velocity decays
+   by a factor 7/8 per segment), so it is a valid trajectory of the motion primitives.
+2. A drone is **touched** if it is held (a delay), if one of its remaining windows is
+   in progress at :math:`t_0` (the remaining formula asks for the whole task again), or
+   if its continued trajectory leaves its speed or acceleration limits or meets one of
+   its own clauses (workspace, obstacles including the new ones, home) with less than
+   the threshold :math:`\zeta`. The tasks of no flying drone (a lost drone's, new
+   ones) are **orphans**: they go to the touched drones, or else to one more drone,
+   tried in the order in which the drones finish their old tasks.
+3. The touched drones' tasks and the orphans are re-allocated among the touched drones
+   only (:func:`stlmission.replan.remaining.allocate_remaining`) and refined from a
+   fresh initial guess (one NLP with only these drones); every other drone is **fixed**
+   on its continued trajectory, with its old windows.
+4. The combined plan is certified by the exact robustness of the full remaining formula,
+   separation to the fixed drones included (:func:`combined_plan`). The caller
+   (:func:`stlmission.replan.solve.replan`) adopts it if it reaches :math:`\zeta`, and
+   otherwise solves the whole remaining problem as before.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Collection, Mapping
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from stlmission.dynamics import Waypoints, velocities_from_positions
+
+if TYPE_CHECKING:
+    from stlmission.events import DroneState, Event
+    from stlmission.mission import Drone
+    from stlmission.plan import Plan, TaskWindow
+    from stlmission.replan.remaining import RemainingAllocation
+    from stlmission.scene import Scene
+
+#: Tolerance of "the same time" between windows and the event time (s).
+TIME_TOLERANCE_S = 1e-6
+#: How many drones are tried, one at a time, to take the orphan tasks.
+MAX_TAKERS = 2
+
+
+def continued(old: Waypoints, state: DroneState, t0: float, segments: int) -> Waypoints:
+    r"""The old trajectory ``old`` from ``t0`` on ``segments`` segments, from ``state``.
+
+    Waypoint :math:`k \ge 1` is the old trajectory's position at :math:`t_0 + kT` (its
+    own waypoint when :math:`t_0` is on its grid); waypoint 0 is the measured position
+    and velocity, and the later velocities follow from the dynamics.
+    """
+    T = old.segment_time_s
+    times = t0 + T * np.arange(segments + 1, dtype=float)
+    positions = old.evaluate(times).p.copy()
+    positions[0] = np.asarray(state.position_m, dtype=float)
+    v0 = np.asarray(state.velocity_mps, dtype=float)
+    return Waypoints(T, t0, positions, velocities_from_positions(positions, v0, T))
+
+
+def within_limits(waypoints: Waypoints, drone: Drone) -> bool:
+    """Whether ``waypoints`` keeps the drone's speed and acceleration limits (exactly)."""
+    vmax = np.asarray(drone.max_velocity_mps)
+    amax = np.asarray(drone.max_acceleration_mps2)
+    return bool(
+        np.all(waypoints.peak_abs_velocity() <= vmax * (1 + 1e-9))
+        and np.all(waypoints.peak_abs_acceleration() <= amax * (1 + 1e-9))
+    )
+
+
+def restricted_scene(scene: Scene, drones: Collection[str], tasks: Collection[str]) -> Scene:
+    """``scene`` with only ``drones`` flying and only ``tasks`` to do."""
+    mission = scene.mission
+    fleet = tuple(d for d in mission.fleet if d.name in drones)
+    return dataclasses.replace(
+        scene,
+        mission=dataclasses.replace(mission, fleet=fleet),
+        pylons=tuple(p for p in scene.pylons if p.name in tasks),
+        scans=tuple(s for s in scene.scans if s.name in tasks),
+    )
+
+
+def _own_clause_minimum(
+    scene: Scene, t0: float, trajectories: Mapping[str, Waypoints]
+) -> dict[str, float]:
+    """Per drone, the least robustness of its own clauses (not separation, not tasks)."""
+    from stlmission.spec import build_spec, evaluate_clauses, trace_of
+
+    if not trajectories:
+        return {}
+    spec = build_spec(restricted_scene(scene, trajectories, ()), t0)
+    own = tuple(c for c in spec.clauses if c.drone in trajectories and c.kind != "separation")
+    trace = trace_of(dict(trajectories), scene.mission.solver.sample_period_s)
+    worst = dict.fromkeys(trajectories, np.inf)
+    for value in evaluate_clauses(dataclasses.replace(spec, clauses=own), trace):
+        name = value.clause.drone
+        assert name is not None
+        worst[name] = min(worst[name], value.robustness)
+    return worst
+
+
+@dataclasses.dataclass(frozen=True)
+class Touched:
+    """What the event touches (module docs, step 2)."""
+
+    continued: Mapping[str, Waypoints]
+    windows: Mapping[str, tuple[TaskWindow, ...]]
+    touched: tuple[str, ...]
+    orphans: tuple[str, ...]
+    why: Mapping[str, str]
+
+
+def touched_by(plan: Plan, event: Event, scene: Scene, segments: int) -> Touched:
+    """The continued trajectories, old windows, touched drones and orphan tasks."""
+    t0 = event.time_s
+    tasks = set(scene.task_names)
+    flying = [d.name for d in scene.mission.fleet]
+    why: dict[str, str] = {name: "held" for name in flying if name in event.delays}
+    windows: dict[str, tuple[TaskWindow, ...]] = {}
+    for name in flying:
+        mine = sorted(
+            (w for w in plan.windows if w.drone == name and w.task in tasks),
+            key=lambda w: w.start_s,
+        )
+        windows[name] = tuple(mine)
+        if any(w.start_s < t0 - TIME_TOLERANCE_S for w in mine):
+            why.setdefault(name, "a task in progress")
+    trajectories = {
+        name: continued(plan.drone(name).waypoints, event.states[name], t0, segments)
+        for name in flying
+        if name not in why
+    }
+    for name, w in trajectories.items():
+        if not within_limits(w, scene.mission.drone(name)):
+            why[name] = "its old trajectory leaves its limits from this state"
+    zeta = scene.mission.robustness_threshold
+    candidates = {n: w for n, w in trajectories.items() if n not in why}
+    for name, value in _own_clause_minimum(scene, t0, candidates).items():
+        if value < zeta:
+            why[name] = f"its old trajectory meets its own clauses at {value:.3g} < {zeta:g}"
+    planned = {w.task for ws in windows.values() for w in ws}
+    orphans = tuple(sorted(tasks - planned))
+    touched = tuple(n for n in flying if n in why)
+    return Touched(trajectories, windows, touched, orphans, why)
+
+
+def _takers(found: Touched) -> list[tuple[str, ...]]:
+    """The sets of drones to re-plan, in the order to try (module docs, step 2)."""
+    untouched = [n for n in found.windows if n not in found.touched]
+    if not untouched:
+        return []  # every drone is touched: nothing is local
+    if not found.orphans:
+        return [found.touched] if found.touched else [()]
+    ends = {n: max((w.end_s for w in found.windows[n]), default=0.0) for n in untouched}
+    order = sorted(untouched, key=lambda n: (ends[n], n))[:MAX_TAKERS]
+    sets = [found.touched] if found.touched else []
+    sets += [tuple(n for n in found.windows if n in found.touched or n == extra) for extra in order]
+    return [s for s in sets if len(s) < len(found.windows)]
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class LocalReplan:
+    """A local replan: the plan, the re-allocation of the re-planned drones (``None``
+    if every drone kept its old plan) and which drones were fixed, with why the others
+    were not."""
+
+    plan: Plan
+    allocation: RemainingAllocation | None
+    windows: Mapping[str, tuple[TaskWindow, ...]]
+    fixed: tuple[str, ...]
+    why: Mapping[str, str]
+
+
+def separation_conflicts(
+    scene: Scene, t0: float, trajectories: Mapping[str, Waypoints], fixed: Collection[str]
+) -> set[str]:
+    """The ``fixed`` drones that come closer than separation + ζ to a drone that is not."""
+    from stlmission.spec import build_spec, evaluate_clauses, trace_of
+
+    spec = build_spec(scene, t0)
+    pairs = []
+    for c in spec.clauses:
+        if c.kind != "separation":
+            continue
+        names: set[str] = set()
+        for node in c.formula.subformulas():
+            of = getattr(node, "drones", None)
+            if callable(of):
+                names |= set(of())
+        if len(names & set(fixed)) == 1:
+            pairs.append((c, names & set(fixed)))
+    if not pairs:
+        return set()
+    trace = trace_of(dict(trajectories), scene.mission.solver.sample_period_s)
+    spec = dataclasses.replace(spec, clauses=tuple(c for c, _ in pairs))
+    zeta = scene.mission.robustness_threshold
+    out: set[str] = set()
+    for value, (_, names) in zip(evaluate_clauses(spec, trace), pairs):
+        if value.robustness < zeta:
+            out |= names
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Joined:
+    """Drones refined with their old windows, from their continued trajectories: the
+    fixed drones that came too close to a re-planned one."""
+
+    windows: Mapping[str, tuple[TaskWindow, ...]]
+    guesses: Mapping[str, Waypoints]
+
+
+def local_replan(
+    plan: Plan,
+    event: Event,
+    scene: Scene,
+    refine_one: Any,
+    progress: Any = None,
+) -> LocalReplan | None:
+    """Re-plan only the drones the event touches (module docs); ``None`` if their
+    tasks cannot be re-allocated among them (then the caller solves the whole).
+
+    ``refine_one(sub_scene, allocation, joined)`` refines the re-allocated drones of
+    ``sub_scene`` together with the :class:`Joined` ones and returns ``(plan, windows,
+    initial guesses)`` or raises :class:`~stlmission.errors.InfeasibleError`. A fixed
+    drone that the combined plan brings closer than separation + ζ to a re-planned one
+    joins them, once.
+    """
+    from stlmission.errors import InfeasibleError
+    from stlmission.replan.remaining import allocate_remaining
+
+    mission = scene.mission
+    t0 = event.time_s
+    T = mission.solver.segment_time_s
+    segments = max(1, int(np.ceil((mission.horizon_s - t0) / T - 1e-9)))
+    found = touched_by(plan, event, scene, segments)
+    zeta = mission.robustness_threshold
+
+    def attempt(moving: tuple[str, ...], allocation: Any, joined: set[str]) -> Any:
+        """The combined plan with ``moving`` re-allocated, ``joined`` refined on their
+        old windows and the rest fixed; ``None`` if refine finds no initial guess."""
+        fixed = tuple(n for n in found.windows if n not in moving and n not in joined)
+        windows = {n: found.windows[n] for n in fixed}
+        trajectories = {n: found.continued[n] for n in fixed}
+        initial = dict(trajectories)
+        refined = None
+        if moving:
+            part = Joined(
+                {n: found.windows[n] for n in joined}, {n: found.continued[n] for n in joined}
+            )
+            tasks = set(found.orphans) | {
+                w.task for n in (*moving, *joined) for w in found.windows[n]
+            }
+            sub = restricted_scene(scene, (*moving, *joined), tasks)
+            try:
+                refined, mine, guesses = refine_one(sub, allocation, part)
+            except InfeasibleError:
+                return None
+            initial.update(guesses)
+            trajectories.update({d.name: d.waypoints for d in refined.drones})
+            for n in (*moving, *joined):
+                windows[n] = tuple(w for w in mine if w.drone == n)
+        ordered = tuple(w for d in mission.fleet for w in windows[d.name])
+        combined = combined_plan(scene, t0, ordered, trajectories, refined, initial)
+        return combined, windows, fixed, trajectories
+
+    for moving in _takers(found):
+        allocation = None
+        if moving:
+            tasks = set(found.orphans) | {w.task for n in moving for w in found.windows[n]}
+            sub = restricted_scene(scene, moving, tasks)
+            allocation = allocate_remaining(sub, event, plan.windows)
+            if allocation.impossible:
+                continue
+        joined: set[str] = set()
+        tried = attempt(moving, allocation, joined)
+        if tried is None:
+            continue
+        if tried[0].robustness < zeta and moving:
+            joined = separation_conflicts(scene, t0, tried[3], tried[2])
+            if joined:
+                tried = attempt(moving, allocation, joined) or tried
+        combined, windows, fixed, _ = tried
+        if progress:
+            again = ", ".join((*moving, *sorted(joined))) or "no drone"
+            progress(f"replan: re-planning {again}; kept {', '.join(fixed) or 'none'}")
+        return LocalReplan(combined, allocation, windows, fixed, found.why)
+    return None
+
+
+def combined_plan(
+    scene: Scene,
+    t0: float,
+    windows: tuple[TaskWindow, ...],
+    trajectories: Mapping[str, Waypoints],
+    refined: Plan | None,
+    initial: Mapping[str, Waypoints],
+) -> Plan:
+    """The plan of the fixed and the ``refined`` drones together, certified by the exact
+    robustness of the full remaining formula of ``scene`` from ``t0``; ``initial`` are
+    the trajectories it started from (its ``initial_robustness``)."""
+    from stlmission.dynamics import Limits
+    from stlmission.plan import DronePlan, Plan, SolverStats
+    from stlmission.spec import build_spec, evaluate_clauses, trace_of
+    from stlmission.stl import robustness
+
+    mission = scene.mission
+    dt = mission.solver.sample_period_s
+    spec = build_spec(scene, t0)
+
+    def exact(of: Mapping[str, Waypoints]) -> tuple[float, Any]:
+        trace = trace_of(dict(of), dt)
+        values = evaluate_clauses(spec, trace)
+        worst = min(values, key=lambda v: v.robustness)
+        if all(c.weight == 1.0 for c in spec.clauses):  # an unweighted ∧: the minimum
+            return worst.robustness, worst
+        return float(robustness(spec.formula, trace, spec.environment)), worst
+
+    value, worst = exact(trajectories)
+    start = value if initial == trajectories else exact(initial)[0]
+    solver = refined.solver if refined else SolverStats("none", "old plan kept", True, 0, None)
+    zeta = mission.robustness_threshold
+    satisfied = solver.success and value >= zeta
+    reason = None
+    if refined is not None and not solver.success:
+        reason = refined.reason
+    elif not satisfied:
+        who = f" ({worst.clause.drone})" if worst.clause.drone else ""
+        reason = (
+            f"robustness {value:.4g} is below the threshold {zeta:g}: clause "
+            f"{worst.clause.name}{who} at {worst.robustness:.4g}"
+        )
+    drones = tuple(
+        DronePlan(d.name, Limits(d.max_velocity_mps, d.max_acceleration_mps2), trajectories[d.name])
+        for d in mission.fleet
+    )
+    return Plan(
+        scene=scene,
+        mode="fixed",
+        formula=spec.formula.to_text(),
+        regions=spec.regions_dict(),
+        windows=windows,
+        drones=drones,
+        sample_period_s=dt,
+        robustness=value,
+        threshold=zeta,
+        satisfied=satisfied,
+        initial_robustness=start,
+        smooth_robustness=refined.smooth_robustness if refined else None,
+        solver=solver,
+        reason=reason,
+        timings=dict(refined.timings) if refined else {},
+    )
+
+
+def home_time(waypoints: Waypoints, home: tuple[float, float, float]) -> float:
+    """The first waypoint time from which ``waypoints`` rests at ``home`` to the end
+    (its end time if it never does)."""
+    at_home = np.all(np.abs(waypoints.positions - np.asarray(home)) < 1e-6, axis=1) & np.all(
+        np.abs(waypoints.velocities) < 1e-6, axis=1
+    )
+    away = np.flatnonzero(~at_home)
+    if not len(away):
+        return waypoints.start_time_s
+    if int(away[-1]) == waypoints.segments:
+        return waypoints.end_time_s
+    return waypoints.start_time_s + (int(away[-1]) + 1) * waypoints.segment_time_s
