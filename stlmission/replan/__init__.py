@@ -44,7 +44,16 @@ happened (a drone is lost or delayed, an obstacle box appeared, a pylon task was
 A delayed drone is held where it is, at rest, for ``duration_s`` from :math:`t_0`; its
 reported velocity is ignored.
 
-Steps 1-3 are in :mod:`stlmission.replan.remaining`, steps 4-5 and the artefact in
+**Local first.** Before steps 2-5 on the whole remaining problem, :func:`replan` tries
+to re-plan only the drones the event touches (held, a task in progress, an old
+trajectory that the new state or obstacle invalidates, the taker of a lost drone's
+tasks), with the other drones kept on their old trajectory continued from their
+measured state (:mod:`stlmission.replan.warm`). That plan is adopted if the exact
+robustness of the full remaining formula reaches ζ; otherwise the whole remaining
+problem is solved as above.
+
+Steps 1-3 are in :mod:`stlmission.replan.remaining`, the local replan in
+:mod:`stlmission.replan.warm`, steps 4-5 and the artefact in
 :mod:`stlmission.replan.solve`; the events and their file format in
 :mod:`stlmission.events` (re-exported here).
 """

@@ -50,7 +50,11 @@ class ReplanSettings:
     tolerance
         IPOPT's convergence tolerance (looser than a full solve: speed matters).
     max_rounds
-        Refinement rounds that add back pruned obstacle/separation terms.
+        Refinement rounds that add back pruned obstacle/separation terms. One by
+        default: on the NREL scenarios a second round (re-selected obstacle faces)
+        changed the certified robustness by less than 1e-4 m and cost a third of the
+        replan; the exact certificate decides, and a replan below ζ is retried with
+        two more rounds (:mod:`stlmission.replan_policy`).
     prune_fraction
         Obstacle and separation terms farther than this fraction of the workspace
         diagonal (at least two separations) from the initial guess are left out of the
@@ -60,7 +64,7 @@ class ReplanSettings:
 
     max_iterations: int = 300
     tolerance: float = 1e-4
-    max_rounds: int = 2
+    max_rounds: int = 1
     prune_fraction: float = 0.04
 
     def __post_init__(self) -> None:
