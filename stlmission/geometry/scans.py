@@ -1,0 +1,210 @@
+"""Blade scans: the scan path at the standoff from one side of a blade, and its task.
+
+Blade scan: with the blade axis ``A(s) = root + s·b`` and the side's outward normal
+``v`` (:func:`stlmission.geometry.turbine.side_normal`), the half-extent ``r(s)`` is the
+largest ``(x − A(s))·v`` over the blade's section at span s, measured on the mesh. The
+scan line runs from ``A(s0) + (r(s0) + standoff)·v`` to ``A(s1) + (r(s1) + standoff)·v``
+(``s0, s1 = span_start_m, span_end_m``): parallel to the side's surface line, at the
+standoff from it, and within ``atan(|r1 − r0|/(s1 − s0))`` of the axis direction (see
+:func:`~stlmission.geometry.extract.scan_axis_angles_deg`). The frustum model of the
+specification assumes ``r`` is linear over the span, so ``r`` is also measured at 9
+interior stations and a deviation above a quarter of ``tolerance_m`` (e.g. a span across
+the max-chord station) is a :class:`MissionError` naming ``tasks.blades.span_start_m``;
+the scan is not split, because task names and counts are part of the mission. The region
+box is the bounding box of the scan line inflated by the tolerance. For an inclined line
+that box overlaps the blade's own obstacle boxes, so the obstacle check of a scan is that
+the tube of radius ``tolerance_m`` around the scan line misses every obstacle box.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from stlmission.errors import GeometryError, InfeasibleError, MissionError
+from stlmission.geometry._common import _vec
+from stlmission.geometry.structure import BladeGeometry, StructureModel
+from stlmission.geometry.turbine import side_normal
+from stlmission.mission import BladeScan, Mission
+from stlmission.scene import BladeScanTask
+
+#: At most this many scan path stations per span window (plus the two beyond its ends).
+PATH_MAX_STATIONS = 40
+
+
+def half_extent(blade: BladeGeometry, span_m: float, normal: np.ndarray) -> float:
+    """Largest ``(x − A(s))·normal`` over the blade's section at span ``s``."""
+    from trimesh.intersections import mesh_plane
+
+    eps = 1e-6 * blade.length
+    span = min(max(span_m, eps), blade.length - eps)
+    origin = blade.root + span * blade.direction
+    segments = mesh_plane(blade.mesh, blade.direction, origin)
+    if len(segments) == 0:
+        raise GeometryError(
+            f"blade {blade.number}: no section of the mesh at span {span_m:g} m "
+            "(the blade is not a closed surface there)"
+        )
+    return float(((segments.reshape(-1, 3) - origin) @ normal).max())
+
+
+def scan_task(
+    mission: Mission,
+    model: StructureModel,
+    whole: trimesh.proximity.ProximityQuery,
+    index: int,
+    scan: BladeScan,
+) -> BladeScanTask:
+    """The task of scan ``index`` of the mission, checked for speed, straightness and
+    clearance (see the module docstring)."""
+    assert mission.blades is not None
+    tasks = mission.blades
+    where = f"tasks.blades.scans[{index}]"
+    if scan.blade > len(model.blades):
+        raise MissionError(
+            f"{where}.blade: blade {scan.blade} does not exist (the structure has "
+            f"{len(model.blades)} blades)"
+        )
+    blade = model.blades[scan.blade - 1]
+    s0, s1 = tasks.span_start_m, tasks.span_end_m
+    if s1 > blade.length * (1 + 1e-9):
+        raise MissionError(
+            f"tasks.blades.span_end_m: {s1:g} m is beyond the tip of blade {blade.number} "
+            f"({blade.length:.4g} m from its root)"
+        )
+    v = side_normal(model.rotor_axis, blade.direction, scan.side, model.rotation)
+    r0, r1 = half_extent(blade, s0, v), half_extent(blade, s1, v)
+    a0 = blade.root + s0 * blade.direction
+    a1 = blade.root + s1 * blade.direction
+    path = scan_path(blade, v, s0, s1, tasks.standoff_m, tasks.tolerance_m)
+    if path.deviation_m > 0.5 * tasks.tolerance_m:
+        raise MissionError(
+            f"tasks.blades.tolerance_m: the {scan.side} side of blade {blade.number} bends "
+            f"too sharply for a tolerance of {tasks.tolerance_m:g} m: its scan path strays "
+            f"{path.deviation_m:.3g} m from the standoff between span stations (expected at "
+            "most half the tolerance)"
+        )
+    p0, p1 = path.at(s0), path.at(s1)
+    length = path.length_between(s0, s1)
+    speed = length / tasks.dwell_s
+    if speed > tasks.max_scan_speed_mps:
+        raise MissionError(
+            f"tasks.blades.dwell_s: scan {scan.name} is {length:.4g} m long; sweeping it in "
+            f"dwell_s = {tasks.dwell_s:g} s needs {speed:.3g} m/s > max_scan_speed_mps = "
+            f"{tasks.max_scan_speed_mps:g} (expected dwell_s >= "
+            f"{length / tasks.max_scan_speed_mps:.4g})"
+        )
+    tol = tasks.tolerance_m
+    inside = [p for s, p in zip(path.spans, path.points) if s0 <= s <= s1]
+    mid = path.at(0.5 * (s0 + s1))
+    checked = np.array([p0, mid, p1, *inside, *path.midpoints()])
+    distances = whole.on_surface(checked)[1]
+    measured = float(distances[1])
+    if float(distances.min()) < tasks.standoff_m - tol:
+        raise InfeasibleError(
+            f"{where} ({scan.name}): the scan path comes {float(distances.min()):.3g} m from "
+            f"the structure, closer than tasks.blades.standoff_m − tolerance_m = "
+            f"{tasks.standoff_m - tol:g} m (another part is in the way)"
+        )
+    box_points = np.array([p0, p1, *inside])
+    return BladeScanTask(
+        name=scan.name,
+        blade=blade.number,
+        side=scan.side,
+        start_m=_vec(p0),
+        end_m=_vec(p1),
+        axis_start_m=_vec(a0),
+        axis_end_m=_vec(a1),
+        radius_start_m=r0,
+        radius_end_m=r1,
+        side_normal=_vec(v),
+        lo=_vec(box_points.min(axis=0) - tol),
+        hi=_vec(box_points.max(axis=0) + tol),
+        dwell_s=tasks.dwell_s,
+        standoff_m=tasks.standoff_m,
+        tolerance_m=tol,
+        max_scan_speed_mps=tasks.max_scan_speed_mps,
+        measured_standoff_m=measured,
+        path_spans_m=tuple(float(s) for s in path.spans),
+        path_m=tuple(_vec(p) for p in path.points),
+        span_origin_m=_vec(blade.root),
+        span_direction=_vec(blade.direction),
+        span_start_m=float(s0),
+        span_end_m=float(s1),
+        tube_radius_m=float(tol - path.deviation_m),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class ScanPath:
+    """Points ``points[j]`` at the standoff from one side of a blade at span coordinate
+    ``spans[j]``, linear in the span in between; ``deviation_m`` is the largest
+    difference from the standoff of the blade distance measured on the path (at the
+    stations and at the quarter points between them)."""
+
+    spans: np.ndarray
+    points: np.ndarray
+    deviation_m: float
+
+    def at(self, span: float) -> np.ndarray:
+        return np.array([np.interp(span, self.spans, self.points[:, j]) for j in range(3)])
+
+    def midpoints(self) -> np.ndarray:
+        return 0.5 * (self.points[1:] + self.points[:-1])
+
+    def length_between(self, s0: float, s1: float) -> float:
+        inner = [p for s, p in zip(self.spans, self.points) if s0 < s < s1]
+        pts = np.array([self.at(s0), *inner, self.at(s1)])
+        return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+
+def scan_path(
+    blade: BladeGeometry,
+    normal: np.ndarray,
+    s0: float,
+    s1: float,
+    standoff: float,
+    tolerance: float,
+) -> ScanPath:
+    """The scan path of one blade side over the span window ``[s0, s1]``.
+
+    Stations every ``max(tolerance, (s1 − s0)/PATH_MAX_STATIONS)`` metres of span over
+    ``[s0 − tolerance, s1 + tolerance]`` (clipped to the blade), so that the tube around
+    the path reaches past both ends of the window. At each station σ the point is
+    ``A(σ) + (r(σ) + standoff)·v`` (``r`` the side's half-extent on the section, so the
+    point faces the side's extreme surface line whatever the twist and pre-bend), then
+    moved along ``v`` until its distance to the blade mesh is the standoff (a few
+    fixed-point steps, to 1e-6 relative). Moving along ``v ⊥ b`` keeps its span
+    coordinate σ.
+    """
+    query = trimesh.proximity.ProximityQuery(blade.mesh)
+    eps = 1e-3 * blade.length
+    lo = max(s0 - tolerance, eps)
+    hi = min(s1 + tolerance, blade.length - eps)
+    step = max(tolerance, (s1 - s0) / PATH_MAX_STATIONS)
+    count = max(2, math.ceil((hi - lo) / step - 1e-9) + 1)
+    spans = np.unique(np.concatenate([np.linspace(lo, hi, count), [s0, s1]]))
+    points = np.array(
+        [
+            blade.root
+            + s * blade.direction
+            + (half_extent(blade, float(s), normal) + standoff) * normal
+            for s in spans
+        ]
+    )
+    for _ in range(20):
+        distance = query.on_surface(points)[1]
+        error = standoff - distance
+        if np.abs(error).max() <= 1e-6 * standoff:
+            break
+        points = points + error[:, None] * normal
+    # Between stations, at the quarter points of every piece.
+    w = np.array([0.25, 0.5, 0.75])[None, :, None]
+    inner = (points[:-1, None] * (1 - w) + points[1:, None] * w).reshape(-1, 3)
+    between = query.on_surface(inner)[1]
+    final = query.on_surface(points)[1]
+    deviation = float(max(np.abs(between - standoff).max(), np.abs(final - standoff).max()))
+    return ScanPath(spans, points, deviation)
