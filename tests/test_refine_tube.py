@@ -129,7 +129,7 @@ def test_reused_solver_gives_the_plan_of_a_rebuilt_one(monkeypatch: pytest.Monke
 
 
 def test_multipliers_follow_their_rows_when_groups_grow() -> None:
-    from stlmission.refine.nlp import _grown_multipliers
+    from stlmission.refine.ipopt import _grown_multipliers
 
     lam = np.arange(1.0, 8.0)  # groups of 3, 2, 2 rows
     grown = _grown_multipliers(lam, (3, 2, 2), (4, 2, 5))

@@ -32,8 +32,16 @@ below ζ is still produced and reported as such.
 
 Obstacle and separation terms far from the initial guess are left out of the NLP
 (pruning), then checked exactly on the solution; terms that turned out active are added,
-obstacle faces are re-selected from the solution, and the NLP is re-solved,
-warm-started, until no term is missing and new faces no longer raise r.
+obstacle faces and tube windows are re-selected from the solution, and the NLP is
+re-solved, warm-started from the previous primal-dual solution, until no term is missing
+and new faces no longer raise r. Faces and windows are parameters of the NLP, so the
+IPOPT solver (whose construction is the costly step) is built again only when terms are
+added.
+
+Module layout: :mod:`.problem` (settings and problem), :mod:`.model` (SX layer, sampling
+matrices), :mod:`.nlp` (transcription and clauses), :mod:`.safety` (pruned safety
+terms), :mod:`.ipopt` (solver options and callback); this module drives the rounds and
+certifies the result.
 """
 
 from __future__ import annotations

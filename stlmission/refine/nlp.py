@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 from stlmission.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, Waypoints
 from stlmission.plan import SolverStats
+from stlmission.refine.ipopt import WARM_START_OPTIONS, _grown_multipliers, _progress_callback
 from stlmission.refine.model import _SXModel, sampling_matrices
 from stlmission.refine.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refine.safety import _box_faces
@@ -29,19 +30,6 @@ FloatArray = NDArray[np.float64]
 
 #: Path segments a tube row's window spans (it is re-centred on every solution).
 TUBE_WINDOW_SEGMENTS = 7
-
-#: IPOPT starts from the given point and multipliers, with a small barrier parameter:
-#: the first round starts from the allocation's guess (multipliers zero), every later
-#: round from the previous round's primal-dual solution, which is optimal but for the
-#: few faces, windows and terms that changed. A tenth of IPOPT's default barrier would
-#: push that solution back into the interior; 1e-3 keeps it (19 instead of 47 iterations
-#: on nrel5mw_3uav, 28 instead of 37 on mockup_2uav, same robustness).
-WARM_START_OPTIONS = {
-    "ipopt.warm_start_init_point": "yes",
-    "ipopt.warm_start_bound_push": 1e-6,
-    "ipopt.warm_start_mult_bound_push": 1e-6,
-    "ipopt.mu_init": 1e-3,
-}
 
 
 @dataclass(eq=False)
@@ -60,7 +48,11 @@ class _TubeRow:
 
 
 class _FixedNLP:
-    """The epigraph NLP of the fixed-allocation formula, built with casadi.Opti."""
+    """The epigraph NLP of the fixed-allocation formula, built in CasADi SX.
+
+    One IPOPT solver serves every active-set round while no rows are added: obstacle
+    faces and tube windows are NLP parameters and constraint bounds.
+    """
 
     def __init__(
         self, problem: RefineProblem, settings: RefineSettings, progress: Progress | None
@@ -556,59 +548,3 @@ class _FixedNLP:
             objective=float(result["f"]),
         )
         return trajectories, solver_stats, float(values[model.offsets(self.r)][0])
-
-
-def _grown_multipliers(lam: FloatArray, old: tuple[int, ...], new: tuple[int, ...]) -> FloatArray:
-    """Constraint multipliers of a solve laid out for a solver with more rows.
-
-    Rows come in groups (model, tube, obstacle); each group only grows by rows appended
-    at its end, whose multipliers start at zero.
-    """
-    parts, start = [], 0
-    for before, after in zip(old, new, strict=True):
-        parts += [lam[start : start + before], np.zeros(after - before)]
-        start += before
-    return np.concatenate(parts)
-
-
-def _progress_callback(
-    nx: int, ng: int, r_index: int, report: Progress | None, deadline: float | None
-) -> Any:
-    """An IPOPT iteration callback that reports the robustness variable every 25 iterations
-    and stops the solver at ``deadline`` (a ``perf_counter`` time; a re-used solver keeps
-    the ``max_wall_time`` of its first solve).
-
-    The class is defined here so that casadi is imported only when refinement runs.
-    """
-    import casadi as ca
-
-    class IpoptProgress(ca.Callback):
-        def __init__(self) -> None:
-            ca.Callback.__init__(self)
-            self.iteration = 0
-            self.construct("progress", {})
-
-        def get_n_in(self) -> int:
-            return int(ca.nlpsol_n_out())
-
-        def get_n_out(self) -> int:
-            return 1
-
-        def get_name_in(self, i: int) -> str:
-            return str(ca.nlpsol_out(i))
-
-        def get_name_out(self, i: int) -> str:
-            return "ret"
-
-        def get_sparsity_in(self, i: int) -> Any:
-            sizes = {"f": 1, "x": nx, "lam_x": nx, "g": ng, "lam_g": ng}
-            name = str(ca.nlpsol_out(i))
-            return ca.Sparsity.dense(sizes[name]) if name in sizes else ca.Sparsity(0, 0)
-
-        def eval(self, arg: Any) -> Any:
-            if report is not None and self.iteration % 25 == 0:
-                report(f"  ipopt iteration {self.iteration}: r = {float(arg[0][r_index]):.4g}")
-            self.iteration += 1
-            return [int(deadline is not None and time.perf_counter() >= deadline)]
-
-    return IpoptProgress()
