@@ -65,8 +65,9 @@ def test_refinement_is_deterministic(toy_plan) -> None:  # type: ignore[no-untyp
 
 def test_unreachable_target_is_reported_not_hidden() -> None:
     # The targets' boxes (t1: y in [-0.35, 0.15], t2: y in [-0.15, 0.35]) lie wholly
-    # inside the tower box (|y| <= 0.4): no plan can satisfy the spec. (At target_y = 0.2 the box pokes 0.05 m out of the
-    # tower, and the best plan, hovering 0.025 m outside it, is certified at +0.025.)
+    # inside the tower box (|y| <= 0.4): no plan can satisfy the spec. (At target_y = 0.2
+    # t2's box pokes 0.05 m out of the tower, and the best plan, hovering 0.025 m outside
+    # it, is certified at +0.025.)
     plan = refine(toy_problem(toy_scene(target_y=0.1)), RefineSettings(max_iterations=200))
     assert not plan.satisfied
     assert plan.robustness < 0
