@@ -227,20 +227,38 @@ def _substeps(step_s: float, vehicle: Vehicle) -> int:
     return max(1, math.ceil(2.0 * step_s / float(vehicle.params["tau_m"]) - 1e-9))
 
 
-def _rk4_step(model: Any, state: dict[str, Any], control: dict[str, Any], h: float, m: int) -> Any:
-    """rotorpy's vehicle ODE over ``h`` with the command held, RK4 on ``m`` sub-steps."""
+def _rk4_step(
+    model: Any,
+    state: dict[str, Any],
+    control: dict[str, Any],
+    h: float,
+    m: int,
+    accel: FloatArray | None = None,
+) -> Any:
+    """rotorpy's vehicle ODE over ``h`` with the command held, RK4 on ``m`` sub-steps.
+
+    ``accel`` (m/s², world frame), when given, is added to the vehicle's acceleration:
+    an external disturbance (``simulate``'s scenario wind) on top of rotorpy's forces.
+    """
     from rotorpy.vehicles.multirotor import Multirotor
 
     cmd = np.clip(
         model.get_cmd_motor_speeds(state, control), model.rotor_speed_min, model.rotor_speed_max
     )
+
+    def f(s: FloatArray) -> FloatArray:
+        d = model._s_dot_fn(0.0, s, cmd)
+        if accel is not None:
+            d[3:6] += accel
+        return np.asarray(d)
+
     s = Multirotor._pack_state(state)
     dt = h / m
     for _ in range(m):
-        k1 = model._s_dot_fn(0.0, s, cmd)
-        k2 = model._s_dot_fn(0.0, s + 0.5 * dt * k1, cmd)
-        k3 = model._s_dot_fn(0.0, s + 0.5 * dt * k2, cmd)
-        k4 = model._s_dot_fn(0.0, s + dt * k3, cmd)
+        k1 = f(s)
+        k2 = f(s + 0.5 * dt * k1)
+        k3 = f(s + 0.5 * dt * k2)
+        k4 = f(s + dt * k3)
         s = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     new = {k: np.array(v) for k, v in Multirotor._unpack_state(s).items()}
     new["q"] = new["q"] / np.linalg.norm(new["q"])
@@ -255,6 +273,76 @@ def _tilt_of(q: FloatArray) -> FloatArray:
     return np.asarray(np.degrees(np.arccos(cos_tilt)), dtype=float)
 
 
+class Quadrotor:
+    """One vehicle flown by rotorpy's SE(3) controller: the step ``fly`` and
+    ``simulate --plant rotorpy`` share.
+
+    It starts at ``position`` with ``velocity``, level, rotors at hover speed. Each
+    :meth:`step` writes the wind into the state, computes the controller's motor-speed
+    command from the state and the flat outputs, and integrates the vehicle over ``h``
+    with the command held (see the module docs).
+    """
+
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        position: FloatArray,
+        velocity: FloatArray,
+        integrator: str = "rk4",
+    ) -> None:
+        from rotorpy.controllers.quadrotor_control import SE3Control
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"Expected integrator in {INTEGRATORS}.")
+        self.vehicle = vehicle
+        self.integrator = integrator
+        self.state: dict[str, Any] = {
+            "x": np.array(position, dtype=float),
+            "v": np.array(velocity, dtype=float),
+            "q": np.array([0.0, 0.0, 0.0, 1.0]),
+            "w": np.zeros(3),
+            "wind": np.zeros(3),
+            "rotor_speeds": np.full(4, vehicle.hover_rotor_speed),
+        }
+        self.model = Multirotor(
+            vehicle.params, initial_state=self.state, control_abstraction="cmd_motor_speeds"
+        )
+        self.controller = SE3Control(vehicle.params)
+        self._substeps: tuple[float, int] = (math.nan, 1)
+
+    @property
+    def position_gains(self) -> tuple[FloatArray, FloatArray]:
+        """The controller's position loop gains (k_p, k_d) per axis."""
+        return np.asarray(self.controller.kp_pos), np.asarray(self.controller.kd_pos)
+
+    def lost_control(self, reference: FloatArray) -> bool:
+        """The state is not finite or further than :data:`DIVERGED_M` from ``reference``."""
+        finite = all(np.isfinite(self.state[k]).all() for k in ("x", "v", "q", "w"))
+        return not finite or bool(np.linalg.norm(self.state["x"] - reference) > DIVERGED_M)
+
+    def step(
+        self,
+        t: float,
+        flat: dict[str, Any],
+        wind_mps: FloatArray,
+        h: float,
+        accel: FloatArray | None = None,
+    ) -> None:
+        """Fly ``h`` seconds from ``t`` tracking ``flat`` (rotorpy's ``flat_output``) in
+        air moving at ``wind_mps``, with an extra acceleration ``accel`` (rk4 only)."""
+        self.state["wind"] = np.asarray(wind_mps, dtype=float)
+        control = self.controller.update(t, self.state, flat)
+        if self.integrator == "rk45":
+            if accel is not None:
+                raise ValueError("Expected accel=None with the rk45 integrator.")
+            self.state = self.model.step(self.state, control, h)
+            return
+        if self._substeps[0] != h:
+            self._substeps = (h, _substeps(h, self.vehicle))
+        self.state = _rk4_step(self.model, self.state, control, h, self._substeps[1], accel)
+
+
 def fly_drone(
     vehicle: Vehicle,
     flat: FlatOutputs,
@@ -265,43 +353,25 @@ def fly_drone(
 
     ``wind`` follows rotorpy's wind interface and is called once per step.
     """
-    from rotorpy.controllers.quadrotor_control import SE3Control
-    from rotorpy.vehicles.multirotor import Multirotor
-
     n = flat.t.shape[0]
-    hover = vehicle.hover_rotor_speed
-    state: dict[str, Any] = {
-        "x": flat.p[0].copy(),
-        "v": flat.v[0].copy(),
-        "q": np.array([0.0, 0.0, 0.0, 1.0]),
-        "w": np.zeros(3),
-        "wind": np.zeros(3),
-        "rotor_speeds": np.full(4, hover),
-    }
-    model = Multirotor(vehicle.params, initial_state=state, control_abstraction="cmd_motor_speeds")
-    controller = SE3Control(vehicle.params)
+    quad = Quadrotor(vehicle, flat.p[0], flat.v[0], integrator)
     p = np.empty((n, 3))
     v = np.empty((n, 3))
     q = np.empty((n, 4))
     status = "complete"
-    substeps = _substeps(float(flat.t[1] - flat.t[0]) if n > 1 else 1.0, vehicle)
     last = 0
     for i in range(n):
+        state = quad.state
         p[i], v[i], q[i] = state["x"], state["v"], state["q"]
         last = i
-        finite = all(np.isfinite(state[k]).all() for k in ("x", "v", "q", "w"))
-        if not finite or np.linalg.norm(state["x"] - flat.p[i]) > DIVERGED_M:
+        if quad.lost_control(flat.p[i]):
             status = f"diverged at t = {flat.t[i]:.2f} s"
             break
         if i == n - 1:
             break
         h = float(flat.t[i + 1] - flat.t[i])
-        state["wind"] = np.asarray(wind.update(float(flat.t[i]), state["x"]), dtype=float)
-        control = controller.update(float(flat.t[i]), state, flat.at(i))
-        if integrator == "rk45":
-            state = model.step(state, control, h)
-        else:
-            state = _rk4_step(model, state, control, h, substeps)
+        air = np.asarray(wind.update(float(flat.t[i]), state["x"]), dtype=float)
+        quad.step(float(flat.t[i]), flat.at(i), air, h)
     if last < n - 1:
         good = last - 1 if last > 0 else 0
         p[last:], v[last:], q[last:] = p[good], v[good], q[good]
