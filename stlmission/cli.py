@@ -707,16 +707,34 @@ def simulate(
     no_replan: Annotated[
         bool, typer.Option("--no-replan", help="Record triggers but never replan (baseline).")
     ] = False,
+    plant: Annotated[
+        str,
+        typer.Option("--plant", help="point-mass (PD loop) or rotorpy (quadrotor, SE(3) control)."),
+    ] = "point-mass",
+    vehicle: Annotated[
+        str | None,
+        typer.Option("--vehicle", help="rotorpy plant: crazyflie, hummingbird, inspection, YAML."),
+    ] = None,
+    wind: Annotated[
+        str | None,
+        typer.Option("--wind", help="rotorpy plant's air: none, constant:VX,VY,VZ, dryden:M,I."),
+    ] = None,
+    rate_hz: Annotated[
+        float | None, typer.Option("--rate-hz", help="rotorpy plant's control rate (100 Hz).")
+    ] = None,
 ) -> None:
     """Fly a plan on a disturbed closed-loop model, monitor its robustness online and
-    replan on triggers. Exit 4 when the flown trace violates the spec (artefact still
-    written). Example: stlmission simulate plan.json --events scenarios/x.yaml -o sim.json
+    replan on triggers. --plant rotorpy flies rotorpy's quadrotor (extra fly). Exit 3 when
+    the vehicle cannot fly the plan, 4 when the flown trace violates the spec (artefact
+    still written). Example: stlmission simulate plan.json --events scenarios/x.yaml -o sim.json
     """
     from stlmission.errors import InputError, UnsatisfiedError
     from stlmission.simulate import Scenario, load_scenario, simulate_stage
+    from stlmission.simulate.plant import plant_options
 
     if seed is not None and seed < 0:
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
+    chosen = plant_options(plant, vehicle, wind, rate_hz)
     doc, loaded = _load_plan(plan)
     scenario = load_scenario(events) if events is not None else Scenario(name="nominal")
     result, sim_doc = simulate_stage(
@@ -728,6 +746,7 @@ def simulate(
         progress=log if _Options.verbosity >= 2 else None,
         source=events or "<scenario>",
         warn=log,
+        plant=chosen,
     )
     _save(sim_doc, output)
     log(result.summary())

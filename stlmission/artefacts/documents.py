@@ -24,7 +24,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "allocation": "1.2",
     "plan": "1.4",
     "report": "1.1",
-    "simulation": "1.2",
+    "simulation": "1.3",
     "flight": "1.0",
 }
 KINDS = tuple(SCHEMA_VERSIONS)

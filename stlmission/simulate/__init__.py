@@ -147,6 +147,7 @@ from stlmission.simulate.scenario import (
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan
+    from stlmission.simulate.plant import RotorpyOptions
 
 FloatArray = NDArray[np.float64]
 Vec3 = tuple[float, float, float]
@@ -185,6 +186,7 @@ def simulate(
     progress: Progress | None = None,
     source: str = "<scenario>",
     warn: Progress | None = None,
+    plant: RotorpyOptions | None = None,
 ) -> SimulationResult:
     """Fly ``plan`` through ``scenario`` (see the module docs).
 
@@ -202,17 +204,23 @@ def simulate(
         Called with a line per event, trigger and replan.
     warn
         Called at once with each warning (a replan adopted below ζ, a drone braking
-        during a replan's latency, a failed replan), also kept in the result.
+        during a replan's latency, a failed replan, a drone out of control), also kept
+        in the result.
+    plant
+        ``None``: the point mass; else fly rotorpy's quadrotors
+        (:mod:`stlmission.simulate.plant`).
 
     Raises
     ------
     ScenarioError
         The scenario does not fit the plan.
+    InfeasibleError
+        The rotorpy vehicle cannot deliver what a drone's limits or plan need.
     """
     began = time.perf_counter()
     step = check_scenario(plan, scenario, source)
     seed = scenario.seed if seed is None else seed
-    sim = _Simulation(plan, scenario, seed, replanning, step, progress, warn)
+    sim = _Simulation(plan, scenario, seed, replanning, step, progress, warn, plant)
     sim.run()
     total, clauses = sim.final()
     P, V = sim._flown()
@@ -241,6 +249,7 @@ def simulate(
         excluded_tasks=tuple(sorted(sim.impossible)),
         timings=timings,
         warnings=tuple(sim.warnings),
+        plant=sim.plant.to_dict(),
     )
 
 
@@ -254,6 +263,7 @@ def simulate_stage(
     progress: Progress | None = None,
     source: str = "<scenario>",
     warn: Progress | None = None,
+    plant: RotorpyOptions | None = None,
 ) -> tuple[SimulationResult, Any]:
     """Simulate and build the ``simulation`` artefact (``stlmission simulate``)."""
     from stlmission.artefacts import make_provenance
@@ -267,12 +277,23 @@ def simulate_stage(
         progress=progress,
         source=source,
         warn=warn,
+        plant=plant,
     )
+    options: dict[str, Any] = {"replanning": replanning}
+    solvers = {"numpy": np.__version__, **(solver_versions() if result.replans else {})}
+    if plant is not None:
+        from importlib import metadata
+
+        options["plant"] = "rotorpy"
+        options["vehicle"] = plant.vehicle.name
+        options["wind"] = plant.wind.text()
+        options["rate_hz"] = plant.rate_hz
+        solvers["rotorpy"] = metadata.version("rotorpy")
     provenance = make_provenance(
         "simulate",
         {"plan": plan_doc, "scenario": scenario.to_dict()},
-        options={"replanning": replanning},
-        solvers={"numpy": np.__version__, **(solver_versions() if result.replans else {})},
+        options=options,
+        solvers=solvers,
         seed=result.seed,
     )
     return result, _artefact("simulation", result.to_dict(), provenance)

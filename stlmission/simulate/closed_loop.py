@@ -34,6 +34,7 @@ from stlmission.simulate.scenario import (
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan
+    from stlmission.simulate.plant import Guide, Plant, RotorpyOptions
     from stlmission.spec import MissionSpec
     from stlmission.stl import Environment, Formula
 
@@ -78,7 +79,10 @@ class _Simulation:
         step: float,
         progress: Progress | None,
         warn: Progress | None = None,
+        plant: RotorpyOptions | None = None,
     ) -> None:
+        from stlmission.simulate.plant import PointMassPlant, RotorpyPlant
+
         self.plan0 = plan
         self.warn = warn
         self.scenario = scenario
@@ -102,6 +106,13 @@ class _Simulation:
         first = [d.waypoints.evaluate(np.array([self.t_start])) for d in plan.drones]
         self.p = np.array([s.p[0] for s in first])
         self.v = np.array([s.v[0] for s in first])
+        self.plant: Plant = (
+            PointMassPlant(scenario.tracking, self.amax, step)
+            if plant is None
+            else RotorpyPlant.start(plant, plan, self.p, self.v, step, seed)
+        )
+        # The error model the monitor predicts with: the plant's own loop.
+        self.tracking = self.plant.tracking
         self.samples_p: list[FloatArray] = []
         self.samples_v: list[FloatArray] = []
         self.lost_at: dict[str, float] = {}
@@ -124,7 +135,7 @@ class _Simulation:
         # Robustness triggers fire on a downward crossing of the threshold (or again
         # under a new plan), not at every check while it stays below.
         self.monitor_armed = True
-        self.phi = _error_propagator(scenario.tracking, self.dt)
+        self.phi = _error_propagator(self.tracking, self.dt)
         trig = scenario.triggers
         self.threshold = (
             trig.robustness_below_m
@@ -319,7 +330,7 @@ class _Simulation:
         r0 = wp.evaluate(np.array([start_t]))
         state = np.stack([p0 - r0.p[0], v0 - r0.v[0]])
         ref = wp.evaluate(times)
-        A = np.array([[0.0, 1.0], [-self.scenario.tracking.kp, -self.scenario.tracking.kd]])
+        A = np.array([[0.0, 1.0], [-self.tracking.kp, -self.tracking.kd]])
         P = np.empty((len(times), 3))
         V = np.empty((len(times), 3))
         previous = start_t
@@ -591,30 +602,47 @@ class _Simulation:
             self.answer(k, [("robustness", None, detail, rho)])
 
     def _advance(self, k: int) -> None:
-        """One integration step of every flying drone (module docs)."""
+        """One step of every flying drone on the plant (module docs), then of the gusts."""
         t = k * self.h
-        tracking = self.scenario.tracking
         phi = math.exp(-self.h / self.scenario.wind.correlation_time_s)
         spread = math.sqrt(1.0 - phi * phi)
         mean, std = self.wind(t)
         xi = self.rng.standard_normal((len(self.names), 3))
-        for i, name in enumerate(self.names):
-            if name in self.lost_at:
-                continue
-            held = self.hold.get(name)
-            brake = self.brakes.get(name)
-            if held is not None and held[0] - 1e-9 <= t < held[1] - 1e-9:
-                pr, vr, ar = held[2], np.zeros(3), np.zeros(3)
-            elif brake is not None:
-                P, V, _ = brake.at(np.array([t]))
-                pr, vr, ar = P[0], V[0], brake.at(np.array([t + 0.5 * self.h]))[2][0]
-            else:
-                pr, vr, ar = self._reference(name, k)
-            u = ar + tracking.kp * (pr - self.p[i]) + tracking.kd * (vr - self.v[i])
-            acc = np.clip(u, -self.amax[i], self.amax[i]) + mean + self.gust[i]
-            self.p[i] = self.p[i] + self.h * self.v[i] + 0.5 * self.h**2 * acc
-            self.v[i] = self.v[i] + self.h * acc
+        guides = {
+            i: self._guide(name, k) for i, name in enumerate(self.names) if name not in self.lost_at
+        }
+        for i in self.plant.advance(t, guides, self.p, self.v, mean, self.gust):
+            self._out_of_control(k, self.names[i])
         self.gust = phi * self.gust + spread * std[None, :] * xi
+
+    def _guide(self, name: str, k: int) -> Guide:
+        """What ``name`` tracks during step ``k``: a hold, its brake, or its plan."""
+        from stlmission.simulate.plant import Guide, brake_flat, hold_flat, plan_flat
+
+        t = k * self.h
+        held = self.hold.get(name)
+        brake = self.brakes.get(name)
+        if held is not None and held[0] - 1e-9 <= t < held[1] - 1e-9:
+            return Guide(held[2], np.zeros(3), np.zeros(3), hold_flat(held[2]))
+        if brake is not None:
+            P, V, _ = brake.at(np.array([t]))
+            a = brake.at(np.array([t + 0.5 * self.h]))[2][0]
+            return Guide(P[0], V[0], a, brake_flat(brake))
+        pr, vr, ar = self._reference(name, k)
+        return Guide(pr, vr, ar, plan_flat(self.plan.drone(name).waypoints))
+
+    def _out_of_control(self, k: int, name: str) -> None:
+        """A drone the plant lost control of is lost from now on (and so triggers)."""
+        t = k * self.h
+        self._warn(
+            t,
+            "diverged",
+            name,
+            f"t = {t:g} s: {name} is out of control (its state is not finite or too far "
+            "from its reference): treated as lost",
+        )
+        self.lost_at[name] = t
+        self.requests.append(("lost", name, f"{name} out of control"))
 
     # ------------------------------------------------------------------ final
     def final(self) -> tuple[float, tuple[tuple[str, float], ...]]:

@@ -91,7 +91,8 @@ class ReplanRecord:
 @dataclass(frozen=True)
 class SimulationWarning:
     """Something the operator must know when it happens (``kind``: ``below_threshold``,
-    a replan adopted below ζ; ``braking``, a drone braked during a replan's latency)."""
+    a replan adopted below ζ; ``braking``, a drone braked during a replan's latency;
+    ``replan_failed``; ``diverged``, the plant lost control of a drone)."""
 
     time_s: float
     kind: str
@@ -124,6 +125,7 @@ class SimulationResult:
     excluded_tasks: tuple[str, ...]
     timings: dict[str, float]
     warnings: tuple[SimulationWarning, ...] = ()
+    plant: dict[str, Any] = field(default_factory=lambda: {"model": "point-mass"})
 
     @property
     def satisfied(self) -> bool:
@@ -141,9 +143,17 @@ class SimulationResult:
             else ""
         )
         warned = f"; {len(self.warnings)} warning(s)" if self.warnings else ""
+        plant = ""
+        if self.plant["model"] == "rotorpy":
+            most = max(self.plant["tracking_error"], key=lambda e: e["max_m"])
+            plant = (
+                f", on rotorpy's {self.plant['vehicle']['name']} in wind "
+                f"{self.plant['wind']['spec']}, max tracking error {most['max_m']:.3g} m "
+                f"({most['drone']})"
+            )
         return (
             f"simulation {self.scenario.name!r} (seed {self.seed}, replanning "
-            f"{'on' if self.replanning else 'off'}): flown trace {verdict}, robustness "
+            f"{'on' if self.replanning else 'off'}{plant}): flown trace {verdict}, robustness "
             f"{self.final_robustness:.4g}; {len(self.triggers)} triggers, {len(done)} replans"
             + (f" ({times} s)" if done else "")
             + excluded
@@ -159,6 +169,7 @@ class SimulationResult:
             "replanning": self.replanning,
             "step_s": self.step_s,
             "sample_period_s": self.sample_period_s,
+            "plant": self.plant,
             "drones": [
                 {
                     "name": name,
