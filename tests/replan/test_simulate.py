@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.simulate import Scenario, Wind, load_scenario, simulate
+from stlmission.simulate import Scenario, Wind, load_scenario, scenario_from_dict, simulate
 
 from .conftest import SCENARIOS
 
@@ -87,3 +87,30 @@ def test_gusty_wind_mockup(mock_plan: Any, name: str) -> None:
     scenario = load_scenario(SCENARIOS / "mockup_2uav" / f"{name}.yaml")
     assert simulate(plan, scenario).satisfied
     assert not simulate(plan, scenario, replanning=False).satisfied
+
+
+def test_rotorpy_plant_on_a_shipped_scenario_replans_from_the_flown_state(mock_plan: Any) -> None:
+    """The lost-drone scenario on the Crazyflie, with no latency: the replan starts at the
+    trigger, from exactly the state the quadrotor flew to."""
+    _, plan, _ = mock_plan
+    raw = load_scenario(SCENARIOS / "mockup_2uav" / "lost_drone.yaml").to_dict()
+    raw["triggers"]["latency_s"] = 0.0
+    scenario = scenario_from_dict(raw, "lost_drone, no latency")
+    pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")
+    from stlmission.simulate.plant import plant_options
+
+    result = simulate(plan, scenario, plant=plant_options("rotorpy", "crazyflie", None, None))
+    adopted = [r for r in result.replans if r.error is None]
+    assert adopted and result.satisfied, result.summary()
+    replan = adopted[0]
+    assert replan.start_time_s == pytest.approx(replan.trigger_time_s)
+    i = int(np.argmin(np.abs(result.times - replan.start_time_s)))
+    assert replan.plan is not None
+    for d in replan.plan.drones:
+        start = d.waypoints.evaluate(np.array([replan.start_time_s]))
+        assert np.allclose(start.p[0], result.positions[d.name][i], atol=1e-9)
+        assert np.allclose(start.v[0], result.velocities[d.name][i], atol=1e-9)
+    # The quadrotor does not fly the point mass's trace.
+    point = simulate(plan, scenario)
+    name = plan.drones[0].name
+    assert not np.allclose(point.positions[name], result.positions[name], atol=1e-4)
