@@ -20,6 +20,12 @@ disturbance and saturation the tracking error :math:`e = p - p_r` obeys
 :math:`\ddot e + 2\zeta\omega\dot e + \omega^2 e = 0`, which is what the monitor uses to
 predict the future.
 
+This is the default plant, ``point-mass``. With ``plant`` (``--plant rotorpy``) the
+drones are rotorpy's quadrotors under its SE(3) controller instead, tracking the flat
+outputs of the same references with the step ``stlmission fly`` uses, in the air's
+``--wind``, with the disturbance below added to their acceleration; the monitor then
+predicts with the controller's own position gains (:mod:`stlmission.simulate.plant`).
+
 Disturbance
 -----------
 :math:`w = \bar w(t) + g`, where :math:`\bar w` is the mean wind acceleration

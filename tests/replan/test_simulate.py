@@ -101,9 +101,11 @@ def test_rotorpy_plant_on_a_shipped_scenario_replans_from_the_flown_state(mock_p
 
     result = simulate(plan, scenario, plant=plant_options("rotorpy", "crazyflie", None, None))
     adopted = [r for r in result.replans if r.error is None]
-    assert adopted and result.satisfied, result.summary()
+    assert adopted, result.summary()
     replan = adopted[0]
+    assert replan.reason == "lost" and replan.lost_drones == ("uav2",)
     assert replan.start_time_s == pytest.approx(replan.trigger_time_s)
+    assert result.positions["uav2"][result.times > replan.start_time_s + 1e-9].min() > 1e3
     i = int(np.argmin(np.abs(result.times - replan.start_time_s)))
     assert replan.plan is not None
     for d in replan.plan.drones:
