@@ -15,7 +15,7 @@ Writes ``flights.csv`` (one row per flight), ``cells.csv`` (one row per cell) an
 ``success_vs_wind.png`` into ``--out``.
 
     /work/venv311/bin/python scripts/fly_margin.py --quick        # 2 cells x 2 seeds
-    /work/venv311/bin/python scripts/fly_margin.py --jobs 2 --cells 2:1,3:1,4:1,3:0.5  # README
+    /work/venv311/bin/python scripts/fly_margin.py --cells 0:0.5,1:0.5,2:0.5,3:0.5  # README
     /work/venv311/bin/python scripts/fly_margin.py --plan out/plan.json --vehicle inspection
 """
 
