@@ -272,8 +272,8 @@ def simulate_stage(
     plant: RotorpyOptions | None = None,
 ) -> tuple[SimulationResult, Any]:
     """Simulate and build the ``simulation`` artefact (``stlmission simulate``)."""
-    from stlmission.artefacts import make_provenance
-    from stlmission.replan import _artefact, solver_versions
+    from stlmission.artefacts import make_provenance, validated_document
+    from stlmission.replan import solver_versions
 
     result = simulate(
         plan,
@@ -302,4 +302,4 @@ def simulate_stage(
         solvers=solvers,
         seed=result.seed,
     )
-    return result, _artefact("simulation", result.to_dict(), provenance)
+    return result, validated_document("simulation", result.to_dict(), provenance)
