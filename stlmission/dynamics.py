@@ -26,9 +26,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from stlmission.plan import Plan
 
 FloatArray = NDArray[np.float64]
 
@@ -38,6 +42,12 @@ ACCEL_DELTA_FACTOR = math.sqrt(3.0) / 5.0
 VELOCITY_GAIN = 15.0 / 8.0
 #: |v_{k+1} - v_k| <= VELOCITY_STEP_FACTOR * a_max * T (the acceleration bound, restated).
 VELOCITY_STEP_FACTOR = VELOCITY_GAIN * ACCEL_DELTA_FACTOR
+#: Default fine re-sampling rate of the report's independent checks and the plots (Hz).
+DEFAULT_RATE_HZ = 100.0
+#: Most fine drone-samples (duration × rate × drones) of the independent checks, and the
+#: memory each takes at the peak (positions, velocities, accelerations, distances).
+MAX_FINE_SAMPLES = 20_000_000
+BYTES_PER_FINE_SAMPLE = 400
 
 
 def shape_coefficients(tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -238,3 +248,40 @@ def leg_time_s(start: FloatArray, end: FloatArray, limits: Limits) -> float:
         return 0.0
     v, a = directional_limits(delta / distance, limits)
     return trapezoid_time_s(distance, v, a)
+
+
+# --------------------------------------------------------------------------- fine samples
+
+
+@dataclass(frozen=True)
+class FineSamples:
+    """Every drone's primitive re-sampled on one shared grid ``t`` at ``rate_hz``."""
+
+    rate_hz: float
+    t: FloatArray
+    drones: dict[str, Samples]
+
+
+def fine_samples(plan: Plan, rate_hz: float = DEFAULT_RATE_HZ) -> FineSamples:
+    """Re-sample every drone from its waypoints, from the earliest start to the latest end.
+
+    Outside its own span a drone holds its first/last waypoint (the primitive's
+    evaluation clamps), which is where it waits before starting and stays after landing.
+    """
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"Expected rate_hz > 0, got {rate_hz}.")
+    start = min(d.waypoints.start_time_s for d in plan.drones)
+    end = max(d.waypoints.end_time_s for d in plan.drones)
+    samples = ((end - start) * rate_hz + 1) * len(plan.drones)
+    if samples > MAX_FINE_SAMPLES:
+        from stlmission.errors import InputError
+
+        raise InputError(
+            f"--rate-hz: {rate_hz:g} Hz over {end - start:g} s x {len(plan.drones)} drones is "
+            f"{samples:,.0f} samples (about {samples * BYTES_PER_FINE_SAMPLE / 1e9:,.1f} GB), "
+            f"more than the limit of {MAX_FINE_SAMPLES:,}"
+        )
+    count = max(1, math.ceil((end - start) * rate_hz - 1e-9))
+    t = start + np.arange(count + 1) / rate_hz
+    t[-1] = end  # the last sample is the end exactly, whatever the rate
+    return FineSamples(rate_hz, t, {d.name: d.waypoints.evaluate(t) for d in plan.drones})

@@ -127,7 +127,7 @@ def _try_mesh(plan: Plan, mesh: trimesh.Trimesh | None, mesh_path: str | Path | 
 
 
 def _trajectory_samples(plan: Plan, rate_hz: float) -> Any:
-    from stlmission.report import fine_samples
+    from stlmission.dynamics import fine_samples
 
     return fine_samples(plan, rate_hz)
 

@@ -207,6 +207,7 @@ def fly_plan_seeds(
     import dataclasses
     import time
 
+    from stlmission.dynamics import fine_samples
     from stlmission.fly.flat import flat_outputs
     from stlmission.fly.flight import (
         DroneFlight,
@@ -217,7 +218,6 @@ def fly_plan_seeds(
         flight_result,
     )
     from stlmission.fly.wind import wind_models
-    from stlmission.report import fine_samples
 
     started = time.perf_counter()
     check_vehicle(plan, vehicle, options.wind, options.rate_hz)

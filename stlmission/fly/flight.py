@@ -345,7 +345,7 @@ def _flown_trace(plan: Plan, flights: tuple[DroneFlight, ...]) -> Any:
 
 def check_vehicle(plan: Plan, vehicle: Vehicle, wind: WindSpec, rate_hz: float) -> None:
     """Refuse the flight if a drone's limits or plan need more than the vehicle has."""
-    from stlmission.report import fine_samples
+    from stlmission.dynamics import fine_samples
 
     fine = fine_samples(plan, rate_hz)
     for drone in plan.drones:
@@ -381,7 +381,7 @@ def fly_plan(
     InfeasibleError
         A drone's limits or plan need more thrust or tilt than the vehicle delivers.
     """
-    from stlmission.report import fine_samples
+    from stlmission.dynamics import fine_samples
 
     options = options or FlightOptions()
     started = time.perf_counter()

@@ -119,7 +119,7 @@ def scan_coverage(
     plan: Any, model: StructureModel, rate_hz: float = 100.0
 ) -> tuple[SideCoverage, ...]:
     """Measure every scan of ``plan`` on the blades of ``model`` (see the module docstring)."""
-    from stlmission.report import fine_samples
+    from stlmission.dynamics import fine_samples
 
     fine = fine_samples(plan, rate_hz)
     scene = plan.scene

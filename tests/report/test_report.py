@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from stlmission.report import Report, box_signed_distance, make_report, mesh_clearance
+from stlmission.geometry.clearance import mesh_clearance
+from stlmission.report import Report, box_signed_distance, make_report
 from tests.report.handmade import PEAK_ACCEL, V, box_mesh, handmade_plan
 
 
@@ -121,3 +122,20 @@ def test_mesh_clearance_is_exact_and_prunes() -> None:
     assert value == pytest.approx(float(brute.min()), abs=1e-12)
     assert index == 1234
     assert queries < 200
+
+
+def test_report_keeps_its_names_without_loading_trimesh() -> None:
+    """The package re-exports what the module did; trimesh loads only with the mesh check."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, stlmission.report as r\n"
+        "assert 'trimesh' not in sys.modules\n"
+        "from stlmission.dynamics import fine_samples\n"
+        "from stlmission.geometry.clearance import mesh_clearance\n"
+        "assert r.mesh_clearance is mesh_clearance and r.fine_samples is fine_samples\n"
+        "assert all(hasattr(r, name) for name in r.__all__)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr

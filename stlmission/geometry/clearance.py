@@ -1,0 +1,93 @@
+"""Exact minimum distance from many points to a mesh surface, pruned by a bounding-volume
+split of the mesh (the structure clearance of :mod:`stlmission.report`).
+
+Uses trimesh, imported inside :func:`mesh_clearance`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from stlmission.dynamics import FloatArray
+
+if TYPE_CHECKING:
+    import trimesh
+
+
+def _leaf_boxes(mesh: trimesh.Trimesh, max_leaves: int = 256) -> tuple[FloatArray, FloatArray]:
+    """Boxes of a median split of the faces: the mesh lies in their union."""
+    triangles = np.asarray(mesh.triangles, dtype=float)
+    centroids = triangles.mean(axis=1)
+    leaf_size = max(16, math.ceil(len(triangles) / max_leaves))
+    stack = [np.arange(len(triangles))]
+    los, his = [], []
+    while stack:
+        idx = stack.pop()
+        if len(idx) <= leaf_size:
+            pts = triangles[idx].reshape(-1, 3)
+            los.append(pts.min(axis=0))
+            his.append(pts.max(axis=0))
+            continue
+        c = centroids[idx]
+        axis = int(np.argmax(c.max(axis=0) - c.min(axis=0)))
+        order = idx[np.argsort(c[:, axis], kind="stable")]
+        half = len(order) // 2
+        stack.extend((order[:half], order[half:]))
+    return np.array(los), np.array(his)
+
+
+def _lower_bounds(points: FloatArray, los: FloatArray, his: FloatArray) -> FloatArray:
+    """Distance from each point to the nearest leaf box: a lower bound on mesh distance."""
+    out = np.empty(len(points))
+    chunk = max(1, 1_000_000 // max(1, len(los)))
+    for start in range(0, len(points), chunk):
+        p = points[start : start + chunk]
+        total = np.zeros((len(p), len(los)))
+        for j in range(3):  # per axis, to keep the temporaries two-dimensional
+            col = p[:, j : j + 1]
+            gap = np.maximum(np.maximum(los[:, j] - col, col - his[:, j]), 0.0)
+            total += gap * gap
+        out[start : start + chunk] = np.sqrt(total.min(axis=1))
+    return out
+
+
+def mesh_clearance(mesh: trimesh.Trimesh, points: FloatArray) -> tuple[float, int, int]:
+    """Exact minimum distance from ``points`` (n, 3) to the surface of ``mesh``.
+
+    Returns ``(distance, index of the closest point, number of mesh queries)``. Points
+    are visited by increasing lower bound and the search stops once the next bound is
+    no smaller than the best distance found, so the result is the true minimum over all
+    points while :func:`trimesh.proximity.closest_point` runs on few of them.
+    """
+    import trimesh
+
+    los, his = _leaf_boxes(mesh)
+    # Box bounds on every 8th point only; the others inherit them through the
+    # 1-Lipschitz property (lb(p) >= lb(q) - |p - q|) and get their own box bound only
+    # when the inherited one cannot rule them out.
+    stride = 8
+    owner = np.arange(len(points)) // stride
+    coarse = np.arange(0, len(points), stride)
+    coarse_bounds = _lower_bounds(points[coarse], los, his)
+    bounds = coarse_bounds[owner] - np.linalg.norm(points - points[coarse[owner]], axis=1)
+    first = int(coarse[np.argmin(coarse_bounds)])
+    _, dist0, _ = trimesh.proximity.closest_point(mesh, points[[first]])
+    best, best_index = float(dist0[0]), first
+    unsure = np.flatnonzero(bounds < best)
+    bounds[unsure] = _lower_bounds(points[unsure], los, his)
+    order = np.argsort(bounds, kind="stable")
+    queries, pos, batch = 1, 0, 64
+    while pos < len(order) and bounds[order[pos]] < best:
+        chunk = order[pos : pos + batch]
+        chunk = chunk[bounds[chunk] < best]
+        _, dist, _ = trimesh.proximity.closest_point(mesh, points[chunk])
+        queries += len(chunk)
+        k = int(np.argmin(dist))
+        if dist[k] < best:
+            best, best_index = float(dist[k]), int(chunk[k])
+        pos += batch
+        batch = min(4096, batch * 2)
+    return best, best_index, queries

@@ -1,0 +1,247 @@
+"""Clause labelling and exact evaluation: each top-level clause's robustness, worst time,
+drones and robustness profile (see :mod:`stlmission.report` for the binding-path rule).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from stlmission.dynamics import FloatArray
+from stlmission.report.results import ClauseResult, _finite_or_none
+
+if TYPE_CHECKING:
+    from stlmission.plan import Plan
+    from stlmission.stl import Formula
+
+
+@dataclass(frozen=True)
+class ClauseProfile:
+    """A clause's robustness over time, for plots.
+
+    ``values[i]`` is the robustness the clause's outermost temporal operator sees at
+    ``times[i]``: the operand of a ``G`` (its minimum is the clause's robustness) or of
+    an ``F`` (its maximum is), combined across ``&``/``|`` by min/max. NaN where the
+    clause does not look.
+    """
+
+    name: str
+    kind: str
+    drone: str | None
+    robustness: float
+    times: FloatArray
+    values: FloatArray
+
+
+@dataclass(frozen=True)
+class ClauseEvaluation:
+    """Exact robustness of the plan's formula, clause by clause, with the signals."""
+
+    robustness: float
+    clauses: tuple[ClauseResult, ...]
+    profiles: tuple[ClauseProfile, ...]
+
+
+@dataclass(frozen=True)
+class _Labelled:
+    name: str
+    kind: str
+    drone: str | None
+    formula: Formula
+
+
+def _label_clauses(plan: Plan, formula: Formula) -> tuple[list[_Labelled], list[str]]:
+    """The plan formula's top-level operands, named after the spec's clauses."""
+    from stlmission.stl import And
+
+    operands = formula.operands if isinstance(formula, And) else (formula,)
+    notes: list[str] = []
+    clauses: list[Any] = []
+    try:
+        from stlmission.spec import build_spec
+
+        clauses = list(build_spec(plan.scene).clauses)
+    except Exception as exc:  # labels are a convenience, never fatal
+        notes.append(f"clause names unavailable: {type(exc).__name__}: {exc}")
+    labelled = []
+    unmatched = 0
+    for i, op in enumerate(operands):
+        # The spec's clause at the same position is almost always the one.
+        order = ([clauses[i]] if i < len(clauses) else []) + clauses
+        match = next((c for c in order if _same(c.formula, op)), None)
+        if match is not None:
+            name, kind, drone = match.name, match.kind, match.drone
+        else:
+            unmatched += 1
+            drones = _drones_of(op)
+            name, kind, drone = f"clause_{i + 1}", "extra", drones[0] if len(drones) == 1 else None
+        labelled.append(_Labelled(name, kind, drone, op))
+    if clauses and unmatched:
+        notes.append(
+            f"{unmatched} clause(s) of the plan's formula are not in the spec rebuilt from its "
+            "scene; they are reported as 'extra'"
+        )
+    return labelled, notes
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Structural equality of formula trees, floats compared to 1e-7 relative.
+
+    The spec rebuilt from the scene stored in plan.json differs from the plan's own
+    formula in the last digits (the artefact rounds floats), so clauses are matched
+    with this tolerance rather than by exact equality.
+    """
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, float):
+        return math.isclose(a, b, rel_tol=1e-7, abs_tol=1e-9)
+    if isinstance(a, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if dataclasses.is_dataclass(a):
+        return all(_same(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+    return bool(a == b)
+
+
+def _drones_of(node: Formula) -> tuple[str, ...]:
+    from stlmission.stl import Predicate
+
+    names: dict[str, None] = {}
+    for sub in node.subformulas():
+        if isinstance(sub, Predicate):
+            names.update(dict.fromkeys(sub.drones()))
+    return tuple(names)
+
+
+def _binding_path(
+    node: Formula, index: int, signals: dict[Formula, FloatArray], dt: float
+) -> tuple[int, tuple[str, ...]]:
+    """Sample index of the worst point (see the module docstring) and its drones."""
+    from stlmission.stl import (
+        Always,
+        And,
+        Eventually,
+        Next,
+        Or,
+        Predicate,
+        interval_samples,
+    )
+
+    worst: int | None = None
+    while True:
+        if isinstance(node, And | Or):
+            values = [signals[c][index] for c in node.operands]
+            pick = int(np.argmin(values)) if isinstance(node, And) else int(np.argmax(values))
+            node = node.operands[pick]
+        elif isinstance(node, Always | Eventually):
+            a_idx, b_idx = interval_samples(node.interval, dt)
+            child = signals[node.child]
+            window = child[index + a_idx : min(index + b_idx, len(child) - 1) + 1]
+            offset = int(np.argmin(window)) if isinstance(node, Always) else int(np.argmax(window))
+            index = index + a_idx + offset
+            if worst is None:
+                worst = index
+            node = node.child
+        elif isinstance(node, Next):
+            index += 1
+            node = node.child
+        else:
+            break
+    drones = node.drones() if isinstance(node, Predicate) else _drones_of(node)
+    return (index if worst is None else worst), drones
+
+
+def _profile(node: Formula, signals: dict[Formula, FloatArray], n: int, dt: float) -> FloatArray:
+    from stlmission.stl import Always, And, Eventually, Or, interval_samples
+
+    out = np.full(n, np.nan)
+    if isinstance(node, Always | Eventually):
+        a_idx, b_idx = interval_samples(node.interval, dt)
+        child = signals[node.child]
+        hi = min(b_idx, len(child) - 1)
+        out[a_idx : hi + 1] = child[a_idx : hi + 1]
+        return out
+    if isinstance(node, And | Or):
+        parts = [_profile(c, signals, n, dt) for c in node.operands]
+        combine = np.fmin if isinstance(node, And) else np.fmax
+        result = parts[0]
+        for part in parts[1:]:
+            result = combine(result, part)
+        return result
+    signal = signals[node]
+    out[: len(signal)] = signal
+    return out
+
+
+def evaluate_clauses(
+    plan: Plan, source: str = "plan", trace: Any = None
+) -> tuple[ClauseEvaluation, list[str]]:
+    """Exact robustness of the plan's specification and of each of its top-level clauses.
+
+    The specification is rebuilt from the plan's scene
+    (:func:`stlmission.certificate.certified_spec`), never taken from the plan's
+    editable ``formula``/``regions``, which must agree with it.
+
+    On the plan's own trace, or on ``trace`` (an :class:`~stlmission.stl.Trace` of the
+    same drones, e.g. a flown one on the plan's sample grid). Returns the evaluation and
+    notes (e.g. clauses the spec does not know).
+
+    Raises
+    ------
+    ArtefactError
+        The plan's formula or regions differ from the rebuilt specification.
+    SpecError
+        The formula does not parse, names an unknown region, or its horizon exceeds
+        the plan's trajectories.
+    """
+    from stlmission.certificate import certified_spec
+    from stlmission.spec import plan_trace
+    from stlmission.stl import robustness_signals
+
+    spec = certified_spec(plan, source)
+    formula = spec.formula
+    env = spec.environment
+    trace = plan_trace(plan) if trace is None else trace
+    signals = robustness_signals(formula, trace, env)
+    labelled, notes = _label_clauses(plan, formula)
+    dt = trace.dt
+    times = trace.times()
+    results = []
+    profiles = []
+    for item in labelled:
+        rho = float(signals[item.formula][0])
+        index, drones = _binding_path(item.formula, 0, signals, dt)
+        satisfied = rho >= plan.threshold
+        results.append(
+            ClauseResult(
+                item.name,
+                item.kind,
+                item.drone,
+                drones,
+                _finite_or_none(rho),
+                satisfied,
+                float(times[index]),
+            )
+        )
+        profiles.append(
+            ClauseProfile(
+                item.name,
+                item.kind,
+                item.drone,
+                rho,
+                times,
+                _profile(item.formula, signals, trace.n_samples, dt),
+            )
+        )
+    return (
+        ClauseEvaluation(float(signals[formula][0]), tuple(results), tuple(profiles)),
+        notes,
+    )
+
+
+def clause_profiles(plan: Plan) -> tuple[ClauseProfile, ...]:
+    """Each clause's robustness over time (see :class:`ClauseProfile`)."""
+    return evaluate_clauses(plan)[0].profiles

@@ -1,0 +1,192 @@
+"""The report itself: :func:`make_report` runs the clause evaluation and the checks and
+states the verdict with its first reason.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from stlmission.dynamics import DEFAULT_RATE_HZ, fine_samples
+from stlmission.report.checks import (
+    _dynamics_checks,
+    _obstacles,
+    _separation,
+    _structure,
+    _within,
+    _workspace,
+    structure_mesh_of,
+)
+from stlmission.report.clauses import evaluate_clauses
+from stlmission.report.durations import _durations
+from stlmission.report.results import (
+    Checks,
+    ClauseResult,
+    DistanceCheck,
+    DynamicsCheck,
+    Report,
+    _finite_or_none,
+)
+
+if TYPE_CHECKING:
+    import trimesh
+
+    from stlmission.plan import Plan
+
+
+def _reason(
+    robustness: float, threshold: float, clauses: Sequence[ClauseResult], checks: Checks
+) -> str | None:
+    problems: list[str] = []
+    failing = [c for c in clauses if not c.satisfied]
+    failing.sort(key=lambda c: -math.inf if c.robustness is None else c.robustness)
+    for c in failing:
+        who = ", ".join(c.drones) or c.drone or "-"
+        rho = "-inf" if c.robustness is None else f"{c.robustness:.4g}"
+        problems.append(
+            f"clause {c.name} ({c.kind}, {who}) robustness {rho} < {threshold:g} "
+            f"at t = {c.worst_time_s:.2f} s"
+        )
+    if not problems and robustness < threshold:
+        problems.append(f"robustness {robustness:.4g} < {threshold:g}")
+    for dyn in checks.dynamics:
+        if not dyn.passed:
+            problems.append(_dynamics_reason(dyn))
+    for dist in checks.distances:
+        if not dist.passed and dist.min_m is not None:
+            who = "–".join(dist.drones)
+            against = f" to {dist.against}" if dist.against else ""
+            problems.append(
+                f"{dist.name} {who}{against} {dist.min_m:.4g} m < {dist.required_m:g} m "
+                f"at t = {dist.time_s:.2f} s"
+            )
+    if not problems:
+        return None
+    more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+    return problems[0] + more
+
+
+def _dynamics_reason(dyn: DynamicsCheck) -> str:
+    axes = "xyz"
+    for j in range(3):
+        peak = max(dyn.peak_velocity_mps[j], dyn.exact_peak_velocity_mps[j])
+        if not _within(peak, dyn.max_velocity_mps[j]):
+            return (
+                f"velocity {dyn.drone} |v_{axes[j]}| {peak:.4g} m/s > "
+                f"{dyn.max_velocity_mps[j]:g} m/s at t = {dyn.peak_velocity_time_s[j]:.2f} s"
+            )
+    for j in range(3):
+        peak = max(dyn.peak_acceleration_mps2[j], dyn.exact_peak_acceleration_mps2[j])
+        if not _within(peak, dyn.max_acceleration_mps2[j]):
+            return (
+                f"acceleration {dyn.drone} |a_{axes[j]}| {peak:.4g} m/s² > "
+                f"{dyn.max_acceleration_mps2[j]:g} m/s² at t = "
+                f"{dyn.peak_acceleration_time_s[j]:.2f} s"
+            )
+    return (
+        f"dynamics {dyn.drone}: waypoint velocities off the primitive's dynamics by "
+        f"{dyn.continuity_residual_mps:.3g} m/s"
+    )
+
+
+def make_report(
+    plan: Plan,
+    *,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    mesh: trimesh.Trimesh | None = None,
+    mesh_path: str | Path | None = None,
+    check_structure: bool = True,
+    source: str = "plan",
+) -> Report:
+    """Re-check ``plan`` independently (see the module docstring for every rule).
+
+    Parameters
+    ----------
+    plan : Plan
+        The plan to verify.
+    rate_hz : float
+        Fine re-sampling rate of the independent checks.
+    mesh : trimesh.Trimesh, optional
+        The structure mesh in world coordinates (metres); by default it is rebuilt from
+        the plan's scene, or loaded from ``mesh_path``.
+    mesh_path : path, optional
+        A mesh file (metres, world frame) to check clearance against.
+    source : str
+        The plan's file name, for error messages.
+    check_structure : bool
+        Measure the clearance to the structure mesh at all. When the mesh cannot be
+        obtained (a mesh mission's file is not found) the report fails: a certificate
+        without the clearance check would not be one.
+
+    Raises
+    ------
+    SpecError
+        The plan's formula cannot be evaluated on its trajectories.
+    GeometryError
+        ``mesh_path`` does not load, or the scene's mesh file is not found or changed.
+    """
+    clock = time.perf_counter
+    t0 = clock()
+    evaluation, notes = evaluate_clauses(plan, source)
+    t1 = clock()
+    fine = fine_samples(plan, rate_hz)
+    dynamics = _dynamics_checks(plan, fine)
+    separation = _separation(plan, fine)
+    obstacles = _obstacles(plan, fine)
+    workspace = _workspace(plan, fine)
+    t2 = clock()
+    structure: DistanceCheck | None = None
+    if check_structure:
+        if mesh is None:
+            from stlmission.errors import GeometryError
+
+            try:
+                mesh = structure_mesh_of(plan, mesh_path)
+            except GeometryError as exc:
+                if mesh_path is not None:
+                    raise
+                # No certificate without the clearance check: say what is missing.
+                raise GeometryError(
+                    f"{exc}; the structure clearance cannot be checked without it: run from "
+                    "the mission's folder or give the mesh with --mesh"
+                ) from None
+        if mesh is not None:
+            structure = _structure(plan, fine, mesh)
+    t3 = clock()
+    checks = Checks(rate_hz, len(fine.t), dynamics, separation, obstacles, structure, workspace)
+    durations = _durations(plan, fine)
+    rho = evaluation.robustness
+    satisfied = bool(rho >= plan.threshold and checks.passed)
+    reason = None if satisfied else _reason(rho, plan.threshold, evaluation.clauses, checks)
+    return Report(
+        mission=plan.scene.mission.name,
+        formula=plan.formula,
+        sample_period_s=plan.sample_period_s,
+        threshold=plan.threshold,
+        robustness=_finite_or_none(rho),
+        satisfied=satisfied,
+        reason=reason,
+        clauses=evaluation.clauses,
+        checks=checks,
+        durations=durations,
+        solver=plan.solver.to_dict(),
+        plan_claim={
+            "robustness": plan.robustness,
+            "satisfied": plan.satisfied,
+            "reason": plan.reason,
+            "mode": plan.mode,
+        },
+        notes=tuple(notes),
+        timings={
+            "robustness_s": t1 - t0,
+            "checks_s": t2 - t1,
+            "structure_s": t3 - t2,
+            "total_s": clock() - t0,
+        },
+    )
+
+
+# --------------------------------------------------------------------------- text output
