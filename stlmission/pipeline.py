@@ -6,6 +6,9 @@ chain of single commands would write (a test checks it). Each function returns t
 artefact document, validated and re-parsed as a reader will see it, and the typed result
 *read back from that document*: the next stage must see the rounded floats a separate
 command would read from disk, or ties in the MILP could break differently.
+
+:func:`run_stages` is the whole of ``stlmission run``; :func:`load_plan` and
+:func:`load_scene` read the inputs the commands take.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 from importlib import metadata
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from stlmission.artefacts import Document, make_document, make_provenance, parse_document
@@ -139,3 +143,156 @@ def report_stage(
     if mesh_path is not None:
         provenance["inputs"]["mesh"] = hashlib.sha256(read_input_bytes(mesh_path)).hexdigest()
     return result, _document("report", result.to_dict(), provenance)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_scene(path: str) -> Scene:
+    """A scene from a mission YAML (extracting its targets) or from any later artefact.
+
+    Raises
+    ------
+    ArtefactError
+        The artefact holds no scene (or is not a valid artefact).
+    """
+    from stlmission.artefacts import load_document
+    from stlmission.scene import Scene
+
+    if path != "-" and Path(path).suffix.lower() in (".yaml", ".yml"):
+        from stlmission.geometry import extract_scene
+        from stlmission.mission import load_mission
+
+        return extract_scene(load_mission(path))
+    doc = load_document(path)
+    body = doc.data if doc.kind == "targets" else doc.data.get("scene")
+    if body is None:
+        from stlmission.errors import ArtefactError
+
+        raise ArtefactError(f"{path}: a {doc.kind} artefact holds no scene")
+    return Scene.from_dict(body, path)
+
+
+def load_plan(path: str) -> tuple[Document, Plan]:
+    """The plan artefact at ``path`` (``-``: stdin) and its typed Plan.
+
+    A mesh mission's plan gets the folder where its mesh file is found
+    (:func:`with_mesh_folder`).
+
+    Raises
+    ------
+    ArtefactError
+        Not a valid plan artefact.
+    """
+    from stlmission.artefacts import load_document
+    from stlmission.errors import ArtefactError
+    from stlmission.plan import Plan
+
+    doc = load_document(path, "plan")
+    try:
+        plan = Plan.from_dict(doc.data, path)
+    except (KeyError, ValueError) as exc:
+        raise ArtefactError(f"{path}: not a usable plan: {exc}") from None
+    return doc, with_mesh_folder(plan, path)
+
+
+def with_mesh_folder(plan: Plan, path: str) -> Plan:
+    """The plan with its mesh mission's folder set: where the mesh file (recorded by its
+    sha256) is found, trying the current folder, the plan's folder and the one above."""
+    from stlmission.mission import MeshStructure
+
+    if not isinstance(plan.scene.mission.structure, MeshStructure):
+        return plan
+    from stlmission.geometry.structure import locate_mesh_folder
+
+    here = Path(path).resolve().parent if path != "-" else Path.cwd()
+    folder = locate_mesh_folder(plan.scene, [".", str(here), str(here.parent)])
+    if folder is None:
+        return plan
+    mission = dataclasses.replace(plan.scene.mission, base_dir=folder)
+    return dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, mission=mission))
+
+
+def save_document(document: Document, path: str | Path) -> None:
+    """Write a validated artefact atomically (``-``: stdout)."""
+    from stlmission.artefacts.io import write_text_atomic
+
+    write_text_atomic(dumps(document.data), path)
+
+
+# --------------------------------------------------------------------------- run
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """What ``stlmission run`` made: the plan, its report and each stage's wall time (s)."""
+
+    plan: Plan
+    report: Report
+    stage_times_s: dict[str, float]
+
+
+def run_stages(
+    mission: Mission,
+    folder: Path,
+    *,
+    exact: bool = False,
+    plots: bool = True,
+    time_limit_s: float | None = None,
+    progress: Progress | None = None,
+) -> RunResult:
+    """Every stage of ``stlmission run`` on ``mission``, writing targets.json,
+    allocation.json, plan.json, report.json (and figures/) into the existing ``folder``.
+
+    ``progress`` receives each stage's timing and summary lines and the refine progress.
+    The caller decides what an unsatisfied report means (the CLI exits 4).
+    """
+    import time
+
+    say = progress if progress is not None else (lambda line: None)
+    times: dict[str, float] = {}
+
+    def stage(name: str, started: float) -> None:
+        times[name] = time.perf_counter() - started
+        say(f"[{name}] done in {times[name]:.1f} s")
+
+    started = time.perf_counter()
+    scene, targets_doc = targets_stage(mission)
+    save_document(targets_doc, folder / "targets.json")
+    stage("targets", started)
+    say(f"  {scene.summary()}")
+    started = time.perf_counter()
+    alloc, alloc_doc = allocate_stage(scene, targets_doc, exact=exact)
+    save_document(alloc_doc, folder / "allocation.json")
+    stage("allocate", started)
+    say(f"  {alloc.summary()}")
+    started = time.perf_counter()
+    settings = None
+    if time_limit_s is not None:
+        from stlmission.refine import RefineSettings
+
+        solver = mission.solver
+        settings = RefineSettings(
+            max_iterations=solver.max_iterations,
+            smoothing=solver.smoothing,
+            time_limit_s=time_limit_s,
+        )
+    plan, plan_doc = refine_stage(alloc, alloc_doc, settings, progress=progress)
+    save_document(plan_doc, folder / "plan.json")
+    stage("refine", started)
+    started = time.perf_counter()
+    result, report_doc = report_stage(plan, plan_doc)
+    save_document(report_doc, folder / "report.json")
+    stage("report", started)
+    if plots:
+        from stlmission.plots import make_figures
+
+        started = time.perf_counter()
+        figures = folder / "figures"
+        figures.mkdir(exist_ok=True)
+        make_figures(plan, figures)
+        stage("plot", started)
+    say(f"{plan.summary()}")
+    say(f"report: {result.summary()}")
+    say(f"artefacts in {folder}/ (total {sum(times.values()):.1f} s)")
+    return RunResult(plan, result, times)

@@ -142,3 +142,39 @@ def test_mesh_file_mission_plans_like_the_parametric_one(tmp_path: Path) -> None
     assert report["satisfied"] is True
     # The clearance to the real mesh was measured, not skipped.
     assert report["checks"]["structure"]["min_m"] >= 0.2
+
+
+def test_library_run_writes_what_the_cli_run_writes(mockup_run: Path, tmp_path: Path) -> None:
+    """``pipeline.run_stages`` is the whole of ``run``: the CLI only adds options and exit codes.
+
+    In a fresh interpreter with one BLAS thread, as ``stlmission`` runs (see ``cli.main``).
+    """
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from stlmission.mission import load_mission\n"
+        "from stlmission.pipeline import load_plan, run_stages\n"
+        "lines = []\n"
+        "out = Path(sys.argv[2])\n"
+        "result = run_stages(load_mission(sys.argv[1]), out, plots=False, progress=lines.append)\n"
+        "assert result.report.satisfied and set(result.stage_times_s) == "
+        "{'targets', 'allocate', 'refine', 'report'}\n"
+        "assert lines[0].startswith('[targets] done in '), lines\n"
+        "doc, plan = load_plan(str(out / 'plan.json'))\n"
+        "assert doc.kind == 'plan' and plan.robustness == result.plan.robustness\n"
+    )
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    result = subprocess.run(
+        [sys.executable, "-c", code, str(MOCKUP), str(tmp_path)],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    assert result.returncode == 0, result.stderr
+    for name in ARTEFACTS:
+        assert without_timings(tmp_path / name) == without_timings(mockup_run / name), name
+    assert not (tmp_path / "figures").exists()

@@ -1,0 +1,46 @@
+"""The ``stlmission`` command line: a thin typer layer over the library.
+
+Each command parses its options, loads its inputs, calls one library function and writes
+its artefact. Errors are turned into one line on stderr and a documented exit code here
+and nowhere else (:func:`stlmission.errors.exit_code_for`). Heavy libraries (casadi,
+cvxpy, trimesh, matplotlib) are imported inside the commands, so ``--help`` is instant.
+
+Layout: :mod:`~stlmission.cli.base` (the app, global options, error mapping),
+:mod:`~stlmission.cli.planning` (validate, spec, targets, mesh, allocate, refine, run),
+:mod:`~stlmission.cli.checking` (report, plot, export), :mod:`~stlmission.cli.flying`
+(replan, simulate, fly). The stages themselves are in :mod:`stlmission.pipeline`.
+"""
+
+from __future__ import annotations
+
+import os
+
+from stlmission.cli.base import app, guarded, log
+
+# The command modules register their commands on ``app``; ``--help`` lists them in this
+# order.
+# isort: off
+from stlmission.cli import planning  # noqa: F401
+from stlmission.cli import checking  # noqa: F401
+from stlmission.cli import flying  # noqa: F401
+
+# isort: on
+
+__all__ = ["BLAS_THREAD_VARIABLES", "app", "guarded", "log", "main"]
+
+#: Thread-count variables of the BLAS/OpenMP runtimes numpy, scipy and IPOPT's MUMPS use.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def main() -> None:
+    """Console entry point.
+
+    Linear algebra runs on one thread unless the caller sets these variables: OpenBLAS
+    splits its work by thread count, which changes the last digits of a plan (seen
+    between 1 and 2 threads), and an artefact must be the same bytes for the same inputs
+    on any machine. Our matrices are small, so the extra threads gained little anyway.
+    The variables must be set before numpy is first imported, hence here.
+    """
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+    app()

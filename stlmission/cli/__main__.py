@@ -1,0 +1,5 @@
+"""``python -m stlmission.cli``."""
+
+from stlmission.cli import main
+
+main()

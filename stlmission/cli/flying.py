@@ -1,0 +1,177 @@
+"""Commands that fly a plan: replan after an event, simulate in closed loop, fly on rotorpy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from stlmission.cli.base import (
+    InputPath,
+    OutputPath,
+    _Options,
+    _save,
+    app,
+    guarded,
+    log,
+)
+
+# -- command: replan / simulate
+
+
+@app.command()
+@guarded
+def replan(
+    plan: InputPath,
+    event: Annotated[str, typer.Option("--event", help="Event YAML file (see docs).")],
+    output: OutputPath,
+) -> None:
+    """Continue a plan after an event: re-allocate the unfinished tasks among the drones
+    still flying, from their current states, and re-optimise the time left.
+
+    Exit 4 (plan still written) when some tasks cannot be done any more or the new plan
+    misses the threshold. Example: stlmission replan plan.json --event e.yaml -o plan2.json
+    """
+    from stlmission.errors import UnsatisfiedError
+    from stlmission.pipeline import load_plan
+    from stlmission.replan import load_event, replan_stage
+
+    doc, loaded = load_plan(plan)
+    parsed = load_event(event)
+    progress = log if _Options.verbosity >= 2 else None
+    result, new_doc = replan_stage(doc, loaded, parsed, progress=progress, source=event)
+    _save(new_doc, output)
+    log(result.summary())
+    if result.info.get("warning"):
+        log(result.info["warning"]["message"])
+    if result.impossible:
+        raise UnsatisfiedError(
+            "the remaining mission cannot be satisfied: cannot be done: "
+            + "; ".join(f"{k} ({v})" for k, v in result.impossible.items())
+            + f"; plan for the rest written to {output}"
+        )
+    if not result.plan.satisfied:
+        raise UnsatisfiedError(result.plan.reason or "the new plan does not satisfy its spec")
+
+
+@app.command()
+@guarded
+def simulate(
+    plan: InputPath,
+    output: OutputPath,
+    events: Annotated[
+        str | None, typer.Option("--events", help="Scenario YAML: disturbances, events, triggers.")
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option("--seed", help="Seed of the wind gusts (default: scenario's).")
+    ] = None,
+    no_replan: Annotated[
+        bool, typer.Option("--no-replan", help="Record triggers but never replan (baseline).")
+    ] = False,
+) -> None:
+    """Fly a plan on a disturbed closed-loop model, monitor its robustness online and
+    replan on triggers. Exit 4 when the flown trace violates the spec (artefact still
+    written). Example: stlmission simulate plan.json --events scenarios/x.yaml -o sim.json
+    """
+    from stlmission.errors import InputError, UnsatisfiedError
+    from stlmission.pipeline import load_plan
+    from stlmission.simulate import Scenario, load_scenario, simulate_stage
+
+    if seed is not None and seed < 0:
+        raise InputError(f"--seed: expected an integer >= 0, got {seed}")
+    doc, loaded = load_plan(plan)
+    scenario = load_scenario(events) if events is not None else Scenario(name="nominal")
+    result, sim_doc = simulate_stage(
+        doc,
+        loaded,
+        scenario,
+        seed=seed,
+        replanning=not no_replan,
+        progress=log if _Options.verbosity >= 2 else None,
+        source=events or "<scenario>",
+        warn=log,
+    )
+    _save(sim_doc, output)
+    log(result.summary())
+    if not result.satisfied:
+        raise UnsatisfiedError(
+            f"the flown trace violates the specification (robustness "
+            f"{result.final_robustness:.4g}); see {output}"
+        )
+
+
+# -- command: fly (the plan on a rotorpy multirotor model)
+
+
+@app.command()
+@guarded
+def fly(
+    plan: InputPath,
+    output: OutputPath,
+    vehicle: Annotated[
+        str,
+        typer.Option(
+            "--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."
+        ),
+    ] = "crazyflie",
+    wind: Annotated[
+        str,
+        typer.Option(
+            "--wind", help="none, constant:VX,VY,VZ or dryden:MEAN,INTENSITY[,HEADING_DEG] (m/s)."
+        ),
+    ] = "none",
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the wind gusts.")] = 0,
+    rate_hz: Annotated[
+        float, typer.Option("--rate-hz", help="Control, simulation and sample rate (Hz).")
+    ] = 100.0,
+    integrator: Annotated[
+        str, typer.Option("--integrator", help="rk4 (fixed step) or rk45 (rotorpy's own step).")
+    ] = "rk4",
+    plots: Annotated[
+        str | None,
+        typer.Option("--plots", help="Folder for figures: planned vs flown, error, robustness."),
+    ] = None,
+) -> None:
+    """Fly every drone of a plan on rotorpy's quadrotor model with its SE(3) controller,
+    in wind, and evaluate the exact robustness of the plan's formula on the flown
+    trajectory. Needs the fly extra (pip install '.[fly]').
+
+    Exit 3 when a drone's limits need more thrust or tilt than the vehicle has, 4 when
+    the flown trajectory violates the spec (artefact still written).
+    Example: stlmission fly plan.json --wind dryden:2,0.5 --seed 1 -o flight.json
+    """
+    from stlmission.errors import InputError, UnsatisfiedError
+    from stlmission.fly import require_rotorpy
+    from stlmission.pipeline import load_plan
+
+    require_rotorpy()
+    from stlmission.fly.flight import INTEGRATORS, FlightOptions, fly_stage
+    from stlmission.fly.vehicle import load_vehicle
+    from stlmission.fly.wind import parse_wind
+
+    if seed < 0:
+        raise InputError(f"--seed: expected an integer >= 0, got {seed}")
+    if not 10.0 <= rate_hz <= 2000.0:
+        raise InputError(f"--rate-hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
+    if integrator not in INTEGRATORS:
+        raise InputError(
+            f"--integrator: expected one of {', '.join(INTEGRATORS)}, got {integrator!r}"
+        )
+    options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator)
+    chosen = load_vehicle(vehicle)
+    doc, loaded = load_plan(plan)
+    progress = log if _Options.verbosity >= 2 else None
+    result, flight_doc = fly_stage(doc, loaded, chosen, options, progress)
+    _save(flight_doc, output)
+    log(result.summary())
+    if plots is not None:
+        from stlmission.fly.plots import make_flight_figures
+
+        for path in make_flight_figures(loaded, result, Path(plots)):
+            log(f"wrote {path}")
+    if not result.satisfied:
+        raise UnsatisfiedError(
+            f"the flown trajectory violates the specification (robustness "
+            f"{result.flown_robustness:.4g}); see {output}"
+        )
