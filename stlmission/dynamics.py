@@ -150,9 +150,7 @@ class Waypoints:
 
     def sample(self, period_s: float) -> Samples:
         """Samples every ``period_s`` from start to end, both included."""
-        count = round((self.end_time_s - self.start_time_s) / period_s)
-        times: FloatArray = self.start_time_s + period_s * np.arange(count + 1, dtype=float)
-        return self.evaluate(times)
+        return self.evaluate(period_times(self.start_time_s, self.end_time_s, period_s))
 
     def peak_abs_acceleration(self) -> FloatArray:
         """Exact per-axis peak |a| over the whole trajectory, shape (3,)."""
@@ -250,6 +248,97 @@ def leg_time_s(start: FloatArray, end: FloatArray, limits: Limits) -> float:
     return trapezoid_time_s(distance, v, a)
 
 
+# --------------------------------------------------------------------------- time grids
+#
+# Every uniform time grid a trajectory is sampled on is built here: the plan's trace
+# grid (period_times, Grid.times), the re-sampling of the checks and plots
+# (rate_times, through the end) and the export's (rate_times, on the rate's grid).
+
+
+def period_times(start_s: float, end_s: float, period_s: float) -> FloatArray:
+    """``start + i·period`` for ``i = 0 .. round((end − start) / period)``: both ends
+    included when the span is a multiple of the period (the plan's trace grid)."""
+    count = round((end_s - start_s) / period_s)
+    times: FloatArray = start_s + period_s * np.arange(count + 1, dtype=float)
+    return times
+
+
+def rate_times(start_s: float, end_s: float, rate_hz: float, *, through_end: bool) -> FloatArray:
+    """``start + i / rate`` (``i / rate``, not a running sum: no drift over long missions).
+
+    ``through_end``: at least two samples, enough to reach ``end_s``, the last one moved
+    to ``end_s`` exactly whatever the rate (the re-sampling of the checks). Otherwise
+    ``i = 0 .. floor((end − start)·rate)``: the grid is the rate's, and the end time is
+    included only if it falls on it (to 1e-9 of a period, so float noise does not drop
+    it; the export's grid).
+    """
+    if through_end:
+        count = max(1, math.ceil((end_s - start_s) * rate_hz - 1e-9))
+        t: FloatArray = start_s + np.arange(count + 1) / rate_hz
+        t[-1] = end_s
+        return t
+    count = math.floor((end_s - start_s) * rate_hz + 1e-9) + 1
+    times: FloatArray = start_s + np.arange(count, dtype=float) / rate_hz
+    return times
+
+
+@dataclass(frozen=True)
+class Grid:
+    """``per_segment`` samples per segment of ``segment_time_s``: a trajectory's sample
+    grid, ``period_s = segment_time_s / per_segment`` apart, on the waypoints.
+
+    Raises
+    ------
+    ValueError
+        ``segment_time_s`` not a finite number > 0, or ``per_segment`` not an int >= 1.
+    """
+
+    segment_time_s: float
+    per_segment: int
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.segment_time_s) and self.segment_time_s > 0):
+            raise ValueError(f"Expected segment_time_s > 0, got {self.segment_time_s}.")
+        if isinstance(self.per_segment, bool) or not isinstance(self.per_segment, int | np.integer):
+            raise ValueError(f"Expected an integer per_segment, got {self.per_segment!r}.")
+        if self.per_segment < 1:
+            raise ValueError(f"Expected per_segment >= 1, got {self.per_segment}.")
+
+    @classmethod
+    def of_period(cls, segment_time_s: float, period_s: float) -> Grid:
+        """The grid of a sample period that divides the segment time (to 1e-9).
+
+        Raises
+        ------
+        ValueError
+            ``period_s`` not > 0, or ``segment_time_s`` not a multiple of it.
+        """
+        if not (math.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"Expected period_s > 0, got {period_s}.")
+        ratio = segment_time_s / period_s
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(
+                f"Expected segment_time_s = {segment_time_s:g} s to be a multiple of "
+                f"period_s = {period_s:g} s."
+            )
+        return cls(segment_time_s, round(ratio))
+
+    @property
+    def period_s(self) -> float:
+        """Time between samples (s)."""
+        return self.segment_time_s / self.per_segment
+
+    @property
+    def rate_hz(self) -> float:
+        """Samples per second."""
+        return 1.0 / self.period_s
+
+    def times(self, start_s: float, segments: int) -> FloatArray:
+        """The ``segments · per_segment + 1`` sample times of ``segments`` segments from
+        ``start_s``, both ends included."""
+        return period_times(start_s, start_s + segments * self.segment_time_s, self.period_s)
+
+
 # --------------------------------------------------------------------------- fine samples
 
 
@@ -281,7 +370,5 @@ def fine_samples(plan: Plan, rate_hz: float = DEFAULT_RATE_HZ) -> FineSamples:
             f"{samples:,.0f} samples (about {samples * BYTES_PER_FINE_SAMPLE / 1e9:,.1f} GB), "
             f"more than the limit of {MAX_FINE_SAMPLES:,}"
         )
-    count = max(1, math.ceil((end - start) * rate_hz - 1e-9))
-    t = start + np.arange(count + 1) / rate_hz
-    t[-1] = end  # the last sample is the end exactly, whatever the rate
+    t = rate_times(start, end, rate_hz, through_end=True)
     return FineSamples(rate_hz, t, {d.name: d.waypoints.evaluate(t) for d in plan.drones})

@@ -12,9 +12,12 @@ from hypothesis.extra.numpy import arrays
 
 from stlmission.dynamics import (
     ACCEL_DELTA_FACTOR,
+    Grid,
     Limits,
     Waypoints,
     leg_time_s,
+    period_times,
+    rate_times,
     rest_to_rest_time_s,
     shape_coefficients,
     velocities_from_positions,
@@ -100,3 +103,60 @@ def test_waypoints_validate_themselves() -> None:
         Waypoints(1.0, 0.0, np.zeros((2, 3)), np.zeros((3, 3)))
     with pytest.raises(ValueError, match="finite"):
         Waypoints(1.0, 0.0, np.full((2, 3), np.nan), np.zeros((2, 3)))
+
+
+def test_grid_validates_itself() -> None:
+    for bad in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(ValueError, match=r"^Expected segment_time_s > 0"):
+            Grid(bad, 4)
+    for count in (0, -2):
+        with pytest.raises(ValueError, match=r"^Expected per_segment >= 1"):
+            Grid(1.0, count)
+    for wrong in (2.0, True, "4"):
+        with pytest.raises(ValueError, match=r"^Expected an integer per_segment"):
+            Grid(1.0, wrong)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"^Expected segment_time_s = 1 s to be a multiple"):
+        Grid.of_period(1.0, 0.3)
+    with pytest.raises(ValueError, match=r"^Expected period_s > 0"):
+        Grid.of_period(1.0, 0.0)
+
+
+def test_grid_of_a_period_has_its_samples_per_segment() -> None:
+    grid = Grid.of_period(1.5, 0.25)
+    assert grid == Grid(1.5, 6)
+    assert grid.period_s == 0.25 and grid.rate_hz == 4.0
+    times = grid.times(2.0, 3)
+    assert times.shape == (3 * 6 + 1,)
+    assert times[0] == 2.0 and times[-1] == 2.0 + 3 * 1.5
+    np.testing.assert_allclose(np.diff(times), 0.25, rtol=0, atol=1e-12)
+
+
+def test_waypoints_sample_on_the_grid_of_their_period() -> None:
+    w = random_trajectory(np.random.default_rng(3), segments=5, T=0.8)
+    grid = Grid(0.8, 4)
+    samples = w.sample(grid.period_s)
+    np.testing.assert_array_equal(samples.t, grid.times(w.start_time_s, w.segments))
+    np.testing.assert_array_equal(samples.p, w.evaluate(samples.t).p)
+    np.testing.assert_array_equal(samples.t, period_times(0.0, w.end_time_s, grid.period_s))
+
+
+@given(
+    start=st.floats(-100, 100, allow_nan=False),
+    span=st.floats(0, 500, allow_nan=False),
+    rate=st.floats(0.5, 1000, allow_nan=False),
+)
+@settings(max_examples=200, deadline=None)
+def test_rate_times_through_the_end_or_on_the_rate_grid(
+    start: float, span: float, rate: float
+) -> None:
+    end = start + span
+    covering = rate_times(start, end, rate, through_end=True)
+    assert covering.size >= 2 and covering[0] == start and covering[-1] == end
+    assert np.all(np.diff(covering[:-1]) > 0)
+    # Every step but the last is one period; the last is at most one.
+    assert np.all(np.diff(covering) <= 1 / rate * (1 + 1e-9) + 1e-9)
+    on_grid = rate_times(start, end, rate, through_end=False)
+    assert on_grid[0] == start
+    np.testing.assert_array_equal(on_grid, start + np.arange(on_grid.size) / rate)
+    assert on_grid[-1] <= end + 1e-9 / rate + 1e-9 * abs(end)
+    assert on_grid[-1] + 1 / rate > end + 1e-9 / rate

@@ -11,7 +11,7 @@ from typing import Literal
 import numpy as np
 
 from stlmission import __version__
-from stlmission.dynamics import FloatArray
+from stlmission.dynamics import FloatArray, rate_times
 from stlmission.errors import InputError
 from stlmission.export.geodesy import GeodeticOrigin, enu_to_ned, local_to_enu
 from stlmission.plan import DronePlan
@@ -47,11 +47,10 @@ def sample_times(start_s: float, end_s: float, rate_hz: float) -> FloatArray:
     """``start + i / rate`` for ``i = 0 .. floor((end - start) * rate)``.
 
     The grid is the rate's, from the trajectory start; the end time is included only if
-    it falls on the grid (to 1e-9 of a period, so float noise does not drop it).
+    it falls on the grid (to 1e-9 of a period, so float noise does not drop it):
+    :func:`stlmission.dynamics.rate_times`.
     """
-    count = math.floor((end_s - start_s) * rate_hz + 1e-9) + 1
-    # i / rate, not a running sum: no drift over long missions.
-    return start_s + np.arange(count, dtype=float) / rate_hz
+    return rate_times(start_s, end_s, rate_hz, through_end=False)
 
 
 def sample_trajectory(

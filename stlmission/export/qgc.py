@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.dynamics import FloatArray
+from stlmission.dynamics import FloatArray, Grid
 from stlmission.errors import InputError
 from stlmission.export.csv import sample_times
 from stlmission.export.geodesy import GeodeticOrigin, local_to_plan_coordinates
@@ -87,9 +87,13 @@ def simplify_path(points: FloatArray, tolerance_m: float) -> list[int]:
     return sorted(keep)
 
 
-def _dense_step(drone: DronePlan) -> float:
-    # 20 samples per segment: the primitive is a quintic, well resolved at this density.
-    return drone.waypoints.segment_time_s / 20.0
+#: Samples per segment of the dense path the decimation simplifies: the primitive is a
+#: quintic, well resolved at this density.
+DENSE_PER_SEGMENT = 20
+
+
+def _dense_grid(drone: DronePlan) -> Grid:
+    return Grid(drone.waypoints.segment_time_s, DENSE_PER_SEGMENT)
 
 
 def decimate(plan: Plan, drone_name: str, tolerance_m: float = 0.1) -> tuple[ExportWaypoint, ...]:
@@ -145,7 +149,7 @@ def decimate(plan: Plan, drone_name: str, tolerance_m: float = 0.1) -> tuple[Exp
             b = key(w.end_s, f"pylon_end:{w.task}")
             pylon_spans.add((a, b))
         else:
-            ts = sample_times(max(w.start_s, t0), min(w.end_s, t1), 1.0 / _dense_step(drone))
+            ts = sample_times(max(w.start_s, t0), min(w.end_s, t1), _dense_grid(drone).rate_hz)
             pts = wp.evaluate(ts).p
             length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
             duration = min(w.end_s, t1) - max(w.start_s, t0)
@@ -178,7 +182,7 @@ def decimate(plan: Plan, drone_name: str, tolerance_m: float = 0.1) -> tuple[Exp
         nxt = times[i + 1]
         if (t, nxt) in pylon_spans:
             continue
-        ts = np.linspace(t, nxt, max(2, math.ceil((nxt - t) / _dense_step(drone)) + 1))
+        ts = np.linspace(t, nxt, max(2, math.ceil((nxt - t) / _dense_grid(drone).period_s) + 1))
         pts = wp.evaluate(ts).p
         for k in simplify_path(pts, tolerance_m)[1:-1]:
             emit(float(ts[k]), ("transit",))
@@ -293,7 +297,7 @@ def qgc_plan(
     z_home = float(start[2]) if options.home_z_m is None else options.home_z_m
     points = decimate(plan, drone_name, options.tolerance_m)
 
-    dense = wp.evaluate(sample_times(wp.start_time_s, wp.end_time_s, 1.0 / _dense_step(drone)))
+    dense = wp.evaluate(sample_times(wp.start_time_s, wp.end_time_s, _dense_grid(drone).rate_hz))
     hover_speed = max(0.1, math.ceil(float(np.max(np.linalg.norm(dense.v, axis=1))) * 100) / 100)
 
     positions = np.array([w.position_m for w in points])
