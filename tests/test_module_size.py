@@ -19,11 +19,8 @@ MAX_FUNCTION_LINES = 120
 
 #: Modules exempt from both limits (path relative to the repository), with the reason.
 ALLOWED_MODULES: dict[str, str] = {
-    "stlmission/report.py": "being split in session 3",
     "stlmission/replan.py": "being split in session 3",
     "stlmission/refine.py": "being split in session 3",
-    "stlmission/export.py": "being split in session 3",
-    "stlmission/cli.py": "being split in session 3",
     "stlmission/simulate/closed_loop.py": "being split in session 3",
 }
 #: Functions exempt from the function limit (``path::Qualified.name``), with the reason.
