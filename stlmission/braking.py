@@ -50,6 +50,17 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 
 
+#: Speeds below this (m/s) are taken as zero: a measured velocity of 1e-300 is noise,
+#: and dividing such subnormal numbers by each other loses the acceleration's value.
+REST_SPEED_MPS = 1e-12
+
+
+def _at_rest_below_noise(velocity: FloatArray) -> FloatArray:
+    v = np.asarray(velocity, dtype=float).copy()
+    v[np.abs(v) < REST_SPEED_MPS] = 0.0
+    return v
+
+
 @dataclass(frozen=True, eq=False)
 class BrakeReference:
     """Braking from ``(position, velocity)`` at ``start_s``, each axis ``j`` stopping
@@ -73,7 +84,7 @@ class BrakeReference:
         from stlmission.dynamics import VELOCITY_STEP_FACTOR
 
         p = np.asarray(position, dtype=float).copy()
-        v = np.asarray(velocity, dtype=float).copy()
+        v = _at_rest_below_noise(velocity)
         stop = float(np.max(np.abs(v) / (VELOCITY_STEP_FACTOR * np.asarray(max_accel))))
         return cls(start_s, p, v, np.full(3, stop), "straight")
 
@@ -83,7 +94,7 @@ class BrakeReference:
     ) -> BrakeReference:
         """Every axis at its full limit :math:`a_{max,j}` until it stops (response 2)."""
         p = np.asarray(position, dtype=float).copy()
-        v = np.asarray(velocity, dtype=float).copy()
+        v = _at_rest_below_noise(velocity)
         return cls(start_s, p, v, np.abs(v) / np.asarray(max_accel, dtype=float), "full limit")
 
     @property

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from stlmission.artefacts.documents import SCHEMA_VERSIONS
@@ -47,6 +47,8 @@ def _check_corpus_run(result: SimulationResult, zeta: float) -> None:
     a=st.lists(st.floats(0.2, 2.0), min_size=3, max_size=3),
     full=st.booleans(),
 )
+# A subnormal speed once made -v / stop lose the acceleration's value (found by hypothesis).
+@example(v=[0.0, 0.0, 5e-324], a=[1.0, 1.0, 0.5], full=False)
 def test_braking_stays_within_the_limits_and_stops(
     v: list[float], a: list[float], full: bool
 ) -> None:
