@@ -19,7 +19,6 @@ MAX_FUNCTION_LINES = 120
 
 #: Modules exempt from both limits (path relative to the repository), with the reason.
 ALLOWED_MODULES: dict[str, str] = {
-    "stlmission/replan.py": "being split in session 3",
     "stlmission/refine.py": "being split in session 3",
     "stlmission/simulate/closed_loop.py": "being split in session 3",
 }
