@@ -86,10 +86,12 @@ class UnsatisfiedError(StlMissionError):
 
 
 class EnvironmentFailure(StlMissionError):
-    """A file could not be read or written for a reason outside the input itself.
+    """The machine, not the input, stops the command.
 
-    Permission denied, a read-only filesystem, a full disk, a reader that closed its
-    pipe: the input may be fine, the machine is not.
+    A file that cannot be read or written for a reason outside the input itself
+    (permission denied, a read-only filesystem, a full disk, a reader that closed its
+    pipe), or an optional extra that is not installed (rotorpy for ``fly`` and
+    ``simulate --plant rotorpy``): the input may be fine, the machine is not.
     """
 
     exit_code = EXIT_ENVIRONMENT

@@ -14,14 +14,18 @@ functions that need it; :func:`require_rotorpy` says how to install it.
 
 from __future__ import annotations
 
-from stlmission.errors import InputError
+from stlmission.errors import EnvironmentFailure
 
 INSTALL_HINT = "rotorpy is not installed; install the fly extra: pip install '.[fly]'"
 
 
 def require_rotorpy() -> None:
-    """Raise :class:`~stlmission.errors.InputError` (exit 2) when rotorpy is missing."""
+    """Raise :class:`~stlmission.errors.EnvironmentFailure` (exit 5) when rotorpy is missing.
+
+    The plan and the options may be fine; what is missing is an optional extra of this
+    installation, which is the environment's concern, not the input's.
+    """
     import importlib.util
 
     if importlib.util.find_spec("rotorpy") is None:
-        raise InputError(INSTALL_HINT)
+        raise EnvironmentFailure(INSTALL_HINT)

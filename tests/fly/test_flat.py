@@ -164,7 +164,7 @@ def test_vehicle_files_load_and_bad_ones_say_what_is_wrong(tmp_path: Path) -> No
         load_vehicle("jumbo")
 
 
-def test_without_rotorpy_fly_says_how_to_install_it_and_exits_2(tmp_path: Path) -> None:
+def test_without_rotorpy_fly_says_how_to_install_it_and_exits_5(tmp_path: Path) -> None:
     import subprocess
     import sys
 
@@ -183,7 +183,7 @@ def test_without_rotorpy_fly_says_how_to_install_it_and_exits_2(tmp_path: Path) 
         "main()\n"
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
-    assert run.returncode == 2
+    assert run.returncode == 5
     assert "pip install '.[fly]'" in run.stderr and "Traceback" not in run.stderr
 
 

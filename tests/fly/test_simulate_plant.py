@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.errors import InputError
+from stlmission.errors import EnvironmentFailure, InputError
 from stlmission.simulate import Scenario, Wind, simulate
 from stlmission.simulate.plant import plant_options
 from tests.report.handmade import handmade_plan
@@ -130,12 +130,12 @@ def test_without_rotorpy_the_rotorpy_plant_says_how_to_install_it(
         "find_spec",
         lambda name, *a: None if name.split(".")[0] == "rotorpy" else real(name, *a),
     )
-    with pytest.raises(InputError, match=r"pip install '\.\[fly\]'") as caught:
+    with pytest.raises(EnvironmentFailure, match=r"pip install '\.\[fly\]'") as caught:
         plant_options("rotorpy", None, None, None)
-    assert caught.value.exit_code == 2  # the same as ``fly``
+    assert caught.value.exit_code == 5  # the same as ``fly``
 
 
-def test_without_rotorpy_simulate_says_how_to_install_it_and_exits_2(tmp_path: Path) -> None:
+def test_without_rotorpy_simulate_says_how_to_install_it_and_exits_5(tmp_path: Path) -> None:
     import subprocess
     import sys
 
@@ -153,6 +153,6 @@ def test_without_rotorpy_simulate_says_how_to_install_it_and_exits_2(tmp_path: P
     run = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=False, cwd=tmp_path
     )
-    assert run.returncode == 2
+    assert run.returncode == 5
     assert "pip install '.[fly]'" in run.stderr and "Traceback" not in run.stderr
     assert not (tmp_path / "x.json").exists()
