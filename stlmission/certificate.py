@@ -2,11 +2,16 @@
 
 A plan carries its formula as text and its regions as boxes, for other tools to read;
 both are editable, so the certificate (``stlmission report``) never trusts them. It
-rebuilds the specification by calling :func:`stlmission.spec.build_spec` on the scene
+rebuilds the specification with :func:`stlmission.spec.plan_spec` from the scene
 embedded in the plan (itself checked against the hash in the plan's provenance when the
-document is read) and refuses a plan whose formula, regions, limits, threshold or sample
-period differ from what the mission says: that plan was edited, or made by another
-version of the spec builder, and a certificate of it would certify something else.
+document is read), its windows and its clause labels: the allocation fixed into the
+mission spec (:func:`stlmission.spec.fixed_spec`), or the mission spec itself for plans
+before schema 1.5. Windows and returns need no trust: any windows inside the tasks' ◇
+intervals and any return (clipped to :math:`T_N - T_{hold}`) give clauses that imply
+the mission's own. It refuses a plan whose formula, clause labels, regions, limits,
+threshold or sample period differ from what it rebuilt: that plan was edited, or made
+by another version of the spec builder, and a certificate of it would certify
+something else.
 
 A mismatch is an :class:`~stlmission.errors.ArtefactError`, exit 2 (bad input), not
 exit 4: exit 4 says "this mission's plan misses its spec", a statement about the
@@ -16,7 +21,7 @@ mission that a tampered file does not support.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from stlmission.errors import ArtefactError
 
@@ -36,19 +41,24 @@ def certified_spec(plan: Plan, source: str = "plan") -> MissionSpec:
         The plan's formula, regions, drone limits, threshold or sample period are not
         those of its embedded mission (the message names the first difference).
     """
-    from stlmission.spec import build_spec
+    from stlmission.errors import SpecError
+    from stlmission.spec import plan_spec
     from stlmission.stl import And, parse
 
     mission = plan.scene.mission
 
-    def fail(field: str, detail: str) -> None:
+    def fail(field: str, detail: str) -> NoReturn:
         raise ArtefactError(
             f"{source}: $.{field}: {detail}, unlike the plan's own mission and scene "
             "(the file was edited, or made by another version): re-run refine"
         )
 
-    start = min((d.waypoints.start_time_s for d in plan.drones), default=0.0)
-    spec = build_spec(plan.scene, start)
+    try:  # the allocation-fixed spec (plans >= 1.5), see plan_spec
+        spec = plan_spec(plan)
+    except SpecError as exc:
+        fail("windows", str(exc))
+    if plan.clauses and not same_tree(plan.clauses, spec.labels()):
+        fail("clauses", "names, kinds or drones differ from the spec's clauses")
     claimed = parse(plan.formula, source=f"{source} $.formula")
     operands = claimed.operands if isinstance(claimed, And) else (claimed,)
     for clause in spec.clauses:

@@ -19,6 +19,7 @@ from typing import Any
 
 from stlmission.dynamics import Limits, Waypoints
 from stlmission.scene import Scene
+from stlmission.spec import ClauseLabel
 
 
 @dataclass(frozen=True)
@@ -115,6 +116,11 @@ class Plan:
     ``formula``, evaluated on samples every ``sample_period_s``; ``satisfied`` is
     ``robustness >= threshold`` and a converged solver. ``initial_robustness`` is the
     same measure for the allocation's initial guess, for comparison.
+
+    ``clauses`` names the formula's top-level operands in order (name, kind, drone and,
+    for a home clause, the time from which the drone stays home; see
+    :func:`stlmission.spec.fixed_spec`). Plans before schema 1.5 have none: their
+    formula is the mission spec of :func:`stlmission.spec.build_spec`.
     """
 
     scene: Scene
@@ -132,6 +138,7 @@ class Plan:
     solver: SolverStats
     reason: str | None = None
     timings: dict[str, float] = field(default_factory=dict, compare=False)
+    clauses: tuple[ClauseLabel, ...] = ()
 
     def drone(self, name: str) -> DronePlan:
         for d in self.drones:
@@ -164,6 +171,7 @@ class Plan:
             "solver": self.solver.to_dict(),
             "reason": self.reason,
             "timings": self.timings,
+            "clauses": [c.to_dict() for c in self.clauses],
         }
 
     @classmethod
@@ -184,4 +192,5 @@ class Plan:
             solver=SolverStats.from_dict(d["solver"]),
             reason=d["reason"],
             timings=d.get("timings", {}),
+            clauses=tuple(ClauseLabel.from_dict(c) for c in d.get("clauses", ())),
         )

@@ -59,6 +59,7 @@ from stlmission.scene import Scene
 from stlmission.spec import (
     build_spec,
     evaluate_clauses,
+    fixed_spec,
     scan_body,
     scan_ends,
     trace_of,
@@ -730,7 +731,7 @@ def refine(
     started = time.perf_counter()
     scene = problem.scene
     mission = scene.mission
-    spec = build_spec(scene, problem.start_time_s)
+    spec = fixed_spec(scene, problem.windows, problem.home_from_s, problem.start_time_s)
     dt = mission.solver.sample_period_s
     guesses = dict(problem.guesses)
     initial = _certify(spec, guesses, dt)
@@ -826,6 +827,7 @@ def refine(
         solver=solver_stats,
         reason=None if satisfied else reason,
         timings={"build_s": build_s, "total_s": time.perf_counter() - started},
+        clauses=spec.labels(),
     )
 
 

@@ -44,6 +44,19 @@ The home clause differs from the seed's
 t = 1 s (which a drone starting at rest usually is) to stay home for good. We require
 instead that every drone is back home for the final ``tasks.home_hold_s`` seconds.
 
+Once an allocation is fixed (:func:`fixed_spec`), each ◇/∨ over drones and start times
+collapses to the allocated drone and window, and the home clause becomes "once home,
+stay home": from the drone's scheduled return :math:`t^{ret}_d` (or
+:math:`T_N-T_{hold}` if earlier) to :math:`T_N` it stays in its home box,
+
+.. math::
+
+    \square_{[\min(t^{ret}_d,\,T_N-T_{hold}),\,T_N]} \mathrm{in\_box}(d, \mathrm{hm}_d),
+
+a clause that implies the mission's own. The fixed spec implies the mission spec
+clause by clause, so a plan certified on it satisfies the mission; it is what refine
+optimises and certifies, what plan.json carries, and what the report checks.
+
 User clauses (``extra_clauses`` in the mission) are parsed and conjoined; task weights
 (``weights``) become the weights of the top-level conjunction (weighted STL), every
 other clause weighing 1.
@@ -51,8 +64,12 @@ other clause weighing 1.
 
 from __future__ import annotations
 
+import dataclasses
+import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Any, Literal
+from enum import StrEnum
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -81,8 +98,36 @@ from stlmission.stl import (
 )
 from stlmission.stl.formula import SignalVar
 
-ClauseKind = Literal["workspace", "obstacles", "separation", "pylon", "scan", "home", "extra"]
+if TYPE_CHECKING:
+    from stlmission.plan import TaskWindow
+
 WORKSPACE = "workspace"
+
+
+class ClauseKind(StrEnum):
+    """What a top-level clause of the mission formula is about.
+
+    A :class:`~enum.StrEnum`: a member equals its value (``ClauseKind.HOME == "home"``),
+    which is what plan.json and report.json store.
+    """
+
+    WORKSPACE = "workspace"
+    OBSTACLES = "obstacles"
+    SEPARATION = "separation"
+    PYLON = "pylon"
+    SCAN = "scan"
+    HOME = "home"
+    EXTRA = "extra"
+
+    @property
+    def is_task(self) -> bool:
+        """A task clause (pylon visit or blade scan), which the allocation fixes."""
+        return self in (ClauseKind.PYLON, ClauseKind.SCAN)
+
+    @property
+    def is_safety(self) -> bool:
+        """A clause that must hold over the whole horizon (workspace, obstacles, separation)."""
+        return self in (ClauseKind.WORKSPACE, ClauseKind.OBSTACLES, ClauseKind.SEPARATION)
 
 
 @dataclass(frozen=True)
@@ -90,7 +135,9 @@ class Clause:
     """One named top-level clause of the mission formula.
 
     ``drone`` is the drone the clause is about (``None`` for task clauses, which any
-    drone may fulfil, and for user clauses); ``drones`` all drones it reads.
+    drone may fulfil, and for user clauses; the allocated drone once the allocation is
+    fixed). ``from_s`` is set on the home clauses of a :func:`fixed_spec`: the mission
+    time from which the drone must stay home.
     """
 
     name: str
@@ -98,6 +145,34 @@ class Clause:
     drone: str | None
     formula: Formula
     weight: float = 1.0
+    from_s: float | None = None
+
+    def label(self) -> ClauseLabel:
+        """What plan.json stores of the clause beside the formula."""
+        return ClauseLabel(self.name, self.kind, self.drone, self.from_s)
+
+
+@dataclass(frozen=True)
+class ClauseLabel:
+    """A clause's name, kind and drone as stored in plan.json (``clauses``), in the order
+    of the formula's top-level operands; ``from_s`` as in :class:`Clause`."""
+
+    name: str
+    kind: ClauseKind
+    drone: str | None
+    from_s: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "kind": str(self.kind),
+            "drone": self.drone,
+            "from_s": self.from_s,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ClauseLabel:
+        return cls(d["name"], ClauseKind(d["kind"]), d["drone"], d.get("from_s"))
 
 
 @dataclass(frozen=True)
@@ -117,6 +192,10 @@ class MissionSpec:
         if all(w == 1.0 for w in weights):
             return And(formulas)
         return And(formulas, weights)
+
+    def labels(self) -> tuple[ClauseLabel, ...]:
+        """Every clause's :class:`ClauseLabel`, in formula order (plan.json ``clauses``)."""
+        return tuple(c.label() for c in self.clauses)
 
     def clause(self, name: str) -> Clause:
         for c in self.clauses:
@@ -293,20 +372,24 @@ def build_spec(scene: Scene, start_time_s: float = 0.0) -> MissionSpec:
     whole = Interval(0.0, horizon)
     clauses: list[Clause] = []
     for d in drones:
-        clauses.append(Clause(f"workspace_{d}", "workspace", d, Always(whole, InBox(d, WORKSPACE))))
+        clauses.append(
+            Clause(f"workspace_{d}", ClauseKind.WORKSPACE, d, Always(whole, InBox(d, WORKSPACE)))
+        )
         if scene.obstacles:
             avoid = conj(*(OutBox(d, o.name) for o in scene.obstacles))
-            clauses.append(Clause(f"obstacles_{d}", "obstacles", d, Always(whole, avoid)))
+            clauses.append(Clause(f"obstacles_{d}", ClauseKind.OBSTACLES, d, Always(whole, avoid)))
     for i, d in enumerate(drones):
         for e in drones[i + 1 :]:
             keep = Dist(d, e, ">=", m.safety.separation_m)
-            clauses.append(Clause(f"separation_{d}_{e}", "separation", d, Always(whole, keep)))
+            clauses.append(
+                Clause(f"separation_{d}_{e}", ClauseKind.SEPARATION, d, Always(whole, keep))
+            )
     for t in scene.pylons:
         visit = _any_drone([Always(Interval(0.0, t.dwell_s), InBox(d, t.name)) for d in drones])
         clauses.append(
             Clause(
                 t.name,
-                "pylon",
+                ClauseKind.PYLON,
                 None,
                 Eventually(Interval(0.0, horizon - t.dwell_s), visit),
                 m.weights.get(t.name, 1.0),
@@ -318,7 +401,7 @@ def build_spec(scene: Scene, start_time_s: float = 0.0) -> MissionSpec:
         clauses.append(
             Clause(
                 s.name,
-                "scan",
+                ClauseKind.SCAN,
                 None,
                 Eventually(Interval(0.0, horizon - s.dwell_s), done),
                 m.weights.get(s.name, 1.0),
@@ -327,13 +410,125 @@ def build_spec(scene: Scene, start_time_s: float = 0.0) -> MissionSpec:
     final = Interval(max(0.0, horizon - m.home_hold_s), horizon)
     for d in drones:
         home = Always(final, InBox(d, home_box_name(d)))
-        clauses.append(Clause(f"home_{d}", "home", d, home))
+        clauses.append(Clause(f"home_{d}", ClauseKind.HOME, d, home))
     environment = build_environment(scene)
     for i, text in enumerate(m.extra_clauses):
         formula = parse(text, source=f"extra_clauses[{i}]")
         _check_names(formula, drones, environment, f"extra_clauses[{i}]")
-        clauses.append(Clause(f"extra_{i + 1}", "extra", None, formula))
+        clauses.append(Clause(f"extra_{i + 1}", ClauseKind.EXTRA, None, formula))
     return MissionSpec(tuple(clauses), environment)
+
+
+def fixed_spec(
+    scene: Scene,
+    windows: Iterable[TaskWindow],
+    returns: Mapping[str, float],
+    start_time_s: float = 0.0,
+) -> MissionSpec:
+    """The mission spec with an allocation fixed into it (see the module docstring).
+
+    A pure step on :func:`build_spec`: each task clause with a window becomes the
+    allocated drone's visit or sweep at the window's start (``□`` over the dwell; a scan
+    in the window's direction), and each drone in ``returns`` must stay home from its
+    scheduled return on (the home clause's ``from_s``). Tasks without a window and
+    drones without a return keep the mission's clause; every other clause is unchanged.
+    Every fixed clause implies the mission's clause of the same name.
+
+    Parameters
+    ----------
+    scene
+        The inspection problem.
+    windows
+        The allocated task windows (:class:`~stlmission.plan.TaskWindow`, mission time).
+    returns
+        Drone name → scheduled return home (mission time, e.g. a route's ``return_s``).
+    start_time_s
+        As in :func:`build_spec`.
+
+    Raises
+    ------
+    SpecError
+        A window names an unknown task or drone or the wrong kind, a task has two
+        windows, a window lies outside its task's ◇ interval, or a return is not finite.
+    """
+    from stlmission.errors import SpecError
+
+    base = build_spec(scene, start_time_s)
+    m = scene.mission
+    drones = {d.name for d in m.fleet}
+    tasks: dict[str, Any] = {t.name: t for t in scene.pylons} | {s.name: s for s in scene.scans}
+    by_task: dict[str, TaskWindow] = {}
+    for given in windows:
+        where = f"window of {given.task!r}"
+        if given.task not in tasks:
+            raise SpecError(f"{where}: not a task of the scene")
+        if given.drone not in drones:
+            raise SpecError(f"{where}: unknown drone {given.drone!r}")
+        if given.task in by_task:
+            raise SpecError(f"{where}: the task has two windows")
+        by_task[given.task] = given
+    horizon = m.horizon_s - start_time_s
+    clauses: list[Clause] = []
+    for c in base.clauses:
+        w = by_task.get(c.name) if c.kind.is_task else None
+        if w is not None:
+            task = tasks[c.name]
+            if w.kind != c.kind:
+                raise SpecError(f"window of {w.task!r}: kind {w.kind!r}, the task is a {c.kind}")
+            start = w.start_s - start_time_s
+            if not -1e-9 <= start <= horizon - task.dwell_s + 1e-9:
+                raise SpecError(
+                    f"window of {w.task!r}: starts at {w.start_s:g} s, outside "
+                    f"[{start_time_s:g}, {m.horizon_s - task.dwell_s:g}] s"
+                )
+            formula = _fixed_task(task, w.drone, max(0.0, start), w.reversed, m)
+            clauses.append(dataclasses.replace(c, drone=w.drone, formula=formula))
+        elif c.kind is ClauseKind.HOME and c.drone is not None and c.drone in returns:
+            d = c.drone
+            back = float(returns[d])
+            if not math.isfinite(back):
+                raise SpecError(f"return of {d!r}: {back} is not a time")
+            from_s = max(start_time_s, min(back, m.horizon_s - m.home_hold_s))
+            stay = Interval(from_s - start_time_s, horizon)
+            home = Always(stay, InBox(d, home_box_name(d)))
+            clauses.append(dataclasses.replace(c, formula=home, from_s=from_s))
+        else:
+            clauses.append(c)
+    return MissionSpec(tuple(clauses), base.environment)
+
+
+def _fixed_task(task: Any, drone: str, start: float, reversed_: bool, mission: Any) -> Formula:
+    """A task done by ``drone`` from ``start`` (relative to the spec's t0): the collapsed
+    ◇/∨ of :func:`build_spec`, flat so that each part is a □ of predicates."""
+    window = Interval(start, start + task.dwell_s)
+    if not isinstance(task, BladeScanTask):
+        return Always(window, InBox(drone, task.name))
+    first, last = scan_ends(task, drone, reversed_)
+    end = Interval(window.hi, window.hi)
+    body = scan_body(task, drone, mission.solver.segment_time_s)
+    return And((Always(window, body), Always(Interval(start, start), first), Always(end, last)))
+
+
+def plan_spec(plan: Any) -> MissionSpec:
+    """The spec a :class:`~stlmission.plan.Plan` was certified against, rebuilt from its
+    scene, windows and clause labels: the :func:`fixed_spec` for plans that carry
+    ``clauses`` (schema 1.5), the mission spec for older ones. Not cross-checked against
+    the plan's formula: :func:`stlmission.certificate.certified_spec` does that.
+
+    Raises
+    ------
+    SpecError
+        As :func:`fixed_spec`, for a plan whose windows do not fit its scene.
+    """
+    start = min((d.waypoints.start_time_s for d in plan.drones), default=0.0)
+    if not plan.clauses:
+        return build_spec(plan.scene, start)
+    returns = {
+        c.drone: c.from_s
+        for c in plan.clauses
+        if c.kind is ClauseKind.HOME and c.drone is not None and c.from_s is not None
+    }
+    return fixed_spec(plan.scene, plan.windows, returns, start)
 
 
 def _check_names(formula: Formula, drones: list[str], env: Environment, where: str) -> None:
@@ -394,7 +589,6 @@ def evaluate_clauses(spec: MissionSpec, trace: Any) -> tuple[ClauseValue, ...]:
 
 def formula_tree(formula: Formula) -> Any:
     """The formula as a JSON-ready tree: ``{"op": <node class>, <fields>...}``."""
-    import dataclasses
 
     def encode(value: Any) -> Any:
         if isinstance(value, Formula) or dataclasses.is_dataclass(value):

@@ -22,7 +22,7 @@ from stlmission.errors import ArtefactError
 SCHEMA_VERSIONS: dict[str, str] = {
     "targets": "1.2",
     "allocation": "1.2",
-    "plan": "1.4",
+    "plan": "1.5",
     "report": "1.1",
     "simulation": "1.2",
     "flight": "1.0",

@@ -197,7 +197,7 @@ class _Simulation:
         )
         from stlmission.stl import And
 
-        formula = And(tuple(c.formula for c in spec.clauses) + tuple(f for _, f in extra))
+        formula = And(tuple(c.formula for c in (*spec.clauses, *extra)))
         env = _environment(self.plan.scene, self.obstacles, self.pylons)
         self._monitor_cache = (*key, spec, formula, env)
         return spec, formula, env
@@ -240,7 +240,7 @@ class _Simulation:
         trace = self._trace(P[i_plan:], V[i_plan:], self.t_plan, names)
         formulas: list[tuple[str, Formula]] = []
         for c in spec.clauses:
-            if c.kind in ("pylon", "scan") and isinstance(c.formula, Eventually):
+            if c.kind.is_task and isinstance(c.formula, Eventually):
                 formulas.append((c.name, c.formula.child))
         for p, _ in self.pylons:
             if p.name not in self.plan.scene.task_names:
@@ -618,28 +618,29 @@ class _Simulation:
 
     # ------------------------------------------------------------------ final
     def final(self) -> tuple[float, tuple[tuple[str, float], ...]]:
-        from stlmission.spec import build_spec
+        from stlmission.spec import Clause, ClauseKind, build_spec
         from stlmission.stl import Always, And, Interval, robustness
 
         scene = self.plan0.scene
         spec = build_spec(scene, self.t_start)
         ends = {n: self.lost_at.get(n, self.mission.horizon_s) for n in self.names}
-        clauses: list[tuple[str, Formula]] = []
+        clauses: list[Clause] = []
         for c in spec.clauses:
-            if c.kind in ("pylon", "scan") and c.name in self.impossible:
+            if c.kind.is_task and c.name in self.impossible:
                 continue
             drones = _drones_of(c.formula)
             lost = [d for d in drones if d in self.lost_at]
-            if c.kind == "home" and lost:
+            if c.kind is ClauseKind.HOME and lost:
                 continue
-            if c.kind in ("workspace", "obstacles", "separation") and lost:
+            if c.kind.is_safety and lost:
                 assert isinstance(c.formula, Always)
                 end = min(ends[d] for d in drones) - self.t_start
                 if end < 0:
                     continue
-                clauses.append((c.name, Always(Interval(0.0, end), c.formula.child)))
+                cut = Always(Interval(0.0, end), c.formula.child)
+                clauses.append(dataclasses.replace(c, formula=cut))
                 continue
-            clauses.append((c.name, c.formula))
+            clauses.append(c)
         clauses += _new_region_clauses(
             scene,
             self.obstacles,
@@ -652,6 +653,6 @@ class _Simulation:
         env = _environment(scene, self.obstacles, self.pylons)
         P, V = self._flown()
         trace = self._trace(P, V, self.t_start, self.names)
-        values = tuple((n, float(robustness(f, trace, env))) for n, f in clauses)
-        total = float(robustness(And(tuple(f for _, f in clauses)), trace, env))
+        values = tuple((c.name, float(robustness(c.formula, trace, env))) for c in clauses)
+        total = float(robustness(And(tuple(c.formula for c in clauses)), trace, env))
         return total, values

@@ -15,6 +15,7 @@ from stlmission.replan import (
 
 if TYPE_CHECKING:
     from stlmission.scene import Scene
+    from stlmission.spec import Clause
     from stlmission.stl import Environment, Formula
 
 FloatArray = NDArray[np.float64]
@@ -46,25 +47,27 @@ def _new_region_clauses(
     ends: dict[str, float],
     drones: list[str],
     impossible: dict[str, str],
-) -> list[tuple[str, Formula]]:
-    """Clauses for obstacles and tasks that appeared at known times (module docs)."""
+) -> list[Clause]:
+    """Clauses for obstacles and tasks that appeared at known times (module docs), with
+    the kinds of the spec's clauses (obstacles per drone, pylon tasks for any drone)."""
+    from stlmission.spec import Clause, ClauseKind
     from stlmission.stl import Always, Eventually, Interval, OutBox
 
     horizon = scene.mission.horizon_s
-    out: list[tuple[str, Formula]] = []
+    out: list[Clause] = []
     for o, appeared in obstacles:
         for d in drones:
             lo, hi = max(appeared, t0) - t0, ends[d] - t0
             if hi >= lo:
-                out.append(
-                    (f"new_obstacle_{o.name}_{d}", Always(Interval(lo, hi), OutBox(d, o.name)))
-                )
+                avoid = Always(Interval(lo, hi), OutBox(d, o.name))
+                out.append(Clause(f"new_obstacle_{o.name}_{d}", ClauseKind.OBSTACLES, d, avoid))
     for p, added in pylons:
         if p.name in impossible:
             continue
         lo, hi = max(added, t0) - t0, horizon - p.dwell_s - t0
         if hi >= lo:
-            out.append((p.name, Eventually(Interval(lo, hi), _pylon_visit(p, drones))))
+            visit = Eventually(Interval(lo, hi), _pylon_visit(p, drones))
+            out.append(Clause(p.name, ClauseKind.PYLON, None, visit))
     return out
 
 
