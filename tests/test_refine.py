@@ -69,7 +69,15 @@ def test_unreachable_target_is_reported_not_hidden() -> None:
     assert not plan.satisfied
     assert plan.robustness < 0
     assert plan.reason is not None
-    assert "t2" in plan.reason or "obstacles_b" in plan.reason
+    # b must leave the tower by its home clause (from its return at 24 s): t2, obstacles_b
+    # and home_b tie at the optimum, and the reason names the (round-off) lowest of them.
+    assert any(name in plan.reason for name in ("t2", "obstacles_b", "home_b"))
+    from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
+
+    values = {
+        v.clause.name: v.robustness for v in evaluate_clauses(plan_spec(plan), plan_trace(plan))
+    }
+    assert values["t2"] < 0
 
 
 def test_extra_clause_is_optimised_and_checked() -> None:
