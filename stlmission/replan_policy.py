@@ -139,11 +139,11 @@ def start_bound(result: ReplanResult) -> float:
 
 
 def _warning(result: ReplanResult, limited_by_start: bool) -> ReplanWarning:
-    from stlmission.spec import build_spec, evaluate_clauses, plan_trace
+    from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
 
     plan = result.plan
     t0 = float(result.info["start_time_s"])
-    values = evaluate_clauses(build_spec(plan.scene, t0), plan_trace(plan))
+    values = evaluate_clauses(plan_spec(plan), plan_trace(plan))  # the spec it was certified on
     worst = min(values, key=lambda v: v.robustness)
     return ReplanWarning(
         time_s=t0,
@@ -159,15 +159,13 @@ def _warning(result: ReplanResult, limited_by_start: bool) -> ReplanWarning:
 
 def _task_to_drop(result: ReplanResult) -> str | None:
     """The remaining task of lowest weight; ties: worst clause, then name."""
-    from stlmission.spec import build_spec, evaluate_clauses, plan_trace
+    from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
 
     plan = result.plan
     tasks = list(result.info["remaining_tasks"])
     if not tasks:
         return None
-    values = evaluate_clauses(
-        build_spec(plan.scene, float(result.info["start_time_s"])), plan_trace(plan)
-    )
+    values = evaluate_clauses(plan_spec(plan), plan_trace(plan))  # the spec it was certified on
     clause = {v.clause.name: v.robustness for v in values}
     weights = plan.scene.mission.weights
     return min(tasks, key=lambda t: (weights.get(t, 1.0), clause.get(t, 0.0), t))

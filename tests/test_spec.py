@@ -225,7 +225,8 @@ def test_a_drone_that_leaves_home_after_its_return_is_unsatisfied() -> None:
     # The mission's own home clause (the final home_hold_s only) does not see it.
     loose = make_report(_excursion_plan(build_spec(scene), clauses=False), check_structure=False)
     assert loose.satisfied, loose.reason
-    assert next(c for c in loose.clauses if c.name == "home_a").robustness > 0
+    loose_home = next(c for c in loose.clauses if c.name == "home_a").robustness
+    assert loose_home is not None and loose_home > 0
 
 
 def test_plan_clause_labels_round_trip_and_are_certified() -> None:
