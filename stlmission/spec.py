@@ -53,9 +53,8 @@ stay home": from the drone's scheduled return :math:`t^{ret}_d` (or
 
     \square_{[\min(t^{ret}_d,\,T_N-T_{hold}),\,T_N]} \mathrm{in\_box}(d, \mathrm{hm}_d),
 
-a clause that implies the mission's own. The fixed spec implies the mission spec
-clause by clause, so a plan certified on it satisfies the mission; it is what refine
-optimises and certifies, what plan.json carries, and what the report checks.
+which implies the mission's clause, as every fixed clause does: refine optimises and
+certifies the fixed spec, plan.json carries it, and the report checks it.
 
 User clauses (``extra_clauses`` in the mission) are parsed and conjoined; task weights
 (``weights``) become the weights of the top-level conjunction (weighted STL), every
@@ -105,11 +104,8 @@ WORKSPACE = "workspace"
 
 
 class ClauseKind(StrEnum):
-    """What a top-level clause of the mission formula is about.
-
-    A :class:`~enum.StrEnum`: a member equals its value (``ClauseKind.HOME == "home"``),
-    which is what plan.json and report.json store.
-    """
+    """What a top-level clause is about; equal to its value (``ClauseKind.HOME == "home"``),
+    which plan.json and report.json store."""
 
     WORKSPACE = "workspace"
     OBSTACLES = "obstacles"
@@ -147,10 +143,6 @@ class Clause:
     weight: float = 1.0
     from_s: float | None = None
 
-    def label(self) -> ClauseLabel:
-        """What plan.json stores of the clause beside the formula."""
-        return ClauseLabel(self.name, self.kind, self.drone, self.from_s)
-
 
 @dataclass(frozen=True)
 class ClauseLabel:
@@ -163,12 +155,7 @@ class ClauseLabel:
     from_s: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "kind": str(self.kind),
-            "drone": self.drone,
-            "from_s": self.from_s,
-        }
+        return dataclasses.asdict(self) | {"kind": str(self.kind)}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ClauseLabel:
@@ -195,7 +182,7 @@ class MissionSpec:
 
     def labels(self) -> tuple[ClauseLabel, ...]:
         """Every clause's :class:`ClauseLabel`, in formula order (plan.json ``clauses``)."""
-        return tuple(c.label() for c in self.clauses)
+        return tuple(ClauseLabel(c.name, c.kind, c.drone, c.from_s) for c in self.clauses)
 
     def clause(self, name: str) -> Clause:
         for c in self.clauses:
