@@ -255,3 +255,21 @@ def test_plan_clause_labels_round_trip_and_are_certified() -> None:
     labels[-2] = dataclasses.replace(labels[-2], drone="b")
     with pytest.raises(ArtefactError, match=r"\$\.clauses: names, kinds or drones differ"):
         certified_spec(dataclasses.replace(plan, clauses=tuple(labels)))
+
+
+def test_a_plan_before_clause_labels_is_read_and_certified_on_the_mission_spec() -> None:
+    from stlmission.artefacts.documents import make_document, make_provenance, parse_document
+    from stlmission.artefacts.io import dumps
+    from stlmission.certificate import certified_spec
+    from stlmission.report import make_report
+
+    scene = _no_task_scene()
+    old = _excursion_plan(build_spec(scene), clauses=False)
+    data = json.loads(dumps(make_document("plan", old.to_dict(), make_provenance("test"))))
+    del data["clauses"]
+    data["schema_version"] = "1.4"
+    back = Plan.from_dict(parse_document(data, "old plan.json").data)
+    assert back.clauses == ()
+    assert certified_spec(back).formula == build_spec(scene).formula
+    labels = [c.name for c in make_report(back, check_structure=False).clauses]
+    assert labels == [c.name for c in build_spec(scene).clauses]  # matched by formula
