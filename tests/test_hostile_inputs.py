@@ -392,10 +392,11 @@ def _edited(source: Path, target: Path, edit: Callable[[dict[str, object]], None
 
 def test_dropping_a_clause_from_the_plan_is_detected(chain: Path, tmp_path: Path) -> None:
     def drop(data: dict[str, object]) -> None:
-        formula = str(data["formula"])
-        parts = formula.split(" & F[")
-        assert len(parts) > 1
-        data["formula"] = " & F[".join(parts[:1] + parts[2:])
+        from stlmission.stl import And, parse
+
+        formula = parse(str(data["formula"]))
+        assert isinstance(formula, And) and len(formula.operands) > 6
+        data["formula"] = And(formula.operands[:5] + formula.operands[6:]).to_text()
 
     plan = _edited(chain / "plan.json", tmp_path / "plan.json", drop)
     _check(
