@@ -16,6 +16,7 @@ from stlmission.report.results import ClauseResult, _finite_or_none
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan
+    from stlmission.spec import ClauseKind
     from stlmission.stl import Formula
 
 
@@ -49,16 +50,31 @@ class ClauseEvaluation:
 @dataclass(frozen=True)
 class _Labelled:
     name: str
-    kind: str
+    kind: ClauseKind
     drone: str | None
     formula: Formula
 
 
 def _label_clauses(plan: Plan, formula: Formula) -> tuple[list[_Labelled], list[str]]:
-    """The plan formula's top-level operands, named after the spec's clauses."""
+    """The plan formula's top-level operands, named after the plan's clause labels.
+
+    A plan since schema 1.5 names its clauses beside its formula (``Plan.clauses``,
+    checked against the rebuilt spec by the certificate), so labelling is a zip. Older
+    plans carry none: their operands are matched to the clauses of the spec rebuilt
+    from the scene with the float-tolerant :func:`_same`.
+    """
     from stlmission.stl import And
 
     operands = formula.operands if isinstance(formula, And) else (formula,)
+    if plan.clauses and len(plan.clauses) == len(operands):
+        return [_Labelled(c.name, c.kind, c.drone, op) for c, op in zip(plan.clauses, operands)], []
+    return _match_clauses(plan, operands)
+
+
+def _match_clauses(plan: Plan, operands: tuple[Formula, ...]) -> tuple[list[_Labelled], list[str]]:
+    """Labels of a plan without clause labels (before schema 1.5), matched by formula."""
+    from stlmission.spec import ClauseKind
+
     notes: list[str] = []
     clauses: list[Any] = []
     try:
@@ -78,7 +94,8 @@ def _label_clauses(plan: Plan, formula: Formula) -> tuple[list[_Labelled], list[
         else:
             unmatched += 1
             drones = _drones_of(op)
-            name, kind, drone = f"clause_{i + 1}", "extra", drones[0] if len(drones) == 1 else None
+            name, kind = f"clause_{i + 1}", ClauseKind.EXTRA
+            drone = drones[0] if len(drones) == 1 else None
         labelled.append(_Labelled(name, kind, drone, op))
     if clauses and unmatched:
         notes.append(
