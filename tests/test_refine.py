@@ -72,7 +72,16 @@ def test_unreachable_target_is_reported_not_hidden() -> None:
     assert not plan.satisfied
     assert plan.robustness < 0
     assert plan.reason is not None
-    assert any(name in plan.reason for name in ("t1", "t2", "obstacles_b"))
+    # Both targets are inside the tower, and b must also leave the tower by its home
+    # clause (from its return): the reason names the (round-off) lowest of the clauses
+    # that tie at the optimum, and the exact value of each target clause is negative.
+    assert any(name in plan.reason for name in ("t1", "t2", "obstacles_b", "home_b"))
+    from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
+
+    values = {
+        v.clause.name: v.robustness for v in evaluate_clauses(plan_spec(plan), plan_trace(plan))
+    }
+    assert values["t1"] < 0 and values["t2"] < 0
 
 
 def test_extra_clause_is_optimised_and_checked() -> None:

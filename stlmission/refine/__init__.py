@@ -58,7 +58,7 @@ from stlmission.refine.model import sampling_matrices
 from stlmission.refine.nlp import _FixedNLP
 from stlmission.refine.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refine.safety import _active_terms, _widen, default_prune_distance
-from stlmission.spec import build_spec, evaluate_clauses, trace_of
+from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
 
 __all__ = [
     "Progress",
@@ -89,7 +89,7 @@ def refine(
     started = time.perf_counter()
     scene = problem.scene
     mission = scene.mission
-    spec = build_spec(scene, problem.start_time_s)
+    spec = fixed_spec(scene, problem.windows, problem.home_from_s, problem.start_time_s)
     dt = mission.solver.sample_period_s
     guesses = dict(problem.guesses)
     initial = _certify(spec, guesses, dt)
@@ -186,6 +186,7 @@ def refine(
         solver=solver_stats,
         reason=None if satisfied else reason,
         timings={"build_s": build_s, "total_s": time.perf_counter() - started},
+        clauses=spec.labels(),
     )
 
 
