@@ -18,9 +18,7 @@ MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 120
 
 #: Modules exempt from both limits (path relative to the repository), with the reason.
-ALLOWED_MODULES: dict[str, str] = {
-    "stlmission/simulate/closed_loop.py": "being split in session 3",
-}
+ALLOWED_MODULES: dict[str, str] = {}
 #: Functions exempt from the function limit (``path::Qualified.name``), with the reason.
 ALLOWED_FUNCTIONS: dict[str, str] = {}
 

@@ -129,7 +129,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.simulate.closed_loop import LOST_OFFSET_M, _Simulation
+from stlmission.simulate.closed_loop import _Simulation
 from stlmission.simulate.results import (
     FINAL_DESCRIPTION,
     ReplanRecord,
@@ -150,6 +150,7 @@ from stlmission.simulate.scenario import (
     load_scenario,
     scenario_from_dict,
 )
+from stlmission.simulate.state import LOST_OFFSET_M
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan
