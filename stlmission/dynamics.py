@@ -18,8 +18,9 @@ peak :math:`|a|` is :math:`\tfrac{5}{\sqrt 3}|\Delta_k|/T^2` at
 :math:`\tau = 1 - 1/\sqrt 3`, so :math:`|a| \le a_{max}` is the linear constraint
 :math:`|\Delta_k| \le a_{max} T^2 \sqrt 3 / 5`. Both are exact, not conservative.
 
-Everything here is numpy; the optimiser builds the same linear maps on CasADi symbols
-from :func:`shape_coefficients`.
+Everything here is numpy (and scipy.sparse): :func:`sampling_matrices` is the one
+definition of the primitive on a sample :class:`Grid`, which the optimiser turns into
+CasADi constants.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
+    from scipy.sparse import csc_matrix as SparseMatrix
+
     from stlmission.plan import Plan
 
 FloatArray = NDArray[np.float64]
@@ -337,6 +340,48 @@ class Grid:
         """The ``segments · per_segment + 1`` sample times of ``segments`` segments from
         ``start_s``, both ends included."""
         return period_times(start_s, start_s + segments * self.segment_time_s, self.period_s)
+
+
+def sampling_matrices(grid: Grid, segments: int) -> tuple[SparseMatrix, ...]:
+    """Sparse maps from waypoints to samples: ``S = Ap @ P + Av @ V``, ``W = Bp @ P + Bv @ V``.
+
+    The one definition of the primitive sampled on a grid (refine converts them to CasADi
+    constants, the checks use them as they are). S and W are the positions and
+    velocities at the ``segments·per_segment + 1`` times ``grid.times(start, segments)``
+    (any start). Inside segment k at :math:`\\tau`, with
+    :math:`\\Delta = p_{k+1} - p_k - T v_k`:
+    :math:`p = p_k(1 - s) + p_{k+1}s + v_k T(\\tau - s)` and
+    :math:`v = v_k(1 - s') + (p_{k+1} - p_k)s'/T` where :math:`s' = ds/d\\tau`.
+
+    Returns
+    -------
+    tuple
+        ``(Ap, Av, Bp, Bv)``, scipy CSC matrices of shape ``(segments·per_segment + 1,
+        segments + 1)``.
+    """
+    import scipy.sparse as sp
+
+    T, per_segment = grid.segment_time_s, grid.per_segment
+    n = segments * per_segment + 1
+    tau = np.arange(per_segment) / per_segment
+    s, ds, _ = shape_coefficients(tau)
+    k = np.repeat(np.arange(segments), per_segment)
+    j = np.tile(np.arange(per_segment), segments)
+    i = k * per_segment + j
+    zero = np.zeros(i.size)
+    # Two entries per sample (columns k and k + 1), then the last sample at the end.
+    rows = np.concatenate([i, i, [n - 1]])
+    cols = np.concatenate([k, k + 1, [segments]])
+    ap = np.concatenate([1.0 - s[j], s[j], [1.0]])
+    av = np.concatenate([T * (tau[j] - s[j]), zero, [0.0]])
+    bp = np.concatenate([-ds[j] / T, ds[j] / T, [0.0]])
+    bv = np.concatenate([1.0 - ds[j], zero, [1.0]])
+    shape = (n, segments + 1)
+
+    def build(values: FloatArray) -> SparseMatrix:
+        return sp.csc_matrix((values, (rows, cols)), shape=shape)
+
+    return build(ap), build(av), build(bp), build(bv)
 
 
 # --------------------------------------------------------------------------- fine samples

@@ -20,9 +20,12 @@ import math
 import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from stlmission.errors import MissionError
+
+if TYPE_CHECKING:
+    from stlmission.dynamics import Grid
 
 MISSION_FORMAT_VERSION = "1.0"
 Vec3 = tuple[float, float, float]
@@ -328,6 +331,14 @@ class SolverSettings:
     @property
     def samples_per_segment(self) -> int:
         return round(self.segment_time_s / self.sample_period_s)
+
+    @property
+    def grid(self) -> Grid:
+        """The plans' sample grid: ``samples_per_segment`` samples per segment of
+        ``segment_time_s`` (built once by the caller and passed down as an argument)."""
+        from stlmission.dynamics import Grid
+
+        return Grid(self.segment_time_s, self.samples_per_segment)
 
 
 @dataclass(frozen=True)

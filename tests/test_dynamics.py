@@ -19,10 +19,10 @@ from stlmission.dynamics import (
     period_times,
     rate_times,
     rest_to_rest_time_s,
+    sampling_matrices,
     shape_coefficients,
     velocities_from_positions,
 )
-from stlmission.refine import sampling_matrices
 
 finite = st.floats(-10, 10, allow_nan=False)
 
@@ -78,12 +78,38 @@ def test_peak_acceleration_constant() -> None:
     assert dds[0] == pytest.approx(1 / ACCEL_DELTA_FACTOR)
 
 
-def test_sampling_matrices_reproduce_the_primitive() -> None:
-    w = random_trajectory(np.random.default_rng(3), segments=5, T=1.5)
-    ap, av, bp, bv = sampling_matrices(5, 4, 1.5)
-    dense = w.sample(1.5 / 4)
-    np.testing.assert_allclose(ap @ w.positions + av @ w.velocities, dense.p, atol=1e-9)
-    np.testing.assert_allclose(bp @ w.positions + bv @ w.velocities, dense.v, atol=1e-9)
+@pytest.mark.parametrize(
+    ("segments", "T", "per_segment", "start"),
+    [(5, 1.5, 4, 0.0), (7, 0.8, 1, 3.2), (4, 2.0, 10, 12.5), (3, 1.0, 40, 0.0)],
+)
+def test_sampling_matrices_reproduce_the_primitive(
+    segments: int, T: float, per_segment: int, start: float
+) -> None:
+    """The one definition of the sampled primitive agrees with ``Waypoints.evaluate`` at
+    the grid's times to 1e-12, positions and velocities, from any start time."""
+    rng = np.random.default_rng(segments * per_segment)
+    w = random_trajectory(rng, segments=segments, T=T)
+    w = Waypoints(T, start, w.positions, w.velocities)
+    grid = Grid(T, per_segment)
+    ap, av, bp, bv = sampling_matrices(grid, segments)
+    assert ap.shape == (segments * per_segment + 1, segments + 1)
+    exact = w.evaluate(grid.times(start, segments))
+    scale = max(1.0, float(np.max(np.abs(w.positions))))
+    np.testing.assert_allclose(
+        ap @ w.positions + av @ w.velocities, exact.p, rtol=0, atol=1e-12 * scale
+    )
+    np.testing.assert_allclose(
+        bp @ w.positions + bv @ w.velocities, exact.v, rtol=0, atol=1e-12 * scale
+    )
+
+
+def test_refine_uses_the_dynamics_sampling_matrices() -> None:
+    """Refine re-exports the primitive's one definition rather than a copy of its own."""
+    import stlmission.refine as refine
+    import stlmission.refine.model as model
+
+    assert refine.sampling_matrices is sampling_matrices
+    assert not hasattr(model, "sampling_matrices")
 
 
 def test_flight_time_estimates() -> None:

@@ -72,14 +72,13 @@ def _nlp_trace(plan: Plan) -> tuple[Any, float]:
     """The trace of the NLP's sample rows ``S = Ap P + Av V``, ``W = Bp P + Bv V`` (refine's
     own sampling matrices) at the plan's waypoints, and their largest gap to the exact
     evaluator's samples."""
-    from stlmission.refine import sampling_matrices
+    from stlmission.dynamics import Grid, sampling_matrices
     from stlmission.stl import Trace
 
     solver = plan.scene.mission.solver
     first = plan.drones[0].waypoints
-    ap, av, bp, bv = sampling_matrices(
-        first.segments, solver.samples_per_segment, solver.segment_time_s
-    )
+    grid = Grid(solver.segment_time_s, solver.samples_per_segment)
+    ap, av, bp, bv = sampling_matrices(grid, first.segments)
     positions, velocities = {}, {}
     gap = 0.0
     for d in plan.drones:

@@ -274,12 +274,13 @@ def _guesses(
     from stlmission.errors import InfeasibleError
 
     mission = scene.mission
+    grid = mission.solver.grid
     stretch = 1.0
     routes = build_routes(scene, graph, tours)
     for attempt in range(MAX_STRETCHES + 1):
         try:
             guesses = tuple(
-                InitialGuess(drone.name, solve_guess(scene, drone, route))
+                InitialGuess(drone.name, solve_guess(scene, drone, route, grid))
                 for drone, route in zip(mission.fleet, routes)
             )
             return routes, guesses, stretch, tours

@@ -44,6 +44,7 @@ from stlmission.allocation.schedule import Route
 from stlmission.dynamics import (
     ACCEL_DELTA_FACTOR,
     VELOCITY_GAIN,
+    Grid,
     Waypoints,
     velocities_from_positions,
 )
@@ -78,13 +79,14 @@ def _pin_box(
 
 
 def guess_bounds(
-    scene: Scene, drone: Drone, route: Route
+    scene: Scene, drone: Drone, route: Route, grid: Grid
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Per-waypoint position and velocity boxes (N+1, 3) of one drone's LP."""
+    """Per-waypoint position and velocity boxes (N+1, 3) of one drone's LP, waypoints
+    ``grid.segment_time_s`` apart over the mission's horizon."""
     mission = scene.mission
-    T = mission.solver.segment_time_s
+    T = grid.segment_time_s
     N = round(mission.horizon_s / T)
-    t = T * np.arange(N + 1)
+    t = Grid(T, 1).times(0.0, N)
     ws_lo = np.asarray(mission.workspace.lo, dtype=float)
     ws_hi = np.asarray(mission.workspace.hi, dtype=float)
     vmax = np.asarray(drone.max_velocity_mps, dtype=float) * (1 - TIGHTEN)
@@ -143,17 +145,16 @@ def guess_bounds(
     return P_lo, P_hi, V_lo, V_hi
 
 
-def solve_guess(scene: Scene, drone: Drone, route: Route) -> Waypoints:
-    """The LP's trajectory for one drone.
+def solve_guess(scene: Scene, drone: Drone, route: Route, grid: Grid) -> Waypoints:
+    """The LP's trajectory for one drone, waypoints ``grid.segment_time_s`` apart.
 
     Raises
     ------
     GuessInfeasible
         The boxes are inconsistent or the LP has no solution.
     """
-    T = scene.mission.solver.segment_time_s
-    bounds = guess_bounds(scene, drone, route)
-    return bounded_trajectory(drone, T, 0.0, bounds, np.zeros(3))
+    bounds = guess_bounds(scene, drone, route, grid)
+    return bounded_trajectory(drone, grid.segment_time_s, 0.0, bounds, np.zeros(3))
 
 
 def bounded_trajectory(

@@ -52,9 +52,8 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.dynamics import Limits, Waypoints
+from stlmission.dynamics import Limits, Waypoints, sampling_matrices
 from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
-from stlmission.refine.model import sampling_matrices
 from stlmission.refine.nlp import _FixedNLP
 from stlmission.refine.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refine.safety import _active_terms, _widen, default_prune_distance

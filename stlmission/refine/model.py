@@ -1,4 +1,4 @@
-"""A minimal SX modelling layer and the sampling matrices of the motion primitive."""
+"""A minimal SX modelling layer over CasADi."""
 
 from __future__ import annotations
 
@@ -8,44 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.dynamics import shape_coefficients
-
 FloatArray = NDArray[np.float64]
-
-
-def sampling_matrices(
-    segments: int, per_segment: int, segment_time_s: float
-) -> tuple[Any, Any, Any, Any]:
-    """Sparse maps from waypoints to samples: ``S = Ap @ P + Av @ V``, ``W = Bp @ P + Bv @ V``.
-
-    S and W are the positions and velocities at the ``segments·per_segment + 1`` sample
-    times. Inside segment k at :math:`\\tau`, with :math:`\\Delta = p_{k+1} - p_k - T v_k`:
-    :math:`p = p_k(1 - s) + p_{k+1}s + v_k T(\\tau - s)` and
-    :math:`v = v_k(1 - s') + (p_{k+1} - p_k)s'/T` where :math:`s' = ds/d\\tau`.
-    """
-    import scipy.sparse as sp
-
-    T = segment_time_s
-    n = segments * per_segment + 1
-    tau = np.arange(per_segment) / per_segment
-    s, ds, _ = shape_coefficients(tau)
-    k = np.repeat(np.arange(segments), per_segment)
-    j = np.tile(np.arange(per_segment), segments)
-    i = k * per_segment + j
-    zero = np.zeros(i.size)
-    # Two entries per sample (columns k and k + 1), then the last sample at the end.
-    rows = np.concatenate([i, i, [n - 1]])
-    cols = np.concatenate([k, k + 1, [segments]])
-    ap = np.concatenate([1.0 - s[j], s[j], [1.0]])
-    av = np.concatenate([T * (tau[j] - s[j]), zero, [0.0]])
-    bp = np.concatenate([-ds[j] / T, ds[j] / T, [0.0]])
-    bv = np.concatenate([1.0 - ds[j], zero, [1.0]])
-    shape = (n, segments + 1)
-
-    def build(values: FloatArray) -> Any:
-        return sp.csc_matrix((values, (rows, cols)), shape=shape)
-
-    return build(ap), build(av), build(bp), build(bv)
 
 
 class _SXModel:

@@ -11,10 +11,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, Waypoints
+from stlmission.dynamics import (
+    ACCEL_DELTA_FACTOR,
+    VELOCITY_GAIN,
+    Grid,
+    Waypoints,
+    sampling_matrices,
+)
 from stlmission.plan import SolverStats
 from stlmission.refine.ipopt import WARM_START_OPTIONS, _grown_multipliers, _progress_callback
-from stlmission.refine.model import _SXModel, sampling_matrices
+from stlmission.refine.model import _SXModel
 from stlmission.refine.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refine.safety import _box_faces
 from stlmission.spec import build_spec, scan_body, scan_ends
@@ -68,24 +74,21 @@ class _FixedNLP:
         scene = problem.scene
         self.mission = scene.mission
         solver = self.mission.solver
-        self.T = solver.segment_time_s
-        self.per_segment = solver.samples_per_segment
+        self.grid = solver.grid
+        self.T = self.grid.segment_time_s
+        self.per_segment = self.grid.per_segment
         self.dt = solver.sample_period_s
         first = next(iter(problem.guesses.values()))
         self.segments = first.segments
-        self.times = problem.start_time_s + self.dt * np.arange(
-            self.segments * self.per_segment + 1
-        )
-        maps = sampling_matrices(self.segments, self.per_segment, self.T)
+        self.times = self.grid.times(problem.start_time_s, self.segments)
+        maps = sampling_matrices(self.grid, self.segments)
         self.Ap, self.Av, self.Bp, self.Bv = (ca.DM(m) for m in maps)
         # The fine grid of the safety terms; every sample is on it (``fine_ratio`` apart).
         wanted = math.ceil(self.T * settings.check_rate_hz - 1e-9)
         self.fine_ratio = max(1, math.ceil(wanted / self.per_segment))
-        fine_per_segment = self.fine_ratio * self.per_segment
-        self.fine_times: FloatArray = problem.start_time_s + (
-            self.T / fine_per_segment
-        ) * np.arange(self.segments * fine_per_segment + 1, dtype=float)
-        self.fine_maps = sampling_matrices(self.segments, fine_per_segment, self.T)[:2]
+        fine = Grid(self.T, self.fine_ratio * self.per_segment)
+        self.fine_times: FloatArray = fine.times(problem.start_time_s, self.segments)
+        self.fine_maps = sampling_matrices(fine, self.segments)[:2]
         self.names = [d.name for d in self.mission.fleet if d.name in problem.guesses]
         self.model = _SXModel(ca)
         self.r = self.model.variable(1)

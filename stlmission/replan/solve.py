@@ -129,11 +129,12 @@ def _guess(
     """The initial-guess LP of :mod:`stlmission.allocation.guess` from the current state."""
     from stlmission.allocation.guess import bounded_trajectory, guess_bounds
 
-    T = scene.mission.solver.segment_time_s
+    grid = scene.mission.solver.grid
+    T = grid.segment_time_s
     shifted = dataclasses.replace(
         scene, mission=dataclasses.replace(scene.mission, horizon_s=segments * T)
     )
-    P_lo, P_hi, V_lo, V_hi = guess_bounds(shifted, drone, route)
+    P_lo, P_hi, V_lo, V_hi = guess_bounds(shifted, drone, route, grid)
     p0 = np.asarray(start_state.position_m, dtype=float)
     v0 = np.zeros(3) if hold_s > 0 else np.asarray(start_state.velocity_mps, dtype=float)
     held = [k for k in range(segments + 1) if k * T <= hold_s + 1e-9]
