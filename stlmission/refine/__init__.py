@@ -95,7 +95,10 @@ def refine(
     built = time.perf_counter()
     nlp = _FixedNLP(problem, settings, progress)
     prune = settings.prune_distance_m or default_prune_distance(scene)
-    coarse = {name: w.sample(dt).p for name, w in guesses.items()}
+    coarse = {
+        name: w.evaluate(nlp.grid.times(w.start_time_s, w.segments)).p
+        for name, w in guesses.items()
+    }
     obstacle, separation = _active_terms(coarse, scene, prune, nlp.fine_ratio)
     nlp.select_faces(obstacle, nlp.fine_positions(guesses))
     nlp.add_separation_terms(separation)
