@@ -384,6 +384,29 @@ def sampling_matrices(grid: Grid, segments: int) -> tuple[SparseMatrix, ...]:
     return build(ap), build(av), build(bp), build(bv)
 
 
+def delta_rows(segments: int, segment_time_s: float) -> tuple[SparseMatrix, SparseMatrix]:
+    """The primitive's linear rows ``Δ = Dp @ P + Dv @ V``, :math:`\\Delta_k = p_{k+1} -
+    p_k - T v_k`, shape ``(segments, segments + 1)`` each.
+
+    The waypoint dynamics are ``V[1:] = V[:-1] + VELOCITY_GAIN / T · Δ`` and the exact
+    acceleration bound is ``|Δ| <= ACCEL_DELTA_FACTOR · a_max · T²`` (module docs).
+    """
+    import scipy.sparse as sp
+
+    k = np.arange(segments)
+    rows = np.concatenate([k, k])
+    shape = (segments, segments + 1)
+    dp = sp.csc_matrix(
+        (
+            np.concatenate([-np.ones(segments), np.ones(segments)]),
+            (rows, np.concatenate([k, k + 1])),
+        ),
+        shape=shape,
+    )
+    dv = sp.csc_matrix((np.full(segments, -segment_time_s), (k, k)), shape=shape)
+    return dp, dv
+
+
 # --------------------------------------------------------------------------- fine samples
 
 

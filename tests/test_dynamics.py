@@ -12,9 +12,11 @@ from hypothesis.extra.numpy import arrays
 
 from stlmission.dynamics import (
     ACCEL_DELTA_FACTOR,
+    VELOCITY_GAIN,
     Grid,
     Limits,
     Waypoints,
+    delta_rows,
     leg_time_s,
     period_times,
     rate_times,
@@ -100,6 +102,19 @@ def test_sampling_matrices_reproduce_the_primitive(
     )
     np.testing.assert_allclose(
         bp @ w.positions + bv @ w.velocities, exact.v, rtol=0, atol=1e-12 * scale
+    )
+
+
+def test_delta_rows_are_the_waypoint_dynamics() -> None:
+    """``Dp @ P + Dv @ V`` is ``Waypoints.deltas``, and with it the velocity rows hold on
+    a consistent trajectory (the rows the guess LP is written with)."""
+    w = random_trajectory(np.random.default_rng(11), segments=6, T=1.25)
+    dp, dv = delta_rows(6, 1.25)
+    assert dp.shape == dv.shape == (6, 7)
+    delta = dp @ w.positions + dv @ w.velocities
+    np.testing.assert_allclose(delta, w.deltas, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        w.velocities[1:], w.velocities[:-1] + VELOCITY_GAIN / 1.25 * delta, rtol=0, atol=1e-12
     )
 
 

@@ -46,6 +46,7 @@ from stlmission.dynamics import (
     VELOCITY_GAIN,
     Grid,
     Waypoints,
+    delta_rows,
     velocities_from_positions,
 )
 from stlmission.mission import Drone
@@ -189,7 +190,8 @@ def bounded_trajectory(
     dmax = ACCEL_DELTA_FACTOR * amax * T**2 * (1 - TIGHTEN)
     p = cp.Variable((n, 3))
     v = cp.Variable((n, 3))
-    delta = p[1:] - p[:-1] - T * v[:-1]
+    dp, dv = delta_rows(n - 1, T)
+    delta = dp @ p + dv @ v
     cons = [
         v[1:] == v[:-1] + (VELOCITY_GAIN / T) * delta,
         cp.abs(delta) <= np.tile(dmax, (n - 1, 1)),
