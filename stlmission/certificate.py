@@ -57,8 +57,9 @@ def certified_spec(plan: Plan, source: str = "plan") -> MissionSpec:
     if len(operands) != len(spec.clauses) or not same_tree(spec.formula, claimed):
         fail("formula", f"{len(operands)} clauses instead of {len(spec.clauses)}")
     rebuilt = spec.regions_dict()
-    for kind in sorted(set(rebuilt) | set(plan.regions)):
-        ours, theirs = rebuilt.get(kind, {}), plan.regions.get(kind, {})
+    written = plan.regions_dict()
+    for kind in sorted(set(rebuilt) | set(written)):
+        ours, theirs = rebuilt.get(kind, {}), written.get(kind, {})
         if not isinstance(ours, dict) or not isinstance(theirs, dict):
             if not same_tree(ours, theirs):
                 fail(f"regions.{kind}", "differs")

@@ -28,9 +28,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from stlmission._types import FloatArray, Vec3
+from stlmission.artefacts.codec import JsonCodec
 
 #: |Δ_k| <= ACCEL_DELTA_FACTOR * a_max * T**2 is the exact acceleration bound.
 ACCEL_DELTA_FACTOR = math.sqrt(3.0) / 5.0
@@ -54,11 +54,11 @@ def shape_coefficients(tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatAr
 
 
 @dataclass(frozen=True)
-class Limits:
+class Limits(JsonCodec):
     """Symmetric per-axis limits: ``|v_j| <= max_velocity_mps[j]``, same for a."""
 
-    max_velocity_mps: tuple[float, float, float]
-    max_acceleration_mps2: tuple[float, float, float]
+    max_velocity_mps: Vec3
+    max_acceleration_mps2: Vec3
 
     def __post_init__(self) -> None:
         if not all(v > 0 for v in self.max_velocity_mps):
@@ -78,7 +78,7 @@ class Samples:
 
 
 @dataclass(frozen=True, eq=False)
-class Waypoints:
+class Waypoints(JsonCodec):
     """A drone's trajectory: waypoints every ``segment_time_s`` from ``start_time_s``.
 
     ``positions`` and ``velocities`` have shape (N+1, 3); the velocities must follow the
@@ -152,23 +152,6 @@ class Waypoints:
     def peak_abs_velocity(self) -> FloatArray:
         """Exact per-axis peak |v| (attained at waypoints: v is monotone per segment)."""
         return np.max(np.abs(self.velocities), axis=0)
-
-    def to_dict(self) -> dict[str, object]:
-        return {
-            "segment_time_s": self.segment_time_s,
-            "start_time_s": self.start_time_s,
-            "positions": self.positions,
-            "velocities": self.velocities,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, object]) -> Waypoints:
-        return cls(
-            float(d["segment_time_s"]),  # type: ignore[arg-type]
-            float(d["start_time_s"]),  # type: ignore[arg-type]
-            np.asarray(d["positions"], dtype=float),
-            np.asarray(d["velocities"], dtype=float),
-        )
 
 
 def velocities_from_positions(

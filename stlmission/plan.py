@@ -9,7 +9,11 @@ README): top-level ``robustness`` (exact robustness of the full mission formula)
 ``drones[i].waypoints.velocities`` ((N+1)×3, m/s), from which anyone can rebuild the
 trajectory with the primitive of :mod:`stlmission.dynamics`. ``drones[i].samples``
 holds the same trajectory sampled every ``sample_period_s`` (t, p, v, a) for tools that
-do not want to implement the primitive; it is derived, and ignored on reading.
+do not want to implement the primitive; it is derived, and ignored on reading. A plan
+made by ``stlmission replan`` also has a ``replan`` section (:class:`ReplanSection`).
+
+Every class here is written and read by :mod:`stlmission.artefacts.codec`, so its
+fields *are* the layout (``tests/test_codec.py`` checks them against the JSON Schema).
 """
 
 from __future__ import annotations
@@ -17,12 +21,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from stlmission.artefacts.codec import JsonCodec, decode, encode, meta, omit_none
 from stlmission.dynamics import Limits, Waypoints
 from stlmission.scene import Scene
+from stlmission.stl.environment import Environment
 
 
 @dataclass(frozen=True)
-class TaskWindow:
+class TaskWindow(JsonCodec):
     """When and by whom a task is done, as planned (``reversed``: scan end → start)."""
 
     task: str
@@ -32,59 +38,37 @@ class TaskWindow:
     end_s: float
     reversed: bool = False
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "task": self.task,
-            "kind": self.kind,
-            "drone": self.drone,
-            "start_s": self.start_s,
-            "end_s": self.end_s,
-            "reversed": self.reversed,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TaskWindow:
-        return cls(d["task"], d["kind"], d["drone"], d["start_s"], d["end_s"], d["reversed"])
-
 
 @dataclass(frozen=True)
-class DronePlan:
-    """One drone's limits and trajectory."""
+class DronePlan(JsonCodec):
+    """One drone's limits and trajectory.
+
+    In plan.json it also carries ``samples`` (:meth:`samples_dict`), derived from the
+    waypoints and the plan's sample period, and ignored on reading.
+    """
 
     name: str
     limits: Limits
     waypoints: Waypoints
 
-    def to_dict(self, sample_period_s: float) -> dict[str, Any]:
+    def samples_dict(self, sample_period_s: float) -> dict[str, Any]:
+        """The trajectory sampled every ``sample_period_s``: ``{period_s, t, p, v, a}``."""
         samples = self.waypoints.sample(sample_period_s)
         return {
-            "name": self.name,
-            "limits": {
-                "max_velocity_mps": list(self.limits.max_velocity_mps),
-                "max_acceleration_mps2": list(self.limits.max_acceleration_mps2),
-            },
-            "waypoints": self.waypoints.to_dict(),
-            "samples": {
-                "period_s": sample_period_s,
-                "t": samples.t,
-                "p": samples.p,
-                "v": samples.v,
-                "a": samples.a,
-            },
+            "period_s": sample_period_s,
+            "t": samples.t,
+            "p": samples.p,
+            "v": samples.v,
+            "a": samples.a,
         }
 
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> DronePlan:
-        lim = d["limits"]
-        return cls(
-            d["name"],
-            Limits(tuple(lim["max_velocity_mps"]), tuple(lim["max_acceleration_mps2"])),
-            Waypoints.from_dict(d["waypoints"]),
-        )
+
+def _encode_drones(drones: tuple[DronePlan, ...], plan: Plan) -> list[dict[str, Any]]:
+    return [{**d.to_dict(), "samples": d.samples_dict(plan.sample_period_s)} for d in drones]
 
 
 @dataclass(frozen=True)
-class SolverStats:
+class SolverStats(JsonCodec):
     """What the trajectory optimiser reported."""
 
     name: str
@@ -93,45 +77,141 @@ class SolverStats:
     iterations: int
     objective: float | None
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "status": self.status,
-            "success": self.success,
-            "iterations": self.iterations,
-            "objective": self.objective,
-        }
 
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> SolverStats:
-        return cls(d["name"], d["status"], d["success"], d["iterations"], d["objective"])
+# ---------------------------------------------------------------- the replan section
 
 
 @dataclass(frozen=True)
-class Plan:
+class ReplanAttempt(JsonCodec):
+    """One try of :func:`stlmission.replan_policy.assured_replan`: ``robustness`` is
+    ``None`` if it failed. ``wall_s`` goes under the artefact's ``timings``, not here."""
+
+    label: str
+    robustness: float | None
+    wall_s: float = field(default=0.0, compare=False, metadata=meta(skip=True))
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class ReplanWarning(JsonCodec):
+    """The adopted replan is below ζ: its worst clause and the shortfall in metres."""
+
+    time_s: float
+    robustness_m: float
+    threshold_m: float
+    clause: str
+    drone: str | None
+    clause_robustness_m: float
+    shortfall_m: float
+    limited_by_start: bool = False
+
+    #: Written after the fields, ignored on reading.
+    __json_derived__ = ("message",)
+
+    @property
+    def message(self) -> str:
+        """The operator's one-line warning."""
+        who = f" ({self.drone})" if self.drone else ""
+        why = "; set by the start state, no retry can help" if self.limited_by_start else ""
+        return (
+            f"WARNING: the replan from t = {self.time_s:g} s is adopted below the threshold: "
+            f"robustness {self.robustness_m:.4g} m < {self.threshold_m:g} m, worst clause "
+            f"{self.clause}{who} at {self.clause_robustness_m:.4g} m, "
+            f"{self.shortfall_m:.4g} m short{why}"
+        )
+
+
+@dataclass(frozen=True)
+class ImpossibleTask(JsonCodec):
+    """A task a replan cannot do any more, and why."""
+
+    task: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class ReplanRoute(JsonCodec):
+    """A drone's re-allocated tour: free from ``available_s``, home at ``return_s``
+    (absolute times)."""
+
+    drone: str
+    available_s: float
+    tasks: tuple[str, ...]
+    return_s: float
+
+
+@dataclass(frozen=True)
+class ReplanAllocation(JsonCodec):
+    """How the remaining tasks were re-allocated."""
+
+    method: str
+    routes: tuple[ReplanRoute, ...]
+
+
+def _no_attempts(value: Any, section: ReplanSection) -> bool:
+    return section.attempts is None
+
+
+@dataclass(frozen=True)
+class ReplanSection(JsonCodec):
+    """The ``replan`` section of a plan made by ``stlmission replan``: the plan continues
+    its parent (provenance input ``plan``) from ``start_time_s`` after ``event`` (the
+    normalised event, as hashed in the provenance input ``event``).
+
+    ``attempts`` and ``warning`` are written by the retry policy
+    (:mod:`stlmission.replan_policy`) and absent from a plain replan.
+    """
+
+    start_time_s: float
+    event: dict[str, Any]
+    done_tasks: tuple[str, ...]
+    lost_drones: tuple[str, ...]
+    remaining_tasks: tuple[str, ...]
+    impossible_tasks: tuple[ImpossibleTask, ...]
+    stretch_factor: float
+    allocation: ReplanAllocation
+    attempts: tuple[ReplanAttempt, ...] | None = field(
+        default=None, metadata=meta(omit_if=omit_none)
+    )
+    warning: ReplanWarning | None = field(default=None, metadata=meta(omit_if=_no_attempts))
+
+
+# ------------------------------------------------------------------------- the plan
+
+
+@dataclass(frozen=True)
+class Plan(JsonCodec):
     """A refined multi-drone plan and its certificate.
 
     ``robustness`` is the exact (classic) robustness of the full mission formula,
     ``formula``, evaluated on samples every ``sample_period_s``; ``satisfied`` is
     ``robustness >= threshold`` and a converged solver. ``initial_robustness`` is the
-    same measure for the allocation's initial guess, for comparison.
+    same measure for the allocation's initial guess, for comparison. ``regions`` are the
+    named regions the formula refers to; ``replan`` is set in a plan made by ``replan``.
     """
 
     scene: Scene
     mode: str
     formula: str
-    regions: dict[str, Any]
+    regions: Environment
     windows: tuple[TaskWindow, ...]
-    drones: tuple[DronePlan, ...]
+    drones: tuple[DronePlan, ...] = field(metadata=meta(encode=_encode_drones))
     sample_period_s: float
     robustness: float
-    threshold: float
+    threshold: float = field(metadata=meta(key="robustness_threshold"))
     satisfied: bool
     initial_robustness: float
     smooth_robustness: float | None
     solver: SolverStats
     reason: str | None = None
     timings: dict[str, float] = field(default_factory=dict, compare=False)
+    replan: ReplanSection | None = field(default=None, metadata=meta(omit_if=omit_none))
+
+    def __post_init__(self) -> None:
+        # Callers that build the regions as JSON (``Spec.regions_dict()``) are accepted.
+        if not isinstance(self.regions, Environment):
+            regions = decode(Environment, self.regions, "$.regions", source="<plan>")
+            object.__setattr__(self, "regions", regions)
 
     def drone(self, name: str) -> DronePlan:
         for d in self.drones:
@@ -147,41 +227,7 @@ class Plan:
             f"{self.solver.status} after {self.solver.iterations} iterations"
         )
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "scene": self.scene.to_dict(),
-            "mode": self.mode,
-            "formula": self.formula,
-            "regions": self.regions,
-            "windows": [w.to_dict() for w in self.windows],
-            "drones": [d.to_dict(self.sample_period_s) for d in self.drones],
-            "sample_period_s": self.sample_period_s,
-            "robustness": self.robustness,
-            "robustness_threshold": self.threshold,
-            "satisfied": self.satisfied,
-            "initial_robustness": self.initial_robustness,
-            "smooth_robustness": self.smooth_robustness,
-            "solver": self.solver.to_dict(),
-            "reason": self.reason,
-            "timings": self.timings,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any], source: str = "<plan>") -> Plan:
-        return cls(
-            scene=Scene.from_dict(d["scene"], source),
-            mode=d["mode"],
-            formula=d["formula"],
-            regions=d["regions"],
-            windows=tuple(TaskWindow.from_dict(w) for w in d["windows"]),
-            drones=tuple(DronePlan.from_dict(x) for x in d["drones"]),
-            sample_period_s=d["sample_period_s"],
-            robustness=d["robustness"],
-            threshold=d["robustness_threshold"],
-            satisfied=d["satisfied"],
-            initial_robustness=d["initial_robustness"],
-            smooth_robustness=d["smooth_robustness"],
-            solver=SolverStats.from_dict(d["solver"]),
-            reason=d["reason"],
-            timings=d.get("timings", {}),
-        )
+    def regions_dict(self) -> dict[str, Any]:
+        """``regions`` as written in plan.json."""
+        out: dict[str, Any] = encode(self.regions)
+        return out

@@ -35,6 +35,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+# The records are part of plan.json's ``replan`` section, so they live with the Plan.
+from stlmission.plan import ReplanAttempt, ReplanWarning
+
 if TYPE_CHECKING:
     from stlmission.plan import Plan
     from stlmission.replan import Event, ReplanResult, ReplanSettings
@@ -65,48 +68,6 @@ class RetryPolicy:
             raise ValueError("Expected iteration_factor >= 1.")
         if any(not s > 1.0 for s in self.stretches):
             raise ValueError("Expected every stretch > 1.")
-
-
-@dataclass(frozen=True)
-class ReplanAttempt:
-    """One try of :func:`assured_replan`: ``robustness`` is ``None`` if it failed."""
-
-    label: str
-    robustness: float | None
-    wall_s: float
-    error: str | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        """Without the wall time, which goes under the artefact's ``timings``."""
-        return {"label": self.label, "robustness": self.robustness, "error": self.error}
-
-
-@dataclass(frozen=True)
-class ReplanWarning:
-    """The adopted replan is below ζ: its worst clause and the shortfall in metres."""
-
-    time_s: float
-    robustness_m: float
-    threshold_m: float
-    clause: str
-    drone: str | None
-    clause_robustness_m: float
-    shortfall_m: float
-    limited_by_start: bool = False
-
-    @property
-    def message(self) -> str:
-        who = f" ({self.drone})" if self.drone else ""
-        why = "; set by the start state, no retry can help" if self.limited_by_start else ""
-        return (
-            f"WARNING: the replan from t = {self.time_s:g} s is adopted below the threshold: "
-            f"robustness {self.robustness_m:.4g} m < {self.threshold_m:g} m, worst clause "
-            f"{self.clause}{who} at {self.clause_robustness_m:.4g} m, "
-            f"{self.shortfall_m:.4g} m short{why}"
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        return {**dataclasses.asdict(self), "message": self.message}
 
 
 @dataclass(frozen=True, eq=False)

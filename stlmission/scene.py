@@ -10,12 +10,12 @@ All coordinates are metres in the mission's world frame (z up).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
+from stlmission._types import Vec3
+from stlmission.artefacts.codec import JsonCodec, meta, omit_none
 from stlmission.mission import Mission, mission_from_dict
-
-Vec3 = tuple[float, float, float]
 
 
 def _vec(values: Any) -> Vec3:
@@ -24,30 +24,18 @@ def _vec(values: Any) -> Vec3:
 
 
 @dataclass(frozen=True)
-class Obstacle:
+class Obstacle(JsonCodec):
     """An axis-aligned box that over-approximates part of the structure, already
     inflated by the mission's obstacle margin."""
 
     name: str
     part: str
-    lo: Vec3
-    hi: Vec3
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "part": self.part,
-            "min_m": list(self.lo),
-            "max_m": list(self.hi),
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Obstacle:
-        return cls(d["name"], d["part"], _vec(d["min_m"]), _vec(d["max_m"]))
+    lo: Vec3 = field(metadata=meta(key="min_m"))
+    hi: Vec3 = field(metadata=meta(key="max_m"))
 
 
 @dataclass(frozen=True)
-class PylonTask:
+class PylonTask(JsonCodec):
     """Stay ``dwell_s`` inside the cube ``[lo, hi]`` centred ``standoff_m`` from the tower.
 
     ``measured_standoff_m`` is the distance from ``centre_m`` to the structure mesh, as
@@ -56,38 +44,22 @@ class PylonTask:
 
     name: str
     centre_m: Vec3
-    lo: Vec3
-    hi: Vec3
+    lo: Vec3 = field(metadata=meta(key="min_m"))
+    hi: Vec3 = field(metadata=meta(key="max_m"))
     dwell_s: float
     standoff_m: float
     measured_standoff_m: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "centre_m": list(self.centre_m),
-            "min_m": list(self.lo),
-            "max_m": list(self.hi),
-            "dwell_s": self.dwell_s,
-            "standoff_m": self.standoff_m,
-            "measured_standoff_m": self.measured_standoff_m,
-        }
 
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> PylonTask:
-        return cls(
-            d["name"],
-            _vec(d["centre_m"]),
-            _vec(d["min_m"]),
-            _vec(d["max_m"]),
-            d["dwell_s"],
-            d["standoff_m"],
-            d["measured_standoff_m"],
-        )
+def _without_path(value: Any, scan: BladeScanTask) -> bool:
+    return not scan.path_m
+
+
+_PATH_FIELD = meta(omit_if=_without_path)
 
 
 @dataclass(frozen=True)
-class BladeScanTask:
+class BladeScanTask(JsonCodec):
     """Sweep one side of one blade along the scan line ``start_m`` → ``end_m`` (either
     direction) within ``dwell_s``, at ``standoff_m ± tolerance_m`` from the surface, no
     faster than ``max_scan_speed_mps``.
@@ -121,20 +93,21 @@ class BladeScanTask:
     radius_start_m: float
     radius_end_m: float
     side_normal: Vec3
-    lo: Vec3
-    hi: Vec3
+    lo: Vec3 = field(metadata=meta(key="min_m"))
+    hi: Vec3 = field(metadata=meta(key="max_m"))
     dwell_s: float
     standoff_m: float
     tolerance_m: float
     max_scan_speed_mps: float
     measured_standoff_m: float
-    path_spans_m: tuple[float, ...] = ()
-    path_m: tuple[Vec3, ...] = ()
-    span_origin_m: Vec3 | None = None
-    span_direction: Vec3 | None = None
-    span_start_m: float | None = None
-    span_end_m: float | None = None
-    tube_radius_m: float | None = None
+    # The path fields are written together, only for a task that has a path (1.2).
+    path_spans_m: tuple[float, ...] = field(default=(), metadata=_PATH_FIELD)
+    path_m: tuple[Vec3, ...] = field(default=(), metadata=_PATH_FIELD)
+    span_origin_m: Vec3 | None = field(default=None, metadata=_PATH_FIELD)
+    span_direction: Vec3 | None = field(default=None, metadata=_PATH_FIELD)
+    span_start_m: float | None = field(default=None, metadata=_PATH_FIELD)
+    span_end_m: float | None = field(default=None, metadata=_PATH_FIELD)
+    tube_radius_m: float | None = field(default=None, metadata=_PATH_FIELD)
 
     def _axis_frame(self) -> tuple[Vec3, Vec3, float, float]:
         """(origin, unit direction, span start, span end) of the span coordinate."""
@@ -168,102 +141,40 @@ class BladeScanTask:
             return Path(origin, direction, self.path_spans_m, self.path_m)
         return Path(origin, direction, (s0, s1), (self.start_m, self.end_m))
 
-    def to_dict(self) -> dict[str, Any]:
-        out = self._base_dict()
-        if self.path_m:
-            out.update(
-                path_spans_m=list(self.path_spans_m),
-                path_m=[list(p) for p in self.path_m],
-                span_origin_m=list(self.span_origin_m or ()),
-                span_direction=list(self.span_direction or ()),
-                span_start_m=self.span_start_m,
-                span_end_m=self.span_end_m,
-                tube_radius_m=self.tube_radius_m,
-            )
-        return out
 
-    def _base_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "blade": self.blade,
-            "side": self.side,
-            "start_m": list(self.start_m),
-            "end_m": list(self.end_m),
-            "axis_start_m": list(self.axis_start_m),
-            "axis_end_m": list(self.axis_end_m),
-            "radius_start_m": self.radius_start_m,
-            "radius_end_m": self.radius_end_m,
-            "side_normal": list(self.side_normal),
-            "min_m": list(self.lo),
-            "max_m": list(self.hi),
-            "dwell_s": self.dwell_s,
-            "standoff_m": self.standoff_m,
-            "tolerance_m": self.tolerance_m,
-            "max_scan_speed_mps": self.max_scan_speed_mps,
-            "measured_standoff_m": self.measured_standoff_m,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> BladeScanTask:
-        return cls(
-            name=d["name"],
-            blade=d["blade"],
-            side=d["side"],
-            start_m=_vec(d["start_m"]),
-            end_m=_vec(d["end_m"]),
-            axis_start_m=_vec(d["axis_start_m"]),
-            axis_end_m=_vec(d["axis_end_m"]),
-            radius_start_m=d["radius_start_m"],
-            radius_end_m=d["radius_end_m"],
-            side_normal=_vec(d["side_normal"]),
-            lo=_vec(d["min_m"]),
-            hi=_vec(d["max_m"]),
-            dwell_s=d["dwell_s"],
-            standoff_m=d["standoff_m"],
-            tolerance_m=d["tolerance_m"],
-            max_scan_speed_mps=d["max_scan_speed_mps"],
-            measured_standoff_m=d["measured_standoff_m"],
-            path_spans_m=tuple(float(s) for s in d.get("path_spans_m", ())),
-            path_m=tuple(_vec(p) for p in d.get("path_m", ())),
-            span_origin_m=_vec(d["span_origin_m"]) if "span_origin_m" in d else None,
-            span_direction=_vec(d["span_direction"]) if "span_direction" in d else None,
-            span_start_m=d.get("span_start_m"),
-            span_end_m=d.get("span_end_m"),
-            tube_radius_m=d.get("tube_radius_m"),
-        )
+def _without_file(value: Any, source: StructureSource) -> bool:
+    return source.path is None
 
 
 @dataclass(frozen=True)
-class StructureSource:
+class StructureSource(JsonCodec):
     """Where the structure came from: ``"parametric"`` (rebuilt from the mission's
     turbine section) or ``"mesh"`` (the file as written in the mission, with its sha256,
     so a later stage can reload it and check it is the same file)."""
 
     kind: str
-    path: str | None = None
-    sha256: str | None = None
+    path: str | None = field(default=None, metadata=meta(omit_if=omit_none))
+    sha256: str | None = field(default=None, metadata=meta(omit_if=_without_file))
 
-    def to_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"kind": self.kind}
-        if self.path is not None:
-            out["path"] = self.path
-            out["sha256"] = self.sha256
-        return out
 
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> StructureSource:
-        return cls(d["kind"], d.get("path"), d.get("sha256"))
+def _encode_mission(mission: Mission, scene: Scene) -> dict[str, Any]:
+    return mission.to_dict()
+
+
+def _decode_mission(data: Any, path: str, source: str) -> Mission:
+    # The mission loader validates the embedded mission in full, naming the path.
+    return mission_from_dict(data, f"{source} {path}")
 
 
 @dataclass(frozen=True)
-class Scene:
+class Scene(JsonCodec):
     """The mission with everything geometry extracted from it."""
 
-    mission: Mission
+    mission: Mission = field(metadata=meta(encode=_encode_mission, decode=_decode_mission))
     structure: StructureSource
     obstacles: tuple[Obstacle, ...]
-    pylons: tuple[PylonTask, ...]
-    scans: tuple[BladeScanTask, ...]
+    pylons: tuple[PylonTask, ...] = field(metadata=meta(key="pylon_targets"))
+    scans: tuple[BladeScanTask, ...] = field(metadata=meta(key="blade_scans"))
     #: Volume of the obstacle boxes over the volume of the (un-inflated) structure mesh.
     obstacle_volume_ratio: float
 
@@ -276,25 +187,4 @@ class Scene:
             f"{len(self.pylons)} pylon targets, {len(self.scans)} blade scans, "
             f"{len(self.obstacles)} obstacle boxes (volume ratio "
             f"{self.obstacle_volume_ratio:.2f}), {len(self.mission.fleet)} drones"
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "mission": self.mission.to_dict(),
-            "structure": self.structure.to_dict(),
-            "obstacles": [o.to_dict() for o in self.obstacles],
-            "pylon_targets": [t.to_dict() for t in self.pylons],
-            "blade_scans": [s.to_dict() for s in self.scans],
-            "obstacle_volume_ratio": self.obstacle_volume_ratio,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any], source: str = "<artefact>") -> Scene:
-        return cls(
-            mission=mission_from_dict(d["mission"], f"{source} $.mission"),
-            structure=StructureSource.from_dict(d["structure"]),
-            obstacles=tuple(Obstacle.from_dict(o) for o in d["obstacles"]),
-            pylons=tuple(PylonTask.from_dict(t) for t in d["pylon_targets"]),
-            scans=tuple(BladeScanTask.from_dict(s) for s in d["blade_scans"]),
-            obstacle_volume_ratio=d["obstacle_volume_ratio"],
         )

@@ -49,11 +49,10 @@ def test_toy_plan_keeps_separation_and_clearance_between_samples(toy_plan) -> No
 
 
 def test_formula_text_in_the_plan_re_evaluates_to_the_recorded_robustness(toy_plan) -> None:  # type: ignore[no-untyped-def]
-    from stlmission.spec import environment_from_dict
     from stlmission.stl import parse, robustness
 
     formula = parse(toy_plan.formula)
-    value = robustness(formula, plan_trace(toy_plan), environment_from_dict(toy_plan.regions))
+    value = robustness(formula, plan_trace(toy_plan), toy_plan.regions)
     assert value == pytest.approx(toy_plan.robustness, abs=1e-9)
 
 

@@ -36,12 +36,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stlmission.allocation.schedule import Route
+from stlmission.artefacts.codec import JsonCodec, meta, omit_none
 from stlmission.dynamics import Waypoints
 from stlmission.scene import Scene
 
 
 @dataclass(frozen=True)
-class MilpStats:
+class MilpStats(JsonCodec):
     """What the allocation MILP reported (see :mod:`stlmission.allocation.milp`).
 
     ``bound`` and ``gap`` are ``None`` when the solver gave no finite bound.
@@ -59,55 +60,17 @@ class MilpStats:
     solves: int
     backend: str
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "status": self.status,
-            "proven_optimal": self.proven_optimal,
-            "objective_value": self.objective_value,
-            "model_objective": self.model_objective,
-            "bound": self.bound,
-            "gap": self.gap,
-            "subtours_repaired": self.subtours_repaired,
-            "relocations": self.relocations,
-            "cuts_added": self.cuts_added,
-            "solves": self.solves,
-            "backend": self.backend,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> MilpStats:
-        return cls(
-            d["status"],
-            d["proven_optimal"],
-            d["objective_value"],
-            d["model_objective"],
-            d["bound"],
-            d["gap"],
-            d["subtours_repaired"],
-            d["relocations"],
-            d["cuts_added"],
-            d["solves"],
-            d["backend"],
-        )
-
 
 @dataclass(frozen=True, eq=False)
-class InitialGuess:
+class InitialGuess(JsonCodec):
     """One drone's initial-guess trajectory over the whole horizon."""
 
     drone: str
     waypoints: Waypoints
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"drone": self.drone, "waypoints": self.waypoints.to_dict()}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> InitialGuess:
-        return cls(d["drone"], Waypoints.from_dict(d["waypoints"]))
-
 
 @dataclass(frozen=True, eq=False)
-class Allocation:
+class Allocation(JsonCodec):
     """Which drone does which task, in which order and when, plus initial guesses.
 
     Equality compares the canonical JSON of :meth:`to_dict` without ``timings``
@@ -123,9 +86,12 @@ class Allocation:
     stretch_factor: float
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict)
-    lower_bound_s: float | None = None
-    gap: float | None = None
-    allocator: dict[str, Any] | None = None
+    lower_bound_s: float | None = field(default=None, metadata=meta(omit_if=omit_none))
+    gap: float | None = field(default=None, metadata=meta(omit_if=omit_none))
+    allocator: dict[str, Any] | None = field(default=None, metadata=meta(omit_if=omit_none))
+
+    #: Written after the fields, ignored on reading.
+    __json_derived__ = ("makespan_s",)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Allocation):
@@ -186,38 +152,4 @@ class Allocation:
             f"{self.milp.objective_value:.6g}, gap {gap}{repaired}, "
             f"{self.milp.cuts_added} cuts{stretch}{bound}; done{timing}"
             + "".join(f"; WARNING: {n}" for n in self.notes if n.startswith("no allocation"))
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "scene": self.scene.to_dict(),
-            "objective": self.objective,
-            "mode": self.mode,
-            "milp": self.milp.to_dict(),
-            "routes": [r.to_dict() for r in self.routes],
-            "initial_guess": [g.to_dict() for g in self.initial_guess],
-            "makespan_s": self.makespan_s,
-            "stretch_factor": self.stretch_factor,
-            "notes": list(self.notes),
-            "timings": dict(self.timings),
-            **({} if self.lower_bound_s is None else {"lower_bound_s": self.lower_bound_s}),
-            **({} if self.gap is None else {"gap": self.gap}),
-            **({} if self.allocator is None else {"allocator": dict(self.allocator)}),
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any], source: str = "<allocation>") -> Allocation:
-        return cls(
-            scene=Scene.from_dict(d["scene"], f"{source} $.scene"),
-            objective=d["objective"],
-            mode=d["mode"],
-            milp=MilpStats.from_dict(d["milp"]),
-            routes=tuple(Route.from_dict(r) for r in d["routes"]),
-            initial_guess=tuple(InitialGuess.from_dict(g) for g in d["initial_guess"]),
-            stretch_factor=d["stretch_factor"],
-            notes=tuple(d["notes"]),
-            timings=dict(d.get("timings", {})),
-            lower_bound_s=d.get("lower_bound_s"),
-            gap=d.get("gap"),
-            allocator=d.get("allocator"),
         )

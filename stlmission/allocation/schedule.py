@@ -27,11 +27,11 @@ from typing import Any
 
 import numpy as np
 
+from stlmission._types import Vec3
 from stlmission.allocation.graph import TaskGraph, TaskKind, polyline_times, route_polyline
+from stlmission.artefacts.codec import JsonCodec
 from stlmission.errors import InfeasibleError
 from stlmission.scene import Scene
-
-Vec3 = tuple[float, float, float]
 
 
 def ceil_to_grid(t: float, step: float) -> float:
@@ -40,7 +40,7 @@ def ceil_to_grid(t: float, step: float) -> float:
 
 
 @dataclass(frozen=True)
-class Visit:
+class Visit(JsonCodec):
     """One task done by a drone: arrival, window start and end (seconds)."""
 
     task: str
@@ -50,23 +50,9 @@ class Visit:
     start_s: float
     end_s: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "task": self.task,
-            "kind": self.kind,
-            "reversed": self.reversed,
-            "arrive_s": self.arrive_s,
-            "start_s": self.start_s,
-            "end_s": self.end_s,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Visit:
-        return cls(d["task"], d["kind"], d["reversed"], d["arrive_s"], d["start_s"], d["end_s"])
-
 
 @dataclass(frozen=True)
-class Leg:
+class Leg(JsonCodec):
     """A transit: leaves at ``depart_s``, arrives at ``arrive_s`` after ``flight_s`` of
     flight, through the via-points ``via_m`` reached at ``via_s``."""
 
@@ -76,23 +62,9 @@ class Leg:
     via_m: tuple[Vec3, ...]
     via_s: tuple[float, ...]
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "depart_s": self.depart_s,
-            "arrive_s": self.arrive_s,
-            "flight_s": self.flight_s,
-            "via_m": [list(p) for p in self.via_m],
-            "via_s": list(self.via_s),
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Leg:
-        via = tuple((float(p[0]), float(p[1]), float(p[2])) for p in d["via_m"])
-        return cls(d["depart_s"], d["arrive_s"], d["flight_s"], via, tuple(d["via_s"]))
-
 
 @dataclass(frozen=True)
-class Route:
+class Route(JsonCodec):
     """A drone's timed tour. ``legs[k]`` leads to ``visits[k]``; the last leg goes home.
 
     ``flight_time_s`` is the time spent in transit (sum of the legs' flight times);
@@ -108,25 +80,6 @@ class Route:
     @property
     def tasks(self) -> tuple[str, ...]:
         return tuple(v.task for v in self.visits)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "drone": self.drone,
-            "visits": [v.to_dict() for v in self.visits],
-            "legs": [leg.to_dict() for leg in self.legs],
-            "return_s": self.return_s,
-            "flight_time_s": self.flight_time_s,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Route:
-        return cls(
-            d["drone"],
-            tuple(Visit.from_dict(v) for v in d["visits"]),
-            tuple(Leg.from_dict(leg) for leg in d["legs"]),
-            d["return_s"],
-            d["flight_time_s"],
-        )
 
 
 def timed_leg(

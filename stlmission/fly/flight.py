@@ -42,7 +42,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission.dynamics import FloatArray
+from stlmission._types import FloatArray, Vec3
+from stlmission.artefacts.codec import JsonCodec, encode, meta
 from stlmission.fly.flat import FlatOutputs, flat_outputs
 from stlmission.fly.vehicle import Vehicle, check_demand, check_limits
 from stlmission.fly.wind import WindSpec, wind_models
@@ -74,78 +75,49 @@ class FlightOptions:
 
 
 @dataclass(frozen=True)
-class Tracking:
+class Tracking(JsonCodec):
     """Position tracking error |p_flown − p_ref| of one drone (m)."""
 
     max_m: float
     rms_m: float
     max_time_s: float
-    planned_at_max_m: tuple[float, float, float]
-    flown_at_max_m: tuple[float, float, float]
+    planned_at_max_m: Vec3
+    flown_at_max_m: Vec3
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "max_m": self.max_m,
-            "rms_m": self.rms_m,
-            "max_time_s": self.max_time_s,
-            "planned_at_max_m": list(self.planned_at_max_m),
-            "flown_at_max_m": list(self.flown_at_max_m),
-        }
+
+_SAMPLE = meta(group="samples")
 
 
 @dataclass(frozen=True, eq=False)
-class DroneFlight:
-    """One drone's flight: states on the grid ``t`` and its tracking error."""
+class DroneFlight(JsonCodec):
+    """One drone's flight: states on the grid ``t`` and its tracking error.
+
+    In flight.json the states are under ``samples``; the reference is not written.
+    """
 
     name: str
     status: str
-    t: FloatArray
-    p: FloatArray
-    v: FloatArray
-    q: FloatArray
-    reference: FloatArray
-    error_m: FloatArray
+    t: FloatArray = field(metadata=_SAMPLE)
+    p: FloatArray = field(metadata=_SAMPLE)
+    v: FloatArray = field(metadata=_SAMPLE)
+    q: FloatArray = field(metadata=_SAMPLE)
+    reference: FloatArray = field(metadata=meta(skip=True))
+    error_m: FloatArray = field(metadata=_SAMPLE)
     tracking: Tracking
     peak_tilt_deg: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "status": self.status,
-            "tracking": self.tracking.to_dict(),
-            "peak_tilt_deg": self.peak_tilt_deg,
-            "samples": {
-                "t": self.t,
-                "p": self.p,
-                "v": self.v,
-                "q": self.q,
-                "error_m": self.error_m,
-            },
-        }
-
 
 @dataclass(frozen=True)
-class ClauseFlight:
+class ClauseFlight(JsonCodec):
     """A clause's exact robustness, planned and flown (``None``: ±∞)."""
 
     name: str
     kind: str
     drone: str | None
-    planned: float | None
-    flown: float | None
+    planned: float | None = field(metadata=meta(key="planned_robustness"))
+    flown: float | None = field(metadata=meta(key="flown_robustness"))
     satisfied: bool
     worst_time_s: float
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "kind": self.kind,
-            "drone": self.drone,
-            "planned_robustness": self.planned,
-            "flown_robustness": self.flown,
-            "satisfied": self.satisfied,
-            "worst_time_s": self.worst_time_s,
-        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,8 +185,8 @@ class FlightResult:
             "satisfied": self.satisfied,
             "within_margin": self.within_margin,
             "max_tracking_error_m": self.max_tracking_error_m,
-            "clauses": [c.to_dict() for c in self.clauses],
-            "drones": [d.to_dict() for d in self.drones],
+            "clauses": encode(self.clauses),
+            "drones": encode(self.drones),
             "notes": list(self.notes),
             "timings": self.timings,
         }

@@ -2,23 +2,18 @@
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-from numpy.typing import NDArray
-
+from stlmission._types import FloatArray
+from stlmission.artefacts.codec import JsonCodec, encode
 from stlmission.braking import BrakeReference
 from stlmission.simulate.scenario import Scenario, ScriptedEvent
 
 if TYPE_CHECKING:
-    from stlmission.plan import Plan
-    from stlmission.replan_policy import ReplanAttempt, ReplanWarning
+    from stlmission.plan import Plan, ReplanAttempt, ReplanWarning
 
-FloatArray = NDArray[np.float64]
-Vec3 = tuple[float, float, float]
 Progress = Callable[[str], None]
 
 
@@ -26,16 +21,13 @@ Progress = Callable[[str], None]
 
 
 @dataclass(frozen=True)
-class TriggerRecord:
+class TriggerRecord(JsonCodec):
     time_s: float
     reason: str
     drone: str | None
     detail: str
     predicted_robustness: float | None
     acted: bool
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,22 +66,22 @@ class ReplanRecord:
             ],
             "error": self.error,
             "superseded": self.superseded,
-            "attempts": [a.to_dict() for a in self.attempts],
-            "warning": self.warning.to_dict() if self.warning else None,
+            "attempts": encode(self.attempts),
+            "warning": encode(self.warning),
             "braking": [{"drone": n, **b.to_dict()} for n, b in sorted(self.braking.items())],
             "windows": [],
             "drones": [],
         }
         if self.plan is not None:
-            out["windows"] = [w.to_dict() for w in self.plan.windows]
+            out["windows"] = encode(self.plan.windows)
             out["drones"] = [
-                {"name": d.name, "waypoints": d.waypoints.to_dict()} for d in self.plan.drones
+                {"name": d.name, "waypoints": encode(d.waypoints)} for d in self.plan.drones
             ]
         return out
 
 
 @dataclass(frozen=True)
-class SimulationWarning:
+class SimulationWarning(JsonCodec):
     """Something the operator must know when it happens (``kind``: ``below_threshold``,
     a replan adopted below ζ; ``braking``, a drone braked during a replan's latency)."""
 
@@ -97,9 +89,6 @@ class SimulationWarning:
     kind: str
     drone: str | None
     message: str
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,9 +161,9 @@ class SimulationResult:
                 for name in self.positions
             ],
             "events": [e.to_dict() for e in self.events],
-            "triggers": [t.to_dict() for t in self.triggers],
+            "triggers": encode(self.triggers),
             "replans": [r.to_dict() for r in self.replans],
-            "warnings": [w.to_dict() for w in self.warnings],
+            "warnings": encode(self.warnings),
             "final": {
                 "robustness": self.final_robustness,
                 "satisfied": self.satisfied,

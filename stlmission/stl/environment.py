@@ -13,9 +13,9 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
+from stlmission._types import Vec3
+from stlmission.artefacts.codec import meta
 from stlmission.errors import SpecError
-
-Vec3 = tuple[float, float, float]
 
 
 def _vec3(values: Iterable[float], what: str) -> Vec3:
@@ -50,8 +50,8 @@ class Box:
         Lower and upper corners; ``lo[j] <= hi[j]`` on every axis.
     """
 
-    lo: Vec3
-    hi: Vec3
+    lo: Vec3 = field(metadata=meta(key="min_m"))
+    hi: Vec3 = field(metadata=meta(key="max_m"))
 
     def __post_init__(self) -> None:
         lo = _vec3(self.lo, "box lower corner")
@@ -73,10 +73,10 @@ class Segment:
     from the end caps).
     """
 
-    a: Vec3
-    b: Vec3
-    ra: float
-    rb: float
+    a: Vec3 = field(metadata=meta(key="start_m"))
+    b: Vec3 = field(metadata=meta(key="end_m"))
+    ra: float = field(metadata=meta(key="radius_start_m"))
+    rb: float = field(metadata=meta(key="radius_end_m"))
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "a", _vec3(self.a, "segment start"))
@@ -108,10 +108,10 @@ class Path:
     the curve in the plane of its own span station.
     """
 
-    origin: Vec3
+    origin: Vec3 = field(metadata=meta(key="origin_m"))
     direction: Vec3
-    spans: tuple[float, ...]
-    points: tuple[Vec3, ...]
+    spans: tuple[float, ...] = field(metadata=meta(key="spans_m"))
+    points: tuple[Vec3, ...] = field(metadata=meta(key="points_m"))
 
     def __post_init__(self) -> None:
         origin = _vec3(self.origin, "path origin")

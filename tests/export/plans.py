@@ -10,6 +10,7 @@ from stlmission.dynamics import Limits, Waypoints
 from stlmission.mission import load_mission
 from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
 from stlmission.scene import Scene, StructureSource
+from stlmission.stl import Environment
 from tests.conftest import MISSIONS
 
 T = 1.0
@@ -68,7 +69,7 @@ def mockup_plan() -> Plan:
         scene=scene,
         mode="fixed",
         formula="G[0,1] in_ws(uav1)",
-        regions={"boxes": {}, "segments": {}},
+        regions=Environment(),
         windows=windows,
         drones=drones,
         sample_period_s=0.5,

@@ -98,7 +98,7 @@ def handmade_plan(
         scene=scene,
         mode="fixed",
         formula=spec.formula.to_text(),
-        regions=spec.regions_dict(),
+        regions=spec.environment,
         windows=windows,
         drones=drones,
         sample_period_s=0.5,
