@@ -45,9 +45,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from stlmission._types import FloatArray
 
 
 @dataclass(frozen=True, eq=False)

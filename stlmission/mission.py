@@ -19,10 +19,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 from stlmission._fields import Fields
+from stlmission._types import Vec3
 from stlmission.errors import MissionError
 
 MISSION_FORMAT_VERSION = "1.0"
-Vec3 = tuple[float, float, float]
 BladeSide = Literal["leading", "trailing", "pressure", "suction"]
 BLADE_SIDES: tuple[BladeSide, ...] = ("leading", "trailing", "pressure", "suction")
 #: Rotor rotation sense, as seen by an observer upwind of the rotor looking at it.

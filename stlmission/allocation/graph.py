@@ -66,11 +66,11 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.dynamics import VELOCITY_STEP_FACTOR
 from stlmission.errors import InfeasibleError
 from stlmission.scene import Scene
 
-FloatArray = NDArray[np.float64]
 TaskKind = Literal["pylon", "scan"]
 
 #: Extra inflation of the obstacle boxes for the visibility-graph nodes, as a fraction

@@ -38,6 +38,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.allocation.graph import ROUTE_INFLATION
 from stlmission.allocation.quiet import silenced_solver_stdout
 from stlmission.allocation.schedule import Route
@@ -50,7 +51,6 @@ from stlmission.dynamics import (
 from stlmission.mission import Drone
 from stlmission.scene import Scene
 
-FloatArray = NDArray[np.float64]
 #: Half-size of a via-point's pin box, as a fraction of the workspace diagonal.
 PIN_FRACTION = 0.01
 #: Relative tightening of the limits against solver tolerances.

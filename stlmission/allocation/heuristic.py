@@ -39,7 +39,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from stlmission._types import FloatArray
+
 IntArray = NDArray[np.int64]
 
 #: Integer time unit of the PyVRP model, in seconds (schedule times are grid multiples).

@@ -101,9 +101,9 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.allocation.quiet import silenced_solver_stdout
 
-FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 Objective = Literal["makespan", "total"]
 Backend = Literal["highspy", "cvxpy"]

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission.dynamics import FloatArray
+from stlmission._types import FloatArray
 from stlmission.fly.flat import FlatOutputs
 from stlmission.fly.vehicle import Vehicle
 

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission.dynamics import FloatArray, Waypoints
+from stlmission._types import FloatArray
+from stlmission.dynamics import Waypoints
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission.dynamics import FloatArray
+from stlmission._types import FloatArray
 from stlmission.errors import InputError
 
 WIND_KINDS = ("none", "constant", "dryden")

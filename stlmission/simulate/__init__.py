@@ -121,8 +121,8 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.simulate.closed_loop import LOST_OFFSET_M, _Simulation
 from stlmission.simulate.results import (
     FINAL_DESCRIPTION,
@@ -148,8 +148,6 @@ from stlmission.simulate.scenario import (
 if TYPE_CHECKING:
     from stlmission.plan import Plan
 
-FloatArray = NDArray[np.float64]
-Vec3 = tuple[float, float, float]
 Progress = Callable[[str], None]
 
 

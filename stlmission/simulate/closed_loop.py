@@ -9,8 +9,8 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.braking import BrakeReference, box_clearance, choose_braking
 from stlmission.replan import (
     DelayedDrone,
@@ -37,8 +37,6 @@ if TYPE_CHECKING:
     from stlmission.spec import MissionSpec
     from stlmission.stl import Environment, Formula
 
-FloatArray = NDArray[np.float64]
-Vec3 = tuple[float, float, float]
 Progress = Callable[[str], None]
 
 #: Where a lost drone's samples are put after its loss, beyond the workspace (metres).

@@ -5,9 +5,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-import numpy as np
-from numpy.typing import NDArray
-
 from stlmission.replan import (
     NewObstacle,
     NewPylon,
@@ -17,8 +14,6 @@ if TYPE_CHECKING:
     from stlmission.scene import Scene
     from stlmission.stl import Environment, Formula
 
-FloatArray = NDArray[np.float64]
-Vec3 = tuple[float, float, float]
 Progress = Callable[[str], None]
 
 

@@ -9,10 +9,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-from numpy.typing import NDArray
-
 from stlmission._fields import Fields
+from stlmission._types import Vec3
 from stlmission.replan import (
     DelayedDrone,
     EventError,
@@ -29,8 +27,6 @@ from stlmission.replan import (
 if TYPE_CHECKING:
     from stlmission.plan import Plan
 
-FloatArray = NDArray[np.float64]
-Vec3 = tuple[float, float, float]
 Progress = Callable[[str], None]
 
 

@@ -31,8 +31,8 @@ Weighted operators follow :mod:`stlmission.stl.weights`.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.errors import SpecError
 from stlmission.stl.environment import Box, Environment, Path, Segment
 from stlmission.stl.formula import (
@@ -61,8 +61,6 @@ from stlmission.stl.formula import (
 from stlmission.stl.trace import Trace
 from stlmission.stl.weights import gamma, normalized, time_groups, time_weights
 from stlmission.stl.windows import sliding_max, sliding_min
-
-FloatArray = NDArray[np.float64]
 
 _AXES = {"x": 0, "y": 1, "z": 2, "vx": 0, "vy": 1, "vz": 2}
 

@@ -8,11 +8,10 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from stlmission._types import FloatArray
 from stlmission.errors import SpecError
-
-FloatArray = NDArray[np.float64]
 
 
 def _as_states(name: str, what: str, value: ArrayLike) -> FloatArray:

@@ -37,11 +37,9 @@ empty and their weights unused.)
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.stl.formula import Always, And, Eventually, Formula, Implies, Next, Not, Or, Until
-
-FloatArray = NDArray[np.float64]
 
 
 def normalized(weights: tuple[float, ...]) -> FloatArray:

@@ -9,9 +9,8 @@ window [t, t + w − 1] spans at most two consecutive blocks, so its minimum is
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from stlmission._types import FloatArray
 
 
 def _window_reduce(x: FloatArray, width: int, ufunc: np.ufunc, pad: float) -> FloatArray:
