@@ -814,7 +814,7 @@ def refine(
         scene=scene,
         mode="fixed",
         formula=spec.formula.to_text(),
-        regions=spec.regions_dict(),
+        regions=spec.environment,
         windows=problem.windows,
         drones=drones,
         sample_period_s=dt,
