@@ -466,6 +466,7 @@ def _run_chain(
 
 def _load_plan(path: str) -> tuple[Any, Any]:
     """The plan artefact at ``path`` and its typed Plan."""
+    from stlmission.api import with_mesh_folder
     from stlmission.artefacts import load_document
     from stlmission.errors import ArtefactError
     from stlmission.plan import Plan
@@ -475,26 +476,7 @@ def _load_plan(path: str) -> tuple[Any, Any]:
         plan = Plan.from_dict(doc.data, path)
     except (KeyError, ValueError) as exc:
         raise ArtefactError(f"{path}: not a usable plan: {exc}") from None
-    return doc, _with_mesh_folder(plan, path)
-
-
-def _with_mesh_folder(plan: Any, path: str) -> Any:
-    """The plan with its mesh mission's folder set: where the mesh file (recorded by its
-    sha256) is found, trying the current folder, the plan's folder and the one above."""
-    import dataclasses
-
-    from stlmission.mission import MeshStructure
-
-    if not isinstance(plan.scene.mission.structure, MeshStructure):
-        return plan
-    from stlmission.geometry.structure import locate_mesh_folder
-
-    here = Path(path).resolve().parent if path != "-" else Path.cwd()
-    folder = locate_mesh_folder(plan.scene, [".", str(here), str(here.parent)])
-    if folder is None:
-        return plan
-    mission = dataclasses.replace(plan.scene.mission, base_dir=folder)
-    return dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, mission=mission))
+    return doc, with_mesh_folder(plan, path)
 
 
 @app.command()

@@ -1,0 +1,93 @@
+"""The library's entry points where no public function of the right shape existed.
+
+:mod:`stlmission` re-exports these next to the stage functions of the modules
+(``load_mission``, ``extract_scene``, ``allocate``, ``make_report``, ``replan``,
+``simulate``, ``export_plan``, ``fly_plan``). Everything here is a thin layer over the
+same code the command line runs.
+
+The functions pass results in memory. The command line (and :mod:`stlmission.pipeline`)
+instead reads each stage's result back from its rounded artefact, so a chain run here
+can differ from ``stlmission run`` in the last digits; write and read the artefacts
+(:func:`load_plan`) where bit-for-bit agreement with the command line matters.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from stlmission.allocation import Allocation
+    from stlmission.plan import Plan
+    from stlmission.refine import Progress, RefineSettings
+
+
+def refine(
+    allocation: Allocation,
+    settings: RefineSettings | None = None,
+    progress: Progress | None = None,
+) -> Plan:
+    """Optimise the trajectories of an allocation and certify them (``stlmission refine``).
+
+    Parameters
+    ----------
+    allocation
+        The result of :func:`stlmission.allocate`: its task windows, initial guesses and
+        scene.
+    settings
+        IPOPT and refinement settings; default: the mission's ``solver`` section.
+    progress
+        Called with a line per round and IPOPT iteration.
+
+    Returns
+    -------
+    Plan
+        Always a plan; ``plan.satisfied`` and ``plan.reason`` say whether it meets the
+        robustness threshold.
+    """
+    from stlmission.refine import RefineSettings, problem_from_allocation
+    from stlmission.refine import refine as refine_problem
+
+    mission = allocation.scene.mission
+    settings = settings or RefineSettings(
+        max_iterations=mission.solver.max_iterations, smoothing=mission.solver.smoothing
+    )
+    return refine_problem(problem_from_allocation(allocation), settings, progress)
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read and validate the plan artefact at ``path`` (``plan.json``).
+
+    A mesh mission's folder is set to where its mesh file is found (the current folder,
+    the plan's folder or the one above), as the command line does.
+
+    Raises
+    ------
+    ArtefactError
+        Not a valid plan artefact; the message names the JSON path of the first error.
+    """
+    from stlmission.artefacts import load_document
+    from stlmission.plan import Plan
+
+    doc = load_document(path, "plan")
+    return with_mesh_folder(Plan.from_dict(doc.data, str(path)), str(path))
+
+
+def with_mesh_folder(plan: Plan, path: str | Path) -> Plan:
+    """``plan`` with its mesh mission's folder set to where the mesh file (recorded by
+    its sha256) is found: the current folder, the folder of ``path`` (the plan file;
+    ``-`` for stdin) or the one above. Unchanged for a parametric structure or a mesh
+    found nowhere (the stage that needs the mesh then says so)."""
+    import dataclasses
+
+    from stlmission.geometry.structure import locate_mesh_folder
+    from stlmission.mission import MeshStructure
+
+    if not isinstance(plan.scene.mission.structure, MeshStructure):
+        return plan
+    here = Path(path).resolve().parent if str(path) != "-" else Path.cwd()
+    folder = locate_mesh_folder(plan.scene, [".", str(here), str(here.parent)])
+    if folder is None:
+        return plan
+    mission = dataclasses.replace(plan.scene.mission, base_dir=folder)
+    return dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, mission=mission))

@@ -1,0 +1,89 @@
+"""The public Python API: the README's example runs, every exported name resolves, and
+``import stlmission`` imports none of the heavy libraries."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import stlmission
+from stlmission.errors import StlMissionError
+
+from .conftest import MISSIONS
+
+ROOT = Path(__file__).resolve().parents[1]
+HEAVY = ("casadi", "cvxpy", "trimesh", "matplotlib")
+
+
+def _python(code: str, cwd: Path, timeout: float) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(ROOT))
+    return subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+    )
+
+
+def readme_example() -> str:
+    """The first ``python`` code block of the README's "Python API" section."""
+    text = (ROOT / "README.md").read_text()
+    section = text.split("\n## Python API\n", 1)[1].split("\n## ", 1)[0]
+    match = re.search(r"```python\n(.*?)```", section, re.S)
+    assert match is not None, "the Python API section has no python code block"
+    return match.group(1)
+
+
+def test_the_readme_example_runs_on_the_mockup_mission(tmp_path: Path) -> None:
+    code = readme_example()
+    assert len(code.strip().splitlines()) <= 12
+    (tmp_path / "missions").symlink_to(MISSIONS)
+    result = _python(code, tmp_path, timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("plan satisfied: robustness")
+    assert "report satisfied" in result.stdout
+    written = sorted(p.name for p in (tmp_path / "out" / "csv").iterdir())
+    assert written == ["uav1.csv", "uav2.csv"]
+
+
+def test_import_stlmission_loads_no_heavy_library(tmp_path: Path) -> None:
+    code = "import json, sys, stlmission; print(json.dumps(sorted(sys.modules)))"
+    result = _python(code, tmp_path, timeout=120)
+    assert result.returncode == 0, result.stderr
+    loaded = {name.split(".")[0] for name in json.loads(result.stdout)}
+    assert not loaded & set(HEAVY)
+    assert "stlmission.refine" not in json.loads(result.stdout)
+
+
+def test_every_exported_name_resolves() -> None:
+    exported = set(stlmission.__all__) - {"__version__"}
+    assert exported == set(stlmission._EXPORTS)
+    for name in sorted(exported):
+        value = getattr(stlmission, name)
+        assert value.__module__.startswith("stlmission"), name
+        if name.endswith("Error") or name == "EnvironmentFailure":
+            assert issubclass(value, StlMissionError), name
+    for name in ("load_mission", "extract_scene", "allocate", "refine", "make_report"):
+        assert callable(getattr(stlmission, name)) and getattr(stlmission, name).__doc__
+
+
+def test_function_names_win_over_the_submodules_of_the_same_name() -> None:
+    """``stlmission.refine`` is the API function however the submodule was imported."""
+    import stlmission.refine
+    import stlmission.replan
+    import stlmission.simulate
+    from stlmission.refine import RefineSettings
+
+    assert RefineSettings.__module__ == "stlmission.refine"
+    assert stlmission.refine.__module__ == "stlmission.api"
+    assert stlmission.replan.__module__ == "stlmission.replan"
+    assert stlmission.simulate.__module__ == "stlmission.simulate"
+    assert callable(stlmission.replan) and callable(stlmission.simulate)
+    assert sys.modules["stlmission.refine"].refine is not stlmission.refine
