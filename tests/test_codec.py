@@ -21,6 +21,7 @@ from stlmission.allocation import Allocation
 from stlmission.artefacts import dumps
 from stlmission.artefacts.codec import (
     FieldCodec,
+    JsonCodec,
     decode,
     encode,
     field_hint,
@@ -42,6 +43,7 @@ from stlmission.plan import (
     ReplanWarning,
 )
 from stlmission.scene import Scene
+from stlmission.simulate import Scenario
 from stlmission.simulate.results import SimulationWarning, TriggerRecord
 from stlmission.stl import Box, Environment
 
@@ -127,6 +129,8 @@ def _compare_field(
     if nested is None:
         return []
     container, inner = nested
+    if getattr(inner, "to_dict", JsonCodec.to_dict) is not JsonCodec.to_dict:
+        return []  # written by its own to_dict, not by the codec
     if container:
         if container not in sub or not isinstance(sub[container], dict):
             return [f"{where}: the schema has no {container} for {inner.__name__}"]
@@ -156,6 +160,7 @@ def _cases() -> list[tuple[str, type, tuple[str, ...], frozenset[str]]]:
         ("simulation-1", SimulationWarning, ("properties", "warnings", "items"), frozenset()),
         ("simulation-1", ReplanAttempt, ("$defs", "attempt"), frozenset()),
         ("simulation-1", ReplanWarning, ("$defs", "replan_warning"), frozenset()),
+        ("simulation-1", Scenario, ("properties", "scenario"), frozenset()),
     ]
 
 

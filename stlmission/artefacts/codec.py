@@ -136,9 +136,16 @@ def field_hint(cls: type, spec: FieldCodec) -> Any:
 def encode(value: Any) -> Any:
     """``value`` as JSON-ready data: dataclasses by their fields, tuples as lists,
     mappings with string keys, enums by value; numbers, strings, ``None`` and numpy
-    arrays as they are (:func:`stlmission.artefacts.dumps` writes arrays)."""
+    arrays as they are (:func:`stlmission.artefacts.dumps` writes arrays).
+
+    A dataclass with a hand-written ``to_dict`` (not :class:`JsonCodec`'s) is written by
+    it, so a class not converted yet keeps its layout inside a converted one.
+    """
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return _encode_dataclass(value)
+        cls: Any = type(value)
+        if getattr(cls, "to_dict", JsonCodec.to_dict) is not JsonCodec.to_dict:
+            return value.to_dict()  # type: ignore[attr-defined]
+        return encode_fields(value)
     if isinstance(value, enum.Enum):
         return value.value
     if isinstance(value, collections.abc.Mapping):
@@ -148,7 +155,9 @@ def encode(value: Any) -> Any:
     return value
 
 
-def _encode_dataclass(obj: Any) -> dict[str, Any]:
+def encode_fields(obj: Any) -> dict[str, Any]:
+    """The dataclass ``obj`` written by its fields and their metadata (what
+    :func:`encode` does unless the class has its own ``to_dict``)."""
     out: dict[str, Any] = {}
     cls: type = type(obj)
     for f, spec in _fields(cls):

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from stlmission._fields import Fields
 from stlmission._types import Vec3
+from stlmission.artefacts.codec import JsonCodec
 from stlmission.replan import (
     DelayedDrone,
     EventError,
@@ -38,7 +38,7 @@ class ScenarioError(EventError):
 
 
 @dataclass(frozen=True)
-class Tracking:
+class Tracking(JsonCodec):
     """PD tracking gains as a second-order system (see the module docs)."""
 
     natural_frequency_radps: float = 2.0
@@ -52,28 +52,18 @@ class Tracking:
     def kd(self) -> float:
         return 2.0 * self.damping_ratio * self.natural_frequency_radps
 
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
-class Wind:
+class Wind(JsonCodec):
     """Mean wind acceleration and Ornstein–Uhlenbeck gusts (see the module docs)."""
 
     mean_mps2: Vec3 = (0.0, 0.0, 0.0)
     gust_std_mps2: Vec3 = (0.0, 0.0, 0.0)
     correlation_time_s: float = 3.0
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "mean_mps2": list(self.mean_mps2),
-            "gust_std_mps2": list(self.gust_std_mps2),
-            "correlation_time_s": self.correlation_time_s,
-        }
-
 
 @dataclass(frozen=True)
-class Triggers:
+class Triggers(JsonCodec):
     """When to replan (see the module docs); ``None`` means the documented default."""
 
     delay_s: float = 2.0
@@ -83,29 +73,22 @@ class Triggers:
     max_replans: int = 5
     latency_s: float | None = None
 
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
-class Gust:
+class Gust(JsonCodec):
     """For ``duration_s``, the wind's mean and gust standard deviation become these."""
 
     duration_s: float
     mean_mps2: Vec3
     std_mps2: Vec3
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "type": "gust",
-            "duration_s": self.duration_s,
-            "mean_mps2": list(self.mean_mps2),
-            "std_mps2": list(self.std_mps2),
-        }
+    #: The event's ``type`` in a scenario file, written before its fields.
+    type: ClassVar[str] = "gust"
+    __json_derived__ = ("type",)
 
 
 @dataclass(frozen=True)
-class ObstacleOnPath:
+class ObstacleOnPath(JsonCodec):
     """A cube of half-size ``half_size_m`` centred where ``drone``'s current plan puts it
     at ``at_time_s``: an obstacle scenario that stays on the path whatever the plan. If
     that would put the box on the drone itself (closer than ζ to where it is when the
@@ -117,14 +100,9 @@ class ObstacleOnPath:
     at_time_s: float
     half_size_m: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "type": "obstacle_on_path",
-            "name": self.name,
-            "drone": self.drone,
-            "at_time_s": self.at_time_s,
-            "half_size_m": self.half_size_m,
-        }
+    #: The event's ``type`` in a scenario file.
+    type: ClassVar[str] = "obstacle_on_path"
+    __json_derived__ = ("type",)
 
 
 @dataclass(frozen=True)
@@ -139,7 +117,7 @@ class ScriptedEvent:
 
 
 @dataclass(frozen=True)
-class Scenario:
+class Scenario(JsonCodec):
     """A simulation scenario (see the module docs for the file layout)."""
 
     name: str
@@ -152,20 +130,6 @@ class Scenario:
     triggers: Triggers = field(default_factory=Triggers)
     replan: ReplanSettings = field(default_factory=ReplanSettings)
     events: tuple[ScriptedEvent, ...] = ()
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "mission": self.mission,
-            "description": self.description,
-            "seed": self.seed,
-            "step_s": self.step_s,
-            "tracking": self.tracking.to_dict(),
-            "wind": self.wind.to_dict(),
-            "triggers": self.triggers.to_dict(),
-            "replan": dataclasses.asdict(self.replan),
-            "events": [e.to_dict() for e in self.events],
-        }
 
 
 def _vec3(values: tuple[float, ...]) -> Vec3:
