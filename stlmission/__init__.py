@@ -33,7 +33,7 @@ _EXPORTS: dict[str, str] = {
     "allocate": "stlmission.allocation",
     "refine": "stlmission.api",
     "make_report": "stlmission.report",
-    "load_event": "stlmission.replan",
+    "load_event": "stlmission.events",
     "replan": "stlmission.replan",
     "load_scenario": "stlmission.simulate",
     "simulate": "stlmission.simulate",
@@ -48,7 +48,7 @@ _EXPORTS: dict[str, str] = {
     "RefineSettings": "stlmission.refine",
     "Plan": "stlmission.plan",
     "Report": "stlmission.report",
-    "Event": "stlmission.replan",
+    "Event": "stlmission.events",
     "ReplanResult": "stlmission.replan",
     "Scenario": "stlmission.simulate",
     "SimulationResult": "stlmission.simulate",
@@ -61,8 +61,8 @@ _EXPORTS: dict[str, str] = {
     "ArtefactError": "stlmission.errors",
     "SpecError": "stlmission.errors",
     "GeometryError": "stlmission.errors",
-    "EventError": "stlmission.replan",
-    "ScenarioError": "stlmission.simulate",
+    "EventError": "stlmission.errors",
+    "ScenarioError": "stlmission.errors",
     "InfeasibleError": "stlmission.errors",
     "UnsatisfiedError": "stlmission.errors",
     "EnvironmentFailure": "stlmission.errors",
@@ -114,14 +114,17 @@ if TYPE_CHECKING:
     from stlmission.errors import (
         ArtefactError,
         EnvironmentFailure,
+        EventError,
         GeometryError,
         InfeasibleError,
         InputError,
         MissionError,
+        ScenarioError,
         SpecError,
         StlMissionError,
         UnsatisfiedError,
     )
+    from stlmission.events import Event, load_event
     from stlmission.export import ExportResult, export_plan
     from stlmission.fly.flight import FlightResult, fly_plan
     from stlmission.fly.vehicle import builtin_vehicle
@@ -129,12 +132,11 @@ if TYPE_CHECKING:
     from stlmission.mission import Mission, load_mission
     from stlmission.plan import Plan
     from stlmission.refine import RefineSettings
-    from stlmission.replan import Event, EventError, ReplanResult, load_event, replan
+    from stlmission.replan import ReplanResult, replan
     from stlmission.report import Report, make_report
     from stlmission.scene import Scene
     from stlmission.simulate import (
         Scenario,
-        ScenarioError,
         SimulationResult,
         load_scenario,
         simulate,

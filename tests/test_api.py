@@ -83,7 +83,7 @@ def test_function_names_win_over_the_submodules_of_the_same_name() -> None:
 
     assert RefineSettings.__module__ == "stlmission.refine"
     assert stlmission.refine.__module__ == "stlmission.api"
-    assert stlmission.replan.__module__ == "stlmission.replan"
-    assert stlmission.simulate.__module__ == "stlmission.simulate"
+    assert stlmission.replan.__module__.startswith("stlmission.replan")
+    assert stlmission.simulate.__module__.startswith("stlmission.simulate")
     assert callable(stlmission.replan) and callable(stlmission.simulate)
     assert sys.modules["stlmission.refine"].refine is not stlmission.refine

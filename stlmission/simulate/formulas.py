@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from stlmission.replan import (
+from stlmission.events import (
     NewObstacle,
     NewPylon,
 )

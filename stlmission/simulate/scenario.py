@@ -11,27 +11,23 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from stlmission._fields import Fields
 from stlmission._types import Vec3
 from stlmission.artefacts.codec import JsonCodec
-from stlmission.replan import (
+from stlmission.errors import ScenarioError
+from stlmission.events import (
     DelayedDrone,
-    EventError,
     Happening,
     LostDrone,
     NewObstacle,
     NewPylon,
-    ReplanSettings,
     check_format_version,
     parse_happening,
     read_yaml,
 )
+from stlmission.replan import ReplanSettings
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan
 
 Progress = Callable[[str], None]
-
-
-class ScenarioError(EventError):
-    """A scenario file is malformed or does not fit the plan."""
 
 
 # ------------------------------------------------------------------------ scenario

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from stlmission.artefacts.documents import SCHEMA_VERSIONS
@@ -47,6 +47,8 @@ def _check_corpus_run(result: SimulationResult, zeta: float) -> None:
     a=st.lists(st.floats(0.2, 2.0), min_size=3, max_size=3),
     full=st.booleans(),
 )
+# A subnormal speed once made -v / stop lose the acceleration's value (found by hypothesis).
+@example(v=[0.0, 0.0, 5e-324], a=[1.0, 1.0, 0.5], full=False)
 def test_braking_stays_within_the_limits_and_stops(
     v: list[float], a: list[float], full: bool
 ) -> None:
@@ -129,7 +131,7 @@ def test_box_clearance_is_the_stl_outbox_robustness() -> None:
 
 
 def test_replan_below_threshold_is_retried_then_adopted_with_a_warning(mock_plan: Any) -> None:
-    from stlmission.replan import NewObstacle
+    from stlmission.events import NewObstacle
     from stlmission.replan_policy import RetryPolicy, assured_replan
     from stlmission.spec import build_spec, evaluate_clauses, plan_trace
 
@@ -138,7 +140,7 @@ def test_replan_below_threshold_is_retried_then_adopted_with_a_warning(mock_plan
     mission = dataclasses.replace(plan.scene.mission, robustness_threshold=0.5)
     strict = dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, mission=mission))
     box = NewObstacle("crate", (-1.6, -2.6, 1.0), (-1.3, -2.3, 1.4))
-    from stlmission.replan import Event
+    from stlmission.events import Event
 
     event = Event(10.0, states_at(plan, 10.0), done_by(plan, 10.0), (box,))
     policy = RetryPolicy(iteration_factor=1, stretches=(1.15,))
