@@ -342,7 +342,7 @@ def combined_plan(
         scene=scene,
         mode="fixed",
         formula=spec.formula.to_text(),
-        regions=spec.regions_dict(),
+        regions=spec.environment,
         windows=windows,
         drones=drones,
         sample_period_s=dt,
