@@ -66,28 +66,6 @@ def load_plan(path: str | Path) -> Plan:
     ArtefactError
         Not a valid plan artefact; the message names the JSON path of the first error.
     """
-    from stlmission.artefacts import load_document
-    from stlmission.plan import Plan
+    from stlmission.pipeline import load_plan as load_plan_document
 
-    doc = load_document(path, "plan")
-    return with_mesh_folder(Plan.from_dict(doc.data, str(path)), str(path))
-
-
-def with_mesh_folder(plan: Plan, path: str | Path) -> Plan:
-    """``plan`` with its mesh mission's folder set to where the mesh file (recorded by
-    its sha256) is found: the current folder, the folder of ``path`` (the plan file;
-    ``-`` for stdin) or the one above. Unchanged for a parametric structure or a mesh
-    found nowhere (the stage that needs the mesh then says so)."""
-    import dataclasses
-
-    from stlmission.geometry.structure import locate_mesh_folder
-    from stlmission.mission import MeshStructure
-
-    if not isinstance(plan.scene.mission.structure, MeshStructure):
-        return plan
-    here = Path(path).resolve().parent if str(path) != "-" else Path.cwd()
-    folder = locate_mesh_folder(plan.scene, [".", str(here), str(here.parent)])
-    if folder is None:
-        return plan
-    mission = dataclasses.replace(plan.scene.mission, base_dir=folder)
-    return dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, mission=mission))
+    return load_plan_document(str(path))[1]
