@@ -72,6 +72,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from stlmission.artefacts.codec import JsonCodec
 from stlmission.scene import BladeScanTask, Scene
 from stlmission.stl import (
     Always,
@@ -145,7 +146,7 @@ class Clause:
 
 
 @dataclass(frozen=True)
-class ClauseLabel:
+class ClauseLabel(JsonCodec):
     """A clause's name, kind and drone as stored in plan.json (``clauses``), in the order
     of the formula's top-level operands; ``from_s`` as in :class:`Clause`."""
 
@@ -153,13 +154,6 @@ class ClauseLabel:
     kind: ClauseKind
     drone: str | None
     from_s: float | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self) | {"kind": str(self.kind)}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> ClauseLabel:
-        return cls(d["name"], ClauseKind(d["kind"]), d["drone"], d.get("from_s"))
 
 
 @dataclass(frozen=True)

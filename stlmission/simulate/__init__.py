@@ -127,8 +127,8 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.simulate.closed_loop import LOST_OFFSET_M, _Simulation
 from stlmission.simulate.results import (
     FINAL_DESCRIPTION,
@@ -155,8 +155,6 @@ if TYPE_CHECKING:
     from stlmission.plan import Plan
     from stlmission.simulate.plant import RotorpyOptions
 
-FloatArray = NDArray[np.float64]
-Vec3 = tuple[float, float, float]
 Progress = Callable[[str], None]
 
 
