@@ -92,12 +92,13 @@ def refine(
     spec = fixed_spec(scene, problem.windows, problem.home_from_s, problem.start_time_s)
     dt = mission.solver.sample_period_s
     guesses = dict(problem.guesses)
-    initial = _certify(spec, guesses, dt)
+    fixed = dict(problem.fixed)
+    initial = _certify(spec, {**guesses, **fixed}, dt)
     built = time.perf_counter()
     nlp = _FixedNLP(problem, settings, progress)
     prune = settings.prune_distance_m or default_prune_distance(scene)
-    coarse = {name: w.sample(dt).p for name, w in guesses.items()}
-    obstacle, separation = _active_terms(coarse, scene, prune, nlp.fine_ratio)
+    coarse = {name: w.sample(dt).p for name, w in {**guesses, **fixed}.items()}
+    obstacle, separation = _active_terms(coarse, scene, prune, nlp.fine_ratio, fixed)
     nlp.select_faces(obstacle, nlp.fine_positions(guesses))
     nlp.add_separation_terms(separation)
     build_s = time.perf_counter() - built
@@ -120,16 +121,16 @@ def refine(
         current, solver_stats, r_value = nlp.solve()
         total_iterations += solver_stats.iterations
         # The whole fine grid: what the NLP left out, and what dips between samples.
-        fine = nlp.fine_positions(current)
+        fine = nlp.fine_positions({**current, **fixed})
         # Between samples a term may dip a little below r; only add the ones that dip by
         # more than a tenth of the margin, so rounds do not chase round-off.
         below = r_value - max(1e-6, 0.1 * abs(r_value))
-        missing_obstacle, missing_separation = _active_terms(fine, scene, below)
+        missing_obstacle, missing_separation = _active_terms(fine, scene, below, 1, fixed)
         width = nlp.fine_ratio
         missing_obstacle = _widen(missing_obstacle - nlp.obstacle_terms, n_fine, width)
         missing_separation = _widen(missing_separation - nlp.separation_terms, n_fine, width)
         changed = nlp.select_faces(nlp.obstacle_terms | missing_obstacle, fine)
-        changed += nlp.recentre_tubes({name: fine[name][:: nlp.fine_ratio] for name in fine})
+        changed += nlp.recentre_tubes({name: fine[name][:: nlp.fine_ratio] for name in current})
         # Another round only if terms were missing, or new faces may still raise r.
         stalled = r_value <= previous_r + 1e-6
         if not missing_obstacle and not missing_separation and (not changed or stalled):
@@ -144,6 +145,7 @@ def refine(
         total_iterations,
         solver_stats.objective,
     )
+    current = {**current, **fixed}
     robustness, reason = _certify(spec, current, dt)
     timed_out = nlp.out_of_time()
     satisfied = (

@@ -98,6 +98,8 @@ class _FixedNLP:
         self.separation_terms: set[tuple[str, str, int]] = set()
         # Fine-grid maps as CSR: row slicing is what fine_rows does.
         self._fine_csr = tuple(m.tocsr() for m in self.fine_maps)
+        #: Fine-grid positions of the drones that are not optimised.
+        self._fixed_fine = self.fine_positions(problem.fixed)
         #: Sample positions the tube windows are first centred on (the initial guess).
         self.reference = {
             name: problem.guesses[name].evaluate(np.asarray(self.times, dtype=float)).p
@@ -434,6 +436,13 @@ class _FixedNLP:
     def obstacle_terms(self) -> set[tuple[str, int, int]]:
         return set(self.obstacle_faces)
 
+    def _separation_rows(self, name: str, indices: Sequence[int]) -> Any:
+        """Positions of ``name`` at fine ``indices``: variables, or constants for a
+        fixed drone (:attr:`RefineProblem.fixed`)."""
+        if name in self.P:
+            return self.fine_rows(name, indices)
+        return self.ca.DM(self._fixed_fine[name][list(indices)])
+
     def add_separation_terms(self, terms: set[tuple[str, str, int]]) -> int:
         ca = self.ca
         new = sorted(terms - self.separation_terms)
@@ -442,7 +451,7 @@ class _FixedNLP:
         for a, b, i in new:
             by_pair.setdefault((a, b), []).append(i)
         for (a, b), samples in by_pair.items():
-            diff = self.fine_rows(a, samples) - self.fine_rows(b, samples)
+            diff = self._separation_rows(a, samples) - self._separation_rows(b, samples)
             self.model.at_least(ca.sqrt(ca.sum2(diff**2) + 1e-9) - gamma, self.r)
         self.separation_terms |= set(new)
         return len(new)

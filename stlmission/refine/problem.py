@@ -95,6 +95,12 @@ class RefineProblem:
     ``hold_until_s`` maps a drone to the time until which it must hover where it
     starts (a delayed drone): its waypoints up to then are fixed there at rest, so its
     start velocity must be zero.
+
+    ``fixed`` maps drones of the scene's fleet that are *not* optimised to their
+    trajectories (a local replan's kept drones): the NLP's separation terms keep the
+    optimised drones away from them, and the certificate includes them with their
+    windows and ``home_from_s`` return; they need no guess. Every fleet drone is either
+    in ``guesses`` or in ``fixed``.
     """
 
     scene: Scene
@@ -104,3 +110,17 @@ class RefineProblem:
     start_time_s: float = 0.0
     start: Mapping[str, StartState] = field(default_factory=dict)
     hold_until_s: Mapping[str, float] = field(default_factory=dict)
+    fixed: Mapping[str, Waypoints] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        both = set(self.guesses) & set(self.fixed)
+        if both:
+            raise ValueError(f"Expected a drone in guesses or fixed, not both: {sorted(both)}.")
+        if not self.guesses:
+            raise ValueError("Expected at least one drone to optimise (guesses).")
+        first = next(iter(self.guesses.values()))
+        for name, w in self.fixed.items():
+            if w.segments != first.segments or w.segment_time_s != first.segment_time_s:
+                raise ValueError(f"Expected fixed trajectory {name!r} on the guesses' grid.")
+            if abs(w.start_time_s - first.start_time_s) > 1e-9:
+                raise ValueError(f"Expected fixed trajectory {name!r} to start with the guesses.")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import Any
 
 import numpy as np
@@ -19,17 +19,24 @@ def _box_faces(points: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray
 
 
 def _active_terms(
-    points: Mapping[str, FloatArray], scene: Scene, below: float, stride: int = 1
+    points: Mapping[str, FloatArray],
+    scene: Scene,
+    below: float,
+    stride: int = 1,
+    fixed: Collection[str] = (),
 ) -> tuple[set[tuple[str, int, int]], set[tuple[str, str, int]]]:
     """Obstacle and separation terms whose exact value is below ``below``.
 
     ``points`` are positions on a grid ``stride`` fine samples apart; the terms name
-    fine-grid indices.
+    fine-grid indices. Drones in ``fixed`` are not optimised: they have no obstacle
+    terms, and no separation term between two of them (no variable could change it).
     """
     obstacle: set[tuple[str, int, int]] = set()
     for name, p in points.items():
         if not scene.obstacles:
             break
+        if name in fixed:
+            continue
         rows, cols = np.nonzero(_obstacle_values(p, scene) < below)
         obstacle |= {(name, int(o), int(i) * stride) for i, o in zip(rows, cols)}
     separation: set[tuple[str, str, int]] = set()
@@ -37,6 +44,8 @@ def _active_terms(
     gamma = scene.mission.safety.separation_m
     for x, a in enumerate(names):
         for b in names[x + 1 :]:
+            if a in fixed and b in fixed:
+                continue
             gap = np.linalg.norm(points[a] - points[b], axis=1) - gamma
             separation |= {(a, b, int(i) * stride) for i in np.flatnonzero(gap < below)}
     return obstacle, separation
