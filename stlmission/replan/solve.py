@@ -21,7 +21,7 @@ from stlmission.replan.remaining import (
     remaining_scene,
     stretched_routes,
 )
-from stlmission.replan.warm import Joined, home_time, local_replan
+from stlmission.replan.warm import Joined, Kept, home_time, local_replan
 
 if TYPE_CHECKING:
     from stlmission.allocation.schedule import Route
@@ -402,32 +402,40 @@ def _local(
     scene = remaining_scene(plan.scene, event)
     t0 = event.time_s
 
-    def refine_one(sub: Scene, allocation: RemainingAllocation, joined: Joined) -> Any:
+    def refine_one(sub: Scene, allocation: RemainingAllocation, joined: Joined, kept: Kept) -> Any:
         from stlmission.refine import StartState
 
         rest = _Remainder(sub, allocation, allocation.routes, 1.0, {})
         routes, _, guesses = _initial_guesses(rest, event)
         problem = _refine_problem(sub, event, routes, guesses)
-        if joined.windows:
-            home = sub.mission.drone
-            problem = dataclasses.replace(
-                problem,
-                windows=problem.windows + tuple(w for ws in joined.windows.values() for w in ws),
-                guesses={**problem.guesses, **joined.guesses},
-                home_from_s={
-                    **problem.home_from_s,
-                    **{n: home_time(g, home(n).home_m) for n, g in joined.guesses.items()},
+        home = sub.mission.drone
+        order = [d.name for d in scene.mission.fleet]
+        windows = (
+            *problem.windows,
+            *(w for ws in joined.windows.values() for w in ws),
+            *(w for ws in kept.windows.values() for w in ws),
+        )
+        problem = dataclasses.replace(
+            problem,
+            scene=scene,
+            windows=tuple(sorted(windows, key=lambda w: (order.index(w.drone), w.start_s))),
+            guesses={**problem.guesses, **joined.guesses},
+            home_from_s={
+                **problem.home_from_s,
+                **{n: home_time(g, home(n).home_m) for n, g in joined.guesses.items()},
+                **kept.returns,
+            },
+            start={
+                **problem.start,
+                **{
+                    n: StartState(event.states[n].position_m, event.states[n].velocity_mps)
+                    for n in joined.guesses
                 },
-                start={
-                    **problem.start,
-                    **{
-                        n: StartState(event.states[n].position_m, event.states[n].velocity_mps)
-                        for n in joined.guesses
-                    },
-                },
-            )
-        refined = refine(problem, _refine_settings(sub.mission, settings), progress)
-        return refined, problem.windows, {**guesses, **joined.guesses}
+            },
+            fixed=kept.trajectories,
+        )
+        refined = refine(problem, _refine_settings(scene.mission, settings), progress)
+        return refined, {**guesses, **joined.guesses}
 
     local = local_replan(plan, event, scene, refine_one, progress)
     if local is None:

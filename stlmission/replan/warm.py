@@ -16,12 +16,17 @@ tries to change only what the event touches:
    tried in the order in which the drones finish their old tasks.
 3. The touched drones' tasks and the orphans are re-allocated among the touched drones
    only (:func:`stlmission.replan.remaining.allocate_remaining`) and refined from a
-   fresh initial guess (one NLP with only these drones); every other drone is **fixed**
-   on its continued trajectory, with its old windows.
-4. The combined plan is certified by the exact robustness of the full remaining formula,
-   separation to the fixed drones included (:func:`combined_plan`). The caller
-   (:func:`stlmission.replan.solve.replan`) adopts it if it reaches :math:`\zeta`, and
-   otherwise solves the whole remaining problem as before.
+   fresh initial guess (one NLP with only these drones); every other drone is **kept**
+   on its continued trajectory, with its old windows and return, as a fixed trajectory
+   of that NLP (:attr:`stlmission.refine.RefineProblem.fixed`): the NLP's separation
+   terms keep the re-planned drones away from it. A kept drone the re-planned ones
+   still come too close to (one no re-planned trajectory can avoid) joins the NLP once.
+4. The plan of all drones is certified by the exact robustness of the remaining formula
+   with the allocation fixed into it (:func:`stlmission.spec.fixed_spec`: the new and
+   old windows, each drone's return home), separation to the kept drones included, and
+   records its clause labels. The caller (:func:`stlmission.replan.solve.replan`)
+   adopts it if it reaches :math:`\zeta`, and otherwise solves the whole remaining
+   problem as before.
 """
 
 from __future__ import annotations
@@ -208,10 +213,22 @@ def separation_conflicts(
 @dataclasses.dataclass(frozen=True)
 class Joined:
     """Drones refined with their old windows, from their continued trajectories: the
-    fixed drones that came too close to a re-planned one."""
+    kept drones that came too close to a re-planned one."""
 
     windows: Mapping[str, tuple[TaskWindow, ...]]
     guesses: Mapping[str, Waypoints]
+
+
+@dataclasses.dataclass(frozen=True)
+class Kept:
+    """The drones kept on their continued trajectories, with their old windows and the
+    time from which each rests at home: fixed in the NLP
+    (:attr:`stlmission.refine.RefineProblem.fixed`), which keeps the re-planned drones
+    separated from them."""
+
+    windows: Mapping[str, tuple[TaskWindow, ...]]
+    trajectories: Mapping[str, Waypoints]
+    returns: Mapping[str, float]
 
 
 def local_replan(
@@ -224,11 +241,14 @@ def local_replan(
     """Re-plan only the drones the event touches (module docs); ``None`` if their
     tasks cannot be re-allocated among them (then the caller solves the whole).
 
-    ``refine_one(sub_scene, allocation, joined)`` refines the re-allocated drones of
-    ``sub_scene`` together with the :class:`Joined` ones and returns ``(plan, windows,
-    initial guesses)`` or raises :class:`~stlmission.errors.InfeasibleError`. A fixed
-    drone that the combined plan brings closer than separation + ζ to a re-planned one
-    joins them, once.
+    ``refine_one(sub_scene, allocation, joined, kept)`` refines the re-allocated drones
+    of ``sub_scene`` together with the :class:`Joined` ones, the :class:`Kept` ones
+    fixed, and returns ``(plan, initial guesses)``: the plan of every drone of
+    ``scene``, certified on its whole remaining formula, or raises
+    :class:`~stlmission.errors.InfeasibleError`. The NLP keeps the re-planned drones
+    away from the kept ones; a kept drone still closer than separation + ζ to a
+    re-planned one (e.g. it flies through a re-planned task's box during its window, so
+    no re-planned trajectory can avoid it) joins them, once.
     """
     from stlmission.errors import InfeasibleError
     from stlmission.replan.remaining import allocate_remaining
@@ -242,13 +262,16 @@ def local_replan(
 
     def attempt(moving: tuple[str, ...], allocation: Any, joined: set[str]) -> Any:
         """The combined plan with ``moving`` re-allocated, ``joined`` refined on their
-        old windows and the rest fixed; ``None`` if refine finds no initial guess."""
+        old windows and the rest kept; ``None`` if refine finds no initial guess."""
         fixed = tuple(n for n in found.windows if n not in moving and n not in joined)
-        windows = {n: found.windows[n] for n in fixed}
-        trajectories = {n: found.continued[n] for n in fixed}
-        initial = dict(trajectories)
-        refined = None
-        if moving:
+        kept = Kept(
+            {n: found.windows[n] for n in fixed},
+            {n: found.continued[n] for n in fixed},
+            {n: home_time(found.continued[n], mission.drone(n).home_m) for n in fixed},
+        )
+        if not moving:
+            combined = kept_plan(scene, t0, kept)
+        else:
             part = Joined(
                 {n: found.windows[n] for n in joined}, {n: found.continued[n] for n in joined}
             )
@@ -257,15 +280,11 @@ def local_replan(
             }
             sub = restricted_scene(scene, (*moving, *joined), tasks)
             try:
-                refined, mine, guesses = refine_one(sub, allocation, part)
+                combined, _ = refine_one(sub, allocation, part, kept)
             except InfeasibleError:
                 return None
-            initial.update(guesses)
-            trajectories.update({d.name: d.waypoints for d in refined.drones})
-            for n in (*moving, *joined):
-                windows[n] = tuple(w for w in mine if w.drone == n)
-        ordered = tuple(w for d in mission.fleet for w in windows[d.name])
-        combined = combined_plan(scene, t0, ordered, trajectories, refined, initial)
+        windows = {n: tuple(w for w in combined.windows if w.drone == n) for n in found.windows}
+        trajectories = {d.name: d.waypoints for d in combined.drones}
         return combined, windows, fixed, trajectories
 
     for moving in _takers(found):
@@ -292,50 +311,35 @@ def local_replan(
     return None
 
 
-def combined_plan(
-    scene: Scene,
-    t0: float,
-    windows: tuple[TaskWindow, ...],
-    trajectories: Mapping[str, Waypoints],
-    refined: Plan | None,
-    initial: Mapping[str, Waypoints],
-) -> Plan:
-    """The plan of the fixed and the ``refined`` drones together, certified by the exact
-    robustness of the full remaining formula of ``scene`` from ``t0``; ``initial`` are
-    the trajectories it started from (its ``initial_robustness``)."""
+def kept_plan(scene: Scene, t0: float, kept: Kept) -> Plan:
+    """The plan of every drone kept on its continued trajectory, certified by the exact
+    robustness of the remaining formula of ``scene`` from ``t0`` with the old windows
+    and returns fixed into it (:func:`stlmission.spec.fixed_spec`)."""
     from stlmission.dynamics import Limits
     from stlmission.plan import DronePlan, Plan, SolverStats
-    from stlmission.spec import build_spec, evaluate_clauses, trace_of
+    from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
     from stlmission.stl import robustness
 
     mission = scene.mission
     dt = mission.solver.sample_period_s
-    spec = build_spec(scene, t0)
-
-    def exact(of: Mapping[str, Waypoints]) -> tuple[float, Any]:
-        trace = trace_of(dict(of), dt)
-        values = evaluate_clauses(spec, trace)
-        worst = min(values, key=lambda v: v.robustness)
-        if all(c.weight == 1.0 for c in spec.clauses):  # an unweighted ∧: the minimum
-            return worst.robustness, worst
-        return float(robustness(spec.formula, trace, spec.environment)), worst
-
-    value, worst = exact(trajectories)
-    start = value if initial == trajectories else exact(initial)[0]
-    solver = refined.solver if refined else SolverStats("none", "old plan kept", True, 0, None)
+    windows = tuple(w for d in mission.fleet for w in kept.windows[d.name])
+    spec = fixed_spec(scene, windows, kept.returns, t0)
+    trace = trace_of(dict(kept.trajectories), dt)
+    worst = min(evaluate_clauses(spec, trace), key=lambda v: v.robustness)
+    value = float(robustness(spec.formula, trace, spec.environment))
     zeta = mission.robustness_threshold
-    satisfied = solver.success and value >= zeta
+    satisfied = value >= zeta
     reason = None
-    if refined is not None and not solver.success:
-        reason = refined.reason
-    elif not satisfied:
+    if not satisfied:
         who = f" ({worst.clause.drone})" if worst.clause.drone else ""
         reason = (
             f"robustness {value:.4g} is below the threshold {zeta:g}: clause "
             f"{worst.clause.name}{who} at {worst.robustness:.4g}"
         )
     drones = tuple(
-        DronePlan(d.name, Limits(d.max_velocity_mps, d.max_acceleration_mps2), trajectories[d.name])
+        DronePlan(
+            d.name, Limits(d.max_velocity_mps, d.max_acceleration_mps2), kept.trajectories[d.name]
+        )
         for d in mission.fleet
     )
     return Plan(
@@ -349,11 +353,12 @@ def combined_plan(
         robustness=value,
         threshold=zeta,
         satisfied=satisfied,
-        initial_robustness=start,
-        smooth_robustness=refined.smooth_robustness if refined else None,
-        solver=solver,
+        initial_robustness=value,
+        smooth_robustness=None,
+        solver=SolverStats("none", "old plan kept", True, 0, None),
         reason=reason,
-        timings=dict(refined.timings) if refined else {},
+        timings={},
+        clauses=spec.labels(),
     )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import numpy as np
@@ -61,11 +62,14 @@ def test_home_time_is_when_the_drone_rests_at_home(mock_plan: Any) -> None:
 
 
 def _certified(plan: Any, t0: float) -> float:
-    """The exact robustness of the full remaining formula on ``plan``."""
-    from stlmission.spec import build_spec, plan_trace
+    """The exact robustness of the remaining formula ``plan`` is certified on: the
+    allocation and returns fixed into it (its clause labels)."""
+    from stlmission.spec import plan_spec, plan_trace
     from stlmission.stl import robustness
 
-    spec = build_spec(plan.scene, t0)
+    assert plan.clauses, "a replanned plan records its clause labels"
+    spec = plan_spec(plan)
+    assert spec.formula.to_text() == plan.formula
     return float(robustness(spec.formula, plan_trace(plan), spec.environment))
 
 
@@ -125,3 +129,29 @@ def test_local_off_re_plans_every_drone(mock_plan: Any) -> None:
     kept = result.plan.drone(other).waypoints
     t = np.arange(event.time_s, plan.scene.mission.horizon_s, 0.1)
     assert not np.allclose(kept.evaluate(t).p, plan.drone(other).waypoints.evaluate(t).p)
+
+
+def test_local_replan_records_its_clauses_for_report(
+    mock_plan: Any, tmp_path: Any, cli: Any
+) -> None:
+    """A locally re-planned plan carries the fixed spec's clause labels (each drone's
+    home clause from its return), and ``stlmission report`` names them."""
+    from stlmission.spec import ClauseKind
+
+    _, plan, path = mock_plan
+    held, t = plan.drones[0].name, 12.0  # between tasks, both drones: adopted locally
+    event = Event(t, states_at(plan, t), done_by(plan, t), (DelayedDrone(held, 2.0),))
+    result = replan(plan, event)
+    assert "refine_s" not in result.timings, result.summary()
+    homes = {c.drone: c.from_s for c in result.plan.clauses if c.kind is ClauseKind.HOME}
+    assert set(homes) == {d.name for d in plan.drones}
+    assert all(f is not None and event.time_s <= f for f in homes.values())
+    event_file = tmp_path / "e.yaml"
+    event_file.write_text(json.dumps(event.to_dict()))  # JSON is YAML
+    out = tmp_path / "p2.json"
+    run = cli("replan", str(path), "--event", str(event_file), "-o", str(out))
+    assert run.returncode == 0, run.stderr
+    assert json.loads(out.read_text())["clauses"]
+    report = cli("report", str(out), "--format", "text", "-o", "-")
+    assert report.returncode == 0, report.stderr
+    assert f"home_{held}" in report.stdout
