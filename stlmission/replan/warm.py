@@ -247,8 +247,9 @@ def local_replan(
     ``scene``, certified on its whole remaining formula, or raises
     :class:`~stlmission.errors.InfeasibleError`. The NLP keeps the re-planned drones
     away from the kept ones; a kept drone still closer than separation + ζ to a
-    re-planned one (e.g. it flies through a re-planned task's box during its window, so
-    no re-planned trajectory can avoid it) joins them, once.
+    re-planned one (one it cannot avoid: e.g. it passes a held drone during the hold,
+    whose waypoints are fixed, or crosses a re-planned task's box in its window) joins
+    them, once.
     """
     from stlmission.errors import InfeasibleError
     from stlmission.replan.remaining import allocate_remaining
