@@ -45,10 +45,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
-
+from stlmission._types import FloatArray
 
 #: Speeds below this (m/s) are taken as zero: a measured velocity of 1e-300 is noise,
 #: and dividing such subnormal numbers by each other loses the acceleration's value.

@@ -13,14 +13,12 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.simulate.triggers import _Triggered
 
 if TYPE_CHECKING:
     from stlmission.simulate.plant import Guide
-
-FloatArray = NDArray[np.float64]
 
 
 class _Simulation(_Triggered):

@@ -6,16 +6,14 @@ import dataclasses
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.simulate.formulas import _drones_of, _environment, _new_region_clauses, _pylon_visit
 from stlmission.simulate.state import LOST_OFFSET_M, _State
 
 if TYPE_CHECKING:
     from stlmission.spec import MissionSpec
     from stlmission.stl import Environment, Formula
-
-FloatArray = NDArray[np.float64]
 
 
 class _Monitored(_State):

@@ -8,8 +8,8 @@ import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.braking import BrakeReference, choose_braking
 from stlmission.events import (
     DelayedDrone,
@@ -26,8 +26,6 @@ from stlmission.simulate.scenario import (
 
 if TYPE_CHECKING:
     pass
-
-FloatArray = NDArray[np.float64]
 
 
 class _Replanning(_Monitored):

@@ -9,8 +9,8 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
 
+from stlmission._types import FloatArray
 from stlmission.braking import BrakeReference
 from stlmission.events import (
     NewObstacle,
@@ -30,7 +30,6 @@ if TYPE_CHECKING:
     from stlmission.spec import MissionSpec
     from stlmission.stl import Environment, Formula
 
-FloatArray = NDArray[np.float64]
 Progress = Callable[[str], None]
 
 

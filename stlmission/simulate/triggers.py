@@ -4,9 +4,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import numpy as np
-from numpy.typing import NDArray
-
 from stlmission.braking import box_clearance
 from stlmission.events import (
     DelayedDrone,
@@ -23,8 +20,6 @@ from stlmission.simulate.scenario import (
 
 if TYPE_CHECKING:
     pass
-
-FloatArray = NDArray[np.float64]
 
 
 class _Triggered(_Replanning):
