@@ -120,8 +120,10 @@ def test_delta_rows_are_the_waypoint_dynamics() -> None:
 
 def test_refine_uses_the_dynamics_sampling_matrices() -> None:
     """Refine re-exports the primitive's one definition rather than a copy of its own."""
-    import stlmission.refine as refine
-    import stlmission.refine.model as model
+    import importlib
+
+    refine = importlib.import_module("stlmission.refine")
+    model = importlib.import_module("stlmission.refine.model")
 
     assert refine.sampling_matrices is sampling_matrices
     assert not hasattr(model, "sampling_matrices")

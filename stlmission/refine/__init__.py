@@ -96,10 +96,7 @@ def refine(
     built = time.perf_counter()
     nlp = _FixedNLP(problem, settings, progress)
     prune = settings.prune_distance_m or default_prune_distance(scene)
-    coarse = {
-        name: w.evaluate(nlp.grid.times(w.start_time_s, w.segments)).p
-        for name, w in {**guesses, **fixed}.items()
-    }
+    coarse = nlp.sample_positions({**guesses, **fixed})
     obstacle, separation = _active_terms(coarse, scene, prune, nlp.fine_ratio, fixed)
     nlp.select_faces(obstacle, nlp.fine_positions(guesses))
     nlp.add_separation_terms(separation)

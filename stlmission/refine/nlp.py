@@ -369,6 +369,13 @@ class _FixedNLP:
         ap, av = (m[list(indices)] for m in self._fine_csr)
         return ca.DM(ap) @ self.P[name] + ca.DM(av) @ self.V[name]
 
+    def sample_positions(self, trajectories: Mapping[str, Waypoints]) -> dict[str, FloatArray]:
+        """Positions on the NLP's sample grid, from each trajectory's own start and span."""
+        grid = self.grid
+        return {
+            n: w.evaluate(grid.times(w.start_time_s, w.segments)).p for n, w in trajectories.items()
+        }
+
     def fine_positions(self, trajectories: Mapping[str, Waypoints]) -> dict[str, FloatArray]:
         return {name: w.evaluate(self.fine_times).p for name, w in trajectories.items()}
 
