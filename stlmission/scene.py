@@ -160,13 +160,23 @@ class BladeScanTask:
         return self.tolerance_m if self.tube_radius_m is None else self.tube_radius_m
 
     def path(self) -> Any:
-        """The scan path as a :class:`~stlmission.stl.environment.Path`."""
+        """The scan path as a :class:`~stlmission.stl.environment.Path`.
+
+        Built (and checked) once per task: the spec asks for it hundreds of times. The
+        Path is immutable, so the one instance is shared.
+        """
+        cached = self.__dict__.get("_path")
+        if cached is not None:
+            return cached
         from stlmission.stl import Path
 
         origin, direction, s0, s1 = self._axis_frame()
         if self.path_m:
-            return Path(origin, direction, self.path_spans_m, self.path_m)
-        return Path(origin, direction, (s0, s1), (self.start_m, self.end_m))
+            path = Path(origin, direction, self.path_spans_m, self.path_m)
+        else:
+            path = Path(origin, direction, (s0, s1), (self.start_m, self.end_m))
+        object.__setattr__(self, "_path", path)  # frozen: not a field, so eq/repr ignore it
+        return path
 
     def to_dict(self) -> dict[str, Any]:
         out = self._base_dict()

@@ -170,28 +170,42 @@ def segments_hit_boxes(
 ) -> NDArray[np.bool_]:
     """Whether each segment ``a[i] → b[i]`` meets the open interior of any box.
 
-    Slab test, vectorised over segments (m) and boxes (q): the segment's parameter
-    interval inside every axis slab is intersected; the segment hits the box when the
-    intersection of that interval with [0, 1] has positive length. Returns (m,) bools.
+    Slab test, vectorised over the (segment, box) pairs whose bounding boxes overlap:
+    the segment's parameter interval inside every axis slab is intersected; the segment
+    hits the box when the intersection of that interval with [0, 1] has positive length.
+    Returns (m,) bools.
     """
-    a = np.asarray(a, dtype=float)[:, None, :]
-    d = np.asarray(b, dtype=float)[:, None, :] - a
-    lo_ = np.asarray(lo, dtype=float)[None, :, :]
-    hi_ = np.asarray(hi, dtype=float)[None, :, :]
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    # Only pairs whose bounding boxes overlap (with a margin far above rounding) can
+    # meet; the slab test below runs on those pairs, with the same arithmetic per pair.
+    near = np.all(
+        (np.minimum(a, b)[:, None, :] < hi[None, :, :] + 1e-6)
+        & (np.maximum(a, b)[:, None, :] > lo[None, :, :] - 1e-6),
+        axis=2,
+    )
+    seg, box = np.nonzero(near)
+    a_ = a[seg]
+    d = b[seg] - a_
+    lo_, hi_ = lo[box], hi[box]
     small = np.abs(d) < 1e-12
     with np.errstate(divide="ignore", invalid="ignore"):
-        t1 = (lo_ - a) / np.where(small, 1.0, d)
-        t2 = (hi_ - a) / np.where(small, 1.0, d)
-    inside = (a > lo_ + tol) & (a < hi_ - tol)
+        t1 = (lo_ - a_) / np.where(small, 1.0, d)
+        t2 = (hi_ - a_) / np.where(small, 1.0, d)
+    inside = (a_ > lo_ + tol) & (a_ < hi_ - tol)
     tmin = np.where(small, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
     tmax = np.where(small, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
-    enter = np.maximum(tmin.max(axis=2), 0.0)
-    leave = np.minimum(tmax.min(axis=2), 1.0)
-    length = np.linalg.norm(d, axis=2)
+    enter = np.maximum(tmin.max(axis=1), 0.0)
+    leave = np.minimum(tmax.min(axis=1), 1.0)
+    length = np.linalg.norm(d, axis=1)
     # The overlap must be longer than a tolerance in metres, so grazing a corner or
     # running along a face does not count.
     hit = (leave - enter) * np.maximum(length, 1e-12) > tol * 10
-    return np.asarray(hit.any(axis=1))
+    out = np.zeros(len(a), dtype=bool)
+    out[seg[hit]] = True
+    return out
 
 
 def _hits_chunked(

@@ -54,23 +54,33 @@ def _lower_bounds(points: FloatArray, los: FloatArray, his: FloatArray) -> Float
     return out
 
 
-def mesh_clearance(mesh: trimesh.Trimesh, points: FloatArray) -> tuple[float, int, int]:
+def mesh_clearance(
+    mesh: trimesh.Trimesh, points: FloatArray, track_length: int | None = None
+) -> tuple[float, int, int]:
     """Exact minimum distance from ``points`` (n, 3) to the surface of ``mesh``.
 
     Returns ``(distance, index of the closest point, number of mesh queries)``. Points
     are visited by increasing lower bound and the search stops once the next bound is
     no smaller than the best distance found, so the result is the true minimum over all
     points while :func:`trimesh.proximity.closest_point` runs on few of them.
+
+    Lower bounds come from the leaf boxes of the mesh and, since the distance is
+    1-Lipschitz, from each exact query: ``d(p) >= d(q) - |p - q|`` for the neighbours of
+    a queried point ``q`` in sample order. ``track_length`` (when the points are several
+    trajectories of that many samples, concatenated) keeps neighbours within one
+    trajectory; the bounds hold anyway, this only keeps them tight.
     """
     import trimesh
 
     los, his = _leaf_boxes(mesh)
+    n = len(points)
+    track = track_length if track_length is not None and track_length > 0 else max(n, 1)
     # Box bounds on every 8th point only; the others inherit them through the
     # 1-Lipschitz property (lb(p) >= lb(q) - |p - q|) and get their own box bound only
     # when the inherited one cannot rule them out.
     stride = 8
-    owner = np.arange(len(points)) // stride
-    coarse = np.arange(0, len(points), stride)
+    owner = np.arange(n) // stride
+    coarse = np.arange(0, n, stride)
     coarse_bounds = _lower_bounds(points[coarse], los, his)
     bounds = coarse_bounds[owner] - np.linalg.norm(points - points[coarse[owner]], axis=1)
     first = int(coarse[np.argmin(coarse_bounds)])
@@ -78,16 +88,44 @@ def mesh_clearance(mesh: trimesh.Trimesh, points: FloatArray) -> tuple[float, in
     best, best_index = float(dist0[0]), first
     unsure = np.flatnonzero(bounds < best)
     bounds[unsure] = _lower_bounds(points[unsure], los, his)
-    order = np.argsort(bounds, kind="stable")
-    queries, pos, batch = 1, 0, 64
-    while pos < len(order) and bounds[order[pos]] < best:
-        chunk = order[pos : pos + batch]
-        chunk = chunk[bounds[chunk] < best]
-        _, dist, _ = trimesh.proximity.closest_point(mesh, points[chunk])
-        queries += len(chunk)
+    done = np.zeros(n, dtype=bool)
+    done[first] = True
+    queries, spacing = 1, 16
+    while True:
+        open_ = np.flatnonzero((bounds < best) & ~done)
+        if not len(open_):
+            break
+        # Query a spread subset (and the lowest bound); their exact distances then
+        # bound their neighbours, which the next round re-examines.
+        pick = np.union1d(open_[::spacing], open_[[int(np.argmin(bounds[open_]))]])
+        _, dist, _ = trimesh.proximity.closest_point(mesh, points[pick])
+        dist = np.asarray(dist, dtype=float)
+        queries += len(pick)
+        done[pick] = True
+        bounds[pick] = dist
         k = int(np.argmin(dist))
         if dist[k] < best:
-            best, best_index = float(dist[k]), int(chunk[k])
-        pos += batch
-        batch = min(4096, batch * 2)
+            best, best_index = float(dist[k]), int(pick[k])
+        _spread_bounds(points, bounds, pick, dist, track, spacing)
+        spacing = max(1, spacing // 2)
     return best, best_index, queries
+
+
+def _spread_bounds(
+    points: FloatArray,
+    bounds: FloatArray,
+    pick: np.ndarray,
+    dist: FloatArray,
+    track: int,
+    reach: int,
+) -> None:
+    """Raise ``bounds`` of the samples within ``reach`` of each queried ``pick`` (same
+    track of ``track`` samples) to ``dist - |p - q|`` where that is larger."""
+    for offset in range(-reach, reach + 1):
+        if offset == 0:
+            continue
+        other = pick + offset
+        keep = (other >= 0) & (other < len(points)) & (other // track == pick // track)
+        q, o = pick[keep], other[keep]
+        lower = dist[keep] - np.linalg.norm(points[o] - points[q], axis=1)
+        np.maximum.at(bounds, o, lower)

@@ -25,7 +25,6 @@ volumes over the structure volume; overlapping boxes are summed, not merged.
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
@@ -104,19 +103,22 @@ def _initial_count(mesh: trimesh.Trimesh, direction: np.ndarray, budget: float) 
 def _segment_box_distance(
     p0: np.ndarray, p1: np.ndarray, lo: np.ndarray, hi: np.ndarray
 ) -> np.ndarray:
-    """Distance from the segment p0–p1 to each box (rows of ``lo``/``hi``).
+    """Distance from each segment ``p0[i]``–``p1[i]`` (rows, shape (S, 3)) to each box
+    (rows of ``lo``/``hi``): an (S, B) array.
 
     The distance to a convex set along a segment is convex in the segment parameter, so
-    a ternary search per box (vectorised) finds the minimum.
+    a ternary search per segment and box (vectorised over both) finds the minimum.
     """
+    start = p0[:, None, :]
+    step = (p1 - p0)[:, None, :]
 
     def dist(t: np.ndarray) -> np.ndarray:
-        p = p0 + t[:, None] * (p1 - p0)
+        p = start + t[..., None] * step
         gap = np.maximum(np.maximum(lo - p, p - hi), 0.0)
-        return np.asarray(np.linalg.norm(gap, axis=1))
+        return np.asarray(np.linalg.norm(gap, axis=-1))
 
-    a = np.zeros(len(lo))
-    b = np.ones(len(lo))
+    a = np.zeros((len(p0), len(lo)))
+    b = np.ones((len(p0), len(lo)))
     for _ in range(80):
         m1, m2 = a + (b - a) / 3, b - (b - a) / 3
         left = dist(m1) <= dist(m2)
@@ -208,11 +210,21 @@ def _conflicts(
                     "tasks.pylon.standoff_m or move the target",
                 )
             )
-    for i, s in enumerate(scans):
-        points = np.array(s.path_m) if s.path_m else np.array([s.start_m, s.end_m])
-        d = np.min(
-            [_segment_box_distance(a, b, lo, hi) for a, b in itertools.pairwise(points)], axis=0
+    paths = [np.array(s.path_m) if s.path_m else np.array([s.start_m, s.end_m]) for s in scans]
+    # Every scan's segments in one vectorised search; each scan's rows are then reduced.
+    ends = np.cumsum([len(points) - 1 for points in paths])
+    dists = (
+        _segment_box_distance(
+            np.concatenate([points[:-1] for points in paths]),
+            np.concatenate([points[1:] for points in paths]),
+            lo,
+            hi,
         )
+        if paths
+        else np.zeros((0, len(lo)))
+    )
+    for i, s in enumerate(scans):
+        d = np.min(dists[ends[i] - (len(paths[i]) - 1) : ends[i]], axis=0)
         for j in np.flatnonzero(d < s.tube_radius()):
             found.append(
                 (

@@ -135,8 +135,8 @@ def _structure(plan: Plan, fine: FineSamples, mesh: trimesh.Trimesh) -> Distance
 
     names = list(fine.drones)
     points = np.concatenate([fine.drones[n].p for n in names])
-    value, index, _ = mesh_clearance(mesh, points)
     n = len(fine.t)
+    value, index, _ = mesh_clearance(mesh, points, n)
     drone, k = names[index // n], index % n
     return DistanceCheck(
         "structure",

@@ -124,6 +124,29 @@ def test_mesh_clearance_is_exact_and_prunes() -> None:
     assert queries < 200
 
 
+def test_mesh_clearance_on_tracks_is_exact_with_few_queries() -> None:
+    """Two dense trajectories hugging a sphere: the exact queries bound their neighbours
+    (1-Lipschitz), so the minimum is exact while most samples are never queried."""
+    import numpy as np
+    import trimesh
+
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    t = np.linspace(0.0, 2 * np.pi, 4000)
+    radius = 1.6 + 0.3 * np.cos(3 * t)
+    tracks = [
+        np.column_stack([radius * np.cos(t), radius * np.sin(t), 0.1 * np.sin(5 * t)]),
+        np.column_stack([radius * np.cos(t), 0.2 + 0.0 * t, radius * np.sin(t)]),
+    ]
+    points = np.concatenate(tracks)
+    _, brute, _ = trimesh.proximity.closest_point(mesh, points)
+    value, index, queries = mesh_clearance(mesh, points, len(t))
+    assert value == pytest.approx(float(brute.min()), abs=1e-12)
+    assert brute[index] == pytest.approx(float(brute.min()), abs=1e-12)
+    assert queries < len(points) // 4
+    # Without the track length the bounds stay valid (only looser at the seam).
+    assert mesh_clearance(mesh, points)[0] == pytest.approx(value, abs=1e-12)
+
+
 def test_report_keeps_its_names_without_loading_trimesh() -> None:
     """The package re-exports what the module did; trimesh loads only with the mesh check."""
     import subprocess
