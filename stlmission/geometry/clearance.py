@@ -83,14 +83,19 @@ def mesh_clearance(
     coarse = np.arange(0, n, stride)
     coarse_bounds = _lower_bounds(points[coarse], los, his)
     bounds = coarse_bounds[owner] - np.linalg.norm(points - points[coarse[owner]], axis=1)
-    first = int(coarse[np.argmin(coarse_bounds)])
-    _, dist0, _ = trimesh.proximity.closest_point(mesh, points[[first]])
-    best, best_index = float(dist0[0]), first
+    # A first best distance from the points of least coarse bound (ties broken by index),
+    # so that few points need their own box bound.
+    first = coarse[np.argsort(coarse_bounds, kind="stable")[:32]]
+    _, dist0, _ = trimesh.proximity.closest_point(mesh, points[first])
+    dist0 = np.asarray(dist0, dtype=float)
+    k0 = int(np.argmin(dist0))
+    best, best_index = float(dist0[k0]), int(first[k0])
     unsure = np.flatnonzero(bounds < best)
     bounds[unsure] = _lower_bounds(points[unsure], los, his)
     done = np.zeros(n, dtype=bool)
     done[first] = True
-    queries, spacing = 1, 16
+    bounds[first] = dist0
+    queries, spacing = len(first), 128
     while True:
         open_ = np.flatnonzero((bounds < best) & ~done)
         if not len(open_):
