@@ -181,7 +181,7 @@ HEAVY_MODULES = (
     "stlmission.allocation.guess",
     "stlmission.allocation.milp",
     "stlmission.plots",
-    "stlmission.refine",
+    "stlmission.refinement",
     "stlmission.report",
 )
 

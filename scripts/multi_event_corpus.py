@@ -2,7 +2,7 @@
 
 Plans the shipped mock-up mission once, then simulates every scenario of
 ``scenarios/mockup_2uav/multi_event/`` with replanning on (and, with ``--baseline``,
-off), in process through :func:`stlmission.simulate.simulate`, exactly as
+off), in process through :func:`stlmission.simulation.simulate`, exactly as
 ``stlmission simulate`` does. Per scenario it prints the replans (trigger time ->
 start time, the triggers each answers, its certified robustness and wall time; a
 superseded replan, merged into the next one, is marked ``merged``), the drones that
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, help="write every row here")
     args = parser.parse_args(argv)
 
-    from stlmission.simulate import load_scenario, simulate
+    from stlmission.simulation import load_scenario, simulate
 
     began = time.perf_counter()
     plan = _plan()

@@ -3,7 +3,7 @@
 Usage: ``python scripts/replan_bench.py PLAN.json SCENARIO.yaml... [--whole]``
 
 The simulation is flown up to its first replan, whose event is then replanned alone
-(``stlmission.replan.replan``, the scenario's settings) with the solvers already
+(``stlmission.replanning.replan``, the scenario's settings) with the solvers already
 imported, as in a simulation. Prints wall and CPU time, the stage split, the certified
 robustness and the verdict; ``--whole`` re-plans every drone (no local replan).
 """
@@ -32,8 +32,8 @@ def main(argv: list[str]) -> None:
     import stlmission.replan_policy as policy
     from stlmission.artefacts import load_document
     from stlmission.plan import Plan
-    from stlmission.replan import replan
-    from stlmission.simulate import load_scenario, simulate
+    from stlmission.replanning import replan
+    from stlmission.simulation import load_scenario, simulate
 
     whole = "--whole" in argv
     paths = [a for a in argv if not a.startswith("--")]

@@ -90,7 +90,7 @@ def run(name: str, data: dict[str, Any], base: str) -> None:
     from stlmission.geometry import extract_scene, load_structure
     from stlmission.geometry.coverage import scan_coverage
     from stlmission.mission import mission_from_dict
-    from stlmission.refine import problem_from_allocation, refine
+    from stlmission.refinement import problem_from_allocation, refine
 
     started = time.perf_counter()
     mission = mission_from_dict(data, f"<{name}>", base)

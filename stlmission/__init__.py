@@ -19,8 +19,6 @@ pulls in none of casadi, cvxpy, trimesh or matplotlib.
 from __future__ import annotations
 
 import importlib
-import sys
-import types
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
@@ -34,9 +32,9 @@ _EXPORTS: dict[str, str] = {
     "refine": "stlmission.api",
     "make_report": "stlmission.report",
     "load_event": "stlmission.events",
-    "replan": "stlmission.replan",
-    "load_scenario": "stlmission.simulate",
-    "simulate": "stlmission.simulate",
+    "replan": "stlmission.replanning",
+    "load_scenario": "stlmission.simulation",
+    "simulate": "stlmission.simulation",
     "builtin_vehicle": "stlmission.fly.vehicle",
     "fly_plan": "stlmission.fly.flight",
     "export_plan": "stlmission.export",
@@ -45,13 +43,13 @@ _EXPORTS: dict[str, str] = {
     "Mission": "stlmission.mission",
     "Scene": "stlmission.scene",
     "Allocation": "stlmission.allocation",
-    "RefineSettings": "stlmission.refine",
+    "RefineSettings": "stlmission.refinement",
     "Plan": "stlmission.plan",
     "Report": "stlmission.report",
     "Event": "stlmission.events",
-    "ReplanResult": "stlmission.replan",
-    "Scenario": "stlmission.simulate",
-    "SimulationResult": "stlmission.simulate",
+    "ReplanResult": "stlmission.replanning",
+    "Scenario": "stlmission.simulation",
+    "SimulationResult": "stlmission.simulation",
     "FlightResult": "stlmission.fly.flight",
     "ExportResult": "stlmission.export",
     # errors
@@ -131,11 +129,11 @@ if TYPE_CHECKING:
     from stlmission.geometry import extract_scene
     from stlmission.mission import Mission, load_mission
     from stlmission.plan import Plan
-    from stlmission.refine import RefineSettings
-    from stlmission.replan import ReplanResult, replan
+    from stlmission.refinement import RefineSettings
+    from stlmission.replanning import ReplanResult, replan
     from stlmission.report import Report, make_report
     from stlmission.scene import Scene
-    from stlmission.simulate import (
+    from stlmission.simulation import (
         Scenario,
         SimulationResult,
         load_scenario,
@@ -155,19 +153,3 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
-
-
-class _Package(types.ModuleType):
-    """The package module: ``refine``, ``replan`` and ``simulate`` are both API functions
-    and submodules. Importing a submodule normally sets the package attribute of that
-    name to the module, so ``stlmission.refine`` would change meaning with import order;
-    here the function keeps the name (the submodules stay importable as usual:
-    ``from stlmission.refine import RefineSettings``)."""
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if name in _EXPORTS and isinstance(value, types.ModuleType):
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from stlmission.allocation import Allocation
     from stlmission.plan import Plan
-    from stlmission.refine import Progress, RefineSettings
+    from stlmission.refinement import Progress, RefineSettings
 
 
 def refine(
@@ -45,8 +45,8 @@ def refine(
         Always a plan; ``plan.satisfied`` and ``plan.reason`` say whether it meets the
         robustness threshold.
     """
-    from stlmission.refine import RefineSettings, problem_from_allocation
-    from stlmission.refine import refine as refine_problem
+    from stlmission.refinement import RefineSettings, problem_from_allocation
+    from stlmission.refinement import refine as refine_problem
 
     mission = allocation.scene.mission
     settings = settings or RefineSettings(

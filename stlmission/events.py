@@ -3,8 +3,8 @@ r"""Events: what is known when a plan must be continued, and the event file's pa
 An *event* says what is known at mission time :math:`t_0`: every flying drone's
 position and velocity, which tasks are already done, and what happened (a drone is
 lost, a drone is delayed, an obstacle box appeared, a pylon task was added).
-:func:`stlmission.replan.replan` continues a plan from it; the scenarios of
-:mod:`stlmission.simulate` script the same happenings (:func:`parse_happening`).
+:func:`stlmission.replanning.replan` continues a plan from it; the scenarios of
+:mod:`stlmission.simulation` script the same happenings (:func:`parse_happening`).
 
 Event file (YAML; every field checked, unknown keys are errors)::
 

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from stlmission.allocation import Allocation
     from stlmission.mission import Mission
     from stlmission.plan import Plan
-    from stlmission.refine import Progress, RefineSettings
+    from stlmission.refinement import Progress, RefineSettings
     from stlmission.report import Report
     from stlmission.scene import Scene
 
@@ -95,7 +95,7 @@ def refine_stage(
 ) -> tuple[Plan, Document]:
     """Optimise and certify the trajectories (``stlmission refine``)."""
     from stlmission.plan import Plan
-    from stlmission.refine import RefineSettings, problem_from_allocation, refine
+    from stlmission.refinement import RefineSettings, problem_from_allocation, refine
 
     mission = allocation.scene.mission
     settings = settings or RefineSettings(
@@ -260,7 +260,7 @@ def run_stages(
     started = time.perf_counter()
     settings = None
     if time_limit_s is not None:
-        from stlmission.refine import RefineSettings
+        from stlmission.refinement import RefineSettings
 
         solver = mission.solver
         settings = RefineSettings(

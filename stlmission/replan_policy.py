@@ -1,6 +1,6 @@
 r"""A replan that is not adopted below ζ without trying harder, and never silently.
 
-:func:`stlmission.replan.replan` returns its plan whatever its certified robustness
+:func:`stlmission.replanning.replan` returns its plan whatever its certified robustness
 :math:`\rho`. :func:`assured_replan` accepts it only if :math:`\rho \ge \zeta` (the
 mission's ``robustness_threshold``); otherwise it retries, in this order, with what
 helps most often and costs least:
@@ -41,7 +41,7 @@ from stlmission.plan import ReplanAttempt, ReplanWarning
 if TYPE_CHECKING:
     from stlmission.events import Event
     from stlmission.plan import Plan
-    from stlmission.replan import ReplanResult, ReplanSettings
+    from stlmission.replanning import ReplanResult, ReplanSettings
 
 Progress = Callable[[str], None]
 
@@ -146,11 +146,11 @@ def assured_replan(
     Raises
     ------
     EventError, InfeasibleError
-        As :func:`stlmission.replan.replan`, from the first attempt only (a failed retry
+        As :func:`stlmission.replanning.replan`, from the first attempt only (a failed retry
         is recorded and the next one tried).
     """
     from stlmission.errors import StlMissionError
-    from stlmission.replan import ReplanSettings, replan
+    from stlmission.replanning import ReplanSettings, replan
 
     settings = settings or ReplanSettings()
     policy = policy or RetryPolicy()

@@ -59,7 +59,7 @@ def test_import_stlmission_loads_no_heavy_library(tmp_path: Path) -> None:
     assert result.returncode == 0, result.stderr
     loaded = {name.split(".")[0] for name in json.loads(result.stdout)}
     assert not loaded & set(HEAVY)
-    assert "stlmission.refine" not in json.loads(result.stdout)
+    assert "stlmission.refinement" not in json.loads(result.stdout)
 
 
 def test_every_exported_name_resolves() -> None:
@@ -74,16 +74,18 @@ def test_every_exported_name_resolves() -> None:
         assert callable(getattr(stlmission, name)) and getattr(stlmission, name).__doc__
 
 
-def test_function_names_win_over_the_submodules_of_the_same_name() -> None:
-    """``stlmission.refine`` is the API function however the submodule was imported."""
-    import stlmission.refine
-    import stlmission.replan
-    import stlmission.simulate
-    from stlmission.refine import RefineSettings
+def test_stage_functions_and_their_packages_have_different_names() -> None:
+    """``stlmission.refine`` is the API function and ``stlmission.refinement`` the package,
+    so importing a submodule can never rebind the function (nor the function hide the
+    package from ``import stlmission.refinement.nlp as m`` or ``mock.patch``)."""
+    import importlib
 
-    assert RefineSettings.__module__ == "stlmission.refine"
+    import stlmission.refinement.nlp as nlp
+    import stlmission.replanning.warm
+    import stlmission.simulation.plant
+
+    assert nlp is importlib.import_module("stlmission.refinement.nlp")
     assert stlmission.refine.__module__ == "stlmission.api"
-    assert stlmission.replan.__module__.startswith("stlmission.replan")
-    assert stlmission.simulate.__module__.startswith("stlmission.simulate")
-    assert callable(stlmission.replan) and callable(stlmission.simulate)
-    assert sys.modules["stlmission.refine"].refine is not stlmission.refine
+    assert stlmission.replan.__module__.startswith("stlmission.replanning")
+    assert stlmission.simulate.__module__.startswith("stlmission.simulation")
+    assert stlmission.refinement.RefineSettings is stlmission.RefineSettings

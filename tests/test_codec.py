@@ -43,8 +43,8 @@ from stlmission.plan import (
     ReplanWarning,
 )
 from stlmission.scene import Scene
-from stlmission.simulate import Scenario
-from stlmission.simulate.results import SimulationWarning, TriggerRecord
+from stlmission.simulation import Scenario
+from stlmission.simulation.results import SimulationWarning, TriggerRecord
 from stlmission.stl import Box, Environment
 
 from .export.plans import mockup_plan

@@ -122,8 +122,8 @@ def test_refine_uses_the_dynamics_sampling_matrices() -> None:
     """Refine re-exports the primitive's one definition rather than a copy of its own."""
     import importlib
 
-    refine = importlib.import_module("stlmission.refine")
-    model = importlib.import_module("stlmission.refine.model")
+    refine = importlib.import_module("stlmission.refinement")
+    model = importlib.import_module("stlmission.refinement.model")
 
     assert refine.sampling_matrices is sampling_matrices
     assert not hasattr(model, "sampling_matrices")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stlmission.refine import RefineSettings, refine
+from stlmission.refinement import RefineSettings, refine
 from stlmission.spec import build_spec, plan_trace
 
 from .toy import toy_mission, toy_problem, toy_scene
@@ -113,7 +113,7 @@ def test_task_weights_buy_a_larger_margin_for_the_preferred_task() -> None:
 def test_safety_terms_are_checked_between_samples() -> None:
     """Two drones that cross between two samples: the fine-grid check sees it."""
     from stlmission.dynamics import Waypoints, velocities_from_positions
-    from stlmission.refine import _active_terms
+    from stlmission.refinement import _active_terms
 
     scene = toy_scene()
     t = np.arange(4.0)

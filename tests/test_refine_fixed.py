@@ -10,7 +10,7 @@ import pytest
 
 from stlmission.dynamics import Waypoints, velocities_from_positions
 from stlmission.plan import TaskWindow
-from stlmission.refine import RefineProblem, refine
+from stlmission.refinement import RefineProblem, refine
 from stlmission.spec import ClauseKind
 from tests.toy import resting, toy_mission, toy_scene
 

@@ -98,8 +98,8 @@ def test_window_first_centres_and_stays_inside_the_path() -> None:
 def test_reused_solver_gives_the_plan_of_a_rebuilt_one(monkeypatch: pytest.MonkeyPatch) -> None:
     from stlmission.allocation import allocate
     from stlmission.geometry import extract_scene
-    from stlmission.refine import problem_from_allocation, refine
-    from stlmission.refine.nlp import _FixedNLP
+    from stlmission.refinement import problem_from_allocation, refine
+    from stlmission.refinement.nlp import _FixedNLP
     from tests.geometry.support import mission
 
     problem = problem_from_allocation(allocate(extract_scene(mission("mockup_2uav"))))
@@ -129,7 +129,7 @@ def test_reused_solver_gives_the_plan_of_a_rebuilt_one(monkeypatch: pytest.Monke
 
 
 def test_multipliers_follow_their_rows_when_groups_grow() -> None:
-    from stlmission.refine.ipopt import _grown_multipliers
+    from stlmission.refinement.ipopt import _grown_multipliers
 
     lam = np.arange(1.0, 8.0)  # groups of 3, 2, 2 rows
     grown = _grown_multipliers(lam, (3, 2, 2), (4, 2, 5))

@@ -186,7 +186,7 @@ def test_make_case_home_layout(tmp_path: Path) -> None:
 
 
 def test_make_scenario_is_a_valid_scenario(tmp_path: Path) -> None:
-    from stlmission.simulate import load_scenario
+    from stlmission.simulation import load_scenario
 
     out = tmp_path / "strong.yaml"
     cmd = [sys.executable, str(STUDY / "make_scenario.py"), str(out), "--name", "strong"]

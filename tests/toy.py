@@ -16,7 +16,7 @@ from stlmission.mission import (
     Turbine,
 )
 from stlmission.plan import TaskWindow
-from stlmission.refine import RefineProblem
+from stlmission.refinement import RefineProblem
 from stlmission.scene import Obstacle, PylonTask, Scene, StructureSource
 
 HORIZON_S = 30.0

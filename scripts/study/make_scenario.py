@@ -1,5 +1,5 @@
 """Write one wind level of a study's Monte-Carlo flights as a ``stlmission simulate``
-scenario: no scripted events, only the wind disturbance (see stlmission/simulate.py).
+scenario: no scripted events, only the wind disturbance (see stlmission/simulation.py).
 
     python make_scenario.py OUT.yaml --name NAME --gust-std SX SY SZ [--mean MX MY MZ]
                             [--correlation-time TAU]

@@ -35,7 +35,7 @@ def replan(
     """
     from stlmission.errors import UnsatisfiedError
     from stlmission.pipeline import load_plan
-    from stlmission.replan import load_event, replan_stage
+    from stlmission.replanning import load_event, replan_stage
 
     doc, loaded = load_plan(plan)
     parsed = load_event(event)
@@ -92,8 +92,8 @@ def simulate(
     """
     from stlmission.errors import InputError, UnsatisfiedError
     from stlmission.pipeline import load_plan
-    from stlmission.simulate import Scenario, load_scenario, simulate_stage
-    from stlmission.simulate.plant import plant_options
+    from stlmission.simulation import Scenario, load_scenario, simulate_stage
+    from stlmission.simulation.plant import plant_options
 
     if seed is not None and seed < 0:
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")

@@ -214,7 +214,7 @@ def refine(
     from stlmission.artefacts import load_document
     from stlmission.errors import InputError, UnsatisfiedError
     from stlmission.pipeline import refine_stage
-    from stlmission.refine import RefineSettings
+    from stlmission.refinement import RefineSettings
 
     if hessian not in ("exact", "limited-memory"):
         raise InputError(f"--hessian: expected exact or limited-memory, got {hessian!r}")

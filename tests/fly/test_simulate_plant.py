@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from stlmission.errors import EnvironmentFailure, InputError
-from stlmission.simulate import Scenario, Wind, simulate
-from stlmission.simulate.plant import plant_options
+from stlmission.simulation import Scenario, Wind, simulate
+from stlmission.simulation.plant import plant_options
 from tests.report.handmade import handmade_plan
 
 pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")

@@ -79,7 +79,7 @@ def test_blade1_suction_faces_the_tower() -> None:
 def test_the_whole_iea_mission_sweeps_every_side() -> None:
     from stlmission.allocation import allocate
     from stlmission.geometry.coverage import scan_coverage
-    from stlmission.refine import problem_from_allocation, refine
+    from stlmission.refinement import problem_from_allocation, refine
 
     m = load_mission(MISSION)
     plan = refine(problem_from_allocation(allocate(extract_scene(m))))

@@ -8,7 +8,7 @@ import pytest
 
 from stlmission.errors import EventError
 from stlmission.events import event_from_dict
-from stlmission.simulate import ScenarioError, scenario_from_dict
+from stlmission.simulation import ScenarioError, scenario_from_dict
 
 EVENTS = {
     "time_s: [1]\n": "time_s: expected a number",

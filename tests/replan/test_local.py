@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from stlmission.events import DelayedDrone, DroneState, Event
-from stlmission.replan import remaining_scene, replan
-from stlmission.replan.warm import continued, home_time, touched_by
+from stlmission.replanning import remaining_scene, replan
+from stlmission.replanning.warm import continued, home_time, touched_by
 
 from .conftest import done_by, states_at
 

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from stlmission.artefacts.documents import SCHEMA_VERSIONS
 from stlmission.braking import BrakeReference, box_clearance
-from stlmission.simulate import SimulationResult, load_scenario, simulate
+from stlmission.simulation import SimulationResult, load_scenario, simulate
 
 from .conftest import SCENARIOS, done_by, states_at
 

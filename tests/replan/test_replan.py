@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from stlmission.artefacts import SCHEMA_VERSIONS
-from stlmission.replan import (
+from stlmission.replanning import (
     DelayedDrone,
     Event,
     LostDrone,

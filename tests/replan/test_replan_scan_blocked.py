@@ -5,7 +5,7 @@ from __future__ import annotations
 from stlmission.events import DroneState, Event, NewObstacle
 from stlmission.geometry import extract_scene
 from stlmission.mission import load_mission
-from stlmission.replan import blocked_tasks
+from stlmission.replanning import blocked_tasks
 
 from ..conftest import MISSIONS
 

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.simulate import Scenario, Wind, load_scenario, scenario_from_dict, simulate
+from stlmission.simulation import Scenario, Wind, load_scenario, scenario_from_dict, simulate
 
 from .conftest import SCENARIOS
 
@@ -29,7 +29,7 @@ def test_nominal_flight_keeps_the_plan_robustness(mock_plan: Any) -> None:
 
 
 def test_gusts_are_seeded_and_deterministic(mock_plan: Any) -> None:
-    from stlmission.simulate import simulate_stage
+    from stlmission.simulation import simulate_stage
 
     doc, plan, _ = mock_plan
     scenario = Scenario(name="windy", wind=Wind(gust_std_mps2=(0.1, 0.1, 0.05)))
@@ -97,7 +97,7 @@ def test_rotorpy_plant_on_a_shipped_scenario_replans_from_the_flown_state(mock_p
     raw["triggers"]["latency_s"] = 0.0
     scenario = scenario_from_dict(raw, "lost_drone, no latency")
     pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")
-    from stlmission.simulate.plant import plant_options
+    from stlmission.simulation.plant import plant_options
 
     result = simulate(plan, scenario, plant=plant_options("rotorpy", "crazyflie", None, None))
     adopted = [r for r in result.replans if r.error is None]

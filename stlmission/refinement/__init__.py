@@ -54,9 +54,9 @@ import numpy as np
 
 from stlmission.dynamics import Limits, Waypoints, sampling_matrices
 from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
-from stlmission.refine.nlp import _FixedNLP
-from stlmission.refine.problem import Progress, RefineProblem, RefineSettings, StartState
-from stlmission.refine.safety import _active_terms, _widen, default_prune_distance
+from stlmission.refinement.nlp import _FixedNLP
+from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
+from stlmission.refinement.safety import _active_terms, _widen, default_prune_distance
 from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
 
 __all__ = [

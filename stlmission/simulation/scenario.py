@@ -1,4 +1,4 @@
-"""The scenario file format of ``stlmission simulate`` (see :mod:`stlmission.simulate`)."""
+"""The scenario file format of ``stlmission simulate`` (see :mod:`stlmission.simulation`)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from stlmission.events import (
     parse_happening,
     read_yaml,
 )
-from stlmission.replan import ReplanSettings
+from stlmission.replanning import ReplanSettings
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 from stlmission._types import FloatArray
 from stlmission.artefacts.codec import JsonCodec, encode
 from stlmission.braking import BrakeReference
-from stlmission.simulate.scenario import Scenario, ScriptedEvent
+from stlmission.simulation.scenario import Scenario, ScriptedEvent
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan, ReplanAttempt, ReplanWarning

@@ -1,9 +1,9 @@
 """The closed-loop simulation: tracking, monitoring, triggers and replans.
 
-Split along its concerns: :mod:`~stlmission.simulate.state` (plant, samples, plan
-reference), :mod:`~stlmission.simulate.monitor` (traces, ρ̂, tasks done, final verdict),
-:mod:`~stlmission.simulate.replanning` (one replan per step's triggers, braking),
-:mod:`~stlmission.simulate.triggers` (events, delays, robustness monitor) and this
+Split along its concerns: :mod:`~stlmission.simulation.state` (plant, samples, plan
+reference), :mod:`~stlmission.simulation.monitor` (traces, ρ̂, tasks done, final verdict),
+:mod:`~stlmission.simulation.replanning` (one replan per step's triggers, braking),
+:mod:`~stlmission.simulation.triggers` (events, delays, robustness monitor) and this
 module (the step loop and integration on the plant).
 """
 
@@ -15,10 +15,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stlmission._types import FloatArray
-from stlmission.simulate.triggers import _Triggered
+from stlmission.simulation.triggers import _Triggered
 
 if TYPE_CHECKING:
-    from stlmission.simulate.plant import Guide
+    from stlmission.simulation.plant import Guide
 
 
 class _Simulation(_Triggered):
@@ -64,7 +64,7 @@ class _Simulation(_Triggered):
 
     def _guide(self, name: str, k: int) -> Guide:
         """What ``name`` tracks during step ``k``: a hold, its brake, or its plan."""
-        from stlmission.simulate.plant import Guide, brake_flat, hold_flat, plan_flat
+        from stlmission.simulation.plant import Guide, brake_flat, hold_flat, plan_flat
 
         t = k * self.h
         held = self.hold.get(name)

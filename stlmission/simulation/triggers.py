@@ -11,8 +11,8 @@ from stlmission.events import (
     NewObstacle,
     NewPylon,
 )
-from stlmission.simulate.replanning import _Replanning
-from stlmission.simulate.scenario import (
+from stlmission.simulation.replanning import _Replanning
+from stlmission.simulation.scenario import (
     ObstacleOnPath,
     ScriptedEvent,
     _vec3,

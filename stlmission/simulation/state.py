@@ -16,8 +16,8 @@ from stlmission.events import (
     NewObstacle,
     NewPylon,
 )
-from stlmission.simulate.results import ReplanRecord, SimulationWarning, TriggerRecord
-from stlmission.simulate.scenario import (
+from stlmission.simulation.results import ReplanRecord, SimulationWarning, TriggerRecord
+from stlmission.simulation.scenario import (
     Gust,
     Scenario,
     ScriptedEvent,
@@ -26,7 +26,7 @@ from stlmission.simulate.scenario import (
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan
-    from stlmission.simulate.plant import Plant, RotorpyOptions
+    from stlmission.simulation.plant import Plant, RotorpyOptions
     from stlmission.spec import MissionSpec
     from stlmission.stl import Environment, Formula
 
@@ -72,7 +72,7 @@ class _State:
         warn: Progress | None = None,
         plant: RotorpyOptions | None = None,
     ) -> None:
-        from stlmission.simulate.plant import PointMassPlant, RotorpyPlant
+        from stlmission.simulation.plant import PointMassPlant, RotorpyPlant
 
         self.plan0 = plan
         self.warn = warn

@@ -19,10 +19,10 @@ from stlmission.dynamics import (
     sampling_matrices,
 )
 from stlmission.plan import SolverStats
-from stlmission.refine.ipopt import WARM_START_OPTIONS, _grown_multipliers, _progress_callback
-from stlmission.refine.model import _SXModel
-from stlmission.refine.problem import Progress, RefineProblem, RefineSettings, StartState
-from stlmission.refine.safety import _box_faces
+from stlmission.refinement.ipopt import WARM_START_OPTIONS, _grown_multipliers, _progress_callback
+from stlmission.refinement.model import _SXModel
+from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
+from stlmission.refinement.safety import _box_faces
 from stlmission.spec import build_spec, scan_body, scan_ends
 from stlmission.stl.environment import Path
 from stlmission.stl.smooth import (

@@ -15,16 +15,16 @@ tries to change only what the event touches:
    ones) are **orphans**: they go to the touched drones, or else to one more drone,
    tried in the order in which the drones finish their old tasks.
 3. The touched drones' tasks and the orphans are re-allocated among the touched drones
-   only (:func:`stlmission.replan.remaining.allocate_remaining`) and refined from a
+   only (:func:`stlmission.replanning.remaining.allocate_remaining`) and refined from a
    fresh initial guess (one NLP with only these drones); every other drone is **kept**
    on its continued trajectory, with its old windows and return, as a fixed trajectory
-   of that NLP (:attr:`stlmission.refine.RefineProblem.fixed`): the NLP's separation
+   of that NLP (:attr:`stlmission.refinement.RefineProblem.fixed`): the NLP's separation
    terms keep the re-planned drones away from it. A kept drone the re-planned ones
    still come too close to (one no re-planned trajectory can avoid) joins the NLP once.
 4. The plan of all drones is certified by the exact robustness of the remaining formula
    with the allocation fixed into it (:func:`stlmission.spec.fixed_spec`: the new and
    old windows, each drone's return home), separation to the kept drones included, and
-   records its clause labels. The caller (:func:`stlmission.replan.solve.replan`)
+   records its clause labels. The caller (:func:`stlmission.replanning.solve.replan`)
    adopts it if it reaches :math:`\zeta`, and otherwise solves the whole remaining
    problem as before.
 """
@@ -43,7 +43,7 @@ if TYPE_CHECKING:
     from stlmission.events import DroneState, Event
     from stlmission.mission import Drone
     from stlmission.plan import Plan, TaskWindow
-    from stlmission.replan.remaining import RemainingAllocation
+    from stlmission.replanning.remaining import RemainingAllocation
     from stlmission.scene import Scene
 
 #: Tolerance of "the same time" between windows and the event time (s).
@@ -223,7 +223,7 @@ class Joined:
 class Kept:
     """The drones kept on their continued trajectories, with their old windows and the
     time from which each rests at home: fixed in the NLP
-    (:attr:`stlmission.refine.RefineProblem.fixed`), which keeps the re-planned drones
+    (:attr:`stlmission.refinement.RefineProblem.fixed`), which keeps the re-planned drones
     separated from them."""
 
     windows: Mapping[str, tuple[TaskWindow, ...]]
@@ -252,7 +252,7 @@ def local_replan(
     them, once.
     """
     from stlmission.errors import InfeasibleError
-    from stlmission.replan.remaining import allocate_remaining
+    from stlmission.replanning.remaining import allocate_remaining
 
     mission = scene.mission
     t0 = event.time_s

@@ -18,9 +18,9 @@ from stlmission.events import (
     Happening,
     LostDrone,
 )
-from stlmission.simulate.monitor import _Monitored
-from stlmission.simulate.results import ReplanRecord, TriggerRecord
-from stlmission.simulate.scenario import (
+from stlmission.simulation.monitor import _Monitored
+from stlmission.simulation.results import ReplanRecord, TriggerRecord
+from stlmission.simulation.scenario import (
     _vec3,
 )
 

@@ -35,7 +35,7 @@ happened (a drone is lost or delayed, an obstacle box appeared, a pylon task was
    on the shifted time axis :math:`t - t_0`, with waypoint 0 fixed to the current state
    and, for a delayed drone, every waypoint until the end of its delay fixed at its
    position at rest.
-5. **Refinement** (:func:`stlmission.refine.refine`) of the remaining-horizon problem
+5. **Refinement** (:func:`stlmission.refinement.refine`) of the remaining-horizon problem
    (``start_time_s`` = :math:`t_0`, the spec of :func:`stlmission.spec.build_spec`
    with ``start_time_s``), with looser settings than a full solve
    (:class:`ReplanSettings`): the remaining horizon is shorter and a replan must be
@@ -48,13 +48,13 @@ reported velocity is ignored.
 to re-plan only the drones the event touches (held, a task in progress, an old
 trajectory that the new state or obstacle invalidates, the taker of a lost drone's
 tasks), with the other drones kept on their old trajectory continued from their
-measured state (:mod:`stlmission.replan.warm`). That plan is adopted if the exact
+measured state (:mod:`stlmission.replanning.warm`). That plan is adopted if the exact
 robustness of the full remaining formula reaches ζ; otherwise the whole remaining
 problem is solved as above.
 
-Steps 1-3 are in :mod:`stlmission.replan.remaining`, the local replan in
-:mod:`stlmission.replan.warm`, steps 4-5 and the artefact in
-:mod:`stlmission.replan.solve`; the events and their file format in
+Steps 1-3 are in :mod:`stlmission.replanning.remaining`, the local replan in
+:mod:`stlmission.replanning.warm`, steps 4-5 and the artefact in
+:mod:`stlmission.replanning.solve`; the events and their file format in
 :mod:`stlmission.events` (re-exported here).
 """
 
@@ -76,14 +76,14 @@ from stlmission.events import (
     parse_happening,
     read_yaml,
 )
-from stlmission.replan.remaining import (
+from stlmission.replanning.remaining import (
     RemainingAllocation,
     RemainingRoute,
     allocate_remaining,
     blocked_tasks,
     remaining_scene,
 )
-from stlmission.replan.solve import (
+from stlmission.replanning.solve import (
     ReplanResult,
     ReplanSettings,
     replan,

@@ -1,6 +1,6 @@
 r"""The remaining problem of a replan: its scene, and its re-allocation.
 
-Steps 1-3 of :mod:`stlmission.replan`: the scene without the done, dropped and lost
+Steps 1-3 of :mod:`stlmission.replanning`: the scene without the done, dropped and lost
 parts and with what the event added (:func:`remaining_scene`), the tasks a new obstacle
 makes impossible (:func:`blocked_tasks`), and the re-allocation of the rest among the
 drones still flying from their current states (:func:`allocate_remaining`), timed on

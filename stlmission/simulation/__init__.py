@@ -24,7 +24,7 @@ This is the default plant, ``point-mass``. With ``plant`` (``--plant rotorpy``) 
 drones are rotorpy's quadrotors under its SE(3) controller instead, tracking the flat
 outputs of the same references with the step ``stlmission fly`` uses, in the air's
 ``--wind``, with the disturbance below added to their acceleration; the monitor then
-predicts with the controller's own position gains (:mod:`stlmission.simulate.plant`).
+predicts with the controller's own position gains (:mod:`stlmission.simulation.plant`).
 
 Disturbance
 -----------
@@ -129,15 +129,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stlmission._types import FloatArray
-from stlmission.simulate.closed_loop import _Simulation
-from stlmission.simulate.results import (
+from stlmission.simulation.closed_loop import _Simulation
+from stlmission.simulation.results import (
     FINAL_DESCRIPTION,
     ReplanRecord,
     SimulationResult,
     SimulationWarning,
     TriggerRecord,
 )
-from stlmission.simulate.scenario import (
+from stlmission.simulation.scenario import (
     Gust,
     ObstacleOnPath,
     Scenario,
@@ -150,11 +150,11 @@ from stlmission.simulate.scenario import (
     load_scenario,
     scenario_from_dict,
 )
-from stlmission.simulate.state import LOST_OFFSET_M
+from stlmission.simulation.state import LOST_OFFSET_M
 
 if TYPE_CHECKING:
     from stlmission.plan import Plan
-    from stlmission.simulate.plant import RotorpyOptions
+    from stlmission.simulation.plant import RotorpyOptions
 
 Progress = Callable[[str], None]
 
@@ -213,7 +213,7 @@ def simulate(
         in the result.
     plant
         ``None``: the point mass; else fly rotorpy's quadrotors
-        (:mod:`stlmission.simulate.plant`).
+        (:mod:`stlmission.simulation.plant`).
 
     Raises
     ------
@@ -272,7 +272,7 @@ def simulate_stage(
 ) -> tuple[SimulationResult, Any]:
     """Simulate and build the ``simulation`` artefact (``stlmission simulate``)."""
     from stlmission.artefacts import make_provenance, validated_document
-    from stlmission.replan import solver_versions
+    from stlmission.replanning import solver_versions
 
     result = simulate(
         plan,

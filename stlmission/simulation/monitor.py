@@ -8,8 +8,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stlmission._types import FloatArray
-from stlmission.simulate.formulas import _drones_of, _environment, _new_region_clauses, _pylon_visit
-from stlmission.simulate.state import LOST_OFFSET_M, _State
+from stlmission.simulation.formulas import (
+    _drones_of,
+    _environment,
+    _new_region_clauses,
+    _pylon_visit,
+)
+from stlmission.simulation.state import LOST_OFFSET_M, _State
 
 if TYPE_CHECKING:
     from stlmission.spec import MissionSpec

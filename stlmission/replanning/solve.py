@@ -13,7 +13,7 @@ import numpy as np
 
 from stlmission.errors import InfeasibleError
 from stlmission.events import DroneState, Event, check_event, vec3
-from stlmission.replan.remaining import (
+from stlmission.replanning.remaining import (
     RemainingAllocation,
     RemainingRoute,
     allocate_remaining,
@@ -21,14 +21,14 @@ from stlmission.replan.remaining import (
     remaining_scene,
     stretched_routes,
 )
-from stlmission.replan.warm import Joined, Kept, home_time, local_replan
+from stlmission.replanning.warm import Joined, Kept, home_time, local_replan
 
 if TYPE_CHECKING:
     from stlmission.allocation.schedule import Route
     from stlmission.dynamics import Waypoints
     from stlmission.mission import Drone, Mission
     from stlmission.plan import Plan
-    from stlmission.refine import RefineProblem, RefineSettings
+    from stlmission.refinement import RefineProblem, RefineSettings
     from stlmission.scene import Scene
 
 Progress = Callable[[str], None]
@@ -260,7 +260,7 @@ def _refine_problem(
     """Step 5's problem: the routes' windows in mission time, the current states, the
     holds of delayed drones (at rest, so their reported velocity is ignored)."""
     from stlmission.plan import TaskWindow
-    from stlmission.refine import RefineProblem, StartState
+    from stlmission.refinement import RefineProblem, StartState
 
     t0, delays = event.time_s, event.delays
     windows = tuple(
@@ -288,7 +288,7 @@ def _refine_problem(
 
 def _refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettings:
     """Step 5's settings: the replan's looser limits, the mission's smoothing."""
-    from stlmission.refine import RefineSettings
+    from stlmission.refinement import RefineSettings
 
     return RefineSettings(
         max_iterations=settings.max_iterations,
@@ -369,7 +369,7 @@ def _whole(
     options: dict[str, Any],
 ) -> tuple[_Outcome, dict[str, float]]:
     """Steps 1-5 on the whole remaining problem: every drone re-allocated and refined."""
-    from stlmission.refine import refine
+    from stlmission.refinement import refine
 
     began = time.perf_counter()
     rest = _remainder(plan, event, options["reallocate"], options["stretch"], options["drop"])
@@ -394,9 +394,9 @@ def _local(
     settings: ReplanSettings,
     progress: Progress | None,
 ) -> _Outcome | None:
-    """Re-plan only the drones the event touches (:mod:`stlmission.replan.warm`);
+    """Re-plan only the drones the event touches (:mod:`stlmission.replanning.warm`);
     ``None`` if their tasks do not fit among them or a task is blocked."""
-    from stlmission.refine import refine
+    from stlmission.refinement import refine
 
     if blocked_tasks(plan.scene, event):
         return None
@@ -404,7 +404,7 @@ def _local(
     t0 = event.time_s
 
     def refine_one(sub: Scene, allocation: RemainingAllocation, joined: Joined, kept: Kept) -> Any:
-        from stlmission.refine import StartState
+        from stlmission.refinement import StartState
 
         rest = _Remainder(sub, allocation, allocation.routes, 1.0, {})
         routes, _, guesses = _initial_guesses(rest, event)
@@ -470,7 +470,7 @@ def replan(
     drop: Mapping[str, str] | None = None,
     local: bool = True,
 ) -> ReplanResult:
-    """Continue ``plan`` from ``event`` (see :mod:`stlmission.replan`).
+    """Continue ``plan`` from ``event`` (see :mod:`stlmission.replanning`).
 
     Parameters
     ----------
@@ -483,7 +483,7 @@ def replan(
         Tasks to leave out on purpose, each with the reason to report.
     local
         First re-plan only the drones the event touches, the others fixed on the old
-        plan (:mod:`stlmission.replan.warm`), and adopt that plan if it reaches ζ; only
+        plan (:mod:`stlmission.replanning.warm`), and adopt that plan if it reaches ζ; only
         when no option above is given.
 
     Returns

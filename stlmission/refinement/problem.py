@@ -28,7 +28,7 @@ class RefineSettings:
         Weight μ of the normalised acceleration effort against robustness (metres).
     prune_distance_m
         Obstacle and separation terms whose initial-guess value exceeds this are left
-        out of the first round (``None``: :func:`~stlmission.refine.default_prune_distance`,
+        out of the first round (``None``: :func:`~stlmission.refinement.default_prune_distance`,
         a twentieth of the workspace diagonal, at least three separations).
     max_rounds
         Solve rounds that add back pruned terms found active.

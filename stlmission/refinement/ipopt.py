@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.refine.problem import Progress
+from stlmission.refinement.problem import Progress
 
 FloatArray = NDArray[np.float64]
 

@@ -1,6 +1,6 @@
 r"""What flies the drones in ``simulate``: the plant, stepped once per simulation step.
 
-The closed loop (:mod:`stlmission.simulate.closed_loop`) decides, at every step
+The closed loop (:mod:`stlmission.simulation.closed_loop`) decides, at every step
 :math:`[t, t + h)`, what each flying drone tracks — its current plan, a hold at the
 position where a delay caught it, or a braking reference — as a :class:`Guide`, draws
 the scenario's disturbance acceleration (mean wind plus the seeded gust, m/s²), and
@@ -9,7 +9,7 @@ The monitor, the triggers and the replans only ever see those flown states.
 
 ``point-mass`` (:class:`PointMassPlant`, the default)
     The saturated PD loop with feed-forward of the package docs
-    (:mod:`stlmission.simulate`), integrated exactly as before the plant interface
+    (:mod:`stlmission.simulation`), integrated exactly as before the plant interface
     existed: same arithmetic, same ``simulation.json`` numbers.
 ``rotorpy`` (:class:`RotorpyPlant`, ``--plant rotorpy``)
     Every drone is rotorpy's quadrotor (rigid body, rotor thrust and drag, parasitic
@@ -47,7 +47,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from stlmission.dynamics import FloatArray
-from stlmission.simulate.scenario import Tracking
+from stlmission.simulation.scenario import Tracking
 
 if TYPE_CHECKING:
     from stlmission.braking import BrakeReference
