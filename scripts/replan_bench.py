@@ -26,6 +26,10 @@ def _cpu() -> float:
 
 
 def main(argv: list[str]) -> None:
+    paths = [a for a in argv if not a.startswith("--")]
+    if "--help" in argv or "-h" in argv or len(paths) < 2:
+        print(__doc__.strip())
+        sys.exit(0 if "--help" in argv or "-h" in argv else 2)
     import casadi  # noqa: F401 - loaded in a simulation before its first replan
     import cvxpy  # noqa: F401
 
@@ -36,7 +40,6 @@ def main(argv: list[str]) -> None:
     from stlmission.simulation import load_scenario, simulate
 
     whole = "--whole" in argv
-    paths = [a for a in argv if not a.startswith("--")]
     doc = load_document(paths[0], "plan")
     plan = Plan.from_dict(doc.data, "plan")
 
