@@ -48,7 +48,9 @@ def test_nlp_rows_equal_the_exact_scan_predicates(mockup) -> None:  # type: igno
         if w.task not in scans:
             continue
         scan = scans[w.task]
-        idx = nlp._window_samples(w.start_s, w.start_s + scan.dwell_s)
+        end = w.start_s + scan.dwell_s
+        tol = 1e-9 * max(1.0, abs(end))
+        idx = np.flatnonzero((nlp.times >= w.start_s - tol) & (nlp.times <= end + tol))
         tube, speed = scan_body(scan, w.drone, nlp.T).operands  # type: ignore[attr-defined]
         assert isinstance(tube, Tube) and isinstance(speed, Speed)
         exact_tube = robustness_signal(tube, trace, env)[idx]

@@ -23,7 +23,7 @@ from stlmission.refinement.ipopt import WARM_START_OPTIONS, _grown_multipliers, 
 from stlmission.refinement.model import _SXModel
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import _box_faces
-from stlmission.spec import build_spec, scan_body, scan_ends
+from stlmission.spec import ClauseKind, fixed_spec
 from stlmission.stl.environment import Path
 from stlmission.stl.smooth import (
     WINDOW_SEGMENT_VALUES,
@@ -109,11 +109,16 @@ class _FixedNLP:
             for name in self.names
         }
         self.tubes: list[_TubeRow] = []
+        #: Clause name → the blocks of ``model._g`` its box rows fill (task and home
+        #: clauses; a scan's tube rows are in :attr:`tubes`).
+        self.clause_rows: dict[str, range] = {}
         self._tube_g: Any = None
         self._tube_p: Any = None
         self._tube_groups: list[list[int]] = []
-        #: The mission's spec from time 0: task weights and the regions of predicates.
-        self._spec = build_spec(scene)
+        #: The spec with the allocation fixed into it: the source of the task, home and
+        #: user-clause rows (the clauses refine certifies), the task weights and the
+        #: regions of predicates.
+        self.fixed = fixed_spec(scene, problem.windows, problem.home_from_s, problem.start_time_s)
         # Obstacle rows in the order they were added: (terms, face parameters, rows).
         self._obstacle_blocks: list[tuple[list[tuple[str, int, int]], Any, Any]] = []
         self._solver: Any = None
@@ -159,10 +164,6 @@ class _FixedNLP:
             model.at_least(ws.hi[j] - S[:, j], self.r)
         self.P[name], self.V[name], self.S[name], self.W[name] = P, V, S, W
 
-    def _window_samples(self, start_s: float, end_s: float) -> NDArray[np.int64]:
-        tol = 1e-9 * max(1.0, abs(end_s))
-        return np.flatnonzero((self.times >= start_s - tol) & (self.times <= end_s + tol))
-
     def _in_box(self, S: Any, idx: NDArray[np.int64], lo: Any, hi: Any, bound: Any = None) -> None:
         if idx.size == 0:
             return
@@ -180,47 +181,31 @@ class _FixedNLP:
         semantics would be ``ρ >= r/w̄``; we keep the linear form, which only matters
         for plans that fail anyway, and the certificate uses the exact semantics.)
         """
-        spec = self._spec
-        weights = {c.name: c.weight for c in spec.clauses}
+        weights = {c.name: c.weight for c in self.fixed.clauses}
         mean = sum(weights.values()) / len(weights)
         return {name: w / mean for name, w in weights.items()}
 
     def _tasks(self) -> None:
-        scene = self.problem.scene
-        pylons = {t.name: t for t in scene.pylons}
-        scans = {s.name: s for s in scene.scans}
+        """The rows of each allocated task clause of the fixed spec, in window order.
+
+        A task whose drone is not optimised here (:attr:`RefineProblem.fixed`) adds none.
+        """
+        clauses = {c.name: c for c in self.fixed.clauses if c.kind.is_task}
         weights = self._task_weights()
         for w in self.problem.windows:
             if w.drone not in self.S:
                 continue
-            S = self.S[w.drone]
-            r = self.r * weights.get(w.task, 1.0)
-            if w.task in pylons:
-                t = pylons[w.task]
-                idx = self._window_samples(w.start_s, w.start_s + t.dwell_s)
-                self._in_box(S, idx, t.lo, t.hi, r)
-                continue
-            # The spec's own scan predicates (spec.scan_body, spec.scan_ends), unfolded
-            # through □ and ∧ by _require, so the NLP and the exact evaluator agree.
-            scan = scans[w.task]
-            idx = self._window_samples(w.start_s, w.start_s + scan.dwell_s)
-            if idx.size == 0:
-                continue
-            body = scan_body(scan, w.drone, self.T)
-            for i in idx:
-                self._require(body, int(i), r)
-            first, last = scan_ends(scan, w.drone, w.reversed)
-            self._require(first, int(idx[0]), r)
-            self._require(last, int(idx[-1]), r)
+            start = len(self.model._g)
+            self._require(clauses[w.task].formula, 0, self.r * weights.get(w.task, 1.0))
+            self.clause_rows[w.task] = range(start, len(self.model._g))
 
     def _home(self) -> None:
-        h = self.mission.home_half_size_m
+        """The rows of each optimised drone's home clause of the fixed spec."""
+        homes = {c.drone: c for c in self.fixed.clauses if c.kind is ClauseKind.HOME}
         for name in self.names:
-            home = np.asarray(self.mission.drone(name).home_m)
-            start = self.problem.home_from_s.get(name, self.times[-1])
-            end_from = self.mission.horizon_s - self.mission.home_hold_s
-            idx = self._window_samples(min(start, end_from), self.times[-1])
-            self._in_box(self.S[name], idx, home - h, home + h)
+            start = len(self.model._g)
+            self._require(homes[name].formula, 0)
+            self.clause_rows[homes[name].name] = range(start, len(self.model._g))
 
     def _extra_clauses(self) -> None:
         from stlmission.stl import parse
@@ -234,7 +219,7 @@ class _FixedNLP:
             return
         from stlmission.stl import Smoothing, SymbolicTrace
 
-        self._env = self._spec.environment
+        self._env = self.fixed.environment
         self._trace = SymbolicTrace(self.dt, positions=self.S, velocities=self.W)
         self._smoothing = Smoothing(k=self.settings.smoothing, mode="sound")
         self._signals: dict[Any, Any] = {}
@@ -273,6 +258,14 @@ class _FixedNLP:
             return
         if isinstance(formula, Always):
             lo, hi = interval_samples(formula.interval, self.dt)
+            if isinstance(formula.child, InBox):
+                # One block per axis and side over the window's samples (those on the
+                # grid), not one row-building call per sample.
+                box = self._env.box(formula.child.box)
+                last = min(index + hi, len(self.times) - 1)
+                samples = np.arange(index + lo, last + 1)
+                self._in_box(self.S[formula.child.drone], samples, box.lo, box.hi, bound)
+                return
             for offset in range(lo, hi + 1):
                 self._require(formula.child, index + offset, bound)
             return
