@@ -94,7 +94,7 @@ def refine(
     fixed = dict(problem.fixed)
     initial = _certify(spec, {**guesses, **fixed}, dt)
     built = time.perf_counter()
-    nlp = _FixedNLP(problem, settings, progress)
+    nlp = _FixedNLP(problem, settings, progress, spec)
     prune = settings.prune_distance_m or default_prune_distance(scene)
     coarse = nlp.sample_positions({**guesses, **fixed})
     obstacle, separation = _active_terms(coarse, scene, prune, nlp.fine_ratio, fixed)

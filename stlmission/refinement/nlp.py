@@ -23,7 +23,7 @@ from stlmission.refinement.ipopt import WARM_START_OPTIONS, _grown_multipliers, 
 from stlmission.refinement.model import _SXModel
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import _box_faces
-from stlmission.spec import ClauseKind, fixed_spec
+from stlmission.spec import ClauseKind, MissionSpec, fixed_spec
 from stlmission.stl.environment import Path
 from stlmission.stl.smooth import (
     WINDOW_SEGMENT_VALUES,
@@ -57,11 +57,17 @@ class _FixedNLP:
     """The epigraph NLP of the fixed-allocation formula, built in CasADi SX.
 
     One IPOPT solver serves every active-set round while no rows are added: obstacle
-    faces and tube windows are NLP parameters and constraint bounds.
+    faces and tube windows are NLP parameters and constraint bounds. ``spec`` is the
+    problem's :func:`~stlmission.spec.fixed_spec` (built here if not given); its task,
+    home and user clauses are compiled by :meth:`_require`.
     """
 
     def __init__(
-        self, problem: RefineProblem, settings: RefineSettings, progress: Progress | None
+        self,
+        problem: RefineProblem,
+        settings: RefineSettings,
+        progress: Progress | None,
+        spec: MissionSpec | None = None,
     ) -> None:
         import casadi as ca
 
@@ -118,7 +124,11 @@ class _FixedNLP:
         #: The spec with the allocation fixed into it: the source of the task, home and
         #: user-clause rows (the clauses refine certifies), the task weights and the
         #: regions of predicates.
-        self.fixed = fixed_spec(scene, problem.windows, problem.home_from_s, problem.start_time_s)
+        self.fixed = (
+            spec
+            if spec is not None
+            else fixed_spec(scene, problem.windows, problem.home_from_s, problem.start_time_s)
+        )
         # Obstacle rows in the order they were added: (terms, face parameters, rows).
         self._obstacle_blocks: list[tuple[list[tuple[str, int, int]], Any, Any]] = []
         self._solver: Any = None
@@ -208,10 +218,10 @@ class _FixedNLP:
             self.clause_rows[homes[name].name] = range(start, len(self.model._g))
 
     def _extra_clauses(self) -> None:
-        from stlmission.stl import parse
-
-        for text in self.mission.extra_clauses:
-            self._require(parse(text), 0)
+        """The rows of the user clauses (``extra_clauses``), as the spec parsed them."""
+        for clause in self.fixed.clauses:
+            if clause.kind is ClauseKind.EXTRA:
+                self._require(clause.formula, 0)
 
     def _symbolic(self) -> None:
         """The environment and symbolic trace that _require compiles predicates on."""
