@@ -73,7 +73,7 @@ class RetryPolicy:
 
 @dataclass(frozen=True, eq=False)
 class AssuredReplan:
-    """The adopted replan (its ``info`` carries ``attempts`` and ``warning``)."""
+    """The adopted replan (its ``section`` carries ``attempts`` and ``warning``)."""
 
     result: ReplanResult
     attempts: tuple[ReplanAttempt, ...]
@@ -87,7 +87,7 @@ def start_bound(result: ReplanResult) -> float:
     from stlmission.stl import Always, robustness_signal
 
     plan = result.plan
-    spec = build_spec(plan.scene, float(result.info["start_time_s"]))
+    spec = build_spec(plan.scene, result.section.start_time_s)
     trace = plan_trace(plan)
     bound = float("inf")
     for c in spec.clauses:
@@ -104,7 +104,7 @@ def _warning(result: ReplanResult, limited_by_start: bool) -> ReplanWarning:
     from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
 
     plan = result.plan
-    t0 = float(result.info["start_time_s"])
+    t0 = result.section.start_time_s
     values = evaluate_clauses(plan_spec(plan), plan_trace(plan))  # the spec it was certified on
     worst = min(values, key=lambda v: v.robustness)
     return ReplanWarning(
@@ -124,7 +124,7 @@ def _task_to_drop(result: ReplanResult) -> str | None:
     from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
 
     plan = result.plan
-    tasks = list(result.info["remaining_tasks"])
+    tasks = list(result.section.remaining_tasks)
     if not tasks:
         return None
     values = evaluate_clauses(plan_spec(plan), plan_trace(plan))  # the spec it was certified on
@@ -208,12 +208,8 @@ def assured_replan(
             reached = attempt(f"without {task}", more, drop={task: reason}, local=False)
     chosen = results[-1] if reached else max(results, key=lambda r: r.plan.robustness)
     warning = None if reached else _warning(chosen, stuck)
-    info = {
-        **chosen.info,
-        "attempts": [a.to_dict() for a in attempts],
-        "warning": warning.to_dict() if warning else None,
-    }
+    section = dataclasses.replace(chosen.section, attempts=tuple(attempts), warning=warning)
     walls = {f"replan_attempt_{i}_s": a.wall_s for i, a in enumerate(attempts, start=1)}
     plan_out = dataclasses.replace(chosen.plan, timings={**chosen.plan.timings, **walls})
-    chosen = dataclasses.replace(chosen, plan=plan_out, info=info)
+    chosen = dataclasses.replace(chosen, plan=plan_out, section=section)
     return AssuredReplan(chosen, tuple(attempts), warning)

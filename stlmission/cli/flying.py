@@ -43,8 +43,8 @@ def replan(
     result, new_doc = replan_stage(doc, loaded, parsed, progress=progress, source=event)
     _save(new_doc, output)
     log(result.summary())
-    if result.info.get("warning"):
-        log(result.info["warning"]["message"])
+    if result.section.warning:
+        log(result.section.warning.message)
     if result.impossible:
         raise UnsatisfiedError(
             "the remaining mission cannot be satisfied: cannot be done: "

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from stlmission.allocation.schedule import Route
     from stlmission.dynamics import Waypoints
     from stlmission.mission import Drone, Mission
-    from stlmission.plan import Plan
+    from stlmission.plan import Plan, ReplanRoute, ReplanSection
     from stlmission.refinement import RefineProblem, RefineSettings
     from stlmission.scene import Scene
 
@@ -82,13 +82,14 @@ class ReplanSettings:
 class ReplanResult:
     """The continued plan and what the replan found out.
 
-    ``impossible`` maps each task that cannot be done any more to why; ``info`` is the
-    ``replan`` section of the plan artefact.
+    ``impossible`` maps each task that cannot be done any more to why; ``section`` is
+    the ``replan`` section of the plan artefact (``plan.replan`` is not set: :meth:`body`
+    adds it).
     """
 
     plan: Plan
     impossible: Mapping[str, str]
-    info: dict[str, Any]
+    section: ReplanSection
     timings: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -96,10 +97,10 @@ class ReplanResult:
         return self.plan.satisfied and not self.impossible
 
     def summary(self) -> str:
-        lost = self.info["lost_drones"]
+        lost = self.section.lost_drones
         text = (
-            f"replan from t = {self.info['start_time_s']:g} s: "
-            f"{len(self.info['remaining_tasks'])} tasks left for "
+            f"replan from t = {self.section.start_time_s:g} s: "
+            f"{len(self.section.remaining_tasks)} tasks left for "
             f"{len(self.plan.drones)} drones"
             + (f" ({', '.join(lost)} lost)" if lost else "")
             + f"; {self.plan.summary()}"
@@ -112,8 +113,7 @@ class ReplanResult:
 
     def body(self) -> dict[str, Any]:
         """The plan artefact's body with its ``replan`` section."""
-        out = self.plan.to_dict()
-        out["replan"] = self.info
+        out: dict[str, Any] = dataclasses.replace(self.plan, replan=self.section).to_dict()
         return out
 
 
@@ -302,15 +302,12 @@ def _refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettin
     )
 
 
-def _route_records(t0: float, routes: tuple[RemainingRoute, ...]) -> list[dict[str, Any]]:
+def _route_records(t0: float, routes: tuple[RemainingRoute, ...]) -> list[ReplanRoute]:
     """The ``allocation.routes`` of the ``replan`` section (mission times)."""
+    from stlmission.plan import ReplanRoute
+
     return [
-        {
-            "drone": r.drone,
-            "available_s": t0 + r.available_s,
-            "tasks": list(r.route.tasks),
-            "return_s": t0 + r.route.return_s,
-        }
+        ReplanRoute(r.drone, t0 + r.available_s, tuple(r.route.tasks), t0 + r.route.return_s)
         for r in routes
     ]
 
@@ -323,6 +320,8 @@ def _result(
 ) -> ReplanResult:
     """The replan's result: the plan (not satisfied if a task is impossible), its
     ``replan`` section and the wall times."""
+    from stlmission.plan import ImpossibleTask, ReplanAllocation, ReplanSection
+
     new, impossible = outcome.plan, outcome.impossible
     if impossible:
         new = dataclasses.replace(
@@ -334,20 +333,20 @@ def _result(
                 + (f"; {new.reason}" if new.reason else "")
             ),
         )
-    info = {
-        "start_time_s": event.time_s,
-        "event": recorded.to_dict(),
-        "done_tasks": sorted(event.done_tasks),
-        "lost_drones": sorted(event.lost),
-        "remaining_tasks": sorted(outcome.plan.scene.task_names),
-        "impossible_tasks": [
-            {"task": name, "reason": reason} for name, reason in sorted(impossible.items())
-        ],
-        "stretch_factor": outcome.stretch,
-        "allocation": {"method": "pyvrp", "routes": outcome.routes},
-    }
+    section = ReplanSection(
+        start_time_s=event.time_s,
+        event=recorded.to_dict(),
+        done_tasks=tuple(sorted(event.done_tasks)),
+        lost_drones=tuple(sorted(event.lost)),
+        remaining_tasks=tuple(sorted(outcome.plan.scene.task_names)),
+        impossible_tasks=tuple(
+            ImpossibleTask(name, reason) for name, reason in sorted(impossible.items())
+        ),
+        stretch_factor=outcome.stretch,
+        allocation=ReplanAllocation("pyvrp", tuple(outcome.routes)),
+    )
     new = dataclasses.replace(new, timings={**new.timings, "replan_total_s": timings["total_s"]})
-    return ReplanResult(new, dict(sorted(impossible.items())), info, timings)
+    return ReplanResult(new, dict(sorted(impossible.items())), section, timings)
 
 
 @dataclass(frozen=True, eq=False)
@@ -357,7 +356,7 @@ class _Outcome:
 
     plan: Plan
     impossible: dict[str, str]
-    routes: list[dict[str, Any]]
+    routes: list[ReplanRoute]
     stretch: float
 
 
@@ -441,20 +440,22 @@ def _local(
     local = local_replan(plan, event, scene, refine_one, progress)
     if local is None:
         return None
+    from stlmission.plan import ReplanRoute
+
     moved = local.allocation.routes if local.allocation else ()
     records = _route_records(t0, moved)
     for name in local.fixed:
         w = local.plan.drone(name).waypoints
         records.append(
-            {
-                "drone": name,
-                "available_s": t0,
-                "tasks": [x.task for x in local.windows[name]],
-                "return_s": home_time(w, scene.mission.drone(name).home_m),
-            }
+            ReplanRoute(
+                name,
+                t0,
+                tuple(x.task for x in local.windows[name]),
+                home_time(w, scene.mission.drone(name).home_m),
+            )
         )
     order = [d.name for d in scene.mission.fleet]
-    records.sort(key=lambda r: order.index(r["drone"]))
+    records.sort(key=lambda r: order.index(r.drone))
     return _Outcome(local.plan, {}, records, 1.0)
 
 

@@ -94,8 +94,8 @@ def test_an_event_that_touches_nothing_keeps_the_plan(mock_plan: Any) -> None:
         (w.task, w.drone, w.start_s) for w in plan.windows if w.start_s > t
     }
     assert new.robustness == pytest.approx(_certified(new, t), abs=1e-12)
-    routes = result.info["allocation"]["routes"]
-    assert [r["drone"] for r in routes] == [d.name for d in plan.drones]
+    routes = result.section.allocation.routes
+    assert [r.drone for r in routes] == [d.name for d in plan.drones]
 
 
 def test_delay_touches_only_the_held_drone(mock_plan: Any) -> None:

@@ -159,9 +159,13 @@ def test_replan_below_threshold_is_retried_then_adopted_with_a_warning(mock_plan
     assert warning.clause_robustness_m == pytest.approx(worst.robustness)
     assert warning.shortfall_m == pytest.approx(0.5 - min(worst.robustness, new.robustness))
     assert warning.shortfall_m > 0 and warning.clause in warning.message
-    info = assured.result.info
-    assert info["warning"]["shortfall_m"] == warning.shortfall_m
-    assert [a["label"] for a in info["attempts"]] == labels
+    section = assured.result.section
+    assert section.warning == warning
+    assert section.attempts is not None
+    assert [a.label for a in section.attempts] == labels
+    written = assured.result.body()["replan"]
+    assert written["warning"]["message"] == warning.message
+    assert [a["label"] for a in written["attempts"]] == labels
     assert "replan_attempt_5_s" in new.timings
 
 
