@@ -325,3 +325,20 @@ def test_a_replanned_plan_round_trips_through_json(with_policy: bool) -> None:
             drone.pop("samples")
     assert again == data
     assert "replan" not in mockup_plan().to_dict()
+
+
+def test_arrays_decode_through_a_pep_695_alias_as_numpy_2_5_writes_ndarray() -> None:
+    """numpy >= 2.5 defines ``NDArray`` as a ``TypeAliasType``, so a hint's origin is the
+    alias, not ``ndarray`` (the Python 3.13 lock has numpy 2.5; 3.11's has 2.4)."""
+    import numpy as np
+
+    from stlmission.artefacts.codec import _decode
+
+    class Alias:  # what typing.TypeAliasType offers the codec: a name and a __value__
+        __name__ = "NDArray"
+        __value__ = np.ndarray[tuple[Any, ...], np.dtype[np.float64]]
+
+    hint = types.GenericAlias(Alias, (np.float64,))
+    assert typing.get_origin(hint) is Alias
+    values = _decode(hint, [[1.0, 2.0], [3.0, 4.0]], "$.p", "<test>")
+    np.testing.assert_array_equal(values, [[1.0, 2.0], [3.0, 4.0]])

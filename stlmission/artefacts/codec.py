@@ -221,7 +221,7 @@ def _decode(hint: Any, data: Any, path: str, source: str) -> Any:
             _not_of_type(data, "object", path, source)
         value_hint = typing.get_args(hint)[1]
         return {k: _decode(value_hint, v, f"{path}.{k}", source) for k, v in data.items()}
-    if origin is not None and getattr(origin, "__name__", "") == "ndarray":
+    if _is_ndarray(origin):
         return _decode_array(data, path, source)
     if isinstance(hint, type) and issubclass(hint, enum.Enum):
         try:
@@ -230,6 +230,14 @@ def _decode(hint: Any, data: Any, path: str, source: str) -> Any:
             values = [m.value for m in hint]
             _fail(source, path, f"{_shown(data)} is not one of {values!r}")
     return _decode_scalar(hint, data, path, source)
+
+
+def _is_ndarray(origin: Any) -> bool:
+    """Whether a hint's origin is ``numpy.ndarray``, also through a PEP 695 alias: from
+    numpy 2.5 on, ``NDArray`` is a ``TypeAliasType`` whose ``__value__`` is the ndarray."""
+    while origin is not None and hasattr(origin, "__value__"):
+        origin = typing.get_origin(origin.__value__)
+    return origin is not None and getattr(origin, "__name__", "") == "ndarray"
 
 
 def _decode_scalar(hint: Any, data: Any, path: str, source: str) -> Any:

@@ -35,7 +35,7 @@ from stlmission.stl.printer import fmt_number
 rtamt = pytest.importorskip(
     "rtamt",
     reason="rtamt (the reference STL monitor) is not installed; it does not install on "
-    "Python 3.13, so the cross-check against it runs on 3.10-3.12 only",
+    "Python 3.13, so the cross-check against it runs on 3.11-3.12 only",
 )
 
 _OUR_TO_RTAMT = {v: k for k, v in RTAMT_VARS.items()}
