@@ -34,8 +34,9 @@ def replan(
     misses the threshold. Example: stlmission replan plan.json --event e.yaml -o plan2.json
     """
     from stlmission.errors import UnsatisfiedError
+    from stlmission.events import load_event
     from stlmission.pipeline import load_plan
-    from stlmission.replanning import load_event, replan_stage
+    from stlmission.replanning import replan_stage
 
     doc, loaded = load_plan(plan)
     parsed = load_event(event)

@@ -55,27 +55,9 @@ problem is solved as above.
 Steps 1-3 are in :mod:`stlmission.replanning.remaining`, the local replan in
 :mod:`stlmission.replanning.warm`, steps 4-5 and the artefact in
 :mod:`stlmission.replanning.solve`; the events and their file format in
-:mod:`stlmission.events` (re-exported here).
+:mod:`stlmission.events`.
 """
 
-from stlmission.errors import EventError
-from stlmission.events import (
-    EVENT_FORMAT_VERSION,
-    HAPPENING_TYPES,
-    DelayedDrone,
-    DroneState,
-    Event,
-    Happening,
-    LostDrone,
-    NewObstacle,
-    NewPylon,
-    check_event,
-    check_format_version,
-    event_from_dict,
-    load_event,
-    parse_happening,
-    read_yaml,
-)
 from stlmission.replanning.remaining import (
     RemainingAllocation,
     RemainingRoute,
@@ -92,28 +74,12 @@ from stlmission.replanning.solve import (
 )
 
 __all__ = [
-    "EVENT_FORMAT_VERSION",
-    "HAPPENING_TYPES",
-    "DelayedDrone",
-    "DroneState",
-    "Event",
-    "EventError",
-    "Happening",
-    "LostDrone",
-    "NewObstacle",
-    "NewPylon",
     "RemainingAllocation",
     "RemainingRoute",
     "ReplanResult",
     "ReplanSettings",
     "allocate_remaining",
     "blocked_tasks",
-    "check_event",
-    "check_format_version",
-    "event_from_dict",
-    "load_event",
-    "parse_happening",
-    "read_yaml",
     "remaining_scene",
     "replan",
     "replan_stage",

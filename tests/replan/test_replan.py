@@ -10,15 +10,8 @@ import numpy as np
 import pytest
 
 from stlmission.artefacts import SCHEMA_VERSIONS
-from stlmission.replanning import (
-    DelayedDrone,
-    Event,
-    LostDrone,
-    NewObstacle,
-    NewPylon,
-    replan,
-    replan_stage,
-)
+from stlmission.events import DelayedDrone, Event, LostDrone, NewObstacle, NewPylon
+from stlmission.replanning import replan, replan_stage
 
 from .conftest import done_by, states_at
 
