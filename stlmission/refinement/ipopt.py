@@ -27,6 +27,41 @@ WARM_START_OPTIONS = {
 }
 
 
+def derivative_functions(
+    x: Any, p: Any, f: Any, g: Any, nonlinear: NDArray[np.int64], exact_hessian: bool
+) -> dict[str, Any]:
+    """IPOPT's derivative functions, for ``nlpsol``'s ``grad_f``, ``jac_g`` and
+    ``hess_lag`` options, with the Hessian of the Lagrangian taken over the objective and
+    the ``nonlinear`` rows of ``g`` only.
+
+    Every other row is affine in ``x`` and adds nothing to that Hessian, but CasADi's own
+    ``nlp_hess_l`` differentiates all of them twice: on nrel5mw_3uav 981 of 18,375 rows
+    are nonlinear, and building the solver took 1.4-1.9 s CPU, 0.4 s of it for the Hessian
+    alone. Together with ``no_nlp_grad`` (CasADi's Lagrangian-gradient function, only
+    used to post-compute multipliers we do not read) building drops to ~0.7 s there and
+    from ~6.4 s to ~2.5 s at 8 drones x 100 tasks.
+    """
+    import casadi as ca
+
+    derivatives = {
+        "grad_f": ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"],
+                              ["f", "grad_f_x"]),
+        "jac_g": ca.Function("nlp_jac_g", [x, p], [g, ca.jacobian(g, x)], ["x", "p"],
+                             ["g", "jac_g_x"]),
+    }  # fmt: skip
+    if exact_hessian:
+        lam_f = ca.SX.sym("lam_f")
+        lam_g = ca.SX.sym("lam_g", g.numel())
+        rows = nonlinear.tolist()
+        lagrangian = lam_f * f + (ca.dot(lam_g[rows], g[rows]) if rows else 0)
+        hessian = ca.triu(ca.hessian(lagrangian, x)[0])
+        derivatives["hess_lag"] = ca.Function(
+            "nlp_hess_l", [x, p, lam_f, lam_g], [hessian], ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        )  # fmt: skip
+    return derivatives
+
+
 def _grown_multipliers(lam: FloatArray, old: tuple[int, ...], new: tuple[int, ...]) -> FloatArray:
     """Constraint multipliers of a solve laid out for a solver with more rows.
 

@@ -27,6 +27,9 @@ class _SXModel:
         self._g: list[Any] = []
         self._lbg: list[FloatArray] = []
         self._ubg: list[FloatArray] = []
+        #: Per block of ``_g``: whether it may be nonlinear in the variables (linear
+        #: blocks add nothing to the Hessian of the Lagrangian).
+        self._nonlinear: list[bool] = []
 
     def variable(self, rows: int, cols: int = 1, lower: Any = -np.inf, upper: Any = np.inf) -> Any:
         sym = self.ca.SX.sym(f"x{len(self._vars)}", rows, cols)
@@ -44,17 +47,22 @@ class _SXModel:
             self._lbx[index][j * rows + row] = value
             self._ubx[index][j * rows + row] = value
 
-    def constrain(self, expr: Any, lower: float = 0.0, upper: float = np.inf) -> None:
+    def constrain(
+        self, expr: Any, lower: float = 0.0, upper: float = np.inf, nonlinear: bool = False
+    ) -> None:
+        """``lower <= expr <= upper``; ``nonlinear`` must be set for any block that is not
+        affine in the variables (the Hessian is built from those blocks only)."""
         flat = self.ca.vec(expr)
         if flat.numel() == 0:
             return
         self._g.append(flat)
         self._lbg.append(np.full(flat.numel(), lower))
         self._ubg.append(np.full(flat.numel(), upper))
+        self._nonlinear.append(nonlinear)
 
-    def at_least(self, expr: Any, bound: Any) -> None:
+    def at_least(self, expr: Any, bound: Any, nonlinear: bool = False) -> None:
         """``expr >= bound`` elementwise (``bound`` may be the robustness variable)."""
-        self.constrain(expr - bound)
+        self.constrain(expr - bound, nonlinear=nonlinear)
 
     def equal(self, lhs: Any, rhs: Any) -> None:
         self.constrain(lhs - rhs, 0.0, 0.0)
@@ -69,6 +77,15 @@ class _SXModel:
     @property
     def g(self) -> Any:
         return self.ca.vertcat(*self._g)
+
+    def nonlinear_rows(self) -> NDArray[np.int64]:
+        """Indices into :attr:`g` of the rows of the blocks marked nonlinear."""
+        parts, start = [], 0
+        for block, nonlinear in zip(self._g, self._nonlinear, strict=True):
+            if nonlinear:
+                parts.append(np.arange(start, start + block.numel()))
+            start += block.numel()
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
 
     def bounds(self) -> dict[str, FloatArray]:
         return {

@@ -19,7 +19,12 @@ from stlmission.dynamics import (
     sampling_matrices,
 )
 from stlmission.plan import SolverStats
-from stlmission.refinement.ipopt import WARM_START_OPTIONS, _grown_multipliers, _progress_callback
+from stlmission.refinement.ipopt import (
+    WARM_START_OPTIONS,
+    _grown_multipliers,
+    _progress_callback,
+    derivative_functions,
+)
 from stlmission.refinement.model import _SXModel
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import _box_faces
@@ -283,7 +288,7 @@ class _FixedNLP:
             self._signals[formula] = smooth_robustness_signal(
                 formula, self._trace, self._env, self._smoothing
             )
-        self.model.at_least(self._signals[formula][index], bound)
+        self.model.at_least(self._signals[formula][index], bound, nonlinear=True)
 
     def _tube(self, formula: Any, index: int, bound: Any) -> None:
         """``bound <= radius − ‖p − P(σ(p))‖`` at sample ``index``, exactly and smoothly
@@ -465,7 +470,8 @@ class _FixedNLP:
             by_pair.setdefault((a, b), []).append(i)
         for (a, b), samples in by_pair.items():
             diff = self._separation_rows(a, samples) - self._separation_rows(b, samples)
-            self.model.at_least(ca.sqrt(ca.sum2(diff**2) + 1e-9) - gamma, self.r)
+            distance = ca.sqrt(ca.sum2(diff**2) + 1e-9)
+            self.model.at_least(distance - gamma, self.r, nonlinear=True)
         self.separation_terms |= set(new)
         return len(new)
 
@@ -493,11 +499,7 @@ class _FixedNLP:
         key = (len(model._g), int(obstacle_g.numel()))
         if self._solver is not None and key == self._solver_key:
             return
-        tube_g, tube_p, _, _, _ = self._tube_rows()
-        mu = self.settings.regularisation
-        objective = -self.r + mu * ca.sum1(ca.vertcat(*self.effort)) / len(self.names)
-        x = model.x
-        g = ca.vertcat(model.g, tube_g, obstacle_g)
+        x, p, objective, g, nonlinear = self._expressions(obstacle_g, obstacle_p)
         options: dict[str, Any] = {
             "print_time": False,
             "ipopt.print_level": 0,
@@ -520,14 +522,36 @@ class _FixedNLP:
                 x.numel(), g.numel(), model.offsets(self.r).start, self.progress, self.deadline
             )
             options["iteration_callback"] = self._callback
-        nlp = {"x": x, "f": objective, "g": g, "p": ca.vertcat(tube_p, obstacle_p)}
-        self._solver = ca.nlpsol("refine", "ipopt", nlp, options)
+        options.update(
+            derivative_functions(x, p, objective, g, nonlinear, self.settings.hessian == "exact")
+        )
+        options.update({"calc_lam_p": False, "no_nlp_grad": True})
+        self._solver = ca.nlpsol(
+            "refine", "ipopt", {"x": x, "f": objective, "g": g, "p": p}, options
+        )
         self._solver_key = key
-        layout = (int(model.g.numel()), int(tube_g.numel()), int(obstacle_g.numel()))
+        layout = (int(model.g.numel()), g.numel() - model.g.numel() - obstacle_g.numel(),
+                  int(obstacle_g.numel()))  # fmt: skip
         if self._warm is not None:
             self._warm["lam_g0"] = _grown_multipliers(self._warm["lam_g0"], self._layout, layout)
         self._layout = layout
         self.builds += 1
+
+    def _expressions(
+        self, obstacle_g: Any, obstacle_p: Any
+    ) -> tuple[Any, Any, Any, Any, NDArray[np.int64]]:
+        """The NLP as ``(x, p, objective, g, nonlinear)``: ``g`` is the model rows, then the
+        tube rows, then the obstacle rows; ``nonlinear`` indexes the rows of ``g`` that are
+        not affine in ``x`` (the model's blocks marked so, and every tube row)."""
+        ca, model = self.ca, self.model
+        tube_g, tube_p, _, _, _ = self._tube_rows()
+        mu = self.settings.regularisation
+        objective = -self.r + mu * ca.sum1(ca.vertcat(*self.effort)) / len(self.names)
+        g = ca.vertcat(model.g, tube_g, obstacle_g)
+        nonlinear = np.concatenate(
+            [model.nonlinear_rows(), model.g.numel() + np.arange(tube_g.numel())]
+        ).astype(np.int64)
+        return model.x, ca.vertcat(tube_p, obstacle_p), objective, g, nonlinear
 
     def solve(self) -> tuple[dict[str, Waypoints], SolverStats, float]:
         """Solve from ``x0``; the solver is re-used while the rows stay the same."""

@@ -1,0 +1,71 @@
+"""The solver's derivative functions (issue #16): the Hessian of the Lagrangian is taken
+over the rows the NLP marks nonlinear only, so a row marked affine that is not would make
+IPOPT's Hessian silently wrong. These tests compare against CasADi's own derivatives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stlmission.allocation import allocate
+from stlmission.geometry import extract_scene
+from stlmission.refinement import RefineSettings, problem_from_allocation
+from stlmission.refinement.ipopt import derivative_functions
+from stlmission.refinement.nlp import _FixedNLP
+from stlmission.refinement.safety import _active_terms, default_prune_distance
+from tests.geometry.support import mission
+from tests.toy import toy_mission, toy_problem, toy_scene
+
+ca = pytest.importorskip("casadi")
+
+
+def _nlp_with_safety_terms(problem) -> _FixedNLP:  # type: ignore[no-untyped-def]
+    """The first round's NLP: obstacle faces and separation terms selected from the guess."""
+    nlp = _FixedNLP(problem, RefineSettings(), None)
+    scene = problem.scene
+    coarse = nlp.sample_positions(dict(problem.guesses))
+    # A prune distance as large as the scene: every pair and obstacle is a term.
+    far = 10.0 * default_prune_distance(scene)
+    obstacle, separation = _active_terms(coarse, scene, far, nlp.fine_ratio)
+    nlp.select_faces(obstacle, nlp.fine_positions(dict(problem.guesses)))
+    nlp.add_separation_terms(separation)
+    return nlp
+
+
+def _check_derivatives(nlp: _FixedNLP) -> int:
+    """Every row CasADi finds nonlinear is marked so; jac_g and hess_lag equal CasADi's
+    own at a random point. Returns the number of nonlinear rows."""
+    obstacle_g, obstacle_p, _, _ = nlp._obstacle_rows()
+    x, p, f, g, nonlinear = nlp._expressions(obstacle_g, obstacle_p)
+    truly = np.flatnonzero(np.array(ca.which_depends(g, x, 2, True)))
+    assert set(truly.tolist()) <= set(nonlinear.tolist())
+    ours = derivative_functions(x, p, f, g, nonlinear, exact_hessian=True)
+    lam_f, lam_g = ca.SX.sym("lf"), ca.SX.sym("lg", g.numel())
+    hessian = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])
+    reference = ca.Function("h", [x, p, lam_f, lam_g], [hessian])
+    rng = np.random.default_rng(16)
+    point = (rng.normal(size=x.numel()), rng.normal(size=p.numel()), 0.7)
+    duals = rng.normal(size=g.numel())
+    expected = np.asarray(ca.densify(reference(*point, duals)), dtype=float)
+    got = np.asarray(ca.densify(ours["hess_lag"](*point, duals)), dtype=float)
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+    jacobian = np.asarray(ca.densify(ours["jac_g"](*point[:2])[1]), dtype=float)
+    expected_j = np.asarray(ca.densify(ca.Function("j", [x, p], [ca.jacobian(g, x)])(*point[:2])))
+    np.testing.assert_allclose(jacobian, expected_j, rtol=0, atol=0)
+    return int(truly.size)
+
+
+def test_mockup_hessian_is_over_the_nonlinear_rows() -> None:
+    # Scans (tube rows), two drones (separation rows) and obstacles (affine face rows).
+    problem = problem_from_allocation(allocate(extract_scene(mission("mockup_2uav"))))
+    nlp = _nlp_with_safety_terms(problem)
+    assert nlp.tubes and nlp.separation_terms and nlp.obstacle_faces
+    assert _check_derivatives(nlp) > 0
+
+
+def test_user_clause_rows_are_marked_nonlinear() -> None:
+    # ◇ falls back to the sound smooth robustness: a nonlinear row of the model.
+    scene = toy_scene(toy_mission(extra_clauses=("F[12,15] (z(b) >= 1.6)",)))
+    nlp = _nlp_with_safety_terms(toy_problem(scene))
+    assert nlp.model.nonlinear_rows().size > 0
+    _check_derivatives(nlp)
