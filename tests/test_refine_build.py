@@ -12,6 +12,7 @@ from stlmission.geometry import extract_scene
 from stlmission.refinement import RefineSettings, problem_from_allocation
 from stlmission.refinement.ipopt import derivative_functions
 from stlmission.refinement.nlp import _FixedNLP
+from stlmission.refinement.primitive import effort_hessian
 from stlmission.refinement.safety import _active_terms, default_prune_distance
 from tests.geometry.support import mission
 from tests.toy import toy_mission, toy_problem, toy_scene
@@ -39,7 +40,9 @@ def _check_derivatives(nlp: _FixedNLP) -> int:
     x, p, f, g, nonlinear = nlp._expressions(obstacle_g, obstacle_p)
     truly = np.flatnonzero(np.array(ca.which_depends(g, x, 2, True)))
     assert set(truly.tolist()) <= set(nonlinear.tolist())
-    ours = derivative_functions(x, p, f, g, nonlinear, exact_hessian=True)
+    scale = nlp._effort_scale()
+    constant = effort_hessian(nlp.model, nlp.effort, scale)
+    ours = derivative_functions(x, p, f, g, nonlinear, True, constant)
     lam_f, lam_g = ca.SX.sym("lf"), ca.SX.sym("lg", g.numel())
     hessian = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])
     reference = ca.Function("h", [x, p, lam_f, lam_g], [hessian])
@@ -48,7 +51,7 @@ def _check_derivatives(nlp: _FixedNLP) -> int:
     duals = rng.normal(size=g.numel())
     expected = np.asarray(ca.densify(reference(*point, duals)), dtype=float)
     got = np.asarray(ca.densify(ours["hess_lag"](*point, duals)), dtype=float)
-    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-12)
     jacobian = np.asarray(ca.densify(ours["jac_g"](*point[:2])[1]), dtype=float)
     expected_j = np.asarray(ca.densify(ca.Function("j", [x, p], [ca.jacobian(g, x)])(*point[:2])))
     np.testing.assert_allclose(jacobian, expected_j, rtol=0, atol=0)

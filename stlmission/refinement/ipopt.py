@@ -28,11 +28,21 @@ WARM_START_OPTIONS = {
 
 
 def derivative_functions(
-    x: Any, p: Any, f: Any, g: Any, nonlinear: NDArray[np.int64], exact_hessian: bool
+    x: Any,
+    p: Any,
+    f: Any,
+    g: Any,
+    nonlinear: NDArray[np.int64],
+    exact_hessian: bool,
+    objective_hessian: Any = None,
 ) -> dict[str, Any]:
     """IPOPT's derivative functions, for ``nlpsol``'s ``grad_f``, ``jac_g`` and
     ``hess_lag`` options, with the Hessian of the Lagrangian taken over the objective and
     the ``nonlinear`` rows of ``g`` only.
+
+    ``objective_hessian`` is the objective's Hessian if it is constant (a scipy sparse
+    matrix, e.g. :func:`~stlmission.refinement.primitive.effort_hessian`); ``None``:
+    CasADi differentiates ``f`` twice.
 
     Every other row is affine in ``x`` and adds nothing to that Hessian, but CasADi's own
     ``nlp_hess_l`` differentiates all of them twice: on nrel5mw_3uav 981 of 18,375 rows
@@ -53,8 +63,14 @@ def derivative_functions(
         lam_f = ca.SX.sym("lam_f")
         lam_g = ca.SX.sym("lam_g", g.numel())
         rows = nonlinear.tolist()
-        lagrangian = lam_f * f + (ca.dot(lam_g[rows], g[rows]) if rows else 0)
-        hessian = ca.triu(ca.hessian(lagrangian, x)[0])
+        if objective_hessian is None:
+            lagrangian = lam_f * f + (ca.dot(lam_g[rows], g[rows]) if rows else 0)
+            hessian = ca.hessian(lagrangian, x)[0]
+        else:
+            hessian = lam_f * ca.DM(objective_hessian)
+            if rows:
+                hessian += ca.hessian(ca.dot(lam_g[rows], g[rows]), x)[0]
+        hessian = ca.triu(hessian)
         derivatives["hess_lag"] = ca.Function(
             "nlp_hess_l", [x, p, lam_f, lam_g], [hessian], ["x", "p", "lam_f", "lam_g"],
             ["triu_hess_gamma_x_x"],

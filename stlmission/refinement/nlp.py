@@ -11,13 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.dynamics import (
-    ACCEL_DELTA_FACTOR,
-    VELOCITY_GAIN,
-    Grid,
-    Waypoints,
-    sampling_matrices,
-)
+from stlmission.dynamics import Grid, Waypoints, sampling_matrices
 from stlmission.plan import SolverStats
 from stlmission.refinement.ipopt import (
     WARM_START_OPTIONS,
@@ -26,6 +20,7 @@ from stlmission.refinement.ipopt import (
     derivative_functions,
 )
 from stlmission.refinement.model import _SXModel
+from stlmission.refinement.primitive import Effort, effort_hessian, primitive_rows
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import _box_faces
 from stlmission.spec import ClauseKind, MissionSpec, fixed_spec
@@ -107,7 +102,7 @@ class _FixedNLP:
         self.V: dict[str, Any] = {}
         self.S: dict[str, Any] = {}
         self.W: dict[str, Any] = {}
-        self.effort: list[Any] = []
+        self.effort: list[Effort] = []
         self.obstacle_faces: dict[tuple[str, int, int], int] = {}
         self.separation_terms: set[tuple[str, str, int]] = set()
         # Fine-grid maps as CSR: row slicing is what fine_rows does.
@@ -150,7 +145,7 @@ class _FixedNLP:
 
     # ------------------------------------------------------------------ construction
     def _drone(self, name: str) -> None:
-        ca, model = self.ca, self.model
+        model = self.model
         drone = self.mission.drone(name)
         N, T = self.segments, self.T
         vmax = np.asarray(drone.max_velocity_mps)
@@ -165,12 +160,7 @@ class _FixedNLP:
                 break
             model.fix(P, k, start.position_m)
             model.fix(V, k, (0.0, 0.0, 0.0))
-        delta = P[1:, :] - P[:-1, :] - T * V[:-1, :]
-        model.equal(V[1:, :], V[:-1, :] + (VELOCITY_GAIN / T) * delta)
-        for j in range(3):
-            dmax = ACCEL_DELTA_FACTOR * drone.max_acceleration_mps2[j] * T**2
-            model.bounded(-dmax, delta[:, j], dmax)
-            self.effort.append(ca.sumsqr(delta[:, j] / dmax) / N)
+        self.effort.append(primitive_rows(model, P, V, T, drone.max_acceleration_mps2))
         S = self.Ap @ P + self.Av @ V
         W = self.Bp @ P + self.Bv @ V
         ws = self.mission.workspace
@@ -522,9 +512,9 @@ class _FixedNLP:
                 x.numel(), g.numel(), model.offsets(self.r).start, self.progress, self.deadline
             )
             options["iteration_callback"] = self._callback
-        options.update(
-            derivative_functions(x, p, objective, g, nonlinear, self.settings.hessian == "exact")
-        )
+        exact = self.settings.hessian == "exact"
+        hessian = effort_hessian(model, self.effort, self._effort_scale()) if exact else None
+        options.update(derivative_functions(x, p, objective, g, nonlinear, exact, hessian))
         options.update({"calc_lam_p": False, "no_nlp_grad": True})
         self._solver = ca.nlpsol(
             "refine", "ipopt", {"x": x, "f": objective, "g": g, "p": p}, options
@@ -545,13 +535,17 @@ class _FixedNLP:
         not affine in ``x`` (the model's blocks marked so, and every tube row)."""
         ca, model = self.ca, self.model
         tube_g, tube_p, _, _, _ = self._tube_rows()
-        mu = self.settings.regularisation
-        objective = -self.r + mu * ca.sum1(ca.vertcat(*self.effort)) / len(self.names)
+        effort = ca.sum1(ca.vertcat(*(e.expr for e in self.effort)))
+        objective = -self.r + self.settings.regularisation * effort / len(self.names)
         g = ca.vertcat(model.g, tube_g, obstacle_g)
         nonlinear = np.concatenate(
             [model.nonlinear_rows(), model.g.numel() + np.arange(tube_g.numel())]
         ).astype(np.int64)
         return model.x, ca.vertcat(tube_p, obstacle_p), objective, g, nonlinear
+
+    def _effort_scale(self) -> float:
+        """The objective's weight of the summed effort: μ over the number of drones."""
+        return self.settings.regularisation / len(self.names)
 
     def solve(self) -> tuple[dict[str, Waypoints], SolverStats, float]:
         """Solve from ``x0``; the solver is re-used while the rows stay the same."""
