@@ -30,8 +30,8 @@ robustness of the fixed formula, itself a lower bound of the full formula's (◇
 take maxima). The threshold ζ is not a constraint: the NLP stays feasible, and a plan
 below ζ is still produced and reported as such.
 
-Obstacle and separation terms far from the initial guess are left out of the NLP
-(pruning), then checked exactly on the solution; terms that turned out active are added,
+Obstacle, separation and workspace terms far from the initial guess are left out of the
+NLP (pruning), then checked exactly on the solution; terms that turned out active are added,
 obstacle faces and tube windows are re-selected from the solution, and the NLP is
 re-solved, warm-started from the previous primal-dual solution, until no term is missing
 and new faces no longer raise r. Faces and windows are parameters of the NLP, so the
@@ -39,9 +39,10 @@ IPOPT solver (whose construction is the costly step) is built again only when te
 added.
 
 Module layout: :mod:`.problem` (settings and problem), :mod:`.model` (SX layer, sampling
-matrices), :mod:`.nlp` (transcription and clauses), :mod:`.safety` (pruned safety
-terms), :mod:`.ipopt` (solver options and callback); this module drives the rounds and
-certifies the result.
+matrices), :mod:`.nlp` (transcription and clauses), :mod:`.primitive` (the waypoint
+dynamics rows and the effort), :mod:`.tubes` (scan tube rows), :mod:`.safety` (pruned
+safety terms), :mod:`.ipopt` (solver options, derivative functions and callback); this
+module drives the rounds and certifies the result.
 """
 
 from __future__ import annotations
@@ -56,7 +57,12 @@ from stlmission.dynamics import Limits, Waypoints, sampling_matrices
 from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
 from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
-from stlmission.refinement.safety import _active_terms, _widen, default_prune_distance
+from stlmission.refinement.safety import (
+    _active_terms,
+    _widen,
+    _workspace_terms,
+    default_prune_distance,
+)
 from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
 
 __all__ = [
@@ -104,7 +110,6 @@ def refine(
     current, r_value = guesses, min(initial[0], 0.0)
     solver_stats: SolverStats | None = None
     total_iterations = 0
-    n_fine = len(nlp.fine_times)
     previous_r = -np.inf
     if settings.time_limit_s is not None:
         nlp.deadline = started + settings.time_limit_s
@@ -114,28 +119,28 @@ def refine(
         nlp.set_initial(current, r_value)
         if progress:
             progress(
-                f"refine round {round_index + 1}: {len(nlp.obstacle_faces)} obstacle and "
-                f"{len(nlp.separation_terms)} separation terms"
+                f"refine round {round_index + 1}: {len(nlp.obstacle_faces)} obstacle, "
+                f"{len(nlp.separation_terms)} separation and {len(nlp.workspace_terms)} "
+                "workspace terms"
             )
         current, solver_stats, r_value = nlp.solve()
         total_iterations += solver_stats.iterations
         # The whole fine grid: what the NLP left out, and what dips between samples.
         fine = nlp.fine_positions({**current, **fixed})
-        # Between samples a term may dip a little below r; only add the ones that dip by
-        # more than a tenth of the margin, so rounds do not chase round-off.
-        below = r_value - max(1e-6, 0.1 * abs(r_value))
-        missing_obstacle, missing_separation = _active_terms(fine, scene, below, 1, fixed)
-        width = nlp.fine_ratio
-        missing_obstacle = _widen(missing_obstacle - nlp.obstacle_terms, n_fine, width)
-        missing_separation = _widen(missing_separation - nlp.separation_terms, n_fine, width)
+        samples = {name: fine[name][:: nlp.fine_ratio] for name in current}
+        missing_obstacle, missing_separation, missing_workspace = _missing_terms(
+            nlp, fine, samples, fixed, r_value
+        )
         changed = nlp.select_faces(nlp.obstacle_terms | missing_obstacle, fine)
-        changed += nlp.recentre_tubes({name: fine[name][:: nlp.fine_ratio] for name in current})
+        changed += nlp.recentre_tubes(samples)
         # Another round only if terms were missing, or new faces may still raise r.
         stalled = r_value <= previous_r + 1e-6
-        if not missing_obstacle and not missing_separation and (not changed or stalled):
+        missing = missing_obstacle or missing_separation or missing_workspace
+        if not missing and (not changed or stalled):
             break
         previous_r = r_value
         nlp.add_separation_terms(missing_separation)
+        nlp.add_workspace_terms(missing_workspace)
     assert solver_stats is not None
     solver_stats = SolverStats(
         solver_stats.name,
@@ -188,6 +193,33 @@ def refine(
         reason=None if satisfied else reason,
         timings={"build_s": build_s, "total_s": time.perf_counter() - started},
         clauses=spec.labels(),
+    )
+
+
+def _missing_terms(
+    nlp: _FixedNLP,
+    fine: Mapping[str, np.ndarray],
+    samples: Mapping[str, np.ndarray],
+    fixed: Mapping[str, Waypoints],
+    r_value: float,
+) -> tuple[set[Any], set[Any], set[Any]]:
+    """Obstacle, separation and workspace terms the NLP lacks that the solution (``fine``
+    grid, and ``samples`` of the optimised drones) brings below r, widened to their
+    neighbours (the solution moves between rounds).
+
+    Between samples a term may dip a little below r; only the ones that dip by more
+    than a tenth of the margin count, so rounds do not chase round-off.
+    """
+    scene = nlp.problem.scene
+    below = r_value - max(1e-6, 0.1 * abs(r_value))
+    obstacle, separation = _active_terms(fine, scene, below, 1, fixed)
+    n_fine, width = len(nlp.fine_times), nlp.fine_ratio
+    ws = scene.mission.workspace
+    workspace = _workspace_terms(samples, ws.lo, ws.hi, below) - nlp.workspace_terms
+    return (
+        _widen(obstacle - nlp.obstacle_terms, n_fine, width),
+        _widen(separation - nlp.separation_terms, n_fine, width),
+        _widen(workspace, len(nlp.times), 2),
     )
 
 

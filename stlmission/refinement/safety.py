@@ -63,6 +63,22 @@ def _obstacle_values(points: FloatArray, scene: Scene) -> FloatArray:
     return values
 
 
+def _workspace_terms(
+    points: Mapping[str, FloatArray], lo: Any, hi: Any, below: float
+) -> set[tuple[str, int, int]]:
+    """Workspace terms ``(drone, face, sample)`` whose exact value is below ``below``.
+
+    Faces 0..2 are the lower walls (value ``p_j − lo_j``), 3..5 the upper ones
+    (``hi_j − p_j``); ``points`` are positions on the sample grid.
+    """
+    terms: set[tuple[str, int, int]] = set()
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    for name, p in points.items():
+        rows, faces = np.nonzero(np.concatenate([p - lo, hi - p], axis=1) < below)
+        terms |= {(name, int(f), int(i)) for i, f in zip(rows, faces)}
+    return terms
+
+
 def _widen(terms: set[Any], n_samples: int, width: int) -> set[Any]:
     """Add each term's neighbouring samples: the solution moves between rounds."""
     out = set()
