@@ -96,6 +96,7 @@ class _FixedNLP(_TubeRows):
         self._tube_g: Any = None
         self._tube_p: Any = None
         self._tube_groups: list[list[int]] = []
+        self._window_cache: dict[tuple[str, int, int], tuple[FloatArray, float, float]] = {}
         #: The spec with the allocation fixed into it: the source of the task, home and
         #: user-clause rows (the clauses refine certifies), the task weights and the
         #: regions of predicates.

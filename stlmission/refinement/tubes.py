@@ -41,8 +41,8 @@ class _TubeRow:
 
 class _TubeRows:
     """The tube part of :class:`~stlmission.refinement.nlp._FixedNLP` (a mixin: the NLP
-    provides ``ca``, ``S``, ``reference``, ``tubes``, ``_env`` and the ``_tube_*``
-    caches)."""
+    provides ``ca``, ``S``, ``reference``, ``tubes``, ``_env``, the ``_tube_*``
+    caches and ``_window_cache``)."""
 
     ca: Any
     S: dict[str, Any]
@@ -52,6 +52,7 @@ class _TubeRows:
     _tube_g: Any
     _tube_p: Any
     _tube_groups: list[list[int]]
+    _window_cache: dict[tuple[str, int, int], tuple[FloatArray, float, float]]
 
     def _tube(self, formula: Any, index: int, bound: Any) -> None:
         """``bound <= radius − ‖p − P(σ(p))‖`` at sample ``index``, exactly and smoothly
@@ -98,6 +99,16 @@ class _TubeRows:
         self._tube_g = ca.vertcat(*g) if g else ca.SX(0, 1)
         self._tube_p = ca.vertcat(*p) if p else ca.SX(0, 1)
 
+    def _window(self, tube: _TubeRow) -> tuple[FloatArray, float, float]:
+        """:func:`~stlmission.stl.smooth.path_window_values` of the tube's window, cached:
+        the samples of a scan share a few windows, and every round asks for all of them
+        (3,300 calls, 0.25 s of 3 s on nrel5mw_3uav)."""
+        cache = self._window_cache
+        key = (tube.path_name, tube.first, tube.count)
+        if key not in cache:
+            cache[key] = path_window_values(tube.path, tube.first, tube.count)
+        return cache[key]
+
     def recentre_tubes(self, positions: Mapping[str, FloatArray]) -> int:
         """Centre every tube window on the sample of ``positions`` (sample grid).
 
@@ -109,7 +120,7 @@ class _TubeRows:
         for tube in self.tubes:
             p = positions[tube.drone][tube.index]
             sigma = float(np.dot(p - tube.path.origin, tube.path.direction))
-            _, lo, hi = path_window_values(tube.path, tube.first, tube.count)
+            _, lo, hi = self._window(tube)
             first = path_window_first(tube.path, sigma, tube.count)
             if first != tube.first and min(abs(sigma - lo), abs(hi - sigma)) < 1e-4:
                 tight += 1
@@ -123,10 +134,7 @@ class _TubeRows:
         ubg: list[float] = []
         values = []
         for members in self._tube_groups:
-            windows = [
-                path_window_values(self.tubes[k].path, self.tubes[k].first, self.tubes[k].count)
-                for k in members
-            ]
+            windows = [self._window(self.tubes[k]) for k in members]
             values.append(np.array([v for v, _, _ in windows]).flatten("F"))
             lbg += [0.0] * (2 * len(members)) + [lo for _, lo, _ in windows]
             ubg += [np.inf] * (2 * len(members)) + [hi for _, _, hi in windows]
