@@ -568,18 +568,29 @@ def print_sweep(rows: list[dict[str, Any]], base_cell: str) -> None:
             what = "wall" if clock == "times" else "CPU"
             print(f"  refine {what} time ~ (drones x samples)^{exponent:.2f} "
                   f"(least squares in log-log over {cells} cells)")  # fmt: skip
+    fit = growth_exponent(rows, "cpu", per_iteration=True)
+    if fit is not None:
+        print(f"  refine CPU time per IPOPT iteration ~ (drones x samples)^{fit[0]:.2f} "
+              f"(the rest of the growth is in the iteration counts)")  # fmt: skip
 
 
-def growth_exponent(rows: list[dict[str, Any]], clock: str = "cpu") -> tuple[float, int] | None:
+def growth_exponent(
+    rows: list[dict[str, Any]], clock: str = "cpu", per_iteration: bool = False
+) -> tuple[float, int] | None:
     """Slope of log(refine time) against log(drones x samples) over the cells that ran
     (``clock``: ``"times"`` for wall, ``"cpu"``), and how many cells it used; ``None``
-    with fewer than two distinct sizes."""
+    with fewer than two distinct sizes. ``per_iteration``: of refine time over the
+    cell's IPOPT iterations (the cost of one iteration, rounds' builds included)."""
     points = [
-        (math.log(r["drone_samples"]), math.log(r[clock]["refine"]))
+        (
+            math.log(r["drone_samples"]),
+            math.log(r[clock]["refine"] / (r["ipopt_iterations"] if per_iteration else 1)),
+        )
         for r in rows
         if r["status"] != "skipped"
         and r.get("drone_samples")
         and (r.get(clock) or {}).get("refine")
+        and (not per_iteration or r.get("ipopt_iterations"))
     ]
     xs = [x for x, _ in points]
     if len(set(xs)) < 2:
