@@ -23,11 +23,12 @@ Event file (YAML; every field checked, unknown keys are errors)::
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from stlmission._fields import Fields
+from stlmission.artefacts.codec import JsonCodec, meta
 from stlmission.errors import EventError, InputError
 
 if TYPE_CHECKING:
@@ -61,56 +62,45 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class DroneState:
+class DroneState(JsonCodec):
     """A drone's measured state."""
 
     position_m: Vec3
     velocity_mps: Vec3 = (0.0, 0.0, 0.0)
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"position_m": list(self.position_m), "velocity_mps": list(self.velocity_mps)}
-
 
 @dataclass(frozen=True)
-class LostDrone:
+class LostDrone(JsonCodec):
     """The drone is gone (crashed, landed, link lost): it does nothing more."""
 
     drone: str
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"type": "lost", "drone": self.drone}
+    __json_tag__: ClassVar[tuple[str, str]] = ("type", "lost")
 
 
 @dataclass(frozen=True)
-class DelayedDrone:
+class DelayedDrone(JsonCodec):
     """The drone must hover where it is for ``duration_s`` more seconds."""
 
     drone: str
     duration_s: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"type": "delay", "drone": self.drone, "duration_s": self.duration_s}
+    __json_tag__: ClassVar[tuple[str, str]] = ("type", "delay")
 
 
 @dataclass(frozen=True)
-class NewObstacle:
+class NewObstacle(JsonCodec):
     """An axis-aligned box to avoid from now on (already inflated by any margin)."""
 
     name: str
-    lo: Vec3
-    hi: Vec3
+    lo: Vec3 = field(metadata=meta(key="min_m"))
+    hi: Vec3 = field(metadata=meta(key="max_m"))
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "type": "obstacle",
-            "name": self.name,
-            "min_m": list(self.lo),
-            "max_m": list(self.hi),
-        }
+    __json_tag__: ClassVar[tuple[str, str]] = ("type", "obstacle")
 
 
 @dataclass(frozen=True)
-class NewPylon:
+class NewPylon(JsonCodec):
     """A new pylon-like task: stay ``dwell_s`` in the cube of half-size ``half_size_m``."""
 
     name: str
@@ -118,14 +108,7 @@ class NewPylon:
     half_size_m: float
     dwell_s: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "type": "pylon_task",
-            "name": self.name,
-            "centre_m": list(self.centre_m),
-            "half_size_m": self.half_size_m,
-            "dwell_s": self.dwell_s,
-        }
+    __json_tag__: ClassVar[tuple[str, str]] = ("type", "pylon_task")
 
     def lo(self) -> Vec3:
         c, h = self.centre_m, self.half_size_m
@@ -140,13 +123,22 @@ Happening = LostDrone | DelayedDrone | NewObstacle | NewPylon
 
 
 @dataclass(frozen=True)
-class Event:
+class Event(JsonCodec):
     """What is known at ``time_s``: see the module docs for the file layout."""
 
     time_s: float
     states: Mapping[str, DroneState]
     done_tasks: tuple[str, ...] = ()
     happened: tuple[Happening, ...] = ()
+
+    #: The normalised event (its canonical hash is recorded in the provenance) is its
+    #: fields and the format version.
+    __json_derived__ = ("format_version",)
+
+    @property
+    def format_version(self) -> str:
+        """The event format this object is written in (:data:`EVENT_FORMAT_VERSION`)."""
+        return EVENT_FORMAT_VERSION
 
     @property
     def lost(self) -> tuple[str, ...]:
@@ -167,16 +159,6 @@ class Event:
     @property
     def pylons(self) -> tuple[NewPylon, ...]:
         return tuple(h for h in self.happened if isinstance(h, NewPylon))
-
-    def to_dict(self) -> dict[str, Any]:
-        """The normalised event (its canonical hash is recorded in the provenance)."""
-        return {
-            "format_version": EVENT_FORMAT_VERSION,
-            "time_s": self.time_s,
-            "states": {name: s.to_dict() for name, s in sorted(self.states.items())},
-            "done_tasks": list(self.done_tasks),
-            "happened": [h.to_dict() for h in self.happened],
-        }
 
 
 def parse_happening(f: Fields, types: tuple[str, ...] = HAPPENING_TYPES) -> Happening:

@@ -72,7 +72,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission.artefacts.codec import JsonCodec
+from stlmission.artefacts.codec import JsonCodec, encode
 from stlmission.scene import BladeScanTask, Scene
 from stlmission.stl import (
     Always,
@@ -88,7 +88,6 @@ from stlmission.stl import (
     LinExpr,
     Or,
     OutBox,
-    Path,
     Segment,
     Signal,
     Speed,
@@ -185,53 +184,10 @@ class MissionSpec:
         raise KeyError(name)
 
     def regions_dict(self) -> dict[str, Any]:
-        """The environment as plain JSON (``regions`` of plan.json)."""
-        return {
-            "boxes": {
-                name: {"min_m": list(b.lo), "max_m": list(b.hi)}
-                for name, b in sorted(self.environment.boxes.items())
-            },
-            "segments": {
-                name: {
-                    "start_m": list(s.a),
-                    "end_m": list(s.b),
-                    "radius_start_m": s.ra,
-                    "radius_end_m": s.rb,
-                }
-                for name, s in sorted(self.environment.segments.items())
-            },
-            "paths": {
-                name: {
-                    "origin_m": list(p.origin),
-                    "direction": list(p.direction),
-                    "spans_m": list(p.spans),
-                    "points_m": [list(q) for q in p.points],
-                }
-                for name, p in sorted(self.environment.paths.items())
-            },
-        }
-
-
-def environment_from_dict(regions: dict[str, Any]) -> Environment:
-    """Rebuild the Environment from ``regions`` of plan.json."""
-    return Environment(
-        boxes={n: Box(tuple(b["min_m"]), tuple(b["max_m"])) for n, b in regions["boxes"].items()},
-        segments={
-            n: Segment(
-                tuple(s["start_m"]), tuple(s["end_m"]), s["radius_start_m"], s["radius_end_m"]
-            )
-            for n, s in regions["segments"].items()
-        },
-        paths={
-            n: Path(
-                tuple(p["origin_m"]),
-                tuple(p["direction"]),
-                tuple(p["spans_m"]),
-                tuple(tuple(q) for q in p["points_m"]),
-            )
-            for n, p in regions.get("paths", {}).items()
-        },
-    )
+        """The environment as plain JSON (``regions`` of plan.json), written by the
+        artefact codec as :attr:`stlmission.plan.Plan.regions` is."""
+        out: dict[str, Any] = encode(self.environment)
+        return out
 
 
 def home_box_name(drone: str) -> str:

@@ -31,7 +31,17 @@ from stlmission.artefacts.codec import (
     omit_none,
 )
 from stlmission.errors import ArtefactError
-from stlmission.fly.flight import ClauseFlight, DroneFlight
+from stlmission.events import (
+    DelayedDrone,
+    DroneState,
+    Event,
+    Happening,
+    LostDrone,
+    NewObstacle,
+    NewPylon,
+    event_from_dict,
+)
+from stlmission.fly.flight import ClauseFlight, DroneFlight, FlightResult
 from stlmission.plan import (
     DronePlan,
     ImpossibleTask,
@@ -42,9 +52,14 @@ from stlmission.plan import (
     ReplanSection,
     ReplanWarning,
 )
+from stlmission.report import Report
 from stlmission.scene import Scene
 from stlmission.simulation import Scenario
-from stlmission.simulation.results import SimulationWarning, TriggerRecord
+from stlmission.simulation.results import (
+    SimulationResult,
+    SimulationWarning,
+    TriggerRecord,
+)
 from stlmission.stl import Box, Environment
 
 from .export.plans import mockup_plan
@@ -147,7 +162,11 @@ def _at(root: dict[str, Any], *path: str) -> dict[str, Any]:
 
 
 def _cases() -> list[tuple[str, type, tuple[str, ...], frozenset[str]]]:
-    """(schema, class, path of the class's node in the schema, extra schema keys)."""
+    """(schema, class, path of the class's node in the schema, extra schema keys).
+
+    Nested dataclasses are compared through their parent (a report's checks, clauses
+    and durations; a simulation's replans; a flight's tracking errors).
+    """
     return [
         ("targets-1", Scene, (), frozenset()),
         ("allocation-1", Allocation, (), frozenset()),
@@ -161,6 +180,9 @@ def _cases() -> list[tuple[str, type, tuple[str, ...], frozenset[str]]]:
         ("simulation-1", ReplanAttempt, ("$defs", "attempt"), frozenset()),
         ("simulation-1", ReplanWarning, ("$defs", "replan_warning"), frozenset()),
         ("simulation-1", Scenario, ("properties", "scenario"), frozenset()),
+        ("simulation-1", SimulationResult, (), frozenset()),
+        ("flight-1", FlightResult, (), frozenset()),
+        ("report-1", Report, (), frozenset()),
     ]
 
 
@@ -342,3 +364,85 @@ def test_arrays_decode_through_a_pep_695_alias_as_numpy_2_5_writes_ndarray() -> 
     assert typing.get_origin(hint) is Alias
     values = _decode(hint, [[1.0, 2.0], [3.0, 4.0]], "$.p", "<test>")
     np.testing.assert_array_equal(values, [[1.0, 2.0], [3.0, 4.0]])
+
+
+# ------------------------------------------------ tags, inline fields, grouped derived
+
+
+@dataclass(frozen=True)
+class Knob:
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class Panel:
+    name: str
+    knob: Knob = field(metadata=meta(inline=True))
+    level: float = field(metadata=meta(group="state"))
+
+    __json_derived__ = ("state.ok",)
+
+    @property
+    def ok(self) -> bool:
+        return self.knob.low <= self.level <= self.knob.high
+
+
+def test_inline_fields_and_derived_properties_in_a_group() -> None:
+    panel = Panel("p", Knob(0.0, 1.0), 0.5)
+    data = encode(panel)
+    assert data == {"name": "p", "low": 0.0, "high": 1.0, "state": {"level": 0.5, "ok": True}}
+    assert decode(Panel, data) == panel
+    assert set(json_keys(Panel)) == {"name", "low", "high", "state"}
+    assert set(group_keys(Panel, "state")) == {"level", "ok"}
+    with pytest.raises(ArtefactError, match=r"^src: \$: 'high' is a required property"):
+        decode(Panel, {"name": "p", "low": 0.0, "state": {"level": 0.5}}, source="src")
+
+
+def _event() -> Event:
+    happened: tuple[Happening, ...] = (
+        LostDrone("uav2"),
+        DelayedDrone("uav1", 2.5),
+        NewObstacle("crane", (0.0, 0.0, 0.0), (1.0, 1.0, 2.0)),
+        NewPylon("extra", (1.0, 2.0, 3.0), 0.25, 3.0),
+    )
+    states = {"uav1": DroneState((1.0, 2.0, 3.0), (0.1, 0.0, 0.0))}
+    return Event(40.0, states, ("pylon_1",), happened)
+
+
+def test_an_event_is_written_with_tags_and_read_back_by_the_codec_and_the_parser() -> None:
+    """The codec's layout is the event file's: the YAML parser reads what the codec
+    writes, and the codec picks each happening by its ``type``."""
+    event = _event()
+    data = json.loads(dumps(event.to_dict()))
+    assert data["format_version"] == "1.0"
+    assert data["happened"][2] == {
+        "type": "obstacle",
+        "name": "crane",
+        "min_m": [0.0, 0.0, 0.0],
+        "max_m": [1.0, 1.0, 2.0],
+    }
+    assert [h["type"] for h in data["happened"]] == ["lost", "delay", "obstacle", "pylon_task"]
+    assert Event.from_dict(data) == event
+    assert event_from_dict(data, "<event>") == event
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda h: h.update(type="crash"), "ev: $.happened[0].type: 'crash' is not one of"),
+        (lambda h: h.pop("type"), "ev: $.happened[0]: 'type' is a required property"),
+        (lambda h: h.pop("drone"), "ev: $.happened[0]: 'drone' is a required property"),
+    ],
+)
+def test_a_tagged_union_names_the_bad_tag(mutate: Any, message: str) -> None:
+    data = json.loads(dumps(_event().to_dict()))
+    mutate(data["happened"][0])
+    with pytest.raises(ArtefactError) as caught:
+        decode(Event, data, source="ev")
+    assert str(caught.value).startswith(message)
+
+
+def test_a_tagged_class_read_alone_checks_its_tag() -> None:
+    with pytest.raises(ArtefactError, match=r"^ev: \$\.type: 'delay' is not one of \['lost'\]"):
+        decode(LostDrone, {"type": "delay", "drone": "uav1"}, source="ev")

@@ -12,12 +12,19 @@ A field's JSON form is adjusted by its metadata, made with :func:`meta`::
     lo: Vec3 = field(metadata=meta(key="min_m"))             # another JSON key
     gap: float | None = field(default=None, metadata=meta(omit_if=omit_none))
     t: FloatArray = field(metadata=meta(group="samples"))     # in a nested object
+    options: Options = field(metadata=meta(inline=True))      # its keys in this object
     wall_s: float = field(metadata=meta(skip=True))           # not in the JSON
 
 and a class may list read-only properties written after its fields and ignored on
-reading (``__json_derived__ = ("makespan_s",)``). A key missing on reading takes the
-field's default (the optional fields of newer minor versions); unknown keys are
-ignored (the JSON Schema, checked before decoding, refuses them).
+reading (``__json_derived__ = ("makespan_s",)``; ``"final.satisfied"`` writes the
+property ``satisfied`` in the nested object ``final`` of a ``group``). A key missing on
+reading takes the field's default (the optional fields of newer minor versions);
+unknown keys are ignored (the JSON Schema, checked before decoding, refuses them).
+
+The members of a union of dataclasses (``tuple[Lost | Delay, ...]``) say which one they
+are by a constant key, their tag, declared as ``__json_tag__ = ("type", "lost")``: it is
+written first and, on reading, picks the member (and must match when the class is read
+on its own).
 
 Errors carry the JSON path and are worded as the schema validation's
 (:func:`stlmission.artefacts.documents.parse_document`), so a reader sees one style:
@@ -55,6 +62,7 @@ class FieldCodec:
     skip: bool = False
     encode: Callable[[Any, Any], Any] | None = None
     decode: Callable[[Any, str, str], Any] | None = None
+    inline: bool = False
 
 
 def meta(
@@ -65,6 +73,7 @@ def meta(
     skip: bool = False,
     encode: Callable[[Any, Any], Any] | None = None,
     decode: Callable[[Any, str, str], Any] | None = None,
+    inline: bool = False,
 ) -> dict[str, FieldCodec]:
     """Field metadata for :func:`dataclasses.field`: ``field(metadata=meta(...))``.
 
@@ -81,8 +90,11 @@ def meta(
     encode, decode
         Replace the generic conversion: ``encode(value, owner) -> JSON`` and
         ``decode(data, path, source) -> value``.
+    inline
+        The field (a dataclass) has no key of its own: its keys are written in the
+        owner's object (or ``group``), and it is read from that object.
     """
-    return {_META: FieldCodec(key, group, omit_if, skip, encode, decode)}
+    return {_META: FieldCodec(key, group, omit_if, skip, encode, decode, inline)}
 
 
 def omit_none(value: Any, owner: Any) -> bool:
@@ -104,22 +116,52 @@ def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+def _derived(cls: type) -> tuple[tuple[str | None, str], ...]:
+    """(group or ``None``, key) of each derived property of ``cls``; the key is also the
+    property's name."""
+    out = []
+    for entry in getattr(cls, "__json_derived__", ()):
+        group, _, key = entry.rpartition(".")
+        out.append((group or None, key))
+    return tuple(out)
+
+
+def tag(cls: type) -> tuple[str, str] | None:
+    """The ``(key, value)`` tag of ``cls`` (``__json_tag__``), or ``None``."""
+    found: tuple[str, str] | None = getattr(cls, "__json_tag__", None)
+    return found
+
+
 def json_keys(cls: type) -> dict[str, FieldCodec | None]:
     """The top-level JSON keys of dataclass ``cls``, each with its field's codec.
 
-    A ``group`` is one key (its codec ``None``), as is each derived property.
+    A ``group`` is one key (its codec ``None``), as is each derived property and the tag;
+    an ``inline`` field gives its class's keys (each with codec ``None``).
     """
     keys: dict[str, FieldCodec | None] = {}
-    for _, spec in _fields(cls):
-        if not spec.skip:
+    marker = tag(cls)
+    if marker is not None:
+        keys[marker[0]] = None
+    for f, spec in _fields(cls):
+        if spec.inline and spec.group is None:
+            keys.update(dict.fromkeys(json_keys(_hints(cls)[f.name])))
+        elif not spec.skip:
             keys[spec.group or spec.key] = None if spec.group else spec
-    keys.update(dict.fromkeys(getattr(cls, "__json_derived__", ())))
+    keys.update(dict.fromkeys(group or key for group, key in _derived(cls)))
     return keys
 
 
 def group_keys(cls: type, group: str) -> dict[str, FieldCodec]:
-    """The JSON keys of the fields of ``cls`` written in the nested object ``group``."""
-    return {spec.key: spec for _, spec in _fields(cls) if spec.group == group and not spec.skip}
+    """The JSON keys of the fields (and derived properties) of ``cls`` written in the
+    nested object ``group``."""
+    keys: dict[str, FieldCodec] = {}
+    for f, spec in _fields(cls):
+        if spec.group == group and spec.inline:
+            keys.update({k: FieldCodec(k, group) for k in json_keys(_hints(cls)[f.name])})
+        elif spec.group == group and not spec.skip:
+            keys[spec.key] = spec
+    keys.update({key: FieldCodec(key, group) for g, key in _derived(cls) if g == group})
+    return keys
 
 
 def field_hint(cls: type, spec: FieldCodec) -> Any:
@@ -158,8 +200,9 @@ def encode(value: Any) -> Any:
 def encode_fields(obj: Any) -> dict[str, Any]:
     """The dataclass ``obj`` written by its fields and their metadata (what
     :func:`encode` does unless the class has its own ``to_dict``)."""
-    out: dict[str, Any] = {}
     cls: type = type(obj)
+    marker = tag(cls)
+    out: dict[str, Any] = {} if marker is None else {marker[0]: marker[1]}
     for f, spec in _fields(cls):
         if spec.skip:
             continue
@@ -167,9 +210,14 @@ def encode_fields(obj: Any) -> dict[str, Any]:
         if spec.omit_if is not None and spec.omit_if(value, obj):
             continue
         target = out if spec.group is None else out.setdefault(spec.group, {})
-        target[spec.key] = spec.encode(value, obj) if spec.encode else encode(value)
-    for name in getattr(type(obj), "__json_derived__", ()):
-        out[name] = encode(getattr(obj, name))
+        data = spec.encode(value, obj) if spec.encode else encode(value)
+        if spec.inline:
+            target.update(data)
+        else:
+            target[spec.key] = data
+    for group, name in _derived(cls):
+        target = out if group is None else out.setdefault(group, {})
+        target[name] = encode(getattr(obj, name))
     return out
 
 
@@ -265,9 +313,21 @@ def _decode_union(hint: Any, data: Any, path: str, source: str) -> Any:
     if data is None and type(None) in args:
         return None
     rest = [a for a in args if a is not type(None)]
-    if len(rest) != 1:
+    if len(rest) == 1:
+        return _decode(rest[0], data, path, source)
+    tags = [tag(a) if isinstance(a, type) else None for a in rest]
+    keys = {t[0] for t in tags if t is not None}
+    if None in tags or len(keys) != 1:
         raise TypeError(f"The artefact codec cannot decode the union {hint!r} ({path}).")
-    return _decode(rest[0], data, path, source)
+    (key,) = keys
+    if not isinstance(data, dict):
+        _not_of_type(data, "object", path, source)
+    if key not in data:
+        _fail(source, path, f"'{key}' is a required property")
+    values = [t[1] for t in tags if t is not None]
+    if data[key] not in values:
+        _fail(source, f"{path}.{key}", f"{_shown(data[key])} is not one of {values!r}")
+    return _decode(rest[values.index(data[key])], data, path, source)
 
 
 def _decode_tuple(hint: Any, data: Any, path: str, source: str) -> tuple[Any, ...]:
@@ -294,6 +354,10 @@ def _decode_array(data: Any, path: str, source: str) -> Any:
 def _decode_dataclass(cls: type, data: Any, path: str, source: str) -> Any:
     if not isinstance(data, dict):
         _not_of_type(data, "object", path, source)
+    marker = tag(cls)
+    if marker is not None and data.get(marker[0]) != marker[1]:
+        where = f"{path}.{marker[0]}"
+        _fail(source, where, f"{_shown(data.get(marker[0]))} is not one of {[marker[1]]!r}")
     hints = _hints(cls)
     kwargs: dict[str, Any] = {}
     for f, spec in _fields(cls):
@@ -305,6 +369,10 @@ def _decode_dataclass(cls: type, data: Any, path: str, source: str) -> Any:
             container = data.get(spec.group, {})
             if not isinstance(container, dict):
                 _not_of_type(container, "object", where, source)
+        if spec.inline:
+            decoded = spec.decode or functools.partial(_decode, hints[f.name])
+            kwargs[f.name] = decoded(container, where, source)
+            continue
         if spec.key not in container:
             has_default = not (
                 f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING

@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stlmission._types import FloatArray, Vec3
-from stlmission.artefacts.codec import JsonCodec, encode, meta
+from stlmission.artefacts.codec import JsonCodec, meta
 from stlmission.fly.flat import FlatOutputs, flat_outputs
 from stlmission.fly.vehicle import Vehicle, check_demand, check_limits
 from stlmission.fly.wind import WindSpec, wind_models
@@ -120,20 +120,38 @@ class ClauseFlight(JsonCodec):
     worst_time_s: float
 
 
+def _finite_or_none(value: float, owner: object) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+_FINITE = meta(encode=_finite_or_none)
+
+
 @dataclass(frozen=True, eq=False)
-class FlightResult:
-    """What ``fly`` produced: the body of ``flight.json`` (see :meth:`to_dict`)."""
+class FlightResult(JsonCodec):
+    """What ``fly`` produced: the body of ``flight.json``, written by the artefact codec
+    (not read back). The options' keys (``wind``, ``seed``, ``rate_hz``,
+    ``integrator``) are written at the top level; an infinite robustness as ``null``.
+    """
 
     mission: str
     vehicle: Vehicle
-    options: FlightOptions
-    threshold: float
-    planned_robustness: float
-    flown_robustness: float
+    options: FlightOptions = field(metadata=meta(inline=True))
+    threshold: float = field(metadata=meta(key="robustness_threshold"))
+    planned_robustness: float = field(metadata=_FINITE)
+    flown_robustness: float = field(metadata=_FINITE)
     clauses: tuple[ClauseFlight, ...]
     drones: tuple[DroneFlight, ...]
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict)
+
+    #: Written after the fields, ignored on reading.
+    __json_derived__ = ("controller", "satisfied", "within_margin", "max_tracking_error_m")
+
+    @property
+    def controller(self) -> str:
+        """The controller that flew the drones (rotorpy's SE(3) geometric controller)."""
+        return "rotorpy.controllers.quadrotor_control.SE3Control"
 
     @property
     def diverged(self) -> tuple[str, ...]:
@@ -166,30 +184,6 @@ class FlightResult:
         if self.diverged:
             text += f"; diverged: {', '.join(self.diverged)}"
         return text
-
-    def to_dict(self) -> dict[str, Any]:
-        def finite(x: float) -> float | None:
-            return float(x) if math.isfinite(x) else None
-
-        return {
-            "mission": self.mission,
-            "vehicle": self.vehicle.to_dict(),
-            "wind": self.options.wind.to_dict(),
-            "seed": self.options.seed,
-            "rate_hz": self.options.rate_hz,
-            "integrator": self.options.integrator,
-            "controller": "rotorpy.controllers.quadrotor_control.SE3Control",
-            "robustness_threshold": self.threshold,
-            "planned_robustness": finite(self.planned_robustness),
-            "flown_robustness": finite(self.flown_robustness),
-            "satisfied": self.satisfied,
-            "within_margin": self.within_margin,
-            "max_tracking_error_m": self.max_tracking_error_m,
-            "clauses": encode(self.clauses),
-            "drones": encode(self.drones),
-            "notes": list(self.notes),
-            "timings": self.timings,
-        }
 
 
 # ------------------------------------------------------------------ one drone

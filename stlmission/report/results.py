@@ -1,7 +1,8 @@
 """The report's result classes: clause results, independent checks, durations, the report.
 
-Plain frozen dataclasses with their artefact layout (``to_dict``/``from_dict``); the
-rules that fill them are in :mod:`stlmission.report`.
+Plain frozen dataclasses, written and read by :mod:`stlmission.artefacts.codec`: their
+fields are the layout of report.json (``tests/test_codec.py`` checks them against the
+JSON Schema ``report-1.json``). The rules that fill them are in :mod:`stlmission.report`.
 """
 
 from __future__ import annotations
@@ -10,11 +11,13 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from stlmission.artefacts.codec import JsonCodec, meta
+
 Vec3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
-class ClauseResult:
+class ClauseResult(JsonCodec):
     """Exact robustness of one top-level clause at the mission start.
 
     ``robustness`` is ``None`` only for a trivially true/false clause (±∞).
@@ -28,32 +31,9 @@ class ClauseResult:
     satisfied: bool
     worst_time_s: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "kind": self.kind,
-            "drone": self.drone,
-            "drones": list(self.drones),
-            "robustness": self.robustness,
-            "satisfied": self.satisfied,
-            "worst_time_s": self.worst_time_s,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> ClauseResult:
-        return cls(
-            d["name"],
-            d["kind"],
-            d["drone"],
-            tuple(d["drones"]),
-            d["robustness"],
-            d["satisfied"],
-            d["worst_time_s"],
-        )
-
 
 @dataclass(frozen=True)
-class DynamicsCheck:
+class DynamicsCheck(JsonCodec):
     """Per-axis peak |v| and |a| of one drone against its limits.
 
     ``peak_*`` come from the fine samples (with the time of each peak), ``exact_peak_*``
@@ -73,40 +53,9 @@ class DynamicsCheck:
     exact_peak_acceleration_mps2: Vec3
     continuity_residual_mps: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "drone": self.drone,
-            "passed": self.passed,
-            "max_velocity_mps": list(self.max_velocity_mps),
-            "peak_velocity_mps": list(self.peak_velocity_mps),
-            "peak_velocity_time_s": list(self.peak_velocity_time_s),
-            "exact_peak_velocity_mps": list(self.exact_peak_velocity_mps),
-            "max_acceleration_mps2": list(self.max_acceleration_mps2),
-            "peak_acceleration_mps2": list(self.peak_acceleration_mps2),
-            "peak_acceleration_time_s": list(self.peak_acceleration_time_s),
-            "exact_peak_acceleration_mps2": list(self.exact_peak_acceleration_mps2),
-            "continuity_residual_mps": self.continuity_residual_mps,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> DynamicsCheck:
-        return cls(
-            d["drone"],
-            d["passed"],
-            _vec(d["max_velocity_mps"]),
-            _vec(d["peak_velocity_mps"]),
-            _vec(d["peak_velocity_time_s"]),
-            _vec(d["exact_peak_velocity_mps"]),
-            _vec(d["max_acceleration_mps2"]),
-            _vec(d["peak_acceleration_mps2"]),
-            _vec(d["peak_acceleration_time_s"]),
-            _vec(d["exact_peak_acceleration_mps2"]),
-            d["continuity_residual_mps"],
-        )
-
 
 @dataclass(frozen=True)
-class DistanceCheck:
+class DistanceCheck(JsonCodec):
     """A minimum distance over the fine samples against a required value.
 
     ``min_m`` (``None`` when there is nothing to measure, e.g. separation of a single
@@ -122,32 +71,9 @@ class DistanceCheck:
     drones: tuple[str, ...]
     against: str | None
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "passed": self.passed,
-            "min_m": self.min_m,
-            "required_m": self.required_m,
-            "time_s": self.time_s,
-            "drones": list(self.drones),
-            "against": self.against,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> DistanceCheck:
-        return cls(
-            d["name"],
-            d["passed"],
-            d["min_m"],
-            d["required_m"],
-            d["time_s"],
-            tuple(d["drones"]),
-            d["against"],
-        )
-
 
 @dataclass(frozen=True)
-class Checks:
+class Checks(JsonCodec):
     """The independent checks on the fine re-sampling.
 
     ``structure`` is ``None`` when no structure mesh was available (see
@@ -162,6 +88,9 @@ class Checks:
     structure: DistanceCheck | None
     workspace: DistanceCheck
 
+    #: Written beside the fields, ignored on reading.
+    __json_derived__ = ("passed",)
+
     @property
     def distances(self) -> tuple[DistanceCheck, ...]:
         found = (self.separation, self.obstacles, self.structure, self.workspace)
@@ -171,33 +100,9 @@ class Checks:
     def passed(self) -> bool:
         return all(c.passed for c in self.dynamics) and all(c.passed for c in self.distances)
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "passed": self.passed,
-            "rate_hz": self.rate_hz,
-            "samples": self.samples,
-            "dynamics": [c.to_dict() for c in self.dynamics],
-            "separation": self.separation.to_dict(),
-            "obstacles": self.obstacles.to_dict(),
-            "structure": None if self.structure is None else self.structure.to_dict(),
-            "workspace": self.workspace.to_dict(),
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Checks:
-        return cls(
-            d["rate_hz"],
-            d["samples"],
-            tuple(DynamicsCheck.from_dict(c) for c in d["dynamics"]),
-            DistanceCheck.from_dict(d["separation"]),
-            DistanceCheck.from_dict(d["obstacles"]),
-            None if d["structure"] is None else DistanceCheck.from_dict(d["structure"]),
-            DistanceCheck.from_dict(d["workspace"]),
-        )
-
 
 @dataclass(frozen=True)
-class DroneDuration:
+class DroneDuration(JsonCodec):
     """How long one drone flies and what it spends the time on (seconds, metres)."""
 
     drone: str
@@ -210,36 +115,9 @@ class DroneDuration:
     transit_time_s: float
     idle_time_s: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "drone": self.drone,
-            "start_s": self.start_s,
-            "arrival_home_s": self.arrival_home_s,
-            "duration_s": self.duration_s,
-            "distance_m": self.distance_m,
-            "tasks": self.tasks,
-            "task_time_s": self.task_time_s,
-            "transit_time_s": self.transit_time_s,
-            "idle_time_s": self.idle_time_s,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> DroneDuration:
-        return cls(
-            d["drone"],
-            d["start_s"],
-            d["arrival_home_s"],
-            d["duration_s"],
-            d["distance_m"],
-            d["tasks"],
-            d["task_time_s"],
-            d["transit_time_s"],
-            d["idle_time_s"],
-        )
-
 
 @dataclass(frozen=True)
-class TaskTime:
+class TaskTime(JsonCodec):
     """One planned task window."""
 
     task: str
@@ -249,23 +127,9 @@ class TaskTime:
     end_s: float
     duration_s: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "task": self.task,
-            "kind": self.kind,
-            "drone": self.drone,
-            "start_s": self.start_s,
-            "end_s": self.end_s,
-            "duration_s": self.duration_s,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TaskTime:
-        return cls(d["task"], d["kind"], d["drone"], d["start_s"], d["end_s"], d["duration_s"])
-
 
 @dataclass(frozen=True)
-class Durations:
+class Durations(JsonCodec):
     """Mission duration (``None`` if some drone never gets home to stay) and its parts."""
 
     horizon_s: float
@@ -273,26 +137,9 @@ class Durations:
     drones: tuple[DroneDuration, ...]
     tasks: tuple[TaskTime, ...]
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "horizon_s": self.horizon_s,
-            "overall_s": self.overall_s,
-            "drones": [d.to_dict() for d in self.drones],
-            "tasks": [t.to_dict() for t in self.tasks],
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Durations:
-        return cls(
-            d["horizon_s"],
-            d["overall_s"],
-            tuple(DroneDuration.from_dict(x) for x in d["drones"]),
-            tuple(TaskTime.from_dict(x) for x in d["tasks"]),
-        )
-
 
 @dataclass(frozen=True)
-class Report:
+class Report(JsonCodec):
     """The verdict on a plan: exact robustness, independent checks and durations.
 
     ``plan_claim`` is what the plan itself claimed (its robustness, satisfied flag and
@@ -303,7 +150,7 @@ class Report:
     mission: str
     formula: str
     sample_period_s: float
-    threshold: float
+    threshold: float = field(metadata=meta(key="robustness_threshold"))
     robustness: float | None
     satisfied: bool
     reason: str | None
@@ -311,7 +158,7 @@ class Report:
     checks: Checks
     durations: Durations
     solver: dict[str, Any]
-    plan_claim: dict[str, Any]
+    plan_claim: dict[str, Any] = field(metadata=meta(key="plan"))
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict, compare=False)
 
@@ -335,45 +182,6 @@ class Report:
             f"report {verdict}: robustness {rho} (threshold {self.threshold:g}), "
             f"{ok}/{len(self.clauses)} clauses, checks {checks}{unchecked}"
             f"{sep_text}, mission duration {dur}"
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """The body of report.json (see the schema ``report-1.json``)."""
-        return {
-            "mission": self.mission,
-            "formula": self.formula,
-            "sample_period_s": self.sample_period_s,
-            "robustness_threshold": self.threshold,
-            "robustness": self.robustness,
-            "satisfied": self.satisfied,
-            "reason": self.reason,
-            "clauses": [c.to_dict() for c in self.clauses],
-            "checks": self.checks.to_dict(),
-            "durations": self.durations.to_dict(),
-            "solver": dict(self.solver),
-            "plan": dict(self.plan_claim),
-            "notes": list(self.notes),
-            "timings": dict(self.timings),
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Report:
-        """Rebuild a Report from report.json (envelope fields are ignored)."""
-        return cls(
-            mission=d["mission"],
-            formula=d["formula"],
-            sample_period_s=d["sample_period_s"],
-            threshold=d["robustness_threshold"],
-            robustness=d["robustness"],
-            satisfied=d["satisfied"],
-            reason=d["reason"],
-            clauses=tuple(ClauseResult.from_dict(c) for c in d["clauses"]),
-            checks=Checks.from_dict(d["checks"]),
-            durations=Durations.from_dict(d["durations"]),
-            solver=dict(d["solver"]),
-            plan_claim=dict(d["plan"]),
-            notes=tuple(d["notes"]),
-            timings=dict(d.get("timings", {})),
         )
 
 

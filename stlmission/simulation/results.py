@@ -4,15 +4,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from stlmission._types import FloatArray
-from stlmission.artefacts.codec import JsonCodec, encode
+from stlmission.artefacts.codec import JsonCodec, encode, meta
 from stlmission.braking import BrakeReference
+from stlmission.plan import Plan, ReplanAttempt, ReplanWarning, TaskWindow
 from stlmission.simulation.scenario import Scenario, ScriptedEvent
-
-if TYPE_CHECKING:
-    from stlmission.plan import Plan, ReplanAttempt, ReplanWarning
 
 Progress = Callable[[str], None]
 
@@ -30,8 +28,28 @@ class TriggerRecord(JsonCodec):
     acted: bool
 
 
+def _reasons(reasons: tuple[str, ...], record: ReplanRecord) -> list[str]:
+    return list(reasons or (record.reason,))
+
+
+def _impossible(tasks: dict[str, str], record: ReplanRecord) -> list[dict[str, str]]:
+    return [{"task": k, "reason": v} for k, v in tasks.items()]
+
+
+def _braking(braking: dict[str, BrakeReference], record: ReplanRecord) -> list[dict[str, Any]]:
+    return [{"drone": n, **b.to_dict()} for n, b in sorted(braking.items())]
+
+
 @dataclass(frozen=True, eq=False)
-class ReplanRecord:
+class ReplanRecord(JsonCodec):
+    """One replan of a simulation: an item of ``replans`` in sim.json (written by the
+    artefact codec, not read back).
+
+    ``windows`` and ``drones`` (name and waypoints) come from the adopted ``plan`` and
+    are empty when the replan failed; ``reasons`` lists every trigger the replan answers
+    (``reason`` alone when none was merged).
+    """
+
     trigger_time_s: float
     start_time_s: float
     reason: str
@@ -40,44 +58,30 @@ class ReplanRecord:
     satisfied: bool
     done_tasks: tuple[str, ...]
     lost_drones: tuple[str, ...]
-    impossible_tasks: dict[str, str]
+    impossible_tasks: dict[str, str] = field(metadata=meta(encode=_impossible))
     error: str | None
-    plan: Plan | None
-    wall_s: float
+    plan: Plan | None = field(metadata=meta(skip=True))
+    wall_s: float = field(metadata=meta(skip=True))
     superseded: bool = False
-    reasons: tuple[str, ...] = ()
+    reasons: tuple[str, ...] = field(default=(), metadata=meta(encode=_reasons))
     attempts: tuple[ReplanAttempt, ...] = ()
     warning: ReplanWarning | None = None
-    braking: dict[str, BrakeReference] = field(default_factory=dict)
+    braking: dict[str, BrakeReference] = field(default_factory=dict, metadata=meta(encode=_braking))
 
-    def to_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {
-            "trigger_time_s": self.trigger_time_s,
-            "start_time_s": self.start_time_s,
-            "reason": self.reason,
-            "reasons": list(self.reasons or (self.reason,)),
-            "robustness_before": self.robustness_before,
-            "robustness_after": self.robustness_after,
-            "satisfied": self.satisfied,
-            "done_tasks": list(self.done_tasks),
-            "lost_drones": list(self.lost_drones),
-            "impossible_tasks": [
-                {"task": k, "reason": v} for k, v in self.impossible_tasks.items()
-            ],
-            "error": self.error,
-            "superseded": self.superseded,
-            "attempts": encode(self.attempts),
-            "warning": encode(self.warning),
-            "braking": [{"drone": n, **b.to_dict()} for n, b in sorted(self.braking.items())],
-            "windows": [],
-            "drones": [],
-        }
-        if self.plan is not None:
-            out["windows"] = encode(self.plan.windows)
-            out["drones"] = [
-                {"name": d.name, "waypoints": encode(d.waypoints)} for d in self.plan.drones
-            ]
-        return out
+    #: Written after the fields, from the adopted plan.
+    __json_derived__ = ("windows", "drones")
+
+    @property
+    def windows(self) -> tuple[TaskWindow, ...]:
+        """The adopted plan's task windows (none if the replan failed)."""
+        return () if self.plan is None else self.plan.windows
+
+    @property
+    def drones(self) -> list[dict[str, Any]]:
+        """The adopted plan's drones, name and waypoints (none if the replan failed)."""
+        if self.plan is None:
+            return []
+        return [{"name": d.name, "waypoints": encode(d.waypoints)} for d in self.plan.drones]
 
 
 @dataclass(frozen=True)
@@ -92,9 +96,27 @@ class SimulationWarning(JsonCodec):
     message: str
 
 
+def _encode_drones(positions: dict[str, FloatArray], sim: SimulationResult) -> list[Any]:
+    return [
+        {
+            "name": name,
+            "lost_at_s": sim.lost_at.get(name),
+            "samples": {"t": sim.times, "p": positions[name], "v": sim.velocities[name]},
+        }
+        for name in positions
+    ]
+
+
+def _encode_clauses(clauses: tuple[tuple[str, float], ...], sim: SimulationResult) -> Any:
+    return [{"name": n, "robustness": v} for n, v in clauses]
+
+
 @dataclass(frozen=True, eq=False)
-class SimulationResult:
-    """What ``simulate`` produced: the body of ``sim.json`` (see :meth:`to_dict`)."""
+class SimulationResult(JsonCodec):
+    """What ``simulate`` produced: the body of ``sim.json``, written by the artefact
+    codec (not read back). ``drones`` holds each drone's flown samples (``times``,
+    ``positions``, ``velocities``) and loss time, ``final`` the verdict on the flown trace.
+    """
 
     mission: str
     scenario: Scenario
@@ -102,19 +124,24 @@ class SimulationResult:
     replanning: bool
     step_s: float
     sample_period_s: float
-    times: FloatArray
-    positions: dict[str, FloatArray]
-    velocities: dict[str, FloatArray]
-    lost_at: dict[str, float]
+    times: FloatArray = field(metadata=meta(skip=True))
+    positions: dict[str, FloatArray] = field(metadata=meta(key="drones", encode=_encode_drones))
+    velocities: dict[str, FloatArray] = field(metadata=meta(skip=True))
+    lost_at: dict[str, float] = field(metadata=meta(skip=True))
     events: tuple[ScriptedEvent, ...]
     triggers: tuple[TriggerRecord, ...]
     replans: tuple[ReplanRecord, ...]
-    final_robustness: float
-    final_clauses: tuple[tuple[str, float], ...]
-    excluded_tasks: tuple[str, ...]
+    final_robustness: float = field(metadata=meta(group="final", key="robustness"))
+    final_clauses: tuple[tuple[str, float], ...] = field(
+        metadata=meta(group="final", key="clauses", encode=_encode_clauses)
+    )
+    excluded_tasks: tuple[str, ...] = field(metadata=meta(group="final"))
     timings: dict[str, float]
     warnings: tuple[SimulationWarning, ...] = ()
     plant: dict[str, Any] = field(default_factory=lambda: {"model": "point-mass"})
+
+    #: The verdict and its description, written in ``final`` beside the fields there.
+    __json_derived__ = ("final.satisfied", "final.evaluated")
 
     @property
     def satisfied(self) -> bool:
@@ -150,40 +177,10 @@ class SimulationResult:
             + tail
         )
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "mission": self.mission,
-            "scenario": self.scenario.to_dict(),
-            "seed": self.seed,
-            "replanning": self.replanning,
-            "step_s": self.step_s,
-            "sample_period_s": self.sample_period_s,
-            "plant": self.plant,
-            "drones": [
-                {
-                    "name": name,
-                    "lost_at_s": self.lost_at.get(name),
-                    "samples": {
-                        "t": self.times,
-                        "p": self.positions[name],
-                        "v": self.velocities[name],
-                    },
-                }
-                for name in self.positions
-            ],
-            "events": [e.to_dict() for e in self.events],
-            "triggers": encode(self.triggers),
-            "replans": [r.to_dict() for r in self.replans],
-            "warnings": encode(self.warnings),
-            "final": {
-                "robustness": self.final_robustness,
-                "satisfied": self.satisfied,
-                "evaluated": FINAL_DESCRIPTION,
-                "excluded_tasks": list(self.excluded_tasks),
-                "clauses": [{"name": n, "robustness": v} for n, v in self.final_clauses],
-            },
-            "timings": self.timings,
-        }
+    @property
+    def evaluated(self) -> str:
+        """What ``final`` evaluates, in words (:data:`FINAL_DESCRIPTION`)."""
+        return FINAL_DESCRIPTION
 
 
 FINAL_DESCRIPTION = (
