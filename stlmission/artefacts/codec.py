@@ -91,8 +91,9 @@ def meta(
         Replace the generic conversion: ``encode(value, owner) -> JSON`` and
         ``decode(data, path, source) -> value``.
     inline
-        The field (a dataclass) has no key of its own: its keys are written in the
-        owner's object (or ``group``), and it is read from that object.
+        The field (a dataclass, or a tagged union of them) has no key of its own: its
+        keys are written in the owner's object (or ``group``), and it is read from
+        that object.
     """
     return {_META: FieldCodec(key, group, omit_if, skip, encode, decode, inline)}
 
@@ -144,11 +145,20 @@ def json_keys(cls: type) -> dict[str, FieldCodec | None]:
         keys[marker[0]] = None
     for f, spec in _fields(cls):
         if spec.inline and spec.group is None:
-            keys.update(dict.fromkeys(json_keys(_hints(cls)[f.name])))
+            keys.update(dict.fromkeys(_inline_keys(_hints(cls)[f.name])))
         elif not spec.skip:
             keys[spec.group or spec.key] = None if spec.group else spec
     keys.update(dict.fromkeys(group or key for group, key in _derived(cls)))
     return keys
+
+
+def _inline_keys(hint: Any) -> list[str]:
+    """The keys an ``inline`` field of type ``hint`` writes: its dataclass's, or every
+    member's of a (tagged) union."""
+    if typing.get_origin(hint) in (Union, types.UnionType):
+        members = [a for a in typing.get_args(hint) if a is not type(None)]
+        return list(dict.fromkeys(k for a in members for k in json_keys(a)))
+    return list(json_keys(hint))
 
 
 def group_keys(cls: type, group: str) -> dict[str, FieldCodec]:
@@ -157,7 +167,7 @@ def group_keys(cls: type, group: str) -> dict[str, FieldCodec]:
     keys: dict[str, FieldCodec] = {}
     for f, spec in _fields(cls):
         if spec.group == group and spec.inline:
-            keys.update({k: FieldCodec(k, group) for k in json_keys(_hints(cls)[f.name])})
+            keys.update({k: FieldCodec(k, group) for k in _inline_keys(_hints(cls)[f.name])})
         elif spec.group == group and not spec.skip:
             keys[spec.key] = spec
     keys.update({key: FieldCodec(key, group) for g, key in _derived(cls) if g == group})

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from stlmission._fields import Fields
 from stlmission._types import Vec3
-from stlmission.artefacts.codec import JsonCodec
+from stlmission.artefacts.codec import JsonCodec, meta
 from stlmission.errors import ScenarioError
 from stlmission.events import (
     DelayedDrone,
@@ -79,8 +79,7 @@ class Gust(JsonCodec):
     std_mps2: Vec3
 
     #: The event's ``type`` in a scenario file, written before its fields.
-    type: ClassVar[str] = "gust"
-    __json_derived__ = ("type",)
+    __json_tag__: ClassVar[tuple[str, str]] = ("type", "gust")
 
 
 @dataclass(frozen=True)
@@ -97,19 +96,16 @@ class ObstacleOnPath(JsonCodec):
     half_size_m: float
 
     #: The event's ``type`` in a scenario file.
-    type: ClassVar[str] = "obstacle_on_path"
-    __json_derived__ = ("type",)
+    __json_tag__: ClassVar[tuple[str, str]] = ("type", "obstacle_on_path")
 
 
 @dataclass(frozen=True)
-class ScriptedEvent:
-    """Something that happens at ``time_s`` during the simulation."""
+class ScriptedEvent(JsonCodec):
+    """Something that happens at ``time_s`` during the simulation (in a file, the
+    happening's keys and ``type`` beside ``time_s``)."""
 
     time_s: float
-    what: Happening | Gust | ObstacleOnPath
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"time_s": self.time_s, **self.what.to_dict()}
+    what: Happening | Gust | ObstacleOnPath = field(metadata=meta(inline=True))
 
 
 @dataclass(frozen=True)
