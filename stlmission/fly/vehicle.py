@@ -47,12 +47,13 @@ level).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from stlmission.artefacts.codec import JsonCodec, meta
 from stlmission.dynamics import Limits
 from stlmission.errors import InfeasibleError, InputError
 
@@ -126,16 +127,21 @@ def _inspection_params() -> dict[str, Any]:
 
 
 @dataclass(frozen=True, eq=False)
-class Vehicle:
+class Vehicle(JsonCodec):
     """A multirotor model: rotorpy ``quad_params`` plus the tilt limit.
 
-    ``source`` says where the numbers come from (a built-in name or a file).
+    ``source`` says where the numbers come from (a built-in name or a file). flight.json
+    records a summary (written by the artefact codec): the name, source, tilt limit and
+    the derived mass, thrust and motor time constant, not the parameters.
     """
 
     name: str
-    params: dict[str, Any]
+    params: dict[str, Any] = field(metadata=meta(skip=True))
     max_tilt_deg: float
     source: str
+
+    #: The summary's derived values, written after the fields.
+    __json_derived__ = ("mass_kg", "max_thrust_n", "thrust_to_weight", "motor_time_constant_s")
 
     def __post_init__(self) -> None:
         if not 0.0 < self.max_tilt_deg < 90.0:
@@ -184,17 +190,10 @@ class Vehicle:
         out: np.ndarray = -(rotor + parasitic[None, :] * speed) * u / self.mass_kg
         return out
 
-    def to_dict(self) -> dict[str, Any]:
-        """The summary recorded in flight.json."""
-        return {
-            "name": self.name,
-            "source": self.source,
-            "mass_kg": self.mass_kg,
-            "max_thrust_n": self.max_thrust_n,
-            "thrust_to_weight": self.thrust_to_weight,
-            "max_tilt_deg": self.max_tilt_deg,
-            "motor_time_constant_s": float(self.params["tau_m"]),
-        }
+    @property
+    def motor_time_constant_s(self) -> float:
+        """The motors' first-order lag τ_m (s)."""
+        return float(self.params["tau_m"])
 
 
 def builtin_vehicle(name: str) -> Vehicle:

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stlmission._types import FloatArray
+from stlmission.artefacts.codec import JsonCodec
 from stlmission.errors import InputError
 
 WIND_KINDS = ("none", "constant", "dryden")
@@ -42,12 +43,18 @@ _FT_PER_M = 3.281
 
 
 @dataclass(frozen=True)
-class WindSpec:
-    """A parsed ``--wind``: kind, mean air velocity (m/s) and horizontal gust σ (m/s)."""
+class WindSpec(JsonCodec):
+    """A parsed ``--wind``: kind, mean air velocity (m/s) and horizontal gust σ (m/s).
+
+    Written (by the artefact codec) with its ``--wind`` text as ``spec``.
+    """
 
     kind: str
     mean_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
     intensity_mps: float = 0.0
+
+    #: Written after the fields, ignored on reading.
+    __json_derived__ = ("spec",)
 
     def __post_init__(self) -> None:
         if self.kind not in WIND_KINDS:
@@ -70,13 +77,10 @@ class WindSpec:
         heading = math.degrees(math.atan2(self.mean_mps[1], self.mean_mps[0]))
         return f"dryden:{self.mean_speed_mps:g},{self.intensity_mps:g},{heading:g}"
 
-    def to_dict(self) -> dict[str, object]:
-        return {
-            "spec": self.text(),
-            "kind": self.kind,
-            "mean_mps": list(self.mean_mps),
-            "intensity_mps": self.intensity_mps,
-        }
+    @property
+    def spec(self) -> str:
+        """The ``--wind`` text (:meth:`text`)."""
+        return self.text()
 
 
 def parse_wind(text: str) -> WindSpec:
