@@ -26,6 +26,9 @@ are by a constant key, their tag, declared as ``__json_tag__ = ("type", "lost")`
 written first and, on reading, picks the member (and must match when the class is read
 on its own).
 
+A class gets ``to_dict``/``from_dict`` from the mixin :class:`JsonCodec`, or only
+``to_dict`` from :class:`JsonWritten` when its layout is written and never read back.
+
 Errors carry the JSON path and are worded as the schema validation's
 (:func:`stlmission.artefacts.documents.parse_document`), so a reader sees one style:
 ``source: $.routes[0].visits[1].start_s: 'x' is not of type 'number'``.
@@ -190,12 +193,12 @@ def encode(value: Any) -> Any:
     mappings with string keys, enums by value; numbers, strings, ``None`` and numpy
     arrays as they are (:func:`stlmission.artefacts.dumps` writes arrays).
 
-    A dataclass with a hand-written ``to_dict`` (not :class:`JsonCodec`'s) is written by
-    it, so a class not converted yet keeps its layout inside a converted one.
+    A dataclass with a hand-written ``to_dict`` (not the mixins') is written by it, so a
+    class not converted yet keeps its layout inside a converted one.
     """
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         cls: Any = type(value)
-        if getattr(cls, "to_dict", JsonCodec.to_dict) is not JsonCodec.to_dict:
+        if getattr(cls, "to_dict", JsonWritten.to_dict) is not JsonWritten.to_dict:
             return value.to_dict()  # type: ignore[attr-defined]
         return encode_fields(value)
     if isinstance(value, enum.Enum):
@@ -405,9 +408,10 @@ def _decode_dataclass(cls: type, data: Any, path: str, source: str) -> Any:
 # --------------------------------------------------------------------------- mixin
 
 
-class JsonCodec:
-    """Mixin giving a dataclass ``to_dict``/``from_dict`` through :func:`encode` and
-    :func:`decode`, for callers that prefer methods."""
+class JsonWritten:
+    """Mixin giving a dataclass ``to_dict`` through :func:`encode`: for a layout that is
+    written and never read back (``skip`` fields without defaults, summaries of
+    derived values), so it offers no ``from_dict`` that could not work."""
 
     __slots__ = ()
 
@@ -415,6 +419,13 @@ class JsonCodec:
         """The JSON form of this object (see :mod:`stlmission.artefacts.codec`)."""
         out: dict[str, Any] = encode(self)
         return out
+
+
+class JsonCodec(JsonWritten):
+    """Mixin giving a dataclass ``to_dict``/``from_dict`` through :func:`encode` and
+    :func:`decode`, for callers that prefer methods."""
+
+    __slots__ = ()
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<artefact>", path: str = "$") -> Self:

@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stlmission._types import FloatArray, Vec3
-from stlmission.artefacts.codec import JsonCodec, meta
+from stlmission.artefacts.codec import JsonCodec, JsonWritten, meta
 from stlmission.fly.flat import FlatOutputs, flat_outputs
 from stlmission.fly.vehicle import Vehicle, check_demand, check_limits
 from stlmission.fly.wind import WindSpec, wind_models
@@ -128,7 +128,7 @@ _FINITE = meta(encode=_finite_or_none)
 
 
 @dataclass(frozen=True, eq=False)
-class FlightResult(JsonCodec):
+class FlightResult(JsonWritten):
     """What ``fly`` produced: the body of ``flight.json``, written by the artefact codec
     (not read back). The options' keys (``wind``, ``seed``, ``rate_hz``,
     ``integrator``) are written at the top level; an infinite robustness as ``null``.

@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.artefacts.codec import JsonCodec, meta
+from stlmission.artefacts.codec import JsonWritten, meta
 from stlmission.dynamics import Limits
 from stlmission.errors import InfeasibleError, InputError
 
@@ -127,7 +127,7 @@ def _inspection_params() -> dict[str, Any]:
 
 
 @dataclass(frozen=True, eq=False)
-class Vehicle(JsonCodec):
+class Vehicle(JsonWritten):
     """A multirotor model: rotorpy ``quad_params`` plus the tilt limit.
 
     ``source`` says where the numbers come from (a built-in name or a file). flight.json

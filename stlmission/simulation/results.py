@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stlmission._types import FloatArray
-from stlmission.artefacts.codec import JsonCodec, encode, meta
+from stlmission.artefacts.codec import JsonCodec, JsonWritten, encode, meta
 from stlmission.braking import BrakeReference
 from stlmission.plan import Plan, ReplanAttempt, ReplanWarning, TaskWindow
 from stlmission.simulation.scenario import Scenario, ScriptedEvent
@@ -41,7 +41,7 @@ def _braking(braking: dict[str, BrakeReference], record: ReplanRecord) -> list[d
 
 
 @dataclass(frozen=True, eq=False)
-class ReplanRecord(JsonCodec):
+class ReplanRecord(JsonWritten):
     """One replan of a simulation: an item of ``replans`` in sim.json (written by the
     artefact codec, not read back).
 
@@ -112,7 +112,7 @@ def _encode_clauses(clauses: tuple[tuple[str, float], ...], sim: SimulationResul
 
 
 @dataclass(frozen=True, eq=False)
-class SimulationResult(JsonCodec):
+class SimulationResult(JsonWritten):
     """What ``simulate`` produced: the body of ``sim.json``, written by the artefact
     codec (not read back). ``drones`` holds each drone's flown samples (``times``,
     ``positions``, ``velocities``) and loss time, ``final`` the verdict on the flown trace.
