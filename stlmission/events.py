@@ -211,7 +211,14 @@ def check_format_version(f: Fields) -> None:
 
 
 def event_from_dict(data: Any, source: str) -> Event:
-    """Parse an event mapping (from YAML) with path-aware errors."""
+    """Parse an event mapping (from YAML) with path-aware errors.
+
+    The layout is the codec's (``Event.from_dict`` reads what ``Event.to_dict``
+    writes, e.g. a plan's ``replan.event``), but a user's file is read here, by hand:
+    unknown keys, non-positive durations, ``min_m >= max_m`` and other major versions
+    are refused with an :class:`EventError` (exit 2) naming the field, which the
+    artefact codec (schema-checked input, unknown keys ignored) does not do.
+    """
     f = Fields(data, source, error=EventError)
     check_format_version(f)
     t0 = f.number("time_s", minimum=0.0)
