@@ -142,7 +142,7 @@ def duplicates(problem: RoutingProblem, tours: tuple[tuple[int, ...], ...]) -> i
 
 
 def unrounded(graph: TaskGraph, tours: tuple[tuple[int, ...], ...]) -> float:
-    from stlmission.allocation.milp import tour_cost
+    from stlmission.allocation.milp_model import tour_cost
 
     return max(tour_cost(graph.weights[d], t) for d, t in enumerate(tours))
 

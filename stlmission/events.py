@@ -45,7 +45,6 @@ __all__ = [
     "DelayedDrone",
     "DroneState",
     "Event",
-    "EventError",
     "Happening",
     "LostDrone",
     "NewObstacle",

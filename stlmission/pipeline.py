@@ -194,7 +194,7 @@ def with_mesh_folder(plan: Plan, path: str) -> Plan:
 
     if not isinstance(plan.scene.mission.structure, MeshStructure):
         return plan
-    from stlmission.geometry.structure import locate_mesh_folder
+    from stlmission.geometry.mesh_file import locate_mesh_folder
 
     here = Path(path).resolve().parent if path != "-" else Path.cwd()
     folder = locate_mesh_folder(plan.scene, [".", str(here), str(here.parent)])

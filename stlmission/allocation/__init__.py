@@ -43,7 +43,8 @@ from stlmission.allocation.schedule import Leg, Route, Visit
 if TYPE_CHECKING:
     from stlmission.allocation.graph import TaskGraph
     from stlmission.allocation.heuristic import HeuristicSettings, RoutingProblem
-    from stlmission.allocation.milp import Backend, Objective
+    from stlmission.allocation.milp_model import Objective
+    from stlmission.allocation.milp_solver import Backend
     from stlmission.scene import Scene
 
 #: Factor applied to the flight-time estimates when an initial-guess LP is infeasible.
@@ -183,7 +184,7 @@ def _heuristic_stats(
     backend: str,
 ) -> MilpStats:
     """The ``milp`` section in default mode: no MILP is solved; status "heuristic"."""
-    from stlmission.allocation.milp import objective_of
+    from stlmission.allocation.milp_model import objective_of
 
     value = objective_of(problem.weights, tours, objective)  # type: ignore[arg-type]
     return MilpStats(

@@ -102,44 +102,24 @@ from stlmission.allocation.milp_model import (
     FloatArray,
     IntArray,
     Objective,
-    arcs,
     build_model,
     encode_tours,
     objective_of,
     subtour_cuts,
-    tour_cost,
 )
 from stlmission.allocation.milp_solver import Backend, MilpSolver
-from stlmission.allocation.milp_tours import (
-    improve_tours,
-    insert_subtour,
-    known_tours,
-    repair_tours,
-    split_cycles,
-)
+from stlmission.allocation.milp_tours import improve_tours, known_tours, repair_tours
 
-#: Public names, with those of the modules split out of this one (the model in
-#: :mod:`~stlmission.allocation.milp_model`, the solver backends in
-#: :mod:`~stlmission.allocation.milp_solver`, tour decoding, repair and relocation in
-#: :mod:`~stlmission.allocation.milp_tours`).
+#: Public names (the model is in :mod:`~stlmission.allocation.milp_model`, the solver
+#: backends in :mod:`~stlmission.allocation.milp_solver`, tour decoding, repair and
+#: relocation in :mod:`~stlmission.allocation.milp_tours`).
 __all__ = [
     "DEFAULT_MAKESPAN_GAP",
     "DEFAULT_MAKESPAN_NODES",
     "LOOSE_GAP",
     "MIP_REL_GAP",
-    "Backend",
-    "FloatArray",
-    "IntArray",
     "MilpOutcome",
-    "Objective",
-    "arcs",
-    "improve_tours",
-    "insert_subtour",
-    "objective_of",
     "solve_allocation",
-    "split_cycles",
-    "subtour_cuts",
-    "tour_cost",
 ]
 
 #: Relative MIP gap at which HiGHS stops (its default is 1e-4).

@@ -11,7 +11,8 @@ from typing import Literal
 import numpy as np
 
 from stlmission import __version__
-from stlmission.dynamics import FloatArray, rate_times
+from stlmission._types import FloatArray
+from stlmission.dynamics import rate_times
 from stlmission.errors import InputError
 from stlmission.export.geodesy import GeodeticOrigin, enu_to_ned, local_to_enu
 from stlmission.plan import DronePlan

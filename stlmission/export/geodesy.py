@@ -62,7 +62,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from stlmission.dynamics import FloatArray
+from stlmission._types import FloatArray
 from stlmission.errors import InputError
 
 #: WGS-84 semi-major axis (m) and flattening.

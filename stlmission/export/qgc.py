@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.dynamics import FloatArray, Grid
+from stlmission._types import FloatArray
+from stlmission.dynamics import Grid
 from stlmission.errors import InputError
 from stlmission.export.csv import sample_times
 from stlmission.export.geodesy import GeodeticOrigin, local_to_plan_coordinates

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stlmission.dynamics import FloatArray
+from stlmission._types import FloatArray
 
 if TYPE_CHECKING:
     import trimesh

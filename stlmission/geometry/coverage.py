@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from stlmission.geometry.structure import BladeGeometry, StructureModel
+from stlmission.geometry.structure_model import BladeGeometry, StructureModel
 from stlmission.geometry.turbine import side_normal
 
 SIDE_ANGLE_DEG = 60.0

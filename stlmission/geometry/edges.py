@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stlmission.errors import GeometryError
-from stlmission.geometry.structure import BladeGeometry
+from stlmission.geometry.structure_model import BladeGeometry
 from stlmission.geometry.turbine import rotation_sign
 
 #: Distance from each chord end, as a fraction of the chord, where thickness is measured.

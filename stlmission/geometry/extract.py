@@ -26,39 +26,20 @@ import trimesh
 
 from stlmission.errors import GeometryError, InfeasibleError, MissionError
 from stlmission.geometry._common import _box_text, _vec
-from stlmission.geometry.obstacles import (
-    INITIAL_MAX_SLABS,
-    MAX_SLABS,
-    fit_obstacles,
-    protrusion_factor,
-    slab_boxes,
-)
-from stlmission.geometry.scans import (
-    PATH_MAX_STATIONS,
-    ScanPath,
-    half_extent,
-    scan_path,
-    scan_task,
-)
-from stlmission.geometry.structure import StructureModel, load_structure
+from stlmission.geometry.obstacles import fit_obstacles
+from stlmission.geometry.scans import scan_task
+from stlmission.geometry.structure import load_structure
+from stlmission.geometry.structure_model import StructureModel
 from stlmission.mission import Mission, PylonTarget
 from stlmission.scene import BladeScanTask, PylonTask, Scene
 
-#: Public names, with those of :mod:`~stlmission.geometry.obstacles` and
-#: :mod:`~stlmission.geometry.scans` that lived here before the split.
+#: Public names (obstacle fitting is in :mod:`~stlmission.geometry.obstacles`, scan
+#: tasks and paths in :mod:`~stlmission.geometry.scans`).
 __all__ = [
-    "INITIAL_MAX_SLABS",
-    "MAX_SLABS",
-    "PATH_MAX_STATIONS",
-    "ScanPath",
     "extract_from_model",
     "extract_scene",
-    "half_extent",
     "nearest_part",
-    "protrusion_factor",
     "scan_axis_angles_deg",
-    "scan_path",
-    "slab_boxes",
 ]
 
 

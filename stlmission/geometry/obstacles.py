@@ -33,7 +33,7 @@ import trimesh
 
 from stlmission.errors import InfeasibleError
 from stlmission.geometry._common import _box_text, _vec
-from stlmission.geometry.structure import StructureModel
+from stlmission.geometry.structure_model import StructureModel
 from stlmission.mission import Mission
 from stlmission.scene import BladeScanTask, Obstacle, PylonTask
 

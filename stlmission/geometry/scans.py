@@ -26,7 +26,7 @@ import trimesh
 
 from stlmission.errors import GeometryError, InfeasibleError, MissionError
 from stlmission.geometry._common import _vec
-from stlmission.geometry.structure import BladeGeometry, StructureModel
+from stlmission.geometry.structure_model import BladeGeometry, StructureModel
 from stlmission.geometry.turbine import side_normal
 from stlmission.mission import BladeScan, Mission
 from stlmission.scene import BladeScanTask

@@ -29,11 +29,7 @@ import trimesh
 
 from stlmission.errors import GeometryError
 from stlmission.geometry.mesh_file import (
-    MAX_MESH_FACES,
-    MESH_SUFFIXES,
     load_mesh,
-    locate_mesh_folder,
-    mesh_transform,
     read_mesh_bytes,
     resolve_mesh_path,
 )
@@ -47,18 +43,11 @@ from stlmission.geometry.structure_model import (
 from stlmission.mission import Mission, Turbine
 from stlmission.scene import Scene, StructureSource
 
-#: Public names, with those of the modules split out of this one.
+#: Public names (mesh files are read in :mod:`~stlmission.geometry.mesh_file`, split in
+#: :mod:`~stlmission.geometry.segmentation`; the model is
+#: :mod:`~stlmission.geometry.structure_model`).
 __all__ = [
-    "MAX_MESH_FACES",
-    "MESH_SUFFIXES",
-    "BladeGeometry",
-    "StructureModel",
-    "TowerGeometry",
     "load_structure",
-    "locate_mesh_folder",
-    "mesh_transform",
-    "resolve_mesh_path",
-    "segment_mesh",
     "structure_mesh",
     "write_structure_mesh",
 ]

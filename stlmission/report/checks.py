@@ -10,7 +10,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stlmission.dynamics import VELOCITY_GAIN, FineSamples, FloatArray
+from stlmission._types import FloatArray
+from stlmission.dynamics import VELOCITY_GAIN, FineSamples
 from stlmission.report.results import DistanceCheck, DynamicsCheck, _vec
 
 if TYPE_CHECKING:

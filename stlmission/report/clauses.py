@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission.dynamics import FloatArray
+from stlmission._types import FloatArray
 from stlmission.report.results import ClauseResult, _finite_or_none
 
 if TYPE_CHECKING:

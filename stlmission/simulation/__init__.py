@@ -129,6 +129,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stlmission._types import FloatArray
+from stlmission.errors import ScenarioError
 from stlmission.simulation.closed_loop import _Simulation
 from stlmission.simulation.results import (
     FINAL_DESCRIPTION,
@@ -141,7 +142,6 @@ from stlmission.simulation.scenario import (
     Gust,
     ObstacleOnPath,
     Scenario,
-    ScenarioError,
     ScriptedEvent,
     Tracking,
     Triggers,

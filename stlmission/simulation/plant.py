@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from stlmission.dynamics import FloatArray
+from stlmission._types import FloatArray
 from stlmission.simulation.scenario import Tracking
 
 if TYPE_CHECKING:

@@ -8,7 +8,7 @@ from itertools import pairwise
 
 import numpy as np
 
-from stlmission.allocation.milp import objective_of
+from stlmission.allocation.milp_model import objective_of
 
 
 def brute_force(

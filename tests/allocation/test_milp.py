@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from stlmission.allocation.graph import TaskGraph, TaskNode, graph_from_routes
-from stlmission.allocation.milp import objective_of, solve_allocation, split_cycles
+from stlmission.allocation.milp import solve_allocation
+from stlmission.allocation.milp_model import objective_of
+from stlmission.allocation.milp_tours import split_cycles
 from tests.allocation.bruteforce import brute_force
 
 LIMITS = [

@@ -12,7 +12,7 @@ import pytest
 import trimesh
 
 from stlmission.geometry import extract_scene, load_structure, structure_mesh
-from stlmission.geometry.extract import protrusion_factor, slab_boxes
+from stlmission.geometry.obstacles import protrusion_factor, slab_boxes
 from stlmission.mission import MeshStructure, Mission
 from stlmission.scene import Scene
 from tests.geometry.support import mission
