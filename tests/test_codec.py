@@ -446,3 +446,21 @@ def test_a_tagged_union_names_the_bad_tag(mutate: Any, message: str) -> None:
 def test_a_tagged_class_read_alone_checks_its_tag() -> None:
     with pytest.raises(ArtefactError, match=r"^ev: \$\.type: 'delay' is not one of \['lost'\]"):
         decode(LostDrone, {"type": "delay", "drone": "uav1"}, source="ev")
+
+
+def test_every_shipped_scenario_round_trips_with_its_tagged_inline_events() -> None:
+    """A scenario's events carry the happening's keys beside ``time_s`` (``inline``),
+    and reading picks the happening by its ``type``."""
+    from pathlib import Path
+
+    from stlmission.simulation import load_scenario
+
+    root = Path(__file__).resolve().parent.parent / "scenarios"
+    files = sorted(root.rglob("*.yaml"))
+    assert files
+    for path in files:
+        scenario = load_scenario(path)
+        data = json.loads(dumps(scenario.to_dict()))
+        for event in data["events"]:
+            assert "time_s" in event and "type" in event and "what" not in event
+        assert Scenario.from_dict(data, str(path)) == scenario
