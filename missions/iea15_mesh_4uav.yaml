@@ -1,9 +1,11 @@
 # The real IEA Wind 15-MW reference turbine (meshes/iea15_turbine.glb: the published
 # tower and the lofted CAD blade, 117 m, twisted, 3.9 m pre-bend; Apache-2.0, IEA Wind
-# TCP Task 37, see meshes/README.md) inspected by four drones: 3 tower targets and 11
-# blade sides. The rotor faces -x and is parked with blade 1 pointing down along the
-# tower, so blade 1's suction side faces the tower (under 8 m away) and is left out,
-# as in practice (the rotor would be turned for it).
+# TCP Task 37, see meshes/README.md) inspected by four drones: 3 tower targets and all
+# 12 blade sides. The rotor faces -x. The file parks it with blade 1 pointing down along
+# the tower, where blade 1's suction side faces the tower under 8 m away (less than the
+# 15 m standoff); rotor_azimuth_deg turns the rotor to an inverted "Y" instead (blade 1
+# at 60 deg, blade 2 straight up, blade 3 at -60 deg), so no blade faces the tower and
+# every side can be scanned. The workspace reaches 290 m for the upright blade's tip.
 format_version: "1.0"
 name: iea15_mesh_4uav
 horizon_s: 420
@@ -11,7 +13,7 @@ robustness_threshold: 0.2  # zeta, metres
 
 workspace:
   min_m: [-90.0, -140.0, 0.0]
-  max_m: [50.0, 140.0, 240.0]
+  max_m: [50.0, 140.0, 290.0]
 
 fleet:
   - name: uav1
@@ -38,6 +40,7 @@ structure:
     position_m: [0.0, 0.0, 0.0]
     yaw_deg: 0.0
     rotation: clockwise              # seen from upwind; checked against the blunt noses
+    rotor_azimuth_deg: 60.0          # blade 1 from straight down, as a parametric turbine's
 
 tasks:
   home_half_size_m: 1.0
@@ -60,6 +63,7 @@ tasks:
       - {blade: 1, side: pressure}
       - {blade: 1, side: leading}
       - {blade: 1, side: trailing}
+      - {blade: 1, side: suction}
       - {blade: 2, side: pressure}
       - {blade: 2, side: leading}
       - {blade: 2, side: trailing}

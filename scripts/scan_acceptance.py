@@ -7,7 +7,10 @@ parametric model and the IEA 15-MW mesh (``missions/iea15_mesh_4uav.yaml``), eac
 the rotor yawed to 0° and to 75° (homes turned with the rotor, workspace widened to a
 square), then measures every sweep on the structure's mesh with
 :func:`stlmission.geometry.coverage.scan_coverage` (independent of the planner's scan
-path and tube) and prints one row per side::
+path and tube) and prints one row per side. The mesh mission parks its rotor
+(``structure.mesh.rotor_azimuth_deg``); the parametric IEA model is parked at the same
+azimuth, and for the mesh the azimuth of each blade's tip vertex on the measured
+(parked) mesh is printed, so the park itself is checked on the mesh too::
 
     python scripts/scan_acceptance.py            # all six cases (several minutes)
     python scripts/scan_acceptance.py --only iea_mesh_0
@@ -75,7 +78,10 @@ def cases() -> dict[str, tuple[dict[str, Any], str]]:
         out[f"nrel_parametric_{yaw:g}"] = (d, str(MISSIONS))
         # The mesh's rotor faces −x: yaw 0 there is heading 180°.
         d = copy.deepcopy(iea)
-        d["structure"] = {"turbine": dict(IEA_PARAMETRIC, yaw_deg=180.0 + yaw)}
+        azimuth = iea["structure"]["mesh"].get("rotor_azimuth_deg", 0.0)
+        d["structure"] = {
+            "turbine": dict(IEA_PARAMETRIC, yaw_deg=180.0 + yaw, rotor_azimuth_deg=azimuth)
+        }
         _turned(d, 0.0, yaw, 140.0)
         out[f"iea_parametric_{yaw:g}"] = (d, str(MISSIONS))
         d = copy.deepcopy(iea)
@@ -96,15 +102,36 @@ def run(name: str, data: dict[str, Any], base: str) -> None:
     mission = mission_from_dict(data, f"<{name}>", base)
     scene = extract_scene(mission)
     plan = refine(problem_from_allocation(allocate(scene)))
-    rows = scan_coverage(plan, load_structure(mission))
+    model = load_structure(mission)
+    rows = scan_coverage(plan, model)
     status = "satisfied" if plan.satisfied else f"NOT satisfied ({plan.reason})"
     print(
         f"\n## {name}: plan {status}, robustness {plan.robustness:.4g} m "
         f"(zeta {plan.threshold:g}), {time.perf_counter() - started:.0f} s"
     )
+    if model.method != "parametric":
+        print("  " + _tip_azimuths(model, data["structure"]["mesh"].get("rotor_azimuth_deg")))
     for row in rows:
         print("  " + row.row())
     print(f"  {sum(r.passed for r in rows)}/{len(rows)} sides pass", flush=True)
+
+
+def _tip_azimuths(model: Any, asked: float | None) -> str:
+    """Each blade's tip azimuth on the mesh: the vertex farthest from the rotor axis,
+    from straight down, counter-clockwise seen from upwind (as ``rotor_azimuth_deg``)."""
+    import numpy as np
+
+    n = np.asarray(model.rotor_axis, float)
+    lateral = np.cross([0.0, 0.0, 1.0], n)
+    lateral /= np.linalg.norm(lateral)
+    out = []
+    for blade in model.blades:
+        rel = blade.mesh.vertices - model.hub_centre
+        rel = rel - np.outer(rel @ n, n)
+        tip = rel[np.argmax(np.linalg.norm(rel, axis=1))]
+        angle = math.degrees(math.atan2(float(tip @ lateral), float(-tip[2])))
+        out.append(f"blade {blade.number} {angle:.2f}°")
+    return f"rotor (asked: blade 1 at {asked}°), tips at " + ", ".join(out)
 
 
 def main() -> None:

@@ -200,6 +200,14 @@ class MeshStructure:
     ``scale_m_per_unit``, rotated by ``yaw_deg`` about +z, then moved by ``position_m``.
     ``rotation`` is the rotor's sense of rotation seen from upwind; the blunt (leading)
     edge of every blade found in the mesh must face that way (checked when loading).
+
+    ``rotor_azimuth_deg`` parks the rotor: the blade and hub parts are turned rigidly
+    about the rotor axis (through the hub centre, both as segmentation finds them) so
+    that blade 1 lies at this azimuth, with the meaning of
+    :attr:`Turbine.rotor_azimuth_deg` (from straight down, growing counter-clockwise seen
+    from upwind; 0 = blade 1 down along the tower). Blade 1's azimuth in the file is that
+    of its axis as segmentation finds it. ``None`` (the default) keeps the rotor as the
+    file has it. See :func:`stlmission.geometry.segmentation.park_rotor`.
     """
 
     path: str
@@ -207,14 +215,24 @@ class MeshStructure:
     position_m: Vec3 = (0.0, 0.0, 0.0)
     yaw_deg: float = 0.0
     rotation: RotationSense = "clockwise"
+    rotor_azimuth_deg: float | None = None
 
     def __post_init__(self) -> None:
         _rotation(self.rotation)
         _positive(self, "scale_m_per_unit")
         _finite(self, "position_m", "yaw_deg")
+        if self.rotor_azimuth_deg is not None:
+            _finite(self, "rotor_azimuth_deg")
 
     def to_dict(self) -> dict[str, Any]:
-        return {"mesh": {f.name: _plain(getattr(self, f.name)) for f in fields(self)}}
+        # An unset rotor_azimuth_deg is left out: missions without it keep their bytes.
+        return {
+            "mesh": {
+                f.name: _plain(getattr(self, f.name))
+                for f in fields(self)
+                if getattr(self, f.name) is not None
+            }
+        }
 
 
 Structure = Turbine | MeshStructure

@@ -148,6 +148,7 @@ def _structure(f: Fields) -> Structure:
         position_m=m.vector("position_m", [0.0, 0.0, 0.0]),
         yaw_deg=m.number("yaw_deg", 0.0),
         rotation=m.string("rotation", "clockwise", choices=ROTATION_SENSES),
+        rotor_azimuth_deg=m.optional_number("rotor_azimuth_deg"),
     )
     m.finish()
     f.finish()

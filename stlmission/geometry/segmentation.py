@@ -38,6 +38,11 @@ seen from upwind, whatever the rotor's ``rotation``), so blade 1 is the first at
 after "straight down"; this matches the parametric numbering when
 ``0 <= rotor_azimuth_deg < 360/B``, unless named parts carry numbers.
 
+Parking the rotor: :func:`park_rotor` turns the segmented blades and hub rigidly about
+the rotor axis (the line through the hub centre) so that blade 1 lies at a given
+azimuth (a mesh mission's ``structure.mesh.rotor_azimuth_deg``, applied by
+:func:`stlmission.geometry.structure.load_structure` right after segmentation).
+
 Limits: the tower must be vertical and the lowest part of the mesh, blades must be
 straight enough for a PCA axis, and there must be at least two of them (a one-blade
 rotor has no hub to find); a blade made of several disconnected shells is not
@@ -48,6 +53,7 @@ its innermost remaining face (its root cap, if that cap is outside the sphere).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
@@ -313,11 +319,9 @@ def segment_mesh(
         t = (m.vertices - hub) @ b
         root = hub + float(t.min()) * b
         blades.append((m, root, b, float(t.max() - t.min())))
-    lateral = np.cross(_Z, rotor)
 
     def azimuth(b: np.ndarray) -> float:
-        theta = math.degrees(math.atan2(float(b @ lateral), float(-b @ _Z)))
-        return (theta + 0.5) % 360.0
+        return (blade_azimuth_deg(b, rotor) + 0.5) % 360.0
 
     if all(n is not None for n in numbers) and len(set(numbers)) == len(numbers):
         order = sorted(range(len(blades)), key=lambda i: numbers[i] or 0)
@@ -347,6 +351,70 @@ def segment_mesh(
         out_parts[f"other_{k + 1}"] = parts[key]
     volume = abs(float(whole.volume))
     return StructureModel(out_parts, tower, models, rotor, hub, source, method, volume, rotation)
+
+
+def blade_azimuth_deg(direction: np.ndarray, rotor_axis: np.ndarray) -> float:
+    """Azimuth (degrees, in (−180, 180]) of a blade direction in the rotor plane.
+
+    Measured from straight down (−ẑ), growing right-handedly about ``rotor_axis`` (i.e.
+    counter-clockwise seen from upwind), as ``rotor_azimuth_deg`` of
+    :mod:`stlmission.geometry.turbine`: ``atan2(b·l, −b·ẑ)`` with ``l = ẑ × n``. A
+    component of ``direction`` along the (horizontal) rotor axis (cone, pre-bend) does
+    not count.
+    """
+    lateral = np.cross(_Z, rotor_axis)
+    lateral = lateral / np.linalg.norm(lateral)
+    return math.degrees(math.atan2(float(direction @ lateral), float(-direction @ _Z)))
+
+
+def rotor_turn_matrix(model: StructureModel, azimuth_deg: float) -> np.ndarray:
+    """The 4×4 rigid turn about the rotor axis that brings blade 1 to ``azimuth_deg``.
+
+    The turn is by ``δ = azimuth_deg − azimuth(blade 1)`` (wrapped into [−180°, 180°),
+    blade 1's azimuth being that of its segmented axis, :func:`blade_azimuth_deg`),
+    right-handed about ``model.rotor_axis``, about the line through ``model.hub_centre``.
+    """
+    blade_1 = next(b for b in model.blades if b.number == 1)
+    current = blade_azimuth_deg(blade_1.direction, model.rotor_axis)
+    delta = (azimuth_deg - current + 180.0) % 360.0 - 180.0
+    matrix: np.ndarray = trimesh.transformations.rotation_matrix(
+        math.radians(delta), model.rotor_axis, model.hub_centre
+    )
+    return matrix
+
+
+def park_rotor(model: StructureModel, azimuth_deg: float) -> StructureModel:
+    """The model with its rotor parked so that blade 1 lies at ``azimuth_deg``.
+
+    The blades and the hub are turned rigidly by :func:`rotor_turn_matrix`; the tower,
+    the nacelle and any ``other_k`` part stay. Each blade keeps its number, and its root,
+    direction and mesh turn with it. The hub centre and the rotor axis lie on the line
+    turned about, so they do not move, and segmenting the turned parts again finds the
+    same frame. A blade turned into the tower is not refused here: the targets' standoff
+    and clearance checks measure on the turned mesh and say so.
+    """
+    matrix = rotor_turn_matrix(model, azimuth_deg)
+    if np.array_equal(matrix, np.eye(4)):  # a turn by exactly 0
+        return model
+    rotation, shift = matrix[:3, :3], matrix[:3, 3]
+
+    def turned(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+        out = mesh.copy()
+        out.apply_transform(matrix)
+        return out
+
+    blades = tuple(
+        BladeGeometry(
+            b.number, turned(b.mesh), rotation @ b.root + shift, rotation @ b.direction, b.length
+        )
+        for b in model.blades
+    )
+    by_part = {f"blade_{b.number}": b.mesh for b in blades}
+    parts = {
+        key: by_part.get(key, turned(mesh) if key == "hub" else mesh)
+        for key, mesh in model.parts.items()
+    }
+    return dataclasses.replace(model, parts=parts, blades=blades)
 
 
 def _segment_geometrically(

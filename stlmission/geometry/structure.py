@@ -6,7 +6,9 @@
   :mod:`stlmission.geometry.turbine`, with the exact rotor frame;
 * a :class:`~stlmission.mission.MeshStructure`: the file (STL, OBJ, PLY, GLB/GLTF) is
   loaded with trimesh, its vertices scaled by ``scale_m_per_unit``, rotated by
-  ``yaw_deg`` about +z, then moved by ``position_m``; then it is split into parts.
+  ``yaw_deg`` about +z, then moved by ``position_m``; then it is split into parts, and
+  its rotor is parked at ``rotor_azimuth_deg`` if given (blades and hub turned about the
+  rotor axis, see :func:`stlmission.geometry.segmentation.park_rotor`).
 
 A mesh is read by :mod:`stlmission.geometry.mesh_file` and split into parts by
 :mod:`stlmission.geometry.segmentation` (see there for the method and its limits); the
@@ -37,14 +39,14 @@ from stlmission.geometry.mesh_file import (
     read_mesh_bytes,
     resolve_mesh_path,
 )
-from stlmission.geometry.segmentation import segment_mesh
+from stlmission.geometry.segmentation import park_rotor, segment_mesh
 from stlmission.geometry.structure_model import (
     BladeGeometry,
     StructureModel,
     TowerGeometry,
     concatenate_meshes,
 )
-from stlmission.mission import Mission, Turbine
+from stlmission.mission import MeshStructure, Mission, Turbine
 from stlmission.scene import Scene, StructureSource
 
 #: Public names, with those of the modules split out of this one.
@@ -76,13 +78,27 @@ def load_structure(mission: Mission) -> StructureModel:
     if isinstance(structure, Turbine):
         return _parametric_model(structure)
     path = resolve_mesh_path(structure, mission.base_dir)
-    data = read_mesh_bytes(path, structure.path)
-    named, whole = load_mesh(path, structure, data)
-    source = StructureSource("mesh", structure.path, hashlib.sha256(data).hexdigest())
-    model = segment_mesh(whole, named, source, label=structure.path, rotation=structure.rotation)
+    model = _mesh_model(structure, path, read_mesh_bytes(path, structure.path))
     from stlmission.geometry.edges import check_leading_edges
 
     check_leading_edges(model.blades, model.rotor_axis, structure.rotation, structure.path)
+    return model
+
+
+def _mesh_model(structure: MeshStructure, path: Path, data: bytes) -> StructureModel:
+    """The one place where a mesh file becomes the analysed structure: read and placed
+    in world coordinates (:func:`load_mesh`), segmented, then its rotor parked at
+    ``rotor_azimuth_deg`` when the mission asks (:func:`park_rotor`).
+
+    Extraction, clearance, scan paths, the leading-edge check, the report and the plots
+    all get the structure from here (or, for an unparked rotor, from :func:`load_mesh`
+    alone), so none sees the file's rotor pose when a park is asked for.
+    """
+    named, whole = load_mesh(path, structure, data)
+    source = StructureSource("mesh", structure.path, hashlib.sha256(data).hexdigest())
+    model = segment_mesh(whole, named, source, label=structure.path, rotation=structure.rotation)
+    if structure.rotor_azimuth_deg is not None:
+        model = park_rotor(model, structure.rotor_azimuth_deg)
     return model
 
 
@@ -125,6 +141,8 @@ def structure_mesh(source: Scene | Mission, base_dir: str | None = None) -> trim
     For a mesh structure the file is reloaded (its relative path resolved against
     ``base_dir``, by default the mission's folder, which is ``.`` for a mission read
     back from an artefact) and, for a Scene, its sha256 must match the one recorded.
+    A rotor parked by ``rotor_azimuth_deg`` is parked here too (the mesh is that of
+    :func:`load_structure`, all parts concatenated).
 
     Raises
     ------
@@ -146,6 +164,8 @@ def structure_mesh(source: Scene | Mission, base_dir: str | None = None) -> trim
                 f"structure.mesh.path: {structure.path}: the file changed since the targets "
                 f"were extracted (sha256 {digest[:12]}... != {source.structure.sha256[:12]}...)"
             )
+    if structure.rotor_azimuth_deg is not None:
+        return _mesh_model(structure, path, data).mesh  # the parked rotor
     return load_mesh(path, structure, data)[1]
 
 

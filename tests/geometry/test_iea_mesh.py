@@ -1,6 +1,8 @@
 """The shipped IEA 15-MW mesh mission (issue #18), checked on the mesh independently of
 the planner: scan paths at the standoff on their side, the leading edge on the blunt
-nose; and (slow) the whole mission planned and every sweep measured at 100 Hz."""
+nose, blade 1's suction side blocked by the tower as the file parks the rotor and free
+once the mission parks it in a "Y"; and (slow) the whole mission planned and every sweep
+measured at 100 Hz."""
 
 from __future__ import annotations
 
@@ -67,12 +69,27 @@ def test_scan_paths_sit_at_the_standoff_on_their_side_of_the_real_blade() -> Non
     assert width_near > 2 * width_far
 
 
-def test_blade1_suction_faces_the_tower() -> None:
+def test_blade1_suction_faces_the_tower_as_the_file_parks_the_rotor() -> None:
     from stlmission.errors import InfeasibleError
+    from stlmission.mission import MeshStructure
 
     m = _with_scans(BladeScan("b1s", 1, "suction"))
+    assert isinstance(m.structure, MeshStructure) and m.structure.rotor_azimuth_deg == 60.0
+    as_filed = dataclasses.replace(m.structure, rotor_azimuth_deg=None)
     with pytest.raises(InfeasibleError, match=r"b1s"):
-        extract_scene(m)
+        extract_scene(dataclasses.replace(m, structure=as_filed))
+
+
+def test_the_shipped_park_frees_blade1_suction_from_the_tower() -> None:
+    m = _with_scans(BladeScan("b1s", 1, "suction"))
+    scene = extract_scene(m)
+    model = load_structure(m)
+    (scan,) = scene.scans
+    path = np.array(scan.path_m)
+    _, d_tower, _ = trimesh.proximity.ProximityQuery(model.parts["tower"]).on_surface(path)
+    _, d_blade, _ = trimesh.proximity.ProximityQuery(model.parts["blade_1"]).on_surface(path)
+    assert float(d_tower.min()) > 30.0  # the blade at 60° is well clear of the tower
+    assert np.all(np.abs(d_blade - 15.0) <= 2.0)
 
 
 @pytest.mark.slow
@@ -85,7 +102,7 @@ def test_the_whole_iea_mission_sweeps_every_side() -> None:
     plan = refine(problem_from_allocation(allocate(extract_scene(m))))
     assert plan.satisfied, plan.reason
     rows = scan_coverage(plan, load_structure(m))
-    assert len(rows) == 11
+    assert len(rows) == 12  # all four sides of the three blades (the rotor parked)
     for row in rows:
         assert row.passed, row.row()
         assert row.covered_fraction == 1.0
