@@ -180,3 +180,25 @@ def test_every_consumer_mesh_is_the_parked_one() -> None:
 def test_the_leading_edge_check_sees_the_parked_blades() -> None:
     with pytest.raises(GeometryError, match=r"blunt nose .* of blade 1"):
         load_structure(_parked(60.0, rotation="counterclockwise"))
+
+
+def test_the_targets_artefact_records_the_park_and_a_later_stage_parks_again(
+    tmp_path: Path,
+) -> None:
+    from stlmission.mission import BladeScan
+    from stlmission.pipeline import load_scene, save_document, targets_stage
+
+    m = _parked(60.0)
+    assert m.blades is not None
+    m = dataclasses.replace(
+        m, pylon=None, blades=dataclasses.replace(m.blades, scans=(BladeScan("s", 1, "suction"),))
+    )
+    _, doc = targets_stage(m)
+    save_document(doc, tmp_path / "targets.json")
+    scene = load_scene(str(tmp_path / "targets.json"))
+    assert isinstance(scene.mission.structure, MeshStructure)
+    assert scene.mission.structure.rotor_azimuth_deg == 60.0
+    assert scene.structure.sha256 is not None  # the file's bytes, unchanged by the park
+    # The mesh a later stage (report, plots) measures on, from the artefact alone.
+    mesh = structure_mesh(scene, base_dir=str(MISSION.parent))
+    assert np.allclose(mesh.bounds, load_structure(m).mesh.bounds)
