@@ -678,7 +678,7 @@ def bench_milp_section(
     for drones, tasks in scenes:
         path = write_sweep_mission(folder, drones, tasks)
         scene, _ = targets_stage(load_mission(path))
-        graph = build_task_graph(scene)
+        graph = build_task_graph(scene, scene.mission.solver.grid)
         for objective in ("makespan", "total"):
             for exact in (False, True):
                 mode = "exact" if exact else "default"

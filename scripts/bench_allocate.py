@@ -43,6 +43,7 @@ from stlmission.allocation.heuristic import (
     solve_routing,
 )
 from stlmission.allocation.problem import graph_problem
+from stlmission.dynamics import Limits
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 WS_LO = np.array([-100.0, -100.0, 0.0])
@@ -68,7 +69,7 @@ def instance(drones: int, tasks: int, seed: int) -> TaskGraph:
     for _ in range(drones):
         v = rng.uniform(4, 9)
         a = rng.uniform(1.5, 3.5)
-        limits.append((np.array([v, v, v / 2]), np.array([a, a, a * 0.7])))
+        limits.append(Limits((v, v, v / 2), (a, a, a * 0.7)))
     nodes = tuple(
         TaskNode(f"t{i}", "pylon", False, drones + i, drones + i, 10.0) for i in range(tasks)
     )
@@ -89,7 +90,8 @@ def shipped(name: str) -> tuple[TaskGraph, float, float]:
 
     scene = geometry.extract_scene(load_mission(MISSIONS / name))
     mission = scene.mission
-    return build_task_graph(scene), mission.solver.segment_time_s, mission.horizon_s
+    grid = mission.solver.grid
+    return build_task_graph(scene, grid), grid.segment_time_s, mission.horizon_s
 
 
 class CpuTime:

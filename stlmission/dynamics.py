@@ -37,6 +37,7 @@ from stlmission.artefacts.codec import JsonCodec
 if TYPE_CHECKING:
     from scipy.sparse import csc_matrix as SparseMatrix
 
+    from stlmission.mission import Drone
     from stlmission.plan import Plan
 
 #: |Δ_k| <= ACCEL_DELTA_FACTOR * a_max * T**2 is the exact acceleration bound.
@@ -78,6 +79,22 @@ class Limits(JsonCodec):
             raise ValueError("Expected max_velocity_mps > 0.")
         if not all(a > 0 for a in self.max_acceleration_mps2):
             raise ValueError("Expected max_acceleration_mps2 > 0.")
+
+    @classmethod
+    def of_drone(cls, drone: Drone) -> Limits:
+        """A mission drone's limits (:class:`stlmission.mission.Drone`): the one
+        conversion, so that allocation, refine and the certificate share the type."""
+        return cls(drone.max_velocity_mps, drone.max_acceleration_mps2)
+
+    @property
+    def velocity(self) -> FloatArray:
+        """``max_velocity_mps`` as a float array (3,)."""
+        return np.asarray(self.max_velocity_mps, dtype=float)
+
+    @property
+    def acceleration(self) -> FloatArray:
+        """``max_acceleration_mps2`` as a float array (3,)."""
+        return np.asarray(self.max_acceleration_mps2, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -323,6 +340,11 @@ class Grid:
         """The ``segments · per_segment + 1`` sample times of ``segments`` segments from
         ``start_s``, both ends included."""
         return period_times(start_s, start_s + segments * self.segment_time_s, self.period_s)
+
+    def between(self, start_s: float, end_s: float) -> FloatArray:
+        """The grid's times ``start + i·period_s`` from ``start_s`` to ``end_s`` (a span
+        that need not be whole segments: the simulation's step grid from a plan's start)."""
+        return period_times(start_s, end_s, self.period_s)
 
 
 def sampling_matrices(grid: Grid, segments: int) -> tuple[SparseMatrix, ...]:

@@ -44,6 +44,7 @@ if TYPE_CHECKING:
     from stlmission.allocation.graph import TaskGraph
     from stlmission.allocation.heuristic import HeuristicSettings, RoutingProblem
     from stlmission.allocation.milp import Backend, Objective
+    from stlmission.dynamics import Grid
     from stlmission.scene import Scene
 
 #: Factor applied to the flight-time estimates when an initial-guess LP is infeasible.
@@ -114,8 +115,9 @@ def allocate(
     mission = scene.mission
     objective = objective or mission.solver.allocation_objective
     limit = time_limit_s if time_limit_s is not None else mission.solver.allocation_time_limit_s
-    graph = build_task_graph(scene)
-    problem = routing_problem(scene, graph)
+    grid = mission.solver.grid  # the one grid of allocation, passed down from here
+    graph = build_task_graph(scene, grid)
+    problem = routing_problem(scene, graph, grid=grid)
     check_possible(scene, graph, problem)
     t_graph = time.perf_counter()
     found = solve_routing(problem, objective=objective, settings=settings)
@@ -126,8 +128,8 @@ def allocate(
     if exact:
         stats, tours = _exact(problem, tours, objective, limit, backend, notes)
     t_milp = time.perf_counter()
-    routes, guesses, stretch, tours = _guesses(scene, graph, problem, tours, objective, notes)
-    short = shortfall_text(scene, routing_problem(scene, graph, stretch), tours)
+    routes, guesses, stretch, tours = _guesses(scene, grid, graph, problem, tours, objective, notes)
+    short = shortfall_text(scene, routing_problem(scene, graph, stretch, grid=grid), tours)
     if short:
         notes.append(
             "no allocation found within every drone's limit (not proven impossible): " + short
@@ -259,6 +261,7 @@ def _exact(
 
 def _guesses(
     scene: Scene,
+    grid: Grid,
     graph: TaskGraph,
     problem: RoutingProblem,
     tours: tuple[tuple[int, ...], ...],
@@ -274,9 +277,8 @@ def _guesses(
     from stlmission.errors import InfeasibleError
 
     mission = scene.mission
-    grid = mission.solver.grid
     stretch = 1.0
-    routes = build_routes(scene, graph, tours)
+    routes = build_routes(scene, graph, tours, grid)
     for attempt in range(MAX_STRETCHES + 1):
         try:
             guesses = tuple(
@@ -288,7 +290,7 @@ def _guesses(
             failed = exc
         if attempt == MAX_STRETCHES:
             break
-        stretched = routing_problem(scene, graph, stretch * STRETCH)
+        stretched = routing_problem(scene, graph, stretch * STRETCH, grid=grid)
         # Re-allocate when stretching breaks a limit the unstretched tours met.
         breaks = shortfall_text(scene, problem, tours) is None and (
             shortfall_text(scene, stretched, tours) is not None
@@ -305,7 +307,7 @@ def _guesses(
             notes.append(f"tours re-allocated on the times stretched x{stretch * STRETCH:.3g}")
         notes.append(f"initial-guess LP infeasible at stretch x{stretch:.3g} ({failed}); retried")
         stretch *= STRETCH
-        routes = build_routes(scene, graph, tours, stretch)
+        routes = build_routes(scene, graph, tours, grid, stretch)
     raise InfeasibleError(
         f"no initial-guess trajectory fits the schedule even stretched x{stretch:.3g}: {failed}"
     )

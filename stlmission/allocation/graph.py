@@ -59,6 +59,7 @@ only the via-points where the route really bends. Because every node sits
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from itertools import pairwise
 from typing import Literal
@@ -67,7 +68,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from stlmission._types import FloatArray
-from stlmission.dynamics import VELOCITY_STEP_FACTOR
+from stlmission.dynamics import VELOCITY_STEP_FACTOR, Grid, Limits
 from stlmission.errors import InfeasibleError
 from stlmission.scene import Scene
 
@@ -422,9 +423,12 @@ class TaskPoints:
     node_task: tuple[int, ...]
 
 
-def task_points(scene: Scene, first: int) -> TaskPoints:
-    """Nodes for every task of ``scene``; point indices start at ``first``."""
-    step = scene.mission.solver.segment_time_s
+def task_points(scene: Scene, first: int, grid: Grid | None = None) -> TaskPoints:
+    """Nodes for every task of ``scene``; point indices start at ``first``; windows
+    rounded up to ``grid.segment_time_s`` (``None``: the mission's
+    :attr:`~stlmission.mission.SolverSettings.grid`, for callers that hold no grid).
+    """
+    step = (grid if grid is not None else scene.mission.solver.grid).segment_time_s
     points: list[tuple[float, float, float]] = []
     names: list[str] = []
     nodes: list[TaskNode] = []
@@ -450,11 +454,12 @@ def task_points(scene: Scene, first: int) -> TaskPoints:
     return TaskPoints(tuple(points), tuple(names), tuple(nodes), tuple(tasks), tuple(node_task))
 
 
-def build_task_graph(scene: Scene) -> TaskGraph:
-    """The task graph of ``scene`` with every drone's edge weights (see module docs)."""
+def build_task_graph(scene: Scene, grid: Grid) -> TaskGraph:
+    """The task graph of ``scene`` with every drone's edge weights (see module docs),
+    its windows on the segments of ``grid``."""
     mission = scene.mission
     fleet = mission.fleet
-    found = task_points(scene, len(fleet))
+    found = task_points(scene, len(fleet), grid)
     points = [d.home_m for d in fleet] + list(found.points)
     names = [f"home of {d.name}" for d in fleet] + list(found.names)
     nodes, tasks, node_task = found.nodes, found.tasks, found.node_task
@@ -480,18 +485,13 @@ def build_task_graph(scene: Scene) -> TaskGraph:
     )
 
 
-def scene_fleet_limits(scene: Scene) -> list[tuple[FloatArray, FloatArray]]:
-    return [
-        (
-            np.asarray(d.max_velocity_mps, dtype=float),
-            np.asarray(d.max_acceleration_mps2, dtype=float),
-        )
-        for d in scene.mission.fleet
-    ]
+def scene_fleet_limits(scene: Scene) -> list[Limits]:
+    """The fleet's limits, in the fleet's order (:meth:`~stlmission.dynamics.Limits.of_drone`)."""
+    return [Limits.of_drone(d) for d in scene.mission.fleet]
 
 
 def graph_from_routes(
-    limits: list[tuple[FloatArray, FloatArray]],
+    limits: Sequence[Limits],
     points: FloatArray,
     nodes: tuple[TaskNode, ...],
     tasks: tuple[str, ...],
@@ -514,8 +514,9 @@ def graph_from_routes(
     if pieces_a:
         seg = np.concatenate(pieces_b) - np.concatenate(pieces_a)
         idx = np.concatenate(owner)
-        for d, (vmax, amax) in enumerate(limits):
-            t = np.bincount(idx, weights=leg_times(seg, vmax, amax), minlength=n_points**2)
+        for d, lim in enumerate(limits):
+            times = leg_times(seg, lim.velocity, lim.acceleration)
+            t = np.bincount(idx, weights=times, minlength=n_points**2)
             point_times[d] = t.reshape(n_points, n_points)
     point_times, shortcuts = metric_closure(point_times, np.asarray(points, float), routes)
     n = len(nodes)
@@ -532,8 +533,8 @@ def graph_from_routes(
     for k, node in enumerate(nodes, start=1):
         if node.kind == "scan" and node.window_s > 0:
             sweep = np.abs(points[node.exit] - points[node.entry]) / node.window_s
-            for d, (_, amax) in enumerate(limits):
-                ramps[d, k] = float(np.max(sweep / (VELOCITY_STEP_FACTOR * amax)))
+            for d, lim in enumerate(limits):
+                ramps[d, k] = float(np.max(sweep / (VELOCITY_STEP_FACTOR * lim.acceleration)))
     flight = flight + ramps[:, :, None] + ramps[:, None, :]
     weights = flight + window[None, None, :]
     weights[:, 0, 0] = 0.0

@@ -46,6 +46,7 @@ from stlmission.dynamics import (
     ACCEL_DELTA_FACTOR,
     VELOCITY_GAIN,
     Grid,
+    Limits,
     Waypoints,
     delta_rows,
     velocities_from_positions,
@@ -90,7 +91,7 @@ def guess_bounds(
     t = Grid(T, 1).times(0.0, N)
     ws_lo = np.asarray(mission.workspace.lo, dtype=float)
     ws_hi = np.asarray(mission.workspace.hi, dtype=float)
-    vmax = np.asarray(drone.max_velocity_mps, dtype=float) * (1 - TIGHTEN)
+    vmax = Limits.of_drone(drone).velocity * (1 - TIGHTEN)
     P_lo = np.tile(ws_lo, (N + 1, 1))
     P_hi = np.tile(ws_hi, (N + 1, 1))
     V_lo = np.tile(-vmax, (N + 1, 1))
@@ -186,7 +187,7 @@ def bounded_trajectory(
         t = start_time_s + k * T
         raise GuessInfeasible(f"the regions required at t = {t:g} s do not intersect")
     n = P_lo.shape[0]
-    amax = np.asarray(drone.max_acceleration_mps2, dtype=float)
+    amax = Limits.of_drone(drone).acceleration
     dmax = ACCEL_DELTA_FACTOR * amax * T**2 * (1 - TIGHTEN)
     p = cp.Variable((n, 3))
     v = cp.Variable((n, 3))

@@ -22,6 +22,7 @@ import numpy as np
 
 from stlmission.allocation.graph import TaskGraph
 from stlmission.allocation.heuristic import RoutingProblem, grid_weights, lower_bound
+from stlmission.dynamics import Grid
 from stlmission.errors import InfeasibleError
 from stlmission.scene import Scene
 
@@ -38,9 +39,12 @@ def drone_limits(scene: Scene) -> np.ndarray:
     )
 
 
-def routing_problem(scene: Scene, graph: TaskGraph, stretch: float = 1.0) -> RoutingProblem:
-    """The routing problem of ``scene`` on its schedule's grid-rounded times."""
-    return graph_problem(graph, scene.mission.solver.segment_time_s, drone_limits(scene), stretch)
+def routing_problem(
+    scene: Scene, graph: TaskGraph, stretch: float = 1.0, *, grid: Grid
+) -> RoutingProblem:
+    """The routing problem of ``scene`` on its schedule's times, rounded to the segments
+    of ``grid`` (the grid the graph's windows were built on)."""
+    return graph_problem(graph, grid.segment_time_s, drone_limits(scene), stretch)
 
 
 def graph_problem(

@@ -25,11 +25,10 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from stlmission._types import Vec3
 from stlmission.allocation.graph import TaskGraph, TaskKind, polyline_times, route_polyline
 from stlmission.artefacts.codec import JsonCodec
+from stlmission.dynamics import Grid, Limits
 from stlmission.errors import InfeasibleError
 from stlmission.scene import Scene
 
@@ -109,14 +108,19 @@ def timed_leg(
 
 
 def build_routes(
-    scene: Scene, graph: TaskGraph, tours: tuple[tuple[int, ...], ...], stretch: float = 1.0
+    scene: Scene,
+    graph: TaskGraph,
+    tours: tuple[tuple[int, ...], ...],
+    grid: Grid,
+    stretch: float = 1.0,
 ) -> tuple[Route, ...]:
-    """Timed routes of every drone for the MILP's ``tours`` (see module docs)."""
-    step = scene.mission.solver.segment_time_s
+    """Timed routes of every drone for the MILP's ``tours`` (see module docs), windows
+    and returns on the segments of ``grid``."""
+    step = grid.segment_time_s
     routes = []
     for d, drone in enumerate(scene.mission.fleet):
-        vmax = np.asarray(drone.max_velocity_mps)
-        amax = np.asarray(drone.max_acceleration_mps2)
+        limits = Limits.of_drone(drone)
+        vmax, amax = limits.velocity, limits.acceleration
         t = 0.0
         prev = 0
         visits, legs = [], []

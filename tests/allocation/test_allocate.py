@@ -68,7 +68,7 @@ def random_scene(seed: int) -> Scene:
 def check_allocation(scene: Scene, alloc: Allocation) -> None:
     mission = scene.mission
     T = mission.solver.segment_time_s
-    graph = build_task_graph(scene)
+    graph = build_task_graph(scene, mission.solver.grid)
     done = [v.task for r in alloc.routes for v in r.visits]
     assert sorted(set(done)) == sorted(scene.task_names)
     boxes = {p.name: (p.lo, p.hi) for p in scene.pylons} | {
@@ -277,7 +277,7 @@ def test_hand_made_nrel_scene_routes_clear_obstacles() -> None:
     from tests.allocation.scenes import nrel_scene
 
     scene = nrel_scene()
-    graph = build_task_graph(scene)
+    graph = build_task_graph(scene, scene.mission.solver.grid)
     lo = np.array([o.lo for o in scene.obstacles])
     hi = np.array([o.hi for o in scene.obstacles])
     for a in range(len(graph.points)):

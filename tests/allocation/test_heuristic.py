@@ -103,15 +103,16 @@ def test_scan_directions_are_one_task() -> None:
 
 def test_tour_cost_is_the_schedules_return_time() -> None:
     scene = nrel_scene()
-    graph = build_task_graph(scene)
-    problem = routing_problem(scene, graph)
+    grid = scene.mission.solver.grid
+    graph = build_task_graph(scene, grid)
+    problem = routing_problem(scene, graph, grid=grid)
     out = solve_routing(problem)
-    routes = build_routes(scene, graph, out.tours)
+    routes = build_routes(scene, graph, out.tours, grid)
     assert [r.return_s for r in routes] == [
         problem.tour_cost(d, t) for d, t in enumerate(out.tours)
     ]
-    stretched = routing_problem(scene, graph, 1.15)
-    routes = build_routes(scene, graph, out.tours, 1.15)
+    stretched = routing_problem(scene, graph, 1.15, grid=grid)
+    routes = build_routes(scene, graph, out.tours, grid, 1.15)
     assert [r.return_s for r in routes] == [
         stretched.tour_cost(d, t) for d, t in enumerate(out.tours)
     ]
@@ -144,9 +145,13 @@ def test_shipped_nrel_with_endurance_is_not_infeasible(
 
 def test_shipped_nrel_times_obey_the_triangle_inequality(shipped_nrel: Scene) -> None:
     # Issue #14: rest-to-rest via-points broke it by up to 4.2 s.
-    g = build_task_graph(shipped_nrel)
+    grid = shipped_nrel.mission.solver.grid
+    g = build_task_graph(shipped_nrel, grid)
     assert max_triangle_violation(g.weights, g.twins()) <= 1e-6
-    assert max_triangle_violation(routing_problem(shipped_nrel, g).weights, g.twins()) <= 1e-6
+    assert (
+        max_triangle_violation(routing_problem(shipped_nrel, g, grid=grid).weights, g.twins())
+        <= 1e-6
+    )
 
 
 def max_triangle_violation(w: np.ndarray, twins: np.ndarray) -> float:
@@ -227,9 +232,10 @@ def test_task_out_of_reach_is_proven_infeasible() -> None:
 
 def test_hand_made_times_obey_the_triangle_inequality() -> None:
     scene = nrel_scene()
-    g = build_task_graph(scene)
+    grid = scene.mission.solver.grid
+    g = build_task_graph(scene, grid)
     assert max_triangle_violation(g.weights, g.twins()) <= 1e-6
-    assert max_triangle_violation(routing_problem(scene, g).weights, g.twins()) <= 1e-6
+    assert max_triangle_violation(routing_problem(scene, g, grid=grid).weights, g.twins()) <= 1e-6
 
 
 # ----------------------------------------------------------------- optimality and bounds
@@ -250,7 +256,8 @@ def test_heuristic_matches_brute_force_on_tiny_instances(seed: int, objective: s
 
 def test_shipped_nrel_3uav_is_optimal_before_and_after_rounding() -> None:
     scene = nrel_scene()
-    problem = routing_problem(scene, build_task_graph(scene))
+    grid = scene.mission.solver.grid
+    problem = routing_problem(scene, build_task_graph(scene, grid), grid=grid)
     out = solve_routing(problem)
     assert lower_bound(problem) <= out.makespan_s
     assert out.makespan_s / problem.step_s == round(out.makespan_s / problem.step_s)

@@ -7,12 +7,10 @@ import pytest
 
 from stlmission.allocation.graph import TaskGraph, TaskNode, graph_from_routes
 from stlmission.allocation.milp import objective_of, solve_allocation, split_cycles
+from stlmission.dynamics import Limits
 from tests.allocation.bruteforce import brute_force
 
-LIMITS = [
-    (np.array([2.0, 2.0, 1.0]), np.array([1.0, 1.0, 1.0])),
-    (np.array([1.0, 1.0, 0.5]), np.array([0.5, 0.5, 0.5])),
-]
+LIMITS = [Limits((2.0, 2.0, 1.0), (1.0, 1.0, 1.0)), Limits((1.0, 1.0, 0.5), (0.5, 0.5, 0.5))]
 
 
 def random_graph(seed: int, drones: int = 2, max_tasks: int = 6) -> TaskGraph:
