@@ -9,7 +9,9 @@ mission spec (:func:`stlmission.spec.fixed_spec`), or the mission spec itself fo
 before schema 1.5. Windows and returns need no trust: any windows inside the tasks' ◇
 intervals and any return (clipped to :math:`T_N - T_{hold}`) give clauses that imply
 the mission's own. It refuses a plan whose formula, clause labels, regions, limits,
-threshold or sample period differ from what it rebuilt: that plan was edited, or made
+threshold or grid (sample period, segment time) differ from what it rebuilt (the
+mission's :attr:`~stlmission.mission.SolverSettings.grid`, read once here and passed to
+:func:`~stlmission.spec.plan_spec`): that plan was edited, or made
 by another version of the spec builder, and a certificate of it would certify
 something else.
 
@@ -38,14 +40,17 @@ def certified_spec(plan: Plan, source: str = "plan") -> MissionSpec:
     Raises
     ------
     ArtefactError
-        The plan's formula, regions, drone limits, threshold or sample period are not
-        those of its embedded mission (the message names the first difference).
+        The plan's formula, regions, drone limits, threshold, sample period or segment
+        time are not those of its embedded mission (the message names the first
+        difference).
     """
+    from stlmission.dynamics import Limits
     from stlmission.errors import SpecError
     from stlmission.spec import plan_spec
     from stlmission.stl import And, parse
 
     mission = plan.scene.mission
+    grid = mission.solver.grid
 
     def fail(field: str, detail: str) -> NoReturn:
         raise ArtefactError(
@@ -54,7 +59,7 @@ def certified_spec(plan: Plan, source: str = "plan") -> MissionSpec:
         )
 
     try:  # the allocation-fixed spec (plans >= 1.5), see plan_spec
-        spec = plan_spec(plan)
+        spec = plan_spec(plan, grid)
     except SpecError as exc:
         fail("windows", str(exc))
     if plan.clauses and not same_tree(plan.clauses, spec.labels()):
@@ -80,16 +85,19 @@ def certified_spec(plan: Plan, source: str = "plan") -> MissionSpec:
                 fail(f"regions.{kind}.{name}", detail if name in theirs else "is missing")
     if not math.isclose(plan.threshold, mission.robustness_threshold, rel_tol=_RTOL):
         fail("robustness_threshold", f"{plan.threshold:g} != {mission.robustness_threshold:g}")
-    if not math.isclose(plan.sample_period_s, mission.solver.sample_period_s, rel_tol=_RTOL):
-        fail("sample_period_s", f"{plan.sample_period_s:g} s")
+    if not math.isclose(plan.sample_period_s, grid.period_s, rel_tol=_RTOL):
+        fail("sample_period_s", f"{plan.sample_period_s:g} s instead of {grid.period_s:g} s")
     fleet = {d.name: d for d in mission.fleet}
     for i, d in enumerate(plan.drones):
         if d.name not in fleet:
             fail(f"drones[{i}].name", f"{d.name!r} is not in the fleet")
-        limits = (d.limits.max_velocity_mps, d.limits.max_acceleration_mps2)
-        expected = (fleet[d.name].max_velocity_mps, fleet[d.name].max_acceleration_mps2)
-        if not same_tree(limits, expected):
-            fail(f"drones[{i}].limits", f"{limits} instead of the fleet's {expected}")
+        T = d.waypoints.segment_time_s
+        if not math.isclose(T, grid.segment_time_s, rel_tol=_RTOL):
+            where = f"drones[{i}].waypoints.segment_time_s"
+            fail(where, f"{T:g} s instead of {grid.segment_time_s:g} s")
+        expected = Limits.of_drone(fleet[d.name])
+        if not same_tree(d.limits, expected):
+            fail(f"drones[{i}].limits", f"{d.limits} instead of the fleet's {expected}")
     return spec
 
 

@@ -31,6 +31,7 @@ from stlmission._fields import Fields
 from stlmission.errors import EventError, InputError
 
 if TYPE_CHECKING:
+    from stlmission.dynamics import Grid
     from stlmission.plan import Plan
 
 Vec3 = tuple[float, float, float]
@@ -258,8 +259,12 @@ def load_event(path: str | Path) -> Event:
     return event_from_dict(read_yaml(path), str(path))
 
 
-def check_event(plan: Plan, event: Event, source: str = "<event>") -> None:
-    """Check that ``event`` fits ``plan``; raise :class:`EventError` naming the field."""
+def check_event(
+    plan: Plan, event: Event, source: str = "<event>", *, grid: Grid | None = None
+) -> None:
+    """Check that ``event`` fits ``plan``, whose waypoints are ``grid.segment_time_s``
+    apart (``None``: the plan's mission's ``SolverSettings.grid``); raise
+    :class:`EventError` naming the field."""
 
     def fail(where: str, message: str) -> None:
         raise EventError(f"{source}: {where}: {message}")
@@ -268,7 +273,7 @@ def check_event(plan: Plan, event: Event, source: str = "<event>") -> None:
     mission = scene.mission
     fleet = [d.name for d in plan.drones]
     start = min(d.waypoints.start_time_s for d in plan.drones)
-    T = mission.solver.segment_time_s
+    T = (grid if grid is not None else mission.solver.grid).segment_time_s
     if event.time_s < start - 1e-9:
         fail("time_s", f"{event.time_s:g} s is before the plan's start {start:g} s")
     if event.time_s > mission.horizon_s - T + 1e-9:

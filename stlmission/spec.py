@@ -34,9 +34,9 @@ standoff and :math:`\rho_q = \varepsilon - \delta_q` (ε the tolerance): the ban
 :math:`\Gamma_{bla} \pm \varepsilon` holds. It starts at or before one end of the span
 window and ends at or beyond the other, so it covers the whole window whatever the
 blade's orientation. The speed term is in metres: the speed margin times
-:math:`\tau` = ``solver.segment_time_s``, the distance a drone at the speed limit moves
-in one segment beyond a drone at the scan speed; every clause's robustness, and so ζ,
-is then a distance in metres.
+:math:`\tau` = the plans' ``segment_time_s`` (:func:`spec_grid`), the distance a drone at
+the speed limit moves in one segment beyond a drone at the scan speed; every clause's
+robustness, and so ζ, is then a distance in metres.
 
 The home clause differs from the seed's
 :math:`\lozenge_{[1,T_N]}\mathrm{hm} \wedge \square_{[1,T_N-1]}(\mathrm{hm} \Rightarrow
@@ -99,6 +99,7 @@ from stlmission.stl import (
 from stlmission.stl.formula import SignalVar
 
 if TYPE_CHECKING:
+    from stlmission.dynamics import Grid
     from stlmission.plan import TaskWindow
 
 WORKSPACE = "workspace"
@@ -328,7 +329,12 @@ def build_environment(scene: Scene) -> Environment:
     return Environment(boxes=boxes, segments=segments, paths=paths)
 
 
-def build_spec(scene: Scene, start_time_s: float = 0.0) -> MissionSpec:
+def spec_grid(scene: Scene, grid: Grid | None) -> Grid:
+    """``grid``, or for callers that hold none the mission's ``SolverSettings.grid``."""
+    return grid if grid is not None else scene.mission.solver.grid
+
+
+def build_spec(scene: Scene, start_time_s: float = 0.0, *, grid: Grid | None = None) -> MissionSpec:
     """The full mission specification of ``scene`` (with its ◇ and ∨ over drones).
 
     Parameters
@@ -341,6 +347,9 @@ def build_spec(scene: Scene, start_time_s: float = 0.0) -> MissionSpec:
         :math:`T_N` becomes :math:`T_N - t_0` above (clipped at 0 where an interval
         would start before :math:`t_0`). User clauses are written in mission time and
         are taken as they are, so a remaining-horizon scene should not carry them.
+    grid
+        The plans' grid; its ``segment_time_s`` is the scans' speed time constant
+        :math:`\tau`. ``None``: :func:`spec_grid`.
 
     Raises
     ------
@@ -348,6 +357,7 @@ def build_spec(scene: Scene, start_time_s: float = 0.0) -> MissionSpec:
         An extra clause does not parse, or names an unknown drone or region.
     """
     m = scene.mission
+    tau = spec_grid(scene, grid).segment_time_s
     drones = [d.name for d in m.fleet]
     horizon = m.horizon_s - start_time_s
     whole = Interval(0.0, horizon)
@@ -377,7 +387,6 @@ def build_spec(scene: Scene, start_time_s: float = 0.0) -> MissionSpec:
             )
         )
     for s in scene.scans:
-        tau = m.solver.segment_time_s
         done = _any_drone([scan_by(s, d, tau) for d in drones])
         clauses.append(
             Clause(
@@ -405,6 +414,8 @@ def fixed_spec(
     windows: Iterable[TaskWindow],
     returns: Mapping[str, float],
     start_time_s: float = 0.0,
+    *,
+    grid: Grid | None = None,
 ) -> MissionSpec:
     """The mission spec with an allocation fixed into it (see the module docstring).
 
@@ -423,7 +434,7 @@ def fixed_spec(
         The allocated task windows (:class:`~stlmission.plan.TaskWindow`, mission time).
     returns
         Drone name → scheduled return home (mission time, e.g. a route's ``return_s``).
-    start_time_s
+    start_time_s, grid
         As in :func:`build_spec`.
 
     Raises
@@ -434,7 +445,8 @@ def fixed_spec(
     """
     from stlmission.errors import SpecError
 
-    base = build_spec(scene, start_time_s)
+    grid = spec_grid(scene, grid)
+    base = build_spec(scene, start_time_s, grid=grid)
     m = scene.mission
     drones = {d.name for d in m.fleet}
     tasks: dict[str, Any] = {t.name: t for t in scene.pylons} | {s.name: s for s in scene.scans}
@@ -462,7 +474,7 @@ def fixed_spec(
                     f"window of {w.task!r}: starts at {w.start_s:g} s, outside "
                     f"[{start_time_s:g}, {m.horizon_s - task.dwell_s:g}] s"
                 )
-            formula = _fixed_task(task, w.drone, max(0.0, start), w.reversed, m)
+            formula = _fixed_task(task, w.drone, max(0.0, start), w.reversed, grid)
             clauses.append(dataclasses.replace(c, drone=w.drone, formula=formula))
         elif c.kind is ClauseKind.HOME and c.drone is not None and c.drone in returns:
             d = c.drone
@@ -478,7 +490,7 @@ def fixed_spec(
     return MissionSpec(tuple(clauses), base.environment)
 
 
-def _fixed_task(task: Any, drone: str, start: float, reversed_: bool, mission: Any) -> Formula:
+def _fixed_task(task: Any, drone: str, start: float, reversed_: bool, grid: Grid) -> Formula:
     """A task done by ``drone`` from ``start`` (relative to the spec's t0): the collapsed
     ◇/∨ of :func:`build_spec`, flat so that each part is a □ of predicates."""
     window = Interval(start, start + task.dwell_s)
@@ -486,15 +498,16 @@ def _fixed_task(task: Any, drone: str, start: float, reversed_: bool, mission: A
         return Always(window, InBox(drone, task.name))
     first, last = scan_ends(task, drone, reversed_)
     end = Interval(window.hi, window.hi)
-    body = scan_body(task, drone, mission.solver.segment_time_s)
+    body = scan_body(task, drone, grid.segment_time_s)
     return And((Always(window, body), Always(Interval(start, start), first), Always(end, last)))
 
 
-def plan_spec(plan: Any) -> MissionSpec:
-    """The spec a :class:`~stlmission.plan.Plan` was certified against, rebuilt from its
-    scene, windows and clause labels: the :func:`fixed_spec` for plans that carry
-    ``clauses`` (schema 1.5), the mission spec for older ones. Not cross-checked against
-    the plan's formula: :func:`stlmission.certificate.certified_spec` does that.
+def plan_spec(plan: Any, grid: Grid | None = None) -> MissionSpec:
+    """The spec a :class:`~stlmission.plan.Plan` was certified against (on ``grid``, see
+    :func:`build_spec`), rebuilt from its scene, windows and clause labels: the
+    :func:`fixed_spec` for plans that carry ``clauses`` (schema 1.5), the mission spec for
+    older ones. Not cross-checked against the plan's formula:
+    :func:`stlmission.certificate.certified_spec` does that.
 
     Raises
     ------
@@ -503,13 +516,13 @@ def plan_spec(plan: Any) -> MissionSpec:
     """
     start = min((d.waypoints.start_time_s for d in plan.drones), default=0.0)
     if not plan.clauses:
-        return build_spec(plan.scene, start)
+        return build_spec(plan.scene, start, grid=grid)
     returns = {
         c.drone: c.from_s
         for c in plan.clauses
         if c.kind is ClauseKind.HOME and c.drone is not None and c.from_s is not None
     }
-    return fixed_spec(plan.scene, plan.windows, returns, start)
+    return fixed_spec(plan.scene, plan.windows, returns, start, grid=grid)
 
 
 def _check_names(formula: Formula, drones: list[str], env: Environment, where: str) -> None:
