@@ -225,7 +225,8 @@ def simulate(
     began = time.perf_counter()
     step = check_scenario(plan, scenario, source)
     seed = scenario.seed if seed is None else seed
-    sim = _Simulation(plan, scenario, seed, replanning, step, progress, warn, plant)
+    grid = plan.scene.mission.solver.grid  # the plans' grid, passed down from here
+    sim = _Simulation(plan, scenario, seed, replanning, step, progress, warn, plant, grid=grid)
     sim.run()
     total, clauses = sim.final()
     P, V = sim._flown()
@@ -240,7 +241,7 @@ def simulate(
         scenario=scenario,
         seed=seed,
         replanning=replanning,
-        step_s=step,
+        step_s=sim.h,
         sample_period_s=sim.dt,
         times=times,
         positions={n: P[:, i] for i, n in enumerate(sim.names)},

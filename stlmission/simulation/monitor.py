@@ -53,7 +53,7 @@ class _Monitored(_State):
             return self._monitor_cache[2:]
         from stlmission.spec import build_spec
 
-        spec = build_spec(self.plan.scene, self.t_plan)
+        spec = build_spec(self.plan.scene, self.t_plan, grid=self.grid)
         names = [d.name for d in self.plan.drones]
         known = {o.name for o in self.plan.scene.obstacles}
         extra = _new_region_clauses(
@@ -164,7 +164,7 @@ class _Monitored(_State):
         from stlmission.stl import Always, And, Interval, robustness
 
         scene = self.plan0.scene
-        spec = build_spec(scene, self.t_start)
+        spec = build_spec(scene, self.t_start, grid=self.grid)
         ends = {n: self.lost_at.get(n, self.mission.horizon_s) for n in self.names}
         clauses: list[Clause] = []
         for c in spec.clauses:

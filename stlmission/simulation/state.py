@@ -1,5 +1,11 @@
-"""The closed loop's state: plant, flown samples, events so far, the plan flown and its
+r"""The closed loop's state: plant, flown samples, events so far, the plan flown and its
 reference on the step grid.
+
+The plans' :class:`~stlmission.dynamics.Grid` (segment time :math:`T`, sample period
+:math:`\Delta t`) is an argument, read once by :func:`~stlmission.simulation.simulate`.
+The step grid is a :class:`~stlmission.dynamics.Grid` too: ``m`` integration steps per
+sample, so ``m · per_segment`` per segment; its times come from
+:meth:`~stlmission.dynamics.Grid.between`.
 """
 
 from __future__ import annotations
@@ -12,6 +18,7 @@ import numpy as np
 
 from stlmission._types import FloatArray
 from stlmission.braking import BrakeReference
+from stlmission.dynamics import Grid
 from stlmission.events import (
     NewObstacle,
     NewPylon,
@@ -59,7 +66,12 @@ class _Reference:
 
 class _State:
     """The closed loop's state: the plant, the flown samples, the events so far and the
-    plan being flown, with its reference on the step grid."""
+    plan being flown, with its reference on the step grid.
+
+    ``grid`` is the plans' grid; ``step`` the scenario's integration step, a divisor of
+    ``grid.period_s`` (:func:`~stlmission.simulation.scenario.check_scenario`), snapped to
+    exactly ``period_s / m`` on the step grid ``steps``.
+    """
 
     def __init__(
         self,
@@ -71,6 +83,8 @@ class _State:
         progress: Progress | None,
         warn: Progress | None = None,
         plant: RotorpyOptions | None = None,
+        *,
+        grid: Grid,
     ) -> None:
         from stlmission.simulation.plant import PointMassPlant, RotorpyPlant
 
@@ -79,12 +93,14 @@ class _State:
         self.scenario = scenario
         self.replanning = replanning
         self.progress = progress
-        self.h = step
         mission = plan.scene.mission
         self.mission = mission
-        self.T = mission.solver.segment_time_s
-        self.dt = plan.sample_period_s
+        self.grid = grid
+        self.T = grid.segment_time_s
+        self.dt = grid.period_s
         self.m = round(self.dt / step)
+        self.steps = Grid(grid.segment_time_s, grid.per_segment * self.m)
+        self.h = step = self.steps.period_s
         self.t_start = min(d.waypoints.start_time_s for d in plan.drones)
         self.k_start = round(self.t_start / step)
         self.K = round(mission.horizon_s / step)
@@ -145,7 +161,7 @@ class _State:
         self.plan = plan
         self.t_plan = min(d.waypoints.start_time_s for d in plan.drones)
         k_plan = round(self.t_plan / self.h)
-        times: FloatArray = self.h * np.arange(k_plan, self.K + 1, dtype=float)
+        times = self.steps.between(k_plan * self.h, self.K * self.h)
         self.ref = {d.name: _Reference(plan, d.name, times, self.h) for d in plan.drones}
         self.ref_k0 = k_plan
         self._monitor_cache: tuple[int, int, MissionSpec, Formula, Environment] | None = None
