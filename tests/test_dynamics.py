@@ -174,6 +174,26 @@ def test_grid_of_a_period_has_its_samples_per_segment() -> None:
     np.testing.assert_allclose(np.diff(times), 0.25, rtol=0, atol=1e-12)
 
 
+def test_grid_between_spans_any_part_of_the_grid() -> None:
+    steps = Grid(1.5, 30)  # the simulation's step grid of a 1.5 s / 0.5 s plan grid
+    times = steps.between(0.05 * 7, 0.05 * 1800)  # from a step that starts no segment
+    assert times.shape == (1800 - 7 + 1,)
+    assert times[0] == 0.05 * 7 and times[-1] == pytest.approx(90.0, abs=1e-12)
+    np.testing.assert_allclose(np.diff(times), 0.05, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(steps.between(3.0, 6.0), steps.times(3.0, 2))
+
+
+def test_limits_of_a_mission_drone() -> None:
+    from stlmission.mission import Drone
+
+    drone = Drone("a", (0.0, 0.0, 1.0), (2.0, 2.0, 1.0), (1.0, 1.0, 0.5))
+    limits = Limits.of_drone(drone)
+    assert limits == Limits((2.0, 2.0, 1.0), (1.0, 1.0, 0.5))
+    np.testing.assert_array_equal(limits.velocity, [2.0, 2.0, 1.0])
+    np.testing.assert_array_equal(limits.acceleration, [1.0, 1.0, 0.5])
+    assert limits.velocity.dtype == float
+
+
 def test_waypoints_sample_on_the_grid_of_their_period() -> None:
     w = random_trajectory(np.random.default_rng(3), segments=5, T=0.8)
     grid = Grid(0.8, 4)
