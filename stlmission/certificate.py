@@ -11,9 +11,8 @@ intervals and any return (clipped to :math:`T_N - T_{hold}`) give clauses that i
 the mission's own. It refuses a plan whose formula, clause labels, regions, limits,
 threshold or grid (sample period, segment time) differ from what it rebuilt (the
 mission's :attr:`~stlmission.mission.SolverSettings.grid`, read once here and passed to
-:func:`~stlmission.spec.plan_spec`): that plan was edited, or made
-by another version of the spec builder, and a certificate of it would certify
-something else.
+:func:`~stlmission.spec.plan_spec`): that plan was edited, or made by another version of
+the spec builder, and a certificate of it would certify something else.
 
 A mismatch is an :class:`~stlmission.errors.ArtefactError`, exit 2 (bad input), not
 exit 4: exit 4 says "this mission's plan misses its spec", a statement about the

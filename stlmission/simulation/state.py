@@ -70,7 +70,7 @@ class _State:
 
     ``grid`` is the plans' grid; ``step`` the scenario's integration step, a divisor of
     ``grid.period_s`` (:func:`~stlmission.simulation.scenario.check_scenario`), snapped to
-    exactly ``period_s / m`` on the step grid ``steps``.
+    the period of the step grid ``steps``, ``segment_time_s / (m · per_segment)``.
     """
 
     def __init__(
