@@ -1,18 +1,25 @@
 """Time one replan per scenario: the first event each scenario's simulation answers.
 
-Usage: ``python scripts/replan_bench.py PLAN.json SCENARIO.yaml... [--whole]``
+Usage: ``python scripts/replan_bench.py PLAN.json SCENARIO.yaml... [--whole]
+[--repeat N] [--profile DIR]``
 
 The simulation is flown up to its first replan, whose event is then replanned alone
-(``stlmission.replanning.replan``, the scenario's settings) with the solvers already
-imported, as in a simulation. Prints wall and CPU time, the stage split, the certified
-robustness and the verdict; ``--whole`` re-plans every drone (no local replan).
+(``stlmission.replanning.replan``, the scenario's settings) ``N`` times (default 3)
+with the solvers already imported, as in a simulation. Prints per scenario the median
+CPU and wall time, the path taken (``local``: only the drones the event touches
+re-planned; ``whole``: every drone), the stage split of the median run, the certified
+robustness and the verdict. ``--whole`` re-plans every drone (no local replan);
+``--profile DIR`` writes one cProfile file per scenario (``DIR/<scenario>.prof``, one
+extra run).
 """
 
 from __future__ import annotations
 
 import resource
+import statistics
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 
@@ -25,11 +32,27 @@ def _cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
+def _option(argv: list[str], name: str) -> str | None:
+    if name not in argv:
+        return None
+    i = argv.index(name)
+    if i + 1 >= len(argv):
+        print(f"error: {name} needs a value", file=sys.stderr)
+        sys.exit(2)
+    return argv[i + 1]
+
+
 def main(argv: list[str]) -> None:
-    paths = [a for a in argv if not a.startswith("--")]
+    repeat_arg, profile_arg = _option(argv, "--repeat"), _option(argv, "--profile")
+    values = {repeat_arg, profile_arg}
+    paths = [a for a in argv if not a.startswith("--") and a not in values]
     if "--help" in argv or "-h" in argv or len(paths) < 2:
         print(__doc__.strip())
         sys.exit(0 if "--help" in argv or "-h" in argv else 2)
+    repeat = int(repeat_arg or 3)
+    if repeat < 1:
+        print("error: --repeat must be >= 1", file=sys.stderr)
+        sys.exit(2)
     import casadi  # noqa: F401 - loaded in a simulation before its first replan
     import cvxpy  # noqa: F401
 
@@ -44,7 +67,7 @@ def main(argv: list[str]) -> None:
     plan = Plan.from_dict(doc.data, "plan")
 
     def capture(_plan: Any, event: Any, settings: Any = None, *args: Any, **kw: Any) -> Any:
-        raise _Captured(event, settings)
+        raise _Captured(event, settings, tuple(kw.get("begun", ())))
 
     real = policy.assured_replan
     for path in paths[1:]:
@@ -55,17 +78,32 @@ def main(argv: list[str]) -> None:
             print(f"{scenario.name}: no replan")
             continue
         except _Captured as found:
-            event, settings = found.args
+            event, settings, begun = found.args
         finally:
             policy.assured_replan = real
-        wall, cpu = time.perf_counter(), _cpu()
-        result = replan(plan, event, settings, local=not whole)
-        wall, cpu = time.perf_counter() - wall, _cpu() - cpu
+        runs = []
+        for _ in range(repeat):
+            wall, cpu = time.perf_counter(), _cpu()
+            result = replan(plan, event, settings, local=not whole, begun=begun)
+            runs.append((_cpu() - cpu, time.perf_counter() - wall, result))
+        runs.sort(key=lambda r: r[0])
+        cpu, _, result = runs[len(runs) // 2]
+        wall = statistics.median(r[1] for r in runs)
         split = ", ".join(f"{k} {v:.2f}" for k, v in result.timings.items())
+        split += f"; resumed {', '.join(result.resumed) or 'none'} (of {len(begun)} begun)"
         print(
-            f"{scenario.name} (t = {event.time_s:g} s): wall {wall:.2f} s, cpu {cpu:.2f} s, "
-            f"robustness {result.plan.robustness:.4f}, satisfied {result.satisfied} [{split}]"
+            f"{scenario.name} (t = {event.time_s:g} s): median of {repeat}: cpu {cpu:.2f} s, "
+            f"wall {wall:.2f} s, path {result.path}, robustness {result.plan.robustness:.4f}, "
+            f"satisfied {result.satisfied} [{split}]",
+            flush=True,
         )
+        if profile_arg:
+            import cProfile
+
+            Path(profile_arg).mkdir(parents=True, exist_ok=True)
+            profiler = cProfile.Profile()
+            profiler.runcall(replan, plan, event, settings, local=not whole, begun=begun)
+            profiler.dump_stats(str(Path(profile_arg) / f"{scenario.name}.prof"))
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -140,8 +140,12 @@ def assured_replan(
     policy: RetryPolicy | None = None,
     progress: Progress | None = None,
     source: str = "<event>",
+    begun: Collection[str] = (),
 ) -> AssuredReplan:
     """Replan, retrying below ζ, and warn if the adopted plan is still below (module docs).
+
+    ``begun`` names the tasks in progress whose flown part satisfies them so far, at ζ
+    (:func:`stlmission.replanning.replan`).
 
     Raises
     ------
@@ -161,7 +165,7 @@ def assured_replan(
     def attempt(label: str, using: ReplanSettings, first: bool = False, **options: Any) -> bool:
         began = time.perf_counter()
         try:
-            result = replan(plan, event, using, progress, source, **options)
+            result = replan(plan, event, using, progress, source, begun=begun, **options)
         except StlMissionError as exc:
             if first:
                 raise

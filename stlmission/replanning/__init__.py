@@ -45,7 +45,8 @@ A delayed drone is held where it is, at rest, for ``duration_s`` from :math:`t_0
 reported velocity is ignored.
 
 **Local first.** Before steps 2-5 on the whole remaining problem, :func:`replan` tries
-to re-plan only the drones the event touches (held, a task in progress, an old
+to re-plan only the drones the event touches (held, a task in progress that cannot be
+resumed from :math:`t_0` (:func:`stlmission.replanning.warm.remainder_task`), an old
 trajectory that the new state or obstacle invalidates, the taker of a lost drone's
 tasks), with the other drones kept on their old trajectory continued from their
 measured state (:mod:`stlmission.replanning.warm`). That plan is adopted if the exact

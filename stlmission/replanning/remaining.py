@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from stlmission.allocation.graph import TaskGraph
     from stlmission.allocation.heuristic import RoutingProblem
     from stlmission.allocation.schedule import Route
+    from stlmission.dynamics import Grid
     from stlmission.plan import TaskWindow
     from stlmission.scene import Obstacle, PylonTask, Scene
 
@@ -75,16 +76,22 @@ def _pylon_task(p: NewPylon, obstacles: tuple[Obstacle, ...]) -> PylonTask:
     return PylonTask(p.name, p.centre_m, p.lo(), p.hi(), p.dwell_s, max(clearance, 1e-6), clearance)
 
 
-class RemainingRouting:
-    """Routes and weights of the remaining problem, built once; tasks can be dropped."""
+def remaining_segments(horizon_s: float, t0: float, grid: Grid) -> int:
+    """Segments of the remaining horizon ``[t0, horizon_s]`` on ``grid`` (at least one)."""
+    return max(1, math.ceil((horizon_s - t0) / grid.segment_time_s - 1e-9))
 
-    def __init__(self, scene: Scene, event: Event, t0: float) -> None:
+
+class RemainingRouting:
+    """Routes and weights of the remaining problem, built once; tasks can be dropped.
+    Tours are timed on ``grid``'s segments from ``t0``."""
+
+    def __init__(self, scene: Scene, event: Event, t0: float, grid: Grid) -> None:
         from stlmission.allocation.graph import plan_routes, task_points
         from stlmission.dynamics import VELOCITY_STEP_FACTOR
 
         self.scene = scene
         mission = scene.mission
-        self.T = mission.solver.segment_time_s
+        self.T = grid.segment_time_s
         self.fleet = mission.fleet
         D = len(self.fleet)
         lo = np.asarray([o.lo for o in scene.obstacles], dtype=float).reshape(-1, 3)
@@ -237,9 +244,10 @@ class RemainingAllocation:
 def allocate_remaining(
     scene: Scene,
     event: Event,
+    grid: Grid,
     previous: tuple[TaskWindow, ...] = (),
 ) -> RemainingAllocation:
-    """Re-allocate the remaining tasks (module docs, steps 2 and 3).
+    """Re-allocate the remaining tasks (module docs, steps 2 and 3), timed on ``grid``.
 
     ``previous`` are the old plan's windows: each drone's remaining tasks in their old
     order (and direction) seed its tour.
@@ -250,7 +258,7 @@ def allocate_remaining(
     t0 = event.time_s
     deadline = mission.horizon_s - mission.home_hold_s
     limit = deadline - t0
-    rem = RemainingRouting(scene, event, t0)
+    rem = RemainingRouting(scene, event, t0, grid)
     impossible: dict[str, str] = {}
     keep = set(rem.tasks)
     D = len(rem.fleet)

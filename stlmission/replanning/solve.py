@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -19,13 +19,14 @@ from stlmission.replanning.remaining import (
     allocate_remaining,
     blocked_tasks,
     remaining_scene,
+    remaining_segments,
     stretched_routes,
 )
 from stlmission.replanning.warm import Joined, Kept, home_time, local_replan
 
 if TYPE_CHECKING:
     from stlmission.allocation.schedule import Route
-    from stlmission.dynamics import Waypoints
+    from stlmission.dynamics import Grid, Waypoints
     from stlmission.mission import Drone, Mission
     from stlmission.plan import Plan, ReplanRoute, ReplanSection
     from stlmission.refinement import RefineProblem, RefineSettings
@@ -84,13 +85,17 @@ class ReplanResult:
 
     ``impossible`` maps each task that cannot be done any more to why; ``section`` is
     the ``replan`` section of the plan artefact (``plan.replan`` is not set: :meth:`body`
-    adds it).
+    adds it); ``path`` says which plan was adopted: ``"local"`` (only the drones the
+    event touches re-planned, the others kept) or ``"whole"`` (every drone re-planned);
+    ``resumed`` the tasks in progress it asked only for their rest.
     """
 
     plan: Plan
     impossible: Mapping[str, str]
     section: ReplanSection
     timings: dict[str, float] = field(default_factory=dict)
+    path: str = "whole"
+    resumed: tuple[str, ...] = ()
 
     @property
     def satisfied(self) -> bool:
@@ -125,11 +130,12 @@ def _guess(
     hold_s: float,
     t0: float,
     segments: int,
+    grid: Grid,
 ) -> Waypoints:
-    """The initial-guess LP of :mod:`stlmission.allocation.guess` from the current state."""
+    """The initial-guess LP of :mod:`stlmission.allocation.guess` from the current state,
+    on ``grid``."""
     from stlmission.allocation.guess import bounded_trajectory, guess_bounds
 
-    grid = scene.mission.solver.grid
     T = grid.segment_time_s
     shifted = dataclasses.replace(
         scene, mission=dataclasses.replace(scene.mission, horizon_s=segments * T)
@@ -178,13 +184,14 @@ def _remainder(
     reallocate: bool,
     stretch: float,
     drop: Mapping[str, str] | None,
+    grid: Grid,
 ) -> _Remainder:
     """Steps 1-3: the remaining scene and its re-allocation, stretched if asked and if
     the stretched tours still end before the deadline (else ``stretch`` falls to 1)."""
     blocked = {**blocked_tasks(plan.scene, event), **(drop or {})}
     scene = remaining_scene(plan.scene, event, tuple(blocked))
     mission = scene.mission
-    allocation = allocate_remaining(scene, event, () if reallocate else plan.windows)
+    allocation = allocate_remaining(scene, event, grid, () if reallocate else plan.windows)
     routes = allocation.routes
     if stretch > 1.0:
         relaxed = stretched_routes(allocation, stretch)
@@ -199,14 +206,8 @@ def _remainder(
     return _Remainder(scene, allocation, routes, stretch, impossible)
 
 
-def _segments(mission: Mission, t0: float) -> int:
-    """Segments of the remaining horizon ``[t0, horizon_s]`` (at least one)."""
-    T = mission.solver.segment_time_s
-    return max(1, math.ceil((mission.horizon_s - t0) / T - 1e-9))
-
-
 def _initial_guesses(
-    rest: _Remainder, event: Event
+    rest: _Remainder, event: Event, grid: Grid
 ) -> tuple[tuple[RemainingRoute, ...], float, dict[str, Waypoints]]:
     """Step 4: every flying drone's initial guess, stretching the schedule (times
     :data:`STRETCH`, at most :data:`MAX_STRETCHES` times) while the guess LP is
@@ -214,7 +215,7 @@ def _initial_guesses(
     from stlmission.allocation.guess import GuessInfeasible
 
     scene, mission, t0 = rest.scene, rest.scene.mission, event.time_s
-    segments = _segments(mission, t0)
+    segments = remaining_segments(mission.horizon_s, t0, grid)
     routes, stretch = rest.routes, rest.stretch
     delays = event.delays
     for attempt in range(MAX_STRETCHES + 1):
@@ -228,6 +229,7 @@ def _initial_guesses(
                     delays.get(r.drone, 0.0),
                     t0,
                     segments,
+                    grid,
                 )
                 for r in routes
             }
@@ -317,6 +319,7 @@ def _result(
     event: Event,
     outcome: _Outcome,
     timings: dict[str, float],
+    path: str,
 ) -> ReplanResult:
     """The replan's result: the plan (not satisfied if a task is impossible), its
     ``replan`` section and the wall times."""
@@ -346,7 +349,9 @@ def _result(
         allocation=ReplanAllocation("pyvrp", tuple(outcome.routes)),
     )
     new = dataclasses.replace(new, timings={**new.timings, "replan_total_s": timings["total_s"]})
-    return ReplanResult(new, dict(sorted(impossible.items())), section, timings)
+    return ReplanResult(
+        new, dict(sorted(impossible.items())), section, timings, path, outcome.resumed
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -358,6 +363,7 @@ class _Outcome:
     impossible: dict[str, str]
     routes: list[ReplanRoute]
     stretch: float
+    resumed: tuple[str, ...] = ()
 
 
 def _whole(
@@ -366,14 +372,16 @@ def _whole(
     settings: ReplanSettings,
     progress: Progress | None,
     options: dict[str, Any],
+    grid: Grid,
 ) -> tuple[_Outcome, dict[str, float]]:
-    """Steps 1-5 on the whole remaining problem: every drone re-allocated and refined."""
+    """Steps 1-5 on the whole remaining problem: every drone re-allocated and refined,
+    on ``grid``."""
     from stlmission.refinement import refine
 
     began = time.perf_counter()
-    rest = _remainder(plan, event, options["reallocate"], options["stretch"], options["drop"])
+    rest = _remainder(plan, event, options["reallocate"], options["stretch"], options["drop"], grid)
     t_alloc = time.perf_counter()
-    routes, stretch, guesses = _initial_guesses(rest, event)
+    routes, stretch, guesses = _initial_guesses(rest, event, grid)
     t_guess = time.perf_counter()
     problem = _refine_problem(rest.scene, event, routes, guesses)
     new = refine(problem, _refine_settings(rest.scene.mission, settings), progress)
@@ -392,9 +400,12 @@ def _local(
     event: Event,
     settings: ReplanSettings,
     progress: Progress | None,
+    grid: Grid,
+    begun: Collection[str] = (),
 ) -> _Outcome | None:
-    """Re-plan only the drones the event touches (:mod:`stlmission.replanning.warm`);
-    ``None`` if their tasks do not fit among them or a task is blocked."""
+    """Re-plan only the drones the event touches (:mod:`stlmission.replanning.warm`),
+    resuming the ``begun`` tasks in progress; ``None`` if their tasks do not fit among
+    them or a task is blocked."""
     from stlmission.refinement import refine
 
     if blocked_tasks(plan.scene, event):
@@ -402,11 +413,13 @@ def _local(
     scene = remaining_scene(plan.scene, event)
     t0 = event.time_s
 
-    def refine_one(sub: Scene, allocation: RemainingAllocation, joined: Joined, kept: Kept) -> Any:
+    def refine_one(
+        scene: Scene, sub: Scene, allocation: RemainingAllocation, joined: Joined, kept: Kept
+    ) -> Any:
         from stlmission.refinement import StartState
 
         rest = _Remainder(sub, allocation, allocation.routes, 1.0, {})
-        routes, _, guesses = _initial_guesses(rest, event)
+        routes, _, guesses = _initial_guesses(rest, event, grid)
         problem = _refine_problem(sub, event, routes, guesses)
         home = sub.mission.drone
         order = [d.name for d in scene.mission.fleet]
@@ -437,7 +450,7 @@ def _local(
         refined = refine(problem, _refine_settings(scene.mission, settings), progress)
         return refined, {**guesses, **joined.guesses}
 
-    local = local_replan(plan, event, scene, refine_one, progress)
+    local = local_replan(plan, event, scene, grid, refine_one, progress, begun)
     if local is None:
         return None
     from stlmission.plan import ReplanRoute
@@ -456,7 +469,7 @@ def _local(
         )
     order = [d.name for d in scene.mission.fleet]
     records.sort(key=lambda r: order.index(r.drone))
-    return _Outcome(local.plan, {}, records, 1.0)
+    return _Outcome(local.plan, {}, records, 1.0, local.resumed)
 
 
 def replan(
@@ -470,6 +483,7 @@ def replan(
     stretch: float = 1.0,
     drop: Mapping[str, str] | None = None,
     local: bool = True,
+    begun: Collection[str] = (),
 ) -> ReplanResult:
     """Continue ``plan`` from ``event`` (see :mod:`stlmission.replanning`).
 
@@ -486,6 +500,13 @@ def replan(
         First re-plan only the drones the event touches, the others fixed on the old
         plan (:mod:`stlmission.replanning.warm`), and adopt that plan if it reaches ζ; only
         when no option above is given.
+    begun
+        Tasks in progress at the event time whose flown part satisfies them so far
+        with robustness at least ζ (the caller measured it, e.g. the simulation on the
+        flown trace). A local replan
+        keeps a drone doing such a task on its old plan and asks only for the rest of
+        the task (:func:`stlmission.replanning.warm.remainder_task`); otherwise, and in
+        the whole replan, a task in progress is done again in full.
 
     Returns
     -------
@@ -505,25 +526,28 @@ def replan(
     began = time.perf_counter()
     recorded = event
     event = _within_limits(plan, event)
+    # The sample grid, followed from the mission to every use below.
+    grid = plan.scene.mission.solver.grid
     options = {"reallocate": reallocate, "stretch": stretch, "drop": drop}
     tried: _Outcome | None = None
     if local and not reallocate and stretch == 1.0 and not drop:
-        tried = _local(plan, event, settings, progress)
+        tried = _local(plan, event, settings, progress, grid, begun)
         threshold = plan.scene.mission.robustness_threshold
         if tried is not None and tried.plan.satisfied and tried.plan.robustness >= threshold:
             total = time.perf_counter() - began
-            return _result(recorded, event, tried, {"local_s": total, "total_s": total})
+            return _result(recorded, event, tried, {"local_s": total, "total_s": total}, "local")
         if progress and tried is not None:
             progress(f"replan: local plan at {tried.plan.robustness:.4g}; re-planning all")
     t_local = time.perf_counter()
-    outcome, timings = _whole(plan, event, settings, progress, options)
+    outcome, timings = _whole(plan, event, settings, progress, options, grid)
+    path = "whole"
     if tried is not None and tried.plan.robustness > outcome.plan.robustness:
-        outcome = tried
+        outcome, path = tried, "local"
     done = time.perf_counter()
     timings = {"local_s": t_local - began, **timings, "total_s": done - began}
     if tried is None and not local:
         del timings["local_s"]
-    return _result(recorded, event, outcome, timings)
+    return _result(recorded, event, outcome, timings, path)
 
 
 def solver_versions() -> dict[str, str]:

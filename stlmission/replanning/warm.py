@@ -8,12 +8,20 @@ tries to change only what the event touches:
    velocities re-derived from the dynamics (a deviation of the start velocity decays
    by a factor 7/8 per segment), so it is a valid trajectory of the motion primitives.
 2. A drone is **touched** if it is held (a delay), if one of its remaining windows is
-   in progress at :math:`t_0` (the remaining formula asks for the whole task again), or
-   if its continued trajectory leaves its speed or acceleration limits or meets one of
-   its own clauses (workspace, obstacles including the new ones, home) with less than
-   the threshold :math:`\zeta`. The tasks of no flying drone (a lost drone's, new
-   ones) are **orphans**: they go to the touched drones, or else to one more drone,
-   tried in the order in which the drones finish their old tasks.
+   in progress at :math:`t_0` and not *resumable* (below), or if its continued
+   trajectory leaves its speed or acceleration limits or meets one of its own clauses
+   (workspace, obstacles including the new ones, home) with less than the threshold
+   :math:`\zeta`. The tasks of no flying drone (a lost drone's, new ones) are
+   **orphans**: they go to the touched drones, or else to one more drone (one not
+   resuming a task), tried in the order in which the drones finish their old tasks.
+
+   A task in progress is **resumed** when the caller measured that its flown part
+   satisfies it so far with robustness at least ζ (``begun``): an untouched drone's
+   window is cut to :math:`[t_0, t^{end}]` and the remaining scene asks only for the
+   rest of the task (:func:`remainder_task`: the dwell left in the pylon box; the rest
+   of the sweep from the measured span coordinate, ending where and when the window
+   does), so the flown part and the rest together satisfy the task's clause. A touched
+   drone, or one not measured, does the whole task again.
 3. The touched drones' tasks and the orphans are re-allocated among the touched drones
    only (:func:`stlmission.replanning.remaining.allocate_remaining`) and refined from a
    fresh initial guess (one NLP with only these drones); every other drone is **kept**
@@ -33,18 +41,19 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Collection, Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
 from stlmission.dynamics import Waypoints, velocities_from_positions
 
 if TYPE_CHECKING:
+    from stlmission.dynamics import Grid
     from stlmission.events import DroneState, Event
     from stlmission.mission import Drone
     from stlmission.plan import Plan, TaskWindow
     from stlmission.replanning.remaining import RemainingAllocation
-    from stlmission.scene import Scene
+    from stlmission.scene import BladeScanTask, PylonTask, Scene
 
 #: Tolerance of "the same time" between windows and the event time (s).
 TIME_TOLERANCE_S = 1e-6
@@ -90,7 +99,7 @@ def restricted_scene(scene: Scene, drones: Collection[str], tasks: Collection[st
 
 
 def _own_clause_minimum(
-    scene: Scene, t0: float, trajectories: Mapping[str, Waypoints]
+    scene: Scene, t0: float, trajectories: Mapping[str, Waypoints], grid: Grid
 ) -> dict[str, float]:
     """Per drone, the least robustness of its own clauses (not separation, not tasks)."""
     from stlmission.spec import build_spec, evaluate_clauses, trace_of
@@ -99,7 +108,7 @@ def _own_clause_minimum(
         return {}
     spec = build_spec(restricted_scene(scene, trajectories, ()), t0)
     own = tuple(c for c in spec.clauses if c.drone in trajectories and c.kind != "separation")
-    trace = trace_of(dict(trajectories), scene.mission.solver.sample_period_s)
+    trace = trace_of(dict(trajectories), grid.period_s)
     worst = dict.fromkeys(trajectories, np.inf)
     for value in evaluate_clauses(dataclasses.replace(spec, clauses=own), trace):
         name = value.clause.drone
@@ -117,23 +126,127 @@ class Touched:
     touched: tuple[str, ...]
     orphans: tuple[str, ...]
     why: Mapping[str, str]
+    #: Task → its old window, in progress at t0, that its untouched drone resumes.
+    resumed: Mapping[str, TaskWindow] = dataclasses.field(default_factory=dict)
 
 
-def touched_by(plan: Plan, event: Event, scene: Scene, segments: int) -> Touched:
-    """The continued trajectories, old windows, touched drones and orphan tasks."""
+def resumable(scene: Scene, window: TaskWindow, t0: float, begun: Collection[str]) -> bool:
+    """Whether ``window``, in progress at ``t0``, can be resumed from there: its flown part
+    satisfies its task so far (``begun``, as the caller measured it), it ends after
+    ``t0``, and its task is a pylon visit or a scan with a path (whose span window the
+    plan artefact carries)."""
+    from stlmission.scene import BladeScanTask
+
+    if window.task not in begun or window.end_s <= t0 + TIME_TOLERANCE_S:
+        return False
+    task = _tasks(scene).get(window.task)
+    if isinstance(task, BladeScanTask):
+        return bool(task.path_m) and task.span_start_m is not None
+    return task is not None
+
+
+_Task = TypeVar("_Task", "PylonTask", "BladeScanTask")
+
+
+def _tasks(scene: Scene) -> dict[str, PylonTask | BladeScanTask]:
+    """The scene's tasks by name."""
+    out: dict[str, PylonTask | BladeScanTask] = {p.name: p for p in scene.pylons}
+    return out | {s.name: s for s in scene.scans}
+
+
+def remainder_task(
+    task: PylonTask | BladeScanTask, window: TaskWindow, state: DroneState, t0: float
+) -> PylonTask | BladeScanTask:
+    r"""The rest from ``t0`` of ``task``, in progress in ``window`` (started before
+    ``t0``) and satisfied on its flown part so far, as a task of the same name.
+
+    A pylon visit keeps its box for the dwell left, :math:`t^{end} - t_0`. A scan keeps
+    its path, tube, speed limit and end condition (the span end reached at the window's
+    end) for the dwell left, and starts where the drone is: its span window begins at
+    the measured span coordinate :math:`\sigma(p_0)` plus the tolerance (a forward
+    sweep; minus it, reversed), clipped to the window, so the start condition holds at
+    :math:`t_0` with that margin. Done by the same drone in ``[t0, t^{end}]``, the rest
+    and the flown part together satisfy the task's clause on its window: the □ parts
+    join, the start condition held at the window's start, the end condition is the
+    rest's.
+    """
+    from stlmission.scene import BladeScanTask
+
+    left = window.end_s - t0
+    if not isinstance(task, BladeScanTask):
+        return dataclasses.replace(task, dwell_s=left)
+    path = task.path()
+    s0, s1 = task.span_window()
+    at = float(np.dot(np.asarray(state.position_m) - np.asarray(path.origin), path.direction))
+    if window.reversed:
+        return dataclasses.replace(
+            task, dwell_s=left, span_end_m=min(s1, max(s0, at - task.tolerance_m))
+        )
+    return dataclasses.replace(
+        task, dwell_s=left, span_start_m=max(s0, min(s1, at + task.tolerance_m))
+    )
+
+
+def resumed_scene(scene: Scene, found: Touched, event: Event) -> Scene:
+    """``scene`` with every task an untouched drone resumes (:attr:`Touched.resumed`)
+    replaced by its :func:`remainder_task`."""
     t0 = event.time_s
+    tasks = _tasks(scene)
+    rest = {
+        task: remainder_task(tasks[task], w, event.states[w.drone], t0)
+        for task, w in found.resumed.items()
+    }
+    if not rest:
+        return scene
+    pylons = tuple(_same_kind(rest.get(p.name, p), p) for p in scene.pylons)
+    scans = tuple(_same_kind(rest.get(s.name, s), s) for s in scene.scans)
+    return dataclasses.replace(scene, pylons=pylons, scans=scans)
+
+
+def _same_kind(new: Any, old: _Task) -> _Task:
+    """``new``, a task of the same class as ``old``."""
+    assert type(new) is type(old)
+    out: _Task = new
+    return out
+
+
+def touched_by(
+    plan: Plan, event: Event, scene: Scene, grid: Grid, begun: Collection[str] = ()
+) -> Touched:
+    """The continued trajectories (on ``grid``), old windows, touched drones and orphan
+    tasks.
+
+    A window in progress at :math:`t_0` that is :func:`resumable` (``begun``: the tasks
+    whose flown part satisfies them so far) does not touch its drone: its window is
+    cut to ``[t0, end]`` and the task is resumed (:func:`resumed_scene`). If the drone
+    is touched anyway, it does the whole task again.
+    """
+    from stlmission.replanning.remaining import remaining_segments
+
+    t0 = event.time_s
+    segments = remaining_segments(scene.mission.horizon_s, t0, grid)
     tasks = set(scene.task_names)
     flying = [d.name for d in scene.mission.fleet]
     why: dict[str, str] = {name: "held" for name in flying if name in event.delays}
     windows: dict[str, tuple[TaskWindow, ...]] = {}
+    full: dict[str, tuple[TaskWindow, ...]] = {}
+    resumed: dict[str, TaskWindow] = {}
     for name in flying:
         mine = sorted(
             (w for w in plan.windows if w.drone == name and w.task in tasks),
             key=lambda w: w.start_s,
         )
-        windows[name] = tuple(mine)
-        if any(w.start_s < t0 - TIME_TOLERANCE_S for w in mine):
-            why.setdefault(name, "a task in progress")
+        windows[name] = full[name] = tuple(mine)
+        early = [w for w in mine if w.start_s < t0 - TIME_TOLERANCE_S]
+        if not early or name in why:
+            continue
+        if all(resumable(scene, w, t0, begun) for w in early):
+            resumed.update({w.task: w for w in early})
+            windows[name] = tuple(
+                dataclasses.replace(w, start_s=t0) if w in early else w for w in mine
+            )
+        else:
+            why[name] = "a task in progress"
     trajectories = {
         name: continued(plan.drone(name).waypoints, event.states[name], t0, segments)
         for name in flying
@@ -144,13 +257,16 @@ def touched_by(plan: Plan, event: Event, scene: Scene, segments: int) -> Touched
             why[name] = "its old trajectory leaves its limits from this state"
     zeta = scene.mission.robustness_threshold
     candidates = {n: w for n, w in trajectories.items() if n not in why}
-    for name, value in _own_clause_minimum(scene, t0, candidates).items():
+    for name, value in _own_clause_minimum(scene, t0, candidates, grid).items():
         if value < zeta:
             why[name] = f"its old trajectory meets its own clauses at {value:.3g} < {zeta:g}"
     planned = {w.task for ws in windows.values() for w in ws}
     orphans = tuple(sorted(tasks - planned))
     touched = tuple(n for n in flying if n in why)
-    return Touched(trajectories, windows, touched, orphans, why)
+    for name in touched:  # a re-planned drone does its tasks in progress again in full
+        windows[name] = full[name]
+    resumed = {task: w for task, w in resumed.items() if w.drone not in why}
+    return Touched(trajectories, windows, touched, orphans, why, resumed)
 
 
 def _takers(found: Touched) -> list[tuple[str, ...]]:
@@ -161,7 +277,10 @@ def _takers(found: Touched) -> list[tuple[str, ...]]:
     if not found.orphans:
         return [found.touched] if found.touched else [()]
     ends = {n: max((w.end_s for w in found.windows[n]), default=0.0) for n in untouched}
-    order = sorted(untouched, key=lambda n: (ends[n], n))[:MAX_TAKERS]
+    # A drone resuming a task in progress cannot be re-allocated: its rest is pinned.
+    resuming = {w.drone for w in found.resumed.values()}
+    free = [n for n in untouched if n not in resuming]
+    order = sorted(free, key=lambda n: (ends[n], n))[:MAX_TAKERS]
     sets = [found.touched] if found.touched else []
     sets += [tuple(n for n in found.windows if n in found.touched or n == extra) for extra in order]
     return [s for s in sets if len(s) < len(found.windows)]
@@ -178,10 +297,16 @@ class LocalReplan:
     windows: Mapping[str, tuple[TaskWindow, ...]]
     fixed: tuple[str, ...]
     why: Mapping[str, str]
+    #: The tasks in progress asked only for their rest (:func:`remainder_task`).
+    resumed: tuple[str, ...] = ()
 
 
 def separation_conflicts(
-    scene: Scene, t0: float, trajectories: Mapping[str, Waypoints], fixed: Collection[str]
+    scene: Scene,
+    t0: float,
+    trajectories: Mapping[str, Waypoints],
+    fixed: Collection[str],
+    grid: Grid,
 ) -> set[str]:
     """The ``fixed`` drones that come closer than separation + ζ to a drone that is not."""
     from stlmission.spec import build_spec, evaluate_clauses, trace_of
@@ -200,7 +325,7 @@ def separation_conflicts(
             pairs.append((c, names & set(fixed)))
     if not pairs:
         return set()
-    trace = trace_of(dict(trajectories), scene.mission.solver.sample_period_s)
+    trace = trace_of(dict(trajectories), grid.period_s)
     spec = dataclasses.replace(spec, clauses=tuple(c for c, _ in pairs))
     zeta = scene.mission.robustness_threshold
     out: set[str] = set()
@@ -235,16 +360,19 @@ def local_replan(
     plan: Plan,
     event: Event,
     scene: Scene,
+    grid: Grid,
     refine_one: Any,
     progress: Any = None,
+    begun: Collection[str] = (),
 ) -> LocalReplan | None:
     """Re-plan only the drones the event touches (module docs); ``None`` if their
     tasks cannot be re-allocated among them (then the caller solves the whole).
 
-    ``refine_one(sub_scene, allocation, joined, kept)`` refines the re-allocated drones
-    of ``sub_scene`` together with the :class:`Joined` ones, the :class:`Kept` ones
-    fixed, and returns ``(plan, initial guesses)``: the plan of every drone of
-    ``scene``, certified on its whole remaining formula, or raises
+    ``refine_one(scene, sub_scene, allocation, joined, kept)`` refines the re-allocated
+    drones of ``sub_scene`` together with the :class:`Joined` ones, the :class:`Kept`
+    ones fixed, and returns ``(plan, initial guesses)``: the plan of every drone of
+    ``scene`` (``scene`` with the resumed tasks, :func:`resumed_scene`), certified on
+    its whole remaining formula, or raises
     :class:`~stlmission.errors.InfeasibleError`. The NLP keeps the re-planned drones
     away from the kept ones; a kept drone still closer than separation + ζ to a
     re-planned one (one it cannot avoid: e.g. it passes a held drone during the hold,
@@ -256,9 +384,8 @@ def local_replan(
 
     mission = scene.mission
     t0 = event.time_s
-    T = mission.solver.segment_time_s
-    segments = max(1, int(np.ceil((mission.horizon_s - t0) / T - 1e-9)))
-    found = touched_by(plan, event, scene, segments)
+    found = touched_by(plan, event, scene, grid, begun)
+    scene = resumed_scene(scene, found, event)
     zeta = mission.robustness_threshold
 
     def attempt(moving: tuple[str, ...], allocation: Any, joined: set[str]) -> Any:
@@ -271,7 +398,7 @@ def local_replan(
             {n: home_time(found.continued[n], mission.drone(n).home_m) for n in fixed},
         )
         if not moving:
-            combined = kept_plan(scene, t0, kept)
+            combined = kept_plan(scene, t0, kept, grid)
         else:
             part = Joined(
                 {n: found.windows[n] for n in joined}, {n: found.continued[n] for n in joined}
@@ -281,7 +408,7 @@ def local_replan(
             }
             sub = restricted_scene(scene, (*moving, *joined), tasks)
             try:
-                combined, _ = refine_one(sub, allocation, part, kept)
+                combined, _ = refine_one(scene, sub, allocation, part, kept)
             except InfeasibleError:
                 return None
         windows = {n: tuple(w for w in combined.windows if w.drone == n) for n in found.windows}
@@ -293,7 +420,7 @@ def local_replan(
         if moving:
             tasks = set(found.orphans) | {w.task for n in moving for w in found.windows[n]}
             sub = restricted_scene(scene, moving, tasks)
-            allocation = allocate_remaining(sub, event, plan.windows)
+            allocation = allocate_remaining(sub, event, grid, plan.windows)
             if allocation.impossible:
                 continue
         joined: set[str] = set()
@@ -301,18 +428,20 @@ def local_replan(
         if tried is None:
             continue
         if tried[0].robustness < zeta and moving:
-            joined = separation_conflicts(scene, t0, tried[3], tried[2])
+            joined = separation_conflicts(scene, t0, tried[3], tried[2], grid)
             if joined:
                 tried = attempt(moving, allocation, joined) or tried
         combined, windows, fixed, _ = tried
         if progress:
             again = ", ".join((*moving, *sorted(joined))) or "no drone"
             progress(f"replan: re-planning {again}; kept {', '.join(fixed) or 'none'}")
-        return LocalReplan(combined, allocation, windows, fixed, found.why)
+        return LocalReplan(
+            combined, allocation, windows, fixed, found.why, tuple(sorted(found.resumed))
+        )
     return None
 
 
-def kept_plan(scene: Scene, t0: float, kept: Kept) -> Plan:
+def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
     """The plan of every drone kept on its continued trajectory, certified by the exact
     robustness of the remaining formula of ``scene`` from ``t0`` with the old windows
     and returns fixed into it (:func:`stlmission.spec.fixed_spec`)."""
@@ -322,7 +451,7 @@ def kept_plan(scene: Scene, t0: float, kept: Kept) -> Plan:
     from stlmission.stl import robustness
 
     mission = scene.mission
-    dt = mission.solver.sample_period_s
+    dt = grid.period_s
     windows = tuple(w for d in mission.fleet for w in kept.windows[d.name])
     spec = fixed_spec(scene, windows, kept.returns, t0)
     trace = trace_of(dict(kept.trajectories), dt)

@@ -25,7 +25,7 @@ from stlmission.simulation.scenario import (
 )
 
 if TYPE_CHECKING:
-    pass
+    from stlmission.stl import Formula
 
 
 class _Replanning(_Monitored):
@@ -122,6 +122,54 @@ class _Replanning(_Monitored):
             )
         return out
 
+    def _begun(self, k: int, t_r: float, names: list[str]) -> tuple[str, ...]:
+        """The current plan's tasks in progress at ``t_r`` (by a drone of ``names``) whose
+        part from their window's start to ``t_r`` satisfies them with robustness at
+        least ζ: flown up to now, predicted from now to ``t_r`` (as the replan's start
+        state is). A pylon visit: in its box all along; a scan: at its start condition
+        when the window began, in its tube and under its speed all along. The replan
+        asks such a task only for its rest, certified at ζ too, so the whole task keeps
+        ζ; a task flown with less is done again in full."""
+        from stlmission.scene import BladeScanTask
+        from stlmission.spec import build_environment, scan_body, scan_ends
+        from stlmission.stl import Always, And, InBox, Interval, robustness
+
+        scene = self.plan.scene
+        tasks: dict[str, Any] = {p.name: p for p in scene.pylons}
+        tasks |= {s.name: s for s in scene.scans}
+        P, V = self._flown(far=False)
+        env = None
+        out = []
+        for w in self.plan.windows:
+            if w.drone not in names or w.task not in tasks or w.start_s < self.t_start - 1e-9:
+                continue
+            if not w.start_s < t_r - 1e-6 < w.end_s - 1e-6:
+                continue
+            i, i0 = self.index[w.drone], round((w.start_s - self.t_start) / self.dt)
+            n = round((t_r - w.start_s) / self.dt) + 1
+            p, v = P[i0 : i0 + n, i], V[i0 : i0 + n, i]
+            if p.shape[0] < n:
+                times = w.start_s + self.dt * np.arange(p.shape[0], n, dtype=float)
+                p_next, v_next = self._predict(w.drone, k, times)
+                p, v = np.concatenate([p, p_next]), np.concatenate([v, v_next])
+            task, span = tasks[w.task], Interval(0.0, t_r - w.start_s)
+            prefix: Formula
+            if isinstance(task, BladeScanTask):
+                first, _ = scan_ends(task, w.drone, w.reversed)
+                prefix = And((Always(span, scan_body(task, w.drone, self.T)), first))
+            else:
+                prefix = Always(span, InBox(w.drone, task.name))
+            env = env or build_environment(scene)
+            trace = self._trace_of(w.drone, p, v, w.start_s)
+            if float(robustness(prefix, trace, env)) >= self.mission.robustness_threshold:
+                out.append(w.task)
+        return tuple(sorted(out))
+
+    def _trace_of(self, name: str, p: FloatArray, v: FloatArray, t0: float) -> Any:
+        from stlmission.stl import Trace
+
+        return Trace(self.dt, {name: p}, {name: v}, t0)
+
     def _replan(self, k: int, t_r: float, reasons: tuple[str, ...], rho: float | None) -> None:
         from stlmission.errors import StlMissionError
         from stlmission.replan_policy import assured_replan
@@ -156,6 +204,7 @@ class _Replanning(_Monitored):
             if p.name not in self.plan.scene.task_names and p.name not in done
         ]
         plan_done = tuple(d for d in done if d in self.plan.scene.task_names)
+        begun = self._begun(k, t_r, list(states))
         event = Event(t_r, states, plan_done, tuple(happened))
         record: dict[str, Any] = {
             "trigger_time_s": t,
@@ -175,6 +224,7 @@ class _Replanning(_Monitored):
                 self.scenario.replan,
                 progress=self.progress,
                 source=f"replan at t = {t:g} s",
+                begun=begun,
             )
         except StlMissionError as exc:
             wall = time.perf_counter() - began

@@ -179,12 +179,14 @@ def test_issue_two_obstacles_two_seconds_apart_are_both_answered_at_once(
     scenario = load_scenario(CORPUS / "two_obstacles.yaml")
     assert scenario.triggers.min_interval_s == 4.0
     result = simulate(plan, scenario)
-    # Each obstacle triggers its own replan at once, although 2 s < min_interval_s.
-    assert [(t.time_s, t.reason, t.acted) for t in result.triggers] == [
-        (6.0, "obstacle", True),
-        (8.0, "obstacle", True),
-    ]
-    assert [(r.trigger_time_s, r.start_time_s) for r in result.replans] == [(6.0, 7.0), (8.0, 9.0)]
+    # Each obstacle triggers its own replan at once, although 2 s < min_interval_s (the
+    # monitor may ask for later ones on its own, when the predicted robustness dips
+    # below ζ: the second replan resumes a pylon visit in progress and keeps its drone).
+    obstacle = [(t.time_s, t.reason, t.acted) for t in result.triggers if t.reason == "obstacle"]
+    assert obstacle == [(6.0, "obstacle", True), (8.0, "obstacle", True)]
+    assert all(t.reason == "robustness" for t in result.triggers[2:])
+    answered = [(r.trigger_time_s, r.start_time_s) for r in result.replans]
+    assert answered[:2] == [(6.0, 7.0), (8.0, 9.0)]
     _check_corpus_run(result, plan.threshold)
     # Acceptance: the flown trace keeps ζ, and no obstacle margin is touched.
     assert result.final_robustness >= plan.threshold, result.summary()
