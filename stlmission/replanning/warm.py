@@ -128,6 +128,16 @@ class Touched:
     why: Mapping[str, str]
     #: Task → its old window, in progress at t0, that its untouched drone resumes.
     resumed: Mapping[str, TaskWindow] = dataclasses.field(default_factory=dict)
+    #: Every drone's old windows, those in progress uncut.
+    full: Mapping[str, tuple[TaskWindow, ...]] = dataclasses.field(default_factory=dict)
+
+    def moving(self, drones: Collection[str]) -> Touched:
+        """As seen when ``drones`` are re-planned: they do their tasks in progress again
+        in full (a re-allocated drone's rest of a task could not stay pinned to its
+        window)."""
+        windows = {n: self.full[n] if n in drones else ws for n, ws in self.windows.items()}
+        resumed = {t: w for t, w in self.resumed.items() if w.drone not in drones}
+        return dataclasses.replace(self, windows=windows, resumed=resumed)
 
 
 def resumable(scene: Scene, window: TaskWindow, t0: float, begun: Collection[str]) -> bool:
@@ -266,7 +276,7 @@ def touched_by(
     for name in touched:  # a re-planned drone does its tasks in progress again in full
         windows[name] = full[name]
     resumed = {task: w for task, w in resumed.items() if w.drone not in why}
-    return Touched(trajectories, windows, touched, orphans, why, resumed)
+    return Touched(trajectories, windows, touched, orphans, why, resumed, full)
 
 
 def _takers(found: Touched) -> list[tuple[str, ...]]:
@@ -277,10 +287,7 @@ def _takers(found: Touched) -> list[tuple[str, ...]]:
     if not found.orphans:
         return [found.touched] if found.touched else [()]
     ends = {n: max((w.end_s for w in found.windows[n]), default=0.0) for n in untouched}
-    # A drone resuming a task in progress cannot be re-allocated: its rest is pinned.
-    resuming = {w.drone for w in found.resumed.values()}
-    free = [n for n in untouched if n not in resuming]
-    order = sorted(free, key=lambda n: (ends[n], n))[:MAX_TAKERS]
+    order = sorted(untouched, key=lambda n: (ends[n], n))[:MAX_TAKERS]
     sets = [found.touched] if found.touched else []
     sets += [tuple(n for n in found.windows if n in found.touched or n == extra) for extra in order]
     return [s for s in sets if len(s) < len(found.windows)]
@@ -384,8 +391,8 @@ def local_replan(
 
     mission = scene.mission
     t0 = event.time_s
-    found = touched_by(plan, event, scene, grid, begun)
-    scene = resumed_scene(scene, found, event)
+    every = touched_by(plan, event, scene, grid, begun)
+    base = scene
     zeta = mission.robustness_threshold
 
     def attempt(moving: tuple[str, ...], allocation: Any, joined: set[str]) -> Any:
@@ -415,7 +422,9 @@ def local_replan(
         trajectories = {d.name: d.waypoints for d in combined.drones}
         return combined, windows, fixed, trajectories
 
-    for moving in _takers(found):
+    for moving in _takers(every):
+        found = every.moving(moving)
+        scene = resumed_scene(base, found, event)
         allocation = None
         if moving:
             tasks = set(found.orphans) | {w.task for n in moving for w in found.windows[n]}

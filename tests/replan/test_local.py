@@ -101,7 +101,8 @@ def test_an_event_that_touches_nothing_keeps_the_plan(mock_plan: Any) -> None:
 def test_delay_touches_only_the_held_drone(mock_plan: Any) -> None:
     _, plan, _ = mock_plan
     event, held, other = _idle_drone_event(plan)
-    grid = plan.scene.mission.solver.grid
+    mission = plan.scene.mission
+    grid = mission.solver.grid
     found = touched_by(plan, event, remaining_scene(plan.scene, event), grid)
     assert found.touched == (held,) and found.why[held] == "held" and not found.orphans
     result = replan(plan, event)
