@@ -80,6 +80,7 @@ def test_rest_of_a_sweep_asks_only_for_the_rest(mock_plan: Any) -> None:
     scan = _task(plan.scene, w.task)
     assert isinstance(scan, BladeScanTask)
     cut = remainder_task(scan, w, _state(plan, w.drone, t0), t0)
+    assert isinstance(cut, BladeScanTask)
     assert cut.dwell_s == pytest.approx(w.end_s - t0)
     assert cut.path_m == scan.path_m and cut.span_window() != scan.span_window()
 
