@@ -81,12 +81,93 @@ def remaining_segments(horizon_s: float, t0: float, grid: Grid) -> int:
     return max(1, math.ceil((horizon_s - t0) / grid.segment_time_s - 1e-9))
 
 
+def _boxes(scene: Scene) -> tuple[FloatArray, FloatArray]:
+    lo = np.asarray([o.lo for o in scene.obstacles], dtype=float).reshape(-1, 3)
+    hi = np.asarray([o.hi for o in scene.obstacles], dtype=float).reshape(-1, 3)
+    return lo, hi
+
+
+def routing_points(scene: Scene, event: Event) -> tuple[FloatArray, list[str]]:
+    """The points of the remaining routing problem of ``scene``: each flying drone's
+    current position (moved out of any obstacle box), the task end points, the homes."""
+    from stlmission.allocation.graph import task_points
+
+    fleet = scene.mission.fleet
+    lo, hi = _boxes(scene)
+    points: list[Any] = [
+        _outside(np.asarray(event.states[d.name].position_m, dtype=float), lo, hi, scene.mission)
+        for d in fleet
+    ]
+    found = task_points(scene, len(points))
+    names = [f"current position of {d.name}" for d in fleet] + list(found.names)
+    points += list(found.points) + [d.home_m for d in fleet]
+    names += [f"home of {d.name}" for d in fleet]
+    return np.asarray(points, dtype=float), names
+
+
+def _plan_routes(scene: Scene, points: FloatArray, names: list[str]) -> Any:
+    from stlmission.allocation.graph import plan_routes
+
+    mission = scene.mission
+    lo, hi = _boxes(scene)
+    return plan_routes(
+        points,
+        lo,
+        hi,
+        np.asarray(mission.workspace.lo),
+        np.asarray(mission.workspace.hi),
+        mission.safety.obstacle_margin_m,
+        names,
+    )
+
+
+class RouteCache:
+    """Collision-free routes among the points of the whole remaining problem of one
+    replan (:func:`routing_points` of its scene), planned once, on first use, and read
+    by every re-allocation of that replan: the local attempts' sub-problems and the
+    whole one (their points are among these; their obstacles are the same).
+
+    A route read from here may pass by points that a sub-problem does not have (they
+    are nodes of the visibility graph): it is collision-free all the same. A request
+    with other obstacles or a point not planned here is planned on its own.
+    """
+
+    def __init__(self, scene: Scene, event: Event) -> None:
+        self.scene = scene
+        self.points, self.names = routing_points(scene, event)
+        self._index = {tuple(p): i for i, p in reversed(list(enumerate(self.points.tolist())))}
+        self._routes: Any = None
+        self._failed = False
+
+    def routes(self, scene: Scene, points: FloatArray, names: list[str]) -> Any:
+        """``plan_routes`` of ``points`` among ``scene``'s obstacles (see the class docs)."""
+        mine, theirs = self.scene.mission, scene.mission
+        same = (
+            scene.obstacles == self.scene.obstacles
+            and theirs.workspace == mine.workspace
+            and theirs.safety.obstacle_margin_m == mine.safety.obstacle_margin_m
+        )
+        at = [self._index.get(tuple(p)) for p in points.tolist()]
+        if not same or self._failed or any(i is None for i in at):
+            return _plan_routes(scene, points, names)
+        if self._routes is None:
+            try:
+                self._routes = _plan_routes(self.scene, self.points, self.names)
+            except InfeasibleError:  # e.g. a task point inside a new box: plan each alone
+                self._failed = True
+                return _plan_routes(scene, points, names)
+        return tuple(tuple(self._routes[a][b] for b in at) for a in at)
+
+
 class RemainingRouting:
     """Routes and weights of the remaining problem, built once; tasks can be dropped.
-    Tours are timed on ``grid``'s segments from ``t0``."""
+    Tours are timed on ``grid``'s segments from ``t0``; routes come from ``cache`` when
+    given (:class:`RouteCache`)."""
 
-    def __init__(self, scene: Scene, event: Event, t0: float, grid: Grid) -> None:
-        from stlmission.allocation.graph import plan_routes, task_points
+    def __init__(
+        self, scene: Scene, event: Event, t0: float, grid: Grid, cache: RouteCache | None = None
+    ) -> None:
+        from stlmission.allocation.graph import task_points
         from stlmission.dynamics import VELOCITY_STEP_FACTOR
 
         self.scene = scene
@@ -94,13 +175,10 @@ class RemainingRouting:
         self.T = grid.segment_time_s
         self.fleet = mission.fleet
         D = len(self.fleet)
-        lo = np.asarray([o.lo for o in scene.obstacles], dtype=float).reshape(-1, 3)
-        hi = np.asarray([o.hi for o in scene.obstacles], dtype=float).reshape(-1, 3)
         delays = event.delays
-        starts, self.available = [], []
+        self.available = []
         for d in self.fleet:
             state = event.states[d.name]
-            starts.append(_outside(np.asarray(state.position_m, dtype=float), lo, hi, mission))
             amax = np.asarray(d.max_acceleration_mps2)
             held = delays.get(d.name, 0.0)
             # A held drone is at rest; a moving one first has to brake.
@@ -110,21 +188,13 @@ class RemainingRouting:
                 else float(np.max(np.abs(state.velocity_mps) / (VELOCITY_STEP_FACTOR * amax)))
             )
             self.available.append(held + brake)
-        found = task_points(scene, len(starts))
-        points: list[Any] = list(starts) + list(found.points)
-        names = [f"current position of {d.name}" for d in self.fleet] + list(found.names)
-        self.home_points = list(range(len(points), len(points) + D))
-        points.extend(d.home_m for d in self.fleet)
-        names.extend(f"home of {d.name}" for d in self.fleet)
-        self.points = np.asarray(points, dtype=float)
-        self.routes = plan_routes(
-            self.points,
-            lo,
-            hi,
-            np.asarray(mission.workspace.lo),
-            np.asarray(mission.workspace.hi),
-            mission.safety.obstacle_margin_m,
-            names,
+        found = task_points(scene, D)
+        self.points, names = routing_points(scene, event)
+        self.home_points = list(range(len(self.points) - D, len(self.points)))
+        self.routes = (
+            cache.routes(scene, self.points, names)
+            if cache is not None
+            else _plan_routes(scene, self.points, names)
         )
         self.nodes = found.nodes
         self.tasks = found.tasks
@@ -246,11 +316,15 @@ def allocate_remaining(
     event: Event,
     grid: Grid,
     previous: tuple[TaskWindow, ...] = (),
+    cache: RouteCache | None = None,
+    complete: bool = False,
 ) -> RemainingAllocation:
     """Re-allocate the remaining tasks (module docs, steps 2 and 3), timed on ``grid``.
 
     ``previous`` are the old plan's windows: each drone's remaining tasks in their old
-    order (and direction) seed its tour.
+    order (and direction) seed its tour; ``cache`` holds the replan's routes. With
+    ``complete`` (a local attempt, which is of use only if every task fits) the
+    allocation stops at the first task it would drop, naming it in ``impossible``.
     """
     from stlmission.allocation.heuristic import solve_routing
 
@@ -258,7 +332,7 @@ def allocate_remaining(
     t0 = event.time_s
     deadline = mission.horizon_s - mission.home_hold_s
     limit = deadline - t0
-    rem = RemainingRouting(scene, event, t0, grid)
+    rem = RemainingRouting(scene, event, t0, grid, cache)
     impossible: dict[str, str] = {}
     keep = set(rem.tasks)
     D = len(rem.fleet)
@@ -277,7 +351,11 @@ def allocate_remaining(
                 f"no drone can do it and be home by {deadline:g} s (needs {alone:.1f} s "
                 f"from t = {t0:g} s, {limit:.1f} s left)"
             )
-    while True:
+            if complete:
+                break
+    tours: tuple[tuple[int, ...], ...] = ()
+    routes: list[Route] = []
+    while not (complete and impossible):
         graph = rem.graph(keep)
         problem = rem.problem(graph, limit)
         nodes_of: dict[str, tuple[int, ...]] = {}
@@ -312,7 +390,11 @@ def allocate_remaining(
             f"the drones still flying cannot fit it in the time left ({rem.fleet[d].name} "
             f"would be home at {t0 + routes[d].return_s:.1f} s, after {deadline:g} s)"
         )
-    out = tuple(RemainingRoute(rem.fleet[d].name, routes[d], rem.available[d]) for d in range(D))
+        if complete:
+            break
+    out = tuple(
+        RemainingRoute(rem.fleet[d].name, r, rem.available[d]) for d, r in enumerate(routes)
+    )
     return RemainingAllocation(out, impossible, tuple(tours), graph, rem)
 
 

@@ -16,6 +16,7 @@ from stlmission.events import DroneState, Event, check_event, vec3
 from stlmission.replanning.remaining import (
     RemainingAllocation,
     RemainingRoute,
+    RouteCache,
     allocate_remaining,
     blocked_tasks,
     remaining_scene,
@@ -185,13 +186,15 @@ def _remainder(
     stretch: float,
     drop: Mapping[str, str] | None,
     grid: Grid,
+    cache: RouteCache | None = None,
 ) -> _Remainder:
     """Steps 1-3: the remaining scene and its re-allocation, stretched if asked and if
     the stretched tours still end before the deadline (else ``stretch`` falls to 1)."""
     blocked = {**blocked_tasks(plan.scene, event), **(drop or {})}
     scene = remaining_scene(plan.scene, event, tuple(blocked))
     mission = scene.mission
-    allocation = allocate_remaining(scene, event, grid, () if reallocate else plan.windows)
+    previous = () if reallocate else plan.windows
+    allocation = allocate_remaining(scene, event, grid, previous, cache)
     routes = allocation.routes
     if stretch > 1.0:
         relaxed = stretched_routes(allocation, stretch)
@@ -373,13 +376,15 @@ def _whole(
     progress: Progress | None,
     options: dict[str, Any],
     grid: Grid,
+    cache: RouteCache | None = None,
 ) -> tuple[_Outcome, dict[str, float]]:
     """Steps 1-5 on the whole remaining problem: every drone re-allocated and refined,
     on ``grid``."""
     from stlmission.refinement import refine
 
     began = time.perf_counter()
-    rest = _remainder(plan, event, options["reallocate"], options["stretch"], options["drop"], grid)
+    reallocate, stretch, drop = options["reallocate"], options["stretch"], options["drop"]
+    rest = _remainder(plan, event, reallocate, stretch, drop, grid, cache)
     t_alloc = time.perf_counter()
     routes, stretch, guesses = _initial_guesses(rest, event, grid)
     t_guess = time.perf_counter()
@@ -402,6 +407,7 @@ def _local(
     progress: Progress | None,
     grid: Grid,
     begun: Collection[str] = (),
+    cache: RouteCache | None = None,
 ) -> _Outcome | None:
     """Re-plan only the drones the event touches (:mod:`stlmission.replanning.warm`),
     resuming the ``begun`` tasks in progress; ``None`` if their tasks do not fit among
@@ -450,7 +456,7 @@ def _local(
         refined = refine(problem, _refine_settings(scene.mission, settings), progress)
         return refined, {**guesses, **joined.guesses}
 
-    local = local_replan(plan, event, scene, grid, refine_one, progress, begun)
+    local = local_replan(plan, event, scene, grid, refine_one, progress, begun, cache)
     if local is None:
         return None
     from stlmission.plan import ReplanRoute
@@ -528,10 +534,12 @@ def replan(
     event = _within_limits(plan, event)
     # The sample grid, followed from the mission to every use below.
     grid = plan.scene.mission.solver.grid
+    # The routes of the whole remaining problem, planned once for every re-allocation.
+    cache = RouteCache(remaining_scene(plan.scene, event), event)
     options = {"reallocate": reallocate, "stretch": stretch, "drop": drop}
     tried: _Outcome | None = None
     if local and not reallocate and stretch == 1.0 and not drop:
-        tried = _local(plan, event, settings, progress, grid, begun)
+        tried = _local(plan, event, settings, progress, grid, begun, cache)
         threshold = plan.scene.mission.robustness_threshold
         if tried is not None and tried.plan.satisfied and tried.plan.robustness >= threshold:
             total = time.perf_counter() - began
@@ -539,7 +547,7 @@ def replan(
         if progress and tried is not None:
             progress(f"replan: local plan at {tried.plan.robustness:.4g}; re-planning all")
     t_local = time.perf_counter()
-    outcome, timings = _whole(plan, event, settings, progress, options, grid)
+    outcome, timings = _whole(plan, event, settings, progress, options, grid, cache)
     path = "whole"
     if tried is not None and tried.plan.robustness > outcome.plan.robustness:
         outcome, path = tried, "local"

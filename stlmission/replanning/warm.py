@@ -52,7 +52,7 @@ if TYPE_CHECKING:
     from stlmission.events import DroneState, Event
     from stlmission.mission import Drone
     from stlmission.plan import Plan, TaskWindow
-    from stlmission.replanning.remaining import RemainingAllocation
+    from stlmission.replanning.remaining import RemainingAllocation, RouteCache
     from stlmission.scene import BladeScanTask, PylonTask, Scene
 
 #: Tolerance of "the same time" between windows and the event time (s).
@@ -371,6 +371,7 @@ def local_replan(
     refine_one: Any,
     progress: Any = None,
     begun: Collection[str] = (),
+    routes: RouteCache | None = None,
 ) -> LocalReplan | None:
     """Re-plan only the drones the event touches (module docs); ``None`` if their
     tasks cannot be re-allocated among them (then the caller solves the whole).
@@ -429,7 +430,7 @@ def local_replan(
         if moving:
             tasks = set(found.orphans) | {w.task for n in moving for w in found.windows[n]}
             sub = restricted_scene(scene, moving, tasks)
-            allocation = allocate_remaining(sub, event, grid, plan.windows)
+            allocation = allocate_remaining(sub, event, grid, plan.windows, routes, True)
             if allocation.impossible:
                 continue
         joined: set[str] = set()
