@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 from stlmission.plan import ReplanAttempt, ReplanWarning
 
 if TYPE_CHECKING:
+    from stlmission.dynamics import Grid
     from stlmission.events import Event
     from stlmission.plan import Plan
     from stlmission.replanning import ReplanResult, ReplanSettings
@@ -80,14 +81,14 @@ class AssuredReplan:
     warning: ReplanWarning | None
 
 
-def start_bound(result: ReplanResult) -> float:
+def start_bound(result: ReplanResult, grid: Grid) -> float:
     """The least robustness, at the replan's start, of its "always" clauses (workspace,
     obstacles, separation): no plan from the same start state can exceed it."""
     from stlmission.spec import build_spec, plan_trace
     from stlmission.stl import Always, robustness_signal
 
     plan = result.plan
-    spec = build_spec(plan.scene, result.section.start_time_s)
+    spec = build_spec(plan.scene, result.section.start_time_s, grid=grid)
     trace = plan_trace(plan)
     bound = float("inf")
     for c in spec.clauses:
@@ -100,12 +101,12 @@ def start_bound(result: ReplanResult) -> float:
     return bound
 
 
-def _warning(result: ReplanResult, limited_by_start: bool) -> ReplanWarning:
+def _warning(result: ReplanResult, limited_by_start: bool, grid: Grid) -> ReplanWarning:
     from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
 
     plan = result.plan
     t0 = result.section.start_time_s
-    values = evaluate_clauses(plan_spec(plan), plan_trace(plan))  # the spec it was certified on
+    values = evaluate_clauses(plan_spec(plan, grid), plan_trace(plan))  # as certified
     worst = min(values, key=lambda v: v.robustness)
     return ReplanWarning(
         time_s=t0,
@@ -119,7 +120,7 @@ def _warning(result: ReplanResult, limited_by_start: bool) -> ReplanWarning:
     )
 
 
-def _task_to_drop(result: ReplanResult) -> str | None:
+def _task_to_drop(result: ReplanResult, grid: Grid) -> str | None:
     """The remaining task of lowest weight; ties: worst clause, then name."""
     from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
 
@@ -127,7 +128,7 @@ def _task_to_drop(result: ReplanResult) -> str | None:
     tasks = list(result.section.remaining_tasks)
     if not tasks:
         return None
-    values = evaluate_clauses(plan_spec(plan), plan_trace(plan))  # the spec it was certified on
+    values = evaluate_clauses(plan_spec(plan, grid), plan_trace(plan))  # as certified
     clause = {v.clause.name: v.robustness for v in values}
     weights = plan.scene.mission.weights
     return min(tasks, key=lambda t: (weights.get(t, 1.0), clause.get(t, 0.0), t))
@@ -159,6 +160,7 @@ def assured_replan(
     settings = settings or ReplanSettings()
     policy = policy or RetryPolicy()
     threshold = plan.scene.mission.robustness_threshold
+    grid = plan.scene.mission.solver.grid  # followed to the spec of every check below
     attempts: list[ReplanAttempt] = []
     results: list[ReplanResult] = []
 
@@ -194,14 +196,14 @@ def assured_replan(
         (f"windows relaxed x{s:g}", {"stretch": s, "local": False}) for s in policy.stretches
     ]
     reached = attempt("as set", settings, first=True)
-    stuck = not reached and results[0].plan.robustness >= start_bound(results[0]) - 1e-6
+    stuck = not reached and results[0].plan.robustness >= start_bound(results[0], grid) - 1e-6
     for label, options in ladder:
         if reached or stuck:
             break
         reached = attempt(label, more, **options)
     if not reached and not stuck and policy.drop_task:
         best = max(results, key=lambda r: r.plan.robustness)
-        task = _task_to_drop(best)
+        task = _task_to_drop(best, grid)
         if task is not None:
             weight = plan.scene.mission.weights.get(task, 1.0)
             reason = (
@@ -211,7 +213,7 @@ def assured_replan(
             )
             reached = attempt(f"without {task}", more, drop={task: reason}, local=False)
     chosen = results[-1] if reached else max(results, key=lambda r: r.plan.robustness)
-    warning = None if reached else _warning(chosen, stuck)
+    warning = None if reached else _warning(chosen, stuck, grid)
     section = dataclasses.replace(chosen.section, attempts=tuple(attempts), warning=warning)
     walls = {f"replan_attempt_{i}_s": a.wall_s for i, a in enumerate(attempts, start=1)}
     plan_out = dataclasses.replace(chosen.plan, timings={**chosen.plan.timings, **walls})

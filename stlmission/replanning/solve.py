@@ -528,12 +528,12 @@ def replan(
         Every drone is lost, or no initial guess exists even with the schedule stretched.
     """
     settings = settings or ReplanSettings()
-    check_event(plan, event, source)
+    # The sample grid, followed from the mission to every use below.
+    grid = plan.scene.mission.solver.grid
+    check_event(plan, event, source, grid=grid)
     began = time.perf_counter()
     recorded = event
     event = _within_limits(plan, event)
-    # The sample grid, followed from the mission to every use below.
-    grid = plan.scene.mission.solver.grid
     # The routes of the whole remaining problem, planned once for every re-allocation.
     cache = RouteCache(remaining_scene(plan.scene, event), event)
     options = {"reallocate": reallocate, "stretch": stretch, "drop": drop}

@@ -106,7 +106,7 @@ def _own_clause_minimum(
 
     if not trajectories:
         return {}
-    spec = build_spec(restricted_scene(scene, trajectories, ()), t0)
+    spec = build_spec(restricted_scene(scene, trajectories, ()), t0, grid=grid)
     own = tuple(c for c in spec.clauses if c.drone in trajectories and c.kind != "separation")
     trace = trace_of(dict(trajectories), grid.period_s)
     worst = dict.fromkeys(trajectories, np.inf)
@@ -318,7 +318,7 @@ def separation_conflicts(
     """The ``fixed`` drones that come closer than separation + ζ to a drone that is not."""
     from stlmission.spec import build_spec, evaluate_clauses, trace_of
 
-    spec = build_spec(scene, t0)
+    spec = build_spec(scene, t0, grid=grid)
     pairs = []
     for c in spec.clauses:
         if c.kind != "separation":
@@ -463,7 +463,7 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
     mission = scene.mission
     dt = grid.period_s
     windows = tuple(w for d in mission.fleet for w in kept.windows[d.name])
-    spec = fixed_spec(scene, windows, kept.returns, t0)
+    spec = fixed_spec(scene, windows, kept.returns, t0, grid=grid)
     trace = trace_of(dict(kept.trajectories), dt)
     worst = min(evaluate_clauses(spec, trace), key=lambda v: v.robustness)
     value = float(robustness(spec.formula, trace, spec.environment))
