@@ -15,6 +15,7 @@ extra run).
 
 from __future__ import annotations
 
+import inspect
 import resource
 import statistics
 import sys
@@ -30,6 +31,11 @@ class _Captured(Exception):
 def _cpu() -> float:
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
+
+
+def _path(result: Any) -> str:
+    """The path an older replan (no ``path``) took: local if it ran no whole re-plan."""
+    return "whole" if "refine_s" in result.timings else "local"
 
 
 def _option(argv: list[str], name: str) -> str | None:
@@ -63,6 +69,8 @@ def main(argv: list[str]) -> None:
     from stlmission.simulation import load_scenario, simulate
 
     whole = "--whole" in argv
+    # An older replan (a baseline checkout) has no ``begun``: then none is passed.
+    resumes = "begun" in inspect.signature(replan).parameters
     doc = load_document(paths[0], "plan")
     plan = Plan.from_dict(doc.data, "plan")
 
@@ -81,19 +89,22 @@ def main(argv: list[str]) -> None:
             event, settings, begun = found.args
         finally:
             policy.assured_replan = real
+        options: dict[str, Any] = {"local": not whole, **({"begun": begun} if resumes else {})}
         runs = []
         for _ in range(repeat):
             wall, cpu = time.perf_counter(), _cpu()
-            result = replan(plan, event, settings, local=not whole, begun=begun)
+            result = replan(plan, event, settings, **options)
             runs.append((_cpu() - cpu, time.perf_counter() - wall, result))
         runs.sort(key=lambda r: r[0])
         cpu, _, result = runs[len(runs) // 2]
         wall = statistics.median(r[1] for r in runs)
         split = ", ".join(f"{k} {v:.2f}" for k, v in result.timings.items())
-        split += f"; resumed {', '.join(result.resumed) or 'none'} (of {len(begun)} begun)"
+        resumed = getattr(result, "resumed", ())
+        split += f"; resumed {', '.join(resumed) or 'none'} (of {len(begun)} begun)"
+        path_taken = getattr(result, "path", None) or _path(result)
         print(
             f"{scenario.name} (t = {event.time_s:g} s): median of {repeat}: cpu {cpu:.2f} s, "
-            f"wall {wall:.2f} s, path {result.path}, robustness {result.plan.robustness:.4f}, "
+            f"wall {wall:.2f} s, path {path_taken}, robustness {result.plan.robustness:.4f}, "
             f"satisfied {result.satisfied} [{split}]",
             flush=True,
         )
@@ -102,7 +113,7 @@ def main(argv: list[str]) -> None:
 
             Path(profile_arg).mkdir(parents=True, exist_ok=True)
             profiler = cProfile.Profile()
-            profiler.runcall(replan, plan, event, settings, local=not whole, begun=begun)
+            profiler.runcall(replan, plan, event, settings, **options)
             profiler.dump_stats(str(Path(profile_arg) / f"{scenario.name}.prof"))
 
 
