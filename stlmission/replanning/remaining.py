@@ -4,7 +4,9 @@ Steps 1-3 of :mod:`stlmission.replanning`: the scene without the done, dropped a
 parts and with what the event added (:func:`remaining_scene`), the tasks a new obstacle
 makes impossible (:func:`blocked_tasks`), and the re-allocation of the rest among the
 drones still flying from their current states (:func:`allocate_remaining`), timed on
-the segment grid from the replan start.
+the segment grid from the replan start. The collision-free routes among the points of
+the whole remaining problem are planned once per replan (:class:`RouteCache`) and read by
+each of its re-allocations (the local attempts' sub-problems, then the whole).
 """
 
 from __future__ import annotations
