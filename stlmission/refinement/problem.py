@@ -27,10 +27,9 @@ class RefineSettings:
     regularisation
         Weight μ of the normalised acceleration effort against robustness (metres).
     prune_distance_m
-        Obstacle, separation and workspace terms whose initial-guess value exceeds this
-        are left out of the first round (``None``:
-        :func:`~stlmission.refinement.default_prune_distance`, a fortieth of the workspace
-        diagonal, at least 1.5 separations).
+        Obstacle and separation terms whose initial-guess value exceeds this are left
+        out of the first round (``None``: :func:`~stlmission.refinement.default_prune_distance`,
+        a twentieth of the workspace diagonal, at least three separations).
     max_rounds
         Solve rounds that add back pruned terms found active.
     hessian
