@@ -30,6 +30,14 @@ if TYPE_CHECKING:
     from stlmission.scene import Scene
 
 
+def _version(package: str) -> str:
+    """The installed version of ``package`` (read from its metadata, without importing it)."""
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
 def targets_stage(mission: Mission) -> tuple[Scene, Document]:
     """Extract the scene of ``mission`` (``stlmission targets``)."""
     from stlmission.geometry import extract_scene
@@ -55,8 +63,6 @@ def allocate_stage(
     time_limit_s: float | None = None,
 ) -> tuple[Allocation, Document]:
     """Allocate the scene's tasks (``stlmission allocate``)."""
-    import cvxpy
-
     from stlmission.allocation import Allocation, allocate
 
     alloc = allocate(
@@ -76,7 +82,7 @@ def allocate_stage(
     # The package version, not Highs().version(): making a Highs object prints a banner.
     versions = {
         "highs": metadata.version("highspy"),
-        "cvxpy": cvxpy.__version__,
+        "cvxpy": _version("cvxpy"),
         "pyvrp": metadata.version("pyvrp"),
     }
     provenance = make_provenance(

@@ -40,14 +40,11 @@ from numpy.typing import NDArray
 
 from stlmission._types import FloatArray
 from stlmission.allocation.graph import ROUTE_INFLATION
-from stlmission.allocation.quiet import silenced_solver_stdout
 from stlmission.allocation.schedule import Route
 from stlmission.dynamics import (
     ACCEL_DELTA_FACTOR,
-    VELOCITY_GAIN,
     Grid,
     Waypoints,
-    delta_rows,
     velocities_from_positions,
 )
 from stlmission.mission import Drone
@@ -177,7 +174,7 @@ def bounded_trajectory(
     GuessInfeasible
         The bounds are inconsistent or the LP has no solution.
     """
-    import cvxpy as cp
+    from stlmission.allocation.guess_lp import build_guess_lp, solve_guess_lp
 
     T = segment_time_s
     P_lo, P_hi, V_lo, V_hi = bounds
@@ -185,27 +182,12 @@ def bounded_trajectory(
         k = int(np.flatnonzero(((P_lo > P_hi) | (V_lo > V_hi)).any(axis=1))[0])
         t = start_time_s + k * T
         raise GuessInfeasible(f"the regions required at t = {t:g} s do not intersect")
-    n = P_lo.shape[0]
     amax = np.asarray(drone.max_acceleration_mps2, dtype=float)
     dmax = ACCEL_DELTA_FACTOR * amax * T**2 * (1 - TIGHTEN)
-    p = cp.Variable((n, 3))
-    v = cp.Variable((n, 3))
-    dp, dv = delta_rows(n - 1, T)
-    delta = dp @ p + dv @ v
-    cons = [
-        v[1:] == v[:-1] + (VELOCITY_GAIN / T) * delta,
-        cp.abs(delta) <= np.tile(dmax, (n - 1, 1)),
-        p >= P_lo,
-        p <= P_hi,
-        v >= V_lo,
-        v <= V_hi,
-    ]
-    prob = cp.Problem(cp.Minimize(cp.sum(cp.abs(delta)) + 1e-3 * T * cp.sum(cp.abs(v))), cons)
-    with silenced_solver_stdout():
-        prob.solve(solver=cp.HIGHS)
-    if prob.status != "optimal" or p.value is None:
-        raise GuessInfeasible(f"the initial-guess LP of {drone.name} is {prob.status}")
-    positions = np.asarray(p.value, dtype=float)
+    status, solution = solve_guess_lp(build_guess_lp(T, dmax, bounds))
+    if solution is None:
+        raise GuessInfeasible(f"the initial-guess LP of {drone.name} is {status}")
+    positions = solution
     positions[0] = 0.5 * (P_lo[0] + P_hi[0])  # the fixed start, without LP round-off
     velocities = velocities_from_positions(positions, start_velocity, T)
     return Waypoints(T, start_time_s, positions, velocities)
