@@ -211,10 +211,11 @@ def with_mesh_folder(plan: Plan, path: str) -> Plan:
 
 
 def save_document(document: Document, path: str | Path) -> None:
-    """Write a validated artefact atomically (``-``: stdout)."""
+    """Write a validated artefact atomically (``-``: stdout): the text it was made from,
+    or its data encoded again for a document read from a file."""
     from stlmission.artefacts.io import dumps, write_text_atomic
 
-    write_text_atomic(dumps(document.data), path)
+    write_text_atomic(document.text if document.text is not None else dumps(document.data), path)
 
 
 # --------------------------------------------------------------------------- run

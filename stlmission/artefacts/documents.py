@@ -8,8 +8,9 @@ versions only add optional fields), an unknown major version is refused.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -33,22 +34,31 @@ _PREFIX = "stlmission/"
 
 @dataclass(frozen=True)
 class Document:
-    """A validated artefact: its kind, schema version, provenance and whole JSON object."""
+    """A validated artefact: its kind, schema version, provenance and whole JSON object.
+
+    ``text`` is the artefact's JSON text when the Document was made from it by
+    :func:`validated_document` (what :func:`stlmission.pipeline.save_document` writes, so
+    the document is not encoded twice); ``None`` for a document read from a file.
+    """
 
     kind: str
     schema_version: str
     provenance: dict[str, Any]
     data: dict[str, Any] = field(repr=False)
+    text: str | None = field(default=None, repr=False, compare=False)
 
-    @property
+    @cached_property
     def sha256(self) -> str:
         """Canonical hash of the document as recorded by its successors.
 
         The top-level ``timings`` (wall-clock times, the only non-deterministic field)
         are left out, so that re-running a stage gives its successors the same input
-        hash and the whole chain stays byte-identical.
+        hash and the whole chain stays byte-identical. Computed once (the data of a
+        Document is never changed); a Document made from its own text is already
+        normalised.
         """
-        return canonical_sha256({k: v for k, v in self.data.items() if k != "timings"})
+        body = {k: v for k, v in self.data.items() if k != "timings"}
+        return canonical_sha256(body, normalised=self.text is not None)
 
 
 @cache
@@ -65,10 +75,107 @@ def _json_path(parts: Any) -> str:
     return path
 
 
-def _validate(instance: Any, schema_name: str, source: str) -> None:
+Check = Callable[[Any], bool]
+
+
+def _compile(schema: Any, root: dict[str, Any], checks: dict[int, Check | None]) -> Check | None:
+    """A fast predicate that is true only for instances valid against ``schema``, or
+    ``None`` when ``schema`` uses more than the few keywords of number arrays (``type``
+    number/string/boolean/array, ``items``, ``minItems``, ``maxItems``, ``minimum``,
+    ``exclusiveMinimum``, and a local ``$ref`` to them).
+
+    Every compiled sub-schema is recorded in ``checks`` under its ``id``.
+    """
+    key = id(schema)
+    if key in checks:
+        return checks[key]
+    checks[key] = None  # a recursive $ref compiles to None
+    check = _compile_one(schema, root, checks)
+    checks[key] = check
+    return check
+
+
+def _compile_one(
+    schema: Any, root: dict[str, Any], checks: dict[int, Check | None]
+) -> Check | None:
+    if not isinstance(schema, dict):
+        return None
+    allowed = {"type", "items", "minItems", "maxItems", "minimum", "exclusiveMinimum", "$ref"}
+    if set(schema) - allowed - {"title", "description", "$comment"}:
+        return None
+    if "$ref" in schema:
+        ref = schema["$ref"]
+        if len(schema) > 1 or not isinstance(ref, str) or not ref.startswith("#/$defs/"):
+            return None
+        target = root.get("$defs", {}).get(ref[len("#/$defs/") :])
+        return None if target is None else _compile(target, root, checks)
+    kind = schema.get("type")
+    if kind == "array":
+        if {"minimum", "exclusiveMinimum"} & set(schema):
+            return None
+        item = _compile(schema["items"], root, checks) if "items" in schema else None
+        if "items" in schema and item is None:
+            return None
+        lo = schema.get("minItems", 0)
+        hi = schema.get("maxItems", float("inf"))
+
+        def array(x: Any) -> bool:
+            return (
+                type(x) is list and lo <= len(x) <= hi and (item is None or all(item(v) for v in x))
+            )
+
+        return array
+    if {"items", "minItems", "maxItems"} & set(schema):
+        return None
+    if kind == "number":
+        low = schema.get("minimum", float("-inf"))
+        above = schema.get("exclusiveMinimum")
+
+        def number(x: Any) -> bool:
+            t = type(x)
+            return (t is float or t is int) and x >= low and (above is None or x > above)
+
+        return number
+    if set(schema) - {"type", "title", "description", "$comment"}:
+        return None
+    if kind == "string":
+        return lambda x: type(x) is str
+    if kind == "boolean":
+        return lambda x: type(x) is bool
+    return None
+
+
+@cache
+def _validator(schema_name: str) -> Any:
+    """The Draft 2020-12 validator of ``schema_name``, built once.
+
+    Its ``items`` keyword first tries the compiled predicate of its sub-schema
+    (:func:`_compile`): the arrays of numbers that make up most of an artefact (samples,
+    waypoints) are then checked in one pass instead of one validator call per number. A
+    failing predicate falls back to jsonschema's own ``items``, so the errors (and their
+    messages) are exactly jsonschema's.
+    """
     import jsonschema
 
-    validator = jsonschema.Draft202012Validator(_schema(schema_name))
+    base = jsonschema.Draft202012Validator
+    schema = _schema(schema_name)
+    checks: dict[int, Check | None] = {}
+    plain_items = base.VALIDATORS["items"]
+
+    def items(validator: Any, sub: Any, instance: Any, parent: dict[str, Any]) -> Iterator[Any]:
+        check = checks.get(id(sub)) if "prefixItems" not in parent else None
+        if check is None and id(sub) not in checks:
+            check = _compile(sub, schema, checks)
+        if check is not None and type(instance) is list and all(check(v) for v in instance):
+            return
+        yield from plain_items(validator, sub, instance, parent)
+
+    cls = jsonschema.validators.extend(base, {"items": items})
+    return cls(schema)
+
+
+def _validate(instance: Any, schema_name: str, source: str) -> None:
+    validator = _validator(schema_name)
     errors = sorted(validator.iter_errors(instance), key=lambda e: list(e.absolute_path))
     if errors:
         first = errors[0]
@@ -76,8 +183,19 @@ def _validate(instance: Any, schema_name: str, source: str) -> None:
         raise ArtefactError(f"{source}: {_json_path(first.absolute_path)}: {message}")
 
 
-def parse_document(data: Any, source: str, expected_kind: str | None = None) -> Document:
+def parse_document(
+    data: Any,
+    source: str,
+    expected_kind: str | None = None,
+    *,
+    text: str | None = None,
+    check_embedded: bool = True,
+) -> Document:
     """Validate the JSON object ``data`` read from ``source`` and return it as a Document.
+
+    ``text`` is kept in the Document (the JSON text ``data`` was parsed from). With
+    ``check_embedded=False`` the hashes of the embedded mission/scene are not checked: only
+    for a document this process has just made from them (:func:`validated_document`).
 
     Raises
     ------
@@ -107,8 +225,9 @@ def parse_document(data: Any, source: str, expected_kind: str | None = None) -> 
             f"stlmission {__version__} (reads {supported}.x)"
         )
     _validate(data, f"{kind}-{major}", source)
-    _check_embedded(data, source)
-    return Document(kind, version, data["provenance"], data)
+    if check_embedded:
+        _check_embedded(data, source)
+    return Document(kind, version, data["provenance"], data, text)
 
 
 #: Embedded inputs and the provenance role whose hash each must match.
@@ -217,10 +336,14 @@ def validated_document(kind: str, body: dict[str, Any], provenance: dict[str, An
     """A new artefact of ``kind``, validated exactly as it will be written (floats rounded).
 
     Every stage builds its artefact here (:mod:`stlmission.pipeline`, replan, simulate,
-    fly): the returned Document holds what a reader of the written file will see.
+    fly): the returned Document holds what a reader of the written file will see, and the
+    text to write. The embedded mission/scene hashes are not re-checked: make_document
+    has just computed them from the same body.
     """
     text = dumps(make_document(kind, body, provenance))
-    return parse_document(json.loads(text), f"{kind} (being written)")
+    return parse_document(
+        json.loads(text), f"{kind} (being written)", text=text, check_embedded=False
+    )
 
 
 def write_document(document: dict[str, Any], path: str | Path) -> Document:

@@ -42,7 +42,7 @@ def normalise(value: Any) -> Any:
     if isinstance(value, dict):
         return {str(k): normalise(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [normalise(v) for v in value]
+        return [round_float(v) if type(v) is float else normalise(v) for v in value]
     # numpy scalars and arrays, without importing numpy here.
     if hasattr(value, "tolist"):
         return normalise(value.tolist())
@@ -53,14 +53,27 @@ def _is_scalar(value: Any) -> bool:
     return not isinstance(value, (dict, list))
 
 
+#: ``json.dumps(v, allow_nan=False)`` and ``json.dumps(key)`` without building a new
+#: encoder per call (the same class and options, so the same text).
+_json_scalar = json.JSONEncoder(allow_nan=False).encode
+_key_text = json.JSONEncoder().encode
+
+
+def _scalar_text(value: Any) -> str:
+    """``json.dumps(value, allow_nan=False)``; a finite float is its ``repr``, as in json."""
+    if type(value) is float and math.isfinite(value):
+        return float.__repr__(value)
+    return _json_scalar(value)
+
+
 def _encode(value: Any, level: int, out: list[str]) -> None:
     pad = _INDENT * level
     if _is_scalar(value):
-        out.append(json.dumps(value, allow_nan=False))
+        out.append(_scalar_text(value))
     elif isinstance(value, list):
         # Rows of numbers stay on one line so that trajectories remain readable.
         if all(_is_scalar(v) for v in value):
-            out.append("[" + ", ".join(json.dumps(v, allow_nan=False) for v in value) + "]")
+            out.append("[" + ", ".join(map(_scalar_text, value)) + "]")
         elif not value:
             out.append("[]")
         else:
@@ -77,7 +90,7 @@ def _encode(value: Any, level: int, out: list[str]) -> None:
         out.append("{\n")
         keys = sorted(value)
         for i, key in enumerate(keys):
-            out.append(f"{pad}{_INDENT}{json.dumps(key)}: ")
+            out.append(f"{pad}{_INDENT}{_key_text(key)}: ")
             _encode(value[key], level + 1, out)
             out.append(",\n" if i < len(keys) - 1 else "\n")
         out.append(pad + "}")
@@ -91,9 +104,15 @@ def dumps(document: Any) -> str:
     return "".join(out)
 
 
-def canonical_sha256(document: Any) -> str:
-    """sha256 of the canonical JSON of ``document``: sorted keys, no whitespace."""
-    text = json.dumps(normalise(document), sort_keys=True, separators=(",", ":"), allow_nan=False)
+def canonical_sha256(document: Any, *, normalised: bool = False) -> str:
+    """sha256 of the canonical JSON of ``document``: sorted keys, no whitespace.
+
+    ``normalised=True`` skips :func:`normalise` for a document that is already plain JSON
+    with rounded floats (parsed from text :func:`dumps` wrote): rounding is idempotent, so
+    the hash is the same.
+    """
+    plain = document if normalised else normalise(document)
+    text = json.dumps(plain, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
