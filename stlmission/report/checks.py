@@ -4,6 +4,7 @@ residual, separation, obstacle boxes, workspace and structure clearance.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -97,10 +98,59 @@ def _separation(plan: Plan, fine: FineSamples) -> DistanceCheck:
     )
 
 
+def boxes_signed_distance(p: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    """:func:`box_signed_distance` of points ``p`` (n, 3) to each of the boxes ``lo``,
+    ``hi`` (m, 3) at once, shape (n, m).
+
+    Axis by axis on (n, m) arrays, with the operations of the single-box version in its
+    order (the norm's sum of three squares left to right, as numpy's reduction adds
+    them), so each element has the same bits as :func:`box_signed_distance`'s (a test
+    checks it).
+    """
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    q = [np.abs(p[:, j : j + 1] - centre[None, :, j]) - half[None, :, j] for j in range(3)]
+    out = [np.maximum(qj, 0.0) for qj in q]
+    outside = np.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
+    inside = np.minimum(np.maximum(np.maximum(q[0], q[1]), q[2]), 0.0)
+    result: FloatArray = outside + inside
+    return result
+
+
+#: Samples per coarse point of the obstacle check's lower bounds.
+_COARSE = 16
+#: Absolute slack (m) on those bounds, far above their float round-off.
+_BOUND_SLACK = 1e-6
+
+
 def _obstacles(plan: Plan, fine: FineSamples) -> DistanceCheck:
+    """The smallest signed distance of any drone's fine samples to any obstacle box.
+
+    Exactly the minimum (and the first drone, obstacle and sample reaching it) of the
+    signed distances of every sample to every box, computed only for the (drone, box)
+    pairs that can reach it: the distance is 1-Lipschitz, so a box is skipped when its
+    distance at every 16th sample, less how far the samples stray from those, is above a
+    distance already found. Skipped pairs are strictly farther than the minimum, so the
+    first pair reaching it (in drone, then obstacle order) is the same as without.
+    """
+    obstacles = plan.scene.obstacles
+    lo = np.asarray([o.lo for o in obstacles], dtype=float).reshape(-1, 3)
+    hi = np.asarray([o.hi for o in obstacles], dtype=float).reshape(-1, 3)
+    lower: dict[str, FloatArray] = {}
+    upper = math.inf
+    for name, s in fine.drones.items():
+        n = len(s.p)
+        owner = np.arange(n) // _COARSE
+        coarse = s.p[::_COARSE]
+        stray = np.zeros(len(coarse))
+        np.maximum.at(stray, owner, np.linalg.norm(s.p - coarse[owner], axis=1))
+        dist = boxes_signed_distance(coarse, lo, hi)  # (coarse, boxes)
+        lower[name] = (dist - stray[:, None]).min(axis=0) - _BOUND_SLACK
+        upper = min(upper, float(dist.min())) if dist.size else upper
     best: tuple[float, int, str, str] | None = None
     for name, s in fine.drones.items():
-        for o in plan.scene.obstacles:
+        for o, bound in zip(obstacles, lower[name].tolist()):
+            if bound > upper:
+                continue
             dist = box_signed_distance(s.p, o.lo, o.hi)
             k = int(dist.argmin())
             if best is None or dist[k] < best[0]:
