@@ -83,7 +83,8 @@ def extract_scene(mission: Mission) -> Scene:
 def extract_from_model(mission: Mission, model: StructureModel) -> Scene:
     """:func:`extract_scene` on an already analysed structure."""
     budget = _clearance_budget(mission)
-    whole = trimesh.proximity.ProximityQuery(model.mesh)
+    whole_mesh = model.mesh  # a new concatenation at each access
+    whole = trimesh.proximity.ProximityQuery(whole_mesh)
     pylons: tuple[PylonTask, ...] = ()
     if mission.pylon:
         pylons = tuple(
@@ -92,7 +93,7 @@ def extract_from_model(mission: Mission, model: StructureModel) -> Scene:
     scans: tuple[BladeScanTask, ...] = ()
     if mission.blades:
         scans = tuple(
-            scan_task(mission, model, whole, i, s) for i, s in enumerate(mission.blades.scans)
+            scan_task(mission, model, whole_mesh, i, s) for i, s in enumerate(mission.blades.scans)
         )
     obstacles = fit_obstacles(mission, model, pylons, scans, budget)
     _check_workspace(mission, pylons, scans)

@@ -19,6 +19,7 @@ the tube of radius ``tolerance_m`` around the scan line misses every obstacle bo
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,7 @@ import trimesh
 
 from stlmission.errors import GeometryError, InfeasibleError, MissionError
 from stlmission.geometry._common import _vec
+from stlmission.geometry.proximity import surface_distance
 from stlmission.geometry.structure import BladeGeometry, StructureModel
 from stlmission.geometry.turbine import side_normal
 from stlmission.mission import BladeScan, Mission
@@ -35,14 +37,36 @@ from stlmission.scene import BladeScanTask
 PATH_MAX_STATIONS = 40
 
 
-def half_extent(blade: BladeGeometry, span_m: float, normal: np.ndarray) -> float:
-    """Largest ``(x − A(s))·normal`` over the blade's section at span ``s``."""
+#: Sections already cut, per mesh (by identity; a structure's meshes are not changed
+#: once built): ``{id: (weak reference, {(direction, origin) bytes: segments})}``. The
+#: sides of one blade are scanned at the same span stations, so each section is cut once.
+_SECTIONS: dict[int, tuple[weakref.ref[trimesh.Trimesh], dict[bytes, np.ndarray]]] = {}
+
+
+def _section(mesh: trimesh.Trimesh, direction: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """The segments of ``mesh`` cut by the plane through ``origin`` normal to
+    ``direction`` (cached per mesh; the same array as a fresh cut)."""
     from trimesh.intersections import mesh_plane
 
+    entry = _SECTIONS.get(id(mesh))
+    if entry is None or entry[0]() is not mesh:
+        for gone in [k for k, (ref, _) in _SECTIONS.items() if ref() is None]:
+            del _SECTIONS[gone]  # meshes gone: drop their sections
+        entry = (weakref.ref(mesh), {})
+        _SECTIONS[id(mesh)] = entry
+    cache = entry[1]
+    key = np.concatenate([direction, origin]).astype(float).tobytes()
+    if key not in cache:
+        cache[key] = mesh_plane(mesh, direction, origin)
+    return cache[key]
+
+
+def half_extent(blade: BladeGeometry, span_m: float, normal: np.ndarray) -> float:
+    """Largest ``(x − A(s))·normal`` over the blade's section at span ``s``."""
     eps = 1e-6 * blade.length
     span = min(max(span_m, eps), blade.length - eps)
     origin = blade.root + span * blade.direction
-    segments = mesh_plane(blade.mesh, blade.direction, origin)
+    segments = _section(blade.mesh, blade.direction, origin)
     if len(segments) == 0:
         raise GeometryError(
             f"blade {blade.number}: no section of the mesh at span {span_m:g} m "
@@ -54,12 +78,12 @@ def half_extent(blade: BladeGeometry, span_m: float, normal: np.ndarray) -> floa
 def scan_task(
     mission: Mission,
     model: StructureModel,
-    whole: trimesh.proximity.ProximityQuery,
+    whole: trimesh.Trimesh,
     index: int,
     scan: BladeScan,
 ) -> BladeScanTask:
     """The task of scan ``index`` of the mission, checked for speed, straightness and
-    clearance (see the module docstring)."""
+    clearance to the ``whole`` structure mesh (see the module docstring)."""
     assert mission.blades is not None
     tasks = mission.blades
     where = f"tasks.blades.scans[{index}]"
@@ -101,7 +125,7 @@ def scan_task(
     inside = [p for s, p in zip(path.spans, path.points) if s0 <= s <= s1]
     mid = path.at(0.5 * (s0 + s1))
     checked = np.array([p0, mid, p1, *inside, *path.midpoints()])
-    distances = whole.on_surface(checked)[1]
+    distances = surface_distance(whole, checked)
     measured = float(distances[1])
     if float(distances.min()) < tasks.standoff_m - tol:
         raise InfeasibleError(
@@ -180,7 +204,6 @@ def scan_path(
     fixed-point steps, to 1e-6 relative). Moving along ``v ⊥ b`` keeps its span
     coordinate σ.
     """
-    query = trimesh.proximity.ProximityQuery(blade.mesh)
     eps = 1e-3 * blade.length
     lo = max(s0 - tolerance, eps)
     hi = min(s1 + tolerance, blade.length - eps)
@@ -195,16 +218,19 @@ def scan_path(
             for s in spans
         ]
     )
+    final = None  # the distances at the final points, when the loop measured them
     for _ in range(20):
-        distance = query.on_surface(points)[1]
+        distance = surface_distance(blade.mesh, points)
         error = standoff - distance
         if np.abs(error).max() <= 1e-6 * standoff:
+            final = distance
             break
         points = points + error[:, None] * normal
     # Between stations, at the quarter points of every piece.
     w = np.array([0.25, 0.5, 0.75])[None, :, None]
     inner = (points[:-1, None] * (1 - w) + points[1:, None] * w).reshape(-1, 3)
-    between = query.on_surface(inner)[1]
-    final = query.on_surface(points)[1]
+    between = surface_distance(blade.mesh, inner)
+    if final is None:
+        final = surface_distance(blade.mesh, points)
     deviation = float(max(np.abs(between - standoff).max(), np.abs(final - standoff).max()))
     return ScanPath(spans, points, deviation)
