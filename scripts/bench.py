@@ -24,6 +24,14 @@ sweep
 stl
     scripts/bench_stl.py's mission-like formula and random trace: stlmission's exact
     robustness vs rtamt's discrete-time offline monitor, same formula and raw signals.
+run
+    ``stlmission run <--run-mission> -o <tmp> --no-plots`` (default nrel5mw_3uav), as a
+    user runs it, ``--runs`` times: the whole command's wall and CPU time (user + system
+    of the child, from ``os.wait4``), and per stage (``startup`` = interpreter and imports
+    up to the mission loaded, then targets, allocate, refine, report) the wall and CPU
+    time of a second child that runs :func:`stlmission.pipeline.run_stages` exactly as
+    the command does. Medians, min and max; also ``stlmission --help`` (median of 5).
+    Not part of the default set (``--only run``).
 milp
     The allocation MILP alone (scripts/bench_allocate.py's ``run``) on the sweep
     scenes' task graphs, default mode (subtour repair) vs exact mode (lazy cuts), both
@@ -35,6 +43,7 @@ every run) and one CSV per section into ``--out`` (default ``bench_out/``).
     /work/venv/bin/python scripts/bench.py                 # full: about 30 min on 2 cores
     /work/venv/bin/python scripts/bench.py --quick         # smoke run: a few minutes
     /work/venv/bin/python scripts/bench.py --only stl milp --runs 5
+    /work/venv/bin/python scripts/bench.py --only run      # issue 16's 5 s target
 """
 
 from __future__ import annotations
@@ -63,7 +72,9 @@ import yaml
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 MISSIONS = ROOT / "missions"
-SECTIONS = ("missions", "sweep", "stl", "milp")
+SECTIONS = ("missions", "sweep", "stl", "milp", "run")
+DEFAULT_SECTIONS = ("missions", "sweep", "stl", "milp")
+RUN_STAGES = ("startup", "targets", "allocate", "refine", "report")
 STAGES = ("targets", "allocate", "refine", "report", "plot")
 
 # -- machine -------------------------------------------------------------------------
@@ -762,6 +773,97 @@ def print_milp(rows: list[dict[str, Any]], time_limit_s: float) -> None:
 # -- main ----------------------------------------------------------------------------
 
 
+# -- section: run ---------------------------------------------------------------------
+
+
+def _timed_child(command: list[str]) -> tuple[int, float, float]:
+    """Run ``command``; its exit code, wall time and CPU time (user + system) in s."""
+    began = time.perf_counter()
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    return proc.returncode, time.perf_counter() - began, usage.ru_utime + usage.ru_stime
+
+
+def bench_run(mission: Path, runs: int, folder: Path) -> dict[str, Any]:
+    """The ``run`` section: see the module docstring."""
+    cli = [sys.executable, "-m", "stlmission"]
+    totals: list[dict[str, float]] = []
+    stages: list[dict[str, Any]] = []
+    for i in range(runs):
+        out = folder / f"run_{i}"
+        out.mkdir(parents=True, exist_ok=True)
+        code, wall, cpu = _timed_child([*cli, "run", str(mission), "-o", str(out), "--no-plots"])
+        totals.append({"exit": code, "wall": wall, "cpu": cpu})
+        result = folder / f"run_{i}.json"
+        child = [sys.executable, __file__, "--run-child", str(mission), str(out), str(result)]
+        code, wall, cpu = _timed_child(child)
+        row = json.loads(result.read_text()) if code == 0 else {}
+        row.update(exit=code, child_wall=wall, child_cpu=cpu)
+        stages.append(row)
+        print(f"  run {i + 1}/{runs}: {totals[-1]['wall']:.2f} s wall, "
+              f"{totals[-1]['cpu']:.2f} s CPU (exit {totals[-1]['exit']})", flush=True)  # fmt: skip
+    helps = [_timed_child([*cli, "--help"]) for _ in range(5)]
+    return {
+        "mission": mission.name,
+        "load_average": list(os.getloadavg()),
+        "total": totals,
+        "stages": stages,
+        "help_wall_s": [h[1] for h in helps],
+    }
+
+
+def print_run(result: dict[str, Any]) -> None:
+    def stat(values: list[float]) -> str:
+        return f"{median(values):7.2f} {min(values):7.2f} {max(values):7.2f}"
+
+    rows = [
+        [f"{'run (whole command)':22s}", stat([t["wall"] for t in result["total"]]),
+         stat([t["cpu"] for t in result["total"]])],
+    ]  # fmt: skip
+    for name in RUN_STAGES:
+        runs = [r for r in result["stages"] if name in r.get("wall", {})]
+        if runs:
+            rows.append([f"  {name:20s}", stat([r["wall"][name] for r in runs]),
+                         stat([r["cpu"][name] for r in runs])])  # fmt: skip
+    print_table(
+        f"stlmission run {result['mission']} --no-plots ({len(result['total'])} runs)",
+        [("step", 22), ("wall med/min/max (s)", 23), ("CPU med/min/max (s)", 23)],
+        rows,
+    )
+    helps = result["help_wall_s"]
+    print(f"stlmission --help: {median(helps):.3f} s wall (median of {len(helps)})")
+
+
+def _run_child(mission: str, folder: str, result: str) -> int:
+    """Child of the ``run`` section: ``run_stages`` as ``stlmission run`` calls it, with
+    the wall and CPU time of the startup (interpreter and imports) and of every stage."""
+    from stlmission.mission import load_mission
+    from stlmission.pipeline import run_stages
+
+    wall = {"startup": time.time() - _process_start()}
+    cpu = {"startup": time.process_time()}
+    run = run_stages(load_mission(mission), Path(folder), plots=False)
+    wall.update(run.stage_times_s)
+    cpu.update(run.stage_cpu_s)
+    Path(result).write_text(json.dumps({"wall": wall, "cpu": cpu}))
+    return 0
+
+
+def _process_start() -> float:
+    """When this process started (epoch s), from /proc; now where that is unknown."""
+    try:
+        ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        boot = next(
+            float(line.split()[1])
+            for line in Path("/proc/stat").read_text().splitlines()
+            if line.startswith("btime")
+        )
+        return boot + ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, StopIteration):
+        return time.time()
+
+
 def _cell_main(mission: str, result: str) -> int:
     """Child-process entry of one sweep cell (``--cell MISSION RESULT``)."""
     import logging
@@ -803,17 +905,25 @@ def main(argv: list[str] | None = None) -> int:
         default=15.0,
         help="MILP time limit in the milp section (s)",
     )
+    parser.add_argument(
+        "--run-mission",
+        default=str(MISSIONS / "nrel5mw_3uav.yaml"),
+        help="mission of the run section",
+    )
     parser.add_argument("--cell", nargs=2, help=argparse.SUPPRESS)  # child process
+    parser.add_argument("--run-child", nargs=3, help=argparse.SUPPRESS)  # child process
     args = parser.parse_args(argv)  # fmt: skip
     if args.cell:
         return _cell_main(*args.cell)
+    if args.run_child:
+        return _run_child(*args.run_child)
     if args.runs < 1:
         parser.error("--runs must be >= 1")
 
     import logging
 
     logging.disable(logging.CRITICAL)  # the stages' progress lines are not benchmark output
-    sections = args.only or list(SECTIONS)
+    sections = args.only or list(DEFAULT_SECTIONS)
     runs = 1 if args.quick else args.runs
     drones_list = [2, 4] if args.quick else [2, 4, 8, 10]
     tasks_list = [10] if args.quick else [10, 40, 100]
@@ -822,9 +932,10 @@ def main(argv: list[str] | None = None) -> int:
     info = machine_info()
     print_machine(info)
     began = time.perf_counter()
-    warm_imports()
-    print(f"(imports of casadi, cvxpy, matplotlib, trimesh done before timing: "
-          f"{time.perf_counter() - began:.1f} s)")  # fmt: skip
+    if sections != ["run"]:  # the run section measures the imports: nothing warmed
+        warm_imports()
+        print(f"(imports of casadi, cvxpy, matplotlib, trimesh done before timing: "
+              f"{time.perf_counter() - began:.1f} s)")  # fmt: skip
     result: dict[str, Any] = {"machine": info, "quick": args.quick, "runs": runs}
 
     def section(name: str, fn: Callable[[], None]) -> None:
@@ -883,7 +994,19 @@ def main(argv: list[str] | None = None) -> int:
         print_milp(rows, limit)
         write_csv(out_dir / "milp.csv", rows)
 
+    def run() -> None:
+        row = bench_run(Path(args.run_mission), runs, folder)
+        result["run"] = row
+        print_run(row)
+        per_run = [
+            {"run": i, **t, **{f"{k}_wall_s": v for k, v in r.get("wall", {}).items()},
+             **{f"{k}_cpu_s": v for k, v in r.get("cpu", {}).items()}}
+            for i, (t, r) in enumerate(zip(row["total"], row["stages"]))
+        ]  # fmt: skip
+        write_csv(out_dir / "run.csv", per_run)
+
     try:
+        section("run", run)
         section("missions", missions)
         section("sweep", sweep)
         section("stl", stl)

@@ -223,11 +223,13 @@ def save_document(document: Document, path: str | Path) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class RunResult:
-    """What ``stlmission run`` made: the plan, its report and each stage's wall time (s)."""
+    """What ``stlmission run`` made: the plan, its report and each stage's wall time and
+    CPU time of this process (s)."""
 
     plan: Plan
     report: Report
     stage_times_s: dict[str, float]
+    stage_cpu_s: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def run_stages(
@@ -249,9 +251,13 @@ def run_stages(
 
     say = progress if progress is not None else (lambda line: None)
     times: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+    began_cpu = [time.process_time()]
 
     def stage(name: str, started: float) -> None:
         times[name] = time.perf_counter() - started
+        now = time.process_time()
+        cpu[name], began_cpu[0] = now - began_cpu[0], now
         say(f"[{name}] done in {times[name]:.1f} s")
 
     started = time.perf_counter()
@@ -286,6 +292,7 @@ def run_stages(
         from stlmission.plots import make_figures
 
         started = time.perf_counter()
+        began_cpu[0] = time.process_time()
         figures = folder / "figures"
         figures.mkdir(exist_ok=True)
         make_figures(plan, figures)
@@ -293,4 +300,4 @@ def run_stages(
     say(f"{plan.summary()}")
     say(f"report: {result.summary()}")
     say(f"artefacts in {folder}/ (total {sum(times.values()):.1f} s)")
-    return RunResult(plan, result, times)
+    return RunResult(plan, result, times, cpu)
