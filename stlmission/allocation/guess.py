@@ -44,6 +44,7 @@ from stlmission.allocation.schedule import Route
 from stlmission.dynamics import (
     ACCEL_DELTA_FACTOR,
     Grid,
+    Limits,
     Waypoints,
     velocities_from_positions,
 )
@@ -87,7 +88,7 @@ def guess_bounds(
     t = Grid(T, 1).times(0.0, N)
     ws_lo = np.asarray(mission.workspace.lo, dtype=float)
     ws_hi = np.asarray(mission.workspace.hi, dtype=float)
-    vmax = np.asarray(drone.max_velocity_mps, dtype=float) * (1 - TIGHTEN)
+    vmax = Limits.of_drone(drone).velocity * (1 - TIGHTEN)
     P_lo = np.tile(ws_lo, (N + 1, 1))
     P_hi = np.tile(ws_hi, (N + 1, 1))
     V_lo = np.tile(-vmax, (N + 1, 1))
@@ -182,7 +183,7 @@ def bounded_trajectory(
         k = int(np.flatnonzero(((P_lo > P_hi) | (V_lo > V_hi)).any(axis=1))[0])
         t = start_time_s + k * T
         raise GuessInfeasible(f"the regions required at t = {t:g} s do not intersect")
-    amax = np.asarray(drone.max_acceleration_mps2, dtype=float)
+    amax = Limits.of_drone(drone).acceleration
     dmax = ACCEL_DELTA_FACTOR * amax * T**2 * (1 - TIGHTEN)
     status, solution = solve_guess_lp(build_guess_lp(T, dmax, bounds))
     if solution is None:

@@ -98,6 +98,7 @@ def test_infeasible_lp_has_the_cvxpy_status_and_raises() -> None:
 
     class Drone:
         name = "uav1"
+        max_velocity_mps = (2.0, 2.0, 2.0)
         max_acceleration_mps2 = (0.2, 0.2, 0.2)
 
     with pytest.raises(GuessInfeasible, match="LP of uav1 is infeasible"):
