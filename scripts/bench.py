@@ -31,7 +31,11 @@ run
     up to the mission loaded, then targets, allocate, refine, report) the wall and CPU
     time of a second child that runs :func:`stlmission.pipeline.run_stages` exactly as
     the command does. Medians, min and max; also ``stlmission --help`` (median of 5).
-    Not part of the default set (``--only run``).
+    As an installed package runs: the children run without ``PYTHONDONTWRITEBYTECODE``
+    and after one untimed run, so modules load from their compiled ``__pycache__``
+    (compiling stlmission from source costs ~0.5 s of CPU per run; ``--run-from-source``
+    keeps the caller's setting and skips the warm-up run). Not part of the default set
+    (``--only run``).
 milp
     The allocation MILP alone (scripts/bench_allocate.py's ``run``) on the sweep
     scenes' task graphs, default mode (subtour repair) vs exact mode (lazy cuts), both
@@ -776,36 +780,44 @@ def print_milp(rows: list[dict[str, Any]], time_limit_s: float) -> None:
 # -- section: run ---------------------------------------------------------------------
 
 
-def _timed_child(command: list[str]) -> tuple[int, float, float]:
+def _timed_child(command: list[str], env: dict[str, str] | None = None) -> tuple[int, float, float]:
     """Run ``command``; its exit code, wall time and CPU time (user + system) in s."""
     began = time.perf_counter()
-    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
     return proc.returncode, time.perf_counter() - began, usage.ru_utime + usage.ru_stime
 
 
-def bench_run(mission: Path, runs: int, folder: Path) -> dict[str, Any]:
+def bench_run(mission: Path, runs: int, folder: Path, from_source: bool = False) -> dict[str, Any]:
     """The ``run`` section: see the module docstring."""
     cli = [sys.executable, "-m", "stlmission"]
+    env = dict(os.environ)
+    if not from_source:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        warm = folder / "warm-up"
+        warm.mkdir(parents=True, exist_ok=True)
+        _timed_child([*cli, "run", str(mission), "-o", str(warm), "--no-plots"], env)
     totals: list[dict[str, float]] = []
     stages: list[dict[str, Any]] = []
     for i in range(runs):
         out = folder / f"run_{i}"
         out.mkdir(parents=True, exist_ok=True)
-        code, wall, cpu = _timed_child([*cli, "run", str(mission), "-o", str(out), "--no-plots"])
+        command = [*cli, "run", str(mission), "-o", str(out), "--no-plots"]
+        code, wall, cpu = _timed_child(command, env)
         totals.append({"exit": code, "wall": wall, "cpu": cpu})
         result = folder / f"run_{i}.json"
         child = [sys.executable, __file__, "--run-child", str(mission), str(out), str(result)]
-        code, wall, cpu = _timed_child(child)
+        code, wall, cpu = _timed_child(child, env)
         row = json.loads(result.read_text()) if code == 0 else {}
         row.update(exit=code, child_wall=wall, child_cpu=cpu)
         stages.append(row)
         print(f"  run {i + 1}/{runs}: {totals[-1]['wall']:.2f} s wall, "
               f"{totals[-1]['cpu']:.2f} s CPU (exit {totals[-1]['exit']})", flush=True)  # fmt: skip
-    helps = [_timed_child([*cli, "--help"]) for _ in range(5)]
+    helps = [_timed_child([*cli, "--help"], env) for _ in range(5)]
     return {
         "mission": mission.name,
+        "from_source": from_source,
         "load_average": list(os.getloadavg()),
         "total": totals,
         "stages": stages,
@@ -823,11 +835,13 @@ def print_run(result: dict[str, Any]) -> None:
     ]  # fmt: skip
     for name in RUN_STAGES:
         runs = [r for r in result["stages"] if name in r.get("wall", {})]
+        cpus = [r["cpu"][name] for r in runs if name in r["cpu"]]
         if runs:
             rows.append([f"  {name:20s}", stat([r["wall"][name] for r in runs]),
-                         stat([r["cpu"][name] for r in runs])])  # fmt: skip
+                         stat(cpus) if cpus else f"{'-':>7s}"])  # fmt: skip
+    source = ", modules compiled from source" if result["from_source"] else ""
     print_table(
-        f"stlmission run {result['mission']} --no-plots ({len(result['total'])} runs)",
+        f"stlmission run {result['mission']} --no-plots ({len(result['total'])} runs{source})",
         [("step", 22), ("wall med/min/max (s)", 23), ("CPU med/min/max (s)", 23)],
         rows,
     )
@@ -845,7 +859,7 @@ def _run_child(mission: str, folder: str, result: str) -> int:
     cpu = {"startup": time.process_time()}
     run = run_stages(load_mission(mission), Path(folder), plots=False)
     wall.update(run.stage_times_s)
-    cpu.update(run.stage_cpu_s)
+    cpu.update(getattr(run, "stage_cpu_s", {}))  # stlmission before 2026-12: wall only
     Path(result).write_text(json.dumps({"wall": wall, "cpu": cpu}))
     return 0
 
@@ -909,6 +923,11 @@ def main(argv: list[str] | None = None) -> int:
         "--run-mission",
         default=str(MISSIONS / "nrel5mw_3uav.yaml"),
         help="mission of the run section",
+    )
+    parser.add_argument(
+        "--run-from-source",
+        action="store_true",
+        help="run section: keep PYTHONDONTWRITEBYTECODE, no warm-up run",
     )
     parser.add_argument("--cell", nargs=2, help=argparse.SUPPRESS)  # child process
     parser.add_argument("--run-child", nargs=3, help=argparse.SUPPRESS)  # child process
@@ -995,7 +1014,7 @@ def main(argv: list[str] | None = None) -> int:
         write_csv(out_dir / "milp.csv", rows)
 
     def run() -> None:
-        row = bench_run(Path(args.run_mission), runs, folder)
+        row = bench_run(Path(args.run_mission), runs, folder, args.run_from_source)
         result["run"] = row
         print_run(row)
         per_run = [
