@@ -30,6 +30,14 @@ if TYPE_CHECKING:
     from stlmission.scene import Scene
 
 
+def _version(package: str) -> str:
+    """The installed version of ``package`` (read from its metadata, without importing it)."""
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
 def targets_stage(mission: Mission) -> tuple[Scene, Document]:
     """Extract the scene of ``mission`` (``stlmission targets``)."""
     from stlmission.geometry import extract_scene
@@ -55,8 +63,6 @@ def allocate_stage(
     time_limit_s: float | None = None,
 ) -> tuple[Allocation, Document]:
     """Allocate the scene's tasks (``stlmission allocate``)."""
-    import cvxpy
-
     from stlmission.allocation import Allocation, allocate
 
     alloc = allocate(
@@ -76,7 +82,7 @@ def allocate_stage(
     # The package version, not Highs().version(): making a Highs object prints a banner.
     versions = {
         "highs": metadata.version("highspy"),
-        "cvxpy": cvxpy.__version__,
+        "cvxpy": _version("cvxpy"),
         "pyvrp": metadata.version("pyvrp"),
     }
     provenance = make_provenance(
@@ -205,10 +211,11 @@ def with_mesh_folder(plan: Plan, path: str) -> Plan:
 
 
 def save_document(document: Document, path: str | Path) -> None:
-    """Write a validated artefact atomically (``-``: stdout)."""
+    """Write a validated artefact atomically (``-``: stdout): the text it was made from,
+    or its data encoded again for a document read from a file."""
     from stlmission.artefacts.io import dumps, write_text_atomic
 
-    write_text_atomic(dumps(document.data), path)
+    write_text_atomic(document.text if document.text is not None else dumps(document.data), path)
 
 
 # --------------------------------------------------------------------------- run
@@ -216,11 +223,13 @@ def save_document(document: Document, path: str | Path) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class RunResult:
-    """What ``stlmission run`` made: the plan, its report and each stage's wall time (s)."""
+    """What ``stlmission run`` made: the plan, its report and each stage's wall time and
+    CPU time of this process (s)."""
 
     plan: Plan
     report: Report
     stage_times_s: dict[str, float]
+    stage_cpu_s: dict[str, float] = dataclasses.field(default_factory=dict)
 
 
 def run_stages(
@@ -242,9 +251,13 @@ def run_stages(
 
     say = progress if progress is not None else (lambda line: None)
     times: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+    began_cpu = [time.process_time()]
 
     def stage(name: str, started: float) -> None:
         times[name] = time.perf_counter() - started
+        now = time.process_time()
+        cpu[name], began_cpu[0] = now - began_cpu[0], now
         say(f"[{name}] done in {times[name]:.1f} s")
 
     started = time.perf_counter()
@@ -279,6 +292,7 @@ def run_stages(
         from stlmission.plots import make_figures
 
         started = time.perf_counter()
+        began_cpu[0] = time.process_time()
         figures = folder / "figures"
         figures.mkdir(exist_ok=True)
         make_figures(plan, figures)
@@ -286,4 +300,4 @@ def run_stages(
     say(f"{plan.summary()}")
     say(f"report: {result.summary()}")
     say(f"artefacts in {folder}/ (total {sum(times.values()):.1f} s)")
-    return RunResult(plan, result, times)
+    return RunResult(plan, result, times, cpu)
