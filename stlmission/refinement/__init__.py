@@ -95,7 +95,7 @@ def refine(
     scene = problem.scene
     mission = scene.mission
     spec = fixed_spec(scene, problem.windows, problem.home_from_s, problem.start_time_s)
-    dt = mission.solver.sample_period_s
+    dt = mission.solver.grid.period_s
     guesses = dict(problem.guesses)
     fixed = dict(problem.fixed)
     initial = _certify(spec, {**guesses, **fixed}, dt)

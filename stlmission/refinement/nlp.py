@@ -54,11 +54,10 @@ class _FixedNLP(_TubeRows):
         self.deadline: float | None = None
         scene = problem.scene
         self.mission = scene.mission
-        solver = self.mission.solver
-        self.grid = solver.grid
+        self.grid = self.mission.solver.grid
         self.T = self.grid.segment_time_s
         self.per_segment = self.grid.per_segment
-        self.dt = solver.sample_period_s
+        self.dt = self.grid.period_s
         first = next(iter(problem.guesses.values()))
         self.segments = first.segments
         self.times = self.grid.times(problem.start_time_s, self.segments)
