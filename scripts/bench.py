@@ -819,7 +819,7 @@ def bench_run(mission: Path, runs: int, folder: Path, from_source: bool = False)
         totals.append({"exit": code, "wall": wall, "cpu": cpu})
         result = folder / f"run_{i}.json"
         child = [sys.executable, __file__, "--run-child", str(mission), str(out), str(result)]
-        code, wall, cpu = _timed_child(child, env)
+        code, wall, cpu = _timed_child([*child, repr(time.time())], env)
         row = json.loads(result.read_text()) if code == 0 else {}
         row.update(exit=code, child_wall=wall, child_cpu=cpu)
         stages.append(row)
@@ -860,33 +860,20 @@ def print_run(result: dict[str, Any]) -> None:
     print(f"stlmission --help: {median(helps):.3f} s wall (median of {len(helps)})")
 
 
-def _run_child(mission: str, folder: str, result: str) -> int:
+def _run_child(mission: str, folder: str, result: str, launched: str) -> int:
     """Child of the ``run`` section: ``run_stages`` as ``stlmission run`` calls it, with
-    the wall and CPU time of the startup (interpreter and imports) and of every stage."""
+    the wall and CPU time of the startup (interpreter and imports, from ``launched``, the
+    parent's clock when it started this process) and of every stage."""
     from stlmission.mission import load_mission
     from stlmission.pipeline import run_stages
 
-    wall = {"startup": time.time() - _process_start()}
+    wall = {"startup": time.time() - float(launched)}
     cpu = {"startup": time.process_time()}
     run = run_stages(load_mission(mission), Path(folder), plots=False)
     wall.update(run.stage_times_s)
     cpu.update(getattr(run, "stage_cpu_s", {}))  # stlmission before 2026-12: wall only
     Path(result).write_text(json.dumps({"wall": wall, "cpu": cpu}))
     return 0
-
-
-def _process_start() -> float:
-    """When this process started (epoch s), from /proc; now where that is unknown."""
-    try:
-        ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
-        boot = next(
-            float(line.split()[1])
-            for line in Path("/proc/stat").read_text().splitlines()
-            if line.startswith("btime")
-        )
-        return boot + ticks / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError, StopIteration):
-        return time.time()
 
 
 def _cell_main(mission: str, result: str) -> int:
@@ -941,7 +928,7 @@ def main(argv: list[str] | None = None) -> int:
         help="run section: keep PYTHONDONTWRITEBYTECODE, no warm-up run",
     )
     parser.add_argument("--cell", nargs=2, help=argparse.SUPPRESS)  # child process
-    parser.add_argument("--run-child", nargs=3, help=argparse.SUPPRESS)  # child process
+    parser.add_argument("--run-child", nargs=4, help=argparse.SUPPRESS)  # child process
     args = parser.parse_args(argv)  # fmt: skip
     if args.cell:
         return _cell_main(*args.cell)
