@@ -454,20 +454,23 @@ def task_points(scene: Scene, first: int, grid: Grid | None = None) -> TaskPoint
     return TaskPoints(tuple(points), tuple(names), tuple(nodes), tuple(tasks), tuple(node_task))
 
 
-def build_task_graph(scene: Scene, grid: Grid) -> TaskGraph:
-    """The task graph of ``scene`` with every drone's edge weights (see module docs),
-    its windows on the segments of ``grid``."""
-    mission = scene.mission
-    fleet = mission.fleet
-    found = task_points(scene, len(fleet), grid)
-    points = [d.home_m for d in fleet] + list(found.points)
-    names = [f"home of {d.name}" for d in fleet] + list(found.names)
-    nodes, tasks, node_task = found.nodes, found.tasks, found.node_task
-    pts = np.asarray(points, dtype=float)
+def obstacle_boxes(scene: Scene) -> tuple[FloatArray, FloatArray]:
+    """The (k, 3) lower and upper corners of the scene's obstacle boxes."""
     lo = np.asarray([o.lo for o in scene.obstacles], dtype=float).reshape(-1, 3)
     hi = np.asarray([o.hi for o in scene.obstacles], dtype=float).reshape(-1, 3)
-    routes = plan_routes(
-        pts,
+    return lo, hi
+
+
+def scene_routes(
+    scene: Scene, points: FloatArray, names: list[str]
+) -> tuple[tuple[FloatArray, ...], ...]:
+    """:func:`plan_routes` between ``points`` around the scene's obstacles, inside its
+    mission's workspace, at its obstacle margin (the routes of the task graph and of a
+    replan's remaining problem)."""
+    mission = scene.mission
+    lo, hi = obstacle_boxes(scene)
+    return plan_routes(
+        points,
         lo,
         hi,
         np.asarray(mission.workspace.lo),
@@ -475,6 +478,18 @@ def build_task_graph(scene: Scene, grid: Grid) -> TaskGraph:
         mission.safety.obstacle_margin_m,
         names,
     )
+
+
+def build_task_graph(scene: Scene, grid: Grid) -> TaskGraph:
+    """The task graph of ``scene`` with every drone's edge weights (see module docs),
+    its windows on the segments of ``grid``."""
+    fleet = scene.mission.fleet
+    found = task_points(scene, len(fleet), grid)
+    points = [d.home_m for d in fleet] + list(found.points)
+    names = [f"home of {d.name}" for d in fleet] + list(found.names)
+    nodes, tasks, node_task = found.nodes, found.tasks, found.node_task
+    pts = np.asarray(points, dtype=float)
+    routes = scene_routes(scene, pts, names)
     return graph_from_routes(
         scene_fleet_limits(scene),
         pts,

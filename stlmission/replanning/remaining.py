@@ -83,19 +83,13 @@ def remaining_segments(horizon_s: float, t0: float, grid: Grid) -> int:
     return max(1, math.ceil((horizon_s - t0) / grid.segment_time_s - 1e-9))
 
 
-def _boxes(scene: Scene) -> tuple[FloatArray, FloatArray]:
-    lo = np.asarray([o.lo for o in scene.obstacles], dtype=float).reshape(-1, 3)
-    hi = np.asarray([o.hi for o in scene.obstacles], dtype=float).reshape(-1, 3)
-    return lo, hi
-
-
 def routing_points(scene: Scene, event: Event) -> tuple[FloatArray, list[str]]:
     """The points of the remaining routing problem of ``scene``: each flying drone's
     current position (moved out of any obstacle box), the task end points, the homes."""
-    from stlmission.allocation.graph import task_points
+    from stlmission.allocation.graph import obstacle_boxes, task_points
 
     fleet = scene.mission.fleet
-    lo, hi = _boxes(scene)
+    lo, hi = obstacle_boxes(scene)
     points: list[Any] = [
         _outside(np.asarray(event.states[d.name].position_m, dtype=float), lo, hi, scene.mission)
         for d in fleet
@@ -108,19 +102,9 @@ def routing_points(scene: Scene, event: Event) -> tuple[FloatArray, list[str]]:
 
 
 def _plan_routes(scene: Scene, points: FloatArray, names: list[str]) -> Any:
-    from stlmission.allocation.graph import plan_routes
+    from stlmission.allocation.graph import scene_routes
 
-    mission = scene.mission
-    lo, hi = _boxes(scene)
-    return plan_routes(
-        points,
-        lo,
-        hi,
-        np.asarray(mission.workspace.lo),
-        np.asarray(mission.workspace.hi),
-        mission.safety.obstacle_margin_m,
-        names,
-    )
+    return scene_routes(scene, points, names)
 
 
 class RouteCache:
