@@ -298,7 +298,7 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
     summary["status"] = statuses.pop() if len(statuses) == 1 else "mixed"
     for key in (
         "milp_status", "ipopt_status", "ipopt_iterations", "reason", "satisfied", "tasks",
-        "drones", "drone_samples",
+        "drones", "drone_samples", "nlp",
     ):  # fmt: skip
         summary[key] = runs[-1].get(key)
     times = [r["times"]["total"] for r in runs]
@@ -540,7 +540,8 @@ def bench_sweep(
 def print_sweep(rows: list[dict[str, Any]], base_cell: str) -> None:
     cols = [
         ("D x n", 7), ("horizon", 7), ("D*samples", 9), ("runs", 4), ("targ_s", 7),
-        ("alloc_s", 8), ("refine_s", 8), ("ref_cpu", 8), ("iters", 5), ("report_s", 8),
+        ("alloc_s", 8), ("refine_s", 8), ("ref_cpu", 8), ("iters", 5), ("nlp_vars", 8),
+        ("nlp_rows", 8), ("jac_nnz", 8), ("hess_nnz", 8), ("report_s", 8),
         ("total_s", 8), (f"x {base_cell}", 7), ("milp", 10), ("gap", 7),
         ("rho_milp", 9), ("rho_nlp", 8), ("makespan", 8), ("duration", 8), ("status", 13),
     ]  # fmt: skip
@@ -558,6 +559,8 @@ def print_sweep(rows: list[dict[str, Any]], base_cell: str) -> None:
                 fmt(None if skipped else t.get("refine")),
                 fmt(None if skipped else r.get("cpu", {}).get("refine")),
                 fmt(r.get("ipopt_iterations"), "d", 5),
+                *(fmt((r.get("nlp") or {}).get(k), "d", 8)
+                  for k in ("variables", "rows", "jac_nnz", "hess_nnz")),
                 fmt(None if skipped else t.get("report")),
                 fmt(None if skipped else t.get("total"), ".1f"),
                 fmt(r.get("x_base"), ".2f", 7), fmt(r.get("milp_status"), "", 10),
@@ -876,13 +879,50 @@ def _run_child(mission: str, folder: str, result: str, launched: str) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def nlp_size_probe() -> Iterator[dict[str, int]]:
+    """Record the size of the largest refinement NLP built inside the block.
+
+    Yields a dict that, on exit, holds ``variables``, ``rows``, ``jac_nnz``,
+    ``hess_nnz`` (upper triangle, the affine rows left out) of the largest IPOPT solver
+    ``casadi.nlpsol`` built, and ``builds`` (how many it built). The refine layer keeps
+    CasADi to itself, so the bench wraps ``casadi.nlpsol`` for the duration of one sweep
+    cell (a child process) and restores it after. These sizes grow ~linearly with
+    drones x samples; MUMPS' fill-in (factor entries, front sizes) does not, see
+    ``print_sweep``.
+    """
+    import casadi as ca
+
+    sizes: dict[str, int] = {"builds": 0}
+    original = ca.nlpsol
+
+    def probe(name: str, plugin: str, nlp: dict[str, Any], options: dict[str, Any]) -> Any:
+        sizes["builds"] += 1
+        variables = int(nlp["x"].numel())
+        if variables >= sizes.get("variables", -1):
+            sizes.update(variables=variables, rows=int(nlp["g"].numel()))
+            if "jac_g" in options:
+                sizes["jac_nnz"] = int(options["jac_g"].sparsity_out(1).nnz())
+            if "hess_lag" in options:
+                sizes["hess_nnz"] = int(options["hess_lag"].sparsity_out(0).nnz())
+        return original(name, plugin, nlp, options)
+
+    ca.nlpsol = probe  # type: ignore[assignment]
+    try:
+        yield sizes
+    finally:
+        ca.nlpsol = original
+
+
 def _cell_main(mission: str, result: str) -> int:
     """Child-process entry of one sweep cell (``--cell MISSION RESULT``)."""
     import logging
 
     logging.disable(logging.CRITICAL)
     warm_imports()
-    out = run_pipeline(Path(mission), plots=False)
+    with nlp_size_probe() as sizes:
+        out = run_pipeline(Path(mission), plots=False)
+    out["nlp"] = sizes
     Path(result).write_text(json.dumps(out))
     return 0
 
@@ -1046,6 +1086,8 @@ def _flat(row: dict[str, Any]) -> dict[str, Any]:
     """A CSV row: the per-stage times as ``<stage>_s`` columns."""
     flat = {k: v for k, v in row.items() if k != "times"}
     flat.pop("cpu", None)
+    for key, value in (flat.pop("nlp", None) or {}).items():
+        flat[f"nlp_{key}"] = value
     for stage, t in row.get("times", {}).items():
         flat[f"{stage}_s"] = t
     for stage, t in row.get("cpu", {}).items():
