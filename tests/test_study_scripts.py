@@ -66,6 +66,26 @@ def test_sweep_missions_are_valid(
     assert all(b - a >= 2 * sep for a, b in itertools.pairwise(xs))
 
 
+def test_nlp_size_probe_records_the_largest_nlp_and_restores_nlpsol(bench: ModuleType) -> None:
+    import casadi as ca
+    import numpy as np
+
+    from stlmission.refinement.ipopt import derivative_functions
+
+    original = ca.nlpsol
+    with bench.nlp_size_probe() as sizes:
+        for n in (3, 2):  # the larger NLP first: the smaller one must not overwrite it
+            x, p = ca.SX.sym("x", n), ca.SX.sym("p", 0)
+            f, g = ca.sumsqr(x), ca.vertcat(x[0] * x[1], x[0] + x[1])
+            options = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
+            options.update(derivative_functions(x, p, f, g, np.array([0]), True))
+            ca.nlpsol("probe", "ipopt", {"x": x, "f": f, "g": g, "p": p}, options)
+    assert ca.nlpsol is original
+    # Jacobian: x0*x1 and x0+x1 (4 entries); Hessian's upper triangle: 3 diagonal
+    # entries from the objective plus x0*x1's cross term.
+    assert sizes == {"builds": 2, "variables": 3, "rows": 2, "jac_nnz": 4, "hess_nnz": 4}
+
+
 def test_make_case(tmp_path: Path) -> None:
     out = tmp_path / "case" / "mission.yaml"
     cmd = [sys.executable, str(STUDY / "make_case.py"), str(BASE), str(out)]
