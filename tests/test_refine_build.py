@@ -74,49 +74,23 @@ def test_user_clause_rows_are_marked_nonlinear() -> None:
     _check_derivatives(nlp)
 
 
-def test_workspace_rows_are_pruned_but_keep_every_close_sample() -> None:
-    # Workspace walls are pruned like the other safety terms: every (drone, wall, sample)
-    # the guess brings within the prune distance of a wall has its row, and only those.
+def test_every_workspace_wall_is_a_row_at_every_sample() -> None:
+    # Workspace walls are not pruned (with far walls left out, IPOPT's iterates left the
+    # workspace within a round and refine of the IEA 15-MW yawed 75° took minutes): every
+    # (drone, wall, sample) has its row r <= wall distance.
     from stlmission.refinement.safety import _workspace_terms
 
     problem = toy_problem()
     nlp = _FixedNLP(problem, RefineSettings(), None)
     ws = problem.scene.mission.workspace
-    prune = default_prune_distance(problem.scene)
     everything = _workspace_terms(nlp.reference, ws.lo, ws.hi, np.inf)
-    close = _workspace_terms(nlp.reference, ws.lo, ws.hi, prune)
-    assert nlp.workspace_terms == close
-    assert 0 < len(close) < len(everything)
-    # Each term's row is r <= its wall distance: at r = 0 the rows are the distances.
+    assert nlp.workspace_terms == everything
+    assert len(everything) == 6 * sum(len(p) for p in nlp.reference.values())
+    # At r = 0 the rows are the distances.
     nlp.set_initial(dict(problem.guesses), 0.0)
     g = ca.Function("g", [nlp.model.x], [nlp.model.g])
     values = np.asarray(g(nlp.x0), dtype=float).ravel()
-    for name, face, i in sorted(close)[:20]:
+    for name, face, i in sorted(everything)[::37]:
         p = nlp.reference[name][i]
         distance = p[face] - ws.lo[face] if face < 3 else ws.hi[face - 3] - p[face - 3]
         assert np.any(np.abs(values - distance) < 1e-12)
-
-
-def test_walls_pruned_from_the_start_come_back_when_the_plan_nears_them() -> None:
-    # The floor 0.2 m under the homes binds (the home boxes alone allow 0.25). With a tiny
-    # prune distance no wall row starts in the NLP; the floor rows the first solution
-    # dips under are added, and the plan ends where the default one does.
-    import dataclasses
-
-    from stlmission.mission import Box
-    from stlmission.refinement import refine
-
-    mission = dataclasses.replace(toy_mission(), workspace=Box((-5.0, -5.0, 0.3), (5.0, 5.0, 5.0)))
-    problem = toy_problem(toy_scene(mission))
-    default = refine(problem)
-    rounds: list[str] = []
-    settings = RefineSettings(prune_distance_m=1e-3, max_rounds=8)
-    pruned = refine(problem, settings, progress=rounds.append)
-    assert default.satisfied and pruned.satisfied, pruned.reason
-    assert default.robustness == pytest.approx(0.2, abs=1e-4)
-    assert pruned.robustness == pytest.approx(default.robustness, abs=1e-5)
-    rounds = [line for line in rounds if line.startswith("refine round")]
-    assert len(rounds) > 1
-    assert rounds[0].endswith(" 0 workspace terms") and not rounds[-1].endswith(
-        " 0 workspace terms"
-    )

@@ -30,8 +30,9 @@ robustness of the fixed formula, itself a lower bound of the full formula's (◇
 take maxima). The threshold ζ is not a constraint: the NLP stays feasible, and a plan
 below ζ is still produced and reported as such.
 
-Obstacle, separation and workspace terms far from the initial guess are left out of the
-NLP (pruning), then checked exactly on the solution; terms that turned out active are added,
+Obstacle and separation terms far from the initial guess are left out of the NLP
+(pruning; every workspace wall is kept, see :class:`.nlp._FixedNLP`), then checked
+exactly on the solution; terms that turned out active are added,
 obstacle faces and tube windows are re-selected from the solution, and the NLP is
 re-solved, warm-started from the previous primal-dual solution, until no term is missing
 and new faces no longer raise r. Faces and windows are parameters of the NLP, so the
@@ -60,7 +61,6 @@ from stlmission.refinement.problem import Progress, RefineProblem, RefineSetting
 from stlmission.refinement.safety import (
     _active_terms,
     _widen,
-    _workspace_terms,
     default_prune_distance,
 )
 from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
@@ -128,19 +128,15 @@ def refine(
         # The whole fine grid: what the NLP left out, and what dips between samples.
         fine = nlp.fine_positions({**current, **fixed})
         samples = {name: fine[name][:: nlp.fine_ratio] for name in current}
-        missing_obstacle, missing_separation, missing_workspace = _missing_terms(
-            nlp, fine, samples, fixed, r_value
-        )
+        missing_obstacle, missing_separation = _missing_terms(nlp, fine, fixed, r_value)
         changed = nlp.select_faces(nlp.obstacle_terms | missing_obstacle, fine)
         changed += nlp.recentre_tubes(samples)
         # Another round only if terms were missing, or new faces may still raise r.
         stalled = r_value <= previous_r + 1e-6
-        missing = missing_obstacle or missing_separation or missing_workspace
-        if not missing and (not changed or stalled):
+        if not missing_obstacle and not missing_separation and (not changed or stalled):
             break
         previous_r = r_value
         nlp.add_separation_terms(missing_separation)
-        nlp.add_workspace_terms(missing_workspace)
     assert solver_stats is not None
     solver_stats = SolverStats(
         solver_stats.name,
@@ -199,13 +195,11 @@ def refine(
 def _missing_terms(
     nlp: _FixedNLP,
     fine: Mapping[str, np.ndarray],
-    samples: Mapping[str, np.ndarray],
     fixed: Mapping[str, Waypoints],
     r_value: float,
-) -> tuple[set[Any], set[Any], set[Any]]:
-    """Obstacle, separation and workspace terms the NLP lacks that the solution (``fine``
-    grid, and ``samples`` of the optimised drones) brings below r, widened to their
-    neighbours (the solution moves between rounds).
+) -> tuple[set[Any], set[Any]]:
+    """Obstacle and separation terms the NLP lacks that the solution (its ``fine`` grid)
+    brings below r, widened to their neighbours (the solution moves between rounds).
 
     Between samples a term may dip a little below r; only the ones that dip by more
     than a tenth of the margin count, so rounds do not chase round-off.
@@ -214,12 +208,9 @@ def _missing_terms(
     below = r_value - max(1e-6, 0.1 * abs(r_value))
     obstacle, separation = _active_terms(fine, scene, below, 1, fixed)
     n_fine, width = len(nlp.fine_times), nlp.fine_ratio
-    ws = scene.mission.workspace
-    workspace = _workspace_terms(samples, ws.lo, ws.hi, below) - nlp.workspace_terms
     return (
         _widen(obstacle - nlp.obstacle_terms, n_fine, width),
         _widen(separation - nlp.separation_terms, n_fine, width),
-        _widen(workspace, len(nlp.times), 2),
     )
 
 

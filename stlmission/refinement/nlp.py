@@ -21,7 +21,7 @@ from stlmission.refinement.ipopt import (
 from stlmission.refinement.model import _SXModel
 from stlmission.refinement.primitive import Effort, effort_hessian, primitive_rows
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
-from stlmission.refinement.safety import _box_faces, _workspace_terms, default_prune_distance
+from stlmission.refinement.safety import _box_faces, _workspace_terms
 from stlmission.refinement.tubes import _TubeRow, _TubeRows
 from stlmission.spec import ClauseKind, MissionSpec, fixed_spec
 
@@ -114,12 +114,14 @@ class _FixedNLP(_TubeRows):
         self.builds = 0
         for name in self.names:
             self._drone(name)
-        #: Workspace terms ``(drone, face, sample)`` in the NLP (pruned as the other
-        #: safety terms; :meth:`add_workspace_terms`).
+        #: Workspace terms ``(drone, face, sample)`` in the NLP (:meth:`add_workspace_terms`).
+        #: Every wall at every sample, not pruned as the other safety terms: without the
+        #: far walls IPOPT's iterates may leave the workspace within a round, and on the
+        #: IEA 15-MW yawed 75° (scripts/scan_acceptance.py) refine then took minutes
+        #: instead of 13 s. The rows are linear, so they add nothing to the Hessian.
         self.workspace_terms: set[tuple[str, int, int]] = set()
         ws = self.mission.workspace
-        prune = settings.prune_distance_m or default_prune_distance(scene)
-        self.add_workspace_terms(_workspace_terms(self.reference, ws.lo, ws.hi, prune))
+        self.add_workspace_terms(_workspace_terms(self.reference, ws.lo, ws.hi, math.inf))
         self._tasks()
         self._home()
         self._extra_clauses()
@@ -366,9 +368,7 @@ class _FixedNLP(_TubeRows):
         """Add the rows ``r <= p_j − lo_j`` (faces 0..2) or ``r <= hi_j − p_j`` (3..5) of
         ``terms`` not in the NLP yet, one block per drone and face; returns how many.
 
-        A drone is far from the workspace walls for most of its flight, so like obstacle
-        and separation terms these rows are pruned: on nrel5mw_3uav all six walls at
-        every sample were 7,700 of 18,375 rows, almost none of them near binding.
+        The NLP holds all of them (see ``workspace_terms``).
         """
         new = sorted(terms - self.workspace_terms)
         ws = self.mission.workspace
