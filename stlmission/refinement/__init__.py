@@ -166,7 +166,7 @@ def refine(
     drones = tuple(
         DronePlan(
             d.name,
-            Limits(d.max_velocity_mps, d.max_acceleration_mps2),
+            Limits.of_drone(d),
             current[d.name],
         )
         for d in mission.fleet

@@ -477,10 +477,7 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
             f"{worst.clause.name}{who} at {worst.robustness:.4g}"
         )
     drones = tuple(
-        DronePlan(
-            d.name, Limits(d.max_velocity_mps, d.max_acceleration_mps2), kept.trajectories[d.name]
-        )
-        for d in mission.fleet
+        DronePlan(d.name, Limits.of_drone(d), kept.trajectories[d.name]) for d in mission.fleet
     )
     return Plan(
         scene=scene,
