@@ -60,6 +60,7 @@ from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import (
     _active_terms,
+    _tight_face_changes,
     _widen,
     default_prune_distance,
 )
@@ -129,11 +130,15 @@ def refine(
         fine = nlp.fine_positions({**current, **fixed})
         samples = {name: fine[name][:: nlp.fine_ratio] for name in current}
         missing_obstacle, missing_separation = _missing_terms(nlp, fine, fixed, r_value)
-        changed = nlp.select_faces(nlp.obstacle_terms | missing_obstacle, fine)
-        changed += nlp.recentre_tubes(samples)
+        before = dict(nlp.obstacle_faces)
+        nlp.select_faces(nlp.obstacle_terms | missing_obstacle, fine)
+        # Only a changed face or window that held the solution back can raise r: the
+        # solution stays a KKT point of the NLP when the changed rows are all inactive.
+        tight = _tight_face_changes(before, nlp.obstacle_faces, fine, scene, r_value)
+        tight += nlp.recentre_tubes(samples)
         # Another round only if terms were missing, or new faces may still raise r.
         stalled = r_value <= previous_r + 1e-6
-        if not missing_obstacle and not missing_separation and (not changed or stalled):
+        if not missing_obstacle and not missing_separation and (not tight or stalled):
             break
         previous_r = r_value
         nlp.add_separation_terms(missing_separation)

@@ -89,6 +89,41 @@ def _workspace_terms(
     return terms
 
 
+def _tight_face_changes(
+    before: Mapping[tuple[str, int, int], int],
+    after: Mapping[tuple[str, int, int], int],
+    fine: Mapping[str, FloatArray],
+    scene: Scene,
+    r: float,
+) -> int:
+    """How many obstacle terms changed face while their old face's row was tight at the
+    solution (``fine``, fine-grid positions; ``r`` its epigraph value).
+
+    A row is tight when its value is within ``max(1e-3, 0.01 |r|)`` of r. Re-selecting a
+    face only relaxes its row (the new face is cleared by more), and relaxing rows that
+    are inactive at a solution leaves it a KKT point of the new NLP, so a re-solve then
+    stays where it is: IPOPT's complementarity ``slack x multiplier`` is at most about
+    its tolerance (1e-6), so a row with a slack of 1e-3 or more carries a multiplier of
+    1e-3 or less. New terms (in ``after`` only) are not counted: they come with a round
+    of their own.
+    """
+    tolerance = max(1e-3, 0.01 * abs(r))
+    by_drone: dict[str, list[tuple[int, int, int]]] = {}
+    for (name, o, i), face in before.items():
+        if after.get((name, o, i), face) != face:
+            by_drone.setdefault(name, []).append((o, i, face))
+    lo = np.array([box.lo for box in scene.obstacles], dtype=float).reshape(-1, 3)
+    hi = np.array([box.hi for box in scene.obstacles], dtype=float).reshape(-1, 3)
+    tight = 0
+    for name, changes in by_drone.items():
+        o, i, face = (np.array(column, dtype=int) for column in zip(*changes))
+        j = face % 3
+        p = fine[name][i, j]
+        value = np.where(face < 3, lo[o, j] - p, p - hi[o, j])
+        tight += int(np.count_nonzero(value < r + tolerance))
+    return tight
+
+
 def _widen(terms: set[Any], n_samples: int, width: int) -> set[Any]:
     """Add each term's neighbouring samples: the solution moves between rounds."""
     out = set()
