@@ -116,10 +116,10 @@ def _tight_face_changes(
     hi = np.array([box.hi for box in scene.obstacles], dtype=float).reshape(-1, 3)
     tight = 0
     for name, changes in by_drone.items():
-        o, i, face = (np.array(column, dtype=int) for column in zip(*changes))
-        j = face % 3
-        p = fine[name][i, j]
-        value = np.where(face < 3, lo[o, j] - p, p - hi[o, j])
+        boxes, samples, faces = (np.array(column, dtype=int) for column in zip(*changes))
+        axis = faces % 3
+        p = fine[name][samples, axis]
+        value = np.where(faces < 3, lo[boxes, axis] - p, p - hi[boxes, axis])
         tight += int(np.count_nonzero(value < r + tolerance))
     return tight
 
