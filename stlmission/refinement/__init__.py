@@ -103,8 +103,7 @@ def refine(
     built = time.perf_counter()
     nlp = _FixedNLP(problem, settings, progress, spec)
     prune = settings.prune_distance_m or default_prune_distance(scene)
-    coarse = nlp.sample_positions({**guesses, **fixed})
-    obstacle, separation = _active_terms(coarse, scene, prune, nlp.fine_ratio, fixed)
+    obstacle, separation = _initial_terms(nlp, {**guesses, **fixed}, prune)
     nlp.select_faces(obstacle, nlp.fine_positions(guesses))
     nlp.add_separation_terms(separation)
     build_s = time.perf_counter() - built
@@ -195,6 +194,41 @@ def refine(
         timings={"build_s": build_s, "total_s": time.perf_counter() - started},
         clauses=spec.labels(),
     )
+
+
+#: Between two samples, the first selection also checks the initial guess at this many
+#: points per sample period (on the fine grid) ...
+BETWEEN_SAMPLES = 4
+#: ... for terms within this fraction of the prune distance.
+NEAR_FRACTION = 0.1
+
+
+def _initial_terms(
+    nlp: _FixedNLP, trajectories: Mapping[str, Waypoints], prune: float
+) -> tuple[set[Any], set[Any]]:
+    """The obstacle and separation terms of the first round, from the initial guess
+    ``trajectories`` (with the fixed drones): those within ``prune`` of it at the NLP's
+    samples, and those within :data:`NEAR_FRACTION` of it at
+    :data:`BETWEEN_SAMPLES` points per sample period of the fine grid.
+
+    The NLP constrains its samples only, and where the guess is already near an
+    obstacle or a drone pair, the solution tends to dip below r *between* samples: on
+    the scaling sweep every term added after round 1 (and so every extra round and
+    solver rebuild) was such a dip, 5 to 70 fine samples from a sample the first round
+    held, with a guess value of −2.7 to 4.3 m against a prune distance of 16 m. The
+    points in between add a few hundred rows (8 x 40: +300 obstacle, +9 separation).
+    """
+    scene = nlp.problem.scene
+    fixed = nlp.problem.fixed
+    samples = nlp.sample_positions(trajectories)
+    obstacle, separation = _active_terms(samples, scene, prune, nlp.fine_ratio, fixed)
+    step = max(1, nlp.fine_ratio // BETWEEN_SAMPLES)
+    if step < nlp.fine_ratio:
+        between = {name: p[::step] for name, p in nlp.fine_positions(trajectories).items()}
+        near = _active_terms(between, scene, NEAR_FRACTION * prune, step, fixed)
+        obstacle |= near[0]
+        separation |= near[1]
+    return obstacle, separation
 
 
 def _missing_terms(
