@@ -31,13 +31,20 @@ take maxima). The threshold ζ is not a constraint: the NLP stays feasible, and 
 below ζ is still produced and reported as such.
 
 Obstacle and separation terms far from the initial guess are left out of the NLP
-(pruning; every workspace wall is kept, see :class:`.nlp._FixedNLP`), then checked
-exactly on the solution; terms that turned out active are added,
-obstacle faces and tube windows are re-selected from the solution, and the NLP is
-re-solved, warm-started from the previous primal-dual solution, until no term is missing
-and new faces no longer raise r. Faces and windows are parameters of the NLP, so the
-IPOPT solver (whose construction is the costly step) is built again only when terms are
-added.
+(pruning; every workspace wall is kept, see :class:`.nlp._FixedNLP`); the first round
+holds those near the guess at the samples and, since the solution tends to dip below r
+between samples where the guess is already close, also at points between them
+(:func:`_initial_terms`). After each round the solution is checked exactly on the fine
+grid; terms that turned out active are added, obstacle faces and tube windows are
+re-selected from the solution, and the NLP is re-solved, warm-started from the previous
+primal-dual solution, while terms are missing (the solution violates them) or a changed
+face or window held the solution back (its row was tight: re-selecting the faces of
+inactive rows leaves the solution a KKT point of the new NLP, see
+:func:`.safety._tight_face_changes`), and r still rises. Faces and windows are
+parameters of the NLP, so the IPOPT solver (whose construction is the costly step) is
+built again only when terms are added. On the scaling sweep's 8 x 40, 10 x 40, 4 x 100
+and 10 x 100 cells refine now solves one round each (2, 4, 3 and 3 before; 16, 24, 18
+and 31 IPOPT iterations against 42, 50, 35 and 25), mockup_2uav two (4 before).
 
 Module layout: :mod:`.problem` (settings and problem), :mod:`.model` (SX layer, sampling
 matrices), :mod:`.nlp` (transcription and clauses), :mod:`.primitive` (the waypoint
@@ -216,7 +223,8 @@ def _initial_terms(
     the scaling sweep every term added after round 1 (and so every extra round and
     solver rebuild) was such a dip, 5 to 70 fine samples from a sample the first round
     held, with a guess value of −2.7 to 4.3 m against a prune distance of 16 m. The
-    points in between add a few hundred rows (8 x 40: +300 obstacle, +9 separation).
+    points in between add tens of rows (8 x 40: +19 obstacle; 10 x 100: +55 obstacle,
+    +93 separation, of 9.8k and 3.3k).
     """
     scene = nlp.problem.scene
     fixed = nlp.problem.fixed

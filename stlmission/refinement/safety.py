@@ -142,6 +142,10 @@ def default_prune_distance(scene: Scene) -> float:
     rows of every IPOPT iteration against rounds: halving the former 0.1 x diagonal, 5
     separations cut refine's CPU time by 3x on nrel5mw_6uav_large (16k -> 6k obstacle,
     3k -> 0.7k separation rows) and by 2x on mockup_2uav, same rounds on nrel5mw_3uav.
+    The distance is not what causes the later rounds: on the scaling sweep (16 m here)
+    every term added after round 1 had a guess value of −2.7 to 4.3 m and was missed
+    because it lies *between* samples, which the first round now also checks for terms
+    within a tenth of this distance (``refinement._initial_terms``).
     """
     ws = scene.mission.workspace
     diagonal = math.dist(ws.lo, ws.hi)
