@@ -10,15 +10,9 @@ import numpy as np
 import pytest
 
 import stlmission.refinement as refinement
-from stlmission.dynamics import Waypoints
-from stlmission.refinement import RefineProblem, RefineSettings, refine
+from stlmission.refinement import refine
 from stlmission.refinement.nlp import _FixedNLP
-from stlmission.refinement.safety import (
-    _active_terms,
-    _obstacle_values,
-    _tight_face_changes,
-    default_prune_distance,
-)
+from stlmission.refinement.safety import _active_terms, _tight_face_changes
 
 from .toy import toy_problem, toy_scene
 
@@ -93,10 +87,9 @@ def test_terms_the_first_selection_missed_get_a_round_even_with_no_tight_face(
 def test_a_round_follows_only_missing_terms_or_a_tight_face_change(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """On mockup_2uav round 1 changes faces of rows that held r (r then rises from 0.076
-    to 0.083); the next round changes faces too, none tight, and refine stops there, where
-    the rule that counted every changed face solved two more rounds (13 and 1 iterations,
-    r up by 1e-6)."""
+    """On mockup_2uav rounds 1 and 2 change faces of rows that held r (r rises from 0.077
+    to 0.083); round 3 changes 80-odd faces, none tight, and refine stops there, where the
+    rule that counted every changed face solved a fourth round (1 iteration, r unchanged)."""
     from stlmission.allocation import allocate
     from stlmission.geometry import extract_scene
     from stlmission.refinement import problem_from_allocation
@@ -135,46 +128,3 @@ def test_tight_face_changes_counts_only_changed_faces_of_tight_rows() -> None:
     assert _tight_face_changes(before, after, fine, scene, r) == 3
     assert _tight_face_changes(before, before, fine, scene, r) == 0
     assert _tight_face_changes(before, after, fine, scene, -1.0) == 0
-
-
-def _line(start: tuple[float, float, float], velocity: tuple[float, float, float]) -> Waypoints:
-    """A constant-velocity guess over the toy's 30 one-second segments."""
-    k = np.arange(31.0)[:, None]
-    v = np.asarray(velocity, dtype=float)
-    return Waypoints(1.0, 0.0, np.asarray(start) + k * v, np.tile(v, (31, 1)))
-
-
-def test_first_selection_holds_near_terms_between_samples() -> None:
-    """Drone a's guess skims the tower 0.1 m off its y face and b's guess crosses a's
-    path: besides the terms within the prune distance at the samples, the first round
-    holds every term within a tenth of it at the quarter points between samples, and no
-    other between-sample term."""
-    toy = toy_problem()
-    guesses = {
-        "a": _line((-3.0, -0.5, 2.0), (0.2, 0.0, 0.0)),
-        "b": _line((0.0, -3.0, 2.5), (0.0, 0.2, 0.0)),
-    }
-    problem = RefineProblem(toy.scene, toy.windows, guesses, toy.home_from_s)
-    nlp = _FixedNLP(problem, RefineSettings(), None)
-    prune = default_prune_distance(toy.scene)
-    near = refinement.NEAR_FRACTION * prune
-    obstacle, separation = refinement._initial_terms(nlp, guesses, prune)
-    ratio = nlp.fine_ratio
-    step = ratio // refinement.BETWEEN_SAMPLES
-    fine = nlp.fine_positions(guesses)
-    between_obstacle = {t for t in obstacle if t[2] % ratio}
-    between_separation = {t for t in separation if t[2] % ratio}
-    assert between_obstacle and between_separation
-    assert all(t[2] % step == 0 for t in between_obstacle | between_separation)
-    # Exactly the quarter-point terms within `near` of the guess (and not its samples).
-    expected_obstacle, expected_separation = _active_terms(
-        {n: p[::step] for n, p in fine.items()}, toy.scene, near, step
-    )
-    assert between_obstacle == {t for t in expected_obstacle if t[2] % ratio}
-    assert between_separation == {t for t in expected_separation if t[2] % ratio}
-    # At the samples the prune distance still decides.
-    assert {t for t in obstacle if t[2] % ratio == 0} == _active_terms(
-        nlp.sample_positions(guesses), toy.scene, prune, ratio
-    )[0]
-    values = _obstacle_values(fine["a"], toy.scene)[:, 0]
-    assert all(values[i] < near for _, _, i in between_obstacle)

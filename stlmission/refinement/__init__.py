@@ -31,20 +31,18 @@ take maxima). The threshold ζ is not a constraint: the NLP stays feasible, and 
 below ζ is still produced and reported as such.
 
 Obstacle and separation terms far from the initial guess are left out of the NLP
-(pruning; every workspace wall is kept, see :class:`.nlp._FixedNLP`); the first round
-holds those near the guess at the samples and, since the solution tends to dip below r
-between samples where the guess is already close, also at points between them
-(:func:`_initial_terms`). After each round the solution is checked exactly on the fine
-grid; terms that turned out active are added, obstacle faces and tube windows are
-re-selected from the solution, and the NLP is re-solved, warm-started from the previous
-primal-dual solution, while terms are missing (the solution violates them) or a changed
-face or window held the solution back (its row was tight: re-selecting the faces of
-inactive rows leaves the solution a KKT point of the new NLP, see
-:func:`.safety._tight_face_changes`), and r still rises. Faces and windows are
+(pruning; every workspace wall is kept, see :class:`.nlp._FixedNLP`), then checked
+exactly on the solution's fine grid; terms that turned out active are added, obstacle
+faces and tube windows are re-selected from the solution, and the NLP is re-solved,
+warm-started from the previous primal-dual solution, while terms are missing (the
+solution violates them) or, as long as r still rises, a changed face or window held the
+solution back. Only a face whose row was tight counts
+(:func:`.safety._tight_face_changes`): re-selecting the faces of inactive rows leaves
+the solution a KKT point of the new NLP, and counting every changed face cost the
+scaling sweep's 10 x 40 cell three more rounds (two rebuilds, 23 IPOPT iterations, r up
+by 5e-5) when the re-solve drifted into new separation terms. Faces and windows are
 parameters of the NLP, so the IPOPT solver (whose construction is the costly step) is
-built again only when terms are added. On the scaling sweep's 8 x 40, 10 x 40, 4 x 100
-and 10 x 100 cells refine now solves one round each (2, 4, 3 and 3 before; 16, 24, 18
-and 31 IPOPT iterations against 42, 50, 35 and 25), mockup_2uav two (4 before).
+built again only when terms are added.
 
 Module layout: :mod:`.problem` (settings and problem), :mod:`.model` (SX layer, sampling
 matrices), :mod:`.nlp` (transcription and clauses), :mod:`.primitive` (the waypoint
@@ -110,7 +108,8 @@ def refine(
     built = time.perf_counter()
     nlp = _FixedNLP(problem, settings, progress, spec)
     prune = settings.prune_distance_m or default_prune_distance(scene)
-    obstacle, separation = _initial_terms(nlp, {**guesses, **fixed}, prune)
+    coarse = nlp.sample_positions({**guesses, **fixed})
+    obstacle, separation = _active_terms(coarse, scene, prune, nlp.fine_ratio, fixed)
     nlp.select_faces(obstacle, nlp.fine_positions(guesses))
     nlp.add_separation_terms(separation)
     build_s = time.perf_counter() - built
@@ -201,42 +200,6 @@ def refine(
         timings={"build_s": build_s, "total_s": time.perf_counter() - started},
         clauses=spec.labels(),
     )
-
-
-#: Between two samples, the first selection also checks the initial guess at this many
-#: points per sample period (on the fine grid) ...
-BETWEEN_SAMPLES = 4
-#: ... for terms within this fraction of the prune distance.
-NEAR_FRACTION = 0.1
-
-
-def _initial_terms(
-    nlp: _FixedNLP, trajectories: Mapping[str, Waypoints], prune: float
-) -> tuple[set[Any], set[Any]]:
-    """The obstacle and separation terms of the first round, from the initial guess
-    ``trajectories`` (with the fixed drones): those within ``prune`` of it at the NLP's
-    samples, and those within :data:`NEAR_FRACTION` of it at
-    :data:`BETWEEN_SAMPLES` points per sample period of the fine grid.
-
-    The NLP constrains its samples only, and where the guess is already near an
-    obstacle or a drone pair, the solution tends to dip below r *between* samples: on
-    the scaling sweep every term added after round 1 (and so every extra round and
-    solver rebuild) was such a dip, 5 to 70 fine samples from a sample the first round
-    held, with a guess value of −2.7 to 4.3 m against a prune distance of 16 m. The
-    points in between add tens of rows (8 x 40: +19 obstacle; 10 x 100: +55 obstacle,
-    +93 separation, of 9.8k and 3.3k).
-    """
-    scene = nlp.problem.scene
-    fixed = nlp.problem.fixed
-    samples = nlp.sample_positions(trajectories)
-    obstacle, separation = _active_terms(samples, scene, prune, nlp.fine_ratio, fixed)
-    step = max(1, nlp.fine_ratio // BETWEEN_SAMPLES)
-    if step < nlp.fine_ratio:
-        between = {name: p[::step] for name, p in nlp.fine_positions(trajectories).items()}
-        near = _active_terms(between, scene, NEAR_FRACTION * prune, step, fixed)
-        obstacle |= near[0]
-        separation |= near[1]
-    return obstacle, separation
 
 
 def _missing_terms(

@@ -144,8 +144,11 @@ def default_prune_distance(scene: Scene) -> float:
     3k -> 0.7k separation rows) and by 2x on mockup_2uav, same rounds on nrel5mw_3uav.
     The distance is not what causes the later rounds: on the scaling sweep (16 m here)
     every term added after round 1 had a guess value of −2.7 to 4.3 m and was missed
-    because it lies *between* samples, which the first round now also checks for terms
-    within a tenth of this distance (``refinement._initial_terms``).
+    because it lies *between* the samples the first selection checks. Also selecting,
+    from the guess, the terms within a tenth of this distance at quarter points between
+    samples made 8 x 40, 10 x 40 and 4 x 100 one-round (42, 50, 35 -> 16, 24, 18 IPOPT
+    iterations) but 8 x 10, 10 x 10 and 8 x 100 slower (22, 21, 20 -> 55, 33, 32): the
+    12-cell sweep's total stayed at ~316 iterations, so it is not done.
     """
     ws = scene.mission.workspace
     diagonal = math.dist(ws.lo, ws.hi)
