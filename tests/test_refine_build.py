@@ -10,9 +10,7 @@ import pytest
 from stlmission.allocation import allocate
 from stlmission.geometry import extract_scene
 from stlmission.refinement import RefineSettings, problem_from_allocation
-from stlmission.refinement.ipopt import derivative_functions
 from stlmission.refinement.nlp import _FixedNLP
-from stlmission.refinement.primitive import effort_hessian
 from stlmission.refinement.safety import _active_terms, default_prune_distance
 from tests.geometry.support import mission
 from tests.toy import toy_mission, toy_problem, toy_scene
@@ -34,15 +32,13 @@ def _nlp_with_safety_terms(problem) -> _FixedNLP:  # type: ignore[no-untyped-def
 
 
 def _check_derivatives(nlp: _FixedNLP) -> int:
-    """Every row CasADi finds nonlinear is marked so; jac_g and hess_lag equal CasADi's
-    own at a random point. Returns the number of nonlinear rows."""
-    obstacle_g, obstacle_p, _, _ = nlp._obstacle_rows()
-    x, p, f, g, nonlinear = nlp._expressions(obstacle_g, obstacle_p)
+    """Every row CasADi finds nonlinear is marked so; the solver's jac_g and hess_lag
+    equal CasADi's own at a random point. Returns the number of nonlinear rows."""
+    nlp._build()
+    x, p, f, g, nonlinear = nlp._expressions()
     truly = np.flatnonzero(np.array(ca.which_depends(g, x, 2, True)))
     assert set(truly.tolist()) <= set(nonlinear.tolist())
-    scale = nlp._effort_scale()
-    constant = effort_hessian(nlp.model, nlp.effort, scale)
-    ours = derivative_functions(x, p, f, g, nonlinear, True, constant)
+    ours = nlp._derivatives
     lam_f, lam_g = ca.SX.sym("lf"), ca.SX.sym("lg", g.numel())
     hessian = ca.triu(ca.hessian(lam_f * f + ca.dot(lam_g, g), x)[0])
     reference = ca.Function("h", [x, p, lam_f, lam_g], [hessian])

@@ -126,11 +126,3 @@ def test_reused_solver_gives_the_plan_of_a_rebuilt_one(monkeypatch: pytest.Monke
     assert reused.robustness == pytest.approx(rebuilt.robustness, abs=1e-6)
     for a, b in zip(reused.drones, rebuilt.drones):
         np.testing.assert_allclose(a.waypoints.positions, b.waypoints.positions, atol=1e-5)
-
-
-def test_multipliers_follow_their_rows_when_groups_grow() -> None:
-    from stlmission.refinement.ipopt import _grown_multipliers
-
-    lam = np.arange(1.0, 8.0)  # groups of 3, 2, 2 rows
-    grown = _grown_multipliers(lam, (3, 2, 2), (4, 2, 5))
-    np.testing.assert_array_equal(grown, [1, 2, 3, 0, 4, 5, 6, 7, 0, 0, 0])

@@ -1,5 +1,5 @@
-"""IPOPT pieces of the refinement NLP: warm-start options, multipliers carried over to a
-rebuilt solver, and the iteration callback (progress and the time limit)."""
+"""IPOPT pieces of the refinement NLP: warm-start options, derivative functions of a
+single row group, and the iteration callback (progress and the time limit)."""
 
 from __future__ import annotations
 
@@ -36,59 +36,34 @@ def derivative_functions(
     exact_hessian: bool,
     objective_hessian: Any = None,
 ) -> dict[str, Any]:
-    """IPOPT's derivative functions, for ``nlpsol``'s ``grad_f``, ``jac_g`` and
-    ``hess_lag`` options, with the Hessian of the Lagrangian taken over the objective and
-    the ``nonlinear`` rows of ``g`` only.
+    """IPOPT's derivative functions of the NLP ``min f(x) s.t. g(x, p)`` as one row group,
+    for ``nlpsol``'s ``grad_f``, ``jac_g`` and ``hess_lag`` options, with the Hessian of
+    the Lagrangian taken over the objective and the ``nonlinear`` rows of ``g`` only.
 
     ``objective_hessian`` is the objective's Hessian if it is constant (a scipy sparse
     matrix, e.g. :func:`~stlmission.refinement.primitive.effort_hessian`); ``None``:
-    CasADi differentiates ``f`` twice.
+    CasADi differentiates ``f`` twice. ``f`` must not depend on ``p``.
 
     Every other row is affine in ``x`` and adds nothing to that Hessian, but CasADi's own
     ``nlp_hess_l`` differentiates all of them twice: on nrel5mw_3uav 981 of 18,375 rows
     are nonlinear, and building the solver took 1.4-1.9 s CPU, 0.4 s of it for the Hessian
     alone. Together with ``no_nlp_grad`` (CasADi's Lagrangian-gradient function, only
     used to post-compute multipliers we do not read) building drops to ~0.7 s there and
-    from ~6.4 s to ~2.5 s at 8 drones x 100 tasks.
+    from ~6.4 s to ~2.5 s at 8 drones x 100 tasks. The refinement NLP itself keeps its
+    rows in several groups (:mod:`.groups`), so that a rebuild differentiates only the
+    rows added since the previous build.
     """
-    import casadi as ca
+    from stlmission.refinement.groups import (
+        RowGroup,
+        group_functions,
+        objective_functions,
+        solver_functions,
+    )
 
-    derivatives = {
-        "grad_f": ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"],
-                              ["f", "grad_f_x"]),
-        "jac_g": ca.Function("nlp_jac_g", [x, p], [g, ca.jacobian(g, x)], ["x", "p"],
-                             ["g", "jac_g_x"]),
-    }  # fmt: skip
-    if exact_hessian:
-        lam_f = ca.SX.sym("lam_f")
-        lam_g = ca.SX.sym("lam_g", g.numel())
-        rows = nonlinear.tolist()
-        if objective_hessian is None:
-            lagrangian = lam_f * f + (ca.dot(lam_g[rows], g[rows]) if rows else 0)
-            hessian = ca.hessian(lagrangian, x)[0]
-        else:
-            hessian = lam_f * ca.DM(objective_hessian)
-            if rows:
-                hessian += ca.hessian(ca.dot(lam_g[rows], g[rows]), x)[0]
-        hessian = ca.triu(hessian)
-        derivatives["hess_lag"] = ca.Function(
-            "nlp_hess_l", [x, p, lam_f, lam_g], [hessian], ["x", "p", "lam_f", "lam_g"],
-            ["triu_hess_gamma_x_x"],
-        )  # fmt: skip
-    return derivatives
-
-
-def _grown_multipliers(lam: FloatArray, old: tuple[int, ...], new: tuple[int, ...]) -> FloatArray:
-    """Constraint multipliers of a solve laid out for a solver with more rows.
-
-    Rows come in groups (model, tube, obstacle); each group only grows by rows appended
-    at its end, whose multipliers start at zero.
-    """
-    parts, start = [], 0
-    for before, after in zip(old, new, strict=True):
-        parts += [lam[start : start + before], np.zeros(after - before)]
-        start += before
-    return np.concatenate(parts)
+    values, jacobian, hessian = group_functions(x, p, g, nonlinear, exact_hessian, "rows")
+    group = RowGroup(range(0), False, range(0), g.numel(), p.numel(), values, jacobian, hessian)
+    objective = objective_functions(x, f, exact_hessian, objective_hessian)
+    return solver_functions(x.numel(), objective, [group])[1]
 
 
 def _progress_callback(

@@ -78,14 +78,27 @@ class _SXModel:
     def g(self) -> Any:
         return self.ca.vertcat(*self._g)
 
-    def nonlinear_rows(self) -> NDArray[np.int64]:
-        """Indices into :attr:`g` of the rows of the blocks marked nonlinear."""
+    def nonlinear_rows(self, blocks: range | None = None) -> NDArray[np.int64]:
+        """Indices of the rows of the blocks marked nonlinear, into :attr:`g` or, for a
+        range of ``blocks``, into :meth:`rows` of those blocks."""
+        blocks = range(len(self._g)) if blocks is None else blocks
         parts, start = [], 0
-        for block, nonlinear in zip(self._g, self._nonlinear, strict=True):
-            if nonlinear:
-                parts.append(np.arange(start, start + block.numel()))
-            start += block.numel()
+        for i in blocks:
+            size = self._g[i].numel()
+            if self._nonlinear[i]:
+                parts.append(np.arange(start, start + size))
+            start += size
         return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+    def rows(self, blocks: range) -> Any:
+        """The rows of a range of blocks of ``_g``, stacked."""
+        return self.ca.vertcat(self.ca.SX(0, 1), *self._g[blocks.start : blocks.stop])
+
+    def row_bounds(self, blocks: range) -> tuple[FloatArray, FloatArray]:
+        """``(lbg, ubg)`` of the rows of a range of blocks of ``_g``."""
+        lower = self._lbg[blocks.start : blocks.stop]
+        upper = self._ubg[blocks.start : blocks.stop]
+        return np.concatenate([np.zeros(0), *lower]), np.concatenate([np.zeros(0), *upper])
 
     def bounds(self) -> dict[str, FloatArray]:
         return {

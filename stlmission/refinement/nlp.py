@@ -12,12 +12,13 @@ from numpy.typing import NDArray
 
 from stlmission.dynamics import Grid, Waypoints, sampling_matrices
 from stlmission.plan import SolverStats
-from stlmission.refinement.ipopt import (
-    WARM_START_OPTIONS,
-    _grown_multipliers,
-    _progress_callback,
-    derivative_functions,
+from stlmission.refinement.groups import (
+    RowGroup,
+    group_functions,
+    objective_functions,
+    solver_functions,
 )
+from stlmission.refinement.ipopt import WARM_START_OPTIONS, _progress_callback
 from stlmission.refinement.model import _SXModel
 from stlmission.refinement.primitive import Effort, effort_hessian, primitive_rows
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
@@ -107,9 +108,12 @@ class _FixedNLP(_TubeRows):
         # Obstacle rows in the order they were added: (terms, face parameters, rows).
         self._obstacle_blocks: list[tuple[list[tuple[str, int, int]], Any, Any]] = []
         self._solver: Any = None
-        self._solver_key: tuple[int, int] | None = None
+        #: The rows of ``g`` in solver order: one group per build that added rows.
+        self.groups: list[RowGroup] = []
+        self._objective: tuple[Any, Any] | None = None
+        #: The last solver's ``grad_f``, ``jac_g`` (and ``hess_lag``) Functions.
+        self._derivatives: dict[str, Any] = {}
         self._warm: dict[str, FloatArray] | None = None
-        self._layout: tuple[int, ...] = ()
         #: How many nlpsol objects were built (one per change of structure).
         self.builds = 0
         for name in self.names:
@@ -304,13 +308,13 @@ class _FixedNLP(_TubeRows):
                     self.obstacle_faces[(name, o, i)] = int(face)
         return changed
 
-    def _obstacle_rows(self) -> tuple[Any, Any, FloatArray, FloatArray]:
-        """The chosen-face rows ``c·p − r >= b``, their parameters, bounds and values.
+    def _add_obstacle_blocks(self) -> None:
+        """Add the chosen-face rows ``c·p − r >= b`` of the terms without rows yet.
 
         A face is a signed axis c (faces 0..2: below the box, ``−p_j >= −lo_j``; 3..5:
         above it, ``p_j >= hi_j``), held in parameters so that re-selecting faces only
-        changes parameter values and bounds. Terms are added as blocks, in the order
-        they arrive, so the rows of earlier rounds keep their place.
+        changes parameter values and bounds. Terms are added as blocks (one per drone),
+        in the order they arrive, so the rows of earlier rounds keep their place.
         """
         ca = self.ca
         known = {t for terms, _, _ in self._obstacle_blocks for t in terms}
@@ -322,12 +326,13 @@ class _FixedNLP(_TubeRows):
             c = ca.SX.sym(f"face{len(self._obstacle_blocks)}", len(terms), 3)
             rows = self.fine_rows(name, [i for _, _, i in terms])
             self._obstacle_blocks.append((terms, c, ca.sum2(c * rows) - self.r))
-        if not self._obstacle_blocks:
-            empty = np.zeros(0)
-            return ca.SX(0, 1), ca.SX(0, 1), empty, empty
+
+    def _obstacle_values(self, blocks: range) -> tuple[FloatArray, FloatArray]:
+        """Lower bounds ``b`` and face parameter values ``c`` of a range of obstacle
+        blocks, for the faces chosen now."""
         obstacles = self.problem.scene.obstacles
-        lower, values = [], []
-        for terms, _, _ in self._obstacle_blocks:
+        lower, values = [], [np.zeros(0)]
+        for terms, _, _ in self._obstacle_blocks[blocks.start : blocks.stop]:
             c = np.zeros((len(terms), 3))
             for k, (name, o, i) in enumerate(terms):
                 face = self.obstacle_faces[(name, o, i)]
@@ -335,9 +340,7 @@ class _FixedNLP(_TubeRows):
                 c[k, j] = -1.0 if face < 3 else 1.0
                 lower.append(-obstacles[o].lo[j] if face < 3 else obstacles[o].hi[j])
             values.append(c.flatten("F"))
-        g = ca.vertcat(*(block for _, _, block in self._obstacle_blocks))
-        p = ca.vertcat(*(ca.vec(c) for _, c, _ in self._obstacle_blocks))
-        return g, p, np.array(lower), np.concatenate(values)
+        return np.array(lower, dtype=float), np.concatenate(values)
 
     @property
     def obstacle_terms(self) -> set[tuple[str, int, int]]:
@@ -398,15 +401,23 @@ class _FixedNLP(_TubeRows):
         """Build the IPOPT solver for the current rows, unless the last one still fits.
 
         Faces and tube windows are parameters and bounds, so only new safety terms (new
-        rows) need a new solver; building one (CasADi's derivatives and sparsity) is
-        the costly step of a round.
+        rows) need a new solver. The rows added since the last build become a new
+        :class:`~stlmission.refinement.groups.RowGroup` at the end of ``g``, the only rows
+        differentiated (CasADi's Jacobian and Hessian, the costly step); the solver's
+        derivative functions call the groups' (:func:`.groups.solver_functions`). The
+        new rows' multipliers start at zero.
         """
         ca, model = self.ca, self.model
-        obstacle_g, obstacle_p, _, _ = self._obstacle_rows()
-        key = (len(model._g), int(obstacle_g.numel()))
-        if self._solver is not None and key == self._solver_key:
+        group = self._new_group()
+        if group is None and self._solver is not None:
             return
-        x, p, objective, g, nonlinear = self._expressions(obstacle_g, obstacle_p)
+        if group is not None:
+            self.groups.append(group)
+        exact = self.settings.hessian == "exact"
+        if self._objective is None:
+            hessian = effort_hessian(model, self.effort, self._effort_scale()) if exact else None
+            self._objective = objective_functions(model.x, self._objective_expr(), exact, hessian)
+        nx, ng = model.x.numel(), sum(g.rows for g in self.groups)
         options: dict[str, Any] = {
             "print_time": False,
             "ipopt.print_level": 0,
@@ -426,39 +437,94 @@ class _FixedNLP(_TubeRows):
         self._callback = None
         if self.progress is not None or self.deadline is not None:
             self._callback = _progress_callback(
-                x.numel(), g.numel(), model.offsets(self.r).start, self.progress, self.deadline
+                nx, ng, model.offsets(self.r).start, self.progress, self.deadline
             )
             options["iteration_callback"] = self._callback
-        exact = self.settings.hessian == "exact"
-        hessian = effort_hessian(model, self.effort, self._effort_scale()) if exact else None
-        options.update(derivative_functions(x, p, objective, g, nonlinear, exact, hessian))
+        nlp, self._derivatives = solver_functions(nx, self._objective, self.groups)
+        options.update(self._derivatives)
         options.update({"calc_lam_p": False, "no_nlp_grad": True})
-        self._solver = ca.nlpsol(
-            "refine", "ipopt", {"x": x, "f": objective, "g": g, "p": p}, options
-        )
-        self._solver_key = key
-        layout = (int(model.g.numel()), g.numel() - model.g.numel() - obstacle_g.numel(),
-                  int(obstacle_g.numel()))  # fmt: skip
+        self._solver = ca.nlpsol("refine", "ipopt", nlp, options)
         if self._warm is not None:
-            self._warm["lam_g0"] = _grown_multipliers(self._warm["lam_g0"], self._layout, layout)
-        self._layout = layout
+            lam = self._warm["lam_g0"]
+            self._warm["lam_g0"] = np.concatenate([lam, np.zeros(ng - lam.size)])
         self.builds += 1
 
-    def _expressions(
-        self, obstacle_g: Any, obstacle_p: Any
-    ) -> tuple[Any, Any, Any, Any, NDArray[np.int64]]:
-        """The NLP as ``(x, p, objective, g, nonlinear)``: ``g`` is the model rows, then the
-        tube rows, then the obstacle rows; ``nonlinear`` indexes the rows of ``g`` that are
-        not affine in ``x`` (the model's blocks marked so, and every tube row)."""
+    def _new_group(self) -> RowGroup | None:
+        """The rows added since the last group (every row at the first build) as a new
+        group with its derivative Functions, or ``None`` if there are none.
+
+        A group holds new model blocks (e.g. separation rows), then the tube rows (first
+        group only: they are all built with the NLP), then new obstacle blocks.
+        """
+        self._add_obstacle_blocks()
+        last = self.groups[-1] if self.groups else None
+        blocks = range(last.model.stop if last else 0, len(self.model._g))
+        obstacles = range(last.obstacles.stop if last else 0, len(self._obstacle_blocks))
+        if last is not None and not blocks and not obstacles:
+            return None
+        g, p, nonlinear = self._group_expressions(blocks, last is None, obstacles)
+        exact = self.settings.hessian == "exact"
+        name = f"rows{len(self.groups)}"
+        functions = group_functions(self.model.x, p, g, nonlinear, exact, name)
+        return RowGroup(blocks, last is None, obstacles, g.numel(), p.numel(), *functions)
+
+    def _group_expressions(
+        self, blocks: range, tubes: bool, obstacles: range
+    ) -> tuple[Any, Any, NDArray[np.int64]]:
+        """A group's rows ``g`` (model ``blocks``, the tube rows if ``tubes``, obstacle
+        blocks), parameters ``p`` and the indices of its rows that are not affine in
+        ``x`` (the model's blocks marked so, and every tube row)."""
         ca, model = self.ca, self.model
-        tube_g, tube_p, _, _, _ = self._tube_rows()
-        effort = ca.sum1(ca.vertcat(*(e.expr for e in self.effort)))
-        objective = -self.r + self.settings.regularisation * effort / len(self.names)
-        g = ca.vertcat(model.g, tube_g, obstacle_g)
-        nonlinear = np.concatenate(
-            [model.nonlinear_rows(), model.g.numel() + np.arange(tube_g.numel())]
-        ).astype(np.int64)
-        return model.x, ca.vertcat(tube_p, obstacle_p), objective, g, nonlinear
+        rows = [model.rows(blocks)]
+        params = [ca.SX(0, 1)]
+        nonlinear = [model.nonlinear_rows(blocks)]
+        if tubes:
+            tube_g, tube_p, _, _, _ = self._tube_rows()
+            nonlinear.append(rows[0].numel() + np.arange(tube_g.numel()))
+            rows.append(tube_g)
+            params.append(tube_p)
+        for _, c, block in self._obstacle_blocks[obstacles.start : obstacles.stop]:
+            rows.append(block)
+            params.append(ca.vec(c))
+        return ca.vertcat(*rows), ca.vertcat(*params), np.concatenate(nonlinear).astype(np.int64)
+
+    def _objective_expr(self) -> Any:
+        """``−r`` plus the effort regulariser (:meth:`_effort_scale` times the effort)."""
+        effort = self.ca.sum1(self.ca.vertcat(*(e.expr for e in self.effort)))
+        return -self.r + self._effort_scale() * effort
+
+    def _expressions(self) -> tuple[Any, Any, Any, Any, NDArray[np.int64]]:
+        """The built NLP as SX ``(x, p, objective, g, nonlinear)`` in the solver's row
+        and parameter order, ``nonlinear`` indexing the rows of ``g`` not affine in ``x``:
+        the reference the tests differentiate from scratch."""
+        ca, parts, params, nonlinear, start = self.ca, [], [], [], 0
+        for group in self.groups:
+            g, p, rows = self._group_expressions(group.model, group.tubes, group.obstacles)
+            parts.append(g)
+            params.append(p)
+            nonlinear.append(start + rows)
+            start += group.rows
+        g, p = ca.vertcat(*parts), ca.vertcat(*params)
+        return self.model.x, p, self._objective_expr(), g, np.concatenate(nonlinear)
+
+    def _bounds(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``lbg``, ``ubg`` and the parameter values for the current faces and windows,
+        in the solver's order (group by group)."""
+        _, _, tube_lb, tube_ub, tube_values = self._tube_rows()
+        lower, upper, values = [], [], []
+        for group in self.groups:
+            lo, hi = self.model.row_bounds(group.model)
+            lower.append(lo)
+            upper.append(hi)
+            if group.tubes:
+                lower.append(tube_lb)
+                upper.append(tube_ub)
+                values.append(tube_values)
+            obstacle_lb, obstacle_values = self._obstacle_values(group.obstacles)
+            lower.append(obstacle_lb)
+            upper.append(np.full(obstacle_lb.size, np.inf))
+            values.append(obstacle_values)
+        return np.concatenate(lower), np.concatenate(upper), np.concatenate(values)
 
     def _effort_scale(self) -> float:
         """The objective's weight of the summed effort: μ over the number of drones."""
@@ -468,16 +534,13 @@ class _FixedNLP(_TubeRows):
         """Solve from ``x0``; the solver is re-used while the rows stay the same."""
         model = self.model
         self._build()
-        _, _, obstacle_lb, obstacle_values = self._obstacle_rows()
-        _, _, tube_lb, tube_ub, tube_values = self._tube_rows()
+        lbg, ubg, p_values = self._bounds()
         bounds = model.bounds()
-        bounds["lbg"] = np.concatenate([bounds["lbg"], tube_lb, obstacle_lb])
-        bounds["ubg"] = np.concatenate([bounds["ubg"], tube_ub, np.full(obstacle_lb.size, np.inf)])
         if self._callback is not None:
             self._callback.iteration = 0
         warm = self._warm or {}
         result = self._solver(
-            x0=self.x0, p=np.concatenate([tube_values, obstacle_values]), **warm, **bounds
+            x0=self.x0, p=p_values, lbx=bounds["lbx"], ubx=bounds["ubx"], lbg=lbg, ubg=ubg, **warm
         )
         self._warm = {
             "lam_x0": np.asarray(result["lam_x"], dtype=float).ravel(),
