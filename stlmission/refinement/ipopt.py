@@ -56,14 +56,14 @@ def derivative_functions(
     from stlmission.refinement.groups import (
         RowGroup,
         group_functions,
-        objective_functions,
+        objective_function,
         solver_functions,
     )
 
-    values, jacobian, hessian = group_functions(x, p, g, nonlinear, exact_hessian, "rows")
-    group = RowGroup(range(0), False, range(0), g.numel(), p.numel(), values, jacobian, hessian)
-    objective = objective_functions(x, f, exact_hessian, objective_hessian)
-    return solver_functions(x.numel(), objective, [group])[1]
+    objective = (f, objective_hessian)
+    functions = group_functions(x, p, g, nonlinear, exact_hessian, "rows", objective)
+    group = RowGroup(range(0), False, range(0), g.numel(), p.numel(), *functions)
+    return solver_functions(x.numel(), objective_function(x, f), [group])[1]
 
 
 def _progress_callback(

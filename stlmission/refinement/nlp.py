@@ -15,7 +15,7 @@ from stlmission.plan import SolverStats
 from stlmission.refinement.groups import (
     RowGroup,
     group_functions,
-    objective_functions,
+    objective_function,
     solver_functions,
 )
 from stlmission.refinement.ipopt import WARM_START_OPTIONS, _progress_callback
@@ -110,7 +110,7 @@ class _FixedNLP(_TubeRows):
         self._solver: Any = None
         #: The rows of ``g`` in solver order: one group per build that added rows.
         self.groups: list[RowGroup] = []
-        self._objective: tuple[Any, Any] | None = None
+        self._objective: Any = None
         #: The last solver's ``grad_f``, ``jac_g`` (and ``hess_lag``) Functions.
         self._derivatives: dict[str, Any] = {}
         self._warm: dict[str, FloatArray] | None = None
@@ -413,10 +413,8 @@ class _FixedNLP(_TubeRows):
             return
         if group is not None:
             self.groups.append(group)
-        exact = self.settings.hessian == "exact"
         if self._objective is None:
-            hessian = effort_hessian(model, self.effort, self._effort_scale()) if exact else None
-            self._objective = objective_functions(model.x, self._objective_expr(), exact, hessian)
+            self._objective = objective_function(model.x, self._objective_expr())
         nx, ng = model.x.numel(), sum(g.rows for g in self.groups)
         options: dict[str, Any] = {
             "print_time": False,
@@ -464,8 +462,12 @@ class _FixedNLP(_TubeRows):
             return None
         g, p, nonlinear = self._group_expressions(blocks, last is None, obstacles)
         exact = self.settings.hessian == "exact"
+        objective = None
+        if last is None and exact:  # the objective's Hessian joins the first group's
+            scale = self._effort_scale()
+            objective = (self._objective_expr(), effort_hessian(self.model, self.effort, scale))
         name = f"rows{len(self.groups)}"
-        functions = group_functions(self.model.x, p, g, nonlinear, exact, name)
+        functions = group_functions(self.model.x, p, g, nonlinear, exact, name, objective)
         return RowGroup(blocks, last is None, obstacles, g.numel(), p.numel(), *functions)
 
     def _group_expressions(
