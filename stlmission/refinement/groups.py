@@ -9,6 +9,14 @@ Functions and stack (values, Jacobian) or add (Hessian) their outputs, so a roun
 adds a few hundred separation rows to an NLP of ~54k rows differentiates those rows
 only, and the warm-start multipliers of the rebuilt solver are the old ones followed
 by zeros.
+
+Measured on the sweep cell 10 drones x 40 tasks (53k rows, two rebuilds adding ~1,000
+rows each): a rebuild took 2.5-3.1 s CPU when every row was differentiated again and
+takes 0.25-0.45 s now (0.07 s Jacobian, 0.13 s Hessian of the new rows; the rest is
+CasADi's Function and nlpsol set-up), at 8 x 40 2.1 s → 0.14 s; the first build is
+unchanged. A solver of one group evaluates exactly as before (the group's SX Functions
+are its own); with three groups ``jac_g`` and ``hess_lag`` cost ~0.5 and ~1 ms more per
+call (~6 resp. ~9 ms), under 1 % of IPOPT's CPU per iteration there.
 """
 
 from __future__ import annotations

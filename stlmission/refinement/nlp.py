@@ -33,7 +33,11 @@ class _FixedNLP(_TubeRows):
     """The epigraph NLP of the fixed-allocation formula, built in CasADi SX.
 
     One IPOPT solver serves every active-set round while no rows are added: obstacle
-    faces and tube windows are NLP parameters and constraint bounds. ``spec`` is the
+    faces and tube windows are NLP parameters and constraint bounds. Rows added by a
+    round (separation and obstacle terms) form a new row group at the end of ``g``
+    (:attr:`groups`, :mod:`~stlmission.refinement.groups`): a rebuilt solver
+    differentiates only those rows and keeps the derivative Functions of the others,
+    and the parameter vector and bounds follow the same order. ``spec`` is the
     problem's :func:`~stlmission.spec.fixed_spec` (built here if not given); its task,
     home and user clauses are compiled by :meth:`_require`.
     """

@@ -32,9 +32,9 @@ def _terms(nlp: _FixedNLP, problem: RefineProblem, scale: float) -> tuple[set[An
     return _active_terms(coarse, problem.scene, distance, nlp.fine_ratio)
 
 
-def _first_round(problem: RefineProblem) -> _FixedNLP:
+def _first_round(problem: RefineProblem, settings: RefineSettings | None = None) -> _FixedNLP:
     """An NLP with the first round's terms (the default prune distance), solver built."""
-    nlp = _FixedNLP(problem, RefineSettings(), None)
+    nlp = _FixedNLP(problem, settings or RefineSettings(), None)
     obstacle, separation = _terms(nlp, problem, 1.0)
     nlp.select_faces(obstacle, nlp.fine_positions(dict(problem.guesses)))
     nlp.add_separation_terms(separation)
@@ -153,3 +153,15 @@ def test_warm_multipliers_of_a_rebuilt_solver_are_the_old_ones_then_zeros(
     assert lam.size == sum(g.rows for g in nlp.groups)
     np.testing.assert_array_equal(lam[: old.size], old)
     assert not lam[old.size :].any()
+
+
+def test_grown_solver_with_limited_memory_hessian_solves(problem: RefineProblem) -> None:
+    # L-BFGS: no group has a Hessian and the solver gets no hess_lag; a grown solver of
+    # two groups still runs (a few iterations from the guess).
+    settings = RefineSettings(hessian="limited-memory", max_iterations=3)
+    nlp = _first_round(problem, settings)
+    _grow(nlp, problem)
+    _, stats, r = nlp.solve()
+    assert len(nlp.groups) == 2 and all(g.hess is None for g in nlp.groups)
+    assert set(nlp._derivatives) == {"grad_f", "jac_g"}
+    assert 1 <= stats.iterations <= 3 and np.isfinite(r)
