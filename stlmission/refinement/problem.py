@@ -94,7 +94,10 @@ class RefineProblem:
     return); ``start_time_s`` and ``start`` allow planning from any state (replanning).
     ``hold_until_s`` maps a drone to the time until which it must hover where it
     starts (a delayed drone): its waypoints up to then are fixed there at rest, so its
-    start velocity must be zero.
+    start velocity must be zero. ``tails`` maps a drone to the part of its trajectory
+    that is kept: its waypoints from the tail's start time on are fixed to the tail's
+    (a replan keeps a drone at rest at home after its return, or on its old
+    trajectory; IPOPT leaves fixed variables out).
 
     ``fixed`` maps drones of the scene's fleet that are *not* optimised to their
     trajectories (a local replan's kept drones): the NLP's separation terms keep the
@@ -110,6 +113,7 @@ class RefineProblem:
     start_time_s: float = 0.0
     start: Mapping[str, StartState] = field(default_factory=dict)
     hold_until_s: Mapping[str, float] = field(default_factory=dict)
+    tails: Mapping[str, Waypoints] = field(default_factory=dict)
     fixed: Mapping[str, Waypoints] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -124,3 +128,9 @@ class RefineProblem:
                 raise ValueError(f"Expected fixed trajectory {name!r} on the guesses' grid.")
             if abs(w.start_time_s - first.start_time_s) > 1e-9:
                 raise ValueError(f"Expected fixed trajectory {name!r} to start with the guesses.")
+        for name, w in self.tails.items():
+            offset = (w.start_time_s - first.start_time_s) / first.segment_time_s
+            if w.segment_time_s != first.segment_time_s or abs(offset - round(offset)) > 1e-9:
+                raise ValueError(f"Expected tail {name!r} on the guesses' grid.")
+            if w.end_time_s < first.end_time_s - 1e-9 or offset < 1 - 1e-9:
+                raise ValueError(f"Expected tail {name!r} within the guesses' span, to its end.")

@@ -23,6 +23,14 @@ from stlmission.replanning.remaining import (
     remaining_segments,
     stretched_routes,
 )
+from stlmission.replanning.tail import (
+    certified_plan,
+    cut_scene,
+    cut_segments,
+    home_rest,
+    joined,
+    rest_times,
+)
 from stlmission.replanning.warm import Joined, Kept, home_time, local_replan
 
 if TYPE_CHECKING:
@@ -210,18 +218,24 @@ def _remainder(
 
 
 def _initial_guesses(
-    rest: _Remainder, event: Event, grid: Grid
+    rest: _Remainder, event: Event, grid: Grid, cut: bool = False
 ) -> tuple[tuple[RemainingRoute, ...], float, dict[str, Waypoints]]:
     """Step 4: every flying drone's initial guess, stretching the schedule (times
     :data:`STRETCH`, at most :data:`MAX_STRETCHES` times) while the guess LP is
-    infeasible; returns the routes used, their stretch factor and the guesses."""
+    infeasible; returns the routes used, their stretch factor and the guesses. With
+    ``cut`` the guesses end when the last drone rests at home
+    (:func:`stlmission.replanning.tail.cut_segments`), not at the horizon."""
     from stlmission.allocation.guess import GuessInfeasible
 
     scene, mission, t0 = rest.scene, rest.scene.mission, event.time_s
-    segments = remaining_segments(mission.horizon_s, t0, grid)
     routes, stretch = rest.routes, rest.stretch
     delays = event.delays
     for attempt in range(MAX_STRETCHES + 1):
+        segments = (
+            cut_segments(mission, t0, rest_times(mission, t0, routes), grid)
+            if cut
+            else remaining_segments(mission.horizon_s, t0, grid)
+        )
         try:
             guesses = {
                 r.drone: _guess(
@@ -261,9 +275,11 @@ def _refine_problem(
     event: Event,
     routes: tuple[RemainingRoute, ...],
     guesses: Mapping[str, Waypoints],
+    tails: Mapping[str, Waypoints] | None = None,
 ) -> RefineProblem:
     """Step 5's problem: the routes' windows in mission time, the current states, the
-    holds of delayed drones (at rest, so their reported velocity is ignored)."""
+    holds of delayed drones (at rest, so their reported velocity is ignored) and the
+    parts of trajectories kept (``tails``)."""
     from stlmission.plan import TaskWindow
     from stlmission.refinement import RefineProblem, StartState
 
@@ -288,6 +304,7 @@ def _refine_problem(
         start_time_s=t0,
         start=start,
         hold_until_s={name: t0 + d for name, d in delays.items()},
+        tails=dict(tails or {}),
     )
 
 
@@ -386,10 +403,26 @@ def _whole(
     reallocate, stretch, drop = options["reallocate"], options["stretch"], options["drop"]
     rest = _remainder(plan, event, reallocate, stretch, drop, grid, cache)
     t_alloc = time.perf_counter()
-    routes, stretch, guesses = _initial_guesses(rest, event, grid)
+    routes, stretch, guesses = _initial_guesses(rest, event, grid, cut=True)
     t_guess = time.perf_counter()
-    problem = _refine_problem(rest.scene, event, routes, guesses)
-    new = refine(problem, _refine_settings(rest.scene.mission, settings), progress)
+    # The NLP ends when the last drone rests at home; the plan is continued at home.
+    mission, t0 = rest.scene.mission, event.time_s
+    end = t0 + next(iter(guesses.values())).segments * grid.segment_time_s
+    cut = end < mission.horizon_s - 1e-9
+    scene = cut_scene(rest.scene, end) if cut else rest.scene
+    T, horizon = grid.segment_time_s, mission.horizon_s
+    tails = {
+        name: home_rest(mission.drone(name).home_m, start, horizon, T)
+        for name, rest_s in rest_times(mission, t0, routes).items()
+        if t0 + T <= (start := t0 + T * math.ceil((rest_s - t0) / T - 1e-9)) < horizon - 1e-9
+    }
+    problem = _refine_problem(scene, event, routes, guesses, tails)
+    new = refine(problem, _refine_settings(mission, settings), progress)
+    if cut:
+        drones = {d.name: joined(d.waypoints, tails[d.name]) for d in new.drones}
+        new = certified_plan(
+            new, rest.scene, problem.windows, problem.home_from_s, drones, t0, grid
+        )
     done = time.perf_counter()
     timings = {
         "allocate_s": t_alloc - began,
