@@ -23,6 +23,7 @@ from stlmission.replanning.remaining import (
     remaining_segments,
     stretched_routes,
 )
+from stlmission.replanning.shifted import shifted_replan
 from stlmission.replanning.tail import (
     certified_plan,
     cut_scene,
@@ -511,6 +512,38 @@ def _local(
     return _Outcome(local.plan, {}, records, 1.0, local.resumed)
 
 
+def _shifted(
+    plan: Plan,
+    event: Event,
+    settings: ReplanSettings,
+    progress: Progress | None,
+    grid: Grid,
+    cache: RouteCache | None = None,
+) -> _Outcome | None:
+    """The old plan delayed, only its start refined
+    (:func:`stlmission.replanning.shifted.shifted_replan`); ``None`` if it does not
+    apply."""
+    from stlmission.plan import ReplanRoute
+    from stlmission.refinement import refine
+
+    scene = remaining_scene(plan.scene, event)
+
+    def refine_part(problem: RefineProblem) -> Plan:
+        return refine(problem, _refine_settings(scene.mission, settings), progress)
+
+    found = shifted_replan(plan, event, scene, grid, refine_part, cache)
+    if found is None:
+        return None
+    if progress:
+        progress(f"replan: old plan delayed {found.delay_s:g} s at {found.plan.robustness:.4g}")
+    t0 = event.time_s
+    records = [
+        ReplanRoute(d.name, t0, found.tasks[d.name], found.returns[d.name])
+        for d in scene.mission.fleet
+    ]
+    return _Outcome(found.plan, {}, records, 1.0)
+
+
 def replan(
     plan: Plan,
     event: Event,
@@ -579,6 +612,13 @@ def replan(
             return _result(recorded, event, tried, {"local_s": total, "total_s": total}, "local")
         if progress and tried is not None:
             progress(f"replan: local plan at {tried.plan.robustness:.4g}; re-planning all")
+        t_shifted = time.perf_counter()
+        if tried is None or tried.plan.robustness < threshold:
+            moved = _shifted(plan, event, settings, progress, grid, cache)
+            if moved is not None and moved.plan.satisfied:
+                total = time.perf_counter() - began
+                timings = {"local_s": t_shifted - began, "shifted_s": total - (t_shifted - began)}
+                return _result(recorded, event, moved, {**timings, "total_s": total}, "shifted")
     t_local = time.perf_counter()
     outcome, timings = _whole(plan, event, settings, progress, options, grid, cache)
     path = "whole"
