@@ -50,13 +50,19 @@ resumed from :math:`t_0` (:func:`stlmission.replanning.warm.remainder_task`), an
 trajectory that the new state or obstacle invalidates, the taker of a lost drone's
 tasks), with the other drones kept on their old trajectory continued from their
 measured state (:mod:`stlmission.replanning.warm`). That plan is adopted if the exact
-robustness of the full remaining formula reaches ζ; otherwise the whole remaining
-problem is solved as above.
+robustness of the full remaining formula reaches ζ. Otherwise, when the event only
+perturbed the states (a gust: nothing lost, held or added), the old plan is **delayed**
+by the least common delay that lets every drone reach its first remaining task, and
+only each drone's part before it joins its delayed old trajectory is refined
+(:mod:`stlmission.replanning.shifted`), adopted if it reaches ζ in the same
+certificate. Otherwise the whole remaining problem is solved as above, its NLP ending
+when the last drone rests at home (:mod:`stlmission.replanning.tail`).
 
 Steps 1-3 are in :mod:`stlmission.replanning.remaining`, the local replan in
-:mod:`stlmission.replanning.warm`, steps 4-5 and the artefact in
-:mod:`stlmission.replanning.solve`; the events and their file format in
-:mod:`stlmission.events`.
+:mod:`stlmission.replanning.warm`, the delayed one in
+:mod:`stlmission.replanning.shifted`, steps 4-5 in :mod:`stlmission.replanning.whole`,
+the order of the attempts and the artefact in :mod:`stlmission.replanning.solve`; the
+events and their file format in :mod:`stlmission.events`.
 """
 
 from stlmission.replanning.remaining import (

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -160,6 +160,11 @@ def shifted_replan(
     if cut > mission.horizon_s - T - 1e-9:
         return None
     old = {d.name: d.waypoints for d in plan.drones}
+    offsets = [(t0 - old[n].start_time_s) / T for n in fleet]
+    if any(abs(old[n].segment_time_s - T) > 1e-12 for n in fleet) or any(
+        abs(k - round(k)) > 1e-9 for k in offsets
+    ):
+        return None  # not on the replan's grid: the delayed waypoints would not be its
     tails = {n: delayed(old[n], delay, joins[n], mission.horizon_s) for n in fleet}
     problem = _part_problem(scene, event, grid, shifted, tails, cut)
     if problem is None:
@@ -187,6 +192,7 @@ def _part_problem(
     """The NLP of the part before the joins (module docs, step 3), or ``None`` if no
     initial guess fits it."""
     from stlmission.allocation.guess import GuessInfeasible
+    from stlmission.events import vec3
     from stlmission.refinement import RefineProblem, StartState
     from stlmission.replanning.tail import cut_scene
     from stlmission.replanning.warm import restricted_scene
@@ -201,7 +207,7 @@ def _part_problem(
             part.mission,
             home_hold_s=JOIN_HOLD_S,
             fleet=tuple(
-                dataclasses.replace(d, home_m=tuple(float(x) for x in ends[d.name]))
+                dataclasses.replace(d, home_m=vec3(tuple(float(x) for x in ends[d.name])))
                 for d in mission.fleet
             ),
         ),
@@ -246,8 +252,9 @@ def _part_guess(
     end = first.end_s
     # One segment more, left out: the LP's boxes hold the drone at home from there.
     head_scene = cut_scene(scene, end - t0 + T)
+    kind: Literal["pylon", "scan"] = "pylon" if first.kind == "pylon" else "scan"
     visit = Visit(
-        first.task, first.kind, first.reversed, first.start_s - t0, first.start_s - t0, end - t0
+        first.task, kind, first.reversed, first.start_s - t0, first.start_s - t0, end - t0
     )
     route = Route(name, (visit,), (), end - t0 + T, 0.0)
     P_lo, P_hi, V_lo, V_hi = (b[:-1] for b in guess_bounds(head_scene, drone, route, grid))
@@ -259,13 +266,13 @@ def _part_guess(
     # where they let it (refine joins the tail, whose waypoints are fixed).
     head = None
     for pin in (2, 1, 0):
-        bounds = tuple(b.copy() for b in (P_lo, P_hi, V_lo, V_hi))
+        p_lo, p_hi, v_lo, v_hi = (b.copy() for b in (P_lo, P_hi, V_lo, V_hi))
         if pin:
-            bounds[0][-1] = bounds[1][-1] = tail.positions[0]
+            p_lo[-1] = p_hi[-1] = tail.positions[0]
         if pin == 2:
-            bounds[2][-1] = bounds[3][-1] = tail.velocities[0]
+            v_lo[-1] = v_hi[-1] = tail.velocities[0]
         try:
-            head = bounded_trajectory(drone, T, t0, bounds, v0)
+            head = bounded_trajectory(drone, T, t0, (p_lo, p_hi, v_lo, v_hi), v0)
             break
         except GuessInfeasible:
             if not pin:
