@@ -58,8 +58,8 @@ def test_every_drone_busy_delays_the_old_plan(mock_plan: Any) -> None:
     d = shift.pop()
     assert d > 0 and d == round(d)
     for w in old:  # same drone, order and direction, every window delayed by d
-        again = next(x for x in new.windows if x.task == w.task)
-        assert (again.drone, again.reversed, again.end_s) == (w.drone, w.reversed, w.end_s + d)
+        x = next(x for x in new.windows if x.task == w.task)
+        assert (x.drone, x.reversed, x.end_s) == (w.drone, w.reversed, w.end_s + d)
     for name in (x.name for x in plan.drones):
         mine = [w for w in old if w.drone == name]
         route = next(r for r in result.section.allocation.routes if r.drone == name)
@@ -146,7 +146,7 @@ def test_refine_problem_checks_its_tails(mock_plan: Any) -> None:
     base = dict(scene=plan.scene, windows=plan.windows, guesses=guesses, home_from_s={})
     early = home_rest((0.0, 0.0, 1.0), w.start_time_s, w.end_time_s, w.segment_time_s)
     with pytest.raises(ValueError, match="within the guesses' span"):
-        RefineProblem(**base, tails={name: early})  # type: ignore[arg-type]
+        RefineProblem(**base, tails={name: early})
     off = home_rest((0.0, 0.0, 1.0), w.start_time_s + 2.5, w.end_time_s, w.segment_time_s)
     with pytest.raises(ValueError, match="on the guesses' grid"):
-        RefineProblem(**base, tails={name: off})  # type: ignore[arg-type]
+        RefineProblem(**base, tails={name: off})
