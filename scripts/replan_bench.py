@@ -7,7 +7,8 @@ The simulation is flown up to its first replan, whose event is then replanned al
 (``stlmission.replanning.replan``, the scenario's settings) ``N`` times (default 3)
 with the solvers already imported, as in a simulation. Prints per scenario the median
 CPU and wall time, the path taken (``local``: only the drones the event touches
-re-planned; ``whole``: every drone), the stage split of the median run, the certified
+re-planned; ``shifted``: the old plan delayed, only its start refined; ``whole``: every
+drone), the stage split of the median run, the certified
 robustness and the verdict. ``--whole`` re-plans every drone (no local replan);
 ``--profile DIR`` writes one cProfile file per scenario (``DIR/<scenario>.prof``, one
 extra run).
