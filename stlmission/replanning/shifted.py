@@ -11,7 +11,7 @@ is usually still good; only its start is late. :func:`shifted_replan` then
    :meth:`stlmission.replanning.remaining.RemainingRouting.route`). One delay for all
    keeps the drones' relative timing, hence their old separation, from the *join*
    on;
-2. after its first remaining window (redone in full from :math:`t_0 + \ldots`) each
+2. after its first remaining window (done again in full, in its delayed window) each
    drone *joins* its old trajectory delayed by :math:`\Delta`,
    :math:`p(t) = p_{old}(t - \Delta)`, to the end; that part is a trajectory of the
    motion primitives with the old plan's margins on the later tasks;
@@ -64,13 +64,13 @@ class ShiftedReplan:
 def applies(plan: Plan, event: Event, scene: Scene) -> bool:
     """Whether only the states changed (module docs): no drone lost or held, nothing
     added, the remaining tasks those of the old windows, each flying drone with one."""
+    from stlmission.spec import ClauseKind
+
     if event.lost or event.delays or event.obstacles or event.pylons:
         return False
     flying = {d.name for d in scene.mission.fleet}
     mine = {w.task for w in plan.windows if w.drone in flying}
     has = {w.drone for w in plan.windows if w.task in set(scene.task_names)}
-    from stlmission.spec import ClauseKind
-
     home = ClauseKind.HOME
     returns = {c.drone for c in plan.clauses if c.kind is home and c.from_s is not None}
     return mine >= set(scene.task_names) and has == flying and flying <= returns
@@ -89,9 +89,10 @@ def delayed(old: Waypoints, delay_s: float, start_s: float, end_s: float) -> Way
 
 def _first_starts(
     scene: Scene, event: Event, grid: Grid, firsts: dict[str, TaskWindow], cache: RouteCache | None
-) -> dict[str, float]:
+) -> dict[str, float] | None:
     """Per drone, the earliest start of its first remaining task from its measured state
-    (mission time), as the remaining schedule times it."""
+    (mission time), as the remaining schedule times it; ``None`` if the task graph has no
+    node for one of them."""
     from stlmission.replanning.remaining import RemainingRouting
 
     rem = RemainingRouting(scene, event, event.time_s, grid, cache)
@@ -100,10 +101,15 @@ def _first_starts(
     for d, drone in enumerate(rem.fleet):
         w = firsts[drone.name]
         k = next(
-            i
-            for i, n in enumerate(graph.nodes, start=1)
-            if n.task == w.task and n.reversed == w.reversed
+            (
+                i
+                for i, n in enumerate(graph.nodes, start=1)
+                if n.task == w.task and n.reversed == w.reversed
+            ),
+            None,
         )
+        if k is None:
+            return None
         route = rem.route(graph, d, (k,), 1.0)
         out[drone.name] = event.time_s + route.visits[0].start_s
     return out
@@ -140,6 +146,8 @@ def shifted_replan(
     }
     firsts = {n: ws[0] for n, ws in windows.items()}
     starts = _first_starts(scene, event, grid, firsts, cache)
+    if starts is None:
+        return None
     delay = ceil_to_grid(max(0.0, *(starts[n] - firsts[n].start_s for n in fleet)), T)
     old_returns = {
         c.drone: float(c.from_s)
