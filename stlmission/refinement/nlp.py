@@ -144,12 +144,11 @@ class _FixedNLP(_TubeRows):
             model.fix(P, k, start.position_m)
             model.fix(V, k, (0.0, 0.0, 0.0))
         tail = self.problem.tails.get(name)
-        first = (
-            N + 1 if tail is None else round((tail.start_time_s - self.problem.start_time_s) / T)
-        )
-        for k in range(max(1, first), N + 1):
-            model.fix(P, k, tail.positions[k - first])  # type: ignore[union-attr]
-            model.fix(V, k, tail.velocities[k - first])  # type: ignore[union-attr]
+        if tail is not None:  # kept from the tail's start on (RefineProblem.tails)
+            first = round((tail.start_time_s - self.problem.start_time_s) / T)
+            for k in range(first, N + 1):
+                model.fix(P, k, tail.positions[k - first])
+                model.fix(V, k, tail.velocities[k - first])
         self.effort.append(primitive_rows(model, P, V, T, drone.max_acceleration_mps2))
         S = self.Ap @ P + self.Av @ V
         W = self.Bp @ P + self.Bv @ V

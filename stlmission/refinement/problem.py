@@ -133,4 +133,4 @@ class RefineProblem:
             if w.segment_time_s != first.segment_time_s or abs(offset - round(offset)) > 1e-9:
                 raise ValueError(f"Expected tail {name!r} on the guesses' grid.")
             if w.end_time_s < first.end_time_s - 1e-9 or offset < 1 - 1e-9:
-                raise ValueError(f"Expected tail {name!r} within the guesses' span, to its end.")
+                raise ValueError(f"Expected tail {name!r} after the guesses' start, to their end.")

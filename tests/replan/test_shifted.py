@@ -145,7 +145,7 @@ def test_refine_problem_checks_its_tails(mock_plan: Any) -> None:
     name, w = plan.drones[0].name, plan.drones[0].waypoints
     base = dict(scene=plan.scene, windows=plan.windows, guesses=guesses, home_from_s={})
     early = home_rest((0.0, 0.0, 1.0), w.start_time_s, w.end_time_s, w.segment_time_s)
-    with pytest.raises(ValueError, match="within the guesses' span"):
+    with pytest.raises(ValueError, match="after the guesses' start"):
         RefineProblem(**base, tails={name: early})
     off = home_rest((0.0, 0.0, 1.0), w.start_time_s + 2.5, w.end_time_s, w.segment_time_s)
     with pytest.raises(ValueError, match="on the guesses' grid"):
