@@ -6,7 +6,7 @@ scenarios a quarter of the remaining samples. A whole replan
 
 1. fixes every drone's waypoints from :func:`rest_times`, its return plus the home
    clause's hold :math:`T_{hold}` (time to settle in its home box), at home at rest
-   (:attr:`stlmission.refinement.RefineProblem.rest_from_s`; IPOPT leaves fixed
+   (:attr:`stlmission.refinement.RefineProblem.tails`; IPOPT leaves fixed
    variables out);
 2. ends the NLP's horizon at the latest of these times (:func:`cut_segments`): on
    :math:`[t_0, t_{cut}]` every home clause still starts at its drone's return, as
