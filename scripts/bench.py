@@ -1096,4 +1096,7 @@ def _flat(row: dict[str, Any]) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
+    from stlmission.cli import single_threaded_blas
+
+    single_threaded_blas()  # as stlmission does, before numpy is imported
     raise SystemExit(main())

@@ -124,4 +124,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    from stlmission.cli import single_threaded_blas
+
+    single_threaded_blas()  # as stlmission does, before numpy is imported
     sys.exit(main())

@@ -119,4 +119,7 @@ def main(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
+    from stlmission.cli import single_threaded_blas
+
+    single_threaded_blas()  # as stlmission does, before numpy is imported
     main(sys.argv[1:])

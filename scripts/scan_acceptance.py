@@ -145,4 +145,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    from stlmission.cli import single_threaded_blas
+
+    single_threaded_blas()  # as stlmission does, before numpy is imported
     main()

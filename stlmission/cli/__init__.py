@@ -26,7 +26,7 @@ from stlmission.cli import flying  # noqa: F401
 
 # isort: on
 
-__all__ = ["BLAS_THREAD_VARIABLES", "app", "guarded", "log", "main"]
+__all__ = ["BLAS_THREAD_VARIABLES", "app", "guarded", "log", "main", "single_threaded_blas"]
 
 #: Thread-count variables of the BLAS/OpenMP runtimes numpy, scipy and IPOPT's MUMPS use.
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -41,6 +41,17 @@ def main() -> None:
     on any machine. Our matrices are small, so the extra threads gained little anyway.
     The variables must be set before numpy is first imported, hence here.
     """
+    single_threaded_blas()
+    app()
+
+
+def single_threaded_blas() -> None:
+    """Run linear algebra on one thread unless the caller set the thread variables.
+
+    What :func:`main` does before numpy is imported; the benchmark and acceptance
+    scripts, which plan in their own process, call it first too, so they measure and
+    produce what ``stlmission`` does (with OpenBLAS's default of a thread per core, its
+    idle worker spun on the second core: refine's CPU time was up to 1.7x its wall time).
+    """
     for name in BLAS_THREAD_VARIABLES:
         os.environ.setdefault(name, "1")
-    app()
