@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from stlmission.plan import Plan, TaskWindow
     from stlmission.replanning.remaining import RemainingRoute
     from stlmission.scene import Scene
+    from stlmission.spec import MissionSpec
 
 
 def rest_times(mission: Mission, t0: float, routes: Iterable[RemainingRoute]) -> dict[str, float]:
@@ -122,27 +123,16 @@ def certified_plan(
     the exact robustness of ``scene``'s remaining formula from ``t0`` with the windows
     and ``returns`` fixed into it, as refine certifies its plans."""
     from stlmission.plan import DronePlan
-    from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
-    from stlmission.stl import robustness
 
-    mission = scene.mission
-    spec = fixed_spec(scene, windows, returns, t0, grid=grid)
+    spec, value, below = certificate(scene, windows, returns, t0, grid, trajectories)
     drones = tuple(DronePlan(d.name, d.limits, trajectories[d.name]) for d in refined.drones)
-    trace = trace_of(dict(trajectories), grid.period_s)
-    value = float(robustness(spec.formula, trace, spec.environment))
-    worst = min(evaluate_clauses(spec, trace), key=lambda v: v.robustness)
-    zeta = mission.robustness_threshold
     solver = refined.solver
-    satisfied = solver.success and value >= zeta
+    satisfied = solver.success and below is None
     reason = None
     if not solver.success:
         reason = refined.reason or f"IPOPT did not converge ({solver.status})"
     elif not satisfied:
-        who = f" ({worst.clause.drone})" if worst.clause.drone else ""
-        reason = (
-            f"robustness {value:.4g} is below the threshold {zeta:g}: clause "
-            f"{worst.clause.name}{who} at {worst.robustness:.4g}"
-        )
+        reason = below
     return dataclasses.replace(
         refined,
         scene=scene,
@@ -154,4 +144,36 @@ def certified_plan(
         satisfied=satisfied,
         reason=reason,
         clauses=spec.labels(),
+    )
+
+
+def certificate(
+    scene: Scene,
+    windows: tuple[TaskWindow, ...],
+    returns: Mapping[str, float],
+    t0: float,
+    grid: Grid,
+    trajectories: Mapping[str, Waypoints],
+) -> tuple[MissionSpec, float, str | None]:
+    """The remaining formula of ``scene`` from ``t0`` with ``windows`` and ``returns``
+    fixed into it, the exact robustness of ``trajectories`` on it, and why that is below
+    ζ (the worst clause) or ``None`` if it is not."""
+    from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
+    from stlmission.stl import robustness
+
+    spec = fixed_spec(scene, windows, returns, t0, grid=grid)
+    trace = trace_of(dict(trajectories), grid.period_s)
+    value = float(robustness(spec.formula, trace, spec.environment))
+    zeta = scene.mission.robustness_threshold
+    if value >= zeta:
+        return spec, value, None
+    worst = min(evaluate_clauses(spec, trace), key=lambda v: v.robustness)
+    who = f" ({worst.clause.drone})" if worst.clause.drone else ""
+    return (
+        spec,
+        value,
+        (
+            f"robustness {value:.4g} is below the threshold {zeta:g}: clause "
+            f"{worst.clause.name}{who} at {worst.robustness:.4g}"
+        ),
     )

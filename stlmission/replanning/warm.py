@@ -457,25 +457,14 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
     and returns fixed into it (:func:`stlmission.spec.fixed_spec`)."""
     from stlmission.dynamics import Limits
     from stlmission.plan import DronePlan, Plan, SolverStats
-    from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
-    from stlmission.stl import robustness
+    from stlmission.replanning.tail import certificate
 
     mission = scene.mission
     dt = grid.period_s
-    windows = tuple(w for d in mission.fleet for w in kept.windows[d.name])
-    spec = fixed_spec(scene, windows, kept.returns, t0, grid=grid)
-    trace = trace_of(dict(kept.trajectories), dt)
-    worst = min(evaluate_clauses(spec, trace), key=lambda v: v.robustness)
-    value = float(robustness(spec.formula, trace, spec.environment))
     zeta = mission.robustness_threshold
-    satisfied = value >= zeta
-    reason = None
-    if not satisfied:
-        who = f" ({worst.clause.drone})" if worst.clause.drone else ""
-        reason = (
-            f"robustness {value:.4g} is below the threshold {zeta:g}: clause "
-            f"{worst.clause.name}{who} at {worst.robustness:.4g}"
-        )
+    windows = tuple(w for d in mission.fleet for w in kept.windows[d.name])
+    spec, value, reason = certificate(scene, windows, kept.returns, t0, grid, kept.trajectories)
+    satisfied = reason is None
     drones = tuple(
         DronePlan(d.name, Limits.of_drone(d), kept.trajectories[d.name]) for d in mission.fleet
     )
