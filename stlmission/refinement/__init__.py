@@ -47,8 +47,9 @@ then differentiates the new rows only, see :meth:`.nlp._FixedNLP._build`).
 Module layout: :mod:`.problem` (settings and problem), :mod:`.model` (SX layer, sampling
 matrices), :mod:`.nlp` (transcription and clauses), :mod:`.primitive` (the waypoint
 dynamics rows and the effort), :mod:`.tubes` (scan tube rows), :mod:`.safety` (pruned
-safety terms), :mod:`.ipopt` (solver options, derivative functions and callback); this
-module drives the rounds and certifies the result.
+safety terms), :mod:`.groups` (the append-only row groups, each differentiated once, and
+the solver's derivative functions over them), :mod:`.ipopt` (solver options, derivative
+functions and callback); this module drives the rounds and certifies the result.
 """
 
 from __future__ import annotations
