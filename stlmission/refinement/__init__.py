@@ -30,7 +30,8 @@ robustness of the fixed formula, itself a lower bound of the full formula's (◇
 take maxima). The threshold ζ is not a constraint: the NLP stays feasible, and a plan
 below ζ is still produced and reported as such.
 
-Obstacle and separation terms far from the initial guess are left out of the NLP
+Obstacle and separation terms far from the initial guess (separation terms beyond two
+separations) are left out of the NLP
 (pruning; every workspace wall is kept, see :class:`.nlp._FixedNLP`), then checked
 exactly on the solution's fine grid; terms that turned out active are added, obstacle
 faces and tube windows are re-selected from the solution, and the NLP is re-solved,
@@ -69,6 +70,7 @@ from stlmission.refinement.safety import (
     _tight_face_changes,
     _widen,
     default_prune_distance,
+    separation_prune_distance,
 )
 from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
 
@@ -110,7 +112,9 @@ def refine(
     nlp = _FixedNLP(problem, settings, progress, spec)
     prune = settings.prune_distance_m or default_prune_distance(scene)
     coarse = nlp.sample_positions({**guesses, **fixed})
-    obstacle, separation = _active_terms(coarse, scene, prune, nlp.fine_ratio, fixed)
+    obstacle, separation = _active_terms(
+        coarse, scene, prune, nlp.fine_ratio, fixed, separation_prune_distance(scene, prune)
+    )
     nlp.select_faces(obstacle, nlp.fine_positions(guesses))
     nlp.add_separation_terms(separation)
     build_s = time.perf_counter() - built

@@ -27,9 +27,11 @@ class RefineSettings:
     regularisation
         Weight μ of the normalised acceleration effort against robustness (metres).
     prune_distance_m
-        Obstacle and separation terms whose initial-guess value exceeds this are left
-        out of the first round (``None``: :func:`~stlmission.refinement.default_prune_distance`,
-        a twentieth of the workspace diagonal, at least three separations).
+        Obstacle terms whose initial-guess value exceeds this are left out of the first
+        round (``None``: :func:`~stlmission.refinement.default_prune_distance`, a
+        twentieth of the workspace diagonal, at least three separations); separation
+        terms beyond the smaller of this and two separations
+        (:func:`~stlmission.refinement.safety.separation_prune_distance`).
     max_rounds
         Solve rounds that add back pruned terms found active.
     hessian

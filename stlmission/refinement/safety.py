@@ -24,13 +24,17 @@ def _active_terms(
     below: float,
     stride: int = 1,
     fixed: Collection[str] = (),
+    separation_below: float | None = None,
 ) -> tuple[set[tuple[str, int, int]], set[tuple[str, str, int]]]:
-    """Obstacle and separation terms whose exact value is below ``below``.
+    """Obstacle terms whose exact value is below ``below`` and separation terms below
+    ``separation_below`` (default: ``below``).
 
     ``points`` are positions on a grid ``stride`` fine samples apart; the terms name
     fine-grid indices. Drones in ``fixed`` are not optimised: they have no obstacle
     terms, and no separation term between two of them (no variable could change it).
     """
+    if separation_below is None:
+        separation_below = below
     obstacle: set[tuple[str, int, int]] = set()
     for name, p in points.items():
         if not scene.obstacles:
@@ -47,7 +51,8 @@ def _active_terms(
             if a in fixed and b in fixed:
                 continue
             gap = np.linalg.norm(points[a] - points[b], axis=1) - gamma
-            separation |= {(a, b, int(i) * stride) for i in np.flatnonzero(gap < below)}
+            close = np.flatnonzero(gap < separation_below)
+            separation |= {(a, b, int(i) * stride) for i in close}
     return obstacle, separation
 
 
@@ -135,7 +140,8 @@ def _widen(terms: set[Any], n_samples: int, width: int) -> set[Any]:
 
 
 def default_prune_distance(scene: Scene) -> float:
-    """Obstacle and separation terms whose initial-guess value exceeds this start pruned:
+    """Obstacle terms whose initial-guess value exceeds this start pruned (separation
+    terms: :func:`separation_prune_distance`, at most this):
     a twentieth of the workspace diagonal, at least three separations.
 
     Terms the solution comes close to are added back (an extra round), so this trades
@@ -153,3 +159,19 @@ def default_prune_distance(scene: Scene) -> float:
     ws = scene.mission.workspace
     diagonal = math.dist(ws.lo, ws.hi)
     return max(0.05 * diagonal, 3.0 * scene.mission.safety.separation_m)
+
+
+def separation_prune_distance(scene: Scene, prune: float) -> float:
+    """Separation terms whose initial-guess value exceeds this start pruned: the smaller
+    of the obstacle terms' ``prune`` and two separations.
+
+    Separation rows are the only rows that couple two drones, and MUMPS's fill in
+    IPOPT's linear system comes from them, so they are pruned tighter than obstacle
+    rows; terms the solution comes close to are added back in a later round. Against the
+    prune distance of the obstacle terms (16 m on the sweep): refine CPU 9.3 -> 6.4 s at
+    10 x 100, 8.2 -> 3.8 s at 8 x 40 (42 -> 17 iterations), 2.1 -> 1.3 s on
+    nrel5mw_3uav, 5.2 -> 2.6 s on nrel5mw_6uav_large, 0.97 -> 0.75 s on mockup_2uav,
+    robustness within 1e-5; 8 x 10 got slower (2.5 -> 4.2 s, 21 -> 43 iterations), and
+    1.5 separations needed three rounds at 10 x 100.
+    """
+    return min(prune, 2.0 * scene.mission.safety.separation_m)

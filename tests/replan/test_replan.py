@@ -11,7 +11,7 @@ import pytest
 
 from stlmission.artefacts import SCHEMA_VERSIONS
 from stlmission.events import DelayedDrone, Event, LostDrone, NewObstacle, NewPylon
-from stlmission.replanning import replan, replan_stage
+from stlmission.replanning import blocked_tasks, replan, replan_stage
 
 from .conftest import done_by, states_at
 
@@ -68,20 +68,28 @@ def test_delay_is_compensated_within_limits(mock_plan: Any) -> None:
 
 def test_new_obstacle_is_avoided(mock_plan: Any) -> None:
     _, plan, _ = mock_plan
-    # A 0.3 m cube where uav1 is planned to be in the middle of its first transit after
-    # 15 s (between two task windows, so no task becomes impossible).
-    name = plan.drones[0].name
-    own = sorted((w for w in plan.windows if w.drone == name), key=lambda w: w.start_s)
-    gap = next(
-        (a.end_s, b.start_s)
-        for a, b in itertools.pairwise(own)
-        if a.end_s >= 15.0 and b.start_s - a.end_s >= 2.0
-    )
-    centre = plan.drones[0].waypoints.evaluate(np.array([sum(gap) / 2])).p[0]
-    box = NewObstacle("reel", tuple(centre - 0.15), tuple(centre + 0.15))
-    flown = plan.drones[0].waypoints.sample(0.05).p
+    # A 0.3 m cube where a drone is planned to be during one of its transits after 15 s
+    # (between two task windows; its middle, else later): the first such cube that
+    # leaves every task possible and holds no drone at the event time.
+    states = states_at(plan, 14.0)
+    candidates = []
+    for drone in plan.drones:
+        own = sorted((w for w in plan.windows if w.drone == drone.name), key=lambda w: w.start_s)
+        for (a, b), fraction in itertools.product(
+            ((a.end_s, b.start_s) for a, b in itertools.pairwise(own)), (0.5, 0.75)
+        ):
+            if a < 15.0 or b - a < 2.0:
+                continue
+            centre = drone.waypoints.evaluate(np.array([a + fraction * (b - a)])).p[0]
+            box = NewObstacle("reel", tuple(centre - 0.15), tuple(centre + 0.15))
+            event = Event(14.0, states, done_by(plan, 14.0), (box,))
+            now = np.array([state.position_m for state in states.values()])
+            if not blocked_tasks(plan.scene, event) and not _inside(now, box.lo, box.hi).any():
+                candidates.append((drone, box, event))
+    assert candidates, "no transit after 15 s clear of every task and drone"
+    drone, box, event = candidates[0]
+    flown = drone.waypoints.sample(0.05).p
     assert _inside(flown, box.lo, box.hi).any(), "the old plan must cross the box"
-    event = Event(14.0, states_at(plan, 14.0), done_by(plan, 14.0), (box,))
     result = replan(plan, event)
     assert result.satisfied, result.summary()
     assert "reel" in {o.name for o in result.plan.scene.obstacles}
