@@ -31,11 +31,11 @@ take maxima). The threshold ζ is not a constraint: the NLP stays feasible, and 
 below ζ is still produced and reported as such.
 
 Obstacle and separation terms far from the initial guess (separation terms beyond two
-separations) are left out of the NLP
-(pruning; every workspace wall is kept, see :class:`.nlp._FixedNLP`), then checked
-exactly on the solution's fine grid; terms that turned out active are added, obstacle
-faces and tube windows are re-selected from the solution, and the NLP is re-solved,
-warm-started from the previous primal-dual solution, while terms are missing (the
+separations) are left out of the NLP (pruning; every workspace wall is kept, see
+:class:`.nlp._FixedNLP`), then checked exactly on the solution's fine grid; terms that
+turned out active are added, obstacle faces and tube windows are re-selected from the
+solution, and the NLP is re-solved, warm-started from the previous primal-dual
+solution, while terms are missing (the
 solution violates them) or, as long as r still rises, a changed face or window held the
 solution back. Only a face whose row was tight counts
 (:func:`.safety._tight_face_changes`): re-selecting the faces of inactive rows leaves

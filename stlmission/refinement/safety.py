@@ -140,9 +140,9 @@ def _widen(terms: set[Any], n_samples: int, width: int) -> set[Any]:
 
 
 def default_prune_distance(scene: Scene) -> float:
-    """Obstacle terms whose initial-guess value exceeds this start pruned (separation
-    terms: :func:`separation_prune_distance`, at most this):
-    a twentieth of the workspace diagonal, at least three separations.
+    """Obstacle terms whose initial-guess value exceeds this start pruned: a twentieth
+    of the workspace diagonal, at least three separations (separation terms start
+    pruned at :func:`separation_prune_distance`, at most this).
 
     Terms the solution comes close to are added back (an extra round), so this trades
     rows of every IPOPT iteration against rounds: halving the former 0.1 x diagonal, 5

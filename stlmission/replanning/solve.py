@@ -365,10 +365,10 @@ def replan(
             return _result(recorded, event, moved, {**timings, "total_s": total}, "shifted")
         if progress and moved is not None:
             progress(f"replan: delayed plan at {moved.plan.robustness:.4g}; re-planning all")
-    t_local = time.perf_counter()
-    tries = {"local_s": t_local - began}
+    t_whole = time.perf_counter()
+    tries = {"local_s": t_whole - began}
     if moved is not None:
-        tries = {"local_s": t_shifted - began, "shifted_s": t_local - t_shifted}
+        tries = {"local_s": t_shifted - began, "shifted_s": t_whole - t_shifted}
     outcome, timings = _whole(plan, event, settings, progress, options, grid, cache)
     path = "whole"
     for other, name in ((tried, "local"), (moved, "shifted")):
