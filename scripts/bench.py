@@ -5,7 +5,7 @@ Sections (``--only`` picks some; default all):
 
 missions
     Every shipped mission (missions/*.yaml) through targets -> allocate -> refine ->
-    report -> plot, in process through :mod:`stlmission.pipeline`, exactly as
+    report -> plot, in process through :mod:`stlmission.application.stages`, exactly as
     ``stlmission run`` does. Wall time per stage (median of ``--runs``; the missions are
     run round-robin so a change in the machine's load hits all of them alike), the
     robustness of the MILP's initial guess and of the refined plan, the allocation's
@@ -29,7 +29,7 @@ run
     user runs it, ``--runs`` times: the whole command's wall and CPU time (user + system
     of the child, from ``os.wait4``), and per stage (``startup`` = interpreter and imports
     up to the mission loaded, then targets, allocate, refine, report) the wall and CPU
-    time of a second child that runs :func:`stlmission.pipeline.run_stages` exactly as
+    time of a second child that runs :func:`stlmission.application.stages.run_stages` exactly as
     the command does. Medians, min and max; also ``stlmission --help`` (median of 5).
     As an installed package runs: the children run without ``PYTHONDONTWRITEBYTECODE``
     and after one untimed run, so modules load from their compiled ``__pycache__``
@@ -216,9 +216,14 @@ def warm_imports() -> None:
 def run_pipeline(mission_path: Path, plots: bool = True) -> dict[str, Any]:
     """Run every stage on ``mission_path`` in process; never raises for a planning
     outcome: infeasible / unsatisfied / report-failed are recorded in ``status``."""
-    from stlmission.errors import InfeasibleError, StlMissionError
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import allocate_stage, refine_stage, report_stage, targets_stage
+    from stlmission.application.stages import (
+        allocate_stage,
+        refine_stage,
+        report_stage,
+        targets_stage,
+    )
+    from stlmission.kernel.errors import InfeasibleError, StlMissionError
+    from stlmission.model.mission_parsing import load_mission
 
     out: dict[str, Any] = {"status": "ok", "times": {}, "cpu": {}}
     times, cpu = out["times"], out["cpu"]
@@ -623,7 +628,7 @@ def growth_exponent(
 
 def bench_stl_section(sizes: list[int], repeats: int, rt_repeats: int) -> list[dict[str, Any]]:
     stl = load_script("bench_stl")
-    from stlmission.stl import parse, robustness
+    from stlmission.maths.stl import parse, robustness
 
     try:
         import rtamt
@@ -699,9 +704,9 @@ def bench_milp_section(
 ) -> list[dict[str, Any]]:
     ba = load_script("bench_allocate")
     from stlmission.allocation.graph import build_task_graph
-    from stlmission.errors import StlMissionError
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import targets_stage
+    from stlmission.application.stages import targets_stage
+    from stlmission.kernel.errors import StlMissionError
+    from stlmission.model.mission_parsing import load_mission
 
     rows: list[dict[str, Any]] = []
     for drones, tasks in scenes:
@@ -867,8 +872,8 @@ def _run_child(mission: str, folder: str, result: str, launched: str) -> int:
     """Child of the ``run`` section: ``run_stages`` as ``stlmission run`` calls it, with
     the wall and CPU time of the startup (interpreter and imports, from ``launched``, the
     parent's clock when it started this process) and of every stage."""
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import run_stages
+    from stlmission.application.stages import run_stages
+    from stlmission.model.mission_parsing import load_mission
 
     wall = {"startup": time.time() - float(launched)}
     cpu = {"startup": time.process_time()}

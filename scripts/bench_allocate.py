@@ -43,7 +43,7 @@ from stlmission.allocation.heuristic import (
     solve_routing,
 )
 from stlmission.allocation.problem import graph_problem
-from stlmission.dynamics import Limits
+from stlmission.maths.dynamics import Limits
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 WS_LO = np.array([-100.0, -100.0, 0.0])
@@ -86,7 +86,7 @@ def problem_of(graph: TaskGraph, step: float = 1.0, limit: float = math.inf) -> 
 def shipped(name: str) -> tuple[TaskGraph, float, float]:
     from stlmission import geometry
     from stlmission.allocation.graph import build_task_graph
-    from stlmission.mission import load_mission
+    from stlmission.model.mission_parsing import load_mission
 
     scene = geometry.extract_scene(load_mission(MISSIONS / name))
     mission = scene.mission

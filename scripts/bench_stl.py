@@ -1,4 +1,4 @@
-"""Benchmark exact STL robustness (stlmission.stl) against rtamt on a mission-like formula.
+"""Benchmark exact STL robustness (stlmission.maths.stl) against rtamt on a mission-like formula.
 
 The formula, for 3 drones over T seconds: always stay in the workspace, out of 20
 obstacle boxes, under the speed limit and apart from every other drone; 15 inspection
@@ -20,7 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from stlmission.stl import Environment, Trace, parse, robustness
+from stlmission.maths.stl import Environment, Trace, parse, robustness
 
 DRONES = ("d1", "d2", "d3")
 DT = 0.1  # s; rtamt gets bounds in integer milliseconds so they are exact multiples
@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"robustness: ours {ours_value:.12g}  rtamt {rt_value:.12g}  (agree to 1e-9)")
     print()
     print(f"{'evaluator':<24}{'time [s]':>12}{'runs':>6}")
-    print(f"{'stlmission.stl (exact)':<24}{ours_time:>12.4f}{args.repeats:>6}")
+    print(f"{'stlmission.maths.stl (exact)':<24}{ours_time:>12.4f}{args.repeats:>6}")
     print(f"{'rtamt (discrete, offline)':<24}{rt_time:>12.4f}{args.rtamt_repeats:>6}")
     print(f"{'ratio rtamt / ours':<24}{rt_time / ours_time:>12.1f}")
     return 0

@@ -77,12 +77,12 @@ _PLAN: Any = None
 def _fly_cell(task: tuple[str, str, float, float, float, int]) -> list[dict[str, Any]]:
     """Every seed of one cell, batched (in a worker; the plan is loaded once per worker)."""
     global _PLAN
-    from stlmission.artefacts import load_document
     from stlmission.fly.batch import fly_plan_seeds
     from stlmission.fly.flight import FlightOptions
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
-    from stlmission.plan import Plan
+    from stlmission.kernel.artefacts import load_document
+    from stlmission.model.plan import Plan
 
     plan_path, vehicle_name, heading, mean, intensity, seeds = task
     if _PLAN is None:
@@ -258,7 +258,7 @@ def main() -> None:
                 f"{min(rho):.4f}",
                 flush=True,
             )
-    from stlmission.artefacts import load_document
+    from stlmission.kernel.artefacts import load_document
 
     plan_data = load_document(plan, "plan").data
     zeta = float(plan_data["robustness_threshold"])

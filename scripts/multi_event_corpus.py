@@ -28,8 +28,8 @@ CORPUS = ROOT / "scenarios" / "mockup_2uav" / "multi_event"
 
 
 def _plan() -> Any:
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import allocate_stage, refine_stage, targets_stage
+    from stlmission.application.stages import allocate_stage, refine_stage, targets_stage
+    from stlmission.model.mission_parsing import load_mission
 
     scene, targets = targets_stage(load_mission(ROOT / "missions" / "mockup_2uav.yaml"))
     allocation, allocation_doc = allocate_stage(scene, targets)

@@ -64,8 +64,8 @@ def main(argv: list[str]) -> None:
     import cvxpy  # noqa: F401
 
     import stlmission.replan_policy as policy
-    from stlmission.artefacts import load_document
-    from stlmission.plan import Plan
+    from stlmission.kernel.artefacts import load_document
+    from stlmission.model.plan import Plan
     from stlmission.replanning import replan
     from stlmission.simulation import load_scenario, simulate
 

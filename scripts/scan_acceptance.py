@@ -95,7 +95,7 @@ def run(name: str, data: dict[str, Any], base: str) -> None:
     from stlmission.allocation import allocate
     from stlmission.geometry import extract_scene, load_structure
     from stlmission.geometry.coverage import scan_coverage
-    from stlmission.mission import mission_from_dict
+    from stlmission.model.mission_parsing import mission_from_dict
     from stlmission.refinement import problem_from_allocation, refine
 
     started = time.perf_counter()

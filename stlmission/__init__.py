@@ -21,49 +21,49 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from stlmission.kernel._version import __version__
 
 #: Public name -> the module that defines it.
 _EXPORTS: dict[str, str] = {
     # stages
-    "load_mission": "stlmission.mission",
+    "load_mission": "stlmission.model.mission_parsing",
     "extract_scene": "stlmission.geometry",
     "allocate": "stlmission.allocation",
-    "refine": "stlmission.api",
+    "refine": "stlmission.application.api",
     "make_report": "stlmission.report",
-    "load_event": "stlmission.events",
+    "load_event": "stlmission.model.events",
     "replan": "stlmission.replanning",
     "load_scenario": "stlmission.simulation",
     "simulate": "stlmission.simulation",
     "builtin_vehicle": "stlmission.fly.vehicle",
     "fly_plan": "stlmission.fly.flight",
     "export_plan": "stlmission.export",
-    "load_plan": "stlmission.api",
+    "load_plan": "stlmission.application.api",
     # settings and results
-    "Mission": "stlmission.mission",
-    "Scene": "stlmission.scene",
+    "Mission": "stlmission.model.mission",
+    "Scene": "stlmission.model.scene",
     "Allocation": "stlmission.allocation",
     "RefineSettings": "stlmission.refinement",
-    "Plan": "stlmission.plan",
+    "Plan": "stlmission.model.plan",
     "Report": "stlmission.report",
-    "Event": "stlmission.events",
+    "Event": "stlmission.model.events",
     "ReplanResult": "stlmission.replanning",
     "Scenario": "stlmission.simulation",
     "SimulationResult": "stlmission.simulation",
     "FlightResult": "stlmission.fly.flight",
     "ExportResult": "stlmission.export",
     # errors
-    "StlMissionError": "stlmission.errors",
-    "InputError": "stlmission.errors",
-    "MissionError": "stlmission.errors",
-    "ArtefactError": "stlmission.errors",
-    "SpecError": "stlmission.errors",
-    "GeometryError": "stlmission.errors",
-    "EventError": "stlmission.errors",
-    "ScenarioError": "stlmission.errors",
-    "InfeasibleError": "stlmission.errors",
-    "UnsatisfiedError": "stlmission.errors",
-    "EnvironmentFailure": "stlmission.errors",
+    "StlMissionError": "stlmission.kernel.errors",
+    "InputError": "stlmission.kernel.errors",
+    "MissionError": "stlmission.kernel.errors",
+    "ArtefactError": "stlmission.kernel.errors",
+    "SpecError": "stlmission.kernel.errors",
+    "GeometryError": "stlmission.kernel.errors",
+    "EventError": "stlmission.kernel.errors",
+    "ScenarioError": "stlmission.kernel.errors",
+    "InfeasibleError": "stlmission.kernel.errors",
+    "UnsatisfiedError": "stlmission.kernel.errors",
+    "EnvironmentFailure": "stlmission.kernel.errors",
 }
 
 __all__ = [
@@ -108,8 +108,12 @@ __all__ = [
 
 if TYPE_CHECKING:
     from stlmission.allocation import Allocation, allocate
-    from stlmission.api import load_plan, refine
-    from stlmission.errors import (
+    from stlmission.application.api import load_plan, refine
+    from stlmission.export import ExportResult, export_plan
+    from stlmission.fly.flight import FlightResult, fly_plan
+    from stlmission.fly.vehicle import builtin_vehicle
+    from stlmission.geometry import extract_scene
+    from stlmission.kernel.errors import (
         ArtefactError,
         EnvironmentFailure,
         EventError,
@@ -122,17 +126,14 @@ if TYPE_CHECKING:
         StlMissionError,
         UnsatisfiedError,
     )
-    from stlmission.events import Event, load_event
-    from stlmission.export import ExportResult, export_plan
-    from stlmission.fly.flight import FlightResult, fly_plan
-    from stlmission.fly.vehicle import builtin_vehicle
-    from stlmission.geometry import extract_scene
-    from stlmission.mission import Mission, load_mission
-    from stlmission.plan import Plan
+    from stlmission.model.events import Event, load_event
+    from stlmission.model.mission import Mission
+    from stlmission.model.mission_parsing import load_mission
+    from stlmission.model.plan import Plan
+    from stlmission.model.scene import Scene
     from stlmission.refinement import RefineSettings
     from stlmission.replanning import ReplanResult, replan
     from stlmission.report import Report, make_report
-    from stlmission.scene import Scene
     from stlmission.simulation import (
         Scenario,
         SimulationResult,

@@ -10,11 +10,11 @@ before schema 1.5. Windows and returns need no trust: any windows inside the tas
 intervals and any return (clipped to :math:`T_N - T_{hold}`) give clauses that imply
 the mission's own. It refuses a plan whose formula, clause labels, regions, limits,
 threshold or grid (sample period, segment time) differ from what it rebuilt (the
-mission's :attr:`~stlmission.mission.SolverSettings.grid`, read once here and passed to
+mission's :attr:`~stlmission.model.mission.SolverSettings.grid`, read once here and passed to
 :func:`~stlmission.spec.plan_spec`): that plan was edited, or made by another version of
 the spec builder, and a certificate of it would certify something else.
 
-A mismatch is an :class:`~stlmission.errors.ArtefactError`, exit 2 (bad input), not
+A mismatch is an :class:`~stlmission.kernel.errors.ArtefactError`, exit 2 (bad input), not
 exit 4: exit 4 says "this mission's plan misses its spec", a statement about the
 mission that a tampered file does not support.
 """
@@ -22,13 +22,12 @@ mission that a tampered file does not support.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, NoReturn
+from typing import Any, NoReturn
 
-from stlmission.errors import ArtefactError
-
-if TYPE_CHECKING:
-    from stlmission.plan import Plan
-    from stlmission.spec import MissionSpec
+from stlmission.kernel.errors import ArtefactError, SpecError
+from stlmission.maths.stl import And, parse
+from stlmission.model.plan import Plan
+from stlmission.spec import MissionSpec, plan_spec
 
 _RTOL = 1e-7  # artefacts round floats to 11 significant digits
 
@@ -43,11 +42,6 @@ def certified_spec(plan: Plan, source: str = "plan") -> MissionSpec:
         time are not those of its embedded mission (the message names the first
         difference).
     """
-    from stlmission.dynamics import Limits
-    from stlmission.errors import SpecError
-    from stlmission.spec import plan_spec
-    from stlmission.stl import And, parse
-
     mission = plan.scene.mission
     grid = mission.solver.grid
 
@@ -94,7 +88,7 @@ def certified_spec(plan: Plan, source: str = "plan") -> MissionSpec:
         if not math.isclose(T, grid.segment_time_s, rel_tol=_RTOL):
             where = f"drones[{i}].waypoints.segment_time_s"
             fail(where, f"{T:g} s instead of {grid.segment_time_s:g} s")
-        expected = Limits.of_drone(fleet[d.name])
+        expected = fleet[d.name].limits
         if not same_tree(d.limits, expected):
             fail(f"drones[{i}].limits", f"{d.limits} instead of the fleet's {expected}")
     return spec

@@ -29,16 +29,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission._files import make_temp, remove_stale_temps
-from stlmission.errors import EnvironmentFailure
+from stlmission.kernel._files import make_temp, remove_stale_temps
+from stlmission.kernel.errors import EnvironmentFailure, GeometryError, InputError
+from stlmission.model.plan import Plan, fine_samples
+from stlmission.report import ClauseProfile, clause_profiles, mission_durations, structure_mesh_of
 
 if TYPE_CHECKING:
     import trimesh
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from stlmission.plan import Plan
-    from stlmission.report import ClauseProfile
 
 FIGURE_FORMATS = ("png", "svg", "pdf")
 #: Resolution of raster output; a figure of w × h inches is (w·DPI) × (h·DPI) pixels.
@@ -115,8 +115,6 @@ def _mesh_triangles(mesh: trimesh.Trimesh | None) -> np.ndarray | None:
 def _try_mesh(plan: Plan, mesh: trimesh.Trimesh | None, mesh_path: str | Path | None) -> Any:
     if mesh is not None:
         return mesh
-    from stlmission.errors import GeometryError
-    from stlmission.report import structure_mesh_of
 
     try:
         return structure_mesh_of(plan, mesh_path)
@@ -127,7 +125,6 @@ def _try_mesh(plan: Plan, mesh: trimesh.Trimesh | None, mesh_path: str | Path | 
 
 
 def _trajectory_samples(plan: Plan, rate_hz: float) -> Any:
-    from stlmission.dynamics import fine_samples
 
     return fine_samples(plan, rate_hz)
 
@@ -345,8 +342,6 @@ def robustness_figure(plan: Plan, profiles: Sequence[ClauseProfile] | None = Non
     drawn in every panel.
     """
     if profiles is None:
-        from stlmission.report import clause_profiles
-
         profiles = clause_profiles(plan)
     kinds = [k for k in _KIND_ORDER if any(p.kind == k for p in profiles)]
     kinds += sorted({p.kind for p in profiles} - set(kinds))
@@ -395,8 +390,6 @@ def gantt_figure(plan: Plan, *, rate_hz: float = 20.0) -> Figure:
     Each task window is one bar with ``gid == "task:<task>"``.
     """
     from matplotlib.patches import Patch
-
-    from stlmission.report import mission_durations
 
     durations = {d.drone: d for d in mission_durations(plan, rate_hz).drones}
     names = [d.name for d in plan.drones]
@@ -531,8 +524,6 @@ def make_figures(
         raise ValueError(f"Expected a format in {FIGURE_FORMATS}, got {fmt!r}.")
     folder = Path(out_dir)
     if not folder.is_dir():
-        from stlmission.errors import InputError
-
         raise InputError(f"{folder}: the folder does not exist")
     figures = build_figures(plan, mesh=mesh, mesh_path=mesh_path, rate_hz=rate_hz)
     # Dates in the metadata would make the files differ from run to run.

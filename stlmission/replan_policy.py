@@ -33,16 +33,17 @@ import dataclasses
 import time
 from collections.abc import Callable, Collection
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
+
+from stlmission.kernel.errors import StlMissionError
+from stlmission.maths.dynamics import Grid
+from stlmission.maths.stl import Always, robustness_signal
+from stlmission.model.events import Event
 
 # The records are part of plan.json's ``replan`` section, so they live with the Plan.
-from stlmission.plan import ReplanAttempt, ReplanWarning
-
-if TYPE_CHECKING:
-    from stlmission.dynamics import Grid
-    from stlmission.events import Event
-    from stlmission.plan import Plan
-    from stlmission.replanning import ReplanResult, ReplanSettings
+from stlmission.model.plan import Plan, ReplanAttempt, ReplanWarning
+from stlmission.replanning import ReplanResult, ReplanSettings, replan
+from stlmission.spec import build_spec, evaluate_clauses, plan_spec, plan_trace
 
 Progress = Callable[[str], None]
 
@@ -84,9 +85,6 @@ class AssuredReplan:
 def start_bound(result: ReplanResult, grid: Grid) -> float:
     """The least robustness, at the replan's start, of its "always" clauses (workspace,
     obstacles, separation): no plan from the same start state can exceed it."""
-    from stlmission.spec import build_spec, plan_trace
-    from stlmission.stl import Always, robustness_signal
-
     plan = result.plan
     spec = build_spec(plan.scene, result.section.start_time_s, grid=grid)
     trace = plan_trace(plan)
@@ -102,7 +100,6 @@ def start_bound(result: ReplanResult, grid: Grid) -> float:
 
 
 def _warning(result: ReplanResult, limited_by_start: bool, grid: Grid) -> ReplanWarning:
-    from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
 
     plan = result.plan
     t0 = result.section.start_time_s
@@ -122,8 +119,6 @@ def _warning(result: ReplanResult, limited_by_start: bool, grid: Grid) -> Replan
 
 def _task_to_drop(result: ReplanResult, grid: Grid) -> str | None:
     """The remaining task of lowest weight; ties: worst clause, then name."""
-    from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
-
     plan = result.plan
     tasks = list(result.section.remaining_tasks)
     if not tasks:
@@ -154,9 +149,6 @@ def assured_replan(
         As :func:`stlmission.replanning.replan`, from the first attempt only (a failed retry
         is recorded and the next one tried).
     """
-    from stlmission.errors import StlMissionError
-    from stlmission.replanning import ReplanSettings, replan
-
     settings = settings or ReplanSettings()
     policy = policy or RetryPolicy()
     threshold = plan.scene.mission.robustness_threshold

@@ -26,7 +26,7 @@ where a blade scan by drone d is (span window :math:`[s^0_q, s^1_q]`, either dir
 with :math:`\sigma_q(p) = (p - o_q)\cdot u_q` the span coordinate along the blade axis
 (root :math:`o_q`, direction :math:`u_q`) and :math:`P_q` the scan path: points at the
 standoff :math:`\Gamma_{bla}` from the scanned side, measured on the mesh, at span
-stations (:class:`~stlmission.scene.BladeScanTask`). The drone stays within
+stations (:class:`~stlmission.model.scene.BladeScanTask`). The drone stays within
 :math:`\rho_q` of the path at its own span station, so (the distance to a surface being
 1-Lipschitz) its distance to the blade is within :math:`\Gamma_{bla} \pm (\rho_q +
 \delta_q)`, where :math:`\delta_q` is the path's largest measured deviation from the
@@ -67,14 +67,14 @@ import dataclasses
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from enum import StrEnum
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission.artefacts.codec import JsonCodec, encode
-from stlmission.scene import BladeScanTask, Scene
-from stlmission.stl import (
+from stlmission.kernel.artefacts.codec import encode
+from stlmission.kernel.errors import SpecError
+from stlmission.maths.dynamics import Grid
+from stlmission.maths.stl import (
     Always,
     And,
     Box,
@@ -91,40 +91,17 @@ from stlmission.stl import (
     Segment,
     Signal,
     Speed,
+    Trace,
     Tube,
     conj,
     parse,
+    robustness,
 )
-from stlmission.stl.formula import SignalVar
-
-if TYPE_CHECKING:
-    from stlmission.dynamics import Grid
-    from stlmission.plan import TaskWindow
+from stlmission.maths.stl.formula import SignalVar
+from stlmission.model.labels import ClauseKind, ClauseLabel, TaskWindow
+from stlmission.model.scene import BladeScanTask, Scene
 
 WORKSPACE = "workspace"
-
-
-class ClauseKind(StrEnum):
-    """What a top-level clause is about; equal to its value (``ClauseKind.HOME == "home"``),
-    which plan.json and report.json store."""
-
-    WORKSPACE = "workspace"
-    OBSTACLES = "obstacles"
-    SEPARATION = "separation"
-    PYLON = "pylon"
-    SCAN = "scan"
-    HOME = "home"
-    EXTRA = "extra"
-
-    @property
-    def is_task(self) -> bool:
-        """A task clause (pylon visit or blade scan), which the allocation fixes."""
-        return self in (ClauseKind.PYLON, ClauseKind.SCAN)
-
-    @property
-    def is_safety(self) -> bool:
-        """A clause that must hold over the whole horizon (workspace, obstacles, separation)."""
-        return self in (ClauseKind.WORKSPACE, ClauseKind.OBSTACLES, ClauseKind.SEPARATION)
 
 
 @dataclass(frozen=True)
@@ -142,17 +119,6 @@ class Clause:
     drone: str | None
     formula: Formula
     weight: float = 1.0
-    from_s: float | None = None
-
-
-@dataclass(frozen=True)
-class ClauseLabel(JsonCodec):
-    """A clause's name, kind and drone as stored in plan.json (``clauses``), in the order
-    of the formula's top-level operands; ``from_s`` as in :class:`Clause`."""
-
-    name: str
-    kind: ClauseKind
-    drone: str | None
     from_s: float | None = None
 
 
@@ -186,7 +152,7 @@ class MissionSpec:
 
     def regions_dict(self) -> dict[str, Any]:
         """The environment as plain JSON (``regions`` of plan.json), written by the
-        artefact codec as :attr:`stlmission.plan.Plan.regions` is."""
+        artefact codec as :attr:`stlmission.model.plan.Plan.regions` is."""
         out: dict[str, Any] = encode(self.environment)
         return out
 
@@ -387,7 +353,7 @@ def fixed_spec(
     scene
         The inspection problem.
     windows
-        The allocated task windows (:class:`~stlmission.plan.TaskWindow`, mission time).
+        The allocated task windows (:class:`~stlmission.model.labels.TaskWindow`, mission time).
     returns
         Drone name → scheduled return home (mission time, e.g. a route's ``return_s``).
     start_time_s, grid
@@ -399,8 +365,6 @@ def fixed_spec(
         A window names an unknown task or drone or the wrong kind, a task has two
         windows, a window lies outside its task's ◇ interval, or a return is not finite.
     """
-    from stlmission.errors import SpecError
-
     grid = spec_grid(scene, grid)
     base = build_spec(scene, start_time_s, grid=grid)
     m = scene.mission
@@ -459,7 +423,7 @@ def _fixed_task(task: Any, drone: str, start: float, reversed_: bool, grid: Grid
 
 
 def plan_spec(plan: Any, grid: Grid | None = None) -> MissionSpec:
-    """The spec a :class:`~stlmission.plan.Plan` was certified against (on ``grid``, see
+    """The spec a :class:`~stlmission.model.plan.Plan` was certified against (on ``grid``, see
     :func:`build_spec`), rebuilt from its scene, windows and clause labels: the
     :func:`fixed_spec` for plans that carry ``clauses`` (schema 1.5), the mission spec for
     older ones. Not cross-checked against the plan's formula:
@@ -482,7 +446,6 @@ def plan_spec(plan: Any, grid: Grid | None = None) -> MissionSpec:
 
 
 def _check_names(formula: Formula, drones: list[str], env: Environment, where: str) -> None:
-    from stlmission.errors import SpecError
 
     for node in formula.subformulas():
         names: tuple[str, ...] = ()
@@ -501,10 +464,8 @@ def _check_names(formula: Formula, drones: list[str], env: Environment, where: s
 
 
 def trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
-    """The STL trace of drone trajectories (name → :class:`~stlmission.dynamics.Waypoints`)
+    """The STL trace of drone trajectories (name → :class:`~stlmission.maths.dynamics.Waypoints`)
     sampled every ``period_s`` from their common start time."""
-    from stlmission.stl import Trace
-
     samples = {name: w.sample(period_s) for name, w in trajectories.items()}
     first = next(iter(trajectories.values()))
     return Trace(
@@ -516,7 +477,7 @@ def trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
 
 
 def plan_trace(plan: Any) -> Any:
-    """The STL trace of a :class:`~stlmission.plan.Plan` on its own sample grid."""
+    """The STL trace of a :class:`~stlmission.model.plan.Plan` on its own sample grid."""
     return trace_of({d.name: d.waypoints for d in plan.drones}, plan.sample_period_s)
 
 
@@ -530,8 +491,6 @@ class ClauseValue:
 
 def evaluate_clauses(spec: MissionSpec, trace: Any) -> tuple[ClauseValue, ...]:
     """Exact robustness of every clause (unweighted) at the start of ``trace``."""
-    from stlmission.stl import robustness
-
     return tuple(
         ClauseValue(c, float(robustness(c.formula, trace, spec.environment))) for c in spec.clauses
     )

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 import stlmission
-from stlmission.errors import StlMissionError
+from stlmission.kernel.errors import StlMissionError
 
 from .conftest import MISSIONS
 
@@ -85,7 +85,7 @@ def test_stage_functions_and_their_packages_have_different_names() -> None:
     import stlmission.simulation.plant
 
     assert nlp is importlib.import_module("stlmission.refinement.nlp")
-    assert stlmission.refine.__module__ == "stlmission.api"
+    assert stlmission.refine.__module__ == "stlmission.application.api"
     assert stlmission.replan.__module__.startswith("stlmission.replanning")
     assert stlmission.simulate.__module__.startswith("stlmission.simulation")
     assert stlmission.refinement.RefineSettings is stlmission.RefineSettings

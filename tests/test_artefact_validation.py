@@ -11,9 +11,9 @@ from typing import Any
 import jsonschema
 import pytest
 
-from stlmission.artefacts import documents, dumps, validated_document
-from stlmission.artefacts.io import canonical_sha256
-from stlmission.errors import ArtefactError
+from stlmission.kernel.artefacts import documents, dumps, validated_document
+from stlmission.kernel.artefacts.io import canonical_sha256
+from stlmission.kernel.errors import ArtefactError
 
 from .conftest import MISSIONS
 
@@ -21,8 +21,8 @@ from .conftest import MISSIONS
 @pytest.fixture(scope="module")
 def mockup_docs() -> dict[str, dict[str, Any]]:
     """The mock-up's targets and allocation artefacts (made in process)."""
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import allocate_stage, targets_stage
+    from stlmission.application.stages import allocate_stage, targets_stage
+    from stlmission.model.mission_parsing import load_mission
 
     scene, targets = targets_stage(load_mission(MISSIONS / "mockup_2uav.yaml"))
     _, allocation = allocate_stage(scene, targets)
@@ -135,7 +135,7 @@ def test_unsupported_keywords_are_not_compiled() -> None:
 def test_validated_document_keeps_its_text_and_hash(
     mockup_docs: dict[str, dict[str, Any]], tmp_path: Path
 ) -> None:
-    from stlmission.pipeline import save_document
+    from stlmission.application.stages import save_document
 
     data = mockup_docs["allocation"]
     body = {k: v for k, v in data.items() if k not in ("schema", "schema_version", "provenance")}

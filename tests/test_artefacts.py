@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stlmission.artefacts import (
+from stlmission.kernel.artefacts import (
     canonical_sha256,
     dumps,
     load_document,
@@ -19,8 +19,8 @@ from stlmission.artefacts import (
     parse_document,
     write_text_atomic,
 )
-from stlmission.artefacts.io import round_float
-from stlmission.errors import ArtefactError, InputError
+from stlmission.kernel.artefacts.io import round_float
+from stlmission.kernel.errors import ArtefactError, InputError
 
 json_values = st.recursive(
     st.none()
@@ -122,7 +122,7 @@ def test_provenance_records_the_numeric_library_versions() -> None:
     import platform
     from importlib import metadata
 
-    from stlmission.artefacts.documents import make_provenance
+    from stlmission.kernel.artefacts.documents import make_provenance
 
     libraries = make_provenance("targets")["libraries"]
     assert libraries["python"] == platform.python_version()

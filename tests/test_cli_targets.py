@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from stlmission.artefacts import dumps, load_document, make_document
-from stlmission.scene import Scene
+from stlmission.kernel.artefacts import dumps, load_document, make_document
+from stlmission.model.scene import Scene
 from tests.conftest import MISSIONS
 
 

@@ -16,10 +16,11 @@ from typing import Any, Literal
 import numpy as np
 import pytest
 
-from stlmission._types import FloatArray, Vec3
 from stlmission.allocation import Allocation
-from stlmission.artefacts import dumps
-from stlmission.artefacts.codec import (
+from stlmission.fly.flight import ClauseFlight, DroneFlight, FlightResult
+from stlmission.kernel._types import FloatArray, Vec3
+from stlmission.kernel.artefacts import dumps
+from stlmission.kernel.artefacts.codec import (
     FieldCodec,
     JsonCodec,
     decode,
@@ -30,8 +31,9 @@ from stlmission.artefacts.codec import (
     meta,
     omit_none,
 )
-from stlmission.errors import ArtefactError
-from stlmission.events import (
+from stlmission.kernel.errors import ArtefactError
+from stlmission.maths.stl import Box, Environment
+from stlmission.model.events import (
     DelayedDrone,
     DroneState,
     Event,
@@ -41,8 +43,7 @@ from stlmission.events import (
     NewPylon,
     event_from_dict,
 )
-from stlmission.fly.flight import ClauseFlight, DroneFlight, FlightResult
-from stlmission.plan import (
+from stlmission.model.plan import (
     DronePlan,
     ImpossibleTask,
     Plan,
@@ -52,15 +53,14 @@ from stlmission.plan import (
     ReplanSection,
     ReplanWarning,
 )
+from stlmission.model.scene import Scene
 from stlmission.report import Report
-from stlmission.scene import Scene
 from stlmission.simulation import Scenario
 from stlmission.simulation.results import (
     SimulationResult,
     SimulationWarning,
     TriggerRecord,
 )
-from stlmission.stl import Box, Environment
 
 from .export.plans import mockup_plan
 
@@ -68,7 +68,9 @@ ENVELOPE = {"schema", "schema_version", "provenance"}
 
 
 def _schema(name: str) -> dict[str, Any]:
-    text = resources.files("stlmission.artefacts").joinpath(f"schemas/{name}.json").read_text()
+    text = (
+        resources.files("stlmission.kernel.artefacts").joinpath(f"schemas/{name}.json").read_text()
+    )
     schema: dict[str, Any] = json.loads(text)
     return schema
 
@@ -206,7 +208,7 @@ def test_the_comparison_sees_a_drift() -> None:
     node = json.loads(json.dumps(_at(root, "properties", "solver")))
     node["properties"]["iterations_total"] = {"type": "integer"}
     del node["properties"]["status"]
-    from stlmission.plan import SolverStats
+    from stlmission.model.plan import SolverStats
 
     (problem,) = _compare(SolverStats, node, root, "$.solver")
     assert "schema only ['iterations_total']" in problem and "code only ['status']" in problem
@@ -354,7 +356,7 @@ def test_arrays_decode_through_a_pep_695_alias_as_numpy_2_5_writes_ndarray() -> 
     alias, not ``ndarray`` (the Python 3.13 lock has numpy 2.5; 3.11's has 2.4)."""
     import numpy as np
 
-    from stlmission.artefacts.codec import _decode
+    from stlmission.kernel.artefacts.codec import _decode
 
     class Alias:  # what typing.TypeAliasType offers the codec: a name and a __value__
         __name__ = "NDArray"

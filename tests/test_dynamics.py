@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from stlmission.dynamics import (
+from stlmission.maths.dynamics import (
     ACCEL_DELTA_FACTOR,
     VELOCITY_GAIN,
     Grid,
@@ -184,10 +184,10 @@ def test_grid_between_spans_any_part_of_the_grid() -> None:
 
 
 def test_limits_of_a_mission_drone() -> None:
-    from stlmission.mission import Drone
+    from stlmission.model.mission import Drone
 
     drone = Drone("a", (0.0, 0.0, 1.0), (2.0, 2.0, 1.0), (1.0, 1.0, 0.5))
-    limits = Limits.of_drone(drone)
+    limits = drone.limits
     assert limits == Limits((2.0, 2.0, 1.0), (1.0, 1.0, 0.5))
     np.testing.assert_array_equal(limits.velocity, [2.0, 2.0, 1.0])
     np.testing.assert_array_equal(limits.acceleration, [1.0, 1.0, 0.5])

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.dynamics import Grid, Limits
+from stlmission.maths.dynamics import Grid, Limits
 
 ROOT = Path(__file__).resolve().parents[1]
 T = 1.5
@@ -29,8 +29,8 @@ def _on(t: float, step: float) -> bool:
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, Any]:
     """(Allocation, Plan) of the mock-up re-timed to 1.5 s segments."""
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import allocate_stage, refine_stage, targets_stage
+    from stlmission.application.stages import allocate_stage, refine_stage, targets_stage
+    from stlmission.model.mission_parsing import load_mission
 
     text = (ROOT / "missions" / "mockup_2uav.yaml").read_text()
     assert "segment_time_s: 1.0" in text
@@ -57,8 +57,8 @@ def test_schedule_and_guesses_are_on_the_mission_grid(planned: tuple[Any, Any]) 
 
 
 def test_plan_and_spec_are_on_the_mission_grid(planned: tuple[Any, Any]) -> None:
+    from stlmission.maths.stl import Speed
     from stlmission.spec import plan_spec
-    from stlmission.stl import Speed
 
     _, plan = planned
     assert plan.sample_period_s == PERIOD
@@ -83,7 +83,7 @@ def test_plan_and_spec_are_on_the_mission_grid(planned: tuple[Any, Any]) -> None
 
 def test_certificate_checks_the_grid_and_limits(planned: tuple[Any, Any]) -> None:
     from stlmission.certificate import certified_spec
-    from stlmission.errors import ArtefactError
+    from stlmission.kernel.errors import ArtefactError
 
     _, plan = planned
     certified_spec(plan)
@@ -102,8 +102,8 @@ def test_certificate_checks_the_grid_and_limits(planned: tuple[Any, Any]) -> Non
 
 
 def test_event_check_uses_the_segment_time(planned: tuple[Any, Any]) -> None:
-    from stlmission.errors import EventError
-    from stlmission.events import DroneState, Event, check_event
+    from stlmission.kernel.errors import EventError
+    from stlmission.model.events import DroneState, Event, check_event
 
     _, plan = planned
     horizon = plan.scene.mission.horizon_s

@@ -299,8 +299,8 @@ def test_a_read_only_filesystem_is_exit_5_and_keeps_the_old_file(
 ) -> None:
     import errno
 
-    from stlmission._files import write_output
-    from stlmission.errors import EnvironmentFailure, exit_code_for
+    from stlmission.kernel._files import write_output
+    from stlmission.kernel.errors import EnvironmentFailure, exit_code_for
 
     old = _write(tmp_path / "t.json", "old\n")
 
@@ -333,8 +333,8 @@ def test_a_closed_pipe_is_an_environment_failure(monkeypatch: pytest.MonkeyPatch
     import io
     import sys
 
-    from stlmission._files import write_stdout
-    from stlmission.errors import EnvironmentFailure, exit_code_for
+    from stlmission.kernel._files import write_stdout
+    from stlmission.kernel.errors import EnvironmentFailure, exit_code_for
 
     class Closed(io.StringIO):
         def write(self, text: str) -> int:
@@ -362,7 +362,7 @@ def test_stale_temp_files_of_a_dead_writer_are_removed(tmp_path: Path) -> None:
 
 
 def test_a_second_run_into_a_locked_folder_fails_fast(tmp_path: Path) -> None:
-    from stlmission._files import folder_lock
+    from stlmission.kernel._files import folder_lock
 
     out = tmp_path / "out"
     out.mkdir()
@@ -392,7 +392,7 @@ def _edited(source: Path, target: Path, edit: Callable[[dict[str, object]], None
 
 def test_dropping_a_clause_from_the_plan_is_detected(chain: Path, tmp_path: Path) -> None:
     def drop(data: dict[str, object]) -> None:
-        from stlmission.stl import And, parse
+        from stlmission.maths.stl import And, parse
 
         formula = parse(str(data["formula"]))
         assert isinstance(formula, And) and len(formula.operands) > 6
@@ -458,6 +458,16 @@ def test_validate_links_a_mission_to_its_targets(chain: Path, tmp_path: Path) ->
 
 def test_report_rate_limit_estimates_memory(chain: Path) -> None:
     _check(run_cli("report", str(chain / "plan.json"), "--rate-hz", "1e7"), 2, "--rate-hz", "GB")
+
+
+def test_the_library_names_the_argument_and_the_cli_its_flag(chain: Path) -> None:
+    from stlmission.application.stages import load_plan
+    from stlmission.kernel.errors import InputError
+    from stlmission.model.plan import fine_samples
+
+    _, plan = load_plan(str(chain / "plan.json"))
+    with pytest.raises(InputError, match=r"^rate_hz: 1e\+07 Hz over .* GB"):
+        fine_samples(plan, 1e7)
 
 
 def test_unreadable_or_special_plan_files(chain: Path, tmp_path: Path) -> None:

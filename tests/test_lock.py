@@ -55,7 +55,7 @@ def test_every_dependency_is_locked_for_this_python() -> None:
 
 def test_the_installed_numeric_libraries_are_the_locked_ones() -> None:
     """The install that runs these tests used the lock (README: pip install -c ...)."""
-    from stlmission.artefacts.documents import NUMERIC_LIBRARIES
+    from stlmission.kernel.artefacts.documents import NUMERIC_LIBRARIES
 
     pins = lock.read_lock(PYTHON)
     differ = {

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from stlmission.errors import MissionError
-from stlmission.mission import Drone, Mission, load_mission, mission_from_dict
+from stlmission.kernel.errors import MissionError
+from stlmission.model.mission import Drone, Mission
+from stlmission.model.mission_parsing import load_mission, mission_from_dict
 
 from .conftest import DATA, MISSIONS
 

@@ -156,8 +156,8 @@ def test_library_run_writes_what_the_cli_run_writes(mockup_run: Path, tmp_path: 
     code = (
         "import sys\n"
         "from pathlib import Path\n"
-        "from stlmission.mission import load_mission\n"
-        "from stlmission.pipeline import load_plan, run_stages\n"
+        "from stlmission.model.mission_parsing import load_mission\n"
+        "from stlmission.application.stages import load_plan, run_stages\n"
         "lines = []\n"
         "out = Path(sys.argv[2])\n"
         "result = run_stages(load_mission(sys.argv[1]), out, plots=False, progress=lines.append)\n"

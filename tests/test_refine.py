@@ -49,7 +49,7 @@ def test_toy_plan_keeps_separation_and_clearance_between_samples(toy_plan) -> No
 
 
 def test_formula_text_in_the_plan_re_evaluates_to_the_recorded_robustness(toy_plan) -> None:  # type: ignore[no-untyped-def]
-    from stlmission.stl import parse, robustness
+    from stlmission.maths.stl import parse, robustness
 
     formula = parse(toy_plan.formula)
     value = robustness(formula, plan_trace(toy_plan), toy_plan.regions)
@@ -112,7 +112,7 @@ def test_task_weights_buy_a_larger_margin_for_the_preferred_task() -> None:
 
 def test_safety_terms_are_checked_between_samples() -> None:
     """Two drones that cross between two samples: the fine-grid check sees it."""
-    from stlmission.dynamics import Waypoints, velocities_from_positions
+    from stlmission.maths.dynamics import Waypoints, velocities_from_positions
     from stlmission.refinement import _active_terms
 
     scene = toy_scene()

@@ -9,11 +9,11 @@ from collections.abc import Mapping
 import numpy as np
 import pytest
 
-from stlmission.dynamics import Waypoints, velocities_from_positions
-from stlmission.plan import TaskWindow
+from stlmission.maths.dynamics import Waypoints, velocities_from_positions
+from stlmission.model.labels import ClauseKind, TaskWindow
 from stlmission.refinement import RefineProblem, RefineSettings, refine
 from stlmission.refinement.nlp import _FixedNLP
-from stlmission.spec import ClauseKind, evaluate_clauses, trace_of
+from stlmission.spec import evaluate_clauses, trace_of
 from tests.toy import resting, toy_scene
 
 

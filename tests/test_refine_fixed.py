@@ -8,10 +8,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from stlmission.dynamics import Waypoints, velocities_from_positions
-from stlmission.plan import TaskWindow
+from stlmission.maths.dynamics import Waypoints, velocities_from_positions
+from stlmission.model.labels import ClauseKind, TaskWindow
 from stlmission.refinement import RefineProblem, refine
-from stlmission.spec import ClauseKind
 from tests.toy import resting, toy_mission, toy_scene
 
 #: Where drone a's straight flight to t1 passes: drone b's home, where b rests.

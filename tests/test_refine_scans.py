@@ -12,10 +12,10 @@ import pytest
 
 from stlmission.allocation import allocate
 from stlmission.geometry import extract_scene
+from stlmission.maths.stl import Speed, Tube, robustness_signal
+from stlmission.maths.stl.smooth import path_offset_expr
 from stlmission.refinement import RefineSettings, _FixedNLP, problem_from_allocation, refine
 from stlmission.spec import build_spec, plan_trace, scan_body, scan_ends
-from stlmission.stl import Speed, Tube, robustness_signal
-from stlmission.stl.smooth import path_offset_expr
 from tests.geometry.support import mission
 
 ca = pytest.importorskip("casadi")

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stlmission.stl.environment import Path
-from stlmission.stl.smooth import (
+from stlmission.maths.stl.environment import Path
+from stlmission.maths.stl.smooth import (
     WINDOW_SEGMENT_VALUES,
     path_offset_expr,
     path_window_first,

@@ -9,14 +9,15 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.dynamics import Limits, Waypoints, velocities_from_positions
-from stlmission.errors import SpecError
 from stlmission.geometry import extract_scene
-from stlmission.mission import load_mission
-from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
-from stlmission.scene import Scene
+from stlmission.kernel.errors import SpecError
+from stlmission.maths.dynamics import Limits, Waypoints, velocities_from_positions
+from stlmission.maths.stl import Always, InBox, Interval, parse, robustness
+from stlmission.model.labels import ClauseKind, TaskWindow
+from stlmission.model.mission_parsing import load_mission
+from stlmission.model.plan import DronePlan, Plan, SolverStats
+from stlmission.model.scene import Scene
 from stlmission.spec import (
-    ClauseKind,
     MissionSpec,
     build_spec,
     evaluate_clauses,
@@ -24,7 +25,6 @@ from stlmission.spec import (
     plan_spec,
     trace_of,
 )
-from stlmission.stl import Always, InBox, Interval, parse, robustness
 
 from .conftest import MISSIONS, run_cli
 from .toy import resting, toy_mission, toy_problem, toy_scene
@@ -230,10 +230,10 @@ def test_a_drone_that_leaves_home_after_its_return_is_unsatisfied() -> None:
 
 
 def test_plan_clause_labels_round_trip_and_are_certified() -> None:
-    from stlmission.artefacts.documents import make_document, make_provenance, parse_document
-    from stlmission.artefacts.io import dumps
     from stlmission.certificate import certified_spec
-    from stlmission.errors import ArtefactError
+    from stlmission.kernel.artefacts.documents import make_document, make_provenance, parse_document
+    from stlmission.kernel.artefacts.io import dumps
+    from stlmission.kernel.errors import ArtefactError
 
     fixed = fixed_spec(_no_task_scene(), (), {"a": 5.0})
     plan = _excursion_plan(fixed, clauses=True)
@@ -258,9 +258,9 @@ def test_plan_clause_labels_round_trip_and_are_certified() -> None:
 
 
 def test_a_plan_before_clause_labels_is_read_and_certified_on_the_mission_spec() -> None:
-    from stlmission.artefacts.documents import make_document, make_provenance, parse_document
-    from stlmission.artefacts.io import dumps
     from stlmission.certificate import certified_spec
+    from stlmission.kernel.artefacts.documents import make_document, make_provenance, parse_document
+    from stlmission.kernel.artefacts.io import dumps
     from stlmission.report import make_report
 
     scene = _no_task_scene()

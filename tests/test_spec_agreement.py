@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.plan import Plan
-from stlmission.spec import ClauseKind, evaluate_clauses, plan_spec, plan_trace
+from stlmission.model.labels import ClauseKind
+from stlmission.model.plan import Plan
+from stlmission.spec import evaluate_clauses, plan_spec, plan_trace
 
 from .conftest import MISSIONS
 
@@ -32,10 +33,10 @@ VERY_SLOW = ("nrel5mw_6uav_large", "iea15_mesh_4uav")  # minutes each
 )
 def shipped_plan(request: pytest.FixtureRequest) -> Plan:
     """The plan of a shipped mission, as read back from its plan.json document."""
-    from stlmission.artefacts.documents import parse_document
-    from stlmission.artefacts.io import dumps
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import allocate_stage, refine_stage, targets_stage
+    from stlmission.application.stages import allocate_stage, refine_stage, targets_stage
+    from stlmission.kernel.artefacts.documents import parse_document
+    from stlmission.kernel.artefacts.io import dumps
+    from stlmission.model.mission_parsing import load_mission
 
     scene, targets = targets_stage(load_mission(MISSIONS / f"{request.param}.yaml"))
     allocation, allocation_doc = allocate_stage(scene, targets)
@@ -72,8 +73,8 @@ def _nlp_trace(plan: Plan) -> tuple[Any, float]:
     """The trace of the NLP's sample rows ``S = Ap P + Av V``, ``W = Bp P + Bv V`` (refine's
     own sampling matrices) at the plan's waypoints, and their largest gap to the exact
     evaluator's samples."""
-    from stlmission.dynamics import Grid, sampling_matrices
-    from stlmission.stl import Trace
+    from stlmission.maths.dynamics import Grid, sampling_matrices
+    from stlmission.maths.stl import Trace
 
     solver = plan.scene.mission.solver
     first = plan.drones[0].waypoints

@@ -17,7 +17,7 @@ from types import ModuleType
 import pytest
 import yaml
 
-from stlmission.mission import load_mission
+from stlmission.model.mission_parsing import load_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = ROOT / "scripts"

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from stlmission.dynamics import Waypoints
-from stlmission.mission import (
+from stlmission.maths.dynamics import Waypoints
+from stlmission.model.labels import TaskWindow
+from stlmission.model.mission import (
     Box,
     Drone,
     Mission,
@@ -15,9 +16,8 @@ from stlmission.mission import (
     SolverSettings,
     Turbine,
 )
-from stlmission.plan import TaskWindow
+from stlmission.model.scene import Obstacle, PylonTask, Scene, StructureSource
 from stlmission.refinement import RefineProblem
-from stlmission.scene import Obstacle, PylonTask, Scene, StructureSource
 
 HORIZON_S = 30.0
 

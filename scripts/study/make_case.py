@@ -23,7 +23,7 @@ from pathlib import Path
 
 import yaml
 
-from stlmission.artefacts.io import write_text_atomic
+from stlmission.kernel.artefacts.io import write_text_atomic
 
 
 def make_case(

@@ -35,18 +35,29 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
 
+from stlmission.allocation.graph import TaskGraph, build_task_graph
+from stlmission.allocation.guess import GuessInfeasible, solve_guess
+from stlmission.allocation.heuristic import (
+    HeuristicSettings,
+    RoutingProblem,
+    lower_bound,
+    solve_routing,
+)
+from stlmission.allocation.milp import solve_allocation
+from stlmission.allocation.milp_model import Objective, objective_of
+from stlmission.allocation.milp_solver import Backend
+from stlmission.allocation.problem import (
+    check_possible,
+    makespan_bound_from_milp,
+    routing_problem,
+    shortfall_text,
+)
 from stlmission.allocation.result import Allocation, InitialGuess, MilpStats
-from stlmission.allocation.schedule import Leg, Route, Visit
-
-if TYPE_CHECKING:
-    from stlmission.allocation.graph import TaskGraph
-    from stlmission.allocation.heuristic import HeuristicSettings, RoutingProblem
-    from stlmission.allocation.milp_model import Objective
-    from stlmission.allocation.milp_solver import Backend
-    from stlmission.dynamics import Grid
-    from stlmission.scene import Scene
+from stlmission.allocation.schedule import Leg, Route, Visit, build_routes
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.maths.dynamics import Grid
+from stlmission.model.scene import Scene
 
 #: Factor applied to the flight-time estimates when an initial-guess LP is infeasible.
 STRETCH = 1.15
@@ -108,10 +119,6 @@ def allocate(
         lower bound beyond the horizon, an unreachable target, the MILP's proof; or no
         initial guess exists even with the schedule stretched.
     """
-    from stlmission.allocation.graph import build_task_graph
-    from stlmission.allocation.heuristic import lower_bound, solve_routing
-    from stlmission.allocation.problem import check_possible, routing_problem, shortfall_text
-
     began = time.perf_counter()
     mission = scene.mission
     objective = objective or mission.solver.allocation_objective
@@ -167,7 +174,6 @@ def allocate(
 
 
 def _default_settings() -> HeuristicSettings:
-    from stlmission.allocation.heuristic import HeuristicSettings
 
     return HeuristicSettings()
 
@@ -186,8 +192,6 @@ def _heuristic_stats(
     backend: str,
 ) -> MilpStats:
     """The ``milp`` section in default mode: no MILP is solved; status "heuristic"."""
-    from stlmission.allocation.milp_model import objective_of
-
     value = objective_of(problem.weights, tours, objective)  # type: ignore[arg-type]
     return MilpStats(
         status="heuristic",
@@ -214,9 +218,6 @@ def _exact(
 ) -> tuple[MilpStats, tuple[tuple[int, ...], ...]]:
     """The MILP with lazy cuts on the schedule's times, warm-started from ``tours``
     (HiGHS starts from them, so a time limit returns them or better, never nothing)."""
-    from stlmission.allocation.milp import solve_allocation
-    from stlmission.allocation.problem import makespan_bound_from_milp
-
     limits = [float(x) if math.isfinite(x) else None for x in problem.limit_s]
     outcome = solve_allocation(
         problem.weights,
@@ -271,12 +272,6 @@ def _guesses(
 ) -> tuple[tuple[Route, ...], tuple[InitialGuess, ...], float, tuple[tuple[int, ...], ...]]:
     """Initial guesses, stretching the schedule (and re-allocating on the stretched
     times when the tours no longer fit a drone's limit) while an LP is infeasible."""
-    from stlmission.allocation.guess import GuessInfeasible, solve_guess
-    from stlmission.allocation.heuristic import solve_routing
-    from stlmission.allocation.problem import routing_problem, shortfall_text
-    from stlmission.allocation.schedule import build_routes
-    from stlmission.errors import InfeasibleError
-
     mission = scene.mission
     stretch = 1.0
     routes = build_routes(scene, graph, tours, grid)

@@ -22,12 +22,12 @@ Edge weights
 :math:`\tau_d` is drone :math:`d`'s flight time along the collision-free route between the
 two points. A route is the straight segment when it crosses no obstacle box, otherwise a
 shortest path in a 3-D visibility graph (below). Its time is the sum of
-:func:`stlmission.dynamics.leg_time_s` over its straight pieces, i.e. rest-to-rest at
+:func:`stlmission.maths.dynamics.leg_time_s` over its straight pieces, i.e. rest-to-rest at
 every via-point, along each piece's direction with the per-axis limits turned into
 directional ones. This is deliberately conservative at bends: the initial-guess LP must
 then be able to follow the schedule with the exact limits, and a realistic estimate of a
 smooth corner would need the turn geometry for little gain. ``leg_time_s`` itself uses
-the *waypoint-level* acceleration (:data:`~stlmission.dynamics.VELOCITY_STEP_FACTOR`
+the *waypoint-level* acceleration (:data:`~stlmission.maths.dynamics.VELOCITY_STEP_FACTOR`
 times :math:`a_{max}`), so it is an achievable duration for the primitives, not the
 optimistic lower bound ``rest_to_rest_time_s``.
 
@@ -67,10 +67,10 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission._types import FloatArray
-from stlmission.dynamics import VELOCITY_STEP_FACTOR, Grid, Limits
-from stlmission.errors import InfeasibleError
-from stlmission.scene import Scene
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.maths.dynamics import VELOCITY_STEP_FACTOR, Grid, Limits
+from stlmission.model.scene import Scene
 
 TaskKind = Literal["pylon", "scan"]
 
@@ -341,7 +341,7 @@ def plan_routes(
 
 
 def leg_times(deltas: FloatArray, max_velocity: FloatArray, max_accel: FloatArray) -> FloatArray:
-    """Vectorised :func:`stlmission.dynamics.leg_time_s` over (m, 3) displacements."""
+    """Vectorised :func:`stlmission.maths.dynamics.leg_time_s` over (m, 3) displacements."""
     deltas = np.asarray(deltas, dtype=float).reshape(-1, 3)
     dist = np.linalg.norm(deltas, axis=1)
     u = np.abs(deltas) / np.where(dist > 0, dist, 1.0)[:, None]
@@ -426,7 +426,7 @@ class TaskPoints:
 def task_points(scene: Scene, first: int, grid: Grid | None = None) -> TaskPoints:
     """Nodes for every task of ``scene``; point indices start at ``first``; windows
     rounded up to ``grid.segment_time_s`` (``None``: the mission's
-    :attr:`~stlmission.mission.SolverSettings.grid`, for callers that hold no grid).
+    :attr:`~stlmission.model.mission.SolverSettings.grid`, for callers that hold no grid).
     """
     step = (grid if grid is not None else scene.mission.solver.grid).segment_time_s
     points: list[tuple[float, float, float]] = []
@@ -501,8 +501,8 @@ def build_task_graph(scene: Scene, grid: Grid) -> TaskGraph:
 
 
 def scene_fleet_limits(scene: Scene) -> list[Limits]:
-    """The fleet's limits, in the fleet's order (:meth:`~stlmission.dynamics.Limits.of_drone`)."""
-    return [Limits.of_drone(d) for d in scene.mission.fleet]
+    """The fleet's limits, in the fleet's order (:attr:`~stlmission.model.mission.Drone.limits`)."""
+    return [d.limits for d in scene.mission.fleet]
 
 
 def graph_from_routes(

@@ -1,7 +1,7 @@
 r"""Initial-guess trajectories: one LP per drone over the whole horizon.
 
 Waypoints :math:`p_k, v_k` at :math:`t_k = kT`, :math:`k = 0..N`, :math:`N = T_N/T`,
-with :math:`\Delta_k = p_{k+1} - p_k - T v_k` (per axis, see :mod:`stlmission.dynamics`):
+with :math:`\Delta_k = p_{k+1} - p_k - T v_k` (per axis, see :mod:`stlmission.maths.dynamics`):
 
 .. math::
 
@@ -38,18 +38,18 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission._types import FloatArray
 from stlmission.allocation.graph import ROUTE_INFLATION
+from stlmission.allocation.guess_lp import build_guess_lp, solve_guess_lp
 from stlmission.allocation.schedule import Route
-from stlmission.dynamics import (
+from stlmission.kernel._types import FloatArray
+from stlmission.maths.dynamics import (
     ACCEL_DELTA_FACTOR,
     Grid,
-    Limits,
     Waypoints,
     velocities_from_positions,
 )
-from stlmission.mission import Drone
-from stlmission.scene import Scene
+from stlmission.model.mission import Drone
+from stlmission.model.scene import Scene
 
 #: Half-size of a via-point's pin box, as a fraction of the workspace diagonal.
 PIN_FRACTION = 0.01
@@ -88,7 +88,7 @@ def guess_bounds(
     t = Grid(T, 1).times(0.0, N)
     ws_lo = np.asarray(mission.workspace.lo, dtype=float)
     ws_hi = np.asarray(mission.workspace.hi, dtype=float)
-    vmax = Limits.of_drone(drone).velocity * (1 - TIGHTEN)
+    vmax = drone.limits.velocity * (1 - TIGHTEN)
     P_lo = np.tile(ws_lo, (N + 1, 1))
     P_hi = np.tile(ws_hi, (N + 1, 1))
     V_lo = np.tile(-vmax, (N + 1, 1))
@@ -175,15 +175,13 @@ def bounded_trajectory(
     GuessInfeasible
         The bounds are inconsistent or the LP has no solution.
     """
-    from stlmission.allocation.guess_lp import build_guess_lp, solve_guess_lp
-
     T = segment_time_s
     P_lo, P_hi, V_lo, V_hi = bounds
     if (P_lo > P_hi + 1e-12).any() or (V_lo > V_hi + 1e-12).any():
         k = int(np.flatnonzero(((P_lo > P_hi) | (V_lo > V_hi)).any(axis=1))[0])
         t = start_time_s + k * T
         raise GuessInfeasible(f"the regions required at t = {t:g} s do not intersect")
-    amax = Limits.of_drone(drone).acceleration
+    amax = drone.limits.acceleration
     dmax = ACCEL_DELTA_FACTOR * amax * T**2 * (1 - TIGHTEN)
     status, solution = solve_guess_lp(build_guess_lp(T, dmax, bounds))
     if solution is None:

@@ -28,9 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission._types import FloatArray
 from stlmission.allocation.quiet import silenced_solver_stdout
-from stlmission.dynamics import VELOCITY_GAIN
+from stlmission.kernel._types import FloatArray
+from stlmission.maths.dynamics import VELOCITY_GAIN
 
 #: HiGHS's model statuses in cvxpy's words (the guess's error messages name them).
 _STATUS = {

@@ -39,7 +39,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission._types import FloatArray
+from stlmission.allocation.schedule import ceil_to_grid
+from stlmission.kernel._types import FloatArray
 
 IntArray = NDArray[np.int64]
 
@@ -464,8 +465,6 @@ def grid_weights(
     is the rounded offset plus ``flight[d, 0, 0]`` (0 at take-off; the flight home from
     the current position when replanning).
     """
-    from stlmission.allocation.schedule import ceil_to_grid
-
     flight = np.asarray(flight, dtype=float)
     drones = flight.shape[0]
     offsets = np.zeros(drones) if start_offset_s is None else np.asarray(start_offset_s, float)

@@ -109,6 +109,7 @@ from stlmission.allocation.milp_model import (
 )
 from stlmission.allocation.milp_solver import Backend, MilpSolver
 from stlmission.allocation.milp_tours import improve_tours, known_tours, repair_tours
+from stlmission.kernel.errors import InfeasibleError
 
 #: Public names (the model is in :mod:`~stlmission.allocation.milp_model`, the solver
 #: backends in :mod:`~stlmission.allocation.milp_solver`, tour decoding, repair and
@@ -283,8 +284,6 @@ def _status_without_solution(status: str, deadline_s: float | None) -> str:
     InfeasibleError
         HiGHS proved the model infeasible.
     """
-    from stlmission.errors import InfeasibleError
-
     if status == "infeasible":
         raise InfeasibleError(
             "no allocation satisfies the limits: a drone's tour would exceed its "

@@ -12,6 +12,7 @@ from itertools import pairwise
 
 import numpy as np
 
+from stlmission.allocation.heuristic import RoutingProblem, insertion_start
 from stlmission.allocation.milp_model import (
     FloatArray,
     IntArray,
@@ -160,7 +161,6 @@ def known_tours(
     twins: IntArray,
     start_tours: Sequence[Sequence[int]] | None,
 ) -> list[list[int]]:
-    from stlmission.allocation.heuristic import RoutingProblem, insertion_start
 
     if start_tours is not None:
         return [list(t) for t in start_tours]

@@ -22,9 +22,9 @@ import numpy as np
 
 from stlmission.allocation.graph import TaskGraph
 from stlmission.allocation.heuristic import RoutingProblem, grid_weights, lower_bound
-from stlmission.dynamics import Grid
-from stlmission.errors import InfeasibleError
-from stlmission.scene import Scene
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.maths.dynamics import Grid
+from stlmission.model.scene import Scene
 
 
 def drone_limits(scene: Scene) -> np.ndarray:

@@ -36,9 +36,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stlmission.allocation.schedule import Route
-from stlmission.artefacts.codec import JsonCodec, meta, omit_none
-from stlmission.dynamics import Waypoints
-from stlmission.scene import Scene
+from stlmission.kernel.artefacts import canonical_sha256
+from stlmission.kernel.artefacts.codec import JsonCodec, meta, omit_none
+from stlmission.maths.dynamics import Waypoints
+from stlmission.model.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -96,7 +97,6 @@ class Allocation(JsonCodec):
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Allocation):
             return NotImplemented
-        from stlmission.artefacts import canonical_sha256
 
         mine, theirs = self.to_dict(), other.to_dict()
         mine.pop("timings")

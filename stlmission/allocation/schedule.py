@@ -25,12 +25,12 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from stlmission._types import Vec3
 from stlmission.allocation.graph import TaskGraph, TaskKind, polyline_times, route_polyline
-from stlmission.artefacts.codec import JsonCodec
-from stlmission.dynamics import Grid, Limits
-from stlmission.errors import InfeasibleError
-from stlmission.scene import Scene
+from stlmission.kernel._types import Vec3
+from stlmission.kernel.artefacts.codec import JsonCodec
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.maths.dynamics import Grid
+from stlmission.model.scene import Scene
 
 
 def ceil_to_grid(t: float, step: float) -> float:
@@ -119,7 +119,7 @@ def build_routes(
     step = grid.segment_time_s
     routes = []
     for d, drone in enumerate(scene.mission.fleet):
-        limits = Limits.of_drone(drone)
+        limits = drone.limits
         vmax, amax = limits.velocity, limits.acceleration
         t = 0.0
         prev = 0

@@ -2,13 +2,13 @@
 
 Each command parses its options, loads its inputs, calls one library function and writes
 its artefact. Errors are turned into one line on stderr and a documented exit code here
-and nowhere else (:func:`stlmission.errors.exit_code_for`). Heavy libraries (casadi,
+and nowhere else (:func:`stlmission.kernel.errors.exit_code_for`). Heavy libraries (casadi,
 cvxpy, trimesh, matplotlib) are imported inside the commands, so ``--help`` is instant.
 
 Layout: :mod:`~stlmission.cli.base` (the app, global options, error mapping),
 :mod:`~stlmission.cli.planning` (validate, spec, targets, mesh, allocate, refine, run),
 :mod:`~stlmission.cli.checking` (report, plot, export), :mod:`~stlmission.cli.flying`
-(replan, simulate, fly). The stages themselves are in :mod:`stlmission.pipeline`.
+(replan, simulate, fly). The stages themselves are in :mod:`stlmission.application.stages`.
 """
 
 from __future__ import annotations

@@ -8,14 +8,15 @@ from __future__ import annotations
 
 import functools
 import sys
+import typing
 from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
 
-from stlmission import __version__
-from stlmission.errors import describe_os_error, exit_code_for
+from stlmission.kernel._version import __version__
+from stlmission.kernel.errors import describe_os_error, exit_code_for
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -65,7 +66,7 @@ def guarded(command: F) -> F:
                 raise
             code = exit_code_for(exc)
             if isinstance(exc, BrokenPipeError):
-                from stlmission._files import silence_stdout
+                from stlmission.kernel._files import silence_stdout
 
                 silence_stdout()  # or the interpreter's last flush fails again, noisily
             if code == 1:
@@ -73,11 +74,28 @@ def guarded(command: F) -> F:
             elif isinstance(exc, (OSError, MemoryError)):
                 message = describe_os_error(exc) if isinstance(exc, OSError) else "out of memory"
             else:
-                message = str(exc)
+                message = _in_flags(str(exc), command)
             print(f"stlmission: error: {message}", file=sys.stderr)
             raise typer.Exit(code) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def _in_flags(message: str, command: Callable[..., Any]) -> str:
+    """The library names an argument (``rate_hz: expected ...``); the user typed its flag.
+
+    A message that starts with the name of one of ``command``'s options gets that
+    option's long flag instead (``--rate-hz: expected ...``).
+    """
+    name, sep, rest = message.partition(": ")
+    if not sep or not name.isidentifier():
+        return message
+    hint = typing.get_type_hints(command, include_extras=True).get(name)
+    for info in getattr(hint, "__metadata__", ()):
+        if isinstance(info, typer.models.OptionInfo):
+            flags = [d for d in info.param_decls or () if d.startswith("--")]
+            return f"{flags[0] if flags else '--' + name.replace('_', '-')}: {rest}"
+    return message
 
 
 @app.callback(invoke_without_command=True)
@@ -100,7 +118,7 @@ def main_options(
     if version:
         print(f"stlmission {__version__}")
         if verbose:
-            from stlmission.artefacts.documents import library_versions
+            from stlmission.kernel.artefacts.documents import library_versions
 
             for name, installed in library_versions().items():
                 print(f"  {name} {installed}")
@@ -116,13 +134,13 @@ OutputPath = Annotated[str, typer.Option("-o", "--output", help="Output file, or
 
 def _save(document: Any, path: str | Path) -> None:
     """Write a validated artefact atomically (``-``: stdout)."""
-    from stlmission.pipeline import save_document
+    from stlmission.application.stages import save_document
 
     save_document(document, path)
 
 
 def _check_time_limit(time_limit: float | None) -> None:
-    from stlmission.errors import InputError
+    from stlmission.kernel.errors import InputError
 
     if time_limit is not None and not 0 < time_limit < float("inf"):
         raise InputError(f"--time-limit: expected a positive number of seconds, got {time_limit}")

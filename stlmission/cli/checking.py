@@ -48,9 +48,9 @@ def report(
     report is written first). Example: stlmission report plan.json -o report.json
     --format markdown
     """
-    from stlmission.artefacts.io import write_text_atomic
-    from stlmission.errors import InputError, UnsatisfiedError
-    from stlmission.pipeline import load_plan, report_stage
+    from stlmission.application.stages import load_plan, report_stage
+    from stlmission.kernel.artefacts.io import write_text_atomic
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
     from stlmission.report import REPORT_FORMATS, render
 
     if fmt not in REPORT_FORMATS:
@@ -87,13 +87,13 @@ def plot(
     """Draw a plan: 3-D and top/side views, robustness per clause, Gantt chart, and
     speed/acceleration against limits. Example: stlmission plot plan.json -o figures/
     """
-    from stlmission.errors import InputError
-    from stlmission.pipeline import load_plan
+    from stlmission.application.stages import load_plan
+    from stlmission.kernel.errors import InputError
     from stlmission.plots import FIGURE_FORMATS, make_figures
 
     if fmt not in FIGURE_FORMATS:
         raise InputError(f"--format: expected one of {', '.join(FIGURE_FORMATS)}, got {fmt!r}")
-    from stlmission._files import prepare_output_folder
+    from stlmission.kernel._files import prepare_output_folder
 
     _, loaded = load_plan(plan)
     folder = prepare_output_folder(output)
@@ -106,7 +106,7 @@ def plot(
 
 def _export_number(option: str, text: str | None) -> float | None:
     """Parse a numeric option here, so a typo gives our one-line message and exit 2."""
-    from stlmission.errors import InputError
+    from stlmission.kernel.errors import InputError
 
     if text is None:
         return None
@@ -152,8 +152,8 @@ def export(
 
     Example: stlmission export out/plan.json --format qgc --origin 47.39,8.54,488 -o qgc/
     """
+    from stlmission.application.stages import load_plan
     from stlmission.export import GeodeticOrigin, QgcOptions, export_plan
-    from stlmission.pipeline import load_plan
 
     rate = _export_number("--rate-hz", rate_hz)
     head = _export_number("--heading", heading)

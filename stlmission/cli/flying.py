@@ -33,10 +33,9 @@ def replan(
     Exit 4 (plan still written) when some tasks cannot be done any more or the new plan
     misses the threshold. Example: stlmission replan plan.json --event e.yaml -o plan2.json
     """
-    from stlmission.errors import UnsatisfiedError
-    from stlmission.events import load_event
-    from stlmission.pipeline import load_plan
-    from stlmission.replanning import replan_stage
+    from stlmission.application.stages import load_plan, replan_stage
+    from stlmission.kernel.errors import UnsatisfiedError
+    from stlmission.model.events import load_event
 
     doc, loaded = load_plan(plan)
     parsed = load_event(event)
@@ -91,9 +90,9 @@ def simulate(
     the vehicle cannot fly the plan, 4 when the flown trace violates the spec (artefact
     still written). Example: stlmission simulate plan.json --events scenarios/x.yaml -o sim.json
     """
-    from stlmission.errors import InputError, UnsatisfiedError
-    from stlmission.pipeline import load_plan
-    from stlmission.simulation import Scenario, load_scenario, simulate_stage
+    from stlmission.application.stages import load_plan, simulate_stage
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
+    from stlmission.simulation import Scenario, load_scenario
     from stlmission.simulation.plant import plant_options
 
     if seed is not None and seed < 0:
@@ -161,12 +160,13 @@ def fly(
     the flown trajectory violates the spec (artefact still written).
     Example: stlmission fly plan.json --wind dryden:2,0.5 --seed 1 -o flight.json
     """
-    from stlmission.errors import InputError, UnsatisfiedError
+    from stlmission.application.stages import load_plan
     from stlmission.fly import require_rotorpy
-    from stlmission.pipeline import load_plan
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
 
     require_rotorpy()
-    from stlmission.fly.flight import INTEGRATORS, FlightOptions, fly_stage
+    from stlmission.application.stages import fly_stage
+    from stlmission.fly.flight import INTEGRATORS, FlightOptions
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
 

@@ -31,7 +31,7 @@ def validate(
 
     Example: stlmission validate out/targets.json out/allocation.json out/plan.json
     """
-    from stlmission.validation import validate_files
+    from stlmission.application.validation import validate_files
 
     for line in validate_files(files):
         log(line)
@@ -57,9 +57,9 @@ def spec(
     The text parses back with the same grammar (see the README), so anyone can re-check a
     plan against it. Example: stlmission spec missions/mockup_2uav.yaml --clauses
     """
-    from stlmission.artefacts import dumps
-    from stlmission.errors import InputError
-    from stlmission.pipeline import load_scene
+    from stlmission.application.stages import load_scene
+    from stlmission.kernel.artefacts import dumps
+    from stlmission.kernel.errors import InputError
     from stlmission.spec import build_spec, formula_tree
 
     if fmt not in ("text", "json"):
@@ -101,9 +101,9 @@ def targets(
 
     Example: stlmission targets missions/mockup_2uav.yaml -o out/targets.json
     """
+    from stlmission.application.stages import targets_stage
     from stlmission.geometry import scan_axis_angles_deg
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import targets_stage
+    from stlmission.model.mission_parsing import load_mission
 
     scene, doc = targets_stage(load_mission(mission))
     _save(doc, output)
@@ -126,7 +126,7 @@ def mesh(
     Example: stlmission mesh missions/nrel5mw_3uav.yaml -o turbine.glb
     """
     from stlmission.geometry import write_structure_mesh
-    from stlmission.mission import load_mission
+    from stlmission.model.mission_parsing import load_mission
 
     model = write_structure_mesh(load_mission(mission), output)
     log(f"{output}: {len(model.parts)} parts ({', '.join(model.parts)}), {model.method}")
@@ -162,10 +162,10 @@ def allocate(
 
     Example: stlmission allocate out/targets.json -o out/allocation.json --exact
     """
-    from stlmission.artefacts import load_document
-    from stlmission.errors import InputError
-    from stlmission.pipeline import allocate_stage
-    from stlmission.scene import Scene
+    from stlmission.application.stages import allocate_stage
+    from stlmission.kernel.artefacts import load_document
+    from stlmission.kernel.errors import InputError
+    from stlmission.model.scene import Scene
 
     if objective is not None and objective not in ("makespan", "total"):
         raise InputError(f"--objective: expected makespan or total, got {objective!r}")
@@ -211,9 +211,9 @@ def refine(
     Example: stlmission refine out/allocation.json -o out/plan.json
     """
     from stlmission.allocation import Allocation
-    from stlmission.artefacts import load_document
-    from stlmission.errors import InputError, UnsatisfiedError
-    from stlmission.pipeline import refine_stage
+    from stlmission.application.stages import refine_stage
+    from stlmission.kernel.artefacts import load_document
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
     from stlmission.refinement import RefineSettings
 
     if hessian not in ("exact", "limited-memory"):
@@ -258,10 +258,10 @@ def run(
     when not (every artefact is still written), 3 when the mission is infeasible.
     Example: stlmission run missions/mockup_2uav.yaml -o out/
     """
-    from stlmission._files import folder_lock, prepare_output_folder
-    from stlmission.errors import UnsatisfiedError
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import run_stages
+    from stlmission.application.stages import run_stages
+    from stlmission.kernel._files import folder_lock, prepare_output_folder
+    from stlmission.kernel.errors import UnsatisfiedError
+    from stlmission.model.mission_parsing import load_mission
 
     _check_time_limit(time_limit)
     loaded = load_mission(mission)

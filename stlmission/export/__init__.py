@@ -4,7 +4,7 @@ Two formats, one file per drone in an output folder:
 
 ``csv``
     The exact trajectory, re-sampled from the motion primitives
-    (:meth:`stlmission.dynamics.Waypoints.evaluate`) at a fixed rate: rows
+    (:meth:`stlmission.maths.dynamics.Waypoints.evaluate`) at a fixed rate: rows
     ``t,x,y,z,vx,vy,vz,ax,ay,az``, for offboard controllers and analysis tools. It keeps
     the timing, so it keeps the plan's guarantees (separation between drones included).
 ``qgc``

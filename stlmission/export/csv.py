@@ -10,12 +10,12 @@ from typing import Literal
 
 import numpy as np
 
-from stlmission import __version__
-from stlmission._types import FloatArray
-from stlmission.dynamics import rate_times
-from stlmission.errors import InputError
 from stlmission.export.geodesy import GeodeticOrigin, enu_to_ned, local_to_enu
-from stlmission.plan import DronePlan
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel._version import __version__
+from stlmission.kernel.errors import InputError
+from stlmission.maths.dynamics import rate_times
+from stlmission.model.plan import DronePlan
 
 Frame = Literal["enu", "ned"]
 
@@ -49,7 +49,7 @@ def sample_times(start_s: float, end_s: float, rate_hz: float) -> FloatArray:
 
     The grid is the rate's, from the trajectory start; the end time is included only if
     it falls on the grid (to 1e-9 of a period, so float noise does not drop it):
-    :func:`stlmission.dynamics.rate_times`.
+    :func:`stlmission.maths.dynamics.rate_times`.
     """
     return rate_times(start_s, end_s, rate_hz, through_end=False)
 

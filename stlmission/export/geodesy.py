@@ -62,8 +62,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from stlmission._types import FloatArray
-from stlmission.errors import InputError
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InputError
 
 #: WGS-84 semi-major axis (m) and flattening.
 WGS84_A = 6378137.0

@@ -12,12 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.dynamics import Grid
-from stlmission.errors import InputError
 from stlmission.export.csv import sample_times
 from stlmission.export.geodesy import GeodeticOrigin, local_to_plan_coordinates
-from stlmission.plan import DronePlan, Plan
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InputError
+from stlmission.maths.dynamics import Grid
+from stlmission.model.plan import DronePlan, Plan
 
 #: MAVLink numbers used in the plan file.
 MAV_CMD_NAV_WAYPOINT = 16

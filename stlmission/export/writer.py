@@ -10,12 +10,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from stlmission.artefacts.io import write_text_atomic
-from stlmission.errors import InputError
 from stlmission.export.csv import _check_frame, _check_rate, format_csv, sample_trajectory
 from stlmission.export.geodesy import GeodeticOrigin
 from stlmission.export.qgc import QgcOptions, format_qgc, qgc_plan
-from stlmission.plan import Plan
+from stlmission.kernel._files import check_output_name
+from stlmission.kernel.artefacts.io import write_text_atomic
+from stlmission.kernel.errors import InputError
+from stlmission.model.plan import Plan
 
 ExportFormat = Literal["csv", "qgc"]
 
@@ -80,7 +81,6 @@ def export_plan(
         # Names come from an input file and become file names: no path tricks.
         if not _NAME.match(d.name):
             raise InputError(f"drone name {d.name!r} is not an identifier; cannot name a file")
-    from stlmission._files import check_output_name
 
     check_output_name(folder)
     out = Path(folder)

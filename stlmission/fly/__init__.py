@@ -14,13 +14,13 @@ functions that need it; :func:`require_rotorpy` says how to install it.
 
 from __future__ import annotations
 
-from stlmission.errors import EnvironmentFailure
+from stlmission.kernel.errors import EnvironmentFailure
 
 INSTALL_HINT = "rotorpy is not installed; install the fly extra: pip install '.[fly]'"
 
 
 def require_rotorpy() -> None:
-    """Raise :class:`~stlmission.errors.EnvironmentFailure` (exit 5) when rotorpy is missing.
+    """Raise :class:`~stlmission.kernel.errors.EnvironmentFailure` (exit 5) when rotorpy is missing.
 
     The plan and the options may be fine; what is missing is an optional extra of this
     installation, which is the environment's concern, not the input's.

@@ -15,17 +15,27 @@ renormalised, rotor speeds clipped). ``tests/fly`` checks that it reproduces
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.fly.flat import FlatOutputs
+from stlmission.fly.flat import FlatOutputs, flat_outputs
+from stlmission.fly.flight import (
+    DIVERGED_M,
+    DroneFlight,
+    FlightOptions,
+    FlightResult,
+    _mean_altitude,
+    _substeps,
+    _tilt_of,
+    _tracking,
+    check_vehicle,
+    flight_result,
+)
 from stlmission.fly.vehicle import Vehicle
-
-if TYPE_CHECKING:
-    from stlmission.fly.flight import FlightOptions, FlightResult
-    from stlmission.plan import Plan
+from stlmission.fly.wind import wind_models
+from stlmission.kernel._types import FloatArray
+from stlmission.model.plan import Plan, fine_samples
 
 
 def _rotation(q: FloatArray) -> FloatArray:
@@ -154,8 +164,6 @@ def fly_batch(
 
     Returns per-flight statuses and p, v (B, n, 3), q (B, n, 4).
     """
-    from stlmission.fly.flight import DIVERGED_M, _substeps
-
     quad = BatchedQuadrotor(vehicle)
     B, n = len(winds), flat.t.shape[0]
     s = np.zeros((B, 20))
@@ -206,18 +214,6 @@ def fly_plan_seeds(
     options fixed), each drone's flights batched; the same results, faster."""
     import dataclasses
     import time
-
-    from stlmission.dynamics import fine_samples
-    from stlmission.fly.flat import flat_outputs
-    from stlmission.fly.flight import (
-        DroneFlight,
-        _mean_altitude,
-        _tilt_of,
-        _tracking,
-        check_vehicle,
-        flight_result,
-    )
-    from stlmission.fly.wind import wind_models
 
     started = time.perf_counter()
     check_vehicle(plan, vehicle, options.wind, options.rate_hz)

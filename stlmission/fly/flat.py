@@ -2,7 +2,7 @@ r"""Flat outputs of a drone's plan: position and its derivatives up to snap, ana
 
 A multirotor is differentially flat in position and yaw: the SE(3) controller tracks
 :math:`(p, \dot p, \ddot p, p^{(3)}, p^{(4)}, \psi, \dot\psi)`. Inside segment
-:math:`k` of the minimum-jerk primitive (:mod:`stlmission.dynamics`), with
+:math:`k` of the minimum-jerk primitive (:mod:`stlmission.maths.dynamics`), with
 :math:`\tau = (t - t_k)/T`,
 
 .. math::
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.dynamics import Waypoints
+from stlmission.kernel._types import FloatArray
+from stlmission.maths.dynamics import Waypoints
 
 
 @dataclass(frozen=True)

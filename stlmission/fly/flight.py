@@ -38,18 +38,19 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray, Vec3
-from stlmission.artefacts.codec import JsonCodec, JsonWritten, meta
 from stlmission.fly.flat import FlatOutputs, flat_outputs
 from stlmission.fly.vehicle import Vehicle, check_demand, check_limits
 from stlmission.fly.wind import WindSpec, wind_models
-
-if TYPE_CHECKING:
-    from stlmission.plan import DronePlan, Plan
+from stlmission.kernel._types import FloatArray, Vec3
+from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, meta
+from stlmission.maths.stl import Trace
+from stlmission.model.plan import DronePlan, Plan, fine_samples
+from stlmission.report import evaluate_clauses
+from stlmission.spec import plan_trace
 
 #: A drone further than this from its reference (m) is out of control (rotorpy's limit).
 DIVERGED_M = 20.0
@@ -362,9 +363,6 @@ def _tracking(t: FloatArray, ref: FloatArray, p: FloatArray) -> tuple[FloatArray
 
 def _flown_trace(plan: Plan, flights: tuple[DroneFlight, ...]) -> Any:
     """The flown states on the plan's own sample grid (what the formula is defined on)."""
-    from stlmission.spec import plan_trace
-    from stlmission.stl import Trace
-
     planned = plan_trace(plan)
     times = planned.t0 + planned.dt * np.arange(planned.n_samples)
 
@@ -381,8 +379,6 @@ def _flown_trace(plan: Plan, flights: tuple[DroneFlight, ...]) -> Any:
 
 def check_vehicle(plan: Plan, vehicle: Vehicle, wind: WindSpec, rate_hz: float) -> None:
     """Refuse the flight if a drone's limits or plan need more than the vehicle has."""
-    from stlmission.dynamics import fine_samples
-
     fine = fine_samples(plan, rate_hz)
     for drone in plan.drones:
         check_limits(drone.name, drone.limits, vehicle)
@@ -417,8 +413,6 @@ def fly_plan(
     InfeasibleError
         A drone's limits or plan need more thrust or tilt than the vehicle delivers.
     """
-    from stlmission.dynamics import fine_samples
-
     options = options or FlightOptions()
     started = time.perf_counter()
     check_vehicle(plan, vehicle, options.wind, options.rate_hz)
@@ -449,8 +443,6 @@ def flight_result(
     timings: dict[str, float],
 ) -> FlightResult:
     """Score flown drones: the plan's formula, clause by clause, planned and flown."""
-    from stlmission.report import evaluate_clauses
-
     planned, notes = evaluate_clauses(plan)
     flown, _ = evaluate_clauses(plan, trace=_flown_trace(plan, flights))
     clauses = tuple(
@@ -471,31 +463,3 @@ def flight_result(
         notes=tuple(notes),
         timings=timings,
     )
-
-
-def fly_stage(
-    plan_doc: Any,
-    plan: Plan,
-    vehicle: Vehicle,
-    options: FlightOptions,
-    progress: Any = None,
-) -> tuple[FlightResult, Any]:
-    """Fly and build the ``flight`` artefact (``stlmission fly``)."""
-    from importlib import metadata
-
-    from stlmission.artefacts import make_provenance, validated_document
-
-    result = fly_plan(plan, vehicle, options, progress)
-    provenance = make_provenance(
-        "fly",
-        {"plan": plan_doc},
-        options={
-            "vehicle": vehicle.name,
-            "wind": options.wind.text(),
-            "rate_hz": options.rate_hz,
-            "integrator": options.integrator,
-        },
-        solvers={"rotorpy": metadata.version("rotorpy"), "numpy": np.__version__},
-        seed=options.seed,
-    )
-    return result, validated_document("flight", result.to_dict(), provenance)

@@ -18,15 +18,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from stlmission.fly.flight import FlightResult
+from stlmission.model.plan import Plan
+from stlmission.plots import DPI, _figure, _style, drone_colours
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from stlmission.fly.flight import FlightResult
-    from stlmission.plan import Plan
-
 
 def paths_figure(plan: Plan, result: FlightResult) -> Figure:
-    from stlmission.plots import _figure, drone_colours
 
     colours = drone_colours(plan)
     fig = _figure(10.0, 4.5)
@@ -66,7 +66,6 @@ def paths_figure(plan: Plan, result: FlightResult) -> Figure:
 
 
 def error_figure(plan: Plan, result: FlightResult) -> Figure:
-    from stlmission.plots import _figure, drone_colours
 
     colours = drone_colours(plan)
     fig = _figure(8.0, 3.5)
@@ -91,7 +90,6 @@ def error_figure(plan: Plan, result: FlightResult) -> Figure:
 
 
 def robustness_figure(result: FlightResult) -> Figure:
-    from stlmission.plots import _figure
 
     fig = _figure(max(6.0, 0.5 * len(result.clauses) + 2.0), 4.0)
     ax = fig.subplots()
@@ -124,8 +122,6 @@ def make_flight_figures(plan: Plan, result: FlightResult, folder: Path) -> list[
 
     Each file is written to a temporary name and renamed into place.
     """
-    from stlmission.plots import DPI, _style
-
     folder.mkdir(parents=True, exist_ok=True)
     written = []
     with _style():

@@ -53,9 +53,9 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.artefacts.codec import JsonWritten, meta
-from stlmission.dynamics import Limits
-from stlmission.errors import InfeasibleError, InputError
+from stlmission.kernel.artefacts.codec import JsonWritten, meta
+from stlmission.kernel.errors import InfeasibleError, InputError
+from stlmission.maths.dynamics import Limits
 
 GRAVITY_MPS2 = 9.81
 #: Share of the maximum thrust kept free for the tracking controller's feedback.

@@ -34,9 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.artefacts.codec import JsonCodec
-from stlmission.errors import InputError
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.artefacts.codec import JsonCodec
+from stlmission.kernel.errors import InputError
 
 WIND_KINDS = ("none", "constant", "dryden")
 _FT_PER_M = 3.281

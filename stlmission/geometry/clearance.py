@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stlmission._types import FloatArray
+from stlmission.kernel._types import FloatArray
 
 if TYPE_CHECKING:
     import trimesh

@@ -28,8 +28,10 @@ from typing import Any
 import numpy as np
 import trimesh
 
+from stlmission.geometry.edges import section_nose
 from stlmission.geometry.structure_model import BladeGeometry, StructureModel
 from stlmission.geometry.turbine import side_normal
+from stlmission.model.plan import fine_samples
 
 SIDE_ANGLE_DEG = 60.0
 EDGE_FRACTION = 0.15
@@ -96,8 +98,6 @@ def _chord_ends(
     edge's coordinate along it and the chord length (sections relative to A(s))."""
     from trimesh.intersections import mesh_plane
 
-    from stlmission.geometry.edges import section_nose
-
     directions, ends, chords = [], [], []
     for s in spans:
         origin = blade.root + s * blade.direction
@@ -119,8 +119,6 @@ def scan_coverage(
     plan: Any, model: StructureModel, rate_hz: float = 100.0
 ) -> tuple[SideCoverage, ...]:
     """Measure every scan of ``plan`` on the blades of ``model`` (see the module docstring)."""
-    from stlmission.dynamics import fine_samples
-
     fine = fine_samples(plan, rate_hz)
     scene = plan.scene
     windows = {w.task: w for w in plan.windows}

@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission.errors import GeometryError
 from stlmission.geometry.structure_model import BladeGeometry
 from stlmission.geometry.turbine import rotation_sign
+from stlmission.kernel.errors import GeometryError
 
 #: Distance from each chord end, as a fraction of the chord, where thickness is measured.
 NOSE_FRACTION = 0.05

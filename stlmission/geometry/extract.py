@@ -24,14 +24,14 @@ import math
 import numpy as np
 import trimesh
 
-from stlmission.errors import GeometryError, InfeasibleError, MissionError
 from stlmission.geometry._common import _box_text, _vec
 from stlmission.geometry.obstacles import fit_obstacles
 from stlmission.geometry.scans import scan_task
 from stlmission.geometry.structure import load_structure
 from stlmission.geometry.structure_model import StructureModel
-from stlmission.mission import Mission, PylonTarget
-from stlmission.scene import BladeScanTask, PylonTask, Scene
+from stlmission.kernel.errors import GeometryError, InfeasibleError, MissionError
+from stlmission.model.mission import Mission, PylonTarget
+from stlmission.model.scene import BladeScanTask, PylonTask, Scene
 
 #: Public names (obstacle fitting is in :mod:`~stlmission.geometry.obstacles`, scan
 #: tasks and paths in :mod:`~stlmission.geometry.scans`).

@@ -1,6 +1,6 @@
 """Structure mesh files: path, reading, world transform, named parts.
 
-A :class:`~stlmission.mission.MeshStructure` file (STL, OBJ, PLY, GLB/GLTF, OFF) is read
+A :class:`~stlmission.model.mission.MeshStructure` file (STL, OBJ, PLY, GLB/GLTF, OFF) is read
 with trimesh (``process=False`` until its vertices are checked finite), its vertices
 scaled by ``scale_m_per_unit``, rotated by ``yaw_deg`` about +z, then moved by
 ``position_m`` (:func:`mesh_transform`). A scene file's geometries are also grouped by
@@ -19,10 +19,11 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from stlmission.errors import GeometryError
 from stlmission.geometry.structure_model import concatenate_meshes
-from stlmission.mission import MeshStructure
-from stlmission.scene import Scene
+from stlmission.kernel._files import read_input_bytes
+from stlmission.kernel.errors import EnvironmentFailure, GeometryError, InputError
+from stlmission.model.mission import MeshStructure
+from stlmission.model.scene import Scene
 
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".glb", ".gltf", ".off")
 
@@ -40,9 +41,6 @@ MAX_MESH_FACES = 2_000_000
 def read_mesh_bytes(path: Path, written: str) -> bytes:
     """The bytes of the mesh file at ``path`` (``written``: the path as the mission gave
     it, for messages); a missing or unreadable file is a :class:`GeometryError`."""
-    from stlmission._files import read_input_bytes
-    from stlmission.errors import EnvironmentFailure, InputError
-
     try:
         return read_input_bytes(path)
     except EnvironmentFailure:

@@ -31,11 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from stlmission.errors import InfeasibleError
 from stlmission.geometry._common import _box_text, _vec
 from stlmission.geometry.structure_model import StructureModel
-from stlmission.mission import Mission
-from stlmission.scene import BladeScanTask, Obstacle, PylonTask
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.model.mission import Mission
+from stlmission.model.scene import BladeScanTask, Obstacle, PylonTask
 
 INITIAL_MAX_SLABS = 24
 MAX_SLABS = 64

@@ -25,13 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from stlmission.errors import GeometryError, InfeasibleError, MissionError
 from stlmission.geometry._common import _vec
 from stlmission.geometry.proximity import surface_distance
 from stlmission.geometry.structure_model import BladeGeometry, StructureModel
 from stlmission.geometry.turbine import side_normal
-from stlmission.mission import BladeScan, Mission
-from stlmission.scene import BladeScanTask
+from stlmission.kernel.errors import GeometryError, InfeasibleError, MissionError
+from stlmission.model.mission import BladeScan, Mission
+from stlmission.model.scene import BladeScanTask
 
 #: At most this many scan path stations per span window (plus the two beyond its ends).
 PATH_MAX_STATIONS = 40

@@ -61,14 +61,14 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from stlmission.errors import GeometryError
 from stlmission.geometry.structure_model import (
     BladeGeometry,
     StructureModel,
     TowerGeometry,
     concatenate_meshes,
 )
-from stlmission.scene import StructureSource
+from stlmission.kernel.errors import GeometryError
+from stlmission.model.scene import StructureSource
 
 _Z = np.array([0.0, 0.0, 1.0])
 

@@ -2,9 +2,9 @@
 
 :func:`load_structure` gives a :class:`StructureModel` for either kind of structure:
 
-* a parametric :class:`~stlmission.mission.Turbine`: the parts of
+* a parametric :class:`~stlmission.model.mission.Turbine`: the parts of
   :mod:`stlmission.geometry.turbine`, with the exact rotor frame;
-* a :class:`~stlmission.mission.MeshStructure`: the file (STL, OBJ, PLY, GLB/GLTF) is
+* a :class:`~stlmission.model.mission.MeshStructure`: the file (STL, OBJ, PLY, GLB/GLTF) is
   loaded with trimesh, its vertices scaled by ``scale_m_per_unit``, rotated by
   ``yaw_deg`` about +z, then moved by ``position_m``; then it is split into parts, and
   its rotor is parked at ``rotor_azimuth_deg`` if given (blades and hub turned about the
@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 import trimesh
 
-from stlmission.errors import GeometryError
+from stlmission.geometry.edges import check_leading_edges
 from stlmission.geometry.mesh_file import (
     load_mesh,
     read_mesh_bytes,
@@ -42,8 +42,11 @@ from stlmission.geometry.structure_model import (
     TowerGeometry,
     concatenate_meshes,
 )
-from stlmission.mission import MeshStructure, Mission, Turbine
-from stlmission.scene import Scene, StructureSource
+from stlmission.geometry.turbine import rotor_frame, turbine_parts
+from stlmission.kernel._files import write_output
+from stlmission.kernel.errors import GeometryError
+from stlmission.model.mission import MeshStructure, Mission, Turbine
+from stlmission.model.scene import Scene, StructureSource
 
 #: Public names (mesh files are read in :mod:`~stlmission.geometry.mesh_file`, split in
 #: :mod:`~stlmission.geometry.segmentation`; the model is
@@ -68,7 +71,6 @@ def load_structure(mission: Mission) -> StructureModel:
         return _parametric_model(structure)
     path = resolve_mesh_path(structure, mission.base_dir)
     model = _mesh_model(structure, path, read_mesh_bytes(path, structure.path))
-    from stlmission.geometry.edges import check_leading_edges
 
     check_leading_edges(model.blades, model.rotor_axis, structure.rotation, structure.path)
     return model
@@ -92,7 +94,6 @@ def _mesh_model(structure: MeshStructure, path: Path, data: bytes) -> StructureM
 
 
 def _parametric_model(turbine: Turbine) -> StructureModel:
-    from stlmission.geometry.turbine import rotor_frame, turbine_parts
 
     parts = turbine_parts(turbine)
     frame = rotor_frame(turbine)
@@ -141,8 +142,6 @@ def structure_mesh(source: Scene | Mission, base_dir: str | None = None) -> trim
     mission = source.mission if isinstance(source, Scene) else source
     structure = mission.structure
     if isinstance(structure, Turbine):
-        from stlmission.geometry.turbine import turbine_parts
-
         return concatenate_meshes(list(turbine_parts(structure).values()))
     path = resolve_mesh_path(structure, base_dir if base_dir is not None else mission.base_dir)
     data = read_mesh_bytes(path, structure.path)
@@ -165,7 +164,6 @@ def write_structure_mesh(mission: Mission, path: str | Path) -> StructureModel:
     GLB/GLTF keep one named node per part, STL and PLY hold one anonymous mesh. The
     file is written atomically.
     """
-
     target = Path(path)
     suffix = target.suffix.lower()
     if suffix not in (".glb", ".gltf", ".obj", ".ply", ".stl"):
@@ -188,7 +186,6 @@ def write_structure_mesh(mission: Mission, path: str | Path) -> StructureModel:
     if isinstance(data, dict):  # a .gltf export also returns side files
         raise GeometryError(f"{path}: write .glb rather than .gltf (one self-contained file)")
     raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
-    from stlmission._files import write_output
 
     write_output(raw, target)  # atomic by rename; a device or FIFO is written into
     return model

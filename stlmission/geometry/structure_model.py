@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from stlmission.errors import GeometryError
-from stlmission.scene import StructureSource
+from stlmission.kernel.errors import GeometryError
+from stlmission.model.scene import StructureSource
 
 
 @dataclass(frozen=True, eq=False)

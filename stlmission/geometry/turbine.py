@@ -1,6 +1,6 @@
 """The parametric wind turbine of a mission, as named watertight trimesh parts.
 
-Conventions (consistent with :class:`stlmission.mission.Turbine`), world frame z up:
+Conventions (consistent with :class:`stlmission.model.mission.Turbine`), world frame z up:
 
 * Tower base centre ``position_m``; the tower is a tapered cylinder (a 48-gon) from
   ``tower_base_radius_m`` at the base to ``tower_top_radius_m`` at the top, which is
@@ -50,8 +50,8 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from stlmission.errors import GeometryError
-from stlmission.mission import Turbine
+from stlmission.kernel.errors import GeometryError
+from stlmission.model.mission import Turbine
 
 #: Polygon vertex counts (blade: a multiple of 4 so the four apexes are vertices).
 TOWER_SEGMENTS = 48

@@ -1,7 +1,7 @@
 r"""Trajectory refinement: maximise STL robustness over motion primitives (seed problem (3)).
 
 Decision variables are every drone's waypoints :math:`p_k, v_k` every ``segment_time_s``
-(:mod:`stlmission.dynamics`); the robustness is evaluated on samples every
+(:mod:`stlmission.maths.dynamics`); the robustness is evaluated on samples every
 ``sample_period_s`` that are *linear* in the waypoints, so every predicate is a cheap
 expression of the variables.
 
@@ -24,7 +24,7 @@ unique. Every term is exact: the only maxima left are ``out_box`` (outside acros
 six faces), where each (sample, obstacle) term keeps the face its reference sample is
 furthest out on — a linear constraint implying the exact one, as fixing the binaries of
 a big-M MILP would — and user clauses, which are unfolded through their ∧ and □ and use
-the *sound* smooth under-approximation of :mod:`stlmission.stl.smooth` only for what
+the *sound* smooth under-approximation of :mod:`stlmission.maths.stl.smooth` only for what
 remains (∨, ◇, ¬, U). Hence the optimum's :math:`r` is a lower bound of the exact
 robustness of the fixed formula, itself a lower bound of the full formula's (◇/∨ only
 take maxima). The threshold ζ is not a constraint: the NLP stays feasible, and a plan
@@ -61,8 +61,10 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.dynamics import Limits, Waypoints, sampling_matrices
-from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
+from stlmission.maths.dynamics import Waypoints, sampling_matrices
+from stlmission.maths.stl import robustness
+from stlmission.model.labels import TaskWindow
+from stlmission.model.plan import DronePlan, Plan, SolverStats
 from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import (
@@ -93,7 +95,7 @@ def refine(
 ) -> Plan:
     """Optimise the trajectories of ``problem`` and certify them on the full formula.
 
-    Returns a :class:`~stlmission.plan.Plan` whether or not it satisfies the spec; its
+    Returns a :class:`~stlmission.model.plan.Plan` whether or not it satisfies the spec; its
     ``satisfied`` flag and ``reason`` say which.
     """
     settings = settings or RefineSettings(
@@ -181,7 +183,7 @@ def refine(
     drones = tuple(
         DronePlan(
             d.name,
-            Limits.of_drone(d),
+            d.limits,
             current[d.name],
         )
         for d in mission.fleet
@@ -233,8 +235,6 @@ def _certify(
     spec: Any, trajectories: Mapping[str, Waypoints], dt: float
 ) -> tuple[float, str | None]:
     """Exact robustness of the full formula and, if below zero or the threshold, why."""
-    from stlmission.stl import robustness
-
     trace = trace_of(dict(trajectories), dt)
     value = float(robustness(spec.formula, trace, spec.environment))
     values = evaluate_clauses(spec, trace)

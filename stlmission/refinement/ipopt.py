@@ -9,6 +9,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from stlmission.refinement.groups import (
+    RowGroup,
+    group_functions,
+    objective_function,
+    solver_functions,
+)
 from stlmission.refinement.problem import Progress
 
 FloatArray = NDArray[np.float64]
@@ -53,13 +59,6 @@ def derivative_functions(
     rows in several groups (:mod:`.groups`), so that a rebuild differentiates only the
     rows added since the previous build.
     """
-    from stlmission.refinement.groups import (
-        RowGroup,
-        group_functions,
-        objective_function,
-        solver_functions,
-    )
-
     objective = (f, objective_hessian)
     functions = group_functions(x, p, g, nonlinear, exact_hessian, "rows", objective)
     group = RowGroup(range(0), False, range(0), g.numel(), p.numel(), *functions)

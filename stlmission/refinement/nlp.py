@@ -10,8 +10,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.dynamics import Grid, Waypoints, sampling_matrices
-from stlmission.plan import SolverStats
+from stlmission.maths.dynamics import Grid, Waypoints, sampling_matrices
+from stlmission.maths.stl import (
+    Always,
+    And,
+    InBox,
+    Smoothing,
+    SymbolicTrace,
+    Tube,
+    interval_samples,
+    smooth_robustness_signal,
+)
+from stlmission.model.labels import ClauseKind
+from stlmission.model.plan import SolverStats
 from stlmission.refinement.groups import (
     RowGroup,
     group_functions,
@@ -24,7 +35,7 @@ from stlmission.refinement.primitive import Effort, effort_hessian, primitive_ro
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import _box_faces, _workspace_terms
 from stlmission.refinement.tubes import _TubeRow, _TubeRows
-from stlmission.spec import ClauseKind, MissionSpec, fixed_spec
+from stlmission.spec import MissionSpec, fixed_spec
 
 FloatArray = NDArray[np.float64]
 
@@ -173,7 +184,7 @@ class _FixedNLP(_TubeRows):
     def _task_weights(self) -> dict[str, float]:
         """Each task's weight over the mean weight of all top-level clauses.
 
-        Weighted STL (see :mod:`stlmission.stl.weights`) scales a positive robustness by
+        Weighted STL (see :mod:`stlmission.maths.stl.weights`) scales a positive robustness by
         1/w̄ inside a conjunction, so requiring ``ρ/w̄ >= r`` means ``ρ >= w̄·r``: a
         heavier task must be satisfied with a larger margin. (For r < 0 the weighted
         semantics would be ``ρ >= r/w̄``; we keep the linear form, which only matters
@@ -215,7 +226,6 @@ class _FixedNLP(_TubeRows):
         """The environment and symbolic trace that _require compiles predicates on."""
         if hasattr(self, "_env"):
             return
-        from stlmission.stl import Smoothing, SymbolicTrace
 
         self._env = self.fixed.environment
         self._trace = SymbolicTrace(self.dt, positions=self.S, velocities=self.W)
@@ -229,18 +239,9 @@ class _FixedNLP(_TubeRows):
         Conjunctions and □ are unfolded into one constraint per operand and sample (the
         exact epigraph of a min); predicates are exact (``tube``: see :meth:`_tube`;
         norms elsewhere carry the
-        smooth ε of :class:`~stlmission.stl.Smoothing`); only what remains (∨, ◇, ¬, U,
+        smooth ε of :class:`~stlmission.maths.stl.Smoothing`); only what remains (∨, ◇, ¬, U,
         →) uses the sound smooth robustness, whose bias then stays local.
         """
-        from stlmission.stl import (
-            Always,
-            And,
-            InBox,
-            Tube,
-            interval_samples,
-            smooth_robustness_signal,
-        )
-
         self._symbolic()
         bound = self.r if bound is None else bound
         if isinstance(formula, InBox):

@@ -1,4 +1,4 @@
-"""The motion primitive's rows in the NLP, from :func:`stlmission.dynamics.delta_rows`
+"""The motion primitive's rows in the NLP, from :func:`stlmission.maths.dynamics.delta_rows`
 (the one definition of Δ): waypoint dynamics, the exact acceleration bounds, and the
 acceleration-effort regulariser with its constant Hessian."""
 
@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, delta_rows
+from stlmission.maths.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, delta_rows
 from stlmission.refinement.model import _SXModel
 
 

@@ -6,9 +6,9 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
-from stlmission.dynamics import Waypoints
-from stlmission.plan import TaskWindow
-from stlmission.scene import Scene
+from stlmission.maths.dynamics import Waypoints
+from stlmission.model.labels import TaskWindow
+from stlmission.model.scene import Scene
 
 Progress = Callable[[str], None]
 

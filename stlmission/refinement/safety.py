@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.scene import Scene
+from stlmission.model.scene import Scene
 
 FloatArray = NDArray[np.float64]
 

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.stl.environment import Path
-from stlmission.stl.smooth import (
+from stlmission.maths.stl.environment import Path
+from stlmission.maths.stl.smooth import (
     WINDOW_SEGMENT_VALUES,
     path_window_first,
     path_window_offset_expr,
@@ -61,7 +61,7 @@ class _TubeRows:
         P is written over a window of :data:`TUBE_WINDOW_SEGMENTS` path segments centred
         on the reference sample, with σ(p) constrained to the window's span interval,
         where the window's P *is* the path's (see
-        :func:`~stlmission.stl.smooth.path_window_offset_expr`): every row is exact, with a
+        :func:`~stlmission.maths.stl.smooth.path_window_offset_expr`): every row is exact, with a
         few ramps instead of one per path station. The window's segments are parameters
         of the NLP, so :meth:`recentre_tubes` moves it along the path without a rebuild.
         The rows are built in :meth:`_tube_symbols`, vectorised per drone and path.
@@ -100,7 +100,7 @@ class _TubeRows:
         self._tube_p = ca.vertcat(*p) if p else ca.SX(0, 1)
 
     def _window(self, tube: _TubeRow) -> tuple[FloatArray, float, float]:
-        """:func:`~stlmission.stl.smooth.path_window_values` of the tube's window, cached:
+        """:func:`~stlmission.maths.stl.smooth.path_window_values` of the tube's window, cached:
         the samples of a scan share a few windows, and every round asks for all of them
         (3,300 calls, 0.25 s of 3 s on nrel5mw_3uav)."""
         cache = self._window_cache

@@ -1,6 +1,6 @@
 r"""Event-triggered replanning: continue a plan from the drones' current states.
 
-An *event* (:mod:`stlmission.events`) says what is known at mission time :math:`t_0`:
+An *event* (:mod:`stlmission.model.events`) says what is known at mission time :math:`t_0`:
 every flying drone's position and velocity, which tasks are already done, and what
 happened (a drone is lost or delayed, an obstacle box appeared, a pylon task was added).
 :func:`replan` then solves the *remaining* problem over :math:`[t_0, T_N]`:
@@ -62,7 +62,7 @@ Steps 1-3 are in :mod:`stlmission.replanning.remaining`, the local replan in
 :mod:`stlmission.replanning.warm`, the delayed one in
 :mod:`stlmission.replanning.shifted`, steps 4-5 in :mod:`stlmission.replanning.whole`,
 the order of the attempts and the artefact in :mod:`stlmission.replanning.solve`; the
-events and their file format in :mod:`stlmission.events`.
+events and their file format in :mod:`stlmission.model.events`.
 """
 
 from stlmission.replanning.remaining import (
@@ -72,13 +72,8 @@ from stlmission.replanning.remaining import (
     blocked_tasks,
     remaining_scene,
 )
-from stlmission.replanning.solve import (
-    ReplanResult,
-    ReplanSettings,
-    replan,
-    replan_stage,
-    solver_versions,
-)
+from stlmission.replanning.settings import ReplanSettings
+from stlmission.replanning.solve import ReplanResult, replan, solver_versions
 
 __all__ = [
     "RemainingAllocation",
@@ -89,6 +84,5 @@ __all__ = [
     "blocked_tasks",
     "remaining_scene",
     "replan",
-    "replan_stage",
     "solver_versions",
 ]

@@ -14,22 +14,27 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.allocation.schedule import ceil_to_grid, timed_leg
-from stlmission.errors import InfeasibleError
-from stlmission.events import Event, NewPylon, strictly_inside
-
-if TYPE_CHECKING:
-    from stlmission.allocation.graph import TaskGraph
-    from stlmission.allocation.heuristic import RoutingProblem
-    from stlmission.allocation.schedule import Route
-    from stlmission.dynamics import Grid
-    from stlmission.plan import TaskWindow
-    from stlmission.scene import Obstacle, PylonTask, Scene
+from stlmission.allocation.graph import (
+    TaskGraph,
+    graph_from_routes,
+    obstacle_boxes,
+    scene_fleet_limits,
+    scene_routes,
+    segments_hit_boxes,
+    task_points,
+)
+from stlmission.allocation.heuristic import RoutingProblem, grid_weights, solve_routing
+from stlmission.allocation.schedule import Route, Visit, ceil_to_grid, timed_leg
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.maths.dynamics import VELOCITY_STEP_FACTOR, Grid
+from stlmission.model.events import Event, NewPylon, strictly_inside
+from stlmission.model.labels import TaskWindow
+from stlmission.model.scene import Obstacle, PylonTask, Scene
 
 FloatArray = NDArray[np.float64]
 
@@ -45,8 +50,6 @@ class RemainingRoute:
 
 def remaining_scene(scene: Scene, event: Event, drop: tuple[str, ...] = ()) -> Scene:
     """The scene of the remaining problem (see the module docs, step 1)."""
-    from stlmission.scene import Obstacle
-
     mission = scene.mission
     lost = set(event.lost)
     gone = set(event.done_tasks) | set(drop)
@@ -66,7 +69,6 @@ def remaining_scene(scene: Scene, event: Event, drop: tuple[str, ...] = ()) -> S
 
 
 def _pylon_task(p: NewPylon, obstacles: tuple[Obstacle, ...]) -> PylonTask:
-    from stlmission.scene import PylonTask
 
     centre = np.asarray(p.centre_m)
     # The task's "standoff" is its clearance to the nearest obstacle box.
@@ -86,8 +88,6 @@ def remaining_segments(horizon_s: float, t0: float, grid: Grid) -> int:
 def routing_points(scene: Scene, event: Event) -> tuple[FloatArray, list[str]]:
     """The points of the remaining routing problem of ``scene``: each flying drone's
     current position (moved out of any obstacle box), the task end points, the homes."""
-    from stlmission.allocation.graph import obstacle_boxes, task_points
-
     fleet = scene.mission.fleet
     lo, hi = obstacle_boxes(scene)
     points: list[Any] = [
@@ -102,7 +102,6 @@ def routing_points(scene: Scene, event: Event) -> tuple[FloatArray, list[str]]:
 
 
 def _plan_routes(scene: Scene, points: FloatArray, names: list[str]) -> Any:
-    from stlmission.allocation.graph import scene_routes
 
     return scene_routes(scene, points, names)
 
@@ -153,8 +152,6 @@ class RemainingRouting:
     def __init__(
         self, scene: Scene, event: Event, t0: float, grid: Grid, cache: RouteCache | None = None
     ) -> None:
-        from stlmission.allocation.graph import task_points
-        from stlmission.dynamics import VELOCITY_STEP_FACTOR
 
         self.scene = scene
         mission = scene.mission
@@ -188,8 +185,6 @@ class RemainingRouting:
 
     def graph(self, keep: set[str]) -> TaskGraph:
         """The task graph over the kept tasks (depot = current position)."""
-        from stlmission.allocation.graph import graph_from_routes, scene_fleet_limits
-
         nodes = tuple(n for n in self.nodes if n.task in keep)
         tasks = tuple(t for t in self.tasks if t in keep)
         node_task = np.asarray([tasks.index(n.task) for n in nodes], dtype=np.int64)
@@ -201,8 +196,6 @@ class RemainingRouting:
         """The routing problem on the schedule's times of :meth:`route`: depot = the
         current position on the way out (after the hold or braking time), the home on
         the way back; staying idle still means flying home."""
-        from stlmission.allocation.heuristic import RoutingProblem, grid_weights
-
         flight = graph.flight.copy()
         for d in range(len(self.fleet)):
             h = self.home_points[d]
@@ -220,8 +213,6 @@ class RemainingRouting:
 
     def route(self, graph: TaskGraph, d: int, tour: tuple[int, ...], stretch: float) -> Route:
         """Time drone ``d``'s tour from the replan start (relative seconds)."""
-        from stlmission.allocation.schedule import Route, Visit
-
         drone = self.fleet[d]
         vmax = np.asarray(drone.max_velocity_mps)
         amax = np.asarray(drone.max_acceleration_mps2)
@@ -312,8 +303,6 @@ def allocate_remaining(
     ``complete`` (a local attempt, which is of use only if every task fits) the
     allocation stops at the first task it would drop, naming it in ``impossible``.
     """
-    from stlmission.allocation.heuristic import solve_routing
-
     mission = scene.mission
     t0 = event.time_s
     deadline = mission.horizon_s - mission.home_hold_s
@@ -388,8 +377,6 @@ def blocked_tasks(scene: Scene, event: Event) -> dict[str, str]:
     """Tasks a new obstacle makes impossible: a pylon target's centre inside it, or a
     scan line passing through it (a box merely grazing the tolerance tube around the
     line may leave the scan feasible with a smaller margin; the optimiser decides)."""
-    from stlmission.allocation.graph import segments_hit_boxes
-
     out: dict[str, str] = {}
     done = set(event.done_tasks)
     targets = [(p.name, p.centre_m) for p in scene.pylons]

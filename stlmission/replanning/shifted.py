@@ -35,16 +35,21 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from stlmission.dynamics import Grid, Waypoints
-    from stlmission.events import Event
-    from stlmission.plan import Plan, TaskWindow
-    from stlmission.replanning.remaining import RouteCache
-    from stlmission.scene import Scene
+from stlmission.allocation.guess import GuessInfeasible, bounded_trajectory, guess_bounds
+from stlmission.allocation.schedule import Route, Visit, ceil_to_grid
+from stlmission.maths.dynamics import Grid, Waypoints
+from stlmission.model.events import Event, vec3
+from stlmission.model.labels import ClauseKind, TaskWindow
+from stlmission.model.plan import Plan
+from stlmission.model.scene import Scene
+from stlmission.refinement import RefineProblem, StartState
+from stlmission.replanning.remaining import RemainingRouting, RouteCache
+from stlmission.replanning.tail import certified_plan, cut_scene, joined
+from stlmission.replanning.warm import restricted_scene
 
 #: The NLP scene's home hold: one instant, so the "home" clause is the join sample only.
 JOIN_HOLD_S = 1e-6
@@ -64,8 +69,6 @@ class ShiftedReplan:
 def applies(plan: Plan, event: Event, scene: Scene) -> bool:
     """Whether only the states changed (module docs): no drone lost or held, nothing
     added, the remaining tasks those of the old windows, each flying drone with one."""
-    from stlmission.spec import ClauseKind
-
     if event.lost or event.delays or event.obstacles or event.pylons:
         return False
     flying = {d.name for d in scene.mission.fleet}
@@ -79,8 +82,6 @@ def applies(plan: Plan, event: Event, scene: Scene) -> bool:
 def delayed(old: Waypoints, delay_s: float, start_s: float, end_s: float) -> Waypoints:
     """``old`` delayed by ``delay_s`` (a multiple of its segment time), from ``start_s``
     to ``end_s`` on its grid: waypoint at :math:`t` = old waypoint at :math:`t - \\Delta`."""
-    from stlmission.dynamics import Waypoints
-
     T = old.segment_time_s
     a = round((start_s - delay_s - old.start_time_s) / T)
     b = round((end_s - delay_s - old.start_time_s) / T)
@@ -93,8 +94,6 @@ def _first_starts(
     """Per drone, the earliest start of its first remaining task from its measured state
     (mission time), as the remaining schedule times it; ``None`` if the task graph has no
     node for one of them."""
-    from stlmission.replanning.remaining import RemainingRouting
-
     rem = RemainingRouting(scene, event, event.time_s, grid, cache)
     graph = rem.graph(set(rem.tasks))
     out = {}
@@ -129,10 +128,6 @@ def shifted_replan(
     ``refine_part(problem)`` refines a :class:`~stlmission.refinement.RefineProblem`
     (the part before the joins) and returns its plan.
     """
-    from stlmission.allocation.schedule import ceil_to_grid
-    from stlmission.replanning.tail import certified_plan, joined
-    from stlmission.spec import ClauseKind
-
     if not applies(plan, event, scene):
         return None
     mission, t0, T = scene.mission, event.time_s, grid.segment_time_s
@@ -199,12 +194,6 @@ def _part_problem(
 ) -> Any:
     """The NLP of the part before the joins (module docs, step 3), or ``None`` if no
     initial guess fits it."""
-    from stlmission.allocation.guess import GuessInfeasible
-    from stlmission.events import vec3
-    from stlmission.refinement import RefineProblem, StartState
-    from stlmission.replanning.tail import cut_scene
-    from stlmission.replanning.warm import restricted_scene
-
     mission, t0 = scene.mission, event.time_s
     fleet = [d.name for d in mission.fleet]
     ends = {n: tails[n].evaluate(np.asarray([cut])).p[0] for n in fleet}
@@ -250,11 +239,6 @@ def _part_guess(
 ) -> Waypoints:
     """A drone's initial guess on ``[t0, cut]``: the allocation's LP up to its join,
     ending on its tail there, then the tail."""
-    from stlmission.allocation.guess import GuessInfeasible, bounded_trajectory, guess_bounds
-    from stlmission.allocation.schedule import Route, Visit
-    from stlmission.dynamics import Waypoints
-    from stlmission.replanning.tail import cut_scene, joined
-
     t0, T = event.time_s, grid.segment_time_s
     drone = scene.mission.drone(name)
     end = first.end_s

@@ -6,17 +6,22 @@ import dataclasses
 import time
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission.events import DroneState, Event, check_event, vec3
+from stlmission.maths.dynamics import Grid
+from stlmission.model.events import DroneState, Event, check_event, vec3
+from stlmission.model.plan import ImpossibleTask, Plan, ReplanAllocation, ReplanRoute, ReplanSection
+from stlmission.model.scene import Scene
+from stlmission.refinement import RefineProblem, StartState, refine
 from stlmission.replanning.remaining import (
     RemainingAllocation,
     RouteCache,
     blocked_tasks,
     remaining_scene,
 )
+from stlmission.replanning.settings import ReplanSettings
 from stlmission.replanning.shifted import shifted_replan
 from stlmission.replanning.warm import Joined, Kept, home_time, local_replan
 from stlmission.replanning.whole import (
@@ -29,52 +34,7 @@ from stlmission.replanning.whole import (
     _whole,
 )
 
-if TYPE_CHECKING:
-    from stlmission.dynamics import Grid
-    from stlmission.plan import Plan, ReplanSection
-    from stlmission.refinement import RefineProblem
-    from stlmission.scene import Scene
-
 Progress = Callable[[str], None]
-
-
-@dataclass(frozen=True)
-class ReplanSettings:
-    """Settings of a replan.
-
-    Parameters
-    ----------
-    max_iterations
-        IPOPT iteration limit per refinement round.
-    tolerance
-        IPOPT's convergence tolerance (looser than a full solve: speed matters).
-    max_rounds
-        Refinement rounds that add back pruned obstacle/separation terms. One by
-        default: on the NREL scenarios a second round (re-selected obstacle faces)
-        changed the certified robustness by less than 1e-4 m and cost a third of the
-        replan; the exact certificate decides, and a replan below ζ is retried with
-        two more rounds (:mod:`stlmission.replan_policy`).
-    prune_fraction
-        Obstacle and separation terms farther than this fraction of the workspace
-        diagonal (at least two separations) from the initial guess are left out of the
-        first round (a full solve keeps a tenth): the NLP is smaller and builds faster,
-        and terms that turn out active are added back in the next round.
-    """
-
-    max_iterations: int = 300
-    tolerance: float = 1e-4
-    max_rounds: int = 1
-    prune_fraction: float = 0.04
-
-    def __post_init__(self) -> None:
-        if self.max_iterations < 1:
-            raise ValueError("Expected max_iterations >= 1.")
-        if not self.tolerance > 0:
-            raise ValueError("Expected tolerance > 0.")
-        if self.max_rounds < 1:
-            raise ValueError("Expected max_rounds >= 1.")
-        if not self.prune_fraction > 0:
-            raise ValueError("Expected prune_fraction > 0.")
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,8 +105,6 @@ def _result(
 ) -> ReplanResult:
     """The replan's result: the plan (not satisfied if a task is impossible), its
     ``replan`` section and the wall times."""
-    from stlmission.plan import ImpossibleTask, ReplanAllocation, ReplanSection
-
     new, impossible = outcome.plan, outcome.impossible
     if impossible:
         new = dataclasses.replace(
@@ -188,8 +146,6 @@ def _local(
     """Re-plan only the drones the event touches (:mod:`stlmission.replanning.warm`),
     resuming the ``begun`` tasks in progress; ``None`` if their tasks do not fit among
     them or a task is blocked."""
-    from stlmission.refinement import refine
-
     if blocked_tasks(plan.scene, event):
         return None
     scene = remaining_scene(plan.scene, event)
@@ -198,7 +154,6 @@ def _local(
     def refine_one(
         scene: Scene, sub: Scene, allocation: RemainingAllocation, joined: Joined, kept: Kept
     ) -> Any:
-        from stlmission.refinement import StartState
 
         rest = _Remainder(sub, allocation, allocation.routes, 1.0, {})
         routes, _, guesses = _initial_guesses(rest, event, grid)
@@ -235,7 +190,6 @@ def _local(
     local = local_replan(plan, event, scene, grid, refine_one, progress, begun, cache)
     if local is None:
         return None
-    from stlmission.plan import ReplanRoute
 
     moved = local.allocation.routes if local.allocation else ()
     records = _route_records(t0, moved)
@@ -265,9 +219,6 @@ def _shifted(
     """The old plan delayed, only its start refined
     (:func:`stlmission.replanning.shifted.shifted_replan`); ``None`` if it does not
     apply."""
-    from stlmission.plan import ReplanRoute
-    from stlmission.refinement import refine
-
     scene = remaining_scene(plan.scene, event)
 
     def refine_part(problem: RefineProblem) -> Plan:
@@ -393,31 +344,3 @@ def solver_versions() -> dict[str, str]:
         "linear_solver": "mumps",
         "highs": metadata.version("highspy"),
     }
-
-
-def replan_stage(
-    plan_doc: Any,
-    plan: Plan,
-    event: Event,
-    settings: ReplanSettings | None = None,
-    progress: Progress | None = None,
-    source: str = "<event>",
-) -> tuple[ReplanResult, Any]:
-    """Replan, retrying below ζ (:func:`stlmission.replan_policy.assured_replan`), and
-    build the new ``plan`` artefact (``stlmission replan``).
-
-    Its provenance records the parent plan's hash (input ``plan``) and the canonical
-    hash of the normalised event (input ``event``, :meth:`Event.to_dict`).
-    """
-    from stlmission.artefacts import make_provenance, validated_document
-    from stlmission.replan_policy import assured_replan
-
-    settings = settings or ReplanSettings()
-    result = assured_replan(plan, event, settings, progress=progress, source=source).result
-    provenance = make_provenance(
-        "replan",
-        {"plan": plan_doc, "event": event.to_dict()},
-        options=dataclasses.asdict(settings),
-        solvers=solver_versions(),
-    )
-    return result, validated_document("plan", result.body(), provenance)

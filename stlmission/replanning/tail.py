@@ -26,17 +26,17 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Iterable, Mapping
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from stlmission.dynamics import Grid, Waypoints
-    from stlmission.mission import Mission
-    from stlmission.plan import Plan, TaskWindow
-    from stlmission.replanning.remaining import RemainingRoute
-    from stlmission.scene import Scene
-    from stlmission.spec import MissionSpec
+from stlmission.maths.dynamics import Grid, Waypoints
+from stlmission.maths.stl import robustness
+from stlmission.model.labels import TaskWindow
+from stlmission.model.mission import Mission
+from stlmission.model.plan import DronePlan, Plan
+from stlmission.model.scene import Scene
+from stlmission.replanning.remaining import RemainingRoute, remaining_segments
+from stlmission.spec import MissionSpec, evaluate_clauses, fixed_spec, trace_of
 
 
 def rest_times(mission: Mission, t0: float, routes: Iterable[RemainingRoute]) -> dict[str, float]:
@@ -48,8 +48,6 @@ def rest_times(mission: Mission, t0: float, routes: Iterable[RemainingRoute]) ->
 def cut_segments(mission: Mission, t0: float, rests: Mapping[str, float], grid: Grid) -> int:
     """Segments of the NLP's horizon from ``t0``: up to the grid time at or after the
     latest of ``rests`` (:func:`rest_times`), at most the remaining horizon's."""
-    from stlmission.replanning.remaining import remaining_segments
-
     full = remaining_segments(mission.horizon_s, t0, grid)
     latest = max(rests.values(), default=mission.horizon_s)
     needed = math.ceil((latest - t0) / grid.segment_time_s - 1e-9)
@@ -67,16 +65,12 @@ def home_rest(
 ) -> Waypoints:
     """At ``home`` at rest from ``start_s`` to ``end_s`` (at least one segment), waypoints
     ``T`` apart."""
-    from stlmission.dynamics import Waypoints
-
     n = max(1, math.ceil((end_s - start_s) / T - 1e-9))
     return Waypoints(T, start_s, np.tile(np.asarray(home, float), (n + 1, 1)), np.zeros((n + 1, 3)))
 
 
 def tail_from(waypoints: Waypoints, start_s: float) -> Waypoints:
     """``waypoints`` from the waypoint at ``start_s`` (on its grid) on."""
-    from stlmission.dynamics import Waypoints
-
     k = round((start_s - waypoints.start_time_s) / waypoints.segment_time_s)
     return Waypoints(
         waypoints.segment_time_s,
@@ -94,8 +88,6 @@ def joined(head: Waypoints, tail: Waypoints) -> Waypoints:
     ValueError
         ``tail`` does not span ``head``'s end, or their waypoints there differ.
     """
-    from stlmission.dynamics import Waypoints
-
     T = head.segment_time_s
     k = round((head.end_time_s - tail.start_time_s) / T)
     if not 0 <= k <= tail.segments or abs(tail.segment_time_s - T) > 1e-12:
@@ -122,8 +114,6 @@ def certified_plan(
     ``trajectories`` with ``windows`` over ``scene``'s remaining horizon, certified on
     the exact robustness of ``scene``'s remaining formula from ``t0`` with the windows
     and ``returns`` fixed into it, as refine certifies its plans."""
-    from stlmission.plan import DronePlan
-
     spec, value, below = certificate(scene, windows, returns, t0, grid, trajectories)
     drones = tuple(DronePlan(d.name, d.limits, trajectories[d.name]) for d in refined.drones)
     solver = refined.solver
@@ -158,9 +148,6 @@ def certificate(
     """The remaining formula of ``scene`` from ``t0`` with ``windows`` and ``returns``
     fixed into it, the exact robustness of ``trajectories`` on it, and why that is below
     ζ (the worst clause) or ``None`` if it is not."""
-    from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
-    from stlmission.stl import robustness
-
     spec = fixed_spec(scene, windows, returns, t0, grid=grid)
     trace = trace_of(dict(trajectories), grid.period_s)
     value = float(robustness(spec.formula, trace, spec.environment))

@@ -41,19 +41,25 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Collection, Mapping
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
-from stlmission.dynamics import Waypoints, velocities_from_positions
-
-if TYPE_CHECKING:
-    from stlmission.dynamics import Grid
-    from stlmission.events import DroneState, Event
-    from stlmission.mission import Drone
-    from stlmission.plan import Plan, TaskWindow
-    from stlmission.replanning.remaining import RemainingAllocation, RouteCache
-    from stlmission.scene import BladeScanTask, PylonTask, Scene
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.maths.dynamics import Grid, Waypoints, velocities_from_positions
+from stlmission.model.events import DroneState, Event
+from stlmission.model.labels import TaskWindow
+from stlmission.model.mission import Drone
+from stlmission.model.plan import DronePlan, Plan, SolverStats
+from stlmission.model.scene import BladeScanTask, PylonTask, Scene
+from stlmission.replanning.remaining import (
+    RemainingAllocation,
+    RouteCache,
+    allocate_remaining,
+    remaining_segments,
+)
+from stlmission.replanning.tail import certificate
+from stlmission.spec import build_spec, evaluate_clauses, trace_of
 
 #: Tolerance of "the same time" between windows and the event time (s).
 TIME_TOLERANCE_S = 1e-6
@@ -102,8 +108,6 @@ def _own_clause_minimum(
     scene: Scene, t0: float, trajectories: Mapping[str, Waypoints], grid: Grid
 ) -> dict[str, float]:
     """Per drone, the least robustness of its own clauses (not separation, not tasks)."""
-    from stlmission.spec import build_spec, evaluate_clauses, trace_of
-
     if not trajectories:
         return {}
     spec = build_spec(restricted_scene(scene, trajectories, ()), t0, grid=grid)
@@ -145,8 +149,6 @@ def resumable(scene: Scene, window: TaskWindow, t0: float, begun: Collection[str
     satisfies its task so far (``begun``, as the caller measured it), it ends after
     ``t0``, and its task is a pylon visit or a scan with a path (whose span window the
     plan artefact carries)."""
-    from stlmission.scene import BladeScanTask
-
     if window.task not in begun or window.end_s <= t0 + TIME_TOLERANCE_S:
         return False
     task = _tasks(scene).get(window.task)
@@ -180,8 +182,6 @@ def remainder_task(
     join, the start condition held at the window's start, the end condition is the
     rest's.
     """
-    from stlmission.scene import BladeScanTask
-
     left = window.end_s - t0
     if not isinstance(task, BladeScanTask):
         return dataclasses.replace(task, dwell_s=left)
@@ -231,8 +231,6 @@ def touched_by(
     cut to ``[t0, end]`` and the task is resumed (:func:`resumed_scene`). If the drone
     is touched anyway, it does the whole task again.
     """
-    from stlmission.replanning.remaining import remaining_segments
-
     t0 = event.time_s
     segments = remaining_segments(scene.mission.horizon_s, t0, grid)
     tasks = set(scene.task_names)
@@ -316,8 +314,6 @@ def separation_conflicts(
     grid: Grid,
 ) -> set[str]:
     """The ``fixed`` drones that come closer than separation + ζ to a drone that is not."""
-    from stlmission.spec import build_spec, evaluate_clauses, trace_of
-
     spec = build_spec(scene, t0, grid=grid)
     pairs = []
     for c in spec.clauses:
@@ -381,15 +377,12 @@ def local_replan(
     ones fixed, and returns ``(plan, initial guesses)``: the plan of every drone of
     ``scene`` (``scene`` with the resumed tasks, :func:`resumed_scene`), certified on
     its whole remaining formula, or raises
-    :class:`~stlmission.errors.InfeasibleError`. The NLP keeps the re-planned drones
+    :class:`~stlmission.kernel.errors.InfeasibleError`. The NLP keeps the re-planned drones
     away from the kept ones; a kept drone still closer than separation + ζ to a
     re-planned one (one it cannot avoid: e.g. it passes a held drone during the hold,
     whose waypoints are fixed, or crosses a re-planned task's box in its window) joins
     them, once.
     """
-    from stlmission.errors import InfeasibleError
-    from stlmission.replanning.remaining import allocate_remaining
-
     mission = scene.mission
     t0 = event.time_s
     every = touched_by(plan, event, scene, grid, begun)
@@ -455,19 +448,13 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
     """The plan of every drone kept on its continued trajectory, certified by the exact
     robustness of the remaining formula of ``scene`` from ``t0`` with the old windows
     and returns fixed into it (:func:`stlmission.spec.fixed_spec`)."""
-    from stlmission.dynamics import Limits
-    from stlmission.plan import DronePlan, Plan, SolverStats
-    from stlmission.replanning.tail import certificate
-
     mission = scene.mission
     dt = grid.period_s
     zeta = mission.robustness_threshold
     windows = tuple(w for d in mission.fleet for w in kept.windows[d.name])
     spec, value, reason = certificate(scene, windows, kept.returns, t0, grid, kept.trajectories)
     satisfied = reason is None
-    drones = tuple(
-        DronePlan(d.name, Limits.of_drone(d), kept.trajectories[d.name]) for d in mission.fleet
-    )
+    drones = tuple(DronePlan(d.name, d.limits, kept.trajectories[d.name]) for d in mission.fleet)
     return Plan(
         scene=scene,
         mode="fixed",

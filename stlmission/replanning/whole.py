@@ -9,11 +9,20 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission.errors import InfeasibleError
+from stlmission.allocation.guess import GuessInfeasible, bounded_trajectory, guess_bounds
+from stlmission.allocation.schedule import Route
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.maths.dynamics import Grid, Waypoints
+from stlmission.model.events import DroneState, Event
+from stlmission.model.labels import TaskWindow
+from stlmission.model.mission import Drone, Mission
+from stlmission.model.plan import Plan, ReplanRoute
+from stlmission.model.scene import Scene
+from stlmission.refinement import RefineProblem, RefineSettings, StartState, refine
 from stlmission.replanning.remaining import (
     RemainingAllocation,
     RemainingRoute,
@@ -24,6 +33,7 @@ from stlmission.replanning.remaining import (
     remaining_segments,
     stretched_routes,
 )
+from stlmission.replanning.settings import ReplanSettings
 from stlmission.replanning.tail import (
     certified_plan,
     cut_scene,
@@ -32,16 +42,6 @@ from stlmission.replanning.tail import (
     joined,
     rest_times,
 )
-
-if TYPE_CHECKING:
-    from stlmission.allocation.schedule import Route
-    from stlmission.dynamics import Grid, Waypoints
-    from stlmission.events import DroneState, Event
-    from stlmission.mission import Drone, Mission
-    from stlmission.plan import Plan, ReplanRoute
-    from stlmission.refinement import RefineProblem, RefineSettings
-    from stlmission.replanning.solve import ReplanSettings
-    from stlmission.scene import Scene
 
 Progress = Callable[[str], None]
 
@@ -63,8 +63,6 @@ def _guess(
 ) -> Waypoints:
     """The initial-guess LP of :mod:`stlmission.allocation.guess` from the current state,
     on ``grid``."""
-    from stlmission.allocation.guess import bounded_trajectory, guess_bounds
-
     T = grid.segment_time_s
     shifted = dataclasses.replace(
         scene, mission=dataclasses.replace(scene.mission, horizon_s=segments * T)
@@ -131,8 +129,6 @@ def _initial_guesses(
     infeasible; returns the routes used, their stretch factor and the guesses. With
     ``cut`` the guesses end when the last drone rests at home
     (:func:`stlmission.replanning.tail.cut_segments`), not at the horizon."""
-    from stlmission.allocation.guess import GuessInfeasible
-
     scene, mission, t0 = rest.scene, rest.scene.mission, event.time_s
     routes, stretch = rest.routes, rest.stretch
     delays = event.delays
@@ -186,9 +182,6 @@ def _refine_problem(
     """Step 5's problem: the routes' windows in mission time, the current states, the
     holds of delayed drones (at rest, so their reported velocity is ignored) and the
     parts of trajectories kept (``tails``)."""
-    from stlmission.plan import TaskWindow
-    from stlmission.refinement import RefineProblem, StartState
-
     t0, delays = event.time_s, event.delays
     windows = tuple(
         TaskWindow(v.task, v.kind, r.drone, t0 + v.start_s, t0 + v.end_s, v.reversed)
@@ -216,8 +209,6 @@ def _refine_problem(
 
 def _refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettings:
     """Step 5's settings: the replan's looser limits, the mission's smoothing."""
-    from stlmission.refinement import RefineSettings
-
     return RefineSettings(
         max_iterations=settings.max_iterations,
         smoothing=mission.solver.smoothing,
@@ -232,8 +223,6 @@ def _refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettin
 
 def _route_records(t0: float, routes: tuple[RemainingRoute, ...]) -> list[ReplanRoute]:
     """The ``allocation.routes`` of the ``replan`` section (mission times)."""
-    from stlmission.plan import ReplanRoute
-
     return [
         ReplanRoute(r.drone, t0 + r.available_s, tuple(r.route.tasks), t0 + r.route.return_s)
         for r in routes
@@ -265,8 +254,6 @@ def _whole(
 ) -> tuple[_Outcome, dict[str, float]]:
     """Steps 1-5 on the whole remaining problem: every drone re-allocated and refined,
     on ``grid``."""
-    from stlmission.refinement import refine
-
     began = time.perf_counter()
     reallocate, stretch, drop = options["reallocate"], options["stretch"], options["drop"]
     rest = _remainder(plan, event, reallocate, stretch, drop, grid, cache)

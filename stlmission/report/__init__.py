@@ -1,6 +1,6 @@
 r"""Independent verification of a plan: ``stlmission report``.
 
-:func:`make_report` re-checks a :class:`~stlmission.plan.Plan` without trusting the
+:func:`make_report` re-checks a :class:`~stlmission.model.plan.Plan` without trusting the
 optimiser. It does two things:
 
 1. **Exact robustness** of the mission specification rebuilt from the plan's embedded
@@ -12,9 +12,9 @@ optimiser. It does two things:
 
 2. **Independent checks** on a fine re-sampling of every drone's motion primitive
    (``rate_hz``, default 100 Hz, from the waypoints with
-   :meth:`~stlmission.dynamics.Waypoints.evaluate`, on a grid shared by all drones):
+   :meth:`~stlmission.maths.dynamics.Waypoints.evaluate`, on a grid shared by all drones):
    per-axis peak ``|v|`` and ``|a|`` against the drone's limits (next to the exact
-   analytic peaks of :mod:`stlmission.dynamics`), the waypoint dynamics residual,
+   analytic peaks of :mod:`stlmission.maths.dynamics`), the waypoint dynamics residual,
    minimum pairwise separation against ``safety.separation_m``, minimum Euclidean
    signed distance to the (already inflated) obstacle boxes against 0, minimum distance
    to the real structure mesh against ``safety.obstacle_margin_m``, and the workspace
@@ -51,7 +51,7 @@ Layout
 ------
 :mod:`~stlmission.report.results` (the result classes), :mod:`~stlmission.report.clauses`
 (clause labelling and exact evaluation), :mod:`~stlmission.report.checks` (the checks on
-the fine re-sampling, :func:`stlmission.dynamics.fine_samples`; the mesh clearance is
+the fine re-sampling, :func:`stlmission.model.plan.fine_samples`; the mesh clearance is
 :func:`stlmission.geometry.clearance.mesh_clearance`), :mod:`~stlmission.report.durations`,
 :mod:`~stlmission.report.verify` (:func:`make_report`) and
 :mod:`~stlmission.report.render` (text and Markdown).
@@ -59,15 +59,11 @@ the fine re-sampling, :func:`stlmission.dynamics.fine_samples`; the mesh clearan
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from stlmission.dynamics import (
-    BYTES_PER_FINE_SAMPLE,
-    DEFAULT_RATE_HZ,
-    MAX_FINE_SAMPLES,
-    FineSamples,
-    fine_samples,
-)
+from stlmission.geometry.clearance import mesh_clearance
+from stlmission.maths.dynamics import DEFAULT_RATE_HZ
+from stlmission.model.plan import BYTES_PER_FINE_SAMPLE, MAX_FINE_SAMPLES, FineSamples, fine_samples
 from stlmission.report.checks import (
     CONTINUITY_TOL_MPS,
     LIMIT_ATOL,
@@ -94,9 +90,6 @@ from stlmission.report.results import (
     TaskTime,
 )
 from stlmission.report.verify import make_report
-
-if TYPE_CHECKING:
-    from stlmission.geometry.clearance import mesh_clearance
 
 __all__ = [
     "BYTES_PER_FINE_SAMPLE",
@@ -136,7 +129,5 @@ def __getattr__(name: str) -> Any:
     """``mesh_clearance`` lives in :mod:`stlmission.geometry.clearance`; importing that
     package loads trimesh, so it is re-exported here only when asked for."""
     if name == "mesh_clearance":
-        from stlmission.geometry.clearance import mesh_clearance
-
         return mesh_clearance
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -11,14 +11,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.dynamics import VELOCITY_GAIN, FineSamples
+from stlmission.geometry import structure_mesh
+from stlmission.geometry.clearance import mesh_clearance
+from stlmission.kernel._files import read_input_bytes
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import GeometryError
+from stlmission.maths.dynamics import VELOCITY_GAIN
+from stlmission.model.plan import FineSamples, Plan
 from stlmission.report.results import DistanceCheck, DynamicsCheck, _vec
 
 if TYPE_CHECKING:
     import trimesh
 
-    from stlmission.plan import Plan
 
 #: Relative and absolute tolerances of the velocity/acceleration limit checks.
 LIMIT_RTOL = 1e-6
@@ -182,7 +186,6 @@ def _workspace(plan: Plan, fine: FineSamples) -> DistanceCheck:
 # --------------------------------------------------------------------------- mesh clearance
 def _structure(plan: Plan, fine: FineSamples, mesh: trimesh.Trimesh) -> DistanceCheck:
     required = plan.scene.mission.safety.obstacle_margin_m
-    from stlmission.geometry.clearance import mesh_clearance
 
     names = list(fine.drones)
     points = np.concatenate([fine.drones[n].p for n in names])
@@ -210,12 +213,8 @@ def structure_mesh_of(plan: Plan, mesh_path: str | Path | None = None) -> trimes
     """
     import trimesh
 
-    from stlmission.errors import GeometryError
-
     if mesh_path is not None:
         import io
-
-        from stlmission._files import read_input_bytes
 
         data = read_input_bytes(mesh_path)  # a regular file: a FIFO must not block
         kind = Path(mesh_path).suffix.lower().lstrip(".") or "stl"
@@ -227,7 +226,6 @@ def structure_mesh_of(plan: Plan, mesh_path: str | Path | None = None) -> trimes
             raise GeometryError(f"{mesh_path}: no triangles in the mesh")
         file_mesh: trimesh.Trimesh = loaded
         return file_mesh
-    from stlmission.geometry import structure_mesh
 
     mesh: trimesh.Trimesh = structure_mesh(plan.scene)
     return mesh

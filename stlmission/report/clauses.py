@@ -7,17 +7,27 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
+from stlmission.certificate import certified_spec
+from stlmission.kernel._types import FloatArray
+from stlmission.maths.stl import (
+    Always,
+    And,
+    Eventually,
+    Formula,
+    Next,
+    Or,
+    Predicate,
+    interval_samples,
+    robustness_signals,
+)
+from stlmission.model.labels import ClauseKind
+from stlmission.model.plan import Plan
 from stlmission.report.results import ClauseResult, _finite_or_none
-
-if TYPE_CHECKING:
-    from stlmission.plan import Plan
-    from stlmission.spec import ClauseKind
-    from stlmission.stl import Formula
+from stlmission.spec import build_spec, plan_trace
 
 
 @dataclass(frozen=True)
@@ -63,8 +73,6 @@ def _label_clauses(plan: Plan, formula: Formula) -> tuple[list[_Labelled], list[
     plans carry none: their operands are matched to the clauses of the spec rebuilt
     from the scene with the float-tolerant :func:`_same`.
     """
-    from stlmission.stl import And
-
     operands = formula.operands if isinstance(formula, And) else (formula,)
     if plan.clauses and len(plan.clauses) == len(operands):
         return [_Labelled(c.name, c.kind, c.drone, op) for c, op in zip(plan.clauses, operands)], []
@@ -73,13 +81,9 @@ def _label_clauses(plan: Plan, formula: Formula) -> tuple[list[_Labelled], list[
 
 def _match_clauses(plan: Plan, operands: tuple[Formula, ...]) -> tuple[list[_Labelled], list[str]]:
     """Labels of a plan without clause labels (before schema 1.5), matched by formula."""
-    from stlmission.spec import ClauseKind
-
     notes: list[str] = []
     clauses: list[Any] = []
     try:
-        from stlmission.spec import build_spec
-
         clauses = list(build_spec(plan.scene).clauses)
     except Exception as exc:  # labels are a convenience, never fatal
         notes.append(f"clause names unavailable: {type(exc).__name__}: {exc}")
@@ -124,7 +128,6 @@ def _same(a: Any, b: Any) -> bool:
 
 
 def _drones_of(node: Formula) -> tuple[str, ...]:
-    from stlmission.stl import Predicate
 
     names: dict[str, None] = {}
     for sub in node.subformulas():
@@ -137,16 +140,6 @@ def _binding_path(
     node: Formula, index: int, signals: dict[Formula, FloatArray], dt: float
 ) -> tuple[int, tuple[str, ...]]:
     """Sample index of the worst point (see the module docstring) and its drones."""
-    from stlmission.stl import (
-        Always,
-        And,
-        Eventually,
-        Next,
-        Or,
-        Predicate,
-        interval_samples,
-    )
-
     worst: int | None = None
     while True:
         if isinstance(node, And | Or):
@@ -172,7 +165,6 @@ def _binding_path(
 
 
 def _profile(node: Formula, signals: dict[Formula, FloatArray], n: int, dt: float) -> FloatArray:
-    from stlmission.stl import Always, And, Eventually, Or, interval_samples
 
     out = np.full(n, np.nan)
     if isinstance(node, Always | Eventually):
@@ -202,7 +194,7 @@ def evaluate_clauses(
     (:func:`stlmission.certificate.certified_spec`), never taken from the plan's
     editable ``formula``/``regions``, which must agree with it.
 
-    On the plan's own trace, or on ``trace`` (an :class:`~stlmission.stl.Trace` of the
+    On the plan's own trace, or on ``trace`` (an :class:`~stlmission.maths.stl.Trace` of the
     same drones, e.g. a flown one on the plan's sample grid). Returns the evaluation and
     notes (e.g. clauses the spec does not know).
 
@@ -214,10 +206,6 @@ def evaluate_clauses(
         The formula does not parse, names an unknown region, or its horizon exceeds
         the plan's trajectories.
     """
-    from stlmission.certificate import certified_spec
-    from stlmission.spec import plan_trace
-    from stlmission.stl import robustness_signals
-
     spec = certified_spec(plan, source)
     formula = spec.formula
     env = spec.environment

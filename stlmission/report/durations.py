@@ -4,15 +4,11 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-from stlmission.dynamics import DEFAULT_RATE_HZ, FineSamples, fine_samples
+from stlmission.maths.dynamics import DEFAULT_RATE_HZ
+from stlmission.model.plan import FineSamples, Plan, fine_samples
 from stlmission.report.results import DroneDuration, Durations, TaskTime
-
-if TYPE_CHECKING:
-    from stlmission.plan import Plan
 
 #: Below this speed a drone outside its task windows counts as idle (m/s).
 IDLE_SPEED_MPS = 0.05

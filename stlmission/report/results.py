@@ -1,6 +1,6 @@
 """The report's result classes: clause results, independent checks, durations, the report.
 
-Plain frozen dataclasses, written and read by :mod:`stlmission.artefacts.codec`: their
+Plain frozen dataclasses, written and read by :mod:`stlmission.kernel.artefacts.codec`: their
 fields are the layout of report.json (``tests/test_codec.py`` checks them against the
 JSON Schema ``report-1.json``). The rules that fill them are in :mod:`stlmission.report`.
 """
@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from stlmission.artefacts.codec import JsonCodec, meta
+from stlmission.kernel.artefacts.codec import JsonCodec, meta
 
 Vec3 = tuple[float, float, float]
 

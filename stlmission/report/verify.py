@@ -10,7 +10,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from stlmission.dynamics import DEFAULT_RATE_HZ, fine_samples
+from stlmission.kernel.errors import GeometryError
+from stlmission.maths.dynamics import DEFAULT_RATE_HZ
+from stlmission.model.plan import Plan, fine_samples
 from stlmission.report.checks import (
     _dynamics_checks,
     _obstacles,
@@ -33,8 +35,6 @@ from stlmission.report.results import (
 
 if TYPE_CHECKING:
     import trimesh
-
-    from stlmission.plan import Plan
 
 
 def _reason(
@@ -141,8 +141,6 @@ def make_report(
     structure: DistanceCheck | None = None
     if check_structure:
         if mesh is None:
-            from stlmission.errors import GeometryError
-
             try:
                 mesh = structure_mesh_of(plan, mesh_path)
             except GeometryError as exc:

@@ -70,7 +70,7 @@ one is recorded as ``superseded``. Before replanning, each drone's stretch until
 :math:`t_r`, and a stop from the state it reaches there, are predicted; if they come
 closer than ζ to an obstacle the current plan does not know, the drone brakes now, with
 the gentlest response that keeps ζ, else the one keeping the most clearance
-(:mod:`stlmission.braking`), and the replan starts from the braking state. Warnings
+(:mod:`stlmission.maths.braking`), and the replan starts from the braking state. Warnings
 (a replan below ζ, a drone braking, a failed replan) go to ``warn`` at once and into
 the result. Done tasks are those whose clause holds on the samples flown so far. With
 ``replanning`` off, triggers are still recorded but nothing is done.
@@ -124,13 +124,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.errors import ScenarioError
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import ScenarioError
+from stlmission.model.plan import Plan
 from stlmission.simulation.closed_loop import _Simulation
+from stlmission.simulation.plant import RotorpyOptions
 from stlmission.simulation.results import (
     FINAL_DESCRIPTION,
     ReplanRecord,
@@ -151,10 +152,6 @@ from stlmission.simulation.scenario import (
     scenario_from_dict,
 )
 from stlmission.simulation.state import LOST_OFFSET_M
-
-if TYPE_CHECKING:
-    from stlmission.plan import Plan
-    from stlmission.simulation.plant import RotorpyOptions
 
 Progress = Callable[[str], None]
 
@@ -178,7 +175,6 @@ __all__ = [
     "load_scenario",
     "scenario_from_dict",
     "simulate",
-    "simulate_stage",
 ]
 
 
@@ -257,49 +253,3 @@ def simulate(
         warnings=tuple(sim.warnings),
         plant=sim.plant.to_dict(),
     )
-
-
-def simulate_stage(
-    plan_doc: Any,
-    plan: Plan,
-    scenario: Scenario,
-    *,
-    seed: int | None = None,
-    replanning: bool = True,
-    progress: Progress | None = None,
-    source: str = "<scenario>",
-    warn: Progress | None = None,
-    plant: RotorpyOptions | None = None,
-) -> tuple[SimulationResult, Any]:
-    """Simulate and build the ``simulation`` artefact (``stlmission simulate``)."""
-    from stlmission.artefacts import make_provenance, validated_document
-    from stlmission.replanning import solver_versions
-
-    result = simulate(
-        plan,
-        scenario,
-        seed=seed,
-        replanning=replanning,
-        progress=progress,
-        source=source,
-        warn=warn,
-        plant=plant,
-    )
-    options: dict[str, Any] = {"replanning": replanning}
-    solvers = {"numpy": np.__version__, **(solver_versions() if result.replans else {})}
-    if plant is not None:
-        from importlib import metadata
-
-        options["plant"] = "rotorpy"
-        options["vehicle"] = plant.vehicle.name
-        options["wind"] = plant.wind.text()
-        options["rate_hz"] = plant.rate_hz
-        solvers["rotorpy"] = metadata.version("rotorpy")
-    provenance = make_provenance(
-        "simulate",
-        {"plan": plan_doc, "scenario": scenario.to_dict()},
-        options=options,
-        solvers=solvers,
-        seed=result.seed,
-    )
-    return result, validated_document("simulation", result.to_dict(), provenance)

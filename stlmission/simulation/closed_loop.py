@@ -10,15 +10,12 @@ module (the step loop and integration on the plant).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stlmission._types import FloatArray
+from stlmission.kernel._types import FloatArray
+from stlmission.simulation.plant import Guide, brake_flat, hold_flat, plan_flat
 from stlmission.simulation.triggers import _Triggered
-
-if TYPE_CHECKING:
-    from stlmission.simulation.plant import Guide
 
 
 class _Simulation(_Triggered):
@@ -64,8 +61,6 @@ class _Simulation(_Triggered):
 
     def _guide(self, name: str, k: int) -> Guide:
         """What ``name`` tracks during step ``k``: a hold, its brake, or its plan."""
-        from stlmission.simulation.plant import Guide, brake_flat, hold_flat, plan_flat
-
         t = k * self.h
         held = self.hold.get(name)
         brake = self.brakes.get(name)

@@ -3,17 +3,25 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
-from stlmission.events import (
+from stlmission.maths.stl import (
+    Always,
+    Box,
+    Environment,
+    Eventually,
+    Formula,
+    InBox,
+    Interval,
+    Or,
+    OutBox,
+)
+from stlmission.model.events import (
     NewObstacle,
     NewPylon,
 )
-
-if TYPE_CHECKING:
-    from stlmission.scene import Scene
-    from stlmission.spec import Clause
-    from stlmission.stl import Environment, Formula
+from stlmission.model.labels import ClauseKind
+from stlmission.model.scene import Scene
+from stlmission.spec import Clause, build_environment
 
 Progress = Callable[[str], None]
 
@@ -28,7 +36,6 @@ def _drones_of(formula: Formula) -> tuple[str, ...]:
 
 
 def _pylon_visit(p: NewPylon, drones: list[str]) -> Formula:
-    from stlmission.stl import Always, InBox, Interval, Or
 
     visits = tuple(Always(Interval(0.0, p.dwell_s), InBox(d, p.name)) for d in drones)
     return visits[0] if len(visits) == 1 else Or(visits)
@@ -45,9 +52,6 @@ def _new_region_clauses(
 ) -> list[Clause]:
     """Clauses for obstacles and tasks that appeared at known times (module docs), with
     the kinds of the spec's clauses (obstacles per drone, pylon tasks for any drone)."""
-    from stlmission.spec import Clause, ClauseKind
-    from stlmission.stl import Always, Eventually, Interval, OutBox
-
     horizon = scene.mission.horizon_s
     out: list[Clause] = []
     for o, appeared in obstacles:
@@ -69,8 +73,6 @@ def _new_region_clauses(
 def _environment(
     scene: Scene, obstacles: list[tuple[NewObstacle, float]], pylons: list[tuple[NewPylon, float]]
 ) -> Environment:
-    from stlmission.spec import build_environment
-    from stlmission.stl import Box, Environment
 
     env = build_environment(scene)
     boxes = dict(env.boxes)

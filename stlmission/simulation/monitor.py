@@ -3,11 +3,24 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
+from stlmission.kernel._types import FloatArray
+from stlmission.maths.stl import (
+    Always,
+    And,
+    Environment,
+    Eventually,
+    Formula,
+    Interval,
+    Trace,
+    horizon_samples,
+    robustness,
+    robustness_signal,
+)
+from stlmission.model.labels import ClauseKind
 from stlmission.simulation.formulas import (
     _drones_of,
     _environment,
@@ -15,10 +28,7 @@ from stlmission.simulation.formulas import (
     _pylon_visit,
 )
 from stlmission.simulation.state import LOST_OFFSET_M, _State
-
-if TYPE_CHECKING:
-    from stlmission.spec import MissionSpec
-    from stlmission.stl import Environment, Formula
+from stlmission.spec import Clause, MissionSpec, build_spec
 
 
 class _Monitored(_State):
@@ -38,7 +48,6 @@ class _Monitored(_State):
         return P, V
 
     def _trace(self, P: FloatArray, V: FloatArray, t0: float, names: list[str]) -> Any:
-        from stlmission.stl import Trace
 
         return Trace(
             self.dt,
@@ -51,7 +60,6 @@ class _Monitored(_State):
         key = (len(self.obstacles), len(self.pylons))
         if self._monitor_cache is not None and self._monitor_cache[:2] == key:
             return self._monitor_cache[2:]
-        from stlmission.spec import build_spec
 
         spec = build_spec(self.plan.scene, self.t_plan, grid=self.grid)
         names = [d.name for d in self.plan.drones]
@@ -65,7 +73,6 @@ class _Monitored(_State):
             names,
             self.impossible,
         )
-        from stlmission.stl import And
 
         formula = And(tuple(c.formula for c in (*spec.clauses, *extra)))
         env = _environment(self.plan.scene, self.obstacles, self.pylons)
@@ -74,8 +81,6 @@ class _Monitored(_State):
 
     def predicted_robustness(self, k: int) -> float:
         """ρ̂ of the current plan at step k (k on the sample grid), see the module docs."""
-        from stlmission.stl import robustness
-
         _, formula, env = self._monitor_formula()
         P, V = self._flown(far=False)
         i_plan = round((self.t_plan - self.t_start) / self.dt)
@@ -101,8 +106,6 @@ class _Monitored(_State):
 
     def done_tasks(self) -> tuple[str, ...]:
         """Tasks of the current plan (or added since) whose clause holds on the flown part."""
-        from stlmission.stl import Eventually, horizon_samples, robustness_signal
-
         spec, _, env = self._monitor_formula()
         P, V = self._flown()
         i_plan = round((self.t_plan - self.t_start) / self.dt)
@@ -160,8 +163,6 @@ class _Monitored(_State):
         return P, V
 
     def final(self) -> tuple[float, tuple[tuple[str, float], ...]]:
-        from stlmission.spec import Clause, ClauseKind, build_spec
-        from stlmission.stl import Always, And, Interval, robustness
 
         scene = self.plan0.scene
         spec = build_spec(scene, self.t_start, grid=self.grid)

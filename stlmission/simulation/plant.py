@@ -42,20 +42,21 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-from stlmission._types import FloatArray
+from stlmission.fly import require_rotorpy
+from stlmission.fly.flat import FlatOutputs, flat_outputs
+from stlmission.fly.flight import Quadrotor, _mean_altitude, check_vehicle
+from stlmission.fly.vehicle import Vehicle, load_vehicle
+from stlmission.fly.wind import WindSpec, parse_wind, wind_models
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InputError
+from stlmission.maths.braking import BrakeReference
+from stlmission.maths.dynamics import Waypoints
+from stlmission.model.plan import Plan
 from stlmission.simulation.scenario import Tracking
-
-if TYPE_CHECKING:
-    from stlmission.braking import BrakeReference
-    from stlmission.dynamics import Waypoints
-    from stlmission.fly.flat import FlatOutputs
-    from stlmission.fly.vehicle import Vehicle
-    from stlmission.fly.wind import WindSpec
-    from stlmission.plan import Plan
 
 PLANTS = ("point-mass", "rotorpy")
 CONTROLLER = "rotorpy.controllers.quadrotor_control.SE3Control"
@@ -81,14 +82,11 @@ class Guide:
 
 def plan_flat(waypoints: Waypoints) -> Callable[[FloatArray], FlatOutputs]:
     """The primitive's analytic flat outputs (:func:`stlmission.fly.flat.flat_outputs`)."""
-    from stlmission.fly.flat import flat_outputs
-
     return lambda times: flat_outputs(waypoints, times)
 
 
 def hold_flat(position: FloatArray) -> Callable[[FloatArray], FlatOutputs]:
     """At rest at ``position``."""
-    from stlmission.fly.flat import FlatOutputs
 
     def flat(times: FloatArray) -> FlatOutputs:
         n = times.shape[0]
@@ -101,7 +99,6 @@ def hold_flat(position: FloatArray) -> Callable[[FloatArray], FlatOutputs]:
 
 def brake_flat(brake: BrakeReference) -> Callable[[FloatArray], FlatOutputs]:
     """Braking at constant deceleration per axis: jerk and snap zero between its kinks."""
-    from stlmission.fly.flat import FlatOutputs
 
     def flat(times: FloatArray) -> FlatOutputs:
         p, v, a = brake.at(times)
@@ -229,9 +226,6 @@ class RotorpyPlant:
         InfeasibleError
             A drone's limits or plan need more thrust or tilt than the vehicle delivers.
         """
-        from stlmission.fly.flight import Quadrotor, _mean_altitude, check_vehicle
-        from stlmission.fly.wind import wind_models
-
         check_vehicle(plan, options.vehicle, options.wind, options.rate_hz)
         names = [d.name for d in plan.drones]
         n = cls.control_steps(step_s, options.rate_hz)
@@ -324,12 +318,7 @@ def rotorpy_options(vehicle: str, wind: str, rate_hz: float) -> RotorpyOptions:
         rotorpy is not installed (with the install hint), an unknown vehicle or file,
         bad ``--wind`` text, a rate outside [10, 2000] Hz.
     """
-    from stlmission.errors import InputError
-    from stlmission.fly import require_rotorpy
-
     require_rotorpy()
-    from stlmission.fly.vehicle import load_vehicle
-    from stlmission.fly.wind import parse_wind
 
     if not (math.isfinite(rate_hz) and 10.0 <= rate_hz <= 2000.0):
         raise InputError(f"--rate-hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
@@ -347,8 +336,6 @@ def plant_options(
         An unknown plant; ``--vehicle``, ``--wind`` or ``--rate-hz`` with the point mass
         (they have no meaning there); see :func:`rotorpy_options`.
     """
-    from stlmission.errors import InputError
-
     if plant not in PLANTS:
         raise InputError(f"--plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
     if plant == "point-mass":

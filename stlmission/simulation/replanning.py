@@ -5,27 +5,29 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.braking import BrakeReference, choose_braking
-from stlmission.events import (
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import StlMissionError
+from stlmission.maths.braking import BrakeReference, choose_braking
+from stlmission.maths.stl import Always, And, Formula, InBox, Interval, Trace, robustness
+from stlmission.model.events import (
     DelayedDrone,
     DroneState,
     Event,
     Happening,
     LostDrone,
 )
+from stlmission.model.scene import BladeScanTask
+from stlmission.replan_policy import assured_replan
 from stlmission.simulation.monitor import _Monitored
 from stlmission.simulation.results import ReplanRecord, TriggerRecord
 from stlmission.simulation.scenario import (
     _vec3,
 )
-
-if TYPE_CHECKING:
-    from stlmission.stl import Formula
+from stlmission.spec import build_environment, scan_body, scan_ends
 
 
 class _Replanning(_Monitored):
@@ -80,7 +82,7 @@ class _Replanning(_Monitored):
         """Make the drones for which flying the current plan until ``t_r`` and stopping
         from there comes closer than ζ to an obstacle the plan does not know brake now,
         with the gentlest response that keeps ζ, else the one keeping the most clearance
-        (see :mod:`stlmission.braking`); warn, saying so when none keeps ζ."""
+        (see :mod:`stlmission.maths.braking`); warn, saying so when none keeps ζ."""
         t = k * self.h
         known = {o.name for o in self.plan.scene.obstacles}
         new = [o for o, _ in self.obstacles if o.name not in known]
@@ -130,10 +132,6 @@ class _Replanning(_Monitored):
         when the window began, in its tube and under its speed all along. The replan
         asks such a task only for its rest, certified at ζ too, so the whole task keeps
         ζ; a task flown with less is done again in full."""
-        from stlmission.scene import BladeScanTask
-        from stlmission.spec import build_environment, scan_body, scan_ends
-        from stlmission.stl import Always, And, InBox, Interval, robustness
-
         scene = self.plan.scene
         tasks: dict[str, Any] = {p.name: p for p in scene.pylons}
         tasks |= {s.name: s for s in scene.scans}
@@ -166,13 +164,10 @@ class _Replanning(_Monitored):
         return tuple(sorted(out))
 
     def _trace_of(self, name: str, p: FloatArray, v: FloatArray, t0: float) -> Any:
-        from stlmission.stl import Trace
 
         return Trace(self.dt, {name: p}, {name: v}, t0)
 
     def _replan(self, k: int, t_r: float, reasons: tuple[str, ...], rho: float | None) -> None:
-        from stlmission.errors import StlMissionError
-        from stlmission.replan_policy import assured_replan
 
         t = k * self.h
         names = [d.name for d in self.plan.drones]

@@ -6,10 +6,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from stlmission._types import FloatArray
-from stlmission.artefacts.codec import JsonCodec, JsonWritten, encode, meta
-from stlmission.braking import BrakeReference
-from stlmission.plan import Plan, ReplanAttempt, ReplanWarning, TaskWindow
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, encode, meta
+from stlmission.maths.braking import BrakeReference
+from stlmission.model.labels import TaskWindow
+from stlmission.model.plan import Plan, ReplanAttempt, ReplanWarning
 from stlmission.simulation.scenario import Scenario, ScriptedEvent
 
 Progress = Callable[[str], None]

@@ -6,13 +6,13 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
-from stlmission._fields import Fields
-from stlmission._types import Vec3
-from stlmission.artefacts.codec import JsonCodec, meta
-from stlmission.errors import ScenarioError
-from stlmission.events import (
+from stlmission.kernel._fields import Fields
+from stlmission.kernel._types import Vec3
+from stlmission.kernel.artefacts.codec import JsonCodec, meta
+from stlmission.kernel.errors import ScenarioError
+from stlmission.model.events import (
     DelayedDrone,
     Happening,
     LostDrone,
@@ -22,10 +22,8 @@ from stlmission.events import (
     parse_happening,
     read_yaml,
 )
+from stlmission.model.plan import Plan
 from stlmission.replanning import ReplanSettings
-
-if TYPE_CHECKING:
-    from stlmission.plan import Plan
 
 Progress = Callable[[str], None]
 

@@ -1,28 +1,30 @@
 r"""The closed loop's state: plant, flown samples, events so far, the plan flown and its
 reference on the step grid.
 
-The plans' :class:`~stlmission.dynamics.Grid` (segment time :math:`T`, sample period
+The plans' :class:`~stlmission.maths.dynamics.Grid` (segment time :math:`T`, sample period
 :math:`\Delta t`) is an argument, read once by :func:`~stlmission.simulation.simulate`.
-The step grid is a :class:`~stlmission.dynamics.Grid` too: ``m`` integration steps per
+The step grid is a :class:`~stlmission.maths.dynamics.Grid` too: ``m`` integration steps per
 sample, so ``m · per_segment`` per segment; its times come from
-:meth:`~stlmission.dynamics.Grid.between`.
+:meth:`~stlmission.maths.dynamics.Grid.between`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.braking import BrakeReference
-from stlmission.dynamics import Grid
-from stlmission.events import (
+from stlmission.kernel._types import FloatArray
+from stlmission.maths.braking import BrakeReference
+from stlmission.maths.dynamics import Grid
+from stlmission.maths.stl import Environment, Formula
+from stlmission.model.events import (
     NewObstacle,
     NewPylon,
 )
+from stlmission.model.plan import Plan
+from stlmission.simulation.plant import Plant, PointMassPlant, RotorpyOptions, RotorpyPlant
 from stlmission.simulation.results import ReplanRecord, SimulationWarning, TriggerRecord
 from stlmission.simulation.scenario import (
     Gust,
@@ -30,12 +32,7 @@ from stlmission.simulation.scenario import (
     ScriptedEvent,
     Tracking,
 )
-
-if TYPE_CHECKING:
-    from stlmission.plan import Plan
-    from stlmission.simulation.plant import Plant, RotorpyOptions
-    from stlmission.spec import MissionSpec
-    from stlmission.stl import Environment, Formula
+from stlmission.spec import MissionSpec
 
 Progress = Callable[[str], None]
 
@@ -86,7 +83,6 @@ class _State:
         *,
         grid: Grid,
     ) -> None:
-        from stlmission.simulation.plant import PointMassPlant, RotorpyPlant
 
         self.plan0 = plan
         self.warn = warn

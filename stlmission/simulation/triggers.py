@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from stlmission.braking import box_clearance
-from stlmission.events import (
+from stlmission.maths.braking import box_clearance
+from stlmission.model.events import (
     DelayedDrone,
     LostDrone,
     NewObstacle,

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from stlmission.mission import Mission, Turbine, load_mission
-from stlmission.scene import BladeScanTask, Obstacle, PylonTask, Scene, StructureSource
+from stlmission.model.mission import Mission, Turbine
+from stlmission.model.mission_parsing import load_mission
+from stlmission.model.scene import BladeScanTask, Obstacle, PylonTask, Scene, StructureSource
 
 SLICES = 10
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"

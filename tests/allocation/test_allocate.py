@@ -12,7 +12,7 @@ import pytest
 
 from stlmission.allocation import Allocation, allocate
 from stlmission.allocation.graph import build_task_graph, polyline_times, route_polyline
-from stlmission.artefacts import (
+from stlmission.kernel.artefacts import (
     SCHEMA_VERSIONS,
     dumps,
     load_document,
@@ -20,9 +20,9 @@ from stlmission.artefacts import (
     make_provenance,
     write_document,
 )
-from stlmission.errors import InfeasibleError
-from stlmission.mission import Drone
-from stlmission.scene import Obstacle, PylonTask, Scene
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.model.mission import Drone
+from stlmission.model.scene import Obstacle, PylonTask, Scene
 from tests.allocation.scenes import mockup_scene
 from tests.conftest import run_cli
 
@@ -251,7 +251,7 @@ def _geometry_scene(name: str) -> Scene:
     geometry = pytest.importorskip(
         "stlmission.geometry", reason="stlmission.geometry not available"
     )
-    from stlmission.mission import load_mission
+    from stlmission.model.mission_parsing import load_mission
     from tests.conftest import MISSIONS
 
     return geometry.extract_scene(load_mission(MISSIONS / name))

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from stlmission.allocation.graph import leg_times, plan_routes, segments_hit_boxes
-from stlmission.dynamics import Limits, leg_time_s
-from stlmission.errors import InfeasibleError
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.maths.dynamics import Limits, leg_time_s
 
 LO = np.array([[-1.0, -1.0, 0.0]])
 HI = np.array([[1.0, 1.0, 10.0]])

@@ -15,7 +15,8 @@ import pytest
 
 from stlmission.allocation.guess import TIGHTEN, GuessInfeasible, bounded_trajectory
 from stlmission.allocation.guess_lp import build_guess_lp, solve_guess_lp
-from stlmission.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, delta_rows
+from stlmission.maths.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, delta_rows
+from stlmission.model.mission import Drone
 
 
 def _cvxpy_lp(segment_time_s, dmax, bounds):  # type: ignore[no-untyped-def]
@@ -96,20 +97,16 @@ def test_infeasible_lp_has_the_cvxpy_status_and_raises() -> None:
     status, positions = solve_guess_lp(build_guess_lp(1.0, dmax, bounds))
     assert (status, positions) == ("infeasible", None)
 
-    class Drone:
-        name = "uav1"
-        max_velocity_mps = (2.0, 2.0, 2.0)
-        max_acceleration_mps2 = (0.2, 0.2, 0.2)
-
+    drone = Drone("uav1", (0.0, 0.0, 0.0), (2.0, 2.0, 2.0), (0.2, 0.2, 0.2))
     with pytest.raises(GuessInfeasible, match="LP of uav1 is infeasible"):
-        bounded_trajectory(Drone(), 1.0, 0.0, bounds, np.zeros(3))  # type: ignore[arg-type]
+        bounded_trajectory(drone, 1.0, 0.0, bounds, np.zeros(3))
 
 
 def test_mockup_guess_lps_equal_cvxpy(mockup_mission) -> None:  # type: ignore[no-untyped-def]
     from stlmission.allocation import allocate
     from stlmission.allocation.guess import guess_bounds
     from stlmission.geometry import extract_scene
-    from stlmission.mission import load_mission
+    from stlmission.model.mission_parsing import load_mission
 
     scene = extract_scene(load_mission(mockup_mission))
     alloc = allocate(scene)
@@ -126,8 +123,8 @@ def test_mockup_guess_lps_equal_cvxpy(mockup_mission) -> None:  # type: ignore[n
 def test_allocation_does_not_import_cvxpy(mockup_mission) -> None:  # type: ignore[no-untyped-def]
     code = (
         "import sys\n"
-        "from stlmission.mission import load_mission\n"
-        "from stlmission.pipeline import allocate_stage, targets_stage\n"
+        "from stlmission.model.mission_parsing import load_mission\n"
+        "from stlmission.application.stages import allocate_stage, targets_stage\n"
         f"scene, doc = targets_stage(load_mission({str(mockup_mission)!r}))\n"
         "allocate_stage(scene, doc)\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('cvxpy', 'scipy')"

@@ -28,10 +28,10 @@ from stlmission.allocation.heuristic import (
 from stlmission.allocation.milp import solve_allocation
 from stlmission.allocation.problem import routing_problem
 from stlmission.allocation.schedule import build_routes
-from stlmission.artefacts import dumps
-from stlmission.errors import InfeasibleError
-from stlmission.mission import Drone
-from stlmission.scene import PylonTask, Scene
+from stlmission.kernel.artefacts import dumps
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.model.mission import Drone
+from stlmission.model.scene import PylonTask, Scene
 from tests.allocation.bruteforce import brute_force
 from tests.allocation.scenes import mockup_scene, nrel_scene
 from tests.allocation.test_milp import random_graph
@@ -121,7 +121,7 @@ def test_tour_cost_is_the_schedules_return_time() -> None:
 @pytest.fixture(scope="module")
 def shipped_nrel() -> Scene:
     geometry = pytest.importorskip("stlmission.geometry")
-    from stlmission.mission import load_mission
+    from stlmission.model.mission_parsing import load_mission
     from tests.conftest import MISSIONS
 
     return geometry.extract_scene(load_mission(MISSIONS / "nrel5mw_3uav.yaml"))

@@ -9,7 +9,7 @@ from stlmission.allocation.graph import TaskGraph, TaskNode, graph_from_routes
 from stlmission.allocation.milp import solve_allocation
 from stlmission.allocation.milp_model import objective_of
 from stlmission.allocation.milp_tours import split_cycles
-from stlmission.dynamics import Limits
+from stlmission.maths.dynamics import Limits
 from tests.allocation.bruteforce import brute_force
 
 LIMITS = [Limits((2.0, 2.0, 1.0), (1.0, 1.0, 1.0)), Limits((1.0, 1.0, 0.5), (0.5, 0.5, 0.5))]
@@ -95,7 +95,7 @@ def test_split_cycles() -> None:
 
 
 def test_endurance_too_short_is_infeasible() -> None:
-    from stlmission.errors import InfeasibleError
+    from stlmission.kernel.errors import InfeasibleError
 
     g = random_graph(1)
     with pytest.raises(InfeasibleError, match="endurance"):

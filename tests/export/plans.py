@@ -6,11 +6,12 @@ import itertools
 
 import numpy as np
 
-from stlmission.dynamics import Limits, Waypoints
-from stlmission.mission import load_mission
-from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
-from stlmission.scene import Scene, StructureSource
-from stlmission.stl import Environment
+from stlmission.maths.dynamics import Limits, Waypoints
+from stlmission.maths.stl import Environment
+from stlmission.model.labels import TaskWindow
+from stlmission.model.mission_parsing import load_mission
+from stlmission.model.plan import DronePlan, Plan, SolverStats
+from stlmission.model.scene import Scene, StructureSource
 from tests.conftest import MISSIONS
 
 T = 1.0
@@ -84,7 +85,7 @@ def mockup_plan() -> Plan:
 
 def curved_plan() -> Plan:
     """One drone (not in the mission's fleet) flying a smooth arc with no task windows."""
-    from stlmission.dynamics import velocities_from_positions
+    from stlmission.maths.dynamics import velocities_from_positions
 
     mission = load_mission(MISSIONS / "mockup_2uav.yaml")
     scene = Scene(mission, StructureSource("parametric"), (), (), (), 1.0)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stlmission.artefacts import make_document, make_provenance, write_document
+from stlmission.kernel.artefacts import make_document, make_provenance, write_document
 from tests.export.plans import mockup_plan
 
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from stlmission import __version__
-from stlmission.errors import InputError
 from stlmission.export import CSV_COLUMNS, export_plan, format_csv, sample_trajectory
+from stlmission.kernel.errors import InputError
 from tests.export.plans import curved_plan, mockup_plan
 
 

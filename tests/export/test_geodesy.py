@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from stlmission.errors import InputError
 from stlmission.export import (
     WGS84_A,
     WGS84_E2,
@@ -22,6 +21,7 @@ from stlmission.export import (
     local_to_plan_coordinates,
     plan_coordinates_to_local,
 )
+from stlmission.kernel.errors import InputError
 
 ORIGINS = [
     GeodeticOrigin(0.0, 0.0, 0.0),

@@ -10,7 +10,6 @@ import jsonschema
 import numpy as np
 import pytest
 
-from stlmission.errors import InputError
 from stlmission.export import (
     GeodeticOrigin,
     QgcOptions,
@@ -19,6 +18,7 @@ from stlmission.export import (
     plan_coordinates_to_local,
     qgc_plan,
 )
+from stlmission.kernel.errors import InputError
 from tests.export.plans import curved_plan, mockup_plan
 
 ORIGIN = GeodeticOrigin(47.3977419, 8.545594, 487.989)

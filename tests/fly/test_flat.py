@@ -14,8 +14,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stlmission.dynamics import Limits, Waypoints, velocities_from_positions
-from stlmission.errors import InfeasibleError, InputError
 from stlmission.fly.flat import flat_outputs
 from stlmission.fly.vehicle import (
     GRAVITY_MPS2,
@@ -26,6 +24,8 @@ from stlmission.fly.vehicle import (
     load_vehicle,
 )
 from stlmission.fly.wind import DrydenAir, WindSpec, parse_wind, wind_models
+from stlmission.kernel.errors import InfeasibleError, InputError
+from stlmission.maths.dynamics import Limits, Waypoints, velocities_from_positions
 
 positions = st.lists(st.tuples(*[st.floats(-3.0, 3.0) for _ in range(3)]), min_size=3, max_size=6)
 

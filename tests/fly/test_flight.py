@@ -14,13 +14,18 @@ import pytest
 
 pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")
 
-from stlmission.artefacts import load_document, make_document, make_provenance, write_document
-from stlmission.dynamics import Waypoints, velocities_from_positions
 from stlmission.fly.batch import fly_batch, fly_plan_seeds
 from stlmission.fly.flat import flat_outputs
 from stlmission.fly.flight import FlightOptions, fly_drone, fly_plan
 from stlmission.fly.vehicle import builtin_vehicle
 from stlmission.fly.wind import ConstantAir, WindSpec, wind_models
+from stlmission.kernel.artefacts import (
+    load_document,
+    make_document,
+    make_provenance,
+    write_document,
+)
+from stlmission.maths.dynamics import Waypoints, velocities_from_positions
 from stlmission.report import evaluate_clauses
 from tests.report.handmade import handmade_plan
 

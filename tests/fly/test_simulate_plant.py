@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.errors import EnvironmentFailure, InputError
+from stlmission.kernel.errors import EnvironmentFailure, InputError
 from stlmission.simulation import Scenario, Wind, simulate
 from stlmission.simulation.plant import plant_options
 from tests.report.handmade import handmade_plan
@@ -71,7 +71,7 @@ def test_scenario_disturbance_pushes_the_quadrotor_as_it_pushes_the_point_mass()
 
 
 def _write_plan(path: Path, **kwargs: Any) -> Path:
-    from stlmission.artefacts import make_document, make_provenance, write_document
+    from stlmission.kernel.artefacts import make_document, make_provenance, write_document
 
     plan = handmade_plan(**kwargs)
     write_document(make_document("plan", plan.to_dict(), make_provenance("refine")), path)

@@ -10,7 +10,8 @@ import numpy as np
 import trimesh
 import yaml
 
-from stlmission.mission import Mission, mission_from_dict
+from stlmission.model.mission import Mission
+from stlmission.model.mission_parsing import mission_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSIONS = ROOT / "missions"

@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stlmission.errors import GeometryError
 from stlmission.geometry import load_structure
 from stlmission.geometry.edges import nose_votes
 from stlmission.geometry.turbine import side_normal
-from stlmission.mission import MeshStructure, Turbine
+from stlmission.kernel.errors import GeometryError
+from stlmission.model.mission import MeshStructure, Turbine
 from tests.geometry.support import mission
 
 IEA_MESH = Path(__file__).resolve().parents[2] / "missions" / "meshes" / "iea15_turbine.glb"

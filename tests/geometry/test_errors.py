@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from stlmission.errors import GeometryError, InfeasibleError, MissionError
 from stlmission.geometry import extract_scene, write_structure_mesh
-from stlmission.mission import mission_from_dict
+from stlmission.kernel.errors import GeometryError, InfeasibleError, MissionError
+from stlmission.model.mission_parsing import mission_from_dict
 from tests.geometry.support import as_mesh_mission, mission, modified, shipped
 
 

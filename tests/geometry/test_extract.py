@@ -13,8 +13,8 @@ import trimesh
 
 from stlmission.geometry import extract_scene, load_structure, structure_mesh
 from stlmission.geometry.obstacles import protrusion_factor, slab_boxes
-from stlmission.mission import MeshStructure, Mission
-from stlmission.scene import Scene
+from stlmission.model.mission import MeshStructure, Mission
+from stlmission.model.scene import Scene
 from tests.geometry.support import mission
 
 NAMES = ["mockup_2uav", "nrel5mw_3uav", "two_blade", "four_blade"]
@@ -201,7 +201,7 @@ def test_slab_boxes_are_exact_and_the_protrusion_factor() -> None:
 
 
 def test_structure_mesh_checks_the_file_hash(folder: Path) -> None:
-    from stlmission.errors import GeometryError
+    from stlmission.kernel.errors import GeometryError
 
     _, scene, _ = _case("mockup_2uav", "stl", folder)
     assert len(structure_mesh(scene, base_dir=str(folder)).faces) > 0

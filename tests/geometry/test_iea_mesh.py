@@ -15,7 +15,8 @@ import trimesh
 
 from stlmission.geometry import extract_scene, load_structure
 from stlmission.geometry.turbine import side_normal
-from stlmission.mission import BladeScan, Mission, load_mission
+from stlmission.model.mission import BladeScan, Mission
+from stlmission.model.mission_parsing import load_mission
 
 MISSION = Path(__file__).resolve().parents[2] / "missions" / "iea15_mesh_4uav.yaml"
 
@@ -70,8 +71,8 @@ def test_scan_paths_sit_at_the_standoff_on_their_side_of_the_real_blade() -> Non
 
 
 def test_blade1_suction_faces_the_tower_as_the_file_parks_the_rotor() -> None:
-    from stlmission.errors import InfeasibleError
-    from stlmission.mission import MeshStructure
+    from stlmission.kernel.errors import InfeasibleError
+    from stlmission.model.mission import MeshStructure
 
     m = _with_scans(BladeScan("b1s", 1, "suction"))
     assert isinstance(m.structure, MeshStructure) and m.structure.rotor_azimuth_deg == 60.0

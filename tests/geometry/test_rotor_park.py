@@ -14,16 +14,11 @@ import trimesh
 import yaml
 from scipy.spatial import cKDTree
 
-from stlmission.errors import GeometryError, MissionError
 from stlmission.geometry import load_structure, structure_mesh
 from stlmission.geometry.segmentation import blade_azimuth_deg, park_rotor
-from stlmission.mission import (
-    MeshStructure,
-    Mission,
-    RotationSense,
-    load_mission,
-    mission_from_dict,
-)
+from stlmission.kernel.errors import GeometryError, MissionError
+from stlmission.model.mission import MeshStructure, Mission, RotationSense
+from stlmission.model.mission_parsing import load_mission, mission_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = ROOT / "missions" / "iea15_mesh_4uav.yaml"
@@ -185,8 +180,8 @@ def test_the_leading_edge_check_sees_the_parked_blades() -> None:
 def test_the_targets_artefact_records_the_park_and_a_later_stage_parks_again(
     tmp_path: Path,
 ) -> None:
-    from stlmission.mission import BladeScan
-    from stlmission.pipeline import load_scene, save_document, targets_stage
+    from stlmission.application.stages import load_scene, save_document, targets_stage
+    from stlmission.model.mission import BladeScan
 
     m = _parked(60.0)
     assert m.blades is not None

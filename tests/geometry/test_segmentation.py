@@ -10,7 +10,8 @@ import pytest
 import trimesh
 
 from stlmission.geometry import extract_scene, load_structure, turbine_parts, write_structure_mesh
-from stlmission.mission import Mission, Turbine, mission_from_dict
+from stlmission.model.mission import Mission, Turbine
+from stlmission.model.mission_parsing import mission_from_dict
 from tests.geometry.support import as_mesh_mission, fused_turbine, mission, shipped, two_blade
 
 

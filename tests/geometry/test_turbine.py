@@ -9,7 +9,7 @@ import pytest
 
 from stlmission.geometry import rotor_frame, side_normal, turbine_parts
 from stlmission.geometry.turbine import BLADE_SEGMENTS, blade_chord
-from stlmission.mission import Turbine
+from stlmission.model.mission import Turbine
 
 
 @pytest.mark.parametrize("blades", [1, 2, 3, 4])

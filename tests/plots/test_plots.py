@@ -94,7 +94,7 @@ def test_svg_is_deterministic_and_failure_leaves_nothing(plan, tmp_path: Path, m
 
 
 def test_plot_cli(cli, plan, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    from stlmission.artefacts import make_document, make_provenance, write_document
+    from stlmission.kernel.artefacts import make_document, make_provenance, write_document
 
     path = tmp_path / "plan.json"
     write_document(make_document("plan", plan.to_dict(), make_provenance("refine")), path)

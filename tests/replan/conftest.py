@@ -15,9 +15,9 @@ SCENARIOS = ROOT / "scenarios"
 @pytest.fixture(scope="session")
 def mock_plan(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, Any, Path]:
     """(Document, Plan, path of plan.json) of the shipped mock-up mission."""
-    from stlmission.artefacts.io import dumps, write_text_atomic
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import allocate_stage, refine_stage, targets_stage
+    from stlmission.application.stages import allocate_stage, refine_stage, targets_stage
+    from stlmission.kernel.artefacts.io import dumps, write_text_atomic
+    from stlmission.model.mission_parsing import load_mission
 
     scene, targets = targets_stage(load_mission(ROOT / "missions" / "mockup_2uav.yaml"))
     allocation, allocation_doc = allocate_stage(scene, targets)
@@ -30,7 +30,7 @@ def mock_plan(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, Any, Path]
 
 def states_at(plan: Any, t: float, lost: tuple[str, ...] = ()) -> dict[str, Any]:
     """Every flying drone exactly on its reference at ``t``."""
-    from stlmission.events import DroneState
+    from stlmission.model.events import DroneState
 
     out = {}
     for d in plan.drones:

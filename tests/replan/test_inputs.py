@@ -6,8 +6,8 @@ from typing import Any
 
 import pytest
 
-from stlmission.errors import EventError
-from stlmission.events import event_from_dict
+from stlmission.kernel.errors import EventError
+from stlmission.model.events import event_from_dict
 from stlmission.simulation import ScenarioError, scenario_from_dict
 
 EVENTS = {

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.events import DelayedDrone, DroneState, Event
+from stlmission.model.events import DelayedDrone, DroneState, Event
 from stlmission.replanning import remaining_scene, replan
 from stlmission.replanning.warm import continued, home_time, touched_by
 
@@ -64,8 +64,8 @@ def test_home_time_is_when_the_drone_rests_at_home(mock_plan: Any) -> None:
 def _certified(plan: Any, t0: float) -> float:
     """The exact robustness of the remaining formula ``plan`` is certified on: the
     allocation and returns fixed into it (its clause labels)."""
+    from stlmission.maths.stl import robustness
     from stlmission.spec import plan_spec, plan_trace
-    from stlmission.stl import robustness
 
     assert plan.clauses, "a replanned plan records its clause labels"
     spec = plan_spec(plan)
@@ -136,7 +136,7 @@ def test_local_replan_records_its_clauses_for_report(
 ) -> None:
     """A locally re-planned plan carries the fixed spec's clause labels (each drone's
     home clause from its return), and ``stlmission report`` names them."""
-    from stlmission.spec import ClauseKind
+    from stlmission.model.labels import ClauseKind
 
     _, plan, path = mock_plan
     held, t = plan.drones[0].name, 12.0  # between tasks, both drones: adopted locally

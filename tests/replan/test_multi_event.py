@@ -13,8 +13,8 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from stlmission.artefacts.documents import SCHEMA_VERSIONS
-from stlmission.braking import BrakeReference, box_clearance
+from stlmission.kernel.artefacts.documents import SCHEMA_VERSIONS
+from stlmission.maths.braking import BrakeReference, box_clearance
 from stlmission.simulation import SimulationResult, load_scenario, simulate
 
 from .conftest import SCENARIOS, done_by, states_at
@@ -52,7 +52,7 @@ def _check_corpus_run(result: SimulationResult, zeta: float) -> None:
 def test_braking_stays_within_the_limits_and_stops(
     v: list[float], a: list[float], full: bool
 ) -> None:
-    from stlmission.dynamics import VELOCITY_STEP_FACTOR
+    from stlmission.maths.dynamics import VELOCITY_STEP_FACTOR
 
     amax, v0 = np.asarray(a), np.asarray(v)
     make = BrakeReference.full_limit if full else BrakeReference.from_state
@@ -85,7 +85,7 @@ def test_braking_stays_within_the_limits_and_stops(
 def _brake_case(box_lo_x: float) -> Any:
     """A drone at the origin at 1 m/s along x (a_max 1 m/s^2), flying on for 1 s at that
     speed, a box from ``box_lo_x`` on: the choice of :func:`choose_braking`."""
-    from stlmission.braking import choose_braking
+    from stlmission.maths.braking import choose_braking
 
     h = 0.05
     v = np.array([1.0, 0.0, 0.0])
@@ -95,7 +95,7 @@ def _brake_case(box_lo_x: float) -> Any:
 
 
 def test_braking_is_the_gentlest_response_that_keeps_zeta_else_the_best() -> None:
-    from stlmission.dynamics import VELOCITY_STEP_FACTOR as c
+    from stlmission.maths.dynamics import VELOCITY_STEP_FACTOR as c
 
     straight, full = 1.0 / (2 * c), 0.5  # stopping distances (m)
     # Far enough to fly on the 1 m and still stop at 0.65 a_max with 0.05 m to spare.
@@ -113,7 +113,7 @@ def test_braking_is_the_gentlest_response_that_keeps_zeta_else_the_best() -> Non
 
 
 def test_box_clearance_is_the_stl_outbox_robustness() -> None:
-    from stlmission.stl import Box, Environment, OutBox, Trace, robustness
+    from stlmission.maths.stl import Box, Environment, OutBox, Trace, robustness
 
     rng = np.random.default_rng(4)
     lo, hi = np.array([-0.5, 0.0, 1.0]), np.array([0.5, 0.4, 2.0])
@@ -121,7 +121,7 @@ def test_box_clearance_is_the_stl_outbox_robustness() -> None:
     for _ in range(20):
         P = rng.uniform(-1.5, 2.5, size=(7, 3))
         trace = Trace(0.5, {"d": P}, {"d": np.zeros_like(P)}, 0.0)
-        from stlmission.stl import Always, Interval
+        from stlmission.maths.stl import Always, Interval
 
         expected = float(robustness(Always(Interval(0.0, 3.0), OutBox("d", "b")), trace, env))
         assert box_clearance(P, lo, hi) == pytest.approx(expected, abs=1e-12)
@@ -131,7 +131,7 @@ def test_box_clearance_is_the_stl_outbox_robustness() -> None:
 
 
 def test_replan_below_threshold_is_retried_then_adopted_with_a_warning(mock_plan: Any) -> None:
-    from stlmission.events import NewObstacle
+    from stlmission.model.events import NewObstacle
     from stlmission.replan_policy import RetryPolicy, assured_replan
     from stlmission.spec import build_spec, evaluate_clauses, plan_trace
 
@@ -140,7 +140,7 @@ def test_replan_below_threshold_is_retried_then_adopted_with_a_warning(mock_plan
     mission = dataclasses.replace(plan.scene.mission, robustness_threshold=0.5)
     strict = dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, mission=mission))
     box = NewObstacle("crate", (-1.6, -2.6, 1.0), (-1.3, -2.3, 1.4))
-    from stlmission.events import Event
+    from stlmission.model.events import Event
 
     event = Event(10.0, states_at(plan, 10.0), done_by(plan, 10.0), (box,))
     policy = RetryPolicy(iteration_factor=1, stretches=(1.15,))
@@ -247,7 +247,7 @@ def test_event_during_a_replan_is_merged_and_the_stretch_is_braked(mock_plan: An
 def test_cli_prints_the_braking_warning_when_it_happens(
     mock_plan: Any, tmp_path: Any, cli: Any
 ) -> None:
-    from stlmission.braking import choose_braking
+    from stlmission.maths.braking import choose_braking
 
     _, plan, path = mock_plan
     out = tmp_path / "sim.json"

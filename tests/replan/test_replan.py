@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.artefacts import SCHEMA_VERSIONS
-from stlmission.events import DelayedDrone, Event, LostDrone, NewObstacle, NewPylon
-from stlmission.replanning import blocked_tasks, replan, replan_stage
+from stlmission.application.stages import replan_stage
+from stlmission.kernel.artefacts import SCHEMA_VERSIONS
+from stlmission.model.events import DelayedDrone, Event, LostDrone, NewObstacle, NewPylon
+from stlmission.replanning import blocked_tasks, replan
 
 from .conftest import done_by, states_at
 

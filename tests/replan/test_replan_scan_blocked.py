@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from stlmission.events import DroneState, Event, NewObstacle
 from stlmission.geometry import extract_scene
-from stlmission.mission import load_mission
+from stlmission.model.events import DroneState, Event, NewObstacle
+from stlmission.model.mission_parsing import load_mission
 from stlmission.replanning import blocked_tasks
 
 from ..conftest import MISSIONS

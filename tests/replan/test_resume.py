@@ -8,13 +8,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.events import DelayedDrone, DroneState, Event
-from stlmission.plan import Plan, TaskWindow
+from stlmission.maths.stl import Trace, robustness
+from stlmission.model.events import DelayedDrone, DroneState, Event
+from stlmission.model.labels import TaskWindow
+from stlmission.model.plan import Plan
+from stlmission.model.scene import BladeScanTask
 from stlmission.replanning import replan
 from stlmission.replanning.warm import continued, remainder_task
-from stlmission.scene import BladeScanTask
 from stlmission.spec import build_environment, fixed_spec, trace_of
-from stlmission.stl import Trace, robustness
 
 from .conftest import done_by, states_at
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from stlmission.allocation.graph import segments_hit_boxes
-from stlmission.events import Event
+from stlmission.model.events import Event
 from stlmission.replanning import allocate_remaining, remaining_scene
 from stlmission.replanning.remaining import RouteCache
 from stlmission.replanning.warm import restricted_scene

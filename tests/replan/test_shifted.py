@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.events import Event, LostDrone
+from stlmission.model.events import Event, LostDrone
 from stlmission.replanning import remaining_scene, replan
 from stlmission.replanning.shifted import applies, delayed
 from stlmission.replanning.tail import home_rest, joined, rest_times
@@ -30,8 +30,8 @@ def _busy_event(plan: Any) -> Event:
 
 
 def _certified(plan: Any) -> float:
+    from stlmission.maths.stl import robustness
     from stlmission.spec import plan_spec, plan_trace
-    from stlmission.stl import robustness
 
     spec = plan_spec(plan)
     assert spec.formula.to_text() == plan.formula

@@ -29,7 +29,7 @@ def test_nominal_flight_keeps_the_plan_robustness(mock_plan: Any) -> None:
 
 
 def test_gusts_are_seeded_and_deterministic(mock_plan: Any) -> None:
-    from stlmission.simulation import simulate_stage
+    from stlmission.application.stages import simulate_stage
 
     doc, plan, _ = mock_plan
     scenario = Scenario(name="windy", wind=Wind(gust_std_mps2=(0.1, 0.1, 0.05)))

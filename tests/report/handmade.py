@@ -17,10 +17,11 @@ import math
 
 import numpy as np
 
-from stlmission.dynamics import Limits, Waypoints, velocities_from_positions
-from stlmission.mission import load_mission
-from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
-from stlmission.scene import Obstacle, Scene, StructureSource
+from stlmission.maths.dynamics import Limits, Waypoints, velocities_from_positions
+from stlmission.model.labels import TaskWindow
+from stlmission.model.mission_parsing import load_mission
+from stlmission.model.plan import DronePlan, Plan, SolverStats
+from stlmission.model.scene import Obstacle, Scene, StructureSource
 from tests.conftest import MISSIONS
 
 V = 0.5

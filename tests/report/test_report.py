@@ -155,7 +155,7 @@ def test_report_keeps_its_names_without_loading_trimesh() -> None:
     code = (
         "import sys, stlmission.report as r\n"
         "assert 'trimesh' not in sys.modules\n"
-        "from stlmission.dynamics import fine_samples\n"
+        "from stlmission.maths.dynamics import fine_samples\n"
         "from stlmission.geometry.clearance import mesh_clearance\n"
         "assert r.mesh_clearance is mesh_clearance and r.fine_samples is fine_samples\n"
         "assert all(hasattr(r, name) for name in r.__all__)\n"

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from stlmission.artefacts import (
+from stlmission.kernel.artefacts import (
     dumps,
     load_document,
     make_document,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
-from stlmission.stl import (
+from stlmission.maths.stl import (
     Always,
     And,
     Band,

@@ -13,8 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from stl_strategies import DT, eval_formulas
 
-from stlmission.stl import Smoothing, SymbolicTrace, Trace, horizon_samples, parse, robustness
-from stlmission.stl import smooth_robustness as smooth
+from stlmission.maths.stl import Smoothing, SymbolicTrace, Trace, horizon_samples, parse, robustness
+from stlmission.maths.stl import smooth_robustness as smooth
 
 ca = pytest.importorskip("casadi")
 

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stlmission.errors import SpecError
-from stlmission.stl import (
+from stlmission.kernel.errors import SpecError
+from stlmission.maths.stl import (
     Environment,
     Interval,
     Trace,
@@ -230,7 +230,7 @@ def test_speed_time_constant_scales_the_margin_into_metres() -> None:
 
 
 def _bent_path() -> object:
-    from stlmission.stl import Path
+    from stlmission.maths.stl import Path
 
     # Along +x from x = 0 to 10, bending up: z = 0, 1, 1.5 at x = 0, 5, 10; y = 2.
     return Path((0, 0, 0), (1, 0, 0), (0.0, 5.0, 10.0), ((0, 2, 0), (5, 2, 1), (10, 2, 1.5)))
@@ -254,7 +254,7 @@ def test_tube_is_the_offset_from_the_path_at_the_drones_span() -> None:
 
 
 def test_path_checks_its_stations() -> None:
-    from stlmission.stl import Path
+    from stlmission.maths.stl import Path
 
     with pytest.raises(SpecError, match="span coordinate"):
         Path((0, 0, 0), (1, 0, 0), (0.0, 1.0), ((0, 0, 0), (2, 0, 0)))

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from stlmission.errors import SpecError
-from stlmission.stl import (
+from stlmission.kernel.errors import SpecError
+from stlmission.maths.stl import (
     Always,
     And,
     Band,

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings
 from stl_strategies import any_formulas
 
-from stlmission.errors import SpecError
-from stlmission.stl import (
+from stlmission.kernel.errors import SpecError
+from stlmission.maths.stl import (
     Always,
     And,
     Band,
@@ -155,7 +155,7 @@ def test_deep_nesting_is_an_error_not_a_crash() -> None:
 
 
 def test_tube_and_speed_time_constant_round_trip() -> None:
-    from stlmission.stl import Tube
+    from stlmission.maths.stl import Tube
 
     assert parse("tube(d1, edge_path, 0.75)") == Tube("d1", "edge_path", 0.75)
     assert parse("speed(d1, 2) <= 1.5") == Speed("d1", "<=", 1.5, 2.0)

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from stl_strategies import DT, RTAMT_VARS, eval_formulas, eval_traces
 
-from stlmission.stl import (
+from stlmission.maths.stl import (
     Always,
     And,
     Compare,
@@ -30,7 +30,7 @@ from stlmission.stl import (
     parse,
     robustness_signal,
 )
-from stlmission.stl.printer import fmt_number
+from stlmission.maths.stl.printer import fmt_number
 
 rtamt = pytest.importorskip(
     "rtamt",

@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from stl_strategies import DT, eval_formulas
 
-from stlmission.errors import SpecError
-from stlmission.stl import (
+from stlmission.kernel.errors import SpecError
+from stlmission.maths.stl import (
     Environment,
     Formula,
     Smoothing,
@@ -199,14 +199,14 @@ def test_signal_and_errors() -> None:
 
 
 def test_import_does_not_load_casadi() -> None:
-    code = "import sys, stlmission.stl; assert 'casadi' not in sys.modules"
+    code = "import sys, stlmission.maths.stl; assert 'casadi' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_tube_compiles_to_the_exact_value() -> None:
     """The CasADi path offset (clipped ramps) and the exact one (np.interp) agree."""
-    from stlmission.stl import Path
-    from stlmission.stl import robustness_signal as stl_signal
+    from stlmission.maths.stl import Path
+    from stlmission.maths.stl import robustness_signal as stl_signal
 
     path = Path(
         (0, 0, 0), (0, 1, 0), (-1.0, 0.5, 2.5), ((0.3, -1, 1), (0.1, 0.5, 1.4), (0, 2.5, 1))

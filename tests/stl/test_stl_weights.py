@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from stl_strategies import DT, eval_formulas, eval_traces
 
-from stlmission.stl import (
+from stlmission.maths.stl import (
     Always,
     And,
     Eventually,

@@ -1,0 +1,379 @@
+"""The pipeline stages as functions: compute a stage's result and its artefact.
+
+Both the single-stage commands (``targets``, ``allocate``, ``refine``, ``report``) and
+``run`` go through these functions, so a ``run`` writes byte for byte the artefacts the
+chain of single commands would write (a test checks it). Each function returns the
+artefact document, validated and re-parsed as a reader will see it, and the typed result
+*read back from that document*: the next stage must see the rounded floats a separate
+command would read from disk, or ties in the MILP could break differently.
+
+:func:`run_stages` is the whole of ``stlmission run``; :func:`load_plan` and
+:func:`load_scene` read the inputs the commands take.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stlmission.allocation import Allocation, allocate
+from stlmission.fly.flight import FlightOptions, FlightResult, fly_plan
+from stlmission.fly.vehicle import Vehicle
+from stlmission.geometry import extract_scene
+from stlmission.geometry.mesh_file import locate_mesh_folder
+from stlmission.kernel._files import read_input_bytes
+from stlmission.kernel.artefacts import Document, load_document, make_provenance, validated_document
+from stlmission.kernel.artefacts.io import dumps, write_text_atomic
+from stlmission.kernel.errors import ArtefactError
+from stlmission.model.events import Event
+from stlmission.model.mission import MeshStructure, Mission
+from stlmission.model.mission_parsing import load_mission
+from stlmission.model.plan import Plan
+from stlmission.model.scene import Scene
+from stlmission.plots import make_figures
+from stlmission.refinement import Progress, RefineSettings, problem_from_allocation, refine
+from stlmission.replan_policy import assured_replan
+from stlmission.replanning import ReplanResult, ReplanSettings, solver_versions
+from stlmission.report import Report, make_report
+from stlmission.simulation import Scenario, SimulationResult, simulate
+from stlmission.simulation.plant import RotorpyOptions
+
+
+def _version(package: str) -> str:
+    """The installed version of ``package`` (read from its metadata, without importing it)."""
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def targets_stage(mission: Mission) -> tuple[Scene, Document]:
+    """Extract the scene of ``mission`` (``stlmission targets``)."""
+    scene = extract_scene(mission)
+    provenance = make_provenance(
+        "targets", {"mission": mission.to_dict()}, solvers={"trimesh": metadata.version("trimesh")}
+    )
+    doc = validated_document("targets", scene.to_dict(), provenance)
+    read = Scene.from_dict(doc.data, "targets")
+    # The mesh path of a mesh structure is resolved against the mission file's folder.
+    mission_read = dataclasses.replace(read.mission, base_dir=mission.base_dir)
+    return dataclasses.replace(read, mission=mission_read), doc
+
+
+def allocate_stage(
+    scene: Scene,
+    targets: Document,
+    *,
+    objective: str | None = None,
+    exact: bool = False,
+    time_limit_s: float | None = None,
+) -> tuple[Allocation, Document]:
+    """Allocate the scene's tasks (``stlmission allocate``)."""
+    alloc = allocate(
+        scene,
+        objective=objective,  # type: ignore[arg-type]
+        exact=exact,
+        time_limit_s=time_limit_s,
+    )
+    solver = scene.mission.solver
+    options = {
+        "objective": alloc.objective,
+        "exact": exact,
+        "time_limit_s": time_limit_s
+        if time_limit_s is not None
+        else solver.allocation_time_limit_s,
+    }
+    # The package version, not Highs().version(): making a Highs object prints a banner.
+    versions = {
+        "highs": metadata.version("highspy"),
+        "cvxpy": _version("cvxpy"),
+        "pyvrp": metadata.version("pyvrp"),
+    }
+    provenance = make_provenance(
+        "allocate", {"targets": targets}, options=options, solvers=versions
+    )
+    doc = validated_document("allocation", alloc.to_dict(), provenance)
+    read = Allocation.from_dict(doc.data, "allocation")
+    return dataclasses.replace(read, scene=scene, timings=alloc.timings), doc
+
+
+def refine_stage(
+    allocation: Allocation,
+    allocation_doc: Document,
+    settings: RefineSettings | None = None,
+    progress: Progress | None = None,
+) -> tuple[Plan, Document]:
+    """Optimise and certify the trajectories (``stlmission refine``)."""
+    mission = allocation.scene.mission
+    settings = settings or RefineSettings(
+        max_iterations=mission.solver.max_iterations, smoothing=mission.solver.smoothing
+    )
+    plan = refine(problem_from_allocation(allocation), settings, progress)
+    provenance = make_provenance(
+        "refine",
+        {"allocation": allocation_doc},
+        options=dataclasses.asdict(settings),
+        solvers={
+            "casadi": metadata.version("casadi"),
+            "ipopt": "bundled with casadi",
+            "linear_solver": "mumps",
+        },
+    )
+    doc = validated_document("plan", plan.to_dict(), provenance)
+    read = Plan.from_dict(doc.data, "plan")
+    return dataclasses.replace(read, scene=allocation.scene, timings=plan.timings), doc
+
+
+def report_stage(
+    plan: Plan,
+    plan_doc: Document,
+    *,
+    rate_hz: float = 100.0,
+    mesh_path: str | None = None,
+    source: str = "plan",
+) -> tuple[Report, Document]:
+    """Certify a plan independently (``stlmission report``); ``source`` names its file."""
+    result = make_report(plan, rate_hz=rate_hz, mesh_path=mesh_path, source=source)
+    provenance = make_provenance("report", {"plan": plan_doc}, options={"rate_hz": rate_hz})
+    if mesh_path is not None:
+        provenance["inputs"]["mesh"] = hashlib.sha256(read_input_bytes(mesh_path)).hexdigest()
+    return result, validated_document("report", result.to_dict(), provenance)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_scene(path: str) -> Scene:
+    """A scene from a mission YAML (extracting its targets) or from any later artefact.
+
+    Raises
+    ------
+    ArtefactError
+        The artefact holds no scene (or is not a valid artefact).
+    """
+    if path != "-" and Path(path).suffix.lower() in (".yaml", ".yml"):
+        return extract_scene(load_mission(path))
+    doc = load_document(path)
+    body = doc.data if doc.kind == "targets" else doc.data.get("scene")
+    if body is None:
+        raise ArtefactError(f"{path}: a {doc.kind} artefact holds no scene")
+    return Scene.from_dict(body, path)
+
+
+def load_plan(path: str) -> tuple[Document, Plan]:
+    """The plan artefact at ``path`` (``-``: stdin) and its typed Plan.
+
+    A mesh mission's plan gets the folder where its mesh file is found
+    (:func:`with_mesh_folder`).
+
+    Raises
+    ------
+    ArtefactError
+        Not a valid plan artefact.
+    """
+    doc = load_document(path, "plan")
+    try:
+        plan = Plan.from_dict(doc.data, path)
+    except (KeyError, ValueError) as exc:
+        raise ArtefactError(f"{path}: not a usable plan: {exc}") from None
+    return doc, with_mesh_folder(plan, path)
+
+
+def with_mesh_folder(plan: Plan, path: str) -> Plan:
+    """The plan with its mesh mission's folder set: where the mesh file (recorded by its
+    sha256) is found, trying the current folder, the plan's folder and the one above."""
+    if not isinstance(plan.scene.mission.structure, MeshStructure):
+        return plan
+
+    here = Path(path).resolve().parent if path != "-" else Path.cwd()
+    folder = locate_mesh_folder(plan.scene, [".", str(here), str(here.parent)])
+    if folder is None:
+        return plan
+    mission = dataclasses.replace(plan.scene.mission, base_dir=folder)
+    return dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, mission=mission))
+
+
+def save_document(document: Document, path: str | Path) -> None:
+    """Write a validated artefact atomically (``-``: stdout): the text it was made from,
+    or its data encoded again for a document read from a file."""
+    write_text_atomic(document.text if document.text is not None else dumps(document.data), path)
+
+
+# --------------------------------------------------------------------------- run
+
+
+@dataclasses.dataclass(frozen=True)
+class RunResult:
+    """What ``stlmission run`` made: the plan, its report and each stage's wall time and
+    CPU time of this process (s)."""
+
+    plan: Plan
+    report: Report
+    stage_times_s: dict[str, float]
+    stage_cpu_s: dict[str, float] = dataclasses.field(default_factory=dict)
+
+
+def run_stages(
+    mission: Mission,
+    folder: Path,
+    *,
+    exact: bool = False,
+    plots: bool = True,
+    time_limit_s: float | None = None,
+    progress: Progress | None = None,
+) -> RunResult:
+    """Every stage of ``stlmission run`` on ``mission``, writing targets.json,
+    allocation.json, plan.json, report.json (and figures/) into the existing ``folder``.
+
+    ``progress`` receives each stage's timing and summary lines and the refine progress.
+    The caller decides what an unsatisfied report means (the CLI exits 4).
+    """
+    import time
+
+    say = progress if progress is not None else (lambda line: None)
+    times: dict[str, float] = {}
+    cpu: dict[str, float] = {}
+    began_cpu = [time.process_time()]
+
+    def stage(name: str, started: float) -> None:
+        times[name] = time.perf_counter() - started
+        now = time.process_time()
+        cpu[name], began_cpu[0] = now - began_cpu[0], now
+        say(f"[{name}] done in {times[name]:.1f} s")
+
+    started = time.perf_counter()
+    scene, targets_doc = targets_stage(mission)
+    save_document(targets_doc, folder / "targets.json")
+    stage("targets", started)
+    say(f"  {scene.summary()}")
+    started = time.perf_counter()
+    alloc, alloc_doc = allocate_stage(scene, targets_doc, exact=exact)
+    save_document(alloc_doc, folder / "allocation.json")
+    stage("allocate", started)
+    say(f"  {alloc.summary()}")
+    started = time.perf_counter()
+    settings = None
+    if time_limit_s is not None:
+        solver = mission.solver
+        settings = RefineSettings(
+            max_iterations=solver.max_iterations,
+            smoothing=solver.smoothing,
+            time_limit_s=time_limit_s,
+        )
+    plan, plan_doc = refine_stage(alloc, alloc_doc, settings, progress=progress)
+    save_document(plan_doc, folder / "plan.json")
+    stage("refine", started)
+    started = time.perf_counter()
+    result, report_doc = report_stage(plan, plan_doc)
+    save_document(report_doc, folder / "report.json")
+    stage("report", started)
+    if plots:
+        started = time.perf_counter()
+        began_cpu[0] = time.process_time()
+        figures = folder / "figures"
+        figures.mkdir(exist_ok=True)
+        make_figures(plan, figures)
+        stage("plot", started)
+    say(f"{plan.summary()}")
+    say(f"report: {result.summary()}")
+    say(f"artefacts in {folder}/ (total {sum(times.values()):.1f} s)")
+    return RunResult(plan, result, times, cpu)
+
+
+def replan_stage(
+    plan_doc: Any,
+    plan: Plan,
+    event: Event,
+    settings: ReplanSettings | None = None,
+    progress: Progress | None = None,
+    source: str = "<event>",
+) -> tuple[ReplanResult, Any]:
+    """Replan, retrying below ζ (:func:`stlmission.replan_policy.assured_replan`), and
+    build the new ``plan`` artefact (``stlmission replan``).
+
+    Its provenance records the parent plan's hash (input ``plan``) and the canonical
+    hash of the normalised event (input ``event``, :meth:`Event.to_dict`).
+    """
+    settings = settings or ReplanSettings()
+    result = assured_replan(plan, event, settings, progress=progress, source=source).result
+    provenance = make_provenance(
+        "replan",
+        {"plan": plan_doc, "event": event.to_dict()},
+        options=dataclasses.asdict(settings),
+        solvers=solver_versions(),
+    )
+    return result, validated_document("plan", result.body(), provenance)
+
+
+def fly_stage(
+    plan_doc: Any,
+    plan: Plan,
+    vehicle: Vehicle,
+    options: FlightOptions,
+    progress: Any = None,
+) -> tuple[FlightResult, Any]:
+    """Fly and build the ``flight`` artefact (``stlmission fly``)."""
+    from importlib import metadata
+
+    result = fly_plan(plan, vehicle, options, progress)
+    provenance = make_provenance(
+        "fly",
+        {"plan": plan_doc},
+        options={
+            "vehicle": vehicle.name,
+            "wind": options.wind.text(),
+            "rate_hz": options.rate_hz,
+            "integrator": options.integrator,
+        },
+        solvers={"rotorpy": metadata.version("rotorpy"), "numpy": np.__version__},
+        seed=options.seed,
+    )
+    return result, validated_document("flight", result.to_dict(), provenance)
+
+
+def simulate_stage(
+    plan_doc: Any,
+    plan: Plan,
+    scenario: Scenario,
+    *,
+    seed: int | None = None,
+    replanning: bool = True,
+    progress: Progress | None = None,
+    source: str = "<scenario>",
+    warn: Progress | None = None,
+    plant: RotorpyOptions | None = None,
+) -> tuple[SimulationResult, Any]:
+    """Simulate and build the ``simulation`` artefact (``stlmission simulate``)."""
+    result = simulate(
+        plan,
+        scenario,
+        seed=seed,
+        replanning=replanning,
+        progress=progress,
+        source=source,
+        warn=warn,
+        plant=plant,
+    )
+    options: dict[str, Any] = {"replanning": replanning}
+    solvers = {"numpy": np.__version__, **(solver_versions() if result.replans else {})}
+    if plant is not None:
+        from importlib import metadata
+
+        options["plant"] = "rotorpy"
+        options["vehicle"] = plant.vehicle.name
+        options["wind"] = plant.wind.text()
+        options["rate_hz"] = plant.rate_hz
+        solvers["rotorpy"] = metadata.version("rotorpy")
+    provenance = make_provenance(
+        "simulate",
+        {"plan": plan_doc, "scenario": scenario.to_dict()},
+        options=options,
+        solvers=solvers,
+        seed=result.seed,
+    )
+    return result, validated_document("simulation", result.to_dict(), provenance)

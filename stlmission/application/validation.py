@@ -1,0 +1,75 @@
+"""``stlmission validate``: schema checks of inputs and provenance checks of chains."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from stlmission.geometry import extract_scene
+from stlmission.kernel.artefacts import canonical_sha256, load_document
+from stlmission.kernel.errors import ArtefactError, SpecError
+from stlmission.model.mission import Mission
+from stlmission.model.mission_parsing import load_mission
+from stlmission.spec import build_spec
+
+
+def _is_mission(path: str) -> bool:
+    return Path(path).suffix.lower() in (".yaml", ".yml")
+
+
+def validate_files(paths: list[str]) -> list[str]:
+    """Validate each file; return one line per file.
+
+    Mission files (``.yaml``/``.yml``) are loaded as missions, everything else as an
+    artefact. When several artefacts are given, each one whose provenance names an input
+    of the kind of an earlier file must record that file's hash: a plan made from
+    another allocation than the one given next to it is an error.
+
+    Raises
+    ------
+    InputError
+        The first invalid file or broken link.
+    """
+    lines = []
+    seen: dict[str, tuple[str, str]] = {}  # kind -> (path, canonical sha256)
+    for path in paths:
+        if _is_mission(path):
+            mission = load_mission(path)
+            check_mission_spec(mission, path)
+            seen["mission"] = (path, canonical_sha256(mission.to_dict()))
+            lines.append(f"{path}: ok (mission {mission.name!r}, {len(mission.fleet)} drones)")
+            continue
+        doc = load_document(path)
+        for role, digest in doc.provenance["inputs"].items():
+            if role in seen and seen[role][1] != digest:
+                expected = seen[role][1]
+                raise ArtefactError(
+                    f"{path}: $.provenance.inputs.{role}: was made from another {role} "
+                    f"than {seen[role][0]} (hash {digest[:12]}... != {expected[:12]}...)"
+                )
+        seen[doc.kind] = (path, doc.sha256)
+        linked = [r for r in doc.provenance["inputs"] if r in seen and r != doc.kind]
+        suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
+        lines.append(f"{path}: ok ({doc.kind} {doc.schema_version}{suffix})")
+    return lines
+
+
+def check_mission_spec(mission: Mission, source: str) -> None:
+    """What can be checked of a mission's specification without solving.
+
+    Every ``extra_clauses`` entry parses (checked on loading, errors give the clause
+    index, line and column); here the scene is extracted (geometry only) and the
+    specification built with :func:`stlmission.spec.build_spec`, which checks that
+    each clause names only drones of the fleet and regions the specification defines.
+
+    Raises
+    ------
+    SpecError
+        ``file: extra_clauses[i]...`` for the first bad clause.
+    GeometryError
+        The structure cannot be extracted.
+    """
+    # Each clause was parsed (within the limits) when the mission was loaded.
+    try:
+        build_spec(extract_scene(mission))
+    except SpecError as exc:
+        raise SpecError(f"{source}: {exc}") from None

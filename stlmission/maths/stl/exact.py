@@ -1,0 +1,270 @@
+r"""Exact discrete-time (Donzé–Maler space) robustness, vectorised over whole traces.
+
+Semantics (ρ(φ, t) at sample t; intervals mapped to sample offsets by
+:func:`~stlmission.maths.stl.formula.interval_samples`), identical to rtamt's offline
+discrete-time monitor wherever both are defined:
+
+.. math::
+
+    \rho(\neg\varphi, t) = -\rho(\varphi, t), \quad
+    \rho(\wedge_i \varphi_i, t) = \min_i \rho(\varphi_i, t), \quad
+    \rho(\vee_i \varphi_i, t) = \max_i \rho(\varphi_i, t)
+
+    \rho(\varphi \to \psi, t) = \max(-\rho(\varphi, t), \rho(\psi, t)), \quad
+    \rho(X\varphi, t) = \rho(\varphi, t + 1)
+
+    \rho(G_{[a,b]}\varphi, t) = \min_{t' \in t+[a,b]} \rho(\varphi, t'), \quad
+    \rho(F_{[a,b]}\varphi, t) = \max_{t' \in t+[a,b]} \rho(\varphi, t')
+
+    \rho(\varphi U_{[a,b]} \psi, t) = \max_{t' \in t+[a,b]}
+        \min\big(\rho(\psi, t'), \min_{t'' \in [t, t')} \rho(\varphi, t'')\big)
+
+A formula with horizon H samples has a signal defined at samples 0..n−1−H only; rtamt
+instead pads the missing future (windows truncated at the end of the trace, ``next``
+= +inf), which we do not do: values that depend on samples beyond the trace are not
+robustness values. Evaluating at the trace start a formula whose horizon exceeds the
+trace is a :class:`~stlmission.kernel.errors.SpecError`.
+
+Weighted operators follow :mod:`stlmission.maths.stl.weights`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import SpecError
+from stlmission.maths.stl.environment import Box, Environment, Path, Segment
+from stlmission.maths.stl.formula import (
+    Always,
+    And,
+    Band,
+    Compare,
+    Dist,
+    Eventually,
+    FalseF,
+    Formula,
+    Implies,
+    InBox,
+    LinExpr,
+    Next,
+    Not,
+    Or,
+    OutBox,
+    Speed,
+    TrueF,
+    Tube,
+    Until,
+    horizon_samples,
+    interval_samples,
+)
+from stlmission.maths.stl.trace import Trace
+from stlmission.maths.stl.weights import gamma, normalized, time_groups, time_weights
+from stlmission.maths.stl.windows import sliding_max, sliding_min
+
+_AXES = {"x": 0, "y": 1, "z": 2, "vx": 0, "vy": 1, "vz": 2}
+
+
+def box_robustness(p: FloatArray, box: Box) -> FloatArray:
+    """ρ(in_box) = min over axes j of min(p_j − lo_j, hi_j − p_j), for p of shape (n, 3)."""
+    lo = np.asarray(box.lo)
+    hi = np.asarray(box.hi)
+    result: FloatArray = np.minimum(p - lo, hi - p).min(axis=1)
+    return result
+
+
+def segment_distance(p: FloatArray, seg: Segment) -> FloatArray:
+    """Distance ‖p − q(s)‖ − r(s) from points p (n, 3) to the surface of tapered ``seg``."""
+    a = np.asarray(seg.a)
+    axis = np.asarray(seg.b) - a
+    length2 = float(axis @ axis)
+    rel = p - a
+    # A degenerate segment is a sphere around a: s = 0.
+    s = np.clip(rel @ axis / length2, 0.0, 1.0) if length2 > 0 else np.zeros(p.shape[0])
+    offset = rel - s[:, None] * axis
+    result: FloatArray = np.sqrt(np.einsum("ij,ij->i", offset, offset)) - (
+        seg.ra + s * (seg.rb - seg.ra)
+    )
+    return result
+
+
+def path_offset(p: FloatArray, path: Path) -> FloatArray:
+    """``p − P(σ(p))`` for points p (n, 3): the offset from ``path`` at each point's own
+    span coordinate (clamped to the path's ends), by linear interpolation (np.interp)."""
+    u = np.asarray(path.direction)
+    sigma = (p - np.asarray(path.origin)) @ u
+    spans = np.asarray(path.spans)
+    points = np.asarray(path.points)
+    on_path = np.column_stack([np.interp(sigma, spans, points[:, j]) for j in range(3)])
+    result: FloatArray = p - on_path
+    return result
+
+
+def _norm(v: FloatArray) -> FloatArray:
+    result: FloatArray = np.sqrt(np.einsum("ij,ij->i", v, v))
+    return result
+
+
+class _Evaluator:
+    def __init__(self, trace: Trace, env: Environment) -> None:
+        self.trace = trace
+        self.env = env
+        self.n = trace.n_samples
+        self.signals: dict[Formula, FloatArray] = {}
+        self.horizons: dict[Formula, int] = {}
+
+    def horizon(self, node: Formula) -> int:
+        return horizon_samples(node, self.trace.dt, self.horizons)
+
+    def length(self, node: Formula) -> int:
+        return max(0, self.n - self.horizon(node))
+
+    def signal(self, node: Formula) -> FloatArray:
+        found = self.signals.get(node)
+        if found is None:
+            found = self._compute(node)
+            found.setflags(write=False)
+            self.signals[node] = found
+        return found
+
+    def _linexpr(self, expr: LinExpr) -> FloatArray:
+        total = np.full(self.n, expr.const, dtype=np.float64)
+        for coef, sig in expr.terms:
+            states = (
+                self.trace.velocity(sig.drone)
+                if sig.var.startswith("v")
+                else self.trace.position(sig.drone)
+            )
+            total = total + coef * states[:, _AXES[sig.var]]
+        return total
+
+    def _compute(self, node: Formula) -> FloatArray:
+        m = self.length(node)
+        if isinstance(node, TrueF):
+            return np.full(m, np.inf)
+        if isinstance(node, FalseF):
+            return np.full(m, -np.inf)
+        if isinstance(node, Compare):
+            lhs = self._linexpr(node.lhs)
+            rhs = self._linexpr(node.rhs)
+            result: FloatArray = rhs - lhs if node.op in ("<=", "<") else lhs - rhs
+            return result
+        if isinstance(node, InBox):
+            return box_robustness(self.trace.position(node.drone), self.env.box(node.box))
+        if isinstance(node, OutBox):
+            return -box_robustness(self.trace.position(node.drone), self.env.box(node.box))
+        if isinstance(node, Dist):
+            gap = self.trace.position(node.drone1) - self.trace.position(node.drone2)
+            dist = _norm(gap)
+            return dist - node.bound if node.op in (">=", ">") else node.bound - dist
+        if isinstance(node, Speed):
+            speed = _norm(self.trace.velocity(node.drone))
+            margin = speed - node.bound if node.op in (">=", ">") else node.bound - speed
+            return node.time_constant_s * margin
+        if isinstance(node, Tube):
+            offset = path_offset(self.trace.position(node.drone), self.env.path(node.path))
+            return node.radius - _norm(offset)
+        if isinstance(node, Band):
+            dist = segment_distance(self.trace.position(node.drone), self.env.segment(node.segment))
+            return np.minimum(dist - node.lo, node.hi - dist)
+        if isinstance(node, Not):
+            return -self.signal(node.child)
+        if isinstance(node, Next):
+            return self.signal(node.child)[1 : 1 + m].copy()
+        if isinstance(node, Implies):
+            left = self.signal(node.left)[:m]
+            right = self.signal(node.right)[:m]
+            return np.maximum(-left, right)
+        if isinstance(node, And | Or):
+            return self._nary(node, m)
+        if isinstance(node, Always | Eventually):
+            return self._temporal(node, m)
+        if isinstance(node, Until):
+            return self._until(node, m)
+        raise SpecError(f"cannot evaluate formula node {type(node).__name__}")
+
+    def _nary(self, node: And | Or, m: int) -> FloatArray:
+        conj = isinstance(node, And)
+        parts = [self.signal(c)[:m] for c in node.operands]
+        if node.weights is not None:
+            omegas = normalized(node.weights)
+            parts = [
+                gamma(float(w) if conj else 1.0 / float(w), part)
+                for w, part in zip(omegas, parts, strict=True)
+            ]
+        stacked = np.stack(parts)
+        result: FloatArray = stacked.min(axis=0) if conj else stacked.max(axis=0)
+        return result
+
+    def _temporal(self, node: Always | Eventually, m: int) -> FloatArray:
+        conj = isinstance(node, Always)
+        child = self.signal(node.child)
+        a_idx, b_idx = interval_samples(node.interval, self.trace.dt)
+        window = sliding_min if conj else sliding_max
+        if node.weights is None:
+            return window(child, a_idx, b_idx)[:m]
+        length = b_idx - a_idx + 1
+        per_sample = time_weights(node.weights, length)
+        result = np.full(m, np.inf if conj else -np.inf)
+        for _, first, last in time_groups(length, len(node.weights)):
+            omega = float(per_sample[first])
+            scaled = gamma(omega if conj else 1.0 / omega, child)
+            part = window(scaled, a_idx + first, a_idx + last)[:m]
+            result = np.minimum(result, part) if conj else np.maximum(result, part)
+        return result
+
+    def _until(self, node: Until, m: int) -> FloatArray:
+        left = self.signal(node.left)
+        right = self.signal(node.right)
+        a_idx, b_idx = interval_samples(node.interval, self.trace.dt)
+        # O(m · b) but vectorised over t: offset j adds ψ(t + j) against the running
+        # min of φ over [t, t + j).
+        best = np.full(m, -np.inf)
+        prefix = np.full(m, np.inf)
+        for j in range(b_idx + 1):
+            if j >= a_idx:
+                best = np.maximum(best, np.minimum(right[j : j + m], prefix))
+            if j < b_idx:
+                prefix = np.minimum(prefix, left[j : j + m])
+        return best
+
+
+def _check_horizon(formula: Formula, trace: Trace, evaluator: _Evaluator) -> None:
+    horizon = evaluator.horizon(formula)
+    if horizon > trace.n_samples - 1:
+        raise SpecError(
+            f"formula horizon {horizon * trace.dt:g} s exceeds the trace length "
+            f"{trace.duration_s:g} s"
+        )
+
+
+def robustness_signals(
+    formula: Formula, trace: Trace, env: Environment | None = None
+) -> dict[Formula, FloatArray]:
+    """Return the robustness signal of ``formula`` and of every subformula.
+
+    The signal of a subformula with horizon H covers samples 0..n−1−H, i.e. the times
+    ``trace.times(len(signal))``. Shared subformulas are evaluated once.
+
+    Raises
+    ------
+    SpecError
+        If the horizon of ``formula`` exceeds the trace, a region name is unknown, a
+        drone is missing from the trace, or an interval holds no sample.
+    """
+    evaluator = _Evaluator(trace, env if env is not None else Environment())
+    _check_horizon(formula, trace, evaluator)
+    evaluator.signal(formula)
+    return {node: evaluator.signals[node] for node in formula.subformulas()}
+
+
+def robustness_signal(formula: Formula, trace: Trace, env: Environment | None = None) -> FloatArray:
+    """Return ρ(formula, t) at samples 0..n−1−H (H the horizon of ``formula``)."""
+    evaluator = _Evaluator(trace, env if env is not None else Environment())
+    _check_horizon(formula, trace, evaluator)
+    return evaluator.signal(formula)
+
+
+def robustness(formula: Formula, trace: Trace, env: Environment | None = None) -> float:
+    """Return the robustness of ``formula`` at the start of ``trace``."""
+    return float(robustness_signal(formula, trace, env)[0])

@@ -1,0 +1,269 @@
+"""The plan: every drone's trajectory, the formula it was optimised for, and its robustness.
+
+``plan.json`` is read by external tools, so these names are stable (documented in the
+README): top-level ``robustness`` (exact robustness of the full mission formula),
+``satisfied`` (bool), ``formula`` (text, parseable by :mod:`stlmission.maths.stl`),
+``regions`` (the named boxes and segments the formula refers to), and per drone
+``drones[i].name``, ``drones[i].limits``, ``drones[i].waypoints.segment_time_s``,
+``drones[i].waypoints.start_time_s``, ``drones[i].waypoints.positions`` ((N+1)×3, m) and
+``drones[i].waypoints.velocities`` ((N+1)×3, m/s), from which anyone can rebuild the
+trajectory with the primitive of :mod:`stlmission.maths.dynamics`. ``drones[i].samples``
+holds the same trajectory sampled every ``sample_period_s`` (t, p, v, a) for tools that
+do not want to implement the primitive; it is derived, and ignored on reading. A plan
+made by ``stlmission replan`` also has a ``replan`` section (:class:`ReplanSection`).
+
+Every class here is written and read by :mod:`stlmission.kernel.artefacts.codec`, so its
+fields *are* the layout (``tests/test_codec.py`` checks them against the JSON Schema).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.artefacts.codec import JsonCodec, decode, encode, meta, omit_none
+from stlmission.kernel.errors import InputError
+from stlmission.maths.dynamics import DEFAULT_RATE_HZ, Limits, Samples, Waypoints, rate_times
+from stlmission.maths.stl.environment import Environment
+from stlmission.model.labels import ClauseLabel, TaskWindow
+from stlmission.model.scene import Scene
+
+
+@dataclass(frozen=True)
+class DronePlan(JsonCodec):
+    """One drone's limits and trajectory.
+
+    In plan.json it also carries ``samples`` (:meth:`samples_dict`), derived from the
+    waypoints and the plan's sample period, and ignored on reading.
+    """
+
+    name: str
+    limits: Limits
+    waypoints: Waypoints
+
+    def samples_dict(self, sample_period_s: float) -> dict[str, Any]:
+        """The trajectory sampled every ``sample_period_s``: ``{period_s, t, p, v, a}``."""
+        samples = self.waypoints.sample(sample_period_s)
+        return {
+            "period_s": sample_period_s,
+            "t": samples.t,
+            "p": samples.p,
+            "v": samples.v,
+            "a": samples.a,
+        }
+
+
+def _encode_drones(drones: tuple[DronePlan, ...], plan: Plan) -> list[dict[str, Any]]:
+    return [{**d.to_dict(), "samples": d.samples_dict(plan.sample_period_s)} for d in drones]
+
+
+@dataclass(frozen=True)
+class SolverStats(JsonCodec):
+    """What the trajectory optimiser reported."""
+
+    name: str
+    status: str
+    success: bool
+    iterations: int
+    objective: float | None
+
+
+# ---------------------------------------------------------------- the replan section
+
+
+@dataclass(frozen=True)
+class ReplanAttempt(JsonCodec):
+    """One try of :func:`stlmission.replan_policy.assured_replan`: ``robustness`` is
+    ``None`` if it failed. ``wall_s`` goes under the artefact's ``timings``, not here."""
+
+    label: str
+    robustness: float | None
+    wall_s: float = field(default=0.0, compare=False, metadata=meta(skip=True))
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class ReplanWarning(JsonCodec):
+    """The adopted replan is below ζ: its worst clause and the shortfall in metres."""
+
+    time_s: float
+    robustness_m: float
+    threshold_m: float
+    clause: str
+    drone: str | None
+    clause_robustness_m: float
+    shortfall_m: float
+    limited_by_start: bool = False
+
+    #: Written after the fields, ignored on reading.
+    __json_derived__ = ("message",)
+
+    @property
+    def message(self) -> str:
+        """The operator's one-line warning."""
+        who = f" ({self.drone})" if self.drone else ""
+        why = "; set by the start state, no retry can help" if self.limited_by_start else ""
+        return (
+            f"WARNING: the replan from t = {self.time_s:g} s is adopted below the threshold: "
+            f"robustness {self.robustness_m:.4g} m < {self.threshold_m:g} m, worst clause "
+            f"{self.clause}{who} at {self.clause_robustness_m:.4g} m, "
+            f"{self.shortfall_m:.4g} m short{why}"
+        )
+
+
+@dataclass(frozen=True)
+class ImpossibleTask(JsonCodec):
+    """A task a replan cannot do any more, and why."""
+
+    task: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class ReplanRoute(JsonCodec):
+    """A drone's re-allocated tour: free from ``available_s``, home at ``return_s``
+    (absolute times)."""
+
+    drone: str
+    available_s: float
+    tasks: tuple[str, ...]
+    return_s: float
+
+
+@dataclass(frozen=True)
+class ReplanAllocation(JsonCodec):
+    """How the remaining tasks were re-allocated."""
+
+    method: str
+    routes: tuple[ReplanRoute, ...]
+
+
+def _no_attempts(value: Any, section: ReplanSection) -> bool:
+    return section.attempts is None
+
+
+@dataclass(frozen=True)
+class ReplanSection(JsonCodec):
+    """The ``replan`` section of a plan made by ``stlmission replan``: the plan continues
+    its parent (provenance input ``plan``) from ``start_time_s`` after ``event`` (the
+    normalised event, as hashed in the provenance input ``event``).
+
+    ``attempts`` and ``warning`` are written by the retry policy
+    (:mod:`stlmission.replan_policy`) and absent from a plain replan.
+    """
+
+    start_time_s: float
+    event: dict[str, Any]
+    done_tasks: tuple[str, ...]
+    lost_drones: tuple[str, ...]
+    remaining_tasks: tuple[str, ...]
+    impossible_tasks: tuple[ImpossibleTask, ...]
+    stretch_factor: float
+    allocation: ReplanAllocation
+    attempts: tuple[ReplanAttempt, ...] | None = field(
+        default=None, metadata=meta(omit_if=omit_none)
+    )
+    warning: ReplanWarning | None = field(default=None, metadata=meta(omit_if=_no_attempts))
+
+
+# ------------------------------------------------------------------------- the plan
+
+
+@dataclass(frozen=True)
+class Plan(JsonCodec):
+    """A refined multi-drone plan and its certificate.
+
+    ``robustness`` is the exact (classic) robustness of the full mission formula,
+    ``formula``, evaluated on samples every ``sample_period_s``; ``satisfied`` is
+    ``robustness >= threshold`` and a converged solver. ``initial_robustness`` is the
+    same measure for the allocation's initial guess, for comparison. ``regions`` are the
+    named regions the formula refers to; ``replan`` is set in a plan made by ``replan``.
+
+    ``clauses`` names the formula's top-level operands in order (name, kind, drone and,
+    for a home clause, the time from which the drone stays home; see
+    :func:`stlmission.spec.fixed_spec`). Plans before schema 1.5 have none: their
+    formula is the mission spec of :func:`stlmission.spec.build_spec`.
+    """
+
+    scene: Scene
+    mode: str
+    formula: str
+    regions: Environment
+    windows: tuple[TaskWindow, ...]
+    drones: tuple[DronePlan, ...] = field(metadata=meta(encode=_encode_drones))
+    sample_period_s: float
+    robustness: float
+    threshold: float = field(metadata=meta(key="robustness_threshold"))
+    satisfied: bool
+    initial_robustness: float
+    smooth_robustness: float | None
+    solver: SolverStats
+    reason: str | None = None
+    timings: dict[str, float] = field(default_factory=dict, compare=False)
+    clauses: tuple[ClauseLabel, ...] = ()
+    replan: ReplanSection | None = field(default=None, metadata=meta(omit_if=omit_none))
+
+    def __post_init__(self) -> None:
+        # Callers that build the regions as JSON (``Spec.regions_dict()``) are accepted.
+        if not isinstance(self.regions, Environment):
+            regions = decode(Environment, self.regions, "$.regions", source="<plan>")
+            object.__setattr__(self, "regions", regions)
+
+    def drone(self, name: str) -> DronePlan:
+        for d in self.drones:
+            if d.name == name:
+                return d
+        raise KeyError(name)
+
+    def summary(self) -> str:
+        verdict = "satisfied" if self.satisfied else f"NOT satisfied ({self.reason})"
+        return (
+            f"plan {verdict}: robustness {self.robustness:.4g} (threshold {self.threshold:g}, "
+            f"initial guess {self.initial_robustness:.4g}); {self.solver.name} "
+            f"{self.solver.status} after {self.solver.iterations} iterations"
+        )
+
+    def regions_dict(self) -> dict[str, Any]:
+        """``regions`` as written in plan.json."""
+        out: dict[str, Any] = encode(self.regions)
+        return out
+
+
+#: Most fine drone-samples (duration × rate × drones) of the independent checks, and the
+#: memory each takes at the peak (positions, velocities, accelerations, distances).
+MAX_FINE_SAMPLES = 20_000_000
+
+
+BYTES_PER_FINE_SAMPLE = 400
+
+
+@dataclass(frozen=True)
+class FineSamples:
+    """Every drone's primitive re-sampled on one shared grid ``t`` at ``rate_hz``."""
+
+    rate_hz: float
+    t: FloatArray
+    drones: dict[str, Samples]
+
+
+def fine_samples(plan: Plan, rate_hz: float = DEFAULT_RATE_HZ) -> FineSamples:
+    """Re-sample every drone from its waypoints, from the earliest start to the latest end.
+
+    Outside its own span a drone holds its first/last waypoint (the primitive's
+    evaluation clamps), which is where it waits before starting and stays after landing.
+    """
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"Expected rate_hz > 0, got {rate_hz}.")
+    start = min(d.waypoints.start_time_s for d in plan.drones)
+    end = max(d.waypoints.end_time_s for d in plan.drones)
+    samples = ((end - start) * rate_hz + 1) * len(plan.drones)
+    if samples > MAX_FINE_SAMPLES:
+        raise InputError(
+            f"rate_hz: {rate_hz:g} Hz over {end - start:g} s x {len(plan.drones)} drones is "
+            f"{samples:,.0f} samples (about {samples * BYTES_PER_FINE_SAMPLE / 1e9:,.1f} GB), "
+            f"more than the limit of {MAX_FINE_SAMPLES:,}"
+        )
+    t = rate_times(start, end, rate_hz, through_end=True)
+    return FineSamples(rate_hz, t, {d.name: d.waypoints.evaluate(t) for d in plan.drones})
