@@ -7,6 +7,7 @@ are errors rather than silently ignored typos.
 
 from __future__ import annotations
 
+import difflib
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any, NoReturn, TypeVar
@@ -53,6 +54,7 @@ class Fields:
             self.fail(f"expected a mapping, got {_describe(data)}")
         self.data: Mapping[str, Any] = data
         self._seen: set[str] = set()
+        self._known: set[str] = set()  # keys asked about with has(): candidates for finish()
 
     def where(self, key: str | int | None = None) -> str:
         if key is None:
@@ -69,10 +71,16 @@ class Fields:
         if key in self.data:
             return self.data[key]
         if default is _MISSING:
+            # A required key that is missing next to an unknown one close to it is a typo:
+            # say so, rather than "missing", which sends the reader looking elsewhere.
+            unread = [str(k) for k in self.data if k not in self._seen]
+            for typo in difflib.get_close_matches(key, unread, n=1, cutoff=0.6):
+                self.fail(f"unknown key {typo!r} (did you mean {key!r}?)")
             self.fail("required field is missing", key)
         return default
 
     def has(self, key: str) -> bool:
+        self._known.add(key)
         return key in self.data
 
     def sub(self, key: str, default: Any = _MISSING) -> Fields:
@@ -168,7 +176,10 @@ class Fields:
         """Fail on the first key that no reader asked for: a typo must not pass silently."""
         for key in self.data:
             if key not in self._seen:
-                self.fail("unknown field", str(key))
+                known = sorted(self._seen | self._known)
+                close = difflib.get_close_matches(str(key), known, n=1, cutoff=0.6)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                self.fail(f"unknown key {str(key)!r}{hint}")
 
 
 def _describe(value: Any) -> str:

@@ -68,6 +68,11 @@ def _schema(name: str) -> dict[str, Any]:
     return schema
 
 
+def artefact_schema(kind: str) -> dict[str, Any]:
+    """The JSON Schema of the current major version of artefact ``kind``."""
+    return _schema(f"{kind}-{SCHEMA_VERSIONS[kind].split('.')[0]}")
+
+
 def _json_path(parts: Any) -> str:
     path = "$"
     for part in parts:

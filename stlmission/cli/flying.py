@@ -24,14 +24,21 @@ from stlmission.cli.base import (
 @guarded
 def replan(
     plan: InputPath,
-    event: Annotated[str, typer.Option("--event", help="Event YAML file (see docs).")],
+    event: Annotated[
+        str,
+        typer.Option(
+            "--events",
+            "--event",
+            help="Event YAML file (docs/event-reference.md); --event is the old spelling.",
+        ),
+    ],
     output: OutputPath,
 ) -> None:
     """Continue a plan after an event: re-allocate the unfinished tasks among the drones
     still flying, from their current states, and re-optimise the time left.
 
     Exit 4 (plan still written) when some tasks cannot be done any more or the new plan
-    misses the threshold. Example: stlmission replan plan.json --event e.yaml -o plan2.json
+    misses the threshold. Example: stlmission replan plan.json --events e.yaml -o plan2.json
     """
     from stlmission.errors import UnsatisfiedError
     from stlmission.events import load_event

@@ -37,6 +37,48 @@ def validate(
         log(line)
 
 
+@app.command()
+@guarded
+def schema(
+    name: Annotated[
+        str,
+        typer.Argument(
+            help="mission, event or scenario (input files), or an artefact kind: targets, "
+            "allocation, plan, report, simulation, flight."
+        ),
+    ],
+    fmt: Annotated[
+        str,
+        typer.Option(
+            "--format", help="json: the JSON Schema; markdown: the reference page in docs/."
+        ),
+    ] = "json",
+) -> None:
+    """Print the JSON Schema of an input file or an artefact, or the Markdown reference
+    of an input file. Editors that read JSON Schema (the YAML language server) then
+    complete and check mission files: see docs/mission-reference.md.
+
+    Example: stlmission schema mission > mission.schema.json
+    """
+    from stlmission.artefacts import dumps
+    from stlmission.artefacts.documents import KINDS, artefact_schema
+    from stlmission.errors import InputError
+    from stlmission.schemas import INPUT_SCHEMAS, input_schema, reference_markdown
+
+    if fmt not in ("json", "markdown"):
+        raise InputError(f"--format: expected json or markdown, got {fmt!r}")
+    if name not in INPUT_SCHEMAS + KINDS:
+        raise InputError(f"no schema {name!r}: expected one of {', '.join(INPUT_SCHEMAS + KINDS)}")
+    if fmt == "markdown":
+        if name not in INPUT_SCHEMAS:
+            raise InputError(f"--format markdown: only for {', '.join(INPUT_SCHEMAS)}")
+        sys.stdout.write(reference_markdown(name))
+    else:
+        sys.stdout.write(
+            dumps(input_schema(name) if name in INPUT_SCHEMAS else artefact_schema(name))
+        )
+
+
 # -- command: spec (STL formula of a mission)
 
 

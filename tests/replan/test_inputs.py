@@ -16,7 +16,7 @@ EVENTS = {
         "states.uav1.position_m: expected a list of 3"
     ),
     "time_s: 10\nhappened: [{type: explode, drone: uav1}]\n": "happened[0].type: expected one of",
-    "time_s: 10\nwhen: 3\n": "when: unknown field",
+    "time_s: 10\nwhen: 3\n": "(top level): unknown key 'when'",
     "time_s: 10\nstates: {uav1: {position_m: [0, 0, 1]}}\n": "no state for drone 'uav2'",
     "time_s: 10\nstates: {uav1: {position_m: [0, 0, 1]}, uav2: {position_m: [1, 0, 1]}}\n"
     "happened: [{type: lost, drone: uav9}]\n": "happened[0].drone: unknown drone 'uav9'",
@@ -35,7 +35,7 @@ SCENARIOS = {
     "name: x\nwind: {gust_std_mps2: [0.1, -0.1, 0]}\n": (
         "wind.gust_std_mps2[1]: expected a number >= 0"
     ),
-    "name: x\ntriggers: {delay: 2}\n": "triggers.delay: unknown field",
+    "name: x\ntriggers: {delay: 2}\n": "triggers: unknown key 'delay' (did you mean 'delay_s'?)",
     "name: x\nstep_s: 0.3\n": "step_s: expected a divisor of sample_period_s",
     "name: x\nmission: other\n": "mission: written for mission 'other'",
     "name: x\nevents: [{time_s: 5, type: gust, duration_s: 0}]\n": "events[0].duration_s",

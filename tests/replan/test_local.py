@@ -149,7 +149,7 @@ def test_local_replan_records_its_clauses_for_report(
     event_file = tmp_path / "e.yaml"
     event_file.write_text(json.dumps(event.to_dict()))  # JSON is YAML
     out = tmp_path / "p2.json"
-    run = cli("replan", str(path), "--event", str(event_file), "-o", str(out))
+    run = cli("replan", str(path), "--events", str(event_file), "-o", str(out))
     assert run.returncode == 0, run.stderr
     assert json.loads(out.read_text())["clauses"]
     report = cli("report", str(out), "--format", "text", "-o", "-")

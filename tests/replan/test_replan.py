@@ -126,7 +126,7 @@ def test_impossible_remainder_is_reported(mock_plan: Any, tmp_path: Any, cli: An
     event_file = tmp_path / "e.yaml"
     event_file.write_text(text % json.dumps(list(states["uav2"].position_m)))
     out = tmp_path / "p2.json"
-    run = cli("replan", str(path), "--event", str(event_file), "-o", str(out))
+    run = cli("replan", str(path), "--events", str(event_file), "-o", str(out))
     assert run.returncode == 4, run.stderr
     last = run.stderr.strip().splitlines()[-1]
     assert last.startswith("stlmission: error: the remaining mission cannot be satisfied")

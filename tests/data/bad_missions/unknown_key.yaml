@@ -1,4 +1,4 @@
-# expect: workspace.max: unknown field
+# expect: workspace: unknown key 'max' (did you mean 'max_m'?)
 format_version: '1.0'
 name: mockup_2uav
 horizon_s: 90
