@@ -872,7 +872,7 @@ def _run_child(mission: str, folder: str, result: str, launched: str) -> int:
 
     wall = {"startup": time.time() - float(launched)}
     cpu = {"startup": time.process_time()}
-    run = run_stages(load_mission(mission), Path(folder), plots=False)
+    run = run_stages(load_mission(mission), Path(folder))
     wall.update(run.stage_times_s)
     cpu.update(getattr(run, "stage_cpu_s", {}))  # stlmission before 2026-12: wall only
     Path(result).write_text(json.dumps({"wall": wall, "cpu": cpu}))

@@ -237,12 +237,13 @@ def run_stages(
     folder: Path,
     *,
     exact: bool = False,
-    plots: bool = True,
+    figures: Path | None = None,
     time_limit_s: float | None = None,
     progress: Progress | None = None,
 ) -> RunResult:
     """Every stage of ``stlmission run`` on ``mission``, writing targets.json,
-    allocation.json, plan.json, report.json (and figures/) into the existing ``folder``.
+    allocation.json, plan.json and report.json into the existing ``folder``, and the
+    figures into ``figures`` (created; ``None``: no figures).
 
     ``progress`` receives each stage's timing and summary lines and the refine progress.
     The caller decides what an unsatisfied report means (the CLI exits 4).
@@ -288,16 +289,15 @@ def run_stages(
     result, report_doc = report_stage(plan, plan_doc)
     save_document(report_doc, folder / "report.json")
     stage("report", started)
-    if plots:
+    if figures is not None:
+        from stlmission._files import prepare_output_folder
         from stlmission.plots import make_figures
 
         started = time.perf_counter()
         began_cpu[0] = time.process_time()
-        figures = folder / "figures"
-        figures.mkdir(exist_ok=True)
-        make_figures(plan, figures)
+        make_figures(plan, prepare_output_folder(figures))
         stage("plot", started)
     say(f"{plan.summary()}")
-    say(f"report: {result.summary()}")
+    say(result.summary())
     say(f"artefacts in {folder}/ (total {sum(times.values()):.1f} s)")
     return RunResult(plan, result, times, cpu)

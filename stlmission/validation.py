@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from stlmission.artefacts import canonical_sha256, load_document
-from stlmission.errors import ArtefactError
+from stlmission.errors import ArtefactError, InputError
 from stlmission.mission import Mission, load_mission
 
 
@@ -13,13 +14,40 @@ def _is_mission(path: str) -> bool:
     return Path(path).suffix.lower() in (".yaml", ".yml")
 
 
-def validate_files(paths: list[str]) -> list[str]:
-    """Validate each file; return one line per file.
+@dataclass(frozen=True)
+class FileCheck:
+    """The verdict on one file of ``stlmission validate``.
+
+    ``message`` is what was found (``ok (plan 1.5, linked to ...)``) or the one-line
+    error; ``error`` the exception, kept for its exit code.
+    """
+
+    path: str
+    ok: bool
+    message: str
+    error: InputError | None = None
+
+
+def check_files(paths: list[str]) -> list[FileCheck]:
+    """Validate each file, going on after a bad one; one :class:`FileCheck` per file.
 
     Mission files (``.yaml``/``.yml``) are loaded as missions, everything else as an
     artefact. When several artefacts are given, each one whose provenance names an input
     of the kind of an earlier file must record that file's hash: a plan made from
     another allocation than the one given next to it is an error.
+    """
+    results = []
+    seen: dict[str, tuple[str, str]] = {}  # kind -> (path, canonical sha256)
+    for path in paths:
+        try:
+            results.append(FileCheck(path, True, _check_one(path, seen)))
+        except InputError as exc:
+            results.append(FileCheck(path, False, str(exc), exc))
+    return results
+
+
+def validate_files(paths: list[str]) -> list[str]:
+    """Validate each file (see :func:`check_files`); return one line per file.
 
     Raises
     ------
@@ -27,27 +55,31 @@ def validate_files(paths: list[str]) -> list[str]:
         The first invalid file or broken link.
     """
     lines = []
-    seen: dict[str, tuple[str, str]] = {}  # kind -> (path, canonical sha256)
-    for path in paths:
-        if _is_mission(path):
-            mission = load_mission(path)
-            check_mission_spec(mission, path)
-            seen["mission"] = (path, canonical_sha256(mission.to_dict()))
-            lines.append(f"{path}: ok (mission {mission.name!r}, {len(mission.fleet)} drones)")
-            continue
-        doc = load_document(path)
-        for role, digest in doc.provenance["inputs"].items():
-            if role in seen and seen[role][1] != digest:
-                expected = seen[role][1]
-                raise ArtefactError(
-                    f"{path}: $.provenance.inputs.{role}: was made from another {role} "
-                    f"than {seen[role][0]} (hash {digest[:12]}... != {expected[:12]}...)"
-                )
-        seen[doc.kind] = (path, doc.sha256)
-        linked = [r for r in doc.provenance["inputs"] if r in seen and r != doc.kind]
-        suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
-        lines.append(f"{path}: ok ({doc.kind} {doc.schema_version}{suffix})")
+    for check in check_files(paths):
+        if check.error is not None:
+            raise check.error
+        lines.append(f"{check.path}: {check.message}")
     return lines
+
+
+def _check_one(path: str, seen: dict[str, tuple[str, str]]) -> str:
+    if _is_mission(path):
+        mission = load_mission(path)
+        check_mission_spec(mission, path)
+        seen["mission"] = (path, canonical_sha256(mission.to_dict()))
+        return f"ok (mission {mission.name!r}, {len(mission.fleet)} drones)"
+    doc = load_document(path)
+    for role, digest in doc.provenance["inputs"].items():
+        if role in seen and seen[role][1] != digest:
+            expected = seen[role][1]
+            raise ArtefactError(
+                f"{path}: $.provenance.inputs.{role}: was made from another {role} "
+                f"than {seen[role][0]} (hash {digest[:12]}... != {expected[:12]}...)"
+            )
+    seen[doc.kind] = (path, doc.sha256)
+    linked = [r for r in doc.provenance["inputs"] if r in seen and r != doc.kind]
+    suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
+    return f"ok ({doc.kind} {doc.schema_version}{suffix})"
 
 
 def check_mission_spec(mission: Mission, source: str) -> None:

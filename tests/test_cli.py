@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from stlmission import __version__
 
 
@@ -72,9 +74,10 @@ def test_blas_runs_on_one_thread_unless_the_caller_says(monkeypatch) -> None:  #
 
     from stlmission import cli as cli_module
 
-    monkeypatch.setattr(cli_module, "app", lambda: None)
+    monkeypatch.setattr(cli_module, "invoke", lambda argv: 0)
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
     monkeypatch.setenv("OMP_NUM_THREADS", "4")
-    cli_module.main()
+    with pytest.raises(SystemExit):
+        cli_module.main()
     assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
     assert os.environ["OMP_NUM_THREADS"] == "4"

@@ -23,8 +23,14 @@ def without_timings(path: Path) -> dict[str, object]:
 @pytest.fixture(scope="module")
 def mockup_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
-    result = run_cli("run", str(MOCKUP), "-o", str(out))
+    result = run_cli("run", str(MOCKUP), "-o", str(out), "--json")
     assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["verdict"] == "pass" and summary["exit_code"] == 0
+    assert summary["artefacts"]["plan"] == str(out / "plan.json")
+    assert summary["artefacts"]["figures"] == str(out / "figures")
+    report = json.loads((out / "report.json").read_text())
+    assert summary["robustness"] == report["robustness"]
     return out
 
 
@@ -160,7 +166,7 @@ def test_library_run_writes_what_the_cli_run_writes(mockup_run: Path, tmp_path: 
         "from stlmission.pipeline import load_plan, run_stages\n"
         "lines = []\n"
         "out = Path(sys.argv[2])\n"
-        "result = run_stages(load_mission(sys.argv[1]), out, plots=False, progress=lines.append)\n"
+        "result = run_stages(load_mission(sys.argv[1]), out, progress=lines.append)\n"
         "assert result.report.satisfied and set(result.stage_times_s) == "
         "{'targets', 'allocate', 'refine', 'report'}\n"
         "assert lines[0].startswith('[targets] done in '), lines\n"

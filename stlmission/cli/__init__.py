@@ -14,8 +14,9 @@ Layout: :mod:`~stlmission.cli.base` (the app, global options, error mapping),
 from __future__ import annotations
 
 import os
+import sys
 
-from stlmission.cli.base import app, guarded, log
+from stlmission.cli.base import app, guarded, hoist_global_options, log, usage_message
 
 # The command modules register their commands on ``app``; ``--help`` lists them in this
 # order.
@@ -26,7 +27,15 @@ from stlmission.cli import flying  # noqa: F401
 
 # isort: on
 
-__all__ = ["BLAS_THREAD_VARIABLES", "app", "guarded", "log", "main", "single_threaded_blas"]
+__all__ = [
+    "BLAS_THREAD_VARIABLES",
+    "app",
+    "guarded",
+    "invoke",
+    "log",
+    "main",
+    "single_threaded_blas",
+]
 
 #: Thread-count variables of the BLAS/OpenMP runtimes numpy, scipy and IPOPT's MUMPS use.
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -42,7 +51,42 @@ def main() -> None:
     The variables must be set before numpy is first imported, hence here.
     """
     single_threaded_blas()
-    app()
+    sys.exit(invoke(sys.argv[1:]))
+
+
+def invoke(argv: list[str]) -> int:
+    """Run the command line on ``argv``; return the exit code.
+
+    Global options may follow the subcommand (:func:`hoist_global_options`). A usage
+    error (unknown option, a value of the wrong type or not among the choices) is one
+    line on stderr and exit 2, like every other bad input.
+    """
+    import typer
+
+    try:
+        from typer._click.exceptions import UsageError
+    except ImportError:  # typer before it vendored click
+        from click.exceptions import UsageError  # type: ignore[no-redef,import-not-found]
+
+    args = hoist_global_options(argv)
+    command = typer.main.get_command(app)
+    try:
+        code = command.main(args=args, prog_name="stlmission", standalone_mode=False)
+    except UsageError as exc:
+        if not args:  # no arguments: the help, as a usage error
+            print(exc.format_message(), file=sys.stderr)
+        else:
+            print(f"stlmission: error: {usage_message(exc, args)}", file=sys.stderr)
+        return 2
+    except typer.Abort:
+        print("stlmission: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # help piped into head
+        from stlmission._files import silence_stdout
+
+        silence_stdout()
+        return 5
+    return code if isinstance(code, int) else 0
 
 
 def single_threaded_blas() -> None:

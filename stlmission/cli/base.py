@@ -30,9 +30,63 @@ app = typer.Typer(
         "5 environment (I/O, permissions, disk full, broken pipe)."
     ),
     no_args_is_help=True,
-    add_completion=False,
+    # Shell completion (docs/cli.md): stlmission --install-completion.
+    add_completion=True,
+    # Plain help: rich markup would eat text in brackets ("pip install '.[fly]'").
+    rich_markup_mode=None,
     pretty_exceptions_enable=False,
 )
+
+#: The global options, accepted after the subcommand too (:func:`hoist_global_options`).
+GLOBAL_FLAGS = frozenset({"-v", "-vv", "-vvv", "--verbose", "-q", "--quiet", "--debug"})
+
+
+def hoist_global_options(argv: list[str]) -> list[str]:
+    """``argv`` with the global flags found after the subcommand moved before it.
+
+    ``stlmission run m.yaml -o out/ -q`` then means ``stlmission -q run m.yaml -o out/``.
+    No command has an option of these names, and none takes a value that starts with
+    ``-v``/``-q``, so the move is unambiguous; ``--`` ends it (what follows is data).
+    """
+    try:
+        end = argv.index("--")
+    except ValueError:
+        end = len(argv)
+    head = [a for a in argv[:end] if a in GLOBAL_FLAGS]
+    rest = [a for a in argv[:end] if a not in GLOBAL_FLAGS]
+    return head + rest + argv[end:]
+
+
+def usage_message(error: Any, args: list[str]) -> str:
+    """One line for a usage error of the typer/click layer: ``--opt: expected ..., got X``."""
+    message = error.format_message()
+    param = getattr(error, "param", None)
+    option = param.opts[0] if param is not None and getattr(param, "opts", None) else None
+    if option is None:
+        return message.rstrip(".")
+    text = message.split(": ", 1)[1] if message.startswith("Invalid value for") else message
+    text = text.removeprefix("Value error, ").rstrip(".")
+    if "valid number" in text:
+        text = "expected a number"
+    elif "valid integer" in text:
+        text = "expected an integer"
+    elif " is not one of " in text:
+        given, choices = text.split(" is not one of ", 1)
+        return f"{option}: expected one of {choices.replace(chr(39), '')}, got {given}"
+    given = _value_of(option, param, args)
+    return f"{option}: {text}" + (f", got {given!r}" if given is not None else "")
+
+
+def _value_of(option: str, param: Any, args: list[str]) -> str | None:
+    """The text given to ``option`` (any of its names) in ``args``, if found."""
+    names = set(param.opts) | set(getattr(param, "secondary_opts", ()))
+    for i, arg in enumerate(args):
+        name, _, value = arg.partition("=")
+        if name in names and value:
+            return value
+        if arg in names and i + 1 < len(args):
+            return args[i + 1]
+    return None
 
 
 class _Options:
@@ -40,6 +94,8 @@ class _Options:
 
     debug = False
     verbosity = 1
+    #: The command prints a JSON summary on stdout (``--json``), also on failure.
+    json_command: str | None = None
 
 
 def log(message: str, level: int = 1) -> None:
@@ -75,6 +131,9 @@ def guarded(command: F) -> F:
             else:
                 message = str(exc)
             print(f"stlmission: error: {message}", file=sys.stderr)
+            if _Options.json_command is not None and not isinstance(exc, BrokenPipeError):
+                failure = {"verdict": "error", "exit_code": code, "error": message}
+                emit_json({"command": _Options.json_command, **failure})
             raise typer.Exit(code) from None
 
     return wrapper  # type: ignore[return-value]
@@ -126,6 +185,59 @@ def _check_time_limit(time_limit: float | None) -> None:
 
     if time_limit is not None and not 0 < time_limit < float("inf"):
         raise InputError(f"--time-limit: expected a positive number of seconds, got {time_limit}")
+
+
+JsonOption = Annotated[
+    bool,
+    typer.Option(
+        "--json",
+        help="Print a machine-readable summary on stdout (verdict, robustness, exit code, "
+        "artefact paths), also when the command fails.",
+    ),
+]
+
+
+def want_json(command: str, wanted: bool, output: str | None = None) -> bool:
+    """Record that ``command`` prints a JSON summary; it needs stdout to itself."""
+    from stlmission.errors import InputError
+
+    if not wanted:
+        return False
+    _Options.json_command = command
+    if output == "-":
+        raise InputError("--json prints the summary on stdout: write the artefact with -o FILE")
+    return True
+
+
+def emit_json(summary: dict[str, Any]) -> None:
+    """Print a summary (see :func:`want_json`) as one JSON document on stdout."""
+    from stlmission.artefacts import dumps
+
+    sys.stdout.write(dumps(summary))
+    sys.stdout.flush()
+
+
+def verdict_summary(
+    command: str,
+    *,
+    passed: bool,
+    robustness: float | None,
+    threshold: float | None,
+    reason: str | None,
+    artefacts: dict[str, str],
+) -> dict[str, Any]:
+    """The ``--json`` summary of a command that certifies something (exit 0 or 4)."""
+    from stlmission.errors import EXIT_OK, EXIT_UNSATISFIED
+
+    return {
+        "command": command,
+        "verdict": "pass" if passed else "fail",
+        "exit_code": EXIT_OK if passed else EXIT_UNSATISFIED,
+        "robustness": robustness,
+        "threshold": threshold,
+        "reason": None if passed else reason,
+        "artefacts": {k: str(v) for k, v in artefacts.items()},
+    }
 
 
 def _progress() -> Callable[[str], None] | None:

@@ -3,17 +3,22 @@
 from __future__ import annotations
 
 import sys
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
 from stlmission.cli.base import (
     InputPath,
+    JsonOption,
     OutputPath,
+    _Options,
     _save,
     app,
+    emit_json,
     guarded,
     log,
+    verdict_summary,
+    want_json,
 )
 
 # -- command: report / plot
@@ -25,7 +30,7 @@ def report(
     plan: InputPath,
     output: OutputPath = "-",
     fmt: Annotated[
-        str,
+        Literal["json", "text", "markdown"],
         typer.Option(
             "--format",
             help="json: report.json to -o; text|markdown: a summary table, to stdout with "
@@ -41,20 +46,31 @@ def report(
     rate_hz: Annotated[
         float, typer.Option("--rate-hz", help="Fine re-sampling rate of the checks (Hz).")
     ] = 100.0,
+    junit: Annotated[
+        str | None,
+        typer.Option(
+            "--junit", help="Also write a JUnit XML file: one test case per clause and check."
+        ),
+    ] = None,
+    as_json: JsonOption = False,
 ) -> None:
-    """Re-check a plan: exact robustness per clause, limits, separation and clearances.
+    """Re-check a plan: robustness per clause, every limit.
 
-    Exit code 0 if the plan satisfies its spec and every check passes, 4 if not (the
-    report is written first). Example: stlmission report plan.json -o report.json
-    --format markdown
+    The exact robustness of every clause, the dynamic limits, separation and clearances,
+    on a fine re-sampling.
+
+    Exit 0 if the plan satisfies its spec and every check passes, 4 if not (the report
+    is written first). Example: stlmission report plan.json -o report.json --format
+    markdown
     """
     from stlmission.artefacts.io import write_text_atomic
     from stlmission.errors import InputError, UnsatisfiedError
     from stlmission.pipeline import load_plan, report_stage
-    from stlmission.report import REPORT_FORMATS, render
+    from stlmission.report import render
 
-    if fmt not in REPORT_FORMATS:
-        raise InputError(f"--format: expected one of {', '.join(REPORT_FORMATS)}, got {fmt!r}")
+    want_json("report", as_json, output)
+    if as_json and fmt != "json":
+        raise InputError("--json and --format text|markdown both print on stdout: give one")
     if not rate_hz > 0:
         raise InputError(f"--rate-hz: expected a rate > 0, got {rate_hz:g}")
     doc, loaded = load_plan(plan)
@@ -69,6 +85,23 @@ def report(
             print(render(result, fmt), file=sys.stderr, end="", flush=True)
         else:
             log(result.summary())
+    if junit is not None:
+        from stlmission.junit import report_cases, write_junit
+
+        write_junit(junit, f"stlmission report {result.mission}", report_cases(result))
+    if as_json:
+        artefacts = {"report": output} | ({"junit": junit} if junit is not None else {})
+        emit_json(
+            verdict_summary(
+                "report",
+                passed=result.satisfied,
+                robustness=result.robustness,
+                threshold=result.threshold,
+                reason=result.reason,
+                artefacts=artefacts,
+            )
+        )
+        _Options.json_command = None
     if not result.satisfied:
         raise UnsatisfiedError(result.reason or "the plan does not satisfy its specification")
 
@@ -78,22 +111,23 @@ def report(
 def plot(
     plan: InputPath,
     output: Annotated[str, typer.Option("-o", "--output", help="Folder for the figures.")],
-    fmt: Annotated[str, typer.Option("--format", help="png, svg or pdf.")] = "png",
+    fmt: Annotated[
+        Literal["png", "svg", "pdf"], typer.Option("--format", help="Figure file format.")
+    ] = "png",
     mesh: Annotated[
         str | None,
         typer.Option("--mesh", help="Structure mesh file (metres, world frame) to draw."),
     ] = None,
 ) -> None:
-    """Draw a plan: 3-D and top/side views, robustness per clause, Gantt chart, and
-    speed/acceleration against limits. Example: stlmission plot plan.json -o figures/
-    """
-    from stlmission.errors import InputError
-    from stlmission.pipeline import load_plan
-    from stlmission.plots import FIGURE_FORMATS, make_figures
+    """Draw a plan: views, robustness per clause, Gantt chart, limits.
 
-    if fmt not in FIGURE_FORMATS:
-        raise InputError(f"--format: expected one of {', '.join(FIGURE_FORMATS)}, got {fmt!r}")
+    The 3-D, top and side views with the structure, tasks and paths; the robustness of
+    each clause; a Gantt chart of the tasks; speed and acceleration against the limits.
+    Example: stlmission plot plan.json -o figures/
+    """
     from stlmission._files import prepare_output_folder
+    from stlmission.pipeline import load_plan
+    from stlmission.plots import make_figures
 
     _, loaded = load_plan(plan)
     folder = prepare_output_folder(output)
@@ -104,77 +138,60 @@ def plot(
 # -- command: export
 
 
-def _export_number(option: str, text: str | None) -> float | None:
-    """Parse a numeric option here, so a typo gives our one-line message and exit 2."""
-    from stlmission.errors import InputError
-
-    if text is None:
-        return None
-    try:
-        return float(text)
-    except ValueError:
-        raise InputError(f"{option}: expected a number, got {text!r}") from None
-
-
 @app.command()
 @guarded
 def export(
     plan: InputPath,
     output: Annotated[str, typer.Option("-o", "--output", help="Output folder (created).")],
     format: Annotated[
-        str, typer.Option("--format", "-f", help="csv (timed trajectory) or qgc (.plan).")
+        Literal["csv", "qgc"],
+        typer.Option("--format", "-f", help="csv: timed trajectory; qgc: QGroundControl .plan."),
     ] = "csv",
-    rate_hz: Annotated[str, typer.Option("--rate-hz", help="CSV sample rate, Hz.")] = "20",
-    frame: Annotated[str, typer.Option("--frame", help="CSV frame: enu or ned.")] = "enu",
+    rate_hz: Annotated[float, typer.Option("--rate-hz", help="CSV sample rate, Hz.")] = 20.0,
+    frame: Annotated[Literal["enu", "ned"], typer.Option("--frame", help="CSV frame.")] = "enu",
     origin: Annotated[
         str | None,
         typer.Option("--origin", help="WGS-84 LAT,LON,ALT_M of the mission origin (qgc)."),
     ] = None,
     heading: Annotated[
-        str,
+        float,
         typer.Option("--heading", help="Degrees from east to the mission x axis, towards north."),
-    ] = "0",
+    ] = 0.0,
     tolerance_m: Annotated[
-        str, typer.Option("--tolerance-m", help="qgc: max path deviation of waypoints, m.")
-    ] = "0.1",
+        float, typer.Option("--tolerance-m", help="qgc: max path deviation of waypoints, m.")
+    ] = 0.1,
     takeoff_alt_m: Annotated[
-        str, typer.Option("--takeoff-alt-m", help="qgc: minimum takeoff altitude, m.")
-    ] = "1.0",
+        float, typer.Option("--takeoff-alt-m", help="qgc: minimum takeoff altitude, m.")
+    ] = 1.0,
     home_z_m: Annotated[
-        str | None,
+        float | None,
         typer.Option("--home-z-m", help="qgc: local z of the launch point (default: start z)."),
     ] = None,
     firmware: Annotated[
-        str, typer.Option("--firmware", help="qgc: px4, ardupilot or generic.")
+        Literal["px4", "ardupilot", "generic"], typer.Option("--firmware", help="qgc: autopilot.")
     ] = "px4",
 ) -> None:
-    """Export flight plans: one CSV trajectory or QGroundControl .plan per drone.
+    """Export flight plans (CSV, QGroundControl) per drone.
+
+    One CSV trajectory or QGroundControl .plan per drone.
 
     Example: stlmission export out/plan.json --format qgc --origin 47.39,8.54,488 -o qgc/
     """
     from stlmission.export import GeodeticOrigin, QgcOptions, export_plan
     from stlmission.pipeline import load_plan
 
-    rate = _export_number("--rate-hz", rate_hz)
-    head = _export_number("--heading", heading)
-    tol = _export_number("--tolerance-m", tolerance_m)
-    takeoff = _export_number("--takeoff-alt-m", takeoff_alt_m)
-    assert rate is not None and head is not None and tol is not None and takeoff is not None
     geo = GeodeticOrigin.parse(origin) if origin is not None else None
     options = QgcOptions(
-        tolerance_m=tol,
-        takeoff_alt_m=takeoff,
-        home_z_m=_export_number("--home-z-m", home_z_m),
-        firmware=firmware,
+        tolerance_m=tolerance_m, takeoff_alt_m=takeoff_alt_m, home_z_m=home_z_m, firmware=firmware
     )
     result = export_plan(
         load_plan(plan)[1],
         format,
         output,
-        rate_hz=rate,
+        rate_hz=rate_hz,
         frame=frame,
         origin=geo,
-        heading_deg=head,
+        heading_deg=heading,
         qgc=options,
     )
     log(result.summary())

@@ -3,18 +3,22 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
 from stlmission.cli.base import (
     InputPath,
+    JsonOption,
     OutputPath,
     _Options,
     _save,
     app,
+    emit_json,
     guarded,
     log,
+    verdict_summary,
+    want_json,
 )
 
 # -- command: replan / simulate
@@ -34,8 +38,10 @@ def replan(
     ],
     output: OutputPath,
 ) -> None:
-    """Continue a plan after an event: re-allocate the unfinished tasks among the drones
-    still flying, from their current states, and re-optimise the time left.
+    """Continue a plan after an event: lost drone, obstacle, delay.
+
+    The unfinished tasks are re-allocated among the drones still flying, from their
+    current states, and the time left is re-optimised.
 
     Exit 4 (plan still written) when some tasks cannot be done any more or the new plan
     misses the threshold. Example: stlmission replan plan.json --events e.yaml -o plan2.json
@@ -78,8 +84,8 @@ def simulate(
         bool, typer.Option("--no-replan", help="Record triggers but never replan (baseline).")
     ] = False,
     plant: Annotated[
-        str,
-        typer.Option("--plant", help="point-mass (PD loop) or rotorpy (quadrotor, SE(3) control)."),
+        Literal["point-mass", "rotorpy"],
+        typer.Option("--plant", help="point-mass: PD loop; rotorpy: quadrotor, SE(3) control."),
     ] = "point-mass",
     vehicle: Annotated[
         str | None,
@@ -92,9 +98,12 @@ def simulate(
     rate_hz: Annotated[
         float | None, typer.Option("--rate-hz", help="rotorpy plant's control rate (100 Hz).")
     ] = None,
+    as_json: JsonOption = False,
 ) -> None:
-    """Fly a plan on a disturbed closed-loop model, monitor its robustness online and
-    replan on triggers. --plant rotorpy flies rotorpy's quadrotor (extra fly). Exit 3 when
+    """Fly a plan in closed loop, with disturbances and replanning.
+
+    The plan is flown on a disturbed model, its robustness monitored online, and it is
+    replanned on triggers. --plant rotorpy flies rotorpy's quadrotor (extra fly). Exit 3 when
     the vehicle cannot fly the plan, 4 when the flown trace violates the spec (artefact
     still written). Example: stlmission simulate plan.json --events scenarios/x.yaml -o sim.json
     """
@@ -103,6 +112,7 @@ def simulate(
     from stlmission.simulation import Scenario, load_scenario, simulate_stage
     from stlmission.simulation.plant import plant_options
 
+    want_json("simulate", as_json, output)
     if seed is not None and seed < 0:
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
     chosen = plant_options(plant, vehicle, wind, rate_hz)
@@ -121,6 +131,17 @@ def simulate(
     )
     _save(sim_doc, output)
     log(result.summary())
+    if as_json:
+        summary = verdict_summary(
+            "simulate",
+            passed=result.satisfied,
+            robustness=result.final_robustness,
+            threshold=loaded.threshold,
+            reason=None if result.satisfied else "the flown trace violates the specification",
+            artefacts={"simulation": output},
+        )
+        emit_json(summary | {"replans": len(result.replans)})
+        _Options.json_command = None
     if not result.satisfied:
         raise UnsatisfiedError(
             f"the flown trace violates the specification (robustness "
@@ -153,16 +174,24 @@ def fly(
         float, typer.Option("--rate-hz", help="Control, simulation and sample rate (Hz).")
     ] = 100.0,
     integrator: Annotated[
-        str, typer.Option("--integrator", help="rk4 (fixed step) or rk45 (rotorpy's own step).")
+        Literal["rk4", "rk45"],
+        typer.Option("--integrator", help="rk4: fixed step; rk45: rotorpy's own step."),
     ] = "rk4",
     plots: Annotated[
         str | None,
-        typer.Option("--plots", help="Folder for figures: planned vs flown, error, robustness."),
+        typer.Option(
+            "--plots",
+            metavar="DIR",
+            help="Folder for figures: planned vs flown, error, robustness.",
+        ),
     ] = None,
+    as_json: JsonOption = False,
 ) -> None:
-    """Fly every drone of a plan on rotorpy's quadrotor model with its SE(3) controller,
-    in wind, and evaluate the exact robustness of the plan's formula on the flown
-    trajectory. Needs the fly extra (pip install '.[fly]').
+    """Fly a plan on rotorpy's quadrotor model, in wind.
+
+    Every drone flies with its SE(3) controller; the exact robustness of the plan's
+    formula is evaluated on the flown trajectory. Needs rotorpy, the fly extra, which
+    the set-up command installs (alone: pip install -c constraints.txt '.[fly]').
 
     Exit 3 when a drone's limits need more thrust or tilt than the vehicle has, 4 when
     the flown trajectory violates the spec (artefact still written).
@@ -172,8 +201,9 @@ def fly(
     from stlmission.fly import require_rotorpy
     from stlmission.pipeline import load_plan
 
+    want_json("fly", as_json, output)
     require_rotorpy()
-    from stlmission.fly.flight import INTEGRATORS, FlightOptions, fly_stage
+    from stlmission.fly.flight import FlightOptions, fly_stage
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
 
@@ -181,10 +211,6 @@ def fly(
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
     if not 10.0 <= rate_hz <= 2000.0:
         raise InputError(f"--rate-hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
-    if integrator not in INTEGRATORS:
-        raise InputError(
-            f"--integrator: expected one of {', '.join(INTEGRATORS)}, got {integrator!r}"
-        )
     options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator)
     chosen = load_vehicle(vehicle)
     doc, loaded = load_plan(plan)
@@ -197,6 +223,20 @@ def fly(
 
         for path in make_flight_figures(loaded, result, Path(plots)):
             log(f"wrote {path}")
+    if as_json:
+        artefacts = {"flight": output} | ({"figures": plots} if plots is not None else {})
+        emit_json(
+            verdict_summary(
+                "fly",
+                passed=result.satisfied,
+                robustness=result.flown_robustness,
+                threshold=result.threshold,
+                reason=None if result.satisfied else "the flown trajectory violates the spec",
+                artefacts=artefacts,
+            )
+            | {"planned_robustness": result.planned_robustness}
+        )
+        _Options.json_command = None
     if not result.satisfied:
         raise UnsatisfiedError(
             f"the flown trajectory violates the specification (robustness "

@@ -3,19 +3,24 @@
 from __future__ import annotations
 
 import sys
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
 from stlmission.cli.base import (
     InputPath,
+    JsonOption,
     OutputPath,
     _check_time_limit,
+    _Options,
     _progress,
     _save,
     app,
+    emit_json,
     guarded,
     log,
+    verdict_summary,
+    want_json,
 )
 
 
@@ -25,16 +30,48 @@ def validate(
     files: Annotated[
         list[str], typer.Argument(help="Mission YAML files and JSON artefacts to check.")
     ],
+    junit: Annotated[
+        str | None,
+        typer.Option("--junit", help="Also write a JUnit XML file, one test case per file."),
+    ] = None,
+    as_json: JsonOption = False,
 ) -> None:
-    """Check mission files and artefacts against their schemas, and that a chain belongs
-    together (each artefact's recorded input hash matches the file given before it).
+    """Check mission files and artefacts, and the links of a chain.
 
-    Example: stlmission validate out/targets.json out/allocation.json out/plan.json
+    Each file is checked against its schema; each artefact's recorded input hash must
+    match the file given before it. Exit 2 at the first bad file (with --junit or --json:
+    after checking them all). Example: stlmission validate out/targets.json
+    out/allocation.json out/plan.json
     """
-    from stlmission.validation import validate_files
+    from stlmission.junit import validation_cases, write_junit
+    from stlmission.validation import check_files
 
-    for line in validate_files(files):
-        log(line)
+    want_json("validate", as_json)
+    checks = check_files(files)
+    for check in checks:
+        if check.ok:
+            log(f"{check.path}: {check.message}")
+    if junit is not None:
+        write_junit(junit, "stlmission validate", validation_cases(checks))
+    failed = [c.error for c in checks if c.error is not None]
+    if as_json:
+        from stlmission.errors import exit_code_for
+
+        code = exit_code_for(failed[0]) if failed else 0
+        emit_json(
+            {
+                "command": "validate",
+                "verdict": "fail" if failed else "pass",
+                "exit_code": code,
+                "files": [{"path": c.path, "ok": c.ok, "message": c.message} for c in checks],
+                "artefacts": {"junit": junit} if junit is not None else {},
+            }
+        )
+        if failed:
+            print(f"stlmission: error: {failed[0]}", file=sys.stderr)
+            raise typer.Exit(code)
+    if failed:
+        raise failed[0]
 
 
 @app.command()
@@ -48,15 +85,17 @@ def schema(
         ),
     ],
     fmt: Annotated[
-        str,
+        Literal["json", "markdown"],
         typer.Option(
             "--format", help="json: the JSON Schema; markdown: the reference page in docs/."
         ),
     ] = "json",
 ) -> None:
-    """Print the JSON Schema of an input file or an artefact, or the Markdown reference
-    of an input file. Editors that read JSON Schema (the YAML language server) then
-    complete and check mission files: see docs/mission-reference.md.
+    """Print the JSON Schema of an input file or an artefact.
+
+    With --format markdown: the reference page of an input file in docs/. Editors that
+    read JSON Schema (the YAML language server) then complete and check mission files:
+    see docs/mission-reference.md.
 
     Example: stlmission schema mission > mission.schema.json
     """
@@ -65,8 +104,6 @@ def schema(
     from stlmission.errors import InputError
     from stlmission.schemas import INPUT_SCHEMAS, input_schema, reference_markdown
 
-    if fmt not in ("json", "markdown"):
-        raise InputError(f"--format: expected json or markdown, got {fmt!r}")
     if name not in INPUT_SCHEMAS + KINDS:
         raise InputError(f"no schema {name!r}: expected one of {', '.join(INPUT_SCHEMAS + KINDS)}")
     if fmt == "markdown":
@@ -89,23 +126,22 @@ def spec(
         str, typer.Argument(help="A mission YAML, or targets/allocation/plan JSON ('-': stdin).")
     ],
     fmt: Annotated[
-        str, typer.Option("--format", help="text: the formula; json: its tree and regions.")
+        Literal["text", "json"],
+        typer.Option("--format", help="text: the formula; json: its tree and regions."),
     ] = "text",
     clauses: Annotated[bool, typer.Option("--clauses", help="One named clause per line.")] = False,
 ) -> None:
-    """Print the mission's STL formula (seed formula (1) plus blade-sweep and scan-speed
-    clauses and the mission's extra clauses).
+    """Print the mission's STL formula.
 
-    The text parses back with the same grammar (see the README), so anyone can re-check a
+    The seed paper's formula (1) plus the blade-sweep and scan-speed clauses and the
+    mission's extra clauses. The text parses back with the same grammar
+    (docs/specification.md), so anyone can re-check a
     plan against it. Example: stlmission spec missions/mockup_2uav.yaml --clauses
     """
     from stlmission.artefacts import dumps
-    from stlmission.errors import InputError
     from stlmission.pipeline import load_scene
     from stlmission.spec import build_spec, formula_tree
 
-    if fmt not in ("text", "json"):
-        raise InputError(f"--format: expected text or json, got {fmt!r}")
     mission_spec = build_spec(load_scene(source))
     if fmt == "json":
         tree = {
@@ -138,8 +174,9 @@ def targets(
     mission: InputPath,
     output: OutputPath = "-",
 ) -> None:
-    """Extract obstacles, pylon targets and blade scan tasks from the mission's structure
-    (parametric turbine or mesh file) into targets.json.
+    """Extract obstacles, pylon targets and blade scans.
+
+    From the mission's structure (parametric turbine or mesh file), into targets.json.
 
     Example: stlmission targets missions/mockup_2uav.yaml -o out/targets.json
     """
@@ -162,8 +199,10 @@ def mesh(
         str, typer.Option("-o", "--output", help="Mesh file; the suffix sets the format.")
     ],
 ) -> None:
-    """Write the mission's structure as a mesh file with one part per node (.glb keeps
-    the part names tower, nacelle, hub, blade_1...; .stl and .ply do not).
+    """Write the mission's structure as a mesh file.
+
+    One part per node: .glb keeps the part names tower, nacelle, hub, blade_1...;
+    .stl and .ply do not.
 
     Example: stlmission mesh missions/nrel5mw_3uav.yaml -o turbine.glb
     """
@@ -189,18 +228,18 @@ def allocate(
         ),
     ] = False,
     objective: Annotated[
-        str | None,
-        typer.Option(
-            "--objective", help="makespan | total (default: the mission's solver setting)."
-        ),
+        Literal["makespan", "total"] | None,
+        typer.Option("--objective", help="What to minimise (default: the mission's setting)."),
     ] = None,
     time_limit: Annotated[
         float | None,
         typer.Option("--time-limit", help="Wall-clock limit of the --exact MILP, seconds."),
     ] = None,
 ) -> None:
-    """Allocate tasks to drones (PyVRP, deterministic; --exact adds the MILP), schedule
-    their windows and build initial-guess trajectories into allocation.json.
+    """Allocate tasks to drones into allocation.json.
+
+    PyVRP (deterministic; --exact adds the MILP), then each task's time window and the
+    initial-guess trajectories.
 
     Example: stlmission allocate out/targets.json -o out/allocation.json --exact
     """
@@ -209,8 +248,6 @@ def allocate(
     from stlmission.pipeline import allocate_stage
     from stlmission.scene import Scene
 
-    if objective is not None and objective not in ("makespan", "total"):
-        raise InputError(f"--objective: expected makespan or total, got {objective!r}")
     if time_limit is not None and not time_limit > 0:
         raise InputError(f"--time-limit: expected a positive number of seconds, got {time_limit}")
     doc = load_document(targets_file, "targets")
@@ -234,7 +271,8 @@ def refine(
         int | None, typer.Option("--max-iterations", help="IPOPT iterations per round.")
     ] = None,
     hessian: Annotated[
-        str, typer.Option("--hessian", help="exact | limited-memory (IPOPT's L-BFGS).")
+        Literal["exact", "limited-memory"],
+        typer.Option("--hessian", help="exact, or limited-memory (IPOPT's L-BFGS)."),
     ] = "exact",
     time_limit: Annotated[
         float | None,
@@ -245,8 +283,10 @@ def refine(
         ),
     ] = None,
 ) -> None:
-    """Optimise every drone's trajectory for the STL robustness of the allocated mission,
-    then certify the exact robustness of the full formula into plan.json.
+    """Optimise the trajectories and certify them into plan.json.
+
+    Every drone's trajectory is optimised for the STL robustness of the allocated
+    mission, then the exact robustness of the full formula is certified.
 
     Exit code 4 (the plan is still written, "satisfied": false) when the robustness is
     below the mission's robustness_threshold or IPOPT did not converge.
@@ -258,8 +298,6 @@ def refine(
     from stlmission.pipeline import refine_stage
     from stlmission.refinement import RefineSettings
 
-    if hessian not in ("exact", "limited-memory"):
-        raise InputError(f"--hessian: expected exact or limited-memory, got {hessian!r}")
     if max_iterations is not None and max_iterations < 1:
         raise InputError(f"--max-iterations: expected an integer >= 1, got {max_iterations}")
     _check_time_limit(time_limit)
@@ -285,34 +323,74 @@ def run(
     mission: Annotated[str, typer.Argument(help="The mission YAML file.")],
     output: Annotated[str, typer.Option("-o", "--output", help="Folder for every artefact.")],
     exact: Annotated[
-        bool, typer.Option("--exact", help="Allocate with lazy subtour cuts (proven optimal).")
+        bool,
+        typer.Option(
+            "--exact",
+            help="Also solve the allocation MILP (lazy subtour cuts): it proves the tours "
+            "optimal when it finishes within solver.allocation_time_limit_s, else reports "
+            "the gap to its bound.",
+        ),
     ] = False,
-    plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Draw the figures.")] = True,
+    plots: Annotated[
+        str | None,
+        typer.Option(
+            "--plots", metavar="DIR", help="Folder for the figures (default: OUTDIR/figures)."
+        ),
+    ] = None,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Draw no figures.")] = False,
     time_limit: Annotated[
         float | None,
         typer.Option("--time-limit", help="Wall-clock limit of refine (s), as in refine."),
     ] = None,
+    as_json: JsonOption = False,
 ) -> None:
-    """Plan a mission end to end: targets, allocate, refine, report and plot, writing
-    targets.json, allocation.json, plan.json, report.json and figures/ into OUTDIR.
+    """Plan a mission end to end, every artefact and figure.
 
-    Exit code 0 when the plan satisfies its spec and passes every independent check, 4
-    when not (every artefact is still written), 3 when the mission is infeasible.
+    Runs targets, allocate, refine, report and plot; writes targets.json,
+    allocation.json, plan.json, report.json and figures/ into OUTDIR. Exit 0 when the
+    plan satisfies its spec and passes every independent check, 4 when not (every
+    artefact is still written), 3 when the mission is infeasible.
     Example: stlmission run missions/mockup_2uav.yaml -o out/
     """
+    from pathlib import Path
+
     from stlmission._files import folder_lock, prepare_output_folder
-    from stlmission.errors import UnsatisfiedError
+    from stlmission.errors import InputError, UnsatisfiedError
     from stlmission.mission import load_mission
     from stlmission.pipeline import run_stages
 
+    want_json("run", as_json)
+    if no_plots and plots is not None:
+        raise InputError("--plots and --no-plots: give one of them")
     _check_time_limit(time_limit)
     loaded = load_mission(mission)
     folder = prepare_output_folder(output)
+    figures = None if no_plots else Path(plots) if plots is not None else folder / "figures"
     with folder_lock(folder, "run"):
         result = run_stages(
-            loaded, folder, exact=exact, plots=plots, time_limit_s=time_limit, progress=_progress()
+            loaded,
+            folder,
+            exact=exact,
+            figures=figures,
+            time_limit_s=time_limit,
+            progress=_progress(),
         )
-        if not result.report.satisfied:
-            raise UnsatisfiedError(
-                result.report.reason or "the plan does not satisfy its specification"
+        report = result.report
+        if as_json:
+            names = ("targets", "allocation", "plan", "report")
+            artefacts = {name: str(folder / f"{name}.json") for name in names}
+            if figures is not None:
+                artefacts["figures"] = str(figures)
+            emit_json(
+                verdict_summary(
+                    "run",
+                    passed=report.satisfied,
+                    robustness=report.robustness,
+                    threshold=report.threshold,
+                    reason=report.reason,
+                    artefacts=artefacts,
+                )
             )
+            _Options.json_command = None  # the summary is out; an exit 4 adds none
+        if not report.satisfied:
+            raise UnsatisfiedError(report.reason or "the plan does not satisfy its specification")

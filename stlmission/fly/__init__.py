@@ -16,7 +16,9 @@ from __future__ import annotations
 
 from stlmission.errors import EnvironmentFailure
 
-INSTALL_HINT = "rotorpy is not installed; install the fly extra: pip install '.[fly]'"
+INSTALL_HINT = (
+    "rotorpy is not installed; install the fly extra: pip install -c constraints.txt '.[fly]'"
+)
 
 
 def require_rotorpy() -> None:
