@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from stlmission.artefacts import Document, make_provenance, validated_document
+from stlmission.progress import finished, status
 
 if TYPE_CHECKING:
     from stlmission.allocation import Allocation
@@ -256,17 +257,20 @@ def run_stages(
     began_cpu = [time.process_time()]
 
     def stage(name: str, started: float) -> None:
+        finished(progress, name)
         times[name] = time.perf_counter() - started
         now = time.process_time()
         cpu[name], began_cpu[0] = now - began_cpu[0], now
         say(f"[{name}] done in {times[name]:.1f} s")
 
     started = time.perf_counter()
+    status(progress, "targets", "extracting obstacles, pylon targets and blade scans")
     scene, targets_doc = targets_stage(mission)
     save_document(targets_doc, folder / "targets.json")
     stage("targets", started)
     say(f"  {scene.summary()}")
     started = time.perf_counter()
+    status(progress, "allocate", "allocating the tasks to the drones")
     alloc, alloc_doc = allocate_stage(scene, targets_doc, exact=exact)
     save_document(alloc_doc, folder / "allocation.json")
     stage("allocate", started)
@@ -286,6 +290,7 @@ def run_stages(
     save_document(plan_doc, folder / "plan.json")
     stage("refine", started)
     started = time.perf_counter()
+    status(progress, "report", "re-checking the plan on the fine samples")
     result, report_doc = report_stage(plan, plan_doc)
     save_document(report_doc, folder / "report.json")
     stage("report", started)
@@ -295,6 +300,7 @@ def run_stages(
 
         started = time.perf_counter()
         began_cpu[0] = time.process_time()
+        status(progress, "plot", f"drawing the figures into {figures}")
         make_figures(plan, prepare_output_folder(figures))
         stage("plot", started)
     say(f"{plan.summary()}")

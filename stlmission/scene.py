@@ -195,6 +195,6 @@ class Scene(JsonCodec):
     def summary(self) -> str:
         return (
             f"{len(self.pylons)} pylon targets, {len(self.scans)} blade scans, "
-            f"{len(self.obstacles)} obstacle boxes (volume ratio "
-            f"{self.obstacle_volume_ratio:.2f}), {len(self.mission.fleet)} drones"
+            f"{len(self.obstacles)} obstacle boxes ({self.obstacle_volume_ratio:.3g} times "
+            f"the structure's volume), {len(self.mission.fleet)} drones"
         )

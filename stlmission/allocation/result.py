@@ -31,7 +31,6 @@ finishes within its time limit.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -123,33 +122,33 @@ class Allocation(JsonCodec):
         raise KeyError(drone)
 
     def summary(self) -> str:
-        """One short paragraph for humans."""
+        """One short paragraph for humans: the tours, the bound, and the MILP if one ran.
+
+        Only one gap is given: how far the makespan (or total) is above the lower bound.
+        """
         per = ", ".join(f"{r.drone} {len(r.visits)} (back {r.return_s:g} s)" for r in self.routes)
-        gap = (
-            "n/a"
-            if self.milp.gap is None or not math.isfinite(self.milp.gap)
-            else f"{100 * self.milp.gap:.2f} %"
-        )
-        proven = "proven optimal" if self.milp.proven_optimal else "not proven optimal"
-        bound = (
-            f"; lower bound {self.lower_bound_s:g} s (gap {100 * (self.gap or 0.0):.1f} %)"
-            if self.lower_bound_s is not None
-            else ""
-        )
+        method = "PyVRP" if self.milp.status == "heuristic" else "PyVRP then MILP"
+        parts = [
+            f"allocation ({method}, minimising {self.objective}): makespan "
+            f"{self.makespan_s:g} s; tasks per drone: {per}"
+        ]
+        if self.milp.status != "heuristic":
+            status = self.milp.status.replace("_", " ")
+            proven = (
+                "proven optimal" if self.milp.proven_optimal else f"{status}, not proven optimal"
+            )
+            repaired = (
+                f", {self.milp.subtours_repaired} subtours repaired"
+                if self.milp.subtours_repaired
+                else ""
+            )
+            parts.append(f"MILP: {proven}, {self.milp.cuts_added} lazy subtour cuts{repaired}")
+        if self.lower_bound_s is not None:
+            above = f"{100 * (self.gap or 0.0):.1f} % above it"
+            parts.append(f"lower bound {self.lower_bound_s:g} s ({above})")
+        if self.stretch_factor > 1:
+            parts.append(f"schedule stretched x{self.stretch_factor:.3g}")
         total = self.timings.get("total_s")
-        timing = f" in {total:.2f} s" if total is not None else ""
-        stretch = (
-            f"; schedule stretched x{self.stretch_factor:.3g}" if self.stretch_factor > 1 else ""
-        )
-        repaired = (
-            f", {self.milp.subtours_repaired} subtours repaired"
-            if self.milp.subtours_repaired
-            else ""
-        )
-        return (
-            f"allocation ({self.objective}, {self.mode} mode): makespan {self.makespan_s:g} s; "
-            f"tasks per drone: {per}; MILP {self.milp.status}, {proven}, objective "
-            f"{self.milp.objective_value:.6g}, gap {gap}{repaired}, "
-            f"{self.milp.cuts_added} cuts{stretch}{bound}; done{timing}"
-            + "".join(f"; WARNING: {n}" for n in self.notes if n.startswith("no allocation"))
-        )
+        parts.append("done" + (f" in {total:.2f} s" if total is not None else ""))
+        warnings = [f"WARNING: {n}" for n in self.notes if n.startswith("no allocation")]
+        return "; ".join(parts + warnings)

@@ -6,6 +6,7 @@ Every command module (:mod:`~stlmission.cli.planning`, :mod:`~stlmission.cli.che
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import sys
 from collections.abc import Callable
@@ -15,6 +16,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from stlmission import __version__
+from stlmission.cli.progress import Display
 from stlmission.errors import describe_os_error, exit_code_for
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -240,5 +242,11 @@ def verdict_summary(
     }
 
 
-def _progress() -> Callable[[str], None] | None:
-    return (lambda line: log(line)) if _Options.verbosity >= 1 else None
+def display(lines_level: int = 1) -> contextlib.AbstractContextManager[Display | None]:
+    """The progress display of a command (``None`` with ``-q``), closed on leaving.
+
+    Log lines show from verbosity ``lines_level`` on, the live status from 1.
+    """
+    if _Options.verbosity == 0:
+        return contextlib.nullcontext()
+    return Display(_Options.verbosity, lines_level)

@@ -14,6 +14,7 @@ from stlmission.cli.base import (
     _Options,
     _save,
     app,
+    display,
     emit_json,
     guarded,
     log,
@@ -53,8 +54,8 @@ def replan(
 
     doc, loaded = load_plan(plan)
     parsed = load_event(event)
-    progress = log if _Options.verbosity >= 2 else None
-    result, new_doc = replan_stage(doc, loaded, parsed, progress=progress, source=event)
+    with display(lines_level=2) as progress:
+        result, new_doc = replan_stage(doc, loaded, parsed, progress=progress, source=event)
     _save(new_doc, output)
     log(result.summary())
     if result.section.warning:
@@ -118,17 +119,18 @@ def simulate(
     chosen = plant_options(plant, vehicle, wind, rate_hz)
     doc, loaded = load_plan(plan)
     scenario = load_scenario(events) if events is not None else Scenario(name="nominal")
-    result, sim_doc = simulate_stage(
-        doc,
-        loaded,
-        scenario,
-        seed=seed,
-        replanning=not no_replan,
-        progress=log if _Options.verbosity >= 2 else None,
-        source=events or "<scenario>",
-        warn=log,
-        plant=chosen,
-    )
+    with display(lines_level=2) as progress:
+        result, sim_doc = simulate_stage(
+            doc,
+            loaded,
+            scenario,
+            seed=seed,
+            replanning=not no_replan,
+            progress=progress,
+            source=events or "<scenario>",
+            warn=progress.say if progress is not None else log,
+            plant=chosen,
+        )
     _save(sim_doc, output)
     log(result.summary())
     if as_json:
@@ -214,8 +216,8 @@ def fly(
     options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator)
     chosen = load_vehicle(vehicle)
     doc, loaded = load_plan(plan)
-    progress = log if _Options.verbosity >= 2 else None
-    result, flight_doc = fly_stage(doc, loaded, chosen, options, progress)
+    with display(lines_level=2) as progress:
+        result, flight_doc = fly_stage(doc, loaded, chosen, options, progress)
     _save(flight_doc, output)
     log(result.summary())
     if plots is not None:

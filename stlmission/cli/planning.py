@@ -13,9 +13,9 @@ from stlmission.cli.base import (
     OutputPath,
     _check_time_limit,
     _Options,
-    _progress,
     _save,
     app,
+    display,
     emit_json,
     guarded,
     log,
@@ -310,7 +310,8 @@ def refine(
         hessian=hessian,
         time_limit_s=time_limit,
     )
-    plan, plan_doc = refine_stage(alloc, doc, settings, _progress())
+    with display() as progress:
+        plan, plan_doc = refine_stage(alloc, doc, settings, progress)
     _save(plan_doc, output)
     log(plan.summary())
     if not plan.satisfied:
@@ -366,14 +367,14 @@ def run(
     loaded = load_mission(mission)
     folder = prepare_output_folder(output)
     figures = None if no_plots else Path(plots) if plots is not None else folder / "figures"
-    with folder_lock(folder, "run"):
+    with folder_lock(folder, "run"), display() as progress:
         result = run_stages(
             loaded,
             folder,
             exact=exact,
             figures=figures,
             time_limit_s=time_limit,
-            progress=_progress(),
+            progress=progress,
         )
         report = result.report
         if as_json:

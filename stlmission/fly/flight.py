@@ -47,6 +47,7 @@ from stlmission.artefacts.codec import JsonCodec, JsonWritten, meta
 from stlmission.fly.flat import FlatOutputs, flat_outputs
 from stlmission.fly.vehicle import Vehicle, check_demand, check_limits
 from stlmission.fly.wind import WindSpec, wind_models
+from stlmission.progress import finished, status
 
 if TYPE_CHECKING:
     from stlmission.plan import DronePlan, Plan
@@ -428,7 +429,9 @@ def fly_plan(
     )
     flights = []
     timings: dict[str, float] = {}
-    for drone, wind in zip(plan.drones, winds):
+    for i, (drone, wind) in enumerate(zip(plan.drones, winds)):
+        count = f"drone {i + 1} of {len(plan.drones)}"
+        status(progress, "fly", f"{drone.name} ({count}, {t[-1]:g} s)", i / len(plan.drones))
         t0 = time.perf_counter()
         flights.append(_fly_one(drone, t, vehicle, wind, options.integrator))
         timings[f"fly_{drone.name}_s"] = time.perf_counter() - t0
@@ -437,6 +440,7 @@ def fly_plan(
                 f"  {drone.name}: {flights[-1].status}, max error "
                 f"{flights[-1].tracking.max_m:.3g} m"
             )
+    finished(progress, "fly")
     timings["total_s"] = time.perf_counter() - started
     return flight_result(plan, vehicle, options, tuple(flights), timings)
 

@@ -63,6 +63,7 @@ import numpy as np
 
 from stlmission.dynamics import Limits, Waypoints, sampling_matrices
 from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
+from stlmission.progress import finished
 from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import (
@@ -152,6 +153,7 @@ def refine(
             break
         previous_r = r_value
         nlp.add_separation_terms(missing_separation)
+    finished(progress, "refine")
     assert solver_stats is not None
     solver_stats = SolverStats(
         solver_stats.name,

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from stlmission.progress import status
 from stlmission.refinement.problem import Progress
 
 FloatArray = NDArray[np.float64]
@@ -69,7 +70,8 @@ def derivative_functions(
 def _progress_callback(
     nx: int, ng: int, r_index: int, report: Progress | None, deadline: float | None
 ) -> Any:
-    """An IPOPT iteration callback that reports the robustness variable every 25 iterations
+    """An IPOPT iteration callback that shows the robustness variable at every iteration
+    (:func:`stlmission.progress.status`), logs it every 25 iterations
     and stops the solver at ``deadline`` (a ``perf_counter`` time; a re-used solver keeps
     the ``max_wall_time`` of its first solve).
 
@@ -101,8 +103,12 @@ def _progress_callback(
             return ca.Sparsity.dense(sizes[name]) if name in sizes else ca.Sparsity(0, 0)
 
         def eval(self, arg: Any) -> Any:
-            if report is not None and self.iteration % 25 == 0:
-                report(f"  ipopt iteration {self.iteration}: r = {float(arg[0][r_index]):.4g}")
+            if report is not None:
+                r = float(arg[0][r_index])
+                text = f"IPOPT iteration {self.iteration}, smooth robustness {r:.4g} m"
+                status(report, "refine", text)
+                if self.iteration % 25 == 0:
+                    report(f"  refine: {text}")
             self.iteration += 1
             return [int(deadline is not None and time.perf_counter() >= deadline)]
 

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from stlmission._types import FloatArray
+from stlmission.progress import finished, status
 from stlmission.simulation.triggers import _Triggered
 
 if TYPE_CHECKING:
@@ -27,8 +28,13 @@ class _Simulation(_Triggered):
 
     def run(self) -> None:
         events = list(self.scenario.events)
+        horizon = self.K * self.h
         for k in range(self.k_start, self.K + 1):
             t = k * self.h
+            if self.progress is not None:
+                replans = len(self.replans)
+                text = f"simulated {t:.1f} of {horizon:g} s, {replans} replans"
+                status(self.progress, "simulate", text, t / horizon)
             if self.pending is not None and t >= self.pending[0] - 1e-9:
                 self._install(self.pending[1])
                 self.pending = None
@@ -47,6 +53,7 @@ class _Simulation(_Triggered):
             else:
                 self._monitor(k)
             self._advance(k)
+        finished(self.progress, "simulate")
 
     def _advance(self, k: int) -> None:
         """One step of every flying drone on the plant (module docs), then of the gusts."""
