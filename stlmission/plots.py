@@ -11,6 +11,10 @@ Five figures, each built by a function that returns a :class:`matplotlib.figure.
   clause_profiles`), one panel per clause kind, with the 0 and ζ lines;
 * ``gantt``: one bar per task window and drone, the flight span of each drone, and the
   deadline ``horizon_s``;
+
+every view names each pylon target and scan beside it (the names of the Gantt chart and
+the report), and every time axis runs to the mission's end with the deadline marked
+(:func:`time_axis`);
 * ``dynamics``: per drone, per-axis |v_j| and |a_j| from a fine re-sampling of the
   primitive against the drone's limits, task windows shaded.
 
@@ -146,6 +150,79 @@ def _bounds(
     return lo - pad, hi + pad
 
 
+def mission_end_s(plan: Plan, rate_hz: float = 20.0) -> float:
+    """When the last drone is back home (the horizon if one never is)."""
+    from stlmission.report import mission_durations
+
+    overall = mission_durations(plan, rate_hz).overall_s
+    return plan.scene.mission.horizon_s if overall is None else overall
+
+
+def time_axis(ax: Axes, plan: Plan, end_s: float) -> bool:
+    """Time axis to the mission's end, the deadline marked.
+
+    A mission that ends well before its deadline (below 80 % of it) is drawn to its end
+    with a margin, and the deadline named at the axis' right edge; else to the deadline,
+    drawn as a dashed line. Returns whether the deadline is drawn as that line.
+    """
+    horizon = plan.scene.mission.horizon_s
+    if end_s >= 0.8 * horizon:
+        ax.set_xlim(0.0, horizon * 1.03)
+        ax.axvline(horizon, color="#d62728", linestyle="--", linewidth=1.2, gid="deadline")
+        return True
+    ax.set_xlim(0.0, end_s * 1.08)
+    ax.annotate(
+        f"deadline {horizon:g} s →",
+        xy=(1.0, 1.0),
+        xycoords="axes fraction",
+        xytext=(-2, 2),
+        textcoords="offset points",
+        ha="right",
+        va="bottom",
+        color="#d62728",
+        fontsize=8,
+        gid="deadline",
+    )
+    return False
+
+
+_LABEL_BOX = {"boxstyle": "round,pad=0.15", "facecolor": "white", "alpha": 0.7, "linewidth": 0}
+
+
+def _label_tasks_2d(ax: Axes, plan: Plan, i: int, j: int) -> None:
+    """Each pylon target and scan named beside its drawing in the (i, j) view."""
+    for t in plan.scene.pylons:
+        ax.annotate(
+            t.name,
+            (t.centre_m[i], t.hi[j]),
+            xytext=(0, 2),
+            textcoords="offset points",
+            ha="center",
+            va="bottom",
+            fontsize=7,
+            color="#1a6e1a",
+            bbox=_LABEL_BOX,
+            zorder=6,
+            gid=f"label:{t.name}",
+        )
+    for k, s in enumerate(plan.scene.scans):
+        # Scans of one side of every blade line up in some views: stagger their names.
+        middle = [0.5 * (a + b) for a, b in zip(s.start_m, s.end_m)]
+        ax.annotate(
+            s.name,
+            (middle[i], middle[j]),
+            xytext=(3, 3 + 9 * (k % 3)),
+            textcoords="offset points",
+            ha="left",
+            va="bottom",
+            fontsize=7,
+            color="#5b3a8c",
+            bbox=_LABEL_BOX,
+            zorder=6,
+            gid=f"label:{s.name}",
+        )
+
+
 def trajectory_figure(
     plan: Plan, mesh: trimesh.Trimesh | None = None, *, rate_hz: float = 20.0
 ) -> Figure:
@@ -193,6 +270,11 @@ def trajectory_figure(
                 linewidth=1.2,
                 label="scan lines" if i == 0 else None,
             )
+        for t in scene.pylons:
+            ax.text(*t.hi, t.name, fontsize=7, color="#1a6e1a", gid=f"label:{t.name}")
+        for s in scene.scans:
+            middle = [0.5 * (a + b) for a, b in zip(s.start_m, s.end_m)]
+            ax.text(*middle, s.name, fontsize=7, color="#5b3a8c", gid=f"label:{s.name}")
         colours = drone_colours(plan)
         for d in plan.drones:
             p = fine.drones[d.name].p
@@ -327,6 +409,7 @@ def views_figure(
                     zorder=5,
                 )
                 ax.plot(p[-1, i], p[-1, j], marker="s", color=c, markeredgecolor="black", zorder=5)
+            _label_tasks_2d(ax, plan, i, j)
             ax.set_xlim(lo[i], hi[i])
             ax.set_ylim(lo[j], hi[j])
             ax.set_aspect("equal", adjustable="box")
@@ -384,6 +467,9 @@ def robustness_figure(plan: Plan, profiles: Sequence[ClauseProfile] | None = Non
             ax.set_ylabel("robustness (m)")
             ax.set_title(f"{kind} clauses")
             ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), ncols=1 + len(mine) // 9)
+        end = mission_end_s(plan)
+        for ax in axes:
+            time_axis(ax, plan, end)
         axes[-1].set_xlabel("time (s)")
         fig.suptitle(f"{plan.scene.mission.name}: robustness per clause over time")
     return fig
@@ -425,25 +511,27 @@ def gantt_figure(plan: Plan, *, rate_hz: float = 20.0) -> Figure:
             )
             ax.text(
                 0.5 * (w.start_s + w.end_s),
-                row + 0.3,
+                row,
                 w.task,
                 ha="center",
-                va="bottom",
+                va="center",
                 fontsize=7,
+                color="white",
                 rotation=0,
                 zorder=4,
             )
-        ax.axvline(horizon, color="#d62728", linestyle="--", linewidth=1.2)
+        deadline_line = time_axis(ax, plan, mission_end_s(plan, rate_hz))
         ax.set_yticks(range(len(names)), names)
         ax.set_ylim(len(names) - 0.4, -0.6)
-        ax.set_xlim(0.0, horizon * 1.03)
         ax.set_xlabel("time (s)")
         ax.set_title(f"{plan.scene.mission.name}: tasks per drone")
         handles: list[Any] = [Patch(color=c, label=k) for k, c in _KIND_COLOURS.items()]
-        handles += [
-            ax.plot([], [], color="0.6", linewidth=2.0, marker="s", label="flight (□ home)")[0],
-            ax.plot([], [], color="#d62728", linestyle="--", label=f"deadline {horizon:g} s")[0],
-        ]
+        handles.append(
+            ax.plot([], [], color="0.6", linewidth=2.0, marker="s", label="flight (□ home)")[0]
+        )
+        if deadline_line:
+            deadline = f"deadline {horizon:g} s"
+            handles.append(ax.plot([], [], color="#d62728", linestyle="--", label=deadline)[0])
         ax.legend(handles=handles, loc="lower right", ncols=4)
     return fig
 
@@ -484,6 +572,9 @@ def dynamics_figure(plan: Plan, *, rate_hz: float = 100.0) -> Figure:
                 ax.set_ylabel(label)
                 ax.set_title(f"{d.name}: {label.split(' ')[0]} per axis (tasks shaded)")
                 ax.legend(loc="upper right", ncols=2)
+        end = mission_end_s(plan)
+        for ax in axes.flat:
+            time_axis(ax, plan, end)
         axes[-1, 0].set_xlabel("time (s)")
         axes[-1, 1].set_xlabel("time (s)")
         fig.suptitle(f"{plan.scene.mission.name}: speed and acceleration against limits")

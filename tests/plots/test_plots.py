@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
 
 from stlmission import plots
+from stlmission.geometry import extract_scene
+from stlmission.mission import load_mission
+from tests.conftest import MISSIONS
 from tests.report.handmade import box_mesh, handmade_plan
 
 
@@ -38,8 +42,9 @@ def test_gantt_has_one_bar_per_window(plan) -> None:  # type: ignore[no-untyped-
     assert _gids(fig, "task:") == sorted(f"task:{w.task}" for w in plan.windows)
     (ax,) = fig.axes
     assert [t.get_text() for t in ax.get_yticklabels()] == ["uav1", "uav2"]
-    deadline = [line for line in ax.lines if list(line.get_xdata()) == [20.0, 20.0]]
+    deadline = [a for a in [*ax.lines, *ax.texts] if a.get_gid() == "deadline"]
     assert deadline, "the horizon is marked"
+    assert any("20" in a.get_text() for a in ax.texts if a.get_gid() == "deadline")
 
 
 def test_robustness_has_a_line_per_clause_and_reference_lines(plan) -> None:  # type: ignore[no-untyped-def]
@@ -103,3 +108,34 @@ def test_plot_cli(cli, plan, tmp_path: Path) -> None:  # type: ignore[no-untyped
     assert result.returncode == 0, result.stderr
     assert sorted(p.suffix for p in out.iterdir()) == [".pdf"] * 5
     assert all(p.read_bytes().startswith(b"%PDF") for p in out.iterdir())
+
+
+def test_every_view_names_the_tasks(plan) -> None:  # type: ignore[no-untyped-def]
+    """A task of the Gantt chart can be found on every drawing by its name."""
+    scene = extract_scene(load_mission(MISSIONS / "mockup_2uav.yaml"))
+    tasks = dataclasses.replace(plan.scene, pylons=scene.pylons, scans=scene.scans)
+    plan = dataclasses.replace(plan, scene=tasks)
+    names = sorted(f"label:{t}" for t in plan.scene.task_names)
+    assert names
+    assert _gids(plots.trajectory_figure(plan, box_mesh()), "label:") == names
+    views = plots.views_figure(plan, box_mesh())
+    for ax in views.axes:
+        assert sorted(a.get_gid() for a in ax.texts if a.get_gid()) == names
+
+
+def test_time_axes_end_with_the_mission_and_mark_the_deadline(plan) -> None:  # type: ignore[no-untyped-def]
+    end = plots.mission_end_s(plan)
+    horizon = plan.scene.mission.horizon_s
+    for fig in (
+        plots.gantt_figure(plan),
+        plots.robustness_figure(plan),
+        plots.dynamics_figure(plan),
+    ):
+        for ax in fig.axes:
+            right = ax.get_xlim()[1]
+            marks = [a for a in [*ax.lines, *ax.texts] if a.get_gid() == "deadline"]
+            assert len(marks) == 1
+            if end < 0.8 * horizon:
+                assert right == pytest.approx(1.08 * end)
+            else:
+                assert right == pytest.approx(1.03 * horizon)
