@@ -321,13 +321,67 @@ def trajectory_figure(
     return fig
 
 
+def draw_scene_2d(ax: Axes, plan: Plan, triangles: np.ndarray | None, i: int, j: int) -> None:
+    """The structure, obstacle boxes, pylon targets and scan lines, projected on axes
+    ``(i, j)`` (0 = x, 1 = y, 2 = z), each task named beside it."""
+    from matplotlib.collections import PolyCollection
+    from matplotlib.patches import Rectangle
+
+    scene = plan.scene
+    if triangles is not None:
+        ax.add_collection(
+            PolyCollection(
+                list(triangles[:, :, [i, j]]),
+                facecolor="0.78",
+                edgecolor="none",
+                label="structure",
+                zorder=1,
+            )
+        )
+    for k, o in enumerate(scene.obstacles):
+        ax.add_patch(
+            Rectangle(
+                (o.lo[i], o.lo[j]),
+                o.hi[i] - o.lo[i],
+                o.hi[j] - o.lo[j],
+                fill=False,
+                edgecolor="#d62728",
+                alpha=0.35,
+                linewidth=0.6,
+                label="obstacle boxes" if k == 0 else None,
+                zorder=2,
+            )
+        )
+    for k, t in enumerate(scene.pylons):
+        ax.add_patch(
+            Rectangle(
+                (t.lo[i], t.lo[j]),
+                t.hi[i] - t.lo[i],
+                t.hi[j] - t.lo[j],
+                fill=False,
+                edgecolor="#2ca02c",
+                linewidth=1.2,
+                label="pylon targets" if k == 0 else None,
+                zorder=3,
+            )
+        )
+    for k, s in enumerate(scene.scans):
+        ax.plot(
+            [s.start_m[i], s.end_m[i]],
+            [s.start_m[j], s.end_m[j]],
+            color="#9467bd",
+            linestyle="--",
+            linewidth=1.2,
+            label="scan lines" if k == 0 else None,
+            zorder=3,
+        )
+    _label_tasks_2d(ax, plan, i, j)
+
+
 def views_figure(
     plan: Plan, mesh: trimesh.Trimesh | None = None, *, rate_hz: float = 20.0
 ) -> Figure:
     """Top (x–y) and side (x–z, y–z) views; one trajectory line per drone and panel."""
-    from matplotlib.collections import PolyCollection
-    from matplotlib.patches import Rectangle
-
     with _style():
         fig = _figure(15.0, 5.6)
         axes = fig.subplots(1, 3)
@@ -339,53 +393,7 @@ def views_figure(
         titles = ("top view (x–y)", "side view (x–z)", "side view (y–z)")
         scene = plan.scene
         for ax, (i, j), title in zip(axes, ((0, 1), (0, 2), (1, 2)), titles):
-            if triangles is not None:
-                ax.add_collection(
-                    PolyCollection(
-                        list(triangles[:, :, [i, j]]),
-                        facecolor="0.78",
-                        edgecolor="none",
-                        label="structure",
-                        zorder=1,
-                    )
-                )
-            for k, o in enumerate(scene.obstacles):
-                ax.add_patch(
-                    Rectangle(
-                        (o.lo[i], o.lo[j]),
-                        o.hi[i] - o.lo[i],
-                        o.hi[j] - o.lo[j],
-                        fill=False,
-                        edgecolor="#d62728",
-                        alpha=0.35,
-                        linewidth=0.6,
-                        label="obstacle boxes" if k == 0 else None,
-                        zorder=2,
-                    )
-                )
-            for k, t in enumerate(scene.pylons):
-                ax.add_patch(
-                    Rectangle(
-                        (t.lo[i], t.lo[j]),
-                        t.hi[i] - t.lo[i],
-                        t.hi[j] - t.lo[j],
-                        fill=False,
-                        edgecolor="#2ca02c",
-                        linewidth=1.2,
-                        label="pylon targets" if k == 0 else None,
-                        zorder=3,
-                    )
-                )
-            for k, s in enumerate(scene.scans):
-                ax.plot(
-                    [s.start_m[i], s.end_m[i]],
-                    [s.start_m[j], s.end_m[j]],
-                    color="#9467bd",
-                    linestyle="--",
-                    linewidth=1.2,
-                    label="scan lines" if k == 0 else None,
-                    zorder=3,
-                )
+            draw_scene_2d(ax, plan, triangles, i, j)
             for d in plan.drones:
                 p = fine.drones[d.name].p
                 c = colours[d.name]
@@ -409,7 +417,6 @@ def views_figure(
                     zorder=5,
                 )
                 ax.plot(p[-1, i], p[-1, j], marker="s", color=c, markeredgecolor="black", zorder=5)
-            _label_tasks_2d(ax, plan, i, j)
             ax.set_xlim(lo[i], hi[i])
             ax.set_ylim(lo[j], hi[j])
             ax.set_aspect("equal", adjustable="box")
@@ -653,3 +660,28 @@ def make_figures(
         for tmp, _ in pending:
             Path(tmp).unlink(missing_ok=True)
     return [target for _, target in pending]
+
+
+def write_png_figures(figures: dict[str, Figure], folder: Path) -> list[Path]:
+    """Write each figure as ``<stem>.png`` into ``folder`` (created); returns the paths.
+
+    Each file goes to a temporary name first and is renamed into place.
+    """
+    from stlmission._files import prepare_output_folder
+
+    prepare_output_folder(folder, "--plots")
+    written = []
+    for stem, fig in figures.items():
+        target = folder / f"{stem}.png"
+        remove_stale_temps(folder, target.name)
+        fd, tmp = make_temp(folder, target.name)
+        os.close(fd)
+        try:
+            fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": "stlmission"})
+            os.replace(tmp, target)
+        except OSError as exc:
+            raise EnvironmentFailure(f"{target}: cannot write: {exc.strerror}") from None
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+        written.append(target)
+    return written

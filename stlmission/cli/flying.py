@@ -99,6 +99,14 @@ def simulate(
     rate_hz: Annotated[
         float | None, typer.Option("--rate-hz", help="rotorpy plant's control rate (100 Hz).")
     ] = None,
+    plots: Annotated[
+        str | None,
+        typer.Option(
+            "--plots",
+            metavar="DIR",
+            help="Folder for figures: flown vs planned, events and replans, robustness.",
+        ),
+    ] = None,
     as_json: JsonOption = False,
 ) -> None:
     """Fly a plan in closed loop, with disturbances and replanning.
@@ -133,6 +141,11 @@ def simulate(
         )
     _save(sim_doc, output)
     log(result.summary())
+    if plots is not None:
+        from stlmission.simulation.plots import make_simulation_figures
+
+        for path in make_simulation_figures(result, Path(plots)):
+            log(f"wrote {path}")
     if as_json:
         summary = verdict_summary(
             "simulate",
@@ -140,7 +153,7 @@ def simulate(
             robustness=result.final_robustness,
             threshold=loaded.threshold,
             reason=None if result.satisfied else "the flown trace violates the specification",
-            artefacts={"simulation": output},
+            artefacts={"simulation": output} | ({"figures": plots} if plots else {}),
         )
         emit_json(summary | {"replans": len(result.replans)})
         _Options.json_command = None

@@ -1,7 +1,8 @@
 """Figures of a flight: ``stlmission fly --plots DIR``.
 
-* ``flight_paths``: per view (top x–y, side x–z), each drone's planned path (dashed)
-  and flown path (solid, same colour), the point of its largest tracking error marked;
+* ``flight_paths``: per view (top x–y, side x–z), the structure, obstacles and named
+  tasks, each drone's planned path (dashed) and flown path (solid, same colour), the
+  point of its largest tracking error marked;
 * ``flight_error``: each drone's tracking error |p_flown − p_ref| over time, with ζ;
 * ``flight_robustness``: each clause's exact robustness, planned beside flown, with the
   0 and ζ lines.
@@ -11,8 +12,6 @@ Drawn headless with the style of :mod:`stlmission.plots` (fixed fonts, sizes, DP
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -26,12 +25,15 @@ if TYPE_CHECKING:
 
 
 def paths_figure(plan: Plan, result: FlightResult) -> Figure:
-    from stlmission.plots import _figure, drone_colours
+    """Planned and flown paths over the structure, obstacles and tasks, top and side."""
+    from stlmission.plots import _figure, _mesh_triangles, _try_mesh, draw_scene_2d, drone_colours
 
     colours = drone_colours(plan)
-    fig = _figure(10.0, 4.5)
+    triangles = _mesh_triangles(_try_mesh(plan, None, None))
+    fig = _figure(12.0, 5.5)
     axes = fig.subplots(1, 2)
     for ax, (i, j, label) in zip(axes, ((0, 1, "top view (x–y)"), (0, 2, "side view (x–z)"))):
+        draw_scene_2d(ax, plan, triangles, i, j)
         for flight in result.drones:
             c = colours[flight.name]
             ax.plot(
@@ -41,6 +43,7 @@ def paths_figure(plan: Plan, result: FlightResult) -> Figure:
                 color=c,
                 lw=1.0,
                 label=f"{flight.name} planned",
+                zorder=4,
             )
             ax.plot(
                 flight.p[:, i],
@@ -50,14 +53,15 @@ def paths_figure(plan: Plan, result: FlightResult) -> Figure:
                 lw=0.8,
                 alpha=0.8,
                 label=f"{flight.name} flown",
+                zorder=4,
             )
             k = int(np.argmax(flight.error_m))
-            ax.plot(flight.p[k, i], flight.p[k, j], "x", color=c, ms=7)
+            ax.plot(flight.p[k, i], flight.p[k, j], "x", color=c, ms=7, zorder=5)
         ax.set_xlabel("xyz"[i] + " (m)")
         ax.set_ylabel("xyz"[j] + " (m)")
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(label)
-    axes[0].legend(loc="best")
+    axes[0].legend(loc="best", fontsize=7)
     fig.suptitle(
         f"planned vs flown ({result.vehicle.name}, wind {result.options.wind.text()}; "
         "x: largest tracking error)"
@@ -124,23 +128,12 @@ def make_flight_figures(plan: Plan, result: FlightResult, folder: Path) -> list[
 
     Each file is written to a temporary name and renamed into place.
     """
-    from stlmission.plots import DPI, _style
+    from stlmission.plots import _style, write_png_figures
 
-    folder.mkdir(parents=True, exist_ok=True)
-    written = []
     with _style():
         figures: dict[str, Any] = {
             "flight_paths": paths_figure(plan, result),
             "flight_error": error_figure(plan, result),
             "flight_robustness": robustness_figure(result),
         }
-        for stem, fig in figures.items():
-            fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{stem}.", suffix=".png.tmp")
-            os.close(fd)
-            try:
-                fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": "stlmission"})
-                os.replace(tmp, folder / f"{stem}.png")
-            finally:
-                Path(tmp).unlink(missing_ok=True)
-            written.append(folder / f"{stem}.png")
-    return written
+        return write_png_figures(figures, folder)

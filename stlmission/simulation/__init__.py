@@ -256,6 +256,8 @@ def simulate(
         timings=timings,
         warnings=tuple(sim.warnings),
         plant=sim.plant.to_dict(),
+        monitored=tuple(sim.monitored),
+        first_plan=plan,
     )
 
 

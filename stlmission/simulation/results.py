@@ -139,6 +139,11 @@ class SimulationResult(JsonWritten):
     timings: dict[str, float]
     warnings: tuple[SimulationWarning, ...] = ()
     plant: dict[str, Any] = field(default_factory=lambda: {"model": "point-mass"})
+    #: (t, predicted robustness ρ̂) at every check of the monitor (for the figures; not
+    #: in sim.json).
+    monitored: tuple[tuple[float, float], ...] = field(default=(), metadata=meta(skip=True))
+    #: The plan the simulation started from (for the figures).
+    first_plan: Plan | None = field(default=None, metadata=meta(skip=True))
 
     #: The verdict and its description, written in ``final`` beside the fields there.
     __json_derived__ = ("final.satisfied", "final.evaluated")

@@ -139,6 +139,8 @@ class _State:
         # Drones braking during a replan's latency (until the new plan starts).
         self.brakes: dict[str, BrakeReference] = {}
         self.warnings: list[SimulationWarning] = []
+        # (t, ρ̂) at every check of the monitor, for the figures.
+        self.monitored: list[tuple[float, float]] = []
         # Robustness triggers fire on a downward crossing of the threshold (or again
         # under a new plan), not at every check while it stays below.
         self.monitor_armed = True

@@ -98,6 +98,7 @@ class _Triggered(_Replanning):
         ):
             return
         rho = self.predicted_robustness(k)
+        self.monitored.append((t, rho))
         recent = t - self.last_replan_s < self.scenario.triggers.min_interval_s - 1e-9
         if rho >= self.threshold:
             self.monitor_armed = True

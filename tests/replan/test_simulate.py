@@ -51,6 +51,13 @@ def test_replanning_saves_the_mission(mock_plan: Any, name: str) -> None:
     assert [r for r in saved.replans if r.error is None]
     assert not baseline.satisfied, baseline.summary()
     assert baseline.triggers and not baseline.replans
+    from stlmission.simulation.plots import paths_figure, timeline_figure
+
+    gids = {a.get_gid() for a in timeline_figure(saved).findobj() if a.get_gid()}
+    assert {"monitor", "replan", "event", "trigger", "deadline"} <= gids
+    gids = {a.get_gid() for a in paths_figure(saved).findobj() if a.get_gid()}
+    assert {f"flown:{d}" for d in saved.positions} <= gids
+    assert {f"lost:{d}" for d in saved.lost_at} <= gids
     # The same wind in both runs until the event: the traces agree before it.
     event = scenario.events[0].time_s
     before = saved.times <= event
@@ -69,6 +76,20 @@ def test_simulate_cli_is_deterministic_and_fails_without_replanning(
         run = cli("simulate", str(path), "--events", str(scenario), "--seed", "5", "-o", str(out))
         assert run.returncode == 0, run.stderr
         outputs.append(json.loads(out.read_text()))
+    figures = tmp_path / "figs"
+    args = ["--events", str(scenario), "--seed", "5", "--plots", str(figures), "--json"]
+    run = cli("simulate", str(path), *args, "-o", str(tmp_path / "sim.json"))
+    assert run.returncode == 0, run.stderr
+    summary = json.loads(run.stdout)
+    assert summary["verdict"] == "pass" and summary["replans"] == len(outputs[0]["replans"])
+    assert summary["artefacts"] == {
+        "simulation": str(tmp_path / "sim.json"),
+        "figures": str(figures),
+    }
+    assert sorted(p.name for p in figures.iterdir()) == [
+        "simulation_paths.png",
+        "simulation_timeline.png",
+    ]
     assert _strip_timings(outputs[0]) == _strip_timings(outputs[1])
     assert outputs[0]["final"]["satisfied"] and outputs[0]["replans"]
     assert "replan_1_s" in outputs[0]["timings"]
