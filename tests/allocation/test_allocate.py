@@ -215,7 +215,7 @@ def test_cli_allocate(mockup: Scene, tmp_path: Path) -> None:
         "allocate", str(targets), "-o", str(out), "--objective", "total", "--time-limit", "20"
     )
     assert proc.returncode == 0, proc.stderr
-    assert "allocation (total, default mode)" in proc.stderr
+    assert "allocation (PyVRP, minimising total)" in proc.stderr
     doc = load_document(out, "allocation")
     assert doc.provenance["inputs"]["targets"] == load_document(targets).sha256
     assert set(doc.provenance["solvers"]) == {"highs", "cvxpy", "pyvrp"}
