@@ -184,7 +184,7 @@ def test_without_rotorpy_fly_says_how_to_install_it_and_exits_5(tmp_path: Path) 
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert run.returncode == 5
-    assert "pip install '.[fly]'" in run.stderr and "Traceback" not in run.stderr
+    assert "pip install -c constraints.txt '.[fly]'" in run.stderr and "Traceback" not in run.stderr
 
 
 def test_importing_the_cli_does_not_import_rotorpy() -> None:

@@ -130,7 +130,9 @@ def test_without_rotorpy_the_rotorpy_plant_says_how_to_install_it(
         "find_spec",
         lambda name, *a: None if name.split(".")[0] == "rotorpy" else real(name, *a),
     )
-    with pytest.raises(EnvironmentFailure, match=r"pip install '\.\[fly\]'") as caught:
+    with pytest.raises(
+        EnvironmentFailure, match=r"pip install -c constraints.txt '\.\[fly\]'"
+    ) as caught:
         plant_options("rotorpy", None, None, None)
     assert caught.value.exit_code == 5  # the same as ``fly``
 
@@ -154,5 +156,5 @@ def test_without_rotorpy_simulate_says_how_to_install_it_and_exits_5(tmp_path: P
         [sys.executable, "-c", code], capture_output=True, text=True, check=False, cwd=tmp_path
     )
     assert run.returncode == 5
-    assert "pip install '.[fly]'" in run.stderr and "Traceback" not in run.stderr
+    assert "pip install -c constraints.txt '.[fly]'" in run.stderr and "Traceback" not in run.stderr
     assert not (tmp_path / "x.json").exists()
