@@ -49,7 +49,8 @@ LAYER_OF_PREFIX = {
 ALLOWED_PAIRS = {frozenset({"stlmission.maths.stl.formula", "stlmission.maths.stl.printer"})}
 #: Where our own modules may be imported inside functions besides the CLI layer (each
 #: command loads its implementation when it runs, so that ``stlmission --help`` loads only
-#: the CLI): the formula's printer (the allowed circle).
+#: the CLI) and besides imports of a module that loads a heavy library at import: the
+#: formula's printer (the allowed circle).
 LAZY_ALLOWED = {"stlmission.maths.stl.formula"}
 HEAVY = ("casadi", "cvxpy", "trimesh", "matplotlib", "pyvrp", "rotorpy", "scipy")
 
@@ -230,14 +231,41 @@ def test_layers_point_down(scanned: tuple[dict[str, Path], list[Edge]]) -> None:
     assert upward == []
 
 
+def loads_heavy(modules: dict[str, Path], edges: list[Edge]) -> set[str]:
+    """The modules whose import loads a heavy library: one imports it at its top, or
+    imports at its top (or sits in a package whose ``__init__`` imports) such a module."""
+    heavy = {m for m, path in modules.items() if _top_level_heavy_imports(path)}
+    top = defaultdict(set)
+    for e in edges:
+        if e.kind == "top":
+            top[e.source].add(e.target)
+    for m in modules:  # importing a module runs its packages' __init__ first
+        parts = m.split(".")
+        top[m] |= {".".join(parts[:i]) for i in range(1, len(parts))} - {m}
+    changed = True
+    while changed:
+        changed = False
+        for m in modules:
+            if m not in heavy and top[m] & heavy:
+                heavy.add(m)
+                changed = True
+    return heavy
+
+
 def test_our_own_imports_are_at_module_top(scanned: tuple[dict[str, Path], list[Edge]]) -> None:
-    _, edges = scanned
+    """Inside a function only where the module would load a heavy library at import."""
+    modules, edges = scanned
+    heavy = loads_heavy(modules, edges)
     lazy = [
         f"{e.source}:{e.line} imports {e.target} inside a function"
         for e in edges
-        if e.kind == "lazy" and layer_of(e.source) != "cli" and e.source not in LAZY_ALLOWED
+        if e.kind == "lazy"
+        and layer_of(e.source) != "cli"
+        and e.source not in LAZY_ALLOWED
+        and e.target not in heavy
     ]
     assert lazy == []
+    assert "stlmission.geometry.extract" in heavy and "stlmission.model.plan" not in heavy
 
 
 def _top_level_heavy_imports(path: Path) -> list[str]:

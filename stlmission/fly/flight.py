@@ -47,6 +47,7 @@ from stlmission.fly.vehicle import Vehicle, check_demand, check_limits
 from stlmission.fly.wind import WindSpec, wind_models
 from stlmission.kernel._types import FloatArray, Vec3
 from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, meta
+from stlmission.kernel.progress import finished, status
 from stlmission.maths.stl import Trace
 from stlmission.model.plan import DronePlan, Plan, fine_samples
 from stlmission.report import evaluate_clauses
@@ -422,7 +423,9 @@ def fly_plan(
     )
     flights = []
     timings: dict[str, float] = {}
-    for drone, wind in zip(plan.drones, winds):
+    for i, (drone, wind) in enumerate(zip(plan.drones, winds)):
+        count = f"drone {i + 1} of {len(plan.drones)}"
+        status(progress, "fly", f"{drone.name} ({count}, {t[-1]:g} s)", i / len(plan.drones))
         t0 = time.perf_counter()
         flights.append(_fly_one(drone, t, vehicle, wind, options.integrator))
         timings[f"fly_{drone.name}_s"] = time.perf_counter() - t0
@@ -431,6 +434,7 @@ def fly_plan(
                 f"  {drone.name}: {flights[-1].status}, max error "
                 f"{flights[-1].tracking.max_m:.3g} m"
             )
+    finished(progress, "fly")
     timings["total_s"] = time.perf_counter() - started
     return flight_result(plan, vehicle, options, tuple(flights), timings)
 

@@ -61,6 +61,7 @@ from typing import Any
 
 import numpy as np
 
+from stlmission.kernel.progress import finished
 from stlmission.maths.dynamics import Waypoints, sampling_matrices
 from stlmission.maths.stl import robustness
 from stlmission.model.labels import TaskWindow
@@ -154,6 +155,7 @@ def refine(
             break
         previous_r = r_value
         nlp.add_separation_terms(missing_separation)
+    finished(progress, "refine")
     assert solver_stats is not None
     solver_stats = SolverStats(
         solver_stats.name,

@@ -61,7 +61,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from stlmission.geometry.clearance import mesh_clearance
 from stlmission.maths.dynamics import DEFAULT_RATE_HZ
 from stlmission.model.plan import BYTES_PER_FINE_SAMPLE, MAX_FINE_SAMPLES, FineSamples, fine_samples
 from stlmission.report.checks import (
@@ -129,5 +128,7 @@ def __getattr__(name: str) -> Any:
     """``mesh_clearance`` lives in :mod:`stlmission.geometry.clearance`; importing that
     package loads trimesh, so it is re-exported here only when asked for."""
     if name == "mesh_clearance":
+        from stlmission.geometry.clearance import mesh_clearance
+
         return mesh_clearance
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

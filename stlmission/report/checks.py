@@ -11,8 +11,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stlmission.geometry import structure_mesh
-from stlmission.geometry.clearance import mesh_clearance
 from stlmission.kernel._files import read_input_bytes
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import GeometryError
@@ -186,10 +184,12 @@ def _workspace(plan: Plan, fine: FineSamples) -> DistanceCheck:
 # --------------------------------------------------------------------------- mesh clearance
 def _structure(plan: Plan, fine: FineSamples, mesh: trimesh.Trimesh) -> DistanceCheck:
     required = plan.scene.mission.safety.obstacle_margin_m
-
     names = list(fine.drones)
     points = np.concatenate([fine.drones[n].p for n in names])
     n = len(fine.t)
+    # The geometry package loads trimesh: imported only when a mesh is checked.
+    from stlmission.geometry.clearance import mesh_clearance
+
     value, index, _ = mesh_clearance(mesh, points, n)
     drone, k = names[index // n], index % n
     return DistanceCheck(
@@ -226,6 +226,7 @@ def structure_mesh_of(plan: Plan, mesh_path: str | Path | None = None) -> trimes
             raise GeometryError(f"{mesh_path}: no triangles in the mesh")
         file_mesh: trimesh.Trimesh = loaded
         return file_mesh
+    from stlmission.geometry import structure_mesh  # loads trimesh, as this path does
 
     mesh: trimesh.Trimesh = structure_mesh(plan.scene)
     return mesh
