@@ -26,7 +26,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "plan": "1.5",
     "report": "1.1",
     "simulation": "1.3",
-    "flight": "1.0",
+    "flight": "1.1",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"

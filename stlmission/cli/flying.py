@@ -72,7 +72,7 @@ def simulate(
     ] = False,
     plant: Annotated[
         str,
-        typer.Option("--plant", help="point-mass (PD loop) or rotorpy (quadrotor, SE(3) control)."),
+        typer.Option("--plant", help="point-mass (PD loop) or rotorpy (quadrotor, --controller)."),
     ] = "point-mass",
     vehicle: Annotated[
         str | None,
@@ -84,6 +84,10 @@ def simulate(
     ] = None,
     rate_hz: Annotated[
         float | None, typer.Option("--rate-hz", help="rotorpy plant's control rate (100 Hz).")
+    ] = None,
+    controller: Annotated[
+        str | None,
+        typer.Option("--controller", help="rotorpy plant's flight controller: dob (default), se3."),
     ] = None,
 ) -> None:
     """Fly a plan on a disturbed closed-loop model, monitor its robustness online and
@@ -98,7 +102,7 @@ def simulate(
 
     if seed is not None and seed < 0:
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
-    chosen = plant_options(plant, vehicle, wind, rate_hz)
+    chosen = plant_options(plant, vehicle, wind, rate_hz, controller)
     doc, loaded = load_plan(plan)
     scenario = load_scenario(events) if events is not None else Scenario(name="nominal")
     result, sim_doc = simulate_stage(
@@ -148,13 +152,21 @@ def fly(
     integrator: Annotated[
         str, typer.Option("--integrator", help="rk4 (fixed step) or rk45 (rotorpy's own step).")
     ] = "rk4",
+    controller: Annotated[
+        str,
+        typer.Option(
+            "--controller",
+            help="dob (drag feed-forward, disturbance observer, jerk feed-forward) or se3 "
+            "(rotorpy's stock SE(3), for comparison).",
+        ),
+    ] = "dob",
     plots: Annotated[
         str | None,
         typer.Option("--plots", help="Folder for figures: planned vs flown, error, robustness."),
     ] = None,
 ) -> None:
-    """Fly every drone of a plan on rotorpy's quadrotor model with its SE(3) controller,
-    in wind, and evaluate the exact robustness of the plan's formula on the flown
+    """Fly every drone of a plan on rotorpy's quadrotor model under a flight controller
+    (docs/flight.md), in wind, and evaluate the exact robustness of the plan's formula on the flown
     trajectory. Needs the fly extra (pip install '.[fly]').
 
     Exit 3 when a drone's limits need more thrust or tilt than the vehicle has, 4 when
@@ -166,6 +178,7 @@ def fly(
     from stlmission.pipeline import load_plan
 
     require_rotorpy()
+    from stlmission.fly.control import CONTROLLERS
     from stlmission.fly.flight import INTEGRATORS, FlightOptions, fly_stage
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
@@ -178,7 +191,11 @@ def fly(
         raise InputError(
             f"--integrator: expected one of {', '.join(INTEGRATORS)}, got {integrator!r}"
         )
-    options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator)
+    if controller not in CONTROLLERS:
+        raise InputError(
+            f"--controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}"
+        )
+    options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator, controller)
     chosen = load_vehicle(vehicle)
     doc, loaded = load_plan(plan)
     progress = log if _Options.verbosity >= 2 else None

@@ -1,4 +1,4 @@
-r"""Many flights of one drone at once: rotorpy's vehicle and SE(3) controller, vectorised.
+r"""Many flights at once: rotorpy's vehicle and the flight controllers, vectorised.
 
 The margin study flies the same reference under many gust seeds. rotorpy's
 ``Multirotor`` and ``SE3Control`` work on one vehicle at a time (about 1 ms a step here,
@@ -8,38 +8,28 @@ transcription of exactly those two pieces — ``Multirotor._s_dot_fn`` /
 axis, with every constant (inertia, drag matrices, rotor geometry, allocation matrix,
 gains) read from rotorpy's own objects, and the same loop as
 :func:`stlmission.fly.flight.fly_drone` (zero-order hold, RK4 sub-steps, quaternion
-renormalised, rotor speeds clipped). ``tests/fly`` checks that it reproduces
-:func:`~stlmission.fly.flight.fly_drone` flight for flight to 1e-9 m.
+renormalised, rotor speeds clipped). The default controller
+(:class:`stlmission.fly.control.TrackingController`) is numpy over a batch already:
+the same object flies both paths. Every drone of every seed is one member of one batch
+(each member tracks its drone's reference), and each wind's whole series is drawn up
+front. ``tests/fly`` checks that it reproduces :func:`~stlmission.fly.flight.fly_drone`
+flight for flight to 1e-9 m with either controller.
 """
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from stlmission._types import FloatArray
+from stlmission.fly.control import rotation
 from stlmission.fly.flat import FlatOutputs
 from stlmission.fly.vehicle import Vehicle
 
 if TYPE_CHECKING:
     from stlmission.fly.flight import FlightOptions, FlightResult
     from stlmission.plan import Plan
-
-
-def _rotation(q: FloatArray) -> FloatArray:
-    """Rotation matrices (B, 3, 3) of quaternions [x, y, z, w] (normalised first, as scipy)."""
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=1,
-    )
 
 
 class BatchedQuadrotor:
@@ -86,18 +76,19 @@ class BatchedQuadrotor:
             + flat["x_ddot"]
             + np.array([0.0, 0.0, self.g])
         )
-        R = _rotation(q)
+        R = rotation(q)
         u1 = np.einsum("bi,bi->b", f_des, R[:, :, 2])
         b3 = f_des / np.linalg.norm(f_des, axis=1, keepdims=True)
-        yaw = flat["yaw"]
-        c1 = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+        yaw = np.broadcast_to(np.asarray(flat["yaw"], dtype=float), u1.shape)
+        c1 = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1)
         b2 = np.cross(b3, c1)
         b2 = b2 / np.linalg.norm(b2, axis=1, keepdims=True)
         b1 = np.cross(b2, b3)
         R_des = np.stack([b1, b2, b3], axis=2)  # columns b1, b2, b3
         S = 0.5 * (np.einsum("bji,bjk->bik", R_des, R) - np.einsum("bji,bjk->bik", R, R_des))
         att_err = np.stack([-S[:, 1, 2], S[:, 0, 2], -S[:, 0, 1]], axis=1)
-        w_err = w - np.array([0.0, 0.0, flat["yaw_dot"]])
+        yaw_dot = np.broadcast_to(np.asarray(flat["yaw_dot"], dtype=float), u1.shape)
+        w_err = w - np.stack([np.zeros_like(yaw_dot), np.zeros_like(yaw_dot), yaw_dot], axis=1)
         Iw = w @ self.ctrl_inertia.T
         u2 = (-self.kp_att * att_err - self.kd_att * w_err) @ self.ctrl_inertia.T + np.cross(w, Iw)
         TM = np.concatenate([u1[:, None], u2], axis=1)
@@ -110,7 +101,7 @@ class BatchedQuadrotor:
     def derivative(self, s: FloatArray, cmd: FloatArray) -> FloatArray:
         """Multirotor._s_dot_fn over the batch: s (B, 20) = x, v, q, w, wind, rotor speeds."""
         v, q, w, wind, rotor = s[:, 3:6], s[:, 6:10], s[:, 10:13], s[:, 13:16], s[:, 16:20]
-        R = _rotation(q)
+        R = rotation(q)
         out = np.zeros_like(s)
         out[:, 0:3] = v
         q0, q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
@@ -147,45 +138,80 @@ class BatchedQuadrotor:
         return out
 
 
-def fly_batch(
-    vehicle: Vehicle, flat: FlatOutputs, winds: list[Any]
-) -> tuple[list[str], FloatArray, FloatArray, FloatArray]:
-    """Fly one reference under ``len(winds)`` winds at once (see the module docstring).
+def _stacked(flats: list[FlatOutputs], owner: FloatArray) -> dict[str, FloatArray]:
+    """Every member's reference as rotorpy's ``flat_output`` keys, (n, B, 3) or (n, B)."""
+    n = flats[0].t.shape[0]
+    rates = [np.zeros(n) if f.yaw_dot is None else f.yaw_dot for f in flats]
+    out = {
+        "x": np.stack([f.p for f in flats], axis=1),
+        "x_dot": np.stack([f.v for f in flats], axis=1),
+        "x_ddot": np.stack([f.a for f in flats], axis=1),
+        "x_dddot": np.stack([f.jerk for f in flats], axis=1),
+        "yaw": np.stack([f.yaw for f in flats], axis=1),
+        "yaw_dot": np.stack(rates, axis=1),
+    }
+    return {k: v[:, owner] for k, v in out.items()}
 
-    Returns per-flight statuses and p, v (B, n, 3), q (B, n, 4).
+
+def fly_batch(
+    vehicle: Vehicle,
+    flat: FlatOutputs | list[FlatOutputs],
+    winds: list[Any],
+    controller: str = "dob",
+    owners: list[int] | None = None,
+) -> tuple[list[str], FloatArray, FloatArray, FloatArray]:
+    """Fly ``len(winds)`` flights at once (see the module docstring).
+
+    Flight ``b`` tracks ``flat`` (one reference for all), or ``flat[owners[b]]`` when
+    ``flat`` is a list of references on one time grid (``owners`` defaults to
+    ``range(len(winds))``). The winds give their whole series up front
+    (``series(steps)``). Returns per-flight statuses and p, v (B, n, 3), q (B, n, 4).
     """
+    from stlmission.fly.control import TrackingController
     from stlmission.fly.flight import DIVERGED_M, _substeps
 
+    flats = flat if isinstance(flat, list) else [flat]
+    owner = np.asarray(
+        owners if owners is not None else ([0] * len(winds) if len(flats) == 1 else range(len(winds))),
+        dtype=int,
+    )
+    t = flats[0].t
     quad = BatchedQuadrotor(vehicle)
-    B, n = len(winds), flat.t.shape[0]
+    B, n = len(winds), t.shape[0]
+    tracker = TrackingController(vehicle, B) if controller == "dob" else None
+    air = np.stack([w.series(max(n - 1, 1)) for w in winds], axis=1)  # (n - 1, B, 3)
     s = np.zeros((B, 20))
-    s[:, 0:3] = flat.p[0]
-    s[:, 3:6] = flat.v[0]
+    s[:, 0:3] = np.stack([f.p[0] for f in flats])[owner]
+    s[:, 3:6] = np.stack([f.v[0] for f in flats])[owner]
     s[:, 9] = 1.0
     s[:, 16:20] = vehicle.hover_rotor_speed
     p, v, q = np.empty((B, n, 3)), np.empty((B, n, 3)), np.empty((B, n, 4))
     status = ["complete"] * B
     alive = np.ones(B, dtype=bool)
-    substeps = _substeps(float(flat.t[1] - flat.t[0]) if n > 1 else 1.0, vehicle)
+    lost_at = np.full(B, n)
+    substeps = _substeps(float(t[1] - t[0]) if n > 1 else 1.0, vehicle)
+    refs = _stacked(flats, owner)
     for i in range(n):
-        live = alive.copy()
-        p[live, i], v[live, i], q[live, i] = s[live, 0:3], s[live, 3:6], s[live, 6:10]
+        ref = {k: val[i] for k, val in refs.items()}
+        p[:, i], v[:, i], q[:, i] = s[:, 0:3], s[:, 3:6], s[:, 6:10]
         finite = np.isfinite(s[:, :13]).all(axis=1)
-        far = np.linalg.norm(s[:, 0:3] - flat.p[i], axis=1) > DIVERGED_M
+        far = np.linalg.norm(s[:, 0:3] - ref["x"], axis=1) > DIVERGED_M
         for b in np.flatnonzero(alive & (~finite | far)):
-            status[b] = f"diverged at t = {flat.t[i]:.2f} s"
+            status[b] = f"diverged at t = {t[i]:.2f} s"
             alive[b] = False
-            good = i - 1 if i > 0 else 0
-            p[b, i:], v[b, i:], q[b, i:] = p[b, good], v[b, good], q[b, good]
+            lost_at[b] = i
             s[b] = np.nan_to_num(s[b])  # no longer recorded; keep the batch's arithmetic finite
             s[b, 6:10] = (0.0, 0.0, 0.0, 1.0)
         if i == n - 1 or not alive.any():
             break
-        h = float(flat.t[i + 1] - flat.t[i])
-        for k in range(B):  # every wind advances every step, flown or not
-            s[k, 13:16] = winds[k].update(float(flat.t[i]), s[k, 0:3])
-        ref = flat.at(i)
-        cmd = quad.command(s[:, 0:3], s[:, 3:6], s[:, 6:10], s[:, 10:13], ref)
+        h = float(t[i + 1] - t[i])
+        s[:, 13:16] = air[i]
+        if tracker is None:
+            cmd = quad.command(s[:, 0:3], s[:, 3:6], s[:, 6:10], s[:, 10:13], ref)
+        else:
+            cmd = tracker.command(
+                s[:, 0:3], s[:, 3:6], s[:, 6:10], s[:, 10:13], s[:, 16:20], ref, h
+            )
         cmd = np.clip(cmd, quad.speed_min, quad.speed_max)
         dt = h / substeps
         for _ in range(substeps):
@@ -196,6 +222,11 @@ def fly_batch(
             s = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         s[:, 6:10] /= np.linalg.norm(s[:, 6:10], axis=1, keepdims=True)
         s[:, 16:20] = np.clip(s[:, 16:20], quad.speed_min, quad.speed_max)
+    # A lost flight holds its last good sample from where it was lost.
+    for b in np.flatnonzero(~alive):
+        lost = int(lost_at[b])
+        good = lost - 1 if lost > 0 else 0
+        p[b, lost:], v[b, lost:], q[b, lost:] = p[b, good], v[b, good], q[b, good]
     return status, p, v, q
 
 
@@ -224,19 +255,31 @@ def fly_plan_seeds(
     t = fine_samples(plan, options.rate_hz).t
     step = 1.0 / options.rate_hz
     altitude = _mean_altitude(plan)
-    streams = [wind_models(options.wind, len(plan.drones), altitude, step, seed) for seed in seeds]
+    D = len(plan.drones)
+    streams = [wind_models(options.wind, D, altitude, step, seed) for seed in seeds]
+    flats = [flat_outputs(drone.waypoints, t) for drone in plan.drones]
+    # Every drone of every seed in one batch: flight b is drone b % D of seed b // D.
+    winds = [winds[j] for winds in streams for j in range(D)]
+    owners = [j for _ in seeds for j in range(D)]
+    statuses, p, v, q = fly_batch(vehicle, flats, winds, options.controller, owners)
     per_seed: list[list[DroneFlight]] = [[] for _ in seeds]
-    for j, drone in enumerate(plan.drones):
-        flat = flat_outputs(drone.waypoints, t)
-        statuses, p, v, q = fly_batch(vehicle, flat, [winds[j] for winds in streams])
-        for b in range(len(seeds)):
-            error, tracking = _tracking(t, flat.p, p[b])
-            tilt = float(np.max(_tilt_of(q[b])))
-            per_seed[b].append(
-                DroneFlight(
-                    drone.name, statuses[b], t, p[b], v[b], q[b], flat.p, error, tracking, tilt
-                )
+    for b, j in enumerate(owners):
+        error, tracking = _tracking(t, flats[j].p, p[b])
+        tilt = float(np.max(_tilt_of(q[b])))
+        per_seed[b // D].append(
+            DroneFlight(
+                plan.drones[j].name,
+                statuses[b],
+                t,
+                p[b],
+                v[b],
+                q[b],
+                flats[j].p,
+                error,
+                tracking,
+                tilt,
             )
+        )
     elapsed = (time.perf_counter() - started) / max(1, len(seeds))
     return [
         flight_result(

@@ -38,6 +38,11 @@ class FlatOutputs:
     jerk: FloatArray
     snap: FloatArray
     yaw: FloatArray
+    yaw_dot: FloatArray | None = None
+
+    def yaw_rate(self, index: int) -> float:
+        """The reference yaw rate at sample ``index`` (rad/s; 0 when the plan has none)."""
+        return 0.0 if self.yaw_dot is None else float(self.yaw_dot[index])
 
     def at(self, index: int) -> dict[str, object]:
         """Sample ``index`` as rotorpy's ``flat_output`` dictionary."""
@@ -48,7 +53,7 @@ class FlatOutputs:
             "x_dddot": self.jerk[index],
             "x_ddddot": self.snap[index],
             "yaw": float(self.yaw[index]),
-            "yaw_dot": 0.0,
+            "yaw_dot": self.yaw_rate(index),
         }
 
 

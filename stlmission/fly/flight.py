@@ -44,6 +44,7 @@ import numpy as np
 
 from stlmission._types import FloatArray, Vec3
 from stlmission.artefacts.codec import JsonCodec, JsonWritten, meta
+from stlmission.fly.control import CONTROLLERS, TrackingController, gains_for
 from stlmission.fly.flat import FlatOutputs, flat_outputs
 from stlmission.fly.vehicle import Vehicle, check_demand, check_limits
 from stlmission.fly.wind import WindSpec, wind_models
@@ -58,12 +59,13 @@ INTEGRATORS = ("rk4", "rk45")
 
 @dataclass(frozen=True)
 class FlightOptions:
-    """How to fly: sample/control rate, wind, its seed, integrator."""
+    """How to fly: sample/control rate, wind, its seed, integrator, controller."""
 
     rate_hz: float = 100.0
     wind: WindSpec = field(default_factory=lambda: WindSpec("none"))
     seed: int = 0
     integrator: str = "rk4"
+    controller: str = "dob"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and 10.0 <= self.rate_hz <= 2000.0):
@@ -72,6 +74,8 @@ class FlightOptions:
             raise ValueError("Expected seed >= 0.")
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"Expected integrator in {INTEGRATORS}.")
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"Expected controller in {CONTROLLERS}.")
 
 
 @dataclass(frozen=True)
@@ -131,7 +135,8 @@ _FINITE = meta(encode=_finite_or_none)
 class FlightResult(JsonWritten):
     """What ``fly`` produced: the body of ``flight.json``, written by the artefact codec
     (not read back). The options' keys (``wind``, ``seed``, ``rate_hz``,
-    ``integrator``) are written at the top level; an infinite robustness as ``null``.
+    ``integrator``, ``controller``) are written at the top level, with the controller's
+    gains (``null`` for rotorpy's SE(3)); an infinite robustness as ``null``.
     """
 
     mission: str
@@ -146,12 +151,15 @@ class FlightResult(JsonWritten):
     timings: dict[str, float] = field(default_factory=dict)
 
     #: Written after the fields, ignored on reading.
-    __json_derived__ = ("controller", "satisfied", "within_margin", "max_tracking_error_m")
+    __json_derived__ = ("controller_gains", "satisfied", "within_margin", "max_tracking_error_m")
 
     @property
-    def controller(self) -> str:
-        """The controller that flew the drones (rotorpy's SE(3) geometric controller)."""
-        return "rotorpy.controllers.quadrotor_control.SE3Control"
+    def controller_gains(self) -> dict[str, Any] | None:
+        """The gains of :class:`~stlmission.fly.control.TrackingController` that flew the
+        drones; ``None`` for rotorpy's SE(3) (its gains are rotorpy's)."""
+        if self.options.controller != "dob":
+            return None
+        return gains_for(self.vehicle).to_dict()
 
     @property
     def diverged(self) -> tuple[str, ...]:
@@ -175,7 +183,8 @@ class FlightResult(JsonWritten):
         verdict = "satisfies" if self.satisfied else "VIOLATES"
         worst = max(self.drones, key=lambda d: d.tracking.max_m)
         text = (
-            f"flight on {self.vehicle.name} (wind {self.options.wind.text()}, seed "
+            f"flight on {self.vehicle.name}, controller {self.options.controller} (wind "
+            f"{self.options.wind.text()}, seed "
             f"{self.options.seed}) {verdict} the spec: flown robustness "
             f"{self.flown_robustness:.4g} (planned {self.planned_robustness:.4g}, ζ "
             f"{self.threshold:g}); max tracking error {worst.tracking.max_m:.3g} m "
@@ -240,8 +249,8 @@ def _tilt_of(q: FloatArray) -> FloatArray:
 
 
 class Quadrotor:
-    """One vehicle flown by rotorpy's SE(3) controller: the step ``fly`` and
-    ``simulate --plant rotorpy`` share.
+    """One vehicle of rotorpy's flown by a controller of :data:`CONTROLLERS`
+    (:mod:`stlmission.fly.control`): the step ``fly`` and ``simulate --plant rotorpy`` share.
 
     It starts at ``position`` with ``velocity``, level, rotors at hover speed. Each
     :meth:`step` writes the wind into the state, computes the controller's motor-speed
@@ -255,14 +264,18 @@ class Quadrotor:
         position: FloatArray,
         velocity: FloatArray,
         integrator: str = "rk4",
+        controller: str = "dob",
     ) -> None:
         from rotorpy.controllers.quadrotor_control import SE3Control
         from rotorpy.vehicles.multirotor import Multirotor
 
         if integrator not in INTEGRATORS:
             raise ValueError(f"Expected integrator in {INTEGRATORS}.")
+        if controller not in CONTROLLERS:
+            raise ValueError(f"Expected controller in {CONTROLLERS}.")
         self.vehicle = vehicle
         self.integrator = integrator
+        self.controller_name = controller
         self.state: dict[str, Any] = {
             "x": np.array(position, dtype=float),
             "v": np.array(velocity, dtype=float),
@@ -274,13 +287,16 @@ class Quadrotor:
         self.model = Multirotor(
             vehicle.params, initial_state=self.state, control_abstraction="cmd_motor_speeds"
         )
-        self.controller = SE3Control(vehicle.params)
+        self.se3 = SE3Control(vehicle.params)
+        self.tracker = TrackingController(vehicle, 1) if controller == "dob" else None
         self._substeps: tuple[float, int] = (math.nan, 1)
 
     @property
     def position_gains(self) -> tuple[FloatArray, FloatArray]:
         """The controller's position loop gains (k_p, k_d) per axis."""
-        return np.asarray(self.controller.kp_pos), np.asarray(self.controller.kd_pos)
+        if self.tracker is not None:
+            return self.tracker.kp.copy(), self.tracker.kd.copy()
+        return np.asarray(self.se3.kp_pos), np.asarray(self.se3.kd_pos)
 
     def lost_control(self, reference: FloatArray) -> bool:
         """The state is not finite or further than :data:`DIVERGED_M` from ``reference``."""
@@ -298,7 +314,15 @@ class Quadrotor:
         """Fly ``h`` seconds from ``t`` tracking ``flat`` (rotorpy's ``flat_output``) in
         air moving at ``wind_mps``, with an extra acceleration ``accel`` (rk4 only)."""
         self.state["wind"] = np.asarray(wind_mps, dtype=float)
-        control = self.controller.update(t, self.state, flat)
+        if self.tracker is None:
+            control = self.se3.update(t, self.state, flat)
+        else:
+            s = self.state
+            speeds = self.tracker.command(
+                s["x"][None], s["v"][None], s["q"][None], s["w"][None],
+                s["rotor_speeds"][None], flat, h,
+            )
+            control = {"cmd_motor_speeds": speeds[0]}
         if self.integrator == "rk45":
             if accel is not None:
                 raise ValueError("Expected accel=None with the rk45 integrator.")
@@ -314,13 +338,14 @@ def fly_drone(
     flat: FlatOutputs,
     wind: Any,
     integrator: str = "rk4",
+    controller: str = "dob",
 ) -> tuple[str, FloatArray, FloatArray, FloatArray]:
     """Fly one drone along ``flat`` (on its grid); returns status, p, v, q (n × 3/4).
 
     ``wind`` follows rotorpy's wind interface and is called once per step.
     """
     n = flat.t.shape[0]
-    quad = Quadrotor(vehicle, flat.p[0], flat.v[0], integrator)
+    quad = Quadrotor(vehicle, flat.p[0], flat.v[0], integrator, controller)
     p = np.empty((n, 3))
     v = np.empty((n, 3))
     q = np.empty((n, 4))
@@ -395,10 +420,10 @@ def _mean_altitude(plan: Plan) -> float:
 
 
 def _fly_one(
-    drone: DronePlan, t: FloatArray, vehicle: Vehicle, wind: Any, integrator: str
+    drone: DronePlan, t: FloatArray, vehicle: Vehicle, wind: Any, options: FlightOptions
 ) -> DroneFlight:
     flat = flat_outputs(drone.waypoints, t)
-    status, p, v, q = fly_drone(vehicle, flat, wind, integrator)
+    status, p, v, q = fly_drone(vehicle, flat, wind, options.integrator, options.controller)
     error, tracking = _tracking(t, flat.p, p)
     tilt = float(np.max(_tilt_of(q)))
     return DroneFlight(drone.name, status, t, p, v, q, flat.p, error, tracking, tilt)
@@ -430,7 +455,7 @@ def fly_plan(
     timings: dict[str, float] = {}
     for drone, wind in zip(plan.drones, winds):
         t0 = time.perf_counter()
-        flights.append(_fly_one(drone, t, vehicle, wind, options.integrator))
+        flights.append(_fly_one(drone, t, vehicle, wind, options))
         timings[f"fly_{drone.name}_s"] = time.perf_counter() - t0
         if progress is not None:
             progress(
@@ -494,6 +519,7 @@ def fly_stage(
             "wind": options.wind.text(),
             "rate_hz": options.rate_hz,
             "integrator": options.integrator,
+            "controller": options.controller,
         },
         solvers={"rotorpy": metadata.version("rotorpy"), "numpy": np.__version__},
         seed=options.seed,

@@ -128,6 +128,10 @@ class ConstantAir:
     def update(self, t: float, position: FloatArray) -> FloatArray:
         return self.velocity.copy()
 
+    def series(self, steps: int) -> FloatArray:
+        """The next ``steps`` values of :meth:`update`, (steps, 3)."""
+        return np.tile(self.velocity, (steps, 1))
+
 
 class DrydenAir:
     """Mean wind plus exact first-order Dryden gusts on a fixed step (rotorpy interface).
@@ -160,6 +164,25 @@ class DrydenAir:
         noise = self.rng.standard_normal(3)
         self.gust = self.phi * self.gust + self.sigma * np.sqrt(1.0 - self.phi**2) * noise
         return out
+
+    def series(self, steps: int) -> FloatArray:
+        """The next ``steps`` values of :meth:`update` at once, (steps, 3).
+
+        The same draws (a PCG64 stream gives the same normals in one call as in many)
+        through the same recursion, run as a linear filter: equal to ``steps`` calls of
+        :meth:`update` to rounding.
+        """
+        from scipy.signal import lfilter
+
+        noise = self.rng.standard_normal((steps, 3))
+        scale = self.sigma * np.sqrt(1.0 - self.phi**2)
+        gust = np.empty((steps, 3))
+        for j in range(3):
+            # g_k = phi g_{k-1} + scale n_{k-1}, g_0 = the current gust.
+            drive = np.concatenate([[self.gust[j]], scale[j] * noise[:-1, j]])
+            gust[:, j] = lfilter([1.0], [1.0, -self.phi[j]], drive)
+        self.gust = self.phi * gust[-1] + scale * noise[-1]
+        return np.asarray(self.mean + gust, dtype=float)
 
 
 def wind_models(

@@ -13,7 +13,8 @@ The monitor, the triggers and the replans only ever see those flown states.
     existed: same arithmetic, same ``simulation.json`` numbers.
 ``rotorpy`` (:class:`RotorpyPlant`, ``--plant rotorpy``)
     Every drone is rotorpy's quadrotor (rigid body, rotor thrust and drag, parasitic
-    drag, motor lag) under rotorpy's SE(3) controller tracking the guide's flat
+    drag, motor lag) under the flight controller (``--controller``, default ``dob``:
+    :mod:`stlmission.fly.control`; ``se3``: rotorpy's stock SE(3)) tracking the guide's flat
     outputs (:mod:`stlmission.fly.flat`: analytic up to snap for a plan; at rest for a
     hold; constant deceleration, zero jerk and snap, for a brake), with the very step
     ``stlmission fly`` uses (:class:`stlmission.fly.flight.Quadrotor`). The controller
@@ -31,10 +32,10 @@ The monitor, the triggers and the replans only ever see those flown states.
 
 The monitor predicts a drone's future with the error dynamics
 :math:`\ddot e + k_d \dot e + k_p e = 0` (:attr:`Plant.tracking`): the scenario's
-``tracking`` gains for the point mass; for rotorpy, the SE(3) controller's own
-horizontal position gains (:math:`k_p = 6.5`, :math:`k_d = 4`) on every axis, a
-slower model than its vertical loop (15, 9), so a prediction that errs on the
-cautious side.
+``tracking`` gains for the point mass; for rotorpy, the controller's own horizontal
+position gains (SE(3): :math:`k_p = 6.5`, :math:`k_d = 4`; ``dob``: its vehicle set's,
+:func:`stlmission.fly.control.gains_for`) on every axis, a slower model than the
+vertical loop, so a prediction that errs on the cautious side.
 """
 
 from __future__ import annotations
@@ -58,7 +59,6 @@ if TYPE_CHECKING:
     from stlmission.plan import Plan
 
 PLANTS = ("point-mass", "rotorpy")
-CONTROLLER = "rotorpy.controllers.quadrotor_control.SE3Control"
 
 
 # ------------------------------------------------------------------ what is tracked
@@ -181,6 +181,7 @@ class RotorpyOptions:
     vehicle: Vehicle
     wind: WindSpec
     rate_hz: float = 100.0
+    controller: str = "dob"
 
 
 @dataclass
@@ -236,7 +237,12 @@ class RotorpyPlant:
         names = [d.name for d in plan.drones]
         n = cls.control_steps(step_s, options.rate_hz)
         winds = wind_models(options.wind, len(names), _mean_altitude(plan), step_s / n, seed)
-        quads = [Quadrotor(options.vehicle, positions[i], velocities[i]) for i in range(len(names))]
+        quads = [
+            Quadrotor(
+                options.vehicle, positions[i], velocities[i], controller=options.controller
+            )
+            for i in range(len(names))
+        ]
         return cls(options, names, step_s, seed, quads, winds, [_Errors() for _ in names])
 
     @staticmethod
@@ -297,7 +303,7 @@ class RotorpyPlant:
             "seed": self.seed,
             "rate_hz": self.options.rate_hz,
             "control_step_s": self.step_s / n,
-            "controller": CONTROLLER,
+            "controller": self.options.controller,
             "tracking": self.tracking.to_dict(),
             "tracking_error": [
                 {
@@ -315,29 +321,41 @@ class RotorpyPlant:
 # ------------------------------------------------------------------ choosing one
 
 
-def rotorpy_options(vehicle: str, wind: str, rate_hz: float) -> RotorpyOptions:
+def rotorpy_options(
+    vehicle: str, wind: str, rate_hz: float, controller: str = "dob"
+) -> RotorpyOptions:
     """``--plant rotorpy``'s options from the command line's text.
 
     Raises
     ------
     InputError
         rotorpy is not installed (with the install hint), an unknown vehicle or file,
-        bad ``--wind`` text, a rate outside [10, 2000] Hz.
+        bad ``--wind`` text, a rate outside [10, 2000] Hz, an unknown ``--controller``.
     """
     from stlmission.errors import InputError
     from stlmission.fly import require_rotorpy
 
     require_rotorpy()
+    from stlmission.fly.control import CONTROLLERS
+
+    if controller not in CONTROLLERS:
+        raise InputError(
+            f"--controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}"
+        )
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
 
     if not (math.isfinite(rate_hz) and 10.0 <= rate_hz <= 2000.0):
         raise InputError(f"--rate-hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
-    return RotorpyOptions(load_vehicle(vehicle), parse_wind(wind), rate_hz)
+    return RotorpyOptions(load_vehicle(vehicle), parse_wind(wind), rate_hz, controller)
 
 
 def plant_options(
-    plant: str, vehicle: str | None, wind: str | None, rate_hz: float | None
+    plant: str,
+    vehicle: str | None,
+    wind: str | None,
+    rate_hz: float | None,
+    controller: str | None = None,
 ) -> RotorpyOptions | None:
     """``simulate``'s ``--plant`` and its options: ``None`` for the point mass.
 
@@ -354,12 +372,20 @@ def plant_options(
     if plant == "point-mass":
         given = [
             name
-            for name, value in (("--vehicle", vehicle), ("--wind", wind), ("--rate-hz", rate_hz))
+            for name, value in (
+                ("--vehicle", vehicle),
+                ("--wind", wind),
+                ("--rate-hz", rate_hz),
+                ("--controller", controller),
+            )
             if value is not None
         ]
         if given:
             raise InputError(f"{', '.join(given)}: only with --plant rotorpy")
         return None
     return rotorpy_options(
-        vehicle or "crazyflie", wind or "none", 100.0 if rate_hz is None else rate_hz
+        vehicle or "crazyflie",
+        wind or "none",
+        100.0 if rate_hz is None else rate_hz,
+        controller or "dob",
     )

@@ -46,16 +46,19 @@ def _straight_leg(length_m: float) -> Waypoints:
     return Waypoints(1.0, 0.0, p, v)
 
 
-def test_hover_is_an_exact_equilibrium() -> None:
+@pytest.mark.parametrize("controller", ["se3", "dob"])
+def test_hover_is_an_exact_equilibrium(controller: str) -> None:
     vehicle = builtin_vehicle("crazyflie")
     w = _hover(3.0)
-    status, p, v, q = fly_drone(vehicle, flat_outputs(w, _grid(3.0)), ConstantAir(np.zeros(3)))
+    status, p, v, q = fly_drone(
+        vehicle, flat_outputs(w, _grid(3.0)), ConstantAir(np.zeros(3)), controller=controller
+    )
     assert status == "complete"
     assert np.max(np.abs(p - [0.0, 0.0, 1.0])) < 1e-9 and np.max(np.abs(v)) < 1e-9
     assert np.allclose(q, [0.0, 0.0, 0.0, 1.0], atol=1e-9)
 
 
-def test_hover_in_constant_wind_drifts_by_drag_over_position_gain() -> None:
+def test_se3_hover_in_constant_wind_drifts_by_drag_over_position_gain() -> None:
     # Steady state of the SE(3) loop: k_p e = drag / m, with the rotor H-force
     # n k_d ω_h W the only drag of the Crazyflie model (c_D = 0): e = n k_d ω_h W / (m k_p).
     vehicle = builtin_vehicle("crazyflie")
@@ -64,19 +67,22 @@ def test_hover_in_constant_wind_drifts_by_drag_over_position_gain() -> None:
     expected = 4 * params["k_d"] * vehicle.hover_rotor_speed * wind / (params["mass"] * 6.5)
     w = _hover(8.0)
     status, p, _, _ = fly_drone(
-        vehicle, flat_outputs(w, _grid(8.0)), ConstantAir(np.array([wind, 0.0, 0.0]))
+        vehicle,
+        flat_outputs(w, _grid(8.0)),
+        ConstantAir(np.array([wind, 0.0, 0.0])),
+        controller="se3",
     )
     assert status == "complete"
     assert p[-1, 0] == pytest.approx(expected, rel=0.03)  # blown downwind (+x)
     assert abs(p[-1, 1]) < 1e-3 and abs(p[-1, 2] - 1.0) < 5e-3
 
 
-def test_straight_leg_stays_on_its_line_lags_then_settles_on_the_target() -> None:
+def test_se3_straight_leg_stays_on_its_line_lags_then_settles_on_the_target() -> None:
     vehicle = builtin_vehicle("crazyflie")
     w = _straight_leg(0.5)
     t = _grid(w.end_time_s)
     flat = flat_outputs(w, t)
-    status, p, _, _ = fly_drone(vehicle, flat, ConstantAir(np.zeros(3)))
+    status, p, _, _ = fly_drone(vehicle, flat, ConstantAir(np.zeros(3)), controller="se3")
     assert status == "complete"
     # The motion is along x only: y stays 0 by symmetry, z within millimetres (tilt
     # costs vertical thrust until the controller answers).
@@ -138,17 +144,21 @@ def test_flown_robustness_is_the_report_machinery_on_the_flown_trace() -> None:
     assert np.max(np.abs(batched.drones[0].p - moving.p)) < 1e-9
 
 
-@pytest.mark.parametrize("name", ["crazyflie", "hummingbird"])
-def test_batched_flights_are_rotorpys_flight_for_flight(name: str) -> None:
+@pytest.mark.parametrize(
+    ("name", "controller"),
+    [("crazyflie", "se3"), ("hummingbird", "se3"), ("crazyflie", "dob"), ("inspection", "dob")],
+)
+def test_batched_flights_are_rotorpys_flight_for_flight(name: str, controller: str) -> None:
     vehicle = builtin_vehicle(name)
     flat = flat_outputs(_straight_leg(0.5), _grid(3.0))
     spec = WindSpec("dryden", (2.0, 1.0, 0.0), 0.7)
     seeds = [0, 1, 2]
     statuses, p, v, q = fly_batch(
-        vehicle, flat, [wind_models(spec, 1, 1.0, 1.0 / RATE_HZ, s)[0] for s in seeds]
+        vehicle, flat, [wind_models(spec, 1, 1.0, 1.0 / RATE_HZ, s)[0] for s in seeds], controller
     )
     for b, seed in enumerate(seeds):
-        status, p1, v1, q1 = fly_drone(vehicle, flat, wind_models(spec, 1, 1.0, 0.01, seed)[0])
+        wind = wind_models(spec, 1, 1.0, 0.01, seed)[0]
+        status, p1, v1, q1 = fly_drone(vehicle, flat, wind, controller=controller)
         assert statuses[b] == status == "complete"
         assert np.max(np.abs(p[b] - p1)) < 1e-9 and np.max(np.abs(v[b] - v1)) < 1e-9
         assert np.max(np.abs(q[b] - q1)) < 1e-9
@@ -166,7 +176,10 @@ def test_cli_flies_a_plan_and_writes_a_valid_flight(tmp_path: Path, cli) -> None
     args = ["fly", str(plan), "-o", str(out), "--wind", "dryden:1,0.3", "--seed", "5"]
     run = cli(*args, "--plots", str(tmp_path / "figs"))
     assert run.returncode == 0, run.stderr
-    assert "flight on crazyflie (wind dryden:1,0.3,0, seed 5) satisfies the spec" in run.stderr
+    assert (
+        "flight on crazyflie, controller dob (wind dryden:1,0.3,0, seed 5) satisfies the spec"
+        in run.stderr
+    )
     doc = load_document(out, "flight")
     data = doc.data
     assert data["provenance"]["seed"] == 5
@@ -199,6 +212,7 @@ def test_cli_flies_a_plan_and_writes_a_valid_flight(tmp_path: Path, cli) -> None
         (["--seed", "-1"], "--seed: expected an integer >= 0"),
         (["--rate-hz", "1"], "--rate-hz: expected a rate in [10, 2000] Hz"),
         (["--integrator", "euler"], "--integrator: expected one of rk4, rk45"),
+        (["--controller", "pid"], "--controller: expected one of dob, se3"),
     ],
 )
 def test_cli_bad_inputs_exit_2_with_one_line(tmp_path: Path, cli, args, message) -> None:  # type: ignore[no-untyped-def]

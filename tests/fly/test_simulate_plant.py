@@ -26,8 +26,8 @@ from stlmission.fly.flight import fly_plan
 from stlmission.fly.vehicle import builtin_vehicle
 
 
-def _rotorpy(wind: str = "none", vehicle: str = "crazyflie") -> Any:
-    return plant_options("rotorpy", vehicle, wind, None)
+def _rotorpy(wind: str = "none", vehicle: str = "crazyflie", controller: str = "dob") -> Any:
+    return plant_options("rotorpy", vehicle, wind, None, controller)
 
 
 def test_hover_and_straight_leg_stay_on_the_plan_without_events() -> None:
@@ -39,7 +39,7 @@ def test_hover_and_straight_leg_stay_on_the_plan_without_events() -> None:
         reference = d.waypoints.evaluate(result.times).p
         gap = np.max(np.linalg.norm(result.positions[d.name] - reference, axis=1))
         assert gap <= errors[d.name]["max_m"] + 1e-12
-    # uav2 hovers: rotorpy's hover is an equilibrium of the SE(3) loop, exactly.
+    # uav2 hovers: rotorpy's hover is an equilibrium of the loop, exactly.
     assert errors["uav2"]["max_m"] < 1e-9
     # uav1's 0.5 m/s legs: the Crazyflie lags, by a few centimetres at most.
     assert 1e-3 < errors["uav1"]["max_m"] < 0.05
@@ -53,21 +53,25 @@ def test_hover_and_straight_leg_stay_on_the_plan_without_events() -> None:
     assert result.final_robustness == pytest.approx(plan.robustness, abs=0.03)
     assert result.satisfied
     assert result.plant["model"] == "rotorpy" and result.plant["control_step_s"] == 0.01
-    # The monitor predicts with the SE(3) controller's horizontal gains (6.5, 4).
-    assert result.plant["tracking"]["natural_frequency_radps"] == pytest.approx(6.5**0.5)
+    # The monitor predicts with the controller's horizontal gains (the Crazyflie set's 10, 5).
+    assert result.plant["tracking"]["natural_frequency_radps"] == pytest.approx(10.0**0.5)
+    assert result.plant["controller"] == "dob"
 
 
 def test_scenario_disturbance_pushes_the_quadrotor_as_it_pushes_the_point_mass() -> None:
-    # A constant 0.2 m/s² push along x on both plants: each settles at push / k_p.
+    # A constant 0.2 m/s² push along x: the PD loops (point mass, stock SE(3)) settle at
+    # push / k_p; the disturbance observer of the default controller takes it out.
     plan = handmade_plan()
     scenario = Scenario(name="push", wind=Wind(mean_mps2=(0.2, 0.0, 0.0)))
-    flown = simulate(plan, scenario, plant=_rotorpy())
+    flown = simulate(plan, scenario, plant=_rotorpy(controller="se3"))
     point = simulate(plan, scenario)
     home = np.array(plan.drone("uav2").waypoints.positions[0])
     for result, kp in ((flown, 6.5), (point, scenario.tracking.kp)):
         drift = result.positions["uav2"][-1] - home
         assert drift[0] == pytest.approx(0.2 / kp, rel=0.05)
         assert abs(drift[1]) < 1e-6
+    observed = simulate(plan, scenario, plant=_rotorpy())
+    assert np.linalg.norm(observed.positions["uav2"][-1] - home) < 0.02 * 0.2 / 6.5
 
 
 def _write_plan(path: Path, **kwargs: Any) -> Path:

@@ -1,0 +1,315 @@
+r"""The flight controller ``fly`` uses by default: what real autopilots add to SE(3) control.
+
+rotorpy's stock ``SE3Control`` (Lee, Leok, McClamroch 2010) is a position PD loop with
+acceleration feed-forward: it has no model of drag, no integral action and no
+angular-rate feed-forward, so a steady wind leaves a steady position error (about
+3.8 cm per m/s of airspeed on the Crazyflie) and every jerk of the reference waits for
+the attitude loop. :class:`TrackingController` (``--controller dob``) keeps the geometric
+structure and adds the three pieces a flown autopilot has (Faessler et al. 2018 for
+the drag model, Mellinger & Kumar 2011 for the rate feed-forward, disturbance
+observers as in Tal & Karaman's INDI or PX4's integrator):
+
+Rotor-drag feed-forward
+    the vehicle model's drag at the *reference* velocity in still air,
+    :math:`a_D(\dot p_r)` (:meth:`~stlmission.fly.vehicle.Vehicle.drag_accel`: rotor
+    H-force at hover rotor speed plus parasitic drag), is cancelled ahead of time.
+Disturbance observer
+    every acceleration the model does not explain — wind, the drag model's error,
+    gusts — is estimated from the measured velocity and the thrust of the measured rotor
+    speeds (what INDI measures):
+    :math:`\dot v = f_T R e_3 - g e_3 + a_D(v) + d`, with the observer
+
+    .. math::
+
+        \dot{\hat v} &= f_T R e_3 - g e_3 + a_D(v) + \hat d + 2\omega_o (v - \hat v), \
+        \dot{\hat d} &= \omega_o^2 (v - \hat v),
+
+    whose estimation error obeys :math:`\ddot{\tilde d} + 2\omega_o \dot{\tilde d} +
+    \omega_o^2 \tilde d = \ddot d`: a constant disturbance is estimated exactly, so a
+    steady wind leaves no steady position error (integral action).
+Thrust and attitude
+    :math:`F = m(\ddot p_r + K_p e_p + K_d e_v + g e_3 - a_D(\dot p_r) - \hat d)`,
+    :math:`e_p = p_r - p`; thrust :math:`u_1 = F \cdot R e_3`; desired attitude from
+    :math:`b_3 = F/|F|` and the reference yaw :math:`\psi_r` as in SE(3) control.
+Jerk → body-rate feed-forward
+    the reference jerk :math:`j_r` turns the thrust direction at
+    :math:`h_\omega = \frac{m}{u_1}(j_r - (b_3 \cdot j_r) b_3)`, so the desired body
+    rates are :math:`\omega_r = (-h_\omega \cdot b_2,\ h_\omega \cdot b_1,\
+    \dot\psi_r\, e_3 \cdot b_3)`; the attitude loop tracks them:
+    :math:`M = J(-k_R e_R - k_\omega (\omega - R^T R_d \omega_r)) + \omega \times J\omega`.
+
+The observer is integrated with the control step (explicit Euler on the innovation,
+the model's prediction with the command just applied). Everything is numpy over a batch
+axis, so the same object flies one drone inside rotorpy's own vehicle
+(:class:`stlmission.fly.flight.Quadrotor`) and many in the batched port
+(:mod:`stlmission.fly.batch`); the tests check the two agree.
+
+Gains (:func:`gains_for`, per vehicle set)
+------------------------------------------
+``crazyflie``
+    :math:`K_p = (10, 10, 15)`, :math:`K_d = (5, 5, 8)`, :math:`\omega_o = 4` rad/s,
+    attitude :math:`k_R = 400`, :math:`k_\omega = 40` (rotorpy's 310/57 leave a pole at
+    ~6 rad/s: 0.16 s of attitude lag; these keep ζ ≈ 1 on a 20 rad/s loop, inside the
+    72 ms motor lag's 14 rad/s with the rate feed-forward).
+``hummingbird``
+    :math:`K_p = (12, 12, 18)`, :math:`K_d = (6, 6, 9)`, :math:`\omega_o = 5` rad/s,
+    rotorpy's attitude gains (544/46.6; its motors are fast, 5 ms).
+``inspection`` and parameter files
+    :math:`K_p = (6.5, 6.5, 15)`, :math:`K_d = (4.5, 4.5, 9)`, :math:`\omega_o = 3` rad/s,
+    the set's attitude gains.
+
+Like flown autopilots, the commanded tilt is clipped to the vehicle's ``max_tilt_deg``
+and a moment the rotors cannot give is shortened, thrust kept (mixer desaturation).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from stlmission._types import FloatArray
+from stlmission.artefacts.codec import JsonCodec
+from stlmission.fly.vehicle import GRAVITY_MPS2, Vehicle
+
+#: ``--controller`` choices: this module's controller, rotorpy's stock SE(3).
+CONTROLLERS = ("dob", "se3")
+DESCRIPTIONS = {
+    "dob": "SE(3) geometric control with rotor-drag feed-forward, disturbance observer, "
+    "jerk-to-body-rate feed-forward (stlmission.fly.control)",
+    "se3": "rotorpy.controllers.quadrotor_control.SE3Control (position PD, no drag model, "
+    "no integral action)",
+}
+
+
+@dataclass(frozen=True)
+class Gains(JsonCodec):
+    """Gains of :class:`TrackingController` (see the module docstring)."""
+
+    kp_pos: tuple[float, float, float]
+    kd_pos: tuple[float, float, float]
+    observer_rad_s: float
+    kp_att: float
+    kd_att: float
+
+    def __post_init__(self) -> None:
+        values = (*self.kp_pos, *self.kd_pos, self.kp_att, self.kd_att)
+        if not all(math.isfinite(v) and v > 0 for v in values):
+            raise ValueError("Expected positive finite gains.")
+        if not (math.isfinite(self.observer_rad_s) and self.observer_rad_s >= 0):
+            raise ValueError("Expected observer_rad_s >= 0.")
+
+    @property
+    def settling_time_s(self) -> float:
+        r"""When a step of constant disturbance stops moving the horizontal position by
+        more than 2 % of its peak, in the loop's linear model (s).
+
+        The model is :math:`\ddot e + k_d \dot e + k_p e = \tilde d` with the observer's
+        error :math:`\dot{\tilde v} = \tilde d - 2\omega_o \tilde v`,
+        :math:`\dot{\tilde d} = -\omega_o^2 \tilde v`, :math:`\tilde d(0) = 1`
+        (attitude and motor lags left out); integrated exactly (matrix exponential).
+        """
+        return _settling_time(self.kp_pos[0], self.kd_pos[0], self.observer_rad_s)
+
+
+@functools.lru_cache(maxsize=32)
+def _settling_time(kp: float, kd: float, observer: float) -> float:
+    from scipy.linalg import expm
+
+    A = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-kp, -kd, 0.0, 1.0],
+            [0.0, 0.0, -2.0 * observer, 1.0],
+            [0.0, 0.0, -(observer**2), 0.0],
+        ]
+    )
+    if observer == 0.0:  # no observer: the disturbance stays, e settles on 1 / k_p
+        A[3, 3] = 0.0
+    step = 1e-3
+    phi = expm(A * step)
+    x = np.array([0.0, 0.0, 0.0, 1.0])
+    e = np.empty(60_000)
+    for k in range(e.shape[0]):
+        e[k] = x[0]
+        x = phi @ x
+    final = e[-1]
+    outside = np.flatnonzero(np.abs(e - final) > 0.02 * np.max(np.abs(e)))
+    return float((outside[-1] + 1) * step) if outside.size else 0.0
+
+
+def gains_for(vehicle: Vehicle) -> Gains:
+    """The documented gains of a vehicle set (module docstring)."""
+    p = vehicle.params
+    if vehicle.name == "crazyflie":
+        return Gains((10.0, 10.0, 15.0), (5.0, 5.0, 8.0), 4.0, 400.0, 40.0)
+    if vehicle.name == "hummingbird":
+        return Gains(
+            (12.0, 12.0, 18.0), (6.0, 6.0, 9.0), 5.0, float(p["kp_att"]), float(p["kd_att"])
+        )
+    return Gains(
+        (6.5, 6.5, 15.0),
+        (4.5, 4.5, 9.0),
+        3.0,
+        float(p.get("kp_att", 310.0)),
+        float(p.get("kd_att", 57.0)),
+    )
+
+
+def rotation(q: FloatArray) -> FloatArray:
+    """Rotation matrices (B, 3, 3) of quaternions [x, y, z, w] (normalised first, as scipy)."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=1,
+    )
+
+
+def _unit(x: FloatArray) -> FloatArray:
+    return np.asarray(x / np.linalg.norm(x, axis=-1, keepdims=True))
+
+
+def allocation(params: dict[str, Any]) -> FloatArray:
+    """Rotor thrusts from (thrust, moment): the inverse of rotorpy's ``f_to_TM``."""
+    k = params["k_m"] / params["k_eta"]
+    rows = [np.ones(4)]
+    arms = np.array([np.cross(params["rotor_pos"][key], [0.0, 0.0, 1.0]) for key in params["rotor_pos"]])
+    rows += [arms[:, 0], arms[:, 1], k * np.asarray(params["rotor_directions"], dtype=float)]
+    return np.asarray(np.linalg.inv(np.vstack(rows)), dtype=float)
+
+
+class TrackingController:
+    r"""The controller of the module docstring over a batch of ``batch`` vehicles.
+
+    It carries the observer's state (:math:`\hat v`, :math:`\hat d`) between calls of
+    :meth:`command`; one object per flown batch, called once per control step ``h``.
+    """
+
+    def __init__(self, vehicle: Vehicle, batch: int, gains: Gains | None = None) -> None:
+        p = vehicle.params
+        self.vehicle = vehicle
+        self.gains = gains or gains_for(vehicle)
+        self.mass = float(p["mass"])
+        self.inertia = np.array(
+            [
+                [p["Ixx"], p.get("Ixy", 0.0), p.get("Ixz", 0.0)],
+                [p.get("Ixy", 0.0), p["Iyy"], p.get("Iyz", 0.0)],
+                [p.get("Ixz", 0.0), p.get("Iyz", 0.0), p["Izz"]],
+            ],
+            dtype=float,
+        )
+        self.k_eta = float(p["k_eta"])
+        self.tm_to_f = allocation(p)
+        self.f_max = self.k_eta * float(p["rotor_speed_max"]) ** 2
+        self.max_tan_tilt = math.tan(math.radians(vehicle.max_tilt_deg))
+        self.kp = np.asarray(self.gains.kp_pos, dtype=float)
+        self.kd = np.asarray(self.gains.kd_pos, dtype=float)
+        self.v_hat: FloatArray | None = None
+        self.d_hat = np.zeros((batch, 3))
+
+    def _tilt_limited(self, acc: FloatArray) -> FloatArray:
+        """The commanded specific force with its tilt clipped to the vehicle's limit
+        (the horizontal part scaled down, the vertical kept), as position controllers do."""
+        horizontal = np.linalg.norm(acc[:, :2], axis=1)
+        limit = np.maximum(acc[:, 2], 0.1 * GRAVITY_MPS2) * self.max_tan_tilt
+        scale = np.where(horizontal > limit, limit / np.maximum(horizontal, 1e-12), 1.0)
+        out = acc.copy()
+        out[:, :2] *= scale[:, None]
+        out[:, 2] = np.maximum(acc[:, 2], 0.1 * GRAVITY_MPS2)
+        return out
+
+    def _desaturated(self, u1: FloatArray, u2: FloatArray) -> FloatArray:
+        """Rotor thrusts (B, 4) of thrust ``u1`` and moments ``u2``, the moments scaled
+        down by the largest λ ∈ [0, 1] that keeps every rotor in [0, f_max] (thrust
+        kept, the attitude loop's demand shortened rather than clipped rotor by rotor)."""
+        base = np.clip(u1[:, None] * self.tm_to_f[:, 0][None, :], 0.0, self.f_max)
+        moment = u2 @ self.tm_to_f[:, 1:].T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            room = np.where(
+                moment > 0, (self.f_max - base) / moment, np.where(moment < 0, -base / moment, 1.0)
+            )
+        lam = np.clip(np.min(room, axis=1), 0.0, 1.0)
+        return np.asarray(base + lam[:, None] * moment, dtype=float)
+
+    @property
+    def disturbance(self) -> FloatArray:
+        r"""The observer's estimate :math:`\hat d` (B, 3), m/s²."""
+        return self.d_hat
+
+    def _observe(
+        self, v: FloatArray, R: FloatArray, rotor: FloatArray, h: float
+    ) -> tuple[FloatArray, FloatArray]:
+        r"""Innovation update of :math:`\hat d`; returns the model's acceleration and
+        the innovation gain term, for the prediction of :math:`\hat v` over the step."""
+        if self.v_hat is None:
+            self.v_hat = v.copy()
+        w_o = self.gains.observer_rad_s
+        innovation = v - self.v_hat
+        self.d_hat = self.d_hat + h * w_o**2 * innovation
+        thrust = self.k_eta * np.sum(rotor**2, axis=1) / self.mass
+        model = thrust[:, None] * R[:, :, 2] + self.vehicle.drag_accel(v)
+        model[:, 2] -= GRAVITY_MPS2
+        return model, 2.0 * w_o * innovation
+
+    def command(
+        self,
+        x: FloatArray,
+        v: FloatArray,
+        q: FloatArray,
+        w: FloatArray,
+        rotor: FloatArray,
+        flat: dict[str, Any],
+        h: float,
+    ) -> FloatArray:
+        """Motor-speed commands (B, 4) for states (B, ·) and the flat outputs of one time
+        (``flat``: rotorpy's ``flat_output`` keys, each (3,) or (B, 3); yaw scalars or (B,)),
+        then the observer's prediction over the step ``h`` that follows."""
+        R = rotation(q)
+        model, correction = self._observe(v, R, rotor, h)
+        p_r, v_r = np.asarray(flat["x"]), np.asarray(flat["x_dot"])
+        a_r, j_r = np.asarray(flat["x_ddot"]), np.asarray(flat["x_dddot"])
+        B = x.shape[0]
+        yaw = np.broadcast_to(np.asarray(flat["yaw"], dtype=float), (B,))
+        yaw_dot = np.broadcast_to(np.asarray(flat["yaw_dot"], dtype=float), (B,))
+        drag_ff = self.vehicle.drag_accel(np.broadcast_to(v_r, x.shape))
+        acc = a_r + self.kp * (p_r - x) + self.kd * (v_r - v) - drag_ff - self.d_hat
+        acc[:, 2] += GRAVITY_MPS2
+        force = self.mass * self._tilt_limited(acc)
+        u1 = np.einsum("bi,bi->b", force, R[:, :, 2])
+        b3 = _unit(force)
+        c1 = np.stack([np.cos(yaw), np.sin(yaw), np.zeros(B)], axis=1)
+        b2 = _unit(np.cross(b3, c1))
+        b1 = np.cross(b2, b3)
+        R_des = np.stack([b1, b2, b3], axis=2)
+        # Body rates that turn the thrust direction with the reference jerk.
+        collective = np.linalg.norm(force, axis=1)
+        jerk = np.broadcast_to(j_r, x.shape)
+        h_w = (self.mass / collective)[:, None] * (
+            jerk - np.einsum("bi,bi->b", b3, jerk)[:, None] * b3
+        )
+        w_ref = np.stack(
+            [
+                -np.einsum("bi,bi->b", h_w, b2),
+                np.einsum("bi,bi->b", h_w, b1),
+                yaw_dot * b3[:, 2],
+            ],
+            axis=1,
+        )
+        S = 0.5 * (np.einsum("bji,bjk->bik", R_des, R) - np.einsum("bji,bjk->bik", R, R_des))
+        att_err = np.stack([-S[:, 1, 2], S[:, 0, 2], -S[:, 0, 1]], axis=1)
+        w_des = np.einsum("bji,bjk,bk->bi", R, R_des, w_ref)  # R^T R_des ω_r
+        g = self.gains
+        Iw = w @ self.inertia.T
+        u2 = (-g.kp_att * att_err - g.kd_att * (w - w_des)) @ self.inertia.T + np.cross(w, Iw)
+        speeds = self._desaturated(u1, u2) / self.k_eta
+        assert self.v_hat is not None
+        self.v_hat = self.v_hat + h * (model + self.d_hat + correction)
+        return np.asarray(np.sign(speeds) * np.sqrt(np.abs(speeds)), dtype=float)
