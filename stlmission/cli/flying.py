@@ -212,3 +212,72 @@ def fly(
             f"the flown trajectory violates the specification (robustness "
             f"{result.flown_robustness:.4g}); see {output}"
         )
+
+
+# -- command: margin (the robustness a plan keeps over many seeded flights)
+
+
+@app.command()
+@guarded
+def margin(
+    plan: InputPath,
+    output: OutputPath,
+    vehicle: Annotated[
+        str,
+        typer.Option(
+            "--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."
+        ),
+    ] = "crazyflie",
+    controller: Annotated[
+        str, typer.Option("--controller", help="dob (default) or se3 (rotorpy's stock SE(3)).")
+    ] = "dob",
+    wind: Annotated[
+        str,
+        typer.Option("--wind", help="none or dryden:MEAN,INTENSITY[,HEADING_DEG] (m/s)."),
+    ] = "none",
+    headings: Annotated[
+        str | None,
+        typer.Option("--headings", help="Headings the mean wind blows towards, deg, e.g. 0,90."),
+    ] = None,
+    flights: Annotated[int, typer.Option("--flights", help="Seeded flights (59: 95 %/95 %).")] = 59,
+    confidence: Annotated[
+        float, typer.Option("--confidence", help="Confidence of the statement (0-1).")
+    ] = 0.95,
+) -> None:
+    """Fly a plan N seeded times in a wind envelope (batched) and record, per clause, the
+    robustness the flights lose (planned minus flown); with no failure in N = 59 flights a
+    95 %/95 % scenario bound. Needs the fly extra. Exit 3 when the vehicle cannot fly the
+    plan, 4 when a flight violates the spec (artefact still written).
+    Example: stlmission margin plan.json --vehicle inspection --wind dryden:8,1.5
+    --headings 0,90 -o margin.json
+    """
+    from stlmission.errors import InputError, UnsatisfiedError
+    from stlmission.fly import require_rotorpy
+    from stlmission.pipeline import load_plan
+
+    require_rotorpy()
+    from stlmission.fly.control import CONTROLLERS
+    from stlmission.fly.margin import margin_stage, parse_envelope
+    from stlmission.fly.vehicle import load_vehicle
+
+    if controller not in CONTROLLERS:
+        raise InputError(
+            f"--controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}"
+        )
+    if flights < 1:
+        raise InputError(f"--flights: expected an integer >= 1, got {flights}")
+    if not 0.0 < confidence < 1.0:
+        raise InputError(f"--confidence: expected a number in (0, 1), got {confidence:g}")
+    envelope = parse_envelope(wind, headings)
+    chosen = load_vehicle(vehicle)
+    doc, loaded = load_plan(plan)
+    result, margin_doc = margin_stage(
+        doc, loaded, chosen, envelope, flights, controller, confidence, progress=log
+    )
+    _save(margin_doc, output)
+    log(result.summary())
+    if result.passes < len(result.flights):
+        raise UnsatisfiedError(
+            f"{len(result.flights) - result.passes} of {len(result.flights)} flights violate the "
+            f"specification (worst clause {result.worst_clause}); see {output}"
+        )

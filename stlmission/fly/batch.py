@@ -172,7 +172,9 @@ def fly_batch(
 
     flats = flat if isinstance(flat, list) else [flat]
     owner = np.asarray(
-        owners if owners is not None else ([0] * len(winds) if len(flats) == 1 else range(len(winds))),
+        owners
+        if owners is not None
+        else ([0] * len(winds) if len(flats) == 1 else range(len(winds))),
         dtype=int,
     )
     t = flats[0].t

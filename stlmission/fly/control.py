@@ -181,7 +181,9 @@ def allocation(params: dict[str, Any]) -> FloatArray:
     """Rotor thrusts from (thrust, moment): the inverse of rotorpy's ``f_to_TM``."""
     k = params["k_m"] / params["k_eta"]
     rows = [np.ones(4)]
-    arms = np.array([np.cross(params["rotor_pos"][key], [0.0, 0.0, 1.0]) for key in params["rotor_pos"]])
+    arms = np.array(
+        [np.cross(params["rotor_pos"][key], [0.0, 0.0, 1.0]) for key in params["rotor_pos"]]
+    )
     rows += [arms[:, 0], arms[:, 1], k * np.asarray(params["rotor_directions"], dtype=float)]
     return np.asarray(np.linalg.inv(np.vstack(rows)), dtype=float)
 

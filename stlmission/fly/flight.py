@@ -319,8 +319,13 @@ class Quadrotor:
         else:
             s = self.state
             speeds = self.tracker.command(
-                s["x"][None], s["v"][None], s["q"][None], s["w"][None],
-                s["rotor_speeds"][None], flat, h,
+                s["x"][None],
+                s["v"][None],
+                s["q"][None],
+                s["w"][None],
+                s["rotor_speeds"][None],
+                flat,
+                h,
             )
             control = {"cmd_motor_speeds": speeds[0]}
         if self.integrator == "rk45":

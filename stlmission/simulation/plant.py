@@ -238,9 +238,7 @@ class RotorpyPlant:
         n = cls.control_steps(step_s, options.rate_hz)
         winds = wind_models(options.wind, len(names), _mean_altitude(plan), step_s / n, seed)
         quads = [
-            Quadrotor(
-                options.vehicle, positions[i], velocities[i], controller=options.controller
-            )
+            Quadrotor(options.vehicle, positions[i], velocities[i], controller=options.controller)
             for i in range(len(names))
         ]
         return cls(options, names, step_s, seed, quads, winds, [_Errors() for _ in names])

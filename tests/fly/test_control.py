@@ -112,7 +112,9 @@ def _orbit(radius: float, speed: float, duration: float) -> FlatOutputs:
     return FlatOutputs(t, circle(0), circle(1), circle(2), circle(3), circle(4), np.zeros_like(t))
 
 
-@pytest.mark.parametrize(("name", "radius", "speed"), [("crazyflie", 1.0, 1.0), ("inspection", 5.0, 3.0)])
+@pytest.mark.parametrize(
+    ("name", "radius", "speed"), [("crazyflie", 1.0, 1.0), ("inspection", 5.0, 3.0)]
+)
 def test_orbit_keeps_its_radius_and_height(name: str, radius: float, speed: float) -> None:
     vehicle = builtin_vehicle(name)
     flat = _orbit(radius, speed, 16.0)

@@ -1,0 +1,346 @@
+r"""The margin a plan keeps in flight, measured: ``stlmission margin``.
+
+A plan is flown :math:`N` times on one vehicle and controller in a wind envelope —
+Dryden gusts of intensity :math:`\sigma` on a mean wind of speed :math:`W` blowing
+towards each of the envelope's headings in turn (flight :math:`i` has seed :math:`i`
+and heading :math:`h_{i \bmod H}`) — all flights batched
+(:func:`stlmission.fly.batch.fly_plan_seeds`). For every top-level clause :math:`c` of
+the plan's formula, each flight's loss is its planned minus flown exact robustness,
+:math:`\ell_{c,i} = \rho_c^{plan} - \rho_c^{flown,i}` (metres); the artefact records the
+largest, the mean and the worst flight per clause, which is what tightening a clause by
+its measured loss uses.
+
+The statement
+-------------
+Flights are independent draws from the envelope (the seed draws the gusts, the heading
+is cycled). With :math:`k` of :math:`N` flights failing (flown robustness < 0 or a
+diverged drone), the one-sided Clopper–Pearson bound gives, with confidence
+:math:`1 - \beta`, a failure probability of at most :math:`\varepsilon` with
+:math:`\Pr[\mathrm{Bin}(N, \varepsilon) \le k] = \beta`; for :math:`k = 0` that is
+:math:`\varepsilon = 1 - \beta^{1/N}` (the scenario bound: :math:`N = 59`, :math:`\beta
+= 0.05` gives :math:`\varepsilon = 0.0495`, a 95 %/95 % statement). It holds for that
+vehicle model, controller and envelope only, not for winds outside it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from stlmission.artefacts.codec import JsonCodec, JsonWritten, meta
+from stlmission.errors import InputError
+from stlmission.fly.vehicle import Vehicle
+from stlmission.fly.wind import WindSpec, parse_wind
+
+if TYPE_CHECKING:
+    from stlmission.fly.flight import FlightResult
+    from stlmission.plan import Plan
+
+
+@dataclass(frozen=True)
+class WindEnvelope(JsonCodec):
+    """Mean wind speed (m/s), Dryden gust intensity σ (m/s) and the headings (deg from
+    +x towards +y) the mean wind blows towards; flights cycle over the headings."""
+
+    mean_mps: float
+    gust_mps: float
+    headings_deg: tuple[float, ...] = (0.0,)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.mean_mps) and self.mean_mps >= 0):
+            raise ValueError("Expected mean_mps >= 0.")
+        if not (math.isfinite(self.gust_mps) and self.gust_mps >= 0):
+            raise ValueError("Expected gust_mps >= 0.")
+        if not self.headings_deg or not all(math.isfinite(h) for h in self.headings_deg):
+            raise ValueError("Expected at least one finite heading.")
+
+    def wind(self, flight: int) -> WindSpec:
+        """The wind of flight ``flight`` (its heading is cycled)."""
+        heading = math.radians(self.headings_deg[flight % len(self.headings_deg)])
+        if self.mean_mps == 0 and self.gust_mps == 0:
+            return WindSpec("none")
+        mean = (self.mean_mps * math.cos(heading), self.mean_mps * math.sin(heading), 0.0)
+        return WindSpec("dryden", mean, self.gust_mps)
+
+    def text(self) -> str:
+        headings = ",".join(f"{h:g}" for h in self.headings_deg)
+        return (
+            f"Dryden mean {self.mean_mps:g} m/s, gusts σ {self.gust_mps:g} m/s, towards {headings}°"
+        )
+
+
+def parse_envelope(wind: str, headings: str | None) -> WindEnvelope:
+    """``--wind`` (``none`` or ``dryden:MEAN,INTENSITY[,HEADING_DEG]``) and ``--headings``
+    (degrees, comma-separated; default the wind's own heading) as an envelope.
+
+    Raises
+    ------
+    InputError
+        Bad ``--wind`` text, a constant wind, headings that are not finite numbers.
+    """
+    spec = parse_wind(wind)
+    if spec.kind == "constant":
+        raise InputError("--wind: margin needs none or dryden:MEAN,INTENSITY[,HEADING_DEG]")
+    values: tuple[float, ...] = (math.degrees(math.atan2(spec.mean_mps[1], spec.mean_mps[0])),)
+    if headings is not None:
+        try:
+            values = tuple(float(h) for h in headings.split(","))
+        except ValueError:
+            raise InputError(
+                f"--headings: expected degrees separated by commas, got {headings!r}"
+            ) from None
+        if not all(math.isfinite(h) for h in values):
+            raise InputError(f"--headings: expected finite degrees, got {headings!r}")
+    return WindEnvelope(spec.mean_speed_mps, spec.intensity_mps, values)
+
+
+def failure_bound(flights: int, failures: int, confidence: float) -> float:
+    """Upper bound on the failure probability at ``confidence`` (module docstring)."""
+    if not 0 <= failures <= flights or flights < 1:
+        raise ValueError("Expected 0 <= failures <= flights and flights >= 1.")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError("Expected 0 < confidence < 1.")
+    if failures == flights:
+        return 1.0
+    if failures == 0:
+        return 1.0 - (1.0 - confidence) ** (1.0 / flights)
+    from scipy.stats import beta
+
+    return float(beta.ppf(confidence, failures + 1, flights - failures))
+
+
+@dataclass(frozen=True)
+class ClauseMargin(JsonCodec):
+    """One clause over all flights: planned robustness, the worst flown one and the loss."""
+
+    name: str
+    kind: str
+    drone: str | None
+    planned_robustness: float
+    worst_flown_robustness: float
+    max_loss_m: float
+    mean_loss_m: float
+    worst_flight: int
+    failures: int
+
+
+@dataclass(frozen=True)
+class FlightSummary(JsonCodec):
+    """One flight of the study."""
+
+    flight: int
+    seed: int
+    heading_deg: float
+    flown_robustness: float
+    satisfied: bool
+    within_margin: bool
+    max_tracking_error_m: float
+    rms_tracking_error_m: float
+
+
+@dataclass(frozen=True)
+class Bound(JsonCodec):
+    """The statistical statement of the study (module docstring)."""
+
+    method: str
+    confidence: float
+    failure_probability_at_most: float
+    statement: str
+
+
+@dataclass(frozen=True, eq=False)
+class MarginResult(JsonWritten):
+    """The body of ``margin.json`` (written by the artefact codec)."""
+
+    mission: str
+    vehicle: Vehicle
+    controller: str
+    envelope: WindEnvelope = field(metadata=meta(key="wind_envelope"))
+    rate_hz: float
+    threshold: float = field(metadata=meta(key="robustness_threshold"))
+    planned_robustness: float
+    flights: tuple[FlightSummary, ...]
+    clauses: tuple[ClauseMargin, ...]
+    bound: Bound
+    timings: dict[str, float] = field(default_factory=dict)
+
+    __json_derived__ = ("passes", "within_margin_count", "worst_clause", "max_tracking_error_m")
+
+    @property
+    def passes(self) -> int:
+        """Flights whose flown trajectory satisfies the specification (ρ ≥ 0)."""
+        return sum(f.satisfied for f in self.flights)
+
+    @property
+    def within_margin_count(self) -> int:
+        """Flights that keep ρ ≥ ζ."""
+        return sum(f.within_margin for f in self.flights)
+
+    @property
+    def worst_clause(self) -> str | None:
+        """The clause whose worst flown robustness is lowest."""
+        if not self.clauses:
+            return None
+        return min(self.clauses, key=lambda c: c.worst_flown_robustness).name
+
+    @property
+    def max_tracking_error_m(self) -> float:
+        return max(f.max_tracking_error_m for f in self.flights)
+
+    def summary(self) -> str:
+        worst = min(self.clauses, key=lambda c: c.worst_flown_robustness)
+        return (
+            f"margin of {self.mission} on {self.vehicle.name} ({self.controller}), "
+            f"{self.envelope.text()}: {self.passes}/{len(self.flights)} flights keep ρ ≥ 0, "
+            f"{self.within_margin_count} keep ρ ≥ ζ {self.threshold:g}; worst clause "
+            f"{worst.name} (flown {worst.worst_flown_robustness:.4g}, loss up to "
+            f"{worst.max_loss_m:.3g} m); max tracking error {self.max_tracking_error_m:.3g} m; "
+            f"{self.bound.statement}"
+        )
+
+
+def _statement(flights: int, failures: int, confidence: float, bound: float, env: str) -> str:
+    return (
+        f"{flights - failures}/{flights} flights satisfied the spec: with {100 * confidence:g} % "
+        f"confidence a flight in this envelope ({env}) fails with probability at most "
+        f"{100 * bound:.3g} %"
+    )
+
+
+def measure_margin(
+    plan: Plan,
+    vehicle: Vehicle,
+    envelope: WindEnvelope,
+    flights: int,
+    controller: str = "dob",
+    confidence: float = 0.95,
+    rate_hz: float = 100.0,
+    progress: Any = None,
+) -> MarginResult:
+    """Fly ``flights`` seeded flights of ``plan`` in ``envelope`` (module docstring).
+
+    Raises
+    ------
+    InfeasibleError
+        A drone's limits or plan need more thrust or tilt than the vehicle delivers.
+    """
+    from stlmission.fly.batch import fly_plan_seeds
+    from stlmission.fly.flight import FlightOptions
+
+    if flights < 1:
+        raise ValueError("Expected flights >= 1.")
+    started = time.perf_counter()
+    H = len(envelope.headings_deg)
+    results: list[tuple[int, FlightResult]] = []
+    for j in range(H):
+        seeds = list(range(j, flights, H))
+        if not seeds:
+            continue
+        options = FlightOptions(rate_hz=rate_hz, wind=envelope.wind(j), controller=controller)
+        t0 = time.perf_counter()
+        flown = fly_plan_seeds(plan, vehicle, options, seeds)
+        results.extend(zip(seeds, flown))
+        if progress is not None:
+            ok = sum(r.satisfied for r in flown)
+            progress(
+                f"  heading {envelope.headings_deg[j]:g}°: {len(seeds)} flights in "
+                f"{time.perf_counter() - t0:.1f} s, {ok} keep ρ ≥ 0, min ρ "
+                f"{min(r.flown_robustness for r in flown):.4g}"
+            )
+    results.sort(key=lambda item: item[0])
+    summaries = tuple(
+        FlightSummary(
+            i,
+            i,
+            envelope.headings_deg[i % H],
+            float(r.flown_robustness),
+            r.satisfied,
+            r.within_margin,
+            r.max_tracking_error_m,
+            max(d.tracking.rms_m for d in r.drones),
+        )
+        for i, r in results
+    )
+    clauses = []
+    first = results[0][1]
+    for c, clause in enumerate(first.clauses):
+        if clause.planned is None or not math.isfinite(clause.planned):
+            continue
+        flown = np.array(
+            [r.clauses[c].flown if r.clauses[c].flown is not None else math.inf for _, r in results]
+        )
+        loss = clause.planned - flown
+        worst = int(np.argmin(flown))
+        clauses.append(
+            ClauseMargin(
+                clause.name,
+                clause.kind,
+                clause.drone,
+                float(clause.planned),
+                float(flown[worst]),
+                float(np.max(loss)),
+                float(np.mean(loss[np.isfinite(loss)])) if np.isfinite(loss).any() else 0.0,
+                results[worst][0],
+                int(np.sum(flown < 0)),
+            )
+        )
+    failures = sum(not s.satisfied for s in summaries)
+    epsilon = failure_bound(flights, failures, confidence)
+    method = "scenario (zero failures)" if failures == 0 else "Clopper-Pearson one-sided"
+    bound = Bound(
+        method,
+        confidence,
+        epsilon,
+        _statement(flights, failures, confidence, epsilon, envelope.text()),
+    )
+    return MarginResult(
+        mission=plan.scene.mission.name,
+        vehicle=vehicle,
+        controller=controller,
+        envelope=envelope,
+        rate_hz=rate_hz,
+        threshold=plan.threshold,
+        planned_robustness=float(first.planned_robustness),
+        flights=summaries,
+        clauses=tuple(clauses),
+        bound=bound,
+        timings={"total_s": time.perf_counter() - started},
+    )
+
+
+def margin_stage(
+    plan_doc: Any,
+    plan: Plan,
+    vehicle: Vehicle,
+    envelope: WindEnvelope,
+    flights: int,
+    controller: str,
+    confidence: float,
+    progress: Any = None,
+) -> tuple[MarginResult, Any]:
+    """Measure and build the ``margin`` artefact (``stlmission margin``)."""
+    from importlib import metadata
+
+    from stlmission.artefacts import make_provenance, validated_document
+
+    result = measure_margin(
+        plan, vehicle, envelope, flights, controller, confidence, progress=progress
+    )
+    provenance = make_provenance(
+        "margin",
+        {"plan": plan_doc},
+        options={
+            "vehicle": vehicle.name,
+            "controller": controller,
+            "wind": envelope.text(),
+            "flights": flights,
+            "confidence": confidence,
+        },
+        solvers={"rotorpy": metadata.version("rotorpy"), "numpy": np.__version__},
+        seed=0,
+    )
+    return result, validated_document("margin", result.to_dict(), provenance)

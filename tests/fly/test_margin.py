@@ -1,0 +1,110 @@
+"""``stlmission margin``: the statistical bound against a brute-force binomial, the flights
+against single rotorpy flights, the artefact through the CLI, bad inputs."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")
+
+from stlmission.artefacts import make_document, make_provenance, write_document
+from stlmission.errors import InputError
+from stlmission.fly.flight import FlightOptions, fly_plan
+from stlmission.fly.margin import WindEnvelope, failure_bound, measure_margin, parse_envelope
+from stlmission.fly.vehicle import builtin_vehicle
+from tests.report.handmade import handmade_plan
+
+
+def _binomial_cdf(n: int, k: int, p: float) -> float:
+    return sum(math.comb(n, i) * p**i * (1.0 - p) ** (n - i) for i in range(k + 1))
+
+
+def test_59_flights_without_failure_is_the_95_95_scenario_bound() -> None:
+    eps = failure_bound(59, 0, 0.95)
+    assert eps == pytest.approx(1.0 - 0.05 ** (1.0 / 59.0))
+    assert eps < 0.05 < failure_bound(58, 0, 0.95)  # 59 is the smallest N for 95 %/95 %
+    for n, k in ((59, 1), (100, 3), (20, 5)):
+        bound = failure_bound(n, k, 0.95)
+        # At the bound, k or fewer failures happen with probability 5 %: Clopper-Pearson.
+        assert _binomial_cdf(n, k, bound) == pytest.approx(0.05, abs=1e-9)
+    assert failure_bound(5, 5, 0.95) == 1.0
+    with pytest.raises(ValueError, match="failures <= flights"):
+        failure_bound(3, 4, 0.95)
+
+
+def test_envelopes_are_parsed_and_validated() -> None:
+    envelope = parse_envelope("dryden:8,1.5", "0,90")
+    assert envelope == WindEnvelope(8.0, 1.5, (0.0, 90.0))
+    assert envelope.wind(1).mean_mps == pytest.approx((0.0, 8.0, 0.0))
+    assert parse_envelope("dryden:2,0.5,45", None).headings_deg == (45.0,)
+    assert parse_envelope("none", None).wind(0).kind == "none"
+    with pytest.raises(InputError, match="--headings: expected degrees"):
+        parse_envelope("dryden:2,0.5", "east")
+    with pytest.raises(InputError, match="margin needs none or dryden"):
+        parse_envelope("constant:1,0,0", None)
+    with pytest.raises(ValueError, match="mean_mps >= 0"):
+        WindEnvelope(-1.0, 0.0)
+
+
+def test_margin_flights_are_single_rotorpy_flights_and_losses_their_worst() -> None:
+    plan = handmade_plan()
+    vehicle = builtin_vehicle("crazyflie")
+    envelope = WindEnvelope(1.5, 0.4, (0.0, 90.0))
+    result = measure_margin(plan, vehicle, envelope, 3, "dob")
+    assert [(f.seed, f.heading_deg) for f in result.flights] == [(0, 0.0), (1, 90.0), (2, 0.0)]
+    singles = [
+        fly_plan(plan, vehicle, FlightOptions(wind=envelope.wind(i), seed=i)) for i in range(3)
+    ]
+    for flight, single in zip(result.flights, singles):
+        assert flight.flown_robustness == pytest.approx(single.flown_robustness, abs=1e-9)
+    for clause in result.clauses:
+        flown = [next(c for c in s.clauses if c.name == clause.name).flown for s in singles]
+        assert clause.worst_flown_robustness == pytest.approx(min(flown), abs=1e-9)
+        assert clause.max_loss_m == pytest.approx(clause.planned_robustness - min(flown), abs=1e-9)
+    assert result.passes == sum(s.satisfied for s in singles)
+    assert result.worst_clause == min(result.clauses, key=lambda c: c.worst_flown_robustness).name
+
+
+def _write_plan(path: Path) -> Path:
+    write_document(
+        make_document("plan", handmade_plan().to_dict(), make_provenance("refine")), path
+    )
+    return path
+
+
+def test_cli_margin_writes_a_valid_artefact(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
+    plan = _write_plan(tmp_path / "plan.json")
+    out = tmp_path / "margin.json"
+    run = cli(
+        "margin", str(plan), "-o", str(out), "--wind", "dryden:1,0.3", "--headings", "0,90",
+        "--flights", "2",
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert "heading 90°: 1 flights" in run.stderr
+    data = json.loads(out.read_text())
+    assert data["schema"] == "stlmission/margin" and data["passes"] == 2
+    assert data["bound"]["method"] == "scenario (zero failures)"
+    assert data["bound"]["failure_probability_at_most"] == pytest.approx(1 - 0.05**0.5)
+    assert data["wind_envelope"] == {"mean_mps": 1.0, "gust_mps": 0.3, "headings_deg": [0.0, 90.0]}
+    assert cli("validate", str(plan), str(out)).returncode == 0
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--flights", "0"], "--flights: expected an integer >= 1"),
+        (["--confidence", "1.5"], "--confidence: expected a number in (0, 1)"),
+        (["--controller", "pid"], "--controller: expected one of dob, se3"),
+        (["--wind", "dryden:2,0.5", "--headings", "x"], "--headings: expected degrees"),
+    ],
+)
+def test_cli_margin_bad_inputs_exit_2_with_one_line(tmp_path: Path, cli, args, message) -> None:  # type: ignore[no-untyped-def]
+    plan = _write_plan(tmp_path / "plan.json")
+    run = cli("margin", str(plan), "-o", str(tmp_path / "m.json"), *args)
+    assert run.returncode == 2
+    assert message in run.stderr and len(run.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "m.json").exists()
