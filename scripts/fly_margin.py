@@ -2,7 +2,7 @@
 
 For one plan (by default ``missions/mockup_2uav.yaml`` planned by ``stlmission run``),
 every cell of mean wind speed × gust intensity is flown with ``--seeds`` seeds of
-Dryden gusts (``stlmission.fly``: rotorpy vehicle and SE(3) controller, 100 Hz; the
+Dryden gusts (``stlmission.fly``: rotorpy vehicle and ``--controller``, 100 Hz; the
 seeds of a cell flown together by :mod:`stlmission.fly.batch`, rotorpy's model
 vectorised, which the tests check against rotorpy flight for flight), and
 for each flight the exact robustness of the plan's full formula on the flown
@@ -74,7 +74,7 @@ def _plan_path(args: argparse.Namespace) -> Path:
 _PLAN: Any = None
 
 
-def _fly_cell(task: tuple[str, str, float, float, float, int]) -> list[dict[str, Any]]:
+def _fly_cell(task: tuple[str, str, str, float, float, float, int]) -> list[dict[str, Any]]:
     """Every seed of one cell, batched (in a worker; the plan is loaded once per worker)."""
     global _PLAN
     from stlmission.artefacts import load_document
@@ -84,13 +84,16 @@ def _fly_cell(task: tuple[str, str, float, float, float, int]) -> list[dict[str,
     from stlmission.fly.wind import parse_wind
     from stlmission.plan import Plan
 
-    plan_path, vehicle_name, heading, mean, intensity, seeds = task
+    plan_path, vehicle_name, controller, heading, mean, intensity, seeds = task
     if _PLAN is None:
         _PLAN = Plan.from_dict(load_document(plan_path, "plan").data, plan_path)
     wind = parse_wind(f"dryden:{mean},{intensity},{heading}")
     started = time.perf_counter()
     results = fly_plan_seeds(
-        _PLAN, load_vehicle(vehicle_name), FlightOptions(wind=wind), list(range(seeds))
+        _PLAN,
+        load_vehicle(vehicle_name),
+        FlightOptions(wind=wind, controller=controller),
+        list(range(seeds)),
     )
     wall = (time.perf_counter() - started) / seeds
     return [
@@ -197,6 +200,7 @@ def main() -> None:
     parser.add_argument("--mission", default=str(ROOT / "missions" / "mockup_2uav.yaml"))
     parser.add_argument("--plan", help="fly this plan.json instead of planning --mission")
     parser.add_argument("--vehicle", default="crazyflie")
+    parser.add_argument("--controller", default="dob", help="dob or se3")
     parser.add_argument("--means", default="0,1,2,3,4", help="mean wind speeds, m/s")
     parser.add_argument("--intensities", default="0.5,1.0", help="gust σ, m/s")
     parser.add_argument(
@@ -234,7 +238,9 @@ def main() -> None:
         f"plan {plan}, vehicle {args.vehicle}, wind heading {args.heading_deg:g} deg, "
         f"{len(pairs)} cells x {seeds} seeds"
     )
-    tasks = [(plan, args.vehicle, args.heading_deg, m, i, seeds) for (m, i) in pairs]
+    tasks = [
+        (plan, args.vehicle, args.controller, args.heading_deg, m, i, seeds) for (m, i) in pairs
+    ]
     started = time.perf_counter()
     rows: list[dict[str, Any]] = []
     # Rows are appended as cells finish, so an interrupted study keeps what it flew.

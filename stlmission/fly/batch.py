@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stlmission._types import FloatArray
-from stlmission.fly.control import rotation
+from stlmission.fly.control import cross, rotation
 from stlmission.fly.flat import FlatOutputs
 from stlmission.fly.vehicle import Vehicle
 
@@ -81,16 +81,16 @@ class BatchedQuadrotor:
         b3 = f_des / np.linalg.norm(f_des, axis=1, keepdims=True)
         yaw = np.broadcast_to(np.asarray(flat["yaw"], dtype=float), u1.shape)
         c1 = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1)
-        b2 = np.cross(b3, c1)
+        b2 = cross(b3, c1)
         b2 = b2 / np.linalg.norm(b2, axis=1, keepdims=True)
-        b1 = np.cross(b2, b3)
+        b1 = cross(b2, b3)
         R_des = np.stack([b1, b2, b3], axis=2)  # columns b1, b2, b3
         S = 0.5 * (np.einsum("bji,bjk->bik", R_des, R) - np.einsum("bji,bjk->bik", R, R_des))
         att_err = np.stack([-S[:, 1, 2], S[:, 0, 2], -S[:, 0, 1]], axis=1)
         yaw_dot = np.broadcast_to(np.asarray(flat["yaw_dot"], dtype=float), u1.shape)
         w_err = w - np.stack([np.zeros_like(yaw_dot), np.zeros_like(yaw_dot), yaw_dot], axis=1)
         Iw = w @ self.ctrl_inertia.T
-        u2 = (-self.kp_att * att_err - self.kd_att * w_err) @ self.ctrl_inertia.T + np.cross(w, Iw)
+        u2 = (-self.kp_att * att_err - self.kd_att * w_err) @ self.ctrl_inertia.T + cross(w, Iw)
         TM = np.concatenate([u1[:, None], u2], axis=1)
         thrusts = TM @ self.tm_to_f.T
         speeds = thrusts / self.ctrl_k_eta
@@ -113,7 +113,7 @@ class BatchedQuadrotor:
         out[:, 9] = 0.5 * (-q0 * wx - q1 * wy - q2 * wz)
         airspeed = np.einsum("bji,bj->bi", R, v - wind)  # body frame
         # Local airspeed at each rotor: airspeed + ω × r_k, shape (B, 4, 3).
-        local = airspeed[:, None, :] + np.cross(w[:, None, :], self.rotors[None, :, :])
+        local = airspeed[:, None, :] + cross(w[:, None, :], self.rotors[None, :, :])
         force = np.zeros((s.shape[0], 4, 3))
         force[:, :, 2] = self.k_eta * rotor**2
         moment_extra = np.zeros((s.shape[0], 3))
@@ -126,14 +126,14 @@ class BatchedQuadrotor:
             force[:, :, 2] += self.k_h * (local[:, :, 0] ** 2 + local[:, :, 1] ** 2)
         else:
             drag = np.zeros_like(airspeed)
-        moment = np.sum(np.cross(self.rotors[None, :, :], force), axis=1)
+        moment = np.sum(cross(self.rotors[None, :, :], force), axis=1)
         moment[:, 2] += np.sum(self.rotor_dir * self.k_m * rotor**2, axis=1)
         moment += moment_extra
         total_body = np.sum(force, axis=1) + drag
         total = np.einsum("bij,bj->bi", R, total_body)
         out[:, 3:6] = (total + np.array([0.0, 0.0, -self.mass * self.g])) / self.mass
         Iw = w @ self.inertia.T
-        out[:, 10:13] = (moment - np.cross(w, Iw)) @ self.inv_inertia.T
+        out[:, 10:13] = (moment - cross(w, Iw)) @ self.inv_inertia.T
         out[:, 16:20] = (cmd - rotor) / self.tau_m
         return out
 

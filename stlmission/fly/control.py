@@ -173,6 +173,13 @@ def rotation(q: FloatArray) -> FloatArray:
     )
 
 
+def cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Row-wise cross product over the last axis (``numpy.cross`` without its overhead)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _unit(x: FloatArray) -> FloatArray:
     return np.asarray(x / np.linalg.norm(x, axis=-1, keepdims=True))
 
@@ -288,8 +295,8 @@ class TrackingController:
         u1 = np.einsum("bi,bi->b", force, R[:, :, 2])
         b3 = _unit(force)
         c1 = np.stack([np.cos(yaw), np.sin(yaw), np.zeros(B)], axis=1)
-        b2 = _unit(np.cross(b3, c1))
-        b1 = np.cross(b2, b3)
+        b2 = _unit(cross(b3, c1))
+        b1 = cross(b2, b3)
         R_des = np.stack([b1, b2, b3], axis=2)
         # Body rates that turn the thrust direction with the reference jerk.
         collective = np.linalg.norm(force, axis=1)
@@ -310,7 +317,7 @@ class TrackingController:
         w_des = np.einsum("bji,bjk,bk->bi", R, R_des, w_ref)  # R^T R_des ω_r
         g = self.gains
         Iw = w @ self.inertia.T
-        u2 = (-g.kp_att * att_err - g.kd_att * (w - w_des)) @ self.inertia.T + np.cross(w, Iw)
+        u2 = (-g.kp_att * att_err - g.kd_att * (w - w_des)) @ self.inertia.T + cross(w, Iw)
         speeds = self._desaturated(u1, u2) / self.k_eta
         assert self.v_hat is not None
         self.v_hat = self.v_hat + h * (model + self.d_hat + correction)

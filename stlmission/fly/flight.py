@@ -2,9 +2,10 @@ r"""Fly a plan on rotorpy's multirotor model: ``stlmission fly``.
 
 Every drone of the plan is flown, independently, by rotorpy's rigid-body quadrotor
 (rotor thrust and yaw torque, rotor H-force drag, parasitic body drag, first-order
-motor lag, wind through the airspeed) under rotorpy's SE(3) geometric controller
-(Lee, Leok, McClamroch 2010) commanding motor speeds, tracking the flat outputs of
-the drone's minimum-jerk primitive (:mod:`stlmission.fly.flat`).
+motor lag, wind through the airspeed) under a flight controller commanding motor
+speeds (``controller``: ``dob``, :mod:`stlmission.fly.control`, by default; ``se3``,
+rotorpy's stock SE(3) geometric controller, Lee, Leok, McClamroch 2010), tracking the
+flat outputs of the drone's minimum-jerk primitive (:mod:`stlmission.fly.flat`).
 
 Loop
 ----

@@ -270,22 +270,22 @@ def measure_margin(
     for c, clause in enumerate(first.clauses):
         if clause.planned is None or not math.isfinite(clause.planned):
             continue
-        flown = np.array(
+        values = np.array(
             [r.clauses[c].flown if r.clauses[c].flown is not None else math.inf for _, r in results]
         )
-        loss = clause.planned - flown
-        worst = int(np.argmin(flown))
+        loss = clause.planned - values
+        worst = int(np.argmin(values))
         clauses.append(
             ClauseMargin(
                 clause.name,
                 clause.kind,
                 clause.drone,
                 float(clause.planned),
-                float(flown[worst]),
+                float(values[worst]),
                 float(np.max(loss)),
                 float(np.mean(loss[np.isfinite(loss)])) if np.isfinite(loss).any() else 0.0,
                 results[worst][0],
-                int(np.sum(flown < 0)),
+                int(np.sum(values < 0)),
             )
         )
     failures = sum(not s.satisfied for s in summaries)
