@@ -17,6 +17,19 @@ from stlmission.cli.base import (
     log,
 )
 
+VehicleOption = Annotated[
+    str,
+    typer.Option("--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."),
+]
+ControllerOption = Annotated[
+    str,
+    typer.Option(
+        "--controller",
+        help="dob (drag feed-forward, disturbance observer, jerk feed-forward) or se3 "
+        "(rotorpy's stock SE(3), for comparison).",
+    ),
+]
+
 # -- command: replan / simulate
 
 
@@ -133,12 +146,7 @@ def simulate(
 def fly(
     plan: InputPath,
     output: OutputPath,
-    vehicle: Annotated[
-        str,
-        typer.Option(
-            "--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."
-        ),
-    ] = "crazyflie",
+    vehicle: VehicleOption = "crazyflie",
     wind: Annotated[
         str,
         typer.Option(
@@ -152,14 +160,7 @@ def fly(
     integrator: Annotated[
         str, typer.Option("--integrator", help="rk4 (fixed step) or rk45 (rotorpy's own step).")
     ] = "rk4",
-    controller: Annotated[
-        str,
-        typer.Option(
-            "--controller",
-            help="dob (drag feed-forward, disturbance observer, jerk feed-forward) or se3 "
-            "(rotorpy's stock SE(3), for comparison).",
-        ),
-    ] = "dob",
+    controller: ControllerOption = "dob",
     plots: Annotated[
         str | None,
         typer.Option("--plots", help="Folder for figures: planned vs flown, error, robustness."),
@@ -178,7 +179,7 @@ def fly(
     from stlmission.pipeline import load_plan
 
     require_rotorpy()
-    from stlmission.fly.control import CONTROLLERS
+    from stlmission.fly.control import check_controller
     from stlmission.fly.flight import INTEGRATORS, FlightOptions, fly_stage
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
@@ -191,10 +192,7 @@ def fly(
         raise InputError(
             f"--integrator: expected one of {', '.join(INTEGRATORS)}, got {integrator!r}"
         )
-    if controller not in CONTROLLERS:
-        raise InputError(
-            f"--controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}"
-        )
+    check_controller(controller)
     options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator, controller)
     chosen = load_vehicle(vehicle)
     doc, loaded = load_plan(plan)
@@ -222,15 +220,8 @@ def fly(
 def margin(
     plan: InputPath,
     output: OutputPath,
-    vehicle: Annotated[
-        str,
-        typer.Option(
-            "--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."
-        ),
-    ] = "crazyflie",
-    controller: Annotated[
-        str, typer.Option("--controller", help="dob (default) or se3 (rotorpy's stock SE(3)).")
-    ] = "dob",
+    vehicle: VehicleOption = "crazyflie",
+    controller: ControllerOption = "dob",
     wind: Annotated[
         str,
         typer.Option("--wind", help="none or dryden:MEAN,INTENSITY[,HEADING_DEG] (m/s)."),
@@ -256,14 +247,11 @@ def margin(
     from stlmission.pipeline import load_plan
 
     require_rotorpy()
-    from stlmission.fly.control import CONTROLLERS
+    from stlmission.fly.control import check_controller
     from stlmission.fly.margin import margin_stage, parse_envelope
     from stlmission.fly.vehicle import load_vehicle
 
-    if controller not in CONTROLLERS:
-        raise InputError(
-            f"--controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}"
-        )
+    check_controller(controller)
     if flights < 1:
         raise InputError(f"--flights: expected an integer >= 1, got {flights}")
     if not 0.0 < confidence < 1.0:

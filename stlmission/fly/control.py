@@ -73,6 +73,7 @@ import numpy as np
 
 from stlmission._types import FloatArray
 from stlmission.artefacts.codec import JsonCodec
+from stlmission.errors import InputError
 from stlmission.fly.vehicle import GRAVITY_MPS2, Vehicle
 
 #: ``--controller`` choices: this module's controller, rotorpy's stock SE(3).
@@ -83,6 +84,12 @@ DESCRIPTIONS = {
     "se3": "rotorpy.controllers.quadrotor_control.SE3Control (position PD, no drag model, "
     "no integral action)",
 }
+
+
+def check_controller(name: str) -> None:
+    """Raise :class:`~stlmission.errors.InputError` for a name not in :data:`CONTROLLERS`."""
+    if name not in CONTROLLERS:
+        raise InputError(f"--controller: expected one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 
 @dataclass(frozen=True)

@@ -334,12 +334,9 @@ def rotorpy_options(
     from stlmission.fly import require_rotorpy
 
     require_rotorpy()
-    from stlmission.fly.control import CONTROLLERS
+    from stlmission.fly.control import check_controller
 
-    if controller not in CONTROLLERS:
-        raise InputError(
-            f"--controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}"
-        )
+    check_controller(controller)
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
 
