@@ -3,18 +3,23 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
 from stlmission.cli.base import (
     InputPath,
+    JsonOption,
     OutputPath,
     _Options,
     _save,
     app,
+    display,
+    emit_json,
     guarded,
     log,
+    verdict_summary,
+    want_json,
 )
 
 VehicleOption = Annotated[
@@ -22,7 +27,7 @@ VehicleOption = Annotated[
     typer.Option("--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."),
 ]
 ControllerOption = Annotated[
-    str,
+    Literal["dob", "se3"],
     typer.Option(
         "--controller",
         help="dob (drag feed-forward, disturbance observer, jerk feed-forward) or se3 "
@@ -37,14 +42,23 @@ ControllerOption = Annotated[
 @guarded
 def replan(
     plan: InputPath,
-    event: Annotated[str, typer.Option("--event", help="Event YAML file (see docs).")],
+    event: Annotated[
+        str,
+        typer.Option(
+            "--events",
+            "--event",
+            help="Event YAML file (docs/event-reference.md); --event is the old spelling.",
+        ),
+    ],
     output: OutputPath,
 ) -> None:
-    """Continue a plan after an event: re-allocate the unfinished tasks among the drones
-    still flying, from their current states, and re-optimise the time left.
+    """Continue a plan after an event: lost drone, obstacle, delay.
+
+    The unfinished tasks are re-allocated among the drones still flying, from their
+    current states, and the time left is re-optimised.
 
     Exit 4 (plan still written) when some tasks cannot be done any more or the new plan
-    misses the threshold. Example: stlmission replan plan.json --event e.yaml -o plan2.json
+    misses the threshold. Example: stlmission replan plan.json --events e.yaml -o plan2.json
     """
     from stlmission.errors import UnsatisfiedError
     from stlmission.events import load_event
@@ -53,8 +67,8 @@ def replan(
 
     doc, loaded = load_plan(plan)
     parsed = load_event(event)
-    progress = log if _Options.verbosity >= 2 else None
-    result, new_doc = replan_stage(doc, loaded, parsed, progress=progress, source=event)
+    with display(lines_level=2) as progress:
+        result, new_doc = replan_stage(doc, loaded, parsed, progress=progress, source=event)
     _save(new_doc, output)
     log(result.summary())
     if result.section.warning:
@@ -84,8 +98,8 @@ def simulate(
         bool, typer.Option("--no-replan", help="Record triggers but never replan (baseline).")
     ] = False,
     plant: Annotated[
-        str,
-        typer.Option("--plant", help="point-mass (PD loop) or rotorpy (quadrotor, --controller)."),
+        Literal["point-mass", "rotorpy"],
+        typer.Option("--plant", help="point-mass: PD loop; rotorpy: quadrotor, --controller."),
     ] = "point-mass",
     vehicle: Annotated[
         str | None,
@@ -99,12 +113,23 @@ def simulate(
         float | None, typer.Option("--rate-hz", help="rotorpy plant's control rate (100 Hz).")
     ] = None,
     controller: Annotated[
-        str | None,
+        Literal["dob", "se3"] | None,
         typer.Option("--controller", help="rotorpy plant's flight controller: dob (default), se3."),
     ] = None,
+    plots: Annotated[
+        str | None,
+        typer.Option(
+            "--plots",
+            metavar="DIR",
+            help="Folder for figures: flown vs planned, events and replans, robustness.",
+        ),
+    ] = None,
+    as_json: JsonOption = False,
 ) -> None:
-    """Fly a plan on a disturbed closed-loop model, monitor its robustness online and
-    replan on triggers. --plant rotorpy flies rotorpy's quadrotor (extra fly). Exit 3 when
+    """Fly a plan in closed loop, with disturbances and replanning.
+
+    The plan is flown on a disturbed model, its robustness monitored online, and it is
+    replanned on triggers. --plant rotorpy flies rotorpy's quadrotor (extra fly). Exit 3 when
     the vehicle cannot fly the plan, 4 when the flown trace violates the spec (artefact
     still written). Example: stlmission simulate plan.json --events scenarios/x.yaml -o sim.json
     """
@@ -113,24 +138,42 @@ def simulate(
     from stlmission.simulation import Scenario, load_scenario, simulate_stage
     from stlmission.simulation.plant import plant_options
 
+    want_json("simulate", as_json, output)
     if seed is not None and seed < 0:
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
     chosen = plant_options(plant, vehicle, wind, rate_hz, controller)
     doc, loaded = load_plan(plan)
     scenario = load_scenario(events) if events is not None else Scenario(name="nominal")
-    result, sim_doc = simulate_stage(
-        doc,
-        loaded,
-        scenario,
-        seed=seed,
-        replanning=not no_replan,
-        progress=log if _Options.verbosity >= 2 else None,
-        source=events or "<scenario>",
-        warn=log,
-        plant=chosen,
-    )
+    with display(lines_level=2) as progress:
+        result, sim_doc = simulate_stage(
+            doc,
+            loaded,
+            scenario,
+            seed=seed,
+            replanning=not no_replan,
+            progress=progress,
+            source=events or "<scenario>",
+            warn=progress.say if progress is not None else log,
+            plant=chosen,
+        )
     _save(sim_doc, output)
     log(result.summary())
+    if plots is not None:
+        from stlmission.simulation.plots import make_simulation_figures
+
+        for path in make_simulation_figures(result, Path(plots)):
+            log(f"wrote {path}")
+    if as_json:
+        summary = verdict_summary(
+            "simulate",
+            passed=result.satisfied,
+            robustness=result.final_robustness,
+            threshold=loaded.threshold,
+            reason=None if result.satisfied else "the flown trace violates the specification",
+            artefacts={"simulation": output} | ({"figures": plots} if plots else {}),
+        )
+        emit_json(summary | {"replans": len(result.replans)})
+        _Options.json_command = None
     if not result.satisfied:
         raise UnsatisfiedError(
             f"the flown trace violates the specification (robustness "
@@ -158,17 +201,27 @@ def fly(
         float, typer.Option("--rate-hz", help="Control, simulation and sample rate (Hz).")
     ] = 100.0,
     integrator: Annotated[
-        str, typer.Option("--integrator", help="rk4 (fixed step) or rk45 (rotorpy's own step).")
+        Literal["rk4", "rk45"],
+        typer.Option("--integrator", help="rk4: fixed step; rk45: rotorpy's own step."),
     ] = "rk4",
     controller: ControllerOption = "dob",
     plots: Annotated[
         str | None,
-        typer.Option("--plots", help="Folder for figures: planned vs flown, error, robustness."),
+        typer.Option(
+            "--plots",
+            metavar="DIR",
+            help="Folder for figures: planned vs flown, error, robustness.",
+        ),
     ] = None,
+    as_json: JsonOption = False,
 ) -> None:
-    """Fly every drone of a plan on rotorpy's quadrotor model under a flight controller
-    (docs/flight.md), in wind, and evaluate the exact robustness of the plan's formula on the flown
-    trajectory. Needs the fly extra (pip install '.[fly]').
+    """Fly a plan on rotorpy's quadrotor model, in wind.
+
+    Every drone flies under a flight controller (--controller dob: drag feed-forward,
+    disturbance observer, jerk feed-forward; se3: rotorpy's stock SE(3); docs/flight.md);
+    the exact robustness of the plan's formula is evaluated on the flown trajectory.
+    Needs rotorpy, the fly extra, which the set-up command installs (alone:
+    pip install -c constraints.txt '.[fly]').
 
     Exit 3 when a drone's limits need more thrust or tilt than the vehicle has, 4 when
     the flown trajectory violates the spec (artefact still written).
@@ -178,9 +231,9 @@ def fly(
     from stlmission.fly import require_rotorpy
     from stlmission.pipeline import load_plan
 
+    want_json("fly", as_json, output)
     require_rotorpy()
-    from stlmission.fly.control import check_controller
-    from stlmission.fly.flight import INTEGRATORS, FlightOptions, fly_stage
+    from stlmission.fly.flight import FlightOptions, fly_stage
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
 
@@ -188,16 +241,11 @@ def fly(
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
     if not 10.0 <= rate_hz <= 2000.0:
         raise InputError(f"--rate-hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
-    if integrator not in INTEGRATORS:
-        raise InputError(
-            f"--integrator: expected one of {', '.join(INTEGRATORS)}, got {integrator!r}"
-        )
-    check_controller(controller)
     options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator, controller)
     chosen = load_vehicle(vehicle)
     doc, loaded = load_plan(plan)
-    progress = log if _Options.verbosity >= 2 else None
-    result, flight_doc = fly_stage(doc, loaded, chosen, options, progress)
+    with display(lines_level=2) as progress:
+        result, flight_doc = fly_stage(doc, loaded, chosen, options, progress)
     _save(flight_doc, output)
     log(result.summary())
     if plots is not None:
@@ -205,6 +253,20 @@ def fly(
 
         for path in make_flight_figures(loaded, result, Path(plots)):
             log(f"wrote {path}")
+    if as_json:
+        artefacts = {"flight": output} | ({"figures": plots} if plots is not None else {})
+        emit_json(
+            verdict_summary(
+                "fly",
+                passed=result.satisfied,
+                robustness=result.flown_robustness,
+                threshold=result.threshold,
+                reason=None if result.satisfied else "the flown trajectory violates the spec",
+                artefacts=artefacts,
+            )
+            | {"planned_robustness": result.planned_robustness}
+        )
+        _Options.json_command = None
     if not result.satisfied:
         raise UnsatisfiedError(
             f"the flown trajectory violates the specification (robustness "
@@ -234,11 +296,14 @@ def margin(
     confidence: Annotated[
         float, typer.Option("--confidence", help="Confidence of the statement (0-1).")
     ] = 0.95,
+    as_json: JsonOption = False,
 ) -> None:
-    """Fly a plan N seeded times in a wind envelope (batched) and record, per clause, the
-    robustness the flights lose (planned minus flown); with no failure in N = 59 flights a
-    95 %/95 % scenario bound. Needs the fly extra. Exit 3 when the vehicle cannot fly the
-    plan, 4 when a flight violates the spec (artefact still written).
+    """Fly a plan N seeded times in a wind envelope and measure the margin it keeps.
+
+    The flights are batched; per clause the robustness they lose (planned minus flown) is
+    recorded; with no failure in N = 59 flights a 95 %/95 % scenario bound (docs/flight.md).
+    Needs the fly extra. Exit 3 when the vehicle cannot fly the plan, 4 when a flight
+    violates the spec (artefact still written).
     Example: stlmission margin plan.json --vehicle inspection --wind dryden:8,1.5
     --headings 0,90 -o margin.json
     """
@@ -246,12 +311,11 @@ def margin(
     from stlmission.fly import require_rotorpy
     from stlmission.pipeline import load_plan
 
+    want_json("margin", as_json, output)
     require_rotorpy()
-    from stlmission.fly.control import check_controller
     from stlmission.fly.margin import margin_stage, parse_envelope
     from stlmission.fly.vehicle import load_vehicle
 
-    check_controller(controller)
     if flights < 1:
         raise InputError(f"--flights: expected an integer >= 1, got {flights}")
     if not 0.0 < confidence < 1.0:
@@ -259,13 +323,26 @@ def margin(
     envelope = parse_envelope(wind, headings)
     chosen = load_vehicle(vehicle)
     doc, loaded = load_plan(plan)
-    result, margin_doc = margin_stage(
-        doc, loaded, chosen, envelope, flights, controller, confidence, progress=log
-    )
+    with display(lines_level=1) as progress:
+        result, margin_doc = margin_stage(
+            doc, loaded, chosen, envelope, flights, controller, confidence, progress=progress
+        )
     _save(margin_doc, output)
     log(result.summary())
-    if result.passes < len(result.flights):
-        raise UnsatisfiedError(
-            f"{len(result.flights) - result.passes} of {len(result.flights)} flights violate the "
-            f"specification (worst clause {result.worst_clause}); see {output}"
+    failed = len(result.flights) - result.passes
+    reason = f"{failed} of {len(result.flights)} flights violate the specification"
+    if as_json:
+        emit_json(
+            verdict_summary(
+                "margin",
+                passed=failed == 0,
+                robustness=min(f.flown_robustness for f in result.flights),
+                threshold=result.threshold,
+                reason=None if failed == 0 else reason,
+                artefacts={"margin": output},
+            )
+            | {"passes": result.passes, "flights": len(result.flights)}
         )
+        _Options.json_command = None
+    if failed:
+        raise UnsatisfiedError(f"{reason} (worst clause {result.worst_clause}); see {output}")
