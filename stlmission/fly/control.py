@@ -48,9 +48,10 @@ Gains (:func:`gains_for`, per vehicle set)
 ------------------------------------------
 ``crazyflie``
     :math:`K_p = (10, 10, 15)`, :math:`K_d = (5, 5, 8)`, :math:`\omega_o = 4` rad/s,
-    attitude :math:`k_R = 400`, :math:`k_\omega = 40` (rotorpy's 310/57 leave a pole at
-    ~6 rad/s: 0.16 s of attitude lag; these keep ζ ≈ 1 on a 20 rad/s loop, inside the
-    72 ms motor lag's 14 rad/s with the rate feed-forward).
+    attitude :math:`k_R = 400`, :math:`k_\omega = 40`: rotorpy's 310/57 leave a slow
+    attitude pole at ~6 rad/s (0.16 s of lag); 400/40 is a double pole at 20 rad/s, and
+    :math:`k_\omega > \tau_m k_R` (40 > 0.072 · 400) keeps it stable with the motor lag
+    (Routh on :math:`\tau_m s^3 + s^2 + k_\omega s + k_R`).
 ``hummingbird``
     :math:`K_p = (12, 12, 18)`, :math:`K_d = (6, 6, 9)`, :math:`\omega_o = 5` rad/s,
     rotorpy's attitude gains (544/46.6; its motors are fast, 5 ms).
@@ -78,12 +79,6 @@ from stlmission.fly.vehicle import GRAVITY_MPS2, Vehicle
 
 #: ``--controller`` choices: this module's controller, rotorpy's stock SE(3).
 CONTROLLERS = ("dob", "se3")
-DESCRIPTIONS = {
-    "dob": "SE(3) geometric control with rotor-drag feed-forward, disturbance observer, "
-    "jerk-to-body-rate feed-forward (stlmission.fly.control)",
-    "se3": "rotorpy.controllers.quadrotor_control.SE3Control (position PD, no drag model, "
-    "no integral action)",
-}
 
 
 def check_controller(name: str) -> None:
