@@ -172,6 +172,35 @@ class Waypoints(JsonCodec):
         """Samples every ``period_s`` from start to end, both included."""
         return self.evaluate(period_times(self.start_time_s, self.end_time_s, period_s))
 
+    def cell_polynomials(self, per_segment: int) -> FloatArray:
+        r"""The position on each of the ``per_segment`` cells of every segment as a
+        quintic in the cell's own time :math:`u \in [0, 1]`: ascending coefficients,
+        shape (N·per_segment, 3, 6).
+
+        On segment k the position is the quintic :math:`p_k + T v_k \tau + \Delta_k
+        (2.5\tau^3 - 1.875\tau^4 + 0.375\tau^5)` in :math:`\tau`; cell j of m has
+        :math:`\tau = (j + u)/m`, and :math:`\tau^i` expands binomially in u.
+        """
+        from math import comb
+
+        m = int(per_segment)
+        T = self.segment_time_s
+        delta = self.deltas
+        tau_coef = np.zeros((self.segments, 3, 6))
+        tau_coef[:, :, 0] = self.positions[:-1]
+        tau_coef[:, :, 1] = T * self.velocities[:-1]
+        for i, c in ((3, 2.5), (4, -1.875), (5, 0.375)):
+            tau_coef[:, :, i] = c * delta
+        # shift[j, i, l]: the u^l coefficient of ((j + u)/m)^i.
+        shift = np.zeros((m, 6, 6))
+        for j in range(m):
+            for i in range(6):
+                for ell in range(i + 1):
+                    shift[j, i, ell] = comb(i, ell) * float(j) ** (i - ell) / m**i
+        cells = np.einsum("kai,jil->kjal", tau_coef, shift)
+        result: FloatArray = cells.reshape(self.segments * m, 3, 6)
+        return result
+
     def peak_abs_acceleration(self) -> FloatArray:
         """Exact per-axis peak |a| over the whole trajectory, shape (3,)."""
         T = self.segment_time_s

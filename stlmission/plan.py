@@ -184,11 +184,15 @@ class ReplanSection(JsonCodec):
 class Plan(JsonCodec):
     """A refined multi-drone plan and its certificate.
 
-    ``robustness`` is the exact (classic) robustness of the full mission formula,
-    ``formula``, evaluated on samples every ``sample_period_s``; ``satisfied`` is
-    ``robustness >= threshold`` and a converged solver. ``initial_robustness`` is the
-    same measure for the allocation's initial guess, for comparison. ``regions`` are the
-    named regions the formula refers to; ``replan`` is set in a plan made by ``replan``.
+    ``robustness`` is the certified robustness of the full mission formula, ``formula``,
+    on the continuous trajectory (between samples too: the lower bound of
+    :mod:`stlmission.stl.continuous`, exact for the fixed spec);
+    ``sampled_robustness`` is its exact discrete-time robustness on the samples every
+    ``sample_period_s`` (``None`` in plans before schema 1.6, whose ``robustness`` is
+    that). ``satisfied`` is ``robustness >= threshold`` and a converged solver.
+    ``initial_robustness`` is the same measure for the allocation's initial guess.
+    ``regions`` are the named regions the formula refers to; ``replan`` is set in a
+    plan made by ``replan``.
 
     ``clauses`` names the formula's top-level operands in order (name, kind, drone and,
     for a home clause, the time from which the drone stays home; see
@@ -213,6 +217,7 @@ class Plan(JsonCodec):
     timings: dict[str, float] = field(default_factory=dict, compare=False)
     clauses: tuple[ClauseLabel, ...] = ()
     replan: ReplanSection | None = field(default=None, metadata=meta(omit_if=omit_none))
+    sampled_robustness: float | None = field(default=None, metadata=meta(omit_if=omit_none))
 
     def __post_init__(self) -> None:
         # Callers that build the regions as JSON (``Spec.regions_dict()``) are accepted.
@@ -228,8 +233,14 @@ class Plan(JsonCodec):
 
     def summary(self) -> str:
         verdict = "satisfied" if self.satisfied else f"NOT satisfied ({self.reason})"
+        sampled = (
+            ""
+            if self.sampled_robustness is None
+            else f", {self.sampled_robustness:.4g} at the samples"
+        )
         return (
-            f"plan {verdict}: robustness {self.robustness:.4g} (threshold {self.threshold:g}, "
+            f"plan {verdict}: robustness {self.robustness:.4g} between samples{sampled} "
+            f"(threshold {self.threshold:g}, "
             f"initial guess {self.initial_robustness:.4g}); {self.solver.name} "
             f"{self.solver.status} after {self.solver.iterations} iterations"
         )

@@ -515,6 +515,20 @@ def trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
     )
 
 
+def piecewise_trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
+    """The :class:`~stlmission.stl.continuous.PiecewiseTrace` of drone trajectories: the
+    samples of :func:`trace_of` and each sample cell's quintic (the primitive between
+    samples), for the certificate between samples."""
+    from stlmission.stl.continuous import PiecewiseTrace
+
+    samples = trace_of(trajectories, period_s)
+    polys = {}
+    for name, w in trajectories.items():
+        per_segment = round(w.segment_time_s / period_s)
+        polys[name] = w.cell_polynomials(per_segment)
+    return PiecewiseTrace(samples, polys)
+
+
 def plan_trace(plan: Any) -> Any:
     """The STL trace of a :class:`~stlmission.plan.Plan` on its own sample grid."""
     return trace_of({d.name: d.waypoints for d in plan.drones}, plan.sample_period_s)
@@ -535,6 +549,71 @@ def evaluate_clauses(spec: MissionSpec, trace: Any) -> tuple[ClauseValue, ...]:
     return tuple(
         ClauseValue(c, float(robustness(c.formula, trace, spec.environment))) for c in spec.clauses
     )
+
+
+@dataclass(frozen=True)
+class ClauseCertificate:
+    """One clause's robustness at the samples and between them (the certified one)."""
+
+    clause: Clause
+    sampled: float
+    continuous: float
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The robustness of trajectories on a spec: the full formula's at the samples
+    (``sampled``) and on the continuous trajectory (``continuous``, the certified lower
+    bound of :mod:`stlmission.stl.continuous`), and each clause's."""
+
+    sampled: float
+    continuous: float
+    clauses: tuple[ClauseCertificate, ...]
+
+    def worst(self) -> ClauseCertificate:
+        """The clause with the smallest continuous robustness."""
+        return min(self.clauses, key=lambda c: c.continuous)
+
+    def shortfall(self, threshold: float) -> str | None:
+        """Why the plan is not within ``threshold``: the worst clause, and whether the
+        samples hide it; ``None`` when it is."""
+        if self.continuous >= threshold:
+            return None
+        worst = self.worst()
+        who = f" ({worst.clause.drone})" if worst.clause.drone else ""
+        hidden = (
+            f" between samples ({worst.sampled:.4g} at the samples)"
+            if worst.sampled >= threshold
+            else ""
+        )
+        return (
+            f"robustness {self.continuous:.4g} is below the threshold {threshold:g}: clause "
+            f"{worst.clause.name}{who} at {worst.continuous:.4g}{hidden}"
+        )
+
+
+def certify(spec: MissionSpec, trajectories: Mapping[str, Any], period_s: float) -> Certificate:
+    """The :class:`Certificate` of drone trajectories (name →
+    :class:`~stlmission.dynamics.Waypoints`) on ``spec``, sampled every ``period_s``.
+
+    Raises
+    ------
+    SpecError
+        The formula's horizon exceeds the trajectories.
+    """
+    from stlmission.stl import robustness
+    from stlmission.stl.continuous import continuous_clauses
+
+    trace = piecewise_trace_of(dict(trajectories), period_s)
+    env = spec.environment
+    continuous, per_clause = continuous_clauses(spec.formula, trace, env)
+    sampled = evaluate_clauses(spec, trace.samples)
+    if len(per_clause) != len(sampled):  # a one-clause spec is not an And
+        per_clause = (continuous,)
+    clauses = tuple(
+        ClauseCertificate(v.clause, v.robustness, c) for v, c in zip(sampled, per_clause)
+    )
+    return Certificate(float(robustness(spec.formula, trace.samples, env)), continuous, clauses)
 
 
 def formula_tree(formula: Formula) -> Any:

@@ -72,7 +72,7 @@ from stlmission.refinement.safety import (
     default_prune_distance,
     separation_prune_distance,
 )
-from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
+from stlmission.spec import certify, fixed_spec
 
 __all__ = [
     "Progress",
@@ -107,7 +107,7 @@ def refine(
     dt = mission.solver.grid.period_s
     guesses = dict(problem.guesses)
     fixed = dict(problem.fixed)
-    initial = _certify(spec, {**guesses, **fixed}, dt)
+    initial = certify(spec, {**guesses, **fixed}, dt).continuous
     built = time.perf_counter()
     nlp = _FixedNLP(problem, settings, progress, spec)
     prune = settings.prune_distance_m or default_prune_distance(scene)
@@ -118,7 +118,7 @@ def refine(
     nlp.select_faces(obstacle, nlp.fine_positions(guesses))
     nlp.add_separation_terms(separation)
     build_s = time.perf_counter() - built
-    current, r_value = guesses, min(initial[0], 0.0)
+    current, r_value = guesses, min(initial, 0.0)
     solver_stats: SolverStats | None = None
     total_iterations = 0
     previous_r = -np.inf
@@ -161,11 +161,11 @@ def refine(
         solver_stats.objective,
     )
     current = {**current, **fixed}
-    robustness, reason = _certify(spec, current, dt)
+    certificate = certify(spec, current, dt)
+    robustness = certificate.continuous
+    reason = certificate.shortfall(mission.robustness_threshold)
     timed_out = nlp.out_of_time()
-    satisfied = (
-        solver_stats.success and robustness >= mission.robustness_threshold and not timed_out
-    )
+    satisfied = solver_stats.success and reason is None and not timed_out
     if timed_out:
         reason = f"the time limit of {settings.time_limit_s:g} s ran out; this is the " + (
             f"solver's iterate at that time ({solver_stats.status})"
@@ -173,10 +173,6 @@ def refine(
     elif not solver_stats.success:
         reason = f"IPOPT did not converge ({solver_stats.status})" + (
             f"; {reason}" if reason else ""
-        )
-    elif robustness < mission.robustness_threshold and reason is None:
-        reason = (
-            f"robustness {robustness:.4g} is below the threshold {mission.robustness_threshold:g}"
         )
     drones = tuple(
         DronePlan(
@@ -196,9 +192,10 @@ def refine(
         drones=drones,
         sample_period_s=dt,
         robustness=robustness,
+        sampled_robustness=certificate.sampled,
         threshold=mission.robustness_threshold,
         satisfied=satisfied,
-        initial_robustness=initial[0],
+        initial_robustness=initial,
         smooth_robustness=r_value,
         solver=solver_stats,
         reason=None if satisfied else reason,
@@ -227,23 +224,6 @@ def _missing_terms(
         _widen(obstacle - nlp.obstacle_terms, n_fine, width),
         _widen(separation - nlp.separation_terms, n_fine, width),
     )
-
-
-def _certify(
-    spec: Any, trajectories: Mapping[str, Waypoints], dt: float
-) -> tuple[float, str | None]:
-    """Exact robustness of the full formula and, if below zero or the threshold, why."""
-    from stlmission.stl import robustness
-
-    trace = trace_of(dict(trajectories), dt)
-    value = float(robustness(spec.formula, trace, spec.environment))
-    values = evaluate_clauses(spec, trace)
-    worst = min(values, key=lambda v: v.robustness)
-    reason = None
-    if worst.robustness < 0:
-        who = f" ({worst.clause.drone})" if worst.clause.drone else ""
-        reason = f"clause {worst.clause.name}{who} is violated: robustness {worst.robustness:.4g}"
-    return value, reason
 
 
 def problem_from_allocation(allocation: Any) -> RefineProblem:

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from stlmission.plan import Plan, TaskWindow
     from stlmission.replanning.remaining import RemainingRoute
     from stlmission.scene import Scene
-    from stlmission.spec import MissionSpec
+    from stlmission.spec import Certificate, MissionSpec
 
 
 def rest_times(mission: Mission, t0: float, routes: Iterable[RemainingRoute]) -> dict[str, float]:
@@ -124,7 +124,7 @@ def certified_plan(
     and ``returns`` fixed into it, as refine certifies its plans."""
     from stlmission.plan import DronePlan
 
-    spec, value, below = certificate(scene, windows, returns, t0, grid, trajectories)
+    spec, found, below = certificate(scene, windows, returns, t0, grid, trajectories)
     drones = tuple(DronePlan(d.name, d.limits, trajectories[d.name]) for d in refined.drones)
     solver = refined.solver
     satisfied = solver.success and below is None
@@ -140,7 +140,8 @@ def certified_plan(
         regions=spec.environment,
         windows=windows,
         drones=drones,
-        robustness=value,
+        robustness=found.continuous,
+        sampled_robustness=found.sampled,
         satisfied=satisfied,
         reason=reason,
         clauses=spec.labels(),
@@ -154,26 +155,13 @@ def certificate(
     t0: float,
     grid: Grid,
     trajectories: Mapping[str, Waypoints],
-) -> tuple[MissionSpec, float, str | None]:
+) -> tuple[MissionSpec, Certificate, str | None]:
     """The remaining formula of ``scene`` from ``t0`` with ``windows`` and ``returns``
-    fixed into it, the exact robustness of ``trajectories`` on it, and why that is below
-    ζ (the worst clause) or ``None`` if it is not."""
-    from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
-    from stlmission.stl import robustness
+    fixed into it, the :class:`~stlmission.spec.Certificate` of ``trajectories`` on it
+    (between samples and at them), and why that is below ζ (the worst clause) or
+    ``None`` if it is not."""
+    from stlmission.spec import certify, fixed_spec
 
     spec = fixed_spec(scene, windows, returns, t0, grid=grid)
-    trace = trace_of(dict(trajectories), grid.period_s)
-    value = float(robustness(spec.formula, trace, spec.environment))
-    zeta = scene.mission.robustness_threshold
-    if value >= zeta:
-        return spec, value, None
-    worst = min(evaluate_clauses(spec, trace), key=lambda v: v.robustness)
-    who = f" ({worst.clause.drone})" if worst.clause.drone else ""
-    return (
-        spec,
-        value,
-        (
-            f"robustness {value:.4g} is below the threshold {zeta:g}: clause "
-            f"{worst.clause.name}{who} at {worst.robustness:.4g}"
-        ),
-    )
+    found = certify(spec, trajectories, grid.period_s)
+    return spec, found, found.shortfall(scene.mission.robustness_threshold)

@@ -463,7 +463,7 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
     dt = grid.period_s
     zeta = mission.robustness_threshold
     windows = tuple(w for d in mission.fleet for w in kept.windows[d.name])
-    spec, value, reason = certificate(scene, windows, kept.returns, t0, grid, kept.trajectories)
+    spec, found, reason = certificate(scene, windows, kept.returns, t0, grid, kept.trajectories)
     satisfied = reason is None
     drones = tuple(
         DronePlan(d.name, Limits.of_drone(d), kept.trajectories[d.name]) for d in mission.fleet
@@ -476,10 +476,11 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
         windows=windows,
         drones=drones,
         sample_period_s=dt,
-        robustness=value,
+        robustness=found.continuous,
+        sampled_robustness=found.sampled,
         threshold=zeta,
         satisfied=satisfied,
-        initial_robustness=value,
+        initial_robustness=found.continuous,
         smooth_robustness=None,
         solver=SolverStats("none", "old plan kept", True, 0, None),
         reason=reason,

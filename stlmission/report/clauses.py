@@ -40,11 +40,18 @@ class ClauseProfile:
 
 @dataclass(frozen=True)
 class ClauseEvaluation:
-    """Exact robustness of the plan's formula, clause by clause, with the signals."""
+    """Exact robustness of the plan's formula, clause by clause, with the signals.
+
+    ``robustness`` is the certified one between samples (:func:`stlmission.spec.certify`)
+    on the plan's own trajectories, ``sampled_robustness`` the one at the samples; on a
+    given (e.g. flown) trace, which is known at its samples only, both are the sampled
+    value.
+    """
 
     robustness: float
     clauses: tuple[ClauseResult, ...]
     profiles: tuple[ClauseProfile, ...]
+    sampled_robustness: float
 
 
 @dataclass(frozen=True)
@@ -215,21 +222,27 @@ def evaluate_clauses(
         the plan's trajectories.
     """
     from stlmission.certificate import certified_spec
-    from stlmission.spec import plan_trace
+    from stlmission.spec import certify, plan_trace
     from stlmission.stl import robustness_signals
 
     spec = certified_spec(plan, source)
     formula = spec.formula
     env = spec.environment
-    trace = plan_trace(plan) if trace is None else trace
+    certificate = None
+    if trace is None:
+        trace = plan_trace(plan)
+        trajectories = {d.name: d.waypoints for d in plan.drones}
+        certificate = certify(spec, trajectories, plan.sample_period_s)
     signals = robustness_signals(formula, trace, env)
+    between = {c.clause.formula: c.continuous for c in (certificate.clauses if certificate else ())}
     labelled, notes = _label_clauses(plan, formula)
     dt = trace.dt
     times = trace.times()
     results = []
     profiles = []
     for item in labelled:
-        rho = float(signals[item.formula][0])
+        sampled = float(signals[item.formula][0])
+        rho = between.get(item.formula, sampled)
         index, drones = _binding_path(item.formula, 0, signals, dt)
         satisfied = rho >= plan.threshold
         results.append(
@@ -241,6 +254,7 @@ def evaluate_clauses(
                 _finite_or_none(rho),
                 satisfied,
                 float(times[index]),
+                _finite_or_none(sampled),
             )
         )
         profiles.append(
@@ -253,10 +267,9 @@ def evaluate_clauses(
                 _profile(item.formula, signals, trace.n_samples, dt),
             )
         )
-    return (
-        ClauseEvaluation(float(signals[formula][0]), tuple(results), tuple(profiles)),
-        notes,
-    )
+    sampled_root = float(signals[formula][0])
+    root = certificate.continuous if certificate is not None else sampled_root
+    return ClauseEvaluation(root, tuple(results), tuple(profiles), sampled_root), notes
 
 
 def clause_profiles(plan: Plan) -> tuple[ClauseProfile, ...]:

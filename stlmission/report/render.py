@@ -21,13 +21,14 @@ def _mark(ok: bool) -> str:
 def _tables(report: Report) -> Iterator[tuple[str, list[str], list[list[str]]]]:
     yield (
         "Clauses",
-        ["clause", "kind", "drone", "robustness (m)", "worst t (s)", "ok"],
+        ["clause", "kind", "drone", "robustness (m)", "at samples (m)", "worst t (s)", "ok"],
         [
             [
                 c.name,
                 c.kind,
                 ", ".join(c.drones) or (c.drone or "—"),
                 _fmt(c.robustness),
+                _fmt(c.sampled_robustness),
                 f"{c.worst_time_s:.2f}",
                 _mark(c.satisfied),
             ]
@@ -121,8 +122,10 @@ def _headline(report: Report) -> list[str]:
     solver = report.solver
     lines = [
         f"Mission {report.mission}: {verdict}",
-        f"Robustness {_fmt(report.robustness)} m (threshold ζ = {report.threshold:g}; the plan "
-        f"claimed {_fmt(claim)}); solver {solver.get('name')} {solver.get('status')} after "
+        f"Robustness {_fmt(report.robustness)} m between samples, "
+        f"{_fmt(report.sampled_robustness)} m at the samples (threshold ζ = "
+        f"{report.threshold:g}; the plan claimed {_fmt(claim)}); solver "
+        f"{solver.get('name')} {solver.get('status')} after "
         f"{solver.get('iterations')} iterations",
         f"Mission duration {_fmt(report.durations.overall_s)} s of the horizon "
         f"{report.durations.horizon_s:g} s",

@@ -20,7 +20,9 @@ Vec3 = tuple[float, float, float]
 class ClauseResult(JsonCodec):
     """Exact robustness of one top-level clause at the mission start.
 
-    ``robustness`` is ``None`` only for a trivially true/false clause (±∞).
+    ``robustness`` is the certified one, between samples too; ``sampled_robustness`` the
+    one at the samples (``None`` in reports before schema 1.2). Either is ``None`` only
+    for a trivially true/false clause (±∞). ``worst_time_s`` is the worst sample.
     """
 
     name: str
@@ -30,6 +32,7 @@ class ClauseResult(JsonCodec):
     robustness: float | None
     satisfied: bool
     worst_time_s: float
+    sampled_robustness: float | None = None
 
 
 @dataclass(frozen=True)
@@ -142,6 +145,10 @@ class Durations(JsonCodec):
 class Report(JsonCodec):
     """The verdict on a plan: exact robustness, independent checks and durations.
 
+    ``robustness`` is certified on the continuous trajectory (between samples),
+    ``sampled_robustness`` at the samples (``None`` before schema 1.2); the verdict is
+    judged on ``robustness``.
+
     ``plan_claim`` is what the plan itself claimed (its robustness, satisfied flag and
     reason), so a disagreement with the re-check is visible. ``timings`` are wall-clock
     seconds, excluded from comparisons (and the only non-deterministic field).
@@ -161,10 +168,13 @@ class Report(JsonCodec):
     plan_claim: dict[str, Any] = field(metadata=meta(key="plan"))
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict, compare=False)
+    sampled_robustness: float | None = None
 
     def summary(self) -> str:
         """One line: the verdict, robustness and the main numbers."""
         rho = "n/a" if self.robustness is None else f"{self.robustness:.4g}"
+        if self.sampled_robustness is not None:
+            rho += f" between samples, {self.sampled_robustness:.4g} at the samples"
         verdict = "satisfied" if self.satisfied else f"NOT satisfied ({self.reason})"
         sep = self.checks.separation.min_m
         sep_text = "" if sep is None else f", min separation {sep:.3g} m"

@@ -46,9 +46,14 @@ def _reason(
     for c in failing:
         who = ", ".join(c.drones) or c.drone or "-"
         rho = "-inf" if c.robustness is None else f"{c.robustness:.4g}"
+        hidden = c.sampled_robustness is not None and c.sampled_robustness >= threshold
+        where = (
+            f"between samples ({c.sampled_robustness:.4g} at the samples)"
+            if hidden
+            else f"at t = {c.worst_time_s:.2f} s"
+        )
         problems.append(
-            f"clause {c.name} ({c.kind}, {who}) robustness {rho} < {threshold:g} "
-            f"at t = {c.worst_time_s:.2f} s"
+            f"clause {c.name} ({c.kind}, {who}) robustness {rho} < {threshold:g} {where}"
         )
     if not problems and robustness < threshold:
         problems.append(f"robustness {robustness:.4g} < {threshold:g}")
@@ -180,6 +185,7 @@ def make_report(
             "mode": plan.mode,
         },
         notes=tuple(notes),
+        sampled_robustness=_finite_or_none(evaluation.sampled_robustness),
         timings={
             "robustness_s": t1 - t0,
             "checks_s": t2 - t1,

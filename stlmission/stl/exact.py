@@ -51,6 +51,7 @@ from stlmission.stl.formula import (
     Not,
     Or,
     OutBox,
+    Predicate,
     Speed,
     TrueF,
     Tube,
@@ -256,6 +257,11 @@ def robustness_signals(
     _check_horizon(formula, trace, evaluator)
     evaluator.signal(formula)
     return {node: evaluator.signals[node] for node in formula.subformulas()}
+
+
+def predicate_signal(node: Predicate, trace: Trace, env: Environment | None = None) -> FloatArray:
+    """The robustness of predicate ``node`` at every sample of ``trace``."""
+    return _Evaluator(trace, env if env is not None else Environment()).signal(node)
 
 
 def robustness_signal(formula: Formula, trace: Trace, env: Environment | None = None) -> FloatArray:
