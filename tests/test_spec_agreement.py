@@ -54,11 +54,14 @@ def test_report_clauses_equal_the_exact_evaluator(shipped_plan: Plan) -> None:
     assert [c.kind for c in report.clauses] == [v.clause.kind for v in exact]
     assert [c.name for c in plan.clauses] == [v.clause.name for v in exact]
     for c, v in zip(report.clauses, exact):
-        assert c.robustness is not None
-        assert c.robustness == pytest.approx(v.robustness, abs=1e-12), c.name
-        assert c.satisfied == (v.robustness >= plan.threshold)
+        assert c.robustness is not None and c.sampled_robustness is not None
+        assert c.sampled_robustness == pytest.approx(v.robustness, abs=1e-12), c.name
+        # Between samples a clause can only be lower (every fixed clause is a G of &).
+        assert c.robustness <= c.sampled_robustness + 1e-12, c.name
+        assert c.satisfied == (c.robustness >= plan.threshold)
     # plan.robustness was computed before plan.json rounded the waypoints to 11 digits.
     assert report.robustness == pytest.approx(plan.robustness, rel=1e-7, abs=1e-9)
+    assert report.sampled_robustness == pytest.approx(plan.sampled_robustness, rel=1e-7)
     # The plan is certified on the allocation-fixed spec: every home clause starts at
     # the drone's scheduled return (or T_N - home_hold_s), never later.
     mission = plan.scene.mission

@@ -93,7 +93,8 @@ def test_an_event_that_touches_nothing_keeps_the_plan(mock_plan: Any) -> None:
     assert {(w.task, w.drone, w.start_s) for w in new.windows} == {
         (w.task, w.drone, w.start_s) for w in plan.windows if w.start_s > t
     }
-    assert new.robustness == pytest.approx(_certified(new, t), abs=1e-12)
+    assert new.sampled_robustness == pytest.approx(_certified(new, t), abs=1e-12)
+    assert new.robustness <= new.sampled_robustness + 1e-12  # between samples
     routes = result.section.allocation.routes
     assert [r.drone for r in routes] == [d.name for d in plan.drones]
 
@@ -111,7 +112,8 @@ def test_delay_touches_only_the_held_drone(mock_plan: Any) -> None:
     # Adopted locally or not (on the mock-up the drones are close, so the separation to
     # the kept drone may ask for the whole re-plan), the certificate is the exact
     # robustness of the full remaining formula.
-    assert new.robustness == pytest.approx(_certified(new, event.time_s), abs=1e-12)
+    assert new.sampled_robustness == pytest.approx(_certified(new, event.time_s), abs=1e-12)
+    assert new.robustness <= new.sampled_robustness + 1e-12  # between samples
     if "refine_s" not in result.timings:
         kept = new.drone(other).waypoints
         t = np.arange(event.time_s, mission.horizon_s, 0.1)

@@ -144,7 +144,8 @@ def test_local_replan_resumes_and_keeps_the_busy_drone_bit_identical(mock_plan: 
     spec = plan_spec(again)
     assert spec.formula.to_text() == new.formula
     exact = float(robustness(spec.formula, plan_trace(again), spec.environment))
-    assert new.robustness == pytest.approx(exact, abs=1e-12) and exact >= plan.threshold
+    assert new.sampled_robustness == pytest.approx(exact, abs=1e-12) and exact >= plan.threshold
+    assert plan.threshold <= new.robustness <= exact + 1e-12  # certified between samples
     # Not measured as begun, the task is done again in full: its drone is re-planned.
     full = replan(plan, event)
     assert w.task not in full.resumed

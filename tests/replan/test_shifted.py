@@ -48,7 +48,8 @@ def test_every_drone_busy_delays_the_old_plan(mock_plan: Any) -> None:
     assert set(result.timings) == {"local_s", "shifted_s", "total_s"}
     assert result.section.allocation.method == "old order, delayed"
     # Certified on the full remaining formula with every window and return fixed.
-    assert new.robustness == pytest.approx(_certified(new), abs=1e-12)
+    assert new.sampled_robustness == pytest.approx(_certified(new), abs=1e-12)
+    assert new.robustness <= new.sampled_robustness + 1e-12  # between samples
     assert new.robustness >= plan.scene.mission.robustness_threshold
     left = set(remaining_scene(plan.scene, event).task_names)
     old = sorted((w for w in plan.windows if w.task in left), key=lambda w: w.start_s)
@@ -97,7 +98,8 @@ def test_whole_replan_rests_exactly_at_home_from_return_plus_hold(mock_plan: Any
     result = replan(plan, event, local=False)
     assert result.path == "whole" and result.satisfied, result.summary()
     new, mission = result.plan, plan.scene.mission
-    assert new.robustness == pytest.approx(_certified(new), abs=1e-12)
+    assert new.sampled_robustness == pytest.approx(_certified(new), abs=1e-12)
+    assert new.robustness <= new.sampled_robustness + 1e-12  # between samples
     routes = {r.drone: r for r in result.section.allocation.routes}
     for d in new.drones:
         w = d.waypoints
