@@ -70,7 +70,7 @@ def test_markdown_to_stdout(cli, good_plan: Path) -> None:  # type: ignore[no-un
     text = result.stdout
     assert text.startswith("## Mission mockup_2uav: SATISFIED")
     assert "| clause | kind | drone | robustness (m) | at samples (m) | worst t (s) | ok |" in text
-    assert "| separation_uav1_uav2 | separation | uav1, uav2 | 0.2 | 8.00 | ✓ |" in text
+    assert "| separation_uav1_uav2 | separation | uav1, uav2 | 0.2 | 0.2 | 8.00 | ✓ |" in text
     assert "### Checks" in text and "### Durations" in text
 
 
