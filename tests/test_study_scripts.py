@@ -466,3 +466,18 @@ def test_snakemake_two_cell_study(tmp_path: Path) -> None:
     assert {k: jobs.get(k, 0) for k in ("targets", "allocate", "refine", "report", "simulate")} == {
         "targets": 0, "allocate": 0, "refine": 2, "report": 2, "simulate": 2
     }  # fmt: skip
+
+
+@needs_snakemake
+def test_snakefile_passes_snakemake_lint() -> None:
+    assert SNAKEMAKE is not None
+    run = subprocess.run(
+        [SNAKEMAKE, "-s", str(STUDY / "Snakefile"), "--lint"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+        cwd=ROOT,
+    )
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "Lints for" not in run.stdout + run.stderr
