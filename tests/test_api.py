@@ -1,4 +1,4 @@
-"""The public Python API: the README's example runs, every exported name resolves, and
+"""The public Python API: the example of docs/api.md runs, every exported name resolves, and
 ``import stlmission`` imports none of the heavy libraries."""
 
 from __future__ import annotations
@@ -33,15 +33,14 @@ def _python(code: str, cwd: Path, timeout: float) -> subprocess.CompletedProcess
 
 
 def readme_example() -> str:
-    """The first ``python`` code block of the README's "Python API" section."""
-    text = (ROOT / "README.md").read_text()
-    section = text.split("\n## Python API\n", 1)[1].split("\n## ", 1)[0]
-    match = re.search(r"```python\n(.*?)```", section, re.S)
-    assert match is not None, "the Python API section has no python code block"
+    """The first ``python`` code block of docs/api.md."""
+    text = (ROOT / "docs" / "api.md").read_text()
+    match = re.search(r"```python\n(.*?)```", text, re.S)
+    assert match is not None, "docs/api.md has no python code block"
     return match.group(1)
 
 
-def test_the_readme_example_runs_on_the_mockup_mission(tmp_path: Path) -> None:
+def test_the_api_example_runs_on_the_mockup_mission(tmp_path: Path) -> None:
     code = readme_example()
     assert len(code.strip().splitlines()) <= 12
     (tmp_path / "missions").symlink_to(MISSIONS)

@@ -26,7 +26,13 @@ if TYPE_CHECKING:
 
 def paths_figure(plan: Plan, result: FlightResult) -> Figure:
     """Planned and flown paths over the structure, obstacles and tasks, top and side."""
-    from stlmission.plots import _figure, _mesh_triangles, _try_mesh, draw_scene_2d, drone_colours
+    from stlmission.plot_parts import (
+        _figure,
+        _mesh_triangles,
+        _try_mesh,
+        draw_scene_2d,
+        drone_colours,
+    )
 
     colours = drone_colours(plan)
     triangles = _mesh_triangles(_try_mesh(plan, None, None))
@@ -70,7 +76,7 @@ def paths_figure(plan: Plan, result: FlightResult) -> Figure:
 
 
 def error_figure(plan: Plan, result: FlightResult) -> Figure:
-    from stlmission.plots import _figure, drone_colours
+    from stlmission.plot_parts import _figure, drone_colours
 
     colours = drone_colours(plan)
     fig = _figure(8.0, 3.5)
@@ -95,7 +101,7 @@ def error_figure(plan: Plan, result: FlightResult) -> Figure:
 
 
 def robustness_figure(result: FlightResult) -> Figure:
-    from stlmission.plots import _figure
+    from stlmission.plot_parts import _figure
 
     fig = _figure(max(6.0, 0.5 * len(result.clauses) + 2.0), 4.0)
     ax = fig.subplots()
@@ -128,7 +134,7 @@ def make_flight_figures(plan: Plan, result: FlightResult, folder: Path) -> list[
 
     Each file is written to a temporary name and renamed into place.
     """
-    from stlmission.plots import _style, write_png_figures
+    from stlmission.plot_parts import _style, write_png_figures
 
     with _style():
         figures: dict[str, Any] = {

@@ -15,7 +15,7 @@ and mark its deadline (:func:`stlmission.plots.time_axis`).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -53,7 +53,13 @@ def paths_figure(result: SimulationResult) -> Figure:
     from matplotlib.patches import Rectangle
 
     from stlmission.dynamics import fine_samples
-    from stlmission.plots import _figure, _mesh_triangles, _try_mesh, draw_scene_2d, drone_colours
+    from stlmission.plot_parts import (
+        _figure,
+        _mesh_triangles,
+        _try_mesh,
+        draw_scene_2d,
+        drone_colours,
+    )
 
     plan = _first_plan(result)
     colours = drone_colours(plan)
@@ -142,7 +148,7 @@ def paths_figure(result: SimulationResult) -> Figure:
 
 def timeline_figure(result: SimulationResult) -> Figure:
     """Tasks, events and replans per drone over time, above the monitored robustness."""
-    from stlmission.plots import _KIND_COLOURS, _figure, mission_end_s, time_axis
+    from stlmission.plot_parts import _KIND_COLOURS, _figure, mission_end_s, time_axis
 
     plan = _first_plan(result)
     names = list(result.positions)
@@ -227,7 +233,18 @@ def timeline_figure(result: SimulationResult) -> Figure:
     top.set_yticks([*range(len(names)), len(names) - 0.4], [*names, "replans"])
     top.set_ylim(len(names) - 0.1, -0.9)
     top.set_title(f"{result.mission}, scenario {result.scenario.name!r}: tasks, events, replans")
-    threshold = plan.threshold
+    _robustness_panel(bottom, result, plan.threshold)
+    ends = [mission_end_s(r.plan) for r in result.replans if r.plan is not None]
+    end = max([mission_end_s(plan), *ends])
+    for ax in (top, bottom):
+        time_axis(ax, plan, min(horizon, end))
+    return fig
+
+
+def _robustness_panel(bottom: Any, result: SimulationResult, threshold: float) -> None:
+    """The monitor's ρ̂ over time, the triggers, each replan's certified robustness at its
+    start, ζ, 0 and the flown trace's final robustness."""
+    adopted = [r for r in result.replans if r.plan is not None and not r.superseded]
     values = [rho for _, rho in result.monitored]
     certified = [(r.start_time_s, r.robustness_after) for r in adopted]
     finite = [
@@ -277,16 +294,11 @@ def timeline_figure(result: SimulationResult) -> Figure:
     bottom.set_ylabel("robustness (m)")
     bottom.set_xlabel("time (s)")
     bottom.legend(loc="best", fontsize=7)
-    ends = [mission_end_s(r.plan) for r in result.replans if r.plan is not None]
-    end = max([mission_end_s(plan), *ends])
-    for ax in (top, bottom):
-        time_axis(ax, plan, min(horizon, end))
-    return fig
 
 
 def make_simulation_figures(result: SimulationResult, folder: Path) -> list[Path]:
     """Write the figures as PNG into ``folder`` (created); returns their paths."""
-    from stlmission.plots import _style, write_png_figures
+    from stlmission.plot_parts import _style, write_png_figures
 
     with _style():
         figures = {
