@@ -122,10 +122,24 @@ def export(
     plan: InputPath,
     output: Annotated[str, typer.Option("-o", "--output", help="Output folder (created).")],
     format: Annotated[
-        str, typer.Option("--format", "-f", help="csv (timed trajectory) or qgc (.plan).")
+        str,
+        typer.Option(
+            "--format",
+            "-f",
+            help="csv (timed trajectory), poly (Crazyflie/Crazyswarm2 polynomials), px4 "
+            "(offboard TrajectorySetpoint rows) or qgc (QGroundControl .plan).",
+        ),
     ] = "csv",
-    rate_hz: Annotated[str, typer.Option("--rate-hz", help="CSV sample rate, Hz.")] = "20",
-    frame: Annotated[str, typer.Option("--frame", help="CSV frame: enu or ned.")] = "enu",
+    rate_hz: Annotated[str, typer.Option("--rate-hz", help="csv/px4 row rate, Hz.")] = "20",
+    frame: Annotated[str, typer.Option("--frame", help="csv axes: enu or ned.")] = "enu",
+    relative_to: Annotated[
+        str,
+        typer.Option(
+            "--relative-to",
+            help="Origin of csv/poly/px4 coordinates: launch (each drone's launch point, "
+            "below its home) or mission (the mission frame).",
+        ),
+    ] = "launch",
     origin: Annotated[
         str | None,
         typer.Option("--origin", help="WGS-84 LAT,LON,ALT_M of the mission origin (qgc)."),
@@ -142,16 +156,38 @@ def export(
     ] = "1.0",
     home_z_m: Annotated[
         str | None,
-        typer.Option("--home-z-m", help="qgc: local z of the launch point (default: start z)."),
+        typer.Option(
+            "--home-z-m", help="Local z of the launch points (default: the workspace floor)."
+        ),
     ] = None,
     firmware: Annotated[
         str, typer.Option("--firmware", help="qgc: px4, ardupilot or generic.")
     ] = "px4",
+    acceptance_radius_m: Annotated[
+        str | None,
+        typer.Option(
+            "--acceptance-radius-m",
+            help="qgc: one acceptance radius for every waypoint, m (default: half the margin "
+            "of the region each serves); refused where larger than that margin.",
+        ),
+    ] = None,
+    start_utc: Annotated[
+        str | None,
+        typer.Option(
+            "--start-utc",
+            help="qgc: HH:MM:SS UTC of the synchronised start (a NAV_DELAY after take-off).",
+        ),
+    ] = None,
 ) -> None:
-    """Export flight plans: one CSV trajectory or QGroundControl .plan per drone.
+    """Export flight plans, one file per drone, and certify them: the files are read back,
+    flown through a model of their consumer and scored by the plan's full specification
+    (printed per clause, written to export-report.json beside the files).
 
-    Example: stlmission export out/plan.json --format qgc --origin 47.39,8.54,488 -o qgc/
+    Exit 0 if the exported mission keeps the spec within its margin, 4 if not (the files
+    and the report are written first). Example: stlmission export out/plan.json --format
+    px4 --rate-hz 50 -o px4/
     """
+    from stlmission.errors import UnsatisfiedError
     from stlmission.export import GeodeticOrigin, QgcOptions, export_plan
     from stlmission.pipeline import load_plan
 
@@ -159,22 +195,41 @@ def export(
     head = _export_number("--heading", heading)
     tol = _export_number("--tolerance-m", tolerance_m)
     takeoff = _export_number("--takeoff-alt-m", takeoff_alt_m)
+    ground = _export_number("--home-z-m", home_z_m)
     assert rate is not None and head is not None and tol is not None and takeoff is not None
     geo = GeodeticOrigin.parse(origin) if origin is not None else None
     options = QgcOptions(
         tolerance_m=tol,
+        acceptance_radius_m=_export_number("--acceptance-radius-m", acceptance_radius_m),
         takeoff_alt_m=takeoff,
-        home_z_m=_export_number("--home-z-m", home_z_m),
+        home_z_m=ground,
         firmware=firmware,
+        start_utc=start_utc,
     )
+    doc, loaded = load_plan(plan)
     result = export_plan(
-        load_plan(plan)[1],
+        loaded,
         format,
         output,
         rate_hz=rate,
         frame=frame,
         origin=geo,
         heading_deg=head,
+        relative_to=relative_to,
+        ground_z_m=ground,
         qgc=options,
+        plan_document=doc,
+        source="<stdin>" if plan == "-" else plan,
     )
     log(result.summary())
+    report = result.report
+    if report is None:
+        return
+    log(report.summary())
+    for line in report.clause_lines():
+        log(line)
+    log(f"export report: {result.report_path}")
+    if not report.within_margin:
+        raise UnsatisfiedError(
+            f"the exported mission does not keep its specification: {report.advice}"
+        )

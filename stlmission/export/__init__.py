@@ -1,39 +1,55 @@
-r"""Flight-plan export: time-stamped CSV trajectories and QGroundControl ``.plan`` files.
+r"""Flight-plan export: files for the stacks that fly a plan, each with a certificate of
+what its consumer would fly.
 
-Two formats, one file per drone in an output folder:
+One file per drone in an output folder, and ``export-report.json`` beside them:
 
-``csv``
-    The exact trajectory, re-sampled from the motion primitives
-    (:meth:`stlmission.dynamics.Waypoints.evaluate`) at a fixed rate: rows
-    ``t,x,y,z,vx,vy,vz,ax,ay,az``, for offboard controllers and analysis tools. It keeps
-    the timing, so it keeps the plan's guarantees (separation between drones included).
-``qgc``
-    A QGroundControl plan (``fileType`` ``"Plan"``, version 1; mission version 2) of
-    decimated waypoints in geodetic coordinates, for autopilots flying waypoint missions
-    (PX4, ArduPilot). An autopilot chooses its own speed profile between waypoints, so
-    this format keeps the *path* (to a documented tolerance) and the pylon hold times,
-    but not the timing: separation between drones is no longer guaranteed by the plan.
+``poly`` (time-exact)
+    Crazyflie / Crazyswarm2 piecewise polynomials (``uav_trajectory`` CSV, one piece
+    per motion-primitive segment, 8 coefficients per axis x, y, z, yaw): the plan's
+    quintic exactly (:mod:`~stlmission.export.polynomial`).
+``px4`` (time-exact)
+    PX4 offboard setpoints with the fields of ``px4_msgs/TrajectorySetpoint`` (NED
+    position, velocity, acceleration, jerk, yaw, yaw speed) at ``rate_hz``
+    (:mod:`~stlmission.export.offboard`).
+``csv`` (time-exact)
+    ``t,x,y,z,vx,vy,vz,ax,ay,az,yaw,yaw_rate`` at ``rate_hz``, ENU or NED, one header
+    row (:mod:`~stlmission.export.csv`).
+``qgc`` (waypoint mission)
+    A QGroundControl ``.plan`` (:mod:`~stlmission.export.qgc`). An autopilot chooses
+    its own speed profile between waypoints: the path is kept to a tolerance, the
+    timing only as far as the per-leg speeds make it.
+
+Coordinates of the time-exact formats are about each drone's launch point by default
+(:mod:`~stlmission.export.frames`). Every export is certified
+(:mod:`~stlmission.export.certify`): the written files are read back, flown through
+a model of their consumer and scored by the plan's full specification.
 
 Layout
 ------
-:mod:`~stlmission.export.geodesy` (frames, WGS-84 conversion, relative altitudes; the
-conventions are documented there), :mod:`~stlmission.export.csv` (re-sampled
-trajectories), :mod:`~stlmission.export.qgc` (decimation and the ``.plan`` file) and
-:mod:`~stlmission.export.writer` (:func:`export_plan`, which checks everything before
-writing anything).
+:mod:`~stlmission.export.geodesy` (WGS-84), :mod:`~stlmission.export.frames`
+(origins, yaw), the formats above, :mod:`~stlmission.export.certify` and
+:mod:`~stlmission.export.writer` (:func:`export_plan`).
 """
 
+from stlmission.export.certify import (
+    ClauseCertificate,
+    ExportReport,
+    FileCertificate,
+    certify_export,
+)
 from stlmission.export.csv import (
     CSV_COLUMNS,
     CSV_DECIMALS,
     FRAMES,
     MAX_RATE_HZ,
-    Frame,
     TrajectoryTable,
     format_csv,
     sample_times,
     sample_trajectory,
 )
+from stlmission.export.decimate import ExportWaypoint, decimate, simplify_path
+from stlmission.export.follower import FollowedPath, MissionPoint, follow
+from stlmission.export.frames import ORIGINS, YAW_SOURCE, ExportFrame, launch_point
 from stlmission.export.geodesy import (
     WGS84_A,
     WGS84_E2,
@@ -49,26 +65,39 @@ from stlmission.export.geodesy import (
     local_to_plan_coordinates,
     plan_coordinates_to_local,
 )
+from stlmission.export.mission_items import (
+    DroneMission,
+    MissionWaypoint,
+    WaypointOptions,
+    drone_mission,
+)
+from stlmission.export.offboard import format_offboard, hermite_positions, read_offboard
+from stlmission.export.polynomial import (
+    PiecewisePolynomial,
+    format_polynomial,
+    plan_polynomial,
+    read_polynomial,
+)
 from stlmission.export.qgc import (
     FIRMWARE_TYPES,
     MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_DELAY,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_MISSION,
     MAV_TYPE_QUADROTOR,
-    ExportWaypoint,
     QgcOptions,
-    decimate,
     format_qgc,
+    geofence,
     qgc_plan,
-    simplify_path,
+    read_qgc,
 )
 from stlmission.export.writer import (
     FORMATS,
+    REPORT_NAME,
     ExportedFile,
-    ExportFormat,
     ExportResult,
     export_plan,
 )
@@ -80,6 +109,7 @@ __all__ = [
     "FORMATS",
     "FRAMES",
     "MAV_CMD_DO_CHANGE_SPEED",
+    "MAV_CMD_NAV_DELAY",
     "MAV_CMD_NAV_LAND",
     "MAV_CMD_NAV_TAKEOFF",
     "MAV_CMD_NAV_WAYPOINT",
@@ -87,31 +117,54 @@ __all__ = [
     "MAV_FRAME_MISSION",
     "MAV_TYPE_QUADROTOR",
     "MAX_RATE_HZ",
+    "ORIGINS",
+    "REPORT_NAME",
     "WGS84_A",
     "WGS84_E2",
     "WGS84_F",
-    "ExportFormat",
+    "YAW_SOURCE",
+    "ClauseCertificate",
+    "DroneMission",
+    "ExportFrame",
+    "ExportReport",
     "ExportResult",
     "ExportWaypoint",
     "ExportedFile",
-    "Frame",
+    "FileCertificate",
+    "FollowedPath",
     "GeodeticOrigin",
+    "MissionPoint",
+    "MissionWaypoint",
+    "PiecewisePolynomial",
     "QgcOptions",
     "TrajectoryTable",
+    "WaypointOptions",
+    "certify_export",
     "decimate",
+    "drone_mission",
     "ecef_to_geodetic",
     "enu_to_geodetic",
     "enu_to_local",
     "enu_to_ned",
     "export_plan",
+    "follow",
     "format_csv",
+    "format_offboard",
+    "format_polynomial",
     "format_qgc",
     "geodetic_to_ecef",
     "geodetic_to_enu",
+    "geofence",
+    "hermite_positions",
+    "launch_point",
     "local_to_enu",
     "local_to_plan_coordinates",
     "plan_coordinates_to_local",
+    "plan_polynomial",
     "qgc_plan",
+    "read_offboard",
+    "read_polynomial",
+    "read_qgc",
     "sample_times",
     "sample_trajectory",
     "simplify_path",

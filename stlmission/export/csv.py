@@ -1,5 +1,11 @@
 """CSV export: a drone's exact trajectory re-sampled at a fixed rate, one row per sample
 (see :mod:`stlmission.export`).
+
+One header row and then numbers only, so ``pandas.read_csv(path)``,
+``numpy.loadtxt(path, delimiter=",", skiprows=1)`` and :class:`csv.DictReader` read it
+with their defaults. What the numbers mean (frame, origin, the drone's launch point,
+the geodetic origin, where the yaw comes from) is in the export report written beside
+the files (``export-report.json``), not in the CSV.
 """
 
 from __future__ import annotations
@@ -10,38 +16,42 @@ from typing import Literal
 
 import numpy as np
 
-from stlmission import __version__
 from stlmission._types import FloatArray
 from stlmission.dynamics import rate_times
 from stlmission.errors import InputError
-from stlmission.export.geodesy import GeodeticOrigin, enu_to_ned, local_to_enu
-from stlmission.plan import DronePlan
+from stlmission.export.frames import ExportFrame
+from stlmission.export.geodesy import enu_to_ned
+from stlmission.export.polynomial import plan_polynomial
+from stlmission.plan import Plan
 
-Frame = Literal["enu", "ned"]
+Axes = Literal["enu", "ned"]
 
 FRAMES: tuple[str, ...] = ("enu", "ned")
 
-#: CSV columns, and the fixed number of decimals of every value (1 µm, 1 µs).
-CSV_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")
+#: CSV columns, and the fixed number of decimals of every value (1 µm, 1 µs, 1 µrad).
+CSV_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "yaw_rate")
 CSV_DECIMALS = 6
 MAX_RATE_HZ = 1000.0
 
 
 @dataclass(frozen=True, eq=False)
 class TrajectoryTable:
-    """One drone's trajectory sampled at ``rate_hz`` in ``frame``.
+    """One drone's trajectory sampled at ``rate_hz`` on ``axes`` about ``frame``'s origin.
 
-    ``t`` (n,) in seconds on the plan's clock; ``p``, ``v``, ``a`` (n, 3).
+    ``t`` (n,) in seconds on the plan's clock (0 is the synchronised start); ``p``,
+    ``v``, ``a``, ``j`` (n, 3); ``yaw`` and ``yaw_rate`` (n,), radians in ``axes``.
     """
 
     drone: str
-    frame: Frame
-    heading_deg: float
+    axes: Axes
     rate_hz: float
     t: FloatArray
     p: FloatArray
     v: FloatArray
     a: FloatArray
+    j: FloatArray
+    yaw: FloatArray
+    yaw_rate: FloatArray
 
 
 def sample_times(start_s: float, end_s: float, rate_hz: float) -> FloatArray:
@@ -55,61 +65,47 @@ def sample_times(start_s: float, end_s: float, rate_hz: float) -> FloatArray:
 
 
 def sample_trajectory(
-    drone: DronePlan, rate_hz: float = 20.0, frame: Frame = "enu", heading_deg: float = 0.0
+    plan: Plan,
+    drone: str,
+    rate_hz: float = 20.0,
+    axes: str = "enu",
+    frame: ExportFrame | None = None,
 ) -> TrajectoryTable:
-    """Re-sample ``drone``'s motion primitives at ``rate_hz`` into ``frame``."""
+    """Sample ``drone``'s motion primitives at ``rate_hz`` on ``axes`` about the export
+    origin, with jerk and yaw, from the exact polynomial (:mod:`~stlmission.export.polynomial`).
+
+    NED yaw is :math:`\\pi/2 - \\psi_{ENU}` wrapped to :math:`(-\\pi, \\pi]`, its rate
+    :math:`-\\dot\\psi_{ENU}`.
+    """
     _check_rate(rate_hz)
-    _check_frame(frame)
-    wp = drone.waypoints
-    samples = wp.evaluate(sample_times(wp.start_time_s, wp.end_time_s, rate_hz))
-    p, v, a = (local_to_enu(x, heading_deg) for x in (samples.p, samples.v, samples.a))
-    if frame == "ned":
-        p, v, a = enu_to_ned(p), enu_to_ned(v), enu_to_ned(a)
-    return TrajectoryTable(drone.name, frame, heading_deg, rate_hz, samples.t, p, v, a)
+    _check_frame(axes)
+    frame = frame or ExportFrame()
+    wp = plan.drone(drone).waypoints
+    t = sample_times(wp.start_time_s, wp.end_time_s, rate_hz)
+    poly = plan_polynomial(plan, drone, frame)
+    p, v, a, j = (poly.evaluate(t - wp.start_time_s, d) for d in range(4))
+    yaw, yaw_rate = p[:, 3], v[:, 3]
+    pos, vel, acc, jerk = (x[:, :3] for x in (p, v, a, j))
+    if axes == "ned":
+        pos, vel, acc, jerk = (enu_to_ned(x) for x in (pos, vel, acc, jerk))
+        yaw = np.angle(np.exp(1j * (np.pi / 2 - yaw)))
+        yaw_rate = -yaw_rate
+    return TrajectoryTable(drone, axes, rate_hz, t, pos, vel, acc, jerk, yaw, yaw_rate)  # type: ignore[arg-type]
 
 
-def _frame_text(frame: Frame, heading_deg: float) -> str:
-    # No commas: the comment line must stay one field for CSV readers that keep it.
-    if frame == "enu":
-        axes = "frame=ENU (x east; y north; z up)"
-    else:
-        axes = "frame=NED (x north; y east; z down; converted from the mission ENU frame)"
-    if heading_deg != 0.0:
-        axes += f"; mission x axis rotated {heading_deg:g} deg from east towards north"
-    else:
-        axes += "; mission frame taken as ENU"
-    return axes
-
-
-def _fixed(values: FloatArray, decimals: int) -> list[str]:
-    text = [f"{v:.{decimals}f}" for v in values.tolist()]
+def fixed(values: FloatArray, decimals: int) -> list[str]:
+    """``values`` with ``decimals`` fixed decimals, never ``-0.000…``."""
+    text = [f"{v:.{decimals}f}" for v in np.asarray(values, dtype=float).tolist()]
     zero = f"{0.0:.{decimals}f}"
     # "-0.000000" would make equal trajectories differ by bytes.
     return [zero if s == "-" + zero else s for s in text]
 
 
-def format_csv(table: TrajectoryTable, origin: GeodeticOrigin | None = None) -> str:
-    """The CSV text of ``table``: one comment line, a header line, then the rows.
-
-    Read it with ``numpy.loadtxt(path, delimiter=",", skiprows=2)``,
-    ``pandas.read_csv(path, comment="#")``, or the csv module after skipping lines that
-    start with ``#``.
-    """
-    where = ""
-    if origin is not None:
-        where = (
-            f"; origin lat={origin.lat_deg:.10f} lon={origin.lon_deg:.10f} "
-            f"alt={origin.alt_m:.4f} m (WGS-84)"
-        )
-    comment = (
-        f"# stlmission {__version__} plan export; drone={table.drone}; "
-        f"{_frame_text(table.frame, table.heading_deg)}{where}; "
-        f"metres m/s m/s^2 and seconds; rate={table.rate_hz:g} Hz; "
-        "minimum-jerk primitives re-sampled"
-    )
-    columns = [table.t, *table.p.T, *table.v.T, *table.a.T]
-    cells = [_fixed(np.asarray(c, dtype=float), CSV_DECIMALS) for c in columns]
-    lines = [comment, ",".join(CSV_COLUMNS)]
+def format_csv(table: TrajectoryTable) -> str:
+    """The CSV text of ``table``: a header row, then one row per sample."""
+    columns = [table.t, *table.p.T, *table.v.T, *table.a.T, table.yaw, table.yaw_rate]
+    cells = [fixed(c, CSV_DECIMALS) for c in columns]
+    lines = [",".join(CSV_COLUMNS)]
     lines.extend(",".join(row) for row in zip(*cells, strict=True))
     return "\n".join(lines) + "\n"
 

@@ -1,11 +1,33 @@
-"""QGroundControl ``.plan`` export: the trajectory decimated to the waypoints a waypoint
-mission needs, in geodetic coordinates relative to home (see :mod:`stlmission.export`).
+"""QGroundControl ``.plan`` export (MAVLink mission items): a drone's waypoint mission
+(:mod:`~stlmission.export.mission_items`) in geodetic coordinates, altitudes relative
+to its launch point, with its geofence; and the reader the certificate flies it from.
+
+Items, in order, numbered by ``doJumpId`` from 1:
+
+- ``MAV_CMD_NAV_TAKEOFF`` (22) over the start, when the plan starts on the ground;
+- ``MAV_CMD_NAV_DELAY`` (93) until the synchronised start, when ``start_utc`` is given
+  (params ``[-1, hour, minute, second]``: the time of day, UTC);
+- per waypoint, ``MAV_CMD_DO_CHANGE_SPEED`` (178, ground speed of the leg that ends
+  there) then ``MAV_CMD_NAV_WAYPOINT`` (16) with params ``[hold_s,
+  acceptance_radius_m, 0 (pass through), null (yaw: not planned), lat, lon, alt]``;
+- ``MAV_CMD_NAV_LAND`` (21) below the last waypoint when the plan ends in the home box.
+  LAND, not RTL: RTL would first climb to the autopilot's return altitude and fly a path
+  the plan never checked.
+
+``plannedHomePosition`` is the drone's launch point (for a replanned plan too), its
+altitude ``origin.alt_m + z_launch`` (only the map display uses it: items are relative
+to home). The geofence has an inclusion polygon, the workspace's footprint, and an
+exclusion polygon around the tower's footprint (its obstacle boxes, already inflated by
+the obstacle margin) when no drone's planned path crosses it; the workspace's ceiling
+is not in the file (set the autopilot's maximum altitude, PX4 ``GF_MAX_VER_DIST``).
+The camera is not in the plan yet, so no region-of-interest, gimbal or camera items.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -13,16 +35,21 @@ from typing import Any
 import numpy as np
 
 from stlmission._types import FloatArray
-from stlmission.dynamics import Grid
 from stlmission.errors import InputError
-from stlmission.export.csv import sample_times
-from stlmission.export.geodesy import GeodeticOrigin, local_to_plan_coordinates
-from stlmission.plan import DronePlan, Plan
+from stlmission.export.follower import MissionPoint
+from stlmission.export.geodesy import (
+    GeodeticOrigin,
+    local_to_plan_coordinates,
+    plan_coordinates_to_local,
+)
+from stlmission.export.mission_items import DroneMission, WaypointOptions, drone_mission
+from stlmission.plan import Plan
 
 #: MAVLink numbers used in the plan file.
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
+MAV_CMD_NAV_DELAY = 93
 MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
@@ -31,204 +58,44 @@ MAV_TYPE_QUADROTOR = 2
 FIRMWARE_TYPES: dict[str, int] = {"generic": 0, "ardupilot": 3, "px4": 12}
 #: QGroundControl's own altitude-mode number for "relative to launch".
 _QGC_ALTITUDE_MODE_RELATIVE = 1
+#: DO_CHANGE_SPEED param 1: ground speed.
+_SPEED_TYPE_GROUND = 1
 
 #: Decimals written in the .plan: 1e-10 degree is about 11 µm on the ground.
 _LATLON_DECIMALS = 10
 _METRE_DECIMALS = 4
-
-
-# --------------------------------------------------------------------------- decimation
-
-
-@dataclass(frozen=True, eq=False)
-class ExportWaypoint:
-    """A waypoint kept for a waypoint mission, in the mission frame.
-
-    ``roles`` says why it was kept: ``start``, ``end``, ``transit`` (the path bends away
-    from the straight leg by more than the tolerance), ``pylon:<task>`` (hold
-    ``hold_s`` here), ``pylon_end:<task>``, ``scan_start:<task>``, ``scan_end:<task>``.
-    ``leg_speed_mps`` is set on a scan start: the speed to fly the scan leg at.
-    """
-
-    time_s: float
-    position_m: FloatArray
-    hold_s: float
-    roles: tuple[str, ...]
-    leg_speed_mps: float | None = None
-
-
-def _point_segment_distances(points: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
-    ab = b - a
-    length2 = float(ab @ ab)
-    if length2 == 0.0:
-        return np.asarray(np.linalg.norm(points - a, axis=1), dtype=float)
-    s = np.clip((points - a) @ ab / length2, 0.0, 1.0)
-    return np.asarray(np.linalg.norm(points - (a + s[:, None] * ab), axis=1), dtype=float)
-
-
-def simplify_path(points: FloatArray, tolerance_m: float) -> list[int]:
-    """Indices kept by Ramer–Douglas–Peucker: every dropped point lies within
-    ``tolerance_m`` of the straight leg between the kept points around it.
-
-    The first and last points are always kept.
-    """
-    n = points.shape[0]
-    keep = {0, n - 1}
-    stack = [(0, n - 1)]
-    while stack:
-        i, j = stack.pop()
-        if j - i < 2:
-            continue
-        d = _point_segment_distances(points[i + 1 : j], points[i], points[j])
-        k = int(np.argmax(d))
-        if d[k] > tolerance_m:
-            m = i + 1 + k
-            keep.add(m)
-            stack.extend([(i, m), (m, j)])
-    return sorted(keep)
-
-
-#: Samples per segment of the dense path the decimation simplifies: the primitive is a
-#: quintic, well resolved at this density.
-DENSE_PER_SEGMENT = 20
-
-
-def _dense_grid(drone: DronePlan) -> Grid:
-    return Grid(drone.waypoints.segment_time_s, DENSE_PER_SEGMENT)
-
-
-def decimate(plan: Plan, drone_name: str, tolerance_m: float = 0.1) -> tuple[ExportWaypoint, ...]:
-    """The waypoints of ``drone_name``'s trajectory that a waypoint mission needs.
-
-    Rule:
-
-    1. key times: the trajectory's start and end, and the start and end of every task
-       window of this drone (clipped to the trajectory);
-    2. a pylon window becomes one waypoint at the plan's position at the window start
-       with ``hold_s`` = the window duration, plus one at the window end only if the plan
-       moved more than ``tolerance_m`` meanwhile;
-    3. a blade-scan window becomes its two end points (the plan's positions at the
-       window start and end), with the scan leg's speed = its planned length over its
-       duration, capped at the task's maximum scan speed;
-    4. between consecutive key times (transits, and inside scans) the trajectory is
-       sampled densely (20 samples per segment) and simplified by Ramer–Douglas–Peucker
-       with ``tolerance_m``: a bend is kept where the path leaves the straight leg by
-       more than the tolerance, so the flown polyline never strays further than
-       ``tolerance_m`` from the planned path (clearances shrink by at most that).
-    """
-    if not (math.isfinite(tolerance_m) and tolerance_m > 0):
-        raise InputError(f"--tolerance-m: expected a positive number, got {tolerance_m:g}")
-    drone = plan.drone(drone_name)
-    wp = drone.waypoints
-    t0, t1 = wp.start_time_s, wp.end_time_s
-    scan_speeds = {s.name: s.max_scan_speed_mps for s in plan.scene.scans}
-
-    # time -> [hold, roles, speed]; a window boundary shared by two windows is one point.
-    keys: dict[float, list[Any]] = {}
-
-    def key(t: float, role: str, hold: float = 0.0, speed: float | None = None) -> float:
-        t = float(min(max(t, t0), t1))
-        for existing in keys:
-            if abs(existing - t) <= 1e-9:
-                t = existing
-                break
-        entry = keys.setdefault(t, [0.0, [], None])
-        entry[0] += hold
-        entry[1].append(role)
-        if speed is not None:
-            entry[2] = speed
-        return t
-
-    key(t0, "start")
-    pylon_spans: set[tuple[float, float]] = set()
-    windows = sorted((w for w in plan.windows if w.drone == drone_name), key=lambda w: w.start_s)
-    for w in windows:
-        if w.end_s <= t0 or w.start_s >= t1:
-            continue
-        if w.kind == "pylon":
-            a = key(w.start_s, f"pylon:{w.task}", hold=min(w.end_s, t1) - max(w.start_s, t0))
-            b = key(w.end_s, f"pylon_end:{w.task}")
-            pylon_spans.add((a, b))
-        else:
-            ts = sample_times(max(w.start_s, t0), min(w.end_s, t1), _dense_grid(drone).rate_hz)
-            pts = wp.evaluate(ts).p
-            length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-            duration = min(w.end_s, t1) - max(w.start_s, t0)
-            speed = length / duration if duration > 0 else 0.0
-            if w.task in scan_speeds:
-                speed = min(speed, scan_speeds[w.task])
-            key(w.start_s, f"scan_start:{w.task}", speed=speed)
-            key(w.end_s, f"scan_end:{w.task}")
-    key(t1, "end")
-
-    times = sorted(keys)
-    out: list[ExportWaypoint] = []
-
-    def emit(
-        t: float, roles: tuple[str, ...], hold: float = 0.0, speed: float | None = None
-    ) -> None:
-        out.append(ExportWaypoint(t, wp.evaluate(np.array([t])).p[0], hold, roles, speed))
-
-    for i, t in enumerate(times):
-        hold, roles, speed = keys[t]
-        redundant = False
-        if len(roles) == 1 and roles[0].startswith("pylon_end:") and out:
-            # Still inside the target box unless the plan moved: then the point adds nothing.
-            p = wp.evaluate(np.array([t])).p[0]
-            redundant = float(np.linalg.norm(p - out[-1].position_m)) <= tolerance_m
-        if not redundant:
-            emit(t, tuple(roles), hold, speed)
-        if i + 1 == len(times):
-            break
-        nxt = times[i + 1]
-        if (t, nxt) in pylon_spans:
-            continue
-        ts = np.linspace(t, nxt, max(2, math.ceil((nxt - t) / _dense_grid(drone).period_s) + 1))
-        pts = wp.evaluate(ts).p
-        for k in simplify_path(pts, tolerance_m)[1:-1]:
-            emit(float(ts[k]), ("transit",))
-    return tuple(out)
-
-
-# --------------------------------------------------------------------------- QGC plan
+_UTC = re.compile(r"^([01][0-9]|2[0-3]):([0-5][0-9]):([0-5][0-9])$")
 
 
 @dataclass(frozen=True)
 class QgcOptions:
-    """Choices for the ``.plan`` file.
-
-    ``tolerance_m``: the decimation tolerance (:func:`decimate`). ``acceptance_radius_m``:
-    each waypoint's param 2 (0 lets the autopilot use its own default).
-    ``takeoff_alt_m``: the minimum takeoff altitude above home; the takeoff climbs at the
-    start position to ``max(takeoff_alt_m, alt(start))``. ``home_z_m``: the local z of
-    the autopilot's home, where relative altitude is zero (default: the start position's
-    z — set e.g. 0 if the drone is launched from the ground below a hovering start).
-    ``firmware``: ``px4``, ``ardupilot`` or ``generic`` (MAV_AUTOPILOT 12, 3, 0).
+    """Choices for the ``.plan`` file: the waypoint mission's (:class:`WaypointOptions`:
+    ``tolerance_m``, ``acceptance_radius_m``, ``takeoff_alt_m``, ``home_z_m`` the launch
+    points' local z), ``firmware`` (``px4``, ``ardupilot`` or ``generic``: MAV_AUTOPILOT
+    12, 3, 0) and ``start_utc`` (``HH:MM:SS``, the synchronised start, or None).
     """
 
     tolerance_m: float = 0.1
-    acceptance_radius_m: float = 0.0
+    acceptance_radius_m: float | None = None
     takeoff_alt_m: float = 1.0
     home_z_m: float | None = None
     firmware: str = "px4"
+    start_utc: str | None = None
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.tolerance_m) and self.tolerance_m > 0):
-            raise InputError(f"--tolerance-m: expected a positive number, got {self.tolerance_m:g}")
-        if not (math.isfinite(self.acceptance_radius_m) and self.acceptance_radius_m >= 0):
-            raise InputError(
-                f"--acceptance-radius-m: expected a number >= 0, got {self.acceptance_radius_m:g}"
-            )
-        if not (math.isfinite(self.takeoff_alt_m) and self.takeoff_alt_m > 0):
-            raise InputError(
-                f"--takeoff-alt-m: expected a positive number, got {self.takeoff_alt_m:g}"
-            )
-        if self.home_z_m is not None and not math.isfinite(self.home_z_m):
-            raise InputError("--home-z-m: expected a finite number")
+        self.waypoints  # noqa: B018  (checks the mission options)
         if self.firmware not in FIRMWARE_TYPES:
             raise InputError(
                 f"--firmware: expected one of {', '.join(FIRMWARE_TYPES)}, got {self.firmware!r}"
             )
+        if self.start_utc is not None and not _UTC.match(self.start_utc):
+            raise InputError(f"--start-utc: expected HH:MM:SS (UTC), got {self.start_utc!r}")
+
+    @property
+    def waypoints(self) -> WaypointOptions:
+        return WaypointOptions(
+            self.tolerance_m, self.acceptance_radius_m, self.takeoff_alt_m, self.home_z_m
+        )
 
 
 def _r(value: float, decimals: int) -> float:
@@ -255,14 +122,53 @@ def _item(
     return item
 
 
-def _ends_at_home(plan: Plan, drone: DronePlan) -> bool:
-    mission = plan.scene.mission
-    try:
-        home = np.asarray(mission.drone(drone.name).home_m, dtype=float)
-    except KeyError:
-        home = drone.waypoints.positions[0]
-    end = drone.waypoints.positions[-1]
-    return bool(np.max(np.abs(end - home)) <= mission.home_half_size_m + 1e-9)
+def _latlon(points: FloatArray, origin: GeodeticOrigin, heading_deg: float) -> FloatArray:
+    lat, lon, _ = local_to_plan_coordinates(points, origin, heading_deg, 0.0)
+    return np.stack([np.atleast_1d(lat), np.atleast_1d(lon)], axis=-1)
+
+
+def geofence(
+    plan: Plan, origin: GeodeticOrigin, heading_deg: float
+) -> tuple[dict[str, Any], list[str]]:
+    """The ``geoFence`` object (see the module docs) and notes on what it leaves out."""
+    ws = plan.scene.mission.workspace
+    lo, hi = np.asarray(ws.lo, dtype=float), np.asarray(ws.hi, dtype=float)
+    corners = np.array([[lo[0], lo[1], 0], [hi[0], lo[1], 0], [hi[0], hi[1], 0], [lo[0], hi[1], 0]])
+    polygons = [_polygon(corners, origin, heading_deg, inclusion=True)]
+    notes: list[str] = []
+    tower = [o for o in plan.scene.obstacles if o.part == "tower"]
+    if tower:
+        t_lo = np.min([o.lo for o in tower], axis=0)
+        t_hi = np.max([o.hi for o in tower], axis=0)
+        crosses = []
+        for d in plan.drones:
+            wp = d.waypoints
+            p = wp.evaluate(np.linspace(wp.start_time_s, wp.end_time_s, 20 * wp.segments + 1)).p
+            inside = np.all((p[:, :2] >= t_lo[:2]) & (p[:, :2] <= t_hi[:2]), axis=1)
+            if np.any(inside):
+                crosses.append(d.name)
+        if crosses:
+            notes.append(
+                "no exclusion fence around the tower: the planned path of "
+                f"{', '.join(crosses)} crosses its footprint (above it)"
+            )
+        else:
+            box = np.array(
+                [[t_lo[0], t_lo[1], 0], [t_hi[0], t_lo[1], 0], [t_hi[0], t_hi[1], 0],
+                 [t_lo[0], t_hi[1], 0]]
+            )  # fmt: skip
+            polygons.append(_polygon(box, origin, heading_deg, inclusion=False))
+    else:
+        notes.append("no exclusion fence: the scene has no tower obstacle boxes")
+    return {"version": 2, "circles": [], "polygons": polygons}, notes
+
+
+def _polygon(
+    corners: FloatArray, origin: GeodeticOrigin, heading_deg: float, *, inclusion: bool
+) -> dict[str, Any]:
+    ll = _latlon(corners, origin, heading_deg)
+    points = [[_r(a, _LATLON_DECIMALS), _r(b, _LATLON_DECIMALS)] for a, b in ll.tolist()]
+    return {"inclusion": inclusion, "polygon": points, "version": 1}
 
 
 def qgc_plan(
@@ -271,42 +177,19 @@ def qgc_plan(
     origin: GeodeticOrigin,
     heading_deg: float = 0.0,
     options: QgcOptions | None = None,
+    mission: DroneMission | None = None,
 ) -> dict[str, Any]:
-    """The QGroundControl plan (a JSON object) of one drone.
+    """The QGroundControl plan (a JSON object) of one drone (see the module docs).
 
-    Items, in order, numbered by ``doJumpId`` from 1:
-
-    - ``MAV_CMD_NAV_TAKEOFF`` (22) at the start's latitude and longitude, to
-      ``max(takeoff_alt_m, alt(start))``: the plan starts at home, so the autopilot must
-      first leave the ground; the start itself is not repeated as a waypoint;
-    - a ``MAV_CMD_NAV_WAYPOINT`` (16) per decimated waypoint (:func:`decimate`), params
-      ``[hold_s, acceptance_radius_m, 0 (pass through), null (yaw: not planned), lat,
-      lon, alt]``, with a ``MAV_CMD_DO_CHANGE_SPEED`` (178) to the scan speed after each
-      scan start and back to ``hoverSpeed`` after each scan end;
-    - ``MAV_CMD_NAV_LAND`` (21) at the end position if the plan ends inside the drone's
-      home box (the mission formula makes it end there); otherwise the end is a plain
-      waypoint and the vehicle hovers there. LAND, not RTL: RTL would first climb to the
-      autopilot's return altitude and fly a path the plan never checked.
-
-    ``hoverSpeed`` (and ``cruiseSpeed``, which multirotors ignore) is the plan's peak
-    speed, the default speed between waypoints.
+    ``hoverSpeed`` and ``cruiseSpeed`` (the default speed, which the per-leg speeds
+    override) are the fastest leg's.
     """
     options = options or QgcOptions()
-    drone = plan.drone(drone_name)
-    wp = drone.waypoints
-    start = wp.positions[0]
-    z_home = float(start[2]) if options.home_z_m is None else options.home_z_m
-    points = decimate(plan, drone_name, options.tolerance_m)
-
-    dense = wp.evaluate(sample_times(wp.start_time_s, wp.end_time_s, _dense_grid(drone).rate_hz))
-    hover_speed = max(0.1, math.ceil(float(np.max(np.linalg.norm(dense.v, axis=1))) * 100) / 100)
-
-    positions = np.array([w.position_m for w in points])
-    lat, lon, alt = local_to_plan_coordinates(positions, origin, heading_deg, z_home)
-    home_lat, home_lon, _ = local_to_plan_coordinates(
-        np.array([start[0], start[1], z_home]), origin, heading_deg, z_home
-    )
-    lands = _ends_at_home(plan, drone)
+    mission = mission or drone_mission(plan, drone_name, options.waypoints)
+    ground = float(mission.launch_m[2])
+    points = np.array([w.position_m for w in mission.waypoints])
+    lat, lon, alt = local_to_plan_coordinates(points, origin, heading_deg, ground)
+    home = _latlon(mission.launch_m, origin, heading_deg)[0]
 
     items: list[dict[str, Any]] = []
 
@@ -316,26 +199,34 @@ def qgc_plan(
     def ll(i: int) -> tuple[float, float]:
         return _r(lat[i], _LATLON_DECIMALS), _r(lon[i], _LATLON_DECIMALS)
 
-    takeoff_alt = _r(max(options.takeoff_alt_m, float(alt[0])), _METRE_DECIMALS)
-    params: list[float | None] = [0, 0, 0, None, *ll(0), takeoff_alt]
-    add(MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL_RELATIVE_ALT, params, takeoff_alt)
-    # The start is a waypoint too only if a task begins there (a hold or a scan).
-    first = 0 if points[0].roles != ("start",) else 1
-    last = len(points) - 1
-    for i in range(first, len(points)):
-        w = points[i]
-        if i == last and lands:
-            add(MAV_CMD_NAV_LAND, MAV_FRAME_GLOBAL_RELATIVE_ALT, [0, 0, 0, None, *ll(i), 0.0], 0.0)
-            break
+    if mission.takeoff_alt_m is not None:
+        takeoff = _r(mission.takeoff_alt_m, _METRE_DECIMALS)
+        params = [0, 0, 0, None, *ll(0), takeoff]
+        add(MAV_CMD_NAV_TAKEOFF, MAV_FRAME_GLOBAL_RELATIVE_ALT, params, takeoff)
+    if options.start_utc is not None:
+        h, m, s = (float(x) for x in options.start_utc.split(":"))
+        add(MAV_CMD_NAV_DELAY, MAV_FRAME_MISSION, [-1, h, m, s, 0, 0, 0], None)
+    # The start is a waypoint too (reached at once after the take-off): the follower
+    # model, which chose the leg speeds, flies the same list.
+    for i in range(len(mission.waypoints)):
+        w = mission.waypoints[i]
+        if i > 0:
+            speed = _r(max(w.speed_mps, 0.01), 3)
+            add(
+                MAV_CMD_DO_CHANGE_SPEED,
+                MAV_FRAME_MISSION,
+                [_SPEED_TYPE_GROUND, speed, -1, 0, 0, 0, 0],
+                None,
+            )
         a = _r(alt[i], _METRE_DECIMALS)
-        params = [_r(w.hold_s, 3), options.acceptance_radius_m, 0, None, *ll(i), a]
+        params = [_r(w.hold_s, 3), _r(w.acceptance_radius_m, 4), 0, None, *ll(i), a]
         add(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT, params, a)
-        if any(r.startswith("scan_end:") for r in w.roles):
-            add(MAV_CMD_DO_CHANGE_SPEED, MAV_FRAME_MISSION, [1, hover_speed, -1, 0, 0, 0, 0], None)
-        if w.leg_speed_mps is not None:
-            speed = _r(max(w.leg_speed_mps, 0.01), 3)
-            add(MAV_CMD_DO_CHANGE_SPEED, MAV_FRAME_MISSION, [1, speed, -1, 0, 0, 0, 0], None)
-
+    if mission.lands:
+        last = len(mission.waypoints) - 1
+        add(MAV_CMD_NAV_LAND, MAV_FRAME_GLOBAL_RELATIVE_ALT, [0, 0, 0, None, *ll(last), 0.0], 0.0)
+    fastest = max([w.speed_mps for w in mission.waypoints[1:]] or [0.1])
+    speed = _r(max(0.1, math.ceil(fastest * 100) / 100), 3)
+    fence, _ = geofence(plan, origin, heading_deg)
     return {
         "fileType": "Plan",
         "version": 1,
@@ -345,16 +236,16 @@ def qgc_plan(
             "firmwareType": FIRMWARE_TYPES[options.firmware],
             "vehicleType": MAV_TYPE_QUADROTOR,
             "globalPlanAltitudeMode": _QGC_ALTITUDE_MODE_RELATIVE,
-            "cruiseSpeed": hover_speed,
-            "hoverSpeed": hover_speed,
+            "cruiseSpeed": speed,
+            "hoverSpeed": speed,
             "plannedHomePosition": [
-                _r(float(home_lat), _LATLON_DECIMALS),
-                _r(float(home_lon), _LATLON_DECIMALS),
-                _r(origin.alt_m + z_home, _METRE_DECIMALS),
+                _r(float(home[0]), _LATLON_DECIMALS),
+                _r(float(home[1]), _LATLON_DECIMALS),
+                _r(origin.alt_m + ground, _METRE_DECIMALS),
             ],
             "items": items,
         },
-        "geoFence": {"version": 2, "circles": [], "polygons": []},
+        "geoFence": fence,
         "rallyPoints": {"version": 2, "points": []},
     }
 
@@ -362,3 +253,60 @@ def qgc_plan(
 def format_qgc(document: dict[str, Any]) -> str:
     """QGC's own layout: sorted keys, 4-space indent; NaN is never written (yaw is null)."""
     return json.dumps(document, indent=4, sort_keys=True, allow_nan=False) + "\n"
+
+
+@dataclass(frozen=True, eq=False)
+class ReadMission:
+    """A ``.plan`` read back for the follower: its waypoints in the mission frame, whether
+    it takes off and lands, and its home (the launch point) in the mission frame."""
+
+    points: tuple[MissionPoint, ...]
+    takeoff: bool
+    lands: bool
+    home_m: FloatArray
+
+
+def read_qgc(
+    text: str, source: str, origin: GeodeticOrigin, heading_deg: float, ground_z_m: float
+) -> ReadMission:
+    """The mission items of a ``.plan`` as the autopilot flies them.
+
+    A ``DO_CHANGE_SPEED`` sets the speed of the legs after it; ``NAV_WAYPOINT`` params
+    1, 2, 5-7 are the hold, the acceptance radius and the position relative to home.
+
+    Raises
+    ------
+    InputError
+        Not a QGC plan, or an item this reader does not know.
+    """
+    try:
+        doc = json.loads(text)
+        items = doc["mission"]["items"]
+        home_lat, home_lon, _ = doc["mission"]["plannedHomePosition"]
+    except (ValueError, KeyError, TypeError):
+        raise InputError(f"{source}: $.mission: expected a QGroundControl plan") from None
+    speed = float(doc["mission"]["hoverSpeed"])
+    raw: list[tuple[float, float, float, float, float, float]] = []
+    takeoff = lands = False
+    for k, item in enumerate(items):
+        command, params = item["command"], item["params"]
+        if command == MAV_CMD_DO_CHANGE_SPEED:
+            speed = float(params[1])
+        elif command == MAV_CMD_NAV_WAYPOINT:
+            raw.append((params[4], params[5], params[6], speed, params[0], params[1]))
+        elif command == MAV_CMD_NAV_TAKEOFF:
+            takeoff = True
+        elif command == MAV_CMD_NAV_LAND:
+            lands = True
+        elif command != MAV_CMD_NAV_DELAY:
+            raise InputError(f"{source}: $.mission.items[{k}].command: unknown command {command}")
+    data = np.array(raw, dtype=float).reshape(-1, 6)
+    local = plan_coordinates_to_local(
+        data[:, 0], data[:, 1], data[:, 2], origin, heading_deg, ground_z_m
+    ).reshape(-1, 3)
+    points = tuple(
+        MissionPoint(local[i], float(data[i, 3]), float(data[i, 4]), float(data[i, 5]))
+        for i in range(len(data))
+    )
+    home = plan_coordinates_to_local(home_lat, home_lon, 0.0, origin, heading_deg, ground_z_m)
+    return ReadMission(points, takeoff, lands, np.asarray(home, dtype=float))

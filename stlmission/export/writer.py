@@ -1,5 +1,6 @@
-"""The export entry point: check every option, build every file's text, then write
-them atomically (``stlmission export``).
+"""The export entry point: check every option, build every file's text, write them
+atomically, then re-read them and certify what their consumer would fly
+(``stlmission export``).
 """
 
 from __future__ import annotations
@@ -8,19 +9,42 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Any
 
-from stlmission.artefacts.io import write_text_atomic
+import numpy as np
+
+from stlmission.artefacts.io import read_text, write_text_atomic
 from stlmission.errors import InputError
-from stlmission.export.csv import _check_frame, _check_rate, format_csv, sample_trajectory
-from stlmission.export.geodesy import GeodeticOrigin
-from stlmission.export.qgc import QgcOptions, format_qgc, qgc_plan
+from stlmission.export.certify import ExportReport, Flown, certify_export
+from stlmission.export.csv import (
+    _check_frame,
+    _check_rate,
+    format_csv,
+    sample_trajectory,
+)
+from stlmission.export.follower import follow
+from stlmission.export.frames import YAW_SOURCE, ExportFrame
+from stlmission.export.geodesy import GeodeticOrigin, enu_to_geodetic, enu_to_local, enu_to_ned
+from stlmission.export.mission_items import DroneMission, drone_mission
+from stlmission.export.offboard import format_offboard, hermite_positions, read_offboard
+from stlmission.export.polynomial import format_polynomial, plan_polynomial, read_polynomial
+from stlmission.export.qgc import QgcOptions, format_qgc, geofence, qgc_plan, read_qgc
 from stlmission.plan import Plan
 
-ExportFormat = Literal["csv", "qgc"]
+if TYPE_CHECKING:
+    from stlmission.artefacts.documents import Document
 
-FORMATS: tuple[str, ...] = ("csv", "qgc")
+#: Formats: the time-exact ones (csv, poly, px4) and the waypoint missions (qgc).
+FORMATS: tuple[str, ...] = ("csv", "poly", "px4", "qgc")
+SUFFIXES = {"csv": ".csv", "poly": ".poly.csv", "px4": ".px4.csv", "qgc": ".plan"}
+REPORT_NAME = "export-report.json"
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+SYNCHRONISED_START = (
+    "t = 0 of every file is the plan's t = 0, the same instant for every drone: start "
+    "all drones' trajectories at one time (the streaming node adds that time to the "
+    "file's times)"
+)
 
 
 @dataclass(frozen=True)
@@ -34,12 +58,16 @@ class ExportedFile:
 
 @dataclass(frozen=True)
 class ExportResult:
+    """The written files and, when certified, the export report and where it is."""
+
     format: str
     folder: Path
     files: tuple[ExportedFile, ...]
+    report: ExportReport | None = None
+    report_path: Path | None = None
 
     def summary(self) -> str:
-        unit = "rows" if self.format == "csv" else "mission items"
+        unit = "mission items" if self.format == "qgc" else "rows"
         parts = ", ".join(f"{f.path.name} ({f.count} {unit})" for f in self.files)
         return f"exported {len(self.files)} {self.format} file(s) to {self.folder}: {parts}"
 
@@ -53,20 +81,33 @@ def export_plan(
     frame: str = "enu",
     origin: GeodeticOrigin | None = None,
     heading_deg: float = 0.0,
+    relative_to: str = "launch",
+    ground_z_m: float | None = None,
     qgc: QgcOptions | None = None,
+    certify: bool = True,
+    plan_document: Document | None = None,
+    source: str = "plan",
 ) -> ExportResult:
-    """Write ``<drone>.csv`` or ``<drone>.plan`` for every drone of ``plan`` into ``folder``.
+    """Write one file per drone of ``plan`` into ``folder``, then certify them.
 
     Every option is checked and every file's text built before anything is written, so
     bad input leaves no file (and no folder); each file is then written atomically.
-    ``frame`` applies to ``csv`` only (a ``.plan`` is geodetic); ``origin`` is required
-    for ``qgc`` and, for ``csv``, only recorded in the comment line.
+    ``frame`` (enu or ned) applies to ``csv`` only (``poly`` is ENU, ``px4`` NED, a
+    ``.plan`` geodetic); ``relative_to`` and ``ground_z_m`` choose the origin of the
+    time-exact formats (:class:`~stlmission.export.frames.ExportFrame`); ``origin``
+    (the WGS-84 position of the mission frame's origin) is required for ``qgc``.
+
+    With ``certify`` (the CLI always does), the files are read back and flown through
+    their consumer model (:mod:`stlmission.export.certify`); the export report is
+    written beside them as ``export-report.json`` (an ``stlmission/export`` artefact).
 
     Raises
     ------
     InputError
         Unknown format or frame, a bad rate, heading or origin, a missing origin for
         ``qgc``, a drone name unfit for a file name, or ``folder`` being a file.
+    ArtefactError
+        ``certify`` and the plan's formula or regions are not its mission's.
     """
     if fmt not in FORMATS:
         raise InputError(f"--format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
@@ -74,6 +115,7 @@ def export_plan(
     _check_rate(rate_hz)
     if not math.isfinite(heading_deg):
         raise InputError("--heading: expected a finite number of degrees")
+    export_frame = ExportFrame(relative_to, heading_deg, ground_z_m)
     if fmt == "qgc" and origin is None:
         raise InputError("--origin LAT,LON,ALT_M is required for --format qgc")
     for d in plan.drones:
@@ -87,21 +129,234 @@ def export_plan(
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a folder")
 
+    qgc = qgc or QgcOptions(home_z_m=ground_z_m)
+    missions: dict[str, DroneMission] = {}
     texts: list[tuple[str, str, int]] = []
     for d in plan.drones:
         if fmt == "csv":
-            table = sample_trajectory(d, rate_hz, frame, heading_deg)  # type: ignore[arg-type]
-            texts.append((d.name, format_csv(table, origin), int(table.t.shape[0])))
+            table = sample_trajectory(plan, d.name, rate_hz, frame, export_frame)
+            texts.append((d.name, format_csv(table), int(table.t.shape[0])))
+        elif fmt == "px4":
+            table = sample_trajectory(plan, d.name, rate_hz, "ned", export_frame)
+            texts.append((d.name, format_offboard(table), int(table.t.shape[0])))
+        elif fmt == "poly":
+            poly = plan_polynomial(plan, d.name, export_frame)
+            texts.append((d.name, format_polynomial(poly), len(poly.durations)))
         else:
             assert origin is not None
-            doc = qgc_plan(plan, d.name, origin, heading_deg, qgc)
+            missions[d.name] = drone_mission(plan, d.name, qgc.waypoints)
+            doc = qgc_plan(plan, d.name, origin, heading_deg, qgc, missions[d.name])
             texts.append((d.name, format_qgc(doc), len(doc["mission"]["items"])))
 
     out.mkdir(parents=True, exist_ok=True)
-    suffix = ".csv" if fmt == "csv" else ".plan"
     files = []
     for name, text, count in texts:
-        path = out / f"{name}{suffix}"
+        path = out / f"{name}{SUFFIXES[fmt]}"
         write_text_atomic(text, path)
         files.append(ExportedFile(name, path, count))
-    return ExportResult(fmt, out, tuple(files))
+    result = ExportResult(fmt, out, tuple(files))
+    if not certify:
+        return result
+    if fmt == "qgc":
+        assert origin is not None
+        report = _certify_waypoints(plan, result, missions, origin, heading_deg, qgc, source)
+    else:
+        report = _certify_timed(plan, fmt, result, export_frame, frame, origin, source)
+    path = out / REPORT_NAME
+    _write_report(report, path, plan_document, fmt, rate_hz, export_frame)
+    return ExportResult(fmt, out, result.files, report, path)
+
+
+def _certify_timed(
+    plan: Plan,
+    fmt: str,
+    result: ExportResult,
+    export_frame: ExportFrame,
+    axes: str,
+    origin: GeodeticOrigin | None,
+    source: str,
+) -> ExportReport:
+    """Certify the time-exact files as their consumers read them back."""
+    flown: dict[str, Flown] = {}
+    entries: list[dict[str, Any]] = []
+    notes: list[str] = []
+    for f in result.files:
+        text = read_text(f.path)
+        offset = export_frame.offset(plan, f.drone)
+        flown[f.drone] = _reader(fmt, text, str(f.path), axes, export_frame, offset, plan, f.drone)
+        wp = plan.drone(f.drone).waypoints
+        entries.append(
+            {
+                "drone": f.drone,
+                "file": f.path.name,
+                "count": f.count,
+                "frame": "enu" if fmt == "poly" else "ned" if fmt == "px4" else axes,
+                "origin": export_frame.origin,
+                "origin_in_mission_frame_m": tuple(float(x) for x in offset),
+                "heading_deg": export_frame.heading_deg,
+                "start_s": wp.start_time_s,
+                "planned_end_s": wp.end_time_s,
+                "completion_s": wp.end_time_s,
+            }
+        )
+        if origin is not None:
+            lat, lon, h = enu_to_geodetic(export_frame.rotate_enu(offset), origin)
+            notes.append(
+                f"{f.drone}: the file's origin is at WGS-84 lat {float(lat):.9f}, lon "
+                f"{float(lon):.9f}, ellipsoidal height {float(h):.3f} m"
+            )
+    return certify_export(
+        plan,
+        fmt,
+        flown,
+        entries,
+        synchronised_start=SYNCHRONISED_START,
+        yaw=YAW_SOURCE,
+        notes=notes,
+        source=source,
+    )
+
+
+def _certify_waypoints(
+    plan: Plan,
+    result: ExportResult,
+    missions: dict[str, DroneMission],
+    origin: GeodeticOrigin,
+    heading_deg: float,
+    options: QgcOptions,
+    source: str,
+) -> ExportReport:
+    """Certify the ``.plan`` files: read back, flown by the waypoint follower."""
+    flown: dict[str, Flown] = {}
+    entries: list[dict[str, Any]] = []
+    for f in result.files:
+        mission = missions[f.drone]
+        ground = float(mission.launch_m[2])
+        read = read_qgc(read_text(f.path), str(f.path), origin, heading_deg, ground)
+        d = plan.drone(f.drone)
+        points = read.points
+        # The take-off (or, replanned, the flight so far) ends over the plan's start.
+        path = follow(
+            points,
+            mission.start_m,
+            mission.start_velocity_mps,
+            mission.start_s,
+            mission.end_s,
+            d.limits,
+            lands=read.lands,
+            land_z_m=ground,
+        )
+        flown[f.drone] = path.at
+        last = path.reached_s[-1] if len(path.reached_s) else mission.start_s
+        radii = [p.acceptance_radius_m for p in points]
+        entries.append(
+            {
+                "drone": f.drone,
+                "file": f.path.name,
+                "count": f.count,
+                "frame": "wgs84",
+                "origin": "launch",
+                "origin_in_mission_frame_m": tuple(float(x) for x in read.home_m),
+                "heading_deg": heading_deg,
+                "start_s": mission.start_s,
+                "planned_end_s": mission.end_s,
+                "completion_s": float(last) if np.isfinite(last) else None,
+                "waypoints": len(points),
+                "legs_with_speed": sum(1 for w in mission.waypoints[1:] if w.speed_mps > 0),
+                "late_legs": sum(1 for w in mission.waypoints if w.leg_late),
+                "min_acceptance_radius_m": min(radii),
+                "max_acceptance_radius_m": max(radii),
+                "takeoff": read.takeoff,
+                "lands": read.lands,
+            }
+        )
+    _, fence_notes = geofence(plan, origin, heading_deg)
+    start = (
+        f"every drone waits (MAV_CMD_NAV_DELAY) after its take-off until {options.start_utc} "
+        "UTC, the plan's t = 0"
+        if options.start_utc is not None
+        else "not in the files (no --start-utc): start every drone's mission so that all "
+        "reach their first waypoint at one instant, the plan's t = 0 (the certificate "
+        "assumes so)"
+    )
+    notes = [
+        *fence_notes,
+        "the plan has no camera: no region-of-interest, gimbal or camera-trigger items",
+        "the certificate starts at the plan's start, over the start point after the take-off, "
+        "and ends at the plan's end (the landing after it is not scored)",
+    ]
+    return certify_export(
+        plan,
+        "qgc",
+        flown,
+        entries,
+        synchronised_start=start,
+        yaw=YAW_SOURCE,
+        notes=notes,
+        source=source,
+    )
+
+
+def _reader(
+    fmt: str,
+    text: str,
+    source: str,
+    axes: str,
+    export_frame: ExportFrame,
+    offset: np.ndarray,
+    plan: Plan,
+    drone: str,
+) -> Flown:
+    """The consumer's trajectory of one written file, in the mission frame."""
+    heading = export_frame.heading_deg
+
+    def to_local(enu_p: np.ndarray, enu_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return enu_to_local(enu_p, heading) + offset, enu_to_local(enu_v, heading)
+
+    if fmt == "poly":
+        poly = read_polynomial(text, source)
+        t0 = plan.drone(drone).waypoints.start_time_s
+
+        def follow_poly(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            rel = np.asarray(times) - t0
+            return to_local(poly.evaluate(rel, 0)[:, :3], poly.evaluate(rel, 1)[:, :3])
+
+        return follow_poly
+    if fmt == "px4":
+        rows = read_offboard(text, source)
+        ned = True
+    else:
+        data = np.loadtxt(text.splitlines(), delimiter=",", skiprows=1, ndmin=2)
+        rows = {"t": data[:, 0], "p": data[:, 1:4], "v": data[:, 4:7], "a": data[:, 7:10]}
+        ned = axes == "ned"
+    if ned:
+        rows = {k: enu_to_ned(v) if k in "pva" else v for k, v in rows.items()}
+
+    def follow_rows(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return to_local(*hermite_positions(rows["t"], rows["p"], rows["v"], rows["a"], times))
+
+    return follow_rows
+
+
+def _write_report(
+    report: ExportReport,
+    path: Path,
+    plan_document: Document | None,
+    fmt: str,
+    rate_hz: float,
+    export_frame: ExportFrame,
+) -> None:
+    from stlmission.artefacts.documents import make_provenance, validated_document
+
+    options = {
+        "format": fmt,
+        "rate_hz": rate_hz,
+        "relative_to": export_frame.origin,
+        "heading_deg": export_frame.heading_deg,
+        "ground_z_m": export_frame.ground_z_m,
+    }
+    inputs = {"plan": plan_document} if plan_document is not None else {}
+    provenance = make_provenance("export", inputs, options=options)  # type: ignore[arg-type]
+    document = validated_document("export", report.to_dict(), provenance)
+    assert document.text is not None
+    write_text_atomic(document.text, path)

@@ -1,0 +1,245 @@
+r"""The certificate of an export: what the consumer of the written files would fly, scored
+by the plan's full specification.
+
+:func:`certify_export` re-reads every written file, turns it into the trajectory its
+consumer would fly (the consumer model of the format: polynomial evaluation, setpoint
+interpolation, or the waypoint follower of :mod:`stlmission.export.follower`), samples
+that on the plan's own sample grid and evaluates the exact robustness of the plan's
+full formula, clause by clause, with :func:`stlmission.report.evaluate_clauses` (the
+specification rebuilt from the plan's scene, the same code as ``stlmission report``
+and ``stlmission fly``). Beside it: the largest distance between the consumer's
+trajectory and the plan's at 100 Hz.
+
+Verdict: ``satisfied`` is :math:`\rho \ge 0`, ``within_margin`` is :math:`\rho \ge \zeta`
+(exit 0 only then, as every command). A broken export gets ``advice``: what would keep
+the specification (a time-exact format; staggered starts or one drone at a time when
+separation breaks).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from stlmission._types import FloatArray
+from stlmission.artefacts.codec import JsonCodec, meta, omit_none
+from stlmission.dynamics import rate_times
+from stlmission.plan import Plan
+
+#: A consumer's trajectory of one drone: times (n,) -> positions, velocities (n, 3), in
+#: the mission frame.
+Flown = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
+
+#: Rate of the deviation check between the consumer's trajectory and the plan's (Hz).
+DEVIATION_RATE_HZ = 100.0
+
+#: The consumer model of every format, as the report states it.
+CONSUMERS = {
+    "csv": "quintic Hermite interpolation of the rows' position, velocity and acceleration",
+    "poly": "polynomial evaluation of the pieces (Crazyflie high-level commander)",
+    "px4": "quintic Hermite interpolation of the setpoints' position, velocity and acceleration",
+    "qgc": "waypoint follower: acceptance radius, per-leg speed, acceleration limits",
+    "wpml": "waypoint follower: per-waypoint speed, acceleration limits, stop at each waypoint",
+}
+
+
+@dataclass(frozen=True)
+class ClauseCertificate(JsonCodec):
+    """One top-level clause: its robustness as planned and as the consumer flies it."""
+
+    name: str
+    kind: str
+    drone: str | None
+    planned_robustness: float | None
+    exported_robustness: float | None
+    satisfied: bool
+    worst_time_s: float
+
+
+@dataclass(frozen=True)
+class FileCertificate(JsonCodec):
+    """One written file, read back: its drone and size, its frame and origin, and how
+    far its consumer's trajectory strays from the plan's (at 100 Hz).
+
+    ``completion_s`` is when the consumer finishes the file (plan clock; None: not before
+    the plan's end), beside the plan's own end ``planned_end_s``. Waypoint missions also
+    give their number of waypoints, the legs with a speed, the *late* legs (no speed
+    flies them in their planned time), the smallest and largest acceptance radius, and
+    whether the mission takes off and lands.
+    """
+
+    drone: str
+    file: str
+    count: int
+    frame: str
+    origin: str
+    origin_in_mission_frame_m: tuple[float, float, float]
+    heading_deg: float
+    start_s: float
+    planned_end_s: float
+    completion_s: float | None
+    max_deviation_m: float
+    max_deviation_time_s: float
+    waypoints: int | None = field(default=None, metadata=meta(omit_if=omit_none))
+    legs_with_speed: int | None = field(default=None, metadata=meta(omit_if=omit_none))
+    late_legs: int | None = field(default=None, metadata=meta(omit_if=omit_none))
+    min_acceptance_radius_m: float | None = field(default=None, metadata=meta(omit_if=omit_none))
+    max_acceptance_radius_m: float | None = field(default=None, metadata=meta(omit_if=omit_none))
+    takeoff: bool | None = field(default=None, metadata=meta(omit_if=omit_none))
+    lands: bool | None = field(default=None, metadata=meta(omit_if=omit_none))
+
+
+@dataclass(frozen=True)
+class ExportReport(JsonCodec):
+    """The export-report artefact (schema ``export-1.json``)."""
+
+    mission: str
+    format: str
+    consumer: str
+    threshold: float
+    planned_robustness: float | None
+    exported_robustness: float | None
+    satisfied: bool
+    within_margin: bool
+    synchronised_start: str
+    yaw: str
+    clauses: tuple[ClauseCertificate, ...]
+    files: tuple[FileCertificate, ...]
+    advice: str | None
+    notes: tuple[str, ...]
+
+    def summary(self) -> str:
+        verdict = (
+            "keeps the specification within its margin"
+            if self.within_margin
+            else "keeps the specification, but not its margin"
+            if self.satisfied
+            else "BREAKS the specification"
+        )
+        rho = _text(self.exported_robustness)
+        return (
+            f"export {self.format} {verdict}: robustness {rho} as flown by the consumer model "
+            f"(planned {_text(self.planned_robustness)}, ζ {self.threshold:g}); max deviation "
+            f"from the plan {max(f.max_deviation_m for f in self.files):.3g} m"
+        )
+
+    def clause_lines(self) -> list[str]:
+        """One line per clause: planned and exported robustness."""
+        width = max(len(c.name) for c in self.clauses)
+        lines = []
+        for c in self.clauses:
+            mark = "ok" if c.satisfied else "FAIL"
+            lines.append(
+                f"  {c.name:<{width}}  planned {_text(c.planned_robustness):>10}  exported "
+                f"{_text(c.exported_robustness):>10}  {mark}"
+            )
+        return lines
+
+
+def _text(value: float | None) -> str:
+    return "-inf" if value is None else f"{value:.4g}"
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def plan_grid(plan: Plan) -> FloatArray:
+    """The times of the plan's trace (the grid its formula is defined on)."""
+    from stlmission.spec import plan_trace
+
+    trace = plan_trace(plan)
+    grid: FloatArray = trace.t0 + trace.dt * np.arange(trace.n_samples)
+    return grid
+
+
+def certify_export(
+    plan: Plan,
+    fmt: str,
+    flown: dict[str, Flown],
+    files: Sequence[dict[str, Any]],
+    *,
+    synchronised_start: str,
+    yaw: str,
+    notes: Sequence[str] = (),
+    source: str = "plan",
+) -> ExportReport:
+    """Score the consumer's trajectories ``flown`` (one per drone) by the plan's formula.
+
+    ``files`` holds, per written file, the fields of :class:`FileCertificate` other than
+    the deviation (computed here) and ``completion_s``.
+    """
+    from stlmission.report import evaluate_clauses
+    from stlmission.spec import plan_trace
+    from stlmission.stl import Trace
+
+    planned_trace = plan_trace(plan)
+    grid = plan_grid(plan)
+    positions, velocities = {}, {}
+    for d in plan.drones:
+        positions[d.name], velocities[d.name] = flown[d.name](grid)
+    trace = Trace(
+        dt=planned_trace.dt, positions=positions, velocities=velocities, t0=planned_trace.t0
+    )
+    planned, _ = evaluate_clauses(plan, source)
+    exported, _ = evaluate_clauses(plan, source, trace=trace)
+    clauses = tuple(
+        ClauseCertificate(
+            e.name, str(e.kind), e.drone, p.robustness, e.robustness, e.satisfied, e.worst_time_s
+        )
+        for p, e in zip(planned.clauses, exported.clauses, strict=True)
+    )
+    certificates = []
+    for entry in files:
+        wp = plan.drone(entry["drone"]).waypoints
+        t = rate_times(wp.start_time_s, wp.end_time_s, DEVIATION_RATE_HZ, through_end=True)
+        p, _ = flown[entry["drone"]](t)
+        error = np.linalg.norm(p - wp.evaluate(t).p, axis=1)
+        i = int(np.argmax(error))
+        certificates.append(
+            FileCertificate(
+                **entry,
+                max_deviation_m=float(error[i]),
+                max_deviation_time_s=float(t[i]),
+            )
+        )
+    rho = exported.robustness
+    advice = None if rho >= plan.threshold else _advice(fmt, clauses, plan.threshold)
+    return ExportReport(
+        mission=plan.scene.mission.name,
+        format=fmt,
+        consumer=CONSUMERS[fmt],
+        threshold=plan.threshold,
+        planned_robustness=_finite(planned.robustness),
+        exported_robustness=_finite(rho),
+        satisfied=bool(rho >= 0.0),
+        within_margin=bool(rho >= plan.threshold),
+        synchronised_start=synchronised_start,
+        yaw=yaw,
+        clauses=clauses,
+        files=tuple(certificates),
+        advice=advice,
+        notes=tuple(notes),
+    )
+
+
+def _advice(fmt: str, clauses: Sequence[ClauseCertificate], threshold: float) -> str:
+    failing = [c for c in clauses if not c.satisfied]
+    failing.sort(
+        key=lambda c: -math.inf if c.exported_robustness is None else c.exported_robustness
+    )
+    names = ", ".join(c.name for c in failing[:3]) + (" ..." if len(failing) > 3 else "")
+    text = f"clauses below ζ = {threshold:g} as exported: {names}. "
+    if fmt in ("qgc", "wpml"):
+        text += "A time-exact format (--format poly or px4) keeps the plan's timing"
+        if any(c.kind == "separation" for c in failing):
+            text += (
+                "; in waypoint mode, separation between drones needs staggered starts or "
+                "one drone at a time"
+            )
+        return text + "; a smaller --acceptance-radius-m or --tolerance-m keeps the path closer."
+    return text + "A higher --rate-hz puts the rows on the plan's segment boundaries."

@@ -1,0 +1,26 @@
+"""A real plan of the mock-up mission (planned once per session) for the certified exports."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.conftest import MISSIONS
+
+
+def plan_mission(name: str, folder: Path) -> tuple[Path, Any, Any]:
+    """Plan a shipped mission into ``folder``: (plan.json path, its Document, the Plan)."""
+    from stlmission.mission import load_mission
+    from stlmission.pipeline import load_plan, run_stages
+
+    run_stages(load_mission(MISSIONS / f"{name}.yaml"), folder, plots=False)
+    path = folder / "plan.json"
+    doc, plan = load_plan(str(path))
+    return path, doc, plan
+
+
+@pytest.fixture(scope="session")
+def mockup_planned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any, Any]:
+    return plan_mission("mockup_2uav", tmp_path_factory.mktemp("mockup_plan"))
