@@ -41,6 +41,7 @@ from stlmission.events import (
     NewPylon,
     event_from_dict,
 )
+from stlmission.export.certify import ExportReport
 from stlmission.fly.flight import ClauseFlight, DroneFlight, FlightResult
 from stlmission.plan import (
     DronePlan,
@@ -183,6 +184,7 @@ def _cases() -> list[tuple[str, type, tuple[str, ...], frozenset[str]]]:
         ("simulation-1", SimulationResult, (), frozenset()),
         ("flight-1", FlightResult, (), frozenset()),
         ("report-1", Report, (), frozenset()),
+        ("export-1", ExportReport, (), frozenset()),
     ]
 
 

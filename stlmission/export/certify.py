@@ -43,7 +43,6 @@ CONSUMERS = {
     "poly": "polynomial evaluation of the pieces (Crazyflie high-level commander)",
     "px4": "quintic Hermite interpolation of the setpoints' position, velocity and acceleration",
     "qgc": "waypoint follower: acceptance radius, per-leg speed, acceleration limits",
-    "wpml": "waypoint follower: per-waypoint speed, acceleration limits, stop at each waypoint",
 }
 
 

@@ -91,14 +91,6 @@ class ExportFrame:
         """Velocities, accelerations (no origin) to the export's ENU axes."""
         return local_to_enu(vectors, self.heading_deg)
 
-    def describe(self, plan: Plan, drone: str) -> dict[str, object]:
-        """The frame as the export report records it."""
-        return {
-            "origin": self.origin,
-            "origin_in_mission_frame_m": [float(x) for x in self.offset(plan, drone)],
-            "heading_deg": self.heading_deg,
-        }
-
 
 def launch_point(plan: Plan, drone: str, ground_z_m: float | None = None) -> FloatArray:
     """The drone's launch point in the mission frame (see the module docs).

@@ -258,12 +258,14 @@ def format_qgc(document: dict[str, Any]) -> str:
 @dataclass(frozen=True, eq=False)
 class ReadMission:
     """A ``.plan`` read back for the follower: its waypoints in the mission frame, whether
-    it takes off and lands, and its home (the launch point) in the mission frame."""
+    it takes off and lands, its home (the launch point) in the mission frame, and how
+    many legs (waypoints after the first) a ``DO_CHANGE_SPEED`` just before sets."""
 
     points: tuple[MissionPoint, ...]
     takeoff: bool
     lands: bool
     home_m: FloatArray
+    legs_with_speed: int
 
 
 def read_qgc(
@@ -288,11 +290,15 @@ def read_qgc(
     speed = float(doc["mission"]["hoverSpeed"])
     raw: list[tuple[float, float, float, float, float, float]] = []
     takeoff = lands = False
+    legs_with_speed = 0
+    previous = None
     for k, item in enumerate(items):
         command, params = item["command"], item["params"]
         if command == MAV_CMD_DO_CHANGE_SPEED:
             speed = float(params[1])
         elif command == MAV_CMD_NAV_WAYPOINT:
+            if raw and previous == MAV_CMD_DO_CHANGE_SPEED:
+                legs_with_speed += 1
             raw.append((params[4], params[5], params[6], speed, params[0], params[1]))
         elif command == MAV_CMD_NAV_TAKEOFF:
             takeoff = True
@@ -300,6 +306,7 @@ def read_qgc(
             lands = True
         elif command != MAV_CMD_NAV_DELAY:
             raise InputError(f"{source}: $.mission.items[{k}].command: unknown command {command}")
+        previous = command
     data = np.array(raw, dtype=float).reshape(-1, 6)
     local = plan_coordinates_to_local(
         data[:, 0], data[:, 1], data[:, 2], origin, heading_deg, ground_z_m
@@ -309,4 +316,4 @@ def read_qgc(
         for i in range(len(data))
     )
     home = plan_coordinates_to_local(home_lat, home_lon, 0.0, origin, heading_deg, ground_z_m)
-    return ReadMission(points, takeoff, lands, np.asarray(home, dtype=float))
+    return ReadMission(points, takeoff, lands, np.asarray(home, dtype=float), legs_with_speed)

@@ -262,7 +262,7 @@ def _certify_waypoints(
                 "planned_end_s": mission.end_s,
                 "completion_s": float(last) if np.isfinite(last) else None,
                 "waypoints": len(points),
-                "legs_with_speed": sum(1 for w in mission.waypoints[1:] if w.speed_mps > 0),
+                "legs_with_speed": read.legs_with_speed,
                 "late_legs": sum(1 for w in mission.waypoints if w.leg_late),
                 "min_acceptance_radius_m": min(radii),
                 "max_acceptance_radius_m": max(radii),
@@ -330,7 +330,7 @@ def _reader(
         rows = {"t": data[:, 0], "p": data[:, 1:4], "v": data[:, 4:7], "a": data[:, 7:10]}
         ned = axes == "ned"
     if ned:
-        rows = {k: enu_to_ned(v) if k in "pva" else v for k, v in rows.items()}
+        rows = {k: enu_to_ned(v) if k in ("p", "v", "a") else v for k, v in rows.items()}
 
     def follow_rows(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return to_local(*hermite_positions(rows["t"], rows["p"], rows["v"], rows["a"], times))
