@@ -231,8 +231,9 @@ def _advice(fmt: str, clauses: Sequence[ClauseCertificate], threshold: float) ->
     failing.sort(
         key=lambda c: -math.inf if c.exported_robustness is None else c.exported_robustness
     )
-    names = ", ".join(c.name for c in failing[:3]) + (" ..." if len(failing) > 3 else "")
-    text = f"clauses below ζ = {threshold:g} as exported: {names}. "
+    names = ", ".join(c.name for c in failing[:3])
+    more = f" and {len(failing) - 3} more" if len(failing) > 3 else ""
+    text = f"clauses below ζ = {threshold:g} as exported: {names}{more}. "
     if fmt in ("qgc", "wpml"):
         text += "A time-exact format (--format poly or px4) keeps the plan's timing"
         if any(c.kind == "separation" for c in failing):

@@ -224,8 +224,7 @@ def drone_mission(plan: Plan, drone: str, options: WaypointOptions | None = None
         planned = decimated[i].time_s - decimated[i - 1].time_s - holds[i - 1]
         legs.append((length, planned, v_lim, a_lim))
     speeds = [0.0] + [min(v, L / max(D, 1e-9)) for L, D, v, _ in legs]  # first guesses
-    start, end = wp.positions[0], wp.positions[-1]
-    lands = in_home(end)
+    lands = in_home(wp.positions[-1])
     if lands:
         # The hold at home is counted from the arrival: a follower that arrives early
         # would land before the plan's end; the mission's home hold covers that.
