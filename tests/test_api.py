@@ -50,7 +50,7 @@ def test_the_readme_example_runs_on_the_mockup_mission(tmp_path: Path) -> None:
     assert result.stdout.startswith("plan satisfied: robustness")
     assert "report satisfied" in result.stdout
     written = sorted(p.name for p in (tmp_path / "out" / "csv").iterdir())
-    assert written == ["uav1.csv", "uav2.csv"]
+    assert written == ["export-report.json", "uav1.csv", "uav2.csv"]  # and its certificate
 
 
 def test_import_stlmission_loads_no_heavy_library(tmp_path: Path) -> None:

@@ -201,7 +201,7 @@ def export(
         ),
     ] = None,
 ) -> None:
-    """Export flight files per drone, certified as their consumer flies them.
+    """Export flight files per drone and certify them.
 
     One file per drone (CSV, Crazyflie polynomials, PX4 setpoints or a QGroundControl
     .plan), read back, flown through a model of its consumer and scored by the plan's

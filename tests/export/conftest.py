@@ -15,7 +15,7 @@ def plan_mission(name: str, folder: Path) -> tuple[Path, Any, Any]:
     from stlmission.mission import load_mission
     from stlmission.pipeline import load_plan, run_stages
 
-    run_stages(load_mission(MISSIONS / f"{name}.yaml"), folder, plots=False)
+    run_stages(load_mission(MISSIONS / f"{name}.yaml"), folder)
     path = folder / "plan.json"
     doc, plan = load_plan(str(path))
     return path, doc, plan
