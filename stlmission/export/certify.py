@@ -7,8 +7,10 @@ interpolation, or the waypoint follower of :mod:`stlmission.export.follower`), s
 that on the plan's own sample grid and evaluates the exact robustness of the plan's
 full formula, clause by clause, with :func:`stlmission.report.evaluate_clauses` (the
 specification rebuilt from the plan's scene, the same code as ``stlmission report``
-and ``stlmission fly``). Beside it: the largest distance between the consumer's
-trajectory and the plan's at 100 Hz.
+and ``stlmission fly``) at the plan's samples, beside the plan's own robustness at the
+same samples (the plan's certificate between samples is ``stlmission report``'s).
+Beside it: the largest distance between the consumer's trajectory and the plan's at
+100 Hz.
 
 Verdict: ``satisfied`` is :math:`\rho \ge 0`, ``within_margin`` is :math:`\rho \ge \zeta`
 (exit 0 only then, as every command). A broken export gets ``advice``: what would keep
@@ -186,9 +188,17 @@ def certify_export(
     )
     planned, _ = evaluate_clauses(plan, source)
     exported, _ = evaluate_clauses(plan, source, trace=trace)
+    # Both on the plan's sample grid: the consumer's trajectory is known at its samples
+    # (as a flight's is), so the plan's sampled robustness is what it is compared with.
     clauses = tuple(
         ClauseCertificate(
-            e.name, str(e.kind), e.drone, p.robustness, e.robustness, e.satisfied, e.worst_time_s
+            e.name,
+            str(e.kind),
+            e.drone,
+            p.sampled_robustness if p.sampled_robustness is not None else p.robustness,
+            e.robustness,
+            e.satisfied,
+            e.worst_time_s,
         )
         for p, e in zip(planned.clauses, exported.clauses, strict=True)
     )
@@ -213,7 +223,7 @@ def certify_export(
         format=fmt,
         consumer=CONSUMERS[fmt],
         threshold=plan.threshold,
-        planned_robustness=_finite(planned.robustness),
+        planned_robustness=_finite(planned.sampled_robustness),
         exported_robustness=_finite(rho),
         satisfied=bool(rho >= 0.0),
         within_margin=bool(rho >= plan.threshold),
