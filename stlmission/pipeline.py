@@ -269,6 +269,8 @@ def run_stages(
     save_document(targets_doc, folder / "targets.json")
     stage("targets", started)
     say(f"  {scene.summary()}")
+    for warning in scene.warnings:
+        say(f"  warning: {warning}")
     started = time.perf_counter()
     status(progress, "allocate", "allocating the tasks to the drones")
     alloc, alloc_doc = allocate_stage(scene, targets_doc, exact=exact)

@@ -176,6 +176,10 @@ def _decode_mission(data: Any, path: str, source: str) -> Mission:
     return mission_from_dict(data, f"{source} {path}")
 
 
+def _no_warnings(value: tuple[str, ...], scene: Scene) -> bool:
+    return not value
+
+
 @dataclass(frozen=True)
 class Scene(JsonCodec):
     """The mission with everything geometry extracted from it."""
@@ -187,6 +191,9 @@ class Scene(JsonCodec):
     scans: tuple[BladeScanTask, ...] = field(metadata=meta(key="blade_scans"))
     #: Volume of the obstacle boxes over the volume of the (un-inflated) structure mesh.
     obstacle_volume_ratio: float
+    #: Parts nearer a task than its standoff that keep the margin and the view
+    #: (:mod:`stlmission.geometry.views`), one sentence each.
+    warnings: tuple[str, ...] = field(default=(), metadata=meta(omit_if=_no_warnings))
 
     @property
     def task_names(self) -> tuple[str, ...]:

@@ -187,6 +187,8 @@ def targets(
     scene, doc = targets_stage(load_mission(mission))
     _save(doc, output)
     log(scene.summary())
+    for warning in scene.warnings:
+        log(f"warning: {warning}")
     for name, angle in scan_axis_angles_deg(scene).items():
         log(f"  {name}: scan line {angle:.2f} deg off the blade axis", level=2)
 

@@ -12,7 +12,9 @@ places the tasks and fits the obstacle boxes around the parts:
 Pylon target ``k``: on the horizontal ray from the tower axis at ``height_m`` above the
 tower base, at azimuth ``rotor heading + azimuth_deg``, the point whose distance to the
 tower mesh (trimesh proximity) equals ``standoff_m`` (Newton-like radial correction to
-1e-6 relative); ``measured_standoff_m`` is its distance to the whole structure.
+1e-6 relative); ``measured_standoff_m`` is its distance to the tower. The other parts
+must keep the obstacle margin from the target box and leave the view of the tower free
+(:mod:`stlmission.geometry.views`); one nearer than the standoff is a warning.
 
 Every target box and scan region must lie inside the workspace.
 """
@@ -30,6 +32,7 @@ from stlmission.geometry.obstacles import fit_obstacles
 from stlmission.geometry.scans import scan_task
 from stlmission.geometry.structure import load_structure
 from stlmission.geometry.structure_model import StructureModel
+from stlmission.geometry.views import blocked_view, box_clearance, nearest_other_part
 from stlmission.mission import Mission, PylonTarget
 from stlmission.scene import BladeScanTask, PylonTask, Scene
 
@@ -38,7 +41,6 @@ from stlmission.scene import BladeScanTask, PylonTask, Scene
 __all__ = [
     "extract_from_model",
     "extract_scene",
-    "nearest_part",
     "scan_axis_angles_deg",
 ]
 
@@ -64,17 +66,16 @@ def extract_scene(mission: Mission) -> Scene:
 def extract_from_model(mission: Mission, model: StructureModel) -> Scene:
     """:func:`extract_scene` on an already analysed structure."""
     budget = _clearance_budget(mission)
-    whole_mesh = model.mesh  # a new concatenation at each access
-    whole = trimesh.proximity.ProximityQuery(whole_mesh)
+    warnings: list[str] = []
     pylons: tuple[PylonTask, ...] = ()
     if mission.pylon:
         pylons = tuple(
-            _pylon_task(mission, model, whole, i, t) for i, t in enumerate(mission.pylon.targets)
+            _pylon_task(mission, model, i, t, warnings) for i, t in enumerate(mission.pylon.targets)
         )
     scans: tuple[BladeScanTask, ...] = ()
     if mission.blades:
         scans = tuple(
-            scan_task(mission, model, whole_mesh, i, s) for i, s in enumerate(mission.blades.scans)
+            scan_task(mission, model, i, s, warnings) for i, s in enumerate(mission.blades.scans)
         )
     obstacles = fit_obstacles(mission, model, pylons, scans, budget)
     _check_workspace(mission, pylons, scans)
@@ -88,6 +89,7 @@ def extract_from_model(mission: Mission, model: StructureModel) -> Scene:
         pylons=pylons,
         scans=scans,
         obstacle_volume_ratio=float(volume / model.volume),
+        warnings=tuple(warnings),
     )
 
 
@@ -154,11 +156,7 @@ def _check_workspace(
 
 
 def _pylon_task(
-    mission: Mission,
-    model: StructureModel,
-    whole: trimesh.proximity.ProximityQuery,
-    index: int,
-    target: PylonTarget,
+    mission: Mission, model: StructureModel, index: int, target: PylonTarget, warnings: list[str]
 ) -> PylonTask:
     assert mission.pylon is not None
     tasks = mission.pylon
@@ -182,7 +180,8 @@ def _pylon_task(
     # converges in a few iterations.
     for _ in range(60):
         centre = on_axis + rho * u
-        distance = float(query.on_surface(centre[None, :])[1][0])
+        closest, found, _ = query.on_surface(centre[None, :])
+        distance = float(found[0])
         error = wanted - distance
         if abs(error) <= 1e-6 * max(1.0, wanted):
             break
@@ -191,19 +190,8 @@ def _pylon_task(
         raise GeometryError(
             f"{where}: could not place the target at {wanted:g} m from the tower surface"
         )
-    measured = float(whole.on_surface(centre[None, :])[1][0])
     half = tasks.half_size_m
-    part, distance, inside = nearest_part(model, centre, exclude="tower")
-    if inside:
-        raise InfeasibleError(
-            f"{where} ({target.name}): the target centre is inside the {part}; move the target"
-        )
-    if distance < wanted * (1 - 1e-6):
-        raise InfeasibleError(
-            f"{where} ({target.name}): the target is {distance:.3g} m from the {part}, closer "
-            f"than tasks.pylon.standoff_m = {wanted:g} m (the standoff is to the nearest "
-            "surface); move the target"
-        )
+    _check_other_parts(mission, model, f"{where} ({target.name})", centre, half, closest, warnings)
     return PylonTask(
         name=target.name,
         centre_m=_vec(centre),
@@ -211,24 +199,49 @@ def _pylon_task(
         hi=_vec(centre + half),
         dwell_s=tasks.dwell_s,
         standoff_m=tasks.standoff_m,
-        measured_standoff_m=measured,
+        measured_standoff_m=distance,
     )
 
 
-def nearest_part(
-    model: StructureModel, point: np.ndarray, exclude: str | None = None
-) -> tuple[str, float, bool]:
-    """The part nearest to ``point`` (other than ``exclude``), the distance to its surface
-    and whether the point is inside it (a closed part's signed distance is > 0 inside)."""
-    best = ("", math.inf, False)
-    for name, mesh in model.parts.items():
-        if name == exclude:
-            continue
-        query = trimesh.proximity.ProximityQuery(mesh)
-        signed = float(query.signed_distance(point[None, :])[0])
-        inside = signed > 0 and mesh.is_watertight
-        if inside:
-            return name, abs(signed), True
-        if abs(signed) < best[1]:
-            best = (name, abs(signed), False)
-    return best
+def _check_other_parts(
+    mission: Mission,
+    model: StructureModel,
+    where: str,
+    centre: np.ndarray,
+    half: float,
+    on_tower: np.ndarray,
+    warnings: list[str],
+) -> None:
+    """The target box keeps the obstacle margin from every part but the tower, the view
+    of the tower is free, and a part nearer than the standoff is a warning
+    (:mod:`stlmission.geometry.views`)."""
+    assert mission.pylon is not None
+    margin = mission.safety.obstacle_margin_m
+    standoff = mission.pylon.standoff_m
+    near = box_clearance(model, centre - half, centre + half, "tower", margin)
+    if near is None:
+        return
+    if near.sampled_m <= 0:
+        raise InfeasibleError(
+            f"{where}: the target box reaches into the {near.part}; move the target"
+        )
+    if near.lower_m < margin:
+        raise InfeasibleError(
+            f"{where}: the target box comes within {max(near.lower_m, 0.0):.3g} m of the "
+            f"{near.part}, closer than safety.obstacle_margin_m = {margin:g} m by "
+            f"{margin - near.lower_m:.3g} m (the standoff is to the tower); move the target"
+        )
+    blocked = blocked_view(model, centre[None, :], on_tower, "tower")
+    if blocked is not None:
+        raise InfeasibleError(
+            f"{where}: the line of sight from the target to the tower passes through the "
+            f"{blocked[0]} {blocked[2]:.3g} m from the target; move the target"
+        )
+    at_centre = nearest_other_part(model, centre[None, :], 0.0, "tower")
+    if at_centre is not None and at_centre.sampled_m < standoff:
+        warnings.append(
+            f"{where}: the {at_centre.part} is {at_centre.sampled_m:.3g} m from the target, "
+            f"nearer than its standoff {standoff:g} m to the tower; it keeps "
+            f"safety.obstacle_margin_m = {margin:g} m (the box is at least "
+            f"{near.lower_m:.3g} m from it) and the view of the tower"
+        )

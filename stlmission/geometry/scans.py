@@ -30,6 +30,7 @@ from stlmission.geometry._common import _vec
 from stlmission.geometry.proximity import surface_distance
 from stlmission.geometry.structure_model import BladeGeometry, StructureModel
 from stlmission.geometry.turbine import side_normal
+from stlmission.geometry.views import blocked_view, nearest_other_part, path_samples
 from stlmission.mission import BladeScan, Mission
 from stlmission.scene import BladeScanTask
 
@@ -61,6 +62,53 @@ def _section(mesh: trimesh.Trimesh, direction: np.ndarray, origin: np.ndarray) -
     return cache[key]
 
 
+def _check_other_parts(
+    mission: Mission,
+    model: StructureModel,
+    where: str,
+    blade: BladeGeometry,
+    path: ScanPath,
+    inside: list[np.ndarray],
+    warnings: list[str],
+) -> None:
+    """The scan tube keeps the obstacle margin from every other part, the view of the
+    blade from the path is free, and a part nearer than the standoff is a warning
+    (:mod:`stlmission.geometry.views`)."""
+    assert mission.blades is not None
+    tasks = mission.blades
+    tol, standoff = tasks.tolerance_m, tasks.standoff_m
+    margin = mission.safety.obstacle_margin_m
+    own = f"blade_{blade.number}"
+    points, slack = path_samples(path.points, 0.25 * tol)
+    near = nearest_other_part(model, points, slack, own)
+    if near is None:
+        return
+    clearance = near.lower_m - tol
+    if clearance < margin:
+        raise InfeasibleError(
+            f"{where}: the scan tube (tolerance_m = {tol:g} m around the path) comes within "
+            f"{max(clearance, 0.0):.3g} m of the {near.part}, closer than "
+            f"safety.obstacle_margin_m = {margin:g} m by {margin - clearance:.3g} m (the "
+            f"standoff is to {own})"
+        )
+    stations = np.array(inside) if inside else path.points
+    on_blade = trimesh.proximity.closest_point(blade.mesh, stations)[0]
+    blocked = blocked_view(model, stations, on_blade, own)
+    if blocked is not None:
+        span = float((stations[blocked[1]] - blade.root) @ blade.direction)
+        raise InfeasibleError(
+            f"{where}: the line of sight from the scan path to {own} passes through the "
+            f"{blocked[0]} at span {span:.3g} m"
+        )
+    if near.sampled_m < standoff - tol:
+        warnings.append(
+            f"{where}: the scan path passes {near.sampled_m:.3g} m from the {near.part}, "
+            f"nearer than its standoff {standoff:g} m to {own}; the tube keeps "
+            f"safety.obstacle_margin_m = {margin:g} m (at least {clearance:.3g} m) and the "
+            f"view of {own}"
+        )
+
+
 def half_extent(blade: BladeGeometry, span_m: float, normal: np.ndarray) -> float:
     """Largest ``(x − A(s))·normal`` over the blade's section at span ``s``."""
     eps = 1e-6 * blade.length
@@ -76,14 +124,11 @@ def half_extent(blade: BladeGeometry, span_m: float, normal: np.ndarray) -> floa
 
 
 def scan_task(
-    mission: Mission,
-    model: StructureModel,
-    whole: trimesh.Trimesh,
-    index: int,
-    scan: BladeScan,
+    mission: Mission, model: StructureModel, index: int, scan: BladeScan, warnings: list[str]
 ) -> BladeScanTask:
-    """The task of scan ``index`` of the mission, checked for speed, straightness and
-    clearance to the ``whole`` structure mesh (see the module docstring)."""
+    """The task of scan ``index`` of the mission, checked for speed, straightness,
+    clearance to the other parts and their view (see the module docstring); a part
+    nearer than the standoff that keeps both is appended to ``warnings``."""
     assert mission.blades is not None
     tasks = mission.blades
     where = f"tasks.blades.scans[{index}]"
@@ -124,15 +169,8 @@ def scan_task(
     tol = tasks.tolerance_m
     inside = [p for s, p in zip(path.spans, path.points) if s0 <= s <= s1]
     mid = path.at(0.5 * (s0 + s1))
-    checked = np.array([p0, mid, p1, *inside, *path.midpoints()])
-    distances = surface_distance(whole, checked)
-    measured = float(distances[1])
-    if float(distances.min()) < tasks.standoff_m - tol:
-        raise InfeasibleError(
-            f"{where} ({scan.name}): the scan path comes {float(distances.min()):.3g} m from "
-            f"the structure, closer than tasks.blades.standoff_m − tolerance_m = "
-            f"{tasks.standoff_m - tol:g} m (another part is in the way)"
-        )
+    measured = float(surface_distance(blade.mesh, mid[None, :])[0])
+    _check_other_parts(mission, model, f"{where} ({scan.name})", blade, path, inside, warnings)
     box_points = np.array([p0, p1, *inside])
     return BladeScanTask(
         name=scan.name,

@@ -94,8 +94,8 @@ def test_target_near_another_part() -> None:
     )
     with pytest.raises(
         InfeasibleError,
-        match=r"tasks\.pylon\.targets\[0\] \(pylon_1\): the target (centre is inside the "
-        r"blade_1|is [0-9.]+ m from the blade_1)",
+        match=r"tasks\.pylon\.targets\[0\] \(pylon_1\): (the target box (reaches into|comes "
+        r"within [0-9.]+ m of) the blade_1|the line of sight .* through the blade_1)",
     ):
         _extract(data)
 
@@ -107,27 +107,24 @@ def test_target_inside_a_blade_is_named_inside() -> None:
     data["tasks"]["pylon"]["targets"] = [{"height_m": 40.0, "azimuth_deg": 0}]
     _raises(
         InfeasibleError,
-        r"tasks\.pylon\.targets\[0\] \(pylon_1\): the target centre is inside the blade_1",
+        r"tasks\.pylon\.targets\[0\] \(pylon_1\): the target box reaches into the blade_1",
         data,
     )
 
 
-def test_target_closer_to_a_blade_than_the_standoff() -> None:
-    """The standoff is to the nearest surface: a target 10 m from the tower but under
-    10 m from a blade is refused (even if its box would clear the blade's obstacles)."""
-    from stlmission.geometry import load_structure
-    from stlmission.geometry.extract import nearest_part
-
+def test_target_nearer_a_blade_than_the_standoff_is_a_warning() -> None:
+    """The standoff is to the tower: a target 10 m from the tower but 8.3 m from a
+    blade, whose box keeps the 1 m margin and whose view of the tower is free, is kept
+    with a warning naming the blade (tests/geometry/test_standoff_clearance.py checks
+    such distances independently)."""
     data = modified("nrel5mw_3uav", ["tasks", "pylon", "standoff_m"], 10.0)
     data["tasks"]["pylon"]["targets"] = [{"height_m": 40.0, "azimuth_deg": 40}]
-    m = mission_from_dict(data, "<test>")
-    with pytest.raises(
-        InfeasibleError, match=r"the target is ([0-9.]+) m from the blade_1, closer"
-    ):
-        extract_scene(m)
-    model = load_structure(m)
-    part, _distance, inside = nearest_part(model, np.array([0.0, -5.0, 40.0]), exclude="tower")
-    assert (part, inside) == ("blade_1", True)
+    data["tasks"]["blades"]["scans"] = data["tasks"]["blades"]["scans"][:1]
+    scene = extract_scene(mission_from_dict(data, "<test>"))
+    (warning,) = scene.warnings
+    assert warning.startswith("tasks.pylon.targets[0] (pylon_1): the blade_1 is ")
+    assert "nearer than its standoff 10 m to the tower" in warning
+    assert scene.pylons[0].measured_standoff_m == pytest.approx(10.0, rel=1e-5)
 
 
 def test_target_outside_the_workspace() -> None:
@@ -183,9 +180,20 @@ def test_scan_across_the_max_chord_station_follows_the_kink() -> None:
             assert off.max() > 0.1
 
 
-def test_scan_to_the_root_meets_the_hub() -> None:
+def test_scan_to_the_root_passes_the_other_blades() -> None:
+    """Down to the root, a leading/trailing path passes ~4.1 m from the next blade: it
+    keeps the 1 m margin (a warning); with a 3.5 m margin its tube does not (refused)."""
     data = modified("nrel5mw_3uav", ["tasks", "blades", "span_start_m"], 0.0)
-    _raises(InfeasibleError, r"scans\[\d\] \(blade1_\w+\): the scan path comes", data)
+    scene = extract_scene(mission_from_dict(data, "<test>"))
+    warned = [w for w in scene.warnings if w.startswith("tasks.blades.scans[1] (blade1_leading)")]
+    assert len(warned) == 1 and "from the blade_3, nearer than its standoff 8 m" in warned[0]
+    data["safety"]["obstacle_margin_m"] = 3.5
+    _raises(
+        InfeasibleError,
+        r"scans\[\d\] \(blade1_\w+\): the scan tube .* comes within [0-9.]+ m of the blade_\d, "
+        r"closer than safety\.obstacle_margin_m = 3\.5 m by [0-9.]+ m",
+        data,
+    )
 
 
 def test_suction_side_behind_a_blade_along_the_tower() -> None:
