@@ -22,8 +22,15 @@ def parts(mission: Mission) -> dict[str, trimesh.Trimesh]:
     return dict(load_structure(mission).parts)
 
 
-def distance(mesh: trimesh.Trimesh, points: np.ndarray) -> np.ndarray:
-    result: np.ndarray = trimesh.proximity.closest_point(mesh, np.asarray(points, float))[1]
+def distance(mesh: trimesh.Trimesh, points: np.ndarray, chunk: int = 64) -> np.ndarray:
+    """trimesh's distance from each point to the mesh surface (in chunks: far from a
+    large mesh, trimesh's candidate faces per point exceed its memory limit)."""
+    points = np.asarray(points, float)
+    parts = [
+        trimesh.proximity.closest_point(mesh, points[i : i + chunk])[1]
+        for i in range(0, len(points), chunk)
+    ]
+    result: np.ndarray = np.concatenate(parts) if parts else np.zeros(0)
     return result
 
 
