@@ -14,12 +14,14 @@ from stlmission.cli.base import (
     _Options,
     _save,
     app,
+    display,
     emit_json,
     guarded,
     log,
     verdict_summary,
     want_json,
 )
+from stlmission.progress import status
 
 # -- command: report / plot
 
@@ -74,9 +76,11 @@ def report(
     if not rate_hz > 0:
         raise InputError(f"--rate-hz: expected a rate > 0, got {rate_hz:g}")
     doc, loaded = load_plan(plan)
-    result, report_doc = report_stage(
-        loaded, doc, rate_hz=rate_hz, mesh_path=mesh, source="<stdin>" if plan == "-" else plan
-    )
+    with display() as progress:
+        status(progress, "report", "re-checking the plan on the fine samples")
+        result, report_doc = report_stage(
+            loaded, doc, rate_hz=rate_hz, mesh_path=mesh, source="<stdin>" if plan == "-" else plan
+        )
     if fmt != "json" and output == "-":
         write_text_atomic(render(result, fmt), "-")
     else:
@@ -131,7 +135,10 @@ def plot(
 
     _, loaded = load_plan(plan)
     folder = prepare_output_folder(output)
-    for path in make_figures(loaded, folder, fmt, mesh_path=mesh):
+    with display() as progress:
+        status(progress, "plot", f"drawing the figures into {folder}")
+        written = make_figures(loaded, folder, fmt, mesh_path=mesh)
+    for path in written:
         log(f"wrote {path}")
 
 

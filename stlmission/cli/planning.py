@@ -22,6 +22,7 @@ from stlmission.cli.base import (
     verdict_summary,
     want_json,
 )
+from stlmission.progress import status
 
 
 @app.command()
@@ -184,7 +185,10 @@ def targets(
     from stlmission.mission import load_mission
     from stlmission.pipeline import targets_stage
 
-    scene, doc = targets_stage(load_mission(mission))
+    loaded = load_mission(mission)
+    with display() as progress:
+        status(progress, "targets", "loading the structure, extracting the tasks")
+        scene, doc = targets_stage(loaded)
     _save(doc, output)
     log(scene.summary())
     for warning in scene.warnings:
