@@ -21,13 +21,14 @@ from stlmission.errors import ArtefactError
 
 #: The current schema version written for each artefact kind.
 SCHEMA_VERSIONS: dict[str, str] = {
-    "targets": "1.2",
+    "targets": "1.3",
     "allocation": "1.2",
     "plan": "1.6",
     "report": "1.2",
     "simulation": "1.3",
     "flight": "1.1",
     "margin": "1.0",
+    "export": "1.0",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"
