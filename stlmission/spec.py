@@ -56,6 +56,12 @@ stay home": from the drone's scheduled return :math:`t^{ret}_d` (or
 which implies the mission's clause, as every fixed clause does: refine optimises and
 certifies the fixed spec, plan.json carries it, and the report checks it.
 
+A drone with ``endurance_s`` :math:`E_d` also has the clause
+:math:`\square_{[E_d,T_N]} \mathrm{in\_box}(d, \mathrm{hm}_d)` (mission time; drones
+take off at the mission start): back home for good by :math:`E_d`, so airborne at most
+:math:`E_d` (:mod:`stlmission.endurance` says why this form); the same clause in the
+mission spec and the fixed one.
+
 User clauses (``extra_clauses`` in the mission) are parsed and conjoined; task weights
 (``weights``) become the weights of the top-level conjunction (weighted STL), every
 other clause weighing 1.
@@ -73,6 +79,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stlmission.artefacts.codec import JsonCodec, encode
+from stlmission.endurance import endurance_formula, waypoints_airborne
 from stlmission.scene import BladeScanTask, Scene
 from stlmission.stl import (
     Always,
@@ -114,6 +121,7 @@ class ClauseKind(StrEnum):
     PYLON = "pylon"
     SCAN = "scan"
     HOME = "home"
+    ENDURANCE = "endurance"
     EXTRA = "extra"
 
     @property
@@ -357,12 +365,38 @@ def build_spec(scene: Scene, start_time_s: float = 0.0, *, grid: Grid | None = N
     for d in drones:
         home = Always(final, InBox(d, home_box_name(d)))
         clauses.append(Clause(f"home_{d}", ClauseKind.HOME, d, home))
+    clauses += endurance_clauses(scene, start_time_s)
     environment = build_environment(scene)
     for i, text in enumerate(m.extra_clauses):
         formula = parse(text, source=f"extra_clauses[{i}]")
         _check_names(formula, drones, environment, f"extra_clauses[{i}]")
         clauses.append(Clause(f"extra_{i + 1}", ClauseKind.EXTRA, None, formula))
     return MissionSpec(tuple(clauses), environment)
+
+
+def endurance_clauses(scene: Scene, start_time_s: float = 0.0) -> list[Clause]:
+    """The endurance clause of every drone with an ``endurance_s``
+    (:func:`stlmission.endurance.endurance_formula`, take-off at the mission start);
+    ``from_s`` is the mission time from which the drone must stay home. The same clause
+    in the mission spec and the fixed one: it names no task, so no allocation changes it.
+    """
+    m = scene.mission
+    out = []
+    for d in m.fleet:
+        if d.endurance_s is None:
+            continue
+        formula = endurance_formula(
+            d.name,
+            home_box_name(d.name),
+            d.endurance_s,
+            horizon_s=m.horizon_s,
+            start_time_s=start_time_s,
+        )
+        from_s = max(start_time_s, min(d.endurance_s, m.horizon_s))
+        out.append(
+            Clause(f"endurance_{d.name}", ClauseKind.ENDURANCE, d.name, formula, 1.0, from_s)
+        )
+    return out
 
 
 def fixed_spec(
@@ -535,6 +569,22 @@ def evaluate_clauses(spec: MissionSpec, trace: Any) -> tuple[ClauseValue, ...]:
     return tuple(
         ClauseValue(c, float(robustness(c.formula, trace, spec.environment))) for c in spec.clauses
     )
+
+
+def endurance_overruns(
+    scene: Scene, values: Iterable[ClauseValue], trajectories: Mapping[str, Any]
+) -> list[str]:
+    """For each violated endurance clause among ``values``, the drone's airborne time
+    and overrun measured on its trajectory (name → Waypoints) at 100 Hz."""
+    m = scene.mission
+    out = []
+    for v in values:
+        name = v.clause.drone
+        if v.clause.kind is ClauseKind.ENDURANCE and v.robustness < 0 and name in trajectories:
+            assert name is not None
+            found = waypoints_airborne(m.drone(name), trajectories[name], m.home_half_size_m)
+            out.append(found.text())
+    return out
 
 
 def formula_tree(formula: Formula) -> Any:

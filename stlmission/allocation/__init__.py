@@ -62,6 +62,7 @@ __all__ = [
     "Route",
     "Visit",
     "allocate",
+    "fit_limits",
 ]
 
 
@@ -128,6 +129,8 @@ def allocate(
     stats = _heuristic_stats(problem, tours, objective, bound, found.runs, backend)
     if exact:
         stats, tours = _exact(problem, tours, objective, limit, backend, notes)
+    elif any(problem.shortfall(tours)):
+        tours = fit_limits(problem, tours, objective, limit, backend, notes)
     t_milp = time.perf_counter()
     routes, guesses, stretch, tours = _guesses(scene, grid, graph, problem, tours, objective, notes)
     short = shortfall_text(scene, routing_problem(scene, graph, stretch, grid=grid), tours)
@@ -253,11 +256,63 @@ def _exact(
         solves=outcome.solves,
         backend=backend,
     )
-    candidate = outcome.tours
+    return stats, _fitter(problem, tours, outcome.tours, objective)
+
+
+def _fitter(
+    problem: RoutingProblem,
+    tours: tuple[tuple[int, ...], ...],
+    candidate: tuple[tuple[int, ...], ...],
+    objective: str,
+) -> tuple[tuple[int, ...], ...]:
+    """``candidate`` if it is further within the drones' limits than ``tours`` (less
+    total excess), or as far and of a lower objective; else ``tours``. (A MILP stopped
+    by its time limit can return repaired tours beyond a limit.)"""
+    old, new = sum(problem.shortfall(tours)), sum(problem.shortfall(candidate))
+    if new < old - 1e-9:
+        return candidate
     better = _value(problem, candidate, objective) < _value(problem, tours, objective) - 1e-9
-    if better and not any(problem.shortfall(candidate)):
-        tours = candidate
-    return stats, tours
+    return candidate if new <= old + 1e-9 and better else tours
+
+
+def fit_limits(
+    problem: RoutingProblem,
+    tours: tuple[tuple[int, ...], ...],
+    objective: str,
+    limit: float,
+    backend: Backend,
+    notes: list[str],
+) -> tuple[tuple[int, ...], ...]:
+    """Default mode, when the heuristic's ``tours`` exceed a drone's limit: the MILP with
+    lazy cuts (every limit a row) within ``limit`` seconds, warm-started from them; the
+    tours furthest within the limits (:func:`_fitter`), with a note in ``notes``.
+
+    Raises
+    ------
+    InfeasibleError
+        HiGHS proved that no allocation fits every limit.
+    """
+    from stlmission.allocation.milp import solve_allocation
+
+    outcome = solve_allocation(
+        problem.weights,
+        problem.node_task,
+        problem.twins,
+        objective=objective,  # type: ignore[arg-type]
+        exact=True,
+        time_limit_s=limit,
+        endurance_s=[float(x) if math.isfinite(x) else None for x in problem.limit_s],
+        backend=backend,
+        start_tours=tours,
+    )
+    found = _fitter(problem, tours, outcome.tours, objective)
+    fits = not any(problem.shortfall(found))
+    notes.append(
+        f"the heuristic's tours exceeded a drone's limit; the MILP ({outcome.status}, "
+        f"{outcome.wall_s:.1f} s of {limit:g} s) "
+        + ("found tours within every limit" if fits else "found none within every limit")
+    )
+    return found
 
 
 def _guesses(

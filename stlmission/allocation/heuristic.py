@@ -395,6 +395,13 @@ def solve_routing(
     trial = run(first_cap, best)
     if _better(objective, _score(problem, trial), best_score):
         best, best_score = trial, _score(problem, trial)
+    if objective == "makespan" and best_score[0] > 0.0:
+        # A balanced start can leave a drone beyond its own limit where the min-sum run
+        # under each drone's own limit fits (NREL 5-MW, endurance 150/200/260/300 s:
+        # makespan start e1 30 s over, min-sum within every limit); descend from there.
+        trial = run(math.inf, best)
+        if _better(objective, _score(problem, trial), best_score):
+            best, best_score = trial, _score(problem, trial)
     if objective == "makespan" or best_score[0] > 0.0:
         # Galloping descent on the common limit: try a step of ``jump`` below the best
         # makespan; success keeps the step, failure halves it, down to one grid step.

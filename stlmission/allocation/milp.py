@@ -287,8 +287,10 @@ def _status_without_solution(status: str, deadline_s: float | None) -> str:
 
     if status == "infeasible":
         raise InfeasibleError(
-            "no allocation satisfies the limits: a drone's tour would exceed its "
-            "endurance_s" + (" or the deadline horizon_s" if deadline_s else "")
+            "no allocation satisfies the limits (proved by the MILP): in every allocation "
+            "some drone's tour would exceed its endurance_s"
+            + (" or the deadline horizon_s" if deadline_s else "")
+            + "; add drones, allow more endurance_s or use faster drones"
         )
     # A limit hit before HiGHS found anything: the known tours stand.
     return "time_limit" if status == "optimal" else status

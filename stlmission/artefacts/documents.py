@@ -23,8 +23,8 @@ from stlmission.errors import ArtefactError
 SCHEMA_VERSIONS: dict[str, str] = {
     "targets": "1.2",
     "allocation": "1.2",
-    "plan": "1.5",
-    "report": "1.1",
+    "plan": "1.6",
+    "report": "1.2",
     "simulation": "1.3",
     "flight": "1.0",
 }

@@ -72,7 +72,7 @@ from stlmission.refinement.safety import (
     default_prune_distance,
     separation_prune_distance,
 )
-from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
+from stlmission.spec import endurance_overruns, evaluate_clauses, fixed_spec, trace_of
 
 __all__ = [
     "Progress",
@@ -107,7 +107,7 @@ def refine(
     dt = mission.solver.grid.period_s
     guesses = dict(problem.guesses)
     fixed = dict(problem.fixed)
-    initial = _certify(spec, {**guesses, **fixed}, dt)
+    initial = _certify(spec, {**guesses, **fixed}, dt, scene)
     built = time.perf_counter()
     nlp = _FixedNLP(problem, settings, progress, spec)
     prune = settings.prune_distance_m or default_prune_distance(scene)
@@ -161,7 +161,7 @@ def refine(
         solver_stats.objective,
     )
     current = {**current, **fixed}
-    robustness, reason = _certify(spec, current, dt)
+    robustness, reason = _certify(spec, current, dt, scene)
     timed_out = nlp.out_of_time()
     satisfied = (
         solver_stats.success and robustness >= mission.robustness_threshold and not timed_out
@@ -230,9 +230,10 @@ def _missing_terms(
 
 
 def _certify(
-    spec: Any, trajectories: Mapping[str, Waypoints], dt: float
+    spec: Any, trajectories: Mapping[str, Waypoints], dt: float, scene: Any
 ) -> tuple[float, str | None]:
-    """Exact robustness of the full formula and, if below zero or the threshold, why."""
+    """Exact robustness of the full formula and, if below zero, why (the worst clause,
+    and each broken endurance with the drone's airborne time measured at 100 Hz)."""
     from stlmission.stl import robustness
 
     trace = trace_of(dict(trajectories), dt)
@@ -243,6 +244,9 @@ def _certify(
     if worst.robustness < 0:
         who = f" ({worst.clause.drone})" if worst.clause.drone else ""
         reason = f"clause {worst.clause.name}{who} is violated: robustness {worst.robustness:.4g}"
+        overruns = endurance_overruns(scene, values, trajectories)
+        if overruns:
+            reason += "; " + "; ".join(overruns)
     return value, reason
 
 

@@ -132,6 +132,7 @@ class _FixedNLP(_TubeRows):
         self.add_workspace_terms(_workspace_terms(self.reference, ws.lo, ws.hi, math.inf))
         self._tasks()
         self._home()
+        self._endurance()
         self._extra_clauses()
 
     # ------------------------------------------------------------------ construction
@@ -204,6 +205,15 @@ class _FixedNLP(_TubeRows):
             start = len(self.model._g)
             self._require(homes[name].formula, 0)
             self.clause_rows[homes[name].name] = range(start, len(self.model._g))
+
+    def _endurance(self) -> None:
+        """The rows of each optimised drone's endurance clause (home for good from its
+        deadline: linear, like the home clause)."""
+        for clause in self.fixed.clauses:
+            if clause.kind is ClauseKind.ENDURANCE and clause.drone in self.S:
+                start = len(self.model._g)
+                self._require(clause.formula, 0)
+                self.clause_rows[clause.name] = range(start, len(self.model._g))
 
     def _extra_clauses(self) -> None:
         """The rows of the user clauses (``extra_clauses``), as the spec parsed them."""

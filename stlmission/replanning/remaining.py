@@ -197,7 +197,9 @@ class RemainingRouting:
             scene_fleet_limits(self.scene), self.points, nodes, tasks, node_task, self.routes
         )
 
-    def problem(self, graph: TaskGraph, limit_s: float, stretch: float = 1.0) -> RoutingProblem:
+    def problem(
+        self, graph: TaskGraph, limit_s: float | FloatArray, stretch: float = 1.0
+    ) -> RoutingProblem:
         """The routing problem on the schedule's times of :meth:`route`: depot = the
         current position on the way out (after the hold or braking time), the home on
         the way back; staying idle still means flying home."""
@@ -214,7 +216,7 @@ class RemainingRouting:
             grid_weights(flight, windows, self.T, stretch, self.available),
             np.asarray(graph.node_task, dtype=np.int64),
             graph.twins(),
-            np.full(len(self.fleet), limit_s),
+            np.broadcast_to(np.asarray(limit_s, dtype=float), (len(self.fleet),)).copy(),
             self.T,
         )
 
@@ -316,9 +318,15 @@ def allocate_remaining(
 
     mission = scene.mission
     t0 = event.time_s
-    deadline = mission.horizon_s - mission.home_hold_s
-    limit = deadline - t0
     rem = RemainingRouting(scene, event, t0, grid, cache)
+    # Home by the final hold, and by its endurance (from the mission start) if sooner.
+    deadlines = np.asarray(
+        [
+            min(mission.horizon_s - mission.home_hold_s, math.inf if e is None else e)
+            for e in (d.endurance_s for d in rem.fleet)
+        ]
+    )
+    limit = deadlines - t0
     impossible: dict[str, str] = {}
     keep = set(rem.tasks)
     D = len(rem.fleet)
@@ -326,16 +334,21 @@ def allocate_remaining(
     graph = rem.graph(keep)
     problem = rem.problem(graph, limit)
     w = problem.weights
-    need: dict[str, float] = {}
+    # Per task: the least excess over a drone's limit of doing it alone, and that drone.
+    need: dict[str, tuple[float, int]] = {}
     for k, node in enumerate(graph.nodes, start=1):
-        alone = min(float(w[d, 0, k] + w[d, k, 0]) for d in range(D))
-        need[node.task] = min(need.get(node.task, math.inf), alone)
-    for task, alone in need.items():
-        if alone > limit + 1e-9:
+        for d in range(D):
+            alone = float(w[d, 0, k] + w[d, k, 0])
+            old = need.get(node.task)
+            if old is None or alone - limit[d] < old[0] - limit[old[1]]:
+                need[node.task] = (alone, d)
+    for task, (alone, d) in need.items():
+        if alone > limit[d] + 1e-9:
             keep.discard(task)
             impossible[task] = (
-                f"no drone can do it and be home by {deadline:g} s (needs {alone:.1f} s "
-                f"from t = {t0:g} s, {limit:.1f} s left)"
+                f"no drone can do it and be home by its deadline (best: {rem.fleet[d].name}, "
+                f"home by {deadlines[d]:g} s, needs {alone:.1f} s from t = {t0:g} s, "
+                f"{limit[d]:.1f} s left)"
             )
             if complete:
                 break
@@ -360,10 +373,10 @@ def allocate_remaining(
         # The allocator of `stlmission allocate`, from the old plan's remaining order.
         tours = solve_routing(problem, start=seeds).tours
         routes = [rem.route(graph, d, tours[d], 1.0) for d in range(D)]
-        late = [d for d in range(D) if routes[d].return_s > limit + 1e-9]
+        late = [d for d in range(D) if routes[d].return_s > limit[d] + 1e-9]
         if not late:
             break
-        d = max(late, key=lambda i: (routes[i].return_s, -i))
+        d = max(late, key=lambda i: (routes[i].return_s - limit[i], -i))
         # Drop the task whose removal brings this drone home earliest.
         best_task, best_return = "", math.inf
         for k in range(len(tours[d])):
@@ -374,7 +387,7 @@ def allocate_remaining(
         keep.discard(best_task)
         impossible[best_task] = (
             f"the drones still flying cannot fit it in the time left ({rem.fleet[d].name} "
-            f"would be home at {t0 + routes[d].return_s:.1f} s, after {deadline:g} s)"
+            f"would be home at {t0 + routes[d].return_s:.1f} s, after {deadlines[d]:g} s)"
         )
         if complete:
             break

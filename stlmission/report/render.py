@@ -81,6 +81,17 @@ def _tables(report: Report) -> Iterator[tuple[str, list[str], list[list[str]]]]:
         }[c.name]
         value = "—" if c.min_m is None else f"{c.min_m:.4g} m"
         rows.append([label, value, f"≥ {c.required_m:g} m", where, _mark(c.passed)])
+    for a in report.checks.endurance:
+        home = "not home at the end" if a.home_s is None else f"home for good at {a.home_s:.2f} s"
+        rows.append(
+            [
+                f"endurance {a.drone} (airborne)",
+                "—" if a.airborne_s is None else f"{a.airborne_s:.4g} s",
+                f"≤ {a.endurance_s:g} s",
+                home,
+                _mark(a.passed),
+            ]
+        )
     yield (
         f"Checks (re-sampled at {report.checks.rate_hz:g} Hz)",
         ["check", "value", "limit", "where", "ok"],

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stlmission.artefacts.codec import JsonCodec, meta
+from stlmission.endurance import Airborne
 
 Vec3 = tuple[float, float, float]
 
@@ -87,6 +88,8 @@ class Checks(JsonCodec):
     obstacles: DistanceCheck
     structure: DistanceCheck | None
     workspace: DistanceCheck
+    #: Each drone with an ``endurance_s``: its airborne time on the fine samples.
+    endurance: tuple[Airborne, ...] = ()
 
     #: Written beside the fields, ignored on reading.
     __json_derived__ = ("passed",)
@@ -98,7 +101,11 @@ class Checks(JsonCodec):
 
     @property
     def passed(self) -> bool:
-        return all(c.passed for c in self.dynamics) and all(c.passed for c in self.distances)
+        return (
+            all(c.passed for c in self.dynamics)
+            and all(c.passed for c in self.distances)
+            and all(a.passed for a in self.endurance)
+        )
 
 
 @dataclass(frozen=True)

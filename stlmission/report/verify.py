@@ -10,7 +10,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from stlmission.dynamics import DEFAULT_RATE_HZ, fine_samples
+import numpy as np
+
+from stlmission.dynamics import DEFAULT_RATE_HZ, FineSamples, fine_samples
+from stlmission.endurance import Airborne, airborne
 from stlmission.report.checks import (
     _dynamics_checks,
     _obstacles,
@@ -46,15 +49,19 @@ def _reason(
     for c in failing:
         who = ", ".join(c.drones) or c.drone or "-"
         rho = "-inf" if c.robustness is None else f"{c.robustness:.4g}"
-        problems.append(
-            f"clause {c.name} ({c.kind}, {who}) robustness {rho} < {threshold:g} "
-            f"at t = {c.worst_time_s:.2f} s"
-        )
+        text = f"clause {c.name} ({c.kind}, {who}) robustness {rho} < {threshold:g}"
+        measured = [a.text() for a in checks.endurance if a.drone == c.drone]
+        if c.kind == "endurance" and measured:
+            problems.append(f"{text}: {measured[0]}")
+        else:
+            problems.append(f"{text} at t = {c.worst_time_s:.2f} s")
     if not problems and robustness < threshold:
         problems.append(f"robustness {robustness:.4g} < {threshold:g}")
     for dyn in checks.dynamics:
         if not dyn.passed:
             problems.append(_dynamics_reason(dyn))
+    named = {c.drone for c in failing if c.kind == "endurance"}
+    problems += [a.text() for a in checks.endurance if not a.passed and a.drone not in named]
     for dist in checks.distances:
         if not dist.passed and dist.min_m is not None:
             who = "–".join(dist.drones)
@@ -65,8 +72,11 @@ def _reason(
             )
     if not problems:
         return None
-    more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-    return problems[0] + more
+    # A broken endurance is named whatever comes first: the battery is the limit a
+    # user cannot trade against a margin.
+    shown = [problems[0]] + [p for p in problems[1:] if "endurance" in p]
+    more = f" (and {len(problems) - len(shown)} more)" if len(problems) > len(shown) else ""
+    return "; ".join(shown) + more
 
 
 def _dynamics_reason(dyn: DynamicsCheck) -> str:
@@ -90,6 +100,23 @@ def _dynamics_reason(dyn: DynamicsCheck) -> str:
         f"dynamics {dyn.drone}: waypoint velocities off the primitive's dynamics by "
         f"{dyn.continuity_residual_mps:.3g} m/s"
     )
+
+
+def _endurance(plan: Plan, fine: FineSamples) -> tuple[Airborne, ...]:
+    """Each drone with an ``endurance_s``: its airborne time on the fine samples (box
+    membership, no STL; take-off at the mission start)."""
+    mission = plan.scene.mission
+    half = mission.home_half_size_m
+    out = []
+    for d in plan.drones:
+        drone = mission.drone(d.name)
+        if drone.endurance_s is None:
+            continue
+        home = np.asarray(drone.home_m, dtype=float)
+        lo, hi = tuple(home - half), tuple(home + half)
+        p = fine.drones[d.name].p
+        out.append(airborne(d.name, fine.t, p, lo, hi, drone.endurance_s))
+    return tuple(out)
 
 
 def make_report(
@@ -156,7 +183,16 @@ def make_report(
         if mesh is not None:
             structure = _structure(plan, fine, mesh)
     t3 = clock()
-    checks = Checks(rate_hz, len(fine.t), dynamics, separation, obstacles, structure, workspace)
+    checks = Checks(
+        rate_hz,
+        len(fine.t),
+        dynamics,
+        separation,
+        obstacles,
+        structure,
+        workspace,
+        _endurance(plan, fine),
+    )
     durations = _durations(plan, fine)
     rho = evaluation.robustness
     satisfied = bool(rho >= plan.threshold and checks.passed)

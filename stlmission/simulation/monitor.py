@@ -172,7 +172,7 @@ class _Monitored(_State):
                 continue
             drones = _drones_of(c.formula)
             lost = [d for d in drones if d in self.lost_at]
-            if c.kind is ClauseKind.HOME and lost:
+            if c.kind in (ClauseKind.HOME, ClauseKind.ENDURANCE) and lost:
                 continue
             if c.kind.is_safety and lost:
                 assert isinstance(c.formula, Always)

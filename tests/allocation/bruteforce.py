@@ -12,9 +12,15 @@ from stlmission.allocation.milp_model import objective_of
 
 
 def brute_force(
-    weights: np.ndarray, node_task: np.ndarray, twins: np.ndarray, objective: str
+    weights: np.ndarray,
+    node_task: np.ndarray,
+    twins: np.ndarray,
+    objective: str,
+    limits: np.ndarray | None = None,
 ) -> float:
-    """Minimum objective over every assignment of tasks to drones, order and direction."""
+    """Minimum objective over every assignment of tasks to drones, order and direction
+    (with ``limits``: over those where each drone's tour time is within its limit; inf
+    when there is none)."""
     drones = weights.shape[0]
     n_tasks = int(node_task.max()) + 1
     options = [list(np.flatnonzero(node_task == t) + 1) for t in range(n_tasks)]
@@ -38,6 +44,8 @@ def brute_force(
             cheapest(d, frozenset(t for t in range(n_tasks) if assign[t] == d))
             for d in range(drones)
         ]
+        if limits is not None and any(c > lim + 1e-9 for c, lim in zip(costs, limits)):
+            continue
         value = sum(costs) if objective == "total" else max(costs) + 1e-3 / drones * sum(costs)
         best = min(best, value)
     return best

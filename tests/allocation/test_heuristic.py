@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
-import json
 import math
 import subprocess
 import sys
@@ -195,28 +194,42 @@ def _two_far_pylons() -> Scene:
     return Scene(mission, base.structure, (), pylons, (), 1.0)
 
 
-def test_unproven_shortfall_is_named_not_infeasible() -> None:
-    scene = _two_far_pylons()
-    alloc = allocate(scene)  # no exit 3: the bounds prove nothing
-    note = next(n for n in alloc.notes if "not proven impossible" in n)
-    assert "solo would be home at" in note and "beyond its endurance_s = 22 s" in note
-    # The MILP does prove it.
+def test_shortfall_the_milp_proves_is_infeasible() -> None:
+    scene = _two_far_pylons()  # the cheap bounds prove nothing; the MILP, tried next, does
+    with pytest.raises(InfeasibleError, match=r"proved by the MILP.*endurance"):
+        allocate(scene)
     with pytest.raises(InfeasibleError, match="endurance"):
         allocate(scene, exact=True, time_limit_s=20)
 
 
-def test_cli_writes_the_shortfall_and_exits_0(tmp_path: Path) -> None:
+def test_unproven_shortfall_is_named_not_infeasible(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A MILP that stops without a proof (its time limit) leaves a named shortfall."""
+    import stlmission.allocation.milp as milp
+
+    def stopped(*args: object, **kwargs: object) -> milp.MilpOutcome:
+        tours = tuple(tuple(t) for t in kwargs["start_tours"])  # type: ignore[attr-defined]
+        floats = dict.fromkeys(("objective_value", "model_objective", "bound", "gap"), 0.0)
+        counts = dict.fromkeys(("subtours_repaired", "relocations", "cuts_added", "solves"), 0)
+        return milp.MilpOutcome(tours, "time_limit", False, **floats, **counts, wall_s=0.0)
+
+    monkeypatch.setattr(milp, "solve_allocation", stopped)
+    alloc = allocate(_two_far_pylons())
+    note = next(n for n in alloc.notes if "not proven impossible" in n)
+    assert "solo would be home at" in note and "beyond its endurance_s = 22 s" in note
+    assert any("MILP (time_limit" in n and "found none" in n for n in alloc.notes)
+
+
+def test_cli_exits_3_when_the_milp_proves_the_shortfall(tmp_path: Path) -> None:
     from tests.allocation.test_allocate import _targets_file
     from tests.conftest import run_cli
 
     targets = _targets_file(_two_far_pylons(), tmp_path / "targets.json")
     out = tmp_path / "allocation.json"
-    proc = run_cli("allocate", str(targets), "-o", str(out))
-    assert proc.returncode == 0, proc.stderr
-    notes = json.loads(out.read_text())["notes"]
-    assert any("solo would be home at" in n for n in notes)
-    proc = run_cli("allocate", str(targets), "-o", str(out), "--exact")
-    assert proc.returncode == 3, proc.stderr
+    for extra in ((), ("--exact",)):
+        proc = run_cli("allocate", str(targets), "-o", str(out), *extra)
+        assert proc.returncode == 3, proc.stderr
+        assert "proved by the MILP" in proc.stderr
+    assert not out.exists()
 
 
 def test_task_out_of_reach_is_proven_infeasible() -> None:
