@@ -10,10 +10,13 @@ code   meaning
 0      success; for ``refine``/``report``/``run``: the plan satisfies its spec
 1      internal error (a bug: please report it with ``--debug`` output)
 2      usage or bad input: malformed YAML/JSON, schema violation, bad formula text
-3      infeasible: the mission cannot be planned (deadline too short, target
-       inside the structure, solver proved infeasibility)
-4      planned, but the specification is not satisfied (robustness below zeta);
-       the artefact is still written and marked ``"satisfied": false``
+3      infeasible, and proven so: the mission cannot be planned (a lower bound
+       beyond the deadline, a task no drone can do within its limit, target
+       inside the structure, the MILP's proof); never for a heuristic that failed
+4      not satisfied: planned, but a clause (endurance included) is below zeta,
+       the artefact still written and marked ``"satisfied": false``; or no plan
+       found although none is proven impossible (e.g. no initial guess fits the
+       schedule), the message naming what is needed
 5      environment: a file cannot be read or written for a reason outside the
        input (permission denied, read-only filesystem, disk full, closed pipe)
 =====  ==========================================================================
@@ -74,13 +77,15 @@ class ScenarioError(EventError):
 
 
 class InfeasibleError(StlMissionError):
-    """The mission cannot be planned as specified (e.g. the deadline is too short)."""
+    """The mission provably cannot be planned as specified (a bound, a geometric fact or
+    the MILP's proof; a heuristic that finds nothing raises :class:`UnsatisfiedError`)."""
 
     exit_code = EXIT_INFEASIBLE
 
 
 class UnsatisfiedError(StlMissionError):
-    """A plan was produced but does not satisfy its specification."""
+    """A plan was produced but does not satisfy its specification, or none was found
+    although none is proven impossible."""
 
     exit_code = EXIT_UNSATISFIED
 

@@ -79,7 +79,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stlmission.artefacts.codec import JsonCodec, encode
-from stlmission.endurance import endurance_formula, waypoints_airborne
+from stlmission.endurance import endurance_formula
 from stlmission.scene import BladeScanTask, Scene
 from stlmission.stl import (
     Always,
@@ -569,22 +569,6 @@ def evaluate_clauses(spec: MissionSpec, trace: Any) -> tuple[ClauseValue, ...]:
     return tuple(
         ClauseValue(c, float(robustness(c.formula, trace, spec.environment))) for c in spec.clauses
     )
-
-
-def endurance_overruns(
-    scene: Scene, values: Iterable[ClauseValue], trajectories: Mapping[str, Any]
-) -> list[str]:
-    """For each violated endurance clause among ``values``, the drone's airborne time
-    and overrun measured on its trajectory (name → Waypoints) at 100 Hz."""
-    m = scene.mission
-    out = []
-    for v in values:
-        name = v.clause.drone
-        if v.clause.kind is ClauseKind.ENDURANCE and v.robustness < 0 and name in trajectories:
-            assert name is not None
-            found = waypoints_airborne(m.drone(name), trajectories[name], m.home_half_size_m)
-            out.append(found.text())
-    return out
 
 
 def formula_tree(formula: Formula) -> Any:

@@ -106,8 +106,10 @@ def allocate(
     ------
     InfeasibleError
         Provably infeasible: a task no drone can do and be home within its limit, a
-        lower bound beyond the horizon, an unreachable target, the MILP's proof; or no
-        initial guess exists even with the schedule stretched.
+        lower bound beyond the horizon, an unreachable target, the MILP's proof.
+    UnsatisfiedError
+        No initial guess exists even with the schedule stretched (not a proof: the
+        message names the time the tours need and the lower bound).
     """
     from stlmission.allocation.graph import build_task_graph
     from stlmission.allocation.heuristic import lower_bound, solve_routing
@@ -330,7 +332,7 @@ def _guesses(
     from stlmission.allocation.heuristic import solve_routing
     from stlmission.allocation.problem import routing_problem, shortfall_text
     from stlmission.allocation.schedule import build_routes
-    from stlmission.errors import InfeasibleError
+    from stlmission.errors import UnsatisfiedError
 
     mission = scene.mission
     stretch = 1.0
@@ -354,18 +356,32 @@ def _guesses(
         if breaks:
             again = solve_routing(stretched, objective=objective, start=tours)
             if shortfall_text(scene, stretched, again.tours) is not None:
-                raise InfeasibleError(
+                raise UnsatisfiedError(
                     f"no initial-guess trajectory fits the schedule ({failed}) and "
                     f"stretched x{stretch * STRETCH:.3g} the tours no longer fit: "
-                    f"{shortfall_text(scene, stretched, again.tours)}"
+                    f"{shortfall_text(scene, stretched, again.tours)} "
+                    f"({_unproven(problem)})"
                 )
             tours = again.tours
             notes.append(f"tours re-allocated on the times stretched x{stretch * STRETCH:.3g}")
         notes.append(f"initial-guess LP infeasible at stretch x{stretch:.3g} ({failed}); retried")
         stretch *= STRETCH
         routes = build_routes(scene, graph, tours, grid, stretch)
-    raise InfeasibleError(
-        f"no initial-guess trajectory fits the schedule even stretched x{stretch:.3g}: {failed}"
+    need = max(problem.costs(tours), default=0.0)
+    raise UnsatisfiedError(
+        f"no initial-guess trajectory fits the schedule even stretched x{stretch:.3g} "
+        f"({failed}): the best tours found need {need:.0f} s unstretched, horizon_s = "
+        f"{mission.horizon_s:g} s ({_unproven(problem)}); lengthen horizon_s beyond "
+        f"{need:.0f} s or add drones"
+    )
+
+
+def _unproven(problem: RoutingProblem) -> str:
+    from stlmission.allocation.heuristic import lower_bound
+
+    return (
+        "not proven impossible: only the initial guess failed; any allocation takes at "
+        f"least {lower_bound(problem):.0f} s"
     )
 
 

@@ -240,7 +240,7 @@ def solve_allocation(
         if math.isfinite(round_bound):
             rounds.bound = max(rounds.bound, round_bound)
         if x is None:
-            rounds.status = _status_without_solution(status, deadline_s)
+            rounds.status = _status_without_solution(status)
             break
         tours, subs, repaired = repair_tours(model, x, weights, twins)
         if improve and not (exact and status == "optimal" and not any(subs)):
@@ -275,7 +275,7 @@ def solve_allocation(
     return rounds.outcome(began)
 
 
-def _status_without_solution(status: str, deadline_s: float | None) -> str:
+def _status_without_solution(status: str) -> str:
     """The status of a round in which HiGHS returned no solution.
 
     Raises
@@ -288,9 +288,8 @@ def _status_without_solution(status: str, deadline_s: float | None) -> str:
     if status == "infeasible":
         raise InfeasibleError(
             "no allocation satisfies the limits (proved by the MILP): in every allocation "
-            "some drone's tour would exceed its endurance_s"
-            + (" or the deadline horizon_s" if deadline_s else "")
-            + "; add drones, allow more endurance_s or use faster drones"
+            "some drone would be home after its limit (its endurance_s, or horizon_s)"
+            "; lengthen horizon_s, add drones, allow more endurance_s or use faster drones"
         )
     # A limit hit before HiGHS found anything: the known tours stand.
     return "time_limit" if status == "optimal" else status

@@ -56,12 +56,13 @@ functions and callback); this module drives the rounds and certifies the result.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from stlmission.dynamics import Limits, Waypoints, sampling_matrices
+from stlmission.endurance import waypoints_airborne
 from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
 from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
@@ -72,7 +73,7 @@ from stlmission.refinement.safety import (
     default_prune_distance,
     separation_prune_distance,
 )
-from stlmission.spec import endurance_overruns, evaluate_clauses, fixed_spec, trace_of
+from stlmission.spec import ClauseKind, ClauseValue, evaluate_clauses, fixed_spec, trace_of
 
 __all__ = [
     "Progress",
@@ -244,7 +245,7 @@ def _certify(
     if worst.robustness < 0:
         who = f" ({worst.clause.drone})" if worst.clause.drone else ""
         reason = f"clause {worst.clause.name}{who} is violated: robustness {worst.robustness:.4g}"
-        overruns = endurance_overruns(scene, values, trajectories)
+        overruns = _endurance_overruns(scene, values, trajectories)
         if overruns:
             reason += "; " + "; ".join(overruns)
     return value, reason
@@ -263,3 +264,19 @@ def problem_from_allocation(allocation: Any) -> RefineProblem:
         guesses={g.drone: g.waypoints for g in allocation.initial_guess},
         home_from_s={r.drone: r.return_s for r in allocation.routes},
     )
+
+
+def _endurance_overruns(
+    scene: Any, values: Sequence[ClauseValue], trajectories: Mapping[str, Any]
+) -> list[str]:
+    """For each violated endurance clause among ``values``, the drone's airborne time
+    and overrun measured on its trajectory (name → Waypoints) at 100 Hz."""
+    m = scene.mission
+    out = []
+    for v in values:
+        name = v.clause.drone
+        if v.clause.kind is ClauseKind.ENDURANCE and v.robustness < 0 and name in trajectories:
+            assert name is not None
+            found = waypoints_airborne(m.drone(name), trajectories[name], m.home_half_size_m)
+            out.append(found.text())
+    return out

@@ -387,7 +387,7 @@ def local_replan(
     whose waypoints are fixed, or crosses a re-planned task's box in its window) joins
     them, once.
     """
-    from stlmission.errors import InfeasibleError
+    from stlmission.errors import InfeasibleError, UnsatisfiedError
     from stlmission.replanning.remaining import allocate_remaining
 
     mission = scene.mission
@@ -417,7 +417,7 @@ def local_replan(
             sub = restricted_scene(scene, (*moving, *joined), tasks)
             try:
                 combined, _ = refine_one(scene, sub, allocation, part, kept)
-            except InfeasibleError:
+            except (InfeasibleError, UnsatisfiedError):  # no guess: not this way
                 return None
         windows = {n: tuple(w for w in combined.windows if w.drone == n) for n in found.windows}
         trajectories = {d.name: d.waypoints for d in combined.drones}

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission.errors import InfeasibleError
+from stlmission.errors import UnsatisfiedError
 from stlmission.replanning.remaining import (
     RemainingAllocation,
     RemainingRoute,
@@ -160,17 +160,18 @@ def _initial_guesses(
         except GuessInfeasible as exc:
             failed = exc
         if attempt == MAX_STRETCHES:
-            raise InfeasibleError(
+            raise UnsatisfiedError(
                 f"replan at t = {t0:g} s: no initial-guess trajectory fits the remaining "
-                f"schedule even stretched x{stretch:.3g}: {failed}"
+                f"schedule even stretched x{stretch:.3g}: {failed} (not proven impossible)"
             )
         stretch *= STRETCH
         limit = mission.horizon_s - mission.home_hold_s - t0
         stretched = stretched_routes(rest.allocation, stretch)
         if any(r.route.return_s > limit + 1e-9 for r in stretched):
-            raise InfeasibleError(
+            raise UnsatisfiedError(
                 f"replan at t = {t0:g} s: no initial-guess trajectory fits the remaining "
-                f"schedule ({failed}) and stretching it would end after the deadline"
+                f"schedule ({failed}) and stretching it would end after the deadline "
+                "(not proven impossible)"
             )
         routes = stretched
     raise AssertionError("unreachable: the loop returns or raises")
