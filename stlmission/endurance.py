@@ -35,18 +35,12 @@ trajectory without STL (the report's and tests' independent check).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stlmission._types import FloatArray
 from stlmission.artefacts.codec import JsonCodec
-from stlmission.dynamics import rate_times
 from stlmission.stl import Always, Formula, InBox, Interval
-
-if TYPE_CHECKING:
-    from stlmission.dynamics import Waypoints
-    from stlmission.mission import Drone
 
 #: Slack of the independent measurement's limit check (seconds): the certificate is on
 #: the sample grid, the measurement on a finer one.
@@ -169,17 +163,3 @@ def airborne(
         return Airborne(drone, endurance_s, deadline, left, None, None, None)
     home = float(t[outside[-1] + 1])
     return Airborne(drone, endurance_s, deadline, left, home, home - left, home - deadline)
-
-
-def waypoints_airborne(
-    drone: Drone, waypoints: Waypoints, home_half_size_m: float, rate_hz: float = 100.0
-) -> Airborne:
-    """:func:`airborne` of a trajectory re-sampled at ``rate_hz`` over its own span
-    (take-off at the mission start, t = 0). ``drone`` must have an ``endurance_s``."""
-    if drone.endurance_s is None:
-        raise ValueError(f"Expected an endurance_s for drone {drone.name}.")
-    t = rate_times(waypoints.start_time_s, waypoints.end_time_s, rate_hz, through_end=True)
-    home = np.asarray(drone.home_m, dtype=float)
-    lo = tuple(float(x) for x in home - home_half_size_m)
-    hi = tuple(float(x) for x in home + home_half_size_m)
-    return airborne(drone.name, t, waypoints.evaluate(t).p, lo, hi, drone.endurance_s)  # type: ignore[arg-type]

@@ -61,8 +61,8 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.dynamics import Limits, Waypoints, sampling_matrices
-from stlmission.endurance import waypoints_airborne
+from stlmission.dynamics import Limits, Waypoints, rate_times, sampling_matrices
+from stlmission.endurance import airborne
 from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
 from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
@@ -277,6 +277,11 @@ def _endurance_overruns(
         name = v.clause.drone
         if v.clause.kind is ClauseKind.ENDURANCE and v.robustness < 0 and name in trajectories:
             assert name is not None
-            found = waypoints_airborne(m.drone(name), trajectories[name], m.home_half_size_m)
+            drone, w = m.drone(name), trajectories[name]
+            assert drone.endurance_s is not None
+            t = rate_times(w.start_time_s, w.end_time_s, 100.0, through_end=True)
+            home = np.asarray(drone.home_m, dtype=float)
+            lo, hi = home - m.home_half_size_m, home + m.home_half_size_m
+            found = airborne(name, t, w.evaluate(t).p, tuple(lo), tuple(hi), drone.endurance_s)
             out.append(found.text())
     return out
