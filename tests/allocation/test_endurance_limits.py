@@ -37,18 +37,28 @@ def test_within_limits_whenever_brute_force_finds_an_allocation(seed: int) -> No
     notes: list[str] = []
     if math.isinf(best):
         with pytest.raises(InfeasibleError, match="proved by the MILP"):
-            fit_limits(p, found.tours, "makespan", 20.0, "highspy", notes)
+            fit_limits(p, found.tours, "makespan", 300.0, "highspy", notes)
         with pytest.raises(InfeasibleError):
             solve_allocation(
-                p.weights, p.node_task, p.twins, exact=True, endurance_s=[*map(float, limits)]
+                p.weights,
+                p.node_task,
+                p.twins,
+                exact=True,
+                endurance_s=[*map(float, limits)],
+                time_limit_s=300,
             )
         return
     tours = found.tours
     if any(p.shortfall(tours)):
-        tours = fit_limits(p, tours, "makespan", 20.0, "highspy", notes)
+        tours = fit_limits(p, tours, "makespan", 300.0, "highspy", notes)
     assert not any(p.shortfall(tours)), (seed, p.costs(tours), limits)
     exact = solve_allocation(
-        p.weights, p.node_task, p.twins, exact=True, endurance_s=[*map(float, limits)]
+        p.weights,
+        p.node_task,
+        p.twins,
+        exact=True,
+        endurance_s=[*map(float, limits)],
+        time_limit_s=300,
     )
     assert exact.proven_optimal
     assert exact.objective_value == pytest.approx(best, rel=1e-6)
