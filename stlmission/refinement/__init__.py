@@ -64,6 +64,7 @@ import numpy as np
 from stlmission.dynamics import Limits, Waypoints, rate_times, sampling_matrices
 from stlmission.endurance import airborne
 from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
+from stlmission.progress import finished
 from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import (
@@ -73,7 +74,7 @@ from stlmission.refinement.safety import (
     default_prune_distance,
     separation_prune_distance,
 )
-from stlmission.spec import ClauseKind, ClauseValue, evaluate_clauses, fixed_spec, trace_of
+from stlmission.spec import ClauseCertificate, ClauseKind, certify, fixed_spec
 
 __all__ = [
     "Progress",
@@ -108,7 +109,7 @@ def refine(
     dt = mission.solver.grid.period_s
     guesses = dict(problem.guesses)
     fixed = dict(problem.fixed)
-    initial = _certify(spec, {**guesses, **fixed}, dt, scene)
+    initial = certify(spec, {**guesses, **fixed}, dt).continuous
     built = time.perf_counter()
     nlp = _FixedNLP(problem, settings, progress, spec)
     prune = settings.prune_distance_m or default_prune_distance(scene)
@@ -119,7 +120,7 @@ def refine(
     nlp.select_faces(obstacle, nlp.fine_positions(guesses))
     nlp.add_separation_terms(separation)
     build_s = time.perf_counter() - built
-    current, r_value = guesses, min(initial[0], 0.0)
+    current, r_value = guesses, min(initial, 0.0)
     solver_stats: SolverStats | None = None
     total_iterations = 0
     previous_r = -np.inf
@@ -153,6 +154,7 @@ def refine(
             break
         previous_r = r_value
         nlp.add_separation_terms(missing_separation)
+    finished(progress, "refine")
     assert solver_stats is not None
     solver_stats = SolverStats(
         solver_stats.name,
@@ -162,11 +164,15 @@ def refine(
         solver_stats.objective,
     )
     current = {**current, **fixed}
-    robustness, reason = _certify(spec, current, dt, scene)
+    certificate = certify(spec, current, dt)
+    robustness = certificate.continuous
+    reason = certificate.shortfall(mission.robustness_threshold)
+    if reason is not None:
+        overruns = _endurance_overruns(scene, certificate.clauses, current)
+        if overruns:
+            reason += "; " + "; ".join(overruns)
     timed_out = nlp.out_of_time()
-    satisfied = (
-        solver_stats.success and robustness >= mission.robustness_threshold and not timed_out
-    )
+    satisfied = solver_stats.success and reason is None and not timed_out
     if timed_out:
         reason = f"the time limit of {settings.time_limit_s:g} s ran out; this is the " + (
             f"solver's iterate at that time ({solver_stats.status})"
@@ -174,10 +180,6 @@ def refine(
     elif not solver_stats.success:
         reason = f"IPOPT did not converge ({solver_stats.status})" + (
             f"; {reason}" if reason else ""
-        )
-    elif robustness < mission.robustness_threshold and reason is None:
-        reason = (
-            f"robustness {robustness:.4g} is below the threshold {mission.robustness_threshold:g}"
         )
     drones = tuple(
         DronePlan(
@@ -197,9 +199,10 @@ def refine(
         drones=drones,
         sample_period_s=dt,
         robustness=robustness,
+        sampled_robustness=certificate.sampled,
         threshold=mission.robustness_threshold,
         satisfied=satisfied,
-        initial_robustness=initial[0],
+        initial_robustness=initial,
         smooth_robustness=r_value,
         solver=solver_stats,
         reason=None if satisfied else reason,
@@ -230,27 +233,6 @@ def _missing_terms(
     )
 
 
-def _certify(
-    spec: Any, trajectories: Mapping[str, Waypoints], dt: float, scene: Any
-) -> tuple[float, str | None]:
-    """Exact robustness of the full formula and, if below zero, why (the worst clause,
-    and each broken endurance with the drone's airborne time measured at 100 Hz)."""
-    from stlmission.stl import robustness
-
-    trace = trace_of(dict(trajectories), dt)
-    value = float(robustness(spec.formula, trace, spec.environment))
-    values = evaluate_clauses(spec, trace)
-    worst = min(values, key=lambda v: v.robustness)
-    reason = None
-    if worst.robustness < 0:
-        who = f" ({worst.clause.drone})" if worst.clause.drone else ""
-        reason = f"clause {worst.clause.name}{who} is violated: robustness {worst.robustness:.4g}"
-        overruns = _endurance_overruns(scene, values, trajectories)
-        if overruns:
-            reason += "; " + "; ".join(overruns)
-    return value, reason
-
-
 def problem_from_allocation(allocation: Any) -> RefineProblem:
     """The refinement problem seeded by an :class:`~stlmission.allocation.Allocation`."""
     windows = tuple(
@@ -267,15 +249,15 @@ def problem_from_allocation(allocation: Any) -> RefineProblem:
 
 
 def _endurance_overruns(
-    scene: Any, values: Sequence[ClauseValue], trajectories: Mapping[str, Any]
+    scene: Any, values: Sequence[ClauseCertificate], trajectories: Mapping[str, Any]
 ) -> list[str]:
-    """For each violated endurance clause among ``values``, the drone's airborne time
-    and overrun measured on its trajectory (name → Waypoints) at 100 Hz."""
+    """For each violated endurance clause among ``values`` (certified robustness < 0),
+    the drone's airborne time and overrun measured on its trajectory at 100 Hz."""
     m = scene.mission
     out = []
     for v in values:
         name = v.clause.drone
-        if v.clause.kind is ClauseKind.ENDURANCE and v.robustness < 0 and name in trajectories:
+        if v.clause.kind is ClauseKind.ENDURANCE and v.continuous < 0 and name in trajectories:
             assert name is not None
             drone, w = m.drone(name), trajectories[name]
             assert drone.endurance_s is not None

@@ -49,12 +49,18 @@ def _reason(
     for c in failing:
         who = ", ".join(c.drones) or c.drone or "-"
         rho = "-inf" if c.robustness is None else f"{c.robustness:.4g}"
+        hidden = c.sampled_robustness is not None and c.sampled_robustness >= threshold
+        where = (
+            f"between samples ({c.sampled_robustness:.4g} at the samples)"
+            if hidden
+            else f"at t = {c.worst_time_s:.2f} s"
+        )
         text = f"clause {c.name} ({c.kind}, {who}) robustness {rho} < {threshold:g}"
         measured = [a.text() for a in checks.endurance if a.drone == c.drone]
         if c.kind == "endurance" and measured:
-            problems.append(f"{text}: {measured[0]}")
+            problems.append(f"{text} {where}: {measured[0]}")
         else:
-            problems.append(f"{text} at t = {c.worst_time_s:.2f} s")
+            problems.append(f"{text} {where}")
     if not problems and robustness < threshold:
         problems.append(f"robustness {robustness:.4g} < {threshold:g}")
     for dyn in checks.dynamics:
@@ -216,6 +222,7 @@ def make_report(
             "mode": plan.mode,
         },
         notes=tuple(notes),
+        sampled_robustness=_finite_or_none(evaluation.sampled_robustness),
         timings={
             "robustness_s": t1 - t0,
             "checks_s": t2 - t1,
