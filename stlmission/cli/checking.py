@@ -144,11 +144,24 @@ def export(
     plan: InputPath,
     output: Annotated[str, typer.Option("-o", "--output", help="Output folder (created).")],
     format: Annotated[
-        Literal["csv", "qgc"],
-        typer.Option("--format", "-f", help="csv: timed trajectory; qgc: QGroundControl .plan."),
+        Literal["csv", "poly", "px4", "qgc"],
+        typer.Option(
+            "--format",
+            "-f",
+            help="csv: timed trajectory; poly: Crazyflie/Crazyswarm2 polynomials; px4: "
+            "offboard TrajectorySetpoint rows; qgc: QGroundControl .plan.",
+        ),
     ] = "csv",
-    rate_hz: Annotated[float, typer.Option("--rate-hz", help="CSV sample rate, Hz.")] = 20.0,
-    frame: Annotated[Literal["enu", "ned"], typer.Option("--frame", help="CSV frame.")] = "enu",
+    rate_hz: Annotated[float, typer.Option("--rate-hz", help="csv/px4 row rate, Hz.")] = 20.0,
+    frame: Annotated[Literal["enu", "ned"], typer.Option("--frame", help="csv axes.")] = "enu",
+    relative_to: Annotated[
+        Literal["launch", "mission"],
+        typer.Option(
+            "--relative-to",
+            help="Origin of csv/poly/px4 coordinates: each drone's launch point (below its "
+            "home) or the mission frame.",
+        ),
+    ] = "launch",
     origin: Annotated[
         str | None,
         typer.Option("--origin", help="WGS-84 LAT,LON,ALT_M of the mission origin (qgc)."),
@@ -165,33 +178,75 @@ def export(
     ] = 1.0,
     home_z_m: Annotated[
         float | None,
-        typer.Option("--home-z-m", help="qgc: local z of the launch point (default: start z)."),
+        typer.Option(
+            "--home-z-m", help="Local z of the launch points (default: the workspace floor)."
+        ),
     ] = None,
     firmware: Annotated[
         Literal["px4", "ardupilot", "generic"], typer.Option("--firmware", help="qgc: autopilot.")
     ] = "px4",
+    acceptance_radius_m: Annotated[
+        float | None,
+        typer.Option(
+            "--acceptance-radius-m",
+            help="qgc: one acceptance radius for every waypoint, m (default: half the margin "
+            "of the region each serves); refused where larger than that margin.",
+        ),
+    ] = None,
+    start_utc: Annotated[
+        str | None,
+        typer.Option(
+            "--start-utc",
+            help="qgc: HH:MM:SS UTC of the synchronised start (a NAV_DELAY after take-off).",
+        ),
+    ] = None,
 ) -> None:
-    """Export flight plans (CSV, QGroundControl) per drone.
+    """Export flight files per drone and certify them.
 
-    One CSV trajectory or QGroundControl .plan per drone.
-
-    Example: stlmission export out/plan.json --format qgc --origin 47.39,8.54,488 -o qgc/
+    One file per drone (CSV, Crazyflie polynomials, PX4 setpoints or a QGroundControl
+    .plan), read back, flown through a model of its consumer and scored by the plan's
+    full specification: printed per clause and written to export-report.json beside the
+    files. Exit 0 if the exported mission keeps the spec within its margin, 4 if not (the
+    files and the report are written first). Example: stlmission export out/plan.json
+    --format px4 --rate-hz 50 -o px4/
     """
+    from stlmission.errors import UnsatisfiedError
     from stlmission.export import GeodeticOrigin, QgcOptions, export_plan
     from stlmission.pipeline import load_plan
 
     geo = GeodeticOrigin.parse(origin) if origin is not None else None
     options = QgcOptions(
-        tolerance_m=tolerance_m, takeoff_alt_m=takeoff_alt_m, home_z_m=home_z_m, firmware=firmware
+        tolerance_m=tolerance_m,
+        acceptance_radius_m=acceptance_radius_m,
+        takeoff_alt_m=takeoff_alt_m,
+        home_z_m=home_z_m,
+        firmware=firmware,
+        start_utc=start_utc,
     )
+    doc, loaded = load_plan(plan)
     result = export_plan(
-        load_plan(plan)[1],
+        loaded,
         format,
         output,
         rate_hz=rate_hz,
         frame=frame,
         origin=geo,
         heading_deg=heading,
+        relative_to=relative_to,
+        ground_z_m=home_z_m,
         qgc=options,
+        plan_document=doc,
+        source="<stdin>" if plan == "-" else plan,
     )
     log(result.summary())
+    report = result.report
+    if report is None:
+        return
+    log(report.summary())
+    for line in report.clause_lines():
+        log(line)
+    log(f"export report: {result.report_path}")
+    if not report.within_margin:
+        raise UnsatisfiedError(
+            f"the exported mission does not keep its specification: {report.advice}"
+        )
