@@ -56,12 +56,13 @@ functions and callback); this module drives the rounds and certifies the result.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from stlmission.dynamics import Limits, Waypoints, sampling_matrices
+from stlmission.dynamics import Limits, Waypoints, rate_times, sampling_matrices
+from stlmission.endurance import airborne
 from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
 from stlmission.progress import finished
 from stlmission.refinement.nlp import _FixedNLP
@@ -73,7 +74,7 @@ from stlmission.refinement.safety import (
     default_prune_distance,
     separation_prune_distance,
 )
-from stlmission.spec import certify, fixed_spec
+from stlmission.spec import ClauseCertificate, ClauseKind, certify, fixed_spec
 
 __all__ = [
     "Progress",
@@ -166,6 +167,10 @@ def refine(
     certificate = certify(spec, current, dt)
     robustness = certificate.continuous
     reason = certificate.shortfall(mission.robustness_threshold)
+    if reason is not None:
+        overruns = _endurance_overruns(scene, certificate.clauses, current)
+        if overruns:
+            reason += "; " + "; ".join(overruns)
     timed_out = nlp.out_of_time()
     satisfied = solver_stats.success and reason is None and not timed_out
     if timed_out:
@@ -241,3 +246,24 @@ def problem_from_allocation(allocation: Any) -> RefineProblem:
         guesses={g.drone: g.waypoints for g in allocation.initial_guess},
         home_from_s={r.drone: r.return_s for r in allocation.routes},
     )
+
+
+def _endurance_overruns(
+    scene: Any, values: Sequence[ClauseCertificate], trajectories: Mapping[str, Any]
+) -> list[str]:
+    """For each violated endurance clause among ``values`` (certified robustness < 0),
+    the drone's airborne time and overrun measured on its trajectory at 100 Hz."""
+    m = scene.mission
+    out = []
+    for v in values:
+        name = v.clause.drone
+        if v.clause.kind is ClauseKind.ENDURANCE and v.continuous < 0 and name in trajectories:
+            assert name is not None
+            drone, w = m.drone(name), trajectories[name]
+            assert drone.endurance_s is not None
+            t = rate_times(w.start_time_s, w.end_time_s, 100.0, through_end=True)
+            home = np.asarray(drone.home_m, dtype=float)
+            lo, hi = home - m.home_half_size_m, home + m.home_half_size_m
+            found = airborne(name, t, w.evaluate(t).p, tuple(lo), tuple(hi), drone.endurance_s)
+            out.append(found.text())
+    return out
