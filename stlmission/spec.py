@@ -56,6 +56,12 @@ stay home": from the drone's scheduled return :math:`t^{ret}_d` (or
 which implies the mission's clause, as every fixed clause does: refine optimises and
 certifies the fixed spec, plan.json carries it, and the report checks it.
 
+A drone with ``endurance_s`` :math:`E_d` also has the clause
+:math:`\square_{[E_d,T_N]} \mathrm{in\_box}(d, \mathrm{hm}_d)` (mission time; drones
+take off at the mission start): back home for good by :math:`E_d`, so airborne at most
+:math:`E_d` (:mod:`stlmission.model.endurance` says why this form); the same clause in the
+mission spec and the fixed one.
+
 User clauses (``extra_clauses`` in the mission) are parsed and conjoined; task weights
 (``weights``) become the weights of the top-level conjunction (weighted STL), every
 other clause weighing 1.
@@ -97,7 +103,9 @@ from stlmission.maths.stl import (
     parse,
     robustness,
 )
+from stlmission.maths.stl.continuous import PiecewiseTrace, continuous_clauses
 from stlmission.maths.stl.formula import SignalVar
+from stlmission.model.endurance import endurance_formula
 from stlmission.model.labels import ClauseKind, ClauseLabel, TaskWindow
 from stlmission.model.scene import BladeScanTask, Scene
 
@@ -323,12 +331,38 @@ def build_spec(scene: Scene, start_time_s: float = 0.0, *, grid: Grid | None = N
     for d in drones:
         home = Always(final, InBox(d, home_box_name(d)))
         clauses.append(Clause(f"home_{d}", ClauseKind.HOME, d, home))
+    clauses += endurance_clauses(scene, start_time_s)
     environment = build_environment(scene)
     for i, text in enumerate(m.extra_clauses):
         formula = parse(text, source=f"extra_clauses[{i}]")
         _check_names(formula, drones, environment, f"extra_clauses[{i}]")
         clauses.append(Clause(f"extra_{i + 1}", ClauseKind.EXTRA, None, formula))
     return MissionSpec(tuple(clauses), environment)
+
+
+def endurance_clauses(scene: Scene, start_time_s: float = 0.0) -> list[Clause]:
+    """The endurance clause of every drone with an ``endurance_s``
+    (:func:`stlmission.model.endurance.endurance_formula`, take-off at the mission start);
+    ``from_s`` is the mission time from which the drone must stay home. The same clause
+    in the mission spec and the fixed one: it names no task, so no allocation changes it.
+    """
+    m = scene.mission
+    out = []
+    for d in m.fleet:
+        if d.endurance_s is None:
+            continue
+        formula = endurance_formula(
+            d.name,
+            home_box_name(d.name),
+            d.endurance_s,
+            horizon_s=m.horizon_s,
+            start_time_s=start_time_s,
+        )
+        from_s = max(start_time_s, min(d.endurance_s, m.horizon_s))
+        out.append(
+            Clause(f"endurance_{d.name}", ClauseKind.ENDURANCE, d.name, formula, 1.0, from_s)
+        )
+    return out
 
 
 def fixed_spec(
@@ -476,6 +510,18 @@ def trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
     )
 
 
+def piecewise_trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
+    """The :class:`~stlmission.maths.stl.continuous.PiecewiseTrace` of drone trajectories: the
+    samples of :func:`trace_of` and each sample cell's quintic (the primitive between
+    samples), for the certificate between samples."""
+    samples = trace_of(trajectories, period_s)
+    polys = {}
+    for name, w in trajectories.items():
+        per_segment = round(w.segment_time_s / period_s)
+        polys[name] = w.cell_polynomials(per_segment)
+    return PiecewiseTrace(samples, polys)
+
+
 def plan_trace(plan: Any) -> Any:
     """The STL trace of a :class:`~stlmission.model.plan.Plan` on its own sample grid."""
     return trace_of({d.name: d.waypoints for d in plan.drones}, plan.sample_period_s)
@@ -494,6 +540,68 @@ def evaluate_clauses(spec: MissionSpec, trace: Any) -> tuple[ClauseValue, ...]:
     return tuple(
         ClauseValue(c, float(robustness(c.formula, trace, spec.environment))) for c in spec.clauses
     )
+
+
+@dataclass(frozen=True)
+class ClauseCertificate:
+    """One clause's robustness at the samples and between them (the certified one)."""
+
+    clause: Clause
+    sampled: float
+    continuous: float
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The robustness of trajectories on a spec: the full formula's at the samples
+    (``sampled``) and on the continuous trajectory (``continuous``, the certified lower
+    bound of :mod:`stlmission.maths.stl.continuous`), and each clause's."""
+
+    sampled: float
+    continuous: float
+    clauses: tuple[ClauseCertificate, ...]
+
+    def worst(self) -> ClauseCertificate:
+        """The clause with the smallest continuous robustness."""
+        return min(self.clauses, key=lambda c: c.continuous)
+
+    def shortfall(self, threshold: float) -> str | None:
+        """Why the plan is not within ``threshold``: the worst clause, and whether the
+        samples hide it; ``None`` when it is."""
+        if self.continuous >= threshold:
+            return None
+        worst = self.worst()
+        who = f" ({worst.clause.drone})" if worst.clause.drone else ""
+        hidden = (
+            f" between samples ({worst.sampled:.4g} at the samples)"
+            if worst.sampled >= threshold
+            else ""
+        )
+        return (
+            f"robustness {self.continuous:.4g} is below the threshold {threshold:g}: clause "
+            f"{worst.clause.name}{who} at {worst.continuous:.4g}{hidden}"
+        )
+
+
+def certify(spec: MissionSpec, trajectories: Mapping[str, Any], period_s: float) -> Certificate:
+    """The :class:`Certificate` of drone trajectories (name →
+    :class:`~stlmission.maths.dynamics.Waypoints`) on ``spec``, sampled every ``period_s``.
+
+    Raises
+    ------
+    SpecError
+        The formula's horizon exceeds the trajectories.
+    """
+    trace = piecewise_trace_of(dict(trajectories), period_s)
+    env = spec.environment
+    continuous, per_clause = continuous_clauses(spec.formula, trace, env)
+    sampled = evaluate_clauses(spec, trace.samples)
+    if len(per_clause) != len(sampled):  # a one-clause spec is not an And
+        per_clause = (continuous,)
+    clauses = tuple(
+        ClauseCertificate(v.clause, v.robustness, c) for v, c in zip(sampled, per_clause)
+    )
+    return Certificate(float(robustness(spec.formula, trace.samples, env)), continuous, clauses)
 
 
 def formula_tree(formula: Formula) -> Any:

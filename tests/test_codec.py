@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from stlmission.allocation import Allocation
+from stlmission.export.certify import ExportReport
 from stlmission.fly.flight import ClauseFlight, DroneFlight, FlightResult
 from stlmission.kernel._types import FloatArray, Vec3
 from stlmission.kernel.artefacts import dumps
@@ -68,9 +69,8 @@ ENVELOPE = {"schema", "schema_version", "provenance"}
 
 
 def _schema(name: str) -> dict[str, Any]:
-    text = (
-        resources.files("stlmission.kernel.artefacts").joinpath(f"schemas/{name}.json").read_text()
-    )
+    folder = resources.files("stlmission.kernel.artefacts")
+    text = folder.joinpath(f"schemas/{name}.json").read_text()
     schema: dict[str, Any] = json.loads(text)
     return schema
 
@@ -185,6 +185,7 @@ def _cases() -> list[tuple[str, type, tuple[str, ...], frozenset[str]]]:
         ("simulation-1", SimulationResult, (), frozenset()),
         ("flight-1", FlightResult, (), frozenset()),
         ("report-1", Report, (), frozenset()),
+        ("export-1", ExportReport, (), frozenset()),
     ]
 
 

@@ -6,9 +6,9 @@
 #   make -C examples/make check              # ... and fail if a plan misses its spec
 #   make -C examples/make MISSIONS=mockup_2uav OUT=/tmp/study
 #
-# Exit 4 of refine and report (planned, but the specification is not satisfied) writes
-# the artefact and is a result of the study, not a failure of the build; `check` turns
-# it into one. Every other non-zero exit stops the build.
+# Exit 4 of refine, report and export (planned, but the specification is not satisfied)
+# writes the artefact and is a result of the study, not a failure of the build; `check`
+# turns it into one. Every other non-zero exit stops the build.
 
 STLMISSION ?= stlmission
 MISSION_DIR ?= ../../missions
@@ -46,7 +46,7 @@ $(OUT)/%/report.json: $(OUT)/%/plan.json
 	  || { $(accept4); }
 
 $(OUT)/%/csv/.done: $(OUT)/%/plan.json
-	$(STLMISSION) -q export $< --format csv -o $(@D)
+	$(STLMISSION) -q export $< --format csv -o $(@D) || { $(accept4); }
 	@touch $@
 
 $(OUT)/verdicts.txt: $(reports)

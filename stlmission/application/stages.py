@@ -255,6 +255,8 @@ def run_stages(
     save_document(targets_doc, folder / "targets.json")
     stage("targets", started)
     say(f"  {scene.summary()}")
+    for warning in scene.warnings:
+        say(f"  warning: {warning}")
     started = time.perf_counter()
     status(progress, "allocate", "allocating the tasks to the drones")
     alloc, alloc_doc = allocate_stage(scene, targets_doc, exact=exact)
@@ -334,6 +336,7 @@ def fly_stage(
             "wind": options.wind.text(),
             "rate_hz": options.rate_hz,
             "integrator": options.integrator,
+            "controller": options.controller,
         },
         solvers={"rotorpy": metadata.version("rotorpy"), "numpy": np.__version__},
         seed=options.seed,

@@ -19,7 +19,7 @@ import numpy as np
 
 from stlmission.fly.flight import FlightResult
 from stlmission.model.plan import Plan
-from stlmission.plots import (
+from stlmission.plot_parts import (
     _figure,
     _mesh_triangles,
     _style,

@@ -8,6 +8,18 @@ from enum import StrEnum
 from stlmission.kernel.artefacts.codec import JsonCodec
 
 
+@dataclass(frozen=True)
+class TaskWindow(JsonCodec):
+    """When and by whom a task is done, as planned (``reversed``: scan end → start)."""
+
+    task: str
+    kind: str
+    drone: str
+    start_s: float
+    end_s: float
+    reversed: bool = False
+
+
 class ClauseKind(StrEnum):
     """What a top-level clause is about; equal to its value (``ClauseKind.HOME == "home"``),
     which plan.json and report.json store."""
@@ -18,6 +30,7 @@ class ClauseKind(StrEnum):
     PYLON = "pylon"
     SCAN = "scan"
     HOME = "home"
+    ENDURANCE = "endurance"
     EXTRA = "extra"
 
     @property
@@ -40,15 +53,3 @@ class ClauseLabel(JsonCodec):
     kind: ClauseKind
     drone: str | None
     from_s: float | None = None
-
-
-@dataclass(frozen=True)
-class TaskWindow(JsonCodec):
-    """When and by whom a task is done, as planned (``reversed``: scan end → start)."""
-
-    task: str
-    kind: str
-    drone: str
-    start_s: float
-    end_s: float
-    reversed: bool = False

@@ -56,15 +56,15 @@ functions and callback); this module drives the rounds and certifies the result.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from stlmission.kernel.progress import finished
-from stlmission.maths.dynamics import Waypoints, sampling_matrices
-from stlmission.maths.stl import robustness
-from stlmission.model.labels import TaskWindow
+from stlmission.maths.dynamics import Waypoints, rate_times, sampling_matrices
+from stlmission.model.endurance import airborne
+from stlmission.model.labels import ClauseKind, TaskWindow
 from stlmission.model.plan import DronePlan, Plan, SolverStats
 from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
@@ -75,7 +75,7 @@ from stlmission.refinement.safety import (
     default_prune_distance,
     separation_prune_distance,
 )
-from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
+from stlmission.spec import ClauseCertificate, certify, fixed_spec
 
 __all__ = [
     "Progress",
@@ -110,7 +110,7 @@ def refine(
     dt = mission.solver.grid.period_s
     guesses = dict(problem.guesses)
     fixed = dict(problem.fixed)
-    initial = _certify(spec, {**guesses, **fixed}, dt)
+    initial = certify(spec, {**guesses, **fixed}, dt).continuous
     built = time.perf_counter()
     nlp = _FixedNLP(problem, settings, progress, spec)
     prune = settings.prune_distance_m or default_prune_distance(scene)
@@ -121,7 +121,7 @@ def refine(
     nlp.select_faces(obstacle, nlp.fine_positions(guesses))
     nlp.add_separation_terms(separation)
     build_s = time.perf_counter() - built
-    current, r_value = guesses, min(initial[0], 0.0)
+    current, r_value = guesses, min(initial, 0.0)
     solver_stats: SolverStats | None = None
     total_iterations = 0
     previous_r = -np.inf
@@ -165,11 +165,15 @@ def refine(
         solver_stats.objective,
     )
     current = {**current, **fixed}
-    robustness, reason = _certify(spec, current, dt)
+    certificate = certify(spec, current, dt)
+    robustness = certificate.continuous
+    reason = certificate.shortfall(mission.robustness_threshold)
+    if reason is not None:
+        overruns = _endurance_overruns(scene, certificate.clauses, current)
+        if overruns:
+            reason += "; " + "; ".join(overruns)
     timed_out = nlp.out_of_time()
-    satisfied = (
-        solver_stats.success and robustness >= mission.robustness_threshold and not timed_out
-    )
+    satisfied = solver_stats.success and reason is None and not timed_out
     if timed_out:
         reason = f"the time limit of {settings.time_limit_s:g} s ran out; this is the " + (
             f"solver's iterate at that time ({solver_stats.status})"
@@ -177,10 +181,6 @@ def refine(
     elif not solver_stats.success:
         reason = f"IPOPT did not converge ({solver_stats.status})" + (
             f"; {reason}" if reason else ""
-        )
-    elif robustness < mission.robustness_threshold and reason is None:
-        reason = (
-            f"robustness {robustness:.4g} is below the threshold {mission.robustness_threshold:g}"
         )
     drones = tuple(
         DronePlan(
@@ -200,9 +200,10 @@ def refine(
         drones=drones,
         sample_period_s=dt,
         robustness=robustness,
+        sampled_robustness=certificate.sampled,
         threshold=mission.robustness_threshold,
         satisfied=satisfied,
-        initial_robustness=initial[0],
+        initial_robustness=initial,
         smooth_robustness=r_value,
         solver=solver_stats,
         reason=None if satisfied else reason,
@@ -233,21 +234,6 @@ def _missing_terms(
     )
 
 
-def _certify(
-    spec: Any, trajectories: Mapping[str, Waypoints], dt: float
-) -> tuple[float, str | None]:
-    """Exact robustness of the full formula and, if below zero or the threshold, why."""
-    trace = trace_of(dict(trajectories), dt)
-    value = float(robustness(spec.formula, trace, spec.environment))
-    values = evaluate_clauses(spec, trace)
-    worst = min(values, key=lambda v: v.robustness)
-    reason = None
-    if worst.robustness < 0:
-        who = f" ({worst.clause.drone})" if worst.clause.drone else ""
-        reason = f"clause {worst.clause.name}{who} is violated: robustness {worst.robustness:.4g}"
-    return value, reason
-
-
 def problem_from_allocation(allocation: Any) -> RefineProblem:
     """The refinement problem seeded by an :class:`~stlmission.allocation.Allocation`."""
     windows = tuple(
@@ -261,3 +247,24 @@ def problem_from_allocation(allocation: Any) -> RefineProblem:
         guesses={g.drone: g.waypoints for g in allocation.initial_guess},
         home_from_s={r.drone: r.return_s for r in allocation.routes},
     )
+
+
+def _endurance_overruns(
+    scene: Any, values: Sequence[ClauseCertificate], trajectories: Mapping[str, Any]
+) -> list[str]:
+    """For each violated endurance clause among ``values`` (certified robustness < 0),
+    the drone's airborne time and overrun measured on its trajectory at 100 Hz."""
+    m = scene.mission
+    out = []
+    for v in values:
+        name = v.clause.drone
+        if v.clause.kind is ClauseKind.ENDURANCE and v.continuous < 0 and name in trajectories:
+            assert name is not None
+            drone, w = m.drone(name), trajectories[name]
+            assert drone.endurance_s is not None
+            t = rate_times(w.start_time_s, w.end_time_s, 100.0, through_end=True)
+            home = np.asarray(drone.home_m, dtype=float)
+            lo, hi = home - m.home_half_size_m, home + m.home_half_size_m
+            found = airborne(name, t, w.evaluate(t).p, tuple(lo), tuple(hi), drone.endurance_s)
+            out.append(found.text())
+    return out

@@ -30,13 +30,12 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from stlmission.maths.dynamics import Grid, Waypoints
-from stlmission.maths.stl import robustness
 from stlmission.model.labels import TaskWindow
 from stlmission.model.mission import Mission
 from stlmission.model.plan import DronePlan, Plan
 from stlmission.model.scene import Scene
 from stlmission.replanning.remaining import RemainingRoute, remaining_segments
-from stlmission.spec import MissionSpec, evaluate_clauses, fixed_spec, trace_of
+from stlmission.spec import Certificate, MissionSpec, certify, fixed_spec
 
 
 def rest_times(mission: Mission, t0: float, routes: Iterable[RemainingRoute]) -> dict[str, float]:
@@ -114,7 +113,7 @@ def certified_plan(
     ``trajectories`` with ``windows`` over ``scene``'s remaining horizon, certified on
     the exact robustness of ``scene``'s remaining formula from ``t0`` with the windows
     and ``returns`` fixed into it, as refine certifies its plans."""
-    spec, value, below = certificate(scene, windows, returns, t0, grid, trajectories)
+    spec, found, below = certificate(scene, windows, returns, t0, grid, trajectories)
     drones = tuple(DronePlan(d.name, d.limits, trajectories[d.name]) for d in refined.drones)
     solver = refined.solver
     satisfied = solver.success and below is None
@@ -130,7 +129,8 @@ def certified_plan(
         regions=spec.environment,
         windows=windows,
         drones=drones,
-        robustness=value,
+        robustness=found.continuous,
+        sampled_robustness=found.sampled,
         satisfied=satisfied,
         reason=reason,
         clauses=spec.labels(),
@@ -144,23 +144,11 @@ def certificate(
     t0: float,
     grid: Grid,
     trajectories: Mapping[str, Waypoints],
-) -> tuple[MissionSpec, float, str | None]:
+) -> tuple[MissionSpec, Certificate, str | None]:
     """The remaining formula of ``scene`` from ``t0`` with ``windows`` and ``returns``
-    fixed into it, the exact robustness of ``trajectories`` on it, and why that is below
-    ζ (the worst clause) or ``None`` if it is not."""
+    fixed into it, the :class:`~stlmission.spec.Certificate` of ``trajectories`` on it
+    (between samples and at them), and why that is below ζ (the worst clause) or
+    ``None`` if it is not."""
     spec = fixed_spec(scene, windows, returns, t0, grid=grid)
-    trace = trace_of(dict(trajectories), grid.period_s)
-    value = float(robustness(spec.formula, trace, spec.environment))
-    zeta = scene.mission.robustness_threshold
-    if value >= zeta:
-        return spec, value, None
-    worst = min(evaluate_clauses(spec, trace), key=lambda v: v.robustness)
-    who = f" ({worst.clause.drone})" if worst.clause.drone else ""
-    return (
-        spec,
-        value,
-        (
-            f"robustness {value:.4g} is below the threshold {zeta:g}: clause "
-            f"{worst.clause.name}{who} at {worst.robustness:.4g}"
-        ),
-    )
+    found = certify(spec, trajectories, grid.period_s)
+    return spec, found, found.shortfall(scene.mission.robustness_threshold)

@@ -45,7 +45,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from stlmission.kernel.errors import InfeasibleError
+from stlmission.kernel.errors import InfeasibleError, UnsatisfiedError
 from stlmission.maths.dynamics import Grid, Waypoints, velocities_from_positions
 from stlmission.model.events import DroneState, Event
 from stlmission.model.labels import TaskWindow
@@ -410,7 +410,7 @@ def local_replan(
             sub = restricted_scene(scene, (*moving, *joined), tasks)
             try:
                 combined, _ = refine_one(scene, sub, allocation, part, kept)
-            except InfeasibleError:
+            except (InfeasibleError, UnsatisfiedError):  # no guess: not this way
                 return None
         windows = {n: tuple(w for w in combined.windows if w.drone == n) for n in found.windows}
         trajectories = {d.name: d.waypoints for d in combined.drones}
@@ -452,7 +452,7 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
     dt = grid.period_s
     zeta = mission.robustness_threshold
     windows = tuple(w for d in mission.fleet for w in kept.windows[d.name])
-    spec, value, reason = certificate(scene, windows, kept.returns, t0, grid, kept.trajectories)
+    spec, found, reason = certificate(scene, windows, kept.returns, t0, grid, kept.trajectories)
     satisfied = reason is None
     drones = tuple(DronePlan(d.name, d.limits, kept.trajectories[d.name]) for d in mission.fleet)
     return Plan(
@@ -463,10 +463,11 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
         windows=windows,
         drones=drones,
         sample_period_s=dt,
-        robustness=value,
+        robustness=found.continuous,
+        sampled_robustness=found.sampled,
         threshold=zeta,
         satisfied=satisfied,
-        initial_robustness=value,
+        initial_robustness=found.continuous,
         smooth_robustness=None,
         solver=SolverStats("none", "old plan kept", True, 0, None),
         reason=reason,

@@ -15,7 +15,7 @@ import numpy as np
 
 from stlmission.allocation.guess import GuessInfeasible, bounded_trajectory, guess_bounds
 from stlmission.allocation.schedule import Route
-from stlmission.kernel.errors import InfeasibleError
+from stlmission.kernel.errors import UnsatisfiedError
 from stlmission.maths.dynamics import Grid, Waypoints
 from stlmission.model.events import DroneState, Event
 from stlmission.model.labels import TaskWindow
@@ -156,17 +156,18 @@ def _initial_guesses(
         except GuessInfeasible as exc:
             failed = exc
         if attempt == MAX_STRETCHES:
-            raise InfeasibleError(
+            raise UnsatisfiedError(
                 f"replan at t = {t0:g} s: no initial-guess trajectory fits the remaining "
-                f"schedule even stretched x{stretch:.3g}: {failed}"
+                f"schedule even stretched x{stretch:.3g}: {failed} (not proven impossible)"
             )
         stretch *= STRETCH
         limit = mission.horizon_s - mission.home_hold_s - t0
         stretched = stretched_routes(rest.allocation, stretch)
         if any(r.route.return_s > limit + 1e-9 for r in stretched):
-            raise InfeasibleError(
+            raise UnsatisfiedError(
                 f"replan at t = {t0:g} s: no initial-guess trajectory fits the remaining "
-                f"schedule ({failed}) and stretching it would end after the deadline"
+                f"schedule ({failed}) and stretching it would end after the deadline "
+                "(not proven impossible)"
             )
         routes = stretched
     raise AssertionError("unreachable: the loop returns or raises")

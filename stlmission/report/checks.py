@@ -188,6 +188,8 @@ def _structure(plan: Plan, fine: FineSamples, mesh: trimesh.Trimesh) -> Distance
     points = np.concatenate([fine.drones[n].p for n in names])
     n = len(fine.t)
     # The geometry package loads trimesh: imported only when a mesh is checked.
+
+    # The geometry package loads trimesh: imported only when a mesh is checked.
     from stlmission.geometry.clearance import mesh_clearance
 
     value, index, _ = mesh_clearance(mesh, points, n)
@@ -226,6 +228,7 @@ def structure_mesh_of(plan: Plan, mesh_path: str | Path | None = None) -> trimes
             raise GeometryError(f"{mesh_path}: no triangles in the mesh")
         file_mesh: trimesh.Trimesh = loaded
         return file_mesh
+
     from stlmission.geometry import structure_mesh  # loads trimesh, as this path does
 
     mesh: trimesh.Trimesh = structure_mesh(plan.scene)

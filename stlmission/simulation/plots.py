@@ -15,13 +15,13 @@ and mark its deadline (:func:`stlmission.plots.time_axis`).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from stlmission.model.events import DelayedDrone, LostDrone, NewObstacle, NewPylon
 from stlmission.model.plan import Plan, fine_samples
-from stlmission.plots import (
+from stlmission.plot_parts import (
     _KIND_COLOURS,
     _figure,
     _mesh_triangles,
@@ -234,7 +234,18 @@ def timeline_figure(result: SimulationResult) -> Figure:
     top.set_yticks([*range(len(names)), len(names) - 0.4], [*names, "replans"])
     top.set_ylim(len(names) - 0.1, -0.9)
     top.set_title(f"{result.mission}, scenario {result.scenario.name!r}: tasks, events, replans")
-    threshold = plan.threshold
+    _robustness_panel(bottom, result, plan.threshold)
+    ends = [mission_end_s(r.plan) for r in result.replans if r.plan is not None]
+    end = max([mission_end_s(plan), *ends])
+    for ax in (top, bottom):
+        time_axis(ax, plan, min(horizon, end))
+    return fig
+
+
+def _robustness_panel(bottom: Any, result: SimulationResult, threshold: float) -> None:
+    """The monitor's ρ̂ over time, the triggers, each replan's certified robustness at its
+    start, ζ, 0 and the flown trace's final robustness."""
+    adopted = [r for r in result.replans if r.plan is not None and not r.superseded]
     values = [rho for _, rho in result.monitored]
     certified = [(r.start_time_s, r.robustness_after) for r in adopted]
     finite = [
@@ -284,11 +295,6 @@ def timeline_figure(result: SimulationResult) -> Figure:
     bottom.set_ylabel("robustness (m)")
     bottom.set_xlabel("time (s)")
     bottom.legend(loc="best", fontsize=7)
-    ends = [mission_end_s(r.plan) for r in result.replans if r.plan is not None]
-    end = max([mission_end_s(plan), *ends])
-    for ax in (top, bottom):
-        time_axis(ax, plan, min(horizon, end))
-    return fig
 
 
 def make_simulation_figures(result: SimulationResult, folder: Path) -> list[Path]:
