@@ -298,9 +298,9 @@ def margin(
     ] = 0.95,
     as_json: JsonOption = False,
 ) -> None:
-    """Fly a plan N seeded times in a wind envelope and measure the margin it keeps.
+    """Measure the margin a plan keeps in N seeded flights in wind.
 
-    The flights are batched; per clause the robustness they lose (planned minus flown) is
+    The plan is flown N seeded times in a wind envelope, batched; per clause the robustness they lose (planned minus flown) is
     recorded; with no failure in N = 59 flights a 95 %/95 % scenario bound (docs/flight.md).
     Needs the fly extra. Exit 3 when the vehicle cannot fly the plan, 4 when a flight
     violates the spec (artefact still written).
