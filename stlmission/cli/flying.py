@@ -300,8 +300,9 @@ def margin(
 ) -> None:
     """Measure the margin a plan keeps in N seeded flights in wind.
 
-    The plan is flown N seeded times in a wind envelope, batched; per clause the robustness they lose (planned minus flown) is
-    recorded; with no failure in N = 59 flights a 95 %/95 % scenario bound (docs/flight.md).
+    The plan is flown N seeded times in a wind envelope, batched; per clause the
+    robustness they lose (planned minus flown) is recorded; with no failure in N = 59
+    flights a 95 %/95 % scenario bound (docs/flight.md).
     Needs the fly extra. Exit 3 when the vehicle cannot fly the plan, 4 when a flight
     violates the spec (artefact still written).
     Example: stlmission margin plan.json --vehicle inspection --wind dryden:8,1.5
