@@ -167,10 +167,7 @@ def refine(
     certificate = certify(spec, current, dt)
     robustness = certificate.continuous
     reason = certificate.shortfall(mission.robustness_threshold)
-    if reason is not None:
-        overruns = _endurance_overruns(scene, certificate.clauses, current)
-        if overruns:
-            reason += "; " + "; ".join(overruns)
+    reason = _with_overruns(reason, scene, certificate.clauses, current)
     timed_out = nlp.out_of_time()
     satisfied = solver_stats.success and reason is None and not timed_out
     if timed_out:
@@ -246,6 +243,17 @@ def problem_from_allocation(allocation: Any) -> RefineProblem:
         guesses={g.drone: g.waypoints for g in allocation.initial_guess},
         home_from_s={r.drone: r.return_s for r in allocation.routes},
     )
+
+
+def _with_overruns(
+    reason: str | None,
+    scene: Any,
+    values: Sequence[ClauseCertificate],
+    trajectories: Mapping[str, Any],
+) -> str | None:
+    """``reason`` with each broken endurance's measured overrun appended."""
+    overruns = _endurance_overruns(scene, values, trajectories) if reason else []
+    return "; ".join([reason, *overruns]) if reason and overruns else reason
 
 
 def _endurance_overruns(
