@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import settings
@@ -22,6 +23,7 @@ settings.load_profile("ci" if os.environ.get("CI") else "dev")
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ROOT / "missions"
 DATA = Path(__file__).resolve().parent / "data"
+SCENARIOS = ROOT / "scenarios"
 
 
 def _cli_command() -> list[str]:
@@ -65,3 +67,19 @@ def mockup_mission() -> Path:
 @pytest.fixture
 def nrel_mission() -> Path:
     return MISSIONS / "nrel5mw_3uav.yaml"
+
+
+@pytest.fixture(scope="session")
+def mock_plan(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, Any, Path]:
+    """(Document, Plan, path of plan.json) of the shipped mock-up mission."""
+    from stlmission.application.stages import allocate_stage, refine_stage, targets_stage
+    from stlmission.kernel.artefacts.io import dumps, write_text_atomic
+    from stlmission.model.mission_parsing import load_mission
+
+    scene, targets = targets_stage(load_mission(MISSIONS / "mockup_2uav.yaml"))
+    allocation, allocation_doc = allocate_stage(scene, targets)
+    plan, plan_doc = refine_stage(allocation, allocation_doc)
+    assert plan.satisfied
+    path = tmp_path_factory.mktemp("mock") / "plan.json"
+    write_text_atomic(dumps(plan_doc.data), path)
+    return plan_doc, plan, path

@@ -11,8 +11,7 @@ import pytest
 from stlmission.model.events import DelayedDrone, DroneState, Event
 from stlmission.replanning import remaining_scene, replan
 from stlmission.replanning.warm import continued, home_time, touched_by
-
-from .conftest import done_by, states_at
+from tests.replanning.support import done_by, states_at
 
 
 def _idle_drone_event(plan: Any) -> tuple[Event, str, str]:

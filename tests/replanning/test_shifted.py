@@ -12,8 +12,7 @@ from stlmission.model.events import Event, LostDrone
 from stlmission.replanning import remaining_scene, replan
 from stlmission.replanning.shifted import applies, delayed
 from stlmission.replanning.tail import home_rest, joined, rest_times
-
-from .conftest import done_by, states_at
+from tests.replanning.support import done_by, states_at
 
 
 def _busy_event(plan: Any) -> Event:

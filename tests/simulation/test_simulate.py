@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from stlmission.simulation import Scenario, Wind, load_scenario, scenario_from_dict, simulate
-
-from .conftest import SCENARIOS
+from tests.conftest import SCENARIOS
 
 
 def _strip_timings(data: dict[str, Any]) -> dict[str, Any]:

@@ -7,8 +7,7 @@ import pytest
 
 from stlmission.refinement import RefineSettings, refine
 from stlmission.spec import build_spec, plan_trace
-
-from .toy import toy_mission, toy_problem, toy_scene
+from tests.toy import toy_mission, toy_problem, toy_scene
 
 
 @pytest.fixture(scope="module")

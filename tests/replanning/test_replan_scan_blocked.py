@@ -6,8 +6,7 @@ from stlmission.geometry import extract_scene
 from stlmission.model.events import DroneState, Event, NewObstacle
 from stlmission.model.mission_parsing import load_mission
 from stlmission.replanning import blocked_tasks
-
-from ..conftest import MISSIONS
+from tests.conftest import MISSIONS
 
 
 def test_obstacle_on_a_scan_line_blocks_that_scan_only() -> None:

@@ -62,8 +62,7 @@ from stlmission.simulation.results import (
     SimulationWarning,
     TriggerRecord,
 )
-
-from .export.plans import mockup_plan
+from tests.export.plans import mockup_plan
 
 ENVELOPE = {"schema", "schema_version", "provenance"}
 
@@ -458,7 +457,7 @@ def test_every_shipped_scenario_round_trips_with_its_tagged_inline_events() -> N
 
     from stlmission.simulation import load_scenario
 
-    root = Path(__file__).resolve().parent.parent / "scenarios"
+    root = Path(__file__).resolve().parents[2] / "scenarios"
     files = sorted(root.rglob("*.yaml"))
     assert files
     for path in files:

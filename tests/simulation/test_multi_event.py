@@ -16,8 +16,8 @@ from hypothesis import strategies as st
 from stlmission.kernel.artefacts.documents import SCHEMA_VERSIONS
 from stlmission.maths.braking import BrakeReference, box_clearance
 from stlmission.simulation import SimulationResult, load_scenario, simulate
-
-from .conftest import SCENARIOS, done_by, states_at
+from tests.conftest import SCENARIOS
+from tests.replanning.support import done_by, states_at
 
 CORPUS = SCENARIOS / "mockup_2uav" / "multi_event"
 

@@ -9,8 +9,7 @@ import pytest
 from stlmission.kernel.errors import MissionError
 from stlmission.model.mission import Drone, Mission
 from stlmission.model.mission_parsing import load_mission, mission_from_dict
-
-from .conftest import DATA, MISSIONS
+from tests.conftest import DATA, MISSIONS
 
 BAD = sorted((DATA / "bad_missions").glob("*.yaml"))
 

@@ -16,8 +16,7 @@ from stlmission.model.scene import BladeScanTask
 from stlmission.replanning import replan
 from stlmission.replanning.warm import continued, remainder_task
 from stlmission.spec import build_environment, fixed_spec, trace_of
-
-from .conftest import done_by, states_at
+from tests.replanning.support import done_by, states_at
 
 
 def _mid_window(plan: Any, kind: str) -> tuple[TaskWindow, float]:

@@ -14,8 +14,7 @@ import pytest
 from stlmission.kernel.artefacts import documents, dumps, validated_document
 from stlmission.kernel.artefacts.io import canonical_sha256
 from stlmission.kernel.errors import ArtefactError
-
-from .conftest import MISSIONS
+from tests.conftest import MISSIONS
 
 
 @pytest.fixture(scope="module")

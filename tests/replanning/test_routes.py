@@ -13,8 +13,7 @@ from stlmission.model.events import Event
 from stlmission.replanning import allocate_remaining, remaining_scene
 from stlmission.replanning.remaining import RouteCache
 from stlmission.replanning.warm import restricted_scene
-
-from .conftest import done_by, states_at
+from tests.replanning.support import done_by, states_at
 
 
 def test_routes_are_planned_once_and_sub_problems_read_them(

@@ -13,8 +13,7 @@ import stlmission.refinement as refinement
 from stlmission.refinement import refine
 from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.safety import _active_terms, _tight_face_changes
-
-from .toy import toy_problem, toy_scene
+from tests.toy import toy_problem, toy_scene
 
 pytest.importorskip("casadi")
 

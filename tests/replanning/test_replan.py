@@ -13,8 +13,7 @@ from stlmission.application.stages import replan_stage
 from stlmission.kernel.artefacts import SCHEMA_VERSIONS
 from stlmission.model.events import DelayedDrone, Event, LostDrone, NewObstacle, NewPylon
 from stlmission.replanning import blocked_tasks, replan
-
-from .conftest import done_by, states_at
+from tests.replanning.support import done_by, states_at
 
 
 def _inside(points: Any, lo: Any, hi: Any) -> Any:
