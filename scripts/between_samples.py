@@ -18,7 +18,7 @@ from stlmission.cli import single_threaded_blas
 
 
 def main() -> None:
-    from stlmission.application.stages import load_plan
+    from stlmission.application.api import load_plan
     from stlmission.certificate import certified_spec
     from stlmission.maths.stl import robustness
     from stlmission.spec import certify, trace_of
@@ -30,7 +30,7 @@ def main() -> None:
     print("| plan | sampled ρ (m) | continuous ρ (m) | 20 Hz (m) | 1 kHz (m) | certificate (s) |")
     print("|---|---|---|---|---|---|")
     for path in args.plans:
-        _, plan = load_plan(path)
+        plan = load_plan(path)
         spec = certified_spec(plan, path)
         traj = {d.name: d.waypoints for d in plan.drones}
         times = []

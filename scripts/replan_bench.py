@@ -63,7 +63,7 @@ def main(argv: list[str]) -> None:
     import casadi  # noqa: F401 - loaded in a simulation before its first replan
     import cvxpy  # noqa: F401
 
-    import stlmission.replan_policy as policy
+    import stlmission.replanning.policy as policy
     from stlmission.kernel.artefacts import load_document
     from stlmission.model.plan import Plan
     from stlmission.replanning import replan

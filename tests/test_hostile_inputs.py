@@ -461,11 +461,11 @@ def test_report_rate_limit_estimates_memory(chain: Path) -> None:
 
 
 def test_the_library_names_the_argument_and_the_cli_its_flag(chain: Path) -> None:
-    from stlmission.application.stages import load_plan
+    from stlmission.application.api import load_plan
     from stlmission.kernel.errors import InputError
     from stlmission.model.plan import fine_samples
 
-    _, plan = load_plan(str(chain / "plan.json"))
+    plan = load_plan(chain / "plan.json")
     with pytest.raises(InputError, match=r"^rate_hz: 1e\+07 Hz over .* GB"):
         fine_samples(plan, 1e7)
 

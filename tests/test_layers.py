@@ -35,7 +35,6 @@ LAYER_OF_PREFIX = {
     "stlmission.report": "algorithms",
     "stlmission.export": "algorithms",
     "stlmission.replanning": "algorithms",
-    "stlmission.replan_policy": "algorithms",
     "stlmission.simulation": "algorithms",
     "stlmission.fly": "algorithms",
     "stlmission.plots": "algorithms",

@@ -163,14 +163,14 @@ def test_library_run_writes_what_the_cli_run_writes(mockup_run: Path, tmp_path: 
         "import sys\n"
         "from pathlib import Path\n"
         "from stlmission.model.mission_parsing import load_mission\n"
-        "from stlmission.application.stages import load_plan, run_stages\n"
+        "from stlmission.application.stages import load_plan_input, run_stages\n"
         "lines = []\n"
         "out = Path(sys.argv[2])\n"
         "result = run_stages(load_mission(sys.argv[1]), out, progress=lines.append)\n"
         "assert result.report.satisfied and set(result.stage_times_s) == "
         "{'targets', 'allocate', 'refine', 'report'}\n"
         "assert lines[0].startswith('[targets] done in '), lines\n"
-        "doc, plan = load_plan(str(out / 'plan.json'))\n"
+        "doc, plan = load_plan_input(str(out / 'plan.json'))\n"
         "assert doc.kind == 'plan' and plan.robustness == result.plan.robustness\n"
     )
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")

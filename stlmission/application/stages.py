@@ -7,8 +7,9 @@ artefact document, validated and re-parsed as a reader will see it, and the type
 *read back from that document*: the next stage must see the rounded floats a separate
 command would read from disk, or ties in the MILP could break differently.
 
-:func:`run_stages` is the whole of ``stlmission run``; :func:`load_plan` and
-:func:`load_scene` read the inputs the commands take.
+:func:`run_stages` is the whole of ``stlmission run``; :func:`load_scene` and
+:func:`load_plan_input` read the inputs the commands take. Provenance names each solver
+as :func:`solver_versions` does.
 """
 
 from __future__ import annotations
@@ -19,45 +20,69 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from stlmission.allocation import Allocation, allocate
+from stlmission.application.api import plan_of, refine
 from stlmission.fly.flight import FlightOptions, FlightResult, fly_plan
 from stlmission.fly.vehicle import Vehicle
 from stlmission.geometry import extract_scene
-from stlmission.geometry.mesh_file import locate_mesh_folder
 from stlmission.kernel._files import prepare_output_folder, read_input_bytes
 from stlmission.kernel.artefacts import Document, load_document, make_provenance, validated_document
 from stlmission.kernel.artefacts.io import dumps, write_text_atomic
 from stlmission.kernel.errors import ArtefactError
 from stlmission.kernel.progress import finished, status
 from stlmission.model.events import Event
-from stlmission.model.mission import MeshStructure, Mission
+from stlmission.model.mission import Mission
 from stlmission.model.mission_parsing import load_mission
 from stlmission.model.plan import Plan
 from stlmission.model.scene import Scene
 from stlmission.plots import make_figures
-from stlmission.refinement import Progress, RefineSettings, problem_from_allocation, refine
-from stlmission.replan_policy import assured_replan
-from stlmission.replanning import ReplanResult, ReplanSettings, solver_versions
+from stlmission.refinement import Progress, RefineSettings
+from stlmission.replanning import ReplanResult, ReplanSettings
+from stlmission.replanning.policy import assured_replan
 from stlmission.report import Report, make_report
 from stlmission.simulation import Scenario, SimulationResult, simulate
 from stlmission.simulation.plant import RotorpyOptions
 
+#: The package whose installed version a provenance ``solvers`` entry records.
+_SOLVER_PACKAGES = {
+    "casadi": "casadi",
+    "cvxpy": "cvxpy",
+    "highs": "highspy",  # the package, not Highs().version(): a Highs object prints a banner
+    "numpy": "numpy",
+    "pyvrp": "pyvrp",
+    "rotorpy": "rotorpy",
+    "trimesh": "trimesh",
+}
+#: Solvers that come inside another package: where they come from.
+_BUNDLED_SOLVERS = {"ipopt": "bundled with casadi", "linear_solver": "mumps"}
 
-def _version(package: str) -> str:
-    """The installed version of ``package`` (read from its metadata, without importing it)."""
-    try:
-        return metadata.version(package)
-    except metadata.PackageNotFoundError:
-        return "not installed"
+
+def solver_versions(*names: str) -> dict[str, str]:
+    """The provenance ``solvers`` entries of ``names``: the installed version of each
+    solver's package (read from its metadata, without importing it; ``not installed``
+    when absent), or where a bundled solver comes from. The one vocabulary of every stage."""
+    out = {}
+    for name in names:
+        if name in _BUNDLED_SOLVERS:
+            out[name] = _BUNDLED_SOLVERS[name]
+            continue
+        try:
+            out[name] = metadata.version(_SOLVER_PACKAGES[name])
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+#: The solvers a refine and a replan use.
+REFINE_SOLVERS = ("casadi", "ipopt", "linear_solver")
+REPLAN_SOLVERS = (*REFINE_SOLVERS, "highs")
 
 
 def targets_stage(mission: Mission) -> tuple[Scene, Document]:
     """Extract the scene of ``mission`` (``stlmission targets``)."""
     scene = extract_scene(mission)
     provenance = make_provenance(
-        "targets", {"mission": mission.to_dict()}, solvers={"trimesh": metadata.version("trimesh")}
+        "targets", {"mission": mission.to_dict()}, solvers=solver_versions("trimesh")
     )
     doc = validated_document("targets", scene.to_dict(), provenance)
     read = Scene.from_dict(doc.data, "targets")
@@ -89,14 +114,11 @@ def allocate_stage(
         if time_limit_s is not None
         else solver.allocation_time_limit_s,
     }
-    # The package version, not Highs().version(): making a Highs object prints a banner.
-    versions = {
-        "highs": metadata.version("highspy"),
-        "cvxpy": _version("cvxpy"),
-        "pyvrp": metadata.version("pyvrp"),
-    }
     provenance = make_provenance(
-        "allocate", {"targets": targets}, options=options, solvers=versions
+        "allocate",
+        {"targets": targets},
+        options=options,
+        solvers=solver_versions("highs", "cvxpy", "pyvrp"),
     )
     doc = validated_document("allocation", alloc.to_dict(), provenance)
     read = Allocation.from_dict(doc.data, "allocation")
@@ -110,20 +132,13 @@ def refine_stage(
     progress: Progress | None = None,
 ) -> tuple[Plan, Document]:
     """Optimise and certify the trajectories (``stlmission refine``)."""
-    mission = allocation.scene.mission
-    settings = settings or RefineSettings(
-        max_iterations=mission.solver.max_iterations, smoothing=mission.solver.smoothing
-    )
-    plan = refine(problem_from_allocation(allocation), settings, progress)
+    settings = settings or RefineSettings.from_mission(allocation.scene.mission)
+    plan = refine(allocation, settings, progress)
     provenance = make_provenance(
         "refine",
         {"allocation": allocation_doc},
         options=dataclasses.asdict(settings),
-        solvers={
-            "casadi": metadata.version("casadi"),
-            "ipopt": "bundled with casadi",
-            "linear_solver": "mumps",
-        },
+        solvers=solver_versions(*REFINE_SOLVERS),
     )
     doc = validated_document("plan", plan.to_dict(), provenance)
     read = Plan.from_dict(doc.data, "plan")
@@ -166,37 +181,12 @@ def load_scene(path: str) -> Scene:
     return Scene.from_dict(body, path)
 
 
-def load_plan(path: str) -> tuple[Document, Plan]:
-    """The plan artefact at ``path`` (``-``: stdin) and its typed Plan.
-
-    A mesh mission's plan gets the folder where its mesh file is found
-    (:func:`with_mesh_folder`).
-
-    Raises
-    ------
-    ArtefactError
-        Not a valid plan artefact.
-    """
-    doc = load_document(path, "plan")
-    try:
-        plan = Plan.from_dict(doc.data, path)
-    except (KeyError, ValueError) as exc:
-        raise ArtefactError(f"{path}: not a usable plan: {exc}") from None
-    return doc, with_mesh_folder(plan, path)
-
-
-def with_mesh_folder(plan: Plan, path: str) -> Plan:
-    """The plan with its mesh mission's folder set: where the mesh file (recorded by its
-    sha256) is found, trying the current folder, the plan's folder and the one above."""
-    if not isinstance(plan.scene.mission.structure, MeshStructure):
-        return plan
-
-    here = Path(path).resolve().parent if path != "-" else Path.cwd()
-    folder = locate_mesh_folder(plan.scene, [".", str(here), str(here.parent)])
-    if folder is None:
-        return plan
-    mission = dataclasses.replace(plan.scene.mission, base_dir=folder)
-    return dataclasses.replace(plan, scene=dataclasses.replace(plan.scene, mission=mission))
+def load_plan_input(path: str) -> tuple[Document, Plan]:
+    """The plan artefact a command reads from ``path`` (``-``: stdin): its document, whose
+    hash the next artefact's provenance records, and its typed plan
+    (:func:`~stlmission.application.api.plan_of`)."""
+    document = load_document(path, "plan")
+    return document, plan_of(document, path)
 
 
 def save_document(document: Document, path: str | Path) -> None:
@@ -264,14 +254,7 @@ def run_stages(
     stage("allocate", started)
     say(f"  {alloc.summary()}")
     started = time.perf_counter()
-    settings = None
-    if time_limit_s is not None:
-        solver = mission.solver
-        settings = RefineSettings(
-            max_iterations=solver.max_iterations,
-            smoothing=solver.smoothing,
-            time_limit_s=time_limit_s,
-        )
+    settings = RefineSettings.from_mission(mission, time_limit_s=time_limit_s)
     plan, plan_doc = refine_stage(alloc, alloc_doc, settings, progress=progress)
     save_document(plan_doc, folder / "plan.json")
     stage("refine", started)
@@ -300,7 +283,7 @@ def replan_stage(
     progress: Progress | None = None,
     source: str = "<event>",
 ) -> tuple[ReplanResult, Any]:
-    """Replan, retrying below ζ (:func:`stlmission.replan_policy.assured_replan`), and
+    """Replan, retrying below ζ (:func:`stlmission.replanning.policy.assured_replan`), and
     build the new ``plan`` artefact (``stlmission replan``).
 
     Its provenance records the parent plan's hash (input ``plan``) and the canonical
@@ -312,7 +295,7 @@ def replan_stage(
         "replan",
         {"plan": plan_doc, "event": event.to_dict()},
         options=dataclasses.asdict(settings),
-        solvers=solver_versions(),
+        solvers=solver_versions(*REPLAN_SOLVERS),
     )
     return result, validated_document("plan", result.body(), provenance)
 
@@ -325,8 +308,6 @@ def fly_stage(
     progress: Any = None,
 ) -> tuple[FlightResult, Any]:
     """Fly and build the ``flight`` artefact (``stlmission fly``)."""
-    from importlib import metadata
-
     result = fly_plan(plan, vehicle, options, progress)
     provenance = make_provenance(
         "fly",
@@ -338,7 +319,7 @@ def fly_stage(
             "integrator": options.integrator,
             "controller": options.controller,
         },
-        solvers={"rotorpy": metadata.version("rotorpy"), "numpy": np.__version__},
+        solvers=solver_versions("rotorpy", "numpy"),
         seed=options.seed,
     )
     return result, validated_document("flight", result.to_dict(), provenance)
@@ -368,15 +349,13 @@ def simulate_stage(
         plant=plant,
     )
     options: dict[str, Any] = {"replanning": replanning}
-    solvers = {"numpy": np.__version__, **(solver_versions() if result.replans else {})}
+    solvers = solver_versions("numpy", *(REPLAN_SOLVERS if result.replans else ()))
     if plant is not None:
-        from importlib import metadata
-
         options["plant"] = "rotorpy"
         options["vehicle"] = plant.vehicle.name
         options["wind"] = plant.wind.text()
         options["rate_hz"] = plant.rate_hz
-        solvers["rotorpy"] = metadata.version("rotorpy")
+        solvers |= solver_versions("rotorpy")
     provenance = make_provenance(
         "simulate",
         {"plan": plan_doc, "scenario": scenario.to_dict()},

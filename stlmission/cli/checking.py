@@ -65,7 +65,7 @@ def report(
     is written first). Example: stlmission report plan.json -o report.json --format
     markdown
     """
-    from stlmission.application.stages import load_plan, report_stage
+    from stlmission.application.stages import load_plan_input, report_stage
     from stlmission.kernel.artefacts.io import write_text_atomic
     from stlmission.kernel.errors import InputError, UnsatisfiedError
     from stlmission.report import render
@@ -75,7 +75,7 @@ def report(
         raise InputError("--json and --format text|markdown both print on stdout: give one")
     if not rate_hz > 0:
         raise InputError(f"--rate-hz: expected a rate > 0, got {rate_hz:g}")
-    doc, loaded = load_plan(plan)
+    doc, loaded = load_plan_input(plan)
     with display() as progress:
         status(progress, "report", "re-checking the plan on the fine samples")
         result, report_doc = report_stage(
@@ -129,11 +129,11 @@ def plot(
     each clause; a Gantt chart of the tasks; speed and acceleration against the limits.
     Example: stlmission plot plan.json -o figures/
     """
-    from stlmission.application.stages import load_plan
+    from stlmission.application.api import load_plan
     from stlmission.kernel._files import prepare_output_folder
     from stlmission.plots import make_figures
 
-    _, loaded = load_plan(plan)
+    loaded = load_plan(plan)
     folder = prepare_output_folder(output)
     with display() as progress:
         status(progress, "plot", f"drawing the figures into {folder}")
@@ -217,7 +217,7 @@ def export(
     files and the report are written first). Example: stlmission export out/plan.json
     --format px4 --rate-hz 50 -o px4/
     """
-    from stlmission.application.stages import load_plan
+    from stlmission.application.stages import load_plan_input
     from stlmission.export import GeodeticOrigin, QgcOptions, export_plan
     from stlmission.kernel.errors import UnsatisfiedError
 
@@ -230,7 +230,7 @@ def export(
         firmware=firmware,
         start_utc=start_utc,
     )
-    doc, loaded = load_plan(plan)
+    doc, loaded = load_plan_input(plan)
     result = export_plan(
         loaded,
         format,

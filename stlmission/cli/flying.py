@@ -60,11 +60,11 @@ def replan(
     Exit 4 (plan still written) when some tasks cannot be done any more or the new plan
     misses the threshold. Example: stlmission replan plan.json --events e.yaml -o plan2.json
     """
-    from stlmission.application.stages import load_plan, replan_stage
+    from stlmission.application.stages import load_plan_input, replan_stage
     from stlmission.kernel.errors import UnsatisfiedError
     from stlmission.model.events import load_event
 
-    doc, loaded = load_plan(plan)
+    doc, loaded = load_plan_input(plan)
     parsed = load_event(event)
     with display(lines_level=2) as progress:
         result, new_doc = replan_stage(doc, loaded, parsed, progress=progress, source=event)
@@ -132,7 +132,7 @@ def simulate(
     the vehicle cannot fly the plan, 4 when the flown trace violates the spec (artefact
     still written). Example: stlmission simulate plan.json --events scenarios/x.yaml -o sim.json
     """
-    from stlmission.application.stages import load_plan, simulate_stage
+    from stlmission.application.stages import load_plan_input, simulate_stage
     from stlmission.kernel.errors import InputError, UnsatisfiedError
     from stlmission.simulation import Scenario, load_scenario
     from stlmission.simulation.plant import plant_options
@@ -141,7 +141,7 @@ def simulate(
     if seed is not None and seed < 0:
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
     chosen = plant_options(plant, vehicle, wind, rate_hz, controller)
-    doc, loaded = load_plan(plan)
+    doc, loaded = load_plan_input(plan)
     scenario = load_scenario(events) if events is not None else Scenario(name="nominal")
     with display(lines_level=2) as progress:
         result, sim_doc = simulate_stage(
@@ -226,7 +226,7 @@ def fly(
     the flown trajectory violates the spec (artefact still written).
     Example: stlmission fly plan.json --wind dryden:2,0.5 --seed 1 -o flight.json
     """
-    from stlmission.application.stages import load_plan
+    from stlmission.application.stages import load_plan_input
     from stlmission.fly import require_rotorpy
     from stlmission.kernel.errors import InputError, UnsatisfiedError
 
@@ -243,7 +243,7 @@ def fly(
         raise InputError(f"--rate-hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
     options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator, controller)
     chosen = load_vehicle(vehicle)
-    doc, loaded = load_plan(plan)
+    doc, loaded = load_plan_input(plan)
     with display(lines_level=2) as progress:
         result, flight_doc = fly_stage(doc, loaded, chosen, options, progress)
     _save(flight_doc, output)
@@ -308,7 +308,7 @@ def margin(
     Example: stlmission margin plan.json --vehicle inspection --wind dryden:8,1.5
     --headings 0,90 -o margin.json
     """
-    from stlmission.application.stages import load_plan
+    from stlmission.application.stages import load_plan_input
     from stlmission.fly import require_rotorpy
     from stlmission.kernel.errors import InputError, UnsatisfiedError
 
@@ -323,7 +323,7 @@ def margin(
         raise InputError(f"--confidence: expected a number in (0, 1), got {confidence:g}")
     envelope = parse_envelope(wind, headings)
     chosen = load_vehicle(vehicle)
-    doc, loaded = load_plan(plan)
+    doc, loaded = load_plan_input(plan)
     with display(lines_level=1) as progress:
         result, margin_doc = margin_stage(
             doc, loaded, chosen, envelope, flights, controller, confidence, progress=progress

@@ -309,12 +309,9 @@ def refine(
     _check_time_limit(time_limit)
     doc = load_document(allocation_file, "allocation")
     alloc = Allocation.from_dict(doc.data, allocation_file)
-    solver = alloc.scene.mission.solver
-    settings = RefineSettings(
-        max_iterations=max_iterations or solver.max_iterations,
-        smoothing=solver.smoothing,
-        hessian=hessian,
-        time_limit_s=time_limit,
+    overrides = {"max_iterations": max_iterations} if max_iterations is not None else {}
+    settings = RefineSettings.from_mission(
+        alloc.scene.mission, hessian=hessian, time_limit_s=time_limit, **overrides
     )
     with display() as progress:
         plan, plan_doc = refine_stage(alloc, doc, settings, progress)

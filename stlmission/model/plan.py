@@ -75,7 +75,7 @@ class SolverStats(JsonCodec):
 
 @dataclass(frozen=True)
 class ReplanAttempt(JsonCodec):
-    """One try of :func:`stlmission.replan_policy.assured_replan`: ``robustness`` is
+    """One try of :func:`stlmission.replanning.policy.assured_replan`: ``robustness`` is
     ``None`` if it failed. ``wall_s`` goes under the artefact's ``timings``, not here."""
 
     label: str
@@ -151,7 +151,7 @@ class ReplanSection(JsonCodec):
     normalised event, as hashed in the provenance input ``event``).
 
     ``attempts`` and ``warning`` are written by the retry policy
-    (:mod:`stlmission.replan_policy`) and absent from a plain replan.
+    (:mod:`stlmission.replanning.policy`) and absent from a plain replan.
     """
 
     start_time_s: float

@@ -99,10 +99,7 @@ def refine(
     Returns a :class:`~stlmission.model.plan.Plan` whether or not it satisfies the spec; its
     ``satisfied`` flag and ``reason`` say which.
     """
-    settings = settings or RefineSettings(
-        max_iterations=problem.scene.mission.solver.max_iterations,
-        smoothing=problem.scene.mission.solver.smoothing,
-    )
+    settings = settings or RefineSettings.from_mission(problem.scene.mission)
     started = time.perf_counter()
     scene = problem.scene
     mission = scene.mission

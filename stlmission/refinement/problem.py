@@ -5,9 +5,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 from stlmission.maths.dynamics import Waypoints
 from stlmission.model.labels import TaskWindow
+from stlmission.model.mission import Mission
 from stlmission.model.scene import Scene
 
 Progress = Callable[[str], None]
@@ -78,6 +80,15 @@ class RefineSettings:
             raise ValueError("Expected tolerance > 0.")
         if not self.check_rate_hz > 0:
             raise ValueError("Expected check_rate_hz > 0.")
+
+    @classmethod
+    def from_mission(cls, mission: Mission, **overrides: Any) -> RefineSettings:
+        """The settings a refine of ``mission`` uses: its ``solver`` section's iteration
+        limit and smoothing, then ``overrides`` (field names of this class) on top. The
+        one default of every refine (library, stages, command line, replanning)."""
+        solver = mission.solver
+        values = {"max_iterations": solver.max_iterations, "smoothing": solver.smoothing}
+        return cls(**{**values, **overrides})
 
 
 @dataclass(frozen=True)

@@ -73,7 +73,7 @@ from stlmission.replanning.remaining import (
     remaining_scene,
 )
 from stlmission.replanning.settings import ReplanSettings
-from stlmission.replanning.solve import ReplanResult, replan, solver_versions
+from stlmission.replanning.solve import ReplanResult, replan
 
 __all__ = [
     "RemainingAllocation",
@@ -84,5 +84,4 @@ __all__ = [
     "blocked_tasks",
     "remaining_scene",
     "replan",
-    "solver_versions",
 ]

@@ -20,7 +20,7 @@ class ReplanSettings:
         default: on the NREL scenarios a second round (re-selected obstacle faces)
         changed the certified robustness by less than 1e-4 m and cost a third of the
         replan; the exact certificate decides, and a replan below ζ is retried with
-        two more rounds (:mod:`stlmission.replan_policy`).
+        two more rounds (:mod:`stlmission.replanning.policy`).
     prune_fraction
         Obstacle and separation terms farther than this fraction of the workspace
         diagonal (at least two separations) from the initial guess are left out of the

@@ -25,13 +25,13 @@ from stlmission.replanning.settings import ReplanSettings
 from stlmission.replanning.shifted import shifted_replan
 from stlmission.replanning.warm import Joined, Kept, home_time, local_replan
 from stlmission.replanning.whole import (
-    _initial_guesses,
-    _Outcome,
-    _refine_problem,
-    _refine_settings,
-    _Remainder,
-    _route_records,
-    _whole,
+    Outcome,
+    Remainder,
+    initial_guesses,
+    refine_problem,
+    refine_settings,
+    route_records,
+    whole_replan,
 )
 
 Progress = Callable[[str], None]
@@ -99,7 +99,7 @@ def _within_limits(plan: Plan, event: Event) -> Event:
 def _result(
     recorded: Event,
     event: Event,
-    outcome: _Outcome,
+    outcome: Outcome,
     timings: dict[str, float],
     path: str,
 ) -> ReplanResult:
@@ -142,7 +142,7 @@ def _local(
     grid: Grid,
     begun: Collection[str] = (),
     cache: RouteCache | None = None,
-) -> _Outcome | None:
+) -> Outcome | None:
     """Re-plan only the drones the event touches (:mod:`stlmission.replanning.warm`),
     resuming the ``begun`` tasks in progress; ``None`` if their tasks do not fit among
     them or a task is blocked."""
@@ -155,9 +155,9 @@ def _local(
         scene: Scene, sub: Scene, allocation: RemainingAllocation, joined: Joined, kept: Kept
     ) -> Any:
 
-        rest = _Remainder(sub, allocation, allocation.routes, 1.0, {})
-        routes, _, guesses = _initial_guesses(rest, event, grid)
-        problem = _refine_problem(sub, event, routes, guesses)
+        rest = Remainder(sub, allocation, allocation.routes, 1.0, {})
+        routes, _, guesses = initial_guesses(rest, event, grid)
+        problem = refine_problem(sub, event, routes, guesses)
         home = sub.mission.drone
         order = [d.name for d in scene.mission.fleet]
         windows = (
@@ -184,7 +184,7 @@ def _local(
             },
             fixed=kept.trajectories,
         )
-        refined = refine(problem, _refine_settings(scene.mission, settings), progress)
+        refined = refine(problem, refine_settings(scene.mission, settings), progress)
         return refined, {**guesses, **joined.guesses}
 
     local = local_replan(plan, event, scene, grid, refine_one, progress, begun, cache)
@@ -192,7 +192,7 @@ def _local(
         return None
 
     moved = local.allocation.routes if local.allocation else ()
-    records = _route_records(t0, moved)
+    records = route_records(t0, moved)
     for name in local.fixed:
         w = local.plan.drone(name).waypoints
         records.append(
@@ -205,7 +205,7 @@ def _local(
         )
     order = [d.name for d in scene.mission.fleet]
     records.sort(key=lambda r: order.index(r.drone))
-    return _Outcome(local.plan, {}, records, 1.0, local.resumed)
+    return Outcome(local.plan, {}, records, 1.0, local.resumed)
 
 
 def _shifted(
@@ -215,14 +215,14 @@ def _shifted(
     progress: Progress | None,
     grid: Grid,
     cache: RouteCache | None = None,
-) -> _Outcome | None:
+) -> Outcome | None:
     """The old plan delayed, only its start refined
     (:func:`stlmission.replanning.shifted.shifted_replan`); ``None`` if it does not
     apply."""
     scene = remaining_scene(plan.scene, event)
 
     def refine_part(problem: RefineProblem) -> Plan:
-        return refine(problem, _refine_settings(scene.mission, settings), progress)
+        return refine(problem, refine_settings(scene.mission, settings), progress)
 
     found = shifted_replan(plan, event, scene, grid, refine_part, cache)
     if found is None:
@@ -234,7 +234,7 @@ def _shifted(
         ReplanRoute(d.name, t0, found.tasks[d.name], found.returns[d.name])
         for d in scene.mission.fleet
     ]
-    return _Outcome(found.plan, {}, records, 1.0, method="old order, delayed")
+    return Outcome(found.plan, {}, records, 1.0, method="old order, delayed")
 
 
 def replan(
@@ -298,8 +298,8 @@ def replan(
     # The routes of the whole remaining problem, planned once for every re-allocation.
     cache = RouteCache(remaining_scene(plan.scene, event), event)
     options = {"reallocate": reallocate, "stretch": stretch, "drop": drop}
-    tried: _Outcome | None = None
-    moved: _Outcome | None = None
+    tried: Outcome | None = None
+    moved: Outcome | None = None
     if local and not reallocate and stretch == 1.0 and not drop:
         tried = _local(plan, event, settings, progress, grid, begun, cache)
         threshold = plan.scene.mission.robustness_threshold
@@ -320,7 +320,7 @@ def replan(
     tries = {"local_s": t_whole - began}
     if moved is not None:
         tries = {"local_s": t_shifted - began, "shifted_s": t_whole - t_shifted}
-    outcome, timings = _whole(plan, event, settings, progress, options, grid, cache)
+    outcome, timings = whole_replan(plan, event, settings, progress, options, grid, cache)
     path = "whole"
     for other, name in ((tried, "local"), (moved, "shifted")):
         if other is not None and other.plan.robustness > outcome.plan.robustness:
@@ -330,17 +330,3 @@ def replan(
     if tried is None and not local:
         del timings["local_s"]
     return _result(recorded, event, outcome, timings, path)
-
-
-def solver_versions() -> dict[str, str]:
-    """Versions of the solvers a replan uses, for the provenance."""
-    from importlib import metadata
-
-    import casadi
-
-    return {
-        "casadi": str(getattr(casadi, "__version__", "unknown")),
-        "ipopt": "casadi-bundled",
-        "linear_solver": "mumps",
-        "highs": metadata.version("highspy"),
-    }

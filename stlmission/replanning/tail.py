@@ -18,7 +18,7 @@ scenarios a quarter of the remaining samples. A whole replan
 
 The tail adds only constant terms (at home, at rest) to the formula, so the certificate
 differs from the truncated NLP's only by them; a plan below ζ is reported as such and
-the replan policy retries (:mod:`stlmission.replan_policy`).
+the replan policy retries (:mod:`stlmission.replanning.policy`).
 """
 
 from __future__ import annotations

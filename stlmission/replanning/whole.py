@@ -80,7 +80,7 @@ def _guess(
 
 
 @dataclass(frozen=True, eq=False)
-class _Remainder:
+class Remainder:
     """What is left to plan (steps 1-3): the scene without the impossible tasks, the
     re-allocation, its (possibly stretched) routes and the tasks that cannot be done."""
 
@@ -99,7 +99,7 @@ def _remainder(
     drop: Mapping[str, str] | None,
     grid: Grid,
     cache: RouteCache | None = None,
-) -> _Remainder:
+) -> Remainder:
     """Steps 1-3: the remaining scene and its re-allocation, stretched if asked and if
     the stretched tours still end before the deadline (else ``stretch`` falls to 1)."""
     blocked = {**blocked_tasks(plan.scene, event), **(drop or {})}
@@ -118,11 +118,11 @@ def _remainder(
     impossible = dict(sorted({**blocked, **allocation.impossible}.items()))
     if impossible:
         scene = remaining_scene(plan.scene, event, tuple(impossible))
-    return _Remainder(scene, allocation, routes, stretch, impossible)
+    return Remainder(scene, allocation, routes, stretch, impossible)
 
 
-def _initial_guesses(
-    rest: _Remainder, event: Event, grid: Grid, cut: bool = False
+def initial_guesses(
+    rest: Remainder, event: Event, grid: Grid, cut: bool = False
 ) -> tuple[tuple[RemainingRoute, ...], float, dict[str, Waypoints]]:
     """Step 4: every flying drone's initial guess, stretching the schedule (times
     :data:`STRETCH`, at most :data:`MAX_STRETCHES` times) while the guess LP is
@@ -173,7 +173,7 @@ def _initial_guesses(
     raise AssertionError("unreachable: the loop returns or raises")
 
 
-def _refine_problem(
+def refine_problem(
     scene: Scene,
     event: Event,
     routes: tuple[RemainingRoute, ...],
@@ -208,11 +208,11 @@ def _refine_problem(
     )
 
 
-def _refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettings:
+def refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettings:
     """Step 5's settings: the replan's looser limits, the mission's smoothing."""
-    return RefineSettings(
+    return RefineSettings.from_mission(
+        mission,
         max_iterations=settings.max_iterations,
-        smoothing=mission.solver.smoothing,
         tolerance=settings.tolerance,
         max_rounds=settings.max_rounds,
         prune_distance_m=max(
@@ -222,7 +222,7 @@ def _refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettin
     )
 
 
-def _route_records(t0: float, routes: tuple[RemainingRoute, ...]) -> list[ReplanRoute]:
+def route_records(t0: float, routes: tuple[RemainingRoute, ...]) -> list[ReplanRoute]:
     """The ``allocation.routes`` of the ``replan`` section (mission times)."""
     return [
         ReplanRoute(r.drone, t0 + r.available_s, tuple(r.route.tasks), t0 + r.route.return_s)
@@ -231,7 +231,7 @@ def _route_records(t0: float, routes: tuple[RemainingRoute, ...]) -> list[Replan
 
 
 @dataclass(frozen=True, eq=False)
-class _Outcome:
+class Outcome:
     """A replanned remainder: the plan, the tasks that cannot be done, the routes of
     the ``replan`` section and the stretch factor of the schedule."""
 
@@ -244,7 +244,7 @@ class _Outcome:
     method: str = "pyvrp"
 
 
-def _whole(
+def whole_replan(
     plan: Plan,
     event: Event,
     settings: ReplanSettings,
@@ -252,14 +252,14 @@ def _whole(
     options: dict[str, Any],
     grid: Grid,
     cache: RouteCache | None = None,
-) -> tuple[_Outcome, dict[str, float]]:
+) -> tuple[Outcome, dict[str, float]]:
     """Steps 1-5 on the whole remaining problem: every drone re-allocated and refined,
     on ``grid``."""
     began = time.perf_counter()
     reallocate, stretch, drop = options["reallocate"], options["stretch"], options["drop"]
     rest = _remainder(plan, event, reallocate, stretch, drop, grid, cache)
     t_alloc = time.perf_counter()
-    routes, stretch, guesses = _initial_guesses(rest, event, grid, cut=True)
+    routes, stretch, guesses = initial_guesses(rest, event, grid, cut=True)
     t_guess = time.perf_counter()
     # The NLP ends when the last drone rests at home; the plan is continued at home.
     mission, t0 = rest.scene.mission, event.time_s
@@ -272,8 +272,8 @@ def _whole(
         for name, rest_s in rest_times(mission, t0, routes).items()
         if t0 + T <= (start := t0 + T * math.ceil((rest_s - t0) / T - 1e-9)) < horizon - 1e-9
     }
-    problem = _refine_problem(scene, event, routes, guesses, tails)
-    new = refine(problem, _refine_settings(mission, settings), progress)
+    problem = refine_problem(scene, event, routes, guesses, tails)
+    new = refine(problem, refine_settings(mission, settings), progress)
     if cut:
         drones = {d.name: joined(d.waypoints, tails[d.name]) for d in new.drones}
         new = certified_plan(
@@ -285,5 +285,5 @@ def _whole(
         "guess_s": t_guess - t_alloc,
         "refine_s": done - t_guess,
     }
-    outcome = _Outcome(new, rest.impossible, _route_records(event.time_s, routes), stretch)
+    outcome = Outcome(new, rest.impossible, route_records(event.time_s, routes), stretch)
     return outcome, timings

@@ -60,7 +60,7 @@ stays where it is until its delay ends). A replan is triggered when
   at most once every ``min_interval_s`` (which throttles only this trigger);
 
 and at most ``max_replans`` times. All the triggers of one step are answered by one
-replan. The replan (:func:`stlmission.replan_policy.assured_replan`: retried below ζ,
+replan. The replan (:func:`stlmission.replanning.policy.assured_replan`: retried below ζ,
 adopted below it only with a warning) is computed from the state predicted
 ``latency_s`` ahead, rounded up to the segment grid (:math:`t_r`); the drones follow the
 old plan until :math:`t_r`, then the new one. A scripted event arriving while a replan

@@ -21,7 +21,7 @@ from stlmission.model.events import (
     LostDrone,
 )
 from stlmission.model.scene import BladeScanTask
-from stlmission.replan_policy import assured_replan
+from stlmission.replanning.policy import assured_replan
 from stlmission.simulation.monitor import _Monitored
 from stlmission.simulation.results import ReplanRecord, TriggerRecord
 from stlmission.simulation.scenario import (

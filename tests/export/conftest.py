@@ -12,12 +12,12 @@ from tests.conftest import MISSIONS
 
 def plan_mission(name: str, folder: Path) -> tuple[Path, Any, Any]:
     """Plan a shipped mission into ``folder``: (plan.json path, its Document, the Plan)."""
-    from stlmission.application.stages import load_plan, run_stages
+    from stlmission.application.stages import load_plan_input, run_stages
     from stlmission.model.mission_parsing import load_mission
 
     run_stages(load_mission(MISSIONS / f"{name}.yaml"), folder)
     path = folder / "plan.json"
-    doc, plan = load_plan(str(path))
+    doc, plan = load_plan_input(str(path))
     return path, doc, plan
 
 

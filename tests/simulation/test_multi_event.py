@@ -132,7 +132,7 @@ def test_box_clearance_is_the_stl_outbox_robustness() -> None:
 
 def test_replan_below_threshold_is_retried_then_adopted_with_a_warning(mock_plan: Any) -> None:
     from stlmission.model.events import NewObstacle
-    from stlmission.replan_policy import RetryPolicy, assured_replan
+    from stlmission.replanning.policy import RetryPolicy, assured_replan
     from stlmission.spec import build_spec, evaluate_clauses, plan_trace
 
     _, plan, _ = mock_plan

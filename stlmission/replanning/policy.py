@@ -42,7 +42,8 @@ from stlmission.model.events import Event
 
 # The records are part of plan.json's ``replan`` section, so they live with the Plan.
 from stlmission.model.plan import Plan, ReplanAttempt, ReplanWarning
-from stlmission.replanning import ReplanResult, ReplanSettings, replan
+from stlmission.replanning.settings import ReplanSettings
+from stlmission.replanning.solve import ReplanResult, replan
 from stlmission.spec import build_spec, evaluate_clauses, plan_spec, plan_trace
 
 Progress = Callable[[str], None]
