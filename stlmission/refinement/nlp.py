@@ -151,7 +151,7 @@ class _FixedNLP(_TubeRows):
         model = self.model
         drone = self.mission.drone(name)
         N, T = self.segments, self.T
-        vmax = np.asarray(drone.max_velocity_mps)
+        vmax = drone.limits.velocity
         P = model.variable(N + 1, 3)
         V = model.variable(N + 1, 3, lower=-vmax, upper=vmax)
         start = self.problem.start.get(name, StartState(drone.home_m))
@@ -169,7 +169,7 @@ class _FixedNLP(_TubeRows):
             for k in range(first, N + 1):
                 model.fix(P, k, tail.positions[k - first])
                 model.fix(V, k, tail.velocities[k - first])
-        self.effort.append(primitive_rows(model, P, V, T, drone.max_acceleration_mps2))
+        self.effort.append(primitive_rows(model, P, V, T, drone.limits.acceleration))
         S = self.Ap @ P + self.Av @ V
         W = self.Bp @ P + self.Bv @ V
         self.P[name], self.V[name], self.S[name], self.W[name] = P, V, S, W

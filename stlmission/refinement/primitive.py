@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from stlmission.kernel._types import FloatArray
 from stlmission.maths.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, delta_rows
 from stlmission.refinement.model import _SXModel
 
@@ -28,7 +29,7 @@ class Effort:
 
 
 def primitive_rows(
-    model: _SXModel, P: Any, V: Any, segment_time_s: float, max_acceleration: Sequence[float]
+    model: _SXModel, P: Any, V: Any, segment_time_s: float, max_acceleration: FloatArray
 ) -> Effort:
     """Add ``V[1:] = V[:-1] + VELOCITY_GAIN / T · Δ`` and ``|Δ_j| <= Δmax_j`` for waypoint
     variables ``P``, ``V`` (``(N + 1) x 3`` each) and return the drone's effort."""

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from stlmission.model.mission import Mission
 from stlmission.model.scene import Scene
 
 FloatArray = NDArray[np.float64]
@@ -139,23 +140,18 @@ def _widen(terms: set[Any], n_samples: int, width: int) -> set[Any]:
     return out
 
 
+def two_separations(mission: Mission) -> float:
+    """The prune rule of separation terms: they start pruned beyond two separations
+    (:func:`separation_prune_distance`), and no replan prunes obstacle terms closer
+    (:func:`stlmission.replanning.whole.refine_settings`)."""
+    return 2.0 * mission.safety.separation_m
+
+
 def default_prune_distance(scene: Scene) -> float:
     """Obstacle terms whose initial-guess value exceeds this start pruned: a twentieth
-    of the workspace diagonal, at least three separations (separation terms start
-    pruned at :func:`separation_prune_distance`, at most this).
-
-    Terms the solution comes close to are added back (an extra round), so this trades
-    rows of every IPOPT iteration against rounds: halving the former 0.1 x diagonal, 5
-    separations cut refine's CPU time by 3x on nrel5mw_6uav_large (16k -> 6k obstacle,
-    3k -> 0.7k separation rows) and by 2x on mockup_2uav, same rounds on nrel5mw_3uav.
-    The distance is not what causes the later rounds: on the scaling sweep (16 m here)
-    every term added after round 1 had a guess value of −2.7 to 4.3 m and was missed
-    because it lies *between* the samples the first selection checks. Also selecting,
-    from the guess, the terms within a tenth of this distance at quarter points between
-    samples made 8 x 40, 10 x 40 and 4 x 100 one-round (42, 50, 35 -> 16, 24, 18 IPOPT
-    iterations) but 8 x 10, 10 x 10 and 8 x 100 slower (22, 21, 20 -> 55, 33, 32): the
-    12-cell sweep's total stayed at ~316 iterations, so it is not done.
-    """
+    of the workspace diagonal, at least three separations. Terms the solution comes
+    close to are added back in a later round; the measurements behind the numbers are in
+    ``docs/decisions/refine-prune.md``."""
     ws = scene.mission.workspace
     diagonal = math.dist(ws.lo, ws.hi)
     return max(0.05 * diagonal, 3.0 * scene.mission.safety.separation_m)
@@ -163,15 +159,7 @@ def default_prune_distance(scene: Scene) -> float:
 
 def separation_prune_distance(scene: Scene, prune: float) -> float:
     """Separation terms whose initial-guess value exceeds this start pruned: the smaller
-    of the obstacle terms' ``prune`` and two separations.
-
-    Separation rows are the only rows that couple two drones, and MUMPS's fill in
-    IPOPT's linear system comes from them, so they are pruned tighter than obstacle
-    rows; terms the solution comes close to are added back in a later round. Against the
-    prune distance of the obstacle terms (16 m on the sweep): refine CPU 9.3 -> 6.4 s at
-    10 x 100, 8.2 -> 3.8 s at 8 x 40 (42 -> 17 iterations), 2.1 -> 1.3 s on
-    nrel5mw_3uav, 5.2 -> 2.6 s on nrel5mw_6uav_large, 0.97 -> 0.75 s on mockup_2uav,
-    robustness within 1e-5; 8 x 10 got slower (2.5 -> 4.2 s, 21 -> 43 iterations), and
-    1.5 separations needed three rounds at 10 x 100.
-    """
-    return min(prune, 2.0 * scene.mission.safety.separation_m)
+    of the obstacle terms' ``prune`` and :func:`two_separations`. Separation rows are the
+    only rows coupling two drones and the source of MUMPS's fill in IPOPT's linear
+    system, so they are pruned tighter (``docs/decisions/refine-prune.md``)."""
+    return min(prune, two_separations(scene.mission))

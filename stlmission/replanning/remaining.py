@@ -162,7 +162,7 @@ class RemainingRouting:
         self.available = []
         for d in self.fleet:
             state = event.states[d.name]
-            amax = np.asarray(d.max_acceleration_mps2)
+            amax = d.limits.acceleration
             held = delays.get(d.name, 0.0)
             # A held drone is at rest; a moving one first has to brake.
             brake = (
@@ -216,8 +216,7 @@ class RemainingRouting:
     def route(self, graph: TaskGraph, d: int, tour: tuple[int, ...], stretch: float) -> Route:
         """Time drone ``d``'s tour from the replan start (relative seconds)."""
         drone = self.fleet[d]
-        vmax = np.asarray(drone.max_velocity_mps)
-        amax = np.asarray(drone.max_acceleration_mps2)
+        vmax, amax = drone.limits.velocity, drone.limits.acceleration
         t, exit_point, prev = self.available[d], d, 0
         visits, legs = [], []
         for local in tour:

@@ -90,7 +90,7 @@ def _within_limits(plan: Plan, event: Event) -> Event:
     """
     states = {}
     for name, state in event.states.items():
-        vmax = np.asarray(plan.drone(name).limits.max_velocity_mps) * (1 - 1e-6)
+        vmax = plan.drone(name).limits.velocity * (1 - 1e-6)
         v = np.clip(np.asarray(state.velocity_mps, dtype=float), -vmax, vmax)
         states[name] = DroneState(state.position_m, vec3(tuple(v)))
     return dataclasses.replace(event, states=states)

@@ -84,8 +84,7 @@ def continued(old: Waypoints, state: DroneState, t0: float, segments: int) -> Wa
 
 def within_limits(waypoints: Waypoints, drone: Drone) -> bool:
     """Whether ``waypoints`` keeps the drone's speed and acceleration limits (exactly)."""
-    vmax = np.asarray(drone.max_velocity_mps)
-    amax = np.asarray(drone.max_acceleration_mps2)
+    vmax, amax = drone.limits.velocity, drone.limits.acceleration
     return bool(
         np.all(waypoints.peak_abs_velocity() <= vmax * (1 + 1e-9))
         and np.all(waypoints.peak_abs_acceleration() <= amax * (1 + 1e-9))

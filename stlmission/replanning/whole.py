@@ -23,6 +23,7 @@ from stlmission.model.mission import Drone, Mission
 from stlmission.model.plan import Plan, ReplanRoute
 from stlmission.model.scene import Scene
 from stlmission.refinement import RefineProblem, RefineSettings, StartState, refine
+from stlmission.refinement.safety import two_separations
 from stlmission.replanning.remaining import (
     RemainingAllocation,
     RemainingRoute,
@@ -217,7 +218,7 @@ def refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSetting
         max_rounds=settings.max_rounds,
         prune_distance_m=max(
             settings.prune_fraction * math.dist(mission.workspace.lo, mission.workspace.hi),
-            2.0 * mission.safety.separation_m,
+            two_separations(mission),
         ),
     )
 

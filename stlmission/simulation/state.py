@@ -103,7 +103,7 @@ class _State:
         self.names = [d.name for d in plan.drones]
         self.index = {n: i for i, n in enumerate(self.names)}
         D = len(self.names)
-        self.amax = np.asarray([d.limits.max_acceleration_mps2 for d in plan.drones])
+        self.amax = np.asarray([d.limits.acceleration for d in plan.drones])
         self.rng = np.random.Generator(np.random.PCG64(seed))
         self.gust = np.zeros((D, 3))
         first = [d.waypoints.evaluate(np.array([self.t_start])) for d in plan.drones]
