@@ -39,11 +39,9 @@ solution, while terms are missing (the
 solution violates them) or, as long as r still rises, a changed face or window held the
 solution back. Only a face whose row was tight counts
 (:func:`.safety._tight_face_changes`): re-selecting the faces of inactive rows leaves
-the solution a KKT point of the new NLP, and counting every changed face cost the
-scaling sweep's 10 x 40 cell three more rounds (two rebuilds, 23 IPOPT iterations, r up
-by 5e-5) when the re-solve drifted into new separation terms. Faces and windows are
-parameters of the NLP, so the IPOPT solver is built again only when terms are added (and
-then differentiates the new rows only, see :meth:`.nlp._FixedNLP._build`).
+the solution a KKT point of the new NLP (``docs/decisions/refine-nlp-build.md``). Faces
+and windows are parameters of the NLP, so the IPOPT solver is built again only when terms
+are added (and then differentiates the new rows only, see :meth:`.nlp._FixedNLP._build`).
 
 Module layout: :mod:`.problem` (settings and problem), :mod:`.model` (SX layer, sampling
 matrices), :mod:`.nlp` (transcription and clauses), :mod:`.primitive` (the waypoint

@@ -8,17 +8,8 @@ Functions built once, when the group is created. The solver's ``nlp_g``, ``jac_g
 Functions and stack (values, Jacobian) or add (Hessian) their outputs, so a round that
 adds a few hundred separation rows to an NLP of ~54k rows differentiates those rows
 only, and the warm-start multipliers of the rebuilt solver are the old ones followed
-by zeros.
-
-Measured on the sweep cell 10 drones x 40 tasks (53k rows; two rebuilds adding ~1,000
-rows each), CPU over four alternated runs: a rebuild took 2.5-4.1 s when every row was
-differentiated again and takes 0.40-0.48 s now (~0.07 s Jacobian and ~0.13 s Hessian of
-the new rows, the rest Function and nlpsol set-up), refine 21.4-24.7 s → 15.8-22.2 s;
-at 8 x 40 a rebuild 1.7-2.2 s → 0.10-0.14 s, refine 12.2-17.1 s → 10.7-11.6 s. The
-first build and the iterates are unchanged. A solver of one group evaluates exactly as
-before (the group's SX Functions are its own); with three groups ``jac_g`` and
-``hess_lag`` cost ~0.5 and ~1 ms more per call (of ~5 resp. ~8), under 1 % of IPOPT's
-CPU per iteration there.
+by zeros. The first build and the iterates are those of a single group; the
+measurements are in ``docs/decisions/refine-nlp-build.md``.
 """
 
 from __future__ import annotations

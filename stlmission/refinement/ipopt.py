@@ -51,14 +51,11 @@ def derivative_functions(
     matrix, e.g. :func:`~stlmission.refinement.primitive.effort_hessian`); ``None``:
     CasADi differentiates ``f`` twice. ``f`` must not depend on ``p``.
 
-    Every other row is affine in ``x`` and adds nothing to that Hessian, but CasADi's own
-    ``nlp_hess_l`` differentiates all of them twice: on nrel5mw_3uav 981 of 18,375 rows
-    are nonlinear, and building the solver took 1.4-1.9 s CPU, 0.4 s of it for the Hessian
-    alone. Together with ``no_nlp_grad`` (CasADi's Lagrangian-gradient function, only
-    used to post-compute multipliers we do not read) building drops to ~0.7 s there and
-    from ~6.4 s to ~2.5 s at 8 drones x 100 tasks. The refinement NLP itself keeps its
-    rows in several groups (:mod:`.groups`), so that a rebuild differentiates only the
-    rows added since the previous build.
+    Every other row is affine in ``x`` and adds nothing to that Hessian, which CasADi's
+    own ``nlp_hess_l`` would differentiate twice anyway (the build-time measurements are
+    in ``docs/decisions/refine-nlp-build.md``). The refinement NLP itself keeps its rows
+    in several groups (:mod:`.groups`), so that a rebuild differentiates only the rows
+    added since the previous build.
     """
     objective = (f, objective_hessian)
     functions = group_functions(x, p, g, nonlinear, exact_hessian, "rows", objective)

@@ -14,8 +14,8 @@ FloatArray = NDArray[np.float64]
 class _SXModel:
     """A minimal modelling layer over CasADi SX: variables with bounds and constraints.
 
-    casadi.Opti builds MX graphs; expanding them to SX for IPOPT cost more than the solve
-    itself on our problems (18 s of 26 s on the mock-up), so the NLP is built in SX
+    casadi.Opti builds MX graphs, and expanding them to SX for IPOPT cost more than the
+    solve itself (``docs/decisions/refine-nlp-build.md``), so the NLP is built in SX
     directly.
     """
 

@@ -444,12 +444,9 @@ class _FixedNLP(_TubeRows):
             "ipopt.max_iter": self.settings.max_iterations,
             "ipopt.tol": self.settings.tolerance,
             "ipopt.linear_solver": "mumps",
-            # QAMD ordering: 20-30 % less IPOPT time than MUMPS' automatic choice on the
-            # shipped missions (same iterates).
+            # QAMD ordering and no iterative refinement unless a solve's residual asks for
+            # it: the same iterates, less IPOPT time (docs/decisions/refine-nlp-build.md).
             "ipopt.mumps_pivot_order": 6,
-            # No iterative refinement unless a solve's residual asks for it (IPOPT still
-            # refines then): the same iterates to ~1e-12, 5-20 % less IPOPT time
-            # (nrel5mw_3uav 0.95 -> 0.78 s, mockup_2uav 0.61 -> 0.50 s, 10 x 100 5.9 -> 5.2 s).
             "ipopt.min_refinement_steps": 0,
             "ipopt.hessian_approximation": self.settings.hessian,
             "ipopt.mu_strategy": "adaptive",

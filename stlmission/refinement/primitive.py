@@ -53,8 +53,8 @@ def effort_hessian(model: _SXModel, efforts: Sequence[Effort], scale: float) -> 
     """The constant Hessian of ``scale · Σ efforts`` in the model's variables, as a scipy
     CSC matrix: ``2 · scale · Σ_j w_j Mⱼᵀ Mⱼ`` with ``Mⱼ = [Dp Dv]`` on axis j's columns.
 
-    Building it from ``delta_rows`` takes milliseconds; CasADi's symbolic Hessian of the
-    same sum took 0.1-0.2 s on nrel5mw_3uav and grows with every waypoint.
+    Built from ``delta_rows``: CasADi's symbolic Hessian of the same sum grows with every
+    waypoint.
     """
     import scipy.sparse as sp
 

@@ -61,8 +61,7 @@ def _obstacle_values(points: FloatArray, scene: Scene) -> FloatArray:
     """Exact out_box robustness of each sample for each obstacle, shape (n, n_obstacles).
 
     Per axis ``max(lo − p, p − hi) = |p − c| − h`` (centre c, half-size h), computed in
-    place: one temporary per axis instead of three (7x faster on nrel5mw_3uav's 43k fine
-    samples x 32 boxes; the values agree to ~1e-14).
+    place: one temporary per axis instead of three.
     """
     lo = np.array([box.lo for box in scene.obstacles], dtype=float)
     hi = np.array([box.hi for box in scene.obstacles], dtype=float)

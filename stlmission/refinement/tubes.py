@@ -101,8 +101,7 @@ class _TubeRows:
 
     def _window(self, tube: _TubeRow) -> tuple[FloatArray, float, float]:
         """:func:`~stlmission.maths.stl.smooth.path_window_values` of the tube's window, cached:
-        the samples of a scan share a few windows, and every round asks for all of them
-        (3,300 calls, 0.25 s of 3 s on nrel5mw_3uav)."""
+        the samples of a scan share a few windows, and every round asks for all of them."""
         cache = self._window_cache
         key = (tube.path_name, tube.first, tube.count)
         if key not in cache:
