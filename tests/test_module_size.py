@@ -1,24 +1,29 @@
-"""Size limits of the package source: no module over 600 lines, no function over 120.
+"""Size guards of the package source: modules over 600 lines are flagged for review, and
+no function is over 120 lines.
 
-A long module holds several concerns and a long function several steps (issue 15). A
-module or function may pass a limit only when it is listed below with its reason. Lines
-are counted as ``wc -l`` does; a function's lines run from its ``def`` to its last line
-(docstring included, decorators not), methods and nested functions counted on their own.
+A long function holds several steps (issue 15): it may pass the limit only when it is
+listed below with its reason. A long module *may* hold several concerns, but its length
+alone does not say so, and splitting a module only to get under a line count is how
+import circles were made (issue 31): over 600 lines is a warning for review (does it hold
+one concern?), not a failure. Lines are counted as ``wc -l`` does; a function's lines run
+from its ``def`` to its last line (docstring included, decorators not), methods and
+nested functions counted on their own.
 """
 
 from __future__ import annotations
 
 import ast
 import textwrap
+import warnings
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "stlmission"
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 120
 
-#: Modules exempt from both limits (path relative to the repository), with the reason.
-ALLOWED_MODULES: dict[str, str] = {}
 #: Functions exempt from the function limit (``path::Qualified.name``), with the reason.
 ALLOWED_FUNCTIONS: dict[str, str] = {}
 
@@ -52,23 +57,31 @@ def _modules() -> list[tuple[str, str]]:
     ]
 
 
-def test_no_module_over_the_limit() -> None:
+class ModuleSizeWarning(UserWarning):
+    """A module over the review size."""
+
+
+@pytest.mark.filterwarnings("always::tests.test_module_size.ModuleSizeWarning")
+def test_long_modules_are_flagged_for_review() -> None:
     too_long = {
         name: len(source.splitlines())
         for name, source in _modules()
-        if len(source.splitlines()) > MAX_MODULE_LINES and name not in ALLOWED_MODULES
+        if len(source.splitlines()) > MAX_MODULE_LINES
     }
-    assert not too_long, (
-        f"modules over {MAX_MODULE_LINES} lines (split them along their concerns, or "
-        f"list them in ALLOWED_MODULES with a reason): {too_long}"
-    )
+    if too_long:
+        warnings.warn(
+            ModuleSizeWarning(
+                f"modules over {MAX_MODULE_LINES} lines, for review: does each hold one "
+                f"concern? (Split along concerns only, never into an import circle.) {too_long}"
+            ),
+            stacklevel=1,
+        )
 
 
 def test_no_function_over_the_limit() -> None:
     too_long = {
         f"{name}::{function}": lines
         for name, source in _modules()
-        if name not in ALLOWED_MODULES
         for function, lines in long_functions(source).items()
         if f"{name}::{function}" not in ALLOWED_FUNCTIONS
     }
@@ -82,13 +95,6 @@ def test_allow_list_is_current() -> None:
     """Every exemption has a reason and is still needed, so the lists only shrink."""
     sources = dict(_modules())
     stale = []
-    for name, reason in ALLOWED_MODULES.items():
-        assert reason.strip(), f"{name}: no reason given"
-        source = sources.get(name)
-        if source is None or (
-            len(source.splitlines()) <= MAX_MODULE_LINES and not long_functions(source)
-        ):
-            stale.append(name)
     for key, reason in ALLOWED_FUNCTIONS.items():
         assert reason.strip(), f"{key}: no reason given"
         name, _, function = key.partition("::")

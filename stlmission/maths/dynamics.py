@@ -192,11 +192,13 @@ class Waypoints(JsonCodec):
     def peak_abs_acceleration(self) -> FloatArray:
         """Exact per-axis peak |a| over the whole trajectory, shape (3,)."""
         T = self.segment_time_s
-        return np.max(np.abs(self.deltas), axis=0) / (ACCEL_DELTA_FACTOR * T**2)
+        peak: FloatArray = np.max(np.abs(self.deltas), axis=0) / (ACCEL_DELTA_FACTOR * T**2)
+        return peak
 
     def peak_abs_velocity(self) -> FloatArray:
         """Exact per-axis peak |v| (attained at waypoints: v is monotone per segment)."""
-        return np.max(np.abs(self.velocities), axis=0)
+        peak: FloatArray = np.max(np.abs(self.velocities), axis=0)
+        return peak
 
 
 def velocities_from_positions(

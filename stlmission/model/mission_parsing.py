@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from stlmission.kernel._fields import Fields
 from stlmission.kernel._files import read_input_text
@@ -41,6 +41,8 @@ from stlmission.model.mission import (
     Structure,
     Turbine,
 )
+
+T = TypeVar("T")
 
 
 def parse_mission(data: Any, source: str, base_dir: str = ".") -> Mission:
@@ -80,7 +82,7 @@ def parse_mission(data: Any, source: str, base_dir: str = ".") -> Mission:
     return mission
 
 
-def _build(where: Fields, key: str, cls: Any, **kwargs: Any) -> Any:
+def _build(where: Fields, key: str, cls: type[T], **kwargs: Any) -> T:
     """Construct ``cls``; a FieldError from its validation is reported with its path."""
     try:
         return cls(**kwargs)

@@ -79,7 +79,7 @@ class Trace:
     @property
     def n_samples(self) -> int:
         """Number of samples n."""
-        return next(iter(self.positions.values())).shape[0]
+        return int(next(iter(self.positions.values())).shape[0])
 
     @property
     def duration_s(self) -> float:
