@@ -117,14 +117,16 @@ def test_event_check_uses_the_segment_time(planned: tuple[Any, Any]) -> None:
 
 def test_simulation_steps_on_the_plan_grid(planned: tuple[Any, Any]) -> None:
     from stlmission.simulation import Scenario, load_scenario, simulate
-    from stlmission.simulation.closed_loop import _Simulation
+    from stlmission.simulation.closed_loop import ClosedLoop
 
     _, plan = planned
     grid = plan.scene.mission.solver.grid
-    sim = _Simulation(plan, Scenario(name="calm"), 0, True, 0.05, None, grid=grid)
-    assert sim.steps == Grid(T, 30) and sim.h == T / 30
-    assert sim.T == T and sim.dt == PERIOD and sim.m == 10
-    assert sim.latency == T and sim.monitor_every == 2 * 30  # defaults: one and two segments
+    loop = ClosedLoop(plan, Scenario(name="calm"), 0, True, 0.05, None, grid=grid)
+    state = loop.state
+    assert state.steps == Grid(T, 30) and state.h == T / 30
+    assert state.T == T and state.dt == PERIOD and state.m == 10
+    # defaults: one and two segments
+    assert loop.replanner.latency == T and loop.triggers.monitor_every == 2 * 30
 
     calm = simulate(plan, Scenario(name="calm"))
     assert calm.satisfied and calm.sample_period_s == PERIOD

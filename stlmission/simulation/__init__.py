@@ -130,7 +130,7 @@ import numpy as np
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import ScenarioError
 from stlmission.model.plan import Plan
-from stlmission.simulation.closed_loop import _Simulation
+from stlmission.simulation.closed_loop import ClosedLoop
 from stlmission.simulation.plant import RotorpyOptions
 from stlmission.simulation.results import (
     FINAL_DESCRIPTION,
@@ -222,13 +222,14 @@ def simulate(
     step = check_scenario(plan, scenario, source)
     seed = scenario.seed if seed is None else seed
     grid = plan.scene.mission.solver.grid  # the plans' grid, passed down from here
-    sim = _Simulation(plan, scenario, seed, replanning, step, progress, warn, plant, grid=grid)
-    sim.run()
-    total, clauses = sim.final()
-    P, V = sim._flown()
-    times: FloatArray = sim.t_start + sim.dt * np.arange(P.shape[0], dtype=float)
+    loop = ClosedLoop(plan, scenario, seed, replanning, step, progress, warn, plant, grid=grid)
+    loop.run()
+    total, clauses = loop.monitor.final()
+    state, replans = loop.state, loop.replanner.replans
+    P, V = state.flown()
+    times: FloatArray = state.t_start + state.dt * np.arange(P.shape[0], dtype=float)
     timings = {"total_s": time.perf_counter() - began}
-    for i, r in enumerate(sim.replans, start=1):
+    for i, r in enumerate(replans, start=1):
         timings[f"replan_{i}_s"] = r.wall_s
         for j, a in enumerate(r.attempts, start=1):
             timings[f"replan_{i}_attempt_{j}_s"] = a.wall_s
@@ -237,21 +238,21 @@ def simulate(
         scenario=scenario,
         seed=seed,
         replanning=replanning,
-        step_s=sim.h,
-        sample_period_s=sim.dt,
+        step_s=state.h,
+        sample_period_s=state.dt,
         times=times,
-        positions={n: P[:, i] for i, n in enumerate(sim.names)},
-        velocities={n: V[:, i] for i, n in enumerate(sim.names)},
-        lost_at=dict(sim.lost_at),
-        events=tuple(sim.fired),
-        triggers=tuple(sim.triggers),
-        replans=tuple(sim.replans),
+        positions={n: P[:, i] for i, n in enumerate(state.names)},
+        velocities={n: V[:, i] for i, n in enumerate(state.names)},
+        lost_at=dict(state.lost_at),
+        events=tuple(state.fired),
+        triggers=tuple(loop.replanner.triggers),
+        replans=tuple(replans),
         final_robustness=total,
         final_clauses=clauses,
-        excluded_tasks=tuple(sorted(sim.impossible)),
+        excluded_tasks=tuple(sorted(state.impossible)),
         timings=timings,
-        warnings=tuple(sim.warnings),
-        plant=sim.plant.to_dict(),
-        monitored=tuple(sim.monitored),
+        warnings=tuple(state.warnings),
+        plant=state.plant.to_dict(),
+        monitored=tuple(loop.triggers.monitored),
         first_plan=plan,
     )

@@ -26,7 +26,8 @@ from stlmission.spec import Clause, build_environment
 Progress = Callable[[str], None]
 
 
-def _drones_of(formula: Formula) -> tuple[str, ...]:
+def drones_of(formula: Formula) -> tuple[str, ...]:
+    """The drones ``formula`` names, in order of first appearance."""
     names: list[str] = []
     for node in formula.subformulas():
         of = getattr(node, "drones", None)
@@ -35,13 +36,13 @@ def _drones_of(formula: Formula) -> tuple[str, ...]:
     return tuple(names)
 
 
-def _pylon_visit(p: NewPylon, drones: list[str]) -> Formula:
-
+def pylon_visit(p: NewPylon, drones: list[str]) -> Formula:
+    """Some drone of ``drones`` dwells ``dwell_s`` in the new pylon's box."""
     visits = tuple(Always(Interval(0.0, p.dwell_s), InBox(d, p.name)) for d in drones)
     return visits[0] if len(visits) == 1 else Or(visits)
 
 
-def _new_region_clauses(
+def new_region_clauses(
     scene: Scene,
     obstacles: list[tuple[NewObstacle, float]],
     pylons: list[tuple[NewPylon, float]],
@@ -65,15 +66,15 @@ def _new_region_clauses(
             continue
         lo, hi = max(added, t0) - t0, horizon - p.dwell_s - t0
         if hi >= lo:
-            visit = Eventually(Interval(lo, hi), _pylon_visit(p, drones))
+            visit = Eventually(Interval(lo, hi), pylon_visit(p, drones))
             out.append(Clause(p.name, ClauseKind.PYLON, None, visit))
     return out
 
 
-def _environment(
+def environment_with(
     scene: Scene, obstacles: list[tuple[NewObstacle, float]], pylons: list[tuple[NewPylon, float]]
 ) -> Environment:
-
+    """The scene's regions plus the obstacles and pylon boxes that appeared since."""
     env = build_environment(scene)
     boxes = dict(env.boxes)
     for o, _ in obstacles:

@@ -1,9 +1,13 @@
-"""The closed loop's monitor: flown traces, predicted robustness, tasks done, final verdict."""
+"""The closed loop's monitor: the current formula, predicted robustness ρ̂, tasks done and
+the final verdict, read from the loop's state (module docs of :mod:`stlmission.simulation`).
+
+The monitor predicts the future as the plant's own tracking loop would fly it: the
+reference plus the free response of the tracking error.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import numpy as np
 
@@ -21,131 +25,141 @@ from stlmission.maths.stl import (
     robustness_signal,
 )
 from stlmission.model.labels import ClauseKind
+from stlmission.model.plan import Plan
 from stlmission.simulation.formulas import (
-    _drones_of,
-    _environment,
-    _new_region_clauses,
-    _pylon_visit,
+    drones_of,
+    environment_with,
+    new_region_clauses,
+    pylon_visit,
 )
-from stlmission.simulation.state import LOST_OFFSET_M, _State
+from stlmission.simulation.scenario import Tracking
+from stlmission.simulation.state import LoopState
 from stlmission.spec import Clause, MissionSpec, build_spec
 
 
-class _Monitored(_State):
-    """The monitor: flown traces, the current formula (with the regions added since the
-    plan), the predicted robustness ρ̂, the tasks done and the final verdict."""
+def _error_propagator(tracking: Tracking, dt: float) -> FloatArray:
+    """exp(A dt) of the error dynamics e'' + kd e' + kp e = 0, state (e, e')."""
+    from scipy.linalg import expm
 
-    def _flown(self, upto: int | None = None, far: bool = True) -> tuple[FloatArray, FloatArray]:
-        """Flown samples (n, D, 3) from the first plan's start; lost drones padded."""
-        P = np.array(self.samples_p[:upto])
-        V = np.array(self.samples_v[:upto])
-        if far:
-            times = self.t_start + self.dt * np.arange(P.shape[0])
-            for name, t_lost in self.lost_at.items():
-                after = times > t_lost + 1e-9
-                P[after, self.index[name]] = np.asarray(self.mission.workspace.hi) + LOST_OFFSET_M
-                V[after, self.index[name]] = 0.0
-        return P, V
+    A = np.array([[0.0, 1.0], [-tracking.kp, -tracking.kd]])
+    return np.asarray(expm(A * dt), dtype=float)
 
-    def _trace(self, P: FloatArray, V: FloatArray, t0: float, names: list[str]) -> Any:
 
-        return Trace(
-            self.dt,
-            {n: P[:, self.index[n]] for n in names},
-            {n: V[:, self.index[n]] for n in names},
-            t0,
-        )
+def trace_of(state: LoopState, P: FloatArray, V: FloatArray, t0: float, names: list[str]) -> Trace:
+    """The trace of drones ``names`` in flown samples (n, D, 3) starting at ``t0``."""
+    return Trace(
+        state.dt,
+        {n: P[:, state.index[n]] for n in names},
+        {n: V[:, state.index[n]] for n in names},
+        t0,
+    )
 
-    def _monitor_formula(self) -> tuple[MissionSpec, Formula, Environment]:
-        key = (len(self.obstacles), len(self.pylons))
-        if self._monitor_cache is not None and self._monitor_cache[:2] == key:
-            return self._monitor_cache[2:]
 
-        spec = build_spec(self.plan.scene, self.t_plan, grid=self.grid)
-        names = [d.name for d in self.plan.drones]
-        known = {o.name for o in self.plan.scene.obstacles}
-        extra = _new_region_clauses(
-            self.plan.scene,
-            [(o, t) for o, t in self.obstacles if o.name not in known],
-            [(p, t) for p, t in self.pylons if p.name not in self.plan.scene.task_names],
-            self.t_plan,
-            {n: self.mission.horizon_s for n in names},
+class Monitor:
+    """What the flown and predicted trace says of the current plan: ρ̂, tasks done, and
+    at the end the verdict on the whole flight. Predicts with the plant's tracking loop."""
+
+    def __init__(self, state: LoopState) -> None:
+        self.state = state
+        # The error model the monitor predicts with: the plant's own loop.
+        self.tracking = state.plant.tracking
+        self.phi = _error_propagator(self.tracking, state.dt)
+        self._cache: tuple[Plan, int, int, MissionSpec, Formula, Environment] | None = None
+
+    def formula(self) -> tuple[MissionSpec, Formula, Environment]:
+        """The current plan's spec, and its formula and environment with the regions
+        (obstacles, tasks) that appeared since; recomputed when either changes."""
+        s = self.state
+        key = (len(s.obstacles), len(s.pylons))
+        if self._cache is not None and self._cache[0] is s.plan and self._cache[1:3] == key:
+            return self._cache[3:]
+        spec = build_spec(s.plan.scene, s.t_plan, grid=s.grid)
+        names = [d.name for d in s.plan.drones]
+        known = {o.name for o in s.plan.scene.obstacles}
+        extra = new_region_clauses(
+            s.plan.scene,
+            [(o, t) for o, t in s.obstacles if o.name not in known],
+            [(p, t) for p, t in s.pylons if p.name not in s.plan.scene.task_names],
+            s.t_plan,
+            {n: s.mission.horizon_s for n in names},
             names,
-            self.impossible,
+            s.impossible,
         )
-
         formula = And(tuple(c.formula for c in (*spec.clauses, *extra)))
-        env = _environment(self.plan.scene, self.obstacles, self.pylons)
-        self._monitor_cache = (*key, spec, formula, env)
+        env = environment_with(s.plan.scene, s.obstacles, s.pylons)
+        self._cache = (s.plan, *key, spec, formula, env)
         return spec, formula, env
 
     def predicted_robustness(self, k: int) -> float:
         """ρ̂ of the current plan at step k (k on the sample grid), see the module docs."""
-        _, formula, env = self._monitor_formula()
-        P, V = self._flown(far=False)
-        i_plan = round((self.t_plan - self.t_start) / self.dt)
+        s = self.state
+        _, formula, env = self.formula()
+        P, V = s.flown(far=False)
+        i_plan = round((s.t_plan - s.t_start) / s.dt)
         P, V = P[i_plan:], V[i_plan:]
-        n_plan = self.plan.drones[0].waypoints.sample(self.dt).t.size
+        n_plan = s.plan.drones[0].waypoints.sample(s.dt).t.size
         future = n_plan - P.shape[0]
-        names = [d.name for d in self.plan.drones]
+        names = [d.name for d in s.plan.drones]
         if future > 0:
-            t_last = self.t_plan + self.dt * (P.shape[0] - 1)
-            times = t_last + self.dt * np.arange(1, future + 1)
-            extra_p = np.zeros((future, len(self.names), 3))
-            extra_v = np.zeros((future, len(self.names), 3))
+            t_last = s.t_plan + s.dt * (P.shape[0] - 1)
+            times = t_last + s.dt * np.arange(1, future + 1)
+            extra_p = np.zeros((future, len(s.names), 3))
+            extra_v = np.zeros((future, len(s.names), 3))
             for name in names:
-                i = self.index[name]
-                if name in self.lost_at:
-                    extra_p[:, i] = self.p[i]
+                i = s.index[name]
+                if name in s.lost_at:
+                    extra_p[:, i] = s.p[i]
                     continue
-                extra_p[:, i], extra_v[:, i] = self._predict(name, k, times)
+                extra_p[:, i], extra_v[:, i] = self.predict(name, k, times)
             P = np.concatenate([P, extra_p])
             V = np.concatenate([V, extra_v])
-        trace = self._trace(P, V, self.t_plan, names)
+        trace = trace_of(s, P, V, s.t_plan, names)
         return float(robustness(formula, trace, env))
 
     def done_tasks(self) -> tuple[str, ...]:
         """Tasks of the current plan (or added since) whose clause holds on the flown part."""
-        spec, _, env = self._monitor_formula()
-        P, V = self._flown()
-        i_plan = round((self.t_plan - self.t_start) / self.dt)
-        names = [d.name for d in self.plan.drones]
-        trace = self._trace(P[i_plan:], V[i_plan:], self.t_plan, names)
+        s = self.state
+        spec, _, env = self.formula()
+        P, V = s.flown()
+        i_plan = round((s.t_plan - s.t_start) / s.dt)
+        names = [d.name for d in s.plan.drones]
+        trace = trace_of(s, P[i_plan:], V[i_plan:], s.t_plan, names)
         formulas: list[tuple[str, Formula]] = []
         for c in spec.clauses:
             if c.kind.is_task and isinstance(c.formula, Eventually):
                 formulas.append((c.name, c.formula.child))
-        for p, _ in self.pylons:
-            if p.name not in self.plan.scene.task_names:
-                formulas.append((p.name, _pylon_visit(p, names)))
+        for p, _ in s.pylons:
+            if p.name not in s.plan.scene.task_names:
+                formulas.append((p.name, pylon_visit(p, names)))
         done = []
         for name, visit in formulas:
-            if horizon_samples(visit, self.dt) > trace.n_samples - 1:
+            if horizon_samples(visit, s.dt) > trace.n_samples - 1:
                 continue
             if float(np.max(robustness_signal(visit, trace, env))) >= 0.0:
                 done.append(name)
         return tuple(sorted(done))
 
-    def _predict(self, name: str, k: int, times: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def predict(self, name: str, k: int, times: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Predicted positions and velocities at ``times`` (> now): the reference plus
         the free response of the tracking error (module docs); a held drone stays put
         until its delay ends and then starts from rest."""
         from scipy.linalg import expm
 
-        i = self.index[name]
-        t_now = k * self.h
-        held = self.hold.get(name)
-        brake = self.brakes.get(name)
+        s = self.state
+        i = s.index[name]
+        t_now = k * s.h
+        held = s.hold.get(name)
+        brake = s.brakes.get(name)
         if brake is not None and (held is None or held[1] <= t_now):
             # Braking starts from the measured state: the reference is what it does.
             P, V, _ = brake.at(times)
             return P, V
-        wp = self.plan.drone(name).waypoints
-        start_t, p0, v0 = t_now, self.p[i], self.v[i]
+        wp = s.plan.drone(name).waypoints
+        start_t, p0, v0 = t_now, s.p[i], s.v[i]
         if held is not None and held[1] > t_now:
             start_t, p0, v0 = held[1], held[2], np.zeros(3)
         r0 = wp.evaluate(np.array([start_t]))
-        state = np.stack([p0 - r0.p[0], v0 - r0.v[0]])
+        error = np.stack([p0 - r0.p[0], v0 - r0.v[0]])
         ref = wp.evaluate(times)
         A = np.array([[0.0, 1.0], [-self.tracking.kp, -self.tracking.kd]])
         P = np.empty((len(times), 3))
@@ -156,46 +170,47 @@ class _Monitored(_State):
                 P[j], V[j] = p0, v0
                 continue
             gap = t - previous
-            propagator = self.phi if abs(gap - self.dt) < 1e-9 else np.asarray(expm(A * gap))
-            state = propagator @ state
+            propagator = self.phi if abs(gap - s.dt) < 1e-9 else np.asarray(expm(A * gap))
+            error = propagator @ error
             previous = t
-            P[j], V[j] = ref.p[j] + state[0], ref.v[j] + state[1]
+            P[j], V[j] = ref.p[j] + error[0], ref.v[j] + error[1]
         return P, V
 
     def final(self) -> tuple[float, tuple[tuple[str, float], ...]]:
-
-        scene = self.plan0.scene
-        spec = build_spec(scene, self.t_start, grid=self.grid)
-        ends = {n: self.lost_at.get(n, self.mission.horizon_s) for n in self.names}
+        """The exact robustness of the flown trace, total and per clause (module docs)."""
+        s = self.state
+        scene = s.plan0.scene
+        spec = build_spec(scene, s.t_start, grid=s.grid)
+        ends = {n: s.lost_at.get(n, s.mission.horizon_s) for n in s.names}
         clauses: list[Clause] = []
         for c in spec.clauses:
-            if c.kind.is_task and c.name in self.impossible:
+            if c.kind.is_task and c.name in s.impossible:
                 continue
-            drones = _drones_of(c.formula)
-            lost = [d for d in drones if d in self.lost_at]
+            drones = drones_of(c.formula)
+            lost = [d for d in drones if d in s.lost_at]
             if c.kind in (ClauseKind.HOME, ClauseKind.ENDURANCE) and lost:
                 continue
             if c.kind.is_safety and lost:
                 assert isinstance(c.formula, Always)
-                end = min(ends[d] for d in drones) - self.t_start
+                end = min(ends[d] for d in drones) - s.t_start
                 if end < 0:
                     continue
                 cut = Always(Interval(0.0, end), c.formula.child)
                 clauses.append(dataclasses.replace(c, formula=cut))
                 continue
             clauses.append(c)
-        clauses += _new_region_clauses(
+        clauses += new_region_clauses(
             scene,
-            self.obstacles,
-            [(p, t) for p, t in self.pylons if p.name not in self.impossible],
-            self.t_start,
+            s.obstacles,
+            [(p, t) for p, t in s.pylons if p.name not in s.impossible],
+            s.t_start,
             ends,
-            self.names,
-            self.impossible,
+            s.names,
+            s.impossible,
         )
-        env = _environment(scene, self.obstacles, self.pylons)
-        P, V = self._flown()
-        trace = self._trace(P, V, self.t_start, self.names)
+        env = environment_with(scene, s.obstacles, s.pylons)
+        P, V = s.flown()
+        trace = trace_of(s, P, V, s.t_start, s.names)
         values = tuple((c.name, float(robustness(c.formula, trace, env))) for c in clauses)
         total = float(robustness(And(tuple(c.formula for c in clauses)), trace, env))
         return total, values

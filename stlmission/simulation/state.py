@@ -1,5 +1,6 @@
 r"""The closed loop's state: plant, flown samples, events so far, the plan flown and its
-reference on the step grid.
+reference on the step grid. The monitor, the triggers and the replanner read it; the
+closed-loop runner (:mod:`~stlmission.simulation.closed_loop`) advances it.
 
 The plans' :class:`~stlmission.maths.dynamics.Grid` (segment time :math:`T`, sample period
 :math:`\Delta t`) is an argument, read once by :func:`~stlmission.simulation.simulate`.
@@ -10,7 +11,6 @@ sample, so ``m · per_segment`` per segment; its times come from
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
@@ -18,35 +18,20 @@ import numpy as np
 from stlmission.kernel._types import FloatArray
 from stlmission.maths.braking import BrakeReference
 from stlmission.maths.dynamics import Grid
-from stlmission.maths.stl import Environment, Formula
 from stlmission.model.events import (
     NewObstacle,
     NewPylon,
 )
 from stlmission.model.plan import Plan
 from stlmission.simulation.plant import Plant, PointMassPlant, RotorpyOptions, RotorpyPlant
-from stlmission.simulation.results import ReplanRecord, SimulationWarning, TriggerRecord
-from stlmission.simulation.scenario import (
-    Gust,
-    Scenario,
-    ScriptedEvent,
-    Tracking,
-)
-from stlmission.spec import MissionSpec
+from stlmission.simulation.results import SimulationWarning
+from stlmission.simulation.scenario import Gust, Scenario, ScriptedEvent
 
 Progress = Callable[[str], None]
 
 
 #: Where a lost drone's samples are put after its loss, beyond the workspace (metres).
 LOST_OFFSET_M = 1.0e4
-
-
-def _error_propagator(tracking: Tracking, dt: float) -> FloatArray:
-    """exp(A dt) of the error dynamics e'' + kd e' + kp e = 0, state (e, e')."""
-    from scipy.linalg import expm
-
-    A = np.array([[0.0, 1.0], [-tracking.kp, -tracking.kd]])
-    return np.asarray(expm(A * dt), dtype=float)
 
 
 class _Reference:
@@ -61,7 +46,7 @@ class _Reference:
         self.a = wp.evaluate(times + 0.5 * step).a
 
 
-class _State:
+class LoopState:
     """The closed loop's state: the plant, the flown samples, the events so far and the
     plan being flown, with its reference on the step grid.
 
@@ -75,19 +60,15 @@ class _State:
         plan: Plan,
         scenario: Scenario,
         seed: int,
-        replanning: bool,
         step: float,
         progress: Progress | None,
-        warn: Progress | None = None,
-        plant: RotorpyOptions | None = None,
-        *,
+        warn: Progress | None,
+        plant: RotorpyOptions | None,
         grid: Grid,
     ) -> None:
-
         self.plan0 = plan
-        self.warn = warn
+        self.warn_to = warn
         self.scenario = scenario
-        self.replanning = replanning
         self.progress = progress
         mission = plan.scene.mission
         self.mission = mission
@@ -114,47 +95,24 @@ class _State:
             if plant is None
             else RotorpyPlant.start(plant, plan, self.p, self.v, step, seed)
         )
-        # The error model the monitor predicts with: the plant's own loop.
-        self.tracking = self.plant.tracking
         self.samples_p: list[FloatArray] = []
         self.samples_v: list[FloatArray] = []
         self.lost_at: dict[str, float] = {}
         self.hold: dict[str, tuple[float, float, FloatArray]] = {}
-        self.delay_triggered: set[str] = set()
         self.obstacles: list[tuple[NewObstacle, float]] = []
         self.pylons: list[tuple[NewPylon, float]] = []
         self.gusts: list[tuple[Gust, float]] = []
         self.impossible: dict[str, str] = {}
         self.fired: list[ScriptedEvent] = []
-        self.triggers: list[TriggerRecord] = []
-        self.replans: list[ReplanRecord] = []
-        self.last_replan_s = -math.inf
+        # The replan being computed: (its start time, its plan), installed when due.
         self.pending: tuple[float, Plan] | None = None
-        # Triggers raised during the current step, answered together by one replan.
-        self.requests: list[tuple[str, str | None, str]] = []
         # Drones braking during a replan's latency (until the new plan starts).
         self.brakes: dict[str, BrakeReference] = {}
         self.warnings: list[SimulationWarning] = []
-        # (t, ρ̂) at every check of the monitor, for the figures.
-        self.monitored: list[tuple[float, float]] = []
-        # Robustness triggers fire on a downward crossing of the threshold (or again
-        # under a new plan), not at every check while it stays below.
-        self.monitor_armed = True
-        self.phi = _error_propagator(self.tracking, self.dt)
-        trig = scenario.triggers
-        self.threshold = (
-            trig.robustness_below_m
-            if trig.robustness_below_m is not None
-            else mission.robustness_threshold
-        )
-        period = trig.monitor_period_s if trig.monitor_period_s is not None else 2 * self.T
-        self.monitor_every = max(1, round(period / self.dt)) * self.m
-        self.latency = trig.latency_s if trig.latency_s is not None else self.T
-        self._install(plan)
+        self.install(plan)
 
-    # ------------------------------------------------------------------ plans
-    def _install(self, plan: Plan) -> None:
-        self.monitor_armed = True
+    def install(self, plan: Plan) -> None:
+        """Fly ``plan`` from its start on: its reference on the step grid, no brakes."""
         self.brakes = {}
         self.plan = plan
         self.t_plan = min(d.waypoints.start_time_s for d in plan.drones)
@@ -162,14 +120,28 @@ class _State:
         times = self.steps.between(k_plan * self.h, self.K * self.h)
         self.ref = {d.name: _Reference(plan, d.name, times, self.h) for d in plan.drones}
         self.ref_k0 = k_plan
-        self._monitor_cache: tuple[int, int, MissionSpec, Formula, Environment] | None = None
 
-    def _reference(self, name: str, k: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def reference(self, name: str, k: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The current plan's (p, v, a) for ``name`` at step ``k`` (clamped to its span)."""
         r = self.ref[name]
         i = min(max(k - self.ref_k0, 0), r.p.shape[0] - 1)
         return r.p[i], r.v[i], r.a[i]
 
-    def _warn(self, t: float, kind: str, drone: str | None, message: str) -> None:
+    def warn(self, t: float, kind: str, drone: str | None, message: str) -> None:
+        """Keep a warning for the result and pass it on at once."""
         self.warnings.append(SimulationWarning(t, kind, drone, message))
-        if self.warn:
-            self.warn(message)
+        if self.warn_to:
+            self.warn_to(message)
+
+    def flown(self, upto: int | None = None, far: bool = True) -> tuple[FloatArray, FloatArray]:
+        """Flown samples (n, D, 3) from the first plan's start; with ``far``, a lost drone's
+        samples after its loss are put beyond the workspace (:data:`LOST_OFFSET_M`)."""
+        P = np.array(self.samples_p[:upto])
+        V = np.array(self.samples_v[:upto])
+        if far:
+            times = self.t_start + self.dt * np.arange(P.shape[0])
+            for name, t_lost in self.lost_at.items():
+                after = times > t_lost + 1e-9
+                P[after, self.index[name]] = np.asarray(self.mission.workspace.hi) + LOST_OFFSET_M
+                V[after, self.index[name]] = 0.0
+        return P, V
