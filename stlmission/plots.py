@@ -32,8 +32,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission._files import make_temp, remove_stale_temps
-from stlmission.errors import EnvironmentFailure
+from stlmission.kernel._files import make_temp, remove_stale_temps
+from stlmission.kernel.errors import EnvironmentFailure, InputError
+from stlmission.model.plan import Plan
 from stlmission.plot_parts import (
     _KIND_COLOURS,
     _KIND_ORDER,
@@ -51,14 +52,13 @@ from stlmission.plot_parts import (
     time_axis,
     write_png_figures,
 )
+from stlmission.report import ClauseProfile, clause_profiles, mission_durations
 
 if TYPE_CHECKING:
     import trimesh
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from stlmission.plan import Plan
-    from stlmission.report import ClauseProfile
 
 FIGURE_FORMATS = ("png", "svg", "pdf")
 
@@ -235,8 +235,6 @@ def robustness_figure(plan: Plan, profiles: Sequence[ClauseProfile] | None = Non
     drawn in every panel.
     """
     if profiles is None:
-        from stlmission.report import clause_profiles
-
         profiles = clause_profiles(plan)
     kinds = [k for k in _KIND_ORDER if any(p.kind == k for p in profiles)]
     kinds += sorted({p.kind for p in profiles} - set(kinds))
@@ -288,8 +286,6 @@ def gantt_figure(plan: Plan, *, rate_hz: float = 20.0) -> Figure:
     Each task window is one bar with ``gid == "task:<task>"``.
     """
     from matplotlib.patches import Patch
-
-    from stlmission.report import mission_durations
 
     durations = {d.drone: d for d in mission_durations(plan, rate_hz).drones}
     names = [d.name for d in plan.drones]
@@ -429,8 +425,6 @@ def make_figures(
         raise ValueError(f"Expected a format in {FIGURE_FORMATS}, got {fmt!r}.")
     folder = Path(out_dir)
     if not folder.is_dir():
-        from stlmission.errors import InputError
-
         raise InputError(f"{folder}: the folder does not exist")
     figures = build_figures(plan, mesh=mesh, mesh_path=mesh_path, rate_hz=rate_hz)
     # Dates in the metadata would make the files differ from run to run.

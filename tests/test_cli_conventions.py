@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from stlmission.artefacts import make_document, make_provenance, write_document
 from stlmission.cli.base import hoist_global_options
 from stlmission.export.qgc import FIRMWARE_TYPES
 from stlmission.export.writer import FORMATS
 from stlmission.fly.flight import INTEGRATORS
+from stlmission.kernel.artefacts import make_document, make_provenance, write_document
 from stlmission.plots import FIGURE_FORMATS
 from stlmission.report.render import REPORT_FORMATS
 from tests.report.handmade import handmade_plan

@@ -1,7 +1,7 @@
 """Endurance is a clause: in the spec, certified, measured per drone, exit 4 when broken.
 
 The independent check here is plain box membership on the dense (1 kHz) trajectory,
-written apart from :mod:`stlmission.endurance`.
+written apart from :mod:`stlmission.model.endurance`.
 """
 
 from __future__ import annotations
@@ -15,11 +15,12 @@ import pytest
 import yaml
 
 import stlmission
-from stlmission.artefacts.documents import make_provenance, validated_document
-from stlmission.endurance import Airborne, airborne, endurance_formula
-from stlmission.pipeline import refine_stage, save_document
-from stlmission.spec import ClauseKind, build_spec, evaluate_clauses, plan_spec, plan_trace
-from stlmission.stl import Always, InBox, Interval
+from stlmission.application.stages import refine_stage, save_document
+from stlmission.kernel.artefacts.documents import make_provenance, validated_document
+from stlmission.maths.stl import Always, InBox, Interval
+from stlmission.model.endurance import Airborne, airborne, endurance_formula
+from stlmission.model.labels import ClauseKind
+from stlmission.spec import build_spec, evaluate_clauses, plan_spec, plan_trace
 from tests.conftest import run_cli
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -28,7 +28,7 @@ def test_a_failed_initial_guess_is_exit_4_naming_what_is_needed(
     """Only the initial-guess LP fails (forced here): not a proof, so not exit 3."""
     import stlmission
     import stlmission.allocation.guess as guess
-    from stlmission.errors import UnsatisfiedError, exit_code_for
+    from stlmission.kernel.errors import UnsatisfiedError, exit_code_for
 
     def fails(*args: object, **kwargs: object) -> None:
         raise guess.GuessInfeasible("the regions required at t = 30 s do not intersect")

@@ -21,7 +21,7 @@ from stlmission.cli.base import (
     verdict_summary,
     want_json,
 )
-from stlmission.progress import status
+from stlmission.kernel.progress import status
 
 # -- command: report / plot
 
@@ -65,9 +65,9 @@ def report(
     is written first). Example: stlmission report plan.json -o report.json --format
     markdown
     """
-    from stlmission.artefacts.io import write_text_atomic
-    from stlmission.errors import InputError, UnsatisfiedError
-    from stlmission.pipeline import load_plan, report_stage
+    from stlmission.application.stages import load_plan, report_stage
+    from stlmission.kernel.artefacts.io import write_text_atomic
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
     from stlmission.report import render
 
     want_json("report", as_json, output)
@@ -90,7 +90,7 @@ def report(
         else:
             log(result.summary())
     if junit is not None:
-        from stlmission.junit import report_cases, write_junit
+        from stlmission.application.junit import report_cases, write_junit
 
         write_junit(junit, f"stlmission report {result.mission}", report_cases(result))
     if as_json:
@@ -129,8 +129,8 @@ def plot(
     each clause; a Gantt chart of the tasks; speed and acceleration against the limits.
     Example: stlmission plot plan.json -o figures/
     """
-    from stlmission._files import prepare_output_folder
-    from stlmission.pipeline import load_plan
+    from stlmission.application.stages import load_plan
+    from stlmission.kernel._files import prepare_output_folder
     from stlmission.plots import make_figures
 
     _, loaded = load_plan(plan)
@@ -217,9 +217,9 @@ def export(
     files and the report are written first). Example: stlmission export out/plan.json
     --format px4 --rate-hz 50 -o px4/
     """
-    from stlmission.errors import UnsatisfiedError
+    from stlmission.application.stages import load_plan
     from stlmission.export import GeodeticOrigin, QgcOptions, export_plan
-    from stlmission.pipeline import load_plan
+    from stlmission.kernel.errors import UnsatisfiedError
 
     geo = GeodeticOrigin.parse(origin) if origin is not None else None
     options = QgcOptions(

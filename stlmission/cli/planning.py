@@ -22,7 +22,7 @@ from stlmission.cli.base import (
     verdict_summary,
     want_json,
 )
-from stlmission.progress import status
+from stlmission.kernel.progress import status
 
 
 @app.command()
@@ -44,8 +44,8 @@ def validate(
     after checking them all). Example: stlmission validate out/targets.json
     out/allocation.json out/plan.json
     """
-    from stlmission.junit import validation_cases, write_junit
-    from stlmission.validation import check_files
+    from stlmission.application.junit import validation_cases, write_junit
+    from stlmission.application.validation import check_files
 
     want_json("validate", as_json)
     checks = check_files(files)
@@ -56,7 +56,7 @@ def validate(
         write_junit(junit, "stlmission validate", validation_cases(checks))
     failed = [c.error for c in checks if c.error is not None]
     if as_json:
-        from stlmission.errors import exit_code_for
+        from stlmission.kernel.errors import exit_code_for
 
         code = exit_code_for(failed[0]) if failed else 0
         emit_json(
@@ -100,10 +100,10 @@ def schema(
 
     Example: stlmission schema mission > mission.schema.json
     """
-    from stlmission.artefacts import dumps
-    from stlmission.artefacts.documents import KINDS, artefact_schema
-    from stlmission.errors import InputError
-    from stlmission.schemas import INPUT_SCHEMAS, input_schema, reference_markdown
+    from stlmission.kernel.artefacts import dumps
+    from stlmission.kernel.artefacts.documents import KINDS, artefact_schema
+    from stlmission.kernel.errors import InputError
+    from stlmission.kernel.schemas import INPUT_SCHEMAS, input_schema, reference_markdown
 
     if name not in INPUT_SCHEMAS + KINDS:
         raise InputError(f"no schema {name!r}: expected one of {', '.join(INPUT_SCHEMAS + KINDS)}")
@@ -139,8 +139,8 @@ def spec(
     (docs/specification.md), so anyone can re-check a
     plan against it. Example: stlmission spec missions/mockup_2uav.yaml --clauses
     """
-    from stlmission.artefacts import dumps
-    from stlmission.pipeline import load_scene
+    from stlmission.application.stages import load_scene
+    from stlmission.kernel.artefacts import dumps
     from stlmission.spec import build_spec, formula_tree
 
     mission_spec = build_spec(load_scene(source))
@@ -181,9 +181,9 @@ def targets(
 
     Example: stlmission targets missions/mockup_2uav.yaml -o out/targets.json
     """
+    from stlmission.application.stages import targets_stage
     from stlmission.geometry import scan_axis_angles_deg
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import targets_stage
+    from stlmission.model.mission_parsing import load_mission
 
     loaded = load_mission(mission)
     with display() as progress:
@@ -213,7 +213,7 @@ def mesh(
     Example: stlmission mesh missions/nrel5mw_3uav.yaml -o turbine.glb
     """
     from stlmission.geometry import write_structure_mesh
-    from stlmission.mission import load_mission
+    from stlmission.model.mission_parsing import load_mission
 
     model = write_structure_mesh(load_mission(mission), output)
     log(f"{output}: {len(model.parts)} parts ({', '.join(model.parts)}), {model.method}")
@@ -249,10 +249,10 @@ def allocate(
 
     Example: stlmission allocate out/targets.json -o out/allocation.json --exact
     """
-    from stlmission.artefacts import load_document
-    from stlmission.errors import InputError
-    from stlmission.pipeline import allocate_stage
-    from stlmission.scene import Scene
+    from stlmission.application.stages import allocate_stage
+    from stlmission.kernel.artefacts import load_document
+    from stlmission.kernel.errors import InputError
+    from stlmission.model.scene import Scene
 
     if time_limit is not None and not time_limit > 0:
         raise InputError(f"--time-limit: expected a positive number of seconds, got {time_limit}")
@@ -299,9 +299,9 @@ def refine(
     Example: stlmission refine out/allocation.json -o out/plan.json
     """
     from stlmission.allocation import Allocation
-    from stlmission.artefacts import load_document
-    from stlmission.errors import InputError, UnsatisfiedError
-    from stlmission.pipeline import refine_stage
+    from stlmission.application.stages import refine_stage
+    from stlmission.kernel.artefacts import load_document
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
     from stlmission.refinement import RefineSettings
 
     if max_iterations is not None and max_iterations < 1:
@@ -361,10 +361,10 @@ def run(
     """
     from pathlib import Path
 
-    from stlmission._files import folder_lock, prepare_output_folder
-    from stlmission.errors import InputError, UnsatisfiedError
-    from stlmission.mission import load_mission
-    from stlmission.pipeline import run_stages
+    from stlmission.application.stages import run_stages
+    from stlmission.kernel._files import folder_lock, prepare_output_folder
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
+    from stlmission.model.mission_parsing import load_mission
 
     want_json("run", as_json)
     if no_plots and plots is not None:

@@ -6,7 +6,7 @@ local time :math:`t \in [0, T]`, for x, y, z and yaw in turn. Header::
 
     Duration,x^0,...,x^7,y^0,...,y^7,z^0,...,z^7,yaw^0,...,yaw^7
 
-The minimum-jerk primitive (:mod:`stlmission.dynamics`) *is* such a polynomial: with
+The minimum-jerk primitive (:mod:`stlmission.maths.dynamics`) *is* such a polynomial: with
 :math:`\Delta_k = p_{k+1} - p_k - T v_k`,
 
 .. math::
@@ -29,10 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.errors import InputError
 from stlmission.export.frames import ExportFrame
-from stlmission.plan import Plan
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InputError
+from stlmission.model.plan import Plan
 
 DEGREE = 7
 AXES = ("x", "y", "z", "yaw")

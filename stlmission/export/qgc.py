@@ -34,8 +34,6 @@ from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.errors import InputError
 from stlmission.export.follower import MissionPoint
 from stlmission.export.geodesy import (
     GeodeticOrigin,
@@ -43,7 +41,9 @@ from stlmission.export.geodesy import (
     plan_coordinates_to_local,
 )
 from stlmission.export.mission_items import DroneMission, WaypointOptions, drone_mission
-from stlmission.plan import Plan
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InputError
+from stlmission.model.plan import Plan
 
 #: MAVLink numbers used in the plan file.
 MAV_CMD_NAV_WAYPOINT = 16

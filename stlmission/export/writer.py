@@ -9,12 +9,10 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission.artefacts.io import read_text, write_text_atomic
-from stlmission.errors import InputError
 from stlmission.export.certify import ExportReport, Flown, certify_export
 from stlmission.export.csv import (
     _check_frame,
@@ -29,10 +27,11 @@ from stlmission.export.mission_items import DroneMission, drone_mission
 from stlmission.export.offboard import format_offboard, hermite_positions, read_offboard
 from stlmission.export.polynomial import format_polynomial, plan_polynomial, read_polynomial
 from stlmission.export.qgc import QgcOptions, format_qgc, geofence, qgc_plan, read_qgc
-from stlmission.plan import Plan
-
-if TYPE_CHECKING:
-    from stlmission.artefacts.documents import Document
+from stlmission.kernel._files import check_output_name
+from stlmission.kernel.artefacts.documents import Document, make_provenance, validated_document
+from stlmission.kernel.artefacts.io import read_text, write_text_atomic
+from stlmission.kernel.errors import InputError
+from stlmission.model.plan import Plan
 
 #: Formats: the time-exact ones (csv, poly, px4) and the waypoint missions (qgc).
 FORMATS: tuple[str, ...] = ("csv", "poly", "px4", "qgc")
@@ -122,7 +121,6 @@ def export_plan(
         # Names come from an input file and become file names: no path tricks.
         if not _NAME.match(d.name):
             raise InputError(f"drone name {d.name!r} is not an identifier; cannot name a file")
-    from stlmission._files import check_output_name
 
     check_output_name(folder)
     out = Path(folder)
@@ -346,7 +344,6 @@ def _write_report(
     rate_hz: float,
     export_frame: ExportFrame,
 ) -> None:
-    from stlmission.artefacts.documents import make_provenance, validated_document
 
     options = {
         "format": fmt,

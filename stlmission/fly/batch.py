@@ -18,18 +18,28 @@ flight for flight to 1e-9 m with either controller.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.fly.control import cross, rotation
-from stlmission.fly.flat import FlatOutputs
+from stlmission.fly.control import TrackingController, cross, rotation
+from stlmission.fly.flat import FlatOutputs, flat_outputs
+from stlmission.fly.flight import (
+    DIVERGED_M,
+    DroneFlight,
+    FlightOptions,
+    FlightResult,
+    _mean_altitude,
+    _substeps,
+    _tilt_of,
+    _tracking,
+    check_vehicle,
+    flight_result,
+)
 from stlmission.fly.vehicle import Vehicle
-
-if TYPE_CHECKING:
-    from stlmission.fly.flight import FlightOptions, FlightResult
-    from stlmission.plan import Plan
+from stlmission.fly.wind import wind_models
+from stlmission.kernel._types import FloatArray
+from stlmission.model.plan import Plan, fine_samples
 
 
 class BatchedQuadrotor:
@@ -167,9 +177,6 @@ def fly_batch(
     ``range(len(winds))``). The winds give their whole series up front
     (``series(steps)``). Returns per-flight statuses and p, v (B, n, 3), q (B, n, 4).
     """
-    from stlmission.fly.control import TrackingController
-    from stlmission.fly.flight import DIVERGED_M, _substeps
-
     flats = flat if isinstance(flat, list) else [flat]
     owner = np.asarray(
         owners
@@ -239,18 +246,6 @@ def fly_plan_seeds(
     options fixed), each drone's flights batched; the same results, faster."""
     import dataclasses
     import time
-
-    from stlmission.dynamics import fine_samples
-    from stlmission.fly.flat import flat_outputs
-    from stlmission.fly.flight import (
-        DroneFlight,
-        _mean_altitude,
-        _tilt_of,
-        _tracking,
-        check_vehicle,
-        flight_result,
-    )
-    from stlmission.fly.wind import wind_models
 
     started = time.perf_counter()
     check_vehicle(plan, vehicle, options.wind, options.rate_hz)

@@ -17,23 +17,24 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from stlmission.fly.flight import FlightResult
+from stlmission.model.plan import Plan
+from stlmission.plot_parts import (
+    _figure,
+    _mesh_triangles,
+    _style,
+    _try_mesh,
+    draw_scene_2d,
+    drone_colours,
+    write_png_figures,
+)
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
-
-    from stlmission.fly.flight import FlightResult
-    from stlmission.plan import Plan
 
 
 def paths_figure(plan: Plan, result: FlightResult) -> Figure:
     """Planned and flown paths over the structure, obstacles and tasks, top and side."""
-    from stlmission.plot_parts import (
-        _figure,
-        _mesh_triangles,
-        _try_mesh,
-        draw_scene_2d,
-        drone_colours,
-    )
-
     colours = drone_colours(plan)
     triangles = _mesh_triangles(_try_mesh(plan, None, None))
     fig = _figure(12.0, 5.5)
@@ -76,7 +77,6 @@ def paths_figure(plan: Plan, result: FlightResult) -> Figure:
 
 
 def error_figure(plan: Plan, result: FlightResult) -> Figure:
-    from stlmission.plot_parts import _figure, drone_colours
 
     colours = drone_colours(plan)
     fig = _figure(8.0, 3.5)
@@ -101,7 +101,6 @@ def error_figure(plan: Plan, result: FlightResult) -> Figure:
 
 
 def robustness_figure(result: FlightResult) -> Figure:
-    from stlmission.plot_parts import _figure
 
     fig = _figure(max(6.0, 0.5 * len(result.clauses) + 2.0), 4.0)
     ax = fig.subplots()
@@ -134,8 +133,6 @@ def make_flight_figures(plan: Plan, result: FlightResult, folder: Path) -> list[
 
     Each file is written to a temporary name and renamed into place.
     """
-    from stlmission.plot_parts import _style, write_png_figures
-
     with _style():
         figures: dict[str, Any] = {
             "flight_paths": paths_figure(plan, result),

@@ -9,7 +9,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.progress import status
+from stlmission.kernel.progress import status
+from stlmission.refinement.groups import (
+    RowGroup,
+    group_functions,
+    objective_function,
+    solver_functions,
+)
 from stlmission.refinement.problem import Progress
 
 FloatArray = NDArray[np.float64]
@@ -54,13 +60,6 @@ def derivative_functions(
     rows in several groups (:mod:`.groups`), so that a rebuild differentiates only the
     rows added since the previous build.
     """
-    from stlmission.refinement.groups import (
-        RowGroup,
-        group_functions,
-        objective_function,
-        solver_functions,
-    )
-
     objective = (f, objective_hessian)
     functions = group_functions(x, p, g, nonlinear, exact_hessian, "rows", objective)
     group = RowGroup(range(0), False, range(0), g.numel(), p.numel(), *functions)
@@ -71,7 +70,7 @@ def _progress_callback(
     nx: int, ng: int, r_index: int, report: Progress | None, deadline: float | None
 ) -> Any:
     """An IPOPT iteration callback that shows the robustness variable at every iteration
-    (:func:`stlmission.progress.status`), logs it every 25 iterations
+    (:func:`stlmission.kernel.progress.status`), logs it every 25 iterations
     and stops the solver at ``deadline`` (a ``perf_counter`` time; a re-used solver keeps
     the ``max_wall_time`` of its first solve).
 

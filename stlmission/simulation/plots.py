@@ -19,13 +19,25 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission.events import DelayedDrone, LostDrone, NewObstacle, NewPylon
+from stlmission.model.events import DelayedDrone, LostDrone, NewObstacle, NewPylon
+from stlmission.model.plan import Plan, fine_samples
+from stlmission.plot_parts import (
+    _KIND_COLOURS,
+    _figure,
+    _mesh_triangles,
+    _style,
+    _try_mesh,
+    draw_scene_2d,
+    drone_colours,
+    mission_end_s,
+    time_axis,
+    write_png_figures,
+)
+from stlmission.simulation.results import SimulationResult
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from stlmission.plan import Plan
-    from stlmission.simulation.results import SimulationResult
 
 _EVENT_COLOURS = {
     "lost": "black",
@@ -51,15 +63,6 @@ def _sample_at(result: SimulationResult, name: str, t: float) -> np.ndarray:
 def paths_figure(result: SimulationResult) -> Figure:
     """Planned and flown paths with what happened on the way, top and side views."""
     from matplotlib.patches import Rectangle
-
-    from stlmission.dynamics import fine_samples
-    from stlmission.plot_parts import (
-        _figure,
-        _mesh_triangles,
-        _try_mesh,
-        draw_scene_2d,
-        drone_colours,
-    )
 
     plan = _first_plan(result)
     colours = drone_colours(plan)
@@ -148,8 +151,6 @@ def paths_figure(result: SimulationResult) -> Figure:
 
 def timeline_figure(result: SimulationResult) -> Figure:
     """Tasks, events and replans per drone over time, above the monitored robustness."""
-    from stlmission.plot_parts import _KIND_COLOURS, _figure, mission_end_s, time_axis
-
     plan = _first_plan(result)
     names = list(result.positions)
     horizon = plan.scene.mission.horizon_s
@@ -298,8 +299,6 @@ def _robustness_panel(bottom: Any, result: SimulationResult, threshold: float) -
 
 def make_simulation_figures(result: SimulationResult, folder: Path) -> list[Path]:
     """Write the figures as PNG into ``folder`` (created); returns their paths."""
-    from stlmission.plot_parts import _style, write_png_figures
-
     with _style():
         figures = {
             "simulation_paths": paths_figure(result),

@@ -13,7 +13,7 @@ from stlmission.allocation import fit_limits
 from stlmission.allocation.heuristic import RoutingProblem, solve_routing
 from stlmission.allocation.milp import solve_allocation
 from stlmission.allocation.problem import graph_problem
-from stlmission.errors import InfeasibleError
+from stlmission.kernel.errors import InfeasibleError
 from tests.allocation.bruteforce import brute_force
 from tests.allocation.test_milp import random_graph
 

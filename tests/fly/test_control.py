@@ -12,13 +12,13 @@ import pytest
 
 pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")
 
-from stlmission.dynamics import Waypoints
 from stlmission.fly.batch import fly_batch
 from stlmission.fly.control import Gains, gains_for
 from stlmission.fly.flat import FlatOutputs, flat_outputs
 from stlmission.fly.flight import Quadrotor
 from stlmission.fly.vehicle import builtin_vehicle
 from stlmission.fly.wind import ConstantAir
+from stlmission.maths.dynamics import Waypoints
 
 RATE_HZ = 100.0
 

@@ -9,7 +9,7 @@ import pytest
 
 from stlmission import plots
 from stlmission.geometry import extract_scene
-from stlmission.mission import load_mission
+from stlmission.model.mission_parsing import load_mission
 from tests.conftest import MISSIONS
 from tests.report.handmade import box_mesh, handmade_plan
 
@@ -99,7 +99,7 @@ def test_svg_is_deterministic_and_failure_leaves_nothing(plan, tmp_path: Path, m
 
 
 def test_plot_cli(cli, plan, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    from stlmission.artefacts import make_document, make_provenance, write_document
+    from stlmission.kernel.artefacts import make_document, make_provenance, write_document
 
     path = tmp_path / "plan.json"
     write_document(make_document("plan", plan.to_dict(), make_provenance("refine")), path)

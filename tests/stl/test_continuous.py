@@ -1,4 +1,4 @@
-"""Robustness between samples (stlmission.stl.continuous) against brute force.
+"""Robustness between samples (stlmission.maths.stl.continuous) against brute force.
 
 The reference is an independent dense evaluation: the discrete robustness of the same
 formula on the trajectory sampled every 0.2 ms (``Waypoints.evaluate``), and for the
@@ -13,9 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stlmission.dynamics import Waypoints, velocities_from_positions
-from stlmission.spec import piecewise_trace_of, trace_of
-from stlmission.stl import (
+from stlmission.maths.dynamics import Waypoints, velocities_from_positions
+from stlmission.maths.stl import (
     Box,
     Environment,
     Path,
@@ -23,8 +22,9 @@ from stlmission.stl import (
     parse,
     robustness,
 )
-from stlmission.stl.continuous import continuous_clauses, continuous_robustness
-from stlmission.stl.polynomials import poly_eval, unit_range, unit_roots
+from stlmission.maths.stl.continuous import continuous_clauses, continuous_robustness
+from stlmission.maths.stl.polynomials import poly_eval, unit_range, unit_roots
+from stlmission.spec import piecewise_trace_of, trace_of
 
 DENSE_S = 5e-4
 SEGMENT_S = 1.0
@@ -156,7 +156,7 @@ def test_clauses_are_the_operands_of_the_top_and() -> None:
 
 
 def test_horizon_beyond_the_trace_is_refused() -> None:
-    from stlmission.errors import SpecError
+    from stlmission.kernel.errors import SpecError
 
     p = np.zeros((3, 3))
     piecewise = piecewise_trace_of({"a": Waypoints(1.0, 0.0, p, p)}, 1.0)
