@@ -220,7 +220,11 @@ def test_a_drone_that_leaves_home_after_its_return_is_unsatisfied() -> None:
     assert report.reason is not None and "home_a" in report.reason
     home = next(c for c in report.clauses if c.name == "home_a")
     assert home.kind is ClauseKind.HOME and home.drone == "a"
-    assert home.robustness == pytest.approx(0.25 - 1.0)  # 1 m out of a ±0.25 m box
+    # 1 m out of a ±0.25 m box at the samples; between them the certificate is a lower
+    # bound, below the sampled value by at most the trajectory's overshoot (sub-millimetre).
+    assert home.sampled_robustness == pytest.approx(0.25 - 1.0)
+    assert home.robustness is not None
+    assert home.sampled_robustness - 1e-3 <= home.robustness <= home.sampled_robustness
     assert 10.0 < home.worst_time_s < 20.0
     # The mission's own home clause (the final home_hold_s only) does not see it.
     loose = make_report(_excursion_plan(build_spec(scene), clauses=False), check_structure=False)
