@@ -33,7 +33,8 @@ def test_a_failed_initial_guess_is_exit_4_naming_what_is_needed(
     def fails(*args: object, **kwargs: object) -> None:
         raise guess.GuessInfeasible("the regions required at t = 30 s do not intersect")
 
-    monkeypatch.setattr(guess, "solve_guess", fails)
+    # allocate() calls the name stlmission.allocation imported, so that is the one to patch.
+    monkeypatch.setattr(stlmission.allocation, "solve_guess", fails)
     scene = stlmission.extract_scene(stlmission.load_mission(ROOT / "missions/mockup_2uav.yaml"))
     with pytest.raises(UnsatisfiedError) as caught:
         stlmission.allocate(scene)

@@ -204,6 +204,7 @@ def test_shortfall_the_milp_proves_is_infeasible() -> None:
 
 def test_unproven_shortfall_is_named_not_infeasible(monkeypatch: pytest.MonkeyPatch) -> None:
     """A MILP that stops without a proof (its time limit) leaves a named shortfall."""
+    import stlmission.allocation
     import stlmission.allocation.milp as milp
 
     def stopped(*args: object, **kwargs: object) -> milp.MilpOutcome:
@@ -212,7 +213,8 @@ def test_unproven_shortfall_is_named_not_infeasible(monkeypatch: pytest.MonkeyPa
         counts = dict.fromkeys(("subtours_repaired", "relocations", "cuts_added", "solves"), 0)
         return milp.MilpOutcome(tours, "time_limit", False, **floats, **counts, wall_s=0.0)
 
-    monkeypatch.setattr(milp, "solve_allocation", stopped)
+    # allocate() calls the name stlmission.allocation imported, so that is the one to patch.
+    monkeypatch.setattr(stlmission.allocation, "solve_allocation", stopped)
     alloc = allocate(_two_far_pylons())
     note = next(n for n in alloc.notes if "not proven impossible" in n)
     assert "solo would be home at" in note and "beyond its endurance_s = 22 s" in note
