@@ -262,7 +262,7 @@ def write_png_figures(figures: dict[str, Figure], folder: Path) -> list[Path]:
 
     Each file goes to a temporary name first and is renamed into place.
     """
-    prepare_output_folder(folder, "--plots")
+    prepare_output_folder(folder, "plots")
     written = []
     for stem, fig in figures.items():
         target = folder / f"{stem}.png"

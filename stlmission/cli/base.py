@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import re
 import sys
 import typing
 from collections.abc import Callable
@@ -143,20 +144,29 @@ def guarded(command: F) -> F:
 
 
 def _in_flags(message: str, command: Callable[..., Any]) -> str:
-    """The library names an argument (``rate_hz: expected ...``); the user typed its flag.
+    """The library names arguments (``rate_hz: expected ...``); the user typed flags.
 
-    A message that starts with the name of one of ``command``'s options gets that
-    option's long flag instead (``--rate-hz: expected ...``).
+    A message that starts with the name of one of ``command``'s options, and every name
+    in backquotes (```plant` rotorpy``), gets that option's long flag instead
+    (``--rate-hz: expected ...``, ``--plant rotorpy``); a backquoted name the command has
+    no option for loses its backquotes.
     """
+    flags = _option_flags(command)
     name, sep, rest = message.partition(": ")
-    if not sep or not name.isidentifier():
-        return message
-    hint = typing.get_type_hints(command, include_extras=True).get(name)
-    for info in getattr(hint, "__metadata__", ()):
-        if isinstance(info, typer.models.OptionInfo):
-            flags = [d for d in info.param_decls or () if d.startswith("--")]
-            return f"{flags[0] if flags else '--' + name.replace('_', '-')}: {rest}"
-    return message
+    if sep and name in flags:
+        message = f"{flags[name]}: {rest}"
+    return re.sub(r"`([A-Za-z_]\w*)`", lambda m: flags.get(m.group(1), m.group(1)), message)
+
+
+def _option_flags(command: Callable[..., Any]) -> dict[str, str]:
+    """``command``'s option parameter names -> their first long flag."""
+    flags = {}
+    for name, hint in typing.get_type_hints(command, include_extras=True).items():
+        for info in getattr(hint, "__metadata__", ()):
+            if isinstance(info, typer.models.OptionInfo):
+                decls = [d for d in info.param_decls or () if d.startswith("--")]
+                flags[name] = decls[0] if decls else "--" + name.replace("_", "-")
+    return flags
 
 
 @app.callback(invoke_without_command=True)

@@ -150,7 +150,7 @@ def plot(
 def export(
     plan: InputPath,
     output: Annotated[str, typer.Option("-o", "--output", help="Output folder (created).")],
-    format: Annotated[
+    fmt: Annotated[
         Literal["csv", "poly", "px4", "qgc"],
         typer.Option(
             "--format",
@@ -173,7 +173,7 @@ def export(
         str | None,
         typer.Option("--origin", help="WGS-84 LAT,LON,ALT_M of the mission origin (qgc)."),
     ] = None,
-    heading: Annotated[
+    heading_deg: Annotated[
         float,
         typer.Option("--heading", help="Degrees from east to the mission x axis, towards north."),
     ] = 0.0,
@@ -233,12 +233,12 @@ def export(
     doc, loaded = load_plan_input(plan)
     result = export_plan(
         loaded,
-        format,
+        fmt,
         output,
         rate_hz=rate_hz,
         frame=frame,
         origin=geo,
-        heading_deg=heading,
+        heading_deg=heading_deg,
         relative_to=relative_to,
         ground_z_m=home_z_m,
         qgc=options,

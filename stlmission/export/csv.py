@@ -112,9 +112,9 @@ def format_csv(table: TrajectoryTable) -> str:
 
 def _check_rate(rate_hz: float) -> None:
     if not (math.isfinite(rate_hz) and 0 < rate_hz <= MAX_RATE_HZ):
-        raise InputError(f"--rate-hz: expected a number in (0, {MAX_RATE_HZ:g}], got {rate_hz:g}")
+        raise InputError(f"rate_hz: expected a number in (0, {MAX_RATE_HZ:g}], got {rate_hz:g}")
 
 
 def _check_frame(frame: str) -> None:
     if frame not in FRAMES:
-        raise InputError(f"--frame: expected one of {', '.join(FRAMES)}, got {frame!r}")
+        raise InputError(f"frame: expected one of {', '.join(FRAMES)}, got {frame!r}")

@@ -101,7 +101,7 @@ def decimate(plan: Plan, drone_name: str, tolerance_m: float = 0.1) -> tuple[Exp
        an acceleration), so each leg's planned time says how to fly it.
     """
     if not (math.isfinite(tolerance_m) and tolerance_m > 0):
-        raise InputError(f"--tolerance-m: expected a positive number, got {tolerance_m:g}")
+        raise InputError(f"tolerance_m: expected a positive number, got {tolerance_m:g}")
     drone = plan.drone(drone_name)
     wp = drone.waypoints
     t0, t1 = wp.start_time_s, wp.end_time_s

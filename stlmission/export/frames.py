@@ -64,12 +64,12 @@ class ExportFrame:
     def __post_init__(self) -> None:
         if self.origin not in ORIGINS:
             raise InputError(
-                f"--relative-to: expected one of {', '.join(ORIGINS)}, got {self.origin!r}"
+                f"relative_to: expected one of {', '.join(ORIGINS)}, got {self.origin!r}"
             )
         if not math.isfinite(self.heading_deg):
-            raise InputError("--heading: expected a finite number of degrees")
+            raise InputError("heading_deg: expected a finite number of degrees")
         if self.ground_z_m is not None and not math.isfinite(self.ground_z_m):
-            raise InputError("--home-z-m: expected a finite number")
+            raise InputError("ground_z_m: expected a finite number")
 
     def offset(self, plan: Plan, drone: str) -> FloatArray:
         """The mission-frame point that becomes ``(0, 0, 0)`` for ``drone``."""

@@ -87,23 +87,23 @@ class GeodeticOrigin:
 
     def __post_init__(self) -> None:
         if not all(math.isfinite(v) for v in (self.lat_deg, self.lon_deg, self.alt_m)):
-            raise InputError("--origin: expected finite numbers LAT,LON,ALT_M")
+            raise InputError("origin: expected finite numbers LAT,LON,ALT_M")
         if not -90.0 <= self.lat_deg <= 90.0:
-            raise InputError(f"--origin: latitude {self.lat_deg:g} is outside [-90, 90] degrees")
+            raise InputError(f"origin: latitude {self.lat_deg:g} is outside [-90, 90] degrees")
         if not -180.0 <= self.lon_deg <= 180.0:
-            raise InputError(f"--origin: longitude {self.lon_deg:g} is outside [-180, 180] degrees")
+            raise InputError(f"origin: longitude {self.lon_deg:g} is outside [-180, 180] degrees")
 
     @classmethod
     def parse(cls, text: str) -> GeodeticOrigin:
         """Parse ``"LAT,LON,ALT_M"`` (degrees, degrees, metres)."""
         parts = [p.strip() for p in text.split(",")]
         if len(parts) != 3:
-            raise InputError(f"--origin: expected LAT,LON,ALT_M (three numbers), got {text!r}")
+            raise InputError(f"origin: expected LAT,LON,ALT_M (three numbers), got {text!r}")
         try:
             lat, lon, alt = (float(p) for p in parts)
         except ValueError:
             raise InputError(
-                f"--origin: expected LAT,LON,ALT_M (three numbers), got {text!r}"
+                f"origin: expected LAT,LON,ALT_M (three numbers), got {text!r}"
             ) from None
         return cls(lat, lon, alt)
 

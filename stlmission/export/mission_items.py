@@ -105,16 +105,16 @@ class WaypointOptions:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.tolerance_m) and self.tolerance_m > 0):
-            raise InputError(f"--tolerance-m: expected a positive number, got {self.tolerance_m:g}")
+            raise InputError(f"tolerance_m: expected a positive number, got {self.tolerance_m:g}")
         r = self.acceptance_radius_m
         if r is not None and not (math.isfinite(r) and r > 0):
-            raise InputError(f"--acceptance-radius-m: expected a number > 0, got {r:g}")
+            raise InputError(f"acceptance_radius_m: expected a number > 0, got {r:g}")
         if not (math.isfinite(self.takeoff_alt_m) and self.takeoff_alt_m > 0):
             raise InputError(
-                f"--takeoff-alt-m: expected a positive number, got {self.takeoff_alt_m:g}"
+                f"takeoff_alt_m: expected a positive number, got {self.takeoff_alt_m:g}"
             )
         if self.ground_z_m is not None and not math.isfinite(self.ground_z_m):
-            raise InputError("--home-z-m: expected a finite number")
+            raise InputError("home_z_m: expected a finite number")
 
 
 def _home_box(plan: Plan, drone: str) -> tuple[FloatArray, float] | None:
@@ -207,7 +207,7 @@ def drone_mission(plan: Plan, drone: str, options: WaypointOptions | None = None
             radius = options.acceptance_radius_m
             if region != "transit" and radius > margin:
                 raise InputError(
-                    f"--acceptance-radius-m: {radius:g} m is larger than the {margin:.3g} m "
+                    f"acceptance_radius_m: {radius:g} m is larger than the {margin:.3g} m "
                     f"from {drone}'s waypoint at t = {w.time_s:.2f} s to the boundary of the "
                     f"region it serves ({region})"
                 )

@@ -86,10 +86,10 @@ class QgcOptions:
         self.waypoints  # noqa: B018  (checks the mission options)
         if self.firmware not in FIRMWARE_TYPES:
             raise InputError(
-                f"--firmware: expected one of {', '.join(FIRMWARE_TYPES)}, got {self.firmware!r}"
+                f"firmware: expected one of {', '.join(FIRMWARE_TYPES)}, got {self.firmware!r}"
             )
         if self.start_utc is not None and not _UTC.match(self.start_utc):
-            raise InputError(f"--start-utc: expected HH:MM:SS (UTC), got {self.start_utc!r}")
+            raise InputError(f"start_utc: expected HH:MM:SS (UTC), got {self.start_utc!r}")
 
     @property
     def waypoints(self) -> WaypointOptions:

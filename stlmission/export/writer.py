@@ -109,14 +109,14 @@ def export_plan(
         ``certify`` and the plan's formula or regions are not its mission's.
     """
     if fmt not in FORMATS:
-        raise InputError(f"--format: expected one of {', '.join(FORMATS)}, got {fmt!r}")
+        raise InputError(f"fmt: expected one of {', '.join(FORMATS)}, got {fmt!r}")
     _check_frame(frame)
     _check_rate(rate_hz)
     if not math.isfinite(heading_deg):
-        raise InputError("--heading: expected a finite number of degrees")
+        raise InputError("heading_deg: expected a finite number of degrees")
     export_frame = ExportFrame(relative_to, heading_deg, ground_z_m)
     if fmt == "qgc" and origin is None:
-        raise InputError("--origin LAT,LON,ALT_M is required for --format qgc")
+        raise InputError("`origin` LAT,LON,ALT_M is required for `fmt` qgc")
     for d in plan.drones:
         # Names come from an input file and become file names: no path tricks.
         if not _NAME.match(d.name):

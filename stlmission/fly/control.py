@@ -84,7 +84,7 @@ CONTROLLERS = ("dob", "se3")
 def check_controller(name: str) -> None:
     """Raise :class:`~stlmission.kernel.errors.InputError` for a name not in :data:`CONTROLLERS`."""
     if name not in CONTROLLERS:
-        raise InputError(f"--controller: expected one of {', '.join(CONTROLLERS)}, got {name!r}")
+        raise InputError(f"controller: expected one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 
 @dataclass(frozen=True)

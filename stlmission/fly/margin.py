@@ -84,17 +84,17 @@ def parse_envelope(wind: str, headings: str | None) -> WindEnvelope:
     """
     spec = parse_wind(wind)
     if spec.kind == "constant":
-        raise InputError("--wind: margin needs none or dryden:MEAN,INTENSITY[,HEADING_DEG]")
+        raise InputError("wind: margin needs none or dryden:MEAN,INTENSITY[,HEADING_DEG]")
     values: tuple[float, ...] = (math.degrees(math.atan2(spec.mean_mps[1], spec.mean_mps[0])),)
     if headings is not None:
         try:
             values = tuple(float(h) for h in headings.split(","))
         except ValueError:
             raise InputError(
-                f"--headings: expected degrees separated by commas, got {headings!r}"
+                f"headings: expected degrees separated by commas, got {headings!r}"
             ) from None
         if not all(math.isfinite(h) for h in values):
-            raise InputError(f"--headings: expected finite degrees, got {headings!r}")
+            raise InputError(f"headings: expected finite degrees, got {headings!r}")
     return WindEnvelope(spec.mean_speed_mps, spec.intensity_mps, values)
 
 

@@ -209,7 +209,7 @@ def builtin_vehicle(name: str) -> Vehicle:
     if name == "inspection":
         return Vehicle("inspection", _inspection_params(), 35.0, "stlmission.fly.vehicle")
     raise InputError(
-        f"--vehicle: unknown vehicle {name!r}; expected one of {', '.join(BUILTIN_VEHICLES)} "
+        f"vehicle: unknown vehicle {name!r}; expected one of {', '.join(BUILTIN_VEHICLES)} "
         "or a parameter YAML file"
     )
 

@@ -98,22 +98,22 @@ def parse_wind(text: str) -> WindSpec:
     if kind == "none" and not rest:
         return WindSpec("none")
     if kind not in ("constant", "dryden"):
-        raise InputError(f"--wind: expected {expected}, got {text!r}")
+        raise InputError(f"wind: expected {expected}, got {text!r}")
     try:
         values = [float(v) for v in rest.split(",")]
     except ValueError:
-        raise InputError(f"--wind: expected numbers in {text!r} ({expected})") from None
+        raise InputError(f"wind: expected numbers in {text!r} ({expected})") from None
     if not all(math.isfinite(v) for v in values):
-        raise InputError(f"--wind: expected finite numbers, got {text!r}")
+        raise InputError(f"wind: expected finite numbers, got {text!r}")
     if kind == "constant":
         if len(values) != 3:
-            raise InputError(f"--wind: constant needs VX,VY,VZ (3 numbers), got {text!r}")
+            raise InputError(f"wind: constant needs VX,VY,VZ (3 numbers), got {text!r}")
         return WindSpec("constant", (values[0], values[1], values[2]))
     if len(values) not in (2, 3):
-        raise InputError(f"--wind: dryden needs MEAN,INTENSITY[,HEADING_DEG], got {text!r}")
+        raise InputError(f"wind: dryden needs MEAN,INTENSITY[,HEADING_DEG], got {text!r}")
     mean, intensity = values[0], values[1]
     if mean < 0 or intensity < 0:
-        raise InputError(f"--wind: dryden MEAN and INTENSITY must be >= 0, got {text!r}")
+        raise InputError(f"wind: dryden MEAN and INTENSITY must be >= 0, got {text!r}")
     heading = math.radians(values[2]) if len(values) == 3 else 0.0
     direction = (mean * math.cos(heading), mean * math.sin(heading), 0.0)
     return WindSpec("dryden", direction, intensity)

@@ -123,7 +123,7 @@ def silence_stdout() -> None:
         os.close(devnull)
 
 
-def check_output_name(path: str | Path, option: str = "-o") -> None:
+def check_output_name(path: str | Path, option: str = "output") -> None:
     """Refuse an empty output name (``-o ''`` would otherwise mean the current folder)."""
     if str(path) == "":
         raise InputError(f"{option}: expected a file or folder name, got an empty string")
@@ -234,7 +234,7 @@ def _umask() -> int:
 # --------------------------------------------------------------------------- folders
 
 
-def prepare_output_folder(path: str | Path, option: str = "-o") -> Path:
+def prepare_output_folder(path: str | Path, option: str = "output") -> Path:
     """Create the output folder ``path`` (parents too); refuse a file or an empty name."""
     check_output_name(path, option)
     folder = Path(path)

@@ -330,7 +330,7 @@ def rotorpy_options(
     check_controller(controller)
 
     if not (math.isfinite(rate_hz) and 10.0 <= rate_hz <= 2000.0):
-        raise InputError(f"--rate-hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
+        raise InputError(f"rate_hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
     return RotorpyOptions(load_vehicle(vehicle), parse_wind(wind), rate_hz, controller)
 
 
@@ -350,20 +350,21 @@ def plant_options(
         (they have no meaning there); see :func:`rotorpy_options`.
     """
     if plant not in PLANTS:
-        raise InputError(f"--plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
+        raise InputError(f"plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
     if plant == "point-mass":
         given = [
             name
             for name, value in (
-                ("--vehicle", vehicle),
-                ("--wind", wind),
-                ("--rate-hz", rate_hz),
-                ("--controller", controller),
+                ("vehicle", vehicle),
+                ("wind", wind),
+                ("rate_hz", rate_hz),
+                ("controller", controller),
             )
             if value is not None
         ]
         if given:
-            raise InputError(f"{', '.join(given)}: only with --plant rotorpy")
+            names = ", ".join(f"`{name}`" for name in given)
+            raise InputError(f"{names}: only with `plant` rotorpy")
         return None
     return rotorpy_options(
         vehicle or "crazyflie",

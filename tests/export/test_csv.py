@@ -97,12 +97,12 @@ def test_launch_origin_is_below_home_even_when_the_plan_starts_elsewhere() -> No
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"rate_hz": 0.0}, "--rate-hz"),
-        ({"rate_hz": float("nan")}, "--rate-hz"),
-        ({"frame": "nwu"}, "--frame"),
-        ({"heading_deg": float("inf")}, "--heading"),
-        ({"relative_to": "tower"}, "--relative-to: expected one of launch, mission"),
-        ({"ground_z_m": float("nan")}, "--home-z-m"),
+        ({"rate_hz": 0.0}, "rate_hz: "),
+        ({"rate_hz": float("nan")}, "rate_hz: "),
+        ({"frame": "nwu"}, "frame: "),
+        ({"heading_deg": float("inf")}, "heading_deg: "),
+        ({"relative_to": "tower"}, "relative_to: expected one of launch, mission"),
+        ({"ground_z_m": float("nan")}, "ground_z_m: "),
     ],
 )
 def test_bad_options_write_nothing(tmp_path: Path, kwargs: dict, match: str) -> None:  # type: ignore[type-arg]

@@ -110,5 +110,5 @@ def test_heading_sign_and_ned() -> None:
 
 @pytest.mark.parametrize("text", ["47.3,8.5", "a,b,c", "91,0,0", "0,181,0", "nan,0,0", "1,2,3,4"])
 def test_bad_origins_are_input_errors(text: str) -> None:
-    with pytest.raises(InputError, match="--origin"):
+    with pytest.raises(InputError, match=r"^origin: "):
         GeodeticOrigin.parse(text)

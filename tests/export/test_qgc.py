@@ -237,7 +237,7 @@ def test_acceptance_radius_from_the_regions(mockup_planned: Any) -> None:
             if w.region != "transit":
                 assert w.acceptance_radius_m <= w.margin_m
         assert {w.region.split(":")[0] for w in mission.waypoints} >= {"home", "pylon", "scan"}
-    with pytest.raises(InputError, match=r"--acceptance-radius-m: 0\.3 m is larger than the"):
+    with pytest.raises(InputError, match=r"acceptance_radius_m: 0\.3 m is larger than the"):
         drone_mission(plan, "uav1", QgcOptions(acceptance_radius_m=0.3).waypoints)
 
 
@@ -317,13 +317,13 @@ def test_synchronised_start(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"firmware": "betaflight"}, "--firmware"),
-        ({"tolerance_m": 0.0}, "--tolerance-m"),
-        ({"takeoff_alt_m": -1.0}, "--takeoff-alt-m"),
-        ({"acceptance_radius_m": float("nan")}, "--acceptance-radius-m"),
-        ({"acceptance_radius_m": 0.0}, "--acceptance-radius-m"),
-        ({"home_z_m": float("inf")}, "--home-z-m"),
-        ({"start_utc": "25:00:00"}, "--start-utc"),
+        ({"firmware": "betaflight"}, "firmware: "),
+        ({"tolerance_m": 0.0}, "tolerance_m: "),
+        ({"takeoff_alt_m": -1.0}, "takeoff_alt_m: "),
+        ({"acceptance_radius_m": float("nan")}, "acceptance_radius_m: "),
+        ({"acceptance_radius_m": 0.0}, "acceptance_radius_m: "),
+        ({"home_z_m": float("inf")}, "home_z_m: "),
+        ({"start_utc": "25:00:00"}, "start_utc: "),
     ],
 )
 def test_bad_qgc_options(kwargs: dict[str, Any], match: str) -> None:
@@ -332,6 +332,6 @@ def test_bad_qgc_options(kwargs: dict[str, Any], match: str) -> None:
 
 
 def test_missing_origin_writes_nothing(tmp_path: Path) -> None:
-    with pytest.raises(InputError, match="--origin LAT,LON,ALT_M is required"):
+    with pytest.raises(InputError, match="`origin` LAT,LON,ALT_M is required for `fmt` qgc"):
         export_plan(mockup_plan(), "qgc", tmp_path / "out")
     assert not (tmp_path / "out").exists()

@@ -95,7 +95,7 @@ def test_wind_specs_parse(text: str, kind: str, mean: tuple[float, ...], sigma: 
      "dryden:1,2,3,4", "constant:nan,0,0", "none:1"],
 )  # fmt: skip
 def test_malformed_wind_specs_are_refused(text: str) -> None:
-    with pytest.raises(InputError, match="--wind"):
+    with pytest.raises(InputError, match=r"^wind: "):
         parse_wind(text)
 
 

@@ -42,7 +42,7 @@ def test_envelopes_are_parsed_and_validated() -> None:
     assert envelope.wind(1).mean_mps == pytest.approx((0.0, 8.0, 0.0))
     assert parse_envelope("dryden:2,0.5,45", None).headings_deg == (45.0,)
     assert parse_envelope("none", None).wind(0).kind == "none"
-    with pytest.raises(InputError, match="--headings: expected degrees"):
+    with pytest.raises(InputError, match="headings: expected degrees"):
         parse_envelope("dryden:2,0.5", "east")
     with pytest.raises(InputError, match="margin needs none or dryden"):
         parse_envelope("constant:1,0,0", None)

@@ -115,13 +115,13 @@ def test_cli_refuses_a_vehicle_too_weak_for_the_plan(tmp_path: Path, cli: Any) -
 
 def test_plant_options_are_checked() -> None:
     assert plant_options("point-mass", None, None, None) is None
-    with pytest.raises(InputError, match=r"--plant: expected one of point-mass, rotorpy"):
+    with pytest.raises(InputError, match=r"plant: expected one of point-mass, rotorpy"):
         plant_options("gazebo", None, None, None)
-    with pytest.raises(InputError, match=r"--vehicle, --wind: only with --plant rotorpy"):
+    with pytest.raises(InputError, match=r"`vehicle`, `wind`: only with `plant` rotorpy"):
         plant_options("point-mass", "crazyflie", "none", None)
-    with pytest.raises(InputError, match=r"--rate-hz: expected a rate in \[10, 2000\] Hz"):
+    with pytest.raises(InputError, match=r"rate_hz: expected a rate in \[10, 2000\] Hz"):
         plant_options("rotorpy", None, None, 5.0)
-    with pytest.raises(InputError, match=r"--wind: expected"):
+    with pytest.raises(InputError, match=r"wind: expected"):
         plant_options("rotorpy", None, "hurricane", None)
 
 
