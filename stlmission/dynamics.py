@@ -251,6 +251,100 @@ def leg_time_s(start: FloatArray, end: FloatArray, limits: Limits) -> float:
     return trapezoid_time_s(distance, v, a)
 
 
+# --------------------------------------------------------------------------- heading
+#
+# The yaw is a fourth flat output on the same primitive (stlmission.camera.heading
+# documents it for readers of plan.json).
+
+
+@dataclass(frozen=True)
+class HeadingSamples:
+    """Yaw (rad), yaw rate (rad/s) and yaw acceleration (rad/s²) at times ``t``."""
+
+    t: FloatArray
+    yaw: FloatArray
+    rate: FloatArray
+    acceleration: FloatArray
+
+
+@dataclass(frozen=True, eq=False)
+class Heading(JsonCodec):
+    """A drone's planned yaw: waypoints every ``segment_time_s`` from ``start_time_s``
+    (the drone's position waypoint times); see the module docstring.
+
+    Raises
+    ------
+    ValueError
+        Arrays of different or too short length, non-finite values, or a rate that does
+        not follow the primitive's dynamics (to 1e-6 rad/s).
+    """
+
+    segment_time_s: float
+    start_time_s: float
+    yaw_rad: FloatArray
+    yaw_rate_radps: FloatArray
+
+    def __post_init__(self) -> None:
+        if not self.segment_time_s > 0:
+            raise ValueError("Expected segment_time_s > 0.")
+        psi = np.asarray(self.yaw_rad, dtype=float).reshape(-1)
+        rate = np.asarray(self.yaw_rate_radps, dtype=float).reshape(-1)
+        if psi.shape != rate.shape or psi.size < 2:
+            raise ValueError("Expected yaw_rad and yaw_rate_radps of one length N+1 >= 2.")
+        if not (np.isfinite(psi).all() and np.isfinite(rate).all()):
+            raise ValueError("Expected finite yaw_rad and yaw_rate_radps.")
+        object.__setattr__(self, "yaw_rad", psi)
+        object.__setattr__(self, "yaw_rate_radps", rate)
+
+    @property
+    def segments(self) -> int:
+        return int(self.yaw_rad.size - 1)
+
+    @property
+    def end_time_s(self) -> float:
+        return self.start_time_s + self.segments * self.segment_time_s
+
+    @property
+    def deltas(self) -> FloatArray:
+        """Δ_k = ψ_{k+1} − ψ_k − T ω_k."""
+        T = self.segment_time_s
+        result: FloatArray = self.yaw_rad[1:] - self.yaw_rad[:-1] - T * self.yaw_rate_radps[:-1]
+        return result
+
+    def dynamics_residual(self) -> float:
+        """max |ω_{k+1} − ω_k − (15/8) Δ_k / T|: zero for a consistent heading."""
+        predicted = self.yaw_rate_radps[:-1] + VELOCITY_GAIN * self.deltas / self.segment_time_s
+        return float(np.max(np.abs(self.yaw_rate_radps[1:] - predicted)))
+
+    def peak_rate(self) -> float:
+        """Exact peak |ψ̇| over the whole heading (at a waypoint)."""
+        return float(np.max(np.abs(self.yaw_rate_radps)))
+
+    def peak_acceleration(self) -> float:
+        """Exact peak |ψ̈| over the whole heading."""
+        T = self.segment_time_s
+        return float(np.max(np.abs(self.deltas)) / (ACCEL_DELTA_FACTOR * T**2))
+
+    def evaluate(self, times: FloatArray) -> HeadingSamples:
+        """Yaw, rate and acceleration at absolute ``times`` (held constant outside the
+        span: the drone waits before its start and stays after its end)."""
+        T = self.segment_time_s
+        t_in = np.asarray(times, dtype=float).reshape(-1)
+        t = np.clip(t_in, self.start_time_s, self.end_time_s)
+        rel = (t - self.start_time_s) / T
+        k = np.minimum(np.floor(rel).astype(int), self.segments - 1)
+        tau = rel - k
+        s, ds, dds = shape_coefficients(tau)
+        delta = self.deltas[k]
+        yaw = self.yaw_rad[k] + self.yaw_rate_radps[k] * tau * T + delta * s
+        rate = self.yaw_rate_radps[k] + delta * ds / T
+        acc = delta * dds / T**2
+        outside = (t_in < self.start_time_s) | (t_in > self.end_time_s)
+        rate = np.where(outside, 0.0, rate)
+        acc = np.where(outside, 0.0, acc)
+        return HeadingSamples(t_in, yaw, rate, acc)
+
+
 # --------------------------------------------------------------------------- time grids
 #
 # Every uniform time grid a trajectory is sampled on is built here: the plan's trace

@@ -22,7 +22,9 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
+from stlmission._checks import FieldError, _finite, _positive
 from stlmission._types import Vec3
+from stlmission.camera.model import Camera, Imaging
 from stlmission.errors import MissionError
 
 if TYPE_CHECKING:
@@ -35,30 +37,6 @@ BLADE_SIDES: tuple[BladeSide, ...] = ("leading", "trailing", "pressure", "suctio
 RotationSense = Literal["clockwise", "counterclockwise"]
 ROTATION_SENSES: tuple[RotationSense, ...] = ("clockwise", "counterclockwise")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-class FieldError(ValueError):
-    """A value error that names the offending field, so loaders can report its path."""
-
-    def __init__(self, field_name: str, message: str) -> None:
-        super().__init__(message)
-        self.field_name = field_name
-
-
-def _positive(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        values = value if isinstance(value, tuple) else (value,)
-        if not all(math.isfinite(v) and v > 0 for v in values):
-            raise FieldError(name, f"Expected {name} > 0.")
-
-
-def _finite(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        values = value if isinstance(value, tuple) else (value,)
-        if not all(math.isfinite(v) for v in values):
-            raise FieldError(name, f"Expected finite {name}.")
 
 
 def _rotation(value: str) -> None:
@@ -102,6 +80,8 @@ class Drone:
     max_velocity_mps: Vec3
     max_acceleration_mps2: Vec3
     endurance_s: float | None = None
+    #: The drone's own camera; ``None``: the fleet's (:attr:`Mission.camera`), if any.
+    camera: Camera | None = None
 
     def __post_init__(self) -> None:
         _identifier(self.name, "a drone name")
@@ -119,6 +99,8 @@ class Drone:
         }
         if self.endurance_s is not None:
             out["endurance_s"] = self.endurance_s
+        if self.camera is not None:
+            out["camera"] = self.camera.to_dict()
         return out
 
 
@@ -264,6 +246,7 @@ class PylonTasks:
     dwell_s: float
     half_size_m: float
     targets: tuple[PylonTarget, ...]
+    imaging: Imaging | None = None
 
     def __post_init__(self) -> None:
         _positive(self, "standoff_m", "dwell_s", "half_size_m")
@@ -298,6 +281,7 @@ class BladeTasks:
     span_start_m: float
     span_end_m: float
     scans: tuple[BladeScan, ...]
+    imaging: Imaging | None = None
 
     def __post_init__(self) -> None:
         _positive(self, "standoff_m", "tolerance_m", "dwell_s", "max_scan_speed_mps")
@@ -377,6 +361,8 @@ class Mission:
     solver: SolverSettings = field(default_factory=SolverSettings)
     weights: dict[str, float] = field(default_factory=dict)
     extra_clauses: tuple[str, ...] = ()
+    #: The fleet's default camera (each drone may have its own instead).
+    camera: Camera | None = None
     #: Folder against which a relative mesh path is resolved; not part of the artefacts,
     #: so that the same mission gives the same bytes wherever it lies.
     base_dir: str = field(default=".", compare=False)
@@ -393,6 +379,25 @@ class Mission:
         pylons = tuple(t.name for t in self.pylon.targets) if self.pylon else ()
         scans = tuple(s.name for s in self.blades.scans) if self.blades else ()
         return pylons + scans
+
+    @property
+    def has_camera(self) -> bool:
+        """Whether the mission plans the camera (every drone has one, every task its
+        imaging requirement: checked when the mission is read)."""
+        return any(self.camera_of(d.name) is not None for d in self.fleet)
+
+    def camera_of(self, drone: str) -> Camera | None:
+        """The camera of ``drone``: its own, else the fleet's."""
+        own = self.drone(drone).camera
+        return own if own is not None else self.camera
+
+    def imaging_of(self, task: str) -> Imaging | None:
+        """The imaging requirement of a task (by name)."""
+        if self.pylon and any(t.name == task for t in self.pylon.targets):
+            return self.pylon.imaging
+        if self.blades and any(s.name == task for s in self.blades.scans):
+            return self.blades.imaging
+        raise KeyError(task)
 
     def drone(self, name: str) -> Drone:
         for drone in self.fleet:
@@ -416,6 +421,8 @@ class Mission:
                     for t in self.pylon.targets
                 ],
             }
+            if self.pylon.imaging is not None:
+                tasks["pylon"]["imaging"] = self.pylon.imaging.to_dict()
         if self.blades:
             b = self.blades
             tasks["blades"] = {
@@ -427,7 +434,9 @@ class Mission:
                 "span_end_m": b.span_end_m,
                 "scans": [{"name": s.name, "blade": s.blade, "side": s.side} for s in b.scans],
             }
-        return {
+            if b.imaging is not None:
+                tasks["blades"]["imaging"] = b.imaging.to_dict()
+        out: dict[str, Any] = {
             "format_version": MISSION_FORMAT_VERSION,
             "name": self.name,
             "horizon_s": self.horizon_s,
@@ -444,6 +453,9 @@ class Mission:
             "weights": dict(sorted(self.weights.items())),
             "extra_clauses": list(self.extra_clauses),
         }
+        if self.camera is not None:  # missions without a camera keep their bytes
+            out["camera"] = self.camera.to_dict()
+        return out
 
 
 def _plain(value: Any) -> Any:

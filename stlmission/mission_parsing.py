@@ -26,8 +26,10 @@ from stlmission.mission import (
     BladeScan,
     BladeTasks,
     Box,
+    Camera,
     Drone,
     FieldError,
+    Imaging,
     MeshStructure,
     Mission,
     PylonTarget,
@@ -69,6 +71,7 @@ def parse_mission(data: Any, source: str, base_dir: str = ".") -> Mission:
         solver=_solver(top.sub("solver", {})),
         weights=top.number_map("weights"),
         extra_clauses=top.strings("extra_clauses", []),
+        camera=_camera(top.sub("camera")) if top.has("camera") else None,
         base_dir=base_dir,
     )
     top.finish()
@@ -101,9 +104,55 @@ def _drone(f: Fields) -> Drone:
         max_velocity_mps=f.vector("max_velocity_mps", exclusive_minimum=0),
         max_acceleration_mps2=f.vector("max_acceleration_mps2", exclusive_minimum=0),
         endurance_s=f.optional_number("endurance_s", exclusive_minimum=0),
+        camera=_camera(f.sub("camera")) if f.has("camera") else None,
     )
     f.finish()
     return drone
+
+
+def _camera(f: Fields) -> Camera:
+    resolution = f.vector("resolution_px", length=2, minimum=1)
+    if not all(float(n).is_integer() for n in resolution):
+        f.fail(f"expected whole pixel counts, got {list(resolution)}", "resolution_px")
+    camera: Camera = _build(
+        f,
+        "",
+        Camera,
+        resolution_px=tuple(int(n) for n in resolution),
+        focal_length_mm=f.number("focal_length_mm", exclusive_minimum=0),
+        gimbal_pitch_range_deg=f.vector("gimbal_pitch_range_deg", length=2),
+        min_trigger_interval_s=f.number("min_trigger_interval_s", exclusive_minimum=0),
+        max_yaw_rate_degps=f.number("max_yaw_rate_degps", exclusive_minimum=0),
+        max_yaw_acceleration_degps2=f.number("max_yaw_acceleration_degps2", exclusive_minimum=0),
+        sensor_size_mm=(
+            f.vector("sensor_size_mm", length=2, exclusive_minimum=0)
+            if f.has("sensor_size_mm")
+            else None
+        ),
+        field_of_view_deg=(
+            f.vector("field_of_view_deg", length=2, exclusive_minimum=0)
+            if f.has("field_of_view_deg")
+            else None
+        ),
+        model=f.string("model") if f.has("model") else None,
+    )
+    f.finish()
+    return camera
+
+
+def _imaging(f: Fields) -> Imaging:
+    imaging: Imaging = _build(
+        f,
+        "",
+        Imaging,
+        max_gsd_mm=f.number("max_gsd_mm", exclusive_minimum=0),
+        forward_overlap=f.number("forward_overlap", minimum=0),
+        max_incidence_deg=f.number("max_incidence_deg", exclusive_minimum=0),
+        pointing_tolerance_m=f.number("pointing_tolerance_m", exclusive_minimum=0),
+        patch_radius_m=f.number("patch_radius_m", 1.0, exclusive_minimum=0),
+    )
+    f.finish()
+    return imaging
 
 
 def _structure(f: Fields) -> Structure:
@@ -180,6 +229,7 @@ def _tasks(f: Fields) -> dict[str, Any]:
             dwell_s=p.number("dwell_s", exclusive_minimum=0),
             half_size_m=p.number("half_size_m", exclusive_minimum=0),
             targets=tuple(targets),
+            imaging=_imaging(p.sub("imaging")) if p.has("imaging") else None,
         )
         p.finish()
     if f.has("blades"):
@@ -210,6 +260,7 @@ def _tasks(f: Fields) -> dict[str, Any]:
             span_start_m=b.number("span_start_m", minimum=0),
             span_end_m=b.number("span_end_m", exclusive_minimum=0),
             scans=tuple(scans),
+            imaging=_imaging(b.sub("imaging")) if b.has("imaging") else None,
         )
         b.finish()
     result = {
@@ -300,6 +351,7 @@ def _check_consistency(m: Mission, top: Fields) -> None:
                     f"safety.separation_m = {m.safety.separation_m:g}",
                     f"fleet[{names.index(b.name)}].home_m",
                 )
+    _check_camera(m, top)
     tasks = m.task_names
     if not tasks:
         top.fail("expected at least one pylon target or blade scan", "tasks")
@@ -344,4 +396,22 @@ def _check_consistency(m: Mission, top: Fields) -> None:
                 f"{value:g} s is not a multiple of solver.sample_period_s = {period:g} "
                 "(task times must fall on the sample grid)",
                 where,
+            )
+
+
+def _check_camera(m: Mission, top: Fields) -> None:
+    """A camera mission: every drone has a camera and every task section its imaging."""
+    with_camera = [d.name for d in m.fleet if m.camera_of(d.name) is not None]
+    if with_camera and len(with_camera) < len(m.fleet):
+        i = next(i for i, d in enumerate(m.fleet) if d.name not in with_camera)
+        top.fail("expected a camera (its own or the fleet's 'camera')", f"fleet[{i}].camera")
+    sections = [("pylon", m.pylon), ("blades", m.blades)]
+    for key, section in sections:
+        if section is None:
+            continue
+        if with_camera and section.imaging is None:
+            top.fail("required field is missing (the fleet has cameras)", f"tasks.{key}.imaging")
+        if not with_camera and section.imaging is not None:
+            top.fail(
+                "expected a camera on the fleet ('camera') for imaging", f"tasks.{key}.imaging"
             )

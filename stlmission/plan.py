@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stlmission.artefacts.codec import JsonCodec, decode, encode, meta, omit_none
-from stlmission.dynamics import Limits, Waypoints
+from stlmission.dynamics import Heading, Limits, Waypoints
 from stlmission.scene import Scene
 from stlmission.spec import ClauseLabel
 from stlmission.stl.environment import Environment
@@ -51,21 +51,39 @@ class DronePlan(JsonCodec):
     name: str
     limits: Limits
     waypoints: Waypoints
+    #: The planned yaw of a camera mission (:mod:`stlmission.camera.heading`).
+    heading: Heading | None = field(default=None, metadata=meta(omit_if=omit_none))
 
-    def samples_dict(self, sample_period_s: float) -> dict[str, Any]:
-        """The trajectory sampled every ``sample_period_s``: ``{period_s, t, p, v, a}``."""
+    def samples_dict(self, sample_period_s: float, plan: Plan | None = None) -> dict[str, Any]:
+        """The trajectory sampled every ``sample_period_s``: ``{period_s, t, p, v, a}``,
+        with ``yaw_rad`` and ``gimbal_pitch_rad`` for a drone with a heading (the
+        gimbal pitch from ``plan``'s geometry, :func:`stlmission.camera.aiming.gimbal_pitch`)."""
         samples = self.waypoints.sample(sample_period_s)
-        return {
+        out: dict[str, Any] = {
             "period_s": sample_period_s,
             "t": samples.t,
             "p": samples.p,
             "v": samples.v,
             "a": samples.a,
         }
+        if self.heading is not None and plan is not None:
+            from stlmission.camera.aiming import gimbal_pitch
+
+            w = self.waypoints
+            out["yaw_rad"] = self.heading.evaluate(samples.t).yaw
+            out["gimbal_pitch_rad"] = gimbal_pitch(
+                plan.scene,
+                plan.windows,
+                self.name,
+                samples.p,
+                samples.t,
+                (w.start_time_s, w.end_time_s),
+            )
+        return out
 
 
 def _encode_drones(drones: tuple[DronePlan, ...], plan: Plan) -> list[dict[str, Any]]:
-    return [{**d.to_dict(), "samples": d.samples_dict(plan.sample_period_s)} for d in drones]
+    return [{**d.to_dict(), "samples": d.samples_dict(plan.sample_period_s, plan)} for d in drones]
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,9 @@ class PylonTask(JsonCodec):
     """Stay ``dwell_s`` inside the cube ``[lo, hi]`` centred ``standoff_m`` from the tower.
 
     ``measured_standoff_m`` is the distance from ``centre_m`` to the structure mesh, as
-    measured by a proximity query when the task was extracted.
+    measured by a proximity query when the task was extracted; ``surface_m`` is the
+    tower's surface point nearest to the centre (what the camera inspects; targets files
+    before 1.3 have none).
     """
 
     name: str
@@ -49,6 +51,7 @@ class PylonTask(JsonCodec):
     dwell_s: float
     standoff_m: float
     measured_standoff_m: float
+    surface_m: Vec3 | None = field(default=None, metadata=meta(omit_if=omit_none))
 
 
 def _without_path(value: Any, scan: BladeScanTask) -> bool:

@@ -73,6 +73,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from stlmission.artefacts.codec import JsonCodec, encode
+from stlmission.camera.aiming import aim_paths, pointing_formulas
 from stlmission.scene import BladeScanTask, Scene
 from stlmission.stl import (
     Always,
@@ -115,6 +116,7 @@ class ClauseKind(StrEnum):
     SCAN = "scan"
     HOME = "home"
     EXTRA = "extra"
+    POINTING = "pointing"
 
     @property
     def is_task(self) -> bool:
@@ -282,6 +284,7 @@ def build_environment(scene: Scene) -> Environment:
         radii = max(0.0, s.radius_start_m), max(0.0, s.radius_end_m)
         segments[axis] = Segment(s.axis_start_m, s.axis_end_m, *radii)
     paths = {scan_path_name(s.name): s.path() for s in scene.scans}
+    paths.update(aim_paths(scene))
     return Environment(boxes=boxes, segments=segments, paths=paths)
 
 
@@ -458,6 +461,27 @@ def _fixed_task(task: Any, drone: str, start: float, reversed_: bool, grid: Grid
     return And((Always(window, body), Always(Interval(start, start), first), Always(end, last)))
 
 
+def with_pointing(
+    spec: MissionSpec, scene: Scene, windows: Iterable[TaskWindow], start_time_s: float = 0.0
+) -> MissionSpec:
+    r"""``spec`` with a pointing clause per task window of a camera mission, after the
+    other clauses: the drone's camera aims within the task's ``pointing_tolerance_m``
+    of its aim point over the dwell, :math:`\square_{[t_q, t_q + T_q]}
+    \mathrm{aim}(d, A_q, r_q)` (:class:`~stlmission.stl.formula.Aim`, in metres).
+    """
+    pointing = tuple(
+        Clause(f"pointing_{w.task}", ClauseKind.POINTING, w.drone, formula)
+        for w, formula in pointing_formulas(scene, windows, start_time_s)
+    )
+    return MissionSpec(spec.clauses + pointing, spec.environment) if pointing else spec
+
+
+def plans_camera(plan: Any) -> bool:
+    """Whether ``plan`` is certified with its camera: a camera mission's plan, except a
+    replan's (the heading is planned with the first plan only)."""
+    return bool(plan.scene.mission.has_camera and plan.replan is None)
+
+
 def plan_spec(plan: Any, grid: Grid | None = None) -> MissionSpec:
     """The spec a :class:`~stlmission.plan.Plan` was certified against (on ``grid``, see
     :func:`build_spec`), rebuilt from its scene, windows and clause labels: the
@@ -478,7 +502,8 @@ def plan_spec(plan: Any, grid: Grid | None = None) -> MissionSpec:
         for c in plan.clauses
         if c.kind is ClauseKind.HOME and c.drone is not None and c.from_s is not None
     }
-    return fixed_spec(plan.scene, plan.windows, returns, start, grid=grid)
+    spec = fixed_spec(plan.scene, plan.windows, returns, start, grid=grid)
+    return with_pointing(spec, plan.scene, plan.windows, start) if plans_camera(plan) else spec
 
 
 def _check_names(formula: Formula, drones: list[str], env: Environment, where: str) -> None:
@@ -500,9 +525,20 @@ def _check_names(formula: Formula, drones: list[str], env: Environment, where: s
                 )
 
 
-def trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
+def trace_of(
+    trajectories: dict[str, Any],
+    period_s: float,
+    headings: Mapping[str, Any] | None = None,
+    scene: Scene | None = None,
+    windows: Iterable[TaskWindow] = (),
+) -> Any:
     """The STL trace of drone trajectories (name → :class:`~stlmission.dynamics.Waypoints`)
-    sampled every ``period_s`` from their common start time."""
+    sampled every ``period_s`` from their common start time.
+
+    With ``headings`` (name → :class:`~stlmission.dynamics.Heading`), ``scene`` and
+    ``windows`` it carries the camera headings (:func:`~stlmission.camera.aiming.camera_headings`).
+    """
+    from stlmission.camera.aiming import camera_headings
     from stlmission.stl import Trace
 
     samples = {name: w.sample(period_s) for name, w in trajectories.items()}
@@ -512,12 +548,21 @@ def trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
         positions={n: s.p for n, s in samples.items()},
         velocities={n: s.v for n, s in samples.items()},
         t0=first.start_time_s,
+        headings=camera_headings(scene, windows, trajectories, samples, headings or {}),
     )
 
 
 def plan_trace(plan: Any) -> Any:
-    """The STL trace of a :class:`~stlmission.plan.Plan` on its own sample grid."""
-    return trace_of({d.name: d.waypoints for d in plan.drones}, plan.sample_period_s)
+    """The STL trace of a :class:`~stlmission.plan.Plan` on its own sample grid, with the
+    camera headings of the drones that have one."""
+    headings = {d.name: d.heading for d in plan.drones if d.heading is not None}
+    return trace_of(
+        {d.name: d.waypoints for d in plan.drones},
+        plan.sample_period_s,
+        headings,
+        plan.scene,
+        plan.windows,
+    )
 
 
 @dataclass(frozen=True)

@@ -21,9 +21,9 @@ from stlmission.errors import ArtefactError
 
 #: The current schema version written for each artefact kind.
 SCHEMA_VERSIONS: dict[str, str] = {
-    "targets": "1.2",
+    "targets": "1.3",
     "allocation": "1.2",
-    "plan": "1.5",
+    "plan": "1.6",
     "report": "1.1",
     "simulation": "1.3",
     "flight": "1.0",

@@ -227,7 +227,7 @@ def fly_plan_seeds(
     streams = [wind_models(options.wind, len(plan.drones), altitude, step, seed) for seed in seeds]
     per_seed: list[list[DroneFlight]] = [[] for _ in seeds]
     for j, drone in enumerate(plan.drones):
-        flat = flat_outputs(drone.waypoints, t)
+        flat = flat_outputs(drone.waypoints, t, drone.heading)
         statuses, p, v, q = fly_batch(vehicle, flat, [winds[j] for winds in streams])
         for b in range(len(seeds)):
             error, tracking = _tracking(t, flat.p, p[b])

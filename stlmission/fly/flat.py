@@ -14,7 +14,8 @@ A multirotor is differentially flat in position and yaw: the SE(3) controller tr
 Acceleration is continuous (zero at every waypoint); jerk and snap jump at waypoints
 (the primitive is minimum-*jerk*), so at a waypoint the values of the segment that
 starts there are returned. Outside the drone's span it holds its first/last waypoint:
-derivatives are zero. The plan has no heading: yaw is held at ``yaw_rad``.
+derivatives are zero. Yaw and its rate come from the plan's heading
+(:class:`~stlmission.dynamics.Heading`, a camera mission), else yaw is held at 0.
 """
 
 from __future__ import annotations
@@ -24,12 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from stlmission._types import FloatArray
-from stlmission.dynamics import Waypoints
+from stlmission.dynamics import Heading, Waypoints
 
 
 @dataclass(frozen=True)
 class FlatOutputs:
-    """Flat outputs at times ``t`` (n,): p, v, a, jerk, snap of shape (n, 3), yaw (n,)."""
+    """Flat outputs at times ``t`` (n,): p, v, a, jerk, snap of shape (n, 3), yaw (n,)
+    and its rate (n,; zeros if not given)."""
 
     t: FloatArray
     p: FloatArray
@@ -38,6 +40,7 @@ class FlatOutputs:
     jerk: FloatArray
     snap: FloatArray
     yaw: FloatArray
+    yaw_rate: FloatArray | None = None
 
     def at(self, index: int) -> dict[str, object]:
         """Sample ``index`` as rotorpy's ``flat_output`` dictionary."""
@@ -48,11 +51,13 @@ class FlatOutputs:
             "x_dddot": self.jerk[index],
             "x_ddddot": self.snap[index],
             "yaw": float(self.yaw[index]),
-            "yaw_dot": 0.0,
+            "yaw_dot": 0.0 if self.yaw_rate is None else float(self.yaw_rate[index]),
         }
 
 
-def flat_outputs(waypoints: Waypoints, times: FloatArray, yaw_rad: float = 0.0) -> FlatOutputs:
+def flat_outputs(
+    waypoints: Waypoints, times: FloatArray, heading: Heading | None = None
+) -> FlatOutputs:
     """The primitive's flat outputs at absolute ``times`` (see the module docstring)."""
     t = np.asarray(times, dtype=float)
     samples = waypoints.evaluate(t)
@@ -73,4 +78,7 @@ def flat_outputs(waypoints: Waypoints, times: FloatArray, yaw_rad: float = 0.0) 
     v[outside & (t < waypoints.start_time_s)] = 0.0
     v[outside & (t > waypoints.end_time_s)] = 0.0
     a[outside] = 0.0
-    return FlatOutputs(t, samples.p, v, a, jerk, snap, np.full(t.shape, float(yaw_rad)))
+    if heading is None:
+        return FlatOutputs(t, samples.p, v, a, jerk, snap, np.zeros(t.shape))
+    yaw = heading.evaluate(t)
+    return FlatOutputs(t, samples.p, v, a, jerk, snap, yaw.yaw, yaw.rate)

@@ -232,6 +232,12 @@ def _rk4_step(
     return new
 
 
+def _yaw_of(q: FloatArray) -> FloatArray:
+    """Heading (rad, about +z from +x) of the body x axis, for quaternions [x, y, z, w]."""
+    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return np.asarray(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y**2 + z**2)), dtype=float)
+
+
 def _tilt_of(q: FloatArray) -> FloatArray:
     """Angle (deg) between the body z axis and the vertical, for quaternions [x, y, z, w]."""
     x, y = q[:, 0], q[:, 1]
@@ -362,6 +368,7 @@ def _tracking(t: FloatArray, ref: FloatArray, p: FloatArray) -> tuple[FloatArray
 
 def _flown_trace(plan: Plan, flights: tuple[DroneFlight, ...]) -> Any:
     """The flown states on the plan's own sample grid (what the formula is defined on)."""
+    from stlmission.camera.aiming import gimbal_pitch
     from stlmission.spec import plan_trace
     from stlmission.stl import Trace
 
@@ -371,11 +378,29 @@ def _flown_trace(plan: Plan, flights: tuple[DroneFlight, ...]) -> Any:
     def resample(t: FloatArray, x: FloatArray) -> FloatArray:
         return np.stack([np.interp(times, t, x[:, j]) for j in range(3)], axis=1)
 
+    positions = {f.name: resample(f.t, f.p) for f in flights}
+    headings = {}
+    for f in flights:
+        if plan.drone(f.name).heading is None:
+            continue
+        w = plan.drone(f.name).waypoints
+        # The camera turns with the body; the gimbal aims from the flown position.
+        yaw = np.interp(times, f.t, np.unwrap(_yaw_of(f.q)))
+        pitch = gimbal_pitch(
+            plan.scene,
+            plan.windows,
+            f.name,
+            positions[f.name],
+            times,
+            (w.start_time_s, w.end_time_s),
+        )
+        headings[f.name] = np.column_stack([yaw, pitch])
     return Trace(
         dt=planned.dt,
-        positions={f.name: resample(f.t, f.p) for f in flights},
+        positions=positions,
         velocities={f.name: resample(f.t, f.v) for f in flights},
         t0=planned.t0,
+        headings=headings,
     )
 
 
@@ -397,7 +422,7 @@ def _mean_altitude(plan: Plan) -> float:
 def _fly_one(
     drone: DronePlan, t: FloatArray, vehicle: Vehicle, wind: Any, integrator: str
 ) -> DroneFlight:
-    flat = flat_outputs(drone.waypoints, t)
+    flat = flat_outputs(drone.waypoints, t, drone.heading)
     status, p, v, q = fly_drone(vehicle, flat, wind, integrator)
     error, tracking = _tracking(t, flat.p, p)
     tilt = float(np.max(_tilt_of(q)))

@@ -192,6 +192,7 @@ def _pylon_task(
             f"{where}: could not place the target at {wanted:g} m from the tower surface"
         )
     measured = float(whole.on_surface(centre[None, :])[1][0])
+    surface = query.on_surface(centre[None, :])[0][0]  # what the camera looks at
     half = tasks.half_size_m
     part, distance, inside = nearest_part(model, centre, exclude="tower")
     if inside:
@@ -212,6 +213,7 @@ def _pylon_task(
         dwell_s=tasks.dwell_s,
         standoff_m=tasks.standoff_m,
         measured_standoff_m=measured,
+        surface_m=_vec(surface),
     )
 
 

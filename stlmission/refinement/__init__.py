@@ -72,7 +72,7 @@ from stlmission.refinement.safety import (
     default_prune_distance,
     separation_prune_distance,
 )
-from stlmission.spec import evaluate_clauses, fixed_spec, trace_of
+from stlmission.spec import evaluate_clauses, fixed_spec, trace_of, with_pointing
 
 __all__ = [
     "Progress",
@@ -161,7 +161,18 @@ def refine(
         solver_stats.objective,
     )
     current = {**current, **fixed}
-    robustness, reason = _certify(spec, current, dt)
+    headings: dict[str, Any] = {}
+    heading_s = 0.0
+    if mission.has_camera and _is_first_plan(problem):
+        # The yaw enters no position constraint: planned after them, then certified with
+        # the pointing clauses (stlmission.camera.planning).
+        from stlmission.camera.planning import plan_headings
+
+        started_heading = time.perf_counter()
+        headings = plan_headings(scene, problem.windows, current, mission.solver.grid)
+        spec = with_pointing(spec, scene, problem.windows, problem.start_time_s)
+        heading_s = time.perf_counter() - started_heading
+    robustness, reason = _certify(spec, current, dt, headings, scene, problem.windows)
     timed_out = nlp.out_of_time()
     satisfied = (
         solver_stats.success and robustness >= mission.robustness_threshold and not timed_out
@@ -183,6 +194,7 @@ def refine(
             d.name,
             Limits.of_drone(d),
             current[d.name],
+            headings.get(d.name),
         )
         for d in mission.fleet
         if d.name in current
@@ -202,7 +214,11 @@ def refine(
         smooth_robustness=r_value,
         solver=solver_stats,
         reason=None if satisfied else reason,
-        timings={"build_s": build_s, "total_s": time.perf_counter() - started},
+        timings={
+            "build_s": build_s,
+            **({"heading_s": heading_s} if headings else {}),
+            "total_s": time.perf_counter() - started,
+        },
         clauses=spec.labels(),
     )
 
@@ -229,13 +245,30 @@ def _missing_terms(
     )
 
 
+def _is_first_plan(problem: RefineProblem) -> bool:
+    """A plan from the mission's start with every drone free: the camera is planned with
+    it (a replan continues its parent's positions, not its heading)."""
+    return (
+        problem.start_time_s == 0
+        and not problem.fixed
+        and not problem.start
+        and not problem.tails
+        and not problem.hold_until_s
+    )
+
+
 def _certify(
-    spec: Any, trajectories: Mapping[str, Waypoints], dt: float
+    spec: Any,
+    trajectories: Mapping[str, Waypoints],
+    dt: float,
+    headings: Mapping[str, Any] | None = None,
+    scene: Any = None,
+    windows: Any = (),
 ) -> tuple[float, str | None]:
     """Exact robustness of the full formula and, if below zero or the threshold, why."""
     from stlmission.stl import robustness
 
-    trace = trace_of(dict(trajectories), dt)
+    trace = trace_of(dict(trajectories), dt, headings, scene, windows)
     value = float(robustness(spec.formula, trace, spec.environment))
     values = evaluate_clauses(spec, trace)
     worst = min(values, key=lambda v: v.robustness)

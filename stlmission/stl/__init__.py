@@ -11,6 +11,7 @@
 from stlmission.stl.environment import Box, Environment, Path, Segment
 from stlmission.stl.exact import robustness, robustness_signal, robustness_signals
 from stlmission.stl.formula import (
+    Aim,
     Always,
     And,
     Band,
@@ -52,6 +53,7 @@ from stlmission.stl.weights import strip_weights
 from stlmission.stl.windows import sliding_max, sliding_min
 
 __all__ = [
+    "Aim",
     "Always",
     "And",
     "Band",

@@ -36,6 +36,7 @@ from stlmission._types import FloatArray
 from stlmission.errors import SpecError
 from stlmission.stl.environment import Box, Environment, Path, Segment
 from stlmission.stl.formula import (
+    Aim,
     Always,
     And,
     Band,
@@ -100,6 +101,24 @@ def path_offset(p: FloatArray, path: Path) -> FloatArray:
     return result
 
 
+def optical_axis(heading: FloatArray) -> FloatArray:
+    """Unit optical axes (n, 3) from headings (n, 2) = (yaw ψ, gimbal pitch θ) in rad."""
+    psi, theta = heading[:, 0], heading[:, 1]
+    c = np.cos(theta)
+    result: FloatArray = np.column_stack([c * np.cos(psi), c * np.sin(psi), np.sin(theta)])
+    return result
+
+
+def aim_miss(p: FloatArray, heading: FloatArray, path: Path) -> FloatArray:
+    r"""The distance (m) from the aim point ``path(σ(p))`` to the optical-axis ray of each
+    sample: :math:`\lVert w - \max(w\cdot c, 0)c\rVert`, :math:`w = a - p`
+    (:class:`~stlmission.stl.formula.Aim`)."""
+    w = -path_offset(p, path)
+    c = optical_axis(heading)
+    along = np.maximum(np.einsum("ij,ij->i", w, c), 0.0)
+    return _norm(w - along[:, None] * c)
+
+
 def _norm(v: FloatArray) -> FloatArray:
     result: FloatArray = np.sqrt(np.einsum("ij,ij->i", v, v))
     return result
@@ -161,6 +180,12 @@ class _Evaluator:
             speed = _norm(self.trace.velocity(node.drone))
             margin = speed - node.bound if node.op in (">=", ">") else node.bound - speed
             return node.time_constant_s * margin
+        if isinstance(node, Aim):
+            return node.radius - aim_miss(
+                self.trace.position(node.drone),
+                self.trace.heading(node.drone),
+                self.env.path(node.path),
+            )
         if isinstance(node, Tube):
             offset = path_offset(self.trace.position(node.drone), self.env.path(node.path))
             return node.radius - _norm(offset)

@@ -25,6 +25,8 @@ predicate                    robustness ρ
 ``tube(d, P, r)``            r − ‖p − P(σ(p))‖, the offset from the path P at the
                              drone's own span coordinate σ
                              (see :class:`~stlmission.stl.environment.Path`)
+``aim(d, A, r)``             r − e, e the aim point's distance to the optical axis
+                             (metres; needs the trace's headings, see :class:`Aim`)
 ===========================  =========================================================
 """
 
@@ -318,11 +320,8 @@ class Band(Predicate):
 
 
 @dataclass(frozen=True)
-class Tube(Predicate):
-    """``tube(d, P, r)``: the drone is within ``r`` of the path P at its span station.
-
-    ρ = r − ‖p − P(σ(p))‖ (:class:`~stlmission.stl.environment.Path`); P is named.
-    """
+class _PathPredicate(Predicate):
+    """A drone, a named path and a radius > 0."""
 
     drone: str
     path: str
@@ -331,13 +330,34 @@ class Tube(Predicate):
     def __post_init__(self) -> None:
         _check_name(self.drone, "drone name")
         _check_name(self.path, "path name")
-        radius = _check_number(self.radius, "tube radius")
+        what = f"{type(self).__name__.lower()} radius"
+        radius = _check_number(self.radius, what)
         if radius <= 0:
-            raise SpecError(f"tube radius must be > 0, got {radius}")
+            raise SpecError(f"{what} must be > 0, got {radius}")
         object.__setattr__(self, "radius", radius)
 
     def drones(self) -> tuple[str, ...]:
         return (self.drone,)
+
+
+@dataclass(frozen=True)
+class Tube(_PathPredicate):
+    """``tube(d, P, r)``: the drone is within ``r`` of the path P at its span station.
+
+    ρ = r − ‖p − P(σ(p))‖ (:class:`~stlmission.stl.environment.Path`); P is named.
+    """
+
+
+@dataclass(frozen=True)
+class Aim(_PathPredicate):
+    r"""``aim(d, A, r)``: the camera of drone d looks within ``r`` metres of the aim point.
+
+    With the aim point :math:`a = A(\sigma(p))` of the named path A at the drone's span
+    coordinate (as for ``tube``), :math:`w = a - p` and the optical axis
+    :math:`c = (\cos\theta\cos\psi, \cos\theta\sin\psi, \sin\theta)` from the
+    trace's yaw ψ and gimbal pitch θ, the miss e is a's distance to the ray
+    :math:`p + \lambda c, \lambda \ge 0`: :math:`e = \lVert w - \max(w\cdot c, 0)\,c\rVert`.
+    """
 
 
 # ---------------------------------------------------------------------------- operators

@@ -24,6 +24,7 @@ Grammar (tightest binding first: unary ``! G F X`` > ``U`` > ``&`` > ``|`` > ``-
                 | 'in_ws' '(' drone ')'               = in_box(drone, workspace)
                 | 'band' '(' drone ',' segment ',' number ',' number ')'
                 | 'tube' '(' drone ',' NAME ',' number ')'          a named path, radius
+                | 'aim' '(' drone ',' NAME ',' number ')'           camera aim, radius
     cmp        := '<=' | '<' | '>=' | '>'
     linexpr    := sign? term ( ('+' | '-') term )*
     term       := number ( '*' signal )? | signal ( '*' number )?
@@ -51,6 +52,7 @@ from stlmission.errors import SpecError
 from stlmission.stl.environment import Box, Segment
 from stlmission.stl.formula import (
     SIGNAL_VARS,
+    Aim,
     Always,
     And,
     Band,
@@ -332,7 +334,7 @@ class _Parser:
                 return self.build(token.pos, lambda: InBox(drone, "workspace"))
             if token.text == "band":
                 return self.band()
-            if token.text == "tube":
+            if token.text in ("tube", "aim"):
                 return self.tube()
             if token.text in ("dist", "speed"):
                 return self.norm_predicate()
@@ -371,15 +373,18 @@ class _Parser:
         return self.build(token.pos, lambda: ctor(drone, box))
 
     def tube(self) -> Formula:
+        """``tube(d, P, r)`` or ``aim(d, P, r)``: a drone, a named path, a radius."""
         token = self.advance()
-        self.expect("(", "after 'tube'")
+        what = token.text
+        self.expect("(", f"after '{what}'")
         drone = self.name("a drone name")
         self.expect(",", "after the drone name")
         path = self.name("a path name")
         self.expect(",", "after the path name")
-        radius = self.number("the tube radius")
-        self.expect(")", "to close 'tube('")
-        return self.build(token.pos, lambda: Tube(drone, path, radius))
+        radius = self.number(f"the {what} radius")
+        self.expect(")", f"to close '{what}('")
+        ctor = Tube if what == "tube" else Aim
+        return self.build(token.pos, lambda: ctor(drone, path, radius))
 
     def band(self) -> Formula:
         token = self.advance()
@@ -494,7 +499,7 @@ class _Parser:
                 self.error(
                     f"unknown predicate or signal '{token.text}' (signals: "
                     f"{', '.join(SIGNAL_VARS)}; predicates: in_box, out_box, in_ws, dist, "
-                    "speed, band, tube)",
+                    "speed, band, tube, aim)",
                     token.pos,
                 )
             self.error(f"expected a signal, found {self.describe(token)}", token.pos)

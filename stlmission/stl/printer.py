@@ -11,6 +11,7 @@ from __future__ import annotations
 from stlmission.errors import SpecError
 from stlmission.stl.environment import Box, Segment
 from stlmission.stl.formula import (
+    Aim,
     Always,
     And,
     Band,
@@ -124,6 +125,8 @@ def to_text(node: Formula) -> str:
     if isinstance(node, Speed):
         tau = "" if node.time_constant_s == 1.0 else f", {fmt_number(node.time_constant_s)}"
         return f"speed({node.drone}{tau}) {node.op} {fmt_number(node.bound)}"
+    if isinstance(node, Aim):
+        return f"aim({node.drone}, {node.path}, {fmt_number(node.radius)})"
     if isinstance(node, Tube):
         return f"tube({node.drone}, {node.path}, {fmt_number(node.radius)})"
     if isinstance(node, Band):

@@ -54,6 +54,7 @@ from numpy.typing import NDArray
 from stlmission.errors import SpecError
 from stlmission.stl.environment import Box, Environment, Path, Segment
 from stlmission.stl.formula import (
+    Aim,
     Always,
     And,
     Band,
@@ -403,6 +404,11 @@ class _Compiler:
         return self.soft_min([low_side, high_side], self.s.sharpness("predicate", 2), lower)
 
     def _compile(self, node: Formula, lower: bool) -> Expr:
+        if isinstance(node, Aim):
+            raise SpecError(
+                "aim predicates are not optimised over positions: the heading is planned "
+                "after the positions (stlmission.camera.planning)"
+            )
         if isinstance(node, Tube):
             offset = path_offset_expr(self._states(node.drone, False), self.env.path(node.path))
             return node.radius - self.norm(self.ca.sum2(offset * offset), not lower)

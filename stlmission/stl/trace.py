@@ -14,13 +14,13 @@ from stlmission._types import FloatArray
 from stlmission.errors import SpecError
 
 
-def _as_states(name: str, what: str, value: ArrayLike) -> FloatArray:
+def _as_states(name: str, what: str, value: ArrayLike, width: int = 3) -> FloatArray:
     try:
         array = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise SpecError(f"{what} of drone '{name}' must be a numeric array") from None
-    if array.ndim != 2 or array.shape[1] != 3:
-        raise SpecError(f"{what} of drone '{name}' must have shape (n, 3), got {array.shape}")
+    if array.ndim != 2 or array.shape[1] != width:
+        raise SpecError(f"{what} of drone '{name}' must have shape (n, {width}), got {array.shape}")
     if not np.isfinite(array).all():
         raise SpecError(f"{what} of drone '{name}' contain non-finite values")
     array.setflags(write=False)
@@ -40,6 +40,8 @@ class Trace:
         Needed only by predicates on velocity (``vx``..``vz``, ``speed``).
     t0 : float
         Time of the first sample in seconds.
+    headings : mapping drone name -> array (n, 2), optional
+        Camera yaw ψ and gimbal pitch θ (rad) of each sample; needed only by ``aim``.
 
     Sample i is at time ``t0 + i·dt``; all drones share the same n >= 1 samples. Arrays
     are copied to read-only float64.
@@ -49,6 +51,7 @@ class Trace:
     positions: Mapping[str, FloatArray]
     velocities: Mapping[str, FloatArray] = field(default_factory=dict)
     t0: float = 0.0
+    headings: Mapping[str, FloatArray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         dt = float(self.dt)
@@ -59,22 +62,26 @@ class Trace:
             raise SpecError(f"trace start time must be finite, got {self.t0}")
         positions = {k: _as_states(k, "positions", v) for k, v in dict(self.positions).items()}
         velocities = {k: _as_states(k, "velocities", v) for k, v in dict(self.velocities).items()}
+        headings = {k: _as_states(k, "headings", v, 2) for k, v in dict(self.headings).items()}
         if not positions:
             raise SpecError("trace has no drones")
         lengths = {a.shape[0] for a in positions.values()} | {
-            a.shape[0] for a in velocities.values()
+            a.shape[0] for a in (*velocities.values(), *headings.values())
         }
         if len(lengths) != 1:
             raise SpecError(f"trace drones have different sample counts {sorted(lengths)}")
         if lengths == {0}:
             raise SpecError("trace has no samples")
-        unknown = sorted(set(velocities) - set(positions))
+        unknown = sorted((set(velocities) | set(headings)) - set(positions))
         if unknown:
-            raise SpecError(f"trace has velocities but no positions for drone '{unknown[0]}'")
+            raise SpecError(
+                f"trace has velocities or headings but no positions for drone '{unknown[0]}'"
+            )
         object.__setattr__(self, "dt", dt)
         object.__setattr__(self, "t0", t0)
         object.__setattr__(self, "positions", MappingProxyType(positions))
         object.__setattr__(self, "velocities", MappingProxyType(velocities))
+        object.__setattr__(self, "headings", MappingProxyType(headings))
 
     @property
     def n_samples(self) -> int:
@@ -106,3 +113,14 @@ class Trace:
             return self.velocities[drone]
         except KeyError:
             raise SpecError(f"trace has no velocities for drone '{drone}'") from None
+
+    def heading(self, drone: str) -> FloatArray:
+        """Return the (n, 2) camera headings (yaw, gimbal pitch; rad) of ``drone``."""
+        if drone not in self.positions:
+            raise SpecError(f"trace has no drone '{drone}'")
+        try:
+            return self.headings[drone]
+        except KeyError:
+            raise SpecError(
+                f"trace has no camera heading for drone '{drone}' (an aim predicate needs it)"
+            ) from None
