@@ -63,6 +63,7 @@ tasks:
       forward_overlap: 0.7
       max_incidence_deg: 60.0
       pointing_tolerance_m: 0.15
+      patch_radius_m: 0.1
     targets:
       - {height_m: 1.2, azimuth_deg: 180}
       - {height_m: 2.4, azimuth_deg: 90}
@@ -79,6 +80,7 @@ tasks:
       forward_overlap: 0.7
       max_incidence_deg: 60.0
       pointing_tolerance_m: 0.15
+      patch_radius_m: 0.1
     scans:
       - {blade: 1, side: pressure}
       - {blade: 2, side: pressure}

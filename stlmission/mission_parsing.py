@@ -150,6 +150,7 @@ def _imaging(f: Fields) -> Imaging:
         max_incidence_deg=f.number("max_incidence_deg", exclusive_minimum=0),
         pointing_tolerance_m=f.number("pointing_tolerance_m", exclusive_minimum=0),
         patch_radius_m=f.number("patch_radius_m", 1.0, exclusive_minimum=0),
+        min_coverage=f.number("min_coverage", 0.95, exclusive_minimum=0, maximum=1),
     )
     f.finish()
     return imaging

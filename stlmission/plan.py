@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stlmission.artefacts.codec import JsonCodec, decode, encode, meta, omit_none
+from stlmission.camera.photos import Photo
 from stlmission.dynamics import Heading, Limits, Waypoints
 from stlmission.scene import Scene
 from stlmission.spec import ClauseLabel
@@ -198,6 +199,10 @@ class ReplanSection(JsonCodec):
 # ------------------------------------------------------------------------- the plan
 
 
+def _no_photos(value: Any, plan: Plan) -> bool:
+    return not value
+
+
 @dataclass(frozen=True)
 class Plan(JsonCodec):
     """A refined multi-drone plan and its certificate.
@@ -206,7 +211,8 @@ class Plan(JsonCodec):
     ``formula``, evaluated on samples every ``sample_period_s``; ``satisfied`` is
     ``robustness >= threshold`` and a converged solver. ``initial_robustness`` is the
     same measure for the allocation's initial guess, for comparison. ``regions`` are the
-    named regions the formula refers to; ``replan`` is set in a plan made by ``replan``.
+    named regions the formula refers to; ``replan`` is set in a plan made by ``replan``;
+    ``photos`` are a camera mission's photo triggers and poses.
 
     ``clauses`` names the formula's top-level operands in order (name, kind, drone and,
     for a home clause, the time from which the drone stays home; see
@@ -231,6 +237,8 @@ class Plan(JsonCodec):
     timings: dict[str, float] = field(default_factory=dict, compare=False)
     clauses: tuple[ClauseLabel, ...] = ()
     replan: ReplanSection | None = field(default=None, metadata=meta(omit_if=omit_none))
+    #: Every photo of a camera mission (:mod:`stlmission.camera.photos`).
+    photos: tuple[Photo, ...] = field(default=(), metadata=meta(omit_if=_no_photos))
 
     def __post_init__(self) -> None:
         # Callers that build the regions as JSON (``Spec.regions_dict()``) are accepted.

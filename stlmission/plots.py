@@ -12,7 +12,9 @@ Five figures, each built by a function that returns a :class:`matplotlib.figure.
 * ``gantt``: one bar per task window and drone, the flight span of each drone, and the
   deadline ``horizon_s``;
 * ``dynamics``: per drone, per-axis |v_j| and |a_j| from a fine re-sampling of the
-  primitive against the drone's limits, task windows shaded.
+  primitive against the drone's limits, task windows shaded;
+* ``coverage`` (a plan with photos): every blade side unrolled, coloured by the best
+  ground sampling distance, holes marked (:mod:`stlmission.camera.figures`).
 
 Figures are drawn with the Agg canvas on :class:`~matplotlib.figure.Figure` objects
 (never pyplot, so nothing global changes), inside an ``rc_context`` that fixes fonts,
@@ -23,7 +25,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -499,13 +501,22 @@ def build_figures(
 ) -> dict[str, Figure]:
     """Every figure of :func:`make_figures`, by file stem, without writing anything."""
     structure = _try_mesh(plan, mesh, mesh_path)
-    return {
+    figures = {
         "trajectories_3d": trajectory_figure(plan, structure),
         "trajectories_views": views_figure(plan, structure),
         "robustness": robustness_figure(plan),
         "gantt": gantt_figure(plan),
         "dynamics": dynamics_figure(plan, rate_hz=rate_hz),
     }
+    if plan.photos and plan.scene.scans:
+        from stlmission.camera.coverage import plan_coverage
+        from stlmission.camera.figures import coverage_figure
+        from stlmission.errors import GeometryError
+
+        # Drawn where the mission's own mesh file is found (the segmented structure).
+        with suppress(GeometryError):
+            figures["coverage"] = coverage_figure(plan, plan_coverage(plan))
+    return figures
 
 
 def make_figures(

@@ -24,9 +24,9 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "targets": "1.3",
     "allocation": "1.2",
     "plan": "1.6",
-    "report": "1.1",
+    "report": "1.2",
     "simulation": "1.3",
-    "flight": "1.0",
+    "flight": "1.1",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"

@@ -117,7 +117,9 @@ class Imaging:
     incidence of at most ``max_incidence_deg``; successive photos of a scan overlap by
     ``forward_overlap`` (a fraction of the footprint along the track); the optical axis
     passes within ``pointing_tolerance_m`` of the aim point during the task (the pointing
-    clause, a margin in metres).
+    clause, a margin in metres). ``report`` measures the fraction of each task's surface
+    so seen on the real mesh and fails a plan below ``min_coverage``
+    (:mod:`stlmission.camera.coverage`).
     """
 
     max_gsd_mm: float
@@ -125,11 +127,14 @@ class Imaging:
     max_incidence_deg: float
     pointing_tolerance_m: float
     patch_radius_m: float = 1.0
+    min_coverage: float = 0.95
 
     def __post_init__(self) -> None:
         _positive(self, "max_gsd_mm", "max_incidence_deg", "pointing_tolerance_m", "patch_radius_m")
         if not (math.isfinite(self.forward_overlap) and 0 <= self.forward_overlap < 1):
             raise FieldError("forward_overlap", "Expected 0 <= forward_overlap < 1.")
+        if not (math.isfinite(self.min_coverage) and 0 < self.min_coverage <= 1):
+            raise FieldError("min_coverage", "Expected 0 < min_coverage <= 1.")
         if self.max_incidence_deg >= 90:
             raise FieldError("max_incidence_deg", "Expected max_incidence_deg < 90.")
 

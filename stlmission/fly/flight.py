@@ -44,6 +44,7 @@ import numpy as np
 
 from stlmission._types import FloatArray, Vec3
 from stlmission.artefacts.codec import JsonCodec, JsonWritten, meta
+from stlmission.camera.coverage import TaskCoverage
 from stlmission.fly.flat import FlatOutputs, flat_outputs
 from stlmission.fly.vehicle import Vehicle, check_demand, check_limits
 from stlmission.fly.wind import WindSpec, wind_models
@@ -127,6 +128,10 @@ def _finite_or_none(value: float, owner: object) -> float | None:
 _FINITE = meta(encode=_finite_or_none)
 
 
+def _empty(value: Any, owner: Any) -> bool:
+    return not value
+
+
 @dataclass(frozen=True, eq=False)
 class FlightResult(JsonWritten):
     """What ``fly`` produced: the body of ``flight.json``, written by the artefact codec
@@ -144,6 +149,8 @@ class FlightResult(JsonWritten):
     drones: tuple[DroneFlight, ...]
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict)
+    #: Per task, the surface the flown photos resolve (:mod:`stlmission.camera.coverage`).
+    coverage: tuple[TaskCoverage, ...] = field(default=(), metadata=meta(omit_if=_empty))
 
     #: Written after the fields, ignored on reading.
     __json_derived__ = ("controller", "satisfied", "within_margin", "max_tracking_error_m")
@@ -183,6 +190,12 @@ class FlightResult(JsonWritten):
         )
         if self.diverged:
             text += f"; diverged: {', '.join(self.diverged)}"
+        if self.coverage:
+            worst_cover = min(self.coverage, key=lambda c: c.covered_fraction)
+            text += (
+                f"; flown coverage ≥ {100 * worst_cover.covered_fraction:.1f} % "
+                f"(least: {worst_cover.task})"
+            )
         return text
 
 
@@ -230,12 +243,6 @@ def _rk4_step(
     new["q"] = new["q"] / np.linalg.norm(new["q"])
     new["rotor_speeds"] = np.clip(new["rotor_speeds"], model.rotor_speed_min, model.rotor_speed_max)
     return new
-
-
-def _yaw_of(q: FloatArray) -> FloatArray:
-    """Heading (rad, about +z from +x) of the body x axis, for quaternions [x, y, z, w]."""
-    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    return np.asarray(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y**2 + z**2)), dtype=float)
 
 
 def _tilt_of(q: FloatArray) -> FloatArray:
@@ -369,6 +376,7 @@ def _tracking(t: FloatArray, ref: FloatArray, p: FloatArray) -> tuple[FloatArray
 def _flown_trace(plan: Plan, flights: tuple[DroneFlight, ...]) -> Any:
     """The flown states on the plan's own sample grid (what the formula is defined on)."""
     from stlmission.camera.aiming import gimbal_pitch
+    from stlmission.camera.photos import yaw_of_quaternions
     from stlmission.spec import plan_trace
     from stlmission.stl import Trace
 
@@ -385,7 +393,7 @@ def _flown_trace(plan: Plan, flights: tuple[DroneFlight, ...]) -> Any:
             continue
         w = plan.drone(f.name).waypoints
         # The camera turns with the body; the gimbal aims from the flown position.
-        yaw = np.interp(times, f.t, np.unwrap(_yaw_of(f.q)))
+        yaw = np.interp(times, f.t, yaw_of_quaternions(f.q))
         pitch = gimbal_pitch(
             plan.scene,
             plan.windows,
@@ -478,6 +486,14 @@ def flight_result(
 
     planned, notes = evaluate_clauses(plan)
     flown, _ = evaluate_clauses(plan, trace=_flown_trace(plan, flights))
+    coverage: tuple[TaskCoverage, ...] = ()
+    if plan.photos:
+        from stlmission.camera.coverage import plan_coverage
+        from stlmission.camera.photos import flown_photos
+
+        started = time.perf_counter()
+        coverage = plan_coverage(plan, flown_photos(plan, flights))
+        timings = {**timings, "coverage_s": time.perf_counter() - started}
     clauses = tuple(
         ClauseFlight(
             f.name, f.kind, f.drone, p.robustness, f.robustness, f.satisfied, f.worst_time_s
@@ -495,6 +511,7 @@ def flight_result(
         drones=flights,
         notes=tuple(notes),
         timings=timings,
+        coverage=coverage,
     )
 
 

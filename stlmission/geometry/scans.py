@@ -114,12 +114,12 @@ def scan_task(
     p0, p1 = path.at(s0), path.at(s1)
     length = path.length_between(s0, s1)
     speed = length / tasks.dwell_s
-    if speed > tasks.max_scan_speed_mps:
+    limit, bound = scan_speed_limit(mission)
+    if speed > limit:
         raise MissionError(
             f"tasks.blades.dwell_s: scan {scan.name} is {length:.4g} m long; sweeping it in "
-            f"dwell_s = {tasks.dwell_s:g} s needs {speed:.3g} m/s > max_scan_speed_mps = "
-            f"{tasks.max_scan_speed_mps:g} (expected dwell_s >= "
-            f"{length / tasks.max_scan_speed_mps:.4g})"
+            f"dwell_s = {tasks.dwell_s:g} s needs {speed:.3g} m/s > {bound} "
+            f"(expected dwell_s >= {length / limit:.4g})"
         )
     tol = tasks.tolerance_m
     inside = [p for s, p in zip(path.spans, path.points) if s0 <= s <= s1]
@@ -150,7 +150,7 @@ def scan_task(
         dwell_s=tasks.dwell_s,
         standoff_m=tasks.standoff_m,
         tolerance_m=tol,
-        max_scan_speed_mps=tasks.max_scan_speed_mps,
+        max_scan_speed_mps=limit,
         measured_standoff_m=measured,
         path_spans_m=tuple(float(s) for s in path.spans),
         path_m=tuple(_vec(p) for p in path.points),
@@ -159,6 +159,25 @@ def scan_task(
         span_start_m=float(s0),
         span_end_m=float(s1),
         tube_radius_m=float(tol - path.deviation_m),
+    )
+
+
+def scan_speed_limit(mission: Mission) -> tuple[float, str]:
+    """The blade scans' speed bound and what sets it: ``max_scan_speed_mps``, or, when
+    lower, the speed at which the cameras still meet the forward overlap at their
+    fastest trigger interval (:func:`stlmission.camera.photos.overlap_speed_mps`)."""
+    from stlmission.camera.photos import overlap_speed_mps
+
+    assert mission.blades is not None
+    tasks = mission.blades
+    stated = f"max_scan_speed_mps = {tasks.max_scan_speed_mps:g}"
+    camera = overlap_speed_mps(mission, tasks.standoff_m, tasks.tolerance_m)
+    if camera is None or camera >= tasks.max_scan_speed_mps:
+        return tasks.max_scan_speed_mps, stated
+    overlap = tasks.imaging.forward_overlap if tasks.imaging else 0.0
+    return camera, (
+        f"{camera:.3g} m/s, the fastest speed at which the camera meets forward_overlap = "
+        f"{overlap:g} at its fastest trigger interval (below {stated})"
     )
 
 

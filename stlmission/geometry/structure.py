@@ -144,6 +144,33 @@ def structure_mesh(source: Scene | Mission, base_dir: str | None = None) -> trim
         from stlmission.geometry.turbine import turbine_parts
 
         return concatenate_meshes(list(turbine_parts(structure).values()))
+    path, data = _checked_file(source, base_dir)
+    if structure.rotor_azimuth_deg is not None:
+        return _mesh_model(structure, path, data).mesh  # the parked rotor
+    return load_mesh(path, structure, data)[1]
+
+
+def scene_structure(scene: Scene, base_dir: str | None = None) -> StructureModel:
+    """The analysed structure of a Scene's mission (:func:`load_structure`), its mesh file
+    (if any) checked against the Scene's sha256 as in :func:`structure_mesh`.
+
+    Raises
+    ------
+    GeometryError
+        As :func:`structure_mesh`, or no tower/blades are found.
+    """
+    structure = scene.mission.structure
+    if isinstance(structure, Turbine):
+        return _parametric_model(structure)
+    path, data = _checked_file(scene, base_dir)
+    return _mesh_model(structure, path, data)
+
+
+def _checked_file(source: Scene | Mission, base_dir: str | None) -> tuple[Path, bytes]:
+    """A mesh mission's file and its bytes, checked against a Scene's sha256."""
+    mission = source.mission if isinstance(source, Scene) else source
+    structure = mission.structure
+    assert isinstance(structure, MeshStructure)
     path = resolve_mesh_path(structure, base_dir if base_dir is not None else mission.base_dir)
     data = read_mesh_bytes(path, structure.path)
     if isinstance(source, Scene) and source.structure.sha256 is not None:
@@ -153,9 +180,7 @@ def structure_mesh(source: Scene | Mission, base_dir: str | None = None) -> trim
                 f"structure.mesh.path: {structure.path}: the file changed since the targets "
                 f"were extracted (sha256 {digest[:12]}... != {source.structure.sha256[:12]}...)"
             )
-    if structure.rotor_azimuth_deg is not None:
-        return _mesh_model(structure, path, data).mesh  # the parked rotor
-    return load_mesh(path, structure, data)[1]
+    return path, data
 
 
 def write_structure_mesh(mission: Mission, path: str | Path) -> StructureModel:

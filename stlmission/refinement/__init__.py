@@ -162,14 +162,17 @@ def refine(
     )
     current = {**current, **fixed}
     headings: dict[str, Any] = {}
+    photos: tuple[Any, ...] = ()
     heading_s = 0.0
     if mission.has_camera and _is_first_plan(problem):
         # The yaw enters no position constraint: planned after them, then certified with
         # the pointing clauses (stlmission.camera.planning).
+        from stlmission.camera.photos import plan_photos
         from stlmission.camera.planning import plan_headings
 
         started_heading = time.perf_counter()
         headings = plan_headings(scene, problem.windows, current, mission.solver.grid)
+        photos = plan_photos(scene, problem.windows, current, headings)
         spec = with_pointing(spec, scene, problem.windows, problem.start_time_s)
         heading_s = time.perf_counter() - started_heading
     robustness, reason = _certify(spec, current, dt, headings, scene, problem.windows)
@@ -220,6 +223,7 @@ def refine(
             "total_s": time.perf_counter() - started,
         },
         clauses=spec.labels(),
+        photos=photos,
     )
 
 

@@ -115,6 +115,28 @@ def _tables(report: Report) -> Iterator[tuple[str, list[str], list[list[str]]]]:
     )
 
 
+def _coverage_table(report: Report) -> Iterator[tuple[str, list[str], list[list[str]]]]:
+    if not report.coverage:
+        return
+    yield (
+        "Coverage (photos on the structure mesh)",
+        ["task", "drone", "covered", "area (m²)", "median GSD (mm)", "photos", "overlap", "ok"],
+        [
+            [
+                c.task,
+                c.drone,
+                f"{100 * c.covered_fraction:.1f} % (≥ {100 * c.required_fraction:g})",
+                f"{c.area_m2:.4g}",
+                f"{_fmt(c.median_gsd_mm, 3)} (≤ {c.required_gsd_mm:g})",
+                str(c.photos),
+                _fmt(c.min_forward_overlap, 2),
+                _mark(c.passed),
+            ]
+            for c in report.coverage
+        ],
+    )
+
+
 def _headline(report: Report) -> list[str]:
     verdict = "SATISFIED" if report.satisfied else "NOT SATISFIED"
     claim = report.plan_claim.get("robustness")
@@ -136,7 +158,7 @@ def _headline(report: Report) -> list[str]:
 def format_text(report: Report) -> str:
     """A plain-text summary with aligned tables."""
     out = _headline(report)
-    for title, header, rows in _tables(report):
+    for title, header, rows in (*_tables(report), *_coverage_table(report)):
         widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
         out += ["", title]
         for row in [header, *rows]:
@@ -148,7 +170,7 @@ def format_markdown(report: Report) -> str:
     """A Markdown summary (pipe tables) to paste into a review."""
     head = _headline(report)
     out = [f"## {head[0]}", "", *(f"- {line}" for line in head[1:])]
-    for title, header, rows in _tables(report):
+    for title, header, rows in (*_tables(report), *_coverage_table(report)):
         out += [
             "",
             f"### {title}",

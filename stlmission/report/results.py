@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stlmission.artefacts.codec import JsonCodec, meta
+from stlmission.camera.coverage import TaskCoverage
 
 Vec3 = tuple[float, float, float]
 
@@ -138,6 +139,10 @@ class Durations(JsonCodec):
     tasks: tuple[TaskTime, ...]
 
 
+def _empty(value: Any, owner: Any) -> bool:
+    return not value
+
+
 @dataclass(frozen=True)
 class Report(JsonCodec):
     """The verdict on a plan: exact robustness, independent checks and durations.
@@ -161,6 +166,8 @@ class Report(JsonCodec):
     plan_claim: dict[str, Any] = field(metadata=meta(key="plan"))
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict, compare=False)
+    #: Per task, the surface its photos resolve (:mod:`stlmission.camera.coverage`).
+    coverage: tuple[TaskCoverage, ...] = field(default=(), metadata=meta(omit_if=_empty))
 
     def summary(self) -> str:
         """One line: the verdict, robustness and the main numbers."""

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from stlmission.camera.coverage import TaskCoverage, plan_coverage
 from stlmission.dynamics import DEFAULT_RATE_HZ, fine_samples
 from stlmission.report.checks import (
     _dynamics_checks,
@@ -38,7 +39,11 @@ if TYPE_CHECKING:
 
 
 def _reason(
-    robustness: float, threshold: float, clauses: Sequence[ClauseResult], checks: Checks
+    robustness: float,
+    threshold: float,
+    clauses: Sequence[ClauseResult],
+    checks: Checks,
+    coverage: Sequence[TaskCoverage] = (),
 ) -> str | None:
     problems: list[str] = []
     failing = [c for c in clauses if not c.satisfied]
@@ -62,6 +67,13 @@ def _reason(
             problems.append(
                 f"{dist.name} {who}{against} {dist.min_m:.4g} m < {dist.required_m:g} m "
                 f"at t = {dist.time_s:.2f} s"
+            )
+    for cov in coverage:
+        if not cov.passed:
+            problems.append(
+                f"coverage {cov.task} ({cov.drone}) {100 * cov.covered_fraction:.1f} % < "
+                f"{100 * cov.required_fraction:g} % of its surface at GSD <= "
+                f"{cov.required_gsd_mm:g} mm"
             )
     if not problems:
         return None
@@ -158,9 +170,14 @@ def make_report(
     t3 = clock()
     checks = Checks(rate_hz, len(fine.t), dynamics, separation, obstacles, structure, workspace)
     durations = _durations(plan, fine)
+    coverage = plan_coverage(plan) if plan.photos else ()
+    t4 = clock()
     rho = evaluation.robustness
-    satisfied = bool(rho >= plan.threshold and checks.passed)
-    reason = None if satisfied else _reason(rho, plan.threshold, evaluation.clauses, checks)
+    covered = all(c.passed for c in coverage)
+    satisfied = bool(rho >= plan.threshold and checks.passed and covered)
+    reason = (
+        None if satisfied else _reason(rho, plan.threshold, evaluation.clauses, checks, coverage)
+    )
     return Report(
         mission=plan.scene.mission.name,
         formula=plan.formula,
@@ -184,8 +201,10 @@ def make_report(
             "robustness_s": t1 - t0,
             "checks_s": t2 - t1,
             "structure_s": t3 - t2,
+            **({"coverage_s": t4 - t3} if coverage else {}),
             "total_s": clock() - t0,
         },
+        coverage=coverage,
     )
 
 

@@ -74,7 +74,7 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize(("path", "value", "message"), BAD, ids=lambda x: str(x)[:30])
+@pytest.mark.parametrize(("path", "value", "message"), BAD, ids=[".".join(b[0]) for b in BAD])
 def test_bad_camera_fields_name_their_path(path: list[Any], value: Any, message: str) -> None:
     with pytest.raises(MissionError) as info:
         mission_from_dict(_edit(path, value), "m.yaml")
