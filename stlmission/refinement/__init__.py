@@ -161,20 +161,7 @@ def refine(
         solver_stats.objective,
     )
     current = {**current, **fixed}
-    headings: dict[str, Any] = {}
-    photos: tuple[Any, ...] = ()
-    heading_s = 0.0
-    if mission.has_camera and _is_first_plan(problem):
-        # The yaw enters no position constraint: planned after them, then certified with
-        # the pointing clauses (stlmission.camera.planning).
-        from stlmission.camera.photos import plan_photos
-        from stlmission.camera.planning import plan_headings
-
-        started_heading = time.perf_counter()
-        headings = plan_headings(scene, problem.windows, current, mission.solver.grid)
-        photos = plan_photos(scene, problem.windows, current, headings)
-        spec = with_pointing(spec, scene, problem.windows, problem.start_time_s)
-        heading_s = time.perf_counter() - started_heading
+    spec, headings, photos, timings = _camera(problem, spec, current, {"build_s": build_s})
     robustness, reason = _certify(spec, current, dt, headings, scene, problem.windows)
     timed_out = nlp.out_of_time()
     satisfied = (
@@ -193,12 +180,7 @@ def refine(
             f"robustness {robustness:.4g} is below the threshold {mission.robustness_threshold:g}"
         )
     drones = tuple(
-        DronePlan(
-            d.name,
-            Limits.of_drone(d),
-            current[d.name],
-            headings.get(d.name),
-        )
+        DronePlan(d.name, Limits.of_drone(d), current[d.name], headings.get(d.name))
         for d in mission.fleet
         if d.name in current
     )
@@ -217,11 +199,7 @@ def refine(
         smooth_robustness=r_value,
         solver=solver_stats,
         reason=None if satisfied else reason,
-        timings={
-            "build_s": build_s,
-            **({"heading_s": heading_s} if headings else {}),
-            "total_s": time.perf_counter() - started,
-        },
+        timings={**timings, "total_s": time.perf_counter() - started},
         clauses=spec.labels(),
         photos=photos,
     )
@@ -247,6 +225,26 @@ def _missing_terms(
         _widen(obstacle - nlp.obstacle_terms, n_fine, width),
         _widen(separation - nlp.separation_terms, n_fine, width),
     )
+
+
+def _camera(
+    problem: RefineProblem, spec: Any, current: Mapping[str, Waypoints], timings: dict[str, float]
+) -> tuple[Any, dict[str, Any], tuple[Any, ...], dict[str, float]]:
+    """The spec with its pointing clauses, the headings and the photos of a camera
+    mission's first plan (else ``spec`` unchanged and none), and ``timings`` with the
+    time it took. The yaw enters no position constraint: it is planned after them
+    (:mod:`stlmission.camera.planning`)."""
+    scene = problem.scene
+    if not (scene.mission.has_camera and _is_first_plan(problem)):
+        return spec, {}, (), timings
+    from stlmission.camera.photos import plan_photos
+    from stlmission.camera.planning import plan_headings
+
+    started = time.perf_counter()
+    headings = plan_headings(scene, problem.windows, current, scene.mission.solver.grid)
+    photos = plan_photos(scene, problem.windows, current, headings)
+    spec = with_pointing(spec, scene, problem.windows, problem.start_time_s)
+    return spec, headings, photos, {**timings, "heading_s": time.perf_counter() - started}
 
 
 def _is_first_plan(problem: RefineProblem) -> bool:

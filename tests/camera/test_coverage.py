@@ -10,7 +10,9 @@ from stlmission.camera.coverage import Frames, SurfaceSamples, best_gsd, occlude
 from stlmission.camera.model import Camera, Imaging
 
 CAMERA = Camera((400, 300), 8.0, (-90.0, 90.0), 0.5, 30.0, 30.0, sensor_size_mm=(6.4, 4.8))
-IMAGING = Imaging(max_gsd_mm=12.0, forward_overlap=0.7, max_incidence_deg=60.0, pointing_tolerance_m=0.5)
+IMAGING = Imaging(
+    max_gsd_mm=12.0, forward_overlap=0.7, max_incidence_deg=60.0, pointing_tolerance_m=0.5
+)
 
 
 def _scene() -> tuple[trimesh.Trimesh, SurfaceSamples]:

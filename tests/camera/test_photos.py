@@ -36,7 +36,9 @@ def test_every_task_is_photographed_within_its_window(plan: Plan) -> None:
         assert photo.drone == w.drone
         assert w.start_s - 1e-9 <= photo.time_s <= w.start_s + dwell[photo.task] + 1e-9
         drone = plan.drone(photo.drone)
-        assert np.allclose(drone.waypoints.evaluate(np.array([photo.time_s])).p[0], photo.position_m)
+        assert np.allclose(
+            drone.waypoints.evaluate(np.array([photo.time_s])).p[0], photo.position_m
+        )
         assert drone.heading is not None
         yaw = drone.heading.evaluate(np.array([photo.time_s])).yaw[0]
         assert photo.yaw_rad == pytest.approx(yaw, abs=1e-12)
@@ -109,3 +111,18 @@ def test_the_scan_speed_bound_is_tightened_to_the_overlap_speed() -> None:
     scene = stlmission.extract_scene(mission_from_dict(_mockup(min_trigger_interval_s=0.6), "m"))
     expected = 0.3 * 2 * 0.75 * np.tan(np.radians(30.0)) / 0.6
     assert all(s.max_scan_speed_mps == pytest.approx(expected) for s in scene.scans)
+
+
+def test_report_measures_every_task_and_the_figure_shows_every_side(plan: Plan) -> None:
+    from stlmission.camera.figures import coverage_figure
+    from stlmission.report import make_report
+    from stlmission.report.render import format_text
+
+    report = make_report(plan)
+    assert [c.task for c in report.coverage] == list(plan.scene.task_names)
+    assert all(c.passed for c in report.coverage) and report.satisfied
+    data = json.loads(dumps(report.to_dict()))
+    assert data["coverage"][0]["passed"] is True
+    assert "Coverage (photos on the structure mesh)" in format_text(report)
+    fig = coverage_figure(plan, report.coverage)
+    assert len(fig.axes) == len(plan.scene.scans) + 1  # a panel per side and the colour bar
