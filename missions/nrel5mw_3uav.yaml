@@ -24,20 +24,6 @@ fleet:
     max_velocity_mps: [5.0, 5.0, 3.0]
     max_acceleration_mps2: [2.0, 2.0, 1.5]
 
-# The camera (docs/camera.md): a 45 MP full-frame inspection camera of the DJI Zenmuse
-# P1 class (35.9 x 24 mm sensor, 8192 x 5460 px, 0.7 s fastest interval) with a 35 mm
-# lens, on a gimbal that pitches from straight down to straight up (upper blades' edges
-# face down: they are seen from below). Yaw limits are a cautious inspection setting.
-camera:
-  model: full-frame 45 MP, 35 mm lens
-  sensor_size_mm: [35.9, 24.0]
-  resolution_px: [8192, 5460]
-  focal_length_mm: 35.0
-  gimbal_pitch_range_deg: [-90.0, 90.0]
-  min_trigger_interval_s: 0.7
-  max_yaw_rate_degps: 30.0
-  max_yaw_acceleration_degps2: 30.0
-
 structure:
   turbine:                   # NREL 5-MW defaults; the nacelle box is our choice
     position_m: [0.0, 0.0, 0.0]
@@ -64,11 +50,6 @@ tasks:
     standoff_m: 8.0
     dwell_s: 10.0
     half_size_m: 1.0
-    imaging:                 # what every photo must achieve (docs/camera.md)
-      max_gsd_mm: 2.0
-      forward_overlap: 0.7
-      max_incidence_deg: 60.0
-      pointing_tolerance_m: 0.5
     targets:
       - {height_m: 20.0, azimuth_deg: 180}
       - {height_m: 45.0, azimuth_deg: 90}
@@ -81,11 +62,6 @@ tasks:
     max_scan_speed_mps: 1.5
     span_start_m: 12.5
     span_end_m: 59.0
-    imaging:                 # what every photo must achieve (docs/camera.md)
-      max_gsd_mm: 2.5
-      forward_overlap: 0.7
-      max_incidence_deg: 60.0
-      pointing_tolerance_m: 0.5
     scans:
       - {blade: 1, side: pressure}
       - {blade: 1, side: leading}

@@ -33,7 +33,6 @@ def test_run_writes_every_artefact_and_figure(mockup_run: Path) -> None:
         assert (mockup_run / name).is_file()
     figures = sorted(p.name for p in (mockup_run / "figures").iterdir())
     assert figures == [
-        "coverage.png",
         "dynamics.png",
         "gantt.png",
         "robustness.png",

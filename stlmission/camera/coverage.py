@@ -50,6 +50,8 @@ SAMPLE_SPACING_FRACTION = 0.03
 _CHUNK = 200_000
 #: Image cells per side of the occlusion test's bins (:func:`occluded_in_view`).
 _GRID = 64
+#: A triangle over more cells than this is tested against every target of the photo.
+_BIG_CELLS = 64
 #: A hit closer to the target than this fraction of the range is the target itself.
 _SELF_HIT = 1e-6
 
@@ -180,15 +182,16 @@ def occluded_in_view(
 
     Exact: the segment from the camera centre to a target projects to the target's
     image point, so a triangle in front of the camera that crosses it covers that point.
-    A triangle reaching behind the camera's plane projects nowhere: tested against all.
+    A triangle over more than :data:`_BIG_CELLS` cells, or reaching behind the camera's
+    plane (it projects nowhere), is tested against every target.
     """
+    if len(targets) == 0:
+        return np.zeros(0, dtype=bool)
     grid = _GRID
     rel = triangles - frames.origin[k]
     depth = rel @ frames.axis[k]
-    front = (depth > 1e-6).all(axis=1)
-    behind = np.flatnonzero(~front)
-    front_idx = np.flatnonzero(front)
-    rel, depth = rel[front_idx], depth[front_idx]
+    front = np.flatnonzero((depth > 1e-6).all(axis=1))
+    rel, depth = rel[front], depth[front]
     xs = (rel @ frames.right[k]) / depth
     ys = (rel @ frames.up[k]) / depth
 
@@ -198,12 +201,17 @@ def occluded_in_view(
     cx0, cx1 = cell(xs.min(axis=1), tan[0]), cell(xs.max(axis=1), tan[0])
     cy0, cy1 = cell(ys.min(axis=1), tan[1]), cell(ys.max(axis=1), tan[1])
     w, h = cx1 - cx0 + 1, cy1 - cy0 + 1
+    # A triangle over many cells (or reaching behind the camera's plane, where it
+    # projects nowhere) is tested against every target instead.
+    small = w * h <= _BIG_CELLS
+    behind = np.setdiff1d(np.arange(len(triangles)), front[small])
+    front, cx0, cy0, w, h = front[small], cx0[small], cy0[small], w[small], h[small]
     count = w * h
-    tri = np.repeat(np.arange(len(front_idx)), count)
+    tri = np.repeat(np.arange(len(front)), count)
     local = np.arange(tri.size) - np.repeat(np.cumsum(count) - count, count)
     cells = (cy0[tri] + local // w[tri]) * grid + cx0[tri] + local % w[tri]
     order = np.argsort(cells, kind="stable")
-    cells, tri = cells[order], front_idx[tri[order]]
+    cells, tri = cells[order], front[tri[order]]
     r = targets - frames.origin[k]
     tdepth = r @ frames.axis[k]
     target_cell = cell((r @ frames.up[k]) / tdepth, tan[1]) * grid + cell(
@@ -214,7 +222,6 @@ def occluded_in_view(
     pairs = np.repeat(np.arange(len(targets)), n)
     offsets = np.arange(pairs.size) - np.repeat(np.cumsum(n) - n, n)
     binned = tri[first[pairs] + offsets]
-    # Triangles reaching behind the camera's plane project nowhere: every target.
     pairs = np.concatenate([pairs, np.repeat(np.arange(len(targets)), len(behind))])
     binned = np.concatenate([binned, np.tile(behind, len(targets))])
     return _any_hit(frames.origin[k], targets, triangles, pairs, binned)
@@ -239,6 +246,28 @@ def _candidates(frames: Frames, k: int, triangles: FloatArray, reach: float, tan
     return np.flatnonzero(ahead & (inside | straddles))
 
 
+def _photo_gsd(
+    surface: SurfaceSamples, frames: Frames, k: int, camera: Any, imaging: Any
+) -> FloatArray:
+    """GSD (mm/px) of every sample in photo k's image within the incidence and GSD
+    limits, before occlusion (inf elsewhere)."""
+    tan = camera.half_fov_tan
+    r = surface.points - frames.origin[k]
+    rng = np.linalg.norm(r, axis=1)
+    depth = r @ frames.axis[k]
+    cos_inc = -np.einsum("ij,ij->i", r, surface.normals) / np.maximum(rng, 1e-12)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gsd = rng * camera.pixel_angle_rad / cos_inc * 1e3
+    ok = (
+        (depth > 0)
+        & (np.abs(r @ frames.right[k]) <= depth * tan[0])
+        & (np.abs(r @ frames.up[k]) <= depth * tan[1])
+        & (cos_inc >= np.cos(np.radians(imaging.max_incidence_deg)))
+        & (gsd <= imaging.max_gsd_mm)
+    )
+    return np.where(ok, gsd, np.inf)
+
+
 def best_gsd(
     surface: SurfaceSamples,
     frames: Frames,
@@ -246,34 +275,46 @@ def best_gsd(
     imaging: Any,
     triangles: FloatArray,
 ) -> FloatArray:
-    """Best GSD (mm/px) of every sample over the photos that see it (inf: unseen)."""
+    """Best GSD (mm/px) of every sample over the photos that see it (inf: unseen).
+
+    Each sample tries its photos from the best GSD down, and stops at the first that no
+    triangle hides it from: one occlusion ray per sample when nothing is in the way.
+    """
     n = len(surface.points)
     best = np.full(n, np.inf)
-    cos_limit = np.cos(np.radians(imaging.max_incidence_deg))
-    for k in range(len(frames.origin)):
-        camera = cameras[k]
-        tan = camera.half_fov_tan
-        reach = imaging.max_gsd_mm * 1e-3 / camera.pixel_angle_rad
-        r = surface.points - frames.origin[k]
-        rng = np.linalg.norm(r, axis=1)
-        depth = r @ frames.axis[k]
-        cos_inc = -np.einsum("ij,ij->i", r, surface.normals) / np.maximum(rng, 1e-12)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gsd = rng * camera.pixel_angle_rad / cos_inc * 1e3
-        seen = (
-            (depth > 0)
-            & (np.abs(r @ frames.right[k]) <= depth * tan[0])
-            & (np.abs(r @ frames.up[k]) <= depth * tan[1])
-            & (cos_inc >= cos_limit)
-            & (gsd <= imaging.max_gsd_mm)
-            & (gsd < best)
-        )
-        idx = np.flatnonzero(seen)
-        if idx.size == 0:
-            continue
-        near = triangles[_candidates(frames, k, triangles, min(reach, rng[idx].max()), tan)]
-        visible = ~occluded_in_view(frames, k, tan, surface.points[idx], near)
-        best[idx[visible]] = gsd[idx[visible]]
+    if n == 0:
+        return best
+    low, high = surface.points.min(axis=0), surface.points.max(axis=0)
+    near_box = np.linalg.norm(
+        np.maximum(np.maximum(low - frames.origin, frames.origin - high), 0), axis=1
+    )
+    reach = np.array([imaging.max_gsd_mm * 1e-3 / c.pixel_angle_rad for c in cameras])
+    photos = np.flatnonzero(near_box <= reach)  # photos that can resolve some sample
+    if photos.size == 0:
+        return best
+    gsd = np.column_stack(
+        [_photo_gsd(surface, frames, int(k), cameras[int(k)], imaging) for k in photos]
+    )
+    order = np.argsort(gsd, axis=1, kind="stable")
+    pending = np.flatnonzero(np.isfinite(gsd.min(axis=1)))
+    for rank in range(photos.size):
+        if pending.size == 0:
+            break
+        column = order[pending, rank]
+        value = gsd[pending, column]
+        live = np.isfinite(value)
+        pending, column, value = pending[live], column[live], value[live]
+        seen = np.zeros(pending.size, dtype=bool)
+        for j in np.unique(column):
+            k = int(photos[j])
+            mine = np.flatnonzero(column == j)
+            tan = cameras[k].half_fov_tan
+            targets = surface.points[pending[mine]]
+            far = float(np.linalg.norm(targets - frames.origin[k], axis=1).max())
+            near = triangles[_candidates(frames, k, triangles, far, tan)]
+            seen[mine] = ~occluded_in_view(frames, k, tan, targets, near)
+        best[pending[seen]] = value[seen]
+        pending = pending[~seen]
     return best
 
 

@@ -14,7 +14,9 @@ from stlmission.camera.model import Camera
 from stlmission.errors import MissionError
 from stlmission.mission import load_mission, mission_from_dict
 
-from ..conftest import MISSIONS
+from ..conftest import DATA
+
+MISSIONS = DATA / "camera"  # the shipped missions with the camera of docs/camera.md
 
 
 def _mockup() -> dict[str, Any]:
@@ -23,7 +25,7 @@ def _mockup() -> dict[str, Any]:
 
 
 @pytest.mark.parametrize("path", sorted(MISSIONS.glob("*.yaml")), ids=lambda p: p.stem)
-def test_every_shipped_mission_plans_its_camera(path: Path) -> None:
+def test_every_camera_mission_plans_its_camera(path: Path) -> None:
     mission = load_mission(path)
     assert mission.has_camera
     for task in mission.task_names:

@@ -15,7 +15,9 @@ from stlmission.mission import load_mission
 from stlmission.plan import Plan
 from stlmission.report import make_report
 
-from ..conftest import MISSIONS
+from ..conftest import DATA
+
+MISSIONS = DATA / "camera"  # the shipped missions with the camera of docs/camera.md
 
 
 @pytest.fixture(scope="module")

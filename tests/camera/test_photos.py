@@ -16,7 +16,9 @@ from stlmission.errors import MissionError
 from stlmission.mission import load_mission, mission_from_dict
 from stlmission.plan import Plan
 
-from ..conftest import MISSIONS
+from ..conftest import DATA
+
+MISSIONS = DATA / "camera"  # the shipped missions with the camera of docs/camera.md
 
 
 @pytest.fixture(scope="module")
