@@ -111,6 +111,10 @@ def _drone(f: Fields) -> Drone:
 
 
 def _camera(f: Fields) -> Camera:
+    # The two yaw limits are close names: known up front, neither is taken for a typo
+    # of the other when it is missing.
+    f.has("max_yaw_rate_degps")
+    f.has("max_yaw_acceleration_degps2")
     resolution = f.vector("resolution_px", length=2, minimum=1)
     if not all(float(n).is_integer() for n in resolution):
         f.fail(f"expected whole pixel counts, got {list(resolution)}", "resolution_px")

@@ -11,6 +11,10 @@ Five figures, each built by a function that returns a :class:`matplotlib.figure.
   clause_profiles`), one panel per clause kind, with the 0 and ζ lines;
 * ``gantt``: one bar per task window and drone, the flight span of each drone, and the
   deadline ``horizon_s``;
+
+every view names each pylon target and scan beside it (the names of the Gantt chart and
+the report), and every time axis runs to the mission's end with the deadline marked
+(:func:`time_axis`);
 * ``dynamics``: per drone, per-axis |v_j| and |a_j| from a fine re-sampling of the
   primitive against the drone's limits, task windows shaded;
 * ``coverage`` (a plan with photos): every blade side unrolled, coloured by the best
@@ -24,8 +28,8 @@ sizes and DPI: the same plan always gives images of the same pixel size.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager, suppress
+from collections.abc import Sequence
+from contextlib import suppress
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,6 +37,23 @@ import numpy as np
 
 from stlmission._files import make_temp, remove_stale_temps
 from stlmission.errors import EnvironmentFailure
+from stlmission.plot_parts import (
+    _KIND_COLOURS,
+    _KIND_ORDER,
+    DPI,
+    _bounds,
+    _box_edges,
+    _figure,
+    _mesh_triangles,
+    _style,
+    _trajectory_samples,
+    _try_mesh,
+    draw_scene_2d,
+    drone_colours,
+    mission_end_s,
+    time_axis,
+    write_png_figures,
+)
 
 if TYPE_CHECKING:
     import trimesh
@@ -43,109 +64,23 @@ if TYPE_CHECKING:
     from stlmission.report import ClauseProfile
 
 FIGURE_FORMATS = ("png", "svg", "pdf")
-#: Resolution of raster output; a figure of w × h inches is (w·DPI) × (h·DPI) pixels.
-DPI = 120
-#: Most triangles drawn for the structure: more only slow the drawing down.
-MAX_MESH_FACES = 6000
-_KIND_ORDER = ("workspace", "obstacles", "separation", "pylon", "scan", "home", "extra")
-_KIND_COLOURS = {"pylon": "#2ca02c", "scan": "#9467bd"}
-_RC: dict[Any, Any] = {
-    "font.family": "DejaVu Sans",
-    "font.size": 9.0,
-    "axes.titlesize": 10.0,
-    "axes.labelsize": 9.0,
-    "legend.fontsize": 8.0,
-    "xtick.labelsize": 8.0,
-    "ytick.labelsize": 8.0,
-    "figure.dpi": DPI,
-    "savefig.dpi": DPI,
-    "axes.grid": True,
-    "grid.alpha": 0.3,
-    "svg.hashsalt": "stlmission",
-    "svg.fonttype": "path",
-    "pdf.fonttype": 42,
-}
 
-
-@contextmanager
-def _style() -> Iterator[None]:
-    import matplotlib
-
-    with matplotlib.rc_context(_RC):
-        yield
-
-
-def _figure(width_in: float, height_in: float) -> Figure:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width_in, height_in), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)  # headless: the figure draws with Agg whatever the environment
-    return fig
-
-
-def drone_colours(plan: Plan) -> dict[str, Any]:
-    """One fixed colour per drone, in fleet order."""
-    from matplotlib import colormaps
-
-    cmap = colormaps["tab10"]
-    return {d.name: cmap(i % 10) for i, d in enumerate(plan.drones)}
-
-
-def _box_edges(lo: Sequence[float], hi: Sequence[float]) -> list[list[tuple[float, float, float]]]:
-    x0, y0, z0 = lo
-    x1, y1, z1 = hi
-    corners = [(x, y, z) for x in (x0, x1) for y in (y0, y1) for z in (z0, z1)]
-    edges = []
-    for i, a in enumerate(corners):
-        for b in corners[i + 1 :]:
-            if sum(u != v for u, v in zip(a, b)) == 1:
-                edges.append([a, b])
-    return edges
-
-
-def _mesh_triangles(mesh: trimesh.Trimesh | None) -> np.ndarray | None:
-    if mesh is None:
-        return None
-    triangles = np.asarray(mesh.triangles, dtype=float)
-    if len(triangles) > MAX_MESH_FACES:
-        # Every k-th face: deterministic, and dense enough to read the shape.
-        triangles = triangles[:: int(np.ceil(len(triangles) / MAX_MESH_FACES))]
-    return triangles
-
-
-def _try_mesh(plan: Plan, mesh: trimesh.Trimesh | None, mesh_path: str | Path | None) -> Any:
-    if mesh is not None:
-        return mesh
-    from stlmission.errors import GeometryError
-    from stlmission.report import structure_mesh_of
-
-    try:
-        return structure_mesh_of(plan, mesh_path)
-    except GeometryError:
-        if mesh_path is not None:
-            raise
-        return None
-
-
-def _trajectory_samples(plan: Plan, rate_hz: float) -> Any:
-    from stlmission.dynamics import fine_samples
-
-    return fine_samples(plan, rate_hz)
-
-
-def _bounds(
-    plan: Plan, mesh_triangles: np.ndarray | None, fine: Any
-) -> tuple[np.ndarray, np.ndarray]:
-    points = [s.p for s in fine.drones.values()]
-    for o in plan.scene.obstacles:
-        points.append(np.array([o.lo, o.hi]))
-    if mesh_triangles is not None:
-        points.append(mesh_triangles.reshape(-1, 3))
-    stacked = np.concatenate(points)
-    lo, hi = stacked.min(axis=0), stacked.max(axis=0)
-    pad = 0.05 * float(np.max(hi - lo)) + 1e-9
-    return lo - pad, hi + pad
+__all__ = [
+    "DPI",
+    "FIGURE_FORMATS",
+    "build_figures",
+    "draw_scene_2d",
+    "drone_colours",
+    "dynamics_figure",
+    "gantt_figure",
+    "make_figures",
+    "mission_end_s",
+    "robustness_figure",
+    "time_axis",
+    "trajectory_figure",
+    "views_figure",
+    "write_png_figures",
+]
 
 
 def trajectory_figure(
@@ -195,6 +130,11 @@ def trajectory_figure(
                 linewidth=1.2,
                 label="scan lines" if i == 0 else None,
             )
+        for t in scene.pylons:
+            ax.text(*t.hi, t.name, fontsize=7, color="#1a6e1a", gid=f"label:{t.name}")
+        for s in scene.scans:
+            middle = [0.5 * (a + b) for a, b in zip(s.start_m, s.end_m)]
+            ax.text(*middle, s.name, fontsize=7, color="#5b3a8c", gid=f"label:{s.name}")
         colours = drone_colours(plan)
         for d in plan.drones:
             p = fine.drones[d.name].p
@@ -245,9 +185,6 @@ def views_figure(
     plan: Plan, mesh: trimesh.Trimesh | None = None, *, rate_hz: float = 20.0
 ) -> Figure:
     """Top (x–y) and side (x–z, y–z) views; one trajectory line per drone and panel."""
-    from matplotlib.collections import PolyCollection
-    from matplotlib.patches import Rectangle
-
     with _style():
         fig = _figure(15.0, 5.6)
         axes = fig.subplots(1, 3)
@@ -259,53 +196,7 @@ def views_figure(
         titles = ("top view (x–y)", "side view (x–z)", "side view (y–z)")
         scene = plan.scene
         for ax, (i, j), title in zip(axes, ((0, 1), (0, 2), (1, 2)), titles):
-            if triangles is not None:
-                ax.add_collection(
-                    PolyCollection(
-                        list(triangles[:, :, [i, j]]),
-                        facecolor="0.78",
-                        edgecolor="none",
-                        label="structure",
-                        zorder=1,
-                    )
-                )
-            for k, o in enumerate(scene.obstacles):
-                ax.add_patch(
-                    Rectangle(
-                        (o.lo[i], o.lo[j]),
-                        o.hi[i] - o.lo[i],
-                        o.hi[j] - o.lo[j],
-                        fill=False,
-                        edgecolor="#d62728",
-                        alpha=0.35,
-                        linewidth=0.6,
-                        label="obstacle boxes" if k == 0 else None,
-                        zorder=2,
-                    )
-                )
-            for k, t in enumerate(scene.pylons):
-                ax.add_patch(
-                    Rectangle(
-                        (t.lo[i], t.lo[j]),
-                        t.hi[i] - t.lo[i],
-                        t.hi[j] - t.lo[j],
-                        fill=False,
-                        edgecolor="#2ca02c",
-                        linewidth=1.2,
-                        label="pylon targets" if k == 0 else None,
-                        zorder=3,
-                    )
-                )
-            for k, s in enumerate(scene.scans):
-                ax.plot(
-                    [s.start_m[i], s.end_m[i]],
-                    [s.start_m[j], s.end_m[j]],
-                    color="#9467bd",
-                    linestyle="--",
-                    linewidth=1.2,
-                    label="scan lines" if k == 0 else None,
-                    zorder=3,
-                )
+            draw_scene_2d(ax, plan, triangles, i, j)
             for d in plan.drones:
                 p = fine.drones[d.name].p
                 c = colours[d.name]
@@ -386,6 +277,9 @@ def robustness_figure(plan: Plan, profiles: Sequence[ClauseProfile] | None = Non
             ax.set_ylabel("robustness (m)")
             ax.set_title(f"{kind} clauses")
             ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), ncols=1 + len(mine) // 9)
+        end = mission_end_s(plan)
+        for ax in axes:
+            time_axis(ax, plan, end)
         axes[-1].set_xlabel("time (s)")
         fig.suptitle(f"{plan.scene.mission.name}: robustness per clause over time")
     return fig
@@ -427,25 +321,27 @@ def gantt_figure(plan: Plan, *, rate_hz: float = 20.0) -> Figure:
             )
             ax.text(
                 0.5 * (w.start_s + w.end_s),
-                row + 0.3,
+                row,
                 w.task,
                 ha="center",
-                va="bottom",
+                va="center",
                 fontsize=7,
+                color="white",
                 rotation=0,
                 zorder=4,
             )
-        ax.axvline(horizon, color="#d62728", linestyle="--", linewidth=1.2)
+        deadline_line = time_axis(ax, plan, mission_end_s(plan, rate_hz))
         ax.set_yticks(range(len(names)), names)
         ax.set_ylim(len(names) - 0.4, -0.6)
-        ax.set_xlim(0.0, horizon * 1.03)
         ax.set_xlabel("time (s)")
         ax.set_title(f"{plan.scene.mission.name}: tasks per drone")
         handles: list[Any] = [Patch(color=c, label=k) for k, c in _KIND_COLOURS.items()]
-        handles += [
-            ax.plot([], [], color="0.6", linewidth=2.0, marker="s", label="flight (□ home)")[0],
-            ax.plot([], [], color="#d62728", linestyle="--", label=f"deadline {horizon:g} s")[0],
-        ]
+        handles.append(
+            ax.plot([], [], color="0.6", linewidth=2.0, marker="s", label="flight (□ home)")[0]
+        )
+        if deadline_line:
+            deadline = f"deadline {horizon:g} s"
+            handles.append(ax.plot([], [], color="#d62728", linestyle="--", label=deadline)[0])
         ax.legend(handles=handles, loc="lower right", ncols=4)
     return fig
 
@@ -486,6 +382,9 @@ def dynamics_figure(plan: Plan, *, rate_hz: float = 100.0) -> Figure:
                 ax.set_ylabel(label)
                 ax.set_title(f"{d.name}: {label.split(' ')[0]} per axis (tasks shaded)")
                 ax.legend(loc="upper right", ncols=2)
+        end = mission_end_s(plan)
+        for ax in axes.flat:
+            time_axis(ax, plan, end)
         axes[-1, 0].set_xlabel("time (s)")
         axes[-1, 1].set_xlabel("time (s)")
         fig.suptitle(f"{plan.scene.mission.name}: speed and acceleration against limits")

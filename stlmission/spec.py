@@ -552,6 +552,26 @@ def trace_of(
     )
 
 
+def piecewise_trace_of(
+    trajectories: dict[str, Any],
+    period_s: float,
+    headings: Mapping[str, Any] | None = None,
+    scene: Scene | None = None,
+    windows: Iterable[TaskWindow] = (),
+) -> Any:
+    """The :class:`~stlmission.stl.continuous.PiecewiseTrace` of drone trajectories: the
+    samples of :func:`trace_of` (with the camera headings, as there) and each sample
+    cell's quintic (the primitive between samples), for the certificate between samples."""
+    from stlmission.stl.continuous import PiecewiseTrace
+
+    samples = trace_of(trajectories, period_s, headings, scene, windows)
+    polys = {}
+    for name, w in trajectories.items():
+        per_segment = round(w.segment_time_s / period_s)
+        polys[name] = w.cell_polynomials(per_segment)
+    return PiecewiseTrace(samples, polys)
+
+
 def plan_trace(plan: Any) -> Any:
     """The STL trace of a :class:`~stlmission.plan.Plan` on its own sample grid, with the
     camera headings of the drones that have one."""
@@ -580,6 +600,108 @@ def evaluate_clauses(spec: MissionSpec, trace: Any) -> tuple[ClauseValue, ...]:
     return tuple(
         ClauseValue(c, float(robustness(c.formula, trace, spec.environment))) for c in spec.clauses
     )
+
+
+@dataclass(frozen=True)
+class ClauseCertificate:
+    """One clause's robustness at the samples and between them (the certified one).
+
+    A pointing clause has no bound between samples (``aim`` is not bounded there, see
+    ``docs/certificate.md``): its ``continuous`` is its sampled value and
+    ``between_samples`` is ``False``.
+    """
+
+    clause: Clause
+    sampled: float
+    continuous: float
+    between_samples: bool = True
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The robustness of trajectories on a spec: the full formula's at the samples
+    (``sampled``) and on the continuous trajectory (``continuous``, the certified lower
+    bound of :mod:`stlmission.stl.continuous`), and each clause's."""
+
+    sampled: float
+    continuous: float
+    clauses: tuple[ClauseCertificate, ...]
+
+    @property
+    def sampled_only(self) -> tuple[str, ...]:
+        """The clauses certified at the samples only (a camera mission's pointing
+        clauses): ``continuous`` takes their sampled value, not a bound between samples."""
+        return tuple(c.clause.name for c in self.clauses if not c.between_samples)
+
+    def worst(self) -> ClauseCertificate:
+        """The clause with the smallest continuous robustness."""
+        return min(self.clauses, key=lambda c: c.continuous)
+
+    def shortfall(self, threshold: float) -> str | None:
+        """Why the plan is not within ``threshold``: the worst clause, and whether the
+        samples hide it; ``None`` when it is."""
+        if self.continuous >= threshold:
+            return None
+        worst = self.worst()
+        who = f" ({worst.clause.drone})" if worst.clause.drone else ""
+        hidden = (
+            f" between samples ({worst.sampled:.4g} at the samples)"
+            if worst.sampled >= threshold
+            else ""
+        ) + ("" if worst.between_samples else " (at the samples only: aim has no bound between)")
+        return (
+            f"robustness {self.continuous:.4g} is below the threshold {threshold:g}: clause "
+            f"{worst.clause.name}{who} at {worst.continuous:.4g}{hidden}"
+        )
+
+
+def certify(
+    spec: MissionSpec,
+    trajectories: Mapping[str, Any],
+    period_s: float,
+    headings: Mapping[str, Any] | None = None,
+    scene: Scene | None = None,
+    windows: Iterable[TaskWindow] = (),
+) -> Certificate:
+    r"""The :class:`Certificate` of drone trajectories (name →
+    :class:`~stlmission.dynamics.Waypoints`) on ``spec``, sampled every ``period_s``; a
+    camera mission's ``headings``, ``scene`` and ``windows`` as :func:`trace_of`.
+
+    The certificate between samples bounds every clause but the pointing ones
+    (``aim`` has no sound bound between samples): those enter ``continuous`` with
+    their sampled value and are named by :attr:`Certificate.sampled_only`, so
+    ``continuous`` is :math:`\min(\rho_c^-(\text{other clauses}),
+    \rho_{\text{sampled}}(\text{pointing clauses}))`.
+
+    Raises
+    ------
+    SpecError
+        The formula's horizon exceeds the trajectories.
+    """
+    from stlmission.stl import robustness
+    from stlmission.stl.continuous import continuous_clauses
+
+    trace = piecewise_trace_of(dict(trajectories), period_s, headings, scene, windows)
+    env = spec.environment
+    sampled = evaluate_clauses(spec, trace.samples)
+    bounded = tuple(c for c in spec.clauses if c.kind is not ClauseKind.POINTING)
+    between: dict[int, float] = {}
+    value = math.inf
+    if bounded:
+        part = MissionSpec(bounded, env)
+        value, per_clause = continuous_clauses(part.formula, trace, env)
+        if len(per_clause) != len(bounded):  # a one-clause spec is not an And
+            per_clause = (value,)
+        between = {id(c): v for c, v in zip(bounded, per_clause)}
+    clauses = tuple(
+        ClauseCertificate(v.clause, v.robustness, between[id(v.clause)])
+        if id(v.clause) in between
+        else ClauseCertificate(v.clause, v.robustness, v.robustness, between_samples=False)
+        for v in sampled
+    )
+    pointing = [c.sampled for c in clauses if not c.between_samples]
+    continuous = min([value, *pointing])
+    return Certificate(float(robustness(spec.formula, trace.samples, env)), continuous, clauses)
 
 
 def formula_tree(formula: Formula) -> Any:

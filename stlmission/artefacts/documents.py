@@ -27,6 +27,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "report": "1.2",
     "simulation": "1.3",
     "flight": "1.1",
+    "export": "1.0",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"
@@ -66,6 +67,11 @@ def _schema(name: str) -> dict[str, Any]:
     text = resources.files("stlmission.artefacts").joinpath(f"schemas/{name}.json").read_text()
     schema: dict[str, Any] = json.loads(text)
     return schema
+
+
+def artefact_schema(kind: str) -> dict[str, Any]:
+    """The JSON Schema of the current major version of artefact ``kind``."""
+    return _schema(f"{kind}-{SCHEMA_VERSIONS[kind].split('.')[0]}")
 
 
 def _json_path(parts: Any) -> str:

@@ -67,7 +67,7 @@ BAD = [
     (["camera", "sensor_size_mm"], [6.0, 4.0], "camera.sensor_size_mm: Expected exactly one"),
     (["camera", "gimbal_pitch_range_deg"], [10.0, -10.0], "camera.gimbal_pitch_range_deg"),
     (["camera", "field_of_view_deg"], [190.0, 60.0], "camera.field_of_view_deg: Expected"),
-    (["camera", "lens"], "wide", "camera.lens: unknown field"),
+    (["camera", "lens"], "wide", "camera: unknown key 'lens'"),
     (["camera", "max_yaw_rate_degps"], _DELETE, "camera.max_yaw_rate_degps: required"),
     (["tasks", "blades", "imaging", "forward_overlap"], 1.0, "imaging.forward_overlap"),
     (["tasks", "blades", "imaging", "max_incidence_deg"], 90.0, "imaging.max_incidence_deg"),

@@ -120,3 +120,26 @@ def test_heading_validates_itself() -> None:
         Heading(1.0, 0.0, np.zeros(3), np.zeros(2))
     with pytest.raises(ValueError, match="finite"):
         Heading(1.0, 0.0, np.array([0.0, np.nan]), np.zeros(2))
+
+
+def test_pointing_clauses_are_certified_at_the_samples_only(plan: Plan) -> None:
+    """aim has no bound between samples: the certificate takes the pointing clauses'
+    sampled value, bounds every other clause between samples, and the report says so."""
+    from stlmission.certificate import certified_spec
+    from stlmission.spec import MissionSpec, certify
+
+    spec = certified_spec(plan)
+    trajectories = {d.name: d.waypoints for d in plan.drones}
+    headings = {d.name: d.heading for d in plan.drones if d.heading is not None}
+    found = certify(spec, trajectories, plan.sample_period_s, headings, plan.scene, plan.windows)
+    pointing = [c for c in found.clauses if c.clause.kind == "pointing"]
+    assert pointing and found.sampled_only == tuple(c.clause.name for c in pointing)
+    assert all(c.continuous == c.sampled for c in pointing)
+    others = MissionSpec(tuple(c for c in spec.clauses if c.kind != "pointing"), spec.environment)
+    rest = certify(others, trajectories, plan.sample_period_s)
+    assert not rest.sampled_only
+    expected = min(rest.continuous, *(c.sampled for c in pointing))
+    assert found.continuous == pytest.approx(expected, abs=1e-12)
+    assert plan.robustness == pytest.approx(found.continuous, abs=1e-9)
+    report = make_report(plan)
+    assert any("certified at the samples only" in n for n in report.notes)
