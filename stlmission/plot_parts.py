@@ -16,15 +16,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission._files import make_temp, remove_stale_temps
-from stlmission.errors import EnvironmentFailure
+from stlmission.kernel._files import make_temp, prepare_output_folder, remove_stale_temps
+from stlmission.kernel.errors import EnvironmentFailure, GeometryError
+from stlmission.model.plan import Plan, fine_samples
+from stlmission.report import mission_durations, structure_mesh_of
 
 if TYPE_CHECKING:
     import trimesh
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from stlmission.plan import Plan
 
 #: Resolution of raster output; a figure of w × h inches is (w·DPI) × (h·DPI) pixels.
 DPI = 120
@@ -100,8 +101,6 @@ def _mesh_triangles(mesh: trimesh.Trimesh | None) -> np.ndarray | None:
 def _try_mesh(plan: Plan, mesh: trimesh.Trimesh | None, mesh_path: str | Path | None) -> Any:
     if mesh is not None:
         return mesh
-    from stlmission.errors import GeometryError
-    from stlmission.report import structure_mesh_of
 
     try:
         return structure_mesh_of(plan, mesh_path)
@@ -112,7 +111,6 @@ def _try_mesh(plan: Plan, mesh: trimesh.Trimesh | None, mesh_path: str | Path | 
 
 
 def _trajectory_samples(plan: Plan, rate_hz: float) -> Any:
-    from stlmission.dynamics import fine_samples
 
     return fine_samples(plan, rate_hz)
 
@@ -133,8 +131,6 @@ def _bounds(
 
 def mission_end_s(plan: Plan, rate_hz: float = 20.0) -> float:
     """When the last drone is back home (the horizon if one never is)."""
-    from stlmission.report import mission_durations
-
     overall = mission_durations(plan, rate_hz).overall_s
     return plan.scene.mission.horizon_s if overall is None else overall
 
@@ -266,8 +262,6 @@ def write_png_figures(figures: dict[str, Figure], folder: Path) -> list[Path]:
 
     Each file goes to a temporary name first and is renamed into place.
     """
-    from stlmission._files import prepare_output_folder
-
     prepare_output_folder(folder, "--plots")
     written = []
     for stem, fig in figures.items():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from stlmission.cli.progress import Display
-from stlmission.progress import finished, status
+from stlmission.kernel.progress import finished, status
 
 
 def test_status_is_a_no_op_for_a_plain_callable() -> None:

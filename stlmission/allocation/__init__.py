@@ -35,18 +35,29 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
 
+from stlmission.allocation.graph import TaskGraph, build_task_graph
+from stlmission.allocation.guess import GuessInfeasible, solve_guess
+from stlmission.allocation.heuristic import (
+    HeuristicSettings,
+    RoutingProblem,
+    lower_bound,
+    solve_routing,
+)
+from stlmission.allocation.milp import solve_allocation
+from stlmission.allocation.milp_model import Objective, objective_of
+from stlmission.allocation.milp_solver import Backend
+from stlmission.allocation.problem import (
+    check_possible,
+    makespan_bound_from_milp,
+    routing_problem,
+    shortfall_text,
+)
 from stlmission.allocation.result import Allocation, InitialGuess, MilpStats
-from stlmission.allocation.schedule import Leg, Route, Visit
-
-if TYPE_CHECKING:
-    from stlmission.allocation.graph import TaskGraph
-    from stlmission.allocation.heuristic import HeuristicSettings, RoutingProblem
-    from stlmission.allocation.milp_model import Objective
-    from stlmission.allocation.milp_solver import Backend
-    from stlmission.dynamics import Grid
-    from stlmission.scene import Scene
+from stlmission.allocation.schedule import Leg, Route, Visit, build_routes
+from stlmission.kernel.errors import UnsatisfiedError
+from stlmission.maths.dynamics import Grid
+from stlmission.model.scene import Scene
 
 #: Factor applied to the flight-time estimates when an initial-guess LP is infeasible.
 STRETCH = 1.15
@@ -62,6 +73,7 @@ __all__ = [
     "Route",
     "Visit",
     "allocate",
+    "fit_limits",
 ]
 
 
@@ -105,13 +117,11 @@ def allocate(
     ------
     InfeasibleError
         Provably infeasible: a task no drone can do and be home within its limit, a
-        lower bound beyond the horizon, an unreachable target, the MILP's proof; or no
-        initial guess exists even with the schedule stretched.
+        lower bound beyond the horizon, an unreachable target, the MILP's proof.
+    UnsatisfiedError
+        No initial guess exists even with the schedule stretched (not a proof: the
+        message names the time the tours need and the lower bound).
     """
-    from stlmission.allocation.graph import build_task_graph
-    from stlmission.allocation.heuristic import lower_bound, solve_routing
-    from stlmission.allocation.problem import check_possible, routing_problem, shortfall_text
-
     began = time.perf_counter()
     mission = scene.mission
     objective = objective or mission.solver.allocation_objective
@@ -128,6 +138,8 @@ def allocate(
     stats = _heuristic_stats(problem, tours, objective, bound, found.runs, backend)
     if exact:
         stats, tours = _exact(problem, tours, objective, limit, backend, notes)
+    elif any(problem.shortfall(tours)):
+        tours = fit_limits(problem, tours, objective, limit, backend, notes)
     t_milp = time.perf_counter()
     routes, guesses, stretch, tours = _guesses(scene, grid, graph, problem, tours, objective, notes)
     short = shortfall_text(scene, routing_problem(scene, graph, stretch, grid=grid), tours)
@@ -167,7 +179,6 @@ def allocate(
 
 
 def _default_settings() -> HeuristicSettings:
-    from stlmission.allocation.heuristic import HeuristicSettings
 
     return HeuristicSettings()
 
@@ -186,8 +197,6 @@ def _heuristic_stats(
     backend: str,
 ) -> MilpStats:
     """The ``milp`` section in default mode: no MILP is solved; status "heuristic"."""
-    from stlmission.allocation.milp_model import objective_of
-
     value = objective_of(problem.weights, tours, objective)  # type: ignore[arg-type]
     return MilpStats(
         status="heuristic",
@@ -214,9 +223,6 @@ def _exact(
 ) -> tuple[MilpStats, tuple[tuple[int, ...], ...]]:
     """The MILP with lazy cuts on the schedule's times, warm-started from ``tours``
     (HiGHS starts from them, so a time limit returns them or better, never nothing)."""
-    from stlmission.allocation.milp import solve_allocation
-    from stlmission.allocation.problem import makespan_bound_from_milp
-
     limits = [float(x) if math.isfinite(x) else None for x in problem.limit_s]
     outcome = solve_allocation(
         problem.weights,
@@ -253,11 +259,61 @@ def _exact(
         solves=outcome.solves,
         backend=backend,
     )
-    candidate = outcome.tours
+    return stats, _fitter(problem, tours, outcome.tours, objective)
+
+
+def _fitter(
+    problem: RoutingProblem,
+    tours: tuple[tuple[int, ...], ...],
+    candidate: tuple[tuple[int, ...], ...],
+    objective: str,
+) -> tuple[tuple[int, ...], ...]:
+    """``candidate`` if it is further within the drones' limits than ``tours`` (less
+    total excess), or as far and of a lower objective; else ``tours``. (A MILP stopped
+    by its time limit can return repaired tours beyond a limit.)"""
+    old, new = sum(problem.shortfall(tours)), sum(problem.shortfall(candidate))
+    if new < old - 1e-9:
+        return candidate
     better = _value(problem, candidate, objective) < _value(problem, tours, objective) - 1e-9
-    if better and not any(problem.shortfall(candidate)):
-        tours = candidate
-    return stats, tours
+    return candidate if new <= old + 1e-9 and better else tours
+
+
+def fit_limits(
+    problem: RoutingProblem,
+    tours: tuple[tuple[int, ...], ...],
+    objective: str,
+    limit: float,
+    backend: Backend,
+    notes: list[str],
+) -> tuple[tuple[int, ...], ...]:
+    """Default mode, when the heuristic's ``tours`` exceed a drone's limit: the MILP with
+    lazy cuts (every limit a row) within ``limit`` seconds, warm-started from them; the
+    tours furthest within the limits (:func:`_fitter`), with a note in ``notes``.
+
+    Raises
+    ------
+    InfeasibleError
+        HiGHS proved that no allocation fits every limit.
+    """
+    outcome = solve_allocation(
+        problem.weights,
+        problem.node_task,
+        problem.twins,
+        objective=objective,  # type: ignore[arg-type]
+        exact=True,
+        time_limit_s=limit,
+        endurance_s=[float(x) if math.isfinite(x) else None for x in problem.limit_s],
+        backend=backend,
+        start_tours=tours,
+    )
+    found = _fitter(problem, tours, outcome.tours, objective)
+    fits = not any(problem.shortfall(found))
+    notes.append(
+        f"the heuristic's tours exceeded a drone's limit; the MILP ({outcome.status}, "
+        f"{outcome.wall_s:.1f} s of {limit:g} s) "
+        + ("found tours within every limit" if fits else "found none within every limit")
+    )
+    return found
 
 
 def _guesses(
@@ -271,12 +327,6 @@ def _guesses(
 ) -> tuple[tuple[Route, ...], tuple[InitialGuess, ...], float, tuple[tuple[int, ...], ...]]:
     """Initial guesses, stretching the schedule (and re-allocating on the stretched
     times when the tours no longer fit a drone's limit) while an LP is infeasible."""
-    from stlmission.allocation.guess import GuessInfeasible, solve_guess
-    from stlmission.allocation.heuristic import solve_routing
-    from stlmission.allocation.problem import routing_problem, shortfall_text
-    from stlmission.allocation.schedule import build_routes
-    from stlmission.errors import InfeasibleError
-
     mission = scene.mission
     stretch = 1.0
     routes = build_routes(scene, graph, tours, grid)
@@ -299,18 +349,31 @@ def _guesses(
         if breaks:
             again = solve_routing(stretched, objective=objective, start=tours)
             if shortfall_text(scene, stretched, again.tours) is not None:
-                raise InfeasibleError(
+                raise UnsatisfiedError(
                     f"no initial-guess trajectory fits the schedule ({failed}) and "
                     f"stretched x{stretch * STRETCH:.3g} the tours no longer fit: "
-                    f"{shortfall_text(scene, stretched, again.tours)}"
+                    f"{shortfall_text(scene, stretched, again.tours)} "
+                    f"({_unproven(problem)})"
                 )
             tours = again.tours
             notes.append(f"tours re-allocated on the times stretched x{stretch * STRETCH:.3g}")
         notes.append(f"initial-guess LP infeasible at stretch x{stretch:.3g} ({failed}); retried")
         stretch *= STRETCH
         routes = build_routes(scene, graph, tours, grid, stretch)
-    raise InfeasibleError(
-        f"no initial-guess trajectory fits the schedule even stretched x{stretch:.3g}: {failed}"
+    need = max(problem.costs(tours), default=0.0)
+    raise UnsatisfiedError(
+        f"no initial-guess trajectory fits the schedule even stretched x{stretch:.3g} "
+        f"({failed}): the best tours found need {need:.0f} s unstretched, horizon_s = "
+        f"{mission.horizon_s:g} s ({_unproven(problem)}); lengthen horizon_s beyond "
+        f"{need:.0f} s or add drones"
+    )
+
+
+def _unproven(problem: RoutingProblem) -> str:
+
+    return (
+        "not proven impossible: only the initial guess failed; any allocation takes at "
+        f"least {lower_bound(problem):.0f} s"
     )
 
 

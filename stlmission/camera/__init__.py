@@ -5,6 +5,7 @@
   and :func:`~stlmission.camera.planning.with_camera`, which completes a plan with its
   camera and certifies the pointing clauses.
 
-The aim paths, the gimbal pitch and the pointing clauses are part of the specification
-(:mod:`stlmission.spec`); the camera itself is in the mission (:class:`stlmission.mission.Camera`).
+The aim paths and the gimbal pitch (:mod:`stlmission.model.aiming`) and the pointing
+clauses (:mod:`stlmission.spec`) are part of the specification; the camera itself is in
+the mission (:class:`stlmission.model.camera.Camera`).
 """

@@ -19,7 +19,7 @@ camera at o and the view ray :math:`r = x - o` of range :math:`D = \lVert r\rVer
   :math:`e_x` horizontal, :math:`e_y = e_x \times c`);
 * its incidence :math:`i = \angle(-r, n)` is at most ``max_incidence_deg``;
 * its ground sampling distance :math:`D\,\beta / \cos i` (β the pixel's angle,
-  :attr:`~stlmission.mission.Camera.pixel_angle_rad`) is at most ``max_gsd_mm``;
+  :attr:`~stlmission.model.mission.Camera.pixel_angle_rad`) is at most ``max_gsd_mm``;
 * no triangle of the whole structure mesh (every part, the inspected one included)
   crosses the segment from o to x short of x (Möller–Trumbore on the candidates that
   project into the photo, :func:`occluded`).
@@ -40,8 +40,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from stlmission._types import FloatArray
-from stlmission.artefacts.codec import JsonCodec, meta
+from stlmission.camera.photos import footprint_short_side_m
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.artefacts.codec import JsonCodec, meta
 
 BoolArray = npt.NDArray[np.bool_]
 #: Spacing of the surface samples, as a fraction of the task's standoff.
@@ -359,8 +360,6 @@ def forward_overlap(scan: Any, photos: list[Any], camera: Any) -> float | None:
     """The smallest overlap of successive photos of a sweep along the span: one minus
     their span advance over the footprint's shorter side at the closest range
     (:func:`stlmission.camera.photos.footprint_short_side_m`)."""
-    from stlmission.camera.photos import footprint_short_side_m
-
     if len(photos) < 2:
         return None
     path = scan.path()

@@ -4,7 +4,7 @@ Yaw :math:`\psi` (radians, about +z from +x, counter-clockwise seen from above: 
 convention rotorpy and PX4's local frame in ENU use) has waypoints every
 ``segment_time_s`` with angle :math:`\psi_k`, rate :math:`\omega_k` and zero angular
 acceleration, and inside segment k the same primitive as each position axis
-(:mod:`stlmission.dynamics`), with :math:`\tau = t/T` and
+(:mod:`stlmission.maths.dynamics`), with :math:`\tau = t/T` and
 :math:`\Delta_k = \psi_{k+1} - \psi_k - T\omega_k`:
 
 .. math::
@@ -34,8 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.dynamics import Heading, HeadingSamples
+from stlmission.kernel._types import FloatArray
+from stlmission.maths.dynamics import Heading, HeadingSamples
 
 __all__ = ["Heading", "HeadingSamples", "heading_at"]
 

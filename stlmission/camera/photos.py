@@ -22,36 +22,24 @@ A pylon target is photographed at the start, the middle and the end of its dwell
 middle only when the dwell is shorter than two trigger intervals).
 
 Each photo's pose is the plan's: position, planned yaw and gimbal pitch
-(:func:`stlmission.camera.aiming.gimbal_pitch`). ``plan.json`` lists them under
+(:func:`stlmission.model.aiming.gimbal_pitch`). ``plan.json`` lists them under
 ``photos``; :func:`plan_photos` computes them for any trajectories and headings.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray, Vec3
-from stlmission.artefacts.codec import JsonCodec
-from stlmission.camera.aiming import drone_windows, gimbal_pitch
+from stlmission.kernel._types import FloatArray, Vec3
+from stlmission.maths.dynamics import rate_times
+from stlmission.model.aiming import drone_windows, gimbal_pitch
+from stlmission.model.camera import Photo
 
 #: Rate (Hz) at which a sweep's span coordinate is followed to place the triggers.
 TRIGGER_RATE_HZ = 200.0
-
-
-@dataclass(frozen=True)
-class Photo(JsonCodec):
-    """One photo: who takes it for which task, when, and the camera's pose."""
-
-    drone: str
-    task: str
-    time_s: float
-    position_m: Vec3
-    yaw_rad: float
-    gimbal_pitch_rad: float
 
 
 def footprint_short_side_m(camera: Any, distance_m: float) -> float:
@@ -86,8 +74,6 @@ def _vec(p: FloatArray) -> Vec3:
 
 def _scan_times(scan: Any, camera: Any, imaging: Any, waypoints: Any, w: Any) -> list[float]:
     """Trigger times of one sweep (module docstring)."""
-    from stlmission.dynamics import rate_times
-
     end = w.start_s + scan.dwell_s
     t = rate_times(w.start_s, end, TRIGGER_RATE_HZ, through_end=True)
     p = waypoints.evaluate(t).p
@@ -125,8 +111,8 @@ def plan_photos(
     trajectories: Mapping[str, Any],
     headings: Mapping[str, Any],
 ) -> tuple[Photo, ...]:
-    """Every photo of the drones in ``headings`` (:class:`~stlmission.dynamics.Heading`)
-    flying ``trajectories`` (:class:`~stlmission.dynamics.Waypoints`), in time order per
+    """Every photo of the drones in ``headings`` (:class:`~stlmission.maths.dynamics.Heading`)
+    flying ``trajectories`` (:class:`~stlmission.maths.dynamics.Waypoints`), in time order per
     drone, drones in fleet order."""
     mission = scene.mission
     windows = tuple(windows)

@@ -19,12 +19,12 @@ Per drone, over its waypoints :math:`(\psi_k, \omega_k)` (:mod:`stlmission.camer
     \qquad \psi_0 = 0,\; \omega_0 = \omega_N = 0,
 
 where :math:`\psi^*_i = \operatorname{atan2}(w_y, w_x)` points the axis at the aim point
-(:func:`stlmission.camera.aiming.aim_paths`), unwrapped along each window and shifted by whole
+(:func:`stlmission.model.aiming.aim_paths`), unwrapped along each window and shifted by whole
 turns to the one nearest the previous window's, and :math:`d_i = \lVert w_{xy}\rVert` turns
 a yaw error into metres (the miss distance is :math:`d_i|\delta\psi|` to first order).
 The task samples are the plan's grid at twice its rate inside the drone's windows. The
 LP only chooses the heading; the pointing clauses are evaluated exactly afterwards
-(:func:`stlmission.stl.exact.aim_miss`). Each drone starts facing +x (yaw 0) at rest.
+(:func:`stlmission.maths.stl.exact.aim_miss`). Each drone starts facing +x (yaw 0) at rest.
 """
 
 from __future__ import annotations
@@ -34,12 +34,18 @@ from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.camera.aiming import aim_path_name, aim_paths, aim_vectors, drone_windows
 from stlmission.camera.heading import Heading
-from stlmission.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, Grid, Waypoints
-from stlmission.errors import SpecError
-from stlmission.scene import Scene
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import SpecError
+from stlmission.maths.dynamics import (
+    ACCEL_DELTA_FACTOR,
+    VELOCITY_GAIN,
+    Grid,
+    Waypoints,
+    shape_coefficients,
+)
+from stlmission.model.aiming import aim_path_name, aim_paths, aim_vectors, drone_windows
+from stlmission.model.scene import Scene
 
 #: Weight of the heading effort Σ|Δ_k| (rad) against the worst miss distance (m).
 EFFORT_WEIGHT = 1e-4
@@ -79,8 +85,6 @@ def target_yaw(
 def _sample_rows(times: FloatArray, start: float, T: float, segments: int) -> Any:
     """Sparse rows giving ψ(t) from [ψ_0..ψ_N, ω_0..ω_N] at absolute ``times``."""
     import scipy.sparse as sp
-
-    from stlmission.dynamics import shape_coefficients
 
     rel = (np.asarray(times) - start) / T
     k = np.clip(np.floor(rel + 1e-12).astype(int), 0, segments - 1)

@@ -14,12 +14,14 @@ from stlmission.cli.base import (
     _Options,
     _save,
     app,
+    display,
     emit_json,
     guarded,
     log,
     verdict_summary,
     want_json,
 )
+from stlmission.kernel.progress import status
 
 # -- command: report / plot
 
@@ -63,9 +65,9 @@ def report(
     is written first). Example: stlmission report plan.json -o report.json --format
     markdown
     """
-    from stlmission.artefacts.io import write_text_atomic
-    from stlmission.errors import InputError, UnsatisfiedError
-    from stlmission.pipeline import load_plan, report_stage
+    from stlmission.application.stages import load_plan_input, report_stage
+    from stlmission.kernel.artefacts.io import write_text_atomic
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
     from stlmission.report import render
 
     want_json("report", as_json, output)
@@ -73,10 +75,12 @@ def report(
         raise InputError("--json and --format text|markdown both print on stdout: give one")
     if not rate_hz > 0:
         raise InputError(f"--rate-hz: expected a rate > 0, got {rate_hz:g}")
-    doc, loaded = load_plan(plan)
-    result, report_doc = report_stage(
-        loaded, doc, rate_hz=rate_hz, mesh_path=mesh, source="<stdin>" if plan == "-" else plan
-    )
+    doc, loaded = load_plan_input(plan)
+    with display() as progress:
+        status(progress, "report", "re-checking the plan on the fine samples")
+        result, report_doc = report_stage(
+            loaded, doc, rate_hz=rate_hz, mesh_path=mesh, source="<stdin>" if plan == "-" else plan
+        )
     if fmt != "json" and output == "-":
         write_text_atomic(render(result, fmt), "-")
     else:
@@ -86,7 +90,7 @@ def report(
         else:
             log(result.summary())
     if junit is not None:
-        from stlmission.junit import report_cases, write_junit
+        from stlmission.application.junit import report_cases, write_junit
 
         write_junit(junit, f"stlmission report {result.mission}", report_cases(result))
     if as_json:
@@ -125,13 +129,16 @@ def plot(
     each clause; a Gantt chart of the tasks; speed and acceleration against the limits.
     Example: stlmission plot plan.json -o figures/
     """
-    from stlmission._files import prepare_output_folder
-    from stlmission.pipeline import load_plan
+    from stlmission.application.api import load_plan
+    from stlmission.kernel._files import prepare_output_folder
     from stlmission.plots import make_figures
 
-    _, loaded = load_plan(plan)
+    loaded = load_plan(plan)
     folder = prepare_output_folder(output)
-    for path in make_figures(loaded, folder, fmt, mesh_path=mesh):
+    with display() as progress:
+        status(progress, "plot", f"drawing the figures into {folder}")
+        written = make_figures(loaded, folder, fmt, mesh_path=mesh)
+    for path in written:
         log(f"wrote {path}")
 
 
@@ -210,9 +217,9 @@ def export(
     files and the report are written first). Example: stlmission export out/plan.json
     --format px4 --rate-hz 50 -o px4/
     """
-    from stlmission.errors import UnsatisfiedError
+    from stlmission.application.stages import load_plan_input
     from stlmission.export import GeodeticOrigin, QgcOptions, export_plan
-    from stlmission.pipeline import load_plan
+    from stlmission.kernel.errors import UnsatisfiedError
 
     geo = GeodeticOrigin.parse(origin) if origin is not None else None
     options = QgcOptions(
@@ -223,7 +230,7 @@ def export(
         firmware=firmware,
         start_utc=start_utc,
     )
-    doc, loaded = load_plan(plan)
+    doc, loaded = load_plan_input(plan)
     result = export_plan(
         loaded,
         format,

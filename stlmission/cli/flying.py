@@ -22,6 +22,19 @@ from stlmission.cli.base import (
     want_json,
 )
 
+VehicleOption = Annotated[
+    str,
+    typer.Option("--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."),
+]
+ControllerOption = Annotated[
+    Literal["dob", "se3"],
+    typer.Option(
+        "--controller",
+        help="dob (drag feed-forward, disturbance observer, jerk feed-forward) or se3 "
+        "(rotorpy's stock SE(3), for comparison).",
+    ),
+]
+
 # -- command: replan / simulate
 
 
@@ -47,12 +60,11 @@ def replan(
     Exit 4 (plan still written) when some tasks cannot be done any more or the new plan
     misses the threshold. Example: stlmission replan plan.json --events e.yaml -o plan2.json
     """
-    from stlmission.errors import UnsatisfiedError
-    from stlmission.events import load_event
-    from stlmission.pipeline import load_plan
-    from stlmission.replanning import replan_stage
+    from stlmission.application.stages import load_plan_input, replan_stage
+    from stlmission.kernel.errors import UnsatisfiedError
+    from stlmission.model.events import load_event
 
-    doc, loaded = load_plan(plan)
+    doc, loaded = load_plan_input(plan)
     parsed = load_event(event)
     with display(lines_level=2) as progress:
         result, new_doc = replan_stage(doc, loaded, parsed, progress=progress, source=event)
@@ -86,7 +98,7 @@ def simulate(
     ] = False,
     plant: Annotated[
         Literal["point-mass", "rotorpy"],
-        typer.Option("--plant", help="point-mass: PD loop; rotorpy: quadrotor, SE(3) control."),
+        typer.Option("--plant", help="point-mass: PD loop; rotorpy: quadrotor, --controller."),
     ] = "point-mass",
     vehicle: Annotated[
         str | None,
@@ -98,6 +110,10 @@ def simulate(
     ] = None,
     rate_hz: Annotated[
         float | None, typer.Option("--rate-hz", help="rotorpy plant's control rate (100 Hz).")
+    ] = None,
+    controller: Annotated[
+        Literal["dob", "se3"] | None,
+        typer.Option("--controller", help="rotorpy plant's flight controller: dob (default), se3."),
     ] = None,
     plots: Annotated[
         str | None,
@@ -116,16 +132,16 @@ def simulate(
     the vehicle cannot fly the plan, 4 when the flown trace violates the spec (artefact
     still written). Example: stlmission simulate plan.json --events scenarios/x.yaml -o sim.json
     """
-    from stlmission.errors import InputError, UnsatisfiedError
-    from stlmission.pipeline import load_plan
-    from stlmission.simulation import Scenario, load_scenario, simulate_stage
+    from stlmission.application.stages import load_plan_input, simulate_stage
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
+    from stlmission.simulation import Scenario, load_scenario
     from stlmission.simulation.plant import plant_options
 
     want_json("simulate", as_json, output)
     if seed is not None and seed < 0:
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
-    chosen = plant_options(plant, vehicle, wind, rate_hz)
-    doc, loaded = load_plan(plan)
+    chosen = plant_options(plant, vehicle, wind, rate_hz, controller)
+    doc, loaded = load_plan_input(plan)
     scenario = load_scenario(events) if events is not None else Scenario(name="nominal")
     with display(lines_level=2) as progress:
         result, sim_doc = simulate_stage(
@@ -172,12 +188,7 @@ def simulate(
 def fly(
     plan: InputPath,
     output: OutputPath,
-    vehicle: Annotated[
-        str,
-        typer.Option(
-            "--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."
-        ),
-    ] = "crazyflie",
+    vehicle: VehicleOption = "crazyflie",
     wind: Annotated[
         str,
         typer.Option(
@@ -192,6 +203,7 @@ def fly(
         Literal["rk4", "rk45"],
         typer.Option("--integrator", help="rk4: fixed step; rk45: rotorpy's own step."),
     ] = "rk4",
+    controller: ControllerOption = "dob",
     plots: Annotated[
         str | None,
         typer.Option(
@@ -204,21 +216,24 @@ def fly(
 ) -> None:
     """Fly a plan on rotorpy's quadrotor model, in wind.
 
-    Every drone flies with its SE(3) controller; the exact robustness of the plan's
-    formula is evaluated on the flown trajectory. Needs rotorpy, the fly extra, which
-    the set-up command installs (alone: pip install -c constraints.txt '.[fly]').
+    Every drone flies under a flight controller (--controller dob: drag feed-forward,
+    disturbance observer, jerk feed-forward; se3: rotorpy's stock SE(3); docs/flight.md);
+    the exact robustness of the plan's formula is evaluated on the flown trajectory.
+    Needs rotorpy, the fly extra, which the set-up command installs (alone:
+    pip install -c constraints.txt '.[fly]').
 
     Exit 3 when a drone's limits need more thrust or tilt than the vehicle has, 4 when
     the flown trajectory violates the spec (artefact still written).
     Example: stlmission fly plan.json --wind dryden:2,0.5 --seed 1 -o flight.json
     """
-    from stlmission.errors import InputError, UnsatisfiedError
+    from stlmission.application.stages import load_plan_input
     from stlmission.fly import require_rotorpy
-    from stlmission.pipeline import load_plan
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
 
     want_json("fly", as_json, output)
     require_rotorpy()
-    from stlmission.fly.flight import FlightOptions, fly_stage
+    from stlmission.application.stages import fly_stage
+    from stlmission.fly.flight import FlightOptions
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
 
@@ -226,9 +241,9 @@ def fly(
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
     if not 10.0 <= rate_hz <= 2000.0:
         raise InputError(f"--rate-hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
-    options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator)
+    options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator, controller)
     chosen = load_vehicle(vehicle)
-    doc, loaded = load_plan(plan)
+    doc, loaded = load_plan_input(plan)
     with display(lines_level=2) as progress:
         result, flight_doc = fly_stage(doc, loaded, chosen, options, progress)
     _save(flight_doc, output)
@@ -257,3 +272,78 @@ def fly(
             f"the flown trajectory violates the specification (robustness "
             f"{result.flown_robustness:.4g}); see {output}"
         )
+
+
+# -- command: margin (the robustness a plan keeps over many seeded flights)
+
+
+@app.command()
+@guarded
+def margin(
+    plan: InputPath,
+    output: OutputPath,
+    vehicle: VehicleOption = "crazyflie",
+    controller: ControllerOption = "dob",
+    wind: Annotated[
+        str,
+        typer.Option("--wind", help="none or dryden:MEAN,INTENSITY[,HEADING_DEG] (m/s)."),
+    ] = "none",
+    headings: Annotated[
+        str | None,
+        typer.Option("--headings", help="Headings the mean wind blows towards, deg, e.g. 0,90."),
+    ] = None,
+    flights: Annotated[int, typer.Option("--flights", help="Seeded flights (59: 95 %/95 %).")] = 59,
+    confidence: Annotated[
+        float, typer.Option("--confidence", help="Confidence of the statement (0-1).")
+    ] = 0.95,
+    as_json: JsonOption = False,
+) -> None:
+    """Measure the margin a plan keeps in N seeded flights in wind.
+
+    The plan is flown N seeded times in a wind envelope, batched; per clause the
+    robustness they lose (planned minus flown) is recorded; with no failure in N = 59
+    flights a 95 %/95 % scenario bound (docs/flight.md).
+    Needs the fly extra. Exit 3 when the vehicle cannot fly the plan, 4 when a flight
+    violates the spec (artefact still written).
+    Example: stlmission margin plan.json --vehicle inspection --wind dryden:8,1.5
+    --headings 0,90 -o margin.json
+    """
+    from stlmission.application.stages import load_plan_input
+    from stlmission.fly import require_rotorpy
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
+
+    want_json("margin", as_json, output)
+    require_rotorpy()
+    from stlmission.fly.margin import margin_stage, parse_envelope
+    from stlmission.fly.vehicle import load_vehicle
+
+    if flights < 1:
+        raise InputError(f"--flights: expected an integer >= 1, got {flights}")
+    if not 0.0 < confidence < 1.0:
+        raise InputError(f"--confidence: expected a number in (0, 1), got {confidence:g}")
+    envelope = parse_envelope(wind, headings)
+    chosen = load_vehicle(vehicle)
+    doc, loaded = load_plan_input(plan)
+    with display(lines_level=1) as progress:
+        result, margin_doc = margin_stage(
+            doc, loaded, chosen, envelope, flights, controller, confidence, progress=progress
+        )
+    _save(margin_doc, output)
+    log(result.summary())
+    failed = len(result.flights) - result.passes
+    reason = f"{failed} of {len(result.flights)} flights violate the specification"
+    if as_json:
+        emit_json(
+            verdict_summary(
+                "margin",
+                passed=failed == 0,
+                robustness=min(f.flown_robustness for f in result.flights),
+                threshold=result.threshold,
+                reason=None if failed == 0 else reason,
+                artefacts={"margin": output},
+            )
+            | {"passes": result.passes, "flights": len(result.flights)}
+        )
+        _Options.json_command = None
+    if failed:
+        raise UnsatisfiedError(f"{reason} (worst clause {result.worst_clause}); see {output}")

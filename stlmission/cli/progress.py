@@ -1,6 +1,6 @@
 """The command line's progress display: log lines plus a live status line on terminals.
 
-On a terminal (and not ``-q``) the stages' status (:mod:`stlmission.progress`) is a rich
+On a terminal (and not ``-q``) the stages' status (:mod:`stlmission.kernel.progress`) is a rich
 live line on stderr, with the elapsed time, cleared when the task ends; log lines print
 above it. When stderr is not a terminal the status is not drawn, except under CI
 (``CI`` set, as every CI system does), where it becomes a plain line every
@@ -22,7 +22,7 @@ _REDRAW_S = 0.1
 
 
 class Display:
-    """A progress callable for the stages (see :mod:`stlmission.progress`).
+    """A progress callable for the stages (see :mod:`stlmission.kernel.progress`).
 
     Parameters
     ----------

@@ -15,7 +15,7 @@ with :math:`u` the leg's direction, :math:`d` the distance left along it,
 the cross-track error (to the line, gain :math:`k` = :data:`CROSS_TRACK_GAIN`),
 :math:`s_i` the leg's speed (the mission's ``DO_CHANGE_SPEED``, at most the
 drone's speed limit along :math:`u`), :math:`a_u` the acceleration limit along
-:math:`u` (:func:`stlmission.dynamics.directional_limits`) and :math:`c_i` the speed
+:math:`u` (:func:`stlmission.maths.dynamics.directional_limits`) and :math:`c_i` the speed
 at which the waypoint is passed (:func:`corner_speeds`): 0 at a hold, the last
 waypoint and a reversal; :math:`s_i\,(1 + \cos\theta_i)/2` at a turn by
 :math:`\theta_i`, so a straight pass keeps its speed (the next leg's speed is then
@@ -42,8 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.dynamics import Limits
+from stlmission.kernel._types import FloatArray
+from stlmission.maths.dynamics import Limits
 
 #: Integration step of the follower (s).
 FOLLOWER_DT_S = 0.01

@@ -35,10 +35,10 @@ from typing import Literal
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.errors import InputError
 from stlmission.export.geodesy import enu_to_ned, local_to_enu
-from stlmission.plan import Plan
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InputError
+from stlmission.model.plan import Plan
 
 Origin = Literal["launch", "mission"]
 ORIGINS: tuple[str, ...] = ("launch", "mission")

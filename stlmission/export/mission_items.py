@@ -34,13 +34,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.dynamics import Limits, Waypoints, directional_limits
-from stlmission.errors import InputError
 from stlmission.export.decimate import ExportWaypoint, decimate
 from stlmission.export.follower import Follower, FollowerState, MissionPoint, follow
 from stlmission.export.frames import launch_point
-from stlmission.plan import Plan
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InputError
+from stlmission.maths.dynamics import Limits, Waypoints, directional_limits
+from stlmission.model.plan import Plan
 
 #: Smallest acceptance radius written (PX4's NAV_ACC_RAD minimum).
 MIN_ACCEPTANCE_RADIUS_M = 0.05

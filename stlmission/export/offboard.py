@@ -26,9 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.errors import InputError
 from stlmission.export.csv import TrajectoryTable, fixed
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InputError
 
 FIELDS = ("position", "velocity", "acceleration", "jerk")
 HEADER = ("timestamp", *(f"{f}[{i}]" for f in FIELDS for i in range(3)), "yaw", "yawspeed")

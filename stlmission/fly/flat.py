@@ -2,7 +2,7 @@ r"""Flat outputs of a drone's plan: position and its derivatives up to snap, ana
 
 A multirotor is differentially flat in position and yaw: the SE(3) controller tracks
 :math:`(p, \dot p, \ddot p, p^{(3)}, p^{(4)}, \psi, \dot\psi)`. Inside segment
-:math:`k` of the minimum-jerk primitive (:mod:`stlmission.dynamics`), with
+:math:`k` of the minimum-jerk primitive (:mod:`stlmission.maths.dynamics`), with
 :math:`\tau = (t - t_k)/T`,
 
 .. math::
@@ -15,7 +15,7 @@ Acceleration is continuous (zero at every waypoint); jerk and snap jump at waypo
 (the primitive is minimum-*jerk*), so at a waypoint the values of the segment that
 starts there are returned. Outside the drone's span it holds its first/last waypoint:
 derivatives are zero. Yaw and its rate come from the plan's heading
-(:class:`~stlmission.dynamics.Heading`, a camera mission), else yaw is held at 0.
+(:class:`~stlmission.maths.dynamics.Heading`, a camera mission), else yaw is held at 0.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.dynamics import Heading, Waypoints
+from stlmission.kernel._types import FloatArray
+from stlmission.maths.dynamics import Heading, Waypoints
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,11 @@ class FlatOutputs:
     jerk: FloatArray
     snap: FloatArray
     yaw: FloatArray
-    yaw_rate: FloatArray | None = None
+    yaw_dot: FloatArray | None = None
+
+    def yaw_rate(self, index: int) -> float:
+        """The reference yaw rate at sample ``index`` (rad/s; 0 when the plan has none)."""
+        return 0.0 if self.yaw_dot is None else float(self.yaw_dot[index])
 
     def at(self, index: int) -> dict[str, object]:
         """Sample ``index`` as rotorpy's ``flat_output`` dictionary."""
@@ -51,7 +55,7 @@ class FlatOutputs:
             "x_dddot": self.jerk[index],
             "x_ddddot": self.snap[index],
             "yaw": float(self.yaw[index]),
-            "yaw_dot": 0.0 if self.yaw_rate is None else float(self.yaw_rate[index]),
+            "yaw_dot": self.yaw_rate(index),
         }
 
 

@@ -25,14 +25,15 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from stlmission.errors import GeometryError, InfeasibleError, MissionError
+from stlmission.camera.photos import overlap_speed_mps
 from stlmission.geometry._common import _vec
 from stlmission.geometry.proximity import surface_distance
 from stlmission.geometry.structure_model import BladeGeometry, StructureModel
 from stlmission.geometry.turbine import side_normal
 from stlmission.geometry.views import blocked_view, nearest_other_part, path_samples
-from stlmission.mission import BladeScan, Mission
-from stlmission.scene import BladeScanTask
+from stlmission.kernel.errors import GeometryError, InfeasibleError, MissionError
+from stlmission.model.mission import BladeScan, Mission
+from stlmission.model.scene import BladeScanTask
 
 #: At most this many scan path stations per span window (plus the two beyond its ends).
 PATH_MAX_STATIONS = 40
@@ -204,8 +205,6 @@ def scan_speed_limit(mission: Mission) -> tuple[float, str]:
     """The blade scans' speed bound and what sets it: ``max_scan_speed_mps``, or, when
     lower, the speed at which the cameras still meet the forward overlap at their
     fastest trigger interval (:func:`stlmission.camera.photos.overlap_speed_mps`)."""
-    from stlmission.camera.photos import overlap_speed_mps
-
     assert mission.blades is not None
     tasks = mission.blades
     stated = f"max_scan_speed_mps = {tasks.max_scan_speed_mps:g}"

@@ -6,7 +6,7 @@ other part must
 
 * keep ``safety.obstacle_margin_m`` from everywhere the drone may be during the task
   (the target box, or the tube of radius ``tolerance_m`` around the scan path), else the
-  task is refused (:class:`~stlmission.errors.InfeasibleError`) naming the part, the
+  task is refused (:class:`~stlmission.kernel.errors.InfeasibleError`) naming the part, the
   distance and the shortfall;
 * leave the line of sight free: the segment from the target centre (each scan path
   station) to the nearest point of the inspected surface must not cross another part,
@@ -31,9 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission._types import FloatArray
 from stlmission.geometry.proximity import surface_distance
 from stlmission.geometry.structure_model import StructureModel
+from stlmission.kernel._types import FloatArray
 
 
 @dataclass(frozen=True)

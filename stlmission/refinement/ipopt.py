@@ -9,7 +9,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.progress import status
+from stlmission.kernel.progress import status
+from stlmission.refinement.groups import (
+    RowGroup,
+    group_functions,
+    objective_function,
+    solver_functions,
+)
 from stlmission.refinement.problem import Progress
 
 FloatArray = NDArray[np.float64]
@@ -45,22 +51,12 @@ def derivative_functions(
     matrix, e.g. :func:`~stlmission.refinement.primitive.effort_hessian`); ``None``:
     CasADi differentiates ``f`` twice. ``f`` must not depend on ``p``.
 
-    Every other row is affine in ``x`` and adds nothing to that Hessian, but CasADi's own
-    ``nlp_hess_l`` differentiates all of them twice: on nrel5mw_3uav 981 of 18,375 rows
-    are nonlinear, and building the solver took 1.4-1.9 s CPU, 0.4 s of it for the Hessian
-    alone. Together with ``no_nlp_grad`` (CasADi's Lagrangian-gradient function, only
-    used to post-compute multipliers we do not read) building drops to ~0.7 s there and
-    from ~6.4 s to ~2.5 s at 8 drones x 100 tasks. The refinement NLP itself keeps its
-    rows in several groups (:mod:`.groups`), so that a rebuild differentiates only the
-    rows added since the previous build.
+    Every other row is affine in ``x`` and adds nothing to that Hessian, which CasADi's
+    own ``nlp_hess_l`` would differentiate twice anyway (the build-time measurements are
+    in ``docs/decisions/refine-nlp-build.md``). The refinement NLP itself keeps its rows
+    in several groups (:mod:`.groups`), so that a rebuild differentiates only the rows
+    added since the previous build.
     """
-    from stlmission.refinement.groups import (
-        RowGroup,
-        group_functions,
-        objective_function,
-        solver_functions,
-    )
-
     objective = (f, objective_hessian)
     functions = group_functions(x, p, g, nonlinear, exact_hessian, "rows", objective)
     group = RowGroup(range(0), False, range(0), g.numel(), p.numel(), *functions)
@@ -71,7 +67,7 @@ def _progress_callback(
     nx: int, ng: int, r_index: int, report: Progress | None, deadline: float | None
 ) -> Any:
     """An IPOPT iteration callback that shows the robustness variable at every iteration
-    (:func:`stlmission.progress.status`), logs it every 25 iterations
+    (:func:`stlmission.kernel.progress.status`), logs it every 25 iterations
     and stops the solver at ``deadline`` (a ``perf_counter`` time; a re-used solver keeps
     the ``max_wall_time`` of its first solve).
 

@@ -10,8 +10,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.dynamics import Grid, Waypoints, sampling_matrices
-from stlmission.plan import SolverStats
+from stlmission.maths.dynamics import Grid, Waypoints, sampling_matrices
+from stlmission.maths.stl import (
+    Always,
+    And,
+    InBox,
+    Smoothing,
+    SymbolicTrace,
+    Tube,
+    interval_samples,
+    smooth_robustness_signal,
+)
+from stlmission.model.labels import ClauseKind
+from stlmission.model.plan import SolverStats
 from stlmission.refinement.groups import (
     RowGroup,
     group_functions,
@@ -24,7 +35,7 @@ from stlmission.refinement.primitive import Effort, effort_hessian, primitive_ro
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import _box_faces, _workspace_terms
 from stlmission.refinement.tubes import _TubeRow, _TubeRows
-from stlmission.spec import ClauseKind, MissionSpec, fixed_spec
+from stlmission.spec import MissionSpec, fixed_spec
 
 FloatArray = NDArray[np.float64]
 
@@ -132,6 +143,7 @@ class _FixedNLP(_TubeRows):
         self.add_workspace_terms(_workspace_terms(self.reference, ws.lo, ws.hi, math.inf))
         self._tasks()
         self._home()
+        self._endurance()
         self._extra_clauses()
 
     # ------------------------------------------------------------------ construction
@@ -139,7 +151,7 @@ class _FixedNLP(_TubeRows):
         model = self.model
         drone = self.mission.drone(name)
         N, T = self.segments, self.T
-        vmax = np.asarray(drone.max_velocity_mps)
+        vmax = drone.limits.velocity
         P = model.variable(N + 1, 3)
         V = model.variable(N + 1, 3, lower=-vmax, upper=vmax)
         start = self.problem.start.get(name, StartState(drone.home_m))
@@ -157,7 +169,7 @@ class _FixedNLP(_TubeRows):
             for k in range(first, N + 1):
                 model.fix(P, k, tail.positions[k - first])
                 model.fix(V, k, tail.velocities[k - first])
-        self.effort.append(primitive_rows(model, P, V, T, drone.max_acceleration_mps2))
+        self.effort.append(primitive_rows(model, P, V, T, drone.limits.acceleration))
         S = self.Ap @ P + self.Av @ V
         W = self.Bp @ P + self.Bv @ V
         self.P[name], self.V[name], self.S[name], self.W[name] = P, V, S, W
@@ -173,7 +185,7 @@ class _FixedNLP(_TubeRows):
     def _task_weights(self) -> dict[str, float]:
         """Each task's weight over the mean weight of all top-level clauses.
 
-        Weighted STL (see :mod:`stlmission.stl.weights`) scales a positive robustness by
+        Weighted STL (see :mod:`stlmission.maths.stl.weights`) scales a positive robustness by
         1/w̄ inside a conjunction, so requiring ``ρ/w̄ >= r`` means ``ρ >= w̄·r``: a
         heavier task must be satisfied with a larger margin. (For r < 0 the weighted
         semantics would be ``ρ >= r/w̄``; we keep the linear form, which only matters
@@ -205,6 +217,15 @@ class _FixedNLP(_TubeRows):
             self._require(homes[name].formula, 0)
             self.clause_rows[homes[name].name] = range(start, len(self.model._g))
 
+    def _endurance(self) -> None:
+        """The rows of each optimised drone's endurance clause (home for good from its
+        deadline: linear, like the home clause)."""
+        for clause in self.fixed.clauses:
+            if clause.kind is ClauseKind.ENDURANCE and clause.drone in self.S:
+                start = len(self.model._g)
+                self._require(clause.formula, 0)
+                self.clause_rows[clause.name] = range(start, len(self.model._g))
+
     def _extra_clauses(self) -> None:
         """The rows of the user clauses (``extra_clauses``), as the spec parsed them."""
         for clause in self.fixed.clauses:
@@ -215,7 +236,6 @@ class _FixedNLP(_TubeRows):
         """The environment and symbolic trace that _require compiles predicates on."""
         if hasattr(self, "_env"):
             return
-        from stlmission.stl import Smoothing, SymbolicTrace
 
         self._env = self.fixed.environment
         self._trace = SymbolicTrace(self.dt, positions=self.S, velocities=self.W)
@@ -229,18 +249,9 @@ class _FixedNLP(_TubeRows):
         Conjunctions and □ are unfolded into one constraint per operand and sample (the
         exact epigraph of a min); predicates are exact (``tube``: see :meth:`_tube`;
         norms elsewhere carry the
-        smooth ε of :class:`~stlmission.stl.Smoothing`); only what remains (∨, ◇, ¬, U,
+        smooth ε of :class:`~stlmission.maths.stl.Smoothing`); only what remains (∨, ◇, ¬, U,
         →) uses the sound smooth robustness, whose bias then stays local.
         """
-        from stlmission.stl import (
-            Always,
-            And,
-            InBox,
-            Tube,
-            interval_samples,
-            smooth_robustness_signal,
-        )
-
         self._symbolic()
         bound = self.r if bound is None else bound
         if isinstance(formula, InBox):
@@ -433,12 +444,9 @@ class _FixedNLP(_TubeRows):
             "ipopt.max_iter": self.settings.max_iterations,
             "ipopt.tol": self.settings.tolerance,
             "ipopt.linear_solver": "mumps",
-            # QAMD ordering: 20-30 % less IPOPT time than MUMPS' automatic choice on the
-            # shipped missions (same iterates).
+            # QAMD ordering and no iterative refinement unless a solve's residual asks for
+            # it: the same iterates, less IPOPT time (docs/decisions/refine-nlp-build.md).
             "ipopt.mumps_pivot_order": 6,
-            # No iterative refinement unless a solve's residual asks for it (IPOPT still
-            # refines then): the same iterates to ~1e-12, 5-20 % less IPOPT time
-            # (nrel5mw_3uav 0.95 -> 0.78 s, mockup_2uav 0.61 -> 0.50 s, 10 x 100 5.9 -> 5.2 s).
             "ipopt.min_refinement_steps": 0,
             "ipopt.hessian_approximation": self.settings.hessian,
             "ipopt.mu_strategy": "adaptive",

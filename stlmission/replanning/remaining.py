@@ -14,22 +14,27 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from stlmission.allocation.schedule import ceil_to_grid, timed_leg
-from stlmission.errors import InfeasibleError
-from stlmission.events import Event, NewPylon, strictly_inside
-
-if TYPE_CHECKING:
-    from stlmission.allocation.graph import TaskGraph
-    from stlmission.allocation.heuristic import RoutingProblem
-    from stlmission.allocation.schedule import Route
-    from stlmission.dynamics import Grid
-    from stlmission.plan import TaskWindow
-    from stlmission.scene import Obstacle, PylonTask, Scene
+from stlmission.allocation.graph import (
+    TaskGraph,
+    graph_from_routes,
+    obstacle_boxes,
+    scene_fleet_limits,
+    scene_routes,
+    segments_hit_boxes,
+    task_points,
+)
+from stlmission.allocation.heuristic import RoutingProblem, grid_weights, solve_routing
+from stlmission.allocation.schedule import Route, Visit, ceil_to_grid, timed_leg
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.maths.dynamics import VELOCITY_STEP_FACTOR, Grid
+from stlmission.model.events import Event, NewPylon, strictly_inside
+from stlmission.model.labels import TaskWindow
+from stlmission.model.scene import Obstacle, PylonTask, Scene
 
 FloatArray = NDArray[np.float64]
 
@@ -45,8 +50,6 @@ class RemainingRoute:
 
 def remaining_scene(scene: Scene, event: Event, drop: tuple[str, ...] = ()) -> Scene:
     """The scene of the remaining problem (see the module docs, step 1)."""
-    from stlmission.scene import Obstacle
-
     mission = scene.mission
     lost = set(event.lost)
     gone = set(event.done_tasks) | set(drop)
@@ -66,7 +69,6 @@ def remaining_scene(scene: Scene, event: Event, drop: tuple[str, ...] = ()) -> S
 
 
 def _pylon_task(p: NewPylon, obstacles: tuple[Obstacle, ...]) -> PylonTask:
-    from stlmission.scene import PylonTask
 
     centre = np.asarray(p.centre_m)
     # The task's "standoff" is its clearance to the nearest obstacle box.
@@ -86,8 +88,6 @@ def remaining_segments(horizon_s: float, t0: float, grid: Grid) -> int:
 def routing_points(scene: Scene, event: Event) -> tuple[FloatArray, list[str]]:
     """The points of the remaining routing problem of ``scene``: each flying drone's
     current position (moved out of any obstacle box), the task end points, the homes."""
-    from stlmission.allocation.graph import obstacle_boxes, task_points
-
     fleet = scene.mission.fleet
     lo, hi = obstacle_boxes(scene)
     points: list[Any] = [
@@ -102,7 +102,6 @@ def routing_points(scene: Scene, event: Event) -> tuple[FloatArray, list[str]]:
 
 
 def _plan_routes(scene: Scene, points: FloatArray, names: list[str]) -> Any:
-    from stlmission.allocation.graph import scene_routes
 
     return scene_routes(scene, points, names)
 
@@ -153,8 +152,6 @@ class RemainingRouting:
     def __init__(
         self, scene: Scene, event: Event, t0: float, grid: Grid, cache: RouteCache | None = None
     ) -> None:
-        from stlmission.allocation.graph import task_points
-        from stlmission.dynamics import VELOCITY_STEP_FACTOR
 
         self.scene = scene
         mission = scene.mission
@@ -165,7 +162,7 @@ class RemainingRouting:
         self.available = []
         for d in self.fleet:
             state = event.states[d.name]
-            amax = np.asarray(d.max_acceleration_mps2)
+            amax = d.limits.acceleration
             held = delays.get(d.name, 0.0)
             # A held drone is at rest; a moving one first has to brake.
             brake = (
@@ -188,8 +185,6 @@ class RemainingRouting:
 
     def graph(self, keep: set[str]) -> TaskGraph:
         """The task graph over the kept tasks (depot = current position)."""
-        from stlmission.allocation.graph import graph_from_routes, scene_fleet_limits
-
         nodes = tuple(n for n in self.nodes if n.task in keep)
         tasks = tuple(t for t in self.tasks if t in keep)
         node_task = np.asarray([tasks.index(n.task) for n in nodes], dtype=np.int64)
@@ -197,12 +192,12 @@ class RemainingRouting:
             scene_fleet_limits(self.scene), self.points, nodes, tasks, node_task, self.routes
         )
 
-    def problem(self, graph: TaskGraph, limit_s: float, stretch: float = 1.0) -> RoutingProblem:
+    def problem(
+        self, graph: TaskGraph, limit_s: float | FloatArray, stretch: float = 1.0
+    ) -> RoutingProblem:
         """The routing problem on the schedule's times of :meth:`route`: depot = the
         current position on the way out (after the hold or braking time), the home on
         the way back; staying idle still means flying home."""
-        from stlmission.allocation.heuristic import RoutingProblem, grid_weights
-
         flight = graph.flight.copy()
         for d in range(len(self.fleet)):
             h = self.home_points[d]
@@ -214,17 +209,14 @@ class RemainingRouting:
             grid_weights(flight, windows, self.T, stretch, self.available),
             np.asarray(graph.node_task, dtype=np.int64),
             graph.twins(),
-            np.full(len(self.fleet), limit_s),
+            np.broadcast_to(np.asarray(limit_s, dtype=float), (len(self.fleet),)).copy(),
             self.T,
         )
 
     def route(self, graph: TaskGraph, d: int, tour: tuple[int, ...], stretch: float) -> Route:
         """Time drone ``d``'s tour from the replan start (relative seconds)."""
-        from stlmission.allocation.schedule import Route, Visit
-
         drone = self.fleet[d]
-        vmax = np.asarray(drone.max_velocity_mps)
-        amax = np.asarray(drone.max_acceleration_mps2)
+        vmax, amax = drone.limits.velocity, drone.limits.acceleration
         t, exit_point, prev = self.available[d], d, 0
         visits, legs = [], []
         for local in tour:
@@ -312,13 +304,17 @@ def allocate_remaining(
     ``complete`` (a local attempt, which is of use only if every task fits) the
     allocation stops at the first task it would drop, naming it in ``impossible``.
     """
-    from stlmission.allocation.heuristic import solve_routing
-
     mission = scene.mission
     t0 = event.time_s
-    deadline = mission.horizon_s - mission.home_hold_s
-    limit = deadline - t0
     rem = RemainingRouting(scene, event, t0, grid, cache)
+    # Home by the final hold, and by its endurance (from the mission start) if sooner.
+    deadlines = np.asarray(
+        [
+            min(mission.horizon_s - mission.home_hold_s, math.inf if e is None else e)
+            for e in (d.endurance_s for d in rem.fleet)
+        ]
+    )
+    limit = deadlines - t0
     impossible: dict[str, str] = {}
     keep = set(rem.tasks)
     D = len(rem.fleet)
@@ -326,16 +322,21 @@ def allocate_remaining(
     graph = rem.graph(keep)
     problem = rem.problem(graph, limit)
     w = problem.weights
-    need: dict[str, float] = {}
+    # Per task: the least excess over a drone's limit of doing it alone, and that drone.
+    need: dict[str, tuple[float, int]] = {}
     for k, node in enumerate(graph.nodes, start=1):
-        alone = min(float(w[d, 0, k] + w[d, k, 0]) for d in range(D))
-        need[node.task] = min(need.get(node.task, math.inf), alone)
-    for task, alone in need.items():
-        if alone > limit + 1e-9:
+        for d in range(D):
+            alone = float(w[d, 0, k] + w[d, k, 0])
+            old = need.get(node.task)
+            if old is None or alone - limit[d] < old[0] - limit[old[1]]:
+                need[node.task] = (alone, d)
+    for task, (alone, d) in need.items():
+        if alone > limit[d] + 1e-9:
             keep.discard(task)
             impossible[task] = (
-                f"no drone can do it and be home by {deadline:g} s (needs {alone:.1f} s "
-                f"from t = {t0:g} s, {limit:.1f} s left)"
+                f"no drone can do it and be home by its deadline (best: {rem.fleet[d].name}, "
+                f"home by {deadlines[d]:g} s, needs {alone:.1f} s from t = {t0:g} s, "
+                f"{limit[d]:.1f} s left)"
             )
             if complete:
                 break
@@ -360,10 +361,10 @@ def allocate_remaining(
         # The allocator of `stlmission allocate`, from the old plan's remaining order.
         tours = solve_routing(problem, start=seeds).tours
         routes = [rem.route(graph, d, tours[d], 1.0) for d in range(D)]
-        late = [d for d in range(D) if routes[d].return_s > limit + 1e-9]
+        late = [d for d in range(D) if routes[d].return_s > limit[d] + 1e-9]
         if not late:
             break
-        d = max(late, key=lambda i: (routes[i].return_s, -i))
+        d = max(late, key=lambda i: (routes[i].return_s - limit[i], -i))
         # Drop the task whose removal brings this drone home earliest.
         best_task, best_return = "", math.inf
         for k in range(len(tours[d])):
@@ -374,7 +375,7 @@ def allocate_remaining(
         keep.discard(best_task)
         impossible[best_task] = (
             f"the drones still flying cannot fit it in the time left ({rem.fleet[d].name} "
-            f"would be home at {t0 + routes[d].return_s:.1f} s, after {deadline:g} s)"
+            f"would be home at {t0 + routes[d].return_s:.1f} s, after {deadlines[d]:g} s)"
         )
         if complete:
             break
@@ -388,8 +389,6 @@ def blocked_tasks(scene: Scene, event: Event) -> dict[str, str]:
     """Tasks a new obstacle makes impossible: a pylon target's centre inside it, or a
     scan line passing through it (a box merely grazing the tolerance tube around the
     line may leave the scan feasible with a smaller margin; the optimiser decides)."""
-    from stlmission.allocation.graph import segments_hit_boxes
-
     out: dict[str, str] = {}
     done = set(event.done_tasks)
     targets = [(p.name, p.centre_m) for p in scene.pylons]

@@ -6,75 +6,35 @@ import dataclasses
 import time
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission.events import DroneState, Event, check_event, vec3
+from stlmission.maths.dynamics import Grid
+from stlmission.model.events import DroneState, Event, check_event, vec3
+from stlmission.model.plan import ImpossibleTask, Plan, ReplanAllocation, ReplanRoute, ReplanSection
+from stlmission.model.scene import Scene
+from stlmission.refinement import RefineProblem, StartState, refine
 from stlmission.replanning.remaining import (
     RemainingAllocation,
     RouteCache,
     blocked_tasks,
     remaining_scene,
 )
+from stlmission.replanning.settings import ReplanSettings
 from stlmission.replanning.shifted import shifted_replan
 from stlmission.replanning.warm import Joined, Kept, home_time, local_replan
 from stlmission.replanning.whole import (
-    _initial_guesses,
-    _Outcome,
-    _refine_problem,
-    _refine_settings,
-    _Remainder,
-    _route_records,
-    _whole,
+    Outcome,
+    Remainder,
+    initial_guesses,
+    refine_problem,
+    refine_settings,
+    route_records,
+    whole_replan,
 )
 
-if TYPE_CHECKING:
-    from stlmission.dynamics import Grid
-    from stlmission.plan import Plan, ReplanSection
-    from stlmission.refinement import RefineProblem
-    from stlmission.scene import Scene
-
 Progress = Callable[[str], None]
-
-
-@dataclass(frozen=True)
-class ReplanSettings:
-    """Settings of a replan.
-
-    Parameters
-    ----------
-    max_iterations
-        IPOPT iteration limit per refinement round.
-    tolerance
-        IPOPT's convergence tolerance (looser than a full solve: speed matters).
-    max_rounds
-        Refinement rounds that add back pruned obstacle/separation terms. One by
-        default: on the NREL scenarios a second round (re-selected obstacle faces)
-        changed the certified robustness by less than 1e-4 m and cost a third of the
-        replan; the exact certificate decides, and a replan below ζ is retried with
-        two more rounds (:mod:`stlmission.replan_policy`).
-    prune_fraction
-        Obstacle and separation terms farther than this fraction of the workspace
-        diagonal (at least two separations) from the initial guess are left out of the
-        first round (a full solve keeps a tenth): the NLP is smaller and builds faster,
-        and terms that turn out active are added back in the next round.
-    """
-
-    max_iterations: int = 300
-    tolerance: float = 1e-4
-    max_rounds: int = 1
-    prune_fraction: float = 0.04
-
-    def __post_init__(self) -> None:
-        if self.max_iterations < 1:
-            raise ValueError("Expected max_iterations >= 1.")
-        if not self.tolerance > 0:
-            raise ValueError("Expected tolerance > 0.")
-        if self.max_rounds < 1:
-            raise ValueError("Expected max_rounds >= 1.")
-        if not self.prune_fraction > 0:
-            raise ValueError("Expected prune_fraction > 0.")
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,7 +90,7 @@ def _within_limits(plan: Plan, event: Event) -> Event:
     """
     states = {}
     for name, state in event.states.items():
-        vmax = np.asarray(plan.drone(name).limits.max_velocity_mps) * (1 - 1e-6)
+        vmax = plan.drone(name).limits.velocity * (1 - 1e-6)
         v = np.clip(np.asarray(state.velocity_mps, dtype=float), -vmax, vmax)
         states[name] = DroneState(state.position_m, vec3(tuple(v)))
     return dataclasses.replace(event, states=states)
@@ -139,14 +99,12 @@ def _within_limits(plan: Plan, event: Event) -> Event:
 def _result(
     recorded: Event,
     event: Event,
-    outcome: _Outcome,
+    outcome: Outcome,
     timings: dict[str, float],
     path: str,
 ) -> ReplanResult:
     """The replan's result: the plan (not satisfied if a task is impossible), its
     ``replan`` section and the wall times."""
-    from stlmission.plan import ImpossibleTask, ReplanAllocation, ReplanSection
-
     new, impossible = outcome.plan, outcome.impossible
     if impossible:
         new = dataclasses.replace(
@@ -184,12 +142,10 @@ def _local(
     grid: Grid,
     begun: Collection[str] = (),
     cache: RouteCache | None = None,
-) -> _Outcome | None:
+) -> Outcome | None:
     """Re-plan only the drones the event touches (:mod:`stlmission.replanning.warm`),
     resuming the ``begun`` tasks in progress; ``None`` if their tasks do not fit among
     them or a task is blocked."""
-    from stlmission.refinement import refine
-
     if blocked_tasks(plan.scene, event):
         return None
     scene = remaining_scene(plan.scene, event)
@@ -198,11 +154,10 @@ def _local(
     def refine_one(
         scene: Scene, sub: Scene, allocation: RemainingAllocation, joined: Joined, kept: Kept
     ) -> Any:
-        from stlmission.refinement import StartState
 
-        rest = _Remainder(sub, allocation, allocation.routes, 1.0, {})
-        routes, _, guesses = _initial_guesses(rest, event, grid)
-        problem = _refine_problem(sub, event, routes, guesses)
+        rest = Remainder(sub, allocation, allocation.routes, 1.0, {})
+        routes, _, guesses = initial_guesses(rest, event, grid)
+        problem = refine_problem(sub, event, routes, guesses)
         home = sub.mission.drone
         order = [d.name for d in scene.mission.fleet]
         windows = (
@@ -229,16 +184,15 @@ def _local(
             },
             fixed=kept.trajectories,
         )
-        refined = refine(problem, _refine_settings(scene.mission, settings), progress)
+        refined = refine(problem, refine_settings(scene.mission, settings), progress)
         return refined, {**guesses, **joined.guesses}
 
     local = local_replan(plan, event, scene, grid, refine_one, progress, begun, cache)
     if local is None:
         return None
-    from stlmission.plan import ReplanRoute
 
     moved = local.allocation.routes if local.allocation else ()
-    records = _route_records(t0, moved)
+    records = route_records(t0, moved)
     for name in local.fixed:
         w = local.plan.drone(name).waypoints
         records.append(
@@ -251,7 +205,7 @@ def _local(
         )
     order = [d.name for d in scene.mission.fleet]
     records.sort(key=lambda r: order.index(r.drone))
-    return _Outcome(local.plan, {}, records, 1.0, local.resumed)
+    return Outcome(local.plan, {}, records, 1.0, local.resumed)
 
 
 def _shifted(
@@ -261,17 +215,14 @@ def _shifted(
     progress: Progress | None,
     grid: Grid,
     cache: RouteCache | None = None,
-) -> _Outcome | None:
+) -> Outcome | None:
     """The old plan delayed, only its start refined
     (:func:`stlmission.replanning.shifted.shifted_replan`); ``None`` if it does not
     apply."""
-    from stlmission.plan import ReplanRoute
-    from stlmission.refinement import refine
-
     scene = remaining_scene(plan.scene, event)
 
     def refine_part(problem: RefineProblem) -> Plan:
-        return refine(problem, _refine_settings(scene.mission, settings), progress)
+        return refine(problem, refine_settings(scene.mission, settings), progress)
 
     found = shifted_replan(plan, event, scene, grid, refine_part, cache)
     if found is None:
@@ -283,7 +234,7 @@ def _shifted(
         ReplanRoute(d.name, t0, found.tasks[d.name], found.returns[d.name])
         for d in scene.mission.fleet
     ]
-    return _Outcome(found.plan, {}, records, 1.0, method="old order, delayed")
+    return Outcome(found.plan, {}, records, 1.0, method="old order, delayed")
 
 
 def replan(
@@ -347,8 +298,8 @@ def replan(
     # The routes of the whole remaining problem, planned once for every re-allocation.
     cache = RouteCache(remaining_scene(plan.scene, event), event)
     options = {"reallocate": reallocate, "stretch": stretch, "drop": drop}
-    tried: _Outcome | None = None
-    moved: _Outcome | None = None
+    tried: Outcome | None = None
+    moved: Outcome | None = None
     if local and not reallocate and stretch == 1.0 and not drop:
         tried = _local(plan, event, settings, progress, grid, begun, cache)
         threshold = plan.scene.mission.robustness_threshold
@@ -369,7 +320,7 @@ def replan(
     tries = {"local_s": t_whole - began}
     if moved is not None:
         tries = {"local_s": t_shifted - began, "shifted_s": t_whole - t_shifted}
-    outcome, timings = _whole(plan, event, settings, progress, options, grid, cache)
+    outcome, timings = whole_replan(plan, event, settings, progress, options, grid, cache)
     path = "whole"
     for other, name in ((tried, "local"), (moved, "shifted")):
         if other is not None and other.plan.robustness > outcome.plan.robustness:
@@ -379,45 +330,3 @@ def replan(
     if tried is None and not local:
         del timings["local_s"]
     return _result(recorded, event, outcome, timings, path)
-
-
-def solver_versions() -> dict[str, str]:
-    """Versions of the solvers a replan uses, for the provenance."""
-    from importlib import metadata
-
-    import casadi
-
-    return {
-        "casadi": str(getattr(casadi, "__version__", "unknown")),
-        "ipopt": "casadi-bundled",
-        "linear_solver": "mumps",
-        "highs": metadata.version("highspy"),
-    }
-
-
-def replan_stage(
-    plan_doc: Any,
-    plan: Plan,
-    event: Event,
-    settings: ReplanSettings | None = None,
-    progress: Progress | None = None,
-    source: str = "<event>",
-) -> tuple[ReplanResult, Any]:
-    """Replan, retrying below ζ (:func:`stlmission.replan_policy.assured_replan`), and
-    build the new ``plan`` artefact (``stlmission replan``).
-
-    Its provenance records the parent plan's hash (input ``plan``) and the canonical
-    hash of the normalised event (input ``event``, :meth:`Event.to_dict`).
-    """
-    from stlmission.artefacts import make_provenance, validated_document
-    from stlmission.replan_policy import assured_replan
-
-    settings = settings or ReplanSettings()
-    result = assured_replan(plan, event, settings, progress=progress, source=source).result
-    provenance = make_provenance(
-        "replan",
-        {"plan": plan_doc, "event": event.to_dict()},
-        options=dataclasses.asdict(settings),
-        solvers=solver_versions(),
-    )
-    return result, validated_document("plan", result.body(), provenance)

@@ -1,6 +1,6 @@
 """The report's result classes: clause results, independent checks, durations, the report.
 
-Plain frozen dataclasses, written and read by :mod:`stlmission.artefacts.codec`: their
+Plain frozen dataclasses, written and read by :mod:`stlmission.kernel.artefacts.codec`: their
 fields are the layout of report.json (``tests/test_codec.py`` checks them against the
 JSON Schema ``report-1.json``). The rules that fill them are in :mod:`stlmission.report`.
 """
@@ -11,8 +11,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from stlmission.artefacts.codec import JsonCodec, meta
 from stlmission.camera.coverage import TaskCoverage
+from stlmission.kernel.artefacts.codec import JsonCodec, meta
+from stlmission.model.endurance import Airborne
 
 Vec3 = tuple[float, float, float]
 
@@ -91,6 +92,8 @@ class Checks(JsonCodec):
     obstacles: DistanceCheck
     structure: DistanceCheck | None
     workspace: DistanceCheck
+    #: Each drone with an ``endurance_s``: its airborne time on the fine samples.
+    endurance: tuple[Airborne, ...] = ()
 
     #: Written beside the fields, ignored on reading.
     __json_derived__ = ("passed",)
@@ -102,7 +105,11 @@ class Checks(JsonCodec):
 
     @property
     def passed(self) -> bool:
-        return all(c.passed for c in self.dynamics) and all(c.passed for c in self.distances)
+        return (
+            all(c.passed for c in self.dynamics)
+            and all(c.passed for c in self.distances)
+            and all(a.passed for a in self.endurance)
+        )
 
 
 @dataclass(frozen=True)

@@ -60,7 +60,7 @@ stays where it is until its delay ends). A replan is triggered when
   at most once every ``min_interval_s`` (which throttles only this trigger);
 
 and at most ``max_replans`` times. All the triggers of one step are answered by one
-replan. The replan (:func:`stlmission.replan_policy.assured_replan`: retried below ζ,
+replan. The replan (:func:`stlmission.replanning.policy.assured_replan`: retried below ζ,
 adopted below it only with a warning) is computed from the state predicted
 ``latency_s`` ahead, rounded up to the segment grid (:math:`t_r`); the drones follow the
 old plan until :math:`t_r`, then the new one. A scripted event arriving while a replan
@@ -70,7 +70,7 @@ one is recorded as ``superseded``. Before replanning, each drone's stretch until
 :math:`t_r`, and a stop from the state it reaches there, are predicted; if they come
 closer than ζ to an obstacle the current plan does not know, the drone brakes now, with
 the gentlest response that keeps ζ, else the one keeping the most clearance
-(:mod:`stlmission.braking`), and the replan starts from the braking state. Warnings
+(:mod:`stlmission.maths.braking`), and the replan starts from the braking state. Warnings
 (a replan below ζ, a drone braking, a failed replan) go to ``warn`` at once and into
 the result. Done tasks are those whose clause holds on the samples flown so far. With
 ``replanning`` off, triggers are still recorded but nothing is done.
@@ -124,13 +124,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.errors import ScenarioError
-from stlmission.simulation.closed_loop import _Simulation
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import ScenarioError
+from stlmission.model.plan import Plan
+from stlmission.simulation.closed_loop import ClosedLoop
+from stlmission.simulation.plant import RotorpyOptions
 from stlmission.simulation.results import (
     FINAL_DESCRIPTION,
     ReplanRecord,
@@ -151,10 +152,6 @@ from stlmission.simulation.scenario import (
     scenario_from_dict,
 )
 from stlmission.simulation.state import LOST_OFFSET_M
-
-if TYPE_CHECKING:
-    from stlmission.plan import Plan
-    from stlmission.simulation.plant import RotorpyOptions
 
 Progress = Callable[[str], None]
 
@@ -178,7 +175,6 @@ __all__ = [
     "load_scenario",
     "scenario_from_dict",
     "simulate",
-    "simulate_stage",
 ]
 
 
@@ -226,13 +222,14 @@ def simulate(
     step = check_scenario(plan, scenario, source)
     seed = scenario.seed if seed is None else seed
     grid = plan.scene.mission.solver.grid  # the plans' grid, passed down from here
-    sim = _Simulation(plan, scenario, seed, replanning, step, progress, warn, plant, grid=grid)
-    sim.run()
-    total, clauses = sim.final()
-    P, V = sim._flown()
-    times: FloatArray = sim.t_start + sim.dt * np.arange(P.shape[0], dtype=float)
+    loop = ClosedLoop(plan, scenario, seed, replanning, step, progress, warn, plant, grid=grid)
+    loop.run()
+    total, clauses = loop.monitor.final()
+    state, replans = loop.state, loop.replanner.replans
+    P, V = state.flown()
+    times: FloatArray = state.t_start + state.dt * np.arange(P.shape[0], dtype=float)
     timings = {"total_s": time.perf_counter() - began}
-    for i, r in enumerate(sim.replans, start=1):
+    for i, r in enumerate(replans, start=1):
         timings[f"replan_{i}_s"] = r.wall_s
         for j, a in enumerate(r.attempts, start=1):
             timings[f"replan_{i}_attempt_{j}_s"] = a.wall_s
@@ -241,67 +238,21 @@ def simulate(
         scenario=scenario,
         seed=seed,
         replanning=replanning,
-        step_s=sim.h,
-        sample_period_s=sim.dt,
+        step_s=state.h,
+        sample_period_s=state.dt,
         times=times,
-        positions={n: P[:, i] for i, n in enumerate(sim.names)},
-        velocities={n: V[:, i] for i, n in enumerate(sim.names)},
-        lost_at=dict(sim.lost_at),
-        events=tuple(sim.fired),
-        triggers=tuple(sim.triggers),
-        replans=tuple(sim.replans),
+        positions={n: P[:, i] for i, n in enumerate(state.names)},
+        velocities={n: V[:, i] for i, n in enumerate(state.names)},
+        lost_at=dict(state.lost_at),
+        events=tuple(state.fired),
+        triggers=tuple(loop.replanner.triggers),
+        replans=tuple(replans),
         final_robustness=total,
         final_clauses=clauses,
-        excluded_tasks=tuple(sorted(sim.impossible)),
+        excluded_tasks=tuple(sorted(state.impossible)),
         timings=timings,
-        warnings=tuple(sim.warnings),
-        plant=sim.plant.to_dict(),
-        monitored=tuple(sim.monitored),
+        warnings=tuple(state.warnings),
+        plant=state.plant.to_dict(),
+        monitored=tuple(loop.triggers.monitored),
         first_plan=plan,
     )
-
-
-def simulate_stage(
-    plan_doc: Any,
-    plan: Plan,
-    scenario: Scenario,
-    *,
-    seed: int | None = None,
-    replanning: bool = True,
-    progress: Progress | None = None,
-    source: str = "<scenario>",
-    warn: Progress | None = None,
-    plant: RotorpyOptions | None = None,
-) -> tuple[SimulationResult, Any]:
-    """Simulate and build the ``simulation`` artefact (``stlmission simulate``)."""
-    from stlmission.artefacts import make_provenance, validated_document
-    from stlmission.replanning import solver_versions
-
-    result = simulate(
-        plan,
-        scenario,
-        seed=seed,
-        replanning=replanning,
-        progress=progress,
-        source=source,
-        warn=warn,
-        plant=plant,
-    )
-    options: dict[str, Any] = {"replanning": replanning}
-    solvers = {"numpy": np.__version__, **(solver_versions() if result.replans else {})}
-    if plant is not None:
-        from importlib import metadata
-
-        options["plant"] = "rotorpy"
-        options["vehicle"] = plant.vehicle.name
-        options["wind"] = plant.wind.text()
-        options["rate_hz"] = plant.rate_hz
-        solvers["rotorpy"] = metadata.version("rotorpy")
-    provenance = make_provenance(
-        "simulate",
-        {"plan": plan_doc, "scenario": scenario.to_dict()},
-        options=options,
-        solvers=solvers,
-        seed=result.seed,
-    )
-    return result, validated_document("simulation", result.to_dict(), provenance)

@@ -10,9 +10,9 @@ from typing import Any
 import pytest
 import yaml
 
-from stlmission.camera.model import Camera
-from stlmission.errors import MissionError
-from stlmission.mission import load_mission, mission_from_dict
+from stlmission.kernel.errors import MissionError
+from stlmission.model.camera import Camera
+from stlmission.model.mission_parsing import load_mission, mission_from_dict
 
 from ..conftest import DATA
 

@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from stlmission.camera.coverage import Frames, SurfaceSamples, best_gsd, occluded
-from stlmission.camera.model import Camera, Imaging
+from stlmission.model.camera import Camera, Imaging
 
 CAMERA = Camera((400, 300), 8.0, (-90.0, 90.0), 0.5, 30.0, 30.0, sensor_size_mm=(6.4, 4.8))
 IMAGING = Imaging(

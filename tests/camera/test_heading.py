@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from stlmission.artefacts import dumps
 from stlmission.camera.heading import heading_at
-from stlmission.dynamics import Heading
-from stlmission.mission import load_mission
-from stlmission.plan import Plan
+from stlmission.kernel.artefacts import dumps
+from stlmission.maths.dynamics import Heading
+from stlmission.model.mission_parsing import load_mission
+from stlmission.model.plan import Plan
 from stlmission.report import make_report
 
 from ..conftest import DATA

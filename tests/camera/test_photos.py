@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import yaml
 
-from stlmission.artefacts import dumps
 from stlmission.camera.photos import footprint_short_side_m, trigger_spacing_m
-from stlmission.errors import MissionError
-from stlmission.mission import load_mission, mission_from_dict
-from stlmission.plan import Plan
+from stlmission.kernel.artefacts import dumps
+from stlmission.kernel.errors import MissionError
+from stlmission.model.mission_parsing import load_mission, mission_from_dict
+from stlmission.model.plan import Plan
 
 from ..conftest import DATA
 

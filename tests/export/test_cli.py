@@ -9,7 +9,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.artefacts import load_document, make_document, make_provenance, write_document
+from stlmission.kernel.artefacts import (
+    load_document,
+    make_document,
+    make_provenance,
+    write_document,
+)
 from tests.export.plans import mockup_plan
 
 

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stlmission.errors import InputError
 from stlmission.export import CSV_COLUMNS, ExportFrame, export_plan, sample_trajectory
+from stlmission.kernel.errors import InputError
 from tests.export.plans import curved_plan, mockup_plan
 
 MISSION = ExportFrame("mission")

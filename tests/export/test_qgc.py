@@ -10,8 +10,6 @@ import jsonschema
 import numpy as np
 import pytest
 
-from stlmission.artefacts import load_document
-from stlmission.errors import InputError
 from stlmission.export import (
     REPORT_NAME,
     GeodeticOrigin,
@@ -23,6 +21,8 @@ from stlmission.export import (
     plan_coordinates_to_local,
 )
 from stlmission.export.follower import MissionPoint
+from stlmission.kernel.artefacts import load_document
+from stlmission.kernel.errors import InputError
 from tests.export.plans import curved_plan, mockup_plan
 
 ORIGIN = GeodeticOrigin(47.3977419, 8.545594, 487.989)
@@ -216,7 +216,7 @@ def test_no_landing_away_from_home(tmp_path: Path) -> None:
 
 
 def test_follower_on_a_straight_leg_is_a_trapezoid() -> None:
-    from stlmission.dynamics import Limits
+    from stlmission.maths.dynamics import Limits
 
     limits = Limits((2.0, 2.0, 2.0), (1.0, 1.0, 1.0))
     points = [MissionPoint(np.array([10.0, 0, 0]), 1.0, 0.0, 0.01)]
@@ -285,13 +285,13 @@ def test_certificate_of_the_mockup_mission(mockup_planned: Any, tmp_path: Path) 
 
 
 def test_a_replanned_plan_keeps_the_launch_point(mockup_planned: Any, tmp_path: Path) -> None:
-    from stlmission.events import Event, LostDrone
-    from stlmission.replanning import replan_stage
+    from stlmission.application.stages import replan_stage
+    from stlmission.model.events import Event, LostDrone
 
     _, doc, plan = mockup_planned
     t0 = 14.0
     s = plan.drone("uav1").waypoints.evaluate(np.array([t0]))
-    from stlmission.events import DroneState
+    from stlmission.model.events import DroneState
 
     states = {"uav1": DroneState(tuple(s.p[0]), tuple(s.v[0]))}
     done = tuple(sorted(w.task for w in plan.windows if w.end_s <= t0))

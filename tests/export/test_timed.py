@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.artefacts import load_document
 from stlmission.export import REPORT_NAME, export_plan, launch_point
+from stlmission.kernel.artefacts import load_document
 from tests.export.conftest import plan_mission
 
 RATE = 100.0

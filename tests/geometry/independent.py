@@ -15,7 +15,7 @@ import numpy as np
 import trimesh
 
 from stlmission.geometry import load_structure
-from stlmission.mission import Mission
+from stlmission.model.mission import Mission
 
 
 def parts(mission: Mission) -> dict[str, trimesh.Trimesh]:

@@ -15,9 +15,10 @@ import itertools
 import numpy as np
 import pytest
 
-from stlmission.errors import InfeasibleError
 from stlmission.geometry import extract_scene
-from stlmission.mission import Mission, load_mission, mission_from_dict
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.model.mission import Mission
+from stlmission.model.mission_parsing import load_mission, mission_from_dict
 from tests.conftest import DATA
 from tests.geometry import independent
 from tests.geometry.support import modified
@@ -141,7 +142,7 @@ def test_a_scan_tube_inside_the_margin_is_refused_naming_the_tower() -> None:
 
 
 def _plan_and_check(name: str, folder: object) -> None:
-    from stlmission.pipeline import allocate_stage, refine_stage, targets_stage
+    from stlmission.application.stages import allocate_stage, refine_stage, targets_stage
     from stlmission.report import make_report
 
     mission = _mission(name)
