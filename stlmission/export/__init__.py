@@ -49,7 +49,7 @@ from stlmission.export.csv import (
 )
 from stlmission.export.decimate import ExportWaypoint, decimate, simplify_path
 from stlmission.export.follower import FollowedPath, MissionPoint, follow
-from stlmission.export.frames import ORIGINS, YAW_SOURCE, ExportFrame, launch_point
+from stlmission.export.frames import ORIGINS, YAW_SOURCE, ExportFrame, launch_point, yaw_source
 from stlmission.export.geodesy import (
     WGS84_A,
     WGS84_E2,
@@ -168,4 +168,5 @@ __all__ = [
     "sample_times",
     "sample_trajectory",
     "simplify_path",
+    "yaw_source",
 ]

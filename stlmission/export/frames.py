@@ -21,10 +21,11 @@ Axes: the mission frame's x axis is ``heading_deg`` from east towards north
 
 Yaw
 ---
-The plan carries no yaw yet (the camera's heading is not a flat output of this plan
-schema), so every export holds the nose along the mission x axis (yaw 0 in the
-mission frame; ``heading_deg`` in ENU, :math:`\pi/2 -` that in NED) with a yaw rate of
-0, and says so in its metadata (:data:`YAW_SOURCE`).
+A camera mission's plan carries each drone's planned yaw
+(:class:`~stlmission.maths.dynamics.Heading`, from the mission x axis): exports carry it,
+turned into the export frame (``heading_deg`` added in ENU, :math:`\pi/2 -` that in
+NED). A plan without a heading holds the nose along the mission x axis (yaw 0 in the
+mission frame) with a yaw rate of 0. The metadata says which (:func:`yaw_source`).
 """
 
 from __future__ import annotations
@@ -43,11 +44,21 @@ from stlmission.model.plan import Plan
 Origin = Literal["launch", "mission"]
 ORIGINS: tuple[str, ...] = ("launch", "mission")
 
-#: What the exported yaw is, written into every export's metadata.
+#: What the exported yaw is for a plan without a heading, written into the metadata.
 YAW_SOURCE = (
     "not planned: the plan has no yaw; the nose is held along the mission x axis "
     "(yaw 0 in the mission frame) with yaw rate 0"
 )
+#: ... and for a camera mission's plan.
+YAW_PLANNED = (
+    "planned: the camera mission's heading (plan.json drones[i].heading), the same "
+    "minimum-jerk primitive as the position, from the mission x axis"
+)
+
+
+def yaw_source(plan: Plan) -> str:
+    """What an export of ``plan`` carries as yaw (its metadata's ``yaw``)."""
+    return YAW_PLANNED if any(d.heading is not None for d in plan.drones) else YAW_SOURCE
 
 
 @dataclass(frozen=True)

@@ -83,8 +83,13 @@ def plan_polynomial(plan: Plan, drone: str, frame: ExportFrame) -> PiecewisePoly
     coefficients[:, :3, 3] = 2.5 * delta / T**3
     coefficients[:, :3, 4] = -1.875 * delta / T**4
     coefficients[:, :3, 5] = 0.375 * delta / T**5
-    # A plan has no yaw yet: the nose stays along the mission x axis (frames.YAW_SOURCE).
     coefficients[:, 3, 0] = np.radians(frame.heading_deg)
+    heading = plan.drone(drone).heading
+    if heading is not None:  # the same primitive on the same segments (frames.yaw_source)
+        coefficients[:, 3, 0] += heading.yaw_rad[:-1]
+        coefficients[:, 3, 1] = heading.yaw_rate_radps[:-1]
+        for power, factor in ((3, 2.5), (4, -1.875), (5, 0.375)):
+            coefficients[:, 3, power] = factor * heading.deltas / T**power
     return PiecewisePolynomial(np.full(n, T), coefficients)
 
 

@@ -21,7 +21,7 @@ from stlmission.export.csv import (
     sample_trajectory,
 )
 from stlmission.export.follower import follow
-from stlmission.export.frames import YAW_SOURCE, ExportFrame
+from stlmission.export.frames import ExportFrame, yaw_source
 from stlmission.export.geodesy import GeodeticOrigin, enu_to_geodetic, enu_to_local, enu_to_ned
 from stlmission.export.mission_items import DroneMission, drone_mission
 from stlmission.export.offboard import format_offboard, hermite_positions, read_offboard
@@ -209,7 +209,7 @@ def _certify_timed(
         flown,
         entries,
         synchronised_start=SYNCHRONISED_START,
-        yaw=YAW_SOURCE,
+        yaw=yaw_source(plan),
         notes=notes,
         source=source,
     )
@@ -289,7 +289,7 @@ def _certify_waypoints(
         flown,
         entries,
         synchronised_start=start,
-        yaw=YAW_SOURCE,
+        yaw=yaw_source(plan),
         notes=notes,
         source=source,
     )
