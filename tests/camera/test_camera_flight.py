@@ -10,18 +10,7 @@ from stlmission.export import sample_trajectory, yaw_source
 from stlmission.export.frames import YAW_PLANNED, ExportFrame
 from stlmission.fly.flight import FlightOptions, fly_plan
 from stlmission.fly.vehicle import builtin_vehicle
-from stlmission.model.mission_parsing import load_mission
 from stlmission.model.plan import Plan
-
-from ..conftest import DATA
-
-
-@pytest.fixture(scope="module")
-def plan() -> Plan:
-    import stlmission
-
-    scene = stlmission.extract_scene(load_mission(DATA / "camera" / "mockup_2uav.yaml"))
-    return stlmission.refine(stlmission.allocate(scene))
 
 
 @pytest.mark.parametrize("heading_deg", [0.0, 30.0])

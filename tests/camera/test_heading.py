@@ -11,21 +11,8 @@ import pytest
 from stlmission.camera.heading import heading_at
 from stlmission.kernel.artefacts import dumps
 from stlmission.maths.dynamics import Heading
-from stlmission.model.mission_parsing import load_mission
 from stlmission.model.plan import Plan
 from stlmission.report import make_report
-
-from ..conftest import DATA
-
-MISSIONS = DATA / "camera"  # the shipped missions with the camera of docs/camera.md
-
-
-@pytest.fixture(scope="module")
-def plan() -> Plan:
-    import stlmission
-
-    scene = stlmission.extract_scene(load_mission(MISSIONS / "mockup_2uav.yaml"))
-    return stlmission.refine(stlmission.allocate(scene))
 
 
 def test_every_drone_has_a_heading_and_the_plan_is_satisfied(plan: Plan) -> None:

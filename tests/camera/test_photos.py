@@ -13,20 +13,10 @@ import yaml
 from stlmission.camera.photos import footprint_short_side_m, trigger_spacing_m
 from stlmission.kernel.artefacts import dumps
 from stlmission.kernel.errors import MissionError
-from stlmission.model.mission_parsing import load_mission, mission_from_dict
+from stlmission.model.mission_parsing import mission_from_dict
 from stlmission.model.plan import Plan
 
-from ..conftest import DATA
-
-MISSIONS = DATA / "camera"  # the shipped missions with the camera of docs/camera.md
-
-
-@pytest.fixture(scope="module")
-def plan() -> Plan:
-    import stlmission
-
-    scene = stlmission.extract_scene(load_mission(MISSIONS / "mockup_2uav.yaml"))
-    return stlmission.refine(stlmission.allocate(scene))
+from .conftest import MISSIONS
 
 
 def test_every_task_is_photographed_within_its_window(plan: Plan) -> None:
