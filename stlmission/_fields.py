@@ -72,6 +72,10 @@ class Fields:
             self.fail("required field is missing", key)
         return default
 
+    def value(self, key: str, default: Any = _MISSING) -> Any:
+        """The raw value at ``key``, for a caller that checks it itself."""
+        return self._get(key, default)
+
     def has(self, key: str) -> bool:
         return key in self.data
 

@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from stlmission.plan import Plan
     from stlmission.refinement import Progress, RefineSettings
     from stlmission.report import Report
-    from stlmission.scene import Scene
+    from stlmission.scene import Obstacle, Scene
 
 
 def _version(package: str) -> str:
@@ -38,12 +38,20 @@ def _version(package: str) -> str:
         return "not installed"
 
 
-def targets_stage(mission: Mission) -> tuple[Scene, Document]:
-    """Extract the scene of ``mission`` (``stlmission targets``)."""
+def targets_stage(
+    mission: Mission, extra_obstacles: tuple[Obstacle, ...] = ()
+) -> tuple[Scene, Document]:
+    """Extract the scene of ``mission`` (``stlmission targets``).
+
+    ``extra_obstacles`` are added to the structure's (a farm sortie's neighbouring
+    turbines): the specification then keeps the drone clear of them too.
+    """
     from stlmission.geometry import extract_scene
     from stlmission.scene import Scene
 
     scene = extract_scene(mission)
+    if extra_obstacles:
+        scene = dataclasses.replace(scene, obstacles=scene.obstacles + extra_obstacles)
     provenance = make_provenance(
         "targets", {"mission": mission.to_dict()}, solvers={"trimesh": metadata.version("trimesh")}
     )

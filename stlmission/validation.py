@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from stlmission.artefacts import canonical_sha256, load_document
+from stlmission.artefacts import Document, canonical_sha256, load_document
 from stlmission.errors import ArtefactError
 from stlmission.mission import Mission, load_mission
 
@@ -29,6 +29,16 @@ def validate_files(paths: list[str]) -> list[str]:
     lines = []
     seen: dict[str, tuple[str, str]] = {}  # kind -> (path, canonical sha256)
     for path in paths:
+        if _is_mission(path) and _is_farm(path):
+            from stlmission.farm.parsing import load_farm
+
+            farm = load_farm(path)
+            seen["farm"] = (path, canonical_sha256(farm.to_dict()))
+            lines.append(
+                f"{path}: ok (farm {farm.name!r}, {len(farm.turbines)} turbines, "
+                f"{len(farm.fleet)} drones)"
+            )
+            continue
         if _is_mission(path):
             mission = load_mission(path)
             check_mission_spec(mission, path)
@@ -43,10 +53,48 @@ def validate_files(paths: list[str]) -> list[str]:
                     f"{path}: $.provenance.inputs.{role}: was made from another {role} "
                     f"than {seen[role][0]} (hash {digest[:12]}... != {expected[:12]}...)"
                 )
+        if doc.kind == "farm_plan":
+            lines.extend(check_farm_plan(doc, path))
         seen[doc.kind] = (path, doc.sha256)
         linked = [r for r in doc.provenance["inputs"] if r in seen and r != doc.kind]
         suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
         lines.append(f"{path}: ok ({doc.kind} {doc.schema_version}{suffix})")
+    return lines
+
+
+def _is_farm(path: str) -> bool:
+    from stlmission._files import read_input_text
+    from stlmission._yaml import load_yaml
+    from stlmission.errors import MissionError
+    from stlmission.farm.mission import is_farm_data
+
+    return is_farm_data(load_yaml(read_input_text(path), path, MissionError))
+
+
+def check_farm_plan(doc: Document, path: str) -> list[str]:
+    """Every sortie plan and report a farm plan names (relative to its folder) is a valid
+    artefact with the hash the farm plan recorded, and each report was made from its plan.
+
+    Raises
+    ------
+    ArtefactError
+        A missing, invalid or different sortie artefact.
+    """
+    folder = Path(path).resolve().parent
+    lines = []
+    for i, sortie in enumerate(doc.data["sorties"]):
+        plan = load_document(folder / sortie["plan"], "plan")
+        report = load_document(folder / sortie["report"], "report")
+        for role, found in (("plan", plan), ("report", report)):
+            if found.sha256 != sortie[f"{role}_sha256"]:
+                raise ArtefactError(
+                    f"{path}: $.sorties[{i}].{role}_sha256: {sortie[role]} is another "
+                    f"{role} than the one planned (hash {found.sha256[:12]}... != "
+                    f"{sortie[role + '_sha256'][:12]}...)"
+                )
+        if report.provenance["inputs"].get("plan") != plan.sha256:
+            raise ArtefactError(f"{path}: $.sorties[{i}].report: not made from its plan")
+        lines.append(f"  {sortie['plan']}, {sortie['report']}: ok (sortie {sortie['name']})")
     return lines
 
 

@@ -27,6 +27,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "report": "1.1",
     "simulation": "1.3",
     "flight": "1.0",
+    "farm_plan": "1.0",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"

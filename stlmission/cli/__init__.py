@@ -8,7 +8,8 @@ cvxpy, trimesh, matplotlib) are imported inside the commands, so ``--help`` is i
 Layout: :mod:`~stlmission.cli.base` (the app, global options, error mapping),
 :mod:`~stlmission.cli.planning` (validate, spec, targets, mesh, allocate, refine, run),
 :mod:`~stlmission.cli.checking` (report, plot, export), :mod:`~stlmission.cli.flying`
-(replan, simulate, fly). The stages themselves are in :mod:`stlmission.pipeline`.
+(replan, simulate, fly), :mod:`~stlmission.cli.farming` (farm). The stages themselves
+are in :mod:`stlmission.pipeline`.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from stlmission.cli.base import app, guarded, log
 from stlmission.cli import planning  # noqa: F401
 from stlmission.cli import checking  # noqa: F401
 from stlmission.cli import flying  # noqa: F401
+from stlmission.cli import farming  # noqa: F401
 
 # isort: on
 
