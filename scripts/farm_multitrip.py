@@ -19,7 +19,7 @@ proxies and measures what the trips it returns really take:
 It prints, per proxy, the trips, how many break the usable battery and by how much,
 and the total flying time, next to the two-level scheme of ``stlmission farm``.
 
-    python scripts/farm_multitrip.py missions/nrel5mw_farm10.yaml
+    python scripts/farm_multitrip.py missions/farms/nrel5mw_farm10.yaml
 """
 
 from __future__ import annotations
@@ -47,7 +47,9 @@ def main(path: str) -> None:
     for t in farm.turbines:
         mission = farm.site_mission(t)
         scene = extract_scene(mission)
-        problem = routing_problem(scene, build_task_graph(scene, mission.solver.grid), grid=mission.solver.grid)
+        problem = routing_problem(
+            scene, build_task_graph(scene, mission.solver.grid), grid=mission.solver.grid
+        )
         blocks.append((t.name, problem.weights.max(axis=0), problem.task_nodes()))
     sizes = [w.shape[0] - 1 for _, w, _ in blocks]
     n = sum(sizes)
@@ -88,17 +90,17 @@ def main(path: str) -> None:
         finite = np.where(np.isfinite(entry), entry, -np.inf)
         q = entry[:, 1:].min(axis=0) if proxy == "optimistic" else finite[:, 1:].max(axis=0)
         back = big[1:, 0].min() if proxy == "optimistic" else big[1:, 0].max()
-        capacity = int(round(usable - back))
+        capacity = round(float(usable - back))
         scale = 1000
         ms = np.rint(big * scale).astype(np.int64)
         clients = [
-            pyvrp.Client(1 + j, delivery=[int(q[j])], required=j not in group_of, group=group_of.get(j))
+            pyvrp.Client(
+                1 + j, delivery=[int(q[j])], required=j not in group_of, group=group_of.get(j)
+            )
             for j in range(n)
         ]
         depots = [pyvrp.Depot(0, service_duration=int(station.swap_s * scale))]
-        vehicles = [
-            pyvrp.VehicleType(len(farm.fleet), capacity=[capacity], reload_depots=[0])
-        ]
+        vehicles = [pyvrp.VehicleType(len(farm.fleet), capacity=[capacity], reload_depots=[0])]
         data = pyvrp.ProblemData(
             [pyvrp.Location(0.0, 0.0) for _ in range(n + 1)],
             clients,
@@ -120,9 +122,7 @@ def main(path: str) -> None:
                     trip.append(activity.idx)
             if trip:
                 trips.append(trip)
-        true = [
-            sum(big[a, b] for a, b in zip([0, *t], [*t, 0])) for t in trips  # noqa: B905
-        ]
+        true = [sum(big[a, b] for a, b in zip([0, *t], [*t, 0])) for t in trips]
         over = [d - usable for d in true if d > usable + 1e-9]
         print(
             f"multi-trip, {proxy} proxy: {len(trips)} trips, feasible for PyVRP "
@@ -137,4 +137,4 @@ if __name__ == "__main__":
     from stlmission.cli import single_threaded_blas
 
     single_threaded_blas()
-    main(sys.argv[1] if len(sys.argv) > 1 else "missions/nrel5mw_farm10.yaml")
+    main(sys.argv[1] if len(sys.argv) > 1 else "missions/farms/nrel5mw_farm10.yaml")

@@ -48,6 +48,8 @@ def parse_mission(data: Any, source: str, base_dir: str = ".") -> Mission:
         With ``source: field.path: what was expected`` for the first problem found.
     """
     top = Fields(data, source, error=MissionError)
+    if top.has("turbines"):
+        top.fail("this is a farm file (it has turbines): plan it with stlmission farm")
     version = top.string("format_version", MISSION_FORMAT_VERSION)
     if version.split(".")[0] != MISSION_FORMAT_VERSION.split(".")[0]:
         top.fail(

@@ -29,7 +29,7 @@ def farm(
 
     Exit code 0 when every sortie and farm clause holds within margin, 4 when not
     (every artefact is still written), 3 when the farm is infeasible (a task beyond one
-    battery, a day too short). Example: stlmission farm missions/nrel5mw_farm10.yaml
+    battery, a day too short). Example: stlmission farm missions/farms/nrel5mw_farm10.yaml
     -o out/ --jobs 2
     """
     from stlmission._files import folder_lock, prepare_output_folder

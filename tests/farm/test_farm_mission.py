@@ -21,7 +21,7 @@ def _data() -> dict[str, Any]:
 
 
 def test_shipped_farm_loads_and_round_trips() -> None:
-    farm = load_farm(MISSIONS / "nrel5mw_farm10.yaml")
+    farm = load_farm(MISSIONS / "farms" / "nrel5mw_farm10.yaml")
     assert len(farm.turbines) == 10
     assert {d.battery.usable_s for d in farm.fleet} == {1380.0}
     assert farm_from_dict(farm.to_dict(), "again") == farm
