@@ -470,6 +470,19 @@ def load_mission(path: str | Path) -> Mission:
     MissionError
         With ``file: field.path: what was expected`` for the first problem found.
     """
+    data, source, base_dir = read_yaml_input(path)
+    return mission_from_dict(data, source, base_dir)
+
+
+def read_yaml_input(path: str | Path) -> tuple[Any, str, str]:
+    """The parsed YAML of a mission-like file (``-``: stdin), its name for messages and
+    the folder relative paths in it are resolved against.
+
+    Raises
+    ------
+    MissionError
+        The file cannot be read as YAML (I/O failures stay exit 5).
+    """
     from stlmission._files import read_input_text
     from stlmission._yaml import load_yaml
     from stlmission.errors import InputError
@@ -481,9 +494,8 @@ def load_mission(path: str | Path) -> Mission:
         raise
     except InputError as exc:  # keep the mission class (exit 2); I/O failures stay exit 5
         raise MissionError(str(exc)) from None
-    data = load_yaml(text, source, MissionError)
     base_dir = "." if str(path) == "-" else str(Path(path).resolve().parent)
-    return mission_from_dict(data, source, base_dir)
+    return load_yaml(text, source, MissionError), source, base_dir
 
 
 def mission_from_dict(data: Any, source: str, base_dir: str = ".") -> Mission:

@@ -6,7 +6,8 @@ from pathlib import Path
 
 from stlmission.artefacts import Document, canonical_sha256, load_document
 from stlmission.errors import ArtefactError
-from stlmission.mission import Mission, load_mission
+from stlmission.farm.mission import is_farm_data
+from stlmission.mission import Mission, mission_from_dict, read_yaml_input
 
 
 def _is_mission(path: str) -> bool:
@@ -29,18 +30,19 @@ def validate_files(paths: list[str]) -> list[str]:
     lines = []
     seen: dict[str, tuple[str, str]] = {}  # kind -> (path, canonical sha256)
     for path in paths:
-        if _is_mission(path) and _is_farm(path):
-            from stlmission.farm.parsing import load_farm
+        data = read_yaml_input(path) if _is_mission(path) else None
+        if data is not None and is_farm_data(data[0]):
+            from stlmission.farm.parsing import parse_farm
 
-            farm = load_farm(path)
+            farm = parse_farm(*data)
             seen["farm"] = (path, canonical_sha256(farm.to_dict()))
             lines.append(
                 f"{path}: ok (farm {farm.name!r}, {len(farm.turbines)} turbines, "
                 f"{len(farm.fleet)} drones)"
             )
             continue
-        if _is_mission(path):
-            mission = load_mission(path)
+        if data is not None:
+            mission = mission_from_dict(*data)
             check_mission_spec(mission, path)
             seen["mission"] = (path, canonical_sha256(mission.to_dict()))
             lines.append(f"{path}: ok (mission {mission.name!r}, {len(mission.fleet)} drones)")
@@ -60,15 +62,6 @@ def validate_files(paths: list[str]) -> list[str]:
         suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
         lines.append(f"{path}: ok ({doc.kind} {doc.schema_version}{suffix})")
     return lines
-
-
-def _is_farm(path: str) -> bool:
-    from stlmission._files import read_input_text
-    from stlmission._yaml import load_yaml
-    from stlmission.errors import MissionError
-    from stlmission.farm.mission import is_farm_data
-
-    return is_farm_data(load_yaml(read_input_text(path), path, MissionError))
 
 
 def check_farm_plan(doc: Document, path: str) -> list[str]:

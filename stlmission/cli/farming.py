@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
@@ -21,6 +22,16 @@ def farm(
         int, typer.Option("--jobs", "-j", min=1, help="Sorties planned at once (processes).")
     ] = 1,
     plots: Annotated[bool, typer.Option("--plots/--no-plots", help="Draw the figures.")] = True,
+    after: Annotated[
+        str | None,
+        typer.Option(
+            "--after", help="Replan the rest of this farm_plan.json's day (with --event)."
+        ),
+    ] = None,
+    event: Annotated[
+        str | None,
+        typer.Option("--event", help="Event YAML: time, and lost_drone or late_sortie + delay_s."),
+    ] = None,
 ) -> None:
     """Plan a wind farm's day: sorties per drone (battery swaps at the stations), every
     sortie planned and certified as a mission, the farm's own clauses; writes
@@ -31,18 +42,33 @@ def farm(
     (every artefact is still written), 3 when the farm is infeasible (a task beyond one
     battery, a day too short). Example: stlmission farm missions/farms/nrel5mw_farm10.yaml
     -o out/ --jobs 2
+
+    With --after OUT/farm_plan.json --event EVENT.yaml: the rest of that day after a lost
+    drone or a late sortie (sorties that took off before the event are kept; the others
+    are scheduled again, and planned again when given to another drone).
     """
     from stlmission._files import folder_lock, prepare_output_folder
-    from stlmission.errors import UnsatisfiedError
+    from stlmission.errors import InputError, UnsatisfiedError
     from stlmission.farm.parsing import load_farm
     from stlmission.farm.planning import farm_plan_document, plan_farm
     from stlmission.pipeline import save_document
 
+    if (after is None) != (event is None):
+        raise InputError("--after and --event: expected both or neither")
     loaded = load_farm(mission)
     folder = prepare_output_folder(output)
     with folder_lock(folder, "farm"):
-        plan = plan_farm(loaded, folder, jobs=jobs, say=log)
-        save_document(farm_plan_document(plan), folder / "farm_plan.json")
+        if after is not None and event is not None:
+            from stlmission.artefacts import load_document
+            from stlmission.farm.replan import load_farm_event, replan_farm
+
+            names = tuple(s["name"] for s in load_document(after, "farm_plan").data["sorties"])
+            happened = load_farm_event(event, loaded, names)
+            plan, old = replan_farm(loaded, Path(after), happened, folder, jobs=jobs, say=log)
+            save_document(farm_plan_document(plan, old), folder / "farm_plan.json")
+        else:
+            plan = plan_farm(loaded, folder, jobs=jobs, say=log)
+            save_document(farm_plan_document(plan), folder / "farm_plan.json")
         if plots:
             from stlmission.farm.figures import farm_figures
 

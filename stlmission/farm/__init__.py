@@ -5,6 +5,7 @@
 drone flies which turbine's tasks when: sorties per turbine, the day's schedule, the
 lower bound), :mod:`~stlmission.farm.planning` (every sortie planned and certified as a
 mission, in a process pool; the farm plan artefact), :mod:`~stlmission.farm.certificate`
-(the farm's own clauses) and :mod:`~stlmission.farm.figures` (Gantt chart and map).
+(the farm's own clauses), :mod:`~stlmission.farm.replan` (the rest of the day after a
+lost drone or a late sortie) and :mod:`~stlmission.farm.figures` (Gantt chart and map).
 ``docs/farm.md`` is the user's guide.
 """

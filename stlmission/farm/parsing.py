@@ -44,19 +44,9 @@ def load_farm(path: str | Path) -> FarmMission:
     MissionError
         With ``file: field.path: what was expected`` for the first problem found.
     """
-    from stlmission._files import read_input_text
-    from stlmission._yaml import load_yaml
-    from stlmission.errors import InputError
+    from stlmission.mission import read_yaml_input
 
-    source = "<stdin>" if str(path) == "-" else str(path)
-    try:
-        text = read_input_text(path)
-    except MissionError:
-        raise
-    except InputError as exc:
-        raise MissionError(str(exc)) from None
-    data = load_yaml(text, source, MissionError)
-    base_dir = "." if str(path) == "-" else str(Path(path).resolve().parent)
+    data, source, base_dir = read_yaml_input(path)
     return parse_farm(data, source, base_dir)
 
 

@@ -270,6 +270,8 @@ class FarmPlan:
     sorties: tuple[SortieResult, ...]
     clauses: tuple[Any, ...]
     repairs: tuple[str, ...]
+    #: For a replanned day: the event, the sorties kept, void, planned again and reused.
+    replan: dict[str, Any] | None = None
     timings: dict[str, float] = dataclasses.field(default_factory=dict, compare=False)
 
     @property
@@ -343,11 +345,15 @@ def separate(
     near: dict[str, tuple[str, ...]],
     obstacles: dict[str, tuple[Any, ...]],
     say: Say | None = None,
+    *,
+    booked: tuple[ScheduledSortie, ...] = (),
+    opens: dict[str, float] | None = None,
 ) -> tuple[Schedule, tuple[Any, ...], tuple[str, ...]]:
     """The farm's clauses of ``day`` with its sorties' ``plans``; while two sorties in the
     air come closer than the separation, the later one starts when the earlier ends (the
     drones and order kept, :func:`~stlmission.farm.sorties.retime`), up to
-    :data:`MAX_REPAIRS` times. Returns the day, its clauses and the repairs made."""
+    :data:`MAX_REPAIRS` times. ``booked`` sorties (flown before a replan) never move.
+    Returns the day, its clauses and the repairs made."""
     from stlmission.farm.certificate import farm_clauses, track_of
     from stlmission.farm.sorties import retime
 
@@ -357,17 +363,22 @@ def separate(
     while True:
         tracks = [track_of(s, plans[s.name]) for s in day.sorties]
         clauses = farm_clauses(farm, tracks, near, obstacles)
-        broken = [c for c in clauses if c.kind == "separation" and not c.holds]
+        starts = {s.name: s for s in day.sorties}
+        fixed = {s.name for s in booked}
+        broken = []
+        for c in clauses:
+            if c.kind == "separation" and not c.holds:
+                pair = [starts[n.strip()] for n in c.name[len("separation(") : -1].split(",")]
+                if not all(p.name in fixed for p in pair):
+                    broken.append((c, pair))
         if not broken or len(repairs) >= MAX_REPAIRS:
             return day, clauses, tuple(repairs)
-        first = broken[0]
-        starts = {s.name: s for s in day.sorties}
-        pair = [starts[n.strip()] for n in first.name[len("separation(") : -1].split(",")]
-        early, late = sorted(pair, key=lambda s: (s.start_s, s.name))
+        first, pair = broken[0]
+        early, late = sorted(pair, key=lambda s: (s.name not in fixed, s.start_s, s.name))
         not_before[late.name] = early.end_s
         repairs.append(f"{late.name} starts after {early.name} ends ({first.margin:.2f} m)")
         say(f"[farm] separation repair: {repairs[-1]}")
-        day = retime(farm, per_turbine, day, not_before)
+        day = retime(farm, per_turbine, day, not_before, booked=booked, opens=opens)
 
 
 def plan_farm(
@@ -426,7 +437,7 @@ def farm_plan_body(plan: FarmPlan) -> dict[str, Any]:
                 "satisfied": all(r.satisfied for r in own),
             }
         )
-    return {
+    body: dict[str, Any] = {
         "farm": plan.farm.to_dict(),
         "allocation": {
             "method": "two-level: pyvrp sorties per turbine, list schedule of the day",
@@ -470,14 +481,19 @@ def farm_plan_body(plan: FarmPlan) -> dict[str, Any]:
             "clauses": [c.to_dict() for c in plan.clauses],
         },
     }
+    if plan.replan is not None:
+        body["replan"] = plan.replan
+    return body
 
 
-def farm_plan_document(plan: FarmPlan) -> Any:
+def farm_plan_document(plan: FarmPlan, after: Any = None) -> Any:
     """The validated ``farm_plan`` artefact; its provenance records the farm's hash and
-    every sortie plan's and report's."""
+    every sortie plan's and report's (and the farm plan replanned, ``after``)."""
     from stlmission.artefacts import make_provenance, validated_document
 
     inputs: dict[str, Any] = {"farm": plan.farm.to_dict()}
+    if after is not None:
+        inputs["farm_plan"] = after
     provenance = make_provenance("farm", inputs, seed=plan.farm.solver.seed)
     for r in plan.sorties:
         provenance["inputs"][f"plan:{r.sortie.name}"] = r.plan_sha256

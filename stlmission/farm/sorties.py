@@ -325,15 +325,48 @@ def retime(
     per_turbine: tuple[TurbineSorties, ...],
     current: Schedule,
     not_before: dict[str, float],
+    *,
+    booked: tuple[ScheduledSortie, ...] = (),
+    opens: dict[str, float] | None = None,
 ) -> Schedule:
     """``current`` with the same drones and order, each sortie at its earliest start
     under the same rules and ``not_before`` (the plans do not change: a sortie's
-    trajectory is relative to its start)."""
+    trajectory is relative to its start); ``booked`` sorties stay as they are."""
     by_name = {sortie_name(t, k): (t, k) for t in per_turbine for k in range(len(t.tasks))}
-    order = [by_name[s.name] for s in current.sorties]
+    fixed_names = {s.name for s in booked}
+    order = [by_name[s.name] for s in current.sorties if s.name not in fixed_names]
     fixed = {s.name: s.drone for s in current.sorties}
-    sorties = _list_schedule(farm, order, not_before, fixed)
+    sorties = _list_schedule(farm, order, not_before, fixed, booked=booked, opens=opens)
     return _finish(farm, per_turbine, sorties, current.order)
+
+
+def reschedule(
+    farm: FarmMission,
+    per_turbine: tuple[TurbineSorties, ...],
+    booked: tuple[ScheduledSortie, ...],
+    rest: tuple[str, ...],
+    *,
+    opens_s: float,
+    lost: frozenset[str] = frozenset(),
+    not_before: dict[str, float] | None = None,
+) -> Schedule:
+    """The rest of a day: the sorties named in ``rest`` scheduled after the ``booked``
+    ones (kept as they are), in the order given, by the rules of :func:`schedule`, on the
+    drones not ``lost``, none swapping or taking off before ``opens_s``.
+
+    Raises
+    ------
+    InfeasibleError
+        No drone is left for a sortie, or the day no longer fits its window.
+    """
+    by_name = {sortie_name(t, k): (t, k) for t in per_turbine for k in range(len(t.tasks))}
+    for name in rest:
+        if all(d in lost for d in by_name[name][0].drones):
+            raise InfeasibleError(f"no drone of its station is left for sortie {name}")
+    order = [by_name[name] for name in rest]
+    opens = {name: opens_s for name in rest}
+    sorties = _list_schedule(farm, order, not_before or {}, booked=booked, opens=opens, lost=lost)
+    return _finish(farm, per_turbine, sorties, "replanned")
 
 
 def _list_schedule(
@@ -341,25 +374,43 @@ def _list_schedule(
     order: list[tuple[TurbineSorties, int]],
     not_before: dict[str, float],
     fixed: dict[str, str] | None = None,
+    *,
+    booked: tuple[ScheduledSortie, ...] = (),
+    opens: dict[str, float] | None = None,
+    lost: frozenset[str] = frozenset(),
 ) -> list[ScheduledSortie]:
+    """Give out the sorties of ``order`` one by one (module docstring). ``booked``
+    sorties are taken as they are first; a sortie named in ``opens`` neither swaps nor
+    takes off before its time; ``lost`` drones take none."""
     landed: dict[str, float | None] = {d.name: None for d in farm.fleet}
     crews: dict[str, list[tuple[float, float]]] = {s.name: [] for s in farm.stations}
     airspace: dict[str, list[tuple[float, float]]] = {}
-    out: list[ScheduledSortie] = []
+    for s in sorted(booked, key=lambda s: s.start_s):
+        if s.swap_start_s is not None:
+            crews[s.station].append(
+                (s.swap_start_s, s.swap_start_s + farm.station(s.station).swap_s)
+            )
+        airspace.setdefault(s.turbine, []).append((s.start_s, s.end_s))
+        landed[s.drone] = max(landed[s.drone] or -math.inf, s.end_s)
+    opens = opens or {}
+    out: list[ScheduledSortie] = list(booked)
     drones: dict[str, FarmDrone] = {d.name: d for d in farm.fleet}
     for t, k in order:
         name = sortie_name(t, k)
         station = farm.station(t.station)
         best: tuple[float, int, float, float | None] | None = None
         for d, drone_name in enumerate(t.drones):
-            if fixed is not None and fixed[name] != drone_name:
+            if (fixed is not None and fixed[name] != drone_name) or drone_name in lost:
                 continue
             length = t.durations_s[k][d]
-            earliest = max(farm.window.start_s, not_before.get(name, -math.inf))
+            opening = opens.get(name, -math.inf)
+            earliest = max(farm.window.start_s, not_before.get(name, -math.inf), opening)
             swap_at: float | None = None
             last = landed[drone_name]
             if last is not None:
-                swap_at = _earliest(last, station.swap_s, crews[station.name], station.capacity)
+                swap_at = _earliest(
+                    max(last, opening), station.swap_s, crews[station.name], station.capacity
+                )
                 earliest = max(earliest, swap_at + station.swap_s)
             start = _earliest(earliest, length, airspace.get(t.turbine, []), 1)
             key = (start + length, d, start, swap_at)

@@ -50,3 +50,39 @@ def test_tiny_farm_end_to_end_and_deterministic(cli: Any, tmp_path: Path) -> Non
     done = cli("export", str(two / first["plan"]), "--format", "csv", "-o", str(tmp_path / "csv"))
     assert done.returncode == 0, done.stderr
     assert any((tmp_path / "csv").iterdir())
+
+    # The rest of the day after d2 is lost 20 s into its first sortie: what flew is
+    # kept byte for byte, d2's sortie in the air is flown again by d1, nothing after.
+    lost = next(s for s in body["sorties"] if s["drone"] == "d2")
+    at = lost["start_s"] + 20
+    event = tmp_path / "lost.yaml"
+    event.write_text(
+        f'time: "{at // 3600:02.0f}:{at % 3600 // 60:02.0f}:{at % 60:02.0f}"\nlost_drone: d2\n'
+    )
+    three = tmp_path / "three"
+    done = cli(
+        "farm",
+        str(TINY),
+        "-o",
+        str(three),
+        "--after",
+        str(two / "farm_plan.json"),
+        "--event",
+        str(event),
+        "--no-plots",
+    )
+    assert done.returncode == 0, done.stderr
+    again = json.loads((three / "farm_plan.json").read_text())
+    assert (
+        lost["name"] in again["replan"]["void"] and lost["name"] in again["replan"]["planned_again"]
+    )
+    for sortie in again["sorties"]:
+        if sortie["name"] in again["replan"]["kept"]:
+            assert sortie["start_s"] < at
+            old = two / sortie["plan"]
+            assert (three / sortie["plan"]).read_bytes() == old.read_bytes()
+        else:
+            assert sortie["drone"] == "d1" and sortie["start_s"] >= at
+    assert again["certificate"]["within_margin"] is True
+    done = cli("validate", str(TINY), str(two / "farm_plan.json"), str(three / "farm_plan.json"))
+    assert done.returncode == 0, done.stderr

@@ -124,3 +124,27 @@ def test_bad_farm_exit_code_through_the_cli(cli: Any, tmp_path: Path) -> None:
         assert "fleet[0].battery.reserve_s" in done.stderr
         assert "Traceback" not in done.stderr
     assert not (tmp_path / "out" / "farm_plan.json").exists()
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('time: "9h"\nlost_drone: d1\n', "event.yaml: time: expected a time of day"),
+        ('time: "09:10"\nlost_drone: d9\n', "event.yaml: lost_drone: no drone is named 'd9'"),
+        ('time: "09:10"\nlate_sortie: ta_s9\n', "late_sortie: no sortie is named 'ta_s9'"),
+        ('time: "09:10"\n', "event.yaml: (top level): expected exactly one of lost_drone"),
+        ('time: "07:10"\nlost_drone: d1\n', "event.yaml: time: expected a time inside"),
+        ('time: "09:10"\nlate_sortie: ta_s1\ndelay_s: -5\n', "delay_s: expected a number >= 0"),
+        ('time: "09:10"\nlost_drone: d1\nwhy: wind\n', "event.yaml: why: unknown field"),
+    ],
+)
+def test_bad_farm_event_names_its_field(text: str, message: str, tmp_path: Path) -> None:
+    from stlmission.errors import EventError
+    from stlmission.farm.replan import load_farm_event
+
+    path = tmp_path / "event.yaml"
+    path.write_text(text)
+    with pytest.raises(EventError) as caught:
+        load_farm_event(str(path), load_farm(TINY), ("ta_s1", "tb_s1"))
+    assert str(caught.value).startswith(str(path).replace("event.yaml", ""))
+    assert message.split(": ", 1)[1] in str(caught.value)

@@ -140,3 +140,39 @@ def test_a_task_beyond_one_battery_is_infeasible() -> None:
     )
     with pytest.raises(InfeasibleError, match="there and back from station van"):
         turbine_sorties(dataclasses.replace(farm, fleet=weak), farm.turbines[0])
+
+
+def test_rest_of_the_day_after_a_lost_drone_and_a_late_sortie(tiny) -> None:  # type: ignore[no-untyped-def]
+    from stlmission.farm.sorties import reschedule
+
+    farm, per = tiny
+    day = schedule(farm, per)
+    first = min(day.sorties, key=lambda s: (s.start_s, s.name))
+    t = first.start_s + 10.0
+    booked = tuple(s for s in day.sorties if s.start_s < t and s.drone != "d2")
+    rest = tuple(s.name for s in day.sorties if s not in booked)
+    late = next(s.name for s in day.sorties if s.start_s >= t)
+    again = reschedule(
+        farm, per, booked, rest, opens_s=t, lost=frozenset({"d2"}), not_before={late: t + 30.0}
+    )
+    by_name = {s.name: s for s in again.sorties}
+    assert {s.name for s in again.sorties} == {s.name for s in day.sorties}
+    for s in booked:
+        assert by_name[s.name] == s  # what flew stays as it flew
+    for name in rest:
+        s = by_name[name]
+        assert s.drone != "d2" and s.start_s >= t
+        assert s.swap_start_s is None or s.swap_start_s >= t
+    assert by_name[late].start_s >= t + 30.0
+    assert all(c.holds for c in schedule_clauses(farm, list(again.sorties)))
+
+
+def test_no_drone_left_is_infeasible(tiny) -> None:  # type: ignore[no-untyped-def]
+    from stlmission.errors import InfeasibleError
+    from stlmission.farm.sorties import reschedule
+
+    farm, per = tiny
+    day = schedule(farm, per)
+    names = tuple(s.name for s in day.sorties)
+    with pytest.raises(InfeasibleError, match="no drone of its station is left"):
+        reschedule(farm, per, (), names, opens_s=farm.window.start_s, lost=frozenset({"d1", "d2"}))
