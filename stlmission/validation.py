@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from stlmission.artefacts import Document, canonical_sha256, load_document
-from stlmission.errors import ArtefactError
+from stlmission.errors import ArtefactError, InputError
 from stlmission.farm.mission import is_farm_data
 from stlmission.mission import Mission, mission_from_dict, read_yaml_input
 
@@ -14,13 +15,40 @@ def _is_mission(path: str) -> bool:
     return Path(path).suffix.lower() in (".yaml", ".yml")
 
 
-def validate_files(paths: list[str]) -> list[str]:
-    """Validate each file; return one line per file.
+@dataclass(frozen=True)
+class FileCheck:
+    """The verdict on one file of ``stlmission validate``.
+
+    ``message`` is what was found (``ok (plan 1.5, linked to ...)``) or the one-line
+    error; ``error`` the exception, kept for its exit code.
+    """
+
+    path: str
+    ok: bool
+    message: str
+    error: InputError | None = None
+
+
+def check_files(paths: list[str]) -> list[FileCheck]:
+    """Validate each file, going on after a bad one; one :class:`FileCheck` per file.
 
     Mission files (``.yaml``/``.yml``) are loaded as missions, everything else as an
     artefact. When several artefacts are given, each one whose provenance names an input
     of the kind of an earlier file must record that file's hash: a plan made from
     another allocation than the one given next to it is an error.
+    """
+    results = []
+    seen: dict[str, tuple[str, str]] = {}  # kind -> (path, canonical sha256)
+    for path in paths:
+        try:
+            results.append(FileCheck(path, True, _check_one(path, seen)))
+        except InputError as exc:
+            results.append(FileCheck(path, False, str(exc), exc))
+    return results
+
+
+def validate_files(paths: list[str]) -> list[str]:
+    """Validate each file (see :func:`check_files`); return one line per file.
 
     Raises
     ------
@@ -28,43 +56,47 @@ def validate_files(paths: list[str]) -> list[str]:
         The first invalid file or broken link.
     """
     lines = []
-    seen: dict[str, tuple[str, str]] = {}  # kind -> (path, canonical sha256)
-    for path in paths:
-        data = read_yaml_input(path) if _is_mission(path) else None
-        if data is not None and is_farm_data(data[0]):
+    for check in check_files(paths):
+        if check.error is not None:
+            raise check.error
+        lines.append(f"{check.path}: {check.message}")
+    return lines
+
+
+def _check_one(path: str, seen: dict[str, tuple[str, str]]) -> str:
+    if _is_mission(path):
+        data = read_yaml_input(path)
+        if is_farm_data(data[0]):
             from stlmission.farm.parsing import parse_farm
 
             farm = parse_farm(*data)
             seen["farm"] = (path, canonical_sha256(farm.to_dict()))
-            lines.append(
-                f"{path}: ok (farm {farm.name!r}, {len(farm.turbines)} turbines, "
-                f"{len(farm.fleet)} drones)"
+            return (
+                f"ok (farm {farm.name!r}, {len(farm.turbines)} turbines, {len(farm.fleet)} drones)"
             )
-            continue
-        if data is not None:
-            mission = mission_from_dict(*data)
-            check_mission_spec(mission, path)
-            seen["mission"] = (path, canonical_sha256(mission.to_dict()))
-            lines.append(f"{path}: ok (mission {mission.name!r}, {len(mission.fleet)} drones)")
-            continue
-        doc = load_document(path)
-        for role, digest in doc.provenance["inputs"].items():
-            if role in seen and seen[role][1] != digest:
-                expected = seen[role][1]
-                raise ArtefactError(
-                    f"{path}: $.provenance.inputs.{role}: was made from another {role} "
-                    f"than {seen[role][0]} (hash {digest[:12]}... != {expected[:12]}...)"
-                )
-        if doc.kind == "farm_plan":
-            lines.extend(check_farm_plan(doc, path))
-        seen[doc.kind] = (path, doc.sha256)
-        linked = [r for r in doc.provenance["inputs"] if r in seen and r != doc.kind]
-        suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
-        lines.append(f"{path}: ok ({doc.kind} {doc.schema_version}{suffix})")
-    return lines
+        mission = mission_from_dict(*data)
+        check_mission_spec(mission, path)
+        seen["mission"] = (path, canonical_sha256(mission.to_dict()))
+        return f"ok (mission {mission.name!r}, {len(mission.fleet)} drones)"
+    doc = load_document(path)
+    for role, digest in doc.provenance["inputs"].items():
+        if role in seen and seen[role][1] != digest:
+            expected = seen[role][1]
+            raise ArtefactError(
+                f"{path}: $.provenance.inputs.{role}: was made from another {role} "
+                f"than {seen[role][0]} (hash {digest[:12]}... != {expected[:12]}...)"
+            )
+    if doc.kind == "farm_plan":
+        check_farm_plan(doc, path)
+    seen[doc.kind] = (path, doc.sha256)
+    linked = [r for r in doc.provenance["inputs"] if r in seen and r != doc.kind]
+    suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
+    if doc.kind == "farm_plan":
+        suffix += f", {len(doc.data['sorties'])} sorties' plans and reports checked"
+    return f"ok ({doc.kind} {doc.schema_version}{suffix})"
 
 
-def check_farm_plan(doc: Document, path: str) -> list[str]:
+def check_farm_plan(doc: Document, path: str) -> None:
     """Every sortie plan and report a farm plan names (relative to its folder) is a valid
     artefact with the hash the farm plan recorded, and each report was made from its plan.
 
@@ -74,7 +106,6 @@ def check_farm_plan(doc: Document, path: str) -> list[str]:
         A missing, invalid or different sortie artefact.
     """
     folder = Path(path).resolve().parent
-    lines = []
     for i, sortie in enumerate(doc.data["sorties"]):
         plan = load_document(folder / sortie["plan"], "plan")
         report = load_document(folder / sortie["report"], "report")
@@ -87,8 +118,6 @@ def check_farm_plan(doc: Document, path: str) -> list[str]:
                 )
         if report.provenance["inputs"].get("plan") != plan.sha256:
             raise ArtefactError(f"{path}: $.sorties[{i}].report: not made from its plan")
-        lines.append(f"  {sortie['plan']}, {sortie['report']}: ok (sortie {sortie['name']})")
-    return lines
 
 
 def check_mission_spec(mission: Mission, source: str) -> None:

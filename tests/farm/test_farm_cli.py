@@ -45,7 +45,7 @@ def test_tiny_farm_end_to_end_and_deterministic(cli: Any, tmp_path: Path) -> Non
 
     done = cli("validate", str(TINY), str(two / "farm_plan.json"))
     assert done.returncode == 0, done.stderr
-    assert done.stderr.count("ok (sortie") == len(body["sorties"])
+    assert f"{len(body['sorties'])} sorties' plans and reports checked" in done.stderr
     first = body["sorties"][0]
     done = cli("export", str(two / first["plan"]), "--format", "csv", "-o", str(tmp_path / "csv"))
     assert done.returncode == 0, done.stderr
