@@ -37,6 +37,8 @@ SHIPPED = sorted(
 
 def kind_of(data: Any) -> str:
     """Which input file a shipped YAML is, from its top-level keys."""
+    if "turbines" in data:
+        return "farm"
     if "fleet" in data:
         return "mission"
     if "states" in data or ("time_s" in data and "name" not in data):
@@ -84,7 +86,7 @@ def test_every_shipped_file_is_valid_against_its_schema(path: Path) -> None:
 
 def test_the_shipped_files_include_every_kind() -> None:
     kinds = {kind_of(yaml.safe_load(p.read_text())) for p in SHIPPED}
-    assert {"mission", "scenario"} <= kinds
+    assert {"mission", "scenario", "farm"} <= kinds
 
 
 @pytest.mark.parametrize("name", INPUT_SCHEMAS)

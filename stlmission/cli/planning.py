@@ -80,8 +80,8 @@ def schema(
     name: Annotated[
         str,
         typer.Argument(
-            help="mission, event or scenario (input files), or an artefact kind: targets, "
-            "allocation, plan, report, simulation, flight."
+            help="mission, event, scenario or farm (input files), or an artefact kind: targets, "
+            "allocation, plan, report, simulation, flight, farm_plan."
         ),
     ],
     fmt: Annotated[

@@ -1,4 +1,5 @@
-"""JSON Schemas of the input files (mission, event, scenario) and their Markdown reference.
+"""JSON Schemas of the input files (mission, event, scenario, farm) and their Markdown
+reference.
 
 The schemas ship as ``stlmission/schemas/<name>.json`` (JSON Schema 2020-12, a title
 and description per field, defaults, bounds, and the frame conventions in the mission
@@ -21,7 +22,7 @@ from typing import Any
 from stlmission.errors import InputError
 
 #: The input files that have a schema.
-INPUT_SCHEMAS = ("mission", "event", "scenario")
+INPUT_SCHEMAS = ("mission", "event", "scenario", "farm")
 
 _UNITS = (
     ("_mps2", "m/s²"),
