@@ -33,8 +33,10 @@ def farm(
         typer.Option("--event", help="Event YAML: time, and lost_drone or late_sortie + delay_s."),
     ] = None,
 ) -> None:
-    """Plan a wind farm's day: sorties per drone (battery swaps at the stations), every
-    sortie planned and certified as a mission, the farm's own clauses; writes
+    """Plan a wind farm's day of battery sorties, each certified.
+
+    Sorties per drone (battery swaps at the stations), every sortie planned and
+    certified as a mission, and the farm's own clauses; writes
     farm_plan.json, sorties/<name>/{targets,allocation,plan,report}.json and figures/
     (gantt.png, map.png) into OUTDIR.
 
