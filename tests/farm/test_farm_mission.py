@@ -67,7 +67,7 @@ BAD = [
     ("fleet.0.battery", _DELETE, "fleet[0].battery: required field is missing"),
     ("fleet.0.name", "d2", "fleet[1].name: duplicate name 'd2'"),
     ("turbines.1.name", "ta", "turbines[1].name: duplicate name 'ta'"),
-    ("turbines.0.colour", "red", "turbines[0].colour: unknown field"),
+    ("turbines.0.colour", "red", "turbines[0]: unknown key 'colour'"),
     ("turbines.0.structure.turbine.yaw_deg", "west", "turbines[0].structure.turbine.yaw_deg"),
     (
         "turbines.0.structure.turbine.position_m",
@@ -135,7 +135,10 @@ def test_bad_farm_exit_code_through_the_cli(cli: Any, tmp_path: Path) -> None:
         ('time: "09:10"\n', "event.yaml: (top level): expected exactly one of lost_drone"),
         ('time: "07:10"\nlost_drone: d1\n', "event.yaml: time: expected a time inside"),
         ('time: "09:10"\nlate_sortie: ta_s1\ndelay_s: -5\n', "delay_s: expected a number >= 0"),
-        ('time: "09:10"\nlost_drone: d1\nwhy: wind\n', "event.yaml: why: unknown field"),
+        (
+            'time: "09:10"\nlost_drone: d1\nwhy: wind\n',
+            "event.yaml: (top level): unknown key 'why'",
+        ),
     ],
 )
 def test_bad_farm_event_names_its_field(text: str, message: str, tmp_path: Path) -> None:
