@@ -22,6 +22,19 @@ from stlmission.cli.base import (
     want_json,
 )
 
+VehicleOption = Annotated[
+    str,
+    typer.Option("--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."),
+]
+ControllerOption = Annotated[
+    Literal["dob", "se3"],
+    typer.Option(
+        "--controller",
+        help="dob (drag feed-forward, disturbance observer, jerk feed-forward) or se3 "
+        "(rotorpy's stock SE(3), for comparison).",
+    ),
+]
+
 # -- command: replan / simulate
 
 
@@ -86,7 +99,7 @@ def simulate(
     ] = False,
     plant: Annotated[
         Literal["point-mass", "rotorpy"],
-        typer.Option("--plant", help="point-mass: PD loop; rotorpy: quadrotor, SE(3) control."),
+        typer.Option("--plant", help="point-mass: PD loop; rotorpy: quadrotor, --controller."),
     ] = "point-mass",
     vehicle: Annotated[
         str | None,
@@ -98,6 +111,10 @@ def simulate(
     ] = None,
     rate_hz: Annotated[
         float | None, typer.Option("--rate-hz", help="rotorpy plant's control rate (100 Hz).")
+    ] = None,
+    controller: Annotated[
+        Literal["dob", "se3"] | None,
+        typer.Option("--controller", help="rotorpy plant's flight controller: dob (default), se3."),
     ] = None,
     plots: Annotated[
         str | None,
@@ -124,7 +141,7 @@ def simulate(
     want_json("simulate", as_json, output)
     if seed is not None and seed < 0:
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
-    chosen = plant_options(plant, vehicle, wind, rate_hz)
+    chosen = plant_options(plant, vehicle, wind, rate_hz, controller)
     doc, loaded = load_plan(plan)
     scenario = load_scenario(events) if events is not None else Scenario(name="nominal")
     with display(lines_level=2) as progress:
@@ -172,12 +189,7 @@ def simulate(
 def fly(
     plan: InputPath,
     output: OutputPath,
-    vehicle: Annotated[
-        str,
-        typer.Option(
-            "--vehicle", help="crazyflie, hummingbird, inspection, or a parameter YAML file."
-        ),
-    ] = "crazyflie",
+    vehicle: VehicleOption = "crazyflie",
     wind: Annotated[
         str,
         typer.Option(
@@ -192,6 +204,7 @@ def fly(
         Literal["rk4", "rk45"],
         typer.Option("--integrator", help="rk4: fixed step; rk45: rotorpy's own step."),
     ] = "rk4",
+    controller: ControllerOption = "dob",
     plots: Annotated[
         str | None,
         typer.Option(
@@ -204,9 +217,11 @@ def fly(
 ) -> None:
     """Fly a plan on rotorpy's quadrotor model, in wind.
 
-    Every drone flies with its SE(3) controller; the exact robustness of the plan's
-    formula is evaluated on the flown trajectory. Needs rotorpy, the fly extra, which
-    the set-up command installs (alone: pip install -c constraints.txt '.[fly]').
+    Every drone flies under a flight controller (--controller dob: drag feed-forward,
+    disturbance observer, jerk feed-forward; se3: rotorpy's stock SE(3); docs/flight.md);
+    the exact robustness of the plan's formula is evaluated on the flown trajectory.
+    Needs rotorpy, the fly extra, which the set-up command installs (alone:
+    pip install -c constraints.txt '.[fly]').
 
     Exit 3 when a drone's limits need more thrust or tilt than the vehicle has, 4 when
     the flown trajectory violates the spec (artefact still written).
@@ -226,7 +241,7 @@ def fly(
         raise InputError(f"--seed: expected an integer >= 0, got {seed}")
     if not 10.0 <= rate_hz <= 2000.0:
         raise InputError(f"--rate-hz: expected a rate in [10, 2000] Hz, got {rate_hz:g}")
-    options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator)
+    options = FlightOptions(rate_hz, parse_wind(wind), seed, integrator, controller)
     chosen = load_vehicle(vehicle)
     doc, loaded = load_plan(plan)
     with display(lines_level=2) as progress:
@@ -257,3 +272,77 @@ def fly(
             f"the flown trajectory violates the specification (robustness "
             f"{result.flown_robustness:.4g}); see {output}"
         )
+
+
+# -- command: margin (the robustness a plan keeps over many seeded flights)
+
+
+@app.command()
+@guarded
+def margin(
+    plan: InputPath,
+    output: OutputPath,
+    vehicle: VehicleOption = "crazyflie",
+    controller: ControllerOption = "dob",
+    wind: Annotated[
+        str,
+        typer.Option("--wind", help="none or dryden:MEAN,INTENSITY[,HEADING_DEG] (m/s)."),
+    ] = "none",
+    headings: Annotated[
+        str | None,
+        typer.Option("--headings", help="Headings the mean wind blows towards, deg, e.g. 0,90."),
+    ] = None,
+    flights: Annotated[int, typer.Option("--flights", help="Seeded flights (59: 95 %/95 %).")] = 59,
+    confidence: Annotated[
+        float, typer.Option("--confidence", help="Confidence of the statement (0-1).")
+    ] = 0.95,
+    as_json: JsonOption = False,
+) -> None:
+    """Fly a plan N seeded times in a wind envelope and measure the margin it keeps.
+
+    The flights are batched; per clause the robustness they lose (planned minus flown) is
+    recorded; with no failure in N = 59 flights a 95 %/95 % scenario bound (docs/flight.md).
+    Needs the fly extra. Exit 3 when the vehicle cannot fly the plan, 4 when a flight
+    violates the spec (artefact still written).
+    Example: stlmission margin plan.json --vehicle inspection --wind dryden:8,1.5
+    --headings 0,90 -o margin.json
+    """
+    from stlmission.errors import InputError, UnsatisfiedError
+    from stlmission.fly import require_rotorpy
+    from stlmission.pipeline import load_plan
+
+    want_json("margin", as_json, output)
+    require_rotorpy()
+    from stlmission.fly.margin import margin_stage, parse_envelope
+    from stlmission.fly.vehicle import load_vehicle
+
+    if flights < 1:
+        raise InputError(f"--flights: expected an integer >= 1, got {flights}")
+    if not 0.0 < confidence < 1.0:
+        raise InputError(f"--confidence: expected a number in (0, 1), got {confidence:g}")
+    envelope = parse_envelope(wind, headings)
+    chosen = load_vehicle(vehicle)
+    doc, loaded = load_plan(plan)
+    with display(lines_level=1) as progress:
+        result, margin_doc = margin_stage(
+            doc, loaded, chosen, envelope, flights, controller, confidence, progress=progress
+        )
+    _save(margin_doc, output)
+    log(result.summary())
+    failed = len(result.flights) - result.passes
+    reason = f"{failed} of {len(result.flights)} flights violate the specification"
+    if as_json:
+        emit_json(
+            verdict_summary(
+                "margin",
+                passed=failed == 0,
+                robustness=min(f.flown_robustness for f in result.flights),
+                threshold=result.threshold,
+                reason=None if failed == 0 else reason,
+                artefacts={"margin": output},
+            )
+            | {"passes": result.passes, "flights": len(result.flights)}
+        )
+        _Options.json_command = None
+    if failed:
+        raise UnsatisfiedError(f"{reason} (worst clause {result.worst_clause}); see {output}")

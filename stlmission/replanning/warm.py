@@ -387,7 +387,7 @@ def local_replan(
     whose waypoints are fixed, or crosses a re-planned task's box in its window) joins
     them, once.
     """
-    from stlmission.errors import InfeasibleError
+    from stlmission.errors import InfeasibleError, UnsatisfiedError
     from stlmission.replanning.remaining import allocate_remaining
 
     mission = scene.mission
@@ -417,7 +417,7 @@ def local_replan(
             sub = restricted_scene(scene, (*moving, *joined), tasks)
             try:
                 combined, _ = refine_one(scene, sub, allocation, part, kept)
-            except InfeasibleError:
+            except (InfeasibleError, UnsatisfiedError):  # no guess: not this way
                 return None
         windows = {n: tuple(w for w in combined.windows if w.drone == n) for n in found.windows}
         trajectories = {d.name: d.waypoints for d in combined.drones}
@@ -463,7 +463,7 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
     dt = grid.period_s
     zeta = mission.robustness_threshold
     windows = tuple(w for d in mission.fleet for w in kept.windows[d.name])
-    spec, value, reason = certificate(scene, windows, kept.returns, t0, grid, kept.trajectories)
+    spec, found, reason = certificate(scene, windows, kept.returns, t0, grid, kept.trajectories)
     satisfied = reason is None
     drones = tuple(
         DronePlan(d.name, Limits.of_drone(d), kept.trajectories[d.name]) for d in mission.fleet
@@ -476,10 +476,11 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
         windows=windows,
         drones=drones,
         sample_period_s=dt,
-        robustness=value,
+        robustness=found.continuous,
+        sampled_robustness=found.sampled,
         threshold=zeta,
         satisfied=satisfied,
-        initial_robustness=value,
+        initial_robustness=found.continuous,
         smooth_robustness=None,
         solver=SolverStats("none", "old plan kept", True, 0, None),
         reason=reason,
