@@ -1,7 +1,7 @@
 """Sampled against continuous robustness of plans, with a dense cross-check.
 
 For each plan.json given: the exact robustness at its samples, the certificate between
-samples (stlmission.stl.continuous), the formula re-evaluated at 20 Hz and 1 kHz on the
+samples (stlmission.maths.stl.continuous), the formula re-evaluated at 20 Hz and 1 kHz on the
 primitive (independent of the certificate), and the certificate's time (median of
 ``--repeat`` runs).
 
@@ -18,10 +18,10 @@ from stlmission.cli import single_threaded_blas
 
 
 def main() -> None:
+    from stlmission.application.api import load_plan
     from stlmission.certificate import certified_spec
-    from stlmission.pipeline import load_plan
+    from stlmission.maths.stl import robustness
     from stlmission.spec import certify, trace_of
-    from stlmission.stl import robustness
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("plans", nargs="+")
@@ -30,7 +30,7 @@ def main() -> None:
     print("| plan | sampled ρ (m) | continuous ρ (m) | 20 Hz (m) | 1 kHz (m) | certificate (s) |")
     print("|---|---|---|---|---|---|")
     for path in args.plans:
-        _, plan = load_plan(path)
+        plan = load_plan(path)
         spec = certified_spec(plan, path)
         traj = {d.name: d.waypoints for d in plan.drones}
         times = []

@@ -35,9 +35,9 @@ def main(path: str) -> None:
 
     from stlmission.allocation.graph import build_task_graph
     from stlmission.allocation.problem import routing_problem
-    from stlmission.farm.parsing import load_farm
     from stlmission.farm.sorties import schedule, turbine_sorties
     from stlmission.geometry import extract_scene
+    from stlmission.model.farm_parsing import load_farm
 
     farm = load_farm(path)
     station = farm.stations[0]

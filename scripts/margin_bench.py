@@ -49,11 +49,11 @@ def main() -> None:
     parser.add_argument("--out", default="margin_bench_out")
     args = parser.parse_args()
 
-    from stlmission.artefacts import load_document
     from stlmission.cli.base import single_threaded_blas
     from stlmission.fly.margin import measure_margin, parse_envelope
     from stlmission.fly.vehicle import load_vehicle
-    from stlmission.plan import Plan
+    from stlmission.kernel.artefacts import load_document
+    from stlmission.model.plan import Plan
 
     single_threaded_blas()
     path = _plan(args)

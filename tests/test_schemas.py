@@ -1,7 +1,7 @@
 """The input-file JSON Schemas: valid, in step with the readers, and with the docs.
 
 A shipped file (mission, scenario, event) that uses a field its schema lacks fails here:
-add the field to ``stlmission/schemas/<kind>.json`` with a title/description, unit and
+add the field to ``stlmission/kernel/schemas/<kind>.json`` with a title/description, unit and
 default, then regenerate the reference with
 ``stlmission schema <kind> --format markdown > docs/<kind>-reference.md``.
 """
@@ -17,11 +17,12 @@ import jsonschema
 import pytest
 import yaml
 
-from stlmission.errors import EventError
-from stlmission.events import event_from_dict
-from stlmission.mission import SolverSettings, Turbine, mission_from_dict
+from stlmission.kernel.errors import EventError
+from stlmission.kernel.schemas import INPUT_SCHEMAS, input_schema, reference_markdown
+from stlmission.model.events import event_from_dict
+from stlmission.model.mission import SolverSettings, Turbine
+from stlmission.model.mission_parsing import mission_from_dict
 from stlmission.replanning import ReplanSettings
-from stlmission.schemas import INPUT_SCHEMAS, input_schema, reference_markdown
 from stlmission.simulation import scenario_from_dict
 from stlmission.simulation.scenario import Tracking, Triggers, Wind
 
@@ -78,7 +79,7 @@ def test_every_shipped_file_is_valid_against_its_schema(path: Path) -> None:
     kind = kind_of(data)
     errors = schema_errors(kind, data)
     assert not errors, (
-        f"{path.relative_to(ROOT)} is not valid against stlmission/schemas/{kind}.json "
+        f"{path.relative_to(ROOT)} is not valid against stlmission/kernel/schemas/{kind}.json "
         f"(a new field? add it to the schema, then regenerate docs/{kind}-reference.md): "
         + "; ".join(errors)
     )
@@ -93,7 +94,7 @@ def test_the_shipped_files_include_every_kind() -> None:
 def test_reference_in_docs_is_generated_from_the_schema(name: str) -> None:
     page = ROOT / "docs" / f"{name}-reference.md"
     assert page.read_text() == reference_markdown(name), (
-        f"docs/{name}-reference.md drifted from stlmission/schemas/{name}.json: run "
+        f"docs/{name}-reference.md drifted from stlmission/kernel/schemas/{name}.json: run "
         f"stlmission schema {name} --format markdown > docs/{name}-reference.md"
     )
 

@@ -9,14 +9,15 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.dynamics import Limits, Waypoints, velocities_from_positions
-from stlmission.errors import SpecError
 from stlmission.geometry import extract_scene
-from stlmission.mission import load_mission
-from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
-from stlmission.scene import Scene
+from stlmission.kernel.errors import SpecError
+from stlmission.maths.dynamics import Limits, Waypoints, velocities_from_positions
+from stlmission.maths.stl import Always, InBox, Interval, parse, robustness
+from stlmission.model.labels import ClauseKind, TaskWindow
+from stlmission.model.mission_parsing import load_mission
+from stlmission.model.plan import DronePlan, Plan, SolverStats
+from stlmission.model.scene import Scene
 from stlmission.spec import (
-    ClauseKind,
     MissionSpec,
     build_spec,
     evaluate_clauses,
@@ -24,7 +25,6 @@ from stlmission.spec import (
     plan_spec,
     trace_of,
 )
-from stlmission.stl import Always, InBox, Interval, parse, robustness
 
 from .conftest import MISSIONS, run_cli
 from .toy import resting, toy_mission, toy_problem, toy_scene
@@ -220,7 +220,11 @@ def test_a_drone_that_leaves_home_after_its_return_is_unsatisfied() -> None:
     assert report.reason is not None and "home_a" in report.reason
     home = next(c for c in report.clauses if c.name == "home_a")
     assert home.kind is ClauseKind.HOME and home.drone == "a"
-    assert home.robustness == pytest.approx(0.25 - 1.0)  # 1 m out of a ±0.25 m box
+    # 1 m out of a ±0.25 m box at the samples; between them the certificate is a lower
+    # bound, below the sampled value by at most the trajectory's overshoot (sub-millimetre).
+    assert home.sampled_robustness == pytest.approx(0.25 - 1.0)
+    assert home.robustness is not None
+    assert home.sampled_robustness - 1e-3 <= home.robustness <= home.sampled_robustness
     assert 10.0 < home.worst_time_s < 20.0
     # The mission's own home clause (the final home_hold_s only) does not see it.
     loose = make_report(_excursion_plan(build_spec(scene), clauses=False), check_structure=False)
@@ -230,10 +234,10 @@ def test_a_drone_that_leaves_home_after_its_return_is_unsatisfied() -> None:
 
 
 def test_plan_clause_labels_round_trip_and_are_certified() -> None:
-    from stlmission.artefacts.documents import make_document, make_provenance, parse_document
-    from stlmission.artefacts.io import dumps
     from stlmission.certificate import certified_spec
-    from stlmission.errors import ArtefactError
+    from stlmission.kernel.artefacts.documents import make_document, make_provenance, parse_document
+    from stlmission.kernel.artefacts.io import dumps
+    from stlmission.kernel.errors import ArtefactError
 
     fixed = fixed_spec(_no_task_scene(), (), {"a": 5.0})
     plan = _excursion_plan(fixed, clauses=True)
@@ -258,9 +262,9 @@ def test_plan_clause_labels_round_trip_and_are_certified() -> None:
 
 
 def test_a_plan_before_clause_labels_is_read_and_certified_on_the_mission_spec() -> None:
-    from stlmission.artefacts.documents import make_document, make_provenance, parse_document
-    from stlmission.artefacts.io import dumps
     from stlmission.certificate import certified_spec
+    from stlmission.kernel.artefacts.documents import make_document, make_provenance, parse_document
+    from stlmission.kernel.artefacts.io import dumps
     from stlmission.report import make_report
 
     scene = _no_task_scene()

@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
 from stlmission.cli.base import app, guarded, log
-
-if TYPE_CHECKING:
-    from stlmission.farm.planning import FarmPlan
 
 
 @app.command()
@@ -49,11 +46,17 @@ def farm(
     drone or a late sortie (sorties that took off before the event are kept; the others
     are scheduled again, and planned again when given to another drone).
     """
-    from stlmission._files import folder_lock, prepare_output_folder
-    from stlmission.errors import InputError, UnsatisfiedError
-    from stlmission.farm.parsing import load_farm
-    from stlmission.farm.planning import farm_plan_document, plan_farm
-    from stlmission.pipeline import save_document
+    from stlmission.application.farm import (
+        draw_farm_figures,
+        farm_plan_document,
+        plan_farm,
+        replan_farm,
+    )
+    from stlmission.application.stages import save_document
+    from stlmission.kernel._files import folder_lock, prepare_output_folder
+    from stlmission.kernel.artefacts import load_document
+    from stlmission.kernel.errors import InputError, UnsatisfiedError
+    from stlmission.model.farm_parsing import load_farm, load_farm_event
 
     if (after is None) != (event is None):
         raise InputError("--after and --event: expected both or neither")
@@ -61,9 +64,6 @@ def farm(
     folder = prepare_output_folder(output)
     with folder_lock(folder, "farm"):
         if after is not None and event is not None:
-            from stlmission.artefacts import load_document
-            from stlmission.farm.replan import load_farm_event, replan_farm
-
             names = tuple(s["name"] for s in load_document(after, "farm_plan").data["sorties"])
             happened = load_farm_event(event, loaded, names)
             plan, old = replan_farm(loaded, Path(after), happened, folder, jobs=jobs, say=log)
@@ -72,44 +72,11 @@ def farm(
             plan = plan_farm(loaded, folder, jobs=jobs, say=log)
             save_document(farm_plan_document(plan), folder / "farm_plan.json")
         if plots:
-            from stlmission.farm.figures import farm_figures
-
-            figures = folder / "figures"
-            figures.mkdir(exist_ok=True)
-            farm_figures(plan, folder, figures)
-        for line in plan_table(plan):
+            draw_farm_figures(plan, folder)
+        for line in plan.table():
             log(line)
         times = ", ".join(f"{k} {v:.1f} s" for k, v in plan.timings.items())
         log(f"{plan.summary()}")
         log(f"artefacts in {folder}/ ({times})")
         if not plan.within_margin:
             raise UnsatisfiedError("the farm plan is not within its margin: see farm_plan.json")
-
-
-def plan_table(plan: FarmPlan) -> list[str]:
-    """The report per turbine and per sortie, as lines."""
-    from stlmission.farm.mission import clock
-
-    lines = ["sortie       drone  turbine  start     end       slot   robustness  verdict"]
-    for r in plan.sorties:
-        s = r.sortie
-        rho = "n/a" if r.robustness_m is None else f"{r.robustness_m:.4f}"
-        verdict = (
-            "within margin"
-            if r.within_margin
-            else ("satisfied" if r.satisfied else "NOT satisfied")
-        )
-        lines.append(
-            f"{s.name:12} {s.drone:6} {s.turbine:8} {clock(s.start_s)}  {clock(s.end_s)}  "
-            f"{s.duration_s:5.0f}  {rho:>10}  {verdict}"
-        )
-    lines.append("turbine  sorties  start     end       robustness")
-    for t in plan.farm.turbines:
-        own = [r for r in plan.sorties if r.sortie.turbine == t.name]
-        values = [r.robustness_m for r in own if r.robustness_m is not None]
-        rho = f"{min(values):.4f}" if len(values) == len(own) else "n/a"
-        lines.append(
-            f"{t.name:8} {len(own):7}  {clock(min(r.sortie.start_s for r in own))}  "
-            f"{clock(max(r.sortie.end_s for r in own))}  {rho:>10}"
-        )
-    return lines

@@ -27,10 +27,13 @@ from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.artefacts.codec import JsonCodec, meta, omit_none
-from stlmission.dynamics import rate_times
-from stlmission.plan import Plan
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.artefacts.codec import JsonCodec, meta, omit_none
+from stlmission.maths.dynamics import rate_times
+from stlmission.maths.stl import Trace
+from stlmission.model.plan import Plan
+from stlmission.report import evaluate_clauses
+from stlmission.spec import plan_trace
 
 #: A consumer's trajectory of one drone: times (n,) -> positions, velocities (n, 3), in
 #: the mission frame.
@@ -151,8 +154,6 @@ def _finite(value: float) -> float | None:
 
 def plan_grid(plan: Plan) -> FloatArray:
     """The times of the plan's trace (the grid its formula is defined on)."""
-    from stlmission.spec import plan_trace
-
     trace = plan_trace(plan)
     grid: FloatArray = trace.t0 + trace.dt * np.arange(trace.n_samples)
     return grid
@@ -174,10 +175,6 @@ def certify_export(
     ``files`` holds, per written file, the fields of :class:`FileCertificate` other than
     the deviation (computed here) and ``completion_s``.
     """
-    from stlmission.report import evaluate_clauses
-    from stlmission.spec import plan_trace
-    from stlmission.stl import Trace
-
     planned_trace = plan_trace(plan)
     grid = plan_grid(plan)
     positions, velocities = {}, {}

@@ -16,13 +16,13 @@ from typing import Literal
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.dynamics import rate_times
-from stlmission.errors import InputError
 from stlmission.export.frames import ExportFrame
 from stlmission.export.geodesy import enu_to_ned
 from stlmission.export.polynomial import plan_polynomial
-from stlmission.plan import Plan
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InputError
+from stlmission.maths.dynamics import rate_times
+from stlmission.model.plan import Plan
 
 Axes = Literal["enu", "ned"]
 
@@ -59,7 +59,7 @@ def sample_times(start_s: float, end_s: float, rate_hz: float) -> FloatArray:
 
     The grid is the rate's, from the trajectory start; the end time is included only if
     it falls on the grid (to 1e-9 of a period, so float noise does not drop it):
-    :func:`stlmission.dynamics.rate_times`.
+    :func:`stlmission.maths.dynamics.rate_times`.
     """
     return rate_times(start_s, end_s, rate_hz, through_end=False)
 

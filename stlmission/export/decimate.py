@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.dynamics import Grid
-from stlmission.errors import InputError
 from stlmission.export.csv import sample_times
-from stlmission.plan import DronePlan, Plan
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.errors import InputError
+from stlmission.maths.dynamics import Grid
+from stlmission.model.plan import DronePlan, Plan
 
 
 @dataclass(frozen=True, eq=False)

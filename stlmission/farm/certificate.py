@@ -28,17 +28,23 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from stlmission.artefacts.codec import JsonCodec
-from stlmission.farm.mission import FarmMission
-from stlmission.farm.sorties import ScheduledSortie
+from stlmission.farm.sorties import Schedule, ScheduledSortie, TurbineSorties, retime
+from stlmission.kernel.artefacts.codec import JsonCodec
+from stlmission.model.farm import FarmMission
+from stlmission.model.plan import Plan
+from stlmission.model.scene import Obstacle
 
 #: Sample rate of the cross-sortie clauses (the bound between samples is subtracted).
 RATE_HZ = 20.0
+#: Most separation repairs (a sortie moved after another) before giving up.
+MAX_REPAIRS = 50
+
+Say = Callable[[str], None]
 
 
 @dataclass(frozen=True)
@@ -64,7 +70,7 @@ class Track:
     speed_mps: float
 
 
-def track_of(sortie: ScheduledSortie, plan: Any, rate_hz: float = RATE_HZ) -> Track:
+def track_of(sortie: ScheduledSortie, plan: Plan, rate_hz: float = RATE_HZ) -> Track:
     """The sortie's planned trajectory sampled at ``rate_hz`` in the day's time."""
     drone = plan.drones[0]
     local = np.arange(0.0, sortie.duration_s + 1e-9, 1.0 / rate_hz)
@@ -127,7 +133,7 @@ def farm_clauses(
     farm: FarmMission,
     tracks: list[Track],
     neighbours: dict[str, tuple[str, ...]],
-    obstacles: dict[str, tuple[Any, ...]],
+    obstacles: dict[str, tuple[Obstacle, ...]],
     rate_hz: float = RATE_HZ,
 ) -> tuple[FarmClause, ...]:
     """Every clause of the farm's certificate (module docstring), in a fixed order."""
@@ -212,3 +218,44 @@ def schedule_clauses(farm: FarmMission, sorties: list[ScheduledSortie]) -> list[
     holds = margin >= -1e-9 and early >= -1e-9
     out.append(FarmClause("window", "window", margin, "s", holds))
     return out
+
+
+def separate(
+    farm: FarmMission,
+    per_turbine: tuple[TurbineSorties, ...],
+    day: Schedule,
+    plans: dict[str, Plan],
+    near: dict[str, tuple[str, ...]],
+    obstacles: dict[str, tuple[Obstacle, ...]],
+    say: Say | None = None,
+    *,
+    booked: tuple[ScheduledSortie, ...] = (),
+    opens: dict[str, float] | None = None,
+) -> tuple[Schedule, tuple[FarmClause, ...], tuple[str, ...]]:
+    """The farm's clauses of ``day`` with its sorties' ``plans``; while two sorties in the
+    air come closer than the separation, the later one starts when the earlier ends (the
+    drones and order kept, :func:`~stlmission.farm.sorties.retime`), up to
+    :data:`MAX_REPAIRS` times. ``booked`` sorties (flown before a replan) never move.
+    Returns the day, its clauses and the repairs made."""
+    say = say or (lambda line: None)
+    repairs: list[str] = []
+    not_before: dict[str, float] = {}
+    while True:
+        tracks = [track_of(s, plans[s.name]) for s in day.sorties]
+        clauses = farm_clauses(farm, tracks, near, obstacles)
+        starts = {s.name: s for s in day.sorties}
+        fixed = {s.name for s in booked}
+        broken = []
+        for c in clauses:
+            if c.kind == "separation" and not c.holds:
+                pair = [starts[n.strip()] for n in c.name[len("separation(") : -1].split(",")]
+                if not all(p.name in fixed for p in pair):
+                    broken.append((c, pair))
+        if not broken or len(repairs) >= MAX_REPAIRS:
+            return day, clauses, tuple(repairs)
+        first, pair = broken[0]
+        early, late = sorted(pair, key=lambda s: (s.name not in fixed, s.start_s, s.name))
+        not_before[late.name] = early.end_s
+        repairs.append(f"{late.name} starts after {early.name} ends ({first.margin:.2f} m)")
+        say(f"[farm] separation repair: {repairs[-1]}")
+        day = retime(farm, per_turbine, day, not_before, booked=booked, opens=opens)

@@ -5,19 +5,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from stlmission.farm.planning import FarmPlan
+import numpy as np
+
+from stlmission.farm.results import FarmPlan
+from stlmission.model.plan import Plan
 
 
-def farm_figures(plan: FarmPlan, folder: Path, figures: Path) -> list[Path]:
-    """Write ``gantt.png`` and ``map.png`` into ``figures``; the sortie plans are read
-    from ``folder`` (where :func:`~stlmission.farm.planning.plan_farm` wrote them)."""
+def farm_figures(plan: FarmPlan, plans: dict[str, Plan], figures: Path) -> list[Path]:
+    """Write ``gantt.png`` and ``map.png`` into ``figures``; ``plans`` are the sorties'
+    plans by name."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
-
-    from stlmission.pipeline import load_plan
 
     farm = plan.farm
     colours = plt.get_cmap("tab20")
@@ -83,8 +83,7 @@ def farm_figures(plan: FarmPlan, folder: Path, figures: Path) -> list[Path]:
             fontsize=8,
         )
     for r in plan.sorties:
-        sortie_plan = load_plan(str(folder / r.folder / "plan.json"))[1]
-        wp = sortie_plan.drones[0].waypoints
+        wp = plans[r.sortie.name].drones[0].waypoints
         times = np.linspace(0.0, wp.end_time_s, 400)
         p = np.asarray(wp.evaluate(times).p)
         ax.plot(p[:, 0], p[:, 1], "-", color=turbine_colour[r.sortie.turbine], linewidth=0.8)

@@ -32,10 +32,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stlmission.allocation.heuristic import RoutingProblem
-from stlmission.errors import InfeasibleError
-from stlmission.farm.mission import FarmDrone, FarmMission, FarmTurbine, clock
-from stlmission.scene import Obstacle
+from stlmission.allocation.graph import build_task_graph
+from stlmission.allocation.heuristic import HeuristicSettings, RoutingProblem, solve_routing
+from stlmission.allocation.problem import routing_problem
+from stlmission.geometry import extract_scene
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.model.farm import FarmDrone, FarmMission, FarmTurbine, clock
+from stlmission.model.scene import Obstacle
 
 
 @dataclass(frozen=True)
@@ -141,11 +144,6 @@ def turbine_sorties(
     InfeasibleError
         A task that no drone of the station can fly there and back on one battery.
     """
-    from stlmission.allocation.graph import build_task_graph
-    from stlmission.allocation.heuristic import HeuristicSettings, solve_routing
-    from stlmission.allocation.problem import routing_problem
-    from stlmission.geometry import extract_scene
-
     station = farm.station(station_of(farm, turbine))
     drones = tuple(d for d in farm.fleet if d.station == station.name)
     if not drones:
@@ -262,7 +260,7 @@ def schedule(
     """The day's schedule of every turbine's sorties (level 2).
 
     ``not_before`` holds the earliest start of some sorties (by name): the separation
-    repair of :func:`stlmission.farm.planning.plan_farm` delays a sortie whose flight
+    repair of :func:`stlmission.application.farm.plan_farm` delays a sortie whose flight
     comes too close to another's.
 
     Raises

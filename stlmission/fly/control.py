@@ -72,17 +72,17 @@ from typing import Any
 
 import numpy as np
 
-from stlmission._types import FloatArray
-from stlmission.artefacts.codec import JsonCodec
-from stlmission.errors import InputError
 from stlmission.fly.vehicle import GRAVITY_MPS2, Vehicle
+from stlmission.kernel._types import FloatArray
+from stlmission.kernel.artefacts.codec import JsonCodec
+from stlmission.kernel.errors import InputError
 
 #: ``--controller`` choices: this module's controller, rotorpy's stock SE(3).
 CONTROLLERS = ("dob", "se3")
 
 
 def check_controller(name: str) -> None:
-    """Raise :class:`~stlmission.errors.InputError` for a name not in :data:`CONTROLLERS`."""
+    """Raise :class:`~stlmission.kernel.errors.InputError` for a name not in :data:`CONTROLLERS`."""
     if name not in CONTROLLERS:
         raise InputError(f"--controller: expected one of {', '.join(CONTROLLERS)}, got {name!r}")
 

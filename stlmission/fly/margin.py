@@ -27,18 +27,18 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission.artefacts.codec import JsonCodec, JsonWritten, meta
-from stlmission.errors import InputError
+from stlmission.fly.batch import fly_plan_seeds
+from stlmission.fly.flight import FlightOptions, FlightResult
 from stlmission.fly.vehicle import Vehicle
 from stlmission.fly.wind import WindSpec, parse_wind
-
-if TYPE_CHECKING:
-    from stlmission.fly.flight import FlightResult
-    from stlmission.plan import Plan
+from stlmission.kernel.artefacts import make_provenance, validated_document
+from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, meta
+from stlmission.kernel.errors import InputError
+from stlmission.model.plan import Plan
 
 
 @dataclass(frozen=True)
@@ -228,9 +228,6 @@ def measure_margin(
     InfeasibleError
         A drone's limits or plan need more thrust or tilt than the vehicle delivers.
     """
-    from stlmission.fly.batch import fly_plan_seeds
-    from stlmission.fly.flight import FlightOptions
-
     if flights < 1:
         raise ValueError("Expected flights >= 1.")
     started = time.perf_counter()
@@ -324,8 +321,6 @@ def margin_stage(
 ) -> tuple[MarginResult, Any]:
     """Measure and build the ``margin`` artefact (``stlmission margin``)."""
     from importlib import metadata
-
-    from stlmission.artefacts import make_provenance, validated_document
 
     result = measure_margin(
         plan, vehicle, envelope, flights, controller, confidence, progress=progress

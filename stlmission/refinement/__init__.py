@@ -1,7 +1,7 @@
 r"""Trajectory refinement: maximise STL robustness over motion primitives (seed problem (3)).
 
 Decision variables are every drone's waypoints :math:`p_k, v_k` every ``segment_time_s``
-(:mod:`stlmission.dynamics`); the robustness is evaluated on samples every
+(:mod:`stlmission.maths.dynamics`); the robustness is evaluated on samples every
 ``sample_period_s`` that are *linear* in the waypoints, so every predicate is a cheap
 expression of the variables.
 
@@ -24,7 +24,7 @@ unique. Every term is exact: the only maxima left are ``out_box`` (outside acros
 six faces), where each (sample, obstacle) term keeps the face its reference sample is
 furthest out on — a linear constraint implying the exact one, as fixing the binaries of
 a big-M MILP would — and user clauses, which are unfolded through their ∧ and □ and use
-the *sound* smooth under-approximation of :mod:`stlmission.stl.smooth` only for what
+the *sound* smooth under-approximation of :mod:`stlmission.maths.stl.smooth` only for what
 remains (∨, ◇, ¬, U). Hence the optimum's :math:`r` is a lower bound of the exact
 robustness of the fixed formula, itself a lower bound of the full formula's (◇/∨ only
 take maxima). The threshold ζ is not a constraint: the NLP stays feasible, and a plan
@@ -39,11 +39,9 @@ solution, while terms are missing (the
 solution violates them) or, as long as r still rises, a changed face or window held the
 solution back. Only a face whose row was tight counts
 (:func:`.safety._tight_face_changes`): re-selecting the faces of inactive rows leaves
-the solution a KKT point of the new NLP, and counting every changed face cost the
-scaling sweep's 10 x 40 cell three more rounds (two rebuilds, 23 IPOPT iterations, r up
-by 5e-5) when the re-solve drifted into new separation terms. Faces and windows are
-parameters of the NLP, so the IPOPT solver is built again only when terms are added (and
-then differentiates the new rows only, see :meth:`.nlp._FixedNLP._build`).
+the solution a KKT point of the new NLP (``docs/decisions/refine-nlp-build.md``). Faces
+and windows are parameters of the NLP, so the IPOPT solver is built again only when terms
+are added (and then differentiates the new rows only, see :meth:`.nlp._FixedNLP._build`).
 
 Module layout: :mod:`.problem` (settings and problem), :mod:`.model` (SX layer, sampling
 matrices), :mod:`.nlp` (transcription and clauses), :mod:`.primitive` (the waypoint
@@ -61,10 +59,11 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.dynamics import Limits, Waypoints, rate_times, sampling_matrices
-from stlmission.endurance import airborne
-from stlmission.plan import DronePlan, Plan, SolverStats, TaskWindow
-from stlmission.progress import finished
+from stlmission.kernel.progress import finished
+from stlmission.maths.dynamics import Waypoints, rate_times, sampling_matrices
+from stlmission.model.endurance import airborne
+from stlmission.model.labels import ClauseKind, TaskWindow
+from stlmission.model.plan import DronePlan, Plan, SolverStats
 from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
 from stlmission.refinement.safety import (
@@ -74,7 +73,7 @@ from stlmission.refinement.safety import (
     default_prune_distance,
     separation_prune_distance,
 )
-from stlmission.spec import ClauseCertificate, ClauseKind, certify, fixed_spec
+from stlmission.spec import ClauseCertificate, certify, fixed_spec
 
 __all__ = [
     "Progress",
@@ -95,13 +94,10 @@ def refine(
 ) -> Plan:
     """Optimise the trajectories of ``problem`` and certify them on the full formula.
 
-    Returns a :class:`~stlmission.plan.Plan` whether or not it satisfies the spec; its
+    Returns a :class:`~stlmission.model.plan.Plan` whether or not it satisfies the spec; its
     ``satisfied`` flag and ``reason`` say which.
     """
-    settings = settings or RefineSettings(
-        max_iterations=problem.scene.mission.solver.max_iterations,
-        smoothing=problem.scene.mission.solver.smoothing,
-    )
+    settings = settings or RefineSettings.from_mission(problem.scene.mission)
     started = time.perf_counter()
     scene = problem.scene
     mission = scene.mission
@@ -167,10 +163,7 @@ def refine(
     certificate = certify(spec, current, dt)
     robustness = certificate.continuous
     reason = certificate.shortfall(mission.robustness_threshold)
-    if reason is not None:
-        overruns = _endurance_overruns(scene, certificate.clauses, current)
-        if overruns:
-            reason += "; " + "; ".join(overruns)
+    reason = _with_overruns(reason, scene, certificate.clauses, current)
     timed_out = nlp.out_of_time()
     satisfied = solver_stats.success and reason is None and not timed_out
     if timed_out:
@@ -184,7 +177,7 @@ def refine(
     drones = tuple(
         DronePlan(
             d.name,
-            Limits.of_drone(d),
+            d.limits,
             current[d.name],
         )
         for d in mission.fleet
@@ -246,6 +239,17 @@ def problem_from_allocation(allocation: Any) -> RefineProblem:
         guesses={g.drone: g.waypoints for g in allocation.initial_guess},
         home_from_s={r.drone: r.return_s for r in allocation.routes},
     )
+
+
+def _with_overruns(
+    reason: str | None,
+    scene: Any,
+    values: Sequence[ClauseCertificate],
+    trajectories: Mapping[str, Any],
+) -> str | None:
+    """``reason`` with each broken endurance's measured overrun appended."""
+    overruns = _endurance_overruns(scene, values, trajectories) if reason else []
+    return "; ".join([reason, *overruns]) if reason and overruns else reason
 
 
 def _endurance_overruns(

@@ -1,4 +1,4 @@
-"""The motion primitive's rows in the NLP, from :func:`stlmission.dynamics.delta_rows`
+"""The motion primitive's rows in the NLP, from :func:`stlmission.maths.dynamics.delta_rows`
 (the one definition of Δ): waypoint dynamics, the exact acceleration bounds, and the
 acceleration-effort regulariser with its constant Hessian."""
 
@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, delta_rows
+from stlmission.kernel._types import FloatArray
+from stlmission.maths.dynamics import ACCEL_DELTA_FACTOR, VELOCITY_GAIN, delta_rows
 from stlmission.refinement.model import _SXModel
 
 
@@ -28,7 +29,7 @@ class Effort:
 
 
 def primitive_rows(
-    model: _SXModel, P: Any, V: Any, segment_time_s: float, max_acceleration: Sequence[float]
+    model: _SXModel, P: Any, V: Any, segment_time_s: float, max_acceleration: FloatArray
 ) -> Effort:
     """Add ``V[1:] = V[:-1] + VELOCITY_GAIN / T · Δ`` and ``|Δ_j| <= Δmax_j`` for waypoint
     variables ``P``, ``V`` (``(N + 1) x 3`` each) and return the drone's effort."""
@@ -52,8 +53,8 @@ def effort_hessian(model: _SXModel, efforts: Sequence[Effort], scale: float) -> 
     """The constant Hessian of ``scale · Σ efforts`` in the model's variables, as a scipy
     CSC matrix: ``2 · scale · Σ_j w_j Mⱼᵀ Mⱼ`` with ``Mⱼ = [Dp Dv]`` on axis j's columns.
 
-    Building it from ``delta_rows`` takes milliseconds; CasADi's symbolic Hessian of the
-    same sum took 0.1-0.2 s on nrel5mw_3uav and grows with every waypoint.
+    Built from ``delta_rows``: CasADi's symbolic Hessian of the same sum grows with every
+    waypoint.
     """
     import scipy.sparse as sp
 

@@ -9,11 +9,21 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from stlmission.errors import UnsatisfiedError
+from stlmission.allocation.guess import GuessInfeasible, bounded_trajectory, guess_bounds
+from stlmission.allocation.schedule import Route
+from stlmission.kernel.errors import UnsatisfiedError
+from stlmission.maths.dynamics import Grid, Waypoints
+from stlmission.model.events import DroneState, Event
+from stlmission.model.labels import TaskWindow
+from stlmission.model.mission import Drone, Mission
+from stlmission.model.plan import Plan, ReplanRoute
+from stlmission.model.scene import Scene
+from stlmission.refinement import RefineProblem, RefineSettings, StartState, refine
+from stlmission.refinement.safety import two_separations
 from stlmission.replanning.remaining import (
     RemainingAllocation,
     RemainingRoute,
@@ -24,6 +34,7 @@ from stlmission.replanning.remaining import (
     remaining_segments,
     stretched_routes,
 )
+from stlmission.replanning.settings import ReplanSettings
 from stlmission.replanning.tail import (
     certified_plan,
     cut_scene,
@@ -32,16 +43,6 @@ from stlmission.replanning.tail import (
     joined,
     rest_times,
 )
-
-if TYPE_CHECKING:
-    from stlmission.allocation.schedule import Route
-    from stlmission.dynamics import Grid, Waypoints
-    from stlmission.events import DroneState, Event
-    from stlmission.mission import Drone, Mission
-    from stlmission.plan import Plan, ReplanRoute
-    from stlmission.refinement import RefineProblem, RefineSettings
-    from stlmission.replanning.solve import ReplanSettings
-    from stlmission.scene import Scene
 
 Progress = Callable[[str], None]
 
@@ -63,8 +64,6 @@ def _guess(
 ) -> Waypoints:
     """The initial-guess LP of :mod:`stlmission.allocation.guess` from the current state,
     on ``grid``."""
-    from stlmission.allocation.guess import bounded_trajectory, guess_bounds
-
     T = grid.segment_time_s
     shifted = dataclasses.replace(
         scene, mission=dataclasses.replace(scene.mission, horizon_s=segments * T)
@@ -82,7 +81,7 @@ def _guess(
 
 
 @dataclass(frozen=True, eq=False)
-class _Remainder:
+class Remainder:
     """What is left to plan (steps 1-3): the scene without the impossible tasks, the
     re-allocation, its (possibly stretched) routes and the tasks that cannot be done."""
 
@@ -101,7 +100,7 @@ def _remainder(
     drop: Mapping[str, str] | None,
     grid: Grid,
     cache: RouteCache | None = None,
-) -> _Remainder:
+) -> Remainder:
     """Steps 1-3: the remaining scene and its re-allocation, stretched if asked and if
     the stretched tours still end before the deadline (else ``stretch`` falls to 1)."""
     blocked = {**blocked_tasks(plan.scene, event), **(drop or {})}
@@ -120,19 +119,17 @@ def _remainder(
     impossible = dict(sorted({**blocked, **allocation.impossible}.items()))
     if impossible:
         scene = remaining_scene(plan.scene, event, tuple(impossible))
-    return _Remainder(scene, allocation, routes, stretch, impossible)
+    return Remainder(scene, allocation, routes, stretch, impossible)
 
 
-def _initial_guesses(
-    rest: _Remainder, event: Event, grid: Grid, cut: bool = False
+def initial_guesses(
+    rest: Remainder, event: Event, grid: Grid, cut: bool = False
 ) -> tuple[tuple[RemainingRoute, ...], float, dict[str, Waypoints]]:
     """Step 4: every flying drone's initial guess, stretching the schedule (times
     :data:`STRETCH`, at most :data:`MAX_STRETCHES` times) while the guess LP is
     infeasible; returns the routes used, their stretch factor and the guesses. With
     ``cut`` the guesses end when the last drone rests at home
     (:func:`stlmission.replanning.tail.cut_segments`), not at the horizon."""
-    from stlmission.allocation.guess import GuessInfeasible
-
     scene, mission, t0 = rest.scene, rest.scene.mission, event.time_s
     routes, stretch = rest.routes, rest.stretch
     delays = event.delays
@@ -177,7 +174,7 @@ def _initial_guesses(
     raise AssertionError("unreachable: the loop returns or raises")
 
 
-def _refine_problem(
+def refine_problem(
     scene: Scene,
     event: Event,
     routes: tuple[RemainingRoute, ...],
@@ -187,9 +184,6 @@ def _refine_problem(
     """Step 5's problem: the routes' windows in mission time, the current states, the
     holds of delayed drones (at rest, so their reported velocity is ignored) and the
     parts of trajectories kept (``tails``)."""
-    from stlmission.plan import TaskWindow
-    from stlmission.refinement import RefineProblem, StartState
-
     t0, delays = event.time_s, event.delays
     windows = tuple(
         TaskWindow(v.task, v.kind, r.drone, t0 + v.start_s, t0 + v.end_s, v.reversed)
@@ -215,26 +209,22 @@ def _refine_problem(
     )
 
 
-def _refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettings:
+def refine_settings(mission: Mission, settings: ReplanSettings) -> RefineSettings:
     """Step 5's settings: the replan's looser limits, the mission's smoothing."""
-    from stlmission.refinement import RefineSettings
-
-    return RefineSettings(
+    return RefineSettings.from_mission(
+        mission,
         max_iterations=settings.max_iterations,
-        smoothing=mission.solver.smoothing,
         tolerance=settings.tolerance,
         max_rounds=settings.max_rounds,
         prune_distance_m=max(
             settings.prune_fraction * math.dist(mission.workspace.lo, mission.workspace.hi),
-            2.0 * mission.safety.separation_m,
+            two_separations(mission),
         ),
     )
 
 
-def _route_records(t0: float, routes: tuple[RemainingRoute, ...]) -> list[ReplanRoute]:
+def route_records(t0: float, routes: tuple[RemainingRoute, ...]) -> list[ReplanRoute]:
     """The ``allocation.routes`` of the ``replan`` section (mission times)."""
-    from stlmission.plan import ReplanRoute
-
     return [
         ReplanRoute(r.drone, t0 + r.available_s, tuple(r.route.tasks), t0 + r.route.return_s)
         for r in routes
@@ -242,7 +232,7 @@ def _route_records(t0: float, routes: tuple[RemainingRoute, ...]) -> list[Replan
 
 
 @dataclass(frozen=True, eq=False)
-class _Outcome:
+class Outcome:
     """A replanned remainder: the plan, the tasks that cannot be done, the routes of
     the ``replan`` section and the stretch factor of the schedule."""
 
@@ -255,7 +245,7 @@ class _Outcome:
     method: str = "pyvrp"
 
 
-def _whole(
+def whole_replan(
     plan: Plan,
     event: Event,
     settings: ReplanSettings,
@@ -263,16 +253,14 @@ def _whole(
     options: dict[str, Any],
     grid: Grid,
     cache: RouteCache | None = None,
-) -> tuple[_Outcome, dict[str, float]]:
+) -> tuple[Outcome, dict[str, float]]:
     """Steps 1-5 on the whole remaining problem: every drone re-allocated and refined,
     on ``grid``."""
-    from stlmission.refinement import refine
-
     began = time.perf_counter()
     reallocate, stretch, drop = options["reallocate"], options["stretch"], options["drop"]
     rest = _remainder(plan, event, reallocate, stretch, drop, grid, cache)
     t_alloc = time.perf_counter()
-    routes, stretch, guesses = _initial_guesses(rest, event, grid, cut=True)
+    routes, stretch, guesses = initial_guesses(rest, event, grid, cut=True)
     t_guess = time.perf_counter()
     # The NLP ends when the last drone rests at home; the plan is continued at home.
     mission, t0 = rest.scene.mission, event.time_s
@@ -285,8 +273,8 @@ def _whole(
         for name, rest_s in rest_times(mission, t0, routes).items()
         if t0 + T <= (start := t0 + T * math.ceil((rest_s - t0) / T - 1e-9)) < horizon - 1e-9
     }
-    problem = _refine_problem(scene, event, routes, guesses, tails)
-    new = refine(problem, _refine_settings(mission, settings), progress)
+    problem = refine_problem(scene, event, routes, guesses, tails)
+    new = refine(problem, refine_settings(mission, settings), progress)
     if cut:
         drones = {d.name: joined(d.waypoints, tails[d.name]) for d in new.drones}
         new = certified_plan(
@@ -298,5 +286,5 @@ def _whole(
         "guess_s": t_guess - t_alloc,
         "refine_s": done - t_guess,
     }
-    outcome = _Outcome(new, rest.impossible, _route_records(event.time_s, routes), stretch)
+    outcome = Outcome(new, rest.impossible, route_records(event.time_s, routes), stretch)
     return outcome, timings

@@ -12,8 +12,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from stlmission.dynamics import DEFAULT_RATE_HZ, FineSamples, fine_samples
-from stlmission.endurance import Airborne, airborne
+from stlmission.kernel.errors import GeometryError
+from stlmission.maths.dynamics import DEFAULT_RATE_HZ
+from stlmission.model.endurance import Airborne, airborne
+from stlmission.model.plan import FineSamples, Plan, fine_samples
 from stlmission.report.checks import (
     _dynamics_checks,
     _obstacles,
@@ -36,8 +38,6 @@ from stlmission.report.results import (
 
 if TYPE_CHECKING:
     import trimesh
-
-    from stlmission.plan import Plan
 
 
 def _reason(
@@ -174,8 +174,6 @@ def make_report(
     structure: DistanceCheck | None = None
     if check_structure:
         if mesh is None:
-            from stlmission.errors import GeometryError
-
             try:
                 mesh = structure_mesh_of(plan, mesh_path)
             except GeometryError as exc:

@@ -27,10 +27,10 @@ from stlmission.allocation.heuristic import (
 from stlmission.allocation.milp import solve_allocation
 from stlmission.allocation.problem import routing_problem
 from stlmission.allocation.schedule import build_routes
-from stlmission.artefacts import dumps
-from stlmission.errors import InfeasibleError
-from stlmission.mission import Drone
-from stlmission.scene import PylonTask, Scene
+from stlmission.kernel.artefacts import dumps
+from stlmission.kernel.errors import InfeasibleError
+from stlmission.model.mission import Drone
+from stlmission.model.scene import PylonTask, Scene
 from tests.allocation.bruteforce import brute_force
 from tests.allocation.scenes import mockup_scene, nrel_scene
 from tests.allocation.test_milp import random_graph
@@ -120,7 +120,7 @@ def test_tour_cost_is_the_schedules_return_time() -> None:
 @pytest.fixture(scope="module")
 def shipped_nrel() -> Scene:
     geometry = pytest.importorskip("stlmission.geometry")
-    from stlmission.mission import load_mission
+    from stlmission.model.mission_parsing import load_mission
     from tests.conftest import MISSIONS
 
     return geometry.extract_scene(load_mission(MISSIONS / "nrel5mw_3uav.yaml"))
@@ -204,6 +204,7 @@ def test_shortfall_the_milp_proves_is_infeasible() -> None:
 
 def test_unproven_shortfall_is_named_not_infeasible(monkeypatch: pytest.MonkeyPatch) -> None:
     """A MILP that stops without a proof (its time limit) leaves a named shortfall."""
+    import stlmission.allocation
     import stlmission.allocation.milp as milp
 
     def stopped(*args: object, **kwargs: object) -> milp.MilpOutcome:
@@ -212,7 +213,8 @@ def test_unproven_shortfall_is_named_not_infeasible(monkeypatch: pytest.MonkeyPa
         counts = dict.fromkeys(("subtours_repaired", "relocations", "cuts_added", "solves"), 0)
         return milp.MilpOutcome(tours, "time_limit", False, **floats, **counts, wall_s=0.0)
 
-    monkeypatch.setattr(milp, "solve_allocation", stopped)
+    # allocate() calls the name stlmission.allocation imported, so that is the one to patch.
+    monkeypatch.setattr(stlmission.allocation, "solve_allocation", stopped)
     alloc = allocate(_two_far_pylons())
     note = next(n for n in alloc.notes if "not proven impossible" in n)
     assert "solo would be home at" in note and "beyond its endurance_s = 22 s" in note

@@ -11,10 +11,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from stlmission.farm.certificate import RATE_HZ, farm_clauses, track_of
-from stlmission.farm.parsing import load_farm
-from stlmission.farm.planning import separate
+from stlmission.farm.certificate import RATE_HZ, farm_clauses, separate, track_of
 from stlmission.farm.sorties import ScheduledSortie, TurbineSorties, schedule
+from stlmission.model.farm_parsing import load_farm
 
 TINY = Path(__file__).with_name("tiny_farm.yaml")
 SPEED = (6.0, 6.0, 3.0)

@@ -8,8 +8,8 @@ from typing import Any
 import pytest
 import yaml
 
-from stlmission.errors import MissionError
-from stlmission.farm.parsing import farm_from_dict, load_farm
+from stlmission.kernel.errors import MissionError
+from stlmission.model.farm_parsing import farm_from_dict, load_farm
 from tests.conftest import MISSIONS
 
 TINY = Path(__file__).with_name("tiny_farm.yaml")
@@ -142,8 +142,8 @@ def test_bad_farm_exit_code_through_the_cli(cli: Any, tmp_path: Path) -> None:
     ],
 )
 def test_bad_farm_event_names_its_field(text: str, message: str, tmp_path: Path) -> None:
-    from stlmission.errors import EventError
-    from stlmission.farm.replan import load_farm_event
+    from stlmission.kernel.errors import EventError
+    from stlmission.model.farm_parsing import load_farm_event
 
     path = tmp_path / "event.yaml"
     path.write_text(text)

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from stlmission.farm.certificate import schedule_clauses
-from stlmission.farm.parsing import load_farm
 from stlmission.farm.sorties import schedule, turbine_sorties
+from stlmission.model.farm_parsing import load_farm
 
 TINY = Path(__file__).with_name("tiny_farm.yaml")
 
@@ -117,8 +117,8 @@ def test_schedule_rules_hold_and_bound_is_below(tiny) -> None:  # type: ignore[n
 def test_a_day_too_short_is_infeasible(tiny) -> None:  # type: ignore[no-untyped-def]
     import dataclasses
 
-    from stlmission.errors import InfeasibleError
-    from stlmission.farm.mission import DayWindow
+    from stlmission.kernel.errors import InfeasibleError
+    from stlmission.model.farm import DayWindow
 
     farm, per = tiny
     short = dataclasses.replace(
@@ -131,7 +131,7 @@ def test_a_day_too_short_is_infeasible(tiny) -> None:  # type: ignore[no-untyped
 def test_a_task_beyond_one_battery_is_infeasible() -> None:
     import dataclasses
 
-    from stlmission.errors import InfeasibleError
+    from stlmission.kernel.errors import InfeasibleError
 
     farm = load_farm(TINY)
     weak = tuple(
@@ -168,8 +168,8 @@ def test_rest_of_the_day_after_a_lost_drone_and_a_late_sortie(tiny) -> None:  # 
 
 
 def test_no_drone_left_is_infeasible(tiny) -> None:  # type: ignore[no-untyped-def]
-    from stlmission.errors import InfeasibleError
     from stlmission.farm.sorties import reschedule
+    from stlmission.kernel.errors import InfeasibleError
 
     farm, per = tiny
     day = schedule(farm, per)

@@ -11,11 +11,11 @@ import pytest
 
 pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")
 
-from stlmission.artefacts import make_document, make_provenance, write_document
-from stlmission.errors import InputError
 from stlmission.fly.flight import FlightOptions, fly_plan
 from stlmission.fly.margin import WindEnvelope, failure_bound, measure_margin, parse_envelope
 from stlmission.fly.vehicle import builtin_vehicle
+from stlmission.kernel.artefacts import make_document, make_provenance, write_document
+from stlmission.kernel.errors import InputError
 from tests.report.handmade import handmade_plan
 
 

@@ -17,13 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stlmission.artefacts import make_document, make_provenance, write_document
-from stlmission.dynamics import Waypoints, velocities_from_positions
-from stlmission.plan import DronePlan, Plan
+from stlmission.kernel.artefacts import make_document, make_provenance, write_document
+from stlmission.maths.dynamics import Waypoints, velocities_from_positions
+from stlmission.maths.stl import robustness
+from stlmission.model.plan import DronePlan, Plan
+from stlmission.model.scene import Scene
 from stlmission.report import make_report
-from stlmission.scene import Scene
 from stlmission.spec import build_spec, trace_of
-from stlmission.stl import robustness
 from tests.report.handmade import handmade_plan
 
 CEILING_M = 2.06
