@@ -56,7 +56,7 @@ from stlmission.kernel.artefacts import (
 )
 from stlmission.kernel.errors import ArtefactError
 from stlmission.model.farm import FarmEvent, FarmMission
-from stlmission.model.farm_parsing import farm_from_dict
+from stlmission.model.farm_parsing import parse_farm
 from stlmission.model.plan import Plan
 from stlmission.model.scene import Obstacle
 
@@ -64,7 +64,7 @@ from stlmission.model.scene import Obstacle
 def _plan_one(job: dict[str, Any]) -> dict[str, Any]:
     """Worker: plan and certify one sortie, write its artefacts, return its summary."""
     began = time.perf_counter()
-    farm = farm_from_dict(job["farm"], "farm", job["base_dir"])
+    farm = parse_farm(job["farm"], "farm", job["base_dir"])
     sortie = ScheduledSortie(**job["sortie"])
     mission = sortie_mission(farm, sortie)
     extra = tuple(Obstacle.from_dict(o, "farm") for o in job["obstacles"])
@@ -196,7 +196,7 @@ def _split(
 ) -> tuple[str, TurbineSorties, tuple[Obstacle, ...]]:
     """Worker: level 1 of one turbine (the farm travels as its dict)."""
     data, base_dir, name = item
-    farm = farm_from_dict(data, "farm", base_dir)
+    farm = parse_farm(data, "farm", base_dir)
     split, boxes = turbine_sorties(farm, farm.turbine(name), farm.solver.seed)
     return name, split, boxes
 
@@ -306,7 +306,7 @@ def check_farm_plan(path: str | Path, farm: FarmMission | None = None) -> tuple[
     """
     doc = load_document(path, "farm_plan")
     folder = Path(path).resolve().parent
-    embedded = farm_from_dict(doc.data["farm"], f"{path}: $.farm", str(folder))
+    embedded = parse_farm(doc.data["farm"], f"{path}: $.farm", str(folder))
     if canonical_sha256(embedded.to_dict()) != doc.provenance["inputs"].get("farm"):
         raise ArtefactError(f"{path}: $.farm: not the farm its provenance records (edited)")
     if farm is None:

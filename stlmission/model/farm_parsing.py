@@ -53,13 +53,8 @@ def load_farm(path: str | Path) -> FarmMission:
     return parse_farm(data, source, base_dir)
 
 
-def farm_from_dict(data: Any, source: str, base_dir: str = ".") -> FarmMission:
-    """A FarmMission from parsed YAML or a farm plan's embedded ``farm``."""
-    return parse_farm(data, source, base_dir)
-
-
 def parse_farm(data: Any, source: str, base_dir: str = ".") -> FarmMission:
-    """Build a FarmMission from parsed YAML.
+    """Build a FarmMission from parsed YAML (or a farm plan's embedded ``farm``).
 
     Raises
     ------

@@ -89,9 +89,9 @@ def test_a_sortie_over_a_parked_drone_breaks_the_parked_clause() -> None:
 
 def test_the_repair_separates_sorties_that_share_airspace() -> None:
     farm = load_farm(TINY)
-    per = (
+    per = tuple(
         TurbineSorties(
-            "ta",
+            name,
             "van",
             ("d1", "d2"),
             (("pylon_1",),),
@@ -100,18 +100,8 @@ def test_the_repair_separates_sorties_that_share_airspace() -> None:
             30.0,
             1,
             10.0,
-        ),
-        TurbineSorties(
-            "tb",
-            "van",
-            ("d1", "d2"),
-            (("pylon_1",),),
-            ((40.0, 40.0),),
-            ((38.0, 38.0),),
-            30.0,
-            1,
-            10.0,
-        ),
+        )
+        for name in ("ta", "tb")
     )
     day = schedule(farm, per)
     assert day.sorties[0].start_s == day.sorties[1].start_s  # both leave at once

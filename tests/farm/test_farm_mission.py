@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from stlmission.kernel.errors import MissionError
-from stlmission.model.farm_parsing import farm_from_dict, load_farm
+from stlmission.model.farm_parsing import load_farm, parse_farm
 from tests.conftest import MISSIONS
 
 TINY = Path(__file__).with_name("tiny_farm.yaml")
@@ -24,7 +24,7 @@ def test_shipped_farm_loads_and_round_trips() -> None:
     farm = load_farm(MISSIONS / "farms" / "nrel5mw_farm10.yaml")
     assert len(farm.turbines) == 10
     assert {d.battery.usable_s for d in farm.fleet} == {1380.0}
-    assert farm_from_dict(farm.to_dict(), "again") == farm
+    assert parse_farm(farm.to_dict(), "again") == farm
     # Each turbine's site mission is an ordinary mission of that turbine.
     site = farm.site_mission(farm.turbines[3])
     assert site.structure == farm.turbines[3].structure
@@ -87,7 +87,7 @@ def test_bad_farm_names_file_and_field(path: str, value: Any, message: str) -> N
     data = _data()
     _set(data, path, value)
     with pytest.raises(MissionError) as caught:
-        farm_from_dict(data, "farm.yaml")
+        parse_farm(data, "farm.yaml")
     text = str(caught.value)
     assert text.startswith("farm.yaml: ")
     assert message in text
@@ -109,7 +109,7 @@ def test_turbine_own_tasks_are_checked_against_its_blades() -> None:
         },
     }
     with pytest.raises(MissionError, match=r"turbines\[1\]\.tasks\.blades\.scans\[0\]\.blade"):
-        farm_from_dict(data, "farm.yaml")
+        parse_farm(data, "farm.yaml")
 
 
 def test_bad_farm_exit_code_through_the_cli(cli: Any, tmp_path: Path) -> None:

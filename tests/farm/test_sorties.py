@@ -3,6 +3,7 @@ schedule's rules; the lower bound."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from pathlib import Path
@@ -176,3 +177,26 @@ def test_no_drone_left_is_infeasible(tiny) -> None:  # type: ignore[no-untyped-d
     names = tuple(s.name for s in day.sorties)
     with pytest.raises(InfeasibleError, match="no drone of its station is left"):
         reschedule(farm, per, (), names, opens_s=farm.window.start_s, lost=frozenset({"d1", "d2"}))
+
+
+def test_sorties_are_the_same_for_the_same_seed(tiny) -> None:  # type: ignore[no-untyped-def]
+    farm, per = tiny
+    again = tuple(turbine_sorties(farm, t, farm.solver.seed)[0] for t in farm.turbines)
+    assert again == per
+    assert schedule(farm, again) == schedule(farm, per)
+    other = tuple(turbine_sorties(farm, t, farm.solver.seed + 1)[0] for t in farm.turbines)
+    for split in other:  # another seed: another search, the same rules
+        assert all(
+            slot <= farm.fleet[0].battery.usable_s for row in split.durations_s for slot in row
+        )
+
+
+def test_the_battery_clause_fails_for_a_slot_beyond_the_usable_battery(tiny) -> None:  # type: ignore[no-untyped-def]
+    farm, per = tiny
+    day = schedule(farm, per)
+    first = day.sorties[0]
+    usable = next(d for d in farm.fleet if d.name == first.drone).battery.usable_s
+    longer = dataclasses.replace(first, duration_s=usable + 3.0)
+    clauses = schedule_clauses(farm, [longer, *day.sorties[1:]])
+    battery = next(c for c in clauses if c.name == f"battery({first.name})")
+    assert battery.margin == pytest.approx(-3.0) and not battery.holds
