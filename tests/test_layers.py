@@ -40,6 +40,7 @@ LAYER_OF_PREFIX = {
     "stlmission.camera": "algorithms",
     "stlmission.plots": "algorithms",
     "stlmission.plot_parts": "algorithms",
+    "stlmission.farm": "algorithms",
     "stlmission.application": "application",
     "stlmission.cli": "cli",
     "stlmission.__main__": "cli",

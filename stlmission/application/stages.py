@@ -34,7 +34,7 @@ from stlmission.model.events import Event
 from stlmission.model.mission import Mission
 from stlmission.model.mission_parsing import load_mission
 from stlmission.model.plan import Plan
-from stlmission.model.scene import Scene
+from stlmission.model.scene import Obstacle, Scene
 from stlmission.plots import make_figures
 from stlmission.refinement import Progress, RefineSettings
 from stlmission.replanning import ReplanResult, ReplanSettings
@@ -78,9 +78,18 @@ REFINE_SOLVERS = ("casadi", "ipopt", "linear_solver")
 REPLAN_SOLVERS = (*REFINE_SOLVERS, "highs")
 
 
-def targets_stage(mission: Mission) -> tuple[Scene, Document]:
-    """Extract the scene of ``mission`` (``stlmission targets``)."""
+def targets_stage(
+    mission: Mission, extra_obstacles: tuple[Obstacle, ...] = ()
+) -> tuple[Scene, Document]:
+    """Extract the scene of ``mission`` (``stlmission targets``).
+
+    ``extra_obstacles`` are added to the structure's (a farm sortie's neighbouring
+    turbines and the other drones' pads): the specification then keeps the drone clear
+    of them too.
+    """
     scene = extract_scene(mission)
+    if extra_obstacles:
+        scene = dataclasses.replace(scene, obstacles=scene.obstacles + extra_obstacles)
     provenance = make_provenance(
         "targets", {"mission": mission.to_dict()}, solvers=solver_versions("trimesh")
     )

@@ -5,11 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from stlmission.application.farm import check_farm_plan
 from stlmission.geometry import extract_scene
 from stlmission.kernel.artefacts import canonical_sha256, load_document
 from stlmission.kernel.errors import ArtefactError, InputError, SpecError
+from stlmission.model.farm import is_farm_data
+from stlmission.model.farm_parsing import parse_farm
 from stlmission.model.mission import Mission
-from stlmission.model.mission_parsing import load_mission
+from stlmission.model.mission_parsing import mission_from_dict, read_yaml_input
 from stlmission.spec import build_spec
 
 
@@ -67,7 +70,14 @@ def validate_files(paths: list[str]) -> list[str]:
 
 def _check_one(path: str, seen: dict[str, tuple[str, str]]) -> str:
     if _is_mission(path):
-        mission = load_mission(path)
+        data = read_yaml_input(path)
+        if is_farm_data(data[0]):
+            farm = parse_farm(*data)
+            seen["farm"] = (path, canonical_sha256(farm.to_dict()))
+            return (
+                f"ok (farm {farm.name!r}, {len(farm.turbines)} turbines, {len(farm.fleet)} drones)"
+            )
+        mission = mission_from_dict(*data)
         check_mission_spec(mission, path)
         seen["mission"] = (path, canonical_sha256(mission.to_dict()))
         return f"ok (mission {mission.name!r}, {len(mission.fleet)} drones)"
@@ -82,6 +92,15 @@ def _check_one(path: str, seen: dict[str, tuple[str, str]]) -> str:
     seen[doc.kind] = (path, doc.sha256)
     linked = [r for r in doc.provenance["inputs"] if r in seen and r != doc.kind]
     suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
+    if doc.kind == "farm_plan":
+        clauses = check_farm_plan(path)
+        verdict = (
+            "within margin" if doc.data["certificate"]["within_margin"] else "NOT within margin"
+        )
+        suffix += (
+            f", {len(doc.data['sorties'])} sorties' plans and reports checked, "
+            f"{len(clauses)} farm clauses re-derived, {verdict}"
+        )
     return f"ok ({doc.kind} {doc.schema_version}{suffix})"
 
 
