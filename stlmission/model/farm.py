@@ -22,11 +22,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stlmission.kernel._types import Vec3
+from stlmission.model._checks import FieldError
 from stlmission.model.mission import (
     BladeTasks,
     Box,
     Drone,
-    FieldError,
     Mission,
     PylonTasks,
     Safety,
