@@ -105,12 +105,22 @@ from stlmission.maths.stl import (
 )
 from stlmission.maths.stl.continuous import PiecewiseTrace, continuous_clauses
 from stlmission.maths.stl.formula import SignalVar
-from stlmission.model.aiming import aim_paths, camera_headings, pointing_formulas
+from stlmission.maths.stl.polynomials import norm_range, poly_der
+from stlmission.model.aiming import (
+    aim_paths,
+    camera_headings,
+    pitch_rate_bounds,
+    pointing_formulas,
+)
 from stlmission.model.endurance import endurance_formula
 from stlmission.model.labels import ClauseKind, ClauseLabel, TaskWindow
 from stlmission.model.scene import BladeScanTask, Scene
 
 WORKSPACE = "workspace"
+#: The pointing clauses' bound between samples is taken on cells this many times
+#: shorter than the plan's sample period: the Lipschitz bound's slack shrinks with the
+#: cell (about 1 cm on the camera mock-up at 0.5 s samples, against 0.5 m on whole cells).
+POINTING_SUBDIVISION = 32
 
 
 @dataclass(frozen=True)
@@ -553,14 +563,24 @@ def piecewise_trace_of(
     windows: Iterable[TaskWindow] = (),
 ) -> Any:
     """The :class:`~stlmission.maths.stl.continuous.PiecewiseTrace` of drone trajectories: the
-    samples of :func:`trace_of` (with the camera headings, as there) and each sample
-    cell's quintic (the primitive between samples), for the certificate between samples."""
+    samples of :func:`trace_of` (with the camera headings, as there), each sample cell's
+    quintic (the primitive between samples) and, for drones with a heading, each cell's
+    bounds of the yaw rate (exact, :meth:`~stlmission.maths.dynamics.Heading.peak_rates`)
+    and the gimbal pitch rate (:func:`~stlmission.model.aiming.pitch_rate_bounds`), for
+    the certificate between samples."""
+    windows = tuple(windows)
     samples = trace_of(trajectories, period_s, headings, scene, windows)
     polys = {}
     for name, w in trajectories.items():
         per_segment = round(w.segment_time_s / period_s)
         polys[name] = w.cell_polynomials(per_segment)
-    return PiecewiseTrace(samples, polys)
+    rates = {}
+    t = samples.times()
+    for name, h in (headings or {}).items():
+        _, speeds = norm_range(poly_der(polys[name]) / period_s)
+        pitch = pitch_rate_bounds(scene, windows, name, t, samples.position(name), speeds)
+        rates[name] = np.column_stack([h.peak_rates(t[:-1], t[1:]), pitch])
+    return PiecewiseTrace(samples, polys, rates)
 
 
 def plan_trace(plan: Any) -> Any:
@@ -593,17 +613,11 @@ def evaluate_clauses(spec: MissionSpec, trace: Any) -> tuple[ClauseValue, ...]:
 
 @dataclass(frozen=True)
 class ClauseCertificate:
-    """One clause's robustness at the samples and between them (the certified one).
-
-    A pointing clause has no bound between samples (``aim`` is not bounded there, see
-    ``docs/certificate.md``): its ``continuous`` is its sampled value and
-    ``between_samples`` is ``False``.
-    """
+    """One clause's robustness at the samples and between them (the certified one)."""
 
     clause: Clause
     sampled: float
     continuous: float
-    between_samples: bool = True
 
 
 @dataclass(frozen=True)
@@ -615,12 +629,6 @@ class Certificate:
     sampled: float
     continuous: float
     clauses: tuple[ClauseCertificate, ...]
-
-    @property
-    def sampled_only(self) -> tuple[str, ...]:
-        """The clauses certified at the samples only (a camera mission's pointing
-        clauses): ``continuous`` takes their sampled value, not a bound between samples."""
-        return tuple(c.clause.name for c in self.clauses if not c.between_samples)
 
     def worst(self) -> ClauseCertificate:
         """The clause with the smallest continuous robustness."""
@@ -637,7 +645,7 @@ class Certificate:
             f" between samples ({worst.sampled:.4g} at the samples)"
             if worst.sampled >= threshold
             else ""
-        ) + ("" if worst.between_samples else " (at the samples only: aim has no bound between)")
+        )
         return (
             f"robustness {self.continuous:.4g} is below the threshold {threshold:g}: clause "
             f"{worst.clause.name}{who} at {worst.continuous:.4g}{hidden}"
@@ -654,40 +662,45 @@ def certify(
 ) -> Certificate:
     r"""The :class:`Certificate` of drone trajectories (name →
     :class:`~stlmission.maths.dynamics.Waypoints`) on ``spec``, sampled every ``period_s``; a
-    camera mission's ``headings``, ``scene`` and ``windows`` as :func:`trace_of`.
+    camera mission's ``headings``, ``scene`` and ``windows`` as :func:`piecewise_trace_of`.
 
-    The certificate between samples bounds every clause but the pointing ones
-    (``aim`` has no sound bound between samples): those enter ``continuous`` with
-    their sampled value and are named by :attr:`Certificate.sampled_only`, so
-    ``continuous`` is :math:`\min(\rho_c^-(\text{other clauses}),
-    \rho_{\text{sampled}}(\text{pointing clauses}))`.
+    The pointing clauses are bounded between samples by the Lipschitz bound of ``aim``
+    (:mod:`stlmission.maths.stl.continuous`) on a trace :data:`POINTING_SUBDIVISION`
+    times finer than ``period_s`` (the same continuous trajectory and heading: only the
+    bound's cells are shorter); every other clause on ``period_s``. ``continuous`` is
+    the smallest clause bound.
 
     Raises
     ------
     SpecError
         The formula's horizon exceeds the trajectories.
     """
+    windows = tuple(windows)
     trace = piecewise_trace_of(dict(trajectories), period_s, headings, scene, windows)
     env = spec.environment
     sampled = evaluate_clauses(spec, trace.samples)
-    bounded = tuple(c for c in spec.clauses if c.kind is not ClauseKind.POINTING)
-    between: dict[int, float] = {}
-    value = math.inf
-    if bounded:
-        part = MissionSpec(bounded, env)
-        value, per_clause = continuous_clauses(part.formula, trace, env)
-        if len(per_clause) != len(bounded):  # a one-clause spec is not an And
-            per_clause = (value,)
-        between = {id(c): v for c, v in zip(bounded, per_clause)}
+    pointing = tuple(c for c in spec.clauses if c.kind is ClauseKind.POINTING)
+    others = tuple(c for c in spec.clauses if c.kind is not ClauseKind.POINTING)
+    between = _between(others, trace, env)
+    if pointing:
+        fine = period_s / POINTING_SUBDIVISION
+        fine_trace = piecewise_trace_of(dict(trajectories), fine, headings, scene, windows)
+        between.update(_between(pointing, fine_trace, env))
     clauses = tuple(
-        ClauseCertificate(v.clause, v.robustness, between[id(v.clause)])
-        if id(v.clause) in between
-        else ClauseCertificate(v.clause, v.robustness, v.robustness, between_samples=False)
-        for v in sampled
+        ClauseCertificate(v.clause, v.robustness, between[v.clause.name]) for v in sampled
     )
-    pointing = [c.sampled for c in clauses if not c.between_samples]
-    continuous = min([value, *pointing])
+    continuous = min(c.continuous for c in clauses) if clauses else math.inf
     return Certificate(float(robustness(spec.formula, trace.samples, env)), continuous, clauses)
+
+
+def _between(clauses: tuple[Clause, ...], trace: Any, env: Environment) -> dict[str, float]:
+    """Each clause's bound between samples on ``trace``, by name."""
+    if not clauses:
+        return {}
+    value, per_clause = continuous_clauses(MissionSpec(clauses, env).formula, trace, env)
+    if len(per_clause) != len(clauses):  # a one-clause spec is not an And
+        per_clause = (value,)
+    return {c.name: float(v) for c, v in zip(clauses, per_clause, strict=True)}
 
 
 def formula_tree(formula: Formula) -> Any:

@@ -339,6 +339,26 @@ class Heading(JsonCodec):
         """Exact peak |ψ̇| over the whole heading (at a waypoint)."""
         return float(np.max(np.abs(self.yaw_rate_radps)))
 
+    def peak_rates(self, t0: FloatArray, t1: FloatArray) -> FloatArray:
+        r"""Exact peak :math:`|\dot\psi|` on each interval :math:`[t_0, t_1]`.
+
+        On a segment :math:`\dot\psi = \omega_k + \Delta_k\,ds(\tau)/T` with
+        :math:`dds = 7.5\,\tau(1-\tau)(2-\tau) \ge 0` on [0, 1]: the rate is monotone
+        there, so its peak on an interval is at an end or at a waypoint inside
+        (:math:`|\omega_j|`); outside the span it is 0.
+        """
+        a = np.asarray(t0, dtype=float).reshape(-1)
+        b = np.asarray(t1, dtype=float).reshape(-1)
+        peak = np.maximum(np.abs(self.evaluate(a).rate), np.abs(self.evaluate(b).rate))
+        knots = self.start_time_s + self.segment_time_s * np.arange(self.segments + 1)
+        first = np.searchsorted(knots, a, side="right")
+        last = np.searchsorted(knots, b, side="left")
+        for i in np.flatnonzero(last > first):
+            inner = np.abs(self.yaw_rate_radps[first[i] : last[i]]).max()
+            peak[i] = max(peak[i], float(inner))
+        result: FloatArray = peak
+        return result
+
     def peak_acceleration(self) -> float:
         """Exact peak |ψ̈| over the whole heading."""
         T = self.segment_time_s

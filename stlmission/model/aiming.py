@@ -135,6 +135,45 @@ def gimbal_pitch(
     return pitch
 
 
+def pitch_rate_bounds(
+    scene: Any,
+    windows: Iterable[Any],
+    drone: str,
+    times: FloatArray,
+    positions: FloatArray,
+    speeds: FloatArray,
+) -> FloatArray:
+    r"""A bound of :math:`|\dot\theta|` (rad/s) of :func:`gimbal_pitch` on each sample cell
+    :math:`[t_i, t_{i+1}]` (``times`` (n,), ``positions`` (n, 3) at them, ``speeds`` (n − 1,)
+    bounds of the drone's speed on each cell).
+
+    Inside a task window the pitch is the (clipped) elevation of :math:`w = A(\sigma(p)) -
+    p`, which turns no faster than the direction of w: :math:`|\dot\theta| \le
+    \lVert\dot w\rVert / \lVert w\rVert \le g S / w_{min}`, with g = 1 + the aim path's
+    slope (:attr:`~stlmission.maths.stl.environment.Path.slope`), S the cell's speed bound
+    and :math:`w_{min} = \min(\lVert w_i\rVert, \lVert w_{i+1}\rVert) - g S \Delta t/2`
+    (``inf`` if that is not > 0). Outside the windows (where no pointing clause looks)
+    the bound is ``inf``.
+    """
+    t = np.asarray(times, dtype=float)
+    bound = np.full(t.size - 1, np.inf)
+    paths = aim_paths(scene)
+    dwell = {task.name: task.dwell_s for task in (*scene.pylons, *scene.scans)}
+    dt = np.diff(t)
+    for w in drone_windows(windows, drone):
+        end = w.start_s + dwell[w.task]
+        cells = np.flatnonzero((t[:-1] >= w.start_s - 1e-9) & (t[1:] <= end + 1e-9))
+        if not cells.size:
+            continue
+        path = paths[aim_path_name(w.task)]
+        g = 1.0 + path.slope
+        reach = np.linalg.norm(aim_vectors(positions, path), axis=1)
+        s = speeds[cells]
+        near = np.minimum(reach[cells], reach[cells + 1]) - g * s * dt[cells] / 2.0
+        bound[cells] = np.where(near > 0, g * s / np.maximum(near, 1e-300), np.inf)
+    return bound
+
+
 def pointing_formulas(
     scene: Any, windows: Iterable[Any], start_time_s: float = 0.0
 ) -> list[tuple[Any, Formula]]:

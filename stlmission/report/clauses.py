@@ -227,11 +227,6 @@ def evaluate_clauses(
     signals = robustness_signals(formula, trace, env)
     between = {c.clause.formula: c.continuous for c in (certificate.clauses if certificate else ())}
     labelled, notes = _label_clauses(plan, formula)
-    if certificate is not None and certificate.sampled_only:
-        notes.append(
-            "certified at the samples only (aim has no bound between samples): "
-            + ", ".join(certificate.sampled_only)
-        )
     dt = trace.dt
     times = trace.times()
     results = []

@@ -97,7 +97,9 @@ def test_pointing_clauses_equal_an_independent_evaluation(plan: Plan) -> None:
             miss = np.linalg.norm(np.cross(v, c)) if v @ c > 0 else np.linalg.norm(v)
             worst = max(worst, miss)
         expected = imaging.pointing_tolerance_m - worst
-        assert clauses[f"pointing_{task}"].robustness == pytest.approx(expected, abs=1e-9)
+        clause = clauses[f"pointing_{task}"]
+        assert clause.sampled_robustness == pytest.approx(expected, abs=1e-9)
+        assert clause.robustness is not None and clause.robustness <= expected + 1e-9
         checked += 1
     assert checked == len(plan.scene.task_names)
 
@@ -109,24 +111,84 @@ def test_heading_validates_itself() -> None:
         Heading(1.0, 0.0, np.array([0.0, np.nan]), np.zeros(2))
 
 
-def test_pointing_clauses_are_certified_at_the_samples_only(plan: Plan) -> None:
-    """aim has no bound between samples: the certificate takes the pointing clauses'
-    sampled value, bounds every other clause between samples, and the report says so."""
-    from stlmission.certificate import certified_spec
-    from stlmission.spec import MissionSpec, certify
+def _dense_pointing(plan: Plan, headings: dict[str, Heading], per_cell: int = 24) -> dict:
+    """Each pointing clause's robustness on a grid ``per_cell`` times finer than the
+    samples, from the primitive, the heading and the geometric gimbal pitch, written
+    here from the scene's numbers."""
+    windows = {w.task: w for w in plan.windows}
+    out = {}
+    for task in plan.scene.task_names:
+        w = windows[task]
+        drone = plan.drone(w.drone)
+        camera = plan.scene.mission.camera_of(w.drone)
+        imaging = plan.scene.mission.imaging_of(task)
+        assert camera is not None and imaging is not None
+        dwell = next(x.dwell_s for x in (*plan.scene.pylons, *plan.scene.scans) if x.name == task)
+        cells = round(dwell / plan.sample_period_s)
+        t = w.start_s + np.linspace(0.0, dwell, cells * per_cell + 1)
+        p = drone.waypoints.evaluate(t).p
+        yaw = headings[w.drone].evaluate(t).yaw
+        worst = 0.0
+        for k in range(t.size):
+            v = _aim_point(plan, task, p[k]) - p[k]
+            pitch = np.clip(np.arctan2(v[2], np.hypot(v[0], v[1])), *camera.pitch_range_rad)
+            c = np.array(
+                [np.cos(pitch) * np.cos(yaw[k]), np.cos(pitch) * np.sin(yaw[k]), np.sin(pitch)]
+            )
+            miss = np.linalg.norm(np.cross(v, c)) if v @ c > 0 else np.linalg.norm(v)
+            worst = max(worst, float(miss))
+        out[f"pointing_{task}"] = imaging.pointing_tolerance_m - worst
+    return out
 
-    spec = certified_spec(plan)
+
+def _certificate(plan: Plan, headings: dict[str, Heading]):  # type: ignore[no-untyped-def]
+    from stlmission.certificate import certified_spec
+    from stlmission.spec import certify
+
     trajectories = {d.name: d.waypoints for d in plan.drones}
+    spec = certified_spec(plan)
+    return certify(spec, trajectories, plan.sample_period_s, headings, plan.scene, plan.windows)
+
+
+def test_pointing_clauses_are_bounded_between_samples(plan: Plan) -> None:
+    """The certified pointing robustness is a lower bound of the robustness on a grid
+    24 times finer than the samples, and the plan's robustness is the certificate's."""
     headings = {d.name: d.heading for d in plan.drones if d.heading is not None}
-    found = certify(spec, trajectories, plan.sample_period_s, headings, plan.scene, plan.windows)
-    pointing = [c for c in found.clauses if c.clause.kind == "pointing"]
-    assert pointing and found.sampled_only == tuple(c.clause.name for c in pointing)
-    assert all(c.continuous == c.sampled for c in pointing)
-    others = MissionSpec(tuple(c for c in spec.clauses if c.kind != "pointing"), spec.environment)
-    rest = certify(others, trajectories, plan.sample_period_s)
-    assert not rest.sampled_only
-    expected = min(rest.continuous, *(c.sampled for c in pointing))
-    assert found.continuous == pytest.approx(expected, abs=1e-12)
+    found = _certificate(plan, headings)
+    dense = _dense_pointing(plan, headings)
+    pointing = {c.clause.name: c for c in found.clauses if c.clause.kind == "pointing"}
+    assert set(pointing) == set(dense)
+    for name, c in pointing.items():
+        assert c.continuous <= dense[name] + 1e-9
+        assert c.sampled >= dense[name] - 1e-9  # the samples are on the dense grid
+        assert c.continuous >= dense[name] - 0.05  # sound, and not uselessly loose
     assert plan.robustness == pytest.approx(found.continuous, abs=1e-9)
-    report = make_report(plan)
-    assert any("certified at the samples only" in n for n in report.notes)
+
+
+def _wild(heading: Heading, seed: int) -> Heading:
+    """A heading through random yaws (±1 rad about the plan's) on the same waypoints:
+    the rates follow the primitive's dynamics from rest."""
+    rng = np.random.default_rng(seed)
+    psi = heading.yaw_rad + rng.uniform(-1.0, 1.0, heading.yaw_rad.size)
+    T = heading.segment_time_s
+    omega = np.zeros_like(psi)
+    for k in range(psi.size - 1):
+        delta = psi[k + 1] - psi[k] - T * omega[k]
+        omega[k + 1] = omega[k] + 1.875 * delta / T
+    return Heading(T, heading.start_time_s, psi, omega)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_pointing_bound_holds_for_a_fast_turning_camera(plan: Plan, seed: int) -> None:
+    """Fast yaw (rates far above the camera's limits): the bound between samples must
+    still stay below the densely resampled robustness."""
+    headings = {
+        d.name: _wild(d.heading, seed + 10 * i)
+        for i, d in enumerate(plan.drones)
+        if d.heading is not None
+    }
+    found = _certificate(plan, headings)
+    dense = _dense_pointing(plan, headings)
+    for c in found.clauses:
+        if c.clause.kind == "pointing":
+            assert c.continuous <= dense[c.clause.name] + 1e-9

@@ -32,7 +32,18 @@ Predicates (per cell, from the cell's polynomials :class:`PiecewiseTrace`):
   squared offset's stationary points are added;
 * ``band``: a sound Lipschitz bound, :math:`\min(\rho(t_i), \rho(t_{i+1})) - c\,S\,
   \Delta t / 2` with :math:`S` the cell's exact peak speed and :math:`c =
-  \sqrt{1 + ((r_b - r_a)/L)^2}` the Lipschitz constant of the tapered-segment distance.
+  \sqrt{1 + ((r_b - r_a)/L)^2}` the Lipschitz constant of the tapered-segment distance;
+* ``aim``: a sound Lipschitz bound. The miss :math:`e = d(w, c)`, the distance of
+  :math:`w = A(\sigma(p)) - p` to the ray :math:`\{\lambda c, \lambda \ge 0\}`, is
+  1-Lipschitz in w and :math:`\lVert w\rVert`-Lipschitz in the unit axis c, so on a cell
+  :math:`|\dot e| \le K = g S + W (\Omega_\psi + \Omega_\theta)`, with
+  :math:`g = 1 + \max_j \lVert P_{j+1} - P_j\rVert/(\sigma_{j+1} - \sigma_j)` (w is
+  g-Lipschitz in p), S the cell's exact peak speed, :math:`W = \max(\lVert
+  w_i\rVert, \lVert w_{i+1}\rVert) + g S \Delta t/2` and :math:`\Omega_\psi,
+  \Omega_\theta` the trace's bounds of :math:`|\dot\psi|, |\dot\theta|` on the cell
+  (:attr:`PiecewiseTrace.heading_rates`; :math:`\lVert\dot c\rVert^2 =
+  \dot\theta^2 + \cos^2\theta\,\dot\psi^2`). Then
+  :math:`\rho \ge (\rho(t_i) + \rho(t_{i+1}))/2 - K \Delta t / 2` on the cell.
 
 Operators combine bounds soundly: ``¬`` swaps and negates them, ``&``/``|`` take
 minima/maxima (weights are increasing maps, applied to each bound), and for ``G[a,b]``
@@ -58,7 +69,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
@@ -68,6 +79,7 @@ from stlmission.kernel.errors import SpecError
 from stlmission.maths.stl.environment import Environment
 from stlmission.maths.stl.exact import path_offset, predicate_signal, robustness
 from stlmission.maths.stl.formula import (
+    Aim,
     Always,
     And,
     Band,
@@ -91,9 +103,10 @@ from stlmission.maths.stl.formula import (
     interval_samples,
 )
 from stlmission.maths.stl.polynomials import (
+    norm_range,
     poly_der,
-    poly_eval,
     poly_norm2,
+    positions_at,
     unit_range,
     unit_roots,
 )
@@ -117,13 +130,28 @@ class PiecewiseTrace:
         Per cell :math:`[t_i, t_{i+1}]` the position polynomial in
         :math:`u = (t - t_i)/dt \\in [0, 1]`, ascending coefficients; its value at u = 0
         and 1 should be the samples'. Velocities are its time derivative.
+    heading_rates : mapping drone name -> array (n − 1, 2), optional
+        Per cell, bounds of the camera's :math:`|\\dot\\psi|` and :math:`|\\dot\\theta|`
+        (rad/s; ``inf`` where none is known) for drones whose samples have headings:
+        what ``aim`` is bounded with between samples.
     """
 
     samples: Trace
     positions: Mapping[str, FloatArray]
+    heading_rates: Mapping[str, FloatArray] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         n = self.samples.n_samples
+        rates = {}
+        for name, value in dict(self.heading_rates).items():
+            r = np.array(value, dtype=np.float64)
+            if r.shape != (n - 1, 2) or not (r >= 0).all():  # NaN fails too; inf is a bound
+                raise SpecError(
+                    f"heading rate bounds of drone '{name}' must be >= 0 of shape ({n - 1}, 2)"
+                )
+            r.setflags(write=False)
+            rates[name] = r
+        object.__setattr__(self, "heading_rates", MappingProxyType(rates))
         coefficients = {}
         for name in self.samples.positions:
             try:
@@ -482,11 +510,11 @@ class _Evaluator:
             return (lo, hi) if isinstance(node, InBox) else (-hi, -lo)
         if isinstance(node, Dist):
             gap = self.trace.position(node.drone1)[cells] - self.trace.position(node.drone2)[cells]
-            lo, hi = _norm_range(gap)
+            lo, hi = norm_range(gap)
             return (lo - node.bound, hi - node.bound) if node.op in (">=", ">") else (
                 node.bound - hi, node.bound - lo)  # fmt: skip
         if isinstance(node, Speed):
-            lo, hi = _norm_range(self.trace.velocity(node.drone)[cells])
+            lo, hi = norm_range(self.trace.velocity(node.drone)[cells])
             tau = node.time_constant_s
             if node.op in (">=", ">"):
                 return tau * (lo - node.bound), tau * (hi - node.bound)
@@ -495,6 +523,8 @@ class _Evaluator:
             return self._tube(node, cells)
         if isinstance(node, Band):
             return self._band(node, cells)
+        if isinstance(node, Aim):
+            return self._aim(node, cells)
         raise SpecError(f"cannot bound predicate {type(node).__name__} between samples")
 
     def _linear(self, expr: LinExpr, cells: np.ndarray) -> FloatArray:
@@ -579,7 +609,7 @@ class _Evaluator:
             _scatter(owner, unit_roots(crossing), cells.size),
         ]
         u = np.concatenate(cand, axis=1)
-        p = _positions_at(polys, u)
+        p = positions_at(polys, u)
         flat = p.reshape(-1, 3)
         dist = np.linalg.norm(path_offset(flat, path), axis=1).reshape(u.shape)
         dist = np.where(np.isnan(u), np.nan, dist)
@@ -592,11 +622,31 @@ class _Evaluator:
         length = float(np.linalg.norm(axis))
         taper = abs(seg.rb - seg.ra) / length if length > 0 else 0.0
         lipschitz = math.sqrt(1.0 + taper * taper)
-        _, peak = _norm_range(self.trace.velocity(node.drone)[cells])
+        _, peak = norm_range(self.trace.velocity(node.drone)[cells])
         reach = lipschitz * peak * self.dt / 2.0
         ends_lo = np.minimum(points[cells], points[cells + 1])
         ends_hi = np.maximum(points[cells], points[cells + 1])
         return ends_lo - reach, ends_hi + reach
+
+    def _aim(self, node: Aim, cells: np.ndarray) -> tuple[FloatArray, FloatArray]:
+        rates = self.trace.heading_rates.get(node.drone)
+        if rates is None:
+            raise SpecError(
+                f"cannot bound aim({node.drone}, ...) between samples: the trace has no "
+                "heading rates for it"
+            )
+        path = self.env.path(node.path)
+        points = predicate_signal(node, self.trace.samples, self.env)
+        reach_w = np.linalg.norm(path_offset(self.trace.samples.position(node.drone), path), axis=1)
+        _, speed = norm_range(self.trace.velocity(node.drone)[cells])
+        g = 1.0 + path.slope
+        far = np.maximum(reach_w[cells], reach_w[cells + 1]) + g * speed * self.dt / 2.0
+        omega = rates[cells, 0] + rates[cells, 1]
+        # w ≡ 0 on a cell (far = 0) misses by 0 whatever the axis does.
+        lipschitz = g * speed + np.where(far > 0, far * omega, 0.0)
+        mid = 0.5 * (points[cells] + points[cells + 1])
+        reach = lipschitz * self.dt / 2.0
+        return mid - reach, mid + reach
 
 
 def _scaled(b: _Bounds, omega: float) -> _Bounds:
@@ -639,24 +689,6 @@ def _scatter(owner: np.ndarray, values: FloatArray, rows: int) -> FloatArray:
     return out
 
 
-def _positions_at(polys: FloatArray, u: FloatArray) -> FloatArray:
-    """Positions (k, K, 3) of cell polynomials (k, 3, D+1) at (k, K) (NaN → u = 0)."""
-    uu = np.nan_to_num(u, nan=0.0)[:, None, :]
-    result: FloatArray = np.moveaxis(poly_eval(polys, uu), 1, 2)
-    return result
-
-
-def _norm_range(vec: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Exact min and max over each cell of ‖vec(u)‖ for vector polynomials (k, 3, D+1)."""
-    k = vec.shape[0]
-    u = np.concatenate(
-        [np.zeros((k, 1)), np.ones((k, 1)), unit_roots(poly_der(poly_norm2(vec)))], axis=1
-    )
-    values = np.linalg.norm(_positions_at(vec, u), axis=2)
-    values = np.where(np.isnan(u), np.nan, values)
-    return np.nanmin(values, axis=1), np.nanmax(values, axis=1)
-
-
 def _box_sup(polys: FloatArray, centre: FloatArray, half: FloatArray) -> FloatArray:
     r"""Exact :math:`\sup_u \min_j (h_j - |q_j(u)|)`, :math:`q = p - c`, on each cell.
 
@@ -677,7 +709,7 @@ def _box_sup(polys: FloatArray, centre: FloatArray, half: FloatArray) -> FloatAr
                 shifted[:, 0] -= shift
                 cand.append(unit_roots(shifted))
     u = np.concatenate(cand, axis=1)
-    p = _positions_at(q, u)  # q(u), already centred
+    p = positions_at(q, u)  # q(u), already centred
     values = (half - np.abs(p)).min(axis=2)
     values = np.where(np.isnan(u), np.nan, values)
     result: FloatArray = np.nanmax(values, axis=1)

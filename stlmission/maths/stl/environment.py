@@ -137,6 +137,15 @@ class Path:
         object.__setattr__(self, "spans", spans)
         object.__setattr__(self, "points", points)
 
+    @property
+    def slope(self) -> float:
+        r"""The largest :math:`\lVert P_{j+1} - P_j\rVert / (\sigma_{j+1} - \sigma_j)`: a
+        Lipschitz constant of :math:`P(\sigma)` (0 beyond the ends, where it is held)."""
+        return max(
+            math.dist(p, q) / (t - s)
+            for (s, p), (t, q) in itertools.pairwise(zip(self.spans, self.points, strict=True))
+        )
+
 
 def _as_box(value: Box | tuple[Iterable[float], Iterable[float]]) -> Box:
     if isinstance(value, Box):

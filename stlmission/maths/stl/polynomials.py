@@ -111,3 +111,21 @@ def unit_range(c: FloatArray) -> tuple[FloatArray, FloatArray]:
     )
     values = poly_eval(c, np.nan_to_num(candidates, nan=0.0))
     return values.min(axis=-1), values.max(axis=-1)
+
+
+def positions_at(polys: FloatArray, u: FloatArray) -> FloatArray:
+    """Positions (k, K, 3) of cell polynomials (k, 3, D+1) at (k, K) (NaN → u = 0)."""
+    uu = np.nan_to_num(u, nan=0.0)[:, None, :]
+    result: FloatArray = np.moveaxis(poly_eval(polys, uu), 1, 2)
+    return result
+
+
+def norm_range(vec: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Exact min and max over each cell of ‖vec(u)‖ for vector polynomials (k, 3, D+1)."""
+    k = vec.shape[0]
+    u = np.concatenate(
+        [np.zeros((k, 1)), np.ones((k, 1)), unit_roots(poly_der(poly_norm2(vec)))], axis=1
+    )
+    values = np.linalg.norm(positions_at(vec, u), axis=2)
+    values = np.where(np.isnan(u), np.nan, values)
+    return np.nanmin(values, axis=1), np.nanmax(values, axis=1)
