@@ -151,12 +151,12 @@ def export(
     plan: InputPath,
     output: Annotated[str, typer.Option("-o", "--output", help="Output folder (created).")],
     format: Annotated[
-        Literal["csv", "poly", "px4", "qgc"],
+        Literal["csv", "poly", "px4", "qgc", "wpml"],
         typer.Option(
             "--format",
             "-f",
             help="csv: timed trajectory; poly: Crazyflie/Crazyswarm2 polynomials; px4: "
-            "offboard TrajectorySetpoint rows; qgc: QGroundControl .plan.",
+            "offboard TrajectorySetpoint rows; qgc: QGroundControl .plan; wpml: DJI .kmz.",
         ),
     ] = "csv",
     rate_hz: Annotated[float, typer.Option("--rate-hz", help="csv/px4 row rate, Hz.")] = 20.0,
@@ -171,17 +171,18 @@ def export(
     ] = "launch",
     origin: Annotated[
         str | None,
-        typer.Option("--origin", help="WGS-84 LAT,LON,ALT_M of the mission origin (qgc)."),
+        typer.Option("--origin", help="WGS-84 LAT,LON,ALT_M of the mission origin (qgc, wpml)."),
     ] = None,
     heading: Annotated[
         float,
         typer.Option("--heading", help="Degrees from east to the mission x axis, towards north."),
     ] = 0.0,
     tolerance_m: Annotated[
-        float, typer.Option("--tolerance-m", help="qgc: max path deviation of waypoints, m.")
+        float,
+        typer.Option("--tolerance-m", help="qgc/wpml: max path deviation of waypoints, m."),
     ] = 0.1,
     takeoff_alt_m: Annotated[
-        float, typer.Option("--takeoff-alt-m", help="qgc: minimum takeoff altitude, m.")
+        float, typer.Option("--takeoff-alt-m", help="qgc/wpml: minimum takeoff altitude, m.")
     ] = 1.0,
     home_z_m: Annotated[
         float | None,
@@ -207,18 +208,25 @@ def export(
             help="qgc: HH:MM:SS UTC of the synchronised start (a NAV_DELAY after take-off).",
         ),
     ] = None,
+    dji_drone: Annotated[
+        Literal["m350", "m300"], typer.Option("--dji-drone", help="wpml: the aircraft.")
+    ] = "m350",
+    dji_payload: Annotated[
+        Literal["h20", "h20t", "h20n", "psdk"],
+        typer.Option("--dji-payload", help="wpml: the camera."),
+    ] = "h20t",
 ) -> None:
     """Export flight files per drone and certify them.
 
-    One file per drone (CSV, Crazyflie polynomials, PX4 setpoints or a QGroundControl
-    .plan), read back, flown through a model of its consumer and scored by the plan's
-    full specification: printed per clause and written to export-report.json beside the
-    files. Exit 0 if the exported mission keeps the spec within its margin, 4 if not (the
-    files and the report are written first). Example: stlmission export out/plan.json
-    --format px4 --rate-hz 50 -o px4/
+    One file per drone (CSV, Crazyflie polynomials, PX4 setpoints, a QGroundControl
+    .plan or a DJI WPML .kmz), read back, flown through a model of its consumer and
+    scored by the plan's full specification: printed per clause and written to
+    export-report.json beside the files. Exit 0 if the exported mission keeps the spec
+    within its margin, 4 if not (the files and the report are written first). Example:
+    stlmission export out/plan.json --format px4 --rate-hz 50 -o px4/
     """
     from stlmission.application.stages import load_plan_input
-    from stlmission.export import GeodeticOrigin, QgcOptions, export_plan
+    from stlmission.export import GeodeticOrigin, QgcOptions, WpmlOptions, export_plan
     from stlmission.kernel.errors import UnsatisfiedError
 
     geo = GeodeticOrigin.parse(origin) if origin is not None else None
@@ -242,6 +250,7 @@ def export(
         relative_to=relative_to,
         ground_z_m=home_z_m,
         qgc=options,
+        wpml=WpmlOptions(dji_drone, dji_payload),
         plan_document=doc,
         source="<stdin>" if plan == "-" else plan,
     )

@@ -18,6 +18,9 @@ One file per drone in an output folder, and ``export-report.json`` beside them:
     A QGroundControl ``.plan`` (:mod:`~stlmission.export.qgc`). An autopilot chooses
     its own speed profile between waypoints: the path is kept to a tolerance, the
     timing only as far as the per-leg speeds make it.
+``wpml`` (waypoint mission)
+    A DJI WPML ``.kmz`` (:mod:`~stlmission.export.wpml`): straight legs with a stop at
+    every waypoint, per-waypoint speed, holds as ``hover`` actions.
 
 Coordinates of the time-exact formats are about each drone's launch point by default
 (:mod:`~stlmission.export.frames`). Every export is certified
@@ -94,6 +97,13 @@ from stlmission.export.qgc import (
     qgc_plan,
     read_qgc,
 )
+from stlmission.export.wpml import (
+    WpmlOptions,
+    pack_kmz,
+    read_wpml,
+    unpack_kmz,
+    wpml_documents,
+)
 from stlmission.export.writer import (
     FORMATS,
     REPORT_NAME,
@@ -139,6 +149,7 @@ __all__ = [
     "QgcOptions",
     "TrajectoryTable",
     "WaypointOptions",
+    "WpmlOptions",
     "certify_export",
     "decimate",
     "drone_mission",
@@ -159,13 +170,17 @@ __all__ = [
     "launch_point",
     "local_to_enu",
     "local_to_plan_coordinates",
+    "pack_kmz",
     "plan_coordinates_to_local",
     "plan_polynomial",
     "qgc_plan",
     "read_offboard",
     "read_polynomial",
     "read_qgc",
+    "read_wpml",
     "sample_times",
     "sample_trajectory",
     "simplify_path",
+    "unpack_kmz",
+    "wpml_documents",
 ]

@@ -48,6 +48,8 @@ CONSUMERS = {
     "poly": "polynomial evaluation of the pieces (Crazyflie high-level commander)",
     "px4": "quintic Hermite interpolation of the setpoints' position, velocity and acceleration",
     "qgc": "waypoint follower: acceptance radius, per-leg speed, acceleration limits",
+    "wpml": "waypoint follower: stops at holds, passes the others, per-leg speed, "
+    "acceleration limits",
 }
 
 
@@ -248,5 +250,6 @@ def _advice(fmt: str, clauses: Sequence[ClauseCertificate], threshold: float) ->
                 "; in waypoint mode, separation between drones needs staggered starts or "
                 "one drone at a time"
             )
-        return text + "; a smaller --acceptance-radius-m or --tolerance-m keeps the path closer."
+        closer = "--acceptance-radius-m or --tolerance-m" if fmt == "qgc" else "--tolerance-m"
+        return text + f"; a smaller {closer} keeps the path closer."
     return text + "A higher --rate-hz puts the rows on the plan's segment boundaries."

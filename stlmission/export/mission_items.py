@@ -18,7 +18,9 @@ Rules
   face distance; tube: the tube radius minus the distance to the scan path); the
   default radius is half of it, at least 5 cm (PX4's smallest ``NAV_ACC_RAD``). A
   radius given by the user applies to every waypoint and is refused where it exceeds a
-  region's margin.
+  region's margin. A mission whose file carries no radius (``radius_in_file`` false,
+  DJI WPML) is flown with :data:`MIN_ACCEPTANCE_RADIUS_M` (or the plane through a
+  pass-through waypoint).
 * Take-off: when the plan starts inside the drone's home box (a mission from the
   ground), a take-off over the start to ``max(takeoff_alt_m, z_start - z_launch)``;
   a replanned plan that starts in the air has none. Landing: when the plan ends inside
@@ -95,13 +97,16 @@ class WaypointOptions:
     ``tolerance_m``: the decimation tolerance. ``acceptance_radius_m``: one radius for
     every waypoint (None: derived per waypoint from its region). ``takeoff_alt_m``: the
     lowest take-off altitude above the launch point. ``ground_z_m``: the launch points'
-    local z (None: the workspace floor).
+    local z (None: the workspace floor). ``radius_in_file``: the mission file carries
+    each waypoint's acceptance radius (false for DJI WPML: the follower then uses
+    :data:`MIN_ACCEPTANCE_RADIUS_M`).
     """
 
     tolerance_m: float = 0.1
     acceptance_radius_m: float | None = None
     takeoff_alt_m: float = 1.0
     ground_z_m: float | None = None
+    radius_in_file: bool = True
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.tolerance_m) and self.tolerance_m > 0):
@@ -211,6 +216,8 @@ def drone_mission(plan: Plan, drone: str, options: WaypointOptions | None = None
                     f"from {drone}'s waypoint at t = {w.time_s:.2f} s to the boundary of the "
                     f"region it serves ({region})"
                 )
+        elif not options.radius_in_file:
+            radius = MIN_ACCEPTANCE_RADIUS_M
         else:
             radius = max(MIN_ACCEPTANCE_RADIUS_M, 0.5 * margin)
         regions.append((region, margin, radius))

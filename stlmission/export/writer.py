@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -22,20 +22,34 @@ from stlmission.export.csv import (
 )
 from stlmission.export.follower import follow
 from stlmission.export.frames import YAW_SOURCE, ExportFrame
-from stlmission.export.geodesy import GeodeticOrigin, enu_to_geodetic, enu_to_local, enu_to_ned
+from stlmission.export.geodesy import (
+    GeodeticOrigin,
+    enu_to_geodetic,
+    enu_to_local,
+    enu_to_ned,
+    local_to_enu,
+)
 from stlmission.export.mission_items import DroneMission, drone_mission
 from stlmission.export.offboard import format_offboard, hermite_positions, read_offboard
 from stlmission.export.polynomial import format_polynomial, plan_polynomial, read_polynomial
-from stlmission.export.qgc import QgcOptions, format_qgc, geofence, qgc_plan, read_qgc
-from stlmission.kernel._files import check_output_name
+from stlmission.export.qgc import QgcOptions, ReadMission, format_qgc, geofence, qgc_plan, read_qgc
+from stlmission.export.wpml import (
+    WpmlOptions,
+    check_wpml_options,
+    pack_kmz,
+    read_wpml,
+    wpml_documents,
+)
+from stlmission.kernel._files import check_output_name, read_input_bytes, write_output
 from stlmission.kernel.artefacts.documents import Document, make_provenance, validated_document
 from stlmission.kernel.artefacts.io import read_text, write_text_atomic
 from stlmission.kernel.errors import InputError
 from stlmission.model.plan import Plan
 
-#: Formats: the time-exact ones (csv, poly, px4) and the waypoint missions (qgc).
-FORMATS: tuple[str, ...] = ("csv", "poly", "px4", "qgc")
-SUFFIXES = {"csv": ".csv", "poly": ".poly.csv", "px4": ".px4.csv", "qgc": ".plan"}
+#: Formats: the time-exact ones (csv, poly, px4) and the waypoint missions (qgc, wpml).
+FORMATS: tuple[str, ...] = ("csv", "poly", "px4", "qgc", "wpml")
+WAYPOINT_FORMATS: tuple[str, ...] = ("qgc", "wpml")
+SUFFIXES = {"csv": ".csv", "poly": ".poly.csv", "px4": ".px4.csv", "qgc": ".plan", "wpml": ".kmz"}
 REPORT_NAME = "export-report.json"
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -66,7 +80,7 @@ class ExportResult:
     report_path: Path | None = None
 
     def summary(self) -> str:
-        unit = "mission items" if self.format == "qgc" else "rows"
+        unit = {"qgc": "mission items", "wpml": "waypoints"}.get(self.format, "rows")
         parts = ", ".join(f"{f.path.name} ({f.count} {unit})" for f in self.files)
         return f"exported {len(self.files)} {self.format} file(s) to {self.folder}: {parts}"
 
@@ -83,6 +97,7 @@ def export_plan(
     relative_to: str = "launch",
     ground_z_m: float | None = None,
     qgc: QgcOptions | None = None,
+    wpml: WpmlOptions | None = None,
     certify: bool = True,
     plan_document: Document | None = None,
     source: str = "plan",
@@ -94,7 +109,10 @@ def export_plan(
     ``frame`` (enu or ned) applies to ``csv`` only (``poly`` is ENU, ``px4`` NED, a
     ``.plan`` geodetic); ``relative_to`` and ``ground_z_m`` choose the origin of the
     time-exact formats (:class:`~stlmission.export.frames.ExportFrame`); ``origin``
-    (the WGS-84 position of the mission frame's origin) is required for ``qgc``.
+    (the WGS-84 position of the mission frame's origin) is required for ``qgc`` and
+    ``wpml``. ``qgc`` holds the waypoint-mission options of both (``wpml`` refuses an
+    acceptance radius and a start time, which WPML cannot carry); ``wpml`` the aircraft
+    and camera declared in the ``.kmz``.
 
     With ``certify`` (the CLI always does), the files are read back and flown through
     their consumer model (:mod:`stlmission.export.certify`); the export report is
@@ -104,7 +122,8 @@ def export_plan(
     ------
     InputError
         Unknown format or frame, a bad rate, heading or origin, a missing origin for
-        ``qgc``, a drone name unfit for a file name, or ``folder`` being a file.
+        ``qgc`` or ``wpml``, an option the format cannot carry, a drone name unfit for
+        a file name, or ``folder`` being a file.
     ArtefactError
         ``certify`` and the plan's formula or regions are not its mission's.
     """
@@ -115,8 +134,8 @@ def export_plan(
     if not math.isfinite(heading_deg):
         raise InputError("--heading: expected a finite number of degrees")
     export_frame = ExportFrame(relative_to, heading_deg, ground_z_m)
-    if fmt == "qgc" and origin is None:
-        raise InputError("--origin LAT,LON,ALT_M is required for --format qgc")
+    if fmt in WAYPOINT_FORMATS and origin is None:
+        raise InputError(f"--origin LAT,LON,ALT_M is required for --format {fmt}")
     for d in plan.drones:
         # Names come from an input file and become file names: no path tricks.
         if not _NAME.match(d.name):
@@ -128,8 +147,11 @@ def export_plan(
         raise InputError(f"{out}: exists and is not a folder")
 
     qgc = qgc or QgcOptions(home_z_m=ground_z_m)
+    wpml = wpml or WpmlOptions()
+    if fmt == "wpml":
+        check_wpml_options(qgc.acceptance_radius_m, qgc.start_utc)
     missions: dict[str, DroneMission] = {}
-    texts: list[tuple[str, str, int]] = []
+    texts: list[tuple[str, str | bytes, int]] = []
     for d in plan.drones:
         if fmt == "csv":
             table = sample_trajectory(plan, d.name, rate_hz, frame, export_frame)
@@ -140,22 +162,30 @@ def export_plan(
         elif fmt == "poly":
             poly = plan_polynomial(plan, d.name, export_frame)
             texts.append((d.name, format_polynomial(poly), len(poly.durations)))
-        else:
+        elif fmt == "qgc":
             assert origin is not None
             missions[d.name] = drone_mission(plan, d.name, qgc.waypoints)
             doc = qgc_plan(plan, d.name, origin, heading_deg, qgc, missions[d.name])
             texts.append((d.name, format_qgc(doc), len(doc["mission"]["items"])))
+        else:
+            assert origin is not None
+            options = replace(qgc.waypoints, radius_in_file=False)
+            missions[d.name] = drone_mission(plan, d.name, options)
+            kml, wayline = wpml_documents(
+                plan, missions[d.name], origin, heading_deg, wpml, qgc.tolerance_m
+            )
+            texts.append((d.name, pack_kmz(kml, wayline), len(missions[d.name].waypoints)))
 
     out.mkdir(parents=True, exist_ok=True)
     files = []
     for name, text, count in texts:
         path = out / f"{name}{SUFFIXES[fmt]}"
-        write_text_atomic(text, path)
+        write_output(text, path)
         files.append(ExportedFile(name, path, count))
     result = ExportResult(fmt, out, tuple(files))
     if not certify:
         return result
-    if fmt == "qgc":
+    if fmt in WAYPOINT_FORMATS:
         assert origin is not None
         report = _certify_waypoints(plan, result, missions, origin, heading_deg, qgc, source)
     else:
@@ -224,13 +254,19 @@ def _certify_waypoints(
     options: QgcOptions,
     source: str,
 ) -> ExportReport:
-    """Certify the ``.plan`` files: read back, flown by the waypoint follower."""
+    """Certify the ``.plan`` or ``.kmz`` files: read back, flown by the waypoint follower."""
     flown: dict[str, Flown] = {}
     entries: list[dict[str, Any]] = []
+    wpml = result.format == "wpml"
     for f in result.files:
         mission = missions[f.drone]
         ground = float(mission.launch_m[2])
-        read = read_qgc(read_text(f.path), str(f.path), origin, heading_deg, ground)
+        read: ReadMission
+        if wpml:
+            data = read_input_bytes(f.path)
+            read = read_wpml(data, str(f.path), origin, heading_deg, mission.launch_m)
+        else:
+            read = read_qgc(read_text(f.path), str(f.path), origin, heading_deg, ground)
         d = plan.drone(f.drone)
         points = read.points
         # The take-off (or, replanned, the flight so far) ends over the plan's start.
@@ -262,37 +298,79 @@ def _certify_waypoints(
                 "waypoints": len(points),
                 "legs_with_speed": read.legs_with_speed,
                 "late_legs": sum(1 for w in mission.waypoints if w.leg_late),
-                "min_acceptance_radius_m": min(radii),
-                "max_acceptance_radius_m": max(radii),
-                "takeoff": read.takeoff,
+                "min_acceptance_radius_m": None if wpml else min(radii),
+                "max_acceptance_radius_m": None if wpml else max(radii),
+                "takeoff": mission.takeoff_alt_m is not None if wpml else read.takeoff,
                 "lands": read.lands,
             }
         )
-    _, fence_notes = geofence(plan, origin, heading_deg)
-    start = (
-        f"every drone waits (MAV_CMD_NAV_DELAY) after its take-off until {options.start_utc} "
-        "UTC, the plan's t = 0"
-        if options.start_utc is not None
-        else "not in the files (no --start-utc): start every drone's mission so that all "
-        "reach their first waypoint at one instant, the plan's t = 0 (the certificate "
-        "assumes so)"
-    )
-    notes = [
-        *fence_notes,
-        "the plan has no camera: no region-of-interest, gimbal or camera-trigger items",
+    if wpml:
+        start = WPML_START
+        notes = [*WPML_NOTES, *_launch_notes(missions, origin, heading_deg)]
+        yaw = WPML_YAW
+    else:
+        _, notes = geofence(plan, origin, heading_deg)
+        start = (
+            f"every drone waits (MAV_CMD_NAV_DELAY) after its take-off until "
+            f"{options.start_utc} UTC, the plan's t = 0"
+            if options.start_utc is not None
+            else "not in the files (no --start-utc): start every drone's mission so that "
+            "all reach their first waypoint at one instant, the plan's t = 0 (the "
+            "certificate assumes so)"
+        )
+        notes.append(
+            "the plan has no camera: no region-of-interest, gimbal or camera-trigger items"
+        )
+        yaw = YAW_SOURCE
+    notes.append(
         "the certificate starts at the plan's start, over the start point after the take-off, "
-        "and ends at the plan's end (the landing after it is not scored)",
-    ]
+        "and ends at the plan's end (the landing after it is not scored)"
+    )
     return certify_export(
         plan,
-        "qgc",
+        result.format,
         flown,
         entries,
         synchronised_start=start,
-        yaw=YAW_SOURCE,
+        yaw=yaw,
         notes=notes,
         source=source,
     )
+
+
+WPML_START = (
+    "not in the files (WPML has no time-of-day wait): start every drone's wayline so that "
+    "all reach their first waypoint at one instant, the plan's t = 0 (the certificate "
+    "assumes so)"
+)
+WPML_YAW = (
+    "not planned: the plan has no yaw; waypointHeadingMode followWayline (the nose "
+    "follows the course to the next waypoint)"
+)
+WPML_NOTES = (
+    "heights are relative to the take-off point (executeHeightMode relativeToStartPoint): "
+    "take off from the drone's launch point",
+    "no geofence: WPML carries none (set the aircraft's altitude and distance limits)",
+    "the plan has no camera: no gimbal or photo actions",
+    "the certificate's follower stops at the holds and passes the other waypoints "
+    "through (crossing the plane across the leg, or within 5 cm); it flies through the "
+    "waypoint where DJI's turn (waypointTurnDampingDist before it) rounds the corner, by "
+    "at most that distance. DJI publishes no reach radius, speed or acceleration profile: "
+    "the follower uses the drone's limits of the mission",
+)
+
+
+def _launch_notes(
+    missions: dict[str, DroneMission], origin: GeodeticOrigin, heading_deg: float
+) -> list[str]:
+    notes = []
+    for name, mission in missions.items():
+        lat, lon, h = enu_to_geodetic(local_to_enu(mission.launch_m, heading_deg), origin)
+        notes.append(
+            f"{name}: take off at WGS-84 lat {float(lat):.9f}, lon {float(lon):.9f}, "
+            f"ellipsoidal height {float(h):.3f} m"
+        )
+    return notes
 
 
 def _reader(

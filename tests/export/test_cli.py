@@ -81,7 +81,7 @@ def test_reads_the_plan_from_stdin(cli, mockup_planned: Any, tmp_path: Path) -> 
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--format", "kml"], "--format: expected one of csv, poly, px4, qgc, got 'kml'"),
+        (["--format", "kml"], "--format: expected one of csv, poly, px4, qgc, wpml, got 'kml'"),
         (["--frame", "nwu"], "--frame: expected one of enu, ned"),
         (["--relative-to", "hub"], "--relative-to: expected one of launch, mission"),
         (["--rate-hz", "0"], "--rate-hz: expected a number in (0, 1000]"),

@@ -28,7 +28,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "simulation": "1.3",
     "flight": "1.1",
     "margin": "1.0",
-    "export": "1.0",
+    "export": "1.1",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"
