@@ -54,6 +54,8 @@ def parse_mission(data: Any, source: str, base_dir: str = ".") -> Mission:
         With ``source: field.path: what was expected`` for the first problem found.
     """
     top = Fields(data, source, error=MissionError)
+    if top.has("turbines"):
+        top.fail("this is a farm file (it has turbines): plan it with stlmission farm")
     version = top.string("format_version", MISSION_FORMAT_VERSION)
     if version.split(".")[0] != MISSION_FORMAT_VERSION.split(".")[0]:
         top.fail(
@@ -360,6 +362,19 @@ def load_mission(path: str | Path) -> Mission:
     MissionError
         With ``file: field.path: what was expected`` for the first problem found.
     """
+    data, source, base_dir = read_yaml_input(path)
+    return mission_from_dict(data, source, base_dir)
+
+
+def read_yaml_input(path: str | Path) -> tuple[Any, str, str]:
+    """The parsed YAML of a mission-like file (``-``: stdin), its name for messages and
+    the folder relative paths in it are resolved against.
+
+    Raises
+    ------
+    MissionError
+        The file cannot be read as YAML (I/O failures stay exit 5).
+    """
     source = "<stdin>" if str(path) == "-" else str(path)
     try:
         text = read_input_text(path)
@@ -367,9 +382,8 @@ def load_mission(path: str | Path) -> Mission:
         raise
     except InputError as exc:  # keep the mission class (exit 2); I/O failures stay exit 5
         raise MissionError(str(exc)) from None
-    data = load_yaml(text, source, MissionError)
     base_dir = "." if str(path) == "-" else str(Path(path).resolve().parent)
-    return mission_from_dict(data, source, base_dir)
+    return load_yaml(text, source, MissionError), source, base_dir
 
 
 def mission_from_dict(data: Any, source: str, base_dir: str = ".") -> Mission:

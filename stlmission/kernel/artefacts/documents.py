@@ -29,6 +29,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "flight": "1.1",
     "margin": "1.0",
     "export": "1.1",
+    "farm_plan": "1.0",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"
