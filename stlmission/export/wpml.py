@@ -112,9 +112,9 @@ class WpmlOptions:
 
 
 def _number(value: float, decimals: int) -> str:
-    text = repr(round(float(value), decimals))
-    text = text[:-2] if text.endswith(".0") else text
-    return "0" if text == "-0" else text
+    """Fixed-point (never an exponent), trailing zeros dropped, never ``-0``."""
+    text = f"{float(value):.{decimals}f}".rstrip("0").rstrip(".")
+    return "0" if text in ("-0", "") else text
 
 
 def _sub(parent: ET.Element, tag: str, text: str | None = None) -> ET.Element:
@@ -140,7 +140,6 @@ class _Point:
 
 
 def _points(
-    plan: Plan,
     mission: DroneMission,
     origin: GeodeticOrigin,
     heading_deg: float,
@@ -258,7 +257,7 @@ def wpml_documents(
     """The texts of ``template.kml`` and ``waylines.wpml`` of one drone's mission
     (``tolerance_m``: the decimation tolerance, which bounds the turns)."""
     options = options or WpmlOptions()
-    points = _points(plan, mission, origin, heading_deg, tolerance_m)
+    points = _points(mission, origin, heading_deg, tolerance_m)
     cruise = _number(max(p.speed_mps for p in points), _SPEED_DECIMALS)
 
     # Action group ids are unique within the file, from 0: one group per hold.
