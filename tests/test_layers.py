@@ -37,6 +37,7 @@ LAYER_OF_PREFIX = {
     "stlmission.replanning": "algorithms",
     "stlmission.simulation": "algorithms",
     "stlmission.fly": "algorithms",
+    "stlmission.camera": "algorithms",
     "stlmission.plots": "algorithms",
     "stlmission.plot_parts": "algorithms",
     "stlmission.farm": "algorithms",

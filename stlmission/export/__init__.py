@@ -52,7 +52,7 @@ from stlmission.export.csv import (
 )
 from stlmission.export.decimate import ExportWaypoint, decimate, simplify_path
 from stlmission.export.follower import FollowedPath, MissionPoint, follow
-from stlmission.export.frames import ORIGINS, YAW_SOURCE, ExportFrame, launch_point
+from stlmission.export.frames import ORIGINS, YAW_SOURCE, ExportFrame, launch_point, yaw_source
 from stlmission.export.geodesy import (
     WGS84_A,
     WGS84_E2,
@@ -183,4 +183,5 @@ __all__ = [
     "simplify_path",
     "unpack_kmz",
     "wpml_documents",
+    "yaw_source",
 ]

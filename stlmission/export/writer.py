@@ -21,7 +21,7 @@ from stlmission.export.csv import (
     sample_trajectory,
 )
 from stlmission.export.follower import follow
-from stlmission.export.frames import YAW_SOURCE, ExportFrame
+from stlmission.export.frames import ExportFrame, yaw_source
 from stlmission.export.geodesy import (
     GeodeticOrigin,
     enu_to_geodetic,
@@ -239,7 +239,7 @@ def _certify_timed(
         flown,
         entries,
         synchronised_start=SYNCHRONISED_START,
-        yaw=YAW_SOURCE,
+        yaw=yaw_source(plan),
         notes=notes,
         source=source,
     )
@@ -321,7 +321,7 @@ def _certify_waypoints(
         notes.append(
             "the plan has no camera: no region-of-interest, gimbal or camera-trigger items"
         )
-        yaw = YAW_SOURCE
+        yaw = yaw_source(plan)
     notes.append(
         "the certificate starts at the plan's start, over the start point after the take-off, "
         "and ends at the plan's end (the landing after it is not scored)"

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from stlmission.camera.coverage import TaskCoverage, plan_coverage
 from stlmission.kernel.errors import GeometryError
 from stlmission.maths.dynamics import DEFAULT_RATE_HZ
 from stlmission.model.endurance import Airborne, airborne
@@ -41,7 +42,11 @@ if TYPE_CHECKING:
 
 
 def _reason(
-    robustness: float, threshold: float, clauses: Sequence[ClauseResult], checks: Checks
+    robustness: float,
+    threshold: float,
+    clauses: Sequence[ClauseResult],
+    checks: Checks,
+    coverage: Sequence[TaskCoverage] = (),
 ) -> str | None:
     problems: list[str] = []
     failing = [c for c in clauses if not c.satisfied]
@@ -75,6 +80,13 @@ def _reason(
             problems.append(
                 f"{dist.name} {who}{against} {dist.min_m:.4g} m < {dist.required_m:g} m "
                 f"at t = {dist.time_s:.2f} s"
+            )
+    for cov in coverage:
+        if not cov.passed:
+            problems.append(
+                f"coverage {cov.task} ({cov.drone}) {100 * cov.covered_fraction:.1f} % < "
+                f"{100 * cov.required_fraction:g} % of its surface at GSD <= "
+                f"{cov.required_gsd_mm:g} mm"
             )
     if not problems:
         return None
@@ -198,9 +210,14 @@ def make_report(
         _endurance(plan, fine),
     )
     durations = _durations(plan, fine)
+    coverage = plan_coverage(plan) if plan.photos else ()
+    t4 = clock()
     rho = evaluation.robustness
-    satisfied = bool(rho >= plan.threshold and checks.passed)
-    reason = None if satisfied else _reason(rho, plan.threshold, evaluation.clauses, checks)
+    covered = all(c.passed for c in coverage)
+    satisfied = bool(rho >= plan.threshold and checks.passed and covered)
+    reason = (
+        None if satisfied else _reason(rho, plan.threshold, evaluation.clauses, checks, coverage)
+    )
     return Report(
         mission=plan.scene.mission.name,
         formula=plan.formula,
@@ -225,8 +242,10 @@ def make_report(
             "robustness_s": t1 - t0,
             "checks_s": t2 - t1,
             "structure_s": t3 - t2,
+            **({"coverage_s": t4 - t3} if coverage else {}),
             "total_s": clock() - t0,
         },
+        coverage=coverage,
     )
 
 
