@@ -22,6 +22,7 @@ from typing import Any
 
 from stlmission.allocation import Allocation, allocate
 from stlmission.application.api import plan_of, refine
+from stlmission.application.flown import fly_and_tighten
 from stlmission.fly.flight import FlightOptions, FlightResult, fly_plan
 from stlmission.fly.vehicle import Vehicle
 from stlmission.geometry import extract_scene
@@ -39,7 +40,7 @@ from stlmission.plots import make_figures
 from stlmission.refinement import Progress, RefineSettings
 from stlmission.replanning import ReplanResult, ReplanSettings
 from stlmission.replanning.policy import assured_replan
-from stlmission.report import Report, make_report
+from stlmission.report import FlightCheck, Report, make_report
 from stlmission.simulation import Scenario, SimulationResult, simulate
 from stlmission.simulation.plant import RotorpyOptions
 
@@ -134,10 +135,13 @@ def refine_stage(
     """Optimise and certify the trajectories (``stlmission refine``)."""
     settings = settings or RefineSettings.from_mission(allocation.scene.mission)
     plan = refine(allocation, settings, progress)
+    options = dataclasses.asdict(settings)
+    if not settings.clause_margins_m:  # a plan without flight margins keeps its provenance
+        del options["clause_margins_m"]
     provenance = make_provenance(
         "refine",
         {"allocation": allocation_doc},
-        options=dataclasses.asdict(settings),
+        options=options,
         solvers=solver_versions(*REFINE_SOLVERS),
     )
     doc = validated_document("plan", plan.to_dict(), provenance)
@@ -152,9 +156,13 @@ def report_stage(
     rate_hz: float = 100.0,
     mesh_path: str | None = None,
     source: str = "plan",
+    flight: FlightCheck | None = None,
 ) -> tuple[Report, Document]:
-    """Certify a plan independently (``stlmission report``); ``source`` names its file."""
+    """Certify a plan independently (``stlmission report``); ``source`` names its file;
+    ``flight`` is the flight section ``run`` measured (:mod:`.flown`)."""
     result = make_report(plan, rate_hz=rate_hz, mesh_path=mesh_path, source=source)
+    if flight is not None:  # flown from the plan's mission, seeded: the plan's hash pins it
+        result = dataclasses.replace(result, flight=flight)
     provenance = make_provenance("report", {"plan": plan_doc}, options={"rate_hz": rate_hz})
     if mesh_path is not None:
         provenance["inputs"]["mesh"] = hashlib.sha256(read_input_bytes(mesh_path)).hexdigest()
@@ -255,12 +263,22 @@ def run_stages(
     say(f"  {alloc.summary()}")
     started = time.perf_counter()
     settings = RefineSettings.from_mission(mission, time_limit_s=time_limit_s)
-    plan, plan_doc = refine_stage(alloc, alloc_doc, settings, progress=progress)
+    flown = None
+    if mission.flight is None:
+        plan, plan_doc = refine_stage(alloc, alloc_doc, settings, progress=progress)
+    else:
+        flown = fly_and_tighten(
+            mission,
+            lambda s: refine_stage(alloc, alloc_doc, s, progress=progress),
+            settings,
+            progress,
+        )
+        plan, plan_doc = flown.plan, flown.document
     save_document(plan_doc, folder / "plan.json")
     stage("refine", started)
     started = time.perf_counter()
     status(progress, "report", "re-checking the plan on the fine samples")
-    result, report_doc = report_stage(plan, plan_doc)
+    result, report_doc = report_stage(plan, plan_doc, flight=None if flown is None else flown.check)
     save_document(report_doc, folder / "report.json")
     stage("report", started)
     if figures is not None:
@@ -271,6 +289,8 @@ def run_stages(
         stage("plot", started)
     say(f"{plan.summary()}")
     say(result.summary())
+    if result.flight is not None:
+        say(result.flight.summary())
     say(f"artefacts in {folder}/ (total {sum(times.values()):.1f} s)")
     return RunResult(plan, result, times, cpu)
 

@@ -353,7 +353,9 @@ def run(
     Runs targets, allocate, refine, report and plot; writes targets.json,
     allocation.json, plan.json, report.json and figures/ into OUTDIR. Exit 0 when the
     plan satisfies its spec and passes every independent check, 4 when not (every
-    artefact is still written), 3 when the mission is infeasible.
+    artefact is still written), 3 when the mission is infeasible. With a mission
+    flight section each plan is flown in its wind envelope and re-planned with the
+    measured losses until every flight keeps ζ; exit 4 when it cannot (docs/flight.md).
     Example: stlmission run missions/mockup_2uav.yaml -o out/
     """
     from pathlib import Path
@@ -388,13 +390,15 @@ def run(
             emit_json(
                 verdict_summary(
                     "run",
-                    passed=report.satisfied,
+                    passed=report.satisfied and (report.flight is None or report.flight.kept),
                     robustness=report.robustness,
                     threshold=report.threshold,
-                    reason=report.reason,
+                    reason=report.reason or (report.flight.reason if report.flight else None),
                     artefacts=artefacts,
                 )
             )
             _Options.json_command = None  # the summary is out; an exit 4 adds none
         if not report.satisfied:
             raise UnsatisfiedError(report.reason or "the plan does not satisfy its specification")
+        if report.flight is not None and not report.flight.kept:
+            raise UnsatisfiedError(report.flight.reason or "the flown plan does not keep ζ")

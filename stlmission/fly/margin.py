@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,6 +40,9 @@ from stlmission.kernel.artefacts import make_provenance, validated_document
 from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, meta
 from stlmission.kernel.errors import InputError
 from stlmission.model.plan import Plan
+
+#: Flies the seeds of one heading: ``fly(plan, vehicle, options, seeds)``.
+FlySeeds = Callable[[Plan, Vehicle, FlightOptions, list[int]], list[FlightResult]]
 
 
 @dataclass(frozen=True)
@@ -220,8 +224,13 @@ def measure_margin(
     confidence: float = 0.95,
     rate_hz: float = 100.0,
     progress: Any = None,
+    fly: FlySeeds = fly_plan_seeds,
 ) -> MarginResult:
     """Fly ``flights`` seeded flights of ``plan`` in ``envelope`` (module docstring).
+
+    ``fly(plan, vehicle, options, seeds)`` flies the seeds of one heading
+    (:func:`~stlmission.fly.batch.fly_plan_seeds`, rotorpy's model; a test may pass a
+    cheaper plant).
 
     Raises
     ------
@@ -239,7 +248,7 @@ def measure_margin(
             continue
         options = FlightOptions(rate_hz=rate_hz, wind=envelope.wind(j), controller=controller)
         t0 = time.perf_counter()
-        flown = fly_plan_seeds(plan, vehicle, options, seeds)
+        flown = fly(plan, vehicle, options, seeds)
         results.extend(zip(seeds, flown))
         if progress is not None:
             ok = sum(r.satisfied for r in flown)

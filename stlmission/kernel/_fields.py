@@ -157,6 +157,17 @@ class Fields:
             for i, v in enumerate(value)
         )
 
+    def numbers(
+        self, key: str, default: Any = _MISSING, *, minimum: float | None = None
+    ) -> tuple[float, ...]:
+        """A non-empty list of numbers of any length."""
+        value = self._get(key, default)
+        if not isinstance(value, list) or not value:
+            self.fail(f"expected a non-empty list of numbers, got {_describe(value)}", key)
+        return tuple(
+            _number(self, key, v, minimum, None, None, index=i) for i, v in enumerate(value)
+        )
+
     def strings(self, key: str, default: Any = _MISSING) -> tuple[str, ...]:
         value = self._get(key, default)
         if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):

@@ -359,6 +359,75 @@ class SolverSettings:
         return Grid(self.segment_time_s, self.samples_per_segment)
 
 
+#: The built-in vehicle sets of ``stlmission fly`` (:mod:`stlmission.fly.vehicle`).
+FLIGHT_VEHICLES = ("crazyflie", "hummingbird", "inspection")
+#: The flight controllers (:mod:`stlmission.fly.control`): ``dob`` and rotorpy's ``se3``.
+FLIGHT_CONTROLLERS = ("dob", "se3")
+
+
+@dataclass(frozen=True)
+class FlightSettings:
+    """The mission's ``flight`` section: what ``run`` flies each plan on and how often.
+
+    Flight *i* has gust seed *i* and the mean wind ``wind_mean_mps`` blowing towards
+    ``wind_headings_deg[i mod H]`` with Dryden gusts of σ ``wind_gust_mps``
+    (:mod:`stlmission.fly.margin`); ``max_rounds`` bounds the plan → fly → tighten loop
+    (the first plan included). ``vehicle`` is a name of :data:`FLIGHT_VEHICLES` or a
+    parameter YAML file, relative to the mission file.
+    """
+
+    vehicle: str
+    controller: str = "dob"
+    wind_mean_mps: float = 0.0
+    wind_gust_mps: float = 0.0
+    wind_headings_deg: tuple[float, ...] = (0.0,)
+    flights: int = 59
+    confidence: float = 0.95
+    max_rounds: int = 3
+    rate_hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        if self.vehicle not in FLIGHT_VEHICLES and not self.vehicle.lower().endswith(
+            (".yaml", ".yml")
+        ):
+            raise FieldError(
+                "vehicle",
+                f"Expected one of {', '.join(FLIGHT_VEHICLES)} or a parameter .yaml file.",
+            )
+        if self.controller not in FLIGHT_CONTROLLERS:
+            raise FieldError("controller", f"Expected one of {', '.join(FLIGHT_CONTROLLERS)}.")
+        for name in ("wind_mean_mps", "wind_gust_mps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise FieldError(name, f"Expected {name} >= 0.")
+        if not self.wind_headings_deg:
+            raise FieldError("wind_headings_deg", "Expected at least one heading.")
+        _finite(self, "wind_headings_deg")
+        if self.flights < 1:
+            raise FieldError("flights", "Expected flights >= 1.")
+        if not 0.0 < self.confidence < 1.0:
+            raise FieldError("confidence", "Expected 0 < confidence < 1.")
+        if self.max_rounds < 1:
+            raise FieldError("max_rounds", "Expected max_rounds >= 1.")
+        _positive(self, "rate_hz")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The section in the YAML layout."""
+        return {
+            "vehicle": self.vehicle,
+            "controller": self.controller,
+            "wind": {
+                "mean_mps": self.wind_mean_mps,
+                "gust_mps": self.wind_gust_mps,
+                "headings_deg": list(self.wind_headings_deg),
+            },
+            "flights": self.flights,
+            "confidence": self.confidence,
+            "max_rounds": self.max_rounds,
+            "rate_hz": self.rate_hz,
+        }
+
+
 @dataclass(frozen=True)
 class Mission:
     """The whole planning problem."""
@@ -377,6 +446,7 @@ class Mission:
     solver: SolverSettings = field(default_factory=SolverSettings)
     weights: dict[str, float] = field(default_factory=dict)
     extra_clauses: tuple[str, ...] = ()
+    flight: FlightSettings | None = None
     #: Folder against which a relative mesh path is resolved; not part of the artefacts,
     #: so that the same mission gives the same bytes wherever it lies.
     base_dir: str = field(default=".", compare=False)
@@ -427,7 +497,7 @@ class Mission:
                 "span_end_m": b.span_end_m,
                 "scans": [{"name": s.name, "blade": s.blade, "side": s.side} for s in b.scans],
             }
-        return {
+        out = {
             "format_version": MISSION_FORMAT_VERSION,
             "name": self.name,
             "horizon_s": self.horizon_s,
@@ -444,6 +514,10 @@ class Mission:
             "weights": dict(sorted(self.weights.items())),
             "extra_clauses": list(self.extra_clauses),
         }
+        # Absent without a section: the artefacts of such a mission keep their bytes.
+        if self.flight is not None:
+            out["flight"] = self.flight.to_dict()
+        return out
 
 
 def _plain(value: Any) -> Any:

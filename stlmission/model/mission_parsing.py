@@ -23,6 +23,7 @@ from stlmission.maths.stl.parser import MAX_CLAUSE_NUMBER, parse
 from stlmission.model.mission import (
     BLADE_SIDES,
     BYTES_PER_DRONE_SAMPLE,
+    FLIGHT_CONTROLLERS,
     MAX_DRONE_SAMPLES,
     MAX_EXTRA_CLAUSES,
     MISSION_FORMAT_VERSION,
@@ -32,6 +33,7 @@ from stlmission.model.mission import (
     Box,
     Drone,
     FieldError,
+    FlightSettings,
     MeshStructure,
     Mission,
     PylonTarget,
@@ -75,6 +77,7 @@ def parse_mission(data: Any, source: str, base_dir: str = ".") -> Mission:
         solver=_solver(top.sub("solver", {})),
         weights=top.number_map("weights"),
         extra_clauses=top.strings("extra_clauses", []),
+        flight=_flight(top.sub("flight")) if top.has("flight") else None,
         base_dir=base_dir,
     )
     top.finish()
@@ -260,6 +263,28 @@ def _solver(f: Fields) -> SolverSettings:
     )
     f.finish()
     return solver
+
+
+def _flight(f: Fields) -> FlightSettings:
+    d = FlightSettings("crazyflie")
+    wind = f.sub("wind", {})
+    flight: FlightSettings = _build(
+        f,
+        "",
+        FlightSettings,
+        vehicle=f.string("vehicle"),
+        controller=f.string("controller", d.controller, choices=FLIGHT_CONTROLLERS),
+        wind_mean_mps=wind.number("mean_mps", d.wind_mean_mps, minimum=0),
+        wind_gust_mps=wind.number("gust_mps", d.wind_gust_mps, minimum=0),
+        wind_headings_deg=wind.numbers("headings_deg", list(d.wind_headings_deg)),
+        flights=f.integer("flights", d.flights, minimum=1),
+        confidence=f.number("confidence", d.confidence, exclusive_minimum=0, maximum=1),
+        max_rounds=f.integer("max_rounds", d.max_rounds, minimum=1),
+        rate_hz=f.number("rate_hz", d.rate_hz, exclusive_minimum=0),
+    )
+    wind.finish()
+    f.finish()
+    return flight
 
 
 def _check_size(m: Mission, top: Fields) -> None:

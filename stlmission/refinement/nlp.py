@@ -195,6 +195,11 @@ class _FixedNLP(_TubeRows):
         mean = sum(weights.values()) / len(weights)
         return {name: w / mean for name, w in weights.items()}
 
+    def _margin(self, clause: str) -> float:
+        """The extra margin δ_c (m) clause ``clause`` must keep above r
+        (:attr:`RefineSettings.clause_margins_m`): the rows read ρ_c >= r + δ_c."""
+        return dict(self.settings.clause_margins_m).get(clause, 0.0)
+
     def _tasks(self) -> None:
         """The rows of each allocated task clause of the fixed spec, in window order.
 
@@ -206,7 +211,8 @@ class _FixedNLP(_TubeRows):
             if w.drone not in self.S:
                 continue
             start = len(self.model._g)
-            self._require(clauses[w.task].formula, 0, self.r * weights.get(w.task, 1.0))
+            bound = self.r * weights.get(w.task, 1.0) + self._margin(w.task)
+            self._require(clauses[w.task].formula, 0, bound)
             self.clause_rows[w.task] = range(start, len(self.model._g))
 
     def _home(self) -> None:
@@ -214,7 +220,7 @@ class _FixedNLP(_TubeRows):
         homes = {c.drone: c for c in self.fixed.clauses if c.kind is ClauseKind.HOME}
         for name in self.names:
             start = len(self.model._g)
-            self._require(homes[name].formula, 0)
+            self._require(homes[name].formula, 0, self.r + self._margin(homes[name].name))
             self.clause_rows[homes[name].name] = range(start, len(self.model._g))
 
     def _endurance(self) -> None:
@@ -223,14 +229,14 @@ class _FixedNLP(_TubeRows):
         for clause in self.fixed.clauses:
             if clause.kind is ClauseKind.ENDURANCE and clause.drone in self.S:
                 start = len(self.model._g)
-                self._require(clause.formula, 0)
+                self._require(clause.formula, 0, self.r + self._margin(clause.name))
                 self.clause_rows[clause.name] = range(start, len(self.model._g))
 
     def _extra_clauses(self) -> None:
         """The rows of the user clauses (``extra_clauses``), as the spec parsed them."""
         for clause in self.fixed.clauses:
             if clause.kind is ClauseKind.EXTRA:
-                self._require(clause.formula, 0)
+                self._require(clause.formula, 0, self.r + self._margin(clause.name))
 
     def _symbolic(self) -> None:
         """The environment and symbolic trace that _require compiles predicates on."""

@@ -45,6 +45,11 @@ class RefineSettings:
         re-checks at 100 Hz): the formula is defined on the samples, but two drones or a
         drone and a box can come closer *between* samples. After each solve the whole
         fine grid is checked and the terms found too close are added.
+    clause_margins_m
+        Extra margins δ_c (m) by clause name (task, home, endurance and user clauses):
+        the NLP maximises r subject to ρ_c >= r + δ_c, so with δ_c the robustness clause
+        c loses in flight, r is the robustness the flown plan is predicted to keep
+        (``run`` with a mission ``flight`` section). The certificate is unchanged.
     time_limit_s
         Wall-clock budget of the whole refinement (``None``: none). When it runs out,
         IPOPT stops at its current iterate (``max_wall_time``) and no further round
@@ -60,8 +65,11 @@ class RefineSettings:
     tolerance: float = 1e-6
     check_rate_hz: float = 100.0
     time_limit_s: float | None = None
+    clause_margins_m: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
+        if not all(math.isfinite(m) and m >= 0 for _, m in self.clause_margins_m):
+            raise ValueError("Expected clause_margins_m >= 0.")
         if self.time_limit_s is not None and not (0 < self.time_limit_s < math.inf):
             raise ValueError("Expected time_limit_s > 0.")
         if self.max_iterations < 1:

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from stlmission.kernel.artefacts.codec import JsonCodec, meta
+from stlmission.kernel.artefacts.codec import JsonCodec, meta, omit_none
 from stlmission.model.endurance import Airborne
 
 Vec3 = tuple[float, float, float]
@@ -149,6 +149,78 @@ class Durations(JsonCodec):
 
 
 @dataclass(frozen=True)
+class FlightClause(JsonCodec):
+    """One clause of the flown plan: planned robustness, the worst of the flights, the
+    largest loss (planned − flown) and the extra margin δ the plan was refined with."""
+
+    name: str
+    kind: str
+    planned_robustness: float
+    worst_flown_robustness: float
+    max_loss_m: float
+    margin_m: float
+
+
+@dataclass(frozen=True)
+class FlightRound(JsonCodec):
+    """One plan → fly round: the plan's certified robustness, what its flights kept and
+    the per-clause margins δ_c it was refined with."""
+
+    round: int
+    planned_robustness: float
+    flown_lower_bound: float
+    passes: int
+    within_margin: int
+    worst_clause: str
+    clause_margins_m: dict[str, float]
+
+
+@dataclass(frozen=True)
+class FlightCheck(JsonCodec):
+    """The report's flight section (``run`` with a mission ``flight`` section).
+
+    ``flown_lower_bound`` is the lowest flown robustness of the ``flights`` flights of
+    the plan reported; ``kept`` says every flight kept ρ >= ζ; ``statement`` is the
+    scenario / Clopper–Pearson bound on a flight failing (ρ < 0) in that envelope
+    (:mod:`stlmission.fly.margin`). ``rounds`` are every plan flown, the reported plan
+    the one with the highest lower bound.
+    """
+
+    vehicle: str
+    controller: str
+    wind: str
+    flights: int
+    confidence: float
+    threshold: float
+    passes: int
+    within_margin: int
+    flown_lower_bound: float
+    worst_clause: str
+    max_tracking_error_m: float
+    failure_probability_at_most: float
+    statement: str
+    kept: bool
+    reason: str | None
+    clauses: tuple[FlightClause, ...]
+    rounds: tuple[FlightRound, ...]
+    max_wind_mps: float | None = field(default=None, metadata=meta(omit_if=omit_none))
+
+    def summary(self) -> str:
+        verdict = "keeps" if self.kept else "does NOT keep"
+        rounds = len(self.rounds)
+        text = (
+            f"flight on {self.vehicle} ({self.controller}), {self.wind}: the plan {verdict} "
+            f"ζ {self.threshold:g} in flight: {self.within_margin}/{self.flights} flights "
+            f"keep ρ ≥ ζ, {self.passes} keep ρ ≥ 0, flown lower bound "
+            f"{self.flown_lower_bound:.4g} (worst clause {self.worst_clause}) after {rounds} "
+            f"round{'s' if rounds > 1 else ''}; {self.statement}"
+        )
+        if self.max_wind_mps is not None:
+            text += f"; largest mean wind held: {self.max_wind_mps:.3g} m/s"
+        return text
+
+
+@dataclass(frozen=True)
 class Report(JsonCodec):
     """The verdict on a plan: exact robustness, independent checks and durations.
 
@@ -176,6 +248,7 @@ class Report(JsonCodec):
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict, compare=False)
     sampled_robustness: float | None = None
+    flight: FlightCheck | None = field(default=None, metadata=meta(omit_if=omit_none))
 
     def summary(self) -> str:
         """One line: the verdict, robustness and the main numbers."""

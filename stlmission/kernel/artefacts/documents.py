@@ -24,7 +24,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "targets": "1.3",
     "allocation": "1.2",
     "plan": "1.6",
-    "report": "1.2",
+    "report": "1.3",
     "simulation": "1.3",
     "flight": "1.1",
     "margin": "1.0",

@@ -69,6 +69,8 @@ def _bounds(schema: dict[str, Any]) -> str:
         parts.append(f"≥ {schema['minimum']:g}")
     if "maximum" in schema:
         parts.append(f"≤ {schema['maximum']:g}")
+    if "exclusiveMaximum" in schema:
+        parts.append(f"< {schema['exclusiveMaximum']:g}")
     return ", ".join(parts)
 
 
