@@ -76,9 +76,10 @@ from stlmission.fly.vehicle import GRAVITY_MPS2, Vehicle
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.artefacts.codec import JsonCodec
 from stlmission.kernel.errors import InputError
+from stlmission.model.mission import FLIGHT_CONTROLLERS
 
 #: ``--controller`` choices: this module's controller, rotorpy's stock SE(3).
-CONTROLLERS = ("dob", "se3")
+CONTROLLERS = FLIGHT_CONTROLLERS
 
 
 def check_controller(name: str) -> None:

@@ -56,11 +56,12 @@ import numpy as np
 from stlmission.kernel.artefacts.codec import JsonWritten, meta
 from stlmission.kernel.errors import InfeasibleError, InputError
 from stlmission.maths.dynamics import Limits
+from stlmission.model.mission import FLIGHT_VEHICLES
 
 GRAVITY_MPS2 = 9.81
 #: Share of the maximum thrust kept free for the tracking controller's feedback.
 THRUST_RESERVE = 0.2
-BUILTIN_VEHICLES = ("crazyflie", "hummingbird", "inspection")
+BUILTIN_VEHICLES = FLIGHT_VEHICLES
 _REQUIRED_KEYS = (
     "mass",
     "Ixx",
