@@ -32,6 +32,7 @@ class ClauseKind(StrEnum):
     HOME = "home"
     ENDURANCE = "endurance"
     EXTRA = "extra"
+    POINTING = "pointing"
 
     @property
     def is_task(self) -> bool:

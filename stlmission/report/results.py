@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from stlmission.camera.coverage import TaskCoverage
 from stlmission.kernel.artefacts.codec import JsonCodec, meta, omit_none
 from stlmission.model.endurance import Airborne
 
@@ -148,6 +149,10 @@ class Durations(JsonCodec):
     tasks: tuple[TaskTime, ...]
 
 
+def _empty(value: Any, owner: Any) -> bool:
+    return not value
+
+
 @dataclass(frozen=True)
 class FlightClause(JsonCodec):
     """One clause of the flown plan: planned robustness, the worst of the flights, the
@@ -247,6 +252,8 @@ class Report(JsonCodec):
     plan_claim: dict[str, Any] = field(metadata=meta(key="plan"))
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict, compare=False)
+    #: Per task, the surface its photos resolve (:mod:`stlmission.camera.coverage`).
+    coverage: tuple[TaskCoverage, ...] = field(default=(), metadata=meta(omit_if=_empty))
     sampled_robustness: float | None = None
     flight: FlightCheck | None = field(default=None, metadata=meta(omit_if=omit_none))
 
