@@ -31,13 +31,18 @@ from stlmission.kernel._types import FloatArray
 from stlmission.kernel.artefacts.codec import JsonCodec, meta, omit_none
 from stlmission.maths.dynamics import rate_times
 from stlmission.maths.stl import Trace
+from stlmission.model.aiming import gimbal_pitch
 from stlmission.model.plan import Plan
 from stlmission.report import evaluate_clauses
 from stlmission.spec import plan_trace
 
 #: A consumer's trajectory of one drone: times (n,) -> positions, velocities (n, 3), in
-#: the mission frame.
-Flown = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
+#: the mission frame, and the yaw (n,) from the mission x axis when the file carries it
+#: (None: the consumer turns the nose along its course, see :func:`course_yaw`).
+Flown = Callable[[FloatArray], tuple[FloatArray, FloatArray, FloatArray | None]]
+
+#: Below this horizontal speed (m/s) a course-following nose keeps its last direction.
+COURSE_SPEED_MPS = 0.05
 
 #: Rate of the deviation check between the consumer's trajectory and the plan's (Hz).
 DEVIATION_RATE_HZ = 100.0
@@ -179,11 +184,22 @@ def certify_export(
     """
     planned_trace = plan_trace(plan)
     grid = plan_grid(plan)
-    positions, velocities = {}, {}
+    positions, velocities, headings = {}, {}, {}
     for d in plan.drones:
-        positions[d.name], velocities[d.name] = flown[d.name](grid)
+        p, v, nose = flown[d.name](grid)
+        positions[d.name], velocities[d.name] = p, v
+        if d.heading is not None:  # a camera: the aim clauses need yaw and gimbal pitch
+            if nose is None:
+                nose = course_yaw(v, float(d.heading.evaluate(grid[:1]).yaw[0]))
+            span = (d.waypoints.start_time_s, d.waypoints.end_time_s)
+            pitch = gimbal_pitch(plan.scene, plan.windows, d.name, p, grid, span)
+            headings[d.name] = np.column_stack([nose, pitch])
     trace = Trace(
-        dt=planned_trace.dt, positions=positions, velocities=velocities, t0=planned_trace.t0
+        dt=planned_trace.dt,
+        positions=positions,
+        velocities=velocities,
+        t0=planned_trace.t0,
+        headings=headings,
     )
     planned, _ = evaluate_clauses(plan, source)
     exported, _ = evaluate_clauses(plan, source, trace=trace)
@@ -205,7 +221,7 @@ def certify_export(
     for entry in files:
         wp = plan.drone(entry["drone"]).waypoints
         t = rate_times(wp.start_time_s, wp.end_time_s, DEVIATION_RATE_HZ, through_end=True)
-        p, _ = flown[entry["drone"]](t)
+        p, _, _ = flown[entry["drone"]](t)
         error = np.linalg.norm(p - wp.evaluate(t).p, axis=1)
         i = int(np.argmax(error))
         certificates.append(
@@ -233,6 +249,19 @@ def certify_export(
         advice=advice,
         notes=tuple(notes),
     )
+
+
+def course_yaw(velocities: FloatArray, initial_rad: float) -> FloatArray:
+    """The yaw (rad, from the mission x axis, unwrapped) of a nose that follows the course
+    (``atan2(v_y, v_x)``), keeping its last direction below :data:`COURSE_SPEED_MPS` and
+    ``initial_rad`` until the first motion: the heading of a waypoint mission without yaw
+    items (DJI ``followWayline``; PX4's default yaw towards the next waypoint)."""
+    v = np.asarray(velocities, dtype=float)
+    moving = np.hypot(v[:, 0], v[:, 1]) >= COURSE_SPEED_MPS
+    course = np.arctan2(v[:, 1], v[:, 0])
+    index = np.maximum.accumulate(np.where(moving, np.arange(len(v)), -1))
+    yaw = np.where(index >= 0, course[np.maximum(index, 0)], initial_rad)
+    return np.asarray(np.unwrap(yaw), dtype=float)
 
 
 def _advice(fmt: str, clauses: Sequence[ClauseCertificate], threshold: float) -> str:

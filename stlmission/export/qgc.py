@@ -258,14 +258,16 @@ def format_qgc(document: dict[str, Any]) -> str:
 @dataclass(frozen=True, eq=False)
 class ReadMission:
     """A ``.plan`` read back for the follower: its waypoints in the mission frame, whether
-    it takes off and lands, its home (the launch point) in the mission frame, and how
-    many legs (waypoints after the first) a ``DO_CHANGE_SPEED`` just before sets."""
+    it takes off and lands, its home (the launch point) in the mission frame, how many
+    legs (waypoints after the first) a ``DO_CHANGE_SPEED`` just before sets, and each
+    waypoint's yaw target (mission frame, unwrapped along the mission; None: none)."""
 
     points: tuple[MissionPoint, ...]
     takeoff: bool
     lands: bool
     home_m: FloatArray
     legs_with_speed: int
+    yaw_rad: FloatArray | None = None
 
 
 def read_qgc(

@@ -14,8 +14,12 @@ and ``http://www.dji.com/wpmz/1.0.2``). The drone's waypoint mission is
   ``relativeToStartPoint``) and per waypoint a ``Placemark``: ``Point`` (longitude,
   latitude, WGS-84), ``wpml:index`` from 0, ``wpml:executeHeight`` (metres above the
   take-off point), ``wpml:waypointSpeed`` (the speed **to the next waypoint**, so the
-  speed of mission leg ``i + 1``), the heading (``followWayline``: the nose along the
-  course; the plan has no yaw) and the turn: ``toPointAndStopWithDiscontinuityCurvature``
+  speed of mission leg ``i + 1``), the heading and the turn. Heading: a camera plan's
+  planned yaw at each waypoint (``smoothTransition``, ``waypointHeadingAngle`` in whole
+  degrees from true north, clockwise; the aircraft turns evenly to the next waypoint's
+  angle over the leg, the short way unless the plan turns more than half a turn there,
+  then ``clockwise``/``counterClockwise`` as planned); a plan without a heading gets
+  ``followWayline`` (the nose along the course). Turn: ``toPointAndStopWithDiscontinuityCurvature``
   (straight to the point and stop) at the first and last waypoint and at every hold,
   else ``toPointAndPassWithContinuityCurvature`` with ``useStraightLine`` 1 ("turns
   before the waypoint, flies through": straight legs, the corner rounded from
@@ -73,7 +77,9 @@ FLY_TO_WAYLINE_MODE = "safely"
 FINISH_LAND, FINISH_NONE = "autoLand", "noAction"
 EXIT_ON_RC_LOST = "goContinue"
 HEADING_MODE = "followWayline"
+HEADING_PLANNED = "smoothTransition"
 HEADING_PATH_MODE = "followBadArc"
+HEADING_CLOCKWISE, HEADING_COUNTER = "clockwise", "counterClockwise"
 TURN_STOP = "toPointAndStopWithDiscontinuityCurvature"
 HEIGHT_MODE = "relativeToStartPoint"
 TURN_PASS = "toPointAndPassWithContinuityCurvature"
@@ -137,9 +143,24 @@ class _Point:
     speed_mps: float  # to the next waypoint
     hold_s: float
     damping_m: float | None  # None: stop at the point
+    heading_deg: int | None  # compass angle (None: follow the course)
+    heading_path: str
+
+
+def compass_deg(yaw_rad: FloatArray, heading_deg: float) -> FloatArray:
+    """Mission-frame yaw (from the mission x axis, counter-clockwise) as the compass angle
+    WPML uses (degrees from true north, clockwise, in (-180, 180])."""
+    bearing = 90.0 - (np.degrees(np.asarray(yaw_rad, dtype=float)) + heading_deg)
+    return np.asarray(180.0 - np.mod(180.0 - bearing, 360.0), dtype=float)
+
+
+def compass_to_yaw(angles_deg: FloatArray, heading_deg: float) -> FloatArray:
+    """Inverse of :func:`compass_deg`, modulo a full turn."""
+    return np.asarray(np.radians(90.0 - np.asarray(angles_deg, dtype=float) - heading_deg))
 
 
 def _points(
+    plan: Plan,
     mission: DroneMission,
     origin: GeodeticOrigin,
     heading_deg: float,
@@ -152,6 +173,17 @@ def _points(
     legs = [w.speed_mps for w in mission.waypoints[1:]]  # leg i ends at waypoint i + 1
     lengths = np.linalg.norm(np.diff(positions, axis=0), axis=1)
     n = len(mission.waypoints)
+    heading = plan.drone(mission.drone).heading
+    angles: list[int | None] = [None] * n
+    paths = [HEADING_PATH_MODE] * n
+    if heading is not None:
+        planned = heading.evaluate(np.array([w.waypoint.time_s for w in mission.waypoints])).yaw
+        angles = [round(float(a)) for a in compass_deg(planned, heading_deg)]
+        for i in range(n - 1):
+            # The short way unless the plan turns more than half a turn on the leg.
+            turn = float(planned[i + 1] - planned[i])
+            if abs(turn) > np.pi:
+                paths[i] = HEADING_COUNTER if turn > 0 else HEADING_CLOCKWISE
     out = []
     for i, w in enumerate(mission.waypoints):
         speed = legs[i] if i < len(legs) else (legs[-1] if legs else 0.0)
@@ -169,6 +201,8 @@ def _points(
                 max(speed, 10.0**-_SPEED_DECIMALS),
                 w.hold_s,
                 damping,
+                angles[i],
+                paths[i],
             )
         )
     return out
@@ -211,6 +245,14 @@ def _placemark(folder: ET.Element, index: int, p: _Point) -> ET.Element:
     coordinates.text = f"{_number(p.lon, _LATLON_DECIMALS)},{_number(p.lat, _LATLON_DECIMALS)}"
     _sub(mark, "index", str(index))
     return mark
+
+
+def _heading(parent: ET.Element, p: _Point, tag: str = "waypointHeadingParam") -> None:
+    heading = _sub(parent, tag)
+    _sub(heading, "waypointHeadingMode", HEADING_MODE if p.heading_deg is None else HEADING_PLANNED)
+    if p.heading_deg is not None:
+        _sub(heading, "waypointHeadingAngle", str(p.heading_deg))
+    _sub(heading, "waypointHeadingPathMode", p.heading_path)
 
 
 def _turn(mark: ET.Element, p: _Point) -> None:
@@ -257,7 +299,7 @@ def wpml_documents(
     """The texts of ``template.kml`` and ``waylines.wpml`` of one drone's mission
     (``tolerance_m``: the decimation tolerance, which bounds the turns)."""
     options = options or WpmlOptions()
-    points = _points(mission, origin, heading_deg, tolerance_m)
+    points = _points(plan, mission, origin, heading_deg, tolerance_m)
     cruise = _number(max(p.speed_mps for p in points), _SPEED_DECIMALS)
 
     # Action group ids are unique within the file, from 0: one group per hold.
@@ -275,9 +317,7 @@ def wpml_documents(
         _sub(system, "heightMode", HEIGHT_MODE)
         _sub(folder, "autoFlightSpeed", cruise)
         _sub(folder, "gimbalPitchMode", GIMBAL_PITCH_MODE)
-        heading = _sub(folder, "globalWaypointHeadingParam")
-        _sub(heading, "waypointHeadingMode", HEADING_MODE)
-        _sub(heading, "waypointHeadingPathMode", HEADING_PATH_MODE)
+        _heading(folder, points[0], "globalWaypointHeadingParam")
         _sub(folder, "globalWaypointTurnMode", TURN_PASS)
         _sub(folder, "globalUseStraightLine", "1")
         _sub(folder, "globalHeight", _number(points[0].height_m, _METRE_DECIMALS))
@@ -288,7 +328,8 @@ def wpml_documents(
             _sub(mark, "height", _number(p.height_m, _METRE_DECIMALS))
             _sub(mark, "useGlobalSpeed", "0")
             _sub(mark, "waypointSpeed", _number(p.speed_mps, _SPEED_DECIMALS))
-            _sub(mark, "useGlobalHeadingParam", "1")
+            _sub(mark, "useGlobalHeadingParam", "0")
+            _heading(mark, p)
             _sub(mark, "useGlobalTurnParam", "0")
             _turn(mark, p)
             group = group_ids[i]
@@ -306,9 +347,7 @@ def wpml_documents(
             mark = _placemark(folder, i, p)
             _sub(mark, "executeHeight", _number(p.height_m, _METRE_DECIMALS))
             _sub(mark, "waypointSpeed", _number(p.speed_mps, _SPEED_DECIMALS))
-            heading = _sub(mark, "waypointHeadingParam")
-            _sub(heading, "waypointHeadingMode", HEADING_MODE)
-            _sub(heading, "waypointHeadingPathMode", HEADING_PATH_MODE)
+            _heading(mark, p)
             _turn(mark, p)
             group = group_ids[i]
             if group is not None:
@@ -392,6 +431,7 @@ def read_wpml(
             f"got {mode!r}"
         )
     raw: list[tuple[float, float, float, float, float]] = []
+    headings: list[tuple[str, float | None, str]] = []
     for k, mark in enumerate(folder.findall(f"{{{KML_NS}}}Placemark")):
         where = f"Placemark[{k}]"
         coordinates = mark.find(f"{{{KML_NS}}}Point/{{{KML_NS}}}coordinates")
@@ -422,6 +462,7 @@ def read_wpml(
                 f"got {turn!r} (useStraightLine {straight!r})"
             )
         raw.append((lat, lon, height, speed, hold))
+        headings.append(_read_heading(mark, source, where))
     if not raw:
         raise InputError(f"{source}: {WAYLINES_PATH}: expected at least one Placemark")
     data_ = np.array(raw, dtype=float)
@@ -443,7 +484,54 @@ def read_wpml(
     )
     lands = _text(config, "finishAction", source, "missionConfig") == FINISH_LAND
     home = np.asarray(launch_m, dtype=float)
-    return ReadMission(points, True, lands, home, len(raw) - 1)
+    yaw = _yaw_targets(headings, heading_deg, source)
+    return ReadMission(points, True, lands, home, len(raw) - 1, yaw)
+
+
+def _read_heading(mark: ET.Element, source: str, where: str) -> tuple[str, float | None, str]:
+    param = mark.find(f"{{{WPML_NS}}}waypointHeadingParam")
+    if param is None:
+        raise InputError(f"{source}: {WAYLINES_PATH}: {where}: expected wpml:waypointHeadingParam")
+    mode = _text(param, "waypointHeadingMode", source, where)
+    path = _text(param, "waypointHeadingPathMode", source, where)
+    if mode == HEADING_MODE:
+        return mode, None, path
+    if mode != HEADING_PLANNED:
+        raise InputError(
+            f"{source}: {WAYLINES_PATH}: {where}: waypointHeadingMode: the certificate flies "
+            f"{HEADING_MODE} or {HEADING_PLANNED}, got {mode!r}"
+        )
+    try:
+        angle = float(_text(param, "waypointHeadingAngle", source, where))
+    except ValueError:
+        raise InputError(
+            f"{source}: {WAYLINES_PATH}: {where}: waypointHeadingAngle: expected degrees"
+        ) from None
+    return mode, angle, path
+
+
+def _yaw_targets(
+    headings: list[tuple[str, float | None, str]], heading_deg: float, source: str
+) -> FloatArray | None:
+    """Each waypoint's yaw (mission frame), unwrapped by each leg's path mode: the short
+    way (``followBadArc``), or the stated direction; None when the nose follows the
+    course."""
+    modes = {mode for mode, _, _ in headings}
+    if modes == {HEADING_MODE}:
+        return None
+    if modes != {HEADING_PLANNED}:
+        raise InputError(f"{source}: {WAYLINES_PATH}: expected one heading mode for all waypoints")
+    angles = compass_to_yaw(np.array([a for _, a, _ in headings], dtype=float), heading_deg)
+    yaw = [float(angles[0])]
+    for i in range(1, len(angles)):
+        step = float(np.mod(angles[i] - yaw[-1] + np.pi, 2 * np.pi) - np.pi)  # short way
+        path = headings[i - 1][2]
+        if path == HEADING_COUNTER and step < 0:  # counter-clockwise seen from above
+            step += 2 * np.pi
+        elif path == HEADING_CLOCKWISE and step > 0:
+            step -= 2 * np.pi
+        yaw.append(yaw[-1] + step)
+    return np.array(yaw)
 
 
 def check_wpml_options(acceptance_radius_m: float | None, start_utc: str | None) -> None:

@@ -20,7 +20,7 @@ from stlmission.export.csv import (
     format_csv,
     sample_trajectory,
 )
-from stlmission.export.follower import follow
+from stlmission.export.follower import FollowedPath, follow
 from stlmission.export.frames import ExportFrame, yaw_source
 from stlmission.export.geodesy import (
     GeodeticOrigin,
@@ -280,7 +280,7 @@ def _certify_waypoints(
             lands=read.lands,
             land_z_m=ground,
         )
-        flown[f.drone] = path.at
+        flown[f.drone] = _waypoint_yaw(path, read)
         last = path.reached_s[-1] if len(path.reached_s) else mission.start_s
         radii = [p.acceptance_radius_m for p in points]
         entries.append(
@@ -307,7 +307,7 @@ def _certify_waypoints(
     if wpml:
         start = WPML_START
         notes = [*WPML_NOTES, *_launch_notes(missions, origin, heading_deg)]
-        yaw = WPML_YAW
+        yaw = WPML_YAW if not any(d.heading is not None for d in plan.drones) else WPML_PLANNED
     else:
         _, notes = geofence(plan, origin, heading_deg)
         start = (
@@ -347,11 +347,16 @@ WPML_YAW = (
     "not planned: the plan has no yaw; waypointHeadingMode followWayline (the nose "
     "follows the course to the next waypoint)"
 )
+WPML_PLANNED = (
+    "planned at the waypoints: smoothTransition to the camera heading's yaw at each "
+    "waypoint (whole degrees from true north), turned evenly along each leg"
+)
 WPML_NOTES = (
     "heights are relative to the take-off point (executeHeightMode relativeToStartPoint): "
     "take off from the drone's launch point",
     "no geofence: WPML carries none (set the aircraft's altitude and distance limits)",
-    "the plan has no camera: no gimbal or photo actions",
+    "no gimbal or photo actions (not exported yet): the certificate points the gimbal by "
+    "the plan's pitch rule at the flown positions",
     "the certificate's follower stops at the holds and passes the other waypoints "
     "through (crossing the plane across the leg, or within 5 cm); it flies through the "
     "waypoint where DJI's turn (waypointTurnDampingDist before it) rounds the corner, by "
@@ -386,16 +391,23 @@ def _reader(
     """The consumer's trajectory of one written file, in the mission frame."""
     heading = export_frame.heading_deg
 
-    def to_local(enu_p: np.ndarray, enu_v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return enu_to_local(enu_p, heading) + offset, enu_to_local(enu_v, heading)
+    def to_local(
+        enu_p: np.ndarray, enu_v: np.ndarray, enu_yaw: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return (
+            enu_to_local(enu_p, heading) + offset,
+            enu_to_local(enu_v, heading),
+            enu_yaw - np.radians(heading),
+        )
 
     if fmt == "poly":
         poly = read_polynomial(text, source)
         t0 = plan.drone(drone).waypoints.start_time_s
 
-        def follow_poly(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        def follow_poly(times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             rel = np.asarray(times) - t0
-            return to_local(poly.evaluate(rel, 0)[:, :3], poly.evaluate(rel, 1)[:, :3])
+            p, v = poly.evaluate(rel, 0), poly.evaluate(rel, 1)
+            return to_local(p[:, :3], v[:, :3], p[:, 3])
 
         return follow_poly
     if fmt == "px4":
@@ -403,15 +415,52 @@ def _reader(
         ned = True
     else:
         data = np.loadtxt(text.splitlines(), delimiter=",", skiprows=1, ndmin=2)
-        rows = {"t": data[:, 0], "p": data[:, 1:4], "v": data[:, 4:7], "a": data[:, 7:10]}
+        rows = {
+            "t": data[:, 0],
+            "p": data[:, 1:4],
+            "v": data[:, 4:7],
+            "a": data[:, 7:10],
+            "yaw": data[:, 10],
+        }
         ned = axes == "ned"
     if ned:
         rows = {k: enu_to_ned(v) if k in ("p", "v", "a") else v for k, v in rows.items()}
+        rows["yaw"] = np.pi / 2 - rows["yaw"]  # from north towards east -> from east
+    # Rows' yaw is wrapped: unwrapped, it is interpolated linearly between rows.
+    yaw = np.unwrap(rows["yaw"])
 
-    def follow_rows(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return to_local(*hermite_positions(rows["t"], rows["p"], rows["v"], rows["a"], times))
+    def follow_rows(times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        p, v = hermite_positions(rows["t"], rows["p"], rows["v"], rows["a"], times)
+        return to_local(p, v, np.interp(times, rows["t"], yaw))
 
     return follow_rows
+
+
+def _waypoint_yaw(path: FollowedPath, read: ReadMission) -> Flown:
+    """A waypoint follower's trajectory with the mission's yaw: each waypoint's target
+    yaw, reached there and held during its hold, turned evenly along the leg to the next
+    one (by the fraction of the leg flown, as WPML's ``smoothTransition``); no yaw in the
+    file: None (the nose follows the course, :func:`~stlmission.export.certify.course_yaw`)."""
+    targets = read.yaw_rad
+    centres = np.array([w.position_m for w in read.points]).reshape(-1, 3)
+    reached = np.where(np.isfinite(path.reached_s), path.reached_s, np.inf)
+    departures = reached + np.array([w.hold_s for w in read.points])
+
+    def flown(times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        p, v = path.at(times)
+        if targets is None:
+            return p, v, None
+        n = len(targets)
+        leg = np.searchsorted(departures, times, side="right") - 1
+        k = np.clip(leg, 0, max(n - 2, 0))
+        a, b = centres[k], centres[np.minimum(k + 1, n - 1)]
+        length2 = np.maximum(np.sum((b - a) ** 2, axis=1), 1e-12)
+        fraction = np.clip(np.sum((p - a) * (b - a), axis=1) / length2, 0.0, 1.0)
+        fraction = np.where(leg < 0, 0.0, np.where(leg >= n - 1, 1.0, fraction))
+        yaw = targets[k] + fraction * (targets[np.minimum(k + 1, n - 1)] - targets[k])
+        return p, v, yaw
+
+    return flown
 
 
 def _write_report(

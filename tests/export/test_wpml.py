@@ -101,9 +101,10 @@ REQUIRED: dict[str, dict[str, list[str]]] = {
         "globalWaypointHeadingParam": ["waypointHeadingMode", "waypointHeadingPathMode"],
         "Placemark": [
             "index", "useGlobalHeight", "ellipsoidHeight", "height", "useGlobalSpeed",
-            "waypointSpeed", "useGlobalHeadingParam", "useGlobalTurnParam",
-            "waypointTurnParam",
+            "waypointSpeed", "useGlobalHeadingParam", "waypointHeadingParam",
+            "useGlobalTurnParam", "waypointTurnParam",
         ],
+        "waypointHeadingParam": ["waypointHeadingMode", "waypointHeadingPathMode"],
         "waypointTurnParam": ["waypointTurnMode"],
     },
     "waylines": {
@@ -131,7 +132,7 @@ KNOWN = {
     for name in (parent, *children)
 } | set(ACTION_GROUP) | {
     "actionGroup", "actionTriggerType", "actionId", "actionActuatorFunc",
-    "waypointTurnDampingDist", "useStraightLine",
+    "waypointTurnDampingDist", "useStraightLine", "waypointHeadingAngle",
     "actionActuatorFuncParam",
     "hoverTime",
 }  # fmt: skip
@@ -172,6 +173,9 @@ def _check_structure(root: ET.Element, kind: str) -> list[ET.Element]:
     assert config is not None and folder is not None
     _check_children(config, table["missionConfig"], f"{kind} missionConfig")
     _check_children(folder, table["Folder"], f"{kind} Folder")
+    for param in root.iter(_w("waypointHeadingParam")):  # the angle iff smoothTransition
+        planned = param.findtext(_w("waypointHeadingMode")) == "smoothTransition"
+        assert (param.find(_w("waypointHeadingAngle")) is not None) == planned
     for element in root.iter():
         ns, _, tag = element.tag[1:].partition("}")
         if ns == WPML:
