@@ -73,11 +73,15 @@ class Fields:
         if default is _MISSING:
             # A required key that is missing next to an unknown one close to it is a typo:
             # say so, rather than "missing", which sends the reader looking elsewhere.
-            unread = [str(k) for k in self.data if k not in self._seen]
+            unread = [str(k) for k in self.data if k not in self._seen | self._known]
             for typo in difflib.get_close_matches(key, unread, n=1, cutoff=0.6):
                 self.fail(f"unknown key {typo!r} (did you mean {key!r}?)")
             self.fail("required field is missing", key)
         return default
+
+    def value(self, key: str, default: Any = _MISSING) -> Any:
+        """The raw value at ``key``, for a caller that checks it itself."""
+        return self._get(key, default)
 
     def has(self, key: str) -> bool:
         self._known.add(key)
@@ -155,6 +159,17 @@ class Fields:
         return tuple(
             _number(self, key, v, minimum, exclusive_minimum, None, index=i)
             for i, v in enumerate(value)
+        )
+
+    def numbers(
+        self, key: str, default: Any = _MISSING, *, minimum: float | None = None
+    ) -> tuple[float, ...]:
+        """A non-empty list of numbers of any length."""
+        value = self._get(key, default)
+        if not isinstance(value, list) or not value:
+            self.fail(f"expected a non-empty list of numbers, got {_describe(value)}", key)
+        return tuple(
+            _number(self, key, v, minimum, None, None, index=i) for i, v in enumerate(value)
         )
 
     def strings(self, key: str, default: Any = _MISSING) -> tuple[str, ...]:

@@ -23,6 +23,8 @@ from typing import Any, Literal
 
 from stlmission.kernel._types import Vec3
 from stlmission.maths.dynamics import Grid, Limits
+from stlmission.model._checks import FieldError, _finite, _positive
+from stlmission.model.camera import Camera, Imaging
 
 MISSION_FORMAT_VERSION = "1.0"
 BladeSide = Literal["leading", "trailing", "pressure", "suction"]
@@ -31,30 +33,6 @@ BLADE_SIDES: tuple[BladeSide, ...] = ("leading", "trailing", "pressure", "suctio
 RotationSense = Literal["clockwise", "counterclockwise"]
 ROTATION_SENSES: tuple[RotationSense, ...] = ("clockwise", "counterclockwise")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-class FieldError(ValueError):
-    """A value error that names the offending field, so loaders can report its path."""
-
-    def __init__(self, field_name: str, message: str) -> None:
-        super().__init__(message)
-        self.field_name = field_name
-
-
-def _positive(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        values = value if isinstance(value, tuple) else (value,)
-        if not all(math.isfinite(v) and v > 0 for v in values):
-            raise FieldError(name, f"Expected {name} > 0.")
-
-
-def _finite(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        values = value if isinstance(value, tuple) else (value,)
-        if not all(math.isfinite(v) for v in values):
-            raise FieldError(name, f"Expected finite {name}.")
 
 
 def _rotation(value: str) -> None:
@@ -98,6 +76,8 @@ class Drone:
     max_velocity_mps: Vec3
     max_acceleration_mps2: Vec3
     endurance_s: float | None = None
+    #: The drone's own camera; ``None``: the fleet's (:attr:`Mission.camera`), if any.
+    camera: Camera | None = None
 
     def __post_init__(self) -> None:
         _identifier(self.name, "a drone name")
@@ -121,6 +101,8 @@ class Drone:
         }
         if self.endurance_s is not None:
             out["endurance_s"] = self.endurance_s
+        if self.camera is not None:
+            out["camera"] = self.camera.to_dict()
         return out
 
 
@@ -266,6 +248,7 @@ class PylonTasks:
     dwell_s: float
     half_size_m: float
     targets: tuple[PylonTarget, ...]
+    imaging: Imaging | None = None
 
     def __post_init__(self) -> None:
         _positive(self, "standoff_m", "dwell_s", "half_size_m")
@@ -300,6 +283,7 @@ class BladeTasks:
     span_start_m: float
     span_end_m: float
     scans: tuple[BladeScan, ...]
+    imaging: Imaging | None = None
 
     def __post_init__(self) -> None:
         _positive(self, "standoff_m", "tolerance_m", "dwell_s", "max_scan_speed_mps")
@@ -359,6 +343,75 @@ class SolverSettings:
         return Grid(self.segment_time_s, self.samples_per_segment)
 
 
+#: The built-in vehicle sets of ``stlmission fly`` (:mod:`stlmission.fly.vehicle`).
+FLIGHT_VEHICLES = ("crazyflie", "hummingbird", "inspection")
+#: The flight controllers (:mod:`stlmission.fly.control`): ``dob`` and rotorpy's ``se3``.
+FLIGHT_CONTROLLERS = ("dob", "se3")
+
+
+@dataclass(frozen=True)
+class FlightSettings:
+    """The mission's ``flight`` section: what ``run`` flies each plan on and how often.
+
+    Flight *i* has gust seed *i* and the mean wind ``wind_mean_mps`` blowing towards
+    ``wind_headings_deg[i mod H]`` with Dryden gusts of σ ``wind_gust_mps``
+    (:mod:`stlmission.fly.margin`); ``max_rounds`` bounds the plan → fly → tighten loop
+    (the first plan included). ``vehicle`` is a name of :data:`FLIGHT_VEHICLES` or a
+    parameter YAML file, relative to the mission file.
+    """
+
+    vehicle: str
+    controller: str = "dob"
+    wind_mean_mps: float = 0.0
+    wind_gust_mps: float = 0.0
+    wind_headings_deg: tuple[float, ...] = (0.0,)
+    flights: int = 59
+    confidence: float = 0.95
+    max_rounds: int = 3
+    rate_hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        if self.vehicle not in FLIGHT_VEHICLES and not self.vehicle.lower().endswith(
+            (".yaml", ".yml")
+        ):
+            raise FieldError(
+                "vehicle",
+                f"Expected one of {', '.join(FLIGHT_VEHICLES)} or a parameter .yaml file.",
+            )
+        if self.controller not in FLIGHT_CONTROLLERS:
+            raise FieldError("controller", f"Expected one of {', '.join(FLIGHT_CONTROLLERS)}.")
+        for name in ("wind_mean_mps", "wind_gust_mps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise FieldError(name, f"Expected {name} >= 0.")
+        if not self.wind_headings_deg:
+            raise FieldError("wind_headings_deg", "Expected at least one heading.")
+        _finite(self, "wind_headings_deg")
+        if self.flights < 1:
+            raise FieldError("flights", "Expected flights >= 1.")
+        if not 0.0 < self.confidence < 1.0:
+            raise FieldError("confidence", "Expected 0 < confidence < 1.")
+        if self.max_rounds < 1:
+            raise FieldError("max_rounds", "Expected max_rounds >= 1.")
+        _positive(self, "rate_hz")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The section in the YAML layout."""
+        return {
+            "vehicle": self.vehicle,
+            "controller": self.controller,
+            "wind": {
+                "mean_mps": self.wind_mean_mps,
+                "gust_mps": self.wind_gust_mps,
+                "headings_deg": list(self.wind_headings_deg),
+            },
+            "flights": self.flights,
+            "confidence": self.confidence,
+            "max_rounds": self.max_rounds,
+            "rate_hz": self.rate_hz,
+        }
+
+
 @dataclass(frozen=True)
 class Mission:
     """The whole planning problem."""
@@ -377,6 +430,9 @@ class Mission:
     solver: SolverSettings = field(default_factory=SolverSettings)
     weights: dict[str, float] = field(default_factory=dict)
     extra_clauses: tuple[str, ...] = ()
+    flight: FlightSettings | None = None
+    #: The fleet's default camera (each drone may have its own instead).
+    camera: Camera | None = None
     #: Folder against which a relative mesh path is resolved; not part of the artefacts,
     #: so that the same mission gives the same bytes wherever it lies.
     base_dir: str = field(default=".", compare=False)
@@ -393,6 +449,25 @@ class Mission:
         pylons = tuple(t.name for t in self.pylon.targets) if self.pylon else ()
         scans = tuple(s.name for s in self.blades.scans) if self.blades else ()
         return pylons + scans
+
+    @property
+    def has_camera(self) -> bool:
+        """Whether the mission plans the camera (every drone has one, every task its
+        imaging requirement: checked when the mission is read)."""
+        return any(self.camera_of(d.name) is not None for d in self.fleet)
+
+    def camera_of(self, drone: str) -> Camera | None:
+        """The camera of ``drone``: its own, else the fleet's."""
+        own = self.drone(drone).camera
+        return own if own is not None else self.camera
+
+    def imaging_of(self, task: str) -> Imaging | None:
+        """The imaging requirement of a task (by name)."""
+        if self.pylon and any(t.name == task for t in self.pylon.targets):
+            return self.pylon.imaging
+        if self.blades and any(s.name == task for s in self.blades.scans):
+            return self.blades.imaging
+        raise KeyError(task)
 
     def drone(self, name: str) -> Drone:
         for drone in self.fleet:
@@ -416,6 +491,8 @@ class Mission:
                     for t in self.pylon.targets
                 ],
             }
+            if self.pylon.imaging is not None:
+                tasks["pylon"]["imaging"] = self.pylon.imaging.to_dict()
         if self.blades:
             b = self.blades
             tasks["blades"] = {
@@ -427,7 +504,9 @@ class Mission:
                 "span_end_m": b.span_end_m,
                 "scans": [{"name": s.name, "blade": s.blade, "side": s.side} for s in b.scans],
             }
-        return {
+            if b.imaging is not None:
+                tasks["blades"]["imaging"] = b.imaging.to_dict()
+        out: dict[str, Any] = {
             "format_version": MISSION_FORMAT_VERSION,
             "name": self.name,
             "horizon_s": self.horizon_s,
@@ -444,6 +523,11 @@ class Mission:
             "weights": dict(sorted(self.weights.items())),
             "extra_clauses": list(self.extra_clauses),
         }
+        if self.camera is not None:  # missions without a camera keep their bytes
+            out["camera"] = self.camera.to_dict()
+        if self.flight is not None:  # likewise without a flight section
+            out["flight"] = self.flight.to_dict()
+        return out
 
 
 def _plain(value: Any) -> Any:

@@ -59,6 +59,8 @@ from typing import Any
 
 import numpy as np
 
+from stlmission.camera.photos import plan_photos
+from stlmission.camera.planning import plan_headings
 from stlmission.kernel.progress import finished
 from stlmission.maths.dynamics import Waypoints, rate_times, sampling_matrices
 from stlmission.model.endurance import airborne
@@ -73,7 +75,7 @@ from stlmission.refinement.safety import (
     default_prune_distance,
     separation_prune_distance,
 )
-from stlmission.spec import ClauseCertificate, certify, fixed_spec
+from stlmission.spec import ClauseCertificate, certify, fixed_spec, with_pointing
 
 __all__ = [
     "Progress",
@@ -160,7 +162,8 @@ def refine(
         solver_stats.objective,
     )
     current = {**current, **fixed}
-    certificate = certify(spec, current, dt)
+    spec, headings, photos, timings = _camera(problem, spec, current, {"build_s": build_s})
+    certificate = certify(spec, current, dt, headings, scene, problem.windows)
     robustness = certificate.continuous
     reason = certificate.shortfall(mission.robustness_threshold)
     reason = _with_overruns(reason, scene, certificate.clauses, current)
@@ -175,11 +178,7 @@ def refine(
             f"; {reason}" if reason else ""
         )
     drones = tuple(
-        DronePlan(
-            d.name,
-            d.limits,
-            current[d.name],
-        )
+        DronePlan(d.name, d.limits, current[d.name], headings.get(d.name))
         for d in mission.fleet
         if d.name in current
     )
@@ -199,8 +198,9 @@ def refine(
         smooth_robustness=r_value,
         solver=solver_stats,
         reason=None if satisfied else reason,
-        timings={"build_s": build_s, "total_s": time.perf_counter() - started},
+        timings={**timings, "total_s": time.perf_counter() - started},
         clauses=spec.labels(),
+        photos=photos,
     )
 
 
@@ -223,6 +223,35 @@ def _missing_terms(
     return (
         _widen(obstacle - nlp.obstacle_terms, n_fine, width),
         _widen(separation - nlp.separation_terms, n_fine, width),
+    )
+
+
+def _camera(
+    problem: RefineProblem, spec: Any, current: Mapping[str, Waypoints], timings: dict[str, float]
+) -> tuple[Any, dict[str, Any], tuple[Any, ...], dict[str, float]]:
+    """The spec with its pointing clauses, the headings and the photos of a camera
+    mission's first plan (else ``spec`` unchanged and none), and ``timings`` with the
+    time it took. The yaw enters no position constraint: it is planned after them
+    (:mod:`stlmission.camera.planning`)."""
+    scene = problem.scene
+    if not (scene.mission.has_camera and _is_first_plan(problem)):
+        return spec, {}, (), timings
+    started = time.perf_counter()
+    headings = plan_headings(scene, problem.windows, current, scene.mission.solver.grid)
+    photos = plan_photos(scene, problem.windows, current, headings)
+    spec = with_pointing(spec, scene, problem.windows, problem.start_time_s)
+    return spec, headings, photos, {**timings, "heading_s": time.perf_counter() - started}
+
+
+def _is_first_plan(problem: RefineProblem) -> bool:
+    """A plan from the mission's start with every drone free: the camera is planned with
+    it (a replan continues its parent's positions, not its heading)."""
+    return (
+        problem.start_time_s == 0
+        and not problem.fixed
+        and not problem.start
+        and not problem.tails
+        and not problem.hold_until_s
     )
 
 
