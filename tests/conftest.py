@@ -79,7 +79,7 @@ def mock_plan(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, Any, Path]
     scene, targets = targets_stage(load_mission(MISSIONS / "mockup_2uav.yaml"))
     allocation, allocation_doc = allocate_stage(scene, targets)
     plan, plan_doc = refine_stage(allocation, allocation_doc)
-    assert plan.satisfied
+    assert plan.passed
     path = tmp_path_factory.mktemp("mock") / "plan.json"
     write_text_atomic(dumps(plan_doc.data), path)
     return plan_doc, plan, path

@@ -46,8 +46,8 @@ def test_the_api_example_runs_on_the_mockup_mission(tmp_path: Path) -> None:
     (tmp_path / "missions").symlink_to(MISSIONS)
     result = _python(code, tmp_path, timeout=600)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.startswith("plan satisfied: robustness")
-    assert "report satisfied" in result.stdout
+    assert result.stdout.startswith("plan satisfied and within margin: robustness")
+    assert "report satisfied and within margin" in result.stdout
     written = sorted(p.name for p in (tmp_path / "out" / "csv").iterdir())
     assert written == ["export-report.json", "uav1.csv", "uav2.csv"]  # and its certificate
 

@@ -133,6 +133,33 @@ def test_a_broken_endurance_is_never_satisfied(broken: tuple[stlmission.Plan, Pa
         assert check["home_s"] is None and check["overrun_s"] is None
 
 
+def test_validate_and_simulate_recheck_the_endurance(
+    broken: tuple[stlmission.Plan, Path], tmp_path: Path
+) -> None:
+    """A plan that breaks uav1's endurance fails ``validate`` and its flown trace fails
+    ``simulate``, both exit 4 naming the drone and the overrun (#30)."""
+    plan, path = broken
+    _, home = _dense_airborne(plan, "uav1")
+    checked = run_cli("validate", str(path))
+    assert checked.returncode == 4, checked.stderr
+    last = checked.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"stlmission: error: {path}: endurance: uav1 ")
+    if np.isfinite(home):
+        overrun = f"{home - 20.0:.1f} s beyond its endurance_s = 20 s"
+        assert overrun in last or f"{home - 20.0 + 0.1:.1f} s beyond" in last, last
+    sim = tmp_path / "sim.json"
+    run = run_cli("simulate", str(path), "--no-replan", "-o", str(sim))
+    assert run.returncode == 4, run.stderr
+    final = json.loads(sim.read_text())["final"]
+    (flown,) = final["endurance"]
+    assert flown["drone"] == "uav1" and not flown["passed"]
+    assert not final["satisfied"] and not final["within_margin"]
+    last = run.stderr.strip().splitlines()[-1]
+    assert "the flown trace is NOT satisfied" in last
+    assert "; uav1 " in last and "endurance_s = 20 s" in last  # airborne or never home
+    assert run_cli("validate", str(sim)).returncode == 0
+
+
 def test_endurance_robustness_matches_an_independent_computation(
     broken: tuple[stlmission.Plan, Path],
 ) -> None:
@@ -178,6 +205,6 @@ def test_binding_endurance_is_planned_within_every_limit(tmp_path: Path) -> None
         _, home = _dense_airborne(plan, name)
         assert home <= limit or not plan.satisfied, (name, home, limit)
     # Every drone is home in time; on main's continuous certificate the plan is at 0.1986
-    # between samples against ζ 0.2 (a pylon clause, 0.3347 at the samples): whatever
-    # the verdict, endurance is not what fails.
-    assert plan.satisfied or "endurance" not in (plan.reason or ""), plan.reason
+    # between samples against ζ 0.2 (a pylon clause, 0.3347 at the samples): satisfied
+    # (every clause, endurance included, >= 0) whether or not within margin.
+    assert plan.satisfied and "endurance" not in (plan.reason or ""), plan.reason

@@ -40,7 +40,7 @@ def planned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, Any]:
     assert scene.mission.solver.grid == Grid(T, 3)
     allocation, allocation_doc = allocate_stage(scene, targets)
     plan, _ = refine_stage(allocation, allocation_doc)
-    assert plan.satisfied, plan.summary()
+    assert plan.passed, plan.summary()
     return allocation, plan
 
 
@@ -129,7 +129,7 @@ def test_simulation_steps_on_the_plan_grid(planned: tuple[Any, Any]) -> None:
     assert loop.replanner.latency == T and loop.triggers.monitor_every == 2 * 30
 
     calm = simulate(plan, Scenario(name="calm"))
-    assert calm.satisfied and calm.sample_period_s == PERIOD
+    assert calm.within_margin and calm.sample_period_s == PERIOD
     assert np.allclose(np.diff(calm.times), PERIOD)
 
     # uav2 lost at 15.2 s, latency 1 s: the new plan starts at the next segment boundary

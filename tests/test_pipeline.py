@@ -46,11 +46,11 @@ def test_run_writes_every_artefact_and_figure(mockup_run: Path) -> None:
         "trajectories_views.png",
     ]
     plan = json.loads((mockup_run / "plan.json").read_text())
-    assert plan["satisfied"] is True
+    assert plan["satisfied"] is True and plan["within_margin"] is True
     assert plan["robustness"] >= plan["robustness_threshold"] > 0
     assert plan["robustness"] >= plan["initial_robustness"]
     report = json.loads((mockup_run / "report.json").read_text())
-    assert report["satisfied"] is True
+    assert report["satisfied"] is True and report["within_margin"] is True
     assert report["robustness"] == pytest.approx(plan["robustness"], abs=1e-9)
 
 
@@ -105,7 +105,9 @@ def test_infeasible_deadline_exits_3_and_writes_no_allocation(tmp_path: Path) ->
     assert not (out / "allocation.json").exists()
 
 
-def test_unsatisfiable_plan_exits_4_and_is_marked(tmp_path: Path) -> None:
+def test_plan_below_its_margin_exits_4_and_is_marked(tmp_path: Path) -> None:
+    """0 <= ρ < ζ: the plan is satisfied but not within margin, and run exits 4 naming the
+    clause (#30: exit 0 only when the requirement the user set holds)."""
     mission = yaml.safe_load(MOCKUP.read_text())
     # A threshold above what the target boxes allow (half-size 0.25 m) cannot be met.
     mission["robustness_threshold"] = 0.3
@@ -115,9 +117,15 @@ def test_unsatisfiable_plan_exits_4_and_is_marked(tmp_path: Path) -> None:
     result = run_cli("run", str(path), "-o", str(out), "--no-plots")
     assert result.returncode == 4, result.stderr
     plan = json.loads((out / "plan.json").read_text())
-    assert plan["satisfied"] is False
+    assert 0 <= plan["robustness"] < 0.3
+    assert plan["satisfied"] is True and plan["within_margin"] is False
     assert "below the threshold" in plan["reason"]
-    assert len(result.stderr.strip().splitlines()[-1]) < 300
+    report = json.loads((out / "report.json").read_text())
+    assert report["satisfied"] is True and report["within_margin"] is False
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("stlmission: error: the plan is satisfied but not within margin: ")
+    assert "clause " in last and "< ζ 0.3" in last and len(last) < 300
+    assert "plan satisfied but not within margin" in result.stderr
 
 
 def test_two_runs_give_identical_artefacts(mockup_run: Path, tmp_path: Path) -> None:
@@ -132,8 +140,8 @@ def test_full_scale_mission_plans_and_certifies(tmp_path: Path) -> None:
     result = run_cli("run", str(MISSIONS / "nrel5mw_3uav.yaml"), "-o", str(tmp_path))
     assert result.returncode == 0, result.stderr
     report = json.loads((tmp_path / "report.json").read_text())
-    assert report["satisfied"] is True
-    assert all(c["satisfied"] for c in report["clauses"])
+    assert report["satisfied"] is True and report["within_margin"] is True
+    assert all(c["within_margin"] for c in report["clauses"])
 
 
 def test_mesh_file_mission_plans_like_the_parametric_one(tmp_path: Path) -> None:
@@ -145,7 +153,7 @@ def test_mesh_file_mission_plans_like_the_parametric_one(tmp_path: Path) -> None
     assert targets["structure"]["kind"] == "mesh"
     assert targets["structure"]["path"] == "meshes/mockup_turbine.stl"
     report = json.loads((tmp_path / "report.json").read_text())
-    assert report["satisfied"] is True
+    assert report["satisfied"] is True and report["within_margin"] is True
     # The clearance to the real mesh was measured, not skipped.
     assert report["checks"]["structure"]["min_m"] >= 0.2
 
@@ -167,7 +175,7 @@ def test_library_run_writes_what_the_cli_run_writes(mockup_run: Path, tmp_path: 
         "lines = []\n"
         "out = Path(sys.argv[2])\n"
         "result = run_stages(load_mission(sys.argv[1]), out, progress=lines.append)\n"
-        "assert result.report.satisfied and set(result.stage_times_s) == "
+        "assert result.report.passed and set(result.stage_times_s) == "
         "{'targets', 'allocate', 'refine', 'report'}\n"
         "assert lines[0].startswith('[targets] done in '), lines\n"
         "doc, plan = load_plan_input(str(out / 'plan.json'))\n"

@@ -201,7 +201,6 @@ def _excursion_plan(spec: MissionSpec, clauses: bool) -> Plan:
         sample_period_s=scene.mission.solver.sample_period_s,
         robustness=0.0,
         threshold=scene.mission.robustness_threshold,
-        satisfied=False,
         initial_robustness=0.0,
         smooth_robustness=None,
         solver=SolverStats("handmade", "Solve_Succeeded", True, 0, None),
@@ -216,7 +215,7 @@ def test_a_drone_that_leaves_home_after_its_return_is_unsatisfied() -> None:
     # Back at 5 s on the schedule; it leaves again at 10 s and is back by 20 s < 27 s.
     fixed = fixed_spec(scene, (), {"a": 5.0, "b": 0.0})
     report = make_report(_excursion_plan(fixed, clauses=True), check_structure=False)
-    assert not report.satisfied
+    assert not report.passed
     assert report.reason is not None and "home_a" in report.reason
     home = next(c for c in report.clauses if c.name == "home_a")
     assert home.kind is ClauseKind.HOME and home.drone == "a"
@@ -228,7 +227,7 @@ def test_a_drone_that_leaves_home_after_its_return_is_unsatisfied() -> None:
     assert 10.0 < home.worst_time_s < 20.0
     # The mission's own home clause (the final home_hold_s only) does not see it.
     loose = make_report(_excursion_plan(build_spec(scene), clauses=False), check_structure=False)
-    assert loose.satisfied, loose.reason
+    assert loose.passed, loose.reason
     loose_home = next(c for c in loose.clauses if c.name == "home_a").robustness
     assert loose_home is not None and loose_home > 0
 

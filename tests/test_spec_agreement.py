@@ -59,7 +59,8 @@ def test_report_clauses_equal_the_exact_evaluator(shipped_plan: Plan) -> None:
         assert c.sampled_robustness == pytest.approx(v.robustness, abs=1e-12), c.name
         # Between samples a clause can only be lower (every fixed clause is a G of &).
         assert c.robustness <= c.sampled_robustness + 1e-12, c.name
-        assert c.satisfied == (c.robustness >= plan.threshold)
+        assert c.within_margin == (c.robustness >= plan.threshold)
+        assert c.satisfied == (c.robustness >= 0)
     # plan.robustness was computed before plan.json rounded the waypoints to 11 digits.
     assert report.robustness == pytest.approx(plan.robustness, rel=1e-7, abs=1e-9)
     assert report.sampled_robustness == pytest.approx(plan.sampled_robustness, rel=1e-7)

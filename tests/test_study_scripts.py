@@ -447,7 +447,7 @@ def test_snakemake_two_cell_study(tmp_path: Path) -> None:
     assert bad["status"] == "infeasible" and "horizon_s" in bad["reason"]
     flown = rows["flight", "mockup/h60/d2_s0.8"]
     sim = json.loads((out / "mockup/h60/d2_s0.8/flights/light_seed1.json").read_text())
-    assert flown["status"] == ("ok" if sim["final"]["satisfied"] else "unsatisfied")
+    assert flown["status"] == ("ok" if sim["final"]["within_margin"] else "unsatisfied")
     assert float(flown["flown_robustness"]) == pytest.approx(sim["final"]["robustness"])
     assert (flown["wind"], flown["seed"]) == ("light", "1")
     skipped = rows["flight", "mockup/h20/d2_s0.8"]

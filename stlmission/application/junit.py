@@ -75,16 +75,17 @@ def report_cases(report: Report) -> list[JUnitCase]:
             "verdict",
             mission,
             None
-            if report.satisfied
-            else f"robustness {_number(report.robustness)} (threshold {report.threshold:g}): "
-            f"{report.reason}",
+            if report.passed
+            else f"{report.verdict()}: robustness {_number(report.robustness)} (ζ "
+            f"{report.threshold:g}): {report.reason}",
         )
     ]
     for clause in report.clauses:
         failure = None
-        if not clause.satisfied:
+        if not clause.within_margin:
+            bound = "0" if not clause.satisfied else f"ζ {report.threshold:g}"
             failure = (
-                f"clause {clause.name}: robustness {_number(clause.robustness)} m < 0, "
+                f"clause {clause.name}: robustness {_number(clause.robustness)} m < {bound}, "
                 f"worst at t = {clause.worst_time_s:g} s"
             )
         cases.append(JUnitCase(clause.name, f"{mission}.clauses", failure))

@@ -1,15 +1,24 @@
-"""``stlmission validate``: schema checks of inputs and provenance checks of chains."""
+"""``stlmission validate``: schema checks of inputs, provenance checks of chains, and
+the limits no plan may break (each drone's endurance)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
 
+from stlmission.application.api import plan_of
 from stlmission.geometry import extract_scene
-from stlmission.kernel.artefacts import canonical_sha256, load_document
-from stlmission.kernel.errors import ArtefactError, InputError, SpecError
+from stlmission.kernel.artefacts import Document, canonical_sha256, load_document
+from stlmission.kernel.errors import (
+    ArtefactError,
+    InputError,
+    SpecError,
+    StlMissionError,
+    UnsatisfiedError,
+)
 from stlmission.model.mission import Mission
 from stlmission.model.mission_parsing import load_mission
+from stlmission.report import endurance_checks
 from stlmission.spec import build_spec
 
 
@@ -22,13 +31,14 @@ class FileCheck:
     """The verdict on one file of ``stlmission validate``.
 
     ``message`` is what was found (``ok (plan 1.5, linked to ...)``) or the one-line
-    error; ``error`` the exception, kept for its exit code.
+    error; ``error`` the exception, kept for its exit code (2 for a bad file, 4 for a
+    plan that breaks a drone's endurance).
     """
 
     path: str
     ok: bool
     message: str
-    error: InputError | None = None
+    error: StlMissionError | None = None
 
 
 def check_files(paths: list[str]) -> list[FileCheck]:
@@ -37,14 +47,15 @@ def check_files(paths: list[str]) -> list[FileCheck]:
     Mission files (``.yaml``/``.yml``) are loaded as missions, everything else as an
     artefact. When several artefacts are given, each one whose provenance names an input
     of the kind of an earlier file must record that file's hash: a plan made from
-    another allocation than the one given next to it is an error.
+    another allocation than the one given next to it is an error. A plan is also
+    re-checked against each drone's ``endurance_s`` (:func:`check_endurance`).
     """
     results = []
     seen: dict[str, tuple[str, str]] = {}  # kind -> (path, canonical sha256)
     for path in paths:
         try:
             results.append(FileCheck(path, True, _check_one(path, seen)))
-        except InputError as exc:
+        except (InputError, UnsatisfiedError) as exc:
             results.append(FileCheck(path, False, str(exc), exc))
     return results
 
@@ -82,7 +93,26 @@ def _check_one(path: str, seen: dict[str, tuple[str, str]]) -> str:
     seen[doc.kind] = (path, doc.sha256)
     linked = [r for r in doc.provenance["inputs"] if r in seen and r != doc.kind]
     suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
+    if doc.kind == "plan":
+        suffix += check_endurance(doc, path)
     return f"ok ({doc.kind} {doc.schema_version}{suffix})"
+
+
+def check_endurance(doc: Document, path: str) -> str:
+    """Each drone's airborne time on the plan (100 Hz, box membership, as ``report``
+    measures it) against its ``endurance_s``; the text to add to the file's line.
+
+    Raises
+    ------
+    UnsatisfiedError
+        A drone is not back home for good by its endurance: exit 4, naming the drone and
+        the overrun.
+    """
+    measured = endurance_checks(plan_of(doc, path))
+    broken = [a.text() for a in measured if not a.passed]
+    if broken:
+        raise UnsatisfiedError(f"{path}: endurance: {'; '.join(broken)}")
+    return f", endurance within limits for {len(measured)} drone(s)" if measured else ""
 
 
 def check_mission_spec(mission: Mission, source: str) -> None:

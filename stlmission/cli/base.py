@@ -241,12 +241,15 @@ def verdict_summary(
     command: str,
     *,
     passed: bool,
+    satisfied: bool,
+    within_margin: bool,
     robustness: float | None,
     threshold: float | None,
     reason: str | None,
     artefacts: dict[str, str],
 ) -> dict[str, Any]:
-    """The ``--json`` summary of a command that certifies something (exit 0 or 4)."""
+    """The ``--json`` summary of a command that certifies something (exit 0 or 4):
+    ``satisfied`` (robustness >= 0) and ``within_margin`` (>= ζ) as in its artefact."""
     from stlmission.kernel.errors import EXIT_OK, EXIT_UNSATISFIED
 
     return {
@@ -255,6 +258,8 @@ def verdict_summary(
         "exit_code": EXIT_OK if passed else EXIT_UNSATISFIED,
         "robustness": robustness,
         "threshold": threshold,
+        "satisfied": satisfied,
+        "within_margin": within_margin,
         "reason": None if passed else reason,
         "artefacts": {k: str(v) for k, v in artefacts.items()},
     }

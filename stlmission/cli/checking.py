@@ -61,9 +61,9 @@ def report(
     The exact robustness of every clause, the dynamic limits, separation and clearances,
     on a fine re-sampling.
 
-    Exit 0 if the plan satisfies its spec and every check passes, 4 if not (the report
-    is written first). Example: stlmission report plan.json -o report.json --format
-    markdown
+    Exit 0 if the plan is within margin (robustness >= ζ) and every check passes, 4 if
+    not, naming the clause (the report is written first).
+    Example: stlmission report plan.json -o report.json --format markdown
     """
     from stlmission.application.stages import load_plan_input, report_stage
     from stlmission.kernel.artefacts.io import write_text_atomic
@@ -98,7 +98,9 @@ def report(
         emit_json(
             verdict_summary(
                 "report",
-                passed=result.satisfied,
+                passed=result.passed,
+                satisfied=result.satisfied,
+                within_margin=result.passed,
                 robustness=result.robustness,
                 threshold=result.threshold,
                 reason=result.reason,
@@ -106,8 +108,8 @@ def report(
             )
         )
         _Options.json_command = None
-    if not result.satisfied:
-        raise UnsatisfiedError(result.reason or "the plan does not satisfy its specification")
+    if not result.passed:
+        raise UnsatisfiedError(result.failure())
 
 
 @app.command()

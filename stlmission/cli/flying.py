@@ -57,8 +57,9 @@ def replan(
     The unfinished tasks are re-allocated among the drones still flying, from their
     current states, and the time left is re-optimised.
 
-    Exit 4 (plan still written) when some tasks cannot be done any more or the new plan
-    misses the threshold. Example: stlmission replan plan.json --events e.yaml -o plan2.json
+    Exit 0 when the new plan is within margin (robustness >= ζ); 4 (plan still written)
+    when some tasks cannot be done any more or it is not, naming the clause.
+    Example: stlmission replan plan.json --events e.yaml -o plan2.json
     """
     from stlmission.application.stages import load_plan_input, replan_stage
     from stlmission.kernel.errors import UnsatisfiedError
@@ -78,8 +79,8 @@ def replan(
             + "; ".join(f"{k} ({v})" for k, v in result.impossible.items())
             + f"; plan for the rest written to {output}"
         )
-    if not result.plan.satisfied:
-        raise UnsatisfiedError(result.plan.reason or "the new plan does not satisfy its spec")
+    if not result.plan.passed:
+        raise UnsatisfiedError(result.plan.failure())
 
 
 @app.command()
@@ -128,9 +129,11 @@ def simulate(
     """Fly a plan in closed loop, with disturbances and replanning.
 
     The plan is flown on a disturbed model, its robustness monitored online, and it is
-    replanned on triggers. --plant rotorpy flies rotorpy's quadrotor (extra fly). Exit 3 when
-    the vehicle cannot fly the plan, 4 when the flown trace violates the spec (artefact
-    still written). Example: stlmission simulate plan.json --events scenarios/x.yaml -o sim.json
+    replanned on triggers. --plant rotorpy flies rotorpy's quadrotor (extra fly). Exit 0
+    when the flown trace is within margin (robustness >= ζ), 4 when not, naming the clause
+    (satisfied but not within margin, or not satisfied; artefact still written), 3 when
+    the vehicle cannot fly the plan.
+    Example: stlmission simulate plan.json --events scenarios/x.yaml -o sim.json
     """
     from stlmission.application.stages import load_plan_input, simulate_stage
     from stlmission.kernel.errors import InputError, UnsatisfiedError
@@ -165,19 +168,18 @@ def simulate(
     if as_json:
         summary = verdict_summary(
             "simulate",
-            passed=result.satisfied,
+            passed=result.within_margin,
+            satisfied=result.satisfied,
+            within_margin=result.within_margin,
             robustness=result.final_robustness,
-            threshold=loaded.threshold,
-            reason=None if result.satisfied else "the flown trace violates the specification",
+            threshold=result.threshold,
+            reason=result.failure(),
             artefacts={"simulation": output} | ({"figures": plots} if plots else {}),
         )
         emit_json(summary | {"replans": len(result.replans)})
         _Options.json_command = None
-    if not result.satisfied:
-        raise UnsatisfiedError(
-            f"the flown trace violates the specification (robustness "
-            f"{result.final_robustness:.4g}); see {output}"
-        )
+    if not result.within_margin:
+        raise UnsatisfiedError(f"{result.failure()}; see {output}")
 
 
 # -- command: fly (the plan on a rotorpy multirotor model)
@@ -222,8 +224,9 @@ def fly(
     Needs rotorpy, the fly extra, which the set-up command installs (alone:
     pip install -c constraints.txt '.[fly]').
 
-    Exit 3 when a drone's limits need more thrust or tilt than the vehicle has, 4 when
-    the flown trajectory violates the spec (artefact still written).
+    Exit 0 when the flight is within margin (flown robustness >= ζ); 4 when not, naming
+    the clause (satisfied but not within margin, or not satisfied; artefact still
+    written); 3 when a drone's limits need more thrust or tilt than the vehicle has.
     Example: stlmission fly plan.json --wind dryden:2,0.5 --seed 1 -o flight.json
     """
     from stlmission.application.stages import load_plan_input
@@ -258,20 +261,19 @@ def fly(
         emit_json(
             verdict_summary(
                 "fly",
-                passed=result.satisfied,
+                passed=result.within_margin,
+                satisfied=result.satisfied,
+                within_margin=result.within_margin,
                 robustness=result.flown_robustness,
                 threshold=result.threshold,
-                reason=None if result.satisfied else "the flown trajectory violates the spec",
+                reason=result.failure(),
                 artefacts=artefacts,
             )
             | {"planned_robustness": result.planned_robustness}
         )
         _Options.json_command = None
-    if not result.satisfied:
-        raise UnsatisfiedError(
-            f"the flown trajectory violates the specification (robustness "
-            f"{result.flown_robustness:.4g}); see {output}"
-        )
+    if not result.within_margin:
+        raise UnsatisfiedError(f"{result.failure()}; see {output}")
 
 
 # -- command: margin (the robustness a plan keeps over many seeded flights)
@@ -304,7 +306,8 @@ def margin(
     robustness they lose (planned minus flown) is recorded; with no failure in N = 59
     flights a 95 %/95 % scenario bound (docs/flight.md).
     Needs the fly extra. Exit 3 when the vehicle cannot fly the plan, 4 when a flight
-    violates the spec (artefact still written).
+    is not satisfied (robustness < 0; artefact still written): the margin ζ is what the
+    flights measure, so eating into it is not a failure here.
     Example: stlmission margin plan.json --vehicle inspection --wind dryden:8,1.5
     --headings 0,90 -o margin.json
     """
@@ -331,12 +334,14 @@ def margin(
     _save(margin_doc, output)
     log(result.summary())
     failed = len(result.flights) - result.passes
-    reason = f"{failed} of {len(result.flights)} flights violate the specification"
+    reason = f"{failed} of {len(result.flights)} flights are NOT satisfied (robustness < 0)"
     if as_json:
         emit_json(
             verdict_summary(
                 "margin",
                 passed=failed == 0,
+                satisfied=failed == 0,
+                within_margin=min(f.flown_robustness for f in result.flights) >= result.threshold,
                 robustness=min(f.flown_robustness for f in result.flights),
                 threshold=result.threshold,
                 reason=None if failed == 0 else reason,

@@ -285,7 +285,7 @@ def refine(
         typer.Option(
             "--time-limit",
             help="Wall-clock limit of the optimisation (s); when reached the iterate is "
-            "written, satisfied: false, exit 4.",
+            "written, exit 4.",
         ),
     ] = None,
 ) -> None:
@@ -294,8 +294,9 @@ def refine(
     Every drone's trajectory is optimised for the STL robustness of the allocated
     mission, then the exact robustness of the full formula is certified.
 
-    Exit code 4 (the plan is still written, "satisfied": false) when the robustness is
-    below the mission's robustness_threshold or IPOPT did not converge.
+    Exit 0 when the plan is within margin (robustness >= the mission's
+    robustness_threshold ζ); 4 (the plan is still written) when it is not, naming the
+    clause, or IPOPT did not converge.
     Example: stlmission refine out/allocation.json -o out/plan.json
     """
     from stlmission.allocation import Allocation
@@ -317,8 +318,8 @@ def refine(
         plan, plan_doc = refine_stage(alloc, doc, settings, progress)
     _save(plan_doc, output)
     log(plan.summary())
-    if not plan.satisfied:
-        raise UnsatisfiedError(plan.reason or "the plan does not satisfy its specification")
+    if not plan.passed:
+        raise UnsatisfiedError(plan.failure())
 
 
 @app.command()
@@ -352,8 +353,9 @@ def run(
 
     Runs targets, allocate, refine, report and plot; writes targets.json,
     allocation.json, plan.json, report.json and figures/ into OUTDIR. Exit 0 when the
-    plan satisfies its spec and passes every independent check, 4 when not (every
-    artefact is still written), 3 when the mission is infeasible.
+    plan is within margin (robustness >= ζ) and passes every independent check, 4 when
+    not, naming the clause (every artefact is still written), 3 when the mission is
+    proven infeasible.
     Example: stlmission run missions/mockup_2uav.yaml -o out/
     """
     from pathlib import Path
@@ -388,7 +390,9 @@ def run(
             emit_json(
                 verdict_summary(
                     "run",
-                    passed=report.satisfied,
+                    passed=report.passed,
+                    satisfied=report.satisfied,
+                    within_margin=report.passed,
                     robustness=report.robustness,
                     threshold=report.threshold,
                     reason=report.reason,
@@ -396,5 +400,5 @@ def run(
                 )
             )
             _Options.json_command = None  # the summary is out; an exit 4 adds none
-        if not report.satisfied:
-            raise UnsatisfiedError(report.reason or "the plan does not satisfy its specification")
+        if not report.passed:
+            raise UnsatisfiedError(report.failure())

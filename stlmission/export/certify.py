@@ -32,6 +32,7 @@ from stlmission.kernel.artefacts.codec import JsonCodec, meta, omit_none
 from stlmission.maths.dynamics import rate_times
 from stlmission.maths.stl import Trace
 from stlmission.model.plan import Plan
+from stlmission.model.verdict import verdict
 from stlmission.report import evaluate_clauses
 from stlmission.spec import plan_trace
 
@@ -53,7 +54,9 @@ CONSUMERS = {
 
 @dataclass(frozen=True)
 class ClauseCertificate(JsonCodec):
-    """One top-level clause: its robustness as planned and as the consumer flies it."""
+    """One top-level clause: its robustness as planned and as the consumer flies it;
+    ``satisfied``: exported >= 0, ``within_margin``: exported >= ζ (since export 1.1;
+    before, ``satisfied`` meant that)."""
 
     name: str
     kind: str
@@ -62,6 +65,7 @@ class ClauseCertificate(JsonCodec):
     exported_robustness: float | None
     satisfied: bool
     worst_time_s: float
+    within_margin: bool
 
 
 @dataclass(frozen=True)
@@ -117,16 +121,9 @@ class ExportReport(JsonCodec):
     notes: tuple[str, ...]
 
     def summary(self) -> str:
-        verdict = (
-            "keeps the specification within its margin"
-            if self.within_margin
-            else "keeps the specification, but not its margin"
-            if self.satisfied
-            else "BREAKS the specification"
-        )
         rho = _text(self.exported_robustness)
         return (
-            f"export {self.format} {verdict}: robustness {rho} as flown by the consumer model "
+            f"export {self.format} {verdict(self.satisfied, self.within_margin)}: robustness {rho} as flown by the consumer model "
             f"(planned {_text(self.planned_robustness)}, ζ {self.threshold:g}); max deviation "
             f"from the plan {max(f.max_deviation_m for f in self.files):.3g} m"
         )
@@ -136,7 +133,7 @@ class ExportReport(JsonCodec):
         width = max(len(c.name) for c in self.clauses)
         lines = []
         for c in self.clauses:
-            mark = "ok" if c.satisfied else "FAIL"
+            mark = "ok" if c.within_margin else "satisfied only" if c.satisfied else "FAIL"
             lines.append(
                 f"  {c.name:<{width}}  planned {_text(c.planned_robustness):>10}  exported "
                 f"{_text(c.exported_robustness):>10}  {mark}"
@@ -196,6 +193,7 @@ def certify_export(
             e.robustness,
             e.satisfied,
             e.worst_time_s,
+            bool(e.within_margin),
         )
         for p, e in zip(planned.clauses, exported.clauses, strict=True)
     )
@@ -234,7 +232,7 @@ def certify_export(
 
 
 def _advice(fmt: str, clauses: Sequence[ClauseCertificate], threshold: float) -> str:
-    failing = [c for c in clauses if not c.satisfied]
+    failing = [c for c in clauses if not c.within_margin]
     failing.sort(
         key=lambda c: -math.inf if c.exported_robustness is None else c.exported_robustness
     )

@@ -28,10 +28,11 @@ The flown positions and velocities are sampled on the plan's own grid
 (``sample_period_s``, linear interpolation between flight samples, exact when the
 period is a multiple of :math:`h`), and the plan's full formula is evaluated on them,
 clause by clause, with :func:`stlmission.report.evaluate_clauses`: the same code and
-semantics as the planned robustness it is reported beside. The flight *satisfies the
-specification* when the flown robustness is >= 0 and no drone diverged; it is *within
-margin* when the flown robustness is still >= ζ. The planned robustness minus the
-flown one is the share of the margin that tracking ate.
+semantics as the planned robustness it is reported beside. The flight is *satisfied*
+when the flown robustness is >= 0 and no drone diverged; it is *within margin* when the
+flown robustness is still >= ζ (:mod:`stlmission.model.verdict`; each clause of
+flight.json has both words in the same senses); ``fly`` exits 0 only within margin.
+The planned robustness minus the flown one is the share of the margin that tracking ate.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, meta
 from stlmission.kernel.progress import finished, status
 from stlmission.maths.stl import Trace
 from stlmission.model.plan import DronePlan, Plan, fine_samples
+from stlmission.model.verdict import compared, verdict
 from stlmission.report import evaluate_clauses
 from stlmission.spec import plan_trace
 
@@ -116,7 +118,9 @@ class DroneFlight(JsonCodec):
 
 @dataclass(frozen=True)
 class ClauseFlight(JsonCodec):
-    """A clause's exact robustness, planned and flown (``None``: ±∞)."""
+    """A clause's exact robustness, planned and flown (``None``: ±∞); ``satisfied``:
+    flown >= 0, ``within_margin``: flown >= ζ (before flight 1.2 ``satisfied`` meant
+    that)."""
 
     name: str
     kind: str
@@ -125,6 +129,7 @@ class ClauseFlight(JsonCodec):
     flown: float | None = field(metadata=meta(key="flown_robustness"))
     satisfied: bool
     worst_time_s: float
+    within_margin: bool
 
 
 def _finite_or_none(value: float, owner: object) -> float | None:
@@ -182,13 +187,32 @@ class FlightResult(JsonWritten):
     def max_tracking_error_m(self) -> float:
         return max(d.tracking.max_m for d in self.drones)
 
+    def verdict(self) -> str:
+        """'satisfied and within margin', 'satisfied but not within margin' or 'NOT
+        satisfied' (:mod:`stlmission.model.verdict`)."""
+        return verdict(self.satisfied, self.within_margin)
+
+    def failure(self) -> str | None:
+        """Why the flight is not within margin, naming the worst clause (``None``: it is)."""
+        if self.within_margin:
+            return None
+        if self.diverged:
+            because = f"diverged: {', '.join(self.diverged)}"
+        else:
+            because = f"flown {compared(self.flown_robustness, self.threshold)}"
+        finite = [c for c in self.clauses if c.flown is not None and not c.within_margin]
+        if finite:
+            worst = min(finite, key=lambda c: c.flown if c.flown is not None else 0.0)
+            who = f", {worst.drone}" if worst.drone else ""
+            because += f"; worst clause {worst.name} ({worst.kind}{who}) at {worst.flown:.4g}"
+        return f"the flight is {self.verdict()}: {because}"
+
     def summary(self) -> str:
-        verdict = "satisfies" if self.satisfied else "VIOLATES"
         worst = max(self.drones, key=lambda d: d.tracking.max_m)
         text = (
             f"flight on {self.vehicle.name}, controller {self.options.controller} (wind "
             f"{self.options.wind.text()}, seed "
-            f"{self.options.seed}) {verdict} the spec: flown robustness "
+            f"{self.options.seed}): {self.verdict()}; flown robustness "
             f"{self.flown_robustness:.4g} (planned {self.planned_robustness:.4g}, ζ "
             f"{self.threshold:g}); max tracking error {worst.tracking.max_m:.3g} m "
             f"({worst.name} at t = {worst.tracking.max_time_s:.2f} s)"
@@ -482,7 +506,14 @@ def flight_result(
     flown, _ = evaluate_clauses(plan, trace=_flown_trace(plan, flights))
     clauses = tuple(
         ClauseFlight(
-            f.name, f.kind, f.drone, p.robustness, f.robustness, f.satisfied, f.worst_time_s
+            f.name,
+            f.kind,
+            f.drone,
+            p.robustness,
+            f.robustness,
+            f.satisfied,
+            f.worst_time_s,
+            bool(f.within_margin),
         )
         for p, f in zip(planned.clauses, flown.clauses)
     )

@@ -29,11 +29,13 @@ box depth is what ``home`` clauses already measure.
 
 The clause is a pure function of (drone, home box, endurance, start, horizon):
 :func:`endurance_formula`. :func:`airborne` measures the same thing on any sampled
-trajectory without STL (the report's and tests' independent check).
+trajectory without STL (the independent check of ``report``, ``validate`` and
+``simulate``; :func:`fleet_airborne` for every drone of a mission).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +43,7 @@ import numpy as np
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.artefacts.codec import JsonCodec
 from stlmission.maths.stl import Always, Formula, InBox, Interval
+from stlmission.model.mission import Mission
 
 #: Slack of the independent measurement's limit check (seconds): the certificate is on
 #: the sample grid, the measurement on a finer one.
@@ -163,3 +166,26 @@ def airborne(
         return Airborne(drone, endurance_s, deadline, left, None, None, None)
     home = float(t[outside[-1] + 1])
     return Airborne(drone, endurance_s, deadline, left, home, home - left, home - deadline)
+
+
+def fleet_airborne(
+    mission: Mission, times: FloatArray, positions: Mapping[str, FloatArray]
+) -> tuple[Airborne, ...]:
+    """:func:`airborne` of each drone of ``positions`` (name → (n, 3) samples at
+    ``times``) that has an ``endurance_s``, from its home box ``home_m`` ±
+    ``home_half_size_m``, take-off at the mission start."""
+    half = mission.home_half_size_m
+    out = []
+    for name, p in positions.items():
+        drone = mission.drone(name)
+        if drone.endurance_s is None:
+            continue
+        home = np.asarray(drone.home_m, dtype=float)
+        lo, hi = home - half, home + half
+        out.append(airborne(name, times, p, _vec(lo), _vec(hi), drone.endurance_s))
+    return tuple(out)
+
+
+def _vec(values: FloatArray) -> tuple[float, float, float]:
+    x, y, z = (float(v) for v in values)
+    return (x, y, z)

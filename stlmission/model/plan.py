@@ -2,7 +2,8 @@
 
 ``plan.json`` is read by external tools, so these names are stable (documented in the
 README): top-level ``robustness`` (exact robustness of the full mission formula),
-``satisfied`` (bool), ``formula`` (text, parseable by :mod:`stlmission.maths.stl`),
+``satisfied`` (robustness >= 0) and ``within_margin`` (robustness >= ζ, since 1.7; before,
+``satisfied`` meant that), ``formula`` (text, parseable by :mod:`stlmission.maths.stl`),
 ``regions`` (the named boxes and segments the formula refers to), and per drone
 ``drones[i].name``, ``drones[i].limits``, ``drones[i].waypoints.segment_time_s``,
 ``drones[i].waypoints.start_time_s``, ``drones[i].waypoints.positions`` ((N+1)×3, m) and
@@ -29,6 +30,7 @@ from stlmission.maths.dynamics import DEFAULT_RATE_HZ, Limits, Samples, Waypoint
 from stlmission.maths.stl.environment import Environment
 from stlmission.model.labels import ClauseLabel, TaskWindow
 from stlmission.model.scene import Scene
+from stlmission.model.verdict import compared, is_satisfied, is_within_margin, verdict
 
 
 @dataclass(frozen=True)
@@ -180,7 +182,9 @@ class Plan(JsonCodec):
     :mod:`stlmission.maths.stl.continuous`, exact for the fixed spec);
     ``sampled_robustness`` is its exact discrete-time robustness on the samples every
     ``sample_period_s`` (``None`` in plans before schema 1.6, whose ``robustness`` is
-    that). ``satisfied`` is ``robustness >= threshold`` and a converged solver.
+    that). ``satisfied`` is ``robustness >= 0``, ``within_margin`` ``robustness >=
+    threshold`` (:mod:`stlmission.model.verdict`); ``reason`` is ``None`` only when the
+    plan :attr:`passed`: within margin, the solver converged and no time limit ran out.
     ``initial_robustness`` is the same measure for the allocation's initial guess.
     ``regions`` are the named regions the formula refers to; ``replan`` is set in a
     plan made by ``replan``.
@@ -200,7 +204,6 @@ class Plan(JsonCodec):
     sample_period_s: float
     robustness: float
     threshold: float = field(metadata=meta(key="robustness_threshold"))
-    satisfied: bool
     initial_robustness: float
     smooth_robustness: float | None
     solver: SolverStats
@@ -209,6 +212,43 @@ class Plan(JsonCodec):
     clauses: tuple[ClauseLabel, ...] = ()
     replan: ReplanSection | None = field(default=None, metadata=meta(omit_if=omit_none))
     sampled_robustness: float | None = field(default=None, metadata=meta(omit_if=omit_none))
+
+    #: Written beside the fields, ignored on reading (a plan before 1.7 stored
+    #: ``satisfied`` meaning within margin and a converged solver: its ``reason`` is
+    #: ``None`` exactly then, so :attr:`passed` reads it right).
+    __json_derived__ = ("satisfied", "within_margin")
+
+    @property
+    def _complete(self) -> bool:
+        """No task left out as impossible by a replan (such a plan cannot satisfy the
+        mission, whatever its formula for the rest)."""
+        return self.replan is None or not self.replan.impossible_tasks
+
+    @property
+    def satisfied(self) -> bool:
+        """The plan meets its formula (``robustness >= 0``) and leaves no task out."""
+        return is_satisfied(self.robustness) and self._complete
+
+    @property
+    def within_margin(self) -> bool:
+        """The plan meets it with the margin ζ (``robustness >= threshold``) and leaves no
+        task out."""
+        return is_within_margin(self.robustness, self.threshold) and self._complete
+
+    @property
+    def passed(self) -> bool:
+        """Within margin and nothing else failed (``reason is None``): exit 0."""
+        return self.within_margin and self.reason is None
+
+    def verdict(self) -> str:
+        """'satisfied and within margin', 'satisfied but not within margin' or 'NOT
+        satisfied' (:mod:`stlmission.model.verdict`)."""
+        return verdict(self.satisfied, self.within_margin)
+
+    def failure(self) -> str:
+        """Why the plan did not pass, in one line starting with its verdict."""
+        because = self.reason or compared(self.robustness, self.threshold)
+        return f"the plan is {self.verdict()}: {because}"
 
     def __post_init__(self) -> None:
         # Callers that build the regions as JSON (``Spec.regions_dict()``) are accepted.
@@ -223,7 +263,7 @@ class Plan(JsonCodec):
         raise KeyError(name)
 
     def summary(self) -> str:
-        verdict = "satisfied" if self.satisfied else f"NOT satisfied ({self.reason})"
+        verdict = self.verdict() + ("" if self.reason is None else f" ({self.reason})")
         sampled = (
             ""
             if self.sampled_robustness is None
@@ -231,7 +271,7 @@ class Plan(JsonCodec):
         )
         return (
             f"plan {verdict}: robustness {self.robustness:.4g} between samples{sampled} "
-            f"(threshold {self.threshold:g}, "
+            f"(ζ {self.threshold:g}, "
             f"initial guess {self.initial_robustness:.4g}); {self.solver.name} "
             f"{self.solver.status} after {self.solver.iterations} iterations"
         )

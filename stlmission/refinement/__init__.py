@@ -84,6 +84,7 @@ __all__ = [
     "problem_from_allocation",
     "refine",
     "sampling_matrices",
+    "with_overruns",
 ]
 
 
@@ -94,8 +95,8 @@ def refine(
 ) -> Plan:
     """Optimise the trajectories of ``problem`` and certify them on the full formula.
 
-    Returns a :class:`~stlmission.model.plan.Plan` whether or not it satisfies the spec; its
-    ``satisfied`` flag and ``reason`` say which.
+    Returns a :class:`~stlmission.model.plan.Plan` whether or not it passes; its
+    ``satisfied``/``within_margin`` flags and ``reason`` say how it fares.
     """
     settings = settings or RefineSettings.from_mission(problem.scene.mission)
     started = time.perf_counter()
@@ -163,9 +164,9 @@ def refine(
     certificate = certify(spec, current, dt)
     robustness = certificate.continuous
     reason = certificate.shortfall(mission.robustness_threshold)
-    reason = _with_overruns(reason, scene, certificate.clauses, current)
+    reason = with_overruns(reason, scene, certificate.clauses, current)
     timed_out = nlp.out_of_time()
-    satisfied = solver_stats.success and reason is None and not timed_out
+    passed = solver_stats.success and reason is None and not timed_out
     if timed_out:
         reason = f"the time limit of {settings.time_limit_s:g} s ran out; this is the " + (
             f"solver's iterate at that time ({solver_stats.status})"
@@ -194,11 +195,10 @@ def refine(
         robustness=robustness,
         sampled_robustness=certificate.sampled,
         threshold=mission.robustness_threshold,
-        satisfied=satisfied,
         initial_robustness=initial,
         smooth_robustness=r_value,
         solver=solver_stats,
-        reason=None if satisfied else reason,
+        reason=None if passed else reason,
         timings={"build_s": build_s, "total_s": time.perf_counter() - started},
         clauses=spec.labels(),
     )
@@ -241,13 +241,14 @@ def problem_from_allocation(allocation: Any) -> RefineProblem:
     )
 
 
-def _with_overruns(
+def with_overruns(
     reason: str | None,
     scene: Any,
     values: Sequence[ClauseCertificate],
     trajectories: Mapping[str, Any],
 ) -> str | None:
-    """``reason`` with each broken endurance's measured overrun appended."""
+    """``reason`` with each broken endurance's measured overrun appended (refine's and
+    replan's certificates)."""
     overruns = _endurance_overruns(scene, values, trajectories) if reason else []
     return "; ".join([reason, *overruns]) if reason and overruns else reason
 

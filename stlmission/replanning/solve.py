@@ -59,7 +59,18 @@ class ReplanResult:
 
     @property
     def satisfied(self) -> bool:
+        """The new plan is satisfied (robustness >= 0) and every task is still possible."""
         return self.plan.satisfied and not self.impossible
+
+    @property
+    def within_margin(self) -> bool:
+        """The new plan is within margin (robustness >= ζ), every task still possible."""
+        return self.plan.within_margin and not self.impossible
+
+    @property
+    def passed(self) -> bool:
+        """The new plan passed and every task is still possible: exit 0."""
+        return self.plan.passed and not self.impossible
 
     def summary(self) -> str:
         lost = self.section.lost_drones
@@ -109,7 +120,6 @@ def _result(
     if impossible:
         new = dataclasses.replace(
             new,
-            satisfied=False,
             reason=(
                 f"{len(impossible)} task(s) cannot be done in the time left: "
                 + ", ".join(sorted(impossible))
@@ -302,15 +312,14 @@ def replan(
     moved: Outcome | None = None
     if local and not reallocate and stretch == 1.0 and not drop:
         tried = _local(plan, event, settings, progress, grid, begun, cache)
-        threshold = plan.scene.mission.robustness_threshold
-        if tried is not None and tried.plan.satisfied and tried.plan.robustness >= threshold:
+        if tried is not None and tried.plan.passed:
             total = time.perf_counter() - began
             return _result(recorded, event, tried, {"local_s": total, "total_s": total}, "local")
         if progress and tried is not None:
             progress(f"replan: local plan at {tried.plan.robustness:.4g}; re-planning all")
         t_shifted = time.perf_counter()
         moved = _shifted(plan, event, settings, progress, grid, cache)
-        if moved is not None and moved.plan.satisfied:
+        if moved is not None and moved.plan.passed:
             total = time.perf_counter() - began
             timings = {"local_s": t_shifted - began, "shifted_s": total - (t_shifted - began)}
             return _result(recorded, event, moved, {**timings, "total_s": total}, "shifted")

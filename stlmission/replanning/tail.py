@@ -34,6 +34,7 @@ from stlmission.model.labels import TaskWindow
 from stlmission.model.mission import Mission
 from stlmission.model.plan import DronePlan, Plan
 from stlmission.model.scene import Scene
+from stlmission.refinement import with_overruns
 from stlmission.replanning.remaining import RemainingRoute, remaining_segments
 from stlmission.spec import Certificate, MissionSpec, certify, fixed_spec
 
@@ -116,11 +117,10 @@ def certified_plan(
     spec, found, below = certificate(scene, windows, returns, t0, grid, trajectories)
     drones = tuple(DronePlan(d.name, d.limits, trajectories[d.name]) for d in refined.drones)
     solver = refined.solver
-    satisfied = solver.success and below is None
     reason = None
     if not solver.success:
         reason = refined.reason or f"IPOPT did not converge ({solver.status})"
-    elif not satisfied:
+    elif below is not None:
         reason = below
     return dataclasses.replace(
         refined,
@@ -131,7 +131,6 @@ def certified_plan(
         drones=drones,
         robustness=found.continuous,
         sampled_robustness=found.sampled,
-        satisfied=satisfied,
         reason=reason,
         clauses=spec.labels(),
     )
@@ -147,8 +146,9 @@ def certificate(
 ) -> tuple[MissionSpec, Certificate, str | None]:
     """The remaining formula of ``scene`` from ``t0`` with ``windows`` and ``returns``
     fixed into it, the :class:`~stlmission.spec.Certificate` of ``trajectories`` on it
-    (between samples and at them), and why that is below ζ (the worst clause) or
-    ``None`` if it is not."""
+    (between samples and at them), and why that is below ζ (the worst clause, and the
+    overrun of each broken endurance) or ``None`` if it is not."""
     spec = fixed_spec(scene, windows, returns, t0, grid=grid)
     found = certify(spec, trajectories, grid.period_s)
-    return spec, found, found.shortfall(scene.mission.robustness_threshold)
+    below = found.shortfall(scene.mission.robustness_threshold)
+    return spec, found, with_overruns(below, scene, found.clauses, trajectories)

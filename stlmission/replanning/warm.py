@@ -452,7 +452,6 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
     zeta = mission.robustness_threshold
     windows = tuple(w for d in mission.fleet for w in kept.windows[d.name])
     spec, found, reason = certificate(scene, windows, kept.returns, t0, grid, kept.trajectories)
-    satisfied = reason is None
     drones = tuple(DronePlan(d.name, d.limits, kept.trajectories[d.name]) for d in mission.fleet)
     return Plan(
         scene=scene,
@@ -465,7 +464,6 @@ def kept_plan(scene: Scene, t0: float, kept: Kept, grid: Grid) -> Plan:
         robustness=found.continuous,
         sampled_robustness=found.sampled,
         threshold=zeta,
-        satisfied=satisfied,
         initial_robustness=found.continuous,
         smooth_robustness=None,
         solver=SolverStats("none", "old plan kept", True, 0, None),

@@ -22,9 +22,11 @@ optimiser. It does two things:
 
 Rules
 -----
-* A clause is ``satisfied`` when its robustness is at least the threshold ζ; the report
-  is ``satisfied`` when the full formula's robustness is at least ζ **and** every
-  check passed. Limits are met when a peak is at most ``limit·(1 + 1e-6) + 1e-9``
+* A clause is ``satisfied`` when its robustness is at least 0 and ``within_margin``
+  when it is at least the threshold ζ; the report is ``satisfied`` when the full
+  formula's robustness is at least 0 and every check passed, ``within_margin`` when it
+  is at least ζ **and** every check passed (:mod:`stlmission.model.verdict`; ``report``
+  exits 0 only within margin). Limits are met when a peak is at most ``limit·(1 + 1e-6) + 1e-9``
   (:data:`LIMIT_RTOL`, :data:`LIMIT_ATOL`): the optimiser meets its bounds to solver
   tolerance, not to the last bit.
 * ``worst_time_s`` of a clause follows the *binding path* from the clause's root: at an
@@ -88,7 +90,7 @@ from stlmission.report.results import (
     Report,
     TaskTime,
 )
-from stlmission.report.verify import make_report
+from stlmission.report.verify import endurance_checks, make_report
 
 __all__ = [
     "BYTES_PER_FINE_SAMPLE",
@@ -112,6 +114,7 @@ __all__ = [
     "TaskTime",
     "box_signed_distance",
     "clause_profiles",
+    "endurance_checks",
     "evaluate_clauses",
     "fine_samples",
     "format_markdown",

@@ -26,6 +26,7 @@ from stlmission.maths.stl import (
 )
 from stlmission.model.labels import ClauseKind
 from stlmission.model.plan import Plan
+from stlmission.model.verdict import is_satisfied, is_within_margin
 from stlmission.report.results import ClauseResult, _finite_or_none
 from stlmission.spec import build_spec, certify, plan_trace
 
@@ -232,7 +233,6 @@ def evaluate_clauses(
         sampled = float(signals[item.formula][0])
         rho = between.get(item.formula, sampled)
         index, drones = _binding_path(item.formula, 0, signals, dt)
-        satisfied = rho >= plan.threshold
         results.append(
             ClauseResult(
                 item.name,
@@ -240,9 +240,10 @@ def evaluate_clauses(
                 item.drone,
                 drones,
                 _finite_or_none(rho),
-                satisfied,
+                is_satisfied(rho),
                 float(times[index]),
                 _finite_or_none(sampled),
+                is_within_margin(rho, plan.threshold),
             )
         )
         profiles.append(

@@ -13,6 +13,7 @@ from typing import Any
 
 from stlmission.kernel.artefacts.codec import JsonCodec, meta
 from stlmission.model.endurance import Airborne
+from stlmission.model.verdict import verdict
 
 Vec3 = tuple[float, float, float]
 
@@ -23,7 +24,9 @@ class ClauseResult(JsonCodec):
 
     ``robustness`` is the certified one, between samples too; ``sampled_robustness`` the
     one at the samples (``None`` in reports before schema 1.2). Either is ``None`` only
-    for a trivially true/false clause (±∞). ``worst_time_s`` is the worst sample.
+    for a trivially true/false clause (±∞). ``satisfied``: ``robustness >= 0``;
+    ``within_margin``: ``robustness >= ζ`` (``None`` in reports before 1.3, whose
+    ``satisfied`` meant that). ``worst_time_s`` is the worst sample.
     """
 
     name: str
@@ -34,6 +37,7 @@ class ClauseResult(JsonCodec):
     satisfied: bool
     worst_time_s: float
     sampled_robustness: float | None = None
+    within_margin: bool | None = None
 
 
 @dataclass(frozen=True)
@@ -154,7 +158,9 @@ class Report(JsonCodec):
 
     ``robustness`` is certified on the continuous trajectory (between samples),
     ``sampled_robustness`` at the samples (``None`` before schema 1.2); the verdict is
-    judged on ``robustness``.
+    judged on ``robustness``: ``satisfied`` is ``robustness >= 0`` and every independent
+    check passed, ``within_margin`` ``robustness >= ζ`` and every check passed (``None``
+    in reports before 1.3, whose ``satisfied`` meant that); exit 0 only within margin.
 
     ``plan_claim`` is what the plan itself claimed (its robustness, satisfied flag and
     reason), so a disagreement with the re-check is visible. ``timings`` are wall-clock
@@ -176,18 +182,33 @@ class Report(JsonCodec):
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict, compare=False)
     sampled_robustness: float | None = None
+    within_margin: bool | None = None
+
+    @property
+    def passed(self) -> bool:
+        """Within margin: ``report`` and ``run`` exit 0."""
+        return bool(self.within_margin)
+
+    def verdict(self) -> str:
+        """'satisfied and within margin', 'satisfied but not within margin' or 'NOT
+        satisfied' (:mod:`stlmission.model.verdict`)."""
+        return verdict(self.satisfied, self.passed)
+
+    def failure(self) -> str:
+        """Why the report did not pass, in one line starting with its verdict."""
+        return f"the plan is {self.verdict()}: {self.reason}"
 
     def summary(self) -> str:
         """One line: the verdict, robustness and the main numbers."""
         rho = "n/a" if self.robustness is None else f"{self.robustness:.4g}"
         if self.sampled_robustness is not None:
             rho += f" between samples, {self.sampled_robustness:.4g} at the samples"
-        verdict = "satisfied" if self.satisfied else f"NOT satisfied ({self.reason})"
+        said = self.verdict() + ("" if self.reason is None else f" ({self.reason})")
         sep = self.checks.separation.min_m
         sep_text = "" if sep is None else f", min separation {sep:.3g} m"
         overall = self.durations.overall_s
         dur = "never home" if overall is None else f"{overall:.4g} s"
-        ok = sum(c.satisfied for c in self.clauses)
+        ok = sum(bool(c.within_margin) for c in self.clauses)
         checks = "passed" if self.checks.passed else "FAILED"
         # A check that could not run must not read as a pass.
         unchecked = (
@@ -196,8 +217,8 @@ class Report(JsonCodec):
             else (" (structure clearance NOT checked: no mesh; see notes, or pass --mesh)")
         )
         return (
-            f"report {verdict}: robustness {rho} (threshold {self.threshold:g}), "
-            f"{ok}/{len(self.clauses)} clauses, checks {checks}{unchecked}"
+            f"report {said}: robustness {rho} (ζ {self.threshold:g}), "
+            f"{ok}/{len(self.clauses)} clauses within margin, checks {checks}{unchecked}"
             f"{sep_text}, mission duration {dur}"
         )
 

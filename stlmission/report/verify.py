@@ -10,12 +10,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from stlmission.kernel.errors import GeometryError
 from stlmission.maths.dynamics import DEFAULT_RATE_HZ
-from stlmission.model.endurance import Airborne, airborne
+from stlmission.model.endurance import Airborne, fleet_airborne
 from stlmission.model.plan import FineSamples, Plan, fine_samples
+from stlmission.model.verdict import compared, is_satisfied, is_within_margin
 from stlmission.report.checks import (
     _dynamics_checks,
     _obstacles,
@@ -44,7 +43,7 @@ def _reason(
     robustness: float, threshold: float, clauses: Sequence[ClauseResult], checks: Checks
 ) -> str | None:
     problems: list[str] = []
-    failing = [c for c in clauses if not c.satisfied]
+    failing = [c for c in clauses if not c.within_margin]
     failing.sort(key=lambda c: -math.inf if c.robustness is None else c.robustness)
     for c in failing:
         who = ", ".join(c.drones) or c.drone or "-"
@@ -55,14 +54,14 @@ def _reason(
             if hidden
             else f"at t = {c.worst_time_s:.2f} s"
         )
-        text = f"clause {c.name} ({c.kind}, {who}) robustness {rho} < {threshold:g}"
+        text = f"clause {c.name} ({c.kind}, {who}) robustness {rho} < ζ {threshold:g}"
         measured = [a.text() for a in checks.endurance if a.drone == c.drone]
         if c.kind == "endurance" and measured:
             problems.append(f"{text} {where}: {measured[0]}")
         else:
             problems.append(f"{text} {where}")
     if not problems and robustness < threshold:
-        problems.append(f"robustness {robustness:.4g} < {threshold:g}")
+        problems.append(compared(robustness, threshold))
     for dyn in checks.dynamics:
         if not dyn.passed:
             problems.append(_dynamics_reason(dyn))
@@ -111,18 +110,13 @@ def _dynamics_reason(dyn: DynamicsCheck) -> str:
 def _endurance(plan: Plan, fine: FineSamples) -> tuple[Airborne, ...]:
     """Each drone with an ``endurance_s``: its airborne time on the fine samples (box
     membership, no STL; take-off at the mission start)."""
-    mission = plan.scene.mission
-    half = mission.home_half_size_m
-    out = []
-    for d in plan.drones:
-        drone = mission.drone(d.name)
-        if drone.endurance_s is None:
-            continue
-        home = np.asarray(drone.home_m, dtype=float)
-        lo, hi = tuple(home - half), tuple(home + half)
-        p = fine.drones[d.name].p
-        out.append(airborne(d.name, fine.t, p, lo, hi, drone.endurance_s))
-    return tuple(out)
+    positions = {d.name: fine.drones[d.name].p for d in plan.drones}
+    return fleet_airborne(plan.scene.mission, fine.t, positions)
+
+
+def endurance_checks(plan: Plan, rate_hz: float = DEFAULT_RATE_HZ) -> tuple[Airborne, ...]:
+    """:func:`_endurance` on the plan's fine re-sampling at ``rate_hz`` (``validate``)."""
+    return _endurance(plan, fine_samples(plan, rate_hz))
 
 
 def make_report(
@@ -199,15 +193,16 @@ def make_report(
     )
     durations = _durations(plan, fine)
     rho = evaluation.robustness
-    satisfied = bool(rho >= plan.threshold and checks.passed)
-    reason = None if satisfied else _reason(rho, plan.threshold, evaluation.clauses, checks)
+    within = is_within_margin(rho, plan.threshold) and checks.passed
+    reason = None if within else _reason(rho, plan.threshold, evaluation.clauses, checks)
     return Report(
         mission=plan.scene.mission.name,
         formula=plan.formula,
         sample_period_s=plan.sample_period_s,
         threshold=plan.threshold,
         robustness=_finite_or_none(rho),
-        satisfied=satisfied,
+        satisfied=is_satisfied(rho) and checks.passed,
+        within_margin=within,
         reason=reason,
         clauses=evaluation.clauses,
         checks=checks,
@@ -216,6 +211,7 @@ def make_report(
         plan_claim={
             "robustness": plan.robustness,
             "satisfied": plan.satisfied,
+            "within_margin": plan.within_margin,
             "reason": plan.reason,
             "mode": plan.mode,
         },

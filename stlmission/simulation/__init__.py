@@ -90,7 +90,12 @@ first plan's start :math:`t_s` to :math:`T_N`) for the conjunction of:
   within :math:`[t_a, T_N - T_{ins}]`.
 
 A lost drone's samples after :math:`t_l` are put far outside the workspace, so it can
-fulfil nothing after it was lost. ``final.satisfied`` is this robustness ``>= 0``.
+fulfil nothing after it was lost. ``final.satisfied`` is this robustness ``>= 0``,
+``final.within_margin`` this robustness ``>= final.robustness_threshold`` (ζ, the
+plan's). ``final.endurance`` measures each drone's airborne time on the flown samples
+(:func:`stlmission.model.endurance.fleet_airborne`, a drone lost excluded); a drone back
+home for good only after its ``endurance_s`` makes the flight neither satisfied nor
+within margin, and the verdict names it. ``simulate`` exits 0 only within margin.
 
 Scenario file (YAML; every field checked, unknown keys are errors)::
 
@@ -129,6 +134,7 @@ import numpy as np
 
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import ScenarioError
+from stlmission.model.endurance import fleet_airborne
 from stlmission.model.plan import Plan
 from stlmission.simulation.closed_loop import ClosedLoop
 from stlmission.simulation.plant import RotorpyOptions
@@ -251,6 +257,12 @@ def simulate(
         final_clauses=clauses,
         excluded_tasks=tuple(sorted(state.impossible)),
         timings=timings,
+        threshold=plan.threshold,
+        endurance=fleet_airborne(
+            plan.scene.mission,
+            times,
+            {n: P[:, i] for i, n in enumerate(state.names) if n not in state.lost_at},
+        ),
         warnings=tuple(state.warnings),
         plant=state.plant.to_dict(),
         monitored=tuple(loop.triggers.monitored),

@@ -141,7 +141,7 @@ def paths_figure(result: SimulationResult) -> Figure:
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(title)
     axes[0].legend(loc="best", fontsize=7)
-    verdict = "satisfied" if result.satisfied else "NOT satisfied"
+    verdict = result.verdict()
     fig.suptitle(
         f"{result.mission}, scenario {result.scenario.name!r}: first plan vs flown "
         f"(● a replan takes over; flown trace {verdict}, ρ = {result.final_robustness:.3g})"

@@ -260,6 +260,7 @@ class Replanner:
                 **record,
                 robustness_after=result.plan.robustness,
                 satisfied=result.satisfied,
+                within_margin=result.within_margin,
                 impossible_tasks=dict(result.impossible),
                 error=None,
                 plan=result.plan,

@@ -9,8 +9,10 @@ from typing import Any
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, encode, meta
 from stlmission.maths.braking import BrakeReference
+from stlmission.model.endurance import Airborne
 from stlmission.model.labels import TaskWindow
 from stlmission.model.plan import Plan, ReplanAttempt, ReplanWarning
+from stlmission.model.verdict import compared, is_satisfied, is_within_margin, verdict
 from stlmission.simulation.scenario import Scenario, ScriptedEvent
 
 Progress = Callable[[str], None]
@@ -68,6 +70,8 @@ class ReplanRecord(JsonWritten):
     attempts: tuple[ReplanAttempt, ...] = ()
     warning: ReplanWarning | None = None
     braking: dict[str, BrakeReference] = field(default_factory=dict, metadata=meta(encode=_braking))
+    #: The new plan within margin (``satisfied``: its robustness >= 0), every task possible.
+    within_margin: bool = False
 
     #: Written after the fields, from the adopted plan.
     __json_derived__ = ("windows", "drones")
@@ -138,6 +142,9 @@ class SimulationResult(JsonWritten):
     )
     excluded_tasks: tuple[str, ...] = field(metadata=meta(group="final"))
     timings: dict[str, float]
+    threshold: float = field(metadata=meta(group="final", key="robustness_threshold"))
+    #: Each drone (not lost) with an ``endurance_s``: its airborne time on the flown samples.
+    endurance: tuple[Airborne, ...] = field(default=(), metadata=meta(group="final"))
     warnings: tuple[SimulationWarning, ...] = ()
     plant: dict[str, Any] = field(default_factory=lambda: {"model": "point-mass"})
     #: (t, predicted robustness ρ̂) at every check of the monitor (for the figures; not
@@ -147,24 +154,58 @@ class SimulationResult(JsonWritten):
     first_plan: Plan | None = field(default=None, metadata=meta(skip=True))
 
     #: The verdict and its description, written in ``final`` beside the fields there.
-    __json_derived__ = ("final.satisfied", "final.evaluated")
+    __json_derived__ = ("final.satisfied", "final.within_margin", "final.evaluated")
+
+    @property
+    def overruns(self) -> tuple[Airborne, ...]:
+        """The drones back home for good only after their endurance (or never)."""
+        return tuple(a for a in self.endurance if not a.passed)
 
     @property
     def satisfied(self) -> bool:
-        return self.final_robustness >= 0.0
+        """The flown trace satisfies the evaluated formula (robustness >= 0) and no drone
+        overran its endurance."""
+        return is_satisfied(self.final_robustness) and not self.overruns
+
+    @property
+    def within_margin(self) -> bool:
+        """Its robustness is still at least ζ and no drone overran its endurance
+        (``simulate`` exits 0 only then)."""
+        return is_within_margin(self.final_robustness, self.threshold) and not self.overruns
+
+    def verdict(self) -> str:
+        """'satisfied and within margin', 'satisfied but not within margin' or 'NOT
+        satisfied' (:mod:`stlmission.model.verdict`)."""
+        return verdict(self.satisfied, self.within_margin)
+
+    def _worst(self) -> tuple[str, float] | None:
+        return min(self.final_clauses, key=lambda c: c[1]) if self.final_clauses else None
+
+    def failure(self) -> str | None:
+        """Why the flown trace is not within margin, naming the worst clause (``None``:
+        it is)."""
+        if self.within_margin:
+            return None
+        rho = compared(self.final_robustness, self.threshold)
+        text = f"the flown trace is {self.verdict()}: {rho}"
+        worst = self._worst()
+        if worst is not None and worst[1] < self.threshold:
+            text += f"; worst clause {worst[0]} at {worst[1]:.4g}"
+        return "; ".join([text, *(a.text() for a in self.overruns)])
 
     def summary(self) -> str:
         done = [r for r in self.replans if r.error is None]
         times = ", ".join(f"{r.wall_s:.2f}" for r in done)
-        verdict = "satisfied" if self.satisfied else "NOT satisfied"
-        worst = min(self.final_clauses, key=lambda c: c[1]) if self.final_clauses else None
-        tail = f"; worst clause {worst[0]} ({worst[1]:.4g})" if worst and not self.satisfied else ""
+        worst = self._worst()
+        shown = worst is not None and not self.within_margin
+        tail = f"; worst clause {worst[0]} ({worst[1]:.4g})" if worst and shown else ""
         excluded = (
             f"; excluded as impossible: {', '.join(self.excluded_tasks)}"
             if self.excluded_tasks
             else ""
         )
         warned = f"; {len(self.warnings)} warning(s)" if self.warnings else ""
+        warned += "".join(f"; {a.text()}" for a in self.overruns)
         plant = ""
         if self.plant["model"] == "rotorpy":
             most = max(self.plant["tracking_error"], key=lambda e: e["max_m"])
@@ -175,8 +216,9 @@ class SimulationResult(JsonWritten):
             )
         return (
             f"simulation {self.scenario.name!r} (seed {self.seed}, replanning "
-            f"{'on' if self.replanning else 'off'}{plant}): flown trace {verdict}, robustness "
-            f"{self.final_robustness:.4g}; {len(self.triggers)} triggers, {len(done)} replans"
+            f"{'on' if self.replanning else 'off'}{plant}): flown trace {self.verdict()}, "
+            f"robustness {self.final_robustness:.4g} (ζ {self.threshold:g}); "
+            f"{len(self.triggers)} triggers, {len(done)} replans"
             + (f" ({times} s)" if done else "")
             + excluded
             + warned

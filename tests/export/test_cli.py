@@ -32,7 +32,7 @@ def test_timed_formats_are_certified(cli, mockup_planned: Any, tmp_path: Path) -
     assert result.returncode == 0, result.stderr
     assert result.stdout == ""
     assert "uav1.csv (901 rows)" in result.stderr
-    assert "keeps the specification within its margin" in result.stderr
+    assert "satisfied and within margin: robustness" in result.stderr
     assert "separation" in result.stderr  # one line per clause
     assert sorted(p.name for p in out.iterdir()) == ["export-report.json", "uav1.csv", "uav2.csv"]
     data = np.loadtxt(out / "uav1.csv", delimiter=",", skiprows=1)

@@ -175,6 +175,32 @@ def _write_plan(path: Path) -> Path:
     return path
 
 
+def test_cli_flight_below_the_margin_exits_4_satisfied_but_not_within(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
+    """0 <= flown ρ < ζ: exit 4, "satisfied but not within margin" in the text, flight.json
+    and --json, the worst clause named (#30: it used to exit 0, "satisfies the spec")."""
+    plan = tmp_path / "plan.json"
+    doc = make_document("plan", handmade_plan(offset_m=0.17).to_dict(), make_provenance("refine"))
+    write_document(doc, plan)  # separation 0.03 m < ζ 0.05
+    out = tmp_path / "flight.json"
+    run = cli("fly", str(plan), "-o", str(out), "--json")
+    assert run.returncode == 4, run.stderr
+    data = json.loads(out.read_text())
+    assert 0 <= data["flown_robustness"] < data["robustness_threshold"] == 0.05
+    assert data["satisfied"] is True and data["within_margin"] is False
+    (sep,) = [c for c in data["clauses"] if c["name"] == "separation_uav1_uav2"]
+    assert sep["satisfied"] is True and sep["within_margin"] is False
+    for c in data["clauses"]:  # both words in one sense, clause by clause
+        flown = c["flown_robustness"]
+        assert c["satisfied"] == (flown is None or flown >= 0)
+        assert c["within_margin"] == (flown is None or flown >= 0.05)
+    summary = json.loads(run.stdout)
+    assert summary["exit_code"] == 4 and summary["satisfied"] and not summary["within_margin"]
+    assert "): satisfied but not within margin; flown robustness" in run.stderr
+    last = run.stderr.strip().splitlines()[-1]
+    assert last.startswith("stlmission: error: the flight is satisfied but not within margin: ")
+    assert "worst clause separation_uav1_uav2" in last
+
+
 def test_cli_flies_a_plan_and_writes_a_valid_flight(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
     plan = _write_plan(tmp_path / "plan.json")
     out = tmp_path / "flight.json"
@@ -182,8 +208,8 @@ def test_cli_flies_a_plan_and_writes_a_valid_flight(tmp_path: Path, cli) -> None
     run = cli(*args, "--plots", str(tmp_path / "figs"))
     assert run.returncode == 0, run.stderr
     assert (
-        "flight on crazyflie, controller dob (wind dryden:1,0.3,0, seed 5) satisfies the spec"
-        in run.stderr
+        "flight on crazyflie, controller dob (wind dryden:1,0.3,0, seed 5): satisfied and "
+        "within margin" in run.stderr
     )
     doc = load_document(out, "flight")
     data = doc.data

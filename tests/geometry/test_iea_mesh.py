@@ -101,7 +101,7 @@ def test_the_whole_iea_mission_sweeps_every_side() -> None:
 
     m = load_mission(MISSION)
     plan = refine(problem_from_allocation(allocate(extract_scene(m))))
-    assert plan.satisfied, plan.reason
+    assert plan.passed, plan.reason
     rows = scan_coverage(plan, load_structure(m))
     assert len(rows) == 12  # all four sides of the three blades (the rotor parked)
     for row in rows:

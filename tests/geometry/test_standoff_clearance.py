@@ -150,7 +150,7 @@ def _plan_and_check(name: str, folder: object) -> None:
     allocation, allocation_doc = allocate_stage(scene, targets)
     plan, _ = refine_stage(allocation, allocation_doc)
     report = make_report(plan)
-    assert plan.satisfied and report.satisfied, report.reason
+    assert plan.passed and report.passed, report.reason
     check = independent.check_plan(plan, independent.parts(mission))
     margin = mission.safety.obstacle_margin_m
     for part, nearest in check.nearest.items():

@@ -16,7 +16,7 @@ def toy_plan():  # type: ignore[no-untyped-def]
 
 
 def test_toy_plan_satisfies_the_full_formula(toy_plan) -> None:  # type: ignore[no-untyped-def]
-    assert toy_plan.satisfied, toy_plan.reason
+    assert toy_plan.passed, toy_plan.reason
     assert toy_plan.solver.success
     assert toy_plan.robustness >= toy_plan.threshold
     # Refinement improves on the (here deliberately bad) initial guess.
@@ -85,7 +85,7 @@ def test_unreachable_target_is_reported_not_hidden() -> None:
 def test_extra_clause_is_optimised_and_checked() -> None:
     mission = toy_mission(extra_clauses=("G[12,15] (z(b) >= 1.6)",))
     plan = refine(toy_problem(toy_scene(mission)))
-    assert plan.satisfied, plan.reason
+    assert plan.passed, plan.reason
     spec = build_spec(plan.scene)
     z = plan.drone("b").waypoints.evaluate(np.arange(12.0, 15.01, 0.5)).p[:, 2]
     assert z.min() >= 1.6
@@ -99,7 +99,7 @@ def test_task_weights_buy_a_larger_margin_for_the_preferred_task() -> None:
 
     mission = dataclasses.replace(toy_mission(), weights={"t1": 2.0})
     plan = refine(toy_problem(toy_scene(mission)))
-    assert plan.satisfied, plan.reason
+    assert plan.passed, plan.reason
     spec = build_spec(plan.scene)
     values = {v.clause.name: v.robustness for v in evaluate_clauses(spec, plan_trace(plan))}
     mean_weight = sum(c.weight for c in spec.clauses) / len(spec.clauses)

@@ -56,7 +56,7 @@ def test_optimised_drone_keeps_away_from_a_fixed_one() -> None:
     assert _min_gap(blind, np.asarray(CROSSING)) < gamma  # it would collide
 
     plan = refine(RefineProblem(scene, windows, guess, {"a": 22.0, "b": 0.0}, fixed=fixed))
-    assert plan.satisfied, plan.reason
+    assert plan.passed, plan.reason
     assert _min_gap(plan, np.asarray(CROSSING)) >= gamma + scene.mission.robustness_threshold
     # The fixed drone is in the plan unchanged, and the certificate covers it.
     np.testing.assert_array_equal(plan.drone("b").waypoints.positions, fixed["b"].positions)

@@ -78,7 +78,7 @@ def test_terms_the_first_selection_missed_get_a_round_even_with_no_tight_face(
     assert rounds.missing[0] > 0
     assert len(rounds.solves) >= 2 and sum(rounds.solves[1][:2]) >= rounds.missing[0]
     assert rounds.missing[-1] == 0
-    assert plan.satisfied, plan.reason
+    assert plan.passed, plan.reason
     assert plan.smooth_robustness is not None
     assert _clearance_below_r(plan, plan.smooth_robustness) == 0
 
@@ -104,7 +104,7 @@ def test_a_round_follows_only_missing_terms_or_a_tight_face_change(
     assert rounds.missing[-1] == 0 and rounds.tight[-1] == 0
     assert rounds.changed[-1] > 0  # faces did change: the old rule would have gone on
     assert solved >= 2 and rounds.solves[-1][2] > rounds.solves[0][2] + 1e-3
-    assert plan.satisfied and plan.robustness == pytest.approx(0.08333, abs=5e-5)
+    assert plan.passed and plan.robustness == pytest.approx(0.08333, abs=5e-5)
 
 
 def test_tight_face_changes_counts_only_changed_faces_of_tight_rows() -> None:

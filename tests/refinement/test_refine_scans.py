@@ -30,7 +30,7 @@ def mockup():  # type: ignore[no-untyped-def]
 
 def test_nlp_rows_equal_the_exact_scan_predicates(mockup) -> None:  # type: ignore[no-untyped-def]
     problem, plan = mockup
-    assert plan.satisfied, plan.reason
+    assert plan.passed, plan.reason
     settings = RefineSettings.from_mission(plan.scene.mission, max_iterations=10)
     nlp = _FixedNLP(problem, settings, None)
     nlp.set_initial({d.name: d.waypoints for d in plan.drones}, plan.robustness)

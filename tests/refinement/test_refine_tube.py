@@ -122,7 +122,7 @@ def test_reused_solver_gives_the_plan_of_a_rebuilt_one(monkeypatch: pytest.Monke
 
     monkeypatch.setattr(_FixedNLP, "solve", rebuild)
     rebuilt = refine(problem)
-    assert reused.satisfied and rebuilt.satisfied
+    assert reused.passed and rebuilt.passed
     assert reused.robustness == pytest.approx(rebuilt.robustness, abs=1e-6)
     for a, b in zip(reused.drones, rebuilt.drones):
         np.testing.assert_allclose(a.waypoints.positions, b.waypoints.positions, atol=1e-5)

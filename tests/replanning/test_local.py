@@ -84,7 +84,7 @@ def test_an_event_that_touches_nothing_keeps_the_plan(mock_plan: Any) -> None:
     result = replan(plan, Event(t, states_at(plan, t), done_by(plan, t)))
     new = result.plan
     assert set(result.timings) == {"local_s", "total_s"}  # no NLP, no re-allocation
-    assert new.solver.name == "none" and result.satisfied
+    assert new.solver.name == "none" and result.passed
     times = np.arange(t, plan.scene.mission.horizon_s, 0.1)
     for d in plan.drones:
         kept = new.drone(d.name).waypoints.evaluate(times).p
@@ -107,7 +107,7 @@ def test_delay_touches_only_the_held_drone(mock_plan: Any) -> None:
     assert found.touched == (held,) and found.why[held] == "held" and not found.orphans
     result = replan(plan, event)
     new = result.plan
-    assert result.satisfied, result.summary()
+    assert result.passed, result.summary()
     # Adopted locally or not (on the mock-up the drones are close, so the separation to
     # the kept drone may ask for the whole re-plan), the certificate is the exact
     # robustness of the full remaining formula.
@@ -125,7 +125,7 @@ def test_local_off_re_plans_every_drone(mock_plan: Any) -> None:
     _, plan, _ = mock_plan
     event, _, other = _idle_drone_event(plan)
     result = replan(plan, event, local=False)
-    assert result.satisfied, result.summary()
+    assert result.passed, result.summary()
     assert set(result.timings) == {"allocate_s", "guess_s", "refine_s", "total_s"}
     kept = result.plan.drone(other).waypoints
     t = np.arange(event.time_s, plan.scene.mission.horizon_s, 0.1)

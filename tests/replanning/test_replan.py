@@ -31,7 +31,7 @@ def test_lost_drone_tasks_are_taken_over(mock_plan: Any) -> None:
     assert [d.name for d in new.drones] == [plan.drones[0].name]
     assert orphans <= {w.task for w in new.windows}
     assert all(w.start_s >= 14.0 for w in new.windows)
-    assert result.satisfied and new.robustness >= new.threshold
+    assert result.passed and new.robustness >= new.threshold
     # The continued plan is a valid plan (replan section since 1.1) linked to its parent
     # and to the event.
     assert new_doc.schema_version == SCHEMA_VERSIONS["plan"]
@@ -49,7 +49,7 @@ def test_delay_is_compensated_within_limits(mock_plan: Any) -> None:
     event = Event(10.0, states_at(plan, 10.0), done_by(plan, 10.0), (DelayedDrone(held, 15.0),))
     result = replan(plan, event)
     new = result.plan
-    assert result.satisfied, result.summary()
+    assert result.passed, result.summary()
     remaining = set(plan.scene.task_names) - set(done_by(plan, 10.0))
     assert {w.task for w in new.windows} == remaining
     # Held where it was, at rest, until the delay is over; no task of it before then.
@@ -91,7 +91,7 @@ def test_new_obstacle_is_avoided(mock_plan: Any) -> None:
     flown = drone.waypoints.sample(0.05).p
     assert _inside(flown, box.lo, box.hi).any(), "the old plan must cross the box"
     result = replan(plan, event)
-    assert result.satisfied, result.summary()
+    assert result.passed, result.summary()
     assert "reel" in {o.name for o in result.plan.scene.obstacles}
     assert "out_box(uav1, reel)" in result.plan.formula
     for d in result.plan.drones:
@@ -103,7 +103,7 @@ def test_added_task_is_planned(mock_plan: Any) -> None:
     task = NewPylon("extra", (-2.0, 2.0, 2.0), 0.25, 3.0)
     event = Event(20.0, states_at(plan, 20.0), done_by(plan, 20.0), (task,))
     result = replan(plan, event)
-    assert result.satisfied, result.summary()
+    assert result.passed, result.summary()
     assert "extra" in {w.task for w in result.plan.windows}
 
 
@@ -114,7 +114,7 @@ def test_impossible_remainder_is_reported(mock_plan: Any, tmp_path: Any, cli: An
     states = states_at(plan, 70.0, ("uav1",))
     event = Event(70.0, states, (), (LostDrone("uav1"),))
     result = replan(plan, event)
-    assert result.impossible and not result.satisfied
+    assert result.impossible and not result.passed
     kept = set(result.plan.scene.task_names)
     assert kept.isdisjoint(result.impossible) and kept | set(result.impossible) == set(
         plan.scene.task_names

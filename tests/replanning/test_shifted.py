@@ -43,7 +43,7 @@ def test_every_drone_busy_delays_the_old_plan(mock_plan: Any) -> None:
     t0 = event.time_s
     result = replan(plan, event)
     new = result.plan
-    assert result.path == "shifted" and result.satisfied, result.summary()
+    assert result.path == "shifted" and result.passed, result.summary()
     assert set(result.timings) == {"local_s", "shifted_s", "total_s"}
     assert result.section.allocation.method == "old order, delayed"
     # Certified on the full remaining formula with every window and return fixed.
@@ -95,7 +95,7 @@ def test_whole_replan_rests_exactly_at_home_from_return_plus_hold(mock_plan: Any
     _, plan, _ = mock_plan
     event = _busy_event(plan)
     result = replan(plan, event, local=False)
-    assert result.path == "whole" and result.satisfied, result.summary()
+    assert result.path == "whole" and result.passed, result.summary()
     new, mission = result.plan, plan.scene.mission
     assert new.sampled_robustness == pytest.approx(_certified(new), abs=1e-12)
     assert new.robustness <= new.sampled_robustness + 1e-12  # between samples

@@ -105,7 +105,6 @@ def handmade_plan(
         sample_period_s=0.5,
         robustness=0.2,
         threshold=mission.robustness_threshold,
-        satisfied=True,
         initial_robustness=0.0,
         smooth_robustness=None,
         solver=SolverStats("handmade", "Solve_Succeeded", True, 0, None),

@@ -82,7 +82,7 @@ def test_cli_refuses_it_with_exit_4(cli, tmp_path: Path) -> None:  # type: ignor
     result = cli("report", str(path), "-o", str(out))
     assert result.returncode == 4, result.stderr
     data = json.loads(out.read_text())
-    assert data["satisfied"] is False
+    assert data["satisfied"] is False and data["within_margin"] is False
     assert data["sampled_robustness"] >= data["robustness_threshold"]
     assert data["robustness"] < 0
     assert "extra_1" in data["reason"] and "between samples" in data["reason"]

@@ -63,7 +63,7 @@ def test_clause_robustness_and_verdict(report: Report) -> None:
     assert by_name["obstacles_uav2"].robustness == pytest.approx(1.0)  # L∞: y gap of 1 m
     assert by_name["home_uav1"].robustness == pytest.approx(0.25)
     assert report.robustness == pytest.approx(0.2, abs=1e-12)
-    assert report.satisfied and report.reason is None
+    assert report.passed and report.reason is None
 
 
 def test_durations(report: Report) -> None:

@@ -37,6 +37,7 @@ def test_satisfied_plan_exits_0_and_validates(cli, good_plan: Path, tmp_path: Pa
     assert "report satisfied" in result.stderr
     data = json.loads(out.read_text())
     assert data["schema"] == "stlmission/report" and data["satisfied"] is True
+    assert data["within_margin"] is True
     assert data["robustness"] == pytest.approx(0.2)
     assert {c["name"] for c in data["clauses"]} >= {"separation_uav1_uav2", "home_uav1"}
     assert set(data["timings"]) >= {"total_s"}
@@ -57,11 +58,31 @@ def test_unsatisfied_plan_exits_4_after_writing(cli, tmp_path: Path) -> None:  #
     result = cli("report", str(plan), "-o", str(out), "--format", "text")
     assert result.returncode == 4
     data = json.loads(out.read_text())
-    assert data["satisfied"] is False
+    assert data["satisfied"] is False and data["within_margin"] is False
     assert data["reason"].startswith("clause separation_uav1_uav2")
     assert "NOT SATISFIED" in result.stderr and "✗" in result.stderr
     assert "separation_uav1_uav2" in result.stderr
-    assert result.stderr.rstrip().endswith(data["reason"].join(["stlmission: error: ", ""]))
+    error = f"stlmission: error: the plan is NOT satisfied: {data['reason']}"
+    assert result.stderr.rstrip().endswith(error)
+
+
+def test_satisfied_but_not_within_margin_exits_4_naming_the_clause(cli, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """0 <= ρ < ζ: satisfied, not within margin, exit 4 (#30: exit 0 only within ζ)."""
+    plan = _write_plan(tmp_path / "plan.json", offset_m=0.17)  # separation 0.03 m < ζ 0.05
+    out = tmp_path / "report.json"
+    result = cli("report", str(plan), "-o", str(out), "--json")
+    assert result.returncode == 4, result.stderr
+    data = json.loads(out.read_text())
+    assert 0 <= data["robustness"] < data["robustness_threshold"]
+    assert data["satisfied"] is True and data["within_margin"] is False
+    (clause,) = [c for c in data["clauses"] if c["name"] == "separation_uav1_uav2"]
+    assert clause["satisfied"] is True and clause["within_margin"] is False
+    summary = json.loads(result.stdout)
+    assert summary["exit_code"] == 4 and summary["verdict"] == "fail"
+    assert summary["satisfied"] is True and summary["within_margin"] is False
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("stlmission: error: the plan is satisfied but not within margin: ")
+    assert "clause separation_uav1_uav2" in last and "< ζ 0.05" in last
 
 
 def test_markdown_to_stdout(cli, good_plan: Path) -> None:  # type: ignore[no-untyped-def]

@@ -275,8 +275,8 @@ def test_cli_prints_the_braking_warning_when_it_happens(
 
     run = cli("simulate", str(path), "--events", str(scenario_path), "-o", str(out))
     data = json.loads(out.read_text())
-    # Exit 0 exactly when the flown trace is satisfied; braking kept ζ, so it is.
-    assert run.returncode == (0 if data["final"]["satisfied"] else 4), run.stderr
+    # Exit 0 exactly when the flown trace is within margin; braking kept ζ, so it is.
+    assert run.returncode == (0 if data["final"]["within_margin"] else 4), run.stderr
     if expected[2] >= plan.threshold:
         assert run.returncode == 0, run.stderr
     lines = run.stderr.strip().splitlines()

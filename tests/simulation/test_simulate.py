@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from stlmission.kernel.artefacts import make_document, make_provenance, write_document
 from stlmission.simulation import Scenario, Wind, load_scenario, scenario_from_dict, simulate
 from tests.conftest import SCENARIOS
+from tests.report.handmade import handmade_plan
 
 
 def _strip_timings(data: dict[str, Any]) -> dict[str, Any]:
@@ -95,9 +98,30 @@ def test_simulate_cli_is_deterministic_and_fails_without_replanning(
     base = tmp_path / "base.json"
     run = cli("simulate", str(path), "--events", str(scenario), "--no-replan", "-o", str(base))
     assert run.returncode == 4
-    assert "violates the specification" in run.stderr.strip().splitlines()[-1]
+    last = run.stderr.strip().splitlines()[-1]
+    assert last.startswith("stlmission: error: the flown trace is NOT satisfied: robustness")
+    assert "worst clause" in last
     assert json.loads(base.read_text())["final"]["satisfied"] is False
     assert cli("validate", str(base)).returncode == 0
+
+
+def test_simulate_below_the_margin_exits_4_satisfied_but_not_within(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
+    """0 <= flown ρ < ζ: "satisfied but not within margin", exit 4, in text and sim.json."""
+    plan = tmp_path / "plan.json"
+    doc = make_document("plan", handmade_plan(offset_m=0.17).to_dict(), make_provenance("refine"))
+    write_document(doc, plan)  # its separation is 0.03 m < ζ 0.05 from the start
+    out = tmp_path / "sim.json"
+    run = cli("simulate", str(plan), "--no-replan", "-o", str(out), "--json")
+    assert run.returncode == 4, run.stderr
+    final = json.loads(out.read_text())["final"]
+    assert 0 <= final["robustness"] < final["robustness_threshold"] == 0.05
+    assert final["satisfied"] is True and final["within_margin"] is False
+    summary = json.loads(run.stdout)
+    assert summary["satisfied"] is True and summary["within_margin"] is False
+    assert "flown trace satisfied but not within margin" in run.stderr
+    last = run.stderr.strip().splitlines()[-1]
+    assert last.startswith("stlmission: error: the flown trace is satisfied but not within margin")
+    assert "< ζ 0.05; worst clause separation_uav1_uav2" in last
 
 
 @pytest.mark.slow
@@ -105,7 +129,7 @@ def test_simulate_cli_is_deterministic_and_fails_without_replanning(
 def test_gusty_wind_mockup(mock_plan: Any, name: str) -> None:
     _, plan, _ = mock_plan
     scenario = load_scenario(SCENARIOS / "mockup_2uav" / f"{name}.yaml")
-    assert simulate(plan, scenario).satisfied
+    assert simulate(plan, scenario).within_margin
     assert not simulate(plan, scenario, replanning=False).satisfied
 
 

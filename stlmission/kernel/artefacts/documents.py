@@ -23,12 +23,12 @@ from stlmission.kernel.errors import ArtefactError
 SCHEMA_VERSIONS: dict[str, str] = {
     "targets": "1.3",
     "allocation": "1.2",
-    "plan": "1.6",
-    "report": "1.2",
-    "simulation": "1.3",
-    "flight": "1.1",
+    "plan": "1.7",
+    "report": "1.3",
+    "simulation": "1.4",
+    "flight": "1.2",
     "margin": "1.0",
-    "export": "1.0",
+    "export": "1.1",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"
