@@ -256,23 +256,23 @@ def run_pipeline(mission_path: Path, plots: bool = True) -> dict[str, Any]:
             plan, pdoc = refine_stage(alloc, adoc)
         out["initial_robustness"] = plan.initial_robustness
         out["robustness"] = plan.robustness
-        out["plan_satisfied"] = plan.satisfied
+        out["plan_satisfied"] = plan.passed  # within margin, solver converged
         out["ipopt_status"] = plan.solver.status
         out["ipopt_iterations"] = plan.solver.iterations
         with stage("report"):
             report, _ = report_stage(plan, pdoc)
         out["report_robustness"] = report.robustness
         out["duration_s"] = report.durations.overall_s
-        out["satisfied"] = report.satisfied
+        out["satisfied"] = report.passed  # within margin and every check passed
         if plots:
             from stlmission.plots import make_figures
 
             with stage("plot"), tempfile.TemporaryDirectory() as figures:
                 make_figures(plan, figures)
-        if not plan.satisfied:
+        if not plan.passed:
             out["status"] = "unsatisfied"
             out["reason"] = plan.reason
-        elif not report.satisfied:
+        elif not report.passed:
             out["status"] = "report-failed"
             out["reason"] = report.reason
     except InfeasibleError as exc:

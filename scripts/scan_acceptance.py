@@ -104,7 +104,7 @@ def run(name: str, data: dict[str, Any], base: str) -> None:
     plan = refine(problem_from_allocation(allocate(scene)))
     model = load_structure(mission)
     rows = scan_coverage(plan, model)
-    status = "satisfied" if plan.satisfied else f"NOT satisfied ({plan.reason})"
+    status = plan.verdict() + ("" if plan.reason is None else f" ({plan.reason})")
     print(
         f"\n## {name}: plan {status}, robustness {plan.robustness:.4g} m "
         f"(zeta {plan.threshold:g}), {time.perf_counter() - started:.0f} s"

@@ -126,6 +126,11 @@ def test_plan_below_its_margin_exits_4_and_is_marked(tmp_path: Path) -> None:
     assert last.startswith("stlmission: error: the plan is satisfied but not within margin: ")
     assert "clause " in last and "< ζ 0.3" in last and len(last) < 300
     assert "plan satisfied but not within margin" in result.stderr
+    refined = run_cli("refine", str(out / "allocation.json"), "-o", str(tmp_path / "p.json"))
+    assert refined.returncode == 4, refined.stderr
+    last = refined.stderr.strip().splitlines()[-1]
+    assert last.startswith("stlmission: error: the plan is satisfied but not within margin: ")
+    assert "below the threshold 0.3: clause " in last
 
 
 def test_two_runs_give_identical_artefacts(mockup_run: Path, tmp_path: Path) -> None:

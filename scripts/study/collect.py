@@ -24,7 +24,8 @@ robustness, ``binding_clause``), so a CSV cell is empty when the stage that make
 
 A flight is ``flights/<wind>_seed<k>.status`` in its case folder (the same format, stage
 ``simulate``) next to the simulation JSON; its ``status`` is ``ok`` (exit 0: the flown
-trace satisfies the spec), ``unsatisfied`` (exit 4), ``infeasible`` (exit 3) or
+trace is within margin, robustness >= ζ), ``unsatisfied`` (exit 4: below ζ;
+``flown_satisfied`` says whether it is still >= 0), ``infeasible`` (exit 3) or
 ``skipped`` (no plan to fly), and its numbers come from the simulation's ``final`` and
 ``replans``.
 """

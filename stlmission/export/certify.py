@@ -122,8 +122,9 @@ class ExportReport(JsonCodec):
 
     def summary(self) -> str:
         rho = _text(self.exported_robustness)
+        said = verdict(self.satisfied, self.within_margin)
         return (
-            f"export {self.format} {verdict(self.satisfied, self.within_margin)}: robustness {rho} as flown by the consumer model "
+            f"export {self.format} {said}: robustness {rho} as flown by the consumer model "
             f"(planned {_text(self.planned_robustness)}, ζ {self.threshold:g}); max deviation "
             f"from the plan {max(f.max_deviation_m for f in self.files):.3g} m"
         )
