@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from stlmission.application.api import plan_of
+from stlmission.application.farm import check_farm_plan
 from stlmission.geometry import extract_scene
 from stlmission.kernel.artefacts import Document, canonical_sha256, load_document
 from stlmission.kernel.errors import (
@@ -16,8 +17,10 @@ from stlmission.kernel.errors import (
     StlMissionError,
     UnsatisfiedError,
 )
+from stlmission.model.farm import is_farm_data
+from stlmission.model.farm_parsing import parse_farm
 from stlmission.model.mission import Mission
-from stlmission.model.mission_parsing import load_mission
+from stlmission.model.mission_parsing import mission_from_dict, read_yaml_input
 from stlmission.report import endurance_checks
 from stlmission.spec import build_spec
 
@@ -78,7 +81,14 @@ def validate_files(paths: list[str]) -> list[str]:
 
 def _check_one(path: str, seen: dict[str, tuple[str, str]]) -> str:
     if _is_mission(path):
-        mission = load_mission(path)
+        data = read_yaml_input(path)
+        if is_farm_data(data[0]):
+            farm = parse_farm(*data)
+            seen["farm"] = (path, canonical_sha256(farm.to_dict()))
+            return (
+                f"ok (farm {farm.name!r}, {len(farm.turbines)} turbines, {len(farm.fleet)} drones)"
+            )
+        mission = mission_from_dict(*data)
         check_mission_spec(mission, path)
         seen["mission"] = (path, canonical_sha256(mission.to_dict()))
         return f"ok (mission {mission.name!r}, {len(mission.fleet)} drones)"
@@ -95,6 +105,15 @@ def _check_one(path: str, seen: dict[str, tuple[str, str]]) -> str:
     suffix = f", linked to {', '.join(seen[r][0] for r in linked)}" if linked else ""
     if doc.kind == "plan":
         suffix += check_endurance(doc, path)
+    if doc.kind == "farm_plan":
+        clauses = check_farm_plan(path)
+        verdict = (
+            "within margin" if doc.data["certificate"]["within_margin"] else "NOT within margin"
+        )
+        suffix += (
+            f", {len(doc.data['sorties'])} sorties' plans and reports checked, "
+            f"{len(clauses)} farm clauses re-derived, {verdict}"
+        )
     return f"ok ({doc.kind} {doc.schema_version}{suffix})"
 
 
