@@ -105,6 +105,7 @@ from stlmission.maths.stl import (
 )
 from stlmission.maths.stl.continuous import PiecewiseTrace, continuous_clauses
 from stlmission.maths.stl.formula import SignalVar
+from stlmission.model.aiming import aim_paths, camera_headings, pointing_formulas
 from stlmission.model.endurance import endurance_formula
 from stlmission.model.labels import ClauseKind, ClauseLabel, TaskWindow
 from stlmission.model.scene import BladeScanTask, Scene
@@ -256,6 +257,7 @@ def build_environment(scene: Scene) -> Environment:
         radii = max(0.0, s.radius_start_m), max(0.0, s.radius_end_m)
         segments[axis] = Segment(s.axis_start_m, s.axis_end_m, *radii)
     paths = {scan_path_name(s.name): s.path() for s in scene.scans}
+    paths.update(aim_paths(scene))
     return Environment(boxes=boxes, segments=segments, paths=paths)
 
 
@@ -456,6 +458,27 @@ def _fixed_task(task: Any, drone: str, start: float, reversed_: bool, grid: Grid
     return And((Always(window, body), Always(Interval(start, start), first), Always(end, last)))
 
 
+def with_pointing(
+    spec: MissionSpec, scene: Scene, windows: Iterable[TaskWindow], start_time_s: float = 0.0
+) -> MissionSpec:
+    r"""``spec`` with a pointing clause per task window of a camera mission, after the
+    other clauses: the drone's camera aims within the task's ``pointing_tolerance_m``
+    of its aim point over the dwell, :math:`\square_{[t_q, t_q + T_q]}
+    \mathrm{aim}(d, A_q, r_q)` (:class:`~stlmission.maths.stl.formula.Aim`, in metres).
+    """
+    pointing = tuple(
+        Clause(f"pointing_{w.task}", ClauseKind.POINTING, w.drone, formula)
+        for w, formula in pointing_formulas(scene, windows, start_time_s)
+    )
+    return MissionSpec(spec.clauses + pointing, spec.environment) if pointing else spec
+
+
+def plans_camera(plan: Any) -> bool:
+    """Whether ``plan`` is certified with its camera: a camera mission's plan, except a
+    replan's (the heading is planned with the first plan only)."""
+    return bool(plan.scene.mission.has_camera and plan.replan is None)
+
+
 def plan_spec(plan: Any, grid: Grid | None = None) -> MissionSpec:
     """The spec a :class:`~stlmission.model.plan.Plan` was certified against (on ``grid``, see
     :func:`build_spec`), rebuilt from its scene, windows and clause labels: the
@@ -476,7 +499,8 @@ def plan_spec(plan: Any, grid: Grid | None = None) -> MissionSpec:
         for c in plan.clauses
         if c.kind is ClauseKind.HOME and c.drone is not None and c.from_s is not None
     }
-    return fixed_spec(plan.scene, plan.windows, returns, start, grid=grid)
+    spec = fixed_spec(plan.scene, plan.windows, returns, start, grid=grid)
+    return with_pointing(spec, plan.scene, plan.windows, start) if plans_camera(plan) else spec
 
 
 def _check_names(formula: Formula, drones: list[str], env: Environment, where: str) -> None:
@@ -497,9 +521,19 @@ def _check_names(formula: Formula, drones: list[str], env: Environment, where: s
                 )
 
 
-def trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
+def trace_of(
+    trajectories: dict[str, Any],
+    period_s: float,
+    headings: Mapping[str, Any] | None = None,
+    scene: Scene | None = None,
+    windows: Iterable[TaskWindow] = (),
+) -> Any:
     """The STL trace of drone trajectories (name → :class:`~stlmission.maths.dynamics.Waypoints`)
-    sampled every ``period_s`` from their common start time."""
+    sampled every ``period_s`` from their common start time.
+
+    With ``headings`` (name → :class:`~stlmission.maths.dynamics.Heading`), ``scene`` and
+    ``windows`` it carries the camera headings (:func:`~stlmission.model.aiming.camera_headings`).
+    """
     samples = {name: w.sample(period_s) for name, w in trajectories.items()}
     first = next(iter(trajectories.values()))
     return Trace(
@@ -507,14 +541,21 @@ def trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
         positions={n: s.p for n, s in samples.items()},
         velocities={n: s.v for n, s in samples.items()},
         t0=first.start_time_s,
+        headings=camera_headings(scene, windows, trajectories, samples, headings or {}),
     )
 
 
-def piecewise_trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
+def piecewise_trace_of(
+    trajectories: dict[str, Any],
+    period_s: float,
+    headings: Mapping[str, Any] | None = None,
+    scene: Scene | None = None,
+    windows: Iterable[TaskWindow] = (),
+) -> Any:
     """The :class:`~stlmission.maths.stl.continuous.PiecewiseTrace` of drone trajectories: the
-    samples of :func:`trace_of` and each sample cell's quintic (the primitive between
-    samples), for the certificate between samples."""
-    samples = trace_of(trajectories, period_s)
+    samples of :func:`trace_of` (with the camera headings, as there) and each sample
+    cell's quintic (the primitive between samples), for the certificate between samples."""
+    samples = trace_of(trajectories, period_s, headings, scene, windows)
     polys = {}
     for name, w in trajectories.items():
         per_segment = round(w.segment_time_s / period_s)
@@ -523,8 +564,16 @@ def piecewise_trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
 
 
 def plan_trace(plan: Any) -> Any:
-    """The STL trace of a :class:`~stlmission.model.plan.Plan` on its own sample grid."""
-    return trace_of({d.name: d.waypoints for d in plan.drones}, plan.sample_period_s)
+    """The STL trace of a :class:`~stlmission.model.plan.Plan` on its own sample grid, with the
+    camera headings of the drones that have one."""
+    headings = {d.name: d.heading for d in plan.drones if d.heading is not None}
+    return trace_of(
+        {d.name: d.waypoints for d in plan.drones},
+        plan.sample_period_s,
+        headings,
+        plan.scene,
+        plan.windows,
+    )
 
 
 @dataclass(frozen=True)
@@ -544,11 +593,17 @@ def evaluate_clauses(spec: MissionSpec, trace: Any) -> tuple[ClauseValue, ...]:
 
 @dataclass(frozen=True)
 class ClauseCertificate:
-    """One clause's robustness at the samples and between them (the certified one)."""
+    """One clause's robustness at the samples and between them (the certified one).
+
+    A pointing clause has no bound between samples (``aim`` is not bounded there, see
+    ``docs/certificate.md``): its ``continuous`` is its sampled value and
+    ``between_samples`` is ``False``.
+    """
 
     clause: Clause
     sampled: float
     continuous: float
+    between_samples: bool = True
 
 
 @dataclass(frozen=True)
@@ -560,6 +615,12 @@ class Certificate:
     sampled: float
     continuous: float
     clauses: tuple[ClauseCertificate, ...]
+
+    @property
+    def sampled_only(self) -> tuple[str, ...]:
+        """The clauses certified at the samples only (a camera mission's pointing
+        clauses): ``continuous`` takes their sampled value, not a bound between samples."""
+        return tuple(c.clause.name for c in self.clauses if not c.between_samples)
 
     def worst(self) -> ClauseCertificate:
         """The clause with the smallest continuous robustness."""
@@ -576,31 +637,56 @@ class Certificate:
             f" between samples ({worst.sampled:.4g} at the samples)"
             if worst.sampled >= threshold
             else ""
-        )
+        ) + ("" if worst.between_samples else " (at the samples only: aim has no bound between)")
         return (
             f"robustness {self.continuous:.4g} is below the threshold {threshold:g}: clause "
             f"{worst.clause.name}{who} at {worst.continuous:.4g}{hidden}"
         )
 
 
-def certify(spec: MissionSpec, trajectories: Mapping[str, Any], period_s: float) -> Certificate:
-    """The :class:`Certificate` of drone trajectories (name →
-    :class:`~stlmission.maths.dynamics.Waypoints`) on ``spec``, sampled every ``period_s``.
+def certify(
+    spec: MissionSpec,
+    trajectories: Mapping[str, Any],
+    period_s: float,
+    headings: Mapping[str, Any] | None = None,
+    scene: Scene | None = None,
+    windows: Iterable[TaskWindow] = (),
+) -> Certificate:
+    r"""The :class:`Certificate` of drone trajectories (name →
+    :class:`~stlmission.maths.dynamics.Waypoints`) on ``spec``, sampled every ``period_s``; a
+    camera mission's ``headings``, ``scene`` and ``windows`` as :func:`trace_of`.
+
+    The certificate between samples bounds every clause but the pointing ones
+    (``aim`` has no sound bound between samples): those enter ``continuous`` with
+    their sampled value and are named by :attr:`Certificate.sampled_only`, so
+    ``continuous`` is :math:`\min(\rho_c^-(\text{other clauses}),
+    \rho_{\text{sampled}}(\text{pointing clauses}))`.
 
     Raises
     ------
     SpecError
         The formula's horizon exceeds the trajectories.
     """
-    trace = piecewise_trace_of(dict(trajectories), period_s)
+    trace = piecewise_trace_of(dict(trajectories), period_s, headings, scene, windows)
     env = spec.environment
-    continuous, per_clause = continuous_clauses(spec.formula, trace, env)
     sampled = evaluate_clauses(spec, trace.samples)
-    if len(per_clause) != len(sampled):  # a one-clause spec is not an And
-        per_clause = (continuous,)
+    bounded = tuple(c for c in spec.clauses if c.kind is not ClauseKind.POINTING)
+    between: dict[int, float] = {}
+    value = math.inf
+    if bounded:
+        part = MissionSpec(bounded, env)
+        value, per_clause = continuous_clauses(part.formula, trace, env)
+        if len(per_clause) != len(bounded):  # a one-clause spec is not an And
+            per_clause = (value,)
+        between = {id(c): v for c, v in zip(bounded, per_clause)}
     clauses = tuple(
-        ClauseCertificate(v.clause, v.robustness, c) for v, c in zip(sampled, per_clause)
+        ClauseCertificate(v.clause, v.robustness, between[id(v.clause)])
+        if id(v.clause) in between
+        else ClauseCertificate(v.clause, v.robustness, v.robustness, between_samples=False)
+        for v in sampled
     )
+    pointing = [c.sampled for c in clauses if not c.between_samples]
+    continuous = min([value, *pointing])
     return Certificate(float(robustness(spec.formula, trace.samples, env)), continuous, clauses)
 
 

@@ -44,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from stlmission.camera.coverage import TaskCoverage, plan_coverage
+from stlmission.camera.photos import flown_photos, yaw_of_quaternions
 from stlmission.fly.control import CONTROLLERS, TrackingController, gains_for
 from stlmission.fly.flat import FlatOutputs, flat_outputs
 from stlmission.fly.vehicle import Vehicle, check_demand, check_limits
@@ -52,6 +54,7 @@ from stlmission.kernel._types import FloatArray, Vec3
 from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, meta
 from stlmission.kernel.progress import finished, status
 from stlmission.maths.stl import Trace
+from stlmission.model.aiming import gimbal_pitch
 from stlmission.model.plan import DronePlan, Plan, fine_samples
 from stlmission.model.verdict import compared, verdict
 from stlmission.report import evaluate_clauses
@@ -139,6 +142,10 @@ def _finite_or_none(value: float, owner: object) -> float | None:
 _FINITE = meta(encode=_finite_or_none)
 
 
+def _empty(value: Any, owner: Any) -> bool:
+    return not value
+
+
 @dataclass(frozen=True, eq=False)
 class FlightResult(JsonWritten):
     """What ``fly`` produced: the body of ``flight.json``, written by the artefact codec
@@ -157,6 +164,8 @@ class FlightResult(JsonWritten):
     drones: tuple[DroneFlight, ...]
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict)
+    #: Per task, the surface the flown photos resolve (:mod:`stlmission.camera.coverage`).
+    coverage: tuple[TaskCoverage, ...] = field(default=(), metadata=meta(omit_if=_empty))
 
     #: Written after the fields, ignored on reading.
     __json_derived__ = ("controller_gains", "satisfied", "within_margin", "max_tracking_error_m")
@@ -219,6 +228,12 @@ class FlightResult(JsonWritten):
         )
         if self.diverged:
             text += f"; diverged: {', '.join(self.diverged)}"
+        if self.coverage:
+            worst_cover = min(self.coverage, key=lambda c: c.covered_fraction)
+            text += (
+                f"; flown coverage ≥ {100 * worst_cover.covered_fraction:.1f} % "
+                f"(least: {worst_cover.task})"
+            )
         return text
 
 
@@ -425,11 +440,29 @@ def _flown_trace(plan: Plan, flights: tuple[DroneFlight, ...]) -> Any:
     def resample(t: FloatArray, x: FloatArray) -> FloatArray:
         return np.stack([np.interp(times, t, x[:, j]) for j in range(3)], axis=1)
 
+    positions = {f.name: resample(f.t, f.p) for f in flights}
+    headings = {}
+    for f in flights:
+        if plan.drone(f.name).heading is None:
+            continue
+        w = plan.drone(f.name).waypoints
+        # The camera turns with the body; the gimbal aims from the flown position.
+        yaw = np.interp(times, f.t, yaw_of_quaternions(f.q))
+        pitch = gimbal_pitch(
+            plan.scene,
+            plan.windows,
+            f.name,
+            positions[f.name],
+            times,
+            (w.start_time_s, w.end_time_s),
+        )
+        headings[f.name] = np.column_stack([yaw, pitch])
     return Trace(
         dt=planned.dt,
-        positions={f.name: resample(f.t, f.p) for f in flights},
+        positions=positions,
         velocities={f.name: resample(f.t, f.v) for f in flights},
         t0=planned.t0,
+        headings=headings,
     )
 
 
@@ -449,7 +482,7 @@ def _mean_altitude(plan: Plan) -> float:
 def _fly_one(
     drone: DronePlan, t: FloatArray, vehicle: Vehicle, wind: Any, options: FlightOptions
 ) -> DroneFlight:
-    flat = flat_outputs(drone.waypoints, t)
+    flat = flat_outputs(drone.waypoints, t, drone.heading)
     status, p, v, q = fly_drone(vehicle, flat, wind, options.integrator, options.controller)
     error, tracking = _tracking(t, flat.p, p)
     tilt = float(np.max(_tilt_of(q)))
@@ -504,6 +537,11 @@ def flight_result(
     """Score flown drones: the plan's formula, clause by clause, planned and flown."""
     planned, notes = evaluate_clauses(plan)
     flown, _ = evaluate_clauses(plan, trace=_flown_trace(plan, flights))
+    coverage: tuple[TaskCoverage, ...] = ()
+    if plan.photos:
+        started = time.perf_counter()
+        coverage = plan_coverage(plan, flown_photos(plan, flights))
+        timings = {**timings, "coverage_s": time.perf_counter() - started}
     clauses = tuple(
         ClauseFlight(
             f.name,
@@ -528,4 +566,5 @@ def flight_result(
         drones=flights,
         notes=tuple(notes),
         timings=timings,
+        coverage=coverage,
     )

@@ -73,7 +73,7 @@ class Fields:
         if default is _MISSING:
             # A required key that is missing next to an unknown one close to it is a typo:
             # say so, rather than "missing", which sends the reader looking elsewhere.
-            unread = [str(k) for k in self.data if k not in self._seen]
+            unread = [str(k) for k in self.data if k not in self._seen | self._known]
             for typo in difflib.get_close_matches(key, unread, n=1, cutoff=0.6):
                 self.fail(f"unknown key {typo!r} (did you mean {key!r}?)")
             self.fail("required field is missing", key)

@@ -221,10 +221,18 @@ def evaluate_clauses(
     if trace is None:
         trace = plan_trace(plan)
         trajectories = {d.name: d.waypoints for d in plan.drones}
-        certificate = certify(spec, trajectories, plan.sample_period_s)
+        headings = {d.name: d.heading for d in plan.drones if d.heading is not None}
+        certificate = certify(
+            spec, trajectories, plan.sample_period_s, headings, plan.scene, plan.windows
+        )
     signals = robustness_signals(formula, trace, env)
     between = {c.clause.formula: c.continuous for c in (certificate.clauses if certificate else ())}
     labelled, notes = _label_clauses(plan, formula)
+    if certificate is not None and certificate.sampled_only:
+        notes.append(
+            "certified at the samples only (aim has no bound between samples): "
+            + ", ".join(certificate.sampled_only)
+        )
     dt = trace.dt
     times = trace.times()
     results = []

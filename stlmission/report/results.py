@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from stlmission.camera.coverage import TaskCoverage
 from stlmission.kernel.artefacts.codec import JsonCodec, meta
 from stlmission.model.endurance import Airborne
 from stlmission.model.verdict import verdict
@@ -152,6 +153,10 @@ class Durations(JsonCodec):
     tasks: tuple[TaskTime, ...]
 
 
+def _empty(value: Any, owner: Any) -> bool:
+    return not value
+
+
 @dataclass(frozen=True)
 class Report(JsonCodec):
     """The verdict on a plan: exact robustness, independent checks and durations.
@@ -181,6 +186,8 @@ class Report(JsonCodec):
     plan_claim: dict[str, Any] = field(metadata=meta(key="plan"))
     notes: tuple[str, ...] = ()
     timings: dict[str, float] = field(default_factory=dict, compare=False)
+    #: Per task, the surface its photos resolve (:mod:`stlmission.camera.coverage`).
+    coverage: tuple[TaskCoverage, ...] = field(default=(), metadata=meta(omit_if=_empty))
     sampled_robustness: float | None = None
     within_margin: bool | None = None
 

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from stlmission.camera.coverage import TaskCoverage, plan_coverage
 from stlmission.kernel.errors import GeometryError
 from stlmission.maths.dynamics import DEFAULT_RATE_HZ
 from stlmission.model.endurance import Airborne, fleet_airborne
@@ -40,7 +41,11 @@ if TYPE_CHECKING:
 
 
 def _reason(
-    robustness: float, threshold: float, clauses: Sequence[ClauseResult], checks: Checks
+    robustness: float,
+    threshold: float,
+    clauses: Sequence[ClauseResult],
+    checks: Checks,
+    coverage: Sequence[TaskCoverage] = (),
 ) -> str | None:
     problems: list[str] = []
     failing = [c for c in clauses if not c.within_margin]
@@ -74,6 +79,13 @@ def _reason(
             problems.append(
                 f"{dist.name} {who}{against} {dist.min_m:.4g} m < {dist.required_m:g} m "
                 f"at t = {dist.time_s:.2f} s"
+            )
+    for cov in coverage:
+        if not cov.passed:
+            problems.append(
+                f"coverage {cov.task} ({cov.drone}) {100 * cov.covered_fraction:.1f} % < "
+                f"{100 * cov.required_fraction:g} % of its surface at GSD <= "
+                f"{cov.required_gsd_mm:g} mm"
             )
     if not problems:
         return None
@@ -192,16 +204,21 @@ def make_report(
         _endurance(plan, fine),
     )
     durations = _durations(plan, fine)
+    coverage = plan_coverage(plan) if plan.photos else ()
+    t4 = clock()
     rho = evaluation.robustness
-    within = is_within_margin(rho, plan.threshold) and checks.passed
-    reason = None if within else _reason(rho, plan.threshold, evaluation.clauses, checks)
+    held = checks.passed and all(c.passed for c in coverage)
+    within = is_within_margin(rho, plan.threshold) and held
+    reason = (
+        None if within else _reason(rho, plan.threshold, evaluation.clauses, checks, coverage)
+    )
     return Report(
         mission=plan.scene.mission.name,
         formula=plan.formula,
         sample_period_s=plan.sample_period_s,
         threshold=plan.threshold,
         robustness=_finite_or_none(rho),
-        satisfied=is_satisfied(rho) and checks.passed,
+        satisfied=is_satisfied(rho) and held,
         within_margin=within,
         reason=reason,
         clauses=evaluation.clauses,
@@ -221,8 +238,10 @@ def make_report(
             "robustness_s": t1 - t0,
             "checks_s": t2 - t1,
             "structure_s": t3 - t2,
+            **({"coverage_s": t4 - t3} if coverage else {}),
             "total_s": clock() - t0,
         },
+        coverage=coverage,
     )
 
 
