@@ -209,9 +209,7 @@ def make_report(
     rho = evaluation.robustness
     held = checks.passed and all(c.passed for c in coverage)
     within = is_within_margin(rho, plan.threshold) and held
-    reason = (
-        None if within else _reason(rho, plan.threshold, evaluation.clauses, checks, coverage)
-    )
+    reason = None if within else _reason(rho, plan.threshold, evaluation.clauses, checks, coverage)
     return Report(
         mission=plan.scene.mission.name,
         formula=plan.formula,
