@@ -29,8 +29,9 @@ app = typer.Typer(
         "specifications.\n\n"
         "Pipeline: targets -> allocate -> refine -> report -> plot, each stage reading "
         "the previous stage's JSON artefact; 'run' does it all. Use '-' for stdin/stdout. "
-        "Exit codes: 0 ok, 1 internal error, 2 bad input, 3 infeasible, 4 spec not satisfied, "
-        "5 environment (I/O, permissions, disk full, broken pipe)."
+        "Exit codes: 0 ok (within margin, robustness >= ζ), 1 internal error, 2 bad input, "
+        "3 infeasible (proven), 4 not within margin (the clause named), 5 environment "
+        "(I/O, permissions, disk full, broken pipe)."
     ),
     no_args_is_help=True,
     # Shell completion (docs/cli.md): stlmission --install-completion.

@@ -355,7 +355,9 @@ def run(
     allocation.json, plan.json, report.json and figures/ into OUTDIR. Exit 0 when the
     plan is within margin (robustness >= ζ) and passes every independent check, 4 when
     not, naming the clause (every artefact is still written), 3 when the mission is
-    proven infeasible.
+    proven infeasible. With a mission flight section each plan is flown in its wind
+    envelope and re-planned with the measured losses until every flight keeps ζ; exit 4
+    when it cannot (docs/flight.md).
     Example: stlmission run missions/mockup_2uav.yaml -o out/
     """
     from pathlib import Path
@@ -390,15 +392,17 @@ def run(
             emit_json(
                 verdict_summary(
                     "run",
-                    passed=report.passed,
+                    passed=report.passed and (report.flight is None or report.flight.kept),
                     satisfied=report.satisfied,
                     within_margin=report.passed,
                     robustness=report.robustness,
                     threshold=report.threshold,
-                    reason=report.reason,
+                    reason=report.reason or (report.flight.reason if report.flight else None),
                     artefacts=artefacts,
                 )
             )
             _Options.json_command = None  # the summary is out; an exit 4 adds none
         if not report.passed:
             raise UnsatisfiedError(report.failure())
+        if report.flight is not None and not report.flight.kept:
+            raise UnsatisfiedError(report.flight.reason or "the flown plan does not keep ζ")
