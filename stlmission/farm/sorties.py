@@ -22,7 +22,9 @@ least :math:`W_t = \sum_j \min_i \bar R^{\min}_{ij} + \min_j R_{j0}` of flight (
 task entered once, one return), so at least :math:`k_t = \lceil W_t / (E-r) \rceil`
 sorties; the fleet's work bound :math:`(\sum_t W_t + s\max(0, \sum_t k_t - |D|))/|D|`,
 the crews' bound :math:`s \max(0, \sum_t k_t - |D|) / c` and the longest single task's
-there-and-back. ``schedule_bound_s`` is the same bound for the sorties chosen.
+there-and-back. ``schedule_bound_s`` bounds any schedule of the sorties chosen: the
+same bound on their slots, the busiest drone's and each turbine's airspace
+(:func:`_chosen_bound`).
 """
 
 from __future__ import annotations
@@ -455,6 +457,14 @@ def lower_bound(farm: FarmMission, per_turbine: tuple[TurbineSorties, ...]) -> f
 
 
 def _chosen_bound(farm: FarmMission, per_turbine: tuple[TurbineSorties, ...]) -> float:
-    """The same bound for the sorties chosen (their shortest slots over the drones)."""
+    """The same bound for the sorties chosen (their shortest slots over the drones), and
+    two that only fixed sorties allow: some drone flies at least :math:`q = \\lceil S/|D|
+    \rceil` of the :math:`S` sorties, so at least the :math:`q` shortest slots and the
+    :math:`q - 1` swaps between them; a turbine's sorties never overlap, so at least
+    the sum of each turbine's slots."""
     slots = [min(row) for t in per_turbine for row in t.durations_s]
-    return _bound(farm, sum(slots), len(slots), max(slots))
+    q = math.ceil(len(slots) / len(farm.fleet))
+    swap = min(s.swap_s for s in farm.stations)
+    busiest = sum(sorted(slots)[:q]) + swap * (q - 1)
+    airspace = max(sum(min(row) for row in t.durations_s) for t in per_turbine)
+    return max(_bound(farm, sum(slots), len(slots), max(slots)), busiest, airspace)

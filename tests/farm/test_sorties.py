@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from stlmission.farm.certificate import schedule_clauses
-from stlmission.farm.sorties import schedule, turbine_sorties
+from stlmission.farm.sorties import _list_schedule, schedule, sortie_name, turbine_sorties
 from stlmission.model.farm_parsing import load_farm
 
 TINY = Path(__file__).with_name("tiny_farm.yaml")
@@ -200,3 +200,21 @@ def test_the_battery_clause_fails_for_a_slot_beyond_the_usable_battery(tiny) -> 
     clauses = schedule_clauses(farm, [longer, *day.sorties[1:]])
     battery = next(c for c in clauses if c.name == f"battery({first.name})")
     assert battery.margin == pytest.approx(-3.0) and not battery.holds
+
+
+def test_the_schedule_bound_is_below_every_schedule_of_the_sorties(tiny) -> None:  # type: ignore[no-untyped-def]
+    # Brute force over every order and every drone for each sortie, each timed at its
+    # earliest under the same rules: none beats the bound, and the list schedule is one.
+    farm, per = tiny
+    day = schedule(farm, per)
+    jobs = [(t, k) for t in per for k in range(len(t.tasks))]
+    best = math.inf
+    for order in itertools.permutations(jobs):
+        for drones in itertools.product(*(t.drones for t, _ in order)):
+            fixed = {sortie_name(t, k): d for (t, k), d in zip(order, drones)}
+            sorties = _list_schedule(farm, list(order), {}, fixed)
+            best = min(best, max(s.end_s for s in sorties) - farm.window.start_s)
+    assert day.schedule_bound_s <= best + 1e-9 <= day.makespan_s + 1e-9
+    slots = sorted(min(row) for t in per for row in t.durations_s)
+    q = math.ceil(len(slots) / len(farm.fleet))
+    assert day.schedule_bound_s >= sum(slots[:q]) + farm.stations[0].swap_s * (q - 1)
