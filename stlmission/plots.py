@@ -16,7 +16,9 @@ every view names each pylon target and scan beside it (the names of the Gantt ch
 the report), and every time axis runs to the mission's end with the deadline marked
 (:func:`time_axis`);
 * ``dynamics``: per drone, per-axis |v_j| and |a_j| from a fine re-sampling of the
-  primitive against the drone's limits, task windows shaded.
+  primitive against the drone's limits, task windows shaded;
+* ``coverage`` (a plan with photos): every blade side unrolled, coloured by the best
+  ground sampling distance, holes marked (:mod:`stlmission.camera.figures`).
 
 Figures are drawn with the Agg canvas on :class:`~matplotlib.figure.Figure` objects
 (never pyplot, so nothing global changes), inside an ``rc_context`` that fixes fonts,
@@ -27,13 +29,16 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from contextlib import suppress
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from stlmission.camera.coverage import plan_coverage
+from stlmission.camera.figures import coverage_figure
 from stlmission.kernel._files import make_temp, remove_stale_temps
-from stlmission.kernel.errors import EnvironmentFailure, InputError
+from stlmission.kernel.errors import EnvironmentFailure, GeometryError, InputError
 from stlmission.model.plan import Plan
 from stlmission.plot_parts import (
     _KIND_COLOURS,
@@ -393,13 +398,18 @@ def build_figures(
 ) -> dict[str, Figure]:
     """Every figure of :func:`make_figures`, by file stem, without writing anything."""
     structure = _try_mesh(plan, mesh, mesh_path)
-    return {
+    figures = {
         "trajectories_3d": trajectory_figure(plan, structure),
         "trajectories_views": views_figure(plan, structure),
         "robustness": robustness_figure(plan),
         "gantt": gantt_figure(plan),
         "dynamics": dynamics_figure(plan, rate_hz=rate_hz),
     }
+    if plan.photos and plan.scene.scans:
+        # Drawn where the mission's own mesh file is found (the segmented structure).
+        with suppress(GeometryError):
+            figures["coverage"] = coverage_figure(plan, plan_coverage(plan))
+    return figures
 
 
 def make_figures(

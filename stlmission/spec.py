@@ -105,11 +105,22 @@ from stlmission.maths.stl import (
 )
 from stlmission.maths.stl.continuous import PiecewiseTrace, continuous_clauses
 from stlmission.maths.stl.formula import SignalVar
+from stlmission.maths.stl.polynomials import norm_range, poly_der
+from stlmission.model.aiming import (
+    aim_paths,
+    camera_headings,
+    pitch_rate_bounds,
+    pointing_formulas,
+)
 from stlmission.model.endurance import endurance_formula
 from stlmission.model.labels import ClauseKind, ClauseLabel, TaskWindow
 from stlmission.model.scene import BladeScanTask, Scene
 
 WORKSPACE = "workspace"
+#: The pointing clauses' bound between samples is taken on cells this many times
+#: shorter than the plan's sample period: the Lipschitz bound's slack shrinks with the
+#: cell (about 1 cm on the camera mock-up at 0.5 s samples, against 0.5 m on whole cells).
+POINTING_SUBDIVISION = 32
 
 
 @dataclass(frozen=True)
@@ -256,6 +267,7 @@ def build_environment(scene: Scene) -> Environment:
         radii = max(0.0, s.radius_start_m), max(0.0, s.radius_end_m)
         segments[axis] = Segment(s.axis_start_m, s.axis_end_m, *radii)
     paths = {scan_path_name(s.name): s.path() for s in scene.scans}
+    paths.update(aim_paths(scene))
     return Environment(boxes=boxes, segments=segments, paths=paths)
 
 
@@ -456,6 +468,27 @@ def _fixed_task(task: Any, drone: str, start: float, reversed_: bool, grid: Grid
     return And((Always(window, body), Always(Interval(start, start), first), Always(end, last)))
 
 
+def with_pointing(
+    spec: MissionSpec, scene: Scene, windows: Iterable[TaskWindow], start_time_s: float = 0.0
+) -> MissionSpec:
+    r"""``spec`` with a pointing clause per task window of a camera mission, after the
+    other clauses: the drone's camera aims within the task's ``pointing_tolerance_m``
+    of its aim point over the dwell, :math:`\square_{[t_q, t_q + T_q]}
+    \mathrm{aim}(d, A_q, r_q)` (:class:`~stlmission.maths.stl.formula.Aim`, in metres).
+    """
+    pointing = tuple(
+        Clause(f"pointing_{w.task}", ClauseKind.POINTING, w.drone, formula)
+        for w, formula in pointing_formulas(scene, windows, start_time_s)
+    )
+    return MissionSpec(spec.clauses + pointing, spec.environment) if pointing else spec
+
+
+def plans_camera(plan: Any) -> bool:
+    """Whether ``plan`` is certified with its camera: a camera mission's plan, except a
+    replan's (the heading is planned with the first plan only)."""
+    return bool(plan.scene.mission.has_camera and plan.replan is None)
+
+
 def plan_spec(plan: Any, grid: Grid | None = None) -> MissionSpec:
     """The spec a :class:`~stlmission.model.plan.Plan` was certified against (on ``grid``, see
     :func:`build_spec`), rebuilt from its scene, windows and clause labels: the
@@ -476,7 +509,8 @@ def plan_spec(plan: Any, grid: Grid | None = None) -> MissionSpec:
         for c in plan.clauses
         if c.kind is ClauseKind.HOME and c.drone is not None and c.from_s is not None
     }
-    return fixed_spec(plan.scene, plan.windows, returns, start, grid=grid)
+    spec = fixed_spec(plan.scene, plan.windows, returns, start, grid=grid)
+    return with_pointing(spec, plan.scene, plan.windows, start) if plans_camera(plan) else spec
 
 
 def _check_names(formula: Formula, drones: list[str], env: Environment, where: str) -> None:
@@ -497,9 +531,19 @@ def _check_names(formula: Formula, drones: list[str], env: Environment, where: s
                 )
 
 
-def trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
+def trace_of(
+    trajectories: dict[str, Any],
+    period_s: float,
+    headings: Mapping[str, Any] | None = None,
+    scene: Scene | None = None,
+    windows: Iterable[TaskWindow] = (),
+) -> Any:
     """The STL trace of drone trajectories (name → :class:`~stlmission.maths.dynamics.Waypoints`)
-    sampled every ``period_s`` from their common start time."""
+    sampled every ``period_s`` from their common start time.
+
+    With ``headings`` (name → :class:`~stlmission.maths.dynamics.Heading`), ``scene`` and
+    ``windows`` it carries the camera headings (:func:`~stlmission.model.aiming.camera_headings`).
+    """
     samples = {name: w.sample(period_s) for name, w in trajectories.items()}
     first = next(iter(trajectories.values()))
     return Trace(
@@ -507,24 +551,49 @@ def trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
         positions={n: s.p for n, s in samples.items()},
         velocities={n: s.v for n, s in samples.items()},
         t0=first.start_time_s,
+        headings=camera_headings(scene, windows, trajectories, samples, headings or {}),
     )
 
 
-def piecewise_trace_of(trajectories: dict[str, Any], period_s: float) -> Any:
+def piecewise_trace_of(
+    trajectories: dict[str, Any],
+    period_s: float,
+    headings: Mapping[str, Any] | None = None,
+    scene: Scene | None = None,
+    windows: Iterable[TaskWindow] = (),
+) -> Any:
     """The :class:`~stlmission.maths.stl.continuous.PiecewiseTrace` of drone trajectories: the
-    samples of :func:`trace_of` and each sample cell's quintic (the primitive between
-    samples), for the certificate between samples."""
-    samples = trace_of(trajectories, period_s)
+    samples of :func:`trace_of` (with the camera headings, as there), each sample cell's
+    quintic (the primitive between samples) and, for drones with a heading, each cell's
+    bounds of the yaw rate (exact, :meth:`~stlmission.maths.dynamics.Heading.peak_rates`)
+    and the gimbal pitch rate (:func:`~stlmission.model.aiming.pitch_rate_bounds`), for
+    the certificate between samples."""
+    windows = tuple(windows)
+    samples = trace_of(trajectories, period_s, headings, scene, windows)
     polys = {}
     for name, w in trajectories.items():
         per_segment = round(w.segment_time_s / period_s)
         polys[name] = w.cell_polynomials(per_segment)
-    return PiecewiseTrace(samples, polys)
+    rates = {}
+    t = samples.times()
+    for name, h in (headings or {}).items():
+        _, speeds = norm_range(poly_der(polys[name]) / period_s)
+        pitch = pitch_rate_bounds(scene, windows, name, t, samples.position(name), speeds)
+        rates[name] = np.column_stack([h.peak_rates(t[:-1], t[1:]), pitch])
+    return PiecewiseTrace(samples, polys, rates)
 
 
 def plan_trace(plan: Any) -> Any:
-    """The STL trace of a :class:`~stlmission.model.plan.Plan` on its own sample grid."""
-    return trace_of({d.name: d.waypoints for d in plan.drones}, plan.sample_period_s)
+    """The STL trace of a :class:`~stlmission.model.plan.Plan` on its own sample grid, with the
+    camera headings of the drones that have one."""
+    headings = {d.name: d.heading for d in plan.drones if d.heading is not None}
+    return trace_of(
+        {d.name: d.waypoints for d in plan.drones},
+        plan.sample_period_s,
+        headings,
+        plan.scene,
+        plan.windows,
+    )
 
 
 @dataclass(frozen=True)
@@ -583,25 +652,55 @@ class Certificate:
         )
 
 
-def certify(spec: MissionSpec, trajectories: Mapping[str, Any], period_s: float) -> Certificate:
-    """The :class:`Certificate` of drone trajectories (name →
-    :class:`~stlmission.maths.dynamics.Waypoints`) on ``spec``, sampled every ``period_s``.
+def certify(
+    spec: MissionSpec,
+    trajectories: Mapping[str, Any],
+    period_s: float,
+    headings: Mapping[str, Any] | None = None,
+    scene: Scene | None = None,
+    windows: Iterable[TaskWindow] = (),
+) -> Certificate:
+    r"""The :class:`Certificate` of drone trajectories (name →
+    :class:`~stlmission.maths.dynamics.Waypoints`) on ``spec``, sampled every ``period_s``; a
+    camera mission's ``headings``, ``scene`` and ``windows`` as :func:`piecewise_trace_of`.
+
+    The pointing clauses are bounded between samples by the Lipschitz bound of ``aim``
+    (:mod:`stlmission.maths.stl.continuous`) on a trace :data:`POINTING_SUBDIVISION`
+    times finer than ``period_s`` (the same continuous trajectory and heading: only the
+    bound's cells are shorter); every other clause on ``period_s``. ``continuous`` is
+    the smallest clause bound.
 
     Raises
     ------
     SpecError
         The formula's horizon exceeds the trajectories.
     """
-    trace = piecewise_trace_of(dict(trajectories), period_s)
+    windows = tuple(windows)
+    trace = piecewise_trace_of(dict(trajectories), period_s, headings, scene, windows)
     env = spec.environment
-    continuous, per_clause = continuous_clauses(spec.formula, trace, env)
     sampled = evaluate_clauses(spec, trace.samples)
-    if len(per_clause) != len(sampled):  # a one-clause spec is not an And
-        per_clause = (continuous,)
+    pointing = tuple(c for c in spec.clauses if c.kind is ClauseKind.POINTING)
+    others = tuple(c for c in spec.clauses if c.kind is not ClauseKind.POINTING)
+    between = _between(others, trace, env)
+    if pointing:
+        fine = period_s / POINTING_SUBDIVISION
+        fine_trace = piecewise_trace_of(dict(trajectories), fine, headings, scene, windows)
+        between.update(_between(pointing, fine_trace, env))
     clauses = tuple(
-        ClauseCertificate(v.clause, v.robustness, c) for v, c in zip(sampled, per_clause)
+        ClauseCertificate(v.clause, v.robustness, between[v.clause.name]) for v in sampled
     )
+    continuous = min(c.continuous for c in clauses) if clauses else math.inf
     return Certificate(float(robustness(spec.formula, trace.samples, env)), continuous, clauses)
+
+
+def _between(clauses: tuple[Clause, ...], trace: Any, env: Environment) -> dict[str, float]:
+    """Each clause's bound between samples on ``trace``, by name."""
+    if not clauses:
+        return {}
+    value, per_clause = continuous_clauses(MissionSpec(clauses, env).formula, trace, env)
+    if len(per_clause) != len(clauses):  # a one-clause spec is not an And
+        per_clause = (value,)
+    return {c.name: float(v) for c, v in zip(clauses, per_clause, strict=True)}
 
 
 def formula_tree(formula: Formula) -> Any:

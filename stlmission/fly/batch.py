@@ -254,7 +254,7 @@ def fly_plan_seeds(
     altitude = _mean_altitude(plan)
     D = len(plan.drones)
     streams = [wind_models(options.wind, D, altitude, step, seed) for seed in seeds]
-    flats = [flat_outputs(drone.waypoints, t) for drone in plan.drones]
+    flats = [flat_outputs(drone.waypoints, t, drone.heading) for drone in plan.drones]
     # Every drone of every seed in one batch: flight b is drone b % D of seed b // D.
     winds = [winds[j] for winds in streams for j in range(D)]
     owners = [j for _ in seeds for j in range(D)]

@@ -190,6 +190,7 @@ def _pylon_task(
         raise GeometryError(
             f"{where}: could not place the target at {wanted:g} m from the tower surface"
         )
+    surface = closest[0]  # what the camera looks at
     half = tasks.half_size_m
     _check_other_parts(mission, model, f"{where} ({target.name})", centre, half, closest, warnings)
     return PylonTask(
@@ -200,6 +201,7 @@ def _pylon_task(
         dwell_s=tasks.dwell_s,
         standoff_m=tasks.standoff_m,
         measured_standoff_m=distance,
+        surface_m=_vec(surface),
     )
 
 

@@ -25,8 +25,17 @@ from typing import Any
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.artefacts.codec import JsonCodec, decode, encode, meta, omit_none
 from stlmission.kernel.errors import InputError
-from stlmission.maths.dynamics import DEFAULT_RATE_HZ, Limits, Samples, Waypoints, rate_times
+from stlmission.maths.dynamics import (
+    DEFAULT_RATE_HZ,
+    Heading,
+    Limits,
+    Samples,
+    Waypoints,
+    rate_times,
+)
 from stlmission.maths.stl.environment import Environment
+from stlmission.model.aiming import gimbal_pitch
+from stlmission.model.camera import Photo
 from stlmission.model.labels import ClauseLabel, TaskWindow
 from stlmission.model.scene import Scene
 
@@ -42,21 +51,37 @@ class DronePlan(JsonCodec):
     name: str
     limits: Limits
     waypoints: Waypoints
+    #: The planned yaw of a camera mission (:mod:`stlmission.camera.heading`).
+    heading: Heading | None = field(default=None, metadata=meta(omit_if=omit_none))
 
-    def samples_dict(self, sample_period_s: float) -> dict[str, Any]:
-        """The trajectory sampled every ``sample_period_s``: ``{period_s, t, p, v, a}``."""
+    def samples_dict(self, sample_period_s: float, plan: Plan | None = None) -> dict[str, Any]:
+        """The trajectory sampled every ``sample_period_s``: ``{period_s, t, p, v, a}``,
+        with ``yaw_rad`` and ``gimbal_pitch_rad`` for a drone with a heading (the
+        gimbal pitch from ``plan``'s geometry, :func:`stlmission.model.aiming.gimbal_pitch`)."""
         samples = self.waypoints.sample(sample_period_s)
-        return {
+        out: dict[str, Any] = {
             "period_s": sample_period_s,
             "t": samples.t,
             "p": samples.p,
             "v": samples.v,
             "a": samples.a,
         }
+        if self.heading is not None and plan is not None:
+            w = self.waypoints
+            out["yaw_rad"] = self.heading.evaluate(samples.t).yaw
+            out["gimbal_pitch_rad"] = gimbal_pitch(
+                plan.scene,
+                plan.windows,
+                self.name,
+                samples.p,
+                samples.t,
+                (w.start_time_s, w.end_time_s),
+            )
+        return out
 
 
 def _encode_drones(drones: tuple[DronePlan, ...], plan: Plan) -> list[dict[str, Any]]:
-    return [{**d.to_dict(), "samples": d.samples_dict(plan.sample_period_s)} for d in drones]
+    return [{**d.to_dict(), "samples": d.samples_dict(plan.sample_period_s, plan)} for d in drones]
 
 
 @dataclass(frozen=True)
@@ -171,6 +196,10 @@ class ReplanSection(JsonCodec):
 # ------------------------------------------------------------------------- the plan
 
 
+def _no_photos(value: Any, plan: Plan) -> bool:
+    return not value
+
+
 @dataclass(frozen=True)
 class Plan(JsonCodec):
     """A refined multi-drone plan and its certificate.
@@ -183,7 +212,8 @@ class Plan(JsonCodec):
     that). ``satisfied`` is ``robustness >= threshold`` and a converged solver.
     ``initial_robustness`` is the same measure for the allocation's initial guess.
     ``regions`` are the named regions the formula refers to; ``replan`` is set in a
-    plan made by ``replan``.
+    plan made by ``replan``;
+    ``photos`` are a camera mission's photo triggers and poses.
 
     ``clauses`` names the formula's top-level operands in order (name, kind, drone and,
     for a home clause, the time from which the drone stays home; see
@@ -208,6 +238,8 @@ class Plan(JsonCodec):
     timings: dict[str, float] = field(default_factory=dict, compare=False)
     clauses: tuple[ClauseLabel, ...] = ()
     replan: ReplanSection | None = field(default=None, metadata=meta(omit_if=omit_none))
+    #: Every photo of a camera mission (:mod:`stlmission.camera.photos`).
+    photos: tuple[Photo, ...] = field(default=(), metadata=meta(omit_if=_no_photos))
     sampled_robustness: float | None = field(default=None, metadata=meta(omit_if=omit_none))
 
     def __post_init__(self) -> None:
