@@ -262,7 +262,7 @@ def schedule(
     """The day's schedule of every turbine's sorties (level 2).
 
     ``not_before`` holds the earliest start of some sorties (by name): the separation
-    repair of :func:`stlmission.application.farm.plan_farm` delays a sortie whose flight
+    repair (:func:`stlmission.farm.certificate.separate`) delays a sortie whose flight
     comes too close to another's.
 
     Raises
