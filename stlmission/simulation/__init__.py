@@ -23,6 +23,7 @@ import numpy as np
 
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import ScenarioError
+from stlmission.model.endurance import fleet_airborne
 from stlmission.model.plan import Plan
 from stlmission.simulation.closed_loop import ClosedLoop
 from stlmission.simulation.plant import RotorpyOptions
@@ -145,6 +146,12 @@ def simulate(
         final_clauses=clauses,
         excluded_tasks=tuple(sorted(state.impossible)),
         timings=timings,
+        threshold=plan.threshold,
+        endurance=fleet_airborne(
+            plan.scene.mission,
+            times,
+            {n: P[:, i] for i, n in enumerate(state.names) if n not in state.lost_at},
+        ),
         warnings=tuple(state.warnings),
         plant=state.plant.to_dict(),
         monitored=tuple(loop.triggers.monitored),
