@@ -86,11 +86,12 @@ def _check_other_parts(
         return
     clearance = near.lower_m - tol
     if clearance < margin:
+        span = float((np.asarray(near.point) - blade.root) @ blade.direction)
         raise InfeasibleError(
             f"{where}: the scan tube (tolerance_m = {tol:g} m around the path) comes within "
-            f"{max(clearance, 0.0):.3g} m of the {near.part}, closer than "
-            f"safety.obstacle_margin_m = {margin:g} m by {margin - clearance:.3g} m (the "
-            f"standoff is to {own})"
+            f"{max(clearance, 0.0):.3g} m of the {near.part} at span {span:.3g} m of {own}, "
+            f"closer than safety.obstacle_margin_m = {margin:g} m by "
+            f"{margin - clearance:.3g} m (the standoff is to {own})"
         )
     stations = np.array(inside) if inside else path.points
     on_blade = trimesh.proximity.closest_point(blade.mesh, stations)[0]

@@ -436,6 +436,9 @@ class Mission:
     #: Folder against which a relative mesh path is resolved; not part of the artefacts,
     #: so that the same mission gives the same bytes wherever it lies.
     base_dir: str = field(default=".", compare=False)
+    #: The file the mission was read from ("" when built in code or read from an
+    #: artefact), named by errors found later in its geometry; not part of the artefacts.
+    source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
         _positive(self, "horizon_s", "home_half_size_m", "home_hold_s")

@@ -83,6 +83,7 @@ def parse_mission(data: Any, source: str, base_dir: str = ".") -> Mission:
         camera=_camera(top.sub("camera")) if top.has("camera") else None,
         flight=_flight(top.sub("flight")) if top.has("flight") else None,
         base_dir=base_dir,
+        source=source,
     )
     top.finish()
     _check_consistency(mission, top)

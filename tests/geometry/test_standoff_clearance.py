@@ -11,9 +11,12 @@ every part and the view of the inspected one at 10 Hz.
 from __future__ import annotations
 
 import itertools
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from stlmission.geometry import extract_scene
 from stlmission.kernel.errors import InfeasibleError
@@ -132,10 +135,26 @@ def test_a_scan_tube_inside_the_margin_is_refused_naming_the_tower() -> None:
     data["safety"]["obstacle_margin_m"] = 2.5
     with pytest.raises(
         InfeasibleError,
-        match=r"blade1_leading\): the scan tube .* comes within [0-9.]+ m of the tower, closer "
-        r"than safety\.obstacle_margin_m = 2\.5 m by [0-9.]+ m",
+        match=r"blade1_leading\): the scan tube .* comes within [0-9.]+ m of the tower at span "
+        r"[0-9.]+ m of blade_1, closer than safety\.obstacle_margin_m = 2\.5 m by [0-9.]+ m",
     ):
         extract_scene(mission_from_dict(data, "<test>"))
+
+
+def test_the_cli_refusal_names_the_file_the_part_and_the_span(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
+    mission = _mission("nrel5mw_rotor40_leading")
+    data = mission.to_dict()
+    data["safety"]["obstacle_margin_m"] = 2.5
+    path = tmp_path / "crowded.yaml"
+    path.write_text(yaml.safe_dump(data))
+    run = cli("targets", str(path), "-o", str(tmp_path / "targets.json"))
+    assert run.returncode == 3 and not (tmp_path / "targets.json").exists()
+    (line,) = run.stderr.strip().splitlines()
+    assert line.startswith(f"stlmission: error: {path}: tasks.blades.scans[")
+    match = re.search(r"of the tower at span ([0-9.]+) m of blade_1", line)
+    assert match is not None, line
+    # The station is along the blade (the path's approach may start before span_start_m).
+    assert 0.0 < float(match.group(1)) < mission.structure.blade_length_m
 
 
 # ------------------------------------------------------------------ whole plans (slow)
