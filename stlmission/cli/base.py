@@ -165,7 +165,10 @@ def _option_flags(command: Callable[..., Any]) -> dict[str, str]:
     for name, hint in typing.get_type_hints(command, include_extras=True).items():
         for info in getattr(hint, "__metadata__", ()):
             if isinstance(info, typer.models.OptionInfo):
-                decls = [d for d in info.param_decls or () if d.startswith("--")]
+                # In Annotated[..., typer.Option("--flag", "-f")] typer keeps the first
+                # declaration in ``default`` until the command is built.
+                given = (info.default, *(info.param_decls or ()))
+                decls = [d for d in given if isinstance(d, str) and d.startswith("--")]
                 flags[name] = decls[0] if decls else "--" + name.replace("_", "-")
     return flags
 
