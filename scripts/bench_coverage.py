@@ -5,8 +5,12 @@
 Prints, for the plan's photos on its structure (the mission's mesh file is found from
 the current folder, as for ``stlmission report``):
 
-* the whole coverage (:func:`stlmission.camera.coverage.plan_coverage`): median, min and
-  max wall time of ``--runs`` runs, with the number of photos and surface samples;
+* the whole coverage (:func:`stlmission.camera.coverage.task_coverage`): median, min and
+  max wall time of ``--runs`` runs, with the number of photos and surface samples, and
+  the same for the baseline of the same run: every triangle of the mesh projected into
+  every photo (no k-d tree of :class:`~stlmission.camera.coverage.Occluders`, the code
+  before it), with the ratio of the medians and whether both give the same best GSD on
+  every sample (indexing the mesh, once per coverage, is left out of both);
 * the occlusion test on the same rays against trimesh's ray casting (baseline, same
   run): the rays from the first ``--photos`` photos to the samples in their image,
   tested by :func:`~stlmission.camera.coverage.occluded_in_view` and by
@@ -28,6 +32,7 @@ def main() -> None:
     parser.add_argument("plan")
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--photos", type=int, default=20)
+    parser.add_argument("--no-baseline", action="store_true")
     args = parser.parse_args()
 
     import stlmission
@@ -36,11 +41,25 @@ def main() -> None:
 
     plan = stlmission.load_plan(args.plan)
     model = scene_structure(plan.scene)
-    times, result = [], ()
-    for _ in range(args.runs):
-        t0 = time.perf_counter()
-        result = cov.task_coverage(plan, model, plan.photos)
-        times.append(time.perf_counter() - t0)
+
+    class Everything(cov.Occluders):
+        """The baseline: every triangle is a candidate occluder of every photo."""
+
+        def near(self, origin: np.ndarray, reach: float) -> np.ndarray:
+            return np.arange(len(self.triangles))
+
+    indexed = cov.Occluders.of(np.asarray(model.mesh.triangles))
+    everything = Everything(**{f: getattr(indexed, f) for f in vars(indexed)})
+
+    def timed(occluders: cov.Occluders) -> tuple[list[float], tuple[cov.TaskCoverage, ...]]:
+        times, result = [], ()
+        for _ in range(args.runs):
+            t0 = time.perf_counter()
+            result = cov.task_coverage(plan, model, plan.photos, occluders)
+            times.append(time.perf_counter() - t0)
+        return times, result
+
+    times, result = timed(indexed)
     samples = sum(c.samples for c in result)
     print(
         f"coverage of {plan.scene.mission.name}: {len(plan.photos)} photos, {samples} "
@@ -48,6 +67,18 @@ def main() -> None:
         f"(min {min(times):.2f}, max {max(times):.2f}) over {args.runs} runs"
     )
     print("  least covered:", min(result, key=lambda c: c.covered_fraction).row())
+    if not args.no_baseline:
+        base, reference = timed(everything)
+        same = all(
+            np.array_equal(a.best_gsd_mm, b.best_gsd_mm)
+            for a, b in zip(result, reference, strict=True)
+        )
+        print(
+            f"baseline (every triangle per photo): median {statistics.median(base):.2f} s "
+            f"(min {min(base):.2f}, max {max(base):.2f}); x "
+            f"{statistics.median(base) / statistics.median(times):.1f} faster; "
+            f"same best GSD on every sample: {same}"
+        )
 
     # The occlusion test against trimesh on the same rays.
     mesh = model.mesh

@@ -53,6 +53,9 @@ _CHUNK = 200_000
 _GRID = 64
 #: A triangle over more cells than this is tested against every target of the photo.
 _BIG_CELLS = 64
+#: A triangle larger than this many times the median (centroid-to-vertex distance) is
+#: a candidate occluder of every photo (:class:`Occluders`).
+_LARGE_FACTOR = 4.0
 #: A hit closer to the target than this fraction of the range is the target itself.
 _SELF_HIT = 1e-6
 
@@ -228,10 +231,46 @@ def occluded_in_view(
     return _any_hit(frames.origin[k], targets, triangles, pairs, binned)
 
 
-def _candidates(frames: Frames, k: int, triangles: FloatArray, reach: float, tan: Any) -> Any:
+@dataclass(frozen=True, eq=False)
+class Occluders:
+    """The structure's triangles (m, 3, 3), indexed to find those near a camera fast: a
+    k-d tree of the centroids of the small ones (centroid-to-vertex distance at most
+    ``radius``), and the few large ones (a tower's long faces), always candidates."""
+
+    triangles: FloatArray
+    tree: Any
+    small: Any
+    large: Any
+    radius: float
+
+    @classmethod
+    def of(cls, triangles: FloatArray) -> Occluders:
+        from scipy.spatial import cKDTree
+
+        tri = np.asarray(triangles, dtype=float).reshape(-1, 3, 3)
+        centroids = tri.mean(axis=1)
+        size = np.linalg.norm(tri - centroids[:, None], axis=2).max(axis=1)
+        radius = _LARGE_FACTOR * float(np.median(size)) if len(tri) else 0.0
+        small = np.flatnonzero(size <= radius)
+        large = np.flatnonzero(size > radius)
+        return cls(tri, cKDTree(centroids[small]), small, large, radius)
+
+    def near(self, origin: FloatArray, reach: float) -> Any:
+        """Indices of every triangle with a point within ``reach`` of ``origin`` (and
+        some more): the small ones whose centroid is within ``reach`` + ``radius``, and
+        every large one."""
+        found = np.asarray(self.tree.query_ball_point(origin, reach + self.radius), dtype=int)
+        return np.union1d(self.small[found], self.large)
+
+
+def _candidates(frames: Frames, k: int, occluders: Occluders, reach: float, tan: Any) -> Any:
     """Indices of the triangles that may lie between photo k's camera and its image
-    within ``reach`` metres: a vertex in front, nearer than ``reach``, and the projected
-    box overlapping the image (or the triangle reaching behind the camera's plane)."""
+    within ``reach`` metres: within ``reach`` of the camera (a segment from the camera to
+    a target at most ``reach`` away stays within that ball), a vertex in front, nearer
+    than ``reach``, and the projected box overlapping the image (or the triangle
+    reaching behind the camera's plane)."""
+    close = occluders.near(frames.origin[k], reach)
+    triangles = occluders.triangles[close]
     rel = triangles - frames.origin[k]
     depth = rel @ frames.axis[k]
     ahead = (depth > 1e-6).any(axis=1) & (depth.min(axis=1) < reach)
@@ -244,7 +283,7 @@ def _candidates(frames: Frames, k: int, triangles: FloatArray, reach: float, tan
         & (ys.max(axis=1) >= -tan[1])
         & (ys.min(axis=1) <= tan[1])
     )
-    return np.flatnonzero(ahead & (inside | straddles))
+    return close[ahead & (inside | straddles)]
 
 
 def _photo_gsd(
@@ -274,9 +313,10 @@ def best_gsd(
     frames: Frames,
     cameras: list[Any],
     imaging: Any,
-    triangles: FloatArray,
+    triangles: FloatArray | Occluders,
 ) -> FloatArray:
-    """Best GSD (mm/px) of every sample over the photos that see it (inf: unseen).
+    """Best GSD (mm/px) of every sample over the photos that see it (inf: unseen);
+    ``triangles``: the structure's (m, 3, 3), or their :class:`Occluders`.
 
     Each sample tries its photos from the best GSD down, and stops at the first that no
     triangle hides it from: one occlusion ray per sample when nothing is in the way.
@@ -285,6 +325,7 @@ def best_gsd(
     best = np.full(n, np.inf)
     if n == 0:
         return best
+    occluders = triangles if isinstance(triangles, Occluders) else Occluders.of(triangles)
     low, high = surface.points.min(axis=0), surface.points.max(axis=0)
     near_box = np.linalg.norm(
         np.maximum(np.maximum(low - frames.origin, frames.origin - high), 0), axis=1
@@ -312,7 +353,7 @@ def best_gsd(
             tan = cameras[k].half_fov_tan
             targets = surface.points[pending[mine]]
             far = float(np.linalg.norm(targets - frames.origin[k], axis=1).max())
-            near = triangles[_candidates(frames, k, triangles, far, tan)]
+            near = occluders.triangles[_candidates(frames, k, occluders, far, tan)]
             seen[mine] = ~occluded_in_view(frames, k, tan, targets, near)
         best[pending[seen]] = value[seen]
         pending = pending[~seen]
@@ -368,16 +409,18 @@ def forward_overlap(scan: Any, photos: list[Any], camera: Any) -> float | None:
     return float(1.0 - np.abs(np.diff(sigma)).max() / footprint)
 
 
-def task_coverage(plan: Any, model: Any, photos: Iterable[Any]) -> tuple[TaskCoverage, ...]:
+def task_coverage(
+    plan: Any, model: Any, photos: Iterable[Any], occluders: Occluders | None = None
+) -> tuple[TaskCoverage, ...]:
     """The coverage of every task of ``plan`` by ``photos`` on the structure ``model``
     (:class:`~stlmission.geometry.structure_model.StructureModel`), in the scene's
-    task order."""
+    task order; ``occluders``: the model mesh's, indexed (built if not given)."""
     photos = tuple(photos)
     scene, mission = plan.scene, plan.scene.mission
     if not photos:
         return ()
-    whole = model.mesh
-    triangles = np.asarray(whole.triangles)
+    if occluders is None:
+        occluders = Occluders.of(np.asarray(model.mesh.triangles))
     frames = Frames.of(
         np.array([p.position_m for p in photos]),
         np.array([p.yaw_rad for p in photos]),
@@ -397,7 +440,7 @@ def task_coverage(plan: Any, model: Any, photos: Iterable[Any]) -> tuple[TaskCov
             surface = scan_surface(model, task, spacing)
         else:
             surface = pylon_surface(model, task, imaging.patch_radius_m, spacing)
-        best = best_gsd(surface, frames, cameras, imaging, triangles)
+        best = best_gsd(surface, frames, cameras, imaging, occluders)
         seen = np.isfinite(best)
         own = [p for p in photos if p.task == task.name]
         area = float(surface.areas.sum())

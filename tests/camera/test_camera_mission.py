@@ -109,3 +109,13 @@ def test_bad_camera_through_the_cli_exits_2(tmp_path: Path, cli) -> None:  # typ
     assert result.returncode == 2
     assert "camera.min_trigger_interval_s: expected a number > 0" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize("path", sorted(MISSIONS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_camera_missions_are_valid_against_the_mission_schema(path: Path) -> None:
+    import jsonschema
+
+    from stlmission.kernel.schemas import input_schema
+
+    data = yaml.safe_load(path.read_text())
+    jsonschema.Draft202012Validator(input_schema("mission")).validate(data)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from stlmission.camera.coverage import Frames, SurfaceSamples, best_gsd, occluded
+from stlmission.camera.coverage import Frames, Occluders, SurfaceSamples, best_gsd, occluded
 from stlmission.model.camera import Camera, Imaging
 
 CAMERA = Camera((400, 300), 8.0, (-90.0, 90.0), 0.5, 30.0, 30.0, sensor_size_mm=(6.4, 4.8))
@@ -40,15 +40,15 @@ def _photos() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return positions, yaw, pitch
 
 
-def _segment_hits(o: np.ndarray, x: np.ndarray, tri: np.ndarray) -> bool:
-    """Does the segment o → x cross the triangle before x? Solved as the linear system
-    o + t (x − o) = a + u (b − a) + v (c − a), independently of Möller–Trumbore."""
-    a, b, c = tri
-    m = np.column_stack([x - o, a - b, a - c])
-    if abs(np.linalg.det(m)) < 1e-12:
-        return False
-    t, u, v = np.linalg.solve(m, a - o)
-    return bool(u >= 0 and v >= 0 and u + v <= 1 and 1e-9 < t < 1 - 1e-6)
+def _segment_hits(o: np.ndarray, x: np.ndarray, triangles: np.ndarray) -> bool:
+    """Does the segment o → x cross any triangle (m, 3, 3) before x? Solved as the
+    linear systems o + t (x − o) = a + u (b − a) + v (c − a), independently of
+    Möller–Trumbore."""
+    a, b, c = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    m = np.stack([np.broadcast_to(x - o, a.shape), a - b, a - c], axis=2)
+    ok = np.abs(np.linalg.det(m)) >= 1e-12
+    t, u, v = np.linalg.solve(m[ok], (a - o)[ok][:, :, None])[:, :, 0].T
+    return bool(np.any((u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9) & (t < 1 - 1e-6)))
 
 
 def _brute(mesh: trimesh.Trimesh, samples: SurfaceSamples) -> np.ndarray:
@@ -74,14 +74,21 @@ def _brute(mesh: trimesh.Trimesh, samples: SurfaceSamples) -> np.ndarray:
             gsd = np.linalg.norm(r) * pixel / np.cos(np.radians(incidence)) * 1e3
             if gsd > 12.0 or gsd >= best[i]:
                 continue
-            if any(_segment_hits(o, x, tri) for tri in mesh.triangles):
+            if _segment_hits(o, x, np.asarray(mesh.triangles)):
                 continue
             best[i] = gsd
     return best
 
 
-def test_best_gsd_equals_a_brute_force_computation() -> None:
+@pytest.mark.parametrize("max_edge", [None, 0.6])
+def test_best_gsd_equals_a_brute_force_computation(max_edge: float | None) -> None:
+    """On the boxes' own faces, and on the boxes split into small triangles (then the
+    occluders are found through the k-d tree of :class:`Occluders`)."""
     mesh, samples = _scene()
+    if max_edge is not None:
+        vertices, faces = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge)
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
+        assert len(Occluders.of(np.asarray(mesh.triangles)).small) > 0.9 * len(mesh.faces)
     positions, yaw, pitch = _photos()
     frames = Frames.of(positions, yaw, pitch)
     ours = best_gsd(samples, frames, [CAMERA] * len(positions), IMAGING, np.asarray(mesh.triangles))
