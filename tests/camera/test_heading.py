@@ -16,7 +16,7 @@ from stlmission.report import make_report
 
 
 def test_every_drone_has_a_heading_and_the_plan_is_satisfied(plan: Plan) -> None:
-    assert plan.satisfied
+    assert plan.passed, plan.reason
     assert all(d.heading is not None for d in plan.drones)
     kinds = [c.kind for c in plan.clauses]
     assert kinds.count("pointing") == len(plan.scene.task_names)
