@@ -7,10 +7,14 @@ interpolation, or the waypoint follower of :mod:`stlmission.export.follower`), s
 that on the plan's own sample grid and evaluates the exact robustness of the plan's
 full formula, clause by clause, with :func:`stlmission.report.evaluate_clauses` (the
 specification rebuilt from the plan's scene, the same code as ``stlmission report``
-and ``stlmission fly``) at the plan's samples, beside the plan's own robustness at the
-same samples (the plan's certificate between samples is ``stlmission report``'s).
-Beside it: the largest distance between the consumer's trajectory and the plan's at
-100 Hz.
+and ``stlmission fly``) at the plan's samples. For the formats whose consumer's
+interpolation is a known piecewise polynomial (``poly``: the file's pieces; ``px4``,
+``csv``: the Hermite model of the rows) every clause but the pointing ones is then
+certified **between samples** (:mod:`stlmission.export.between`) and compared with the
+plan's own certificate between samples; the waypoint missions' follower is a simulated
+model, not an interpolation of the file, so ``qgc`` and ``wpml`` are compared with the
+plan at the samples. Beside it: the largest distance between the consumer's trajectory
+and the plan's at 100 Hz.
 
 Verdict: ``satisfied`` is :math:`\rho \ge 0`, ``within_margin`` is :math:`\rho \ge \zeta`
 (exit 0 only then, as every command). A broken export gets ``advice``: what would keep
@@ -27,14 +31,18 @@ from typing import Any
 
 import numpy as np
 
+from stlmission.certificate import certified_spec
+from stlmission.export.between import MAX_SUBDIVISION, Pieces, aligned_period, piecewise_trace
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.artefacts.codec import JsonCodec, meta, omit_none
 from stlmission.maths.dynamics import rate_times
 from stlmission.maths.stl import Trace
+from stlmission.maths.stl.continuous import continuous_clauses
 from stlmission.model.aiming import gimbal_pitch
+from stlmission.model.labels import ClauseKind
 from stlmission.model.plan import Plan
 from stlmission.report import evaluate_clauses
-from stlmission.spec import plan_trace
+from stlmission.spec import MissionSpec, plan_trace
 
 #: A consumer's trajectory of one drone: times (n,) -> positions, velocities (n, 3), in
 #: the mission frame, and the yaw (n,) from the mission x axis when the file carries it
@@ -69,6 +77,9 @@ class ClauseCertificate(JsonCodec):
     exported_robustness: float | None
     satisfied: bool
     worst_time_s: float
+    exported_sampled_robustness: float | None = field(
+        default=None, metadata=meta(omit_if=omit_none)
+    )
 
 
 @dataclass(frozen=True)
@@ -122,6 +133,7 @@ class ExportReport(JsonCodec):
     files: tuple[FileCertificate, ...]
     advice: str | None
     notes: tuple[str, ...]
+    between_samples: bool = False
 
     def summary(self) -> str:
         verdict = (
@@ -176,11 +188,15 @@ def certify_export(
     yaw: str,
     notes: Sequence[str] = (),
     source: str = "plan",
+    pieces: dict[str, Pieces] | None = None,
 ) -> ExportReport:
     """Score the consumer's trajectories ``flown`` (one per drone) by the plan's formula.
 
     ``files`` holds, per written file, the fields of :class:`FileCertificate` other than
-    the deviation (computed here) and ``completion_s``.
+    the deviation (computed here) and ``completion_s``. With ``pieces`` (the consumers'
+    positions as polynomial pieces) every clause but the pointing ones is certified
+    between samples (:mod:`stlmission.export.between`) and compared with the plan's own
+    certificate between samples; otherwise both at the plan's samples.
     """
     planned_trace = plan_trace(plan)
     grid = plan_grid(plan)
@@ -203,20 +219,34 @@ def certify_export(
     )
     planned, _ = evaluate_clauses(plan, source)
     exported, _ = evaluate_clauses(plan, source, trace=trace)
-    # Both on the plan's sample grid: the consumer's trajectory is known at its samples
-    # (as a flight's is), so the plan's sampled robustness is what it is compared with.
-    clauses = tuple(
-        ClauseCertificate(
-            e.name,
-            str(e.kind),
-            e.drone,
-            p.sampled_robustness if p.sampled_robustness is not None else p.robustness,
-            e.robustness,
-            e.satisfied,
-            e.worst_time_s,
+    notes = list(notes)
+    between = _between_samples(plan, source, pieces, grid) if pieces else None
+    if pieces and between is None:
+        notes.append(
+            "certified at the plan's samples only: the files' pieces do not fall on a "
+            f"grid of the sample period divided by at most {MAX_SUBDIVISION}"
         )
-        for p, e in zip(planned.clauses, exported.clauses, strict=True)
-    )
+    certified: list[ClauseCertificate] = []
+    for pc, ec in zip(planned.clauses, exported.clauses, strict=True):
+        if between is None or ec.name not in between:
+            # At the plan's samples: the consumer's trajectory is known there (as a
+            # flight's is), so the plan's sampled robustness is what it is compared with.
+            sampled = pc.sampled_robustness if pc.sampled_robustness is not None else pc.robustness
+            certified.append(
+                ClauseCertificate(
+                    ec.name, str(ec.kind), ec.drone, sampled, ec.robustness, ec.satisfied,
+                    ec.worst_time_s,
+                )
+            )  # fmt: skip
+            continue
+        value = min(between[ec.name], -math.inf if ec.robustness is None else ec.robustness)
+        certified.append(
+            ClauseCertificate(
+                ec.name, str(ec.kind), ec.drone, pc.robustness, _finite(value),
+                bool(value >= plan.threshold), ec.worst_time_s, ec.robustness,
+            )
+        )  # fmt: skip
+    clauses = tuple(certified)
     certificates = []
     for entry in files:
         wp = plan.drone(entry["drone"]).waypoints
@@ -232,13 +262,19 @@ def certify_export(
             )
         )
     rho = exported.robustness
+    planned_rho = planned.sampled_robustness
+    if between is not None:
+        rho = min(
+            -math.inf if c.exported_robustness is None else c.exported_robustness for c in clauses
+        )
+        planned_rho = planned.robustness
     advice = None if rho >= plan.threshold else _advice(fmt, clauses, plan.threshold)
     return ExportReport(
         mission=plan.scene.mission.name,
         format=fmt,
         consumer=CONSUMERS[fmt],
         threshold=plan.threshold,
-        planned_robustness=_finite(planned.sampled_robustness),
+        planned_robustness=_finite(planned_rho),
         exported_robustness=_finite(rho),
         satisfied=bool(rho >= 0.0),
         within_margin=bool(rho >= plan.threshold),
@@ -248,7 +284,31 @@ def certify_export(
         files=tuple(certificates),
         advice=advice,
         notes=tuple(notes),
+        between_samples=between is not None,
     )
+
+
+def _between_samples(
+    plan: Plan, source: str, pieces: dict[str, Pieces], grid: FloatArray
+) -> dict[str, float] | None:
+    """Each non-pointing clause's robustness bound between samples on the consumers'
+    pieces (None: no aligned grid). Pointing clauses have no sound bound between samples
+    (as in the plan's certificate): they stay at the samples."""
+    t0, period = float(grid[0]), float(grid[1] - grid[0])
+    fine = aligned_period(list(pieces.values()), t0, period)
+    if fine is None:
+        return None
+    spec = certified_spec(plan, source)
+    bounded = tuple(c for c in spec.clauses if c.kind is not ClauseKind.POINTING)
+    if not bounded:
+        return {}
+    k = round(period / fine)
+    trace = piecewise_trace(pieces, t0, fine, (len(grid) - 1) * k + 1)
+    part = MissionSpec(bounded, spec.environment)
+    value, per_clause = continuous_clauses(part.formula, trace, spec.environment)
+    if len(per_clause) != len(bounded):
+        per_clause = (value,)
+    return {c.name: float(v) for c, v in zip(bounded, per_clause, strict=True)}
 
 
 def course_yaw(velocities: FloatArray, initial_rad: float) -> FloatArray:

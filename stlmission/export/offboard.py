@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from stlmission.export.between import Pieces
 from stlmission.export.csv import TrajectoryTable, fixed
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import InputError
@@ -73,24 +74,25 @@ def read_offboard(text: str, source: str) -> dict[str, FloatArray]:
     }
 
 
-def hermite_positions(
-    t: FloatArray, p: FloatArray, v: FloatArray, a: FloatArray, times: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    r"""Position and velocity at ``times`` of the quintic Hermite interpolant of the rows.
-
-    On a row interval of length :math:`h`, with :math:`s = (\tau - t_i)/h`, the quintic
-    matching :math:`p, \dot p, \ddot p` at both ends (clamped outside the rows).
-    """
-    times = np.clip(np.asarray(times, dtype=float), t[0], t[-1])
-    i = np.clip(np.searchsorted(t, times, side="right") - 1, 0, len(t) - 2)
-    h = (t[i + 1] - t[i])[:, None]
-    s = ((times - t[i])[:, None]) / h
-    p0, v0, a0 = p[i], v[i] * h, a[i] * h**2
-    p1, v1, a1 = p[i + 1], v[i + 1] * h, a[i + 1] * h**2
+def hermite_pieces(t: FloatArray, p: FloatArray, v: FloatArray, a: FloatArray) -> Pieces:
+    r"""The quintic Hermite interpolant of the rows as polynomial pieces, one per row
+    interval: on :math:`[t_i, t_{i+1}]` of length :math:`h`, with :math:`s = (\tau -
+    t_i)/h`, the quintic matching :math:`p, \dot p, \ddot p` at both ends."""
+    h = np.diff(t)[:, None]
+    p0, v0, a0 = p[:-1], v[:-1] * h, a[:-1] * h**2
+    p1, v1, a1 = p[1:], v[1:] * h, a[1:] * h**2
     # Coefficients of the quintic in s (standard Hermite basis on [0, 1]).
     c3 = 10 * (p1 - p0) - 6 * v0 - 4 * v1 - 1.5 * a0 + 0.5 * a1
     c4 = -15 * (p1 - p0) + 8 * v0 + 7 * v1 + 1.5 * a0 - a1
     c5 = 6 * (p1 - p0) - 3 * v0 - 3 * v1 - 0.5 * a0 + 0.5 * a1
-    pos = p0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * (c4 + s * c5))))
-    vel = (v0 + s * (a0 + s * (3 * c3 + s * (4 * c4 + s * 5 * c5)))) / h
-    return pos, vel
+    in_s = np.stack([p0, v0, 0.5 * a0, c3, c4, c5], axis=2)  # (P, 3, 6)
+    scale = h[:, :, None] ** -np.arange(6)  # s^j = (tau / h)^j
+    return Pieces(np.asarray(t[:-1], dtype=float), h[:, 0], in_s * scale)
+
+
+def hermite_positions(
+    t: FloatArray, p: FloatArray, v: FloatArray, a: FloatArray, times: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Position and velocity at ``times`` of the quintic Hermite interpolant of the rows
+    (:func:`hermite_pieces`; clamped outside the rows)."""
+    return hermite_pieces(t, p, v, a).at(times)

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from stlmission.export.between import Pieces
 from stlmission.export.certify import ExportReport, Flown, certify_export
 from stlmission.export.csv import (
     _check_frame,
@@ -30,7 +31,7 @@ from stlmission.export.geodesy import (
     local_to_enu,
 )
 from stlmission.export.mission_items import DroneMission, drone_mission
-from stlmission.export.offboard import format_offboard, hermite_positions, read_offboard
+from stlmission.export.offboard import format_offboard, hermite_pieces, read_offboard
 from stlmission.export.polynomial import format_polynomial, plan_polynomial, read_polynomial
 from stlmission.export.qgc import QgcOptions, ReadMission, format_qgc, geofence, qgc_plan, read_qgc
 from stlmission.export.wpml import (
@@ -206,12 +207,14 @@ def _certify_timed(
 ) -> ExportReport:
     """Certify the time-exact files as their consumers read them back."""
     flown: dict[str, Flown] = {}
+    pieces: dict[str, Pieces] = {}
     entries: list[dict[str, Any]] = []
     notes: list[str] = []
     for f in result.files:
         text = read_text(f.path)
         offset = export_frame.offset(plan, f.drone)
-        flown[f.drone] = _reader(fmt, text, str(f.path), axes, export_frame, offset, plan, f.drone)
+        read = _reader(fmt, text, str(f.path), axes, export_frame, offset, plan, f.drone)
+        flown[f.drone], pieces[f.drone] = read
         wp = plan.drone(f.drone).waypoints
         entries.append(
             {
@@ -242,6 +245,7 @@ def _certify_timed(
         yaw=yaw_source(plan),
         notes=notes,
         source=source,
+        pieces=pieces,
     )
 
 
@@ -387,9 +391,21 @@ def _reader(
     offset: np.ndarray,
     plan: Plan,
     drone: str,
-) -> Flown:
-    """The consumer's trajectory of one written file, in the mission frame."""
+) -> tuple[Flown, Pieces]:
+    """The consumer's trajectory of one written file, in the mission frame, and its
+    position as polynomial pieces (for the certificate between samples)."""
     heading = export_frame.heading_deg
+
+    def local_pieces(enu: Pieces) -> Pieces:
+        c = np.stack(
+            [
+                enu_to_local(enu.coefficients[:, :, j], heading)
+                for j in range(enu.coefficients.shape[2])
+            ],
+            axis=2,
+        )
+        c[:, :, 0] += offset
+        return Pieces(enu.starts, enu.durations, c)
 
     def to_local(
         enu_p: np.ndarray, enu_v: np.ndarray, enu_yaw: np.ndarray
@@ -409,7 +425,9 @@ def _reader(
             p, v = poly.evaluate(rel, 0), poly.evaluate(rel, 1)
             return to_local(p[:, :3], v[:, :3], p[:, 3])
 
-        return follow_poly
+        starts = t0 + np.concatenate([[0.0], np.cumsum(poly.durations)[:-1]])
+        enu = Pieces(starts, poly.durations, poly.coefficients[:, :3, :])
+        return follow_poly, local_pieces(enu)
     if fmt == "px4":
         rows = read_offboard(text, source)
         ned = True
@@ -429,11 +447,13 @@ def _reader(
     # Rows' yaw is wrapped: unwrapped, it is interpolated linearly between rows.
     yaw = np.unwrap(rows["yaw"])
 
+    interpolant = hermite_pieces(rows["t"], rows["p"], rows["v"], rows["a"])
+
     def follow_rows(times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        p, v = hermite_positions(rows["t"], rows["p"], rows["v"], rows["a"], times)
+        p, v = interpolant.at(times)
         return to_local(p, v, np.interp(times, rows["t"], yaw))
 
-    return follow_rows
+    return follow_rows, local_pieces(interpolant)
 
 
 def _waypoint_yaw(path: FollowedPath, read: ReadMission) -> Flown:
