@@ -28,8 +28,10 @@ def test_time_exact_exports_keep_the_pointing(
     assert report is not None
     pointing = [c for c in report.clauses if c.kind == str(ClauseKind.POINTING)]
     assert pointing
+    # csv rows have 6 decimals: between rows the velocity is off by ~1e-6 m / 0.05 s
+    tol = 1e-4 if fmt == "csv" else 1e-5
     for c in report.clauses:
-        assert c.exported_robustness == pytest.approx(c.planned_robustness, abs=1e-5), c.name
+        assert c.exported_robustness == pytest.approx(c.planned_robustness, abs=tol), c.name
     assert report.within_margin
 
 

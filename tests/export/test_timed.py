@@ -136,12 +136,16 @@ def test_report_certifies_the_time_exact_files(mockup_planned: Any, tmp_path: Pa
     report = load_document(tmp_path / REPORT_NAME, "export")
     data = report.data
     assert data["format"] == "px4" and data["within_margin"] is True
-    assert data["exported_robustness"] == pytest.approx(data["planned_robustness"], abs=1e-6)
+    # Certified between samples: between two rows 0.02 s apart the interpolant's velocity
+    # differs from the plan's by the rows' rounding over the row period (5e-8 m / 0.02 s,
+    # a few times), which the scan-speed clauses (time constant 1 s) see: 1e-5 m.
+    assert data["between_samples"] is True
+    assert data["exported_robustness"] == pytest.approx(data["planned_robustness"], abs=2e-5)
     assert report.provenance["inputs"]["plan"] == doc.sha256
     assert [c["name"] for c in data["clauses"]] == [c.name for c in plan.clauses]
     for clause in data["clauses"]:
         assert clause["exported_robustness"] == pytest.approx(
-            clause["planned_robustness"], abs=1e-6
+            clause["planned_robustness"], abs=2e-5
         )
     assert {f["file"] for f in data["files"]} == {"uav1.px4.csv", "uav2.px4.csv"}
     assert all(f["frame"] == "ned" and f["origin"] == "launch" for f in data["files"])
