@@ -292,8 +292,8 @@ def _between_samples(
     plan: Plan, source: str, pieces: dict[str, Pieces], grid: FloatArray
 ) -> dict[str, float] | None:
     """Each non-pointing clause's robustness bound between samples on the consumers'
-    pieces (None: no aligned grid). Pointing clauses have no sound bound between samples
-    (as in the plan's certificate): they stay at the samples."""
+    pieces (None: no aligned grid). Pointing clauses stay at the samples: their bound
+    between samples needs the gimbal's rates, which no exported file carries."""
     t0, period = float(grid[0]), float(grid[1] - grid[0])
     fine = aligned_period(list(pieces.values()), t0, period)
     if fine is None:
