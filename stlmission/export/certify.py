@@ -41,6 +41,7 @@ from stlmission.maths.stl.continuous import continuous_clauses
 from stlmission.model.aiming import gimbal_pitch
 from stlmission.model.labels import ClauseKind
 from stlmission.model.plan import Plan
+from stlmission.model.verdict import verdict
 from stlmission.report import evaluate_clauses
 from stlmission.spec import MissionSpec, plan_trace
 
@@ -68,7 +69,9 @@ CONSUMERS = {
 
 @dataclass(frozen=True)
 class ClauseCertificate(JsonCodec):
-    """One top-level clause: its robustness as planned and as the consumer flies it."""
+    """One top-level clause: its robustness as planned and as the consumer flies it;
+    ``satisfied``: exported >= 0, ``within_margin``: exported >= ζ (since export 1.1;
+    before, ``satisfied`` meant that)."""
 
     name: str
     kind: str
@@ -77,6 +80,7 @@ class ClauseCertificate(JsonCodec):
     exported_robustness: float | None
     satisfied: bool
     worst_time_s: float
+    within_margin: bool
     exported_sampled_robustness: float | None = field(
         default=None, metadata=meta(omit_if=omit_none)
     )
@@ -136,16 +140,10 @@ class ExportReport(JsonCodec):
     between_samples: bool = False
 
     def summary(self) -> str:
-        verdict = (
-            "keeps the specification within its margin"
-            if self.within_margin
-            else "keeps the specification, but not its margin"
-            if self.satisfied
-            else "BREAKS the specification"
-        )
         rho = _text(self.exported_robustness)
+        said = verdict(self.satisfied, self.within_margin)
         return (
-            f"export {self.format} {verdict}: robustness {rho} as flown by the consumer model "
+            f"export {self.format} {said}: robustness {rho} as flown by the consumer model "
             f"(planned {_text(self.planned_robustness)}, ζ {self.threshold:g}); max deviation "
             f"from the plan {max(f.max_deviation_m for f in self.files):.3g} m"
         )
@@ -155,7 +153,7 @@ class ExportReport(JsonCodec):
         width = max(len(c.name) for c in self.clauses)
         lines = []
         for c in self.clauses:
-            mark = "ok" if c.satisfied else "FAIL"
+            mark = "ok" if c.within_margin else "satisfied only" if c.satisfied else "FAIL"
             lines.append(
                 f"  {c.name:<{width}}  planned {_text(c.planned_robustness):>10}  exported "
                 f"{_text(c.exported_robustness):>10}  {mark}"
@@ -235,7 +233,7 @@ def certify_export(
             certified.append(
                 ClauseCertificate(
                     ec.name, str(ec.kind), ec.drone, sampled, ec.robustness, ec.satisfied,
-                    ec.worst_time_s,
+                    ec.worst_time_s, bool(ec.within_margin),
                 )
             )  # fmt: skip
             continue
@@ -243,7 +241,8 @@ def certify_export(
         certified.append(
             ClauseCertificate(
                 ec.name, str(ec.kind), ec.drone, pc.robustness, _finite(value),
-                bool(value >= plan.threshold), ec.worst_time_s, ec.robustness,
+                bool(value >= 0.0), ec.worst_time_s, bool(value >= plan.threshold),
+                ec.robustness,
             )
         )  # fmt: skip
     clauses = tuple(certified)
@@ -325,7 +324,7 @@ def course_yaw(velocities: FloatArray, initial_rad: float) -> FloatArray:
 
 
 def _advice(fmt: str, clauses: Sequence[ClauseCertificate], threshold: float) -> str:
-    failing = [c for c in clauses if not c.satisfied]
+    failing = [c for c in clauses if not c.within_margin]
     failing.sort(
         key=lambda c: -math.inf if c.exported_robustness is None else c.exported_robustness
     )
