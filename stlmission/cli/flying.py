@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -296,6 +297,17 @@ def margin(
     confidence: Annotated[
         float, typer.Option("--confidence", help="Confidence of the statement (0-1).")
     ] = 0.95,
+    max_wind: Annotated[
+        float | None,
+        typer.Option(
+            "--max-wind",
+            help="Also bisect the largest mean wind (m/s, up to this) in which every "
+            "flight keeps ρ >= 0: the same gusts, headings and seeds; one study per step.",
+        ),
+    ] = None,
+    wind_tolerance: Annotated[
+        float, typer.Option("--wind-tolerance", help="Bisection stops within this (m/s).")
+    ] = 0.25,
     as_json: JsonOption = False,
 ) -> None:
     """Measure the margin a plan keeps in N seeded flights in wind.
@@ -322,11 +334,27 @@ def margin(
     if not 0.0 < confidence < 1.0:
         raise InputError(f"--confidence: expected a number in (0, 1), got {confidence:g}")
     envelope = parse_envelope(wind, headings)
+    if max_wind is not None and not (math.isfinite(max_wind) and max_wind > envelope.mean_mps):
+        raise InputError(
+            f"--max-wind: expected a speed above the --wind mean {envelope.mean_mps:g} m/s, "
+            f"got {max_wind:g}"
+        )
+    if not (math.isfinite(wind_tolerance) and wind_tolerance > 0):
+        raise InputError(f"--wind-tolerance: expected a number > 0, got {wind_tolerance:g}")
     chosen = load_vehicle(vehicle)
     doc, loaded = load_plan_input(plan)
     with display(lines_level=1) as progress:
         result, margin_doc = margin_stage(
-            doc, loaded, chosen, envelope, flights, controller, confidence, progress=progress
+            doc,
+            loaded,
+            chosen,
+            envelope,
+            flights,
+            controller,
+            confidence,
+            progress=progress,
+            max_wind_mps=max_wind,
+            wind_tolerance_mps=wind_tolerance,
         )
     _save(margin_doc, output)
     log(result.summary())

@@ -24,6 +24,7 @@ vehicle model, controller and envelope only, not for winds outside it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -37,8 +38,8 @@ from stlmission.fly.flight import FlightOptions, FlightResult
 from stlmission.fly.vehicle import Vehicle
 from stlmission.fly.wind import WindSpec, parse_wind
 from stlmission.kernel.artefacts import make_provenance, validated_document
-from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, meta
-from stlmission.kernel.errors import InputError
+from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, meta, omit_none
+from stlmission.kernel.errors import InfeasibleError, InputError
 from stlmission.model.plan import Plan
 
 #: Flies the seeds of one heading: ``fly(plan, vehicle, options, seeds)``.
@@ -156,6 +157,45 @@ class Bound(JsonCodec):
     statement: str
 
 
+@dataclass(frozen=True)
+class WindStep(JsonCodec):
+    """One mean wind speed of the search: how many flights kept ρ >= 0, or why the
+    vehicle refused the plan in that wind (``refused``)."""
+
+    mean_mps: float
+    passes: int
+    flights: int
+    lowest_flown_robustness: float | None
+    refused: str | None = None
+
+    @property
+    def held(self) -> bool:
+        return self.refused is None and self.passes == self.flights
+
+
+@dataclass(frozen=True)
+class WindSearch(JsonCodec):
+    """The largest mean wind the plan holds in (:func:`largest_wind`): every flight of
+    ``held_mps`` kept ρ >= 0 and some flight of ``failed_mps`` did not (``None``: the
+    search's upper bound held); the same gusts, headings and seeds at every speed."""
+
+    held_mps: float | None
+    failed_mps: float | None
+    upper_mps: float
+    tolerance_mps: float
+    steps: tuple[WindStep, ...]
+
+    def text(self) -> str:
+        if self.held_mps is None:
+            return f"the plan does not hold even in a mean wind of {self.steps[0].mean_mps:g} m/s"
+        if self.failed_mps is None:
+            return f"the plan holds up to the search's bound, {self.upper_mps:g} m/s mean wind"
+        return (
+            f"largest mean wind held: {self.held_mps:.3g} m/s (fails at {self.failed_mps:.3g}, "
+            f"{len(self.steps)} studies)"
+        )
+
+
 @dataclass(frozen=True, eq=False)
 class MarginResult(JsonWritten):
     """The body of ``margin.json`` (written by the artefact codec)."""
@@ -171,6 +211,7 @@ class MarginResult(JsonWritten):
     clauses: tuple[ClauseMargin, ...]
     bound: Bound
     timings: dict[str, float] = field(default_factory=dict)
+    wind_search: WindSearch | None = field(default=None, metadata=meta(omit_if=omit_none))
 
     __json_derived__ = ("passes", "within_margin_count", "worst_clause", "max_tracking_error_m")
 
@@ -204,6 +245,7 @@ class MarginResult(JsonWritten):
             f"{worst.name} (flown {worst.worst_flown_robustness:.4g}, loss up to "
             f"{worst.max_loss_m:.3g} m); max tracking error {self.max_tracking_error_m:.3g} m; "
             f"{self.bound.statement}"
+            + ("" if self.wind_search is None else f"; {self.wind_search.text()}")
         )
 
 
@@ -318,6 +360,81 @@ def measure_margin(
     )
 
 
+def _step(result: MarginResult) -> WindStep:
+    lowest = min(f.flown_robustness for f in result.flights)
+    return WindStep(result.envelope.mean_mps, result.passes, len(result.flights), lowest)
+
+
+def largest_wind(
+    study: MarginResult,
+    plan: Plan,
+    vehicle: Vehicle,
+    upper_mps: float,
+    tolerance_mps: float = 0.25,
+    progress: Any = None,
+    fly: FlySeeds = fly_plan_seeds,
+) -> WindSearch:
+    r"""Bisect the mean wind speed for the largest one in which all flights keep ρ >= 0.
+
+        ``study`` (a :func:`measure_margin` result) gives the gusts, headings, flights,
+        controller and rate, and the first step at its own mean speed :math:`W_0`. Held
+        means every flight satisfies the specification; a vehicle that cannot fly the plan
+        in that mean wind (:func:`~stlmission.fly.flight.check_vehicle`) does not hold.
+        The bracket :math:`[W_{held}, W_{failed}]` starts at :math:`[W_0, U]` or
+        :math:`[0, W_0]` and is halved until it is narrower than ``tolerance_mps``:
+        :math:`\lceil \log_2(U / 	ext{tol})
+    ceil + 1` studies at most. It assumes that
+        what fails in a wind fails in a stronger one (robustness falls with the mean wind,
+        as the tables of docs/flight.md measure); the steps are recorded so a reader can see
+        it did.
+    """
+    if not (math.isfinite(upper_mps) and upper_mps > study.envelope.mean_mps):
+        raise ValueError("Expected upper_mps > the study's mean wind.")
+    if not tolerance_mps > 0:
+        raise ValueError("Expected tolerance_mps > 0.")
+    steps = [_step(study)]
+
+    def holds(mean: float) -> bool:
+        envelope = dataclasses.replace(study.envelope, mean_mps=mean)
+        try:
+            result = measure_margin(
+                plan,
+                vehicle,
+                envelope,
+                len(study.flights),
+                study.controller,
+                study.bound.confidence,
+                study.rate_hz,
+                fly=fly,
+            )
+            steps.append(_step(result))
+        except InfeasibleError as exc:
+            steps.append(WindStep(mean, 0, len(study.flights), None, str(exc)))
+        if progress is not None:
+            last = steps[-1]
+            verdict = "holds" if last.held else "fails"
+            progress(f"  wind {mean:.3g} m/s: {verdict} ({last.passes}/{last.flights} keep ρ ≥ 0)")
+        return steps[-1].held
+
+    held: float | None
+    failed: float | None
+    if steps[0].held:
+        held, failed = study.envelope.mean_mps, upper_mps
+        if holds(upper_mps):
+            held, failed = upper_mps, None
+    else:
+        held, failed = 0.0, study.envelope.mean_mps
+        if held == failed or not holds(0.0):
+            held = None
+    while held is not None and failed is not None and failed - held > tolerance_mps:
+        middle = 0.5 * (held + failed)
+        if holds(middle):
+            held = middle
+        else:
+            failed = middle
+    return WindSearch(held, failed, upper_mps, tolerance_mps, tuple(steps))
+
+
 def margin_stage(
     plan_doc: Any,
     plan: Plan,
@@ -327,13 +444,19 @@ def margin_stage(
     controller: str,
     confidence: float,
     progress: Any = None,
+    max_wind_mps: float | None = None,
+    wind_tolerance_mps: float = 0.25,
 ) -> tuple[MarginResult, Any]:
-    """Measure and build the ``margin`` artefact (``stlmission margin``)."""
+    """Measure and build the ``margin`` artefact (``stlmission margin``); with
+    ``max_wind_mps``, also the largest mean wind held (:func:`largest_wind`)."""
     from importlib import metadata
 
     result = measure_margin(
         plan, vehicle, envelope, flights, controller, confidence, progress=progress
     )
+    if max_wind_mps is not None:
+        search = largest_wind(result, plan, vehicle, max_wind_mps, wind_tolerance_mps, progress)
+        result = dataclasses.replace(result, wind_search=search)
     provenance = make_provenance(
         "margin",
         {"plan": plan_doc},
@@ -343,7 +466,12 @@ def margin_stage(
             "wind": envelope.text(),
             "flights": flights,
             "confidence": confidence,
-        },
+        }
+        | (
+            {}
+            if max_wind_mps is None
+            else {"max_wind_mps": max_wind_mps, "wind_tolerance_mps": wind_tolerance_mps}
+        ),
         solvers={"rotorpy": metadata.version("rotorpy"), "numpy": np.__version__},
         seed=0,
     )

@@ -208,21 +208,17 @@ class FlightCheck(JsonCodec):
     reason: str | None
     clauses: tuple[FlightClause, ...]
     rounds: tuple[FlightRound, ...]
-    max_wind_mps: float | None = field(default=None, metadata=meta(omit_if=omit_none))
 
     def summary(self) -> str:
         verdict = "keeps" if self.kept else "does NOT keep"
         rounds = len(self.rounds)
-        text = (
+        return (
             f"flight on {self.vehicle} ({self.controller}), {self.wind}: the plan {verdict} "
             f"ζ {self.threshold:g} in flight: {self.within_margin}/{self.flights} flights "
             f"keep ρ ≥ ζ, {self.passes} keep ρ ≥ 0, flown lower bound "
             f"{self.flown_lower_bound:.4g} (worst clause {self.worst_clause}) after {rounds} "
             f"round{'s' if rounds > 1 else ''}; {self.statement}"
         )
-        if self.max_wind_mps is not None:
-            text += f"; largest mean wind held: {self.max_wind_mps:.3g} m/s"
-        return text
 
 
 @dataclass(frozen=True)

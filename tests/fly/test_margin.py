@@ -6,16 +6,23 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 
 pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")
 
 from stlmission.fly.flight import FlightOptions, fly_plan
-from stlmission.fly.margin import WindEnvelope, failure_bound, measure_margin, parse_envelope
+from stlmission.fly.margin import (
+    WindEnvelope,
+    failure_bound,
+    largest_wind,
+    measure_margin,
+    parse_envelope,
+)
 from stlmission.fly.vehicle import builtin_vehicle
 from stlmission.kernel.artefacts import make_document, make_provenance, write_document
-from stlmission.kernel.errors import InputError
+from stlmission.kernel.errors import InfeasibleError, InputError
 from tests.report.handmade import handmade_plan
 
 
@@ -100,6 +107,8 @@ def test_cli_margin_writes_a_valid_artefact(tmp_path: Path, cli) -> None:  # typ
         (["--confidence", "1.5"], "--confidence: expected a number in (0, 1)"),
         (["--controller", "pid"], "--controller: expected one of dob, se3"),
         (["--wind", "dryden:2,0.5", "--headings", "x"], "--headings: expected degrees"),
+        (["--wind", "dryden:2,0.5", "--max-wind", "1"], "--max-wind: expected a speed above"),
+        (["--max-wind", "4", "--wind-tolerance", "0"], "--wind-tolerance: expected a number > 0"),
     ],
 )
 def test_cli_margin_bad_inputs_exit_2_with_one_line(tmp_path: Path, cli, args, message) -> None:  # type: ignore[no-untyped-def]
@@ -108,3 +117,70 @@ def test_cli_margin_bad_inputs_exit_2_with_one_line(tmp_path: Path, cli, args, m
     assert run.returncode == 2
     assert message in run.stderr and len(run.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "m.json").exists()
+
+
+def _drift_plant(seconds: float, refuse_above_mps: float = math.inf) -> Any:
+    """Each drone flies its reference shifted downwind by ``seconds`` × the mean wind (a
+    steady drift, as an uncontrolled drag bias); it refuses winds above a speed."""
+    import dataclasses
+
+    import numpy as np
+
+    from stlmission.fly.flat import flat_outputs
+    from stlmission.fly.flight import DroneFlight, _tracking, flight_result
+    from stlmission.model.plan import fine_samples
+
+    def fly(plan, vehicle, options, seeds):  # type: ignore[no-untyped-def]
+        mean = np.asarray(options.wind.mean_mps, dtype=float)
+        if np.linalg.norm(mean) > refuse_above_mps:
+            raise InfeasibleError("drone uav1: needs more tilt in that wind")
+        t = fine_samples(plan, options.rate_hz).t
+        drones = []
+        for d in plan.drones:
+            ref = flat_outputs(d.waypoints, t)
+            p = ref.p + seconds * mean
+            error, tracking = _tracking(t, ref.p, p)
+            q = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))
+            drones.append(
+                DroneFlight(d.name, "complete", t, p, ref.v, q, ref.p, error, tracking, 0.0)
+            )
+        return [
+            flight_result(plan, vehicle, dataclasses.replace(options, seed=s), tuple(drones), {})
+            for s in seeds
+        ]
+
+    return fly
+
+
+def test_largest_wind_brackets_the_speed_where_flights_start_failing() -> None:
+    plan = handmade_plan()
+    vehicle = builtin_vehicle("crazyflie")
+    fly = _drift_plant(0.05)
+    study = measure_margin(plan, vehicle, WindEnvelope(1.0, 0.0, (90.0,)), 2, fly=fly)
+    assert study.passes == 2
+    search = largest_wind(study, plan, vehicle, 40.0, 0.2, fly=fly)
+    assert search.held_mps is not None and search.failed_mps is not None
+    assert 0 < search.failed_mps - search.held_mps <= 0.2
+    assert search.steps[0].mean_mps == 1.0 and search.steps[1].mean_mps == 40.0
+    assert len(search.steps) <= math.ceil(math.log2(39.0 / 0.2)) + 2
+    # Flown again at the bracket's ends, independently of the search's bookkeeping.
+    for speed, held in ((search.held_mps, True), (search.failed_mps, False)):
+        again = measure_margin(plan, vehicle, WindEnvelope(speed, 0.0, (90.0,)), 2, fly=fly)
+        assert (again.passes == 2) is held
+    # A drift of 0.05 s × W moves every position by 0.05 m per m/s of wind and no velocity:
+    # the robustness (1-Lipschitz in position) falls by at most that, so no flight can
+    # fail below ρ(still air) / 0.05 s.
+    still = measure_margin(plan, vehicle, WindEnvelope(0.0, 0.0, (90.0,)), 1, fly=fly)
+    assert search.failed_mps >= still.flights[0].flown_robustness / 0.05
+
+
+def test_largest_wind_counts_a_refusal_as_not_held() -> None:
+    plan = handmade_plan()
+    vehicle = builtin_vehicle("crazyflie")
+    fly = _drift_plant(0.0, refuse_above_mps=3.0)
+    study = measure_margin(plan, vehicle, WindEnvelope(1.0, 0.0, (0.0,)), 1, fly=fly)
+    search = largest_wind(study, plan, vehicle, 8.0, 0.5, fly=fly)
+    assert search.held_mps is not None and search.failed_mps is not None
+    assert search.held_mps <= 3.0 < search.failed_mps <= 3.5
+    refused = [s for s in search.steps if s.refused]
+    assert refused and all("more tilt" in (s.refused or "") for s in refused)

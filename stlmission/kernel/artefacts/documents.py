@@ -27,7 +27,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "report": "1.3",
     "simulation": "1.3",
     "flight": "1.2",
-    "margin": "1.0",
+    "margin": "1.1",
     "export": "1.1",
     "farm_plan": "1.0",
 }
