@@ -49,7 +49,7 @@ def main() -> None:
     parser.add_argument("--out", default="margin_bench_out")
     args = parser.parse_args()
 
-    from stlmission.cli.base import single_threaded_blas
+    from stlmission.cli import single_threaded_blas
     from stlmission.fly.margin import measure_margin, parse_envelope
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.kernel.artefacts import load_document
