@@ -29,8 +29,9 @@ app = typer.Typer(
         "specifications.\n\n"
         "Pipeline: targets -> allocate -> refine -> report -> plot, each stage reading "
         "the previous stage's JSON artefact; 'run' does it all. Use '-' for stdin/stdout. "
-        "Exit codes: 0 ok, 1 internal error, 2 bad input, 3 infeasible, 4 spec not satisfied, "
-        "5 environment (I/O, permissions, disk full, broken pipe)."
+        "Exit codes: 0 ok (within margin, robustness >= ζ), 1 internal error, 2 bad input, "
+        "3 infeasible (proven), 4 not within margin (the clause named), 5 environment "
+        "(I/O, permissions, disk full, broken pipe)."
     ),
     no_args_is_help=True,
     # Shell completion (docs/cli.md): stlmission --install-completion.
@@ -241,12 +242,15 @@ def verdict_summary(
     command: str,
     *,
     passed: bool,
+    satisfied: bool,
+    within_margin: bool,
     robustness: float | None,
     threshold: float | None,
     reason: str | None,
     artefacts: dict[str, str],
 ) -> dict[str, Any]:
-    """The ``--json`` summary of a command that certifies something (exit 0 or 4)."""
+    """The ``--json`` summary of a command that certifies something (exit 0 or 4):
+    ``satisfied`` (robustness >= 0) and ``within_margin`` (>= ζ) as in its artefact."""
     from stlmission.kernel.errors import EXIT_OK, EXIT_UNSATISFIED
 
     return {
@@ -255,6 +259,8 @@ def verdict_summary(
         "exit_code": EXIT_OK if passed else EXIT_UNSATISFIED,
         "robustness": robustness,
         "threshold": threshold,
+        "satisfied": satisfied,
+        "within_margin": within_margin,
         "reason": None if passed else reason,
         "artefacts": {k: str(v) for k, v in artefacts.items()},
     }

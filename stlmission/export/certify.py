@@ -31,13 +31,19 @@ from stlmission.kernel._types import FloatArray
 from stlmission.kernel.artefacts.codec import JsonCodec, meta, omit_none
 from stlmission.maths.dynamics import rate_times
 from stlmission.maths.stl import Trace
+from stlmission.model.aiming import gimbal_pitch
 from stlmission.model.plan import Plan
+from stlmission.model.verdict import verdict
 from stlmission.report import evaluate_clauses
 from stlmission.spec import plan_trace
 
 #: A consumer's trajectory of one drone: times (n,) -> positions, velocities (n, 3), in
-#: the mission frame.
-Flown = Callable[[FloatArray], tuple[FloatArray, FloatArray]]
+#: the mission frame, and the yaw (n,) from the mission x axis when the file carries it
+#: (None: the consumer turns the nose along its course, see :func:`course_yaw`).
+Flown = Callable[[FloatArray], tuple[FloatArray, FloatArray, FloatArray | None]]
+
+#: Below this horizontal speed (m/s) a course-following nose keeps its last direction.
+COURSE_SPEED_MPS = 0.05
 
 #: Rate of the deviation check between the consumer's trajectory and the plan's (Hz).
 DEVIATION_RATE_HZ = 100.0
@@ -55,7 +61,9 @@ CONSUMERS = {
 
 @dataclass(frozen=True)
 class ClauseCertificate(JsonCodec):
-    """One top-level clause: its robustness as planned and as the consumer flies it."""
+    """One top-level clause: its robustness as planned and as the consumer flies it;
+    ``satisfied``: exported >= 0, ``within_margin``: exported >= ζ (since export 1.1;
+    before, ``satisfied`` meant that)."""
 
     name: str
     kind: str
@@ -64,6 +72,7 @@ class ClauseCertificate(JsonCodec):
     exported_robustness: float | None
     satisfied: bool
     worst_time_s: float
+    within_margin: bool
 
 
 @dataclass(frozen=True)
@@ -119,16 +128,10 @@ class ExportReport(JsonCodec):
     notes: tuple[str, ...]
 
     def summary(self) -> str:
-        verdict = (
-            "keeps the specification within its margin"
-            if self.within_margin
-            else "keeps the specification, but not its margin"
-            if self.satisfied
-            else "BREAKS the specification"
-        )
         rho = _text(self.exported_robustness)
+        said = verdict(self.satisfied, self.within_margin)
         return (
-            f"export {self.format} {verdict}: robustness {rho} as flown by the consumer model "
+            f"export {self.format} {said}: robustness {rho} as flown by the consumer model "
             f"(planned {_text(self.planned_robustness)}, ζ {self.threshold:g}); max deviation "
             f"from the plan {max(f.max_deviation_m for f in self.files):.3g} m"
         )
@@ -138,7 +141,7 @@ class ExportReport(JsonCodec):
         width = max(len(c.name) for c in self.clauses)
         lines = []
         for c in self.clauses:
-            mark = "ok" if c.satisfied else "FAIL"
+            mark = "ok" if c.within_margin else "satisfied only" if c.satisfied else "FAIL"
             lines.append(
                 f"  {c.name:<{width}}  planned {_text(c.planned_robustness):>10}  exported "
                 f"{_text(c.exported_robustness):>10}  {mark}"
@@ -179,11 +182,22 @@ def certify_export(
     """
     planned_trace = plan_trace(plan)
     grid = plan_grid(plan)
-    positions, velocities = {}, {}
+    positions, velocities, headings = {}, {}, {}
     for d in plan.drones:
-        positions[d.name], velocities[d.name] = flown[d.name](grid)
+        p, v, nose = flown[d.name](grid)
+        positions[d.name], velocities[d.name] = p, v
+        if d.heading is not None:  # a camera: the aim clauses need yaw and gimbal pitch
+            if nose is None:
+                nose = course_yaw(v, float(d.heading.evaluate(grid[:1]).yaw[0]))
+            span = (d.waypoints.start_time_s, d.waypoints.end_time_s)
+            pitch = gimbal_pitch(plan.scene, plan.windows, d.name, p, grid, span)
+            headings[d.name] = np.column_stack([nose, pitch])
     trace = Trace(
-        dt=planned_trace.dt, positions=positions, velocities=velocities, t0=planned_trace.t0
+        dt=planned_trace.dt,
+        positions=positions,
+        velocities=velocities,
+        t0=planned_trace.t0,
+        headings=headings,
     )
     planned, _ = evaluate_clauses(plan, source)
     exported, _ = evaluate_clauses(plan, source, trace=trace)
@@ -198,6 +212,7 @@ def certify_export(
             e.robustness,
             e.satisfied,
             e.worst_time_s,
+            bool(e.within_margin),
         )
         for p, e in zip(planned.clauses, exported.clauses, strict=True)
     )
@@ -205,7 +220,7 @@ def certify_export(
     for entry in files:
         wp = plan.drone(entry["drone"]).waypoints
         t = rate_times(wp.start_time_s, wp.end_time_s, DEVIATION_RATE_HZ, through_end=True)
-        p, _ = flown[entry["drone"]](t)
+        p, _, _ = flown[entry["drone"]](t)
         error = np.linalg.norm(p - wp.evaluate(t).p, axis=1)
         i = int(np.argmax(error))
         certificates.append(
@@ -235,8 +250,21 @@ def certify_export(
     )
 
 
+def course_yaw(velocities: FloatArray, initial_rad: float) -> FloatArray:
+    """The yaw (rad, from the mission x axis, unwrapped) of a nose that follows the course
+    (``atan2(v_y, v_x)``), keeping its last direction below :data:`COURSE_SPEED_MPS` and
+    ``initial_rad`` until the first motion: the heading of a waypoint mission without yaw
+    items (DJI ``followWayline``; PX4's default yaw towards the next waypoint)."""
+    v = np.asarray(velocities, dtype=float)
+    moving = np.hypot(v[:, 0], v[:, 1]) >= COURSE_SPEED_MPS
+    course = np.arctan2(v[:, 1], v[:, 0])
+    index = np.maximum.accumulate(np.where(moving, np.arange(len(v)), -1))
+    yaw = np.where(index >= 0, course[np.maximum(index, 0)], initial_rad)
+    return np.asarray(np.unwrap(yaw), dtype=float)
+
+
 def _advice(fmt: str, clauses: Sequence[ClauseCertificate], threshold: float) -> str:
-    failing = [c for c in clauses if not c.satisfied]
+    failing = [c for c in clauses if not c.within_margin]
     failing.sort(
         key=lambda c: -math.inf if c.exported_robustness is None else c.exported_robustness
     )

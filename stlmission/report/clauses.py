@@ -26,6 +26,7 @@ from stlmission.maths.stl import (
 )
 from stlmission.model.labels import ClauseKind
 from stlmission.model.plan import Plan
+from stlmission.model.verdict import is_satisfied, is_within_margin
 from stlmission.report.results import ClauseResult, _finite_or_none
 from stlmission.spec import build_spec, certify, plan_trace
 
@@ -227,11 +228,6 @@ def evaluate_clauses(
     signals = robustness_signals(formula, trace, env)
     between = {c.clause.formula: c.continuous for c in (certificate.clauses if certificate else ())}
     labelled, notes = _label_clauses(plan, formula)
-    if certificate is not None and certificate.sampled_only:
-        notes.append(
-            "certified at the samples only (aim has no bound between samples): "
-            + ", ".join(certificate.sampled_only)
-        )
     dt = trace.dt
     times = trace.times()
     results = []
@@ -240,7 +236,6 @@ def evaluate_clauses(
         sampled = float(signals[item.formula][0])
         rho = between.get(item.formula, sampled)
         index, drones = _binding_path(item.formula, 0, signals, dt)
-        satisfied = rho >= plan.threshold
         results.append(
             ClauseResult(
                 item.name,
@@ -248,9 +243,10 @@ def evaluate_clauses(
                 item.drone,
                 drones,
                 _finite_or_none(rho),
-                satisfied,
+                is_satisfied(rho),
                 float(times[index]),
                 _finite_or_none(sampled),
+                is_within_margin(rho, plan.threshold),
             )
         )
         profiles.append(

@@ -112,7 +112,7 @@ def test_report_measures_every_task_and_the_figure_shows_every_side(plan: Plan) 
 
     report = make_report(plan)
     assert [c.task for c in report.coverage] == list(plan.scene.task_names)
-    assert all(c.passed for c in report.coverage) and report.satisfied
+    assert all(c.passed for c in report.coverage) and report.passed
     data = json.loads(dumps(report.to_dict()))
     assert data["coverage"][0]["passed"] is True
     assert "Coverage (photos on the structure mesh)" in format_text(report)

@@ -25,7 +25,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "allocation": "1.2",
     "plan": "1.7",
     "report": "1.3",
-    "simulation": "1.3",
+    "simulation": "1.4",
     "flight": "1.2",
     "margin": "1.1",
     "export": "1.1",
