@@ -119,7 +119,7 @@ from stlmission.model.scene import BladeScanTask, Scene
 WORKSPACE = "workspace"
 #: The pointing clauses' bound between samples is taken on cells this many times
 #: shorter than the plan's sample period: the Lipschitz bound's slack shrinks with the
-#: cell (about 1 cm on the camera mock-up at 0.5 s samples, against 0.5 m on whole cells).
+#: cell (about 1 cm on the camera mock-up at 0.5 s samples, tenths of a metre on whole cells).
 POINTING_SUBDIVISION = 32
 
 

@@ -149,9 +149,10 @@ def pitch_rate_bounds(
 
     Inside a task window the pitch is the (clipped) elevation of :math:`w = A(\sigma(p)) -
     p`, which turns no faster than the direction of w: :math:`|\dot\theta| \le
-    \lVert\dot w\rVert / \lVert w\rVert \le g S / w_{min}`, with g = 1 + the aim path's
-    slope (:attr:`~stlmission.maths.stl.environment.Path.slope`), S the cell's speed bound
-    and :math:`w_{min} = \min(\lVert w_i\rVert, \lVert w_{i+1}\rVert) - g S \Delta t/2`
+    \lVert\dot w\rVert / \lVert w\rVert \le g S / w_{min}`, with g the Lipschitz constant
+    of w in p (:attr:`~stlmission.maths.stl.environment.Path.offset_lipschitz`), S the
+    cell's speed bound and
+    :math:`w_{min} = \min(\lVert w_i\rVert, \lVert w_{i+1}\rVert) - g S \Delta t/2`
     (``inf`` if that is not > 0). Outside the windows (where no pointing clause looks)
     the bound is ``inf``.
     """
@@ -166,7 +167,7 @@ def pitch_rate_bounds(
         if not cells.size:
             continue
         path = paths[aim_path_name(w.task)]
-        g = 1.0 + path.slope
+        g = path.offset_lipschitz
         reach = np.linalg.norm(aim_vectors(positions, path), axis=1)
         s = speeds[cells]
         near = np.minimum(reach[cells], reach[cells + 1]) - g * s * dt[cells] / 2.0

@@ -37,8 +37,9 @@ Predicates (per cell, from the cell's polynomials :class:`PiecewiseTrace`):
   :math:`w = A(\sigma(p)) - p` to the ray :math:`\{\lambda c, \lambda \ge 0\}`, is
   1-Lipschitz in w and :math:`\lVert w\rVert`-Lipschitz in the unit axis c, so on a cell
   :math:`|\dot e| \le K = g S + W (\Omega_\psi + \Omega_\theta)`, with
-  :math:`g = 1 + \max_j \lVert P_{j+1} - P_j\rVert/(\sigma_{j+1} - \sigma_j)` (w is
-  g-Lipschitz in p), S the cell's exact peak speed, :math:`W = \max(\lVert
+  :math:`g = \sqrt{1 + \max_j \lVert D_j - u\rVert^2}` (w is g-Lipschitz in p, D_j the
+  path's slopes, :attr:`~stlmission.maths.stl.environment.Path.offset_lipschitz`), S the
+  cell's exact peak speed, :math:`W = \max(\lVert
   w_i\rVert, \lVert w_{i+1}\rVert) + g S \Delta t/2` and :math:`\Omega_\psi,
   \Omega_\theta` the trace's bounds of :math:`|\dot\psi|, |\dot\theta|` on the cell
   (:attr:`PiecewiseTrace.heading_rates`; :math:`\lVert\dot c\rVert^2 =
@@ -639,7 +640,7 @@ class _Evaluator:
         points = predicate_signal(node, self.trace.samples, self.env)
         reach_w = np.linalg.norm(path_offset(self.trace.samples.position(node.drone), path), axis=1)
         _, speed = norm_range(self.trace.velocity(node.drone)[cells])
-        g = 1.0 + path.slope
+        g = path.offset_lipschitz
         far = np.maximum(reach_w[cells], reach_w[cells + 1]) + g * speed * self.dt / 2.0
         omega = rates[cells, 0] + rates[cells, 1]
         # w ≡ 0 on a cell (far = 0) misses by 0 whatever the axis does.

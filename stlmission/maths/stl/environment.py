@@ -138,13 +138,21 @@ class Path:
         object.__setattr__(self, "points", points)
 
     @property
-    def slope(self) -> float:
-        r"""The largest :math:`\lVert P_{j+1} - P_j\rVert / (\sigma_{j+1} - \sigma_j)`: a
-        Lipschitz constant of :math:`P(\sigma)` (0 beyond the ends, where it is held)."""
-        return max(
-            math.dist(p, q) / (t - s)
-            for (s, p), (t, q) in itertools.pairwise(zip(self.spans, self.points, strict=True))
-        )
+    def offset_lipschitz(self) -> float:
+        r"""A Lipschitz constant g of the offset :math:`p \mapsto p - P(\sigma(p))`.
+
+        On piece j the offset's derivative is :math:`I - D_j u^\top` with the slope
+        :math:`D_j = (P_{j+1} - P_j)/(\sigma_{j+1} - \sigma_j)` (0 beyond the ends); for
+        :math:`\dot p = a u + b`, :math:`b \perp u`, it gives :math:`b - a (D_j - u)`,
+        of norm at most :math:`\sqrt{1 + \lVert D_j - u\rVert^2}\,\lVert\dot p\rVert`
+        (beyond the ends, where it is :math:`\dot p`, at most 1).
+        """
+        worst = 0.0
+        pieces = itertools.pairwise(zip(self.spans, self.points, strict=True))
+        for (s0, p0), (s1, p1) in pieces:
+            d = [(b - a) / (s1 - s0) - c for a, b, c in zip(p0, p1, self.direction, strict=True)]
+            worst = max(worst, sum(x * x for x in d))
+        return math.sqrt(1.0 + worst)
 
 
 def _as_box(value: Box | tuple[Iterable[float], Iterable[float]]) -> Box:

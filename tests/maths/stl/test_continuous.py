@@ -13,16 +13,25 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from stlmission.kernel.errors import SpecError
 from stlmission.maths.dynamics import Waypoints, velocities_from_positions
 from stlmission.maths.stl import (
+    Aim,
+    Always,
     Box,
     Environment,
+    Interval,
     Path,
     Segment,
+    Trace,
     parse,
     robustness,
 )
-from stlmission.maths.stl.continuous import continuous_clauses, continuous_robustness
+from stlmission.maths.stl.continuous import (
+    PiecewiseTrace,
+    continuous_clauses,
+    continuous_robustness,
+)
 from stlmission.maths.stl.polynomials import poly_eval, unit_range, unit_roots
 from stlmission.spec import piecewise_trace_of, trace_of
 
@@ -204,3 +213,45 @@ def test_unit_roots_finds_known_roots() -> None:
         assert np.min(np.abs(found - r)) < 1e-6
     assert np.all((found >= 0) & (found <= 1))
     assert np.all(np.isnan(unit_roots(np.zeros((2, 6)))))
+
+
+def _swinging_camera(rates: bool) -> tuple[PiecewiseTrace, Environment, float, float]:
+    """A drone flying along x at v past a wall line at y = d, its camera swinging about
+    the wall's normal, ψ = π/2 + A sin(π t / Δt): level with the wall at every sample,
+    off by A between them. The miss is d·|sin(A sin(π t / Δt))| (w = (0, d, 0))."""
+    v, d, amplitude, dt = 0.8, 3.0, 0.1, 0.5
+    t = dt * np.arange(5)
+    p = np.column_stack([v * t, np.zeros_like(t), np.zeros_like(t)])
+    heading = np.column_stack([np.pi / 2 + amplitude * np.sin(np.pi * t / dt), np.zeros_like(t)])
+    samples = Trace(dt=dt, positions={"d": p}, headings={"d": heading})
+    cells = np.stack([p[:-1], np.tile([v * dt, 0.0, 0.0], (4, 1))], axis=2)  # p_i + (v dt) u
+    peak_rate = amplitude * np.pi / dt
+    bounds = {"d": np.tile([peak_rate, 0.0], (4, 1))} if rates else {}
+    path = Path((0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (-10.0, 10.0), ((-10.0, d, 0.0), (10.0, d, 0.0)))
+    return (
+        PiecewiseTrace(samples, {"d": cells}, bounds),
+        Environment(paths={"A": path}),
+        d,
+        amplitude,
+    )
+
+
+def test_aim_is_bounded_between_samples_by_its_lipschitz_constant() -> None:
+    """The samples see no miss; between them the camera swings by A: the bound must
+    see it, within K Δt/2 (K = v + (d + v Δt/2) A π/Δt)."""
+    trace, env, d, amplitude = _swinging_camera(rates=True)
+    formula = Always(Interval(0.0, 2.0), Aim("d", "A", 1.0))
+    exact = 1.0 - d * np.sin(amplitude)
+    assert robustness(formula, trace.samples, env) == pytest.approx(1.0, abs=1e-12)
+    bound = continuous_robustness(formula, trace, env)
+    assert bound <= exact + 1e-12
+    lipschitz = 0.8 + (d + 0.8 * 0.25) * amplitude * np.pi / 0.5
+    assert bound >= 1.0 - lipschitz * 0.25 - 1e-12
+
+
+def test_aim_without_heading_rates_is_refused_between_samples() -> None:
+    trace, env, _, _ = _swinging_camera(rates=False)
+    with pytest.raises(SpecError, match="heading rates"):
+        continuous_robustness(Always(Interval(0.0, 2.0), Aim("d", "A", 1.0)), trace, env)
+    with pytest.raises(SpecError, match="shape"):
+        PiecewiseTrace(trace.samples, trace.positions, {"d": np.zeros((3, 2))})
