@@ -106,6 +106,7 @@ from stlmission.maths.stl import (
 from stlmission.maths.stl.continuous import PiecewiseTrace, continuous_clauses
 from stlmission.maths.stl.formula import SignalVar
 from stlmission.maths.stl.polynomials import norm_range, poly_der
+from stlmission.maths.stl.weights import gamma, normalized
 from stlmission.model.aiming import (
     aim_paths,
     camera_headings,
@@ -689,8 +690,20 @@ def certify(
     clauses = tuple(
         ClauseCertificate(v.clause, v.robustness, between[v.clause.name]) for v in sampled
     )
-    continuous = min(c.continuous for c in clauses) if clauses else math.inf
+    continuous = _conjunction(spec.formula, [c.continuous for c in clauses])
     return Certificate(float(robustness(spec.formula, trace.samples, env)), continuous, clauses)
+
+
+def _conjunction(formula: Formula, bounds: list[float]) -> float:
+    """The root ``&`` of the clause bounds, with its weights (each γ(ω, ·) is increasing,
+    so it maps a lower bound to a lower bound), as :func:`continuous_clauses` combines
+    them: a weighted mission's certificate is never above its weighted robustness."""
+    if not bounds:
+        return math.inf
+    if isinstance(formula, And) and formula.weights is not None:
+        omegas = normalized(formula.weights)
+        return min(float(gamma(float(w), np.asarray([b]))[0]) for w, b in zip(omegas, bounds))
+    return min(bounds)
 
 
 def _between(clauses: tuple[Clause, ...], trace: Any, env: Environment) -> dict[str, float]:

@@ -20,10 +20,11 @@ import pytest
 from stlmission.kernel.artefacts import make_document, make_provenance, write_document
 from stlmission.maths.dynamics import Waypoints, velocities_from_positions
 from stlmission.maths.stl import robustness
+from stlmission.maths.stl.continuous import continuous_clauses
 from stlmission.model.plan import DronePlan, Plan
 from stlmission.model.scene import Scene
 from stlmission.report import make_report
-from stlmission.spec import build_spec, trace_of
+from stlmission.spec import MissionSpec, build_spec, certify, piecewise_trace_of, trace_of
 from tests.report.handmade import handmade_plan
 
 CEILING_M = 2.06
@@ -100,3 +101,25 @@ def _json(value: object) -> object:
     if isinstance(value, np.ndarray):
         return value.tolist()
     raise TypeError(type(value))
+
+
+def test_a_weighted_certificate_keeps_the_weights_of_the_conjunction() -> None:
+    """With a task weight the root is a weighted ``&``: the certificate combines the clause
+    bounds with the same weights as the sampled semantics (it read 0.0778, the plain
+    minimum, for the shipped preferences mission whose weighted robustness is 0.0762)."""
+    base = handmade_plan()
+    spec = build_spec(base.scene)
+    heavier = {"separation_uav1_uav2": 2.0, "home_uav1": 0.5}
+    clauses = tuple(dataclasses.replace(c, weight=heavier.get(c.name, 1.0)) for c in spec.clauses)
+    spec = MissionSpec(clauses, spec.environment)
+    assert spec.formula.weights is not None
+    trajectories = {d.name: d.waypoints for d in base.drones}
+    found = certify(spec, trajectories, base.sample_period_s)
+    # Every clause is a G of predicates here: between samples is never above the samples.
+    assert all(c.continuous <= c.sampled + 1e-12 for c in found.clauses)
+    assert found.continuous <= found.sampled + 1e-12
+    trace = piecewise_trace_of(trajectories, base.sample_period_s)
+    root, _ = continuous_clauses(spec.formula, trace, spec.environment)
+    assert found.continuous == pytest.approx(root, abs=1e-12)
+    plain = min(c.continuous for c in found.clauses)
+    assert found.continuous != pytest.approx(plain, abs=1e-6)  # the weights change it here
