@@ -20,7 +20,8 @@ to home). The geofence has an inclusion polygon, the workspace's footprint, and 
 exclusion polygon around the tower's footprint (its obstacle boxes, already inflated by
 the obstacle margin) when no drone's planned path crosses it; the workspace's ceiling
 is not in the file (set the autopilot's maximum altitude, PX4 ``GF_MAX_VER_DIST``).
-The camera is not in the plan yet, so no region-of-interest, gimbal or camera items.
+No region-of-interest, gimbal or camera items yet, also for a camera mission (its yaw is
+not written either: param 4 is null).
 """
 
 from __future__ import annotations

@@ -322,10 +322,8 @@ def _certify_waypoints(
             "all reach their first waypoint at one instant, the plan's t = 0 (the "
             "certificate assumes so)"
         )
-        notes.append(
-            "the plan has no camera: no region-of-interest, gimbal or camera-trigger items"
-        )
-        yaw = yaw_source(plan)
+        notes.append("no region-of-interest, gimbal or camera-trigger items (not exported yet)")
+        yaw = QGC_YAW
     notes.append(
         "the certificate starts at the plan's start, over the start point after the take-off, "
         "and ends at the plan's end (the landing after it is not scored)"
@@ -342,6 +340,10 @@ def _certify_waypoints(
     )
 
 
+QGC_YAW = (
+    "not in the file: the waypoints leave yaw to the autopilot (param 4 null); the "
+    "certificate turns the nose along the course (PX4's default towards the next waypoint)"
+)
 WPML_START = (
     "not in the files (WPML has no time-of-day wait): start every drone's wayline so that "
     "all reach their first waypoint at one instant, the plan's t = 0 (the certificate "
