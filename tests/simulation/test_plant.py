@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from stlmission.kernel.artefacts.documents import SCHEMA_VERSIONS
 from stlmission.kernel.errors import EnvironmentFailure, InputError
 from stlmission.simulation import Scenario, Wind, simulate
 from stlmission.simulation.plant import plant_options
@@ -96,7 +97,7 @@ def test_cli_rotorpy_plant_is_deterministic_under_a_seed(tmp_path: Path, cli: An
     first, again, other = ({k: v for k, v in d.items() if k != "timings"} for d in docs)
     assert first == again
     assert first["drones"] != other["drones"]
-    assert first["schema_version"] == "1.3"
+    assert first["schema_version"] == SCHEMA_VERSIONS["simulation"]
     assert first["plant"]["seed"] == 3 and first["plant"]["wind"]["kind"] == "dryden"
     assert first["provenance"]["options"]["plant"] == "rotorpy"
     assert "rotorpy" in first["provenance"]["solvers"]
