@@ -60,7 +60,7 @@ def test_global_options_work_after_the_subcommand(cli, tmp_path: Path) -> None: 
         ),
         (
             ["export", "p.json", "-o", "x", "--format", "kml"],
-            "--format: expected one of csv, poly, px4, qgc, got 'kml'",
+            "--format: expected one of csv, poly, px4, qgc, wpml, got 'kml'",
         ),
         (
             ["plot", "p.json", "-o", "x", "--format", "gif"],
