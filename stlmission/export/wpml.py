@@ -26,8 +26,10 @@ and ``http://www.dji.com/wpmz/1.0.2``). The drone's waypoint mission is
   ``waypointTurnDampingDist`` before the point, here half the decimation tolerance
   and under half of each adjacent leg). Stopping at every waypoint would be the
   reference's exact path, but each stop costs seconds the plan's timing does not have
-  (measured: most legs late on nrel5mw_3uav). A hold is an action group triggered on
-  ``reachPoint`` with one ``hover`` action of ``hoverTime`` seconds.
+  (measured: most legs late on nrel5mw_3uav). Actions: one group triggered on
+  ``reachPoint`` per waypoint that has any: for a camera plan a ``gimbalRotate`` to the
+  plan's gimbal pitch at the waypoint's time and a ``takePhoto`` per plan photo placed
+  there (:func:`photo_waypoints`), then, at a hold, a ``hover`` of ``hoverTime`` seconds.
 - ``template.kml`` (the editable template): the same mission as a ``waypoint`` template
   (``heightMode`` ``relativeToStartPoint``; per waypoint ``wpml:height`` above the
   take-off point and ``wpml:ellipsoidHeight``, the WGS-84 ellipsoidal height of the
@@ -60,6 +62,7 @@ from stlmission.export.mission_items import MIN_ACCEPTANCE_RADIUS_M, DroneMissio
 from stlmission.export.qgc import ReadMission
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import InputError
+from stlmission.model.aiming import gimbal_pitch
 from stlmission.model.plan import Plan
 
 KML_NS = "http://www.opengis.net/kml/2.2"
@@ -84,6 +87,7 @@ TURN_STOP = "toPointAndStopWithDiscontinuityCurvature"
 HEIGHT_MODE = "relativeToStartPoint"
 TURN_PASS = "toPointAndPassWithContinuityCurvature"
 GIMBAL_PITCH_MODE = "manual"
+GIMBAL_ROTATE, TAKE_PHOTO = "gimbalRotate", "takePhoto"
 #: Reference ranges of ``takeOffSecurityHeight`` (m) and ``globalTransitionalSpeed`` (m/s).
 TAKEOFF_SECURITY_RANGE_M = (2.0, 1500.0)
 MAX_TRANSITIONAL_SPEED_MPS = 15.0
@@ -92,6 +96,7 @@ MAX_TRANSITIONAL_SPEED_MPS = 15.0
 _LATLON_DECIMALS = 10
 _METRE_DECIMALS = 4
 _SPEED_DECIMALS = 3
+_DEGREE_DECIMALS = 2
 #: The hold a reader gives a stop without a hover (s): the follower's stop.
 _STOP_S = 1e-6
 #: Zip entries' timestamp (the zip format's earliest): no wall clock in the file.
@@ -143,6 +148,8 @@ class _Point:
     damping_m: float | None  # None: stop at the point
     heading_deg: int | None  # compass angle (None: follow the course)
     heading_path: str
+    gimbal_pitch_deg: float | None  # the plan's pitch at the waypoint (None: no camera)
+    photos: int  # takePhoto actions on reaching the point
 
 
 def compass_deg(yaw_rad: FloatArray, heading_deg: float) -> FloatArray:
@@ -171,17 +178,25 @@ def _points(
     legs = [w.speed_mps for w in mission.waypoints[1:]]  # leg i ends at waypoint i + 1
     lengths = np.linalg.norm(np.diff(positions, axis=0), axis=1)
     n = len(mission.waypoints)
-    heading = plan.drone(mission.drone).heading
+    drone = plan.drone(mission.drone)
+    heading = drone.heading
     angles: list[int | None] = [None] * n
     paths = [HEADING_PATH_MODE] * n
+    pitches: list[float | None] = [None] * n
+    times = np.array([w.waypoint.time_s for w in mission.waypoints])
     if heading is not None:
-        planned = heading.evaluate(np.array([w.waypoint.time_s for w in mission.waypoints])).yaw
+        planned = heading.evaluate(times).yaw
+        span = (drone.waypoints.start_time_s, drone.waypoints.end_time_s)
+        on_plan = drone.waypoints.evaluate(times).p
+        pitch = gimbal_pitch(plan.scene, plan.windows, mission.drone, on_plan, times, span)
+        pitches = [float(np.degrees(g)) for g in pitch]
         angles = [round(float(a)) for a in compass_deg(planned, heading_deg)]
         for i in range(n - 1):
             # The short way unless the plan turns more than half a turn on the leg.
             turn = float(planned[i + 1] - planned[i])
             if abs(turn) > np.pi:
                 paths[i] = HEADING_COUNTER if turn > 0 else HEADING_CLOCKWISE
+    photos = photo_waypoints(plan, mission)
     out = []
     for i, w in enumerate(mission.waypoints):
         speed = legs[i] if i < len(legs) else (legs[-1] if legs else 0.0)
@@ -201,8 +216,26 @@ def _points(
                 damping,
                 angles[i],
                 paths[i],
+                pitches[i],
+                photos.count(i),
             )
         )
+    return out
+
+
+def photo_waypoints(plan: Plan, mission: DroneMission) -> list[int]:
+    """For each of the drone's photos (:attr:`Plan.photos`, in time order), the index of
+    the waypoint that takes it: of the two ends of the mission leg flown at the photo's
+    time, the one nearer the photo's planned position."""
+    photos = [ph for ph in plan.photos if ph.drone == mission.drone]
+    times = np.array([w.waypoint.time_s for w in mission.waypoints])
+    positions = np.array([w.position_m for w in mission.waypoints]).reshape(-1, 3)
+    out = []
+    for ph in photos:
+        i = int(np.clip(np.searchsorted(times, ph.time_s, side="right") - 1, 0, len(times) - 1))
+        ends = [i, min(i + 1, len(times) - 1)]
+        gaps = [float(np.linalg.norm(positions[j] - np.asarray(ph.position_m))) for j in ends]
+        out.append(ends[int(np.argmin(gaps))])
     return out
 
 
@@ -261,7 +294,12 @@ def _turn(mark: ET.Element, p: _Point) -> None:
         _sub(mark, "useStraightLine", "1")
 
 
-def _hold(mark: ET.Element, index: int, p: _Point, group_id: int) -> None:
+def _has_actions(p: _Point) -> bool:
+    return p.hold_s > 0 or p.gimbal_pitch_deg is not None or p.photos > 0
+
+
+def _actions(mark: ET.Element, index: int, p: _Point, group_id: int) -> None:
+    """One ``reachPoint`` group: the gimbal to the plan's pitch, the photos, the hold."""
     group = _sub(mark, "actionGroup")
     _sub(group, "actionGroupId", str(group_id))
     _sub(group, "actionGroupStartIndex", str(index))
@@ -269,11 +307,38 @@ def _hold(mark: ET.Element, index: int, p: _Point, group_id: int) -> None:
     _sub(group, "actionGroupMode", "sequence")
     trigger = _sub(group, "actionTrigger")
     _sub(trigger, "actionTriggerType", "reachPoint")
-    action = _sub(group, "action")
-    _sub(action, "actionId", "0")
-    _sub(action, "actionActuatorFunc", "hover")
-    params = _sub(action, "actionActuatorFuncParam")
-    _sub(params, "hoverTime", _number(p.hold_s, 3))
+    ids = iter(range(p.photos + 2))
+
+    def action(func: str) -> ET.Element:
+        element = _sub(group, "action")
+        _sub(element, "actionId", str(next(ids)))
+        _sub(element, "actionActuatorFunc", func)
+        return _sub(element, "actionActuatorFuncParam")
+
+    if p.gimbal_pitch_deg is not None:
+        params = action(GIMBAL_ROTATE)
+        for tag, value in (
+            ("gimbalHeadingYawBase", "north"),
+            ("gimbalRotateMode", "absoluteAngle"),
+            ("gimbalPitchRotateEnable", "1"),
+            ("gimbalPitchRotateAngle", _number(p.gimbal_pitch_deg, _DEGREE_DECIMALS)),
+            ("gimbalRollRotateEnable", "0"),
+            ("gimbalRollRotateAngle", "0"),
+            ("gimbalYawRotateEnable", "0"),
+            ("gimbalYawRotateAngle", "0"),
+            ("gimbalRotateTimeEnable", "0"),
+            ("gimbalRotateTime", "0"),
+            ("payloadPositionIndex", "0"),
+        ):
+            _sub(params, tag, value)
+    for _ in range(p.photos):
+        params = action(TAKE_PHOTO)
+        _sub(params, "payloadPositionIndex", "0")
+        _sub(params, "fileSuffix", f"wp{index}")
+        _sub(params, "useGlobalPayloadLensIndex", "1")
+    if p.hold_s > 0:
+        params = action("hover")
+        _sub(params, "hoverTime", _number(p.hold_s, 3))
 
 
 def _document(root_children: Callable[[ET.Element], None]) -> str:
@@ -300,10 +365,11 @@ def wpml_documents(
     points = _points(plan, mission, origin, heading_deg, tolerance_m)
     cruise = _number(max(p.speed_mps for p in points), _SPEED_DECIMALS)
 
-    # Action group ids are unique within the file, from 0: one group per hold.
+    # Action group ids are unique within the file, from 0: one group per waypoint with
+    # actions (a hold; a camera plan's gimbal pitch and photos).
     group_ids: list[int | None] = []
     for p in points:
-        group_ids.append(sum(g is not None for g in group_ids) if p.hold_s > 0 else None)
+        group_ids.append(sum(g is not None for g in group_ids) if _has_actions(p) else None)
 
     def template(doc: ET.Element) -> None:
         _mission_config(doc, plan, mission, options, waylines=False)
@@ -332,7 +398,7 @@ def wpml_documents(
             _turn(mark, p)
             group = group_ids[i]
             if group is not None:
-                _hold(mark, i, p, group)
+                _actions(mark, i, p, group)
 
     def waylines(doc: ET.Element) -> None:
         _mission_config(doc, plan, mission, options, waylines=True)
@@ -349,7 +415,7 @@ def wpml_documents(
             _turn(mark, p)
             group = group_ids[i]
             if group is not None:
-                _hold(mark, i, p, group)
+                _actions(mark, i, p, group)
 
     return _document(template), _document(waylines)
 

@@ -12,6 +12,8 @@ import pytest
 
 from stlmission.export import GeodeticOrigin, export_plan
 from stlmission.export.certify import course_yaw
+from stlmission.export.geodesy import plan_coordinates_to_local
+from stlmission.export.mission_items import WaypointOptions, drone_mission
 from stlmission.export.wpml import WPML_NS, compass_deg, compass_to_yaw
 from stlmission.model.labels import ClauseKind
 from stlmission.model.plan import Plan
@@ -70,3 +72,59 @@ def test_course_yaw_holds_its_last_direction() -> None:
     assert yaw[0] == pytest.approx(0.3)  # not moving yet (vertical only)
     assert yaw[1] == pytest.approx(np.pi / 4) and yaw[2] == pytest.approx(np.pi / 4)
     assert yaw[3] == pytest.approx(np.pi)  # unwrapped, continuous
+
+
+def _actions(mark: ET.Element, func: str) -> list[ET.Element]:
+    """The parameters of ``mark``'s actions of kind ``func``."""
+    w = f"{{{WPML_NS}}}"
+    out = []
+    for a in mark.iter(f"{w}action"):
+        params = a.find(f"{w}actionActuatorFuncParam")
+        if a.findtext(f"{w}actionActuatorFunc") == func:
+            assert params is not None
+            out.append(params)
+    return out
+
+
+def test_wpml_carries_the_gimbal_pitch_and_photos(plan: Plan, tmp_path: Path) -> None:
+    """Read back independently: each waypoint's gimbalRotate is the plan's pitch at the
+    waypoint's time (from plan.json's samples), every photo is a takePhoto at a waypoint
+    within half the leg it falls on of the photo's planned position."""
+    result = export_plan(plan, "wpml", tmp_path, origin=ORIGIN, heading_deg=25.0)
+    w = f"{{{WPML_NS}}}"
+    worst_photo, worst_pitch = 0.0, 0.0
+    for f, d in zip(result.files, plan.drones, strict=True):
+        mission = drone_mission(plan, d.name, WaypointOptions(radius_in_file=False))
+        launch = mission.launch_m
+        waylines = ET.fromstring(zipfile.ZipFile(f.path).read("wpmz/waylines.wpml"))
+        marks = list(waylines.iter("{http://www.opengis.net/kml/2.2}Placemark"))
+        lonlat = [
+            [float(x) for x in (m.findtext(".//{*}coordinates") or "").split(",")] for m in marks
+        ]
+        heights = [float(m.findtext(f"{w}executeHeight") or "nan") for m in marks]
+        lon, lat = np.array(lonlat).T
+        local = plan_coordinates_to_local(lat, lon, heights, ORIGIN, 25.0, float(launch[2]))
+        positions = local.reshape(-1, 3)
+        times = np.array([m.waypoint.time_s for m in mission.waypoints])
+        planned = np.array([m.position_m for m in mission.waypoints])
+        assert np.abs(positions - planned).max() < 1e-3  # the file's waypoint i is mission's i
+        samples = d.samples_dict(0.01, plan)
+        pitch = np.degrees(np.interp(times, samples["t"], samples["gimbal_pitch_rad"]))
+        rotations = [_actions(m, "gimbalRotate") for m in marks]
+        assert all(len(r) == 1 for r in rotations)
+        for r, expected in zip(rotations, pitch, strict=True):
+            assert r[0].findtext(f"{w}gimbalRotateMode") == "absoluteAngle"
+            assert r[0].findtext(f"{w}gimbalPitchRotateEnable") == "1"
+            written = float(r[0].findtext(f"{w}gimbalPitchRotateAngle") or "nan")
+            worst_pitch = max(worst_pitch, abs(written - expected))
+        at = [i for i, m in enumerate(marks) for _ in _actions(m, "takePhoto")]
+        photos = [ph for ph in plan.photos if ph.drone == d.name]
+        assert photos and len(at) == len(photos)
+        for i, ph in zip(at, photos, strict=True):
+            k = int(np.clip(np.searchsorted(times, ph.time_s, side="right") - 1, 0, len(at)))
+            leg = float(np.linalg.norm(positions[min(k + 1, len(marks) - 1)] - positions[k]))
+            error = float(np.linalg.norm(positions[i] - np.asarray(ph.position_m)))
+            assert error <= 0.5 * leg + 1e-3, (ph, i)
+            worst_photo = max(worst_photo, error)
+    assert worst_pitch <= 0.1
+    print(f"worst gimbal pitch error {worst_pitch:.4f} deg, photo position {worst_photo:.3f} m")

@@ -78,6 +78,14 @@ ENUMS: dict[str, set[str]] = {
     "useGlobalSpeed": {"0", "1"},
     "useGlobalHeadingParam": {"0", "1"},
     "useGlobalTurnParam": {"0", "1"},
+    # gimbalRotate and takePhoto parameters (common elements, action parameters)
+    "gimbalHeadingYawBase": {"north"},
+    "gimbalRotateMode": {"absoluteAngle"},
+    "gimbalPitchRotateEnable": {"0", "1"},
+    "gimbalRollRotateEnable": {"0", "1"},
+    "gimbalYawRotateEnable": {"0", "1"},
+    "gimbalRotateTimeEnable": {"0", "1"},
+    "useGlobalPayloadLensIndex": {"0", "1"},
 }  # fmt: skip
 
 #: The required children the reference lists, per parent, for a waypoint template with
@@ -124,6 +132,18 @@ ACTION_GROUP = [
     "actionGroupId", "actionGroupStartIndex", "actionGroupEndIndex", "actionGroupMode",
     "actionTrigger", "action",
 ]  # fmt: skip
+#: The required parameters of each action this export writes (common elements,
+#: ``actionActuatorFuncParam`` per ``actionActuatorFunc``).
+ACTION_PARAMS: dict[str, list[str]] = {
+    "hover": ["hoverTime"],
+    "takePhoto": ["payloadPositionIndex", "fileSuffix", "useGlobalPayloadLensIndex"],
+    "gimbalRotate": [
+        "payloadPositionIndex", "gimbalHeadingYawBase", "gimbalRotateMode",
+        "gimbalPitchRotateEnable", "gimbalPitchRotateAngle", "gimbalRollRotateEnable",
+        "gimbalRollRotateAngle", "gimbalYawRotateEnable", "gimbalYawRotateAngle",
+        "gimbalRotateTimeEnable", "gimbalRotateTime",
+    ],
+}  # fmt: skip
 #: Every wpml element name of the reference that this export may write.
 KNOWN = {
     name
@@ -135,7 +155,7 @@ KNOWN = {
     "waypointTurnDampingDist", "useStraightLine", "waypointHeadingAngle",
     "actionActuatorFuncParam",
     "hoverTime",
-}  # fmt: skip
+} | {name for params in ACTION_PARAMS.values() for name in params}  # fmt: skip
 
 
 def _w(tag: str) -> str:
@@ -176,6 +196,11 @@ def _check_structure(root: ET.Element, kind: str) -> list[ET.Element]:
     for param in root.iter(_w("waypointHeadingParam")):  # the angle iff smoothTransition
         planned = param.findtext(_w("waypointHeadingMode")) == "smoothTransition"
         assert (param.find(_w("waypointHeadingAngle")) is not None) == planned
+    for action in root.iter(_w("action")):
+        func = action.findtext(_w("actionActuatorFunc")) or ""
+        params = action.find(_w("actionActuatorFuncParam"))
+        assert func in ACTION_PARAMS and params is not None, func
+        _check_children(params, ACTION_PARAMS[func], f"{kind} {func}")
     for element in root.iter():
         ns, _, tag = element.tag[1:].partition("}")
         if ns == WPML:
@@ -205,8 +230,7 @@ def _check_structure(root: ET.Element, kind: str) -> list[ET.Element]:
             _check_children(group, ACTION_GROUP, f"{kind} actionGroup")
             assert group.findtext(_w("actionGroupStartIndex")) == str(i)
             assert group.findtext(_w("actionGroupEndIndex")) == str(i)
-            hover = f"{_w('action')}/{_w('actionActuatorFuncParam')}/{_w('hoverTime')}"
-            assert float(group.findtext(hover) or 0) > 0
+            assert all(float(h.text or 0) > 0 for h in group.iter(_w("hoverTime")))
             group_ids.append(group.findtext(_w("actionGroupId")))
     assert group_ids == [str(k) for k in range(len(group_ids))]  # unique, from 0
     return marks
@@ -219,7 +243,7 @@ def _check_turn(mark: ET.Element, *, first_or_last: bool) -> None:
     and holds, passes along straight lines elsewhere."""
     mode = mark.findtext(f"{_w('waypointTurnParam')}/{_w('waypointTurnMode')}")
     damping = mark.findtext(f"{_w('waypointTurnParam')}/{_w('waypointTurnDampingDist')}")
-    holds = mark.find(_w("actionGroup")) is not None
+    holds = mark.find(f".//{_w('hoverTime')}") is not None
     if first_or_last or holds:
         assert mode == "toPointAndStopWithDiscontinuityCurvature" and damping is None
     else:
@@ -242,6 +266,9 @@ def test_files_follow_the_reference(tmp_path: Path) -> None:
             assert a.findtext(point) == b.findtext(point)
             assert a.findtext(_w("height")) == b.findtext(_w("executeHeight"))
             assert a.findtext(_w("waypointSpeed")) == b.findtext(_w("waypointSpeed"))
+        # no camera: hover is the only action (the file as before the camera actions)
+        funcs = {e.text for e in roots["waylines"].iter(_w("actionActuatorFunc"))}
+        assert funcs <= {"hover"}
         # uav1 holds at the pylon: one hover action group
         if f.drone == "uav1":
             assert len(roots["waylines"].findall(f".//{_w('actionGroup')}")) >= 1
