@@ -42,6 +42,7 @@ from stlmission.export.frames import launch_point
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import InputError
 from stlmission.maths.dynamics import Limits, Waypoints, directional_limits
+from stlmission.model.aiming import gimbal_pitch
 from stlmission.model.plan import Plan
 
 #: Smallest acceptance radius written (PX4's NAV_ACC_RAD minimum).
@@ -325,3 +326,32 @@ def _calibrate(
         lands=lands, land_z_m=ground_z,
     )  # fmt: skip
     return speeds, path.reached_s
+
+
+def gimbal_pitches_deg(plan: Plan, mission: DroneMission) -> list[float] | None:
+    """The plan's gimbal pitch (degrees, negative down) at each waypoint's time, for a
+    drone with a planned heading (a camera); ``None`` for one without."""
+    drone = plan.drone(mission.drone)
+    if drone.heading is None:
+        return None
+    times = np.array([w.waypoint.time_s for w in mission.waypoints])
+    span = (drone.waypoints.start_time_s, drone.waypoints.end_time_s)
+    on_plan = drone.waypoints.evaluate(times).p
+    pitch = gimbal_pitch(plan.scene, plan.windows, mission.drone, on_plan, times, span)
+    return [float(np.degrees(g)) for g in pitch]
+
+
+def photo_waypoints(plan: Plan, mission: DroneMission) -> list[int]:
+    """For each of the drone's photos (:attr:`Plan.photos`, in time order), the index of
+    the waypoint that takes it: of the two ends of the mission leg flown at the photo's
+    time, the one nearer the photo's planned position."""
+    photos = [ph for ph in plan.photos if ph.drone == mission.drone]
+    times = np.array([w.waypoint.time_s for w in mission.waypoints])
+    positions = np.array([w.position_m for w in mission.waypoints]).reshape(-1, 3)
+    out = []
+    for ph in photos:
+        i = int(np.clip(np.searchsorted(times, ph.time_s, side="right") - 1, 0, len(times) - 1))
+        ends = [i, min(i + 1, len(times) - 1)]
+        gaps = [float(np.linalg.norm(positions[j] - np.asarray(ph.position_m))) for j in ends]
+        out.append(ends[int(np.argmin(gaps))])
+    return out

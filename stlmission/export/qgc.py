@@ -10,6 +10,11 @@ Items, in order, numbered by ``doJumpId`` from 1:
 - per waypoint, ``MAV_CMD_DO_CHANGE_SPEED`` (178, ground speed of the leg that ends
   there) then ``MAV_CMD_NAV_WAYPOINT`` (16) with params ``[hold_s,
   acceptance_radius_m, 0 (pass through), null (yaw: not planned), lat, lon, alt]``;
+- for a camera plan, after each waypoint, ``MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW`` (1000,
+  params ``[pitch_deg, null, null, null, PITCH_LOCK, 0, 0]``: the plan's gimbal pitch at
+  the waypoint's time, from the horizon, negative down) and one
+  ``MAV_CMD_IMAGE_START_CAPTURE`` (2000, ``[0, 0, 1, n]``: one image, sequence number n)
+  per plan photo placed there (the nearer end of the leg it falls on);
 - ``MAV_CMD_NAV_LAND`` (21) below the last waypoint when the plan ends in the home box.
   LAND, not RTL: RTL would first climb to the autopilot's return altitude and fly a path
   the plan never checked.
@@ -20,8 +25,8 @@ to home). The geofence has an inclusion polygon, the workspace's footprint, and 
 exclusion polygon around the tower's footprint (its obstacle boxes, already inflated by
 the obstacle margin) when no drone's planned path crosses it; the workspace's ceiling
 is not in the file (set the autopilot's maximum altitude, PX4 ``GF_MAX_VER_DIST``).
-No region-of-interest, gimbal or camera items yet, also for a camera mission (its yaw is
-not written either: param 4 is null).
+The planned yaw is not written (param 4 is null: the autopilot's own yaw mode, which the
+certificate models as the course), nor a region of interest.
 """
 
 from __future__ import annotations
@@ -41,7 +46,13 @@ from stlmission.export.geodesy import (
     local_to_plan_coordinates,
     plan_coordinates_to_local,
 )
-from stlmission.export.mission_items import DroneMission, WaypointOptions, drone_mission
+from stlmission.export.mission_items import (
+    DroneMission,
+    WaypointOptions,
+    drone_mission,
+    gimbal_pitches_deg,
+    photo_waypoints,
+)
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import InputError
 from stlmission.model.plan import Plan
@@ -52,6 +63,8 @@ MAV_CMD_NAV_LAND = 21
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_CMD_NAV_DELAY = 93
 MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW = 1000
+MAV_CMD_IMAGE_START_CAPTURE = 2000
 MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_TYPE_QUADROTOR = 2
@@ -61,6 +74,12 @@ FIRMWARE_TYPES: dict[str, int] = {"generic": 0, "ardupilot": 3, "px4": 12}
 _QGC_ALTITUDE_MODE_RELATIVE = 1
 #: DO_CHANGE_SPEED param 1: ground speed.
 _SPEED_TYPE_GROUND = 1
+#: GIMBAL_MANAGER_FLAGS_PITCH_LOCK: the pitch is relative to the horizon, not the vehicle.
+_GIMBAL_PITCH_LOCK = 8
+_DEGREE_DECIMALS = 2
+#: Items the follower does not fly: the delay (the start is synchronised by the caller),
+#: the gimbal and the camera (the certificate aims by the plan's pitch rule).
+_NOT_FLOWN = (MAV_CMD_NAV_DELAY, MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, MAV_CMD_IMAGE_START_CAPTURE)
 
 #: Decimals written in the .plan: 1e-10 degree is about 11 µm on the ground.
 _LATLON_DECIMALS = 10
@@ -207,6 +226,11 @@ def qgc_plan(
     if options.start_utc is not None:
         h, m, s = (float(x) for x in options.start_utc.split(":"))
         add(MAV_CMD_NAV_DELAY, MAV_FRAME_MISSION, [-1, h, m, s, 0, 0, 0], None)
+    # A camera plan: the gimbal to the plan's pitch on reaching each waypoint, and each
+    # photo at the waypoint nearer its planned position.
+    pitches = gimbal_pitches_deg(plan, mission)
+    photos = photo_waypoints(plan, mission)
+    shots = 0
     # The start is a waypoint too (reached at once after the take-off): the follower
     # model, which chose the leg speeds, flies the same list.
     for i in range(len(mission.waypoints)):
@@ -222,6 +246,14 @@ def qgc_plan(
         a = _r(alt[i], _METRE_DECIMALS)
         params = [_r(w.hold_s, 3), _r(w.acceptance_radius_m, 4), 0, None, *ll(i), a]
         add(MAV_CMD_NAV_WAYPOINT, MAV_FRAME_GLOBAL_RELATIVE_ALT, params, a)
+        if pitches is not None:
+            pitch = _r(pitches[i], _DEGREE_DECIMALS)
+            params = [pitch, None, None, None, _GIMBAL_PITCH_LOCK, 0, 0]
+            add(MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, MAV_FRAME_MISSION, params, None)
+        for _ in range(photos.count(i)):
+            shots += 1
+            params = [0, 0, 1, shots, None, None, None]
+            add(MAV_CMD_IMAGE_START_CAPTURE, MAV_FRAME_MISSION, params, None)
     if mission.lands:
         last = len(mission.waypoints) - 1
         add(MAV_CMD_NAV_LAND, MAV_FRAME_GLOBAL_RELATIVE_ALT, [0, 0, 0, None, *ll(last), 0.0], 0.0)
@@ -307,7 +339,7 @@ def read_qgc(
             takeoff = True
         elif command == MAV_CMD_NAV_LAND:
             lands = True
-        elif command != MAV_CMD_NAV_DELAY:
+        elif command not in _NOT_FLOWN:
             raise InputError(f"{source}: $.mission.items[{k}].command: unknown command {command}")
         previous = command
     data = np.array(raw, dtype=float).reshape(-1, 6)

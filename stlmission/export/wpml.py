@@ -58,11 +58,15 @@ from stlmission.export.geodesy import (
     local_to_plan_coordinates,
     plan_coordinates_to_local,
 )
-from stlmission.export.mission_items import MIN_ACCEPTANCE_RADIUS_M, DroneMission
+from stlmission.export.mission_items import (
+    MIN_ACCEPTANCE_RADIUS_M,
+    DroneMission,
+    gimbal_pitches_deg,
+    photo_waypoints,
+)
 from stlmission.export.qgc import ReadMission
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import InputError
-from stlmission.model.aiming import gimbal_pitch
 from stlmission.model.plan import Plan
 
 KML_NS = "http://www.opengis.net/kml/2.2"
@@ -182,14 +186,11 @@ def _points(
     heading = drone.heading
     angles: list[int | None] = [None] * n
     paths = [HEADING_PATH_MODE] * n
-    pitches: list[float | None] = [None] * n
+    planned_pitch = gimbal_pitches_deg(plan, mission)
+    pitches: list[float | None] = [None] * n if planned_pitch is None else list(planned_pitch)
     times = np.array([w.waypoint.time_s for w in mission.waypoints])
     if heading is not None:
         planned = heading.evaluate(times).yaw
-        span = (drone.waypoints.start_time_s, drone.waypoints.end_time_s)
-        on_plan = drone.waypoints.evaluate(times).p
-        pitch = gimbal_pitch(plan.scene, plan.windows, mission.drone, on_plan, times, span)
-        pitches = [float(np.degrees(g)) for g in pitch]
         angles = [round(float(a)) for a in compass_deg(planned, heading_deg)]
         for i in range(n - 1):
             # The short way unless the plan turns more than half a turn on the leg.
@@ -220,22 +221,6 @@ def _points(
                 photos.count(i),
             )
         )
-    return out
-
-
-def photo_waypoints(plan: Plan, mission: DroneMission) -> list[int]:
-    """For each of the drone's photos (:attr:`Plan.photos`, in time order), the index of
-    the waypoint that takes it: of the two ends of the mission leg flown at the photo's
-    time, the one nearer the photo's planned position."""
-    photos = [ph for ph in plan.photos if ph.drone == mission.drone]
-    times = np.array([w.waypoint.time_s for w in mission.waypoints])
-    positions = np.array([w.position_m for w in mission.waypoints]).reshape(-1, 3)
-    out = []
-    for ph in photos:
-        i = int(np.clip(np.searchsorted(times, ph.time_s, side="right") - 1, 0, len(times) - 1))
-        ends = [i, min(i + 1, len(times) - 1)]
-        gaps = [float(np.linalg.norm(positions[j] - np.asarray(ph.position_m))) for j in ends]
-        out.append(ends[int(np.argmin(gaps))])
     return out
 
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -10,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stlmission.export import GeodeticOrigin, export_plan
+from stlmission.export import GeodeticOrigin, QgcOptions, export_plan
 from stlmission.export.certify import course_yaw
 from stlmission.export.geodesy import plan_coordinates_to_local
 from stlmission.export.mission_items import WaypointOptions, drone_mission
@@ -128,3 +129,40 @@ def test_wpml_carries_the_gimbal_pitch_and_photos(plan: Plan, tmp_path: Path) ->
             worst_photo = max(worst_photo, error)
     assert worst_pitch <= 0.1
     print(f"worst gimbal pitch error {worst_pitch:.4f} deg, photo position {worst_photo:.3f} m")
+
+
+def test_qgc_carries_the_gimbal_pitch_and_photos(plan: Plan, tmp_path: Path) -> None:
+    """Read back independently: after each NAV_WAYPOINT a DO_GIMBAL_MANAGER_PITCHYAW at the
+    plan's pitch there (horizon-locked), and one IMAGE_START_CAPTURE per plan photo, numbered
+    1..n, at a waypoint within half the leg it falls on of the photo's planned position."""
+    result = export_plan(plan, "qgc", tmp_path, origin=ORIGIN, heading_deg=25.0)
+    for f, d in zip(result.files, plan.drones, strict=True):
+        mission = drone_mission(plan, d.name, QgcOptions().waypoints)
+        items = json.loads(Path(f.path).read_text())["mission"]["items"]
+        commands = [item["command"] for item in items]
+        waypoints = [k for k, c in enumerate(commands) if c == 16]
+        assert len(waypoints) == len(mission.waypoints)
+        times = np.array([m.waypoint.time_s for m in mission.waypoints])
+        samples = d.samples_dict(0.01, plan)
+        pitch = np.degrees(np.interp(times, samples["t"], samples["gimbal_pitch_rad"]))
+        for k, expected in zip(waypoints, pitch, strict=True):
+            gimbal = items[k + 1]
+            assert gimbal["command"] == 1000 and gimbal["params"][4] == 8  # PITCH_LOCK
+            assert gimbal["params"][1] is None  # yaw: not set (NaN)
+            assert abs(gimbal["params"][0] - expected) <= 0.1
+        p = np.array([[items[k]["params"][i] for i in (4, 5, 6)] for k in waypoints])
+        local = plan_coordinates_to_local(
+            p[:, 0], p[:, 1], p[:, 2], ORIGIN, 25.0, float(mission.launch_m[2])
+        ).reshape(-1, 3)
+        at = [
+            max(i for i, w in enumerate(waypoints) if w < k)
+            for k, c in enumerate(commands)
+            if c == 2000
+        ]
+        shots = [items[k]["params"][3] for k, c in enumerate(commands) if c == 2000]
+        photos = [ph for ph in plan.photos if ph.drone == d.name]
+        assert photos and shots == list(range(1, len(photos) + 1))
+        for i, ph in zip(at, photos, strict=True):
+            j = int(np.clip(np.searchsorted(times, ph.time_s, side="right") - 1, 0, len(at)))
+            leg = float(np.linalg.norm(local[min(j + 1, len(local) - 1)] - local[j]))
+            assert float(np.linalg.norm(local[i] - np.asarray(ph.position_m))) <= 0.5 * leg + 1e-3
