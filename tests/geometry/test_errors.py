@@ -190,8 +190,9 @@ def test_scan_to_the_root_passes_the_other_blades() -> None:
     data["safety"]["obstacle_margin_m"] = 3.5
     _raises(
         InfeasibleError,
-        r"scans\[\d\] \(blade1_\w+\): the scan tube .* comes within [0-9.]+ m of the blade_\d, "
-        r"closer than safety\.obstacle_margin_m = 3\.5 m by [0-9.]+ m",
+        r"scans\[\d\] \(blade1_\w+\): the scan tube .* comes within [0-9.]+ m of the blade_\d "
+        r"at span [0-9.]+ m of blade_1, closer than safety\.obstacle_margin_m = 3\.5 m by "
+        r"[0-9.]+ m",
         data,
     )
 
