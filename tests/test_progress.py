@@ -31,14 +31,27 @@ def test_display_under_ci_prints_a_status_line_every_period(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.setenv("CI", "true")
-    clock = iter([0.0, 1.0, 11.0, 12.0])
+    clock = iter([0.0, 1.0, 11.0, 12.0, 22.0])
     monkeypatch.setattr("stlmission.cli.progress.time.perf_counter", lambda: next(clock))
     shown = Display(verbosity=1, lines_level=2)
-    for step in range(4):
-        status(shown, "simulate", f"step {step}", step / 4)
+    for step in range(5):
+        status(shown, "simulate", f"step {step}", step / 5)
     shown("only at -v")
     err = capsys.readouterr().err.splitlines()
-    assert err == ["simulate: step 0 (0 s)", "simulate: step 2 (11 s)"]
+    assert err == ["simulate: step 2 (11 s)", "simulate: step 4 (22 s)"]
+
+
+def test_display_under_ci_is_silent_for_a_task_shorter_than_a_period(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("CI", "true")
+    clock = iter([0.0, 9.0])
+    monkeypatch.setattr("stlmission.cli.progress.time.perf_counter", lambda: next(clock))
+    shown = Display(verbosity=1)
+    status(shown, "targets", "loading the structure")
+    status(shown, "targets", "extracting the tasks")
+    finished(shown, "targets")
+    assert capsys.readouterr().err == ""
 
 
 def test_quiet_display_prints_nothing(

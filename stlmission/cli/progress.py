@@ -4,7 +4,9 @@ On a terminal (and not ``-q``) the stages' status (:mod:`stlmission.kernel.progr
 live line on stderr, with the elapsed time, cleared when the task ends; log lines print
 above it. When stderr is not a terminal the status is not drawn, except under CI
 (``CI`` set, as every CI system does), where it becomes a plain line every
-:data:`CI_PERIOD_S` seconds per task, so a long job shows it is alive.
+:data:`CI_PERIOD_S` seconds per task, so a long job shows it is alive; a task that ends
+within the first period prints nothing, so a short command's output (and its one-line
+error) is the same under CI as anywhere else.
 """
 
 from __future__ import annotations
@@ -61,7 +63,7 @@ class Display:
         now = time.perf_counter()
         self._started.setdefault(task, now)
         if self.ci:
-            if now - self._last_line.get(task, -CI_PERIOD_S) >= CI_PERIOD_S:
+            if now - self._last_line.setdefault(task, now) >= CI_PERIOD_S:
                 self._last_line[task] = now
                 elapsed = now - self._started[task]
                 print(f"{task}: {text} ({elapsed:.0f} s)", file=sys.stderr, flush=True)
