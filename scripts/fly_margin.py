@@ -77,7 +77,7 @@ _PLAN: Any = None
 def _fly_cell(task: tuple[str, str, str, float, float, float, int]) -> list[dict[str, Any]]:
     """Every seed of one cell, batched (in a worker; the plan is loaded once per worker)."""
     global _PLAN
-    from stlmission.fly.batch import fly_plan_seeds
+    from stlmission.fly.batch import fly_plan_flights
     from stlmission.fly.flight import FlightOptions
     from stlmission.fly.vehicle import load_vehicle
     from stlmission.fly.wind import parse_wind
@@ -89,11 +89,10 @@ def _fly_cell(task: tuple[str, str, str, float, float, float, int]) -> list[dict
         _PLAN = Plan.from_dict(load_document(plan_path, "plan").data, plan_path)
     wind = parse_wind(f"dryden:{mean},{intensity},{heading}")
     started = time.perf_counter()
-    results = fly_plan_seeds(
+    results = fly_plan_flights(
         _PLAN,
         load_vehicle(vehicle_name),
-        FlightOptions(wind=wind, controller=controller),
-        list(range(seeds)),
+        [FlightOptions(wind=wind, controller=controller, seed=s) for s in range(seeds)],
     )
     wall = (time.perf_counter() - started) / seeds
     return [

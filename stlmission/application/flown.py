@@ -29,9 +29,9 @@ import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
-from stlmission.fly.batch import fly_plan_seeds
+from stlmission.fly.batch import fly_plan_flights
 from stlmission.fly.flight import DIVERGED_M
-from stlmission.fly.margin import FlySeeds, MarginResult, WindEnvelope, measure_margin
+from stlmission.fly.margin import FlyFlights, MarginResult, WindEnvelope, measure_margin
 from stlmission.fly.vehicle import Vehicle, load_vehicle
 from stlmission.kernel.artefacts import Document
 from stlmission.model.labels import ClauseKind
@@ -168,7 +168,7 @@ def fly_and_tighten(
     settings: RefineSettings,
     progress: Progress | None = None,
     vehicle: Vehicle | None = None,
-    fly: FlySeeds = fly_plan_seeds,
+    fly: FlyFlights = fly_plan_flights,
 ) -> FlownPlan:
     """Plan (``refine(settings)``: the plan and its artefact), fly (``fly``, as in
     :func:`~stlmission.fly.margin.measure_margin`) and re-plan with the measured losses

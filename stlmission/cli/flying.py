@@ -310,6 +310,10 @@ def margin(
     wind_tolerance: Annotated[
         float, typer.Option("--wind-tolerance", help="Bisection stops within this (m/s).")
     ] = 0.25,
+    jobs: Annotated[
+        int,
+        typer.Option("--jobs", "-j", help="Processes sharing the flights (same results)."),
+    ] = 1,
     as_json: JsonOption = False,
 ) -> None:
     """Measure the margin a plan keeps in N seeded flights in wind.
@@ -344,6 +348,8 @@ def margin(
         )
     if not (math.isfinite(wind_tolerance) and wind_tolerance > 0):
         raise InputError(f"--wind-tolerance: expected a number > 0, got {wind_tolerance:g}")
+    if jobs < 1:
+        raise InputError(f"--jobs: expected an integer >= 1, got {jobs}")
     chosen = load_vehicle(vehicle)
     doc, loaded = load_plan_input(plan)
     with display(lines_level=1) as progress:
@@ -358,6 +364,7 @@ def margin(
             progress=progress,
             max_wind_mps=max_wind,
             wind_tolerance_mps=wind_tolerance,
+            jobs=jobs,
         )
     _save(margin_doc, output)
     log(result.summary())

@@ -10,19 +10,32 @@ gains) read from rotorpy's own objects, and the same loop as
 :func:`stlmission.fly.flight.fly_drone` (zero-order hold, RK4 sub-steps, quaternion
 renormalised, rotor speeds clipped). The default controller
 (:class:`stlmission.fly.control.TrackingController`) is numpy over a batch already:
-the same object flies both paths. Every drone of every seed is one member of one batch
-(each member tracks its drone's reference), and each wind's whole series is drawn up
-front. ``tests/fly`` checks that it reproduces :func:`~stlmission.fly.flight.fly_drone`
-flight for flight to 1e-9 m with either controller.
+the same object flies both paths. Every drone of every flight is one column of one
+(20, B) state (each tracks its drone's reference), and each wind's whole series is
+drawn up front. A step is a few dozen numpy calls whatever B is: the fixed linear maps
+(rotation from the quaternion, ω × r_k, the rotor moments, inertia) are
+:class:`~stlmission.fly.control.ColumnMap` products, which also make a flight's
+numbers independent of the flights that share its batch. ``tests/fly`` checks that it
+reproduces :func:`~stlmission.fly.flight.fly_drone` flight for flight to 1e-9 m with either controller.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from stlmission.fly.control import TrackingController, cross, rotation
+from stlmission.fly.control import (
+    ColumnMap,
+    TrackingController,
+    attitude_error,
+    columns,
+    cross,
+    desired_attitude,
+    dot,
+    rotation,
+)
 from stlmission.fly.flat import FlatOutputs, flat_outputs
 from stlmission.fly.flight import (
     DIVERGED_M,
@@ -40,6 +53,7 @@ from stlmission.fly.vehicle import Vehicle
 from stlmission.fly.wind import wind_models
 from stlmission.kernel._types import FloatArray
 from stlmission.model.plan import Plan, fine_samples
+from stlmission.report import evaluate_clauses
 
 
 class BatchedQuadrotor:
@@ -71,85 +85,115 @@ class BatchedQuadrotor:
         self.tm_to_f = np.asarray(ctrl.TM_to_f, dtype=float)
         self.ctrl_k_eta = float(ctrl.k_eta)
         self.ctrl_mass = float(ctrl.mass)
+        self._linear_maps()
 
     # ------------------------------------------------------------------ controller
 
     def command(
         self, x: FloatArray, v: FloatArray, q: FloatArray, w: FloatArray, flat: dict[str, Any]
     ) -> FloatArray:
-        """SE3Control.update's motor speeds (B, 4) for the flat outputs of one time."""
-        pos_err = x - flat["x"]
-        dpos_err = v - flat["x_dot"]
+        """SE3Control.update's motor speeds (4, B) for state columns and the flat
+        outputs of one time (as :meth:`TrackingController.command`)."""
         f_des = self.ctrl_mass * (
-            -self.kp_pos * pos_err
-            - self.kd_pos * dpos_err
-            + flat["x_ddot"]
-            + np.array([0.0, 0.0, self.g])
+            -self.kp_pos[:, None] * (x - columns(flat["x"]))
+            - self.kd_pos[:, None] * (v - columns(flat["x_dot"]))
+            + columns(flat["x_ddot"])
+            + np.array([[0.0], [0.0], [self.g]])
         )
         R = rotation(q)
-        u1 = np.einsum("bi,bi->b", f_des, R[:, :, 2])
-        b3 = f_des / np.linalg.norm(f_des, axis=1, keepdims=True)
-        yaw = np.broadcast_to(np.asarray(flat["yaw"], dtype=float), u1.shape)
-        c1 = np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], axis=1)
-        b2 = cross(b3, c1)
-        b2 = b2 / np.linalg.norm(b2, axis=1, keepdims=True)
-        b1 = cross(b2, b3)
-        R_des = np.stack([b1, b2, b3], axis=2)  # columns b1, b2, b3
-        S = 0.5 * (np.einsum("bji,bjk->bik", R_des, R) - np.einsum("bji,bjk->bik", R, R_des))
-        att_err = np.stack([-S[:, 1, 2], S[:, 0, 2], -S[:, 0, 1]], axis=1)
-        yaw_dot = np.broadcast_to(np.asarray(flat["yaw_dot"], dtype=float), u1.shape)
-        w_err = w - np.stack([np.zeros_like(yaw_dot), np.zeros_like(yaw_dot), yaw_dot], axis=1)
-        Iw = w @ self.ctrl_inertia.T
-        u2 = (-self.kp_att * att_err - self.kd_att * w_err) @ self.ctrl_inertia.T + cross(w, Iw)
-        TM = np.concatenate([u1[:, None], u2], axis=1)
-        thrusts = TM @ self.tm_to_f.T
+        u1 = dot(f_des, R[:, 2])
+        yaw = np.asarray(flat["yaw"], dtype=float)
+        att_err, _ = attitude_error(desired_attitude(f_des, yaw), R)
+        w_err = w.copy()
+        w_err[2] -= np.asarray(flat["yaw_dot"], dtype=float)
+        Iw = self._ctrl_inertia(w)
+        u2 = self._ctrl_inertia(-self.kp_att * att_err - self.kd_att * w_err) + cross(w, Iw)
+        thrusts = self._tm_to_f(np.concatenate([u1[None, :], u2]))
         speeds = thrusts / self.ctrl_k_eta
         return np.asarray(np.sign(speeds) * np.sqrt(np.abs(speeds)), dtype=float)
 
     # ------------------------------------------------------------------ dynamics
 
+    def _linear_maps(self) -> None:
+        r"""The fixed linear and bilinear maps of the dynamics as small matrices, so
+        one step costs a few dozen numpy calls on (k, B) arrays whatever B is.
+
+        With :math:`q\omega = q \otimes \omega` (12 rows), :math:`\dot q = M_q\, q\omega`
+        (rotorpy's :math:`\tfrac12 G(q)^T \omega`); :math:`\omega \times r_k` for the
+        four rotors is :math:`M_\omega\, \omega` (12 rows); the moment
+        :math:`\sum_k r_k \times f_k` is :math:`M_f\, f` (f: 12 rows).
+        """
+        # q_dot = 0.5 G^T w, G = [[q3, q2, -q1, -q0], [-q2, q3, q0, -q1], [q1, -q0, q3, -q2]]
+        # as (sign, index of q) per entry.
+        G = (
+            ((1, 3), (1, 2), (-1, 1), (-1, 0)),
+            ((-1, 2), (1, 3), (1, 0), (-1, 1)),
+            ((1, 1), (-1, 0), (1, 3), (-1, 2)),
+        )
+        quat = np.zeros((4, 4, 3))  # q_dot_c = sum_{a, r} quat[c, a, r] q_a w_r
+        for r, row in enumerate(G):
+            for c, (sign, a) in enumerate(row):
+                quat[c, a, r] = 0.5 * sign
+        self.quat_map = ColumnMap(quat.reshape(4, 12))
+
+        def hat(r: FloatArray) -> FloatArray:
+            return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+        # w x r_k = -hat(r_k) w; r_k x f_k = hat(r_k) f_k.
+        self.omega_map = ColumnMap(np.concatenate([-hat(r) for r in self.rotors]))  # (12, 3)
+        self.force_map = ColumnMap(np.concatenate([hat(r) for r in self.rotors], axis=1))
+        self.yaw_map = ColumnMap((self.rotor_dir * self.k_m)[None, :])  # (1, 4)
+        self._inertia = ColumnMap(self.inertia)
+        self._inv_inertia = ColumnMap(self.inv_inertia)
+        self._ctrl_inertia = ColumnMap(self.ctrl_inertia)
+        self._tm_to_f = ColumnMap(self.tm_to_f)
+
     def derivative(self, s: FloatArray, cmd: FloatArray) -> FloatArray:
-        """Multirotor._s_dot_fn over the batch: s (B, 20) = x, v, q, w, wind, rotor speeds."""
-        v, q, w, wind, rotor = s[:, 3:6], s[:, 6:10], s[:, 10:13], s[:, 13:16], s[:, 16:20]
+        """Multirotor._s_dot_fn over the batch: s (20, B), rows x, v, q, w, wind, rotor
+        speeds; cmd (4, B)."""
+        B = s.shape[1]
+        v, q, w, rotor = s[3:6], s[6:10], s[10:13], s[16:20]
+        out = np.empty_like(s)
+        out[0:3] = v
+        out[6:10] = self.quat_map((q[:, None, :] * w[None, :, :]).reshape(12, B))
         R = rotation(q)
-        out = np.zeros_like(s)
-        out[:, 0:3] = v
-        q0, q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-        wx, wy, wz = w[:, 0], w[:, 1], w[:, 2]
-        # quat_dot = 0.5 G^T ω with rotorpy's G (Graf).
-        out[:, 6] = 0.5 * (q3 * wx - q2 * wy + q1 * wz)
-        out[:, 7] = 0.5 * (q2 * wx + q3 * wy - q0 * wz)
-        out[:, 8] = 0.5 * (-q1 * wx + q0 * wy + q3 * wz)
-        out[:, 9] = 0.5 * (-q0 * wx - q1 * wy - q2 * wz)
-        airspeed = np.einsum("bji,bj->bi", R, v - wind)  # body frame
-        # Local airspeed at each rotor: airspeed + ω × r_k, shape (B, 4, 3).
-        local = airspeed[:, None, :] + cross(w[:, None, :], self.rotors[None, :, :])
-        force = np.zeros((s.shape[0], 4, 3))
-        force[:, :, 2] = self.k_eta * rotor**2
-        moment_extra = np.zeros((s.shape[0], 3))
+        airspeed = np.add.reduce(
+            R * (v - s[13:16])[:, None, :], axis=0
+        )  # R^T (v - wind), body frame
+        # Local airspeed at each rotor: airspeed + w x r_k, (4, 3, B).
+        local = airspeed[None, :, :] + self.omega_map(w).reshape(4, 3, B)
+        squared = rotor * rotor
         if self.aero:
-            speed = np.linalg.norm(airspeed, axis=1, keepdims=True)
-            drag = -speed * self.drag * airspeed
-            force += -rotor[:, :, None] * self.rotor_drag * local
-            flap = np.stack([local[:, :, 1], -local[:, :, 0], np.zeros_like(rotor)], axis=2)
-            moment_extra += np.sum(-self.k_flap * rotor[:, :, None] * flap, axis=1)
-            force[:, :, 2] += self.k_h * (local[:, :, 0] ** 2 + local[:, :, 1] ** 2)
+            force = (-rotor[:, None, :] * self.rotor_drag[None, :, None]) * local
+            force[:, 2] += self.k_eta * squared
+            if self.k_h:
+                force[:, 2] += self.k_h * (local[:, 0] ** 2 + local[:, 1] ** 2)
+            speed = np.sqrt(np.add.reduce(airspeed * airspeed, axis=0))
+            total_body = np.add.reduce(force, axis=0) - speed * self.drag[:, None] * airspeed
         else:
-            drag = np.zeros_like(airspeed)
-        moment = np.sum(cross(self.rotors[None, :, :], force), axis=1)
-        moment[:, 2] += np.sum(self.rotor_dir * self.k_m * rotor**2, axis=1)
-        moment += moment_extra
-        total_body = np.sum(force, axis=1) + drag
-        total = np.einsum("bij,bj->bi", R, total_body)
-        out[:, 3:6] = (total + np.array([0.0, 0.0, -self.mass * self.g])) / self.mass
-        Iw = w @ self.inertia.T
-        out[:, 10:13] = (moment - cross(w, Iw)) @ self.inv_inertia.T
-        out[:, 16:20] = (cmd - rotor) / self.tau_m
+            force = np.zeros((4, 3, B))
+            force[:, 2] = self.k_eta * squared
+            total_body = np.add.reduce(force, axis=0)
+        moment = self.force_map(force.reshape(12, B))
+        moment[2] += self.yaw_map(squared)[0]
+        if self.aero and self.k_flap:
+            moment[0] -= self.k_flap * np.add.reduce(rotor * local[:, 1], axis=0)
+            moment[1] += self.k_flap * np.add.reduce(rotor * local[:, 0], axis=0)
+        out[3:6] = np.add.reduce(R * total_body[None, :, :], axis=1) / self.mass
+        out[5] -= self.g
+        Iw = self._inertia(w)
+        gyro = np.empty((3, B))
+        gyro[0] = w[1] * Iw[2] - w[2] * Iw[1]
+        gyro[1] = w[2] * Iw[0] - w[0] * Iw[2]
+        gyro[2] = w[0] * Iw[1] - w[1] * Iw[0]
+        out[10:13] = self._inv_inertia(moment - gyro)
+        out[13:16] = 0.0
+        out[16:20] = (cmd - rotor) / self.tau_m
         return out
 
 
 def _stacked(flats: list[FlatOutputs], owner: FloatArray) -> dict[str, FloatArray]:
-    """Every member's reference as rotorpy's ``flat_output`` keys, (n, B, 3) or (n, B)."""
+    """Every member's reference as rotorpy's ``flat_output`` keys, (n, 3, B) or (n, B)."""
     n = flats[0].t.shape[0]
     rates = [np.zeros(n) if f.yaw_dot is None else f.yaw_dot for f in flats]
     out = {
@@ -160,7 +204,10 @@ def _stacked(flats: list[FlatOutputs], owner: FloatArray) -> dict[str, FloatArra
         "yaw": np.stack([f.yaw for f in flats], axis=1),
         "yaw_dot": np.stack(rates, axis=1),
     }
-    return {k: v[:, owner] for k, v in out.items()}
+    out = {k: v[:, owner] for k, v in out.items()}
+    return {
+        k: np.ascontiguousarray(v.transpose(0, 2, 1) if v.ndim == 3 else v) for k, v in out.items()
+    }
 
 
 def fly_batch(
@@ -188,13 +235,14 @@ def fly_batch(
     quad = BatchedQuadrotor(vehicle)
     B, n = len(winds), t.shape[0]
     tracker = TrackingController(vehicle, B) if controller == "dob" else None
-    air = np.stack([w.series(max(n - 1, 1)) for w in winds], axis=1)  # (n - 1, B, 3)
-    s = np.zeros((B, 20))
-    s[:, 0:3] = np.stack([f.p[0] for f in flats])[owner]
-    s[:, 3:6] = np.stack([f.v[0] for f in flats])[owner]
-    s[:, 9] = 1.0
-    s[:, 16:20] = vehicle.hover_rotor_speed
-    p, v, q = np.empty((B, n, 3)), np.empty((B, n, 3)), np.empty((B, n, 4))
+    air = np.stack([w.series(max(n - 1, 1)) for w in winds], axis=2)  # (n - 1, 3, B)
+    s = np.zeros((20, B))  # one column per flight (quad.derivative's layout)
+    s[0:3] = np.stack([f.p[0] for f in flats])[owner].T
+    s[3:6] = np.stack([f.v[0] for f in flats])[owner].T
+    s[9] = 1.0
+    s[16:20] = vehicle.hover_rotor_speed
+    # Recorded time-major, (n, k, B), and turned into (B, n, k) at the end.
+    p, v, q = np.empty((n, 3, B)), np.empty((n, 3, B)), np.empty((n, 4, B))
     status = ["complete"] * B
     alive = np.ones(B, dtype=bool)
     lost_at = np.full(B, n)
@@ -202,26 +250,24 @@ def fly_batch(
     refs = _stacked(flats, owner)
     for i in range(n):
         ref = {k: val[i] for k, val in refs.items()}
-        p[:, i], v[:, i], q[:, i] = s[:, 0:3], s[:, 3:6], s[:, 6:10]
-        finite = np.isfinite(s[:, :13]).all(axis=1)
-        far = np.linalg.norm(s[:, 0:3] - ref["x"], axis=1) > DIVERGED_M
+        p[i], v[i], q[i] = s[0:3], s[3:6], s[6:10]
+        finite = np.isfinite(s[:13]).all(axis=0)
+        far = np.sqrt(np.add.reduce((s[0:3] - ref["x"]) ** 2, axis=0)) > DIVERGED_M
         for b in np.flatnonzero(alive & (~finite | far)):
             status[b] = f"diverged at t = {t[i]:.2f} s"
             alive[b] = False
             lost_at[b] = i
-            s[b] = np.nan_to_num(s[b])  # no longer recorded; keep the batch's arithmetic finite
-            s[b, 6:10] = (0.0, 0.0, 0.0, 1.0)
+            s[:, b] = np.nan_to_num(s[:, b])  # no longer recorded; keep the arithmetic finite
+            s[6:10, b] = (0.0, 0.0, 0.0, 1.0)
         if i == n - 1 or not alive.any():
             break
         h = float(t[i + 1] - t[i])
-        s[:, 13:16] = air[i]
+        s[13:16] = air[i]
         if tracker is None:
-            cmd = quad.command(s[:, 0:3], s[:, 3:6], s[:, 6:10], s[:, 10:13], ref)
+            cmd = quad.command(s[0:3], s[3:6], s[6:10], s[10:13], ref)
         else:
-            cmd = tracker.command(
-                s[:, 0:3], s[:, 3:6], s[:, 6:10], s[:, 10:13], s[:, 16:20], ref, h
-            )
-        cmd = np.clip(cmd, quad.speed_min, quad.speed_max)
+            cmd = tracker.command(s[0:3], s[3:6], s[6:10], s[10:13], s[16:20], ref, h)
+        cmd = np.minimum(np.maximum(cmd, quad.speed_min), quad.speed_max)
         dt = h / substeps
         for _ in range(substeps):
             k1 = quad.derivative(s, cmd)
@@ -229,8 +275,9 @@ def fly_batch(
             k3 = quad.derivative(s + 0.5 * dt * k2, cmd)
             k4 = quad.derivative(s + dt * k3, cmd)
             s = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        s[:, 6:10] /= np.linalg.norm(s[:, 6:10], axis=1, keepdims=True)
-        s[:, 16:20] = np.clip(s[:, 16:20], quad.speed_min, quad.speed_max)
+        s[6:10] /= np.sqrt(np.add.reduce(s[6:10] * s[6:10], axis=0))
+        s[16:20] = np.minimum(np.maximum(s[16:20], quad.speed_min), quad.speed_max)
+    p, v, q = (np.ascontiguousarray(a.transpose(2, 0, 1)) for a in (p, v, q))
     # A lost flight holds its last good sample from where it was lost.
     for b in np.flatnonzero(~alive):
         lost = int(lost_at[b])
@@ -239,31 +286,43 @@ def fly_batch(
     return status, p, v, q
 
 
-def fly_plan_seeds(
-    plan: Plan, vehicle: Vehicle, options: FlightOptions, seeds: list[int]
+def fly_plan_flights(
+    plan: Plan, vehicle: Vehicle, flights: Sequence[FlightOptions]
 ) -> list[FlightResult]:
-    """:func:`~stlmission.fly.flight.fly_plan` for every seed in ``seeds`` (the other
-    options fixed), each drone's flights batched; the same results, faster."""
-    import dataclasses
+    """:func:`~stlmission.fly.flight.fly_plan` for every options in ``flights`` (each
+    its own wind and seed; one rate and controller), every drone of every flight in one
+    batch: the same results, faster.
+
+    Raises
+    ------
+    InfeasibleError
+        A drone's limits or plan need more thrust or tilt than the vehicle delivers in
+        one of the winds.
+    """
     import time
 
+    if not flights:
+        return []
+    rate_hz, controller = flights[0].rate_hz, flights[0].controller
+    if any(o.rate_hz != rate_hz or o.controller != controller for o in flights):
+        raise ValueError("Expected one rate_hz and one controller for all flights.")
     started = time.perf_counter()
-    check_vehicle(plan, vehicle, options.wind, options.rate_hz)
-    t = fine_samples(plan, options.rate_hz).t
-    step = 1.0 / options.rate_hz
+    for wind in dict.fromkeys(o.wind for o in flights):
+        check_vehicle(plan, vehicle, wind, rate_hz)
+    t = fine_samples(plan, rate_hz).t
+    step = 1.0 / rate_hz
     altitude = _mean_altitude(plan)
     D = len(plan.drones)
-    streams = [wind_models(options.wind, D, altitude, step, seed) for seed in seeds]
     flats = [flat_outputs(drone.waypoints, t, drone.heading) for drone in plan.drones]
-    # Every drone of every seed in one batch: flight b is drone b % D of seed b // D.
-    winds = [winds[j] for winds in streams for j in range(D)]
-    owners = [j for _ in seeds for j in range(D)]
-    statuses, p, v, q = fly_batch(vehicle, flats, winds, options.controller, owners)
-    per_seed: list[list[DroneFlight]] = [[] for _ in seeds]
+    # Every drone of every flight in one batch: member b is drone b % D of flight b // D.
+    winds = [w for o in flights for w in wind_models(o.wind, D, altitude, step, o.seed)]
+    owners = [j for _ in flights for j in range(D)]
+    statuses, p, v, q = fly_batch(vehicle, flats, winds, controller, owners)
+    per_flight: list[list[DroneFlight]] = [[] for _ in flights]
     for b, j in enumerate(owners):
         error, tracking = _tracking(t, flats[j].p, p[b])
         tilt = float(np.max(_tilt_of(q[b])))
-        per_seed[b // D].append(
+        per_flight[b // D].append(
             DroneFlight(
                 plan.drones[j].name,
                 statuses[b],
@@ -277,14 +336,9 @@ def fly_plan_seeds(
                 tilt,
             )
         )
-    elapsed = (time.perf_counter() - started) / max(1, len(seeds))
+    planned = evaluate_clauses(plan)
+    elapsed = (time.perf_counter() - started) / len(flights)
     return [
-        flight_result(
-            plan,
-            vehicle,
-            dataclasses.replace(options, seed=seed),
-            tuple(flights),
-            {"total_s": elapsed},
-        )
-        for seed, flights in zip(seeds, per_seed)
+        flight_result(plan, vehicle, options, tuple(drones), {"total_s": elapsed}, planned)
+        for options, drones in zip(flights, per_flight)
     ]

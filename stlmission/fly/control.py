@@ -162,38 +162,116 @@ def gains_for(vehicle: Vehicle) -> Gains:
     )
 
 
+class ColumnMap:
+    """``X ↦ A X`` for a fixed small matrix A (m, k) on columns X (k, B), with the same
+    arithmetic for every column: each row's nonzeros gathered, scaled and summed in a
+    fixed order. BLAS kernels change with B (gemv for one column, edge kernels), so a
+    flight would differ in its last bits with the batch it is flown in; this way a
+    flight's numbers do not depend on which flights share its batch."""
+
+    def __init__(self, A: FloatArray) -> None:
+        A = np.atleast_2d(np.asarray(A, dtype=float))
+        rows = [np.flatnonzero(row) for row in A]
+        width = max(1, max(len(r) for r in rows))
+        self.index = np.zeros((A.shape[0], width), dtype=np.intp)
+        self.coefficient = np.zeros((A.shape[0], width, 1))
+        for i, r in enumerate(rows):
+            self.index[i, : len(r)] = r
+            self.coefficient[i, : len(r), 0] = A[i, r]
+
+    def __call__(self, X: FloatArray) -> FloatArray:
+        if self.index.shape[1] == 1:  # a diagonal or permutation: no sum
+            return np.asarray(X[self.index[:, 0]] * self.coefficient[:, 0])
+        return np.asarray(np.add.reduce(X[self.index] * self.coefficient, axis=1))
+
+
+def _rotation_map() -> FloatArray:
+    """M (9, 16) with R_ij |q|^2 = sum_ab M[3i + j, 4a + b] q_a q_b, q = [x, y, z, w]."""
+    x, y, z, w = range(4)
+    terms = {
+        (0, 0): ((w, w, 1), (x, x, 1), (y, y, -1), (z, z, -1)),
+        (1, 1): ((w, w, 1), (x, x, -1), (y, y, 1), (z, z, -1)),
+        (2, 2): ((w, w, 1), (x, x, -1), (y, y, -1), (z, z, 1)),
+        (0, 1): ((x, y, 2), (z, w, -2)),
+        (0, 2): ((x, z, 2), (y, w, 2)),
+        (1, 0): ((x, y, 2), (z, w, 2)),
+        (1, 2): ((y, z, 2), (x, w, -2)),
+        (2, 0): ((x, z, 2), (y, w, -2)),
+        (2, 1): ((y, z, 2), (x, w, 2)),
+    }
+    out = np.zeros((3, 3, 4, 4))
+    for (i, j), entries in terms.items():
+        for a, b, c in entries:
+            out[i, j, a, b] = c
+    return out.reshape(9, 16)
+
+
+_ROTATION = ColumnMap(_rotation_map())
+
+
 def rotation(q: FloatArray) -> FloatArray:
-    """Rotation matrices (B, 3, 3) of quaternions [x, y, z, w] (normalised first, as scipy)."""
-    q = q / np.sqrt(np.einsum("bi,bi->b", q, q))[:, None]
-    x, y, z, w = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    # Written into one array: the flights call this ~10^5 times on small batches, where
-    # nested np.stack calls cost more than the arithmetic.
-    R = np.empty((q.shape[0], 3, 3))
-    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
-    R[:, 0, 1] = 2 * (x * y - z * w)
-    R[:, 0, 2] = 2 * (x * z + y * w)
-    R[:, 1, 0] = 2 * (x * y + z * w)
-    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
-    R[:, 1, 2] = 2 * (y * z - x * w)
-    R[:, 2, 0] = 2 * (x * z - y * w)
-    R[:, 2, 1] = 2 * (y * z + x * w)
-    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    r"""Rotation matrices (3, 3, B) of quaternion columns q (4, B), [x, y, z, w].
+
+    The homogeneous form :math:`R(q) = M (q \otimes q) / |q|^2` is the rotation of the
+    normalised quaternion (as scipy normalises) in four numpy calls: the flights call
+    this ~10^5 times on small batches, where the number of calls, not the arithmetic,
+    is the cost.
+    """
+    B = q.shape[1]
+    qq = (q[:, None, :] * q[None, :, :]).reshape(16, B)
+    norm2 = qq[0] + qq[5] + qq[10] + qq[15]
+    return np.asarray((_ROTATION(qq) / norm2).reshape(3, 3, B))
 
 
 def cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise cross product over the last axis (``numpy.cross`` without its overhead)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    """Column-wise cross product of (3, B) arrays (``numpy.cross`` without its overhead)."""
     out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
     return out
 
 
+def dot(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Column-wise dot product of (3, B) arrays."""
+    return np.asarray(np.add.reduce(a * b, axis=0))
+
+
 def _unit(x: FloatArray) -> FloatArray:
-    return np.asarray(x / np.linalg.norm(x, axis=-1, keepdims=True))
+    return np.asarray(x / np.sqrt(dot(x, x)))
+
+
+def desired_attitude(force: FloatArray, yaw: FloatArray) -> FloatArray:
+    """SE(3) control's desired attitude (3, 3, B), columns b1, b2, b3: b3 along the
+    force (3, B), b1 towards the yaw (B,) in the plane normal to it."""
+    b3 = _unit(force)
+    cos, sin = np.cos(yaw), np.sin(yaw)
+    R = np.empty((3, 3, *force.shape[1:]))
+    # b3 x (cos ψ, sin ψ, 0), written out: the zero component adds nothing.
+    b2 = R[:, 1]
+    b2[0] = -b3[2] * sin
+    b2[1] = b3[2] * cos
+    b2[2] = b3[0] * sin - b3[1] * cos
+    b2 /= np.sqrt(dot(b2, b2))
+    R[:, 0] = cross(b2, b3)
+    R[:, 2] = b3
+    return R
+
+
+def attitude_error(R_des: FloatArray, R: FloatArray) -> tuple[FloatArray, FloatArray]:
+    r"""SE(3) control's attitude error :math:`e_R = \tfrac12 (R_d^T R - R^T R_d)^\vee`
+    (3, B), and :math:`R_d^T R` (3, 3, B)."""
+    M = np.add.reduce(R_des[:, :, None, :] * R[:, None, :, :], axis=0)
+    error = np.empty(R.shape[1:])
+    error[0] = M[2, 1] - M[1, 2]
+    error[1] = M[0, 2] - M[2, 0]
+    error[2] = M[1, 0] - M[0, 1]
+    return 0.5 * error, M
+
+
+def columns(value: object) -> FloatArray:
+    """A reference of one time as columns: (3,) for every member as (3, 1), or (3, B)."""
+    return np.asarray(value, dtype=float).reshape(3, -1)
 
 
 def allocation(params: dict[str, Any]) -> FloatArray:
@@ -210,8 +288,9 @@ def allocation(params: dict[str, Any]) -> FloatArray:
 class TrackingController:
     r"""The controller of the module docstring over a batch of ``batch`` vehicles.
 
-    It carries the observer's state (:math:`\hat v`, :math:`\hat d`) between calls of
-    :meth:`command`; one object per flown batch, called once per control step ``h``.
+    States and references are columns, (k, B). It carries the observer's state
+    (:math:`\hat v`, :math:`\hat d`) between calls of :meth:`command`; one object per
+    flown batch, called once per control step ``h``.
     """
 
     def __init__(self, vehicle: Vehicle, batch: int, gains: Gains | None = None) -> None:
@@ -229,41 +308,47 @@ class TrackingController:
         )
         self.k_eta = float(p["k_eta"])
         self.tm_to_f = allocation(p)
+        self._inertia = ColumnMap(self.inertia)
+        self._moments = ColumnMap(self.tm_to_f[:, 1:])
         self.f_max = self.k_eta * float(p["rotor_speed_max"]) ** 2
         self.max_tan_tilt = math.tan(math.radians(vehicle.max_tilt_deg))
         self.kp = np.asarray(self.gains.kp_pos, dtype=float)
         self.kd = np.asarray(self.gains.kd_pos, dtype=float)
         self.v_hat: FloatArray | None = None
-        self.d_hat = np.zeros((batch, 3))
+        self.d_hat = np.zeros((3, batch))
 
     def _tilt_limited(self, acc: FloatArray) -> FloatArray:
-        """The commanded specific force with its tilt clipped to the vehicle's limit
-        (the horizontal part scaled down, the vertical kept), as position controllers do."""
-        horizontal = np.linalg.norm(acc[:, :2], axis=1)
-        limit = np.maximum(acc[:, 2], 0.1 * GRAVITY_MPS2) * self.max_tan_tilt
+        """The commanded specific force (3, B) with its tilt clipped to the vehicle's
+        limit (the horizontal part scaled down, the vertical kept), as position
+        controllers do."""
+        horizontal = np.sqrt(acc[0] * acc[0] + acc[1] * acc[1])
+        vertical = np.maximum(acc[2], 0.1 * GRAVITY_MPS2)
+        limit = vertical * self.max_tan_tilt
         scale = np.where(horizontal > limit, limit / np.maximum(horizontal, 1e-12), 1.0)
-        out = acc.copy()
-        out[:, :2] *= scale[:, None]
-        out[:, 2] = np.maximum(acc[:, 2], 0.1 * GRAVITY_MPS2)
+        out = np.empty_like(acc)
+        out[0] = acc[0] * scale
+        out[1] = acc[1] * scale
+        out[2] = vertical
         return out
 
     def _desaturated(self, u1: FloatArray, u2: FloatArray) -> FloatArray:
-        """Rotor thrusts (B, 4) of thrust ``u1`` and moments ``u2``, the moments scaled
-        down by the largest λ ∈ [0, 1] that keeps every rotor in [0, f_max] (thrust
-        kept, the attitude loop's demand shortened rather than clipped rotor by rotor)."""
-        base = np.clip(u1[:, None] * self.tm_to_f[:, 0][None, :], 0.0, self.f_max)
-        moment = u2 @ self.tm_to_f[:, 1:].T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            room = np.where(
-                moment > 0, (self.f_max - base) / moment, np.where(moment < 0, -base / moment, 1.0)
-            )
-        lam = np.clip(np.min(room, axis=1), 0.0, 1.0)
-        return np.asarray(base + lam[:, None] * moment, dtype=float)
+        """Rotor thrusts (4, B) of thrust ``u1`` (B,) and moments ``u2`` (3, B), the
+        moments scaled down by the largest λ ∈ [0, 1] that keeps every rotor in
+        [0, f_max] (thrust kept, the attitude loop's demand shortened rather than
+        clipped rotor by rotor)."""
+        base = np.minimum(np.maximum(self.tm_to_f[:, 0:1] * u1[None, :], 0.0), self.f_max)
+        moment = self._moments(u2)
+        divisor = np.where(moment == 0, 1.0, moment)
+        room = np.where(
+            moment > 0, (self.f_max - base) / divisor, np.where(moment < 0, -base / divisor, 1.0)
+        )
+        lam = np.minimum(np.maximum(np.minimum.reduce(room, axis=0), 0.0), 1.0)
+        return np.asarray(base + lam[None, :] * moment, dtype=float)
 
     @property
     def disturbance(self) -> FloatArray:
         r"""The observer's estimate :math:`\hat d` (B, 3), m/s²."""
-        return self.d_hat
+        return np.asarray(self.d_hat.T)
 
     def _observe(
         self, v: FloatArray, R: FloatArray, rotor: FloatArray, h: float
@@ -271,13 +356,13 @@ class TrackingController:
         r"""Innovation update of :math:`\hat d`; returns the model's acceleration and
         the innovation gain term, for the prediction of :math:`\hat v` over the step."""
         if self.v_hat is None:
-            self.v_hat = v.copy()
+            self.v_hat = np.array(v, dtype=float)
         w_o = self.gains.observer_rad_s
         innovation = v - self.v_hat
         self.d_hat = self.d_hat + h * w_o**2 * innovation
-        thrust = self.k_eta * np.sum(rotor**2, axis=1) / self.mass
-        model = thrust[:, None] * R[:, :, 2] + self.vehicle.drag_accel(v)
-        model[:, 2] -= GRAVITY_MPS2
+        thrust = self.k_eta * np.add.reduce(rotor * rotor, axis=0) / self.mass
+        model = thrust * R[:, 2] + self.vehicle.drag_accel(v, axis=0)
+        model[2] -= GRAVITY_MPS2
         return model, 2.0 * w_o * innovation
 
     def command(
@@ -290,46 +375,34 @@ class TrackingController:
         flat: dict[str, Any],
         h: float,
     ) -> FloatArray:
-        """Motor-speed commands (B, 4) for states (B, ·) and the flat outputs of one time
-        (``flat``: rotorpy's ``flat_output`` keys, each (3,) or (B, 3); yaw scalars or (B,)),
-        then the observer's prediction over the step ``h`` that follows."""
+        """Motor-speed commands (4, B) for state columns x, v, w (3, B), q (4, B), rotor
+        speeds (4, B) and the flat outputs of one time (``flat``: rotorpy's
+        ``flat_output`` keys, each (3,) or (3, B); yaw scalars or (B,)), then the
+        observer's prediction over the step ``h`` that follows."""
         R = rotation(q)
         model, correction = self._observe(v, R, rotor, h)
-        p_r, v_r = np.asarray(flat["x"]), np.asarray(flat["x_dot"])
-        a_r, j_r = np.asarray(flat["x_ddot"]), np.asarray(flat["x_dddot"])
-        B = x.shape[0]
-        yaw = np.broadcast_to(np.asarray(flat["yaw"], dtype=float), (B,))
-        yaw_dot = np.broadcast_to(np.asarray(flat["yaw_dot"], dtype=float), (B,))
-        drag_ff = self.vehicle.drag_accel(np.broadcast_to(v_r, x.shape))
-        acc = a_r + self.kp * (p_r - x) + self.kd * (v_r - v) - drag_ff - self.d_hat
-        acc[:, 2] += GRAVITY_MPS2
+        p_r, v_r = columns(flat["x"]), columns(flat["x_dot"])
+        a_r, jerk = columns(flat["x_ddot"]), columns(flat["x_dddot"])
+        drag_ff = self.vehicle.drag_accel(v_r, axis=0)
+        kp, kd = self.kp[:, None], self.kd[:, None]
+        acc = a_r + kp * (p_r - x) + kd * (v_r - v) - drag_ff - self.d_hat
+        acc[2] += GRAVITY_MPS2
         force = self.mass * self._tilt_limited(acc)
-        u1 = np.einsum("bi,bi->b", force, R[:, :, 2])
-        b3 = _unit(force)
-        c1 = np.stack([np.cos(yaw), np.sin(yaw), np.zeros(B)], axis=1)
-        b2 = _unit(cross(b3, c1))
-        b1 = cross(b2, b3)
-        R_des = np.stack([b1, b2, b3], axis=2)
+        u1 = dot(force, R[:, 2])
+        R_des = desired_attitude(force, np.asarray(flat["yaw"], dtype=float))
+        b1, b2, b3 = R_des[:, 0], R_des[:, 1], R_des[:, 2]
         # Body rates that turn the thrust direction with the reference jerk.
-        collective = np.linalg.norm(force, axis=1)
-        jerk = np.broadcast_to(j_r, x.shape)
-        h_w = (self.mass / collective)[:, None] * (
-            jerk - np.einsum("bi,bi->b", b3, jerk)[:, None] * b3
-        )
-        w_ref = np.stack(
-            [
-                -np.einsum("bi,bi->b", h_w, b2),
-                np.einsum("bi,bi->b", h_w, b1),
-                yaw_dot * b3[:, 2],
-            ],
-            axis=1,
-        )
-        S = 0.5 * (np.einsum("bji,bjk->bik", R_des, R) - np.einsum("bji,bjk->bik", R, R_des))
-        att_err = np.stack([-S[:, 1, 2], S[:, 0, 2], -S[:, 0, 1]], axis=1)
-        w_des = np.einsum("bji,bjk,bk->bi", R, R_des, w_ref)  # R^T R_des ω_r
+        collective = np.sqrt(dot(force, force))
+        h_w = (self.mass / collective) * (jerk - dot(b3, jerk) * b3)
+        w_ref = np.empty_like(x)
+        w_ref[0] = -dot(h_w, b2)
+        w_ref[1] = dot(h_w, b1)
+        w_ref[2] = np.asarray(flat["yaw_dot"], dtype=float) * b3[2]
+        att_err, M = attitude_error(R_des, R)
+        w_des = np.add.reduce(M * w_ref[:, None, :], axis=0)  # R^T R_des ω_r = M^T ω_r
         g = self.gains
-        Iw = w @ self.inertia.T
-        u2 = (-g.kp_att * att_err - g.kd_att * (w - w_des)) @ self.inertia.T + cross(w, Iw)
+        Iw = self._inertia(w)
+        u2 = self._inertia(-g.kp_att * att_err - g.kd_att * (w - w_des)) + cross(w, Iw)
         speeds = self._desaturated(u1, u2) / self.k_eta
         assert self.v_hat is not None
         self.v_hat = self.v_hat + h * (model + self.d_hat + correction)

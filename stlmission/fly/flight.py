@@ -57,7 +57,7 @@ from stlmission.maths.stl import Trace
 from stlmission.model.aiming import gimbal_pitch
 from stlmission.model.plan import DronePlan, Plan, fine_samples
 from stlmission.model.verdict import compared, verdict
-from stlmission.report import evaluate_clauses
+from stlmission.report import ClauseEvaluation, evaluate_clauses
 from stlmission.spec import plan_trace
 
 #: A drone further than this from its reference (m) is out of control (rotorpy's limit).
@@ -361,15 +361,15 @@ class Quadrotor:
         else:
             s = self.state
             speeds = self.tracker.command(
-                s["x"][None],
-                s["v"][None],
-                s["q"][None],
-                s["w"][None],
-                s["rotor_speeds"][None],
+                s["x"][:, None],
+                s["v"][:, None],
+                s["q"][:, None],
+                s["w"][:, None],
+                s["rotor_speeds"][:, None],
                 flat,
                 h,
             )
-            control = {"cmd_motor_speeds": speeds[0]}
+            control = {"cmd_motor_speeds": speeds[:, 0]}
         if self.integrator == "rk45":
             if accel is not None:
                 raise ValueError("Expected accel=None with the rk45 integrator.")
@@ -533,9 +533,12 @@ def flight_result(
     options: FlightOptions,
     flights: tuple[DroneFlight, ...],
     timings: dict[str, float],
+    planned: tuple[ClauseEvaluation, list[str]] | None = None,
 ) -> FlightResult:
-    """Score flown drones: the plan's formula, clause by clause, planned and flown."""
-    planned, notes = evaluate_clauses(plan)
+    """Score flown drones: the plan's formula, clause by clause, planned and flown
+    (``planned``: the plan's own :func:`~stlmission.report.evaluate_clauses`, when
+    already known: it is the same for every flight of a plan)."""
+    planned_eval, notes = planned if planned is not None else evaluate_clauses(plan)
     flown, _ = evaluate_clauses(plan, trace=_flown_trace(plan, flights))
     coverage: tuple[TaskCoverage, ...] = ()
     if plan.photos:
@@ -553,14 +556,14 @@ def flight_result(
             f.worst_time_s,
             bool(f.within_margin),
         )
-        for p, f in zip(planned.clauses, flown.clauses)
+        for p, f in zip(planned_eval.clauses, flown.clauses)
     )
     return FlightResult(
         mission=plan.scene.mission.name,
         vehicle=vehicle,
         options=options,
         threshold=plan.threshold,
-        planned_robustness=planned.robustness,
+        planned_robustness=planned_eval.robustness,
         flown_robustness=flown.robustness,
         clauses=clauses,
         drones=flights,

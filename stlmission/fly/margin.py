@@ -4,7 +4,7 @@ A plan is flown :math:`N` times on one vehicle and controller in a wind envelope
 Dryden gusts of intensity :math:`\sigma` on a mean wind of speed :math:`W` blowing
 towards each of the envelope's headings in turn (flight :math:`i` has seed :math:`i`
 and heading :math:`h_{i \bmod H}`) — all flights batched
-(:func:`stlmission.fly.batch.fly_plan_seeds`). For every top-level clause :math:`c` of
+(:func:`stlmission.fly.batch.fly_plan_flights`). For every top-level clause :math:`c` of
 the plan's formula, each flight's loss is its planned minus flown exact robustness,
 :math:`\ell_{c,i} = \rho_c^{plan} - \rho_c^{flown,i}` (metres); the artefact records the
 largest, the mean and the worst flight per clause, which is what tightening a clause by
@@ -25,6 +25,7 @@ vehicle model, controller and envelope only, not for winds outside it.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 from collections.abc import Callable
@@ -33,8 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from stlmission.fly.batch import fly_plan_seeds
-from stlmission.fly.flight import FlightOptions, FlightResult
+from stlmission.fly.batch import fly_plan_flights
+from stlmission.fly.flight import ClauseFlight, FlightOptions, FlightResult
 from stlmission.fly.vehicle import Vehicle
 from stlmission.fly.wind import WindSpec, parse_wind
 from stlmission.kernel.artefacts import make_provenance, validated_document
@@ -42,8 +43,8 @@ from stlmission.kernel.artefacts.codec import JsonCodec, JsonWritten, meta, omit
 from stlmission.kernel.errors import InfeasibleError, InputError
 from stlmission.model.plan import Plan
 
-#: Flies the seeds of one heading: ``fly(plan, vehicle, options, seeds)``.
-FlySeeds = Callable[[Plan, Vehicle, FlightOptions, list[int]], list[FlightResult]]
+#: Flies flights, each with its own options (wind, seed): ``fly(plan, vehicle, flights)``.
+FlyFlights = Callable[[Plan, Vehicle, list[FlightOptions]], list[FlightResult]]
 
 
 @dataclass(frozen=True)
@@ -257,6 +258,71 @@ def _statement(flights: int, failures: int, confidence: float, bound: float, env
     )
 
 
+@dataclass(frozen=True)
+class _Scored:
+    """What the study keeps of one flight (not its states): its summary, the flown
+    robustness of each clause and the planned one."""
+
+    summary: FlightSummary
+    clauses: tuple[ClauseFlight, ...]
+    planned_robustness: float
+
+
+def _fly_scored(
+    plan: Plan | dict[str, Any],
+    vehicle: Vehicle,
+    flights: list[FlightOptions],
+    fly: FlyFlights,
+    headings: tuple[float, ...],
+) -> list[_Scored]:
+    if isinstance(plan, dict):  # in a worker: the plan travels as its document body
+        plan = Plan.from_dict(plan, "margin worker")
+    out = []
+    for options, r in zip(flights, fly(plan, vehicle, flights)):
+        summary = FlightSummary(
+            options.seed,
+            options.seed,
+            headings[options.seed % len(headings)],
+            float(r.flown_robustness),
+            r.satisfied,
+            r.within_margin,
+            r.max_tracking_error_m,
+            max(d.tracking.rms_m for d in r.drones),
+        )
+        out.append(_Scored(summary, r.clauses, float(r.planned_robustness)))
+    return out
+
+
+def _fly_all(
+    plan: Plan,
+    vehicle: Vehicle,
+    flights: list[FlightOptions],
+    fly: FlyFlights,
+    headings: tuple[float, ...],
+    jobs: int,
+) -> list[_Scored]:
+    """Every flight, in ``jobs`` processes (1: here), each process flying one
+    contiguous share in one batch. A flight's numbers do not depend on the batch it is
+    flown in (:class:`~stlmission.fly.control.ColumnMap`), so neither do the results on
+    ``jobs``."""
+    jobs = max(1, min(jobs, len(flights)))
+    if jobs == 1:
+        return _fly_scored(plan, vehicle, flights, fly, headings)
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    bounds = np.linspace(0, len(flights), jobs + 1).round().astype(int)
+    shares = [flights[a:b] for a, b in itertools.pairwise(bounds)]
+    # spawn: a fresh interpreter per worker, never a fork of this process's state.
+    context = multiprocessing.get_context("spawn")
+    body = plan.to_dict()
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
+        futures = [
+            pool.submit(_fly_scored, body, vehicle, share, fly, headings) for share in shares
+        ]
+        return [scored for future in futures for scored in future.result()]
+
+
 def measure_margin(
     plan: Plan,
     vehicle: Vehicle,
@@ -266,13 +332,15 @@ def measure_margin(
     confidence: float = 0.95,
     rate_hz: float = 100.0,
     progress: Any = None,
-    fly: FlySeeds = fly_plan_seeds,
+    fly: FlyFlights = fly_plan_flights,
+    jobs: int = 1,
 ) -> MarginResult:
     """Fly ``flights`` seeded flights of ``plan`` in ``envelope`` (module docstring).
 
-    ``fly(plan, vehicle, options, seeds)`` flies the seeds of one heading
-    (:func:`~stlmission.fly.batch.fly_plan_seeds`, rotorpy's model; a test may pass a
-    cheaper plant).
+    ``fly(plan, vehicle, flights)`` flies a list of flights
+    (:func:`~stlmission.fly.batch.fly_plan_flights`, rotorpy's model, all in one batch;
+    a test may pass a cheaper plant); ``jobs`` processes share the flights (``fly``
+    must then be picklable), with the same results as one.
 
     Raises
     ------
@@ -281,45 +349,34 @@ def measure_margin(
     """
     if flights < 1:
         raise ValueError("Expected flights >= 1.")
+    if jobs < 1:
+        raise ValueError("Expected jobs >= 1.")
     started = time.perf_counter()
     H = len(envelope.headings_deg)
-    results: list[tuple[int, FlightResult]] = []
-    for j in range(H):
-        seeds = list(range(j, flights, H))
-        if not seeds:
-            continue
-        options = FlightOptions(rate_hz=rate_hz, wind=envelope.wind(j), controller=controller)
-        t0 = time.perf_counter()
-        flown = fly(plan, vehicle, options, seeds)
-        results.extend(zip(seeds, flown))
-        if progress is not None:
-            ok = sum(r.satisfied for r in flown)
-            progress(
-                f"  heading {envelope.headings_deg[j]:g}°: {len(seeds)} flights in "
-                f"{time.perf_counter() - t0:.1f} s, {ok} keep ρ ≥ 0, min ρ "
-                f"{min(r.flown_robustness for r in flown):.4g}"
-            )
-    results.sort(key=lambda item: item[0])
-    summaries = tuple(
-        FlightSummary(
-            i,
-            i,
-            envelope.headings_deg[i % H],
-            float(r.flown_robustness),
-            r.satisfied,
-            r.within_margin,
-            r.max_tracking_error_m,
-            max(d.tracking.rms_m for d in r.drones),
-        )
-        for i, r in results
-    )
+    options = [
+        FlightOptions(rate_hz=rate_hz, wind=envelope.wind(i), seed=i, controller=controller)
+        for i in range(flights)
+    ]
+    results = _fly_all(plan, vehicle, options, fly, envelope.headings_deg, jobs)
+    if progress is not None:
+        elapsed = time.perf_counter() - started
+        for j, heading in enumerate(envelope.headings_deg):
+            mine = [r.summary for r in results[j::H]]
+            if mine:
+                progress(
+                    f"  heading {heading:g}°: {len(mine)} flights, "
+                    f"{sum(f.satisfied for f in mine)} keep ρ ≥ 0, min ρ "
+                    f"{min(f.flown_robustness for f in mine):.4g}"
+                )
+        progress(f"  {flights} flights in {elapsed:.1f} s ({jobs} process{'es' * (jobs > 1)})")
+    summaries = tuple(r.summary for r in results)
     clauses = []
-    first = results[0][1]
+    first = results[0]
     for c, clause in enumerate(first.clauses):
         if clause.planned is None or not math.isfinite(clause.planned):
             continue
         values = np.array(
-            [r.clauses[c].flown if r.clauses[c].flown is not None else math.inf for _, r in results]
+            [r.clauses[c].flown if r.clauses[c].flown is not None else math.inf for r in results]
         )
         loss = clause.planned - values
         worst = int(np.argmin(values))
@@ -332,7 +389,7 @@ def measure_margin(
                 float(values[worst]),
                 float(np.max(loss)),
                 float(np.mean(loss[np.isfinite(loss)])) if np.isfinite(loss).any() else 0.0,
-                results[worst][0],
+                summaries[worst].flight,
                 int(np.sum(values < 0)),
             )
         )
@@ -352,7 +409,7 @@ def measure_margin(
         envelope=envelope,
         rate_hz=rate_hz,
         threshold=plan.threshold,
-        planned_robustness=float(first.planned_robustness),
+        planned_robustness=first.planned_robustness,
         flights=summaries,
         clauses=tuple(clauses),
         bound=bound,
@@ -372,21 +429,21 @@ def largest_wind(
     upper_mps: float,
     tolerance_mps: float = 0.25,
     progress: Any = None,
-    fly: FlySeeds = fly_plan_seeds,
+    fly: FlyFlights = fly_plan_flights,
+    jobs: int = 1,
 ) -> WindSearch:
     r"""Bisect the mean wind speed for the largest one in which all flights keep ρ >= 0.
 
-        ``study`` (a :func:`measure_margin` result) gives the gusts, headings, flights,
-        controller and rate, and the first step at its own mean speed :math:`W_0`. Held
-        means every flight satisfies the specification; a vehicle that cannot fly the plan
-        in that mean wind (:func:`~stlmission.fly.flight.check_vehicle`) does not hold.
-        The bracket :math:`[W_{held}, W_{failed}]` starts at :math:`[W_0, U]` or
-        :math:`[0, W_0]` and is halved until it is narrower than ``tolerance_mps``:
-        :math:`\lceil \log_2(U / 	ext{tol})
-    ceil + 1` studies at most. It assumes that
-        what fails in a wind fails in a stronger one (robustness falls with the mean wind,
-        as the tables of docs/flight.md measure); the steps are recorded so a reader can see
-        it did.
+    ``study`` (a :func:`measure_margin` result) gives the gusts, headings, flights,
+    controller and rate, and the first step at its own mean speed :math:`W_0`. Held
+    means every flight satisfies the specification; a vehicle that cannot fly the plan
+    in that mean wind (:func:`~stlmission.fly.flight.check_vehicle`) does not hold.
+    The bracket :math:`[W_{held}, W_{failed}]` starts at :math:`[W_0, U]` or
+    :math:`[0, W_0]` and is halved until it is narrower than ``tolerance_mps``:
+    :math:`\lceil \log_2(U / \text{tol}) \rceil + 1` studies at most. It assumes that
+    what fails in a wind fails in a stronger one (robustness falls with the mean wind,
+    as the tables of docs/flight.md measure); the steps are recorded so a reader can see
+    it did.
     """
     if not (math.isfinite(upper_mps) and upper_mps > study.envelope.mean_mps):
         raise ValueError("Expected upper_mps > the study's mean wind.")
@@ -406,6 +463,7 @@ def largest_wind(
                 study.bound.confidence,
                 study.rate_hz,
                 fly=fly,
+                jobs=jobs,
             )
             steps.append(_step(result))
         except InfeasibleError as exc:
@@ -446,16 +504,20 @@ def margin_stage(
     progress: Any = None,
     max_wind_mps: float | None = None,
     wind_tolerance_mps: float = 0.25,
+    jobs: int = 1,
 ) -> tuple[MarginResult, Any]:
     """Measure and build the ``margin`` artefact (``stlmission margin``); with
-    ``max_wind_mps``, also the largest mean wind held (:func:`largest_wind`)."""
+    ``max_wind_mps``, also the largest mean wind held (:func:`largest_wind`); in
+    ``jobs`` processes (the artefact does not depend on it)."""
     from importlib import metadata
 
     result = measure_margin(
-        plan, vehicle, envelope, flights, controller, confidence, progress=progress
+        plan, vehicle, envelope, flights, controller, confidence, progress=progress, jobs=jobs
     )
     if max_wind_mps is not None:
-        search = largest_wind(result, plan, vehicle, max_wind_mps, wind_tolerance_mps, progress)
+        search = largest_wind(
+            result, plan, vehicle, max_wind_mps, wind_tolerance_mps, progress, jobs=jobs
+        )
         result = dataclasses.replace(result, wind_search=search)
     provenance = make_provenance(
         "margin",

@@ -46,6 +46,7 @@ level).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -177,18 +178,29 @@ class Vehicle(JsonWritten):
         p = self.params
         return math.sqrt(self.mass_kg * GRAVITY_MPS2 / (p["num_rotors"] * p["k_eta"]))
 
-    def drag_accel(self, airspeed: np.ndarray) -> np.ndarray:
-        """Drag acceleration (m/s²) of the level vehicle at ``airspeed`` rows (m/s).
+    @functools.cached_property
+    def _drag_coefficients(self) -> tuple[float, np.ndarray]:
+        """Rotor H-force per unit airspeed at hover rotor speed, and c_D per axis."""
+        p = self.params
+        rotor = p["num_rotors"] * p.get("k_d", 0.0) * self.hover_rotor_speed
+        return rotor, np.array([p.get("c_Dx", 0.0), p.get("c_Dy", 0.0), p.get("c_Dz", 0.0)])
+
+    def drag_accel(self, airspeed: np.ndarray, axis: int = 1) -> np.ndarray:
+        """Drag acceleration (m/s²) of the level vehicle at ``airspeed`` rows (m/s), or
+        columns (3, B) with ``axis=0``.
 
         Rotor H-force at hover rotor speed plus parasitic drag with the body axes
         taken level (x, y, z coefficients per world axis); it opposes the airspeed.
         """
-        p = self.params
-        u = np.atleast_2d(np.asarray(airspeed, dtype=float))
-        rotor = p["num_rotors"] * p.get("k_d", 0.0) * self.hover_rotor_speed
-        parasitic = np.array([p.get("c_Dx", 0.0), p.get("c_Dy", 0.0), p.get("c_Dz", 0.0)])
-        speed = np.linalg.norm(u, axis=1, keepdims=True)
-        out: np.ndarray = -(rotor + parasitic[None, :] * speed) * u / self.mass_kg
+        rotor, parasitic = self._drag_coefficients
+        u = np.asarray(airspeed, dtype=float)
+        if axis == 1:
+            u = np.atleast_2d(u)
+            parasitic = parasitic[None, :]
+        else:
+            parasitic = parasitic[:, None]
+        speed = np.sqrt(np.add.reduce(u * u, axis=axis, keepdims=True))
+        out: np.ndarray = -(rotor + parasitic * speed) * u / self.mass_kg
         return out
 
     @property

@@ -37,10 +37,8 @@ def lag_plant(tau_s: float) -> Any:
     """Every drone follows its reference through a first-order lag of ``tau_s``: it
     lags by about v·τ, so it loses most where the plan moves fastest."""
 
-    def fly(
-        plan: Plan, vehicle: Vehicle, options: FlightOptions, seeds: list[int]
-    ) -> list[FlightResult]:
-        t = fine_samples(plan, options.rate_hz).t
+    def fly(plan: Plan, vehicle: Vehicle, flights: list[FlightOptions]) -> list[FlightResult]:
+        t = fine_samples(plan, flights[0].rate_hz).t
         gain = float(t[1] - t[0]) / tau_s
         drones = []
         for drone in plan.drones:
@@ -55,10 +53,7 @@ def lag_plant(tau_s: float) -> Any:
             drones.append(
                 DroneFlight(drone.name, "complete", t, p, v, q, ref.p, error, tracking, 0.0)
             )
-        return [
-            flight_result(plan, vehicle, dataclasses.replace(options, seed=s), tuple(drones), {})
-            for s in seeds
-        ]
+        return [flight_result(plan, vehicle, options, tuple(drones), {}) for options in flights]
 
     return fly
 

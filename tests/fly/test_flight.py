@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")
 
-from stlmission.fly.batch import fly_batch, fly_plan_seeds
+from stlmission.fly.batch import fly_batch, fly_plan_flights
 from stlmission.fly.flat import flat_outputs
 from stlmission.fly.flight import FlightOptions, fly_drone, fly_plan
 from stlmission.fly.vehicle import builtin_vehicle
@@ -144,7 +144,7 @@ def test_flown_robustness_is_the_report_machinery_on_the_flown_trace() -> None:
     assert result.flown_robustness >= result.planned_robustness - moving.tracking.max_m - 1e-9
     assert result.satisfied and result.within_margin
     # The batched port of rotorpy (the margin study's) gives the same flight.
-    (batched,) = fly_plan_seeds(plan, builtin_vehicle("crazyflie"), FlightOptions(), [0])
+    (batched,) = fly_plan_flights(plan, builtin_vehicle("crazyflie"), [FlightOptions()])
     assert batched.flown_robustness == pytest.approx(result.flown_robustness, abs=1e-9)
     assert np.max(np.abs(batched.drones[0].p - moving.p)) < 1e-9
 

@@ -12,6 +12,7 @@ import pytest
 
 pytest.importorskip("rotorpy", reason="the fly extra is not installed: pip install '.[fly]'")
 
+from stlmission.fly.batch import fly_plan_flights
 from stlmission.fly.flight import FlightOptions, fly_plan
 from stlmission.fly.margin import (
     WindEnvelope,
@@ -74,6 +75,12 @@ def test_margin_flights_are_single_rotorpy_flights_and_losses_their_worst() -> N
         assert clause.max_loss_m == pytest.approx(clause.planned_robustness - min(flown), abs=1e-9)
     assert result.passes == sum(s.satisfied for s in singles)
     assert result.worst_clause == min(result.clauses, key=lambda c: c.worst_flown_robustness).name
+    # Shared by two processes (each flies its share in one batch), the study is the same to
+    # the last bit: a flight's arithmetic does not depend on the flights batched with it.
+    shared = measure_margin(plan, vehicle, envelope, 3, "dob", jobs=2)
+    assert {**shared.to_dict(), "timings": None} == {**result.to_dict(), "timings": None}
+    (alone,) = fly_plan_flights(plan, vehicle, [FlightOptions(wind=envelope.wind(1), seed=1)])
+    assert alone.flown_robustness == result.flights[1].flown_robustness
 
 
 def _write_plan(path: Path) -> Path:
@@ -122,15 +129,13 @@ def test_cli_margin_bad_inputs_exit_2_with_one_line(tmp_path: Path, cli, args, m
 def _drift_plant(seconds: float, refuse_above_mps: float = math.inf) -> Any:
     """Each drone flies its reference shifted downwind by ``seconds`` × the mean wind (a
     steady drift, as an uncontrolled drag bias); it refuses winds above a speed."""
-    import dataclasses
-
     import numpy as np
 
     from stlmission.fly.flat import flat_outputs
     from stlmission.fly.flight import DroneFlight, _tracking, flight_result
     from stlmission.model.plan import fine_samples
 
-    def fly(plan, vehicle, options, seeds):  # type: ignore[no-untyped-def]
+    def fly_one(plan, vehicle, options):  # type: ignore[no-untyped-def]
         mean = np.asarray(options.wind.mean_mps, dtype=float)
         if np.linalg.norm(mean) > refuse_above_mps:
             raise InfeasibleError("drone uav1: needs more tilt in that wind")
@@ -144,10 +149,10 @@ def _drift_plant(seconds: float, refuse_above_mps: float = math.inf) -> Any:
             drones.append(
                 DroneFlight(d.name, "complete", t, p, ref.v, q, ref.p, error, tracking, 0.0)
             )
-        return [
-            flight_result(plan, vehicle, dataclasses.replace(options, seed=s), tuple(drones), {})
-            for s in seeds
-        ]
+        return flight_result(plan, vehicle, options, tuple(drones), {})
+
+    def fly(plan, vehicle, flights):  # type: ignore[no-untyped-def]
+        return [fly_one(plan, vehicle, options) for options in flights]
 
     return fly
 
