@@ -16,7 +16,8 @@ drawn up front. A step is a few dozen numpy calls whatever B is: the fixed linea
 (rotation from the quaternion, ω × r_k, the rotor moments, inertia) are
 :class:`~stlmission.fly.control.ColumnMap` products, which also make a flight's
 numbers independent of the flights that share its batch. ``tests/fly`` checks that it
-reproduces :func:`~stlmission.fly.flight.fly_drone` flight for flight to 1e-9 m with either controller.
+reproduces :func:`~stlmission.fly.flight.fly_drone` flight for flight to 1e-9 m with
+either controller.
 """
 
 from __future__ import annotations
