@@ -5,7 +5,10 @@
 - :mod:`~stlmission.maths.stl.exact`: exact discrete-time robustness with numpy (matches rtamt);
 - :mod:`~stlmission.maths.stl.weights`: weighted STL (user preferences);
 - :mod:`~stlmission.maths.stl.smooth`: smooth robustness as CasADi expressions (casadi is
-  imported lazily, only when compiling).
+  imported lazily, only when compiling);
+- :mod:`~stlmission.maths.stl.continuous`: robustness between samples (the certificate);
+- :mod:`~stlmission.maths.stl.visitor`: the one dispatch over node types that each of
+  these semantics fills with its rule per node.
 """
 
 from stlmission.maths.stl.environment import Box, Environment, Path, Segment

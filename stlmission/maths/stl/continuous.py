@@ -74,6 +74,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
+from numpy.typing import NDArray
 
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import SpecError
@@ -112,6 +113,7 @@ from stlmission.maths.stl.polynomials import (
     unit_roots,
 )
 from stlmission.maths.stl.trace import Trace
+from stlmission.maths.stl.visitor import OperatorVisitor, PredicateVisitor
 from stlmission.maths.stl.weights import gamma, normalized, time_weights
 from stlmission.maths.stl.windows import sliding_max, sliding_min
 
@@ -279,111 +281,347 @@ def _dilate(mask: np.ndarray, r: Range, length: int) -> np.ndarray:
     return result
 
 
-class _Evaluator:
-    def __init__(self, trace: PiecewiseTrace, env: Environment, exact_below: float) -> None:
-        self.trace = trace
-        self.env = env
-        self.theta = exact_below
-        self.n = trace.n_samples
-        self.dt = trace.dt
-        self.need_p: dict[Formula, np.ndarray] = {}
-        self.need_c: dict[Formula, np.ndarray] = {}
-        self.need_lower: set[Formula] = set()
-        self.need_upper: set[Formula] = set()
-        self.bounds: dict[Formula, _Bounds] = {}
-        #: Per drone, the exact range of each coordinate on each cell (shared).
-        self.ranges: dict[str, tuple[FloatArray, FloatArray]] = {}
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.intp]
 
-    # ------------------------------------------------------------------ what is looked at
-    def mark(
-        self, node: Formula, points: np.ndarray, cells: np.ndarray, lower: bool = True
-    ) -> None:
-        """Record that ``node`` is needed at ``points``/``cells`` (boolean masks over the
-        n samples and n − 1 cells), for its lower bound (``lower``) or, under an odd
-        number of negations, its upper bound, and pass the need on to its children."""
+
+class _Needs(OperatorVisitor[[BoolArray, BoolArray, bool], None]):
+    """What a formula looks at from the trace start: per subformula, the samples and cells
+    (boolean masks over the n samples and n − 1 cells) and which bound, its lower one or,
+    under an odd number of negations, its upper one. Each operator's rule passes a need
+    on to its children."""
+
+    def __init__(self, n: int, dt: float) -> None:
+        self.n = n
+        self.dt = dt
+        self.points: dict[Formula, BoolArray] = {}
+        self.cells: dict[Formula, BoolArray] = {}
+        self.lower: set[Formula] = set()
+        self.upper: set[Formula] = set()
+
+    def mark(self, node: Formula, points: BoolArray, cells: BoolArray, lower: bool = True) -> None:
+        """Record that ``node`` is needed at ``points``/``cells`` for its lower bound
+        (``lower``) or its upper bound, and pass the need on to its children."""
         n, c = self.n, self.n - 1
         points = np.pad(points[:n], (0, n - len(points[:n])))
         cells = np.pad(cells[:c], (0, c - len(cells[:c])))
-        if node in self.need_p:
-            self.need_p[node] = self.need_p[node] | points
-            self.need_c[node] = self.need_c[node] | cells
+        if node in self.points:
+            self.points[node] = self.points[node] | points
+            self.cells[node] = self.cells[node] | cells
         else:
-            self.need_p[node], self.need_c[node] = points, cells
-        (self.need_lower if lower else self.need_upper).add(node)
-        if isinstance(node, Predicate | TrueF | FalseF):
-            return
-        if isinstance(node, Not):
-            self.mark(node.child, points, cells, not lower)
-        elif isinstance(node, Implies):
-            self.mark(node.left, points, cells, not lower)
-            self.mark(node.right, points, cells, lower)
-        elif isinstance(node, And | Or):
-            for child in node.operands:
-                self.mark(child, points, cells, lower)
-        elif isinstance(node, Next):
-            self.mark(node.child, _dilate(points, (1, 1), n), _dilate(cells, (1, 1), c), lower)
-        elif isinstance(node, Always | Eventually):
-            w = _Window.of(node.interval.lo, node.interval.hi, self.dt)
-            child_p = _dilate(points, w.points, n) | _dilate(cells, w.cell_points, n)
-            child_c = _dilate(points, w.over, c) | _dilate(cells, w.cell_over, c)
-            self.mark(node.child, child_p, child_c, lower)
-        elif isinstance(node, Until):
-            w = _Window.of(node.interval.lo, node.interval.hi, self.dt)
-            self.mark(
-                node.right,
-                _dilate(points, w.points, n) | _dilate(cells, w.cell_points, n),
-                _dilate(points, w.over, c) | _dilate(cells, w.cell_over, c),
-                lower,
-            )
-            before = (0, w.points[1] - 1)
-            cell_before = (0, w.cell_points[1] - 1)
-            self.mark(
-                node.left,
-                _dilate(points, before, n),
-                _dilate(points, before, c) | _dilate(cells, cell_before, c),
-                lower,
-            )
-        else:
-            raise SpecError(f"cannot evaluate formula node {type(node).__name__}")
+            self.points[node], self.cells[node] = points, cells
+        (self.lower if lower else self.upper).add(node)
+        self.visit(node, points, cells, lower)
 
-    # ------------------------------------------------------------------ bottom-up bounds
+    def predicate(self, node: Predicate, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+        return None
+
+    def true(self, node: TrueF, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+        return None
+
+    def false(self, node: FalseF, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+        return None
+
+    def not_(self, node: Not, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+        self.mark(node.child, points, cells, not lower)
+
+    def implies(self, node: Implies, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+        self.mark(node.left, points, cells, not lower)
+        self.mark(node.right, points, cells, lower)
+
+    def and_(self, node: And, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+        for child in node.operands:
+            self.mark(child, points, cells, lower)
+
+    def or_(self, node: Or, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+        for child in node.operands:
+            self.mark(child, points, cells, lower)
+
+    def next_(self, node: Next, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+        n, c = self.n, self.n - 1
+        self.mark(node.child, _dilate(points, (1, 1), n), _dilate(cells, (1, 1), c), lower)
+
+    def always(self, node: Always, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+        self._window(node, points, cells, lower)
+
+    def eventually(
+        self, node: Eventually, points: BoolArray, cells: BoolArray, lower: bool
+    ) -> None:
+        self._window(node, points, cells, lower)
+
+    def _window(
+        self, node: Always | Eventually, points: BoolArray, cells: BoolArray, lower: bool
+    ) -> None:
+        n, c = self.n, self.n - 1
+        w = _Window.of(node.interval.lo, node.interval.hi, self.dt)
+        child_p = _dilate(points, w.points, n) | _dilate(cells, w.cell_points, n)
+        child_c = _dilate(points, w.over, c) | _dilate(cells, w.cell_over, c)
+        self.mark(node.child, child_p, child_c, lower)
+
+    def until(self, node: Until, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+        n, c = self.n, self.n - 1
+        w = _Window.of(node.interval.lo, node.interval.hi, self.dt)
+        self.mark(
+            node.right,
+            _dilate(points, w.points, n) | _dilate(cells, w.cell_points, n),
+            _dilate(points, w.over, c) | _dilate(cells, w.cell_over, c),
+            lower,
+        )
+        before = (0, w.points[1] - 1)
+        cell_before = (0, w.cell_points[1] - 1)
+        self.mark(
+            node.left,
+            _dilate(points, before, n),
+            _dilate(points, before, c) | _dilate(cells, cell_before, c),
+            lower,
+        )
+
+
+class _CellBounds(PredicateVisitor[[IntArray], tuple[FloatArray, FloatArray]]):
+    """The rule of each predicate: bounds of its infimum and its supremum on each of
+    the given cells (indices)."""
+
+    def __init__(
+        self,
+        trace: PiecewiseTrace,
+        env: Environment,
+        needs: _Needs,
+        exact_below: float,
+        ranges: dict[str, tuple[FloatArray, FloatArray]],
+    ) -> None:
+        self.trace = trace
+        self.env = env
+        self.needs = needs
+        self.theta = exact_below
+        self.dt = trace.dt
+        #: Per drone, the exact range of each coordinate on each cell (shared).
+        self.ranges = ranges
+
+    def compare(self, node: Compare, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+        poly = self._linear(node.rhs, cells) - self._linear(node.lhs, cells)
+        lo, hi = unit_range(poly)
+        return (lo, hi) if node.op in ("<=", "<") else (-hi, -lo)
+
+    def in_box(self, node: InBox, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+        # in_box's supremum is what a negated in_box's lower bound needs.
+        return self._box(node.drone, node.box, cells, node in self.needs.upper)
+
+    def out_box(self, node: OutBox, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+        # ρ(out_box) = −ρ(in_box): its lower bound needs in_box's supremum.
+        lo, hi = self._box(node.drone, node.box, cells, node in self.needs.lower)
+        return -hi, -lo
+
+    def dist(self, node: Dist, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+        gap = self.trace.position(node.drone1)[cells] - self.trace.position(node.drone2)[cells]
+        lo, hi = norm_range(gap)
+        if node.op in (">=", ">"):
+            return lo - node.bound, hi - node.bound
+        return node.bound - hi, node.bound - lo
+
+    def speed(self, node: Speed, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+        lo, hi = norm_range(self.trace.velocity(node.drone)[cells])
+        tau = node.time_constant_s
+        if node.op in (">=", ">"):
+            return tau * (lo - node.bound), tau * (hi - node.bound)
+        return tau * (node.bound - hi), tau * (node.bound - lo)
+
+    def _linear(self, expr: LinExpr, cells: IntArray) -> FloatArray:
+        """The polynomial of a linear expression on ``cells``, (k, D + 1)."""
+        degree = max(c.shape[-1] for c in self.trace.positions.values())
+        total = np.zeros((cells.size, degree))
+        total[:, 0] = expr.const
+        for coef, sig in expr.terms:
+            polys = (
+                self.trace.velocity(sig.drone)
+                if sig.var.startswith("v")
+                else self.trace.position(sig.drone)
+            )
+            axis = polys[cells, _AXES[sig.var], :]
+            total[:, : axis.shape[-1]] += coef * axis
+        return total
+
+    def _coordinate_range(self, drone: str) -> tuple[FloatArray, FloatArray]:
+        found = self.ranges.get(drone)
+        if found is None:
+            found = unit_range(self.trace.position(drone))  # (n − 1, 3) each
+            self.ranges[drone] = found
+        return found
+
+    def _box(
+        self, drone: str, region: object, cells: IntArray, sup_needed: bool
+    ) -> tuple[FloatArray, FloatArray]:
+        """Bounds of in_box on ``cells``: the infimum exact per axis; the supremum, if
+        needed, exact (face crossings) where it may give out_box a value below θ."""
+        box = self.env.box(region)  # type: ignore[arg-type]
+        lo_b, hi_b = np.asarray(box.lo), np.asarray(box.hi)
+        centre, half = 0.5 * (lo_b + hi_b), 0.5 * (hi_b - lo_b)
+        m, M = (r[cells] for r in self._coordinate_range(drone))
+        farthest = np.maximum(np.abs(M - centre), np.abs(m - centre))
+        nearest = np.maximum(0.0, np.maximum(m - centre, centre - M))
+        inf_value = (half - farthest).min(axis=1)
+        sup_bound = (half - nearest).min(axis=1)
+        refine = np.flatnonzero(-sup_bound < self.theta) if sup_needed else np.zeros(0, int)
+        if refine.size:
+            polys = self.trace.position(drone)[cells[refine]]
+            sup_bound[refine] = _box_sup(polys, centre, half)
+        return inf_value, sup_bound
+
+    def tube(self, node: Tube, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+        path = self.env.path(node.path)
+        polys = self.trace.position(node.drone)[cells]  # (k, 3, D+1)
+        u_dir = np.asarray(path.direction)
+        origin = np.asarray(path.origin)
+        spans = np.asarray(path.spans)
+        pts = np.asarray(path.points)
+        sigma = np.einsum("j,kjd->kd", u_dir, polys)
+        sigma[:, 0] -= u_dir @ origin
+        s_lo, s_hi = unit_range(sigma)
+        cand: list[FloatArray] = [np.zeros((cells.size, 1)), np.ones((cells.size, 1))]
+        # Pieces: segment k covers spans[k]..spans[k+1]; -1 and len-1 are the clamped ends.
+        piece_lo = np.searchsorted(spans, s_lo, side="right") - 1
+        piece_hi = np.searchsorted(spans, s_hi, side="right") - 1
+        which, seg = _expand(piece_lo, piece_hi - piece_lo + 1)
+        # Offset on a piece: p − P_k − (σ − s_k)·D_k (D = 0 on the clamped ends).
+        last = len(spans) - 1
+        anchor_idx = np.clip(seg, 0, last)
+        inner = (seg >= 0) & (seg < last)
+        slope = np.zeros((seg.size, 3))
+        nxt = np.clip(seg + 1, 0, last)
+        slope[inner] = (pts[nxt[inner]] - pts[anchor_idx[inner]]) / (
+            spans[nxt[inner]] - spans[anchor_idx[inner]]
+        )[:, None]
+        offset = polys[which].copy()
+        offset[:, :, 0] -= pts[anchor_idx]
+        shifted = sigma[which].copy()
+        shifted[:, 0] -= np.where(inner, spans[anchor_idx], 0.0)
+        offset -= slope[:, :, None] * shifted[:, None, :]
+        stationary = unit_roots(poly_der(poly_norm2(offset)))
+        # Where σ crosses a station inside the cell's σ range.
+        first = np.searchsorted(spans, s_lo, side="left")
+        owner, station = _expand(first, np.searchsorted(spans, s_hi, side="right") - first)
+        crossing = sigma[owner].copy()
+        crossing[:, 0] -= spans[station]
+        cand += [
+            _scatter(which, stationary, cells.size),
+            _scatter(owner, unit_roots(crossing), cells.size),
+        ]
+        u = np.concatenate(cand, axis=1)
+        p = positions_at(polys, u)
+        flat = p.reshape(-1, 3)
+        dist = np.linalg.norm(path_offset(flat, path), axis=1).reshape(u.shape)
+        dist = np.where(np.isnan(u), np.nan, dist)
+        return node.radius - np.nanmax(dist, axis=1), node.radius - np.nanmin(dist, axis=1)
+
+    def band(self, node: Band, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+        seg = self.env.segment(node.segment)
+        points = predicate_signal(node, self.trace.samples, self.env)
+        axis = np.asarray(seg.b) - np.asarray(seg.a)
+        length = float(np.linalg.norm(axis))
+        taper = abs(seg.rb - seg.ra) / length if length > 0 else 0.0
+        lipschitz = math.sqrt(1.0 + taper * taper)
+        _, peak = norm_range(self.trace.velocity(node.drone)[cells])
+        reach = lipschitz * peak * self.dt / 2.0
+        ends_lo = np.minimum(points[cells], points[cells + 1])
+        ends_hi = np.maximum(points[cells], points[cells + 1])
+        return ends_lo - reach, ends_hi + reach
+
+    def aim(self, node: Aim, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+        rates = self.trace.heading_rates.get(node.drone)
+        if rates is None:
+            raise SpecError(
+                f"cannot bound aim({node.drone}, ...) between samples: the trace has no "
+                "heading rates for it"
+            )
+        path = self.env.path(node.path)
+        points = predicate_signal(node, self.trace.samples, self.env)
+        reach_w = np.linalg.norm(path_offset(self.trace.samples.position(node.drone), path), axis=1)
+        _, speed = norm_range(self.trace.velocity(node.drone)[cells])
+        g = path.offset_lipschitz
+        far = np.maximum(reach_w[cells], reach_w[cells + 1]) + g * speed * self.dt / 2.0
+        omega = rates[cells, 0] + rates[cells, 1]
+        # w ≡ 0 on a cell (far = 0) misses by 0 whatever the axis does.
+        lipschitz = g * speed + np.where(far > 0, far * omega, 0.0)
+        mid = 0.5 * (points[cells] + points[cells + 1])
+        reach = lipschitz * self.dt / 2.0
+        return mid - reach, mid + reach
+
+
+class _Evaluator(OperatorVisitor[[], _Bounds]):
+    """The rule of each node: the bounds of its signal from its children's (a predicate's
+    at the samples exact, between them from :class:`_CellBounds` on the needed cells)."""
+
+    def __init__(
+        self, trace: PiecewiseTrace, env: Environment, needs: _Needs, cell_bounds: _CellBounds
+    ) -> None:
+        self.trace = trace
+        self.env = env
+        self.needs = needs
+        self.cell_bounds = cell_bounds
+        self.n = trace.n_samples
+        self.dt = trace.dt
+        self.bounds: dict[Formula, _Bounds] = {}
+
     def signal(self, node: Formula) -> _Bounds:
         found = self.bounds.get(node)
         if found is None:
-            found = self._compute(node)
+            found = self.visit(node)
             self.bounds[node] = found
         return found
 
-    def _compute(self, node: Formula) -> _Bounds:
-        n = self.n
-        if isinstance(node, TrueF | FalseF):
-            value = np.inf if isinstance(node, TrueF) else -np.inf
-            p, c = np.full(n, value), np.full(n - 1, value)
-            return _Bounds(p, p, c, c)
-        if isinstance(node, Predicate):
-            return self._predicate(node)
-        if isinstance(node, Not):
-            b = self.signal(node.child)
-            return _Bounds(-b.pu, -b.pl, -b.cu, -b.cl)
-        if isinstance(node, Implies):
-            left, right = self.signal(node.left), self.signal(node.right)
-            return _combine([_Bounds(-left.pu, -left.pl, -left.cu, -left.cl), right], False)
-        if isinstance(node, And | Or):
-            conj = isinstance(node, And)
-            parts = [self.signal(c) for c in node.operands]
-            if node.weights is not None:
-                omegas = normalized(node.weights)
-                factors = [float(w) if conj else 1.0 / float(w) for w in omegas]
-                parts = [_scaled(b, f) for f, b in zip(factors, parts, strict=True)]
-            return _combine(parts, conj)
-        if isinstance(node, Next):
-            b = self.signal(node.child)
-            return _Bounds(b.pl[1:], b.pu[1:], b.cl[1:], b.cu[1:])
-        if isinstance(node, Always | Eventually):
-            return self._temporal(node)
-        if isinstance(node, Until):
-            return self._until(node)
-        raise SpecError(f"cannot evaluate formula node {type(node).__name__}")
+    def predicate(self, node: Predicate) -> _Bounds:
+        points = predicate_signal(node, self.trace.samples, self.env)
+        cells = np.flatnonzero(self.needs.cells.get(node, np.zeros(0, dtype=bool)))
+        cl = np.full(self.n - 1, -np.inf)
+        cu = np.full(self.n - 1, np.inf)
+        if cells.size:
+            lo, hi = self.cell_bounds.visit(node, cells)
+            # The samples are the cells' ends: the bounds include them.
+            cl[cells] = np.minimum(lo, np.minimum(points[cells], points[cells + 1]))
+            cu[cells] = np.maximum(hi, np.maximum(points[cells], points[cells + 1]))
+        return _Bounds(points, points, cl, cu)
+
+    def true(self, node: TrueF) -> _Bounds:
+        return self._constant(np.inf)
+
+    def false(self, node: FalseF) -> _Bounds:
+        return self._constant(-np.inf)
+
+    def _constant(self, value: float) -> _Bounds:
+        p, c = np.full(self.n, value), np.full(self.n - 1, value)
+        return _Bounds(p, p, c, c)
+
+    def not_(self, node: Not) -> _Bounds:
+        b = self.signal(node.child)
+        return _Bounds(-b.pu, -b.pl, -b.cu, -b.cl)
+
+    def implies(self, node: Implies) -> _Bounds:
+        left, right = self.signal(node.left), self.signal(node.right)
+        return _combine([_Bounds(-left.pu, -left.pl, -left.cu, -left.cl), right], False)
+
+    def and_(self, node: And) -> _Bounds:
+        return self._nary(node)
+
+    def or_(self, node: Or) -> _Bounds:
+        return self._nary(node)
+
+    def _nary(self, node: And | Or) -> _Bounds:
+        conj = isinstance(node, And)
+        parts = [self.signal(c) for c in node.operands]
+        if node.weights is not None:
+            omegas = normalized(node.weights)
+            factors = [float(w) if conj else 1.0 / float(w) for w in omegas]
+            parts = [_scaled(b, f) for f, b in zip(factors, parts, strict=True)]
+        return _combine(parts, conj)
+
+    def next_(self, node: Next) -> _Bounds:
+        b = self.signal(node.child)
+        return _Bounds(b.pl[1:], b.pu[1:], b.cl[1:], b.cu[1:])
+
+    def always(self, node: Always) -> _Bounds:
+        return self._temporal(node)
+
+    def eventually(self, node: Eventually) -> _Bounds:
+        return self._temporal(node)
 
     def _temporal(self, node: Always | Eventually) -> _Bounds:
         conj = isinstance(node, Always)
@@ -451,7 +689,7 @@ class _Evaluator:
             cu = on_cells(child.cu, w.cell_over, False, -inf)
         return _Bounds(pl, pu, cl, cu)
 
-    def _until(self, node: Until) -> _Bounds:
+    def until(self, node: Until) -> _Bounds:
         left, right = self.signal(node.left), self.signal(node.right)
         w = _Window.of(node.interval.lo, node.interval.hi, self.dt)
         hi_p, hi_c = w.points[1], w.cell_points[1]
@@ -485,169 +723,6 @@ class _Evaluator:
         )
         cu = _win(right.cu, w.cell_over, mc, False, -inf)
         return _Bounds(pl, pu, cl, cu)
-
-    # ------------------------------------------------------------------ predicates
-    def _predicate(self, node: Predicate) -> _Bounds:
-        points = predicate_signal(node, self.trace.samples, self.env)
-        cells = np.flatnonzero(self.need_c.get(node, np.zeros(0, dtype=bool)))
-        cl = np.full(self.n - 1, -np.inf)
-        cu = np.full(self.n - 1, np.inf)
-        if cells.size:
-            lo, hi = self._cell_bounds(node, cells)
-            # The samples are the cells' ends: the bounds include them.
-            cl[cells] = np.minimum(lo, np.minimum(points[cells], points[cells + 1]))
-            cu[cells] = np.maximum(hi, np.maximum(points[cells], points[cells + 1]))
-        return _Bounds(points, points, cl, cu)
-
-    def _cell_bounds(self, node: Predicate, cells: np.ndarray) -> tuple[FloatArray, FloatArray]:
-        if isinstance(node, Compare):
-            poly = self._linear(node.rhs, cells) - self._linear(node.lhs, cells)
-            lo, hi = unit_range(poly)
-            return (lo, hi) if node.op in ("<=", "<") else (-hi, -lo)
-        if isinstance(node, InBox | OutBox):
-            # in_box's supremum is what out_box's lower bound (or a negated in_box's) needs.
-            sup_needed = node in (self.need_lower if isinstance(node, OutBox) else self.need_upper)
-            lo, hi = self._box(node.drone, node.box, cells, sup_needed)
-            return (lo, hi) if isinstance(node, InBox) else (-hi, -lo)
-        if isinstance(node, Dist):
-            gap = self.trace.position(node.drone1)[cells] - self.trace.position(node.drone2)[cells]
-            lo, hi = norm_range(gap)
-            return (lo - node.bound, hi - node.bound) if node.op in (">=", ">") else (
-                node.bound - hi, node.bound - lo)  # fmt: skip
-        if isinstance(node, Speed):
-            lo, hi = norm_range(self.trace.velocity(node.drone)[cells])
-            tau = node.time_constant_s
-            if node.op in (">=", ">"):
-                return tau * (lo - node.bound), tau * (hi - node.bound)
-            return tau * (node.bound - hi), tau * (node.bound - lo)
-        if isinstance(node, Tube):
-            return self._tube(node, cells)
-        if isinstance(node, Band):
-            return self._band(node, cells)
-        if isinstance(node, Aim):
-            return self._aim(node, cells)
-        raise SpecError(f"cannot bound predicate {type(node).__name__} between samples")
-
-    def _linear(self, expr: LinExpr, cells: np.ndarray) -> FloatArray:
-        """The polynomial of a linear expression on ``cells``, (k, D + 1)."""
-        degree = max(c.shape[-1] for c in self.trace.positions.values())
-        total = np.zeros((cells.size, degree))
-        total[:, 0] = expr.const
-        for coef, sig in expr.terms:
-            polys = (
-                self.trace.velocity(sig.drone)
-                if sig.var.startswith("v")
-                else self.trace.position(sig.drone)
-            )
-            axis = polys[cells, _AXES[sig.var], :]
-            total[:, : axis.shape[-1]] += coef * axis
-        return total
-
-    def _coordinate_range(self, drone: str) -> tuple[FloatArray, FloatArray]:
-        found = self.ranges.get(drone)
-        if found is None:
-            found = unit_range(self.trace.position(drone))  # (n − 1, 3) each
-            self.ranges[drone] = found
-        return found
-
-    def _box(
-        self, drone: str, region: object, cells: np.ndarray, sup_needed: bool
-    ) -> tuple[FloatArray, FloatArray]:
-        """Bounds of in_box on ``cells``: the infimum exact per axis; the supremum, if
-        needed, exact (face crossings) where it may give out_box a value below θ."""
-        box = self.env.box(region)  # type: ignore[arg-type]
-        lo_b, hi_b = np.asarray(box.lo), np.asarray(box.hi)
-        centre, half = 0.5 * (lo_b + hi_b), 0.5 * (hi_b - lo_b)
-        m, M = (r[cells] for r in self._coordinate_range(drone))
-        farthest = np.maximum(np.abs(M - centre), np.abs(m - centre))
-        nearest = np.maximum(0.0, np.maximum(m - centre, centre - M))
-        inf_value = (half - farthest).min(axis=1)
-        sup_bound = (half - nearest).min(axis=1)
-        refine = np.flatnonzero(-sup_bound < self.theta) if sup_needed else np.zeros(0, int)
-        if refine.size:
-            polys = self.trace.position(drone)[cells[refine]]
-            sup_bound[refine] = _box_sup(polys, centre, half)
-        return inf_value, sup_bound
-
-    def _tube(self, node: Tube, cells: np.ndarray) -> tuple[FloatArray, FloatArray]:
-
-        path = self.env.path(node.path)
-        polys = self.trace.position(node.drone)[cells]  # (k, 3, D+1)
-        u_dir = np.asarray(path.direction)
-        origin = np.asarray(path.origin)
-        spans = np.asarray(path.spans)
-        pts = np.asarray(path.points)
-        sigma = np.einsum("j,kjd->kd", u_dir, polys)
-        sigma[:, 0] -= u_dir @ origin
-        s_lo, s_hi = unit_range(sigma)
-        cand: list[FloatArray] = [np.zeros((cells.size, 1)), np.ones((cells.size, 1))]
-        # Pieces: segment k covers spans[k]..spans[k+1]; -1 and len-1 are the clamped ends.
-        piece_lo = np.searchsorted(spans, s_lo, side="right") - 1
-        piece_hi = np.searchsorted(spans, s_hi, side="right") - 1
-        which, seg = _expand(piece_lo, piece_hi - piece_lo + 1)
-        # Offset on a piece: p − P_k − (σ − s_k)·D_k (D = 0 on the clamped ends).
-        last = len(spans) - 1
-        anchor_idx = np.clip(seg, 0, last)
-        inner = (seg >= 0) & (seg < last)
-        slope = np.zeros((seg.size, 3))
-        nxt = np.clip(seg + 1, 0, last)
-        slope[inner] = (pts[nxt[inner]] - pts[anchor_idx[inner]]) / (
-            spans[nxt[inner]] - spans[anchor_idx[inner]]
-        )[:, None]
-        offset = polys[which].copy()
-        offset[:, :, 0] -= pts[anchor_idx]
-        shifted = sigma[which].copy()
-        shifted[:, 0] -= np.where(inner, spans[anchor_idx], 0.0)
-        offset -= slope[:, :, None] * shifted[:, None, :]
-        stationary = unit_roots(poly_der(poly_norm2(offset)))
-        # Where σ crosses a station inside the cell's σ range.
-        first = np.searchsorted(spans, s_lo, side="left")
-        owner, station = _expand(first, np.searchsorted(spans, s_hi, side="right") - first)
-        crossing = sigma[owner].copy()
-        crossing[:, 0] -= spans[station]
-        cand += [
-            _scatter(which, stationary, cells.size),
-            _scatter(owner, unit_roots(crossing), cells.size),
-        ]
-        u = np.concatenate(cand, axis=1)
-        p = positions_at(polys, u)
-        flat = p.reshape(-1, 3)
-        dist = np.linalg.norm(path_offset(flat, path), axis=1).reshape(u.shape)
-        dist = np.where(np.isnan(u), np.nan, dist)
-        return node.radius - np.nanmax(dist, axis=1), node.radius - np.nanmin(dist, axis=1)
-
-    def _band(self, node: Band, cells: np.ndarray) -> tuple[FloatArray, FloatArray]:
-        seg = self.env.segment(node.segment)
-        points = predicate_signal(node, self.trace.samples, self.env)
-        axis = np.asarray(seg.b) - np.asarray(seg.a)
-        length = float(np.linalg.norm(axis))
-        taper = abs(seg.rb - seg.ra) / length if length > 0 else 0.0
-        lipschitz = math.sqrt(1.0 + taper * taper)
-        _, peak = norm_range(self.trace.velocity(node.drone)[cells])
-        reach = lipschitz * peak * self.dt / 2.0
-        ends_lo = np.minimum(points[cells], points[cells + 1])
-        ends_hi = np.maximum(points[cells], points[cells + 1])
-        return ends_lo - reach, ends_hi + reach
-
-    def _aim(self, node: Aim, cells: np.ndarray) -> tuple[FloatArray, FloatArray]:
-        rates = self.trace.heading_rates.get(node.drone)
-        if rates is None:
-            raise SpecError(
-                f"cannot bound aim({node.drone}, ...) between samples: the trace has no "
-                "heading rates for it"
-            )
-        path = self.env.path(node.path)
-        points = predicate_signal(node, self.trace.samples, self.env)
-        reach_w = np.linalg.norm(path_offset(self.trace.samples.position(node.drone), path), axis=1)
-        _, speed = norm_range(self.trace.velocity(node.drone)[cells])
-        g = path.offset_lipschitz
-        far = np.maximum(reach_w[cells], reach_w[cells + 1]) + g * speed * self.dt / 2.0
-        omega = rates[cells, 0] + rates[cells, 1]
-        # w ≡ 0 on a cell (far = 0) misses by 0 whatever the axis does.
-        lipschitz = g * speed + np.where(far > 0, far * omega, 0.0)
-        mid = 0.5 * (points[cells] + points[cells + 1])
-        reach = lipschitz * self.dt / 2.0
-        return mid - reach, mid + reach
 
 
 def _scaled(b: _Bounds, omega: float) -> _Bounds:
@@ -732,12 +807,12 @@ def _evaluate(
         # Weights rescale values on the way up, so θ would not carry down: all exact.
         sampled = np.inf if _has_weights(formula) else robustness(formula, trace.samples, env)
         exact_below = sampled + 1e-6 * max(1.0, abs(sampled)) if math.isfinite(sampled) else np.inf
-    evaluator = _Evaluator(trace, env, float(exact_below))
-    evaluator.ranges = ranges
+    needs = _Needs(trace.n_samples, trace.dt)
     first = np.zeros(trace.n_samples, dtype=bool)
     first[0] = True
-    evaluator.mark(formula, first, np.zeros(max(0, trace.n_samples - 1), dtype=bool))
-    result = evaluator.signal(formula)
+    needs.mark(formula, first, np.zeros(max(0, trace.n_samples - 1), dtype=bool))
+    cell_bounds = _CellBounds(trace, env, needs, float(exact_below), ranges)
+    result = _Evaluator(trace, env, needs, cell_bounds).signal(formula)
     if len(result.pl) == 0:
         raise SpecError(f"formula horizon exceeds the trace length {trace.samples.duration_s:g} s")
     return float(result.pl[0])

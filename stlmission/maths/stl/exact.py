@@ -61,6 +61,7 @@ from stlmission.maths.stl.formula import (
     interval_samples,
 )
 from stlmission.maths.stl.trace import Trace
+from stlmission.maths.stl.visitor import FormulaVisitor
 from stlmission.maths.stl.weights import gamma, normalized, time_groups, time_weights
 from stlmission.maths.stl.windows import sliding_max, sliding_min
 
@@ -125,7 +126,9 @@ def _norm(v: FloatArray) -> FloatArray:
     return result
 
 
-class _Evaluator:
+class _Evaluator(FormulaVisitor[[], FloatArray]):
+    """The rule of each node: its robustness signal from its children's."""
+
     def __init__(self, trace: Trace, env: Environment) -> None:
         self.trace = trace
         self.env = env
@@ -142,7 +145,7 @@ class _Evaluator:
     def signal(self, node: Formula) -> FloatArray:
         found = self.signals.get(node)
         if found is None:
-            found = self._compute(node)
+            found = self.visit(node)
             found.setflags(write=False)
             self.signals[node] = found
         return found
@@ -158,56 +161,76 @@ class _Evaluator:
             total = total + coef * states[:, _AXES[sig.var]]
         return total
 
-    def _compute(self, node: Formula) -> FloatArray:
+    # ------------------------------------------------------------------ predicates
+
+    def compare(self, node: Compare) -> FloatArray:
+        lhs = self._linexpr(node.lhs)
+        rhs = self._linexpr(node.rhs)
+        result: FloatArray = rhs - lhs if node.op in ("<=", "<") else lhs - rhs
+        return result
+
+    def in_box(self, node: InBox) -> FloatArray:
+        return box_robustness(self.trace.position(node.drone), self.env.box(node.box))
+
+    def out_box(self, node: OutBox) -> FloatArray:
+        return -box_robustness(self.trace.position(node.drone), self.env.box(node.box))
+
+    def dist(self, node: Dist) -> FloatArray:
+        dist = _norm(self.trace.position(node.drone1) - self.trace.position(node.drone2))
+        return dist - node.bound if node.op in (">=", ">") else node.bound - dist
+
+    def speed(self, node: Speed) -> FloatArray:
+        speed = _norm(self.trace.velocity(node.drone))
+        margin = speed - node.bound if node.op in (">=", ">") else node.bound - speed
+        return node.time_constant_s * margin
+
+    def aim(self, node: Aim) -> FloatArray:
+        return node.radius - aim_miss(
+            self.trace.position(node.drone),
+            self.trace.heading(node.drone),
+            self.env.path(node.path),
+        )
+
+    def tube(self, node: Tube) -> FloatArray:
+        offset = path_offset(self.trace.position(node.drone), self.env.path(node.path))
+        return node.radius - _norm(offset)
+
+    def band(self, node: Band) -> FloatArray:
+        dist = segment_distance(self.trace.position(node.drone), self.env.segment(node.segment))
+        return np.minimum(dist - node.lo, node.hi - dist)
+
+    # ------------------------------------------------------------------ operators
+
+    def true(self, node: TrueF) -> FloatArray:
+        return np.full(self.length(node), np.inf)
+
+    def false(self, node: FalseF) -> FloatArray:
+        return np.full(self.length(node), -np.inf)
+
+    def not_(self, node: Not) -> FloatArray:
+        return -self.signal(node.child)
+
+    def next_(self, node: Next) -> FloatArray:
+        return self.signal(node.child)[1 : 1 + self.length(node)].copy()
+
+    def implies(self, node: Implies) -> FloatArray:
         m = self.length(node)
-        if isinstance(node, TrueF):
-            return np.full(m, np.inf)
-        if isinstance(node, FalseF):
-            return np.full(m, -np.inf)
-        if isinstance(node, Compare):
-            lhs = self._linexpr(node.lhs)
-            rhs = self._linexpr(node.rhs)
-            result: FloatArray = rhs - lhs if node.op in ("<=", "<") else lhs - rhs
-            return result
-        if isinstance(node, InBox):
-            return box_robustness(self.trace.position(node.drone), self.env.box(node.box))
-        if isinstance(node, OutBox):
-            return -box_robustness(self.trace.position(node.drone), self.env.box(node.box))
-        if isinstance(node, Dist):
-            gap = self.trace.position(node.drone1) - self.trace.position(node.drone2)
-            dist = _norm(gap)
-            return dist - node.bound if node.op in (">=", ">") else node.bound - dist
-        if isinstance(node, Speed):
-            speed = _norm(self.trace.velocity(node.drone))
-            margin = speed - node.bound if node.op in (">=", ">") else node.bound - speed
-            return node.time_constant_s * margin
-        if isinstance(node, Aim):
-            return node.radius - aim_miss(
-                self.trace.position(node.drone),
-                self.trace.heading(node.drone),
-                self.env.path(node.path),
-            )
-        if isinstance(node, Tube):
-            offset = path_offset(self.trace.position(node.drone), self.env.path(node.path))
-            return node.radius - _norm(offset)
-        if isinstance(node, Band):
-            dist = segment_distance(self.trace.position(node.drone), self.env.segment(node.segment))
-            return np.minimum(dist - node.lo, node.hi - dist)
-        if isinstance(node, Not):
-            return -self.signal(node.child)
-        if isinstance(node, Next):
-            return self.signal(node.child)[1 : 1 + m].copy()
-        if isinstance(node, Implies):
-            left = self.signal(node.left)[:m]
-            right = self.signal(node.right)[:m]
-            return np.maximum(-left, right)
-        if isinstance(node, And | Or):
-            return self._nary(node, m)
-        if isinstance(node, Always | Eventually):
-            return self._temporal(node, m)
-        if isinstance(node, Until):
-            return self._until(node, m)
-        raise SpecError(f"cannot evaluate formula node {type(node).__name__}")
+        return np.maximum(-self.signal(node.left)[:m], self.signal(node.right)[:m])
+
+    def and_(self, node: And) -> FloatArray:
+        return self._nary(node, self.length(node))
+
+    def or_(self, node: Or) -> FloatArray:
+        return self._nary(node, self.length(node))
+
+    def always(self, node: Always) -> FloatArray:
+        return self._temporal(node, self.length(node))
+
+    def eventually(self, node: Eventually) -> FloatArray:
+        return self._temporal(node, self.length(node))
+
+    def until(self, node: Until) -> FloatArray:
+        return self._until(node, self.length(node))
 
     def _nary(self, node: And | Or, m: int) -> FloatArray:
         conj = isinstance(node, And)

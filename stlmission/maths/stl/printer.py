@@ -8,7 +8,6 @@ shape is preserved.
 
 from __future__ import annotations
 
-from stlmission.kernel.errors import SpecError
 from stlmission.maths.stl.environment import Box, Segment
 from stlmission.maths.stl.formula import (
     Aim,
@@ -33,6 +32,7 @@ from stlmission.maths.stl.formula import (
     Tube,
     Until,
 )
+from stlmission.maths.stl.visitor import FormulaVisitor
 
 # Binding strength of each construct; a child binding no tighter than its parent's
 # operand slot requires gets parentheses.
@@ -89,68 +89,88 @@ def _segment(seg: str | Segment) -> str:
     return f"seg({_vec(seg.a)}, {_vec(seg.b)}, {fmt_number(seg.ra)}, {fmt_number(seg.rb)})"
 
 
-def _precedence(node: Formula) -> int:
-    if isinstance(node, Implies):
-        return _IMPLIES
-    if isinstance(node, Or) and node.weights is None:
-        return _OR
-    if isinstance(node, And) and node.weights is None:
-        return _AND
-    if isinstance(node, Until):
-        return _UNTIL
-    if isinstance(node, Not | Always | Eventually | Next):
-        return _UNARY
-    return _ATOM
+class _Printer(FormulaVisitor[[], tuple[str, int]]):
+    """The rule of each node: its text and its binding strength."""
+
+    def wrap(self, node: Formula, needs_more_than: int) -> str:
+        """The text of ``node``, in parentheses unless it binds tighter than
+        ``needs_more_than``."""
+        text, level = self.visit(node)
+        return f"({text})" if level <= needs_more_than else text
+
+    def compare(self, node: Compare) -> tuple[str, int]:
+        return f"{_linexpr(node.lhs)} {node.op} {_linexpr(node.rhs)}", _ATOM
+
+    def in_box(self, node: InBox) -> tuple[str, int]:
+        return f"in_box({node.drone}, {_box(node.box)})", _ATOM
+
+    def out_box(self, node: OutBox) -> tuple[str, int]:
+        return f"out_box({node.drone}, {_box(node.box)})", _ATOM
+
+    def dist(self, node: Dist) -> tuple[str, int]:
+        return f"dist({node.drone1}, {node.drone2}) {node.op} {fmt_number(node.bound)}", _ATOM
+
+    def speed(self, node: Speed) -> tuple[str, int]:
+        tau = "" if node.time_constant_s == 1.0 else f", {fmt_number(node.time_constant_s)}"
+        return f"speed({node.drone}{tau}) {node.op} {fmt_number(node.bound)}", _ATOM
+
+    def aim(self, node: Aim) -> tuple[str, int]:
+        return f"aim({node.drone}, {node.path}, {fmt_number(node.radius)})", _ATOM
+
+    def tube(self, node: Tube) -> tuple[str, int]:
+        return f"tube({node.drone}, {node.path}, {fmt_number(node.radius)})", _ATOM
+
+    def band(self, node: Band) -> tuple[str, int]:
+        bounds = f"{fmt_number(node.lo)}, {fmt_number(node.hi)}"
+        return f"band({node.drone}, {_segment(node.segment)}, {bounds})", _ATOM
+
+    def true(self, node: TrueF) -> tuple[str, int]:
+        return "true", _ATOM
+
+    def false(self, node: FalseF) -> tuple[str, int]:
+        return "false", _ATOM
+
+    def not_(self, node: Not) -> tuple[str, int]:
+        return "!" + self.wrap(node.child, _UNARY - 1), _UNARY
+
+    def next_(self, node: Next) -> tuple[str, int]:
+        return "X " + self.wrap(node.child, _UNARY - 1), _UNARY
+
+    def always(self, node: Always) -> tuple[str, int]:
+        return self._temporal("G", node), _UNARY
+
+    def eventually(self, node: Eventually) -> tuple[str, int]:
+        return self._temporal("F", node), _UNARY
+
+    def _temporal(self, op: str, node: Always | Eventually) -> str:
+        weights = "" if node.weights is None else _weights(node.weights)
+        return f"{op}{_interval(node.interval)}{weights} " + self.wrap(node.child, _UNARY - 1)
+
+    def and_(self, node: And) -> tuple[str, int]:
+        return self._nary("&", _AND, node)
+
+    def or_(self, node: Or) -> tuple[str, int]:
+        return self._nary("|", _OR, node)
+
+    def _nary(self, symbol: str, level: int, node: And | Or) -> tuple[str, int]:
+        if node.weights is not None:
+            # A weighted chain prints as a call, &{w}(a, b): an atom.
+            inner = ", ".join(self.visit(c)[0] for c in node.operands)
+            return f"{symbol}{_weights(node.weights)}({inner})", _ATOM
+        return f" {symbol} ".join(self.wrap(c, level) for c in node.operands), level
+
+    def until(self, node: Until) -> tuple[str, int]:
+        left, right = self.wrap(node.left, _UNTIL), self.wrap(node.right, _UNTIL)
+        return f"{left} U{_interval(node.interval)} {right}", _UNTIL
+
+    def implies(self, node: Implies) -> tuple[str, int]:
+        left, right = self.wrap(node.left, _IMPLIES), self.wrap(node.right, _IMPLIES - 1)
+        return f"{left} -> {right}", _IMPLIES
 
 
-def _wrap(node: Formula, needs_more_than: int) -> str:
-    text = to_text(node)
-    return f"({text})" if _precedence(node) <= needs_more_than else text
+_PRINTER = _Printer()
 
 
 def to_text(node: Formula) -> str:
     """Return the canonical text of ``node``."""
-    if isinstance(node, TrueF):
-        return "true"
-    if isinstance(node, FalseF):
-        return "false"
-    if isinstance(node, Compare):
-        return f"{_linexpr(node.lhs)} {node.op} {_linexpr(node.rhs)}"
-    if isinstance(node, InBox):
-        return f"in_box({node.drone}, {_box(node.box)})"
-    if isinstance(node, OutBox):
-        return f"out_box({node.drone}, {_box(node.box)})"
-    if isinstance(node, Dist):
-        return f"dist({node.drone1}, {node.drone2}) {node.op} {fmt_number(node.bound)}"
-    if isinstance(node, Speed):
-        tau = "" if node.time_constant_s == 1.0 else f", {fmt_number(node.time_constant_s)}"
-        return f"speed({node.drone}{tau}) {node.op} {fmt_number(node.bound)}"
-    if isinstance(node, Aim):
-        return f"aim({node.drone}, {node.path}, {fmt_number(node.radius)})"
-    if isinstance(node, Tube):
-        return f"tube({node.drone}, {node.path}, {fmt_number(node.radius)})"
-    if isinstance(node, Band):
-        return (
-            f"band({node.drone}, {_segment(node.segment)}, "
-            f"{fmt_number(node.lo)}, {fmt_number(node.hi)})"
-        )
-    if isinstance(node, Not):
-        return "!" + _wrap(node.child, _UNARY - 1)
-    if isinstance(node, Next):
-        return "X " + _wrap(node.child, _UNARY - 1)
-    if isinstance(node, Always | Eventually):
-        op = "G" if isinstance(node, Always) else "F"
-        weights = "" if node.weights is None else _weights(node.weights)
-        return f"{op}{_interval(node.interval)}{weights} " + _wrap(node.child, _UNARY - 1)
-    if isinstance(node, And | Or):
-        symbol = "&" if isinstance(node, And) else "|"
-        if node.weights is not None:
-            inner = ", ".join(to_text(c) for c in node.operands)
-            return f"{symbol}{_weights(node.weights)}({inner})"
-        level = _AND if isinstance(node, And) else _OR
-        return f" {symbol} ".join(_wrap(c, level) for c in node.operands)
-    if isinstance(node, Until):
-        return f"{_wrap(node.left, _UNTIL)} U{_interval(node.interval)} {_wrap(node.right, _UNTIL)}"
-    if isinstance(node, Implies):
-        return f"{_wrap(node.left, _IMPLIES)} -> {_wrap(node.right, _IMPLIES - 1)}"
-    raise SpecError(f"cannot print formula node {type(node).__name__}")
+    return _PRINTER.visit(node)[0]

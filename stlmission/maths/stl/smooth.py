@@ -77,6 +77,7 @@ from stlmission.maths.stl.formula import (
     horizon_samples,
     interval_samples,
 )
+from stlmission.maths.stl.visitor import FormulaVisitor
 from stlmission.maths.stl.weights import normalized, time_weights
 
 #: Operator kinds whose sharpness :class:`Smoothing` can override.
@@ -297,7 +298,9 @@ def path_window_offset_expr(p: Expr, path: Path, values: Expr, count: int) -> tu
     return p - on_path, sigma
 
 
-class _Compiler:
+class _Compiler(FormulaVisitor[[bool], Expr]):
+    """The rule of each node: its smooth robustness, a lower (``lower``) or upper bound."""
+
     def __init__(self, trace: SymbolicTrace, env: Environment, smoothing: Smoothing) -> None:
         import casadi
 
@@ -358,7 +361,7 @@ class _Compiler:
         key = (node, lower)
         found = self.cache.get(key)
         if found is None:
-            found = self._compile(node, lower)
+            found = self.visit(node, lower)
             self.cache[key] = found
         return found
 
@@ -403,89 +406,123 @@ class _Compiler:
         high_side = node.hi - (self.norm(squared, not lower) - radius)
         return self.soft_min([low_side, high_side], self.s.sharpness("predicate", 2), lower)
 
-    def _compile(self, node: Formula, lower: bool) -> Expr:
-        if isinstance(node, Aim):
-            raise SpecError(
-                "aim predicates are not optimised over positions: the heading is planned "
-                "after the positions (stlmission.camera.planning)"
-            )
-        if isinstance(node, Tube):
-            offset = path_offset_expr(self._states(node.drone, False), self.env.path(node.path))
-            return node.radius - self.norm(self.ca.sum2(offset * offset), not lower)
-        return self._compile_other(node, lower)
+    # ------------------------------------------------------------------ predicates
 
-    def _compile_other(self, node: Formula, lower: bool) -> Expr:
-        ca = self.ca
+    def compare(self, node: Compare, lower: bool) -> Expr:
+        lhs = self._linexpr(node.lhs)
+        rhs = self._linexpr(node.rhs)
+        return rhs - lhs if node.op in ("<=", "<") else lhs - rhs
+
+    def in_box(self, node: InBox, lower: bool) -> Expr:
+        return self._box(self._states(node.drone, False), self.env.box(node.box), lower)
+
+    def out_box(self, node: OutBox, lower: bool) -> Expr:
+        p = self._states(node.drone, False)
+        return -self._box(p, self.env.box(node.box), not lower)
+
+    def dist(self, node: Dist, lower: bool) -> Expr:
+        gap = self._states(node.drone1, False) - self._states(node.drone2, False)
+        squared = self.ca.sum2(gap * gap)
+        if node.op in (">=", ">"):
+            return self.norm(squared, lower) - node.bound
+        return node.bound - self.norm(squared, not lower)
+
+    def speed(self, node: Speed, lower: bool) -> Expr:
+        v = self._states(node.drone, True)
+        squared = self.ca.sum2(v * v)
+        tau = node.time_constant_s
+        if node.op in (">=", ">"):
+            return tau * (self.norm(squared, lower) - node.bound)
+        return tau * (node.bound - self.norm(squared, not lower))
+
+    def band(self, node: Band, lower: bool) -> Expr:
+        p = self._states(node.drone, False)
+        return self._band(p, self.env.segment(node.segment), node, lower)
+
+    def tube(self, node: Tube, lower: bool) -> Expr:
+        offset = path_offset_expr(self._states(node.drone, False), self.env.path(node.path))
+        return node.radius - self.norm(self.ca.sum2(offset * offset), not lower)
+
+    def aim(self, node: Aim, lower: bool) -> Expr:
+        raise SpecError(
+            "aim predicates are not optimised over positions: the heading is planned "
+            "after the positions (stlmission.camera.planning)"
+        )
+
+    # ------------------------------------------------------------------ operators
+
+    def length(self, node: Formula) -> int:
         # Clamped at 0 as the exact evaluator does: a subformula whose horizon exceeds
         # the trace has an empty signal (it can only be an unused operand, e.g. the left
         # one of U[0, 0]; a negative length would make casadi's slices disagree).
-        m = max(0, self.n - self.horizon(node))
-        if isinstance(node, Compare):
-            lhs = self._linexpr(node.lhs)
-            rhs = self._linexpr(node.rhs)
-            return rhs - lhs if node.op in ("<=", "<") else lhs - rhs
-        if isinstance(node, InBox):
-            return self._box(self._states(node.drone, False), self.env.box(node.box), lower)
-        if isinstance(node, OutBox):
-            p = self._states(node.drone, False)
-            return -self._box(p, self.env.box(node.box), not lower)
-        if isinstance(node, Dist):
-            gap = self._states(node.drone1, False) - self._states(node.drone2, False)
-            squared = ca.sum2(gap * gap)
-            if node.op in (">=", ">"):
-                return self.norm(squared, lower) - node.bound
-            return node.bound - self.norm(squared, not lower)
-        if isinstance(node, Speed):
-            v = self._states(node.drone, True)
-            squared = ca.sum2(v * v)
-            tau = node.time_constant_s
-            if node.op in (">=", ">"):
-                return tau * (self.norm(squared, lower) - node.bound)
-            return tau * (node.bound - self.norm(squared, not lower))
-        if isinstance(node, Band):
-            p = self._states(node.drone, False)
-            return self._band(p, self.env.segment(node.segment), node, lower)
-        if isinstance(node, Not):
-            return -self.compile(node.child, not lower)
-        if isinstance(node, Next):
-            return self.compile(node.child, lower)[1 : 1 + m]
-        if isinstance(node, Implies):
-            left = -self.compile(node.left, not lower)[:m]
-            right = self.compile(node.right, lower)[:m]
-            return self.soft_max([left, right], self.s.sharpness("or", 2), lower)
-        if isinstance(node, And | Or):
-            conj = isinstance(node, And)
-            omegas = normalized(node.weights) if node.weights is not None else None
-            cols = []
-            for i, child in enumerate(node.operands):
-                if isinstance(child, TrueF | FalseF):
-                    continue  # neutral (folding removed absorbing ones)
-                col = self.compile(child, lower)[:m]
-                if omegas is not None:
-                    omega = float(omegas[i])
-                    col = self.gamma(omega if conj else 1.0 / omega, col, lower)
-                cols.append(col)
-            kind = "and" if conj else "or"
-            op = self.soft_min if conj else self.soft_max
-            return op(cols, self.s.sharpness(kind, len(cols)), lower)
-        if isinstance(node, Always | Eventually):
-            conj = isinstance(node, Always)
-            child = self.compile(node.child, lower)
-            a_idx, b_idx = interval_samples(node.interval, self.trace.dt)
-            length = b_idx - a_idx + 1
-            cols = [child[a_idx + j : a_idx + j + m] for j in range(length)]
-            if node.weights is not None:
-                per_sample = time_weights(node.weights, length)
-                cols = [
-                    self.gamma(float(w) if conj else 1.0 / float(w), c, lower)
-                    for w, c in zip(per_sample, cols, strict=True)
-                ]
-            kind = "always" if conj else "eventually"
-            op = self.soft_min if conj else self.soft_max
-            return op(cols, self.s.sharpness(kind, length), lower)
-        if isinstance(node, Until):
-            return self._until(node, m, lower)
-        raise SpecError(f"cannot compile formula node {type(node).__name__}")
+        return max(0, self.n - self.horizon(node))
+
+    def true(self, node: TrueF, lower: bool) -> Expr:
+        raise SpecError("smooth robustness has no rule for 'true' (constants are folded first)")
+
+    def false(self, node: FalseF, lower: bool) -> Expr:
+        raise SpecError("smooth robustness has no rule for 'false' (constants are folded first)")
+
+    def not_(self, node: Not, lower: bool) -> Expr:
+        return -self.compile(node.child, not lower)
+
+    def next_(self, node: Next, lower: bool) -> Expr:
+        return self.compile(node.child, lower)[1 : 1 + self.length(node)]
+
+    def implies(self, node: Implies, lower: bool) -> Expr:
+        m = self.length(node)
+        left = -self.compile(node.left, not lower)[:m]
+        right = self.compile(node.right, lower)[:m]
+        return self.soft_max([left, right], self.s.sharpness("or", 2), lower)
+
+    def and_(self, node: And, lower: bool) -> Expr:
+        return self._nary(node, lower)
+
+    def or_(self, node: Or, lower: bool) -> Expr:
+        return self._nary(node, lower)
+
+    def always(self, node: Always, lower: bool) -> Expr:
+        return self._temporal(node, lower)
+
+    def eventually(self, node: Eventually, lower: bool) -> Expr:
+        return self._temporal(node, lower)
+
+    def until(self, node: Until, lower: bool) -> Expr:
+        return self._until(node, self.length(node), lower)
+
+    def _nary(self, node: And | Or, lower: bool) -> Expr:
+        m = self.length(node)
+        conj = isinstance(node, And)
+        omegas = normalized(node.weights) if node.weights is not None else None
+        cols = []
+        for i, child in enumerate(node.operands):
+            if isinstance(child, TrueF | FalseF):
+                continue  # neutral (folding removed absorbing ones)
+            col = self.compile(child, lower)[:m]
+            if omegas is not None:
+                omega = float(omegas[i])
+                col = self.gamma(omega if conj else 1.0 / omega, col, lower)
+            cols.append(col)
+        kind = "and" if conj else "or"
+        op = self.soft_min if conj else self.soft_max
+        return op(cols, self.s.sharpness(kind, len(cols)), lower)
+
+    def _temporal(self, node: Always | Eventually, lower: bool) -> Expr:
+        m = self.length(node)
+        conj = isinstance(node, Always)
+        child = self.compile(node.child, lower)
+        a_idx, b_idx = interval_samples(node.interval, self.trace.dt)
+        length = b_idx - a_idx + 1
+        cols = [child[a_idx + j : a_idx + j + m] for j in range(length)]
+        if node.weights is not None:
+            per_sample = time_weights(node.weights, length)
+            cols = [
+                self.gamma(float(w) if conj else 1.0 / float(w), c, lower)
+                for w, c in zip(per_sample, cols, strict=True)
+            ]
+        kind = "always" if conj else "eventually"
+        op = self.soft_min if conj else self.soft_max
+        return op(cols, self.s.sharpness(kind, length), lower)
 
     def _until(self, node: Until, m: int, lower: bool) -> Expr:
         a_idx, b_idx = interval_samples(node.interval, self.trace.dt)

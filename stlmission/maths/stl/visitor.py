@@ -1,0 +1,166 @@
+"""One rule per node type: the dispatch every semantics of a formula shares.
+
+A semantics of STL formulas (exact robustness, smooth robustness, the bounds between
+samples, the printer) subclasses one of the visitors below and writes its rule for each
+node type; :meth:`visit` calls the rule of the node's type with the semantics' own
+extra arguments ``P`` (none for the printer, the bound side ``lower`` for smooth
+robustness, ...) and returns its result ``T``. Every rule is abstract, so a semantics
+that lacks one cannot be instantiated: a new node type is added here and then in each
+semantics, never forgotten by one of them.
+
+- :class:`PredicateVisitor`: a rule per predicate kind (``compare`` ... ``aim``);
+- :class:`OperatorVisitor`: a rule per operator and constant, and one rule,
+  ``predicate``, for every predicate (for semantics that treat them alike);
+- :class:`FormulaVisitor`: both, a rule per node type.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import Generic, ParamSpec, TypeVar
+
+from stlmission.kernel.errors import SpecError
+from stlmission.maths.stl.formula import (
+    Aim,
+    Always,
+    And,
+    Band,
+    Compare,
+    Dist,
+    Eventually,
+    FalseF,
+    Formula,
+    Implies,
+    InBox,
+    Next,
+    Not,
+    Or,
+    OutBox,
+    Predicate,
+    Speed,
+    TrueF,
+    Tube,
+    Until,
+)
+
+P = ParamSpec("P")
+T = TypeVar("T")
+
+#: The rule (method name) of each predicate kind.
+PREDICATE_RULES: dict[type[Formula], str] = {
+    Compare: "compare",
+    InBox: "in_box",
+    OutBox: "out_box",
+    Dist: "dist",
+    Speed: "speed",
+    Band: "band",
+    Tube: "tube",
+    Aim: "aim",
+}
+#: The rule (method name) of each operator and constant.
+OPERATOR_RULES: dict[type[Formula], str] = {
+    TrueF: "true",
+    FalseF: "false",
+    Not: "not_",
+    And: "and_",
+    Or: "or_",
+    Implies: "implies",
+    Always: "always",
+    Eventually: "eventually",
+    Until: "until",
+    Next: "next_",
+}
+
+
+def _rule_name(node: Formula, table: dict[type[Formula], str]) -> str:
+    # A subclass of a node type (none in the package) takes its base's rule.
+    for cls in type(node).__mro__:
+        name = table.get(cls)
+        if name is not None:
+            return name
+    raise SpecError(f"no rule for formula node {type(node).__name__}")
+
+
+class PredicateVisitor(ABC, Generic[P, T]):
+    """A rule per predicate kind; :meth:`visit` applies the one of a predicate's kind."""
+
+    def visit(self, node: Formula, *args: P.args, **kwargs: P.kwargs) -> T:
+        """The rule of ``node``'s type applied to ``node`` and the extra arguments."""
+        rule: Callable[..., T] = getattr(self, _rule_name(node, PREDICATE_RULES))
+        return rule(node, *args, **kwargs)
+
+    @abstractmethod
+    def compare(self, node: Compare, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def in_box(self, node: InBox, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def out_box(self, node: OutBox, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def dist(self, node: Dist, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def speed(self, node: Speed, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def band(self, node: Band, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def tube(self, node: Tube, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def aim(self, node: Aim, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+
+class OperatorVisitor(ABC, Generic[P, T]):
+    """A rule per operator and constant, and :meth:`predicate` for every predicate."""
+
+    def visit(self, node: Formula, *args: P.args, **kwargs: P.kwargs) -> T:
+        """The rule of ``node``'s type applied to ``node`` and the extra arguments."""
+        if isinstance(node, Predicate):
+            return self.predicate(node, *args, **kwargs)
+        rule: Callable[..., T] = getattr(self, _rule_name(node, OPERATOR_RULES))
+        return rule(node, *args, **kwargs)
+
+    @abstractmethod
+    def predicate(self, node: Predicate, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def true(self, node: TrueF, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def false(self, node: FalseF, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def not_(self, node: Not, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def and_(self, node: And, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def or_(self, node: Or, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def implies(self, node: Implies, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def always(self, node: Always, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def eventually(self, node: Eventually, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def until(self, node: Until, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+    @abstractmethod
+    def next_(self, node: Next, *args: P.args, **kwargs: P.kwargs) -> T: ...
+
+
+class FormulaVisitor(OperatorVisitor[P, T], PredicateVisitor[P, T]):
+    """A rule per node type: a predicate goes to the rule of its kind."""
+
+    def predicate(self, node: Predicate, *args: P.args, **kwargs: P.kwargs) -> T:
+        return PredicateVisitor.visit(self, node, *args, **kwargs)
