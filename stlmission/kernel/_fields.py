@@ -71,13 +71,17 @@ class Fields:
         if key in self.data:
             return self.data[key]
         if default is _MISSING:
-            # A required key that is missing next to an unknown one close to it is a typo:
-            # say so, rather than "missing", which sends the reader looking elsewhere.
-            unread = [str(k) for k in self.data if k not in self._seen | self._known]
-            for typo in difflib.get_close_matches(key, unread, n=1, cutoff=0.6):
-                self.fail(f"unknown key {typo!r} (did you mean {key!r}?)")
+            self._fail_on_typo_of(key)
             self.fail("required field is missing", key)
         return default
+
+    def _fail_on_typo_of(self, *keys: str) -> None:
+        # A required key that is missing next to an unknown one close to it is a typo:
+        # say so, rather than "missing", which sends the reader looking elsewhere.
+        unread = [str(k) for k in self.data if k not in self._seen | self._known]
+        for key in keys:
+            for typo in difflib.get_close_matches(key, unread, n=1, cutoff=0.6):
+                self.fail(f"unknown key {typo!r} (did you mean {key!r}?)")
 
     def value(self, key: str, default: Any = _MISSING) -> Any:
         """The raw value at ``key``, for a caller that checks it itself."""
@@ -86,6 +90,20 @@ class Fields:
     def has(self, key: str) -> bool:
         self._known.add(key)
         return key in self.data
+
+    def one_of(self, *keys: str) -> str:
+        """The one of ``keys`` that is present; fail if none or several are.
+
+        With none present, an unknown key close to one of them is reported as its typo.
+        """
+        present = [key for key in keys if self.has(key)]
+        if len(present) == 1:
+            return present[0]
+        if not present:
+            self._fail_on_typo_of(*keys)
+        names = " or ".join(repr(key) for key in keys)
+        got = f", got {' and '.join(repr(key) for key in present)}" if present else ""
+        self.fail(f"expected exactly one of {names}{got}")
 
     def sub(self, key: str, default: Any = _MISSING) -> Fields:
         """The nested mapping at ``key`` (an empty one if absent and ``default={}``)."""

@@ -255,10 +255,9 @@ def load_farm_event(path: str, farm: FarmMission, sorties: tuple[str, ...]) -> F
     if match is None:
         f.fail(f"expected a time of day HH:MM or HH:MM:SS, got {text!r}", "time")
     time_s = 3600.0 * int(match.group(1)) + 60.0 * int(match.group(2)) + int(match.group(3) or 0)
-    lost = f.value("lost_drone", None)
-    late = f.value("late_sortie", None)
-    if (lost is None) == (late is None):
-        f.fail("expected exactly one of lost_drone or late_sortie")
+    kind = f.one_of("lost_drone", "late_sortie")
+    lost = f.string("lost_drone") if kind == "lost_drone" else None
+    late = f.string("late_sortie") if kind == "late_sortie" else None
     drones = [d.name for d in farm.fleet]
     if lost is not None and lost not in drones:
         f.fail(f"no drone is named {lost!r} (fleet: {', '.join(drones)})", "lost_drone")

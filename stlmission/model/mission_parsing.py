@@ -172,10 +172,7 @@ def _imaging(f: Fields) -> Imaging:
 
 
 def _structure(f: Fields) -> Structure:
-    kinds = [k for k in ("turbine", "mesh") if f.has(k)]
-    if len(kinds) != 1:
-        f.fail("expected exactly one of 'turbine' or 'mesh'")
-    if kinds[0] == "turbine":
+    if f.one_of("turbine", "mesh") == "turbine":
         t = f.sub("turbine", {})
         d = Turbine()
         turbine: Turbine = _build(

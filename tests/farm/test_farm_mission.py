@@ -132,7 +132,14 @@ def test_bad_farm_exit_code_through_the_cli(cli: Any, tmp_path: Path) -> None:
         ('time: "9h"\nlost_drone: d1\n', "event.yaml: time: expected a time of day"),
         ('time: "09:10"\nlost_drone: d9\n', "event.yaml: lost_drone: no drone is named 'd9'"),
         ('time: "09:10"\nlate_sortie: ta_s9\n', "late_sortie: no sortie is named 'ta_s9'"),
-        ('time: "09:10"\n', "event.yaml: (top level): expected exactly one of lost_drone"),
+        (
+            'time: "09:10"\n',
+            "event.yaml: (top level): expected exactly one of 'lost_drone' or 'late_sortie'",
+        ),
+        (
+            'time: "09:10"\nlost_dron: d1\n',
+            "event.yaml: (top level): unknown key 'lost_dron' (did you mean 'lost_drone'?)",
+        ),
         ('time: "07:10"\nlost_drone: d1\n', "event.yaml: time: expected a time inside"),
         ('time: "09:10"\nlate_sortie: ta_s1\ndelay_s: -5\n', "delay_s: expected a number >= 0"),
         (
