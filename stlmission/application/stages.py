@@ -29,7 +29,7 @@ from stlmission.geometry import extract_scene
 from stlmission.kernel._files import prepare_output_folder, read_input_bytes
 from stlmission.kernel.artefacts import Document, load_document, make_provenance, validated_document
 from stlmission.kernel.artefacts.io import dumps, write_text_atomic
-from stlmission.kernel.errors import ArtefactError, InfeasibleError, InputError
+from stlmission.kernel.errors import ArtefactError, InfeasibleError, InputError, naming_file
 from stlmission.kernel.progress import finished, status
 from stlmission.model.events import Event
 from stlmission.model.mission import Mission
@@ -91,10 +91,7 @@ def targets_stage(
     try:
         scene = extract_scene(mission)
     except (InfeasibleError, InputError) as exc:
-        # The geometry names the field (tasks.blades.scans[2]: ...); the user needs the file.
-        if mission.source and not str(exc).startswith(mission.source):
-            raise type(exc)(f"{mission.source}: {exc}") from None
-        raise
+        raise naming_file(exc, mission.source) from None
     if extra_obstacles:
         scene = dataclasses.replace(scene, obstacles=scene.obstacles + extra_obstacles)
     provenance = make_provenance(

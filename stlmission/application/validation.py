@@ -12,10 +12,11 @@ from stlmission.geometry import extract_scene
 from stlmission.kernel.artefacts import Document, canonical_sha256, load_document
 from stlmission.kernel.errors import (
     ArtefactError,
+    InfeasibleError,
     InputError,
-    SpecError,
     StlMissionError,
     UnsatisfiedError,
+    naming_file,
 )
 from stlmission.model.farm import is_farm_data
 from stlmission.model.farm_parsing import parse_farm
@@ -34,8 +35,9 @@ class FileCheck:
     """The verdict on one file of ``stlmission validate``.
 
     ``message`` is what was found (``ok (plan 1.5, linked to ...)``) or the one-line
-    error; ``error`` the exception, kept for its exit code (2 for a bad file, 4 for a
-    plan that breaks a drone's endurance).
+    error; ``error`` the exception, kept for its exit code (2 for a bad file, 3 for a
+    mission whose geometry is proven infeasible, 4 for a plan that breaks a drone's
+    endurance).
     """
 
     path: str
@@ -58,7 +60,7 @@ def check_files(paths: list[str]) -> list[FileCheck]:
     for path in paths:
         try:
             results.append(FileCheck(path, True, _check_one(path, seen)))
-        except (InputError, UnsatisfiedError) as exc:
+        except (InputError, InfeasibleError, UnsatisfiedError) as exc:
             results.append(FileCheck(path, False, str(exc), exc))
     return results
 
@@ -148,9 +150,12 @@ def check_mission_spec(mission: Mission, source: str) -> None:
         ``file: extra_clauses[i]...`` for the first bad clause.
     GeometryError
         The structure cannot be extracted.
+    InfeasibleError
+        A scan or target cannot keep its clearance from the other parts (``targets``
+        refuses it the same way).
     """
     # Each clause was parsed (within the limits) when the mission was loaded.
     try:
         build_spec(extract_scene(mission))
-    except SpecError as exc:
-        raise SpecError(f"{source}: {exc}") from None
+    except (InfeasibleError, InputError) as exc:
+        raise naming_file(exc, source) from None

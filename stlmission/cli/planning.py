@@ -40,9 +40,12 @@ def validate(
     """Check mission files and artefacts, and the links of a chain.
 
     Each file is checked against its schema; each artefact's recorded input hash must
-    match the file given before it. Exit 2 at the first bad file (with --junit or --json:
-    after checking them all). Example: stlmission validate out/targets.json
-    out/allocation.json out/plan.json
+    match the file given before it; a mission's geometry is extracted and its
+    specification built; a plan is re-checked against each drone's endurance. Every file
+    is checked; the exit code is the first bad file's: 2 bad input, 3 a mission proven
+    infeasible (a scan or target that cannot keep its clearance), 4 a plan that breaks an
+    endurance. Example: stlmission validate out/targets.json out/allocation.json
+    out/plan.json
     """
     from stlmission.application.junit import validation_cases, write_junit
     from stlmission.application.validation import check_files

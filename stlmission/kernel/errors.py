@@ -28,6 +28,8 @@ work is done; only real bugs give exit 1.
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_BAD_INPUT = 2
@@ -100,6 +102,20 @@ class EnvironmentFailure(StlMissionError):
     """
 
     exit_code = EXIT_ENVIRONMENT
+
+
+StlMissionErrorT = TypeVar("StlMissionErrorT", bound="StlMissionError")
+
+
+def naming_file(error: StlMissionErrorT, source: str | None) -> StlMissionErrorT:
+    """``error`` with its message prefixed by ``source``, unless it names that file already.
+
+    The geometry and the specification name the field (``tasks.blades.scans[2]: ...``); a
+    stage that knows which file the field is in adds it, so the user knows where to look.
+    """
+    if not source or str(error).startswith(source):
+        return error
+    return type(error)(f"{source}: {error}")
 
 
 def describe_os_error(error: OSError) -> str:

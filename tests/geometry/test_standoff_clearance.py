@@ -22,7 +22,7 @@ from stlmission.geometry import extract_scene
 from stlmission.kernel.errors import InfeasibleError
 from stlmission.model.mission import Mission
 from stlmission.model.mission_parsing import load_mission, mission_from_dict
-from tests.conftest import DATA
+from tests.conftest import DATA, MISSIONS
 from tests.geometry import independent
 from tests.geometry.support import modified
 
@@ -155,6 +155,10 @@ def test_the_cli_refusal_names_the_file_the_part_and_the_span(tmp_path: Path, cl
     assert match is not None, line
     # The station is along the blade (the path's approach may start before span_start_m).
     assert 0.0 < float(match.group(1)) < mission.structure.blade_length_m
+    # validate refuses the mission the same way, with the same exit code and words.
+    checked = cli("validate", str(path), str(MISSIONS / "mockup_2uav.yaml"))
+    assert checked.returncode == 3
+    assert checked.stderr.strip().splitlines()[-1] == line
 
 
 # ------------------------------------------------------------------ whole plans (slow)
