@@ -1,5 +1,6 @@
-"""Checks of the benchmark and study helpers in scripts/: fast ones without solver runs,
-and (slow) a two-cell Snakemake study of the mock-up mission through the installed CLI."""
+"""Checks of the benchmark helpers in scripts/ and of the Snakemake workflow in workflow/
+(its helper scripts, its config reader, its dry runs and lint): fast ones without solver
+runs, and (slow) a two-cell study of the mock-up mission through the installed CLI."""
 
 from __future__ import annotations
 
@@ -21,7 +22,9 @@ from stlmission.model.mission_parsing import load_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = ROOT / "scripts"
-STUDY = SCRIPTS / "study"
+WORKFLOW = ROOT / "workflow"
+STUDY = WORKFLOW / "scripts"
+CONFIG = ROOT / "config"
 BASE = ROOT / "missions" / "nrel5mw_3uav.yaml"
 
 
@@ -102,6 +105,13 @@ def test_make_case(tmp_path: Path) -> None:
         [*cmd, "--drones", "2", "--separation", "20"], capture_output=True, text=True
     )
     assert bad.returncode == 2 and "home-spacing" in bad.stderr
+    # The optional sweep axes: margin ζ, standoff and scan speed.
+    axes = ["--margin", "0.3", "--standoff", "10", "--scan-speed", "1"]
+    subprocess.run([*cmd, "--drones", "2", "--separation", "5", *axes], check=True)
+    mission = load_mission(out)
+    assert mission.robustness_threshold == 0.3
+    assert mission.pylon.standoff_m == mission.blades.standoff_m == 10.0
+    assert mission.blades.max_scan_speed_mps == 1.0
 
 
 def _fake_cli(tmp_path: Path, code: int) -> Path:
@@ -127,8 +137,8 @@ def test_run_stage_records_results_and_fails_on_errors(tmp_path: Path) -> None:
             check=True,
         )  # fmt: skip
         assert status.read_text().split()[:2] == ["allocate", str(code)]
-        # Exit 3 leaves no artefact; 0 and 4 keep it.
-        assert (tmp_path / "a.json").exists() == (code != 3)
+        # Exit 3 leaves an empty artefact (the rule's declared output); 0 and 4 keep it.
+        assert (tmp_path / "a.json").read_text() == ("" if code == 3 else "{}\n")
     # Downstream of an infeasible stage: skipped, not run.
     (tmp_path / "p.json").write_text("stale")
     status.write_text("allocate 3 1.0\n")
@@ -139,7 +149,7 @@ def test_run_stage_records_results_and_fails_on_errors(tmp_path: Path) -> None:
         check=True,
     )  # fmt: skip
     assert refine.read_text().split() == ["refine", "skipped", "allocate:3"]
-    assert not (tmp_path / "p.json").exists()
+    assert (tmp_path / "p.json").read_text() == ""  # no stale artefact
     # A real error (bad input, a bug) stops make.
     bad = subprocess.run(
         [*stage, str(_fake_cli(tmp_path, 2)), "refine", "a.json", str(tmp_path / "p.json"),
@@ -220,18 +230,31 @@ def test_make_scenario_is_a_valid_scenario(tmp_path: Path) -> None:
     assert bad.returncode == 2 and "--gust-std" in bad.stderr
 
 
+def _merged(*configs: dict) -> dict:
+    """The configs merged as Snakemake merges config/config.yaml, --configfile and --config."""
+    update_config = pytest.importorskip("snakemake.utils").update_config
+    out: dict = {}
+    for c in configs:
+        update_config(out, c)
+    return out
+
+
+def _shipped() -> dict:
+    return yaml.safe_load((CONFIG / "config.yaml").read_text())
+
+
 def test_shipped_study_config(study_config: ModuleType) -> None:
-    source = STUDY / "study.yaml"
-    study = study_config.load_study(yaml.safe_load(source.read_text()), str(source), ROOT)
+    study = study_config.load_study(_shipped(), "config/config.yaml", ROOT)
     assert len(study.cases) == 5 * 4  # the fleet-size x separation study
     assert {c.path for c in study.cases} >= {"nrel5mw/h600/d1_s3", "nrel5mw/h600/d6_s12"}
     assert len(study.flights()) == 20 * len(study.winds) * len(study.seeds) > 0
-    case = study.case("nrel5mw", "600", "4", "8")
+    assert study.margin is None and list(study.groups()) == ["nrel5mw_h600"]
+    case = study.case("nrel5mw/h600/d4_s8")
     assert (case.drones, case.separation_m, case.horizon_s) == (4, 8.0, 600.0)
     assert case.mission.tasks == 13
     # Estimates grow with the mission size, and a flight (up to 5 replans) is the longest.
-    small, big = study.case("nrel5mw", "600", "1", "3"), study.case("nrel5mw", "600", "6", "3")
-    for stage in ("allocate", "refine", "report", "simulate"):
+    small, big = study.case("nrel5mw/h600/d1_s3"), study.case("nrel5mw/h600/d6_s3")
+    for stage in ("allocate", "refine", "report", "simulate", "margin"):
         assert study_config.runtime_minutes(stage, small) <= study_config.runtime_minutes(
             stage, big
         )
@@ -239,19 +262,52 @@ def test_shipped_study_config(study_config: ModuleType) -> None:
     assert study_config.runtime_minutes("simulate", big) > study_config.runtime_minutes(
         "refine", big
     )
-    quick = STUDY / "study-quick.yaml"
-    q = study_config.load_study(yaml.safe_load(quick.read_text()), str(quick), ROOT)
+
+
+def test_quick_config_merges_on_top_of_the_shipped_one(study_config: ModuleType) -> None:
+    quick = yaml.safe_load((CONFIG / "quick.yaml").read_text())
+    q = study_config.load_study(_merged(_shipped(), quick), "quick", ROOT)
     assert [c.path for c in q.cases] == [
         "nrel5mw/h600/d2_s5", "nrel5mw/h600/d3_s5", "nrel5mw/h600/d2_s12", "nrel5mw/h600/d3_s12"
     ]  # fmt: skip
+    # Inherited from config.yaml: the mission, its home layout and the light wind; the
+    # strong wind is set to null, so left out.
+    assert q.missions[0].home_spacing_m == 25.0 and [w.name for w in q.winds] == ["light"]
+    assert q.seeds == (1,) and q.out == ROOT / "out" / "study-quick"
+
+
+def test_optional_axes_and_the_margin_study(study_config: ModuleType) -> None:
+    extra = {
+        "fleets": [2], "separations_m": [5], "margins_m": [0.1, 0.3], "standoffs_m": [8],
+        "scan_speeds_mps": [1, 1.5], "flights": None,
+        "margin": {"vehicle": "inspection", "wind": "dryden:8,1.5", "flights": 20},
+        # --config gives every value as text
+        "missions": {"nrel5mw": {"horizons_s": ["600"]}},
+    }  # fmt: skip
+    study = study_config.load_study(_merged(_shipped(), extra), "x", ROOT)
+    assert [c.path for c in study.cases] == [
+        "nrel5mw/h600/d2_s5_z0.1_o8_v1", "nrel5mw/h600/d2_s5_z0.1_o8_v1.5",
+        "nrel5mw/h600/d2_s5_z0.3_o8_v1", "nrel5mw/h600/d2_s5_z0.3_o8_v1.5",
+    ]  # fmt: skip
+    assert next(iter(study.groups())) == "nrel5mw_h600_z0.1_o8_v1" and not study.winds
+    case = study.case("nrel5mw/h600/d2_s5_z0.3_o8_v1.5")
+    assert case.case_options() == ["--margin", "0.3", "--standoff", "8.0", "--scan-speed", "1.5"]
+    assert study.margin.cli_args() == [
+        "--vehicle", "inspection", "--wind", "dryden:8,1.5", "--flights", "20"
+    ]  # fmt: skip
+    assert study_config.runtime_minutes("margin", case, flights=59) > study_config.runtime_minutes(
+        "margin", case, flights=20
+    )
 
 
 @pytest.mark.parametrize(
     ("change", "message"),
     [
         ({"fleets": [2, 0]}, "study.yaml: fleets[1]: expected an integer >= 1, got 0"),
-        ({"separations_m": [3, "x"]}, "study.yaml: separations_m[1]: expected a number > 0"),
-        ({"fleet": [2]}, "study.yaml: fleet: unknown key"),
+        ({"separations_m": [3, "x"]},
+         "study.yaml: separations_m[1]: expected a number, got the string 'x'"),
+        ({"separations_m": [3, -1]}, "study.yaml: separations_m[1]: expected a number > 0"),
+        ({"fleet": [2]}, "study.yaml: (top level): unknown key 'fleet' (did you mean 'fleets'?)"),
         ({"flights": {"winds": {"a b": {"gust_std_mps2": [0, 0, 0]}}, "seeds": [1]}},
          "study.yaml: flights.winds.a b: a wind name is letters"),
         ({"flights": {"winds": {"w": {"gust_std_mps2": [0, -1, 0]}}, "seeds": [1]}},
@@ -259,16 +315,21 @@ def test_shipped_study_config(study_config: ModuleType) -> None:
         ({"missions": {"m": {"base": "missions/none.yaml"}}}, "study.yaml: missions.m.base:"),
         ({"missions": {"m": {"base": "missions/nrel5mw_3uav.yaml", "home_spacing_m": 10}}},
          "study.yaml: missions.m.home_spacing_m: expected >= 2 x the largest separation"),
+        ({"missions": {"m": {"base": "missions/nrel5mw_3uav.yaml", "standoff_m": [3]}}},
+         "study.yaml: missions.m: unknown key 'standoff_m' (did you mean 'standoffs_m'?)"),
+        ({"missions": {"nrel5mw": None}}, "study.yaml: missions: expected at least one mission"),
         ({"options": {"refine": "--max-iterations 5"}},
          "study.yaml: options.refine: expected a list of CLI arguments"),
+        ({"margin": {"flights": 0}},
+         "study.yaml: margin.flights: expected an integer >= 1, got 0"),
     ],
 )  # fmt: skip
 def test_study_config_errors(study_config: ModuleType, change: dict, message: str) -> None:
-    config = yaml.safe_load((STUDY / "study.yaml").read_text())
+    config = _shipped()
     config.update(change)
     with pytest.raises(study_config.StudyConfigError) as err:
         study_config.load_study(config, "study.yaml", ROOT)
-    assert str(err.value).startswith(message)
+    assert str(err.value).startswith(message), str(err.value)
     assert "\n" not in str(err.value)
 
 
@@ -342,17 +403,20 @@ needs_snakemake = pytest.mark.skipif(
 
 def _mockup_study(tmp_path: Path, **extra: object) -> Path:
     """Two cells of the mock-up mission: 2 drones with a 60 s deadline (plans) and with a
-    20 s deadline (infeasible: exit 3), each flown once in light wind."""
+    20 s deadline (infeasible: exit 3), each flown once in light wind. A --configfile
+    merged on top of config/config.yaml: its NREL-5MW mission and strong wind left out."""
     config = {
         "out": str(tmp_path / "out"),
         "missions": {
+            "nrel5mw": None,
             "mockup": {"base": "missions/mockup_2uav.yaml", "home_spacing_m": 2,
                        "home_y_m": -4, "home_z_m": 0.5, "workspace_margin_m": 1},
         },
         "fleets": [2],
         "separations_m": [0.8],
         "horizons_s": [60, 20],
-        "flights": {"winds": {"light": {"gust_std_mps2": [0.05, 0.05, 0.02]}}, "seeds": [1]},
+        "flights": {"winds": {"light": {"gust_std_mps2": [0.05, 0.05, 0.02]}, "strong": None},
+                    "seeds": [1]},
         **extra,
     }  # fmt: skip
     path = tmp_path / "study.yaml"
@@ -365,7 +429,7 @@ def _snakemake(
 ) -> subprocess.CompletedProcess[str]:
     assert SNAKEMAKE is not None
     return subprocess.run(
-        [SNAKEMAKE, "-s", str(STUDY / "Snakefile"), "--cores", "2", "--configfile", str(config),
+        [SNAKEMAKE, "-s", str(WORKFLOW / "Snakefile"), "--cores", "2", "--configfile", str(config),
          "--directory", str(tmp_path), *args],
         capture_output=True, text=True, env=env, timeout=900,
     )  # fmt: skip
@@ -394,6 +458,35 @@ def test_snakefile_dry_run_declares_jobs_and_resources(tmp_path: Path) -> None:
     }  # fmt: skip
     assert "runtime=" in out and "mem_mb=" in out
     assert "Using workflow specific profile" in out  # keep-going from profiles/default
+    # The artefacts are declared outputs, so Snakemake can be asked for one of them.
+    plan = tmp_path / "out" / "mockup" / "h60" / "d2_s0.8" / "plan.json"
+    run = _snakemake(tmp_path, _mockup_study(tmp_path), "--dry-run", str(plan))
+    assert _jobs(run.stdout + run.stderr) == {
+        "mission": 1, "targets": 1, "allocate": 1, "refine": 1, "total": 4
+    }  # fmt: skip
+
+
+@needs_snakemake
+def test_dry_run_of_the_swept_axes_and_margin_study_on_the_slurm_profile(tmp_path: Path) -> None:
+    """Margins x standoffs x scan speeds, a margin study per plan, through the Slurm
+    profile with its executor replaced (the Slurm plugin is not needed to list the jobs)."""
+    config = _mockup_study(
+        tmp_path, horizons_s=[60], margins_m=[0.05, 0.1], standoffs_m=[0.8, 1.0],
+        scan_speeds_mps=[0.5], flights=None, margin={"vehicle": "crazyflie", "flights": 3},
+    )  # fmt: skip
+    run = _snakemake(
+        tmp_path, config, "--dry-run", "--profile", str(WORKFLOW / "profiles" / "slurm"),
+        "--executor", "dryrun",
+    )  # fmt: skip
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out
+    assert _jobs(out) == {
+        "mission": 4, "targets": 4, "allocate": 4, "refine": 4, "report": 4, "margin": 4,
+        "collect": 1, "figure": 4, "all": 1, "total": 30,
+    }  # fmt: skip
+    assert "mockup/h60/d2_s0.8_z0.1_o1_v0.5/margin.json" in out
+    margin = out.split("rule margin:")[1].split("rule ")[0]
+    assert "mem_mb=" in margin and "runtime=" in margin
 
 
 @needs_snakemake
@@ -410,7 +503,7 @@ def test_snakefile_stops_a_branch_on_exit_2(tmp_path: Path) -> None:
         'echo "{}" > "$out"\n'
     )  # fmt: skip
     cli.chmod(0o755)
-    config = _mockup_study(tmp_path, stlmission=str(cli), flights={})
+    config = _mockup_study(tmp_path, stlmission=str(cli), flights=None)
     run = _snakemake(tmp_path, config)
     assert run.returncode != 0
     out = tmp_path / "out" / "mockup"
@@ -469,10 +562,20 @@ def test_snakemake_two_cell_study(tmp_path: Path) -> None:
 
 
 @needs_snakemake
+def test_a_bad_config_value_stops_snakemake_with_one_line(tmp_path: Path) -> None:
+    run = _snakemake(tmp_path, _mockup_study(tmp_path), "--dry-run", "--config", "fleets=[2,0]")
+    out = run.stdout + run.stderr
+    assert run.returncode != 0
+    line = f"config/config.yaml + {tmp_path}/study.yaml + --config: fleets[1]: expected an "
+    assert line + "integer >= 1, got 0\n" in out, out
+    assert "Traceback" not in out and "study_config.py" not in out
+
+
+@needs_snakemake
 def test_snakefile_passes_snakemake_lint() -> None:
     assert SNAKEMAKE is not None
     run = subprocess.run(
-        [SNAKEMAKE, "-s", str(STUDY / "Snakefile"), "--lint"],
+        [SNAKEMAKE, "-s", str(WORKFLOW / "Snakefile"), "--lint"],
         capture_output=True,
         text=True,
         timeout=600,

@@ -4,10 +4,10 @@
         one row per case folder (kind "plan") and per flight status file (kind "flight");
         with --root, a row's case is the folder's path under DIR and its mission the
         first part of that path
-    python collect.py figure IN.csv OUT.png [--mission M] [--horizon T]
+    python collect.py figure IN.csv OUT.png [--mission M] [--horizon T] [--cases CASE...]
         robustness (whole formula and separation clauses) and mission duration vs fleet
         size, one line per Γ_dis, for the plans of one mission and deadline
-    python collect.py flights IN.csv OUT.png [--mission M] [--horizon T]
+    python collect.py flights IN.csv OUT.png [--mission M] [--horizon T] [--cases CASE...]
         the flown robustness and the share of satisfied flights vs fleet size, one line
         per wind level (median over seeds and Γ_dis, min-max band)
 
@@ -21,6 +21,11 @@ makespan and MILP; plan: robustness after the MILP guess and after the NLP, refi
 time from its ``timings``; report: exact robustness, mission duration, minimum
 separation, the robustness of the separation clauses alone and the clause that sets the
 robustness, ``binding_clause``), so a CSV cell is empty when the stage that makes it did not run.
+
+With the study's ``margin`` set, ``margin.status`` and ``margin.json`` (``stlmission
+margin``: N seeded rotorpy flights of the plan) add the ``margin_*`` columns: flights,
+how many satisfied the spec and kept ζ, the least flown robustness, the clause that lost
+most and the scenario bound of the failure probability.
 
 A flight is ``flights/<wind>_seed<k>.status`` in its case folder (the same format, stage
 ``simulate``) next to the simulation JSON; its ``status`` is ``ok`` (exit 0: the flown
@@ -49,14 +54,16 @@ import yaml
 STAGES = ("targets", "allocate", "refine", "report")
 ARTEFACT = {"allocate": "allocation.json", "refine": "plan.json", "report": "report.json"}
 COLUMNS = [
-    "kind", "case", "mission", "drones", "separation_m", "horizon_s", "wind", "seed",
+    "kind", "case", "mission", "drones", "separation_m", "horizon_s", "margin_m", "standoff_m",
+    "scan_speed_mps", "wind", "seed",
     "status", "reason", "makespan_s",
     "duration_s", "initial_robustness", "robustness", "report_robustness", "satisfied",
     "min_separation_m", "separation_robustness", "binding_clause", "milp_status", "milp_gap",
     "milp_s", "refine_s", "ipopt_status", "ipopt_iterations", "targets_wall_s",
     "allocate_wall_s", "refine_wall_s", "report_wall_s", "flown_robustness",
     "flown_satisfied", "replans", "triggers", "excluded_tasks", "flown_binding_clause",
-    "simulate_wall_s",
+    "simulate_wall_s", "margin_flights", "margin_satisfied", "margin_within",
+    "margin_min_flown_robustness", "margin_worst_clause", "margin_failure_bound", "margin_wall_s",
 ]  # fmt: skip
 
 
@@ -96,7 +103,18 @@ def _case_keys(folder: Path, root: Path | None) -> dict[str, Any]:
         "drones": len(mission["fleet"]),
         "separation_m": mission["safety"]["separation_m"],
         "horizon_s": mission["horizon_s"],
+        "margin_m": mission.get("robustness_threshold"),
+        "standoff_m": _task_value(mission, "standoff_m"),
+        "scan_speed_mps": _task_value(mission, "max_scan_speed_mps", ("blades",)),
     }
+
+
+def _task_value(
+    mission: dict[str, Any], key: str, kinds: Sequence[str] = ("blades", "pylon")
+) -> Any:
+    """The tasks' ``key`` (the blade scans' first, then the pylon targets')."""
+    tasks = mission.get("tasks") or {}
+    return next((tasks[k][key] for k in kinds if key in (tasks.get(k) or {})), None)
 
 
 def _load(folder: Path, stage: str) -> dict[str, Any] | None:
@@ -153,6 +171,19 @@ def case_row(folder: Path, root: Path | None = None) -> dict[str, Any]:
         row["separation_robustness"] = min(seps) if seps else None
         if clauses:
             row["binding_clause"] = min(clauses, key=lambda c: c["robustness"])["name"]
+    margin_code, wall = _status(folder, "margin")
+    if margin_code in ("0", "4"):
+        study = json.loads((folder / "margin.json").read_text())
+        flown = [f["flown_robustness"] for f in study["flights"]]
+        row.update(
+            margin_flights=len(flown),
+            margin_satisfied=sum(f["satisfied"] for f in study["flights"]),
+            margin_within=study["within_margin_count"],
+            margin_min_flown_robustness=min(flown) if flown else None,
+            margin_worst_clause=study["worst_clause"],
+            margin_failure_bound=study["bound"]["failure_probability_at_most"],
+            margin_wall_s=wall,
+        )
     return row
 
 
@@ -238,8 +269,15 @@ def _num(text: str) -> float:
     return float(text) if text not in ("", None) else math.nan
 
 
-def _rows(csv_path: Path, kind: str, mission: str | None, horizon: str | None) -> list[dict]:
-    """The CSV's rows of one kind, for one mission and deadline (None: every one)."""
+def _rows(
+    csv_path: Path,
+    kind: str,
+    mission: str | None,
+    horizon: str | None,
+    cases: Sequence[str] | None = None,
+) -> list[dict]:
+    """The CSV's rows of one kind, for one mission and deadline and of the ``cases``
+    named (None: every one)."""
     with open(csv_path, newline="") as fh:
         rows = list(csv.DictReader(fh))
     return [
@@ -248,11 +286,16 @@ def _rows(csv_path: Path, kind: str, mission: str | None, horizon: str | None) -
         if r.get("kind", "plan") == kind
         and (mission is None or r.get("mission") == mission)
         and (horizon is None or float(r["horizon_s"]) == float(horizon))
+        and (cases is None or r["case"] in cases)
     ]
 
 
 def draw_figure(
-    csv_path: Path, out: Path, mission: str | None = None, horizon: str | None = None
+    csv_path: Path,
+    out: Path,
+    mission: str | None = None,
+    horizon: str | None = None,
+    cases: Sequence[str] | None = None,
 ) -> None:
     """The plans of one mission and deadline: robustness, separation margin, duration."""
     import matplotlib
@@ -260,7 +303,7 @@ def draw_figure(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = _rows(csv_path, "plan", mission, horizon)
+    rows = _rows(csv_path, "plan", mission, horizon, cases)
     if not rows:
         raise SystemExit(f"{csv_path}: no plan rows for mission {mission} horizon {horizon}")
     title = mission or rows[0].get("mission") or "study"
@@ -336,7 +379,11 @@ def draw_figure(
 
 
 def draw_flights(
-    csv_path: Path, out: Path, mission: str | None = None, horizon: str | None = None
+    csv_path: Path,
+    out: Path,
+    mission: str | None = None,
+    horizon: str | None = None,
+    cases: Sequence[str] | None = None,
 ) -> None:
     """The flights of one mission and deadline: flown robustness (median over seeds and
     Γ_dis, min-max band) and the share of flights satisfied, vs fleet size, per wind."""
@@ -345,7 +392,7 @@ def draw_flights(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = _rows(csv_path, "flight", mission, horizon)
+    rows = _rows(csv_path, "flight", mission, horizon, cases)
     if not rows:
         raise SystemExit(f"{csv_path}: no flight rows for mission {mission} horizon {horizon}")
     title = mission or rows[0].get("mission") or "study"
@@ -400,6 +447,7 @@ def main(argv: list[str]) -> int:
         p_fig.add_argument("out")
         p_fig.add_argument("--mission", default=None)
         p_fig.add_argument("--horizon", default=None)
+        p_fig.add_argument("--cases", nargs="+", default=None, help="only these cases")
     args = parser.parse_args(argv)
     if args.command == "csv":
         root = Path(args.root) if args.root else None
@@ -414,7 +462,7 @@ def main(argv: list[str]) -> int:
         print(f"{args.out}: {len(rows)} rows ({summary})", file=sys.stderr)
         return 0
     draw = draw_figure if args.command == "figure" else draw_flights
-    draw(Path(args.csv), Path(args.out), args.mission, args.horizon)
+    draw(Path(args.csv), Path(args.out), args.mission, args.horizon, args.cases)
     print(f"{args.out}: written", file=sys.stderr)
     return 0
 
