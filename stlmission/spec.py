@@ -164,6 +164,26 @@ class MissionSpec:
         """Every clause's :class:`ClauseLabel`, in formula order (plan.json ``clauses``)."""
         return tuple(ClauseLabel(c.name, c.kind, c.drone, c.from_s) for c in self.clauses)
 
+    def separations(self) -> dict[frozenset[str], float]:
+        """The separation clauses, ``G dist(d, e) >= r``, as ``{{d, e}: r}``: what the
+        refinement's separation rows and their pruning (:mod:`stlmission.refinement.safety`)
+        are built from.
+
+        Raises
+        ------
+        SpecError
+            A separation clause is not of that form.
+        """
+        found: dict[frozenset[str], float] = {}
+        for c in self.clauses:
+            if c.kind is not ClauseKind.SEPARATION:
+                continue
+            keep = c.formula.child if isinstance(c.formula, Always) else None
+            if not (isinstance(keep, Dist) and keep.op in (">=", ">")):
+                raise SpecError(f"clause {c.name}: expected G dist(d, e) >= r, got {c.formula}")
+            found[frozenset((keep.drone1, keep.drone2))] = keep.bound
+        return found
+
     def clause(self, name: str) -> Clause:
         for c in self.clauses:
             if c.name == name:

@@ -42,6 +42,23 @@ def test_mission_formula_prints_and_parses_back_equal(name: str) -> None:
         len([c for c in spec.clauses if c.kind == "separation"])
         == len(drones) * (len(drones) - 1) // 2
     )
+    gap = scene.mission.safety.separation_m
+    pairs = {frozenset((d, e)) for i, d in enumerate(drones) for e in drones[i + 1 :]}
+    assert spec.separations() == dict.fromkeys(pairs, gap)
+
+
+def test_a_separation_clause_of_another_form_is_refused() -> None:
+    from stlmission.maths.stl import Eventually
+
+    spec = build_spec(extract_scene(load_mission(MISSIONS / "mockup_2uav.yaml")))
+    clauses = tuple(
+        dataclasses.replace(c, formula=Eventually(c.formula.interval, c.formula.child))
+        if c.kind == "separation"
+        else c
+        for c in spec.clauses
+    )
+    with pytest.raises(SpecError, match="clause separation_uav1_uav2: expected G dist"):
+        dataclasses.replace(spec, clauses=clauses).separations()
 
 
 def test_mission_formula_evaluates_on_a_synthetic_trace() -> None:

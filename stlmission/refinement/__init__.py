@@ -114,7 +114,13 @@ def refine(
     prune = settings.prune_distance_m or default_prune_distance(scene)
     coarse = nlp.sample_positions({**guesses, **fixed})
     obstacle, separation = _active_terms(
-        coarse, scene, prune, nlp.fine_ratio, fixed, separation_prune_distance(scene, prune)
+        coarse,
+        scene,
+        nlp.separations,
+        prune,
+        nlp.fine_ratio,
+        fixed,
+        separation_prune_distance(scene, prune),
     )
     nlp.select_faces(obstacle, nlp.fine_positions(guesses))
     nlp.add_separation_terms(separation)
@@ -218,7 +224,7 @@ def _missing_terms(
     """
     scene = nlp.problem.scene
     below = r_value - max(1e-6, 0.1 * abs(r_value))
-    obstacle, separation = _active_terms(fine, scene, below, 1, fixed)
+    obstacle, separation = _active_terms(fine, scene, nlp.separations, below, 1, fixed)
     n_fine, width = len(nlp.fine_times), nlp.fine_ratio
     return (
         _widen(obstacle - nlp.obstacle_terms, n_fine, width),

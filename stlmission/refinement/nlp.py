@@ -120,6 +120,9 @@ class _FixedNLP(_TubeRows):
             if spec is not None
             else fixed_spec(scene, problem.windows, problem.home_from_s, problem.start_time_s)
         )
+        #: The fixed spec's separation clauses, {pair: bound}: what the separation
+        #: rows and their pruning are built from.
+        self.separations = self.fixed.separations()
         # Obstacle rows in the order they were added: (terms, face parameters, rows).
         self._obstacle_blocks: list[tuple[list[tuple[str, int, int]], Any, Any]] = []
         self._solver: Any = None
@@ -381,16 +384,19 @@ class _FixedNLP(_TubeRows):
         return self.ca.DM(self._fixed_fine[name][list(indices)])
 
     def add_separation_terms(self, terms: set[tuple[str, str, int]]) -> int:
+        """Add the rows ``‖p_a − p_b‖ − r_ab >= r`` of the (a, b, fine sample) ``terms``
+        not in the NLP yet, one block per pair; ``r_ab`` is the bound of the pair's
+        separation clause of the fixed spec (:attr:`separations`). Returns how many."""
         ca = self.ca
         new = sorted(terms - self.separation_terms)
-        gamma = self.mission.safety.separation_m
         by_pair: dict[tuple[str, str], list[int]] = {}
         for a, b, i in new:
             by_pair.setdefault((a, b), []).append(i)
         for (a, b), samples in by_pair.items():
             diff = self._separation_rows(a, samples) - self._separation_rows(b, samples)
             distance = ca.sqrt(ca.sum2(diff**2) + 1e-9)
-            self.model.at_least(distance - gamma, self.r, nonlinear=True)
+            bound = self.separations[frozenset((a, b))]
+            self.model.at_least(distance - bound, self.r, nonlinear=True)
         self.separation_terms |= set(new)
         return len(new)
 

@@ -22,6 +22,7 @@ def _box_faces(points: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray
 def _active_terms(
     points: Mapping[str, FloatArray],
     scene: Scene,
+    separations: Mapping[frozenset[str], float],
     below: float,
     stride: int = 1,
     fixed: Collection[str] = (),
@@ -31,7 +32,9 @@ def _active_terms(
     ``separation_below`` (default: ``below``).
 
     ``points`` are positions on a grid ``stride`` fine samples apart; the terms name
-    fine-grid indices. Drones in ``fixed`` are not optimised: they have no obstacle
+    fine-grid indices. ``separations`` are the spec's separation clauses
+    (:meth:`~stlmission.spec.MissionSpec.separations`): a pair's term is
+    ‖p_a − p_b‖ − r. Drones in ``fixed`` are not optimised: they have no obstacle
     terms, and no separation term between two of them (no variable could change it).
     """
     if separation_below is None:
@@ -46,12 +49,12 @@ def _active_terms(
         obstacle |= {(name, int(o), int(i) * stride) for i, o in zip(rows, cols)}
     separation: set[tuple[str, str, int]] = set()
     names = list(points)
-    gamma = scene.mission.safety.separation_m
     for x, a in enumerate(names):
         for b in names[x + 1 :]:
-            if a in fixed and b in fixed:
+            bound = separations.get(frozenset((a, b)))
+            if bound is None or (a in fixed and b in fixed):
                 continue
-            gap = np.linalg.norm(points[a] - points[b], axis=1) - gamma
+            gap = np.linalg.norm(points[a] - points[b], axis=1) - bound
             close = np.flatnonzero(gap < separation_below)
             separation |= {(a, b, int(i) * stride) for i in close}
     return obstacle, separation

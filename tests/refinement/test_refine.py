@@ -123,8 +123,9 @@ def test_safety_terms_are_checked_between_samples() -> None:
         for name, p, s in (("a", a, 1.0), ("b", b, -1.0))
     }
     coarse = {n: w.sample(1.0).p for n, w in trajectories.items()}
-    _, at_samples = _active_terms(coarse, scene, 0.0)
+    separations = build_spec(scene).separations()
+    _, at_samples = _active_terms(coarse, scene, separations, 0.0)
     assert not at_samples  # 1 m apart at t = 1 and 2: above Γ_dis = 0.8 at every sample
     fine = {n: w.sample(0.01).p for n, w in trajectories.items()}
-    _, between = _active_terms(fine, scene, 0.0)
+    _, between = _active_terms(fine, scene, separations, 0.0)
     assert between and all(100 < i < 200 for _, _, i in between)

@@ -25,7 +25,7 @@ def _nlp_with_safety_terms(problem) -> _FixedNLP:  # type: ignore[no-untyped-def
     coarse = nlp.sample_positions(dict(problem.guesses))
     # A prune distance as large as the scene: every pair and obstacle is a term.
     far = 10.0 * default_prune_distance(scene)
-    obstacle, separation = _active_terms(coarse, scene, far, nlp.fine_ratio)
+    obstacle, separation = _active_terms(coarse, scene, nlp.separations, far, nlp.fine_ratio)
     nlp.select_faces(obstacle, nlp.fine_positions(dict(problem.guesses)))
     nlp.add_separation_terms(separation)
     return nlp
@@ -90,3 +90,33 @@ def test_every_workspace_wall_is_a_row_at_every_sample() -> None:
         p = nlp.reference[name][i]
         distance = p[face] - ws.lo[face] if face < 3 else ws.hi[face - 3] - p[face - 3]
         assert np.any(np.abs(values - distance) < 1e-12)
+
+
+def test_separation_rows_take_the_pair_and_bound_of_the_specs_clause() -> None:
+    # The spec owns the separation rule: a clause asking 2.5 m instead of the mission's
+    # separation_m gives rows ||p_a - p_b|| - 2.5 >= r, and no clause no term.
+    import dataclasses
+
+    from stlmission.maths.stl import Always, Dist
+    from stlmission.model.labels import ClauseKind
+    from stlmission.spec import fixed_spec
+
+    problem = toy_problem()
+    base = fixed_spec(problem.scene, problem.windows, problem.home_from_s)
+    (clause,) = [c for c in base.clauses if c.kind is ClauseKind.SEPARATION]
+    keep = clause.formula.child
+    wider = Always(clause.formula.interval, Dist(keep.drone1, keep.drone2, ">=", 2.5))
+    clauses = tuple(
+        dataclasses.replace(c, formula=wider) if c is clause else c for c in base.clauses
+    )
+    nlp = _FixedNLP(problem, RefineSettings(), None, dataclasses.replace(base, clauses=clauses))
+    assert nlp.separations == {frozenset((keep.drone1, keep.drone2)): 2.5}
+    a, b = nlp.names
+    assert nlp.add_separation_terms({(a, b, 3)}) == 1
+    nlp.set_initial(dict(problem.guesses), 0.0)
+    row = ca.Function("row", [nlp.model.x], [nlp.model._g[-1]])(nlp.x0)
+    fine = nlp.fine_positions(dict(problem.guesses))
+    assert float(row) == pytest.approx(np.linalg.norm(fine[a][3] - fine[b][3]) - 2.5, abs=1e-6)
+    coarse = nlp.sample_positions(dict(problem.guesses))
+    assert _active_terms(coarse, problem.scene, {}, np.inf)[1] == set()
+    assert _active_terms(coarse, problem.scene, nlp.separations, np.inf)[1]

@@ -13,6 +13,7 @@ import stlmission.refinement as refinement
 from stlmission.refinement import refine
 from stlmission.refinement.nlp import _FixedNLP
 from stlmission.refinement.safety import _active_terms, _tight_face_changes
+from stlmission.spec import build_spec
 from tests.toy import toy_problem, toy_scene
 
 pytest.importorskip("casadi")
@@ -62,7 +63,8 @@ def _clearance_below_r(plan: Any, r: float) -> int:
     """Obstacle and separation terms of ``plan`` on a 100 Hz grid below 0.9 r."""
     scene = plan.scene
     fine = {d.name: d.waypoints.sample(0.01).p for d in plan.drones}
-    obstacle, separation = _active_terms(fine, scene, 0.9 * r)
+    separations = build_spec(scene).separations()
+    obstacle, separation = _active_terms(fine, scene, separations, 0.9 * r)
     return len(obstacle) + len(separation)
 
 

@@ -29,7 +29,7 @@ def _terms(nlp: _FixedNLP, problem: RefineProblem, scale: float) -> tuple[set[An
     """Obstacle and separation terms within ``scale`` prune distances of the guess."""
     coarse = nlp.sample_positions(dict(problem.guesses))
     distance = scale * default_prune_distance(problem.scene)
-    return _active_terms(coarse, problem.scene, distance, nlp.fine_ratio)
+    return _active_terms(coarse, problem.scene, nlp.separations, distance, nlp.fine_ratio)
 
 
 def _first_round(problem: RefineProblem, settings: RefineSettings | None = None) -> _FixedNLP:
