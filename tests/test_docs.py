@@ -27,7 +27,7 @@ from .conftest import MISSIONS, ROOT, run_cli
 
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 _BLOCK = re.compile(r"(?:<!-- doctest: (?P<mark>[^>]*?) -->\n)?```sh\n(?P<body>.*?)```", re.S)
-COPIED = ("missions", "scenarios", "examples", "scripts", "workflow", "config")
+COPIED = ("missions", "scenarios", "examples", "scripts", "benchmarks", "workflow", "config")
 
 
 @dataclass(frozen=True)

@@ -1,12 +1,11 @@
-"""Checks of the benchmark helpers in scripts/ and of the Snakemake workflow in workflow/
-(its helper scripts, its config reader, its dry runs and lint): fast ones without solver
-runs, and (slow) a two-cell study of the mock-up mission through the installed CLI."""
+"""Checks of the Snakemake workflow in workflow/ (its helper scripts, its config reader,
+its dry runs and lint): fast ones without solver runs, and (slow) a two-cell study of the
+mock-up mission through the installed CLI. The benchmarks' are in tests/benchmarks/."""
 
 from __future__ import annotations
 
 import csv
 import importlib.util
-import itertools
 import json
 import os
 import shutil
@@ -21,7 +20,6 @@ import yaml
 from stlmission.model.mission_parsing import load_mission
 
 ROOT = Path(__file__).resolve().parent.parent
-SCRIPTS = ROOT / "scripts"
 WORKFLOW = ROOT / "workflow"
 STUDY = WORKFLOW / "scripts"
 CONFIG = ROOT / "config"
@@ -38,11 +36,6 @@ def _module(path: Path) -> ModuleType:
 
 
 @pytest.fixture(scope="module")
-def bench() -> ModuleType:
-    return _module(SCRIPTS / "bench.py")
-
-
-@pytest.fixture(scope="module")
 def collect() -> ModuleType:
     return _module(STUDY / "collect.py")
 
@@ -50,43 +43,6 @@ def collect() -> ModuleType:
 @pytest.fixture(scope="module")
 def study_config() -> ModuleType:
     return _module(STUDY / "study_config.py")
-
-
-@pytest.mark.parametrize(("drones", "tasks"), [(2, 10), (4, 40), (8, 100)])
-def test_sweep_missions_are_valid(
-    bench: ModuleType, tmp_path: Path, drones: int, tasks: int
-) -> None:
-    path = bench.write_sweep_mission(tmp_path, drones, tasks)
-    mission = load_mission(path)
-    assert len(mission.fleet) == drones
-    assert mission.pylon is not None and mission.blades is not None
-    assert len(mission.pylon.targets) + len(mission.blades.scans) == tasks
-    # Pylon targets stay on the side away from the hanging blade 1.
-    assert all(90 <= t.azimuth_deg <= 270 for t in mission.pylon.targets)
-    xs = sorted(d.home_m[0] for d in mission.fleet)
-    assert all(d.home_m[1] == -45.0 for d in mission.fleet)
-    sep = mission.safety.separation_m
-    assert all(b - a >= 2 * sep for a, b in itertools.pairwise(xs))
-
-
-def test_nlp_size_probe_records_the_largest_nlp_and_restores_nlpsol(bench: ModuleType) -> None:
-    import casadi as ca
-    import numpy as np
-
-    from stlmission.refinement.ipopt import derivative_functions
-
-    original = ca.nlpsol
-    with bench.nlp_size_probe() as sizes:
-        for n in (3, 2):  # the larger NLP first: the smaller one must not overwrite it
-            x, p = ca.SX.sym("x", n), ca.SX.sym("p", 0)
-            f, g = ca.sumsqr(x), ca.vertcat(x[0] * x[1], x[0] + x[1])
-            options = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
-            options.update(derivative_functions(x, p, f, g, np.array([0]), True))
-            ca.nlpsol("probe", "ipopt", {"x": x, "f": f, "g": g, "p": p}, options)
-    assert ca.nlpsol is original
-    # Jacobian: x0*x1 and x0+x1 (4 entries); Hessian's upper triangle: 3 diagonal
-    # entries from the objective plus x0*x1's cross term.
-    assert sizes == {"builds": 2, "variables": 3, "rows": 2, "jac_nnz": 4, "hess_nnz": 4}
 
 
 def test_make_case(tmp_path: Path) -> None:

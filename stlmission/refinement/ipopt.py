@@ -1,9 +1,13 @@
 """IPOPT pieces of the refinement NLP: warm-start options, derivative functions of a
-single row group, and the iteration callback (progress and the time limit)."""
+single row group, the iteration callback (progress and the time limit) and the record of
+the solvers built (:func:`observe_solver_builds`)."""
 
 from __future__ import annotations
 
+import contextlib
 import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -32,6 +36,53 @@ WARM_START_OPTIONS = {
     "ipopt.warm_start_mult_bound_push": 1e-6,
     "ipopt.mu_init": 1e-3,
 }
+
+
+@dataclass(frozen=True)
+class SolverBuild:
+    """The size of one IPOPT solver the refinement built: variables, constraint rows,
+    nonzeros of the constraint Jacobian and of the Lagrangian Hessian's upper triangle
+    (the affine rows left out; ``None`` with a quasi-Newton Hessian)."""
+
+    variables: int
+    rows: int
+    jac_nnz: int
+    hess_nnz: int | None
+
+
+_observers: list[Callable[[SolverBuild], None]] = []
+
+
+@contextlib.contextmanager
+def observe_solver_builds() -> Iterator[list[SolverBuild]]:
+    """Record every IPOPT solver the refinement builds inside the block.
+
+    Yields the list the :class:`SolverBuild` of each build is appended to, in order
+    (what a benchmark reads the NLP's size from). Nothing is recorded, and the sizes are
+    not computed, outside such a block.
+    """
+    builds: list[SolverBuild] = []
+    _observers.append(builds.append)
+    try:
+        yield builds
+    finally:
+        _observers.remove(builds.append)
+
+
+def report_build(nlp: Mapping[str, Any], derivatives: Mapping[str, Any]) -> None:
+    """Tell the observers (:func:`observe_solver_builds`) of a solver built from the
+    problem ``nlp`` and its derivative functions (``jac_g``, ``hess_lag``)."""
+    if not _observers:
+        return
+    hessian = derivatives.get("hess_lag")
+    build = SolverBuild(
+        variables=int(nlp["x"].numel()),
+        rows=int(nlp["g"].numel()),
+        jac_nnz=int(derivatives["jac_g"].sparsity_out(1).nnz()),
+        hess_nnz=None if hessian is None else int(hessian.sparsity_out(0).nnz()),
+    )
+    for observer in _observers:
+        observer(build)
 
 
 def derivative_functions(

@@ -29,7 +29,7 @@ from stlmission.refinement.groups import (
     objective_function,
     solver_functions,
 )
-from stlmission.refinement.ipopt import WARM_START_OPTIONS, _progress_callback
+from stlmission.refinement.ipopt import WARM_START_OPTIONS, _progress_callback, report_build
 from stlmission.refinement.model import _SXModel
 from stlmission.refinement.primitive import Effort, effort_hessian, primitive_rows
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
@@ -476,6 +476,7 @@ class _FixedNLP(_TubeRows):
         options.update(self._derivatives)
         options.update({"calc_lam_p": False, "no_nlp_grad": True})
         self._solver = ca.nlpsol("refine", "ipopt", nlp, options)
+        report_build(nlp, self._derivatives)
         if self._warm is not None:
             lam = self._warm["lam_g0"]
             self._warm["lam_g0"] = np.concatenate([lam, np.zeros(ng - lam.size)])

@@ -29,9 +29,10 @@ recorded (label, robustness, wall time) in the plan's ``replan`` section.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import time
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -130,6 +131,24 @@ def _task_to_drop(result: ReplanResult, grid: Grid) -> str | None:
     return min(tasks, key=lambda t: (weights.get(t, 1.0), clause.get(t, 0.0), t))
 
 
+#: Called with (event, settings, begun) as :func:`assured_replan` starts.
+ReplanObserver = Callable[[Event, ReplanSettings | None, tuple[str, ...]], None]
+_observers: list[ReplanObserver] = []
+
+
+@contextlib.contextmanager
+def observe_replans(observer: ReplanObserver) -> Iterator[None]:
+    """Call ``observer(event, settings, begun)`` whenever :func:`assured_replan` starts
+    inside the block, with its arguments as given: what a benchmark replays a
+    simulation's replan from. An exception the observer raises reaches the caller of
+    :func:`assured_replan` (a simulation stops there)."""
+    _observers.append(observer)
+    try:
+        yield
+    finally:
+        _observers.remove(observer)
+
+
 def assured_replan(
     plan: Plan,
     event: Event,
@@ -150,6 +169,8 @@ def assured_replan(
         As :func:`stlmission.replanning.replan`, from the first attempt only (a failed retry
         is recorded and the next one tried).
     """
+    for observer in tuple(_observers):
+        observer(event, settings, tuple(begun))
     settings = settings or ReplanSettings()
     policy = policy or RetryPolicy()
     threshold = plan.scene.mission.robustness_threshold

@@ -5,7 +5,6 @@ determinism under load."""
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import math
 import subprocess
 import sys
@@ -14,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from benchmarks import bench_allocate
 from stlmission.allocation import allocate
 from stlmission.allocation.graph import (
     TaskGraph,
@@ -36,14 +36,8 @@ from tests.allocation.scenes import mockup_scene, nrel_scene
 from tests.allocation.test_milp import random_graph
 
 # The generated instances and their problems are the benchmark's (one generator for both).
-_bench_spec = importlib.util.spec_from_file_location(
-    "bench_allocate", Path(__file__).resolve().parents[2] / "scripts" / "bench_allocate.py"
-)
-assert _bench_spec is not None and _bench_spec.loader is not None
-_bench = importlib.util.module_from_spec(_bench_spec)
-_bench_spec.loader.exec_module(_bench)
-turbine_graph = _bench.instance
-problem_of = _bench.problem_of
+turbine_graph = bench_allocate.instance
+problem_of = bench_allocate.problem_of
 
 
 def visits_per_task(g: TaskGraph, tours: tuple[tuple[int, ...], ...]) -> list[int]:

@@ -120,3 +120,22 @@ def test_separation_rows_take_the_pair_and_bound_of_the_specs_clause() -> None:
     coarse = nlp.sample_positions(dict(problem.guesses))
     assert _active_terms(coarse, problem.scene, {}, np.inf)[1] == set()
     assert _active_terms(coarse, problem.scene, nlp.separations, np.inf)[1]
+
+
+def test_the_solver_builds_are_recorded_only_inside_an_observer_block() -> None:
+    # The record a benchmark reads NLP sizes from, checked against CasADi's own
+    # Jacobian of the rows and the model's sizes.
+    from stlmission.refinement.ipopt import observe_solver_builds
+
+    nlp = _FixedNLP(toy_problem(), RefineSettings(), None)
+    with observe_solver_builds() as builds:
+        nlp._build()
+    x, g = nlp.model.x, nlp.model.g
+    (build,) = builds
+    assert (build.variables, build.rows) == (x.numel(), g.numel())
+    assert build.jac_nnz == ca.jacobian(g, x).nnz()
+    assert build.hess_nnz is not None and 0 < build.hess_nnz <= x.numel() * (x.numel() + 1) // 2
+    a, b = nlp.names
+    nlp.add_separation_terms({(a, b, 0)})
+    nlp._build()
+    assert nlp.builds == 2 and len(builds) == 1

@@ -21,59 +21,38 @@ from collections.abc import Callable
 from typing import Generic, ParamSpec, TypeVar
 
 from stlmission.kernel.errors import SpecError
-from stlmission.maths.stl.formula import (
-    Aim,
-    Always,
-    And,
-    Band,
-    Compare,
-    Dist,
-    Eventually,
-    FalseF,
-    Formula,
-    Implies,
-    InBox,
-    Next,
-    Not,
-    Or,
-    OutBox,
-    Predicate,
-    Speed,
-    TrueF,
-    Tube,
-    Until,
-)
+from stlmission.maths.stl import formula as f
 
 P = ParamSpec("P")
 T = TypeVar("T")
 
 #: The rule (method name) of each predicate kind.
-PREDICATE_RULES: dict[type[Formula], str] = {
-    Compare: "compare",
-    InBox: "in_box",
-    OutBox: "out_box",
-    Dist: "dist",
-    Speed: "speed",
-    Band: "band",
-    Tube: "tube",
-    Aim: "aim",
+PREDICATE_RULES: dict[type[f.Formula], str] = {
+    f.Compare: "compare",
+    f.InBox: "in_box",
+    f.OutBox: "out_box",
+    f.Dist: "dist",
+    f.Speed: "speed",
+    f.Band: "band",
+    f.Tube: "tube",
+    f.Aim: "aim",
 }
 #: The rule (method name) of each operator and constant.
-OPERATOR_RULES: dict[type[Formula], str] = {
-    TrueF: "true",
-    FalseF: "false",
-    Not: "not_",
-    And: "and_",
-    Or: "or_",
-    Implies: "implies",
-    Always: "always",
-    Eventually: "eventually",
-    Until: "until",
-    Next: "next_",
+OPERATOR_RULES: dict[type[f.Formula], str] = {
+    f.TrueF: "true",
+    f.FalseF: "false",
+    f.Not: "not_",
+    f.And: "and_",
+    f.Or: "or_",
+    f.Implies: "implies",
+    f.Always: "always",
+    f.Eventually: "eventually",
+    f.Until: "until",
+    f.Next: "next_",
 }
 
 
-def _rule_name(node: Formula, table: dict[type[Formula], str]) -> str:
+def _rule_name(node: f.Formula, table: dict[type[f.Formula], str]) -> str:
     # A subclass of a node type (none in the package) takes its base's rule.
     for cls in type(node).__mro__:
         name = table.get(cls)
@@ -85,82 +64,82 @@ def _rule_name(node: Formula, table: dict[type[Formula], str]) -> str:
 class PredicateVisitor(ABC, Generic[P, T]):
     """A rule per predicate kind; :meth:`visit` applies the one of a predicate's kind."""
 
-    def visit(self, node: Formula, *args: P.args, **kwargs: P.kwargs) -> T:
+    def visit(self, node: f.Formula, *args: P.args, **kwargs: P.kwargs) -> T:
         """The rule of ``node``'s type applied to ``node`` and the extra arguments."""
         rule: Callable[..., T] = getattr(self, _rule_name(node, PREDICATE_RULES))
         return rule(node, *args, **kwargs)
 
     @abstractmethod
-    def compare(self, node: Compare, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def compare(self, node: f.Compare, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def in_box(self, node: InBox, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def in_box(self, node: f.InBox, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def out_box(self, node: OutBox, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def out_box(self, node: f.OutBox, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def dist(self, node: Dist, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def dist(self, node: f.Dist, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def speed(self, node: Speed, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def speed(self, node: f.Speed, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def band(self, node: Band, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def band(self, node: f.Band, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def tube(self, node: Tube, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def tube(self, node: f.Tube, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def aim(self, node: Aim, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def aim(self, node: f.Aim, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
 
 class OperatorVisitor(ABC, Generic[P, T]):
     """A rule per operator and constant, and :meth:`predicate` for every predicate."""
 
-    def visit(self, node: Formula, *args: P.args, **kwargs: P.kwargs) -> T:
+    def visit(self, node: f.Formula, *args: P.args, **kwargs: P.kwargs) -> T:
         """The rule of ``node``'s type applied to ``node`` and the extra arguments."""
-        if isinstance(node, Predicate):
+        if isinstance(node, f.Predicate):
             return self.predicate(node, *args, **kwargs)
         rule: Callable[..., T] = getattr(self, _rule_name(node, OPERATOR_RULES))
         return rule(node, *args, **kwargs)
 
     @abstractmethod
-    def predicate(self, node: Predicate, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def predicate(self, node: f.Predicate, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def true(self, node: TrueF, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def true(self, node: f.TrueF, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def false(self, node: FalseF, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def false(self, node: f.FalseF, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def not_(self, node: Not, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def not_(self, node: f.Not, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def and_(self, node: And, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def and_(self, node: f.And, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def or_(self, node: Or, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def or_(self, node: f.Or, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def implies(self, node: Implies, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def implies(self, node: f.Implies, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def always(self, node: Always, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def always(self, node: f.Always, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def eventually(self, node: Eventually, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def eventually(self, node: f.Eventually, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def until(self, node: Until, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def until(self, node: f.Until, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
     @abstractmethod
-    def next_(self, node: Next, *args: P.args, **kwargs: P.kwargs) -> T: ...
+    def next_(self, node: f.Next, *args: P.args, **kwargs: P.kwargs) -> T: ...
 
 
 class FormulaVisitor(OperatorVisitor[P, T], PredicateVisitor[P, T]):
     """A rule per node type: a predicate goes to the rule of its kind."""
 
-    def predicate(self, node: Predicate, *args: P.args, **kwargs: P.kwargs) -> T:
+    def predicate(self, node: f.Predicate, *args: P.args, **kwargs: P.kwargs) -> T:
         return PredicateVisitor.visit(self, node, *args, **kwargs)

@@ -1,10 +1,12 @@
 """Time one replan per scenario: the first event each scenario's simulation answers.
 
-Usage: ``python scripts/replan_bench.py PLAN.json SCENARIO.yaml... [--whole]
+Usage: ``python -m benchmarks.replan_bench PLAN.json SCENARIO.yaml... [--whole]
 [--repeat N] [--profile DIR]``
 
-The simulation is flown up to its first replan, whose event is then replanned alone
-(``stlmission.replanning.replan``, the scenario's settings) ``N`` times (default 3)
+The simulation is flown up to its first replan (the library's
+:func:`~stlmission.replanning.policy.observe_replans` stops it there), whose event is
+then replanned alone (``stlmission.replanning.replan``, the scenario's settings) ``N``
+times (default 3)
 with the solvers already imported, as in a simulation. Prints per scenario the median
 CPU and wall time, the path taken (``local``: only the drones the event touches
 re-planned; ``shifted``: the old plan delayed, only its start refined; ``whole``: every
@@ -17,21 +19,16 @@ extra run).
 from __future__ import annotations
 
 import inspect
-import resource
 import statistics
 import sys
-import time
 from pathlib import Path
 from typing import Any
+
+from benchmarks import harness
 
 
 class _Captured(Exception):
     pass
-
-
-def _cpu() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
 
 
 def _path(result: Any) -> str:
@@ -75,30 +72,25 @@ def main(argv: list[str]) -> None:
     doc = load_document(paths[0], "plan")
     plan = Plan.from_dict(doc.data, "plan")
 
-    def capture(_plan: Any, event: Any, settings: Any = None, *args: Any, **kw: Any) -> Any:
-        raise _Captured(event, settings, tuple(kw.get("begun", ())))
+    def capture(event: Any, settings: Any, begun: tuple[str, ...]) -> None:
+        raise _Captured(event, settings, begun)  # stops the simulation at its first replan
 
-    real = policy.assured_replan
     for path in paths[1:]:
         scenario = load_scenario(path)
-        policy.assured_replan = capture  # type: ignore[assignment]
         try:
-            simulate(plan, scenario)
+            with policy.observe_replans(capture):
+                simulate(plan, scenario)
             print(f"{scenario.name}: no replan")
             continue
         except _Captured as found:
             event, settings, begun = found.args
-        finally:
-            policy.assured_replan = real
         options: dict[str, Any] = {"local": not whole, **({"begun": begun} if resumes else {})}
-        runs = []
-        for _ in range(repeat):
-            wall, cpu = time.perf_counter(), _cpu()
-            result = replan(plan, event, settings, **options)
-            runs.append((_cpu() - cpu, time.perf_counter() - wall, result))
-        runs.sort(key=lambda r: r[0])
-        cpu, _, result = runs[len(runs) // 2]
-        wall = statistics.median(r[1] for r in runs)
+        runs = harness.repeat(
+            lambda e=event, s=settings, o=options: replan(plan, e, s, **o), repeat
+        )
+        runs.sort(key=lambda r: r.cpu_s)
+        cpu, result = runs[len(runs) // 2].cpu_s, runs[len(runs) // 2].value
+        wall = statistics.median(r.wall_s for r in runs)
         split = ", ".join(f"{k} {v:.2f}" for k, v in result.timings.items())
         resumed = getattr(result, "resumed", ())
         split += f"; resumed {', '.join(resumed) or 'none'} (of {len(begun)} begun)"

@@ -7,19 +7,17 @@ rtamt gets the same formula in its own syntax (boxes as conjunctions of comparis
 distances and speeds with rtamt's ``sqrt``), over the same raw signals: no quantity is
 precomputed for either side. Both values are checked to agree to 1e-9.
 
-Usage: ``python scripts/bench_stl.py [--samples N] [--repeats R] [--rtamt-repeats R]``
+Usage: ``python -m benchmarks.bench_stl [--samples N] [--repeats R] [--rtamt-repeats R]``
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
-from collections.abc import Callable
 
 import numpy as np
 
+from benchmarks.harness import ratio, timed
 from stlmission.maths.stl import Environment, Trace, parse, robustness
 
 DRONES = ("d1", "d2", "d3")
@@ -116,16 +114,6 @@ def build_problem(
     return ours, theirs, env, trace, data
 
 
-def timed(fn: Callable[[], float], repeats: int) -> tuple[float, float]:
-    """Return (value, median seconds) of ``repeats`` runs of ``fn``."""
-    times, value = [], float("nan")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        value = fn()
-        times.append(time.perf_counter() - start)
-    return value, statistics.median(times)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=10_000, help="trace length (default 10000)")
@@ -168,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'evaluator':<24}{'time [s]':>12}{'runs':>6}")
     print(f"{'stlmission.maths.stl (exact)':<24}{ours_time:>12.4f}{args.repeats:>6}")
     print(f"{'rtamt (discrete, offline)':<24}{rt_time:>12.4f}{args.rtamt_repeats:>6}")
-    print(f"{'ratio rtamt / ours':<24}{rt_time / ours_time:>12.1f}")
+    print(f"{'ratio rtamt / ours':<24}{ratio(rt_time, ours_time):>12.1f}")
     return 0
 
 

@@ -8,7 +8,7 @@ each run started; then the median wall time of every setting over that of the fi
 The farm plans of all runs must be the same bytes (the command is deterministic
 whatever ``--jobs``); the script says so or fails.
 
-    python scripts/farm_bench.py missions/farms/nrel5mw_farm10.yaml --jobs 1 2 --runs 3
+    python -m benchmarks.farm_bench missions/farms/nrel5mw_farm10.yaml --jobs 1 2 --runs 3
 """
 
 from __future__ import annotations
@@ -17,31 +17,24 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from benchmarks.harness import ratio, run_child
 
 
 def _run(farm: str, jobs: int, folder: Path) -> dict[str, object]:
     load = os.getloadavg()[0]
-    began = time.perf_counter()
     command = [sys.executable, "-m", "stlmission", "farm", farm, "-o", str(folder), "--no-plots"]
-    process = subprocess.Popen(
-        [*command, "--jobs", str(jobs)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
-    )
-    assert process.stderr is not None
-    err = process.stderr.read().decode()
-    _, status, usage = os.wait4(process.pid, 0)
-    wall = time.perf_counter() - began
-    code = os.waitstatus_to_exitcode(status)
+    done = run_child([*command, "--jobs", str(jobs)], capture_stderr=True)
+    code, err = done.exit_code, done.stderr
     if code not in (0, 4):
         raise SystemExit(f"stlmission farm --jobs {jobs} exited {code}:\n{err}")
     body = json.loads((folder / "farm_plan.json").read_text())
     return {
-        "wall_s": wall,
-        "cpu_s": usage.ru_utime + usage.ru_stime,
+        "wall_s": done.wall_s,
+        "cpu_s": done.cpu_s,
         "exit": code,
         "load": load,
         "bytes": (folder / "farm_plan.json").read_bytes(),
@@ -87,7 +80,7 @@ def main() -> None:
         median = statistics.median(walls)
         print(
             f"{jobs:4}  {median:8.1f} ({min(walls):.1f}-{max(walls):.1f})"
-            f"   {statistics.median(cpus):10.1f}   {median / base:6.2f}"
+            f"   {statistics.median(cpus):10.1f}   {ratio(median, base):6.2f}"
         )
     if not same:
         raise SystemExit("the farm plans differ between runs")

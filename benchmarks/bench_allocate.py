@@ -18,8 +18,8 @@ so a solution is known to exist). Columns:
 * lb: the combinatorial lower bound (``--exact`` adds the MILP's);
 * dup: tasks visited more than once; fit: every drone within its limit.
 
-    python scripts/bench_allocate.py            # shipped missions + 4x40 .. 10x100
-    python scripts/bench_allocate.py --quick    # 3x13, 4x40, 8x40 only
+    python -m benchmarks.bench_allocate            # shipped missions + 4x40 .. 10x100
+    python -m benchmarks.bench_allocate --quick    # 3x13, 4x40, 8x40 only
 """
 
 from __future__ import annotations
@@ -29,10 +29,10 @@ import dataclasses
 import math
 import statistics
 import time
-from pathlib import Path
 
 import numpy as np
 
+from benchmarks.harness import MISSIONS, repeat, timed
 from stlmission.allocation.graph import TaskGraph, TaskNode, graph_from_routes, plan_routes
 from stlmission.allocation.heuristic import (
     RoutingProblem,
@@ -42,10 +42,12 @@ from stlmission.allocation.heuristic import (
     lower_bound,
     solve_routing,
 )
+from stlmission.allocation.milp import MilpOutcome, solve_allocation
+from stlmission.allocation.milp_model import Objective
+from stlmission.allocation.milp_solver import Backend
 from stlmission.allocation.problem import graph_problem
 from stlmission.maths.dynamics import Limits
 
-MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 WS_LO = np.array([-100.0, -100.0, 0.0])
 WS_HI = np.array([100.0, 100.0, 160.0])
 TOWER_LO = np.array([-4.0, -4.0, 0.0])
@@ -149,19 +151,39 @@ def unrounded(graph: TaskGraph, tours: tuple[tuple[int, ...], ...]) -> float:
     return max(tour_cost(graph.weights[d], t) for d, t in enumerate(tours))
 
 
+def milp_run(
+    graph: TaskGraph,
+    objective: Objective,
+    exact: bool,
+    limit: float,
+    repeats: int,
+    backend: Backend,
+) -> tuple[float, MilpOutcome]:
+    """The allocation MILP alone on ``graph``: median wall time of ``repeats`` solves and
+    the last outcome (``benchmarks.bench``'s milp section)."""
+
+    def solve() -> MilpOutcome:
+        return solve_allocation(
+            graph.weights,
+            graph.node_task,
+            graph.twins(),
+            objective=objective,
+            exact=exact,
+            time_limit_s=limit,
+            backend=backend,
+        )
+
+    out, wall = timed(solve, repeats)
+    return wall, out
+
+
 def row(name: str, graph: TaskGraph, problem: RoutingProblem, args: argparse.Namespace) -> float:
-    walls, cpus, out = [], [], None
-    for _ in range(args.repeats):
-        began, cpu = time.perf_counter(), time.process_time()
-        out = solve_routing(problem)
-        walls.append(time.perf_counter() - began)
-        cpus.append(time.process_time() - cpu)
-    assert out is not None
+    runs = repeat(lambda: solve_routing(problem), args.repeats)
+    out = runs[-1].value
+    walls, cpus = [r.wall_s for r in runs], [r.cpu_s for r in runs]
     peer = pyvrp_peer(problem, args.peer_seconds)
     bound = lower_bound(problem)
     if args.exact:
-        from stlmission.allocation.milp import solve_allocation
-
         limits = [float(x) if math.isfinite(x) else None for x in problem.limit_s]
         milp = solve_allocation(
             problem.weights,

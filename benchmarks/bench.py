@@ -22,7 +22,7 @@ sweep
     IPOPT iterations, ρ of the initial guess and of the plan; below the table, the fitted
     growth exponent of refine time (wall and CPU) in drones x samples.
 stl
-    scripts/bench_stl.py's mission-like formula and random trace: stlmission's exact
+    :mod:`benchmarks.bench_stl`'s mission-like formula and random trace: stlmission's exact
     robustness vs rtamt's discrete-time offline monitor, same formula and raw signals.
 run
     ``stlmission run <--run-mission> -o <tmp> --no-plots`` (default nrel5mw_3uav), as a
@@ -37,178 +37,59 @@ run
     keeps the caller's setting and skips the warm-up run). Not part of the default set
     (``--only run``).
 milp
-    The allocation MILP alone (scripts/bench_allocate.py's ``run``) on the sweep
+    The allocation MILP alone (:func:`benchmarks.bench_allocate.milp_run`) on the sweep
     scenes' task graphs, default mode (subtour repair) vs exact mode (lazy cuts), both
     objectives, under ``--milp-time-limit``.
 
 Prints the machine, then a table per section, and writes ``bench.json`` (everything,
 every run) and one CSV per section into ``--out`` (default ``bench_out/``).
 
-    /work/venv/bin/python scripts/bench.py                 # full: about 30 min on 2 cores
-    /work/venv/bin/python scripts/bench.py --quick         # smoke run: a few minutes
-    /work/venv/bin/python scripts/bench.py --only stl milp --runs 5
-    /work/venv/bin/python scripts/bench.py --only run      # issue 16's 5 s target
+    python -m benchmarks.bench                 # full: about 30 min on 2 cores
+    python -m benchmarks.bench --quick         # smoke run: a few minutes
+    python -m benchmarks.bench --only stl milp --runs 5
+    python -m benchmarks.bench --only run      # issue 16's 5 s target
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
-import importlib.util
 import json
 import math
 import os
-import platform
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
-from importlib import metadata
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import yaml
 
-HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
-MISSIONS = ROOT / "missions"
+from benchmarks import bench_allocate, bench_stl
+from benchmarks.harness import (
+    MISSIONS,
+    fmt,
+    load_average,
+    machine_info,
+    median,
+    pct,
+    print_machine,
+    print_table,
+    run_child,
+    timed,
+    warm_imports,
+    write_csv,
+)
+
+#: This module in a child process (a sweep cell, the run section's stage timing).
+SELF = (sys.executable, "-m", "benchmarks.bench")
 SECTIONS = ("missions", "sweep", "stl", "milp", "run")
 DEFAULT_SECTIONS = ("missions", "sweep", "stl", "milp")
 RUN_STAGES = ("startup", "targets", "allocate", "refine", "report")
 STAGES = ("targets", "allocate", "refine", "report", "plot")
-
-# -- machine -------------------------------------------------------------------------
-
-
-def machine_info() -> dict[str, Any]:
-    """CPU model, cores, load, Python and solver versions."""
-    cpu = platform.processor() or platform.machine()
-    with contextlib.suppress(OSError), open("/proc/cpuinfo") as fh:
-        for line in fh:
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        usable = os.cpu_count() or 1
-    versions = {}
-    for pkg in ("stlmission", "numpy", "casadi", "highspy", "cvxpy", "rtamt", "trimesh"):
-        try:
-            versions[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            versions[pkg] = None
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "usable_cores": usable,
-        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
-        "python": platform.python_version(),
-        "implementation": platform.python_implementation(),
-        "platform": platform.platform(),
-        "versions": versions,
-        "started": time.strftime("%Y-%m-%d %H:%M:%S %z"),
-    }
-
-
-def print_machine(info: dict[str, Any]) -> None:
-    v = info["versions"]
-    load = info["load_average"]
-    print(f"machine: {info['cpu']}, {info['cores']} cores ({info['usable_cores']} usable)")
-    if load:
-        print(f"load average at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
-    print(f"python {info['python']} ({info['implementation']}) on {info['platform']}")
-    print(
-        "versions: "
-        + ", ".join(f"{k} {v[k]}" for k in v if v[k] is not None)
-        + (", rtamt missing" if v.get("rtamt") is None else "")
-    )
-
-
-# -- helpers -------------------------------------------------------------------------
-
-
-def median(values: list[float]) -> float | None:
-    vals = [v for v in values if v is not None and not math.isnan(v)]
-    return statistics.median(vals) if vals else None
-
-
-def fmt(value: Any, spec: str = ".2f", width: int = 8) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return f"{'-':>{width}}"
-    if isinstance(value, str):
-        return f"{value:>{width}}"
-    return f"{value:>{width}{spec}}"
-
-
-def pct(fraction: float | None, spec: str, width: int) -> str:
-    """A fraction as a percentage, right-aligned in ``width`` (``-`` when unknown)."""
-    return f"{'-':>{width}}" if fraction is None else f"{100 * fraction:>{width - 1}{spec}}%"
-
-
-def print_table(title: str, columns: list[tuple[str, int]], rows: list[list[str]]) -> None:
-    print()
-    print(title)
-    # The first column (a name) is left-aligned, the numbers right-aligned.
-    header = " ".join(
-        f"{name:<{width}}" if k == 0 else f"{name:>{width}}"
-        for k, (name, width) in enumerate(columns)
-    )
-    print(header)
-    print("-" * len(header))
-    for row in rows:
-        print(" ".join(row))
-    sys.stdout.flush()
-
-
-def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    if not rows:
-        return
-    keys: list[str] = []
-    for row in rows:
-        keys += [k for k in row if k not in keys]
-    with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows(rows)
-
-
-def load_script(name: str) -> ModuleType:
-    """Import scripts/<name>.py (the folder is not a package)."""
-    spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-#: Imported before any timing, so the first timed run does not pay for them.
-HEAVY_MODULES = (
-    "casadi",
-    "cvxpy",
-    "matplotlib.pyplot",
-    "trimesh",
-    "stlmission.allocation.guess",
-    "stlmission.allocation.milp",
-    "stlmission.plots",
-    "stlmission.refinement",
-    "stlmission.report",
-)
-
-
-def warm_imports() -> None:
-    """Import the heavy libraries once (matplotlib with the Agg backend)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    for name in HEAVY_MODULES:
-        importlib.import_module(name)
-
 
 # -- one pipeline run ----------------------------------------------------------------
 
@@ -449,7 +330,7 @@ def run_cell(path: Path, timeout_s: float) -> dict[str, Any]:
     """One pipeline run (no plots) of ``path`` in a child process, killed at the timeout."""
     with tempfile.TemporaryDirectory() as tmp:
         result = Path(tmp) / "cell.json"
-        cmd = [sys.executable, str(Path(__file__).resolve()), "--cell", str(path), str(result)]
+        cmd = [*SELF, "--cell", str(path), str(result)]
         began = time.perf_counter()
         try:
             proc = subprocess.run(
@@ -627,7 +508,6 @@ def growth_exponent(
 
 
 def bench_stl_section(sizes: list[int], repeats: int, rt_repeats: int) -> list[dict[str, Any]]:
-    stl = load_script("bench_stl")
     from stlmission.maths.stl import parse, robustness
 
     try:
@@ -637,12 +517,10 @@ def bench_stl_section(sizes: list[int], repeats: int, rt_repeats: int) -> list[d
     rows = []
     for n in sizes:
         print(f"  [stl] {n} samples ...", file=sys.stderr, flush=True)
-        ours_text, rt_text, env, trace, data = stl.build_problem(n)
+        ours_text, rt_text, env, trace, data = bench_stl.build_problem(n)
         formula = parse(ours_text)
         nodes = sum(1 for _ in formula.subformulas())
-        ours_value, ours_t = stl.timed(
-            lambda f=formula, t=trace, e=env: robustness(f, t, e), repeats
-        )
+        ours_value, ours_t = timed(lambda f=formula, t=trace, e=env: robustness(f, t, e), repeats)
         row: dict[str, Any] = {
             "samples": n,
             "nodes": nodes,
@@ -655,14 +533,14 @@ def bench_stl_section(sizes: list[int], repeats: int, rt_repeats: int) -> list[d
             for key in data:
                 if key != "time":
                     spec.declare_var(key, "float")
-            spec.set_sampling_period(round(stl.DT * 1000), "ms", 0.1)
+            spec.set_sampling_period(round(bench_stl.DT * 1000), "ms", 0.1)
             spec.spec = rt_text
             spec.parse()
 
             def run_rtamt(s: Any = spec, d: dict[str, Any] = data) -> float:
                 return float(s.evaluate(d)[0][1])
 
-            rt_value, rt_t = stl.timed(run_rtamt, rt_repeats)
+            rt_value, rt_t = timed(run_rtamt, rt_repeats)
             row.update(
                 rtamt_s=rt_t,
                 rtamt_runs=rt_repeats,
@@ -689,7 +567,7 @@ def print_stl(rows: list[dict[str, Any]]) -> None:
         for r in rows
     ]  # fmt: skip
     print_table(
-        "exact STL robustness vs rtamt (scripts/bench_stl.py's formula: 3 drones, 20 "
+        "exact STL robustness vs rtamt (benchmarks/bench_stl.py's formula: 3 drones, 20 "
         "obstacles, 15 tasks; same raw signals; parse excluded; median times)",
         cols,
         table,
@@ -702,7 +580,6 @@ def print_stl(rows: list[dict[str, Any]]) -> None:
 def bench_milp_section(
     scenes: list[tuple[int, int]], repeats: int, time_limit_s: float, folder: Path
 ) -> list[dict[str, Any]]:
-    ba = load_script("bench_allocate")
     from stlmission.allocation.graph import build_task_graph
     from stlmission.application.stages import targets_stage
     from stlmission.kernel.errors import StlMissionError
@@ -731,7 +608,9 @@ def bench_milp_section(
                 }
                 began = time.perf_counter()
                 try:
-                    t, out = ba.run(graph, objective, exact, time_limit_s, reps, "highspy")
+                    t, out = bench_allocate.milp_run(
+                        graph, objective, exact, time_limit_s, reps, "highspy"
+                    )
                 except StlMissionError as exc:
                     # E.g. exact mode finding no incumbent within the limit: a result.
                     row.update(
@@ -801,11 +680,8 @@ def print_milp(rows: list[dict[str, Any]], time_limit_s: float) -> None:
 
 def _timed_child(command: list[str], env: dict[str, str] | None = None) -> tuple[int, float, float]:
     """Run ``command``; its exit code, wall time and CPU time (user + system) in s."""
-    began = time.perf_counter()
-    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    return proc.returncode, time.perf_counter() - began, usage.ru_utime + usage.ru_stime
+    done = run_child(command, env)
+    return done.exit_code, done.wall_s, done.cpu_s
 
 
 def bench_run(mission: Path, runs: int, folder: Path, from_source: bool = False) -> dict[str, Any]:
@@ -826,7 +702,15 @@ def bench_run(mission: Path, runs: int, folder: Path, from_source: bool = False)
         code, wall, cpu = _timed_child(command, env)
         totals.append({"exit": code, "wall": wall, "cpu": cpu})
         result = folder / f"run_{i}.json"
-        child = [sys.executable, __file__, "--run-child", str(mission), str(out), str(result)]
+        child = [
+            sys.executable,
+            "-m",
+            __spec__.name,
+            "--run-child",
+            str(mission),
+            str(out),
+            str(result),
+        ]
         code, wall, cpu = _timed_child([*child, repr(time.time())], env)
         row = json.loads(result.read_text()) if code == 0 else {}
         row.update(exit=code, child_wall=wall, child_cpu=cpu)
@@ -837,7 +721,7 @@ def bench_run(mission: Path, runs: int, folder: Path, from_source: bool = False)
     return {
         "mission": mission.name,
         "from_source": from_source,
-        "load_average": list(os.getloadavg()),
+        "load_average": load_average(),
         "total": totals,
         "stages": stages,
         "help_wall_s": [h[1] for h in helps],
@@ -890,33 +774,22 @@ def nlp_size_probe() -> Iterator[dict[str, int]]:
 
     Yields a dict that, on exit, holds ``variables``, ``rows``, ``jac_nnz``,
     ``hess_nnz`` (upper triangle, the affine rows left out) of the largest IPOPT solver
-    ``casadi.nlpsol`` built, and ``builds`` (how many it built). The refine layer keeps
-    CasADi to itself, so the bench wraps ``casadi.nlpsol`` for the duration of one sweep
-    cell (a child process) and restores it after. These sizes grow ~linearly with
-    drones x samples; MUMPS' fill-in (factor entries, front sizes) does not, see
-    ``print_sweep``.
+    the refinement built, and ``builds`` (how many it built), from the library's record
+    of its builds (:func:`stlmission.refinement.ipopt.observe_solver_builds`). These
+    sizes grow ~linearly with drones x samples; MUMPS' fill-in (factor entries, front
+    sizes) does not, see ``print_sweep``.
     """
-    import casadi as ca
+    from stlmission.refinement.ipopt import observe_solver_builds
 
     sizes: dict[str, int] = {"builds": 0}
-    original = ca.nlpsol
-
-    def probe(name: str, plugin: str, nlp: dict[str, Any], options: dict[str, Any]) -> Any:
-        sizes["builds"] += 1
-        variables = int(nlp["x"].numel())
-        if variables >= sizes.get("variables", -1):
-            sizes.update(variables=variables, rows=int(nlp["g"].numel()))
-            if "jac_g" in options:
-                sizes["jac_nnz"] = int(options["jac_g"].sparsity_out(1).nnz())
-            if "hess_lag" in options:
-                sizes["hess_nnz"] = int(options["hess_lag"].sparsity_out(0).nnz())
-        return original(name, plugin, nlp, options)
-
-    ca.nlpsol = probe  # type: ignore[assignment]
-    try:
+    with observe_solver_builds() as builds:
         yield sizes
-    finally:
-        ca.nlpsol = original
+    sizes["builds"] = len(builds)
+    for build in builds:  # the last of equally large ones, as they were built
+        if build.variables >= sizes.get("variables", -1):
+            sizes.update(variables=build.variables, rows=build.rows, jac_nnz=build.jac_nnz)
+            if build.hess_nnz is not None:
+                sizes["hess_nnz"] = build.hess_nnz
 
 
 def _cell_main(mission: str, result: str) -> int:
@@ -1075,7 +948,7 @@ def main(argv: list[str] | None = None) -> int:
         section("milp", milp)
     finally:
         tmp.cleanup()
-    result["load_average_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    result["load_average_end"] = load_average()
     result["wall_s"] = time.perf_counter() - began
     (out_dir / "bench.json").write_text(json.dumps(result, indent=1, default=str))
     load = result["load_average_end"]

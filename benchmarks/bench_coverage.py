@@ -1,6 +1,6 @@
 """Benchmark the image coverage of a plan on its structure mesh (not a test).
 
-    nice /work/venv/bin/python scripts/bench_coverage.py out/plan.json --runs 3
+    nice python -m benchmarks.bench_coverage out/plan.json --runs 3
 
 Prints, for the plan's photos on its structure (the mission's mesh file is found from
 the current folder, as for ``stlmission report``):
@@ -25,6 +25,8 @@ import statistics
 import time
 
 import numpy as np
+
+from benchmarks.harness import ratio, repeat
 
 
 def main() -> None:
@@ -52,12 +54,8 @@ def main() -> None:
     everything = Everything(**{f: getattr(indexed, f) for f in vars(indexed)})
 
     def timed(occluders: cov.Occluders) -> tuple[list[float], tuple[cov.TaskCoverage, ...]]:
-        times, result = [], ()
-        for _ in range(args.runs):
-            t0 = time.perf_counter()
-            result = cov.task_coverage(plan, model, plan.photos, occluders)
-            times.append(time.perf_counter() - t0)
-        return times, result
+        runs = repeat(lambda: cov.task_coverage(plan, model, plan.photos, occluders), args.runs)
+        return [r.wall_s for r in runs], runs[-1].value
 
     times, result = timed(indexed)
     samples = sum(c.samples for c in result)
@@ -76,7 +74,7 @@ def main() -> None:
         print(
             f"baseline (every triangle per photo): median {statistics.median(base):.2f} s "
             f"(min {min(base):.2f}, max {max(base):.2f}); x "
-            f"{statistics.median(base) / statistics.median(times):.1f} faster; "
+            f"{ratio(statistics.median(base), statistics.median(times)):.1f} faster; "
             f"same best GSD on every sample: {same}"
         )
 
