@@ -59,6 +59,11 @@ json.dump({
     "errors": [f.max_tracking_error_m for f in r.flights],
     "clauses": {c.name: c.worst_flown_robustness for c in r.clauses},
     "passes": r.passes,
+    "per_heading": {f"{h:g}": [sum(f.satisfied for f in r.flights[j::len(r.envelope.headings_deg)]),
+                               len(r.flights[j::len(r.envelope.headings_deg)])]
+                    for j, h in enumerate(r.envelope.headings_deg)},
+    "failed": [[f.flight, f.heading_deg, f.flown_robustness, f.max_tracking_error_m]
+               for f in r.flights if not f.satisfied],
     "summary": r.summary(),
 }, open(out, "w"))
 """
@@ -146,7 +151,9 @@ def main() -> None:
             f"  {name:40s} median {wall:6.1f} s wall ({base_wall / wall:.2f}x), "
             f"{cpu:6.1f} s CPU ({base_cpu / cpu:.2f}x)"
         )
-    print(f"  {found[names[1]]['summary']}")
+    today = found[names[1]]
+    print(f"  {today['summary']}")
+    print(f"  flights keeping ρ >= 0 per heading: {today['per_heading']}; not: {today['failed']}")
     print(
         f"  largest difference from the old path (flown robustness of a flight or a clause's "
         f"worst): {_difference(found[names[0]], found[names[1]]):.2e} m; jobs=1 vs "

@@ -173,16 +173,20 @@ class ColumnMap:
         A = np.atleast_2d(np.asarray(A, dtype=float))
         rows = [np.flatnonzero(row) for row in A]
         width = max(1, max(len(r) for r in rows))
-        self.index = np.zeros((A.shape[0], width), dtype=np.intp)
-        self.coefficient = np.zeros((A.shape[0], width, 1))
+        # Term k of every row first: the terms are added one after the other, elementwise
+        # (numpy's own reductions pick their order by the array's shape).
+        self.index = np.zeros((width, A.shape[0]), dtype=np.intp)
+        self.coefficient = np.zeros((width, A.shape[0], 1))
         for i, r in enumerate(rows):
-            self.index[i, : len(r)] = r
-            self.coefficient[i, : len(r), 0] = A[i, r]
+            self.index[: len(r), i] = r
+            self.coefficient[: len(r), i, 0] = A[i, r]
 
     def __call__(self, X: FloatArray) -> FloatArray:
-        if self.index.shape[1] == 1:  # a diagonal or permutation: no sum
-            return np.asarray(X[self.index[:, 0]] * self.coefficient[:, 0])
-        return np.asarray(np.add.reduce(X[self.index] * self.coefficient, axis=1))
+        terms = X[self.index] * self.coefficient
+        out = terms[0]
+        for term in terms[1:]:
+            out += term
+        return np.asarray(out)
 
 
 def _rotation_map() -> FloatArray:

@@ -143,3 +143,22 @@ def test_gains_are_validated_and_settle() -> None:
     # of its final value from (1 + ωt) e^{-ωt} = 0.02, ωt = 5.8339.
     gains = Gains((4.0, 4.0, 4.0), (4.0, 4.0, 4.0), 0.0, 1.0, 1.0)
     assert gains.settling_time_s == pytest.approx(5.8339 / 2.0, abs=2e-3)
+
+
+def test_column_maps_are_the_matrix_product_and_the_same_for_every_batch() -> None:
+    from stlmission.fly.control import ColumnMap, rotation
+
+    rng = np.random.default_rng(4)
+    for shape in ((9, 16), (3, 3), (1, 4), (4, 3)):
+        A = rng.standard_normal(shape) * (rng.random(shape) > 0.3)
+        X = rng.standard_normal((shape[1], 40))
+        product = ColumnMap(A)(X)
+        assert np.allclose(product, A @ X, rtol=0, atol=1e-13)
+        # A column's value does not depend on the columns beside it (BLAS's does).
+        assert np.array_equal(product[:, 7:8], ColumnMap(A)(X[:, 7:8]))
+        assert np.array_equal(product[:, 3:11], ColumnMap(A)(X[:, 3:11]))
+    q = rng.standard_normal((4, 5))
+    from scipy.spatial.transform import Rotation
+
+    expected = Rotation.from_quat(q.T).as_matrix()  # scipy normalises, as rotation does
+    assert np.allclose(rotation(q).transpose(2, 0, 1), expected, atol=1e-14)
