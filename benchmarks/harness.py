@@ -12,12 +12,14 @@ from __future__ import annotations
 import contextlib
 import csv
 import importlib
+import io
 import math
 import os
 import platform
 import statistics
 import subprocess
 import sys
+import tarfile
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -76,16 +78,20 @@ class ChildRun:
 
 
 def run_child(
-    command: list[str], env: dict[str, str] | None = None, capture_stderr: bool = False
+    command: list[str],
+    env: dict[str, str] | None = None,
+    capture_stderr: bool = False,
+    cwd: Path | None = None,
 ) -> ChildRun:
     """Run ``command`` (output discarded, standard error kept if ``capture_stderr``) and
-    time it."""
+    time it; its CPU time includes the processes it waited for (e.g. its workers)."""
     began = time.perf_counter()
     process = subprocess.Popen(
         command,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE if capture_stderr else subprocess.DEVNULL,
         env=env,
+        cwd=cwd,
     )
     err = ""
     if process.stderr is not None:
@@ -95,6 +101,28 @@ def run_child(
     process.returncode = os.waitstatus_to_exitcode(status)
     wall = time.perf_counter() - began
     return ChildRun(process.returncode, wall, usage.ru_utime + usage.ru_stime, err)
+
+
+def package_at(commit: str, folder: Path) -> Path:
+    """The ``stlmission`` package of ``commit`` of this checkout, extracted into ``folder``
+    (``git archive``): the baseline a benchmark times today's code against. Returns
+    ``folder``, the path to put first on ``PYTHONPATH``."""
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", commit, "stlmission"],
+        check=True,
+        capture_output=True,
+    ).stdout
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(folder, filter="data")
+    return folder
+
+
+def python_with(package: Path, *args: str) -> tuple[list[str], dict[str, str]]:
+    """The command and environment of a child Python that imports ``stlmission`` from
+    ``package`` (a folder holding it) and the benchmarks from this checkout (``-P``: the
+    current folder is not put first)."""
+    path = os.pathsep.join([str(package), str(ROOT)])
+    return [sys.executable, "-P", *args], {**os.environ, "PYTHONPATH": path}
 
 
 def median(values: Iterable[float | None]) -> float | None:

@@ -6,6 +6,7 @@ import itertools
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -79,3 +80,35 @@ def test_nlp_size_probe_keeps_the_largest_of_the_refinements_solvers() -> None:
     assert (sizes["variables"], sizes["rows"]) == (nlp.model.x.numel(), nlp.model.g.numel())
     assert sizes["rows"] == first[1] + 5 and sizes["variables"] == first[0]
     assert sizes["jac_nnz"] > 0 and sizes["hess_nnz"] > 0
+
+
+def test_stl_semantics_measures_the_plans_certified_formula(mock_plan: Any) -> None:
+    from benchmarks import stl_semantics
+    from stlmission.maths.stl import robustness
+    from stlmission.spec import plan_spec, plan_trace
+
+    _, plan, path = mock_plan
+    found = stl_semantics.measure(str(path), 1)
+    spec = plan_spec(plan)
+    assert found["exact_value"] == robustness(spec.formula, plan_trace(plan), spec.environment)
+    assert found["text_value"] == len(spec.formula.to_text())
+    assert found["certify_value"] <= found["exact_value"] + 1e-9  # between samples: lower
+    assert all(found[name] >= 0 for name in stl_semantics.MEASURES)
+
+
+@pytest.mark.skipif(not (harness.ROOT / ".git").exists(), reason="needs the git checkout")
+def test_a_child_imports_stlmission_from_the_package_of_a_commit(tmp_path: Path) -> None:
+    import subprocess
+
+    folder = harness.package_at("HEAD", tmp_path)
+    assert (folder / "stlmission" / "__init__.py").is_file()
+    command, env = harness.python_with(
+        folder, "-c", "import stlmission; print(stlmission.__file__)"
+    )
+    done = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
+    assert Path(done.stdout.strip()).is_relative_to(tmp_path)
+    command, env = harness.python_with(
+        folder, "-c", "import benchmarks; print(benchmarks.__file__)"
+    )
+    done = subprocess.run(command, env=env, capture_output=True, text=True, check=True)
+    assert Path(done.stdout.strip()).parent == harness.ROOT / "benchmarks"

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from typing import Generic, ParamSpec, TypeVar
+from typing import Any, Generic, ParamSpec, TypeVar
 
 from stlmission.kernel.errors import SpecError
 from stlmission.maths.stl import formula as f
@@ -52,13 +52,36 @@ OPERATOR_RULES: dict[type[f.Formula], str] = {
 }
 
 
-def _rule_name(node: f.Formula, table: dict[type[f.Formula], str]) -> str:
+def _rule_name(node: type[f.Formula], table: dict[type[f.Formula], str]) -> str:
     # A subclass of a node type (none in the package) takes its base's rule.
-    for cls in type(node).__mro__:
+    for cls in node.__mro__:
         name = table.get(cls)
         if name is not None:
             return name
-    raise SpecError(f"no rule for formula node {type(node).__name__}")
+    raise SpecError(f"no rule for formula node {node.__name__}")
+
+
+def _operator_rule_name(node: type[f.Formula]) -> str:
+    return "predicate" if issubclass(node, f.Predicate) else _rule_name(node, OPERATOR_RULES)
+
+
+def _predicate_rule_name(node: type[f.Formula]) -> str:
+    return _rule_name(node, PREDICATE_RULES)
+
+
+Rules = dict[tuple[type, type], Callable[..., Any]]
+# (visitor class, node class) -> the visitor class's rule function: found once per pair.
+_OPERATOR_RULES: Rules = {}
+_PREDICATE_RULES: Rules = {}
+
+
+def _rule(
+    rules: Rules, visitor: type, node: type[f.Formula], name: Callable[[type[f.Formula]], str]
+) -> Callable[..., Any]:
+    found = rules.get((visitor, node))
+    if found is None:
+        found = rules[(visitor, node)] = getattr(visitor, name(node))
+    return found
 
 
 class PredicateVisitor(ABC, Generic[P, T]):
@@ -66,8 +89,9 @@ class PredicateVisitor(ABC, Generic[P, T]):
 
     def visit(self, node: f.Formula, *args: P.args, **kwargs: P.kwargs) -> T:
         """The rule of ``node``'s type applied to ``node`` and the extra arguments."""
-        rule: Callable[..., T] = getattr(self, _rule_name(node, PREDICATE_RULES))
-        return rule(node, *args, **kwargs)
+        rule = _rule(_PREDICATE_RULES, type(self), type(node), _predicate_rule_name)
+        result: T = rule(self, node, *args, **kwargs)
+        return result
 
     @abstractmethod
     def compare(self, node: f.Compare, *args: P.args, **kwargs: P.kwargs) -> T: ...
@@ -98,11 +122,11 @@ class OperatorVisitor(ABC, Generic[P, T]):
     """A rule per operator and constant, and :meth:`predicate` for every predicate."""
 
     def visit(self, node: f.Formula, *args: P.args, **kwargs: P.kwargs) -> T:
-        """The rule of ``node``'s type applied to ``node`` and the extra arguments."""
-        if isinstance(node, f.Predicate):
-            return self.predicate(node, *args, **kwargs)
-        rule: Callable[..., T] = getattr(self, _rule_name(node, OPERATOR_RULES))
-        return rule(node, *args, **kwargs)
+        """The rule of ``node``'s type applied to ``node`` (``predicate`` for a predicate)
+        and the extra arguments."""
+        rule = _rule(_OPERATOR_RULES, type(self), type(node), _operator_rule_name)
+        result: T = rule(self, node, *args, **kwargs)
+        return result
 
     @abstractmethod
     def predicate(self, node: f.Predicate, *args: P.args, **kwargs: P.kwargs) -> T: ...
