@@ -9,6 +9,7 @@ import importlib.util
 import itertools
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -19,6 +20,7 @@ import pytest
 import yaml
 
 from stlmission.model.mission_parsing import load_mission
+from tests.conftest import run_cli
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS = ROOT / "scripts"
@@ -584,3 +586,105 @@ def test_snakefile_passes_snakemake_lint() -> None:
     )
     assert run.returncode == 0, run.stdout + run.stderr
     assert "Lints for" not in run.stdout + run.stderr
+
+
+# --------------------------------------------------------------------- farms
+
+TINY_FARM = ROOT / "tests" / "farm" / "tiny_farm.yaml"
+
+
+def test_make_farm_writes_the_shipped_100_turbine_farm(tmp_path: Path) -> None:
+    from stlmission.farm.sorties import station_of
+    from stlmission.model.farm_parsing import load_farm
+
+    out = tmp_path / "farm100.yaml"
+    subprocess.run(
+        [sys.executable, str(STUDY / "make_farm.py"), str(out), "--turbines", "100"], check=True
+    )
+    shipped = ROOT / "missions" / "farms" / "nrel5mw_farm100.yaml"
+    assert out.read_bytes() == shipped.read_bytes()
+    farm = load_farm(shipped)
+    assert (len(farm.turbines), len(farm.stations), len(farm.fleet)) == (100, 10, 40)
+    # Each van serves its block of 2 x 5 turbines: its ten are nearest to it.
+    served: dict[str, int] = {}
+    for t in farm.turbines:
+        served[station_of(farm, t)] = served.get(station_of(farm, t), 0) + 1
+    assert served == {s.name: 10 for s in farm.stations}
+
+
+def _farm_config(tmp_path: Path) -> Path:
+    path = tmp_path / "farm.yaml"
+    path.write_text(
+        yaml.safe_dump({"farms": {"tiny": str(TINY_FARM)}, "farm_out": str(tmp_path / "farms")})
+    )
+    return path
+
+
+def _farm_snakemake(tmp_path: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    assert SNAKEMAKE is not None
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    return subprocess.run(
+        [SNAKEMAKE, "-s", str(WORKFLOW / "Snakefile"), "farms", "--configfile",
+         str(_farm_config(tmp_path)), "--directory", str(tmp_path), *args],
+        capture_output=True, text=True, env=env, timeout=900,
+    )  # fmt: skip
+
+
+def _job_blocks(out: str, rule: str) -> list[str]:
+    """The dry run's listing of each job of ``rule`` (or checkpoint)."""
+    return [b.split("\n[")[0] for b in re.split(f"(?:rule|checkpoint) {rule}:", out)[1:]]
+
+
+@needs_snakemake
+def test_farm_dry_run_on_the_slurm_profile(tmp_path: Path) -> None:
+    """Before the schedule: the schedule (a checkpoint), assemble and validate jobs; once
+    it exists, one job per sortie, each with its threads, memory and runtime."""
+    slurm = ("--profile", str(WORKFLOW / "profiles" / "slurm"), "--executor", "dryrun")
+    args = ("--dry-run", *slurm, "--cores", "8")
+    run = _farm_snakemake(tmp_path, *args)
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out
+    assert _jobs(out) == {
+        "farm_schedule": 1, "farm_assemble": 1, "farm_validate": 1, "farms": 1, "total": 4
+    }  # fmt: skip
+    (schedule,) = _job_blocks(out, "farm_schedule")
+    assert "threads: 2" in schedule and "runtime=" in schedule and "mem_mb=1500" in schedule
+    done = run_cli(
+        "farm", str(TINY_FARM), "-o", str(tmp_path / "farms" / "tiny"), "--schedule-only"
+    )
+    assert done.returncode == 0, done.stderr
+    run = _farm_snakemake(tmp_path, *args)
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out
+    assert _jobs(out) == {
+        "farm_sortie": 4, "farm_assemble": 1, "farm_validate": 1, "farms": 1, "total": 7
+    }  # fmt: skip
+    sorties = _job_blocks(out, "farm_sortie")
+    assert len(sorties) == 4
+    for block in sorties:
+        assert "sorties/" in block and "plan.json" in block
+        assert "mem_mb=" in block and "runtime=" in block
+
+
+@pytest.mark.slow
+@needs_snakemake
+def test_a_farm_through_the_workflow_end_to_end(tmp_path: Path) -> None:
+    """The tiny farm's day as Snakemake jobs (local profile, one core): the farm plan is
+    the bytes `stlmission farm` writes, and the validate job's JUnit report has no
+    failure (every sortie's artefacts re-checked)."""
+    import xml.etree.ElementTree as ET
+
+    run = _farm_snakemake(tmp_path, "--cores", "1")
+    assert run.returncode == 0, (run.stdout + run.stderr)[-3000:]
+    folder = tmp_path / "farms" / "tiny"
+    one = tmp_path / "one"
+    done = run_cli("farm", str(TINY_FARM), "-o", str(one), "--no-plots")
+    assert done.returncode == 0, done.stderr
+    assert (folder / "farm_plan.json").read_bytes() == (one / "farm_plan.json").read_bytes()
+    suite = ET.parse(folder / "validate.xml").getroot()
+    assert len(list(suite.iter("testcase"))) == 3  # the farm, its schedule, its farm plan
+    assert not list(suite.iter("failure")) and not list(suite.iter("error"))
+    for name in ("gantt.png", "map.png"):
+        assert (folder / "figures" / name).stat().st_size > 0
+    again = _farm_snakemake(tmp_path, "--cores", "1", "--dry-run")
+    assert "Nothing to be done" in again.stdout + again.stderr

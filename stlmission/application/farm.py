@@ -59,10 +59,12 @@ from stlmission.model.farm import FarmEvent, FarmMission
 from stlmission.model.farm_parsing import parse_farm
 from stlmission.model.plan import Plan
 from stlmission.model.scene import Obstacle
+from stlmission.report import Report
 
 
-def _plan_one(job: dict[str, Any]) -> dict[str, Any]:
-    """Worker: plan and certify one sortie, write its artefacts, return its summary."""
+def plan_sortie_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Worker: plan and certify one sortie (a job of :func:`sortie_work`), write its
+    artefacts, return its summary."""
     began = time.perf_counter()
     farm = parse_farm(job["farm"], "farm", job["base_dir"])
     sortie = ScheduledSortie(**job["sortie"])
@@ -80,19 +82,25 @@ def _plan_one(job: dict[str, Any]) -> dict[str, Any]:
     save_document(report_doc, folder / "report.json")
     return {
         "name": sortie.name,
-        "plan_sha256": plan_doc.sha256,
-        "report_sha256": report_doc.sha256,
-        "robustness_m": report.robustness,
-        "satisfied": bool(report.satisfied and report.checks.passed),
-        "within_margin": bool(
-            report.satisfied
-            and report.checks.passed
-            and report.robustness is not None
-            and report.robustness >= report.threshold
-        ),
+        **sortie_verdict(plan_doc, report_doc, report),
         "summary": report.summary(),
         "wall_s": time.perf_counter() - began,
         "pid": os.getpid(),
+    }
+
+
+def sortie_verdict(plan_doc: Document, report_doc: Document, report: Report) -> dict[str, Any]:
+    """What the farm plan records of a planned sortie: its artefacts' hashes and its
+    certificate's verdict (satisfied: ρ >= 0 and every independent check passed)."""
+    satisfied = bool(report.satisfied and report.checks.passed)
+    return {
+        "plan_sha256": plan_doc.sha256,
+        "report_sha256": report_doc.sha256,
+        "robustness_m": report.robustness,
+        "satisfied": satisfied,
+        "within_margin": bool(
+            satisfied and report.robustness is not None and report.robustness >= report.threshold
+        ),
     }
 
 
@@ -124,22 +132,7 @@ def run_sorties(
     depend on ``jobs`` or on the order in which the processes finish.
     """
     say = say or (lambda line: None)
-    farm_dict = farm.to_dict()
-    work = []
-    near: dict[str, tuple[str, ...]] = {}
-    for s in sorties:
-        near[s.name] = neighbours(farm, s, obstacles)
-        boxes = [o for n in near[s.name] for o in prefixed(n, obstacles[n])]
-        extra = [o.to_dict() for o in (*boxes, *pad_boxes(farm, s.drone))]
-        work.append(
-            {
-                "farm": farm_dict,
-                "base_dir": farm.base_dir,
-                "sortie": dataclasses.asdict(s),
-                "obstacles": extra,
-                "folder": str(folder / "sorties" / s.name),
-            }
-        )
+    work, near = sortie_work(farm, sorties, obstacles, folder)
     done: dict[str, dict[str, Any]] = {}
 
     def finished(out: dict[str, Any]) -> None:
@@ -156,21 +149,60 @@ def run_sorties(
             f"[{len(done)}/{len(work)}]"
         )
 
-    for out in _map(_plan_one, work, jobs):
+    for out in _map(plan_sortie_job, work, jobs):
         finished(out)
-    return tuple(
-        SortieResult(
-            sortie=s,
-            folder=f"sorties/{s.name}",
-            neighbours=near[s.name],
-            plan_sha256=done[s.name]["plan_sha256"],
-            report_sha256=done[s.name]["report_sha256"],
-            robustness_m=done[s.name]["robustness_m"],
-            satisfied=done[s.name]["satisfied"],
-            within_margin=done[s.name]["within_margin"],
-            wall_s=done[s.name]["wall_s"],
-        )
-        for s in sorties
+    return tuple(sortie_result(s, near[s.name], done[s.name]) for s in sorties)
+
+
+def sortie_work(
+    farm: FarmMission,
+    sorties: tuple[ScheduledSortie, ...],
+    obstacles: dict[str, tuple[Obstacle, ...]],
+    folder: Path,
+) -> tuple[list[dict[str, Any]], dict[str, tuple[str, ...]]]:
+    """The job of each sortie for :func:`plan_sortie_job` (the farm travels as its dict; the
+    scene gets the boxes of the turbines near its way and of the other drones' pads) and
+    each sortie's neighbouring turbines."""
+    farm_dict = farm.to_dict()
+    near = {s.name: neighbours(farm, s, obstacles) for s in sorties}
+    work = [sortie_job(farm, s, near[s.name], obstacles, folder, farm_dict) for s in sorties]
+    return work, near
+
+
+def sortie_job(
+    farm: FarmMission,
+    sortie: ScheduledSortie,
+    near: tuple[str, ...],
+    obstacles: dict[str, tuple[Obstacle, ...]],
+    folder: Path,
+    farm_dict: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The job of one sortie whose neighbouring turbines are ``near`` (``obstacles``
+    holds at least theirs)."""
+    boxes = [o for n in near for o in prefixed(n, obstacles[n])]
+    return {
+        "farm": farm.to_dict() if farm_dict is None else farm_dict,
+        "base_dir": farm.base_dir,
+        "sortie": dataclasses.asdict(sortie),
+        "obstacles": [o.to_dict() for o in (*boxes, *pad_boxes(farm, sortie.drone))],
+        "folder": str(folder / "sorties" / sortie.name),
+    }
+
+
+def sortie_result(
+    sortie: ScheduledSortie, near: tuple[str, ...], verdict: dict[str, Any]
+) -> SortieResult:
+    """The planned sortie from its :func:`sortie_verdict` (and wall time, if measured)."""
+    return SortieResult(
+        sortie=sortie,
+        folder=f"sorties/{sortie.name}",
+        neighbours=near,
+        plan_sha256=verdict["plan_sha256"],
+        report_sha256=verdict["report_sha256"],
+        robustness_m=verdict["robustness_m"],
+        satisfied=verdict["satisfied"],
+        within_margin=verdict["within_margin"],
+        wall_s=verdict.get("wall_s", 0.0),
     )
 
 
@@ -215,25 +247,35 @@ def plan_farm(
     t_alloc = time.perf_counter()
     results = run_sorties(farm, day.sorties, obstacles, folder, jobs=jobs, say=say)
     t_plan = time.perf_counter()
+    plan = certify_farm(farm, per_turbine, obstacles, day, results, folder, say)
+    timings = {
+        "allocate_s": t_alloc - began,
+        "sorties_s": t_plan - t_alloc,
+        "certify_s": time.perf_counter() - t_plan,
+        "total_s": time.perf_counter() - began,
+    }
+    return dataclasses.replace(plan, timings=timings)
+
+
+def certify_farm(
+    farm: FarmMission,
+    per_turbine: tuple[TurbineSorties, ...],
+    obstacles: dict[str, tuple[Obstacle, ...]],
+    day: Schedule,
+    results: tuple[SortieResult, ...],
+    folder: Path,
+    say: Say | None = None,
+) -> FarmPlan:
+    """The farm plan of ``day`` once its sorties are planned (``results``, their plans in
+    ``folder``): the farm's clauses, a sortie that comes too close to another started
+    after it (:func:`~stlmission.farm.certificate.separate`), sorties in start order."""
     plans = {r.sortie.name: load_plan(folder / r.folder / "plan.json") for r in results}
     near = {r.sortie.name: r.neighbours for r in results}
     day, clauses, repairs = separate(farm, per_turbine, day, plans, near, obstacles, say)
     by_name = {s.name: s for s in day.sorties}
     results = tuple(dataclasses.replace(r, sortie=by_name[r.sortie.name]) for r in results)
     results = tuple(sorted(results, key=lambda r: (r.sortie.start_s, r.sortie.drone)))
-    return FarmPlan(
-        farm=farm,
-        schedule=day,
-        sorties=results,
-        clauses=clauses,
-        repairs=repairs,
-        timings={
-            "allocate_s": t_alloc - began,
-            "sorties_s": t_plan - t_alloc,
-            "certify_s": time.perf_counter() - t_plan,
-            "total_s": time.perf_counter() - began,
-        },
-    )
+    return FarmPlan(farm=farm, schedule=day, sorties=results, clauses=clauses, repairs=repairs)
 
 
 def farm_plan_document(plan: FarmPlan, after: Document | None = None) -> Document:
@@ -279,9 +321,22 @@ def scheduled_sorties(doc: Document) -> tuple[ScheduledSortie, ...]:
     )
 
 
-def turbine_obstacles(farm: FarmMission) -> dict[str, tuple[Obstacle, ...]]:
-    """Every turbine's obstacle boxes, extracted from its site mission."""
-    return {t.name: extract_scene(farm.site_mission(t)).obstacles for t in farm.turbines}
+def turbine_obstacles(
+    farm: FarmMission, names: tuple[str, ...] | None = None, *, jobs: int = 1
+) -> dict[str, tuple[Obstacle, ...]]:
+    """The obstacle boxes of the turbines ``names`` (default: every one), extracted from
+    their site missions in ``jobs`` processes."""
+    names = tuple(t.name for t in farm.turbines) if names is None else names
+    items = [(farm.to_dict(), farm.base_dir, name) for name in names]
+    found = dict(_map(_obstacles_of, items, jobs))
+    return {name: found[name] for name in names}
+
+
+def _obstacles_of(item: tuple[dict[str, Any], str, str]) -> tuple[str, tuple[Obstacle, ...]]:
+    """Worker: one turbine's obstacle boxes (the farm travels as its dict)."""
+    data, base_dir, name = item
+    farm = parse_farm(data, "farm", base_dir)
+    return name, extract_scene(farm.site_mission(farm.turbine(name))).obstacles
 
 
 def check_farm_plan(path: str | Path, farm: FarmMission | None = None) -> tuple[FarmClause, ...]:

@@ -85,7 +85,7 @@ def schema(
         str,
         typer.Argument(
             help="mission, event, scenario or farm (input files), or an artefact kind: targets, "
-            "allocation, plan, report, simulation, flight, farm_plan."
+            "allocation, plan, report, simulation, flight, farm_plan, farm_schedule."
         ),
     ],
     fmt: Annotated[

@@ -64,3 +64,72 @@ def res(stage):
         "runtime": lambda wc, attempt: runtime_minutes(stage, case_of(wc), flights=flights)
         * attempt,
     }
+
+
+# --------------------------------------------------------------------------- farms
+
+import functools
+import json
+
+from stlmission.kernel.errors import InputError
+from stlmission.model.farm_parsing import load_farm
+from study_config import (
+    farm_memory_mb as _farm_memory_mb,
+    farm_minutes as _farm_minutes,
+    sortie_memory_mb as _sortie_memory_mb,
+    sortie_minutes as _sortie_minutes,
+)
+
+FARM_OUT = str(STUDY.farm_out)
+FARM = f"{FARM_OUT}/{{farm}}"
+try:  # every farm file checked before any job: one line naming its field
+    FARMS = {name: load_farm(str(path)) for name, path in STUDY.farms.items()}
+except InputError as error:
+    raise WorkflowError(str(error)) from None
+FARM_OUTPUTS = [f"{FARM_OUT}/{name}/validate.xml" for name in FARMS]
+
+
+def farm_threads(name):
+    return min(STUDY.farm_threads, len(FARMS[name].turbines))
+
+
+@functools.lru_cache(maxsize=None)
+def _schedule(path, mtime):
+    """The sorties of a farm_schedule.json (name -> tasks, slot, neighbours)."""
+    data = json.loads(Path(path).read_text())
+    return {s["name"]: s for s in data["sorties"]}
+
+
+def schedule_of(farm):
+    """The sorties of the farm's schedule once its checkpoint ran, else None."""
+    path = Path(FARM_OUT) / farm / "farm_schedule.json"
+    return _schedule(str(path), path.stat().st_mtime) if path.exists() else None
+
+
+def sortie_files(wc, leaf):
+    """Every sortie's ``leaf`` artefact: known once the farm's schedule exists."""
+    path = checkpoints.farm_schedule.get(farm=wc.farm).output[0]
+    return [f"{FARM_OUT}/{wc.farm}/sorties/{name}/{leaf}" for name in schedule_of(wc.farm)]
+
+
+def farm_minutes(step, farm, threads):
+    sorties = len(schedule_of(farm) or ()) or len(FARMS[farm].turbines)
+    return _farm_minutes(step, len(FARMS[farm].turbines), sorties, threads)
+
+
+def farm_memory_mb(step, farm, threads):
+    return _farm_memory_mb(threads)
+
+
+def _sortie_size(farm, sortie):
+    s = schedule_of(farm)[sortie]
+    return len(s["tasks"]), s["duration_s"], FARMS[farm].solver.sample_period_s
+
+
+def sortie_minutes(farm, sortie):
+    near = len(schedule_of(farm)[sortie]["neighbours"])
+    return _sortie_minutes(*_sortie_size(farm, sortie), near)
+
+
+def sortie_memory_mb(farm, sortie):
+    return _sortie_memory_mb(*_sortie_size(farm, sortie))

@@ -1,6 +1,6 @@
 """The study's configuration (config/config.yaml, merged with every ``--configfile`` and
 ``--config``): sweep axes, checked, expanded into cases and flights, with the per-job
-resource estimates the rules declare.
+resource estimates the rules declare; and the farms planned sortie by sortie.
 
 Used by the Snakefile (``load_study(config, source, root)``) and by the tests; it needs
 no Snakemake. Read with :class:`stlmission.kernel._fields.Fields`, like every other
@@ -27,9 +27,12 @@ Layout (config/config.yaml is the shipped study, documented in docs/studies.md):
       winds: {light: {gust_std_mps2: [0.05, 0.05, 0.02]}}
       seeds: [1, 2, 3]
     margin: null                # the margin study of every plan (stlmission margin)
+    farms: {}                   # name -> farm file, planned sortie by sortie (rules/farm.smk)
+    farm_out: out/farms         # a farm's artefacts: <farm_out>/<name>/
+    farm_threads: 8             # processes of a farm's schedule and assemble jobs
 
 Configs merge as Snakemake merges them: a mapping is updated key by key, any other value
-replaced; so a mission or a wind level set to ``null`` is left out, and ``flights: null``
+replaced; so a mission, a wind level or a farm set to ``null`` is left out, and ``flights: null``
 (``--config flights=``) turns the flights off.
 """
 
@@ -176,6 +179,9 @@ class Study:
     seeds: tuple[int, ...]
     options: dict[str, tuple[str, ...]]
     margin: MarginStudy | None
+    farms: dict[str, Path]
+    farm_out: Path
+    farm_threads: int
 
     def case(self, path: str) -> Case:
         """The case of a case folder (:attr:`Case.path`)."""
@@ -334,6 +340,20 @@ def _margin(f: Fields) -> MarginStudy | None:
     return study
 
 
+def _farms(f: Fields, root: Path) -> dict[str, Path]:
+    farms = f.sub("farms", {})
+    out = {}
+    for name in farms.data:
+        if farms.data[name] is None:  # left out by a config merged on top
+            farms.value(name)
+            continue
+        if not MISSION_NAME.fullmatch(str(name)):
+            farms.fail("a farm name is letters, digits, '_' and '-'", str(name))
+        path = Path(farms.string(str(name)))
+        out[str(name)] = path if path.is_absolute() else root / path
+    return out
+
+
 def load_study(config: Any, source: str, root: Path) -> Study:
     """Check ``config`` (from ``source``) and expand it; relative paths are under ``root``.
 
@@ -372,6 +392,7 @@ def load_study(config: Any, source: str, root: Path) -> Study:
         opts[stage] = tuple(str(v) for v in value)
     options.finish()
     out = Path(top.string("out", "out/study"))
+    farm_out = Path(top.string("farm_out", "out/farms"))
     python = top.value("python", None)
     study = Study(
         cli=top.string("stlmission", "stlmission"),
@@ -383,6 +404,9 @@ def load_study(config: Any, source: str, root: Path) -> Study:
         seeds=seeds,
         options=opts,
         margin=_margin(top),
+        farms=_farms(top, root),
+        farm_out=farm_out if farm_out.is_absolute() else root / farm_out,
+        farm_threads=top.integer("farm_threads", 8, minimum=1),
     )
     top.finish()
     return study
@@ -429,4 +453,51 @@ def memory_mb(stage: str, case: Case) -> int:
     key = "refine" if stage in ("simulate", "margin") else stage
     return int(
         100 * math.ceil((_BASE_MEMORY_MB[key] + _MEMORY_MB_PER_UNIT[key] * _units(case)) / 100)
+    )
+
+
+# A farm's steps, measured on this machine under load: level 1 of an NREL 5-MW turbine
+# (its scene and its PyVRP split) ~4 s of one core (43 s for nrel5mw_farm10, --jobs 1);
+# extracting a turbine's boxes again (assemble, validate) 3 s; a sortie's four stages as
+# a study case's, per drone x task x 300 samples (the sum of the stage rates above), plus
+# 3 s per neighbouring turbine whose boxes it extracts and 10 s of start-up. Same safety
+# factor and floor.
+_FARM_SECONDS_PER_TURBINE = {"schedule": 5.0, "assemble": 3.0, "validate": 3.0}
+_FARM_SECONDS_PER_SORTIE = {"schedule": 0.0, "assemble": 1.0, "validate": 1.0}
+_FARM_MEMORY_MB_PER_PROCESS = 500
+_NEIGHBOUR_SECONDS = 3.0
+
+
+def farm_minutes(step: str, turbines: int, sorties: int, threads: int) -> int:
+    """Runtime request (minutes) of a farm's ``schedule``, ``assemble`` or ``validate``
+    job: per turbine in ``threads`` processes, per sortie in one."""
+    seconds = (
+        _FARM_SECONDS_PER_TURBINE[step] * math.ceil(turbines / threads)
+        + _FARM_SECONDS_PER_SORTIE[step] * sorties
+    )
+    return max(5, math.ceil(_SAFETY * (seconds + 10.0) / 60.0))
+
+
+def farm_memory_mb(threads: int) -> int:
+    """Memory request (MB) of a farm job with ``threads`` processes."""
+    return _FARM_MEMORY_MB_PER_PROCESS * (threads + 1)
+
+
+def _sortie_units(tasks: int, duration_s: float, sample_period_s: float) -> float:
+    return max(tasks, 1) * duration_s / sample_period_s / 300.0
+
+
+def sortie_minutes(tasks: int, duration_s: float, sample_period_s: float, near: int) -> int:
+    """Runtime request (minutes) of one sortie (one drone, ``tasks`` tasks, a slot of
+    ``duration_s``, ``near`` neighbouring turbines)."""
+    rate = sum(_SECONDS_PER_UNIT.values())
+    seconds = rate * _sortie_units(tasks, duration_s, sample_period_s) + _NEIGHBOUR_SECONDS * near
+    return max(5, math.ceil(_SAFETY * (seconds + 10.0) / 60.0))
+
+
+def sortie_memory_mb(tasks: int, duration_s: float, sample_period_s: float) -> int:
+    """Memory request (MB) of one sortie: the refine stage's."""
+    units = _sortie_units(tasks, duration_s, sample_period_s)
+    return int(
+        100 * math.ceil((_BASE_MEMORY_MB["refine"] + _MEMORY_MB_PER_UNIT["refine"] * units) / 100)
     )

@@ -30,6 +30,7 @@ SCHEMA_VERSIONS: dict[str, str] = {
     "margin": "1.1",
     "export": "1.1",
     "farm_plan": "1.0",
+    "farm_schedule": "1.0",
 }
 KINDS = tuple(SCHEMA_VERSIONS)
 _PREFIX = "stlmission/"
