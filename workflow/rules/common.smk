@@ -74,7 +74,7 @@ import json
 from stlmission.kernel.errors import InputError
 from stlmission.model.farm_parsing import load_farm
 from study_config import (
-    farm_memory_mb as _farm_memory_mb,
+    farm_memory_mb,
     farm_minutes as _farm_minutes,
     sortie_memory_mb as _sortie_memory_mb,
     sortie_minutes as _sortie_minutes,
@@ -115,10 +115,6 @@ def sortie_files(wc, leaf):
 def farm_minutes(step, farm, threads):
     sorties = len(schedule_of(farm) or ()) or len(FARMS[farm].turbines)
     return _farm_minutes(step, len(FARMS[farm].turbines), sorties, threads)
-
-
-def farm_memory_mb(step, farm, threads):
-    return _farm_memory_mb(threads)
 
 
 def _sortie_size(farm, sortie):

@@ -35,7 +35,7 @@ checkpoint farm_schedule:
         out=lambda wc, output: str(Path(output[0]).parent),
     threads: lambda wc: farm_threads(wc.farm)
     resources:
-        mem_mb=lambda wc, threads, attempt: farm_memory_mb("schedule", wc.farm, threads)
+        mem_mb=lambda wc, threads, attempt: farm_memory_mb(threads)
         * attempt,
         runtime=lambda wc, threads, attempt: farm_minutes("schedule", wc.farm, threads)
         * attempt,
@@ -92,7 +92,7 @@ rule farm_assemble:
         out=lambda wc, input: str(Path(input.schedule).parent),
     threads: lambda wc: farm_threads(wc.farm)
     resources:
-        mem_mb=lambda wc, threads, attempt: farm_memory_mb("assemble", wc.farm, threads)
+        mem_mb=lambda wc, threads, attempt: farm_memory_mb(threads)
         * attempt,
         runtime=lambda wc, threads, attempt: farm_minutes("assemble", wc.farm, threads)
         * attempt,
@@ -117,7 +117,7 @@ rule farm_validate:
         cli=CLI,
     threads: 1
     resources:
-        mem_mb=lambda wc, attempt: farm_memory_mb("validate", wc.farm, 1) * attempt,
+        mem_mb=lambda wc, attempt: farm_memory_mb(1) * attempt,
         runtime=lambda wc, attempt: farm_minutes("validate", wc.farm, 1) * attempt,
     shell:
         "export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1;"
