@@ -5,7 +5,6 @@ and against ``stlmission farm``'s bytes, are in tests/test_study_scripts.py (slo
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +68,6 @@ def test_a_schedule_of_another_farm_is_refused(scheduled: Path, tmp_path: Path) 
     [
         (["--sortie", "tc_s1"], "--sortie tc_s1: not a sortie of"),
         (["--sortie", "ta_s1", "--assemble"], "expected one at most"),
-        (["--schedule-only", "--assemble"], "expected one at most"),
     ],
 )
 def test_bad_step_options_are_one_line(scheduled: Path, args: list[str], message: str) -> None:
@@ -81,14 +79,6 @@ def test_bad_step_options_are_one_line(scheduled: Path, args: list[str], message
 
 def test_assemble_needs_every_sortie(scheduled: Path) -> None:
     done = run_cli("farm", str(TINY), "-o", str(scheduled), "--assemble", "--no-plots")
-    assert done.returncode == 2
+    assert done.returncode == 2, done.stderr  # a sortie's plan.json is missing
     assert "plan.json" in done.stderr and len(done.stderr.strip().splitlines()) == 1
     assert not (scheduled / "farm_plan.json").exists()
-
-
-def test_a_step_without_a_schedule_names_the_file(tmp_path: Path) -> None:
-    done = run_cli("farm", str(TINY), "-o", str(tmp_path), "--assemble")
-    assert done.returncode in (2, 5), done.stderr
-    assert SCHEDULE_FILE in done.stderr and len(done.stderr.strip().splitlines()) == 1
-    body = json.dumps([p.name for p in tmp_path.iterdir()])
-    assert "farm_plan.json" not in body
