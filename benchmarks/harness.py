@@ -125,6 +125,17 @@ def python_with(package: Path, *args: str) -> tuple[list[str], dict[str, str]]:
     return [sys.executable, "-P", *args], {**os.environ, "PYTHONPATH": path}
 
 
+def plan_of(mission: str, out: str) -> Path:
+    """The plan of ``mission``: ``out/<mission stem>/plan.json``, planned there with
+    ``stlmission run --no-plots`` unless it is there already."""
+    folder = Path(out) / Path(mission).stem
+    plan = folder / "plan.json"
+    if not plan.exists():
+        command = [sys.executable, "-m", "stlmission", "-q", "run", mission]
+        subprocess.run([*command, "-o", str(folder), "--no-plots"], check=True)
+    return plan
+
+
 def median(values: Iterable[float | None]) -> float | None:
     """The median of the known values (``None`` and NaN left out; ``None`` if none)."""
     known = [v for v in values if v is not None and not math.isnan(v)]

@@ -22,7 +22,6 @@ import argparse
 import json
 import statistics
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -32,6 +31,7 @@ from benchmarks.harness import (
     load_average,
     median,
     package_at,
+    plan_of,
     python_with,
     ratio,
     repeat,
@@ -89,11 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.rounds < 1 or args.repeats < 1:
         parser.error("--rounds and --repeats must be >= 1")
-    folder = Path(args.out) / Path(args.mission).stem
-    plan = (folder / "plan.json").resolve()
-    if not plan.exists():
-        command = [sys.executable, "-m", "stlmission", "-q", "run", args.mission]
-        subprocess.run([*command, "-o", str(folder), "--no-plots"], check=True)
+    plan = plan_of(args.mission, args.out).resolve()
     before = load_average()
     runs: dict[str, list[dict[str, float]]] = {"baseline": [], "today": []}
     with tempfile.TemporaryDirectory() as tmp:

@@ -7,38 +7,27 @@ baseline of the same run), and prints the medians, their ratio, the flights that
 ρ >= 0 and the machine's load average before and after (the figures are only
 comparable on a quiet machine).
 
-    nice python scripts/margin_bench.py                      # nrel5mw_3uav, 59 flights
-    nice python scripts/margin_bench.py --flights 10 --repeat 1 --wind dryden:2,0.5 \\
+    nice python -m benchmarks.margin_bench                   # nrel5mw_3uav, 59 flights
+    nice python -m benchmarks.margin_bench --flights 10 --repeat 1 --wind dryden:2,0.5 \\
         --mission missions/mockup_2uav.yaml --vehicle crazyflie
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
-import subprocess
-import sys
-import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from benchmarks.harness import MISSIONS, load_average, measure, plan_of, ratio
 
 
-def _plan(args: argparse.Namespace) -> Path:
-    if args.plan:
-        return Path(args.plan)
-    folder = Path(args.out) / Path(args.mission).stem
-    plan = folder / "plan.json"
-    if not plan.exists():
-        command = [sys.executable, "-m", "stlmission", "-q", "run", args.mission]
-        subprocess.run([*command, "-o", str(folder), "--no-plots"], check=True)
-    return plan
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in load_average() or [])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--mission", default=str(ROOT / "missions" / "nrel5mw_3uav.yaml"))
+    parser.add_argument("--mission", default=str(MISSIONS / "nrel5mw_3uav.yaml"))
     parser.add_argument("--plan", help="a plan.json instead of planning --mission")
     parser.add_argument("--vehicle", default="inspection")
     parser.add_argument("--wind", default="dryden:8,1.5")
@@ -56,19 +45,20 @@ def main() -> None:
     from stlmission.model.plan import Plan
 
     single_threaded_blas()
-    path = _plan(args)
+    path = Path(args.plan) if args.plan else plan_of(args.mission, args.out)
     plan = Plan.from_dict(load_document(path, "plan").data, str(path))
     vehicle = load_vehicle(args.vehicle)
     envelope = parse_envelope(args.wind, args.headings)
     print(f"plan {path}, {vehicle.name}, {envelope.text()}, {args.flights} flights")
-    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"load average before: {_load()}")
     controllers = ["dob"] if args.no_baseline else ["dob", "se3"]
     times: dict[str, list[tuple[float, float]]] = {c: [] for c in controllers}
     for r in range(args.repeat):
         for controller in controllers:
-            wall, cpu = time.perf_counter(), time.process_time()
-            result = measure_margin(plan, vehicle, envelope, args.flights, controller)
-            wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+            run = measure(
+                lambda c=controller: measure_margin(plan, vehicle, envelope, args.flights, c)
+            )
+            result, wall, cpu = run.value, run.wall_s, run.cpu_s
             times[controller].append((wall, cpu))
             print(
                 f"  run {r + 1} {controller}: {wall:.1f} s wall, {cpu:.1f} s CPU; "
@@ -76,16 +66,15 @@ def main() -> None:
                 f"{result.worst_clause}, max tracking error {result.max_tracking_error_m:.3f} m",
                 flush=True,
             )
-    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"load average after: {_load()}")
     for controller, runs in times.items():
         wall = statistics.median(w for w, _ in runs)
         cpu = statistics.median(c for _, c in runs)
         print(f"median {controller}: {wall:.1f} s wall, {cpu:.1f} s CPU ({len(runs)} runs)")
     if "se3" in times:
-        ratio = statistics.median(c for _, c in times["dob"]) / statistics.median(
-            c for _, c in times["se3"]
-        )
-        print(f"CPU ratio dob / se3: {ratio:.2f}")
+        dob = statistics.median(c for _, c in times["dob"])
+        se3 = statistics.median(c for _, c in times["se3"])
+        print(f"CPU ratio dob / se3: {ratio(dob, se3):.2f}")
 
 
 if __name__ == "__main__":

@@ -16,8 +16,8 @@ robustness and of every clause's worst flown robustness from the old path and be
 two ``jobs`` (0 expected there), and the load average before and after (figures are only
 comparable on a quiet machine).
 
-    nice python scripts/margin_speed_bench.py                        # NREL, 59 flights, 3 repeats
-    nice python scripts/margin_speed_bench.py --repeat 1 --flights 4 \\
+    nice python -m benchmarks.margin_speed_bench                     # NREL, 59 flights, 3 repeats
+    nice python -m benchmarks.margin_speed_bench --repeat 1 --flights 4 \\
         --mission missions/mockup_2uav.yaml --vehicle crazyflie --wind dryden:2,0.5
 """
 
@@ -26,18 +26,21 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import statistics
-import subprocess
 import sys
-import tarfile
 import tempfile
-import time
-from io import BytesIO
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parent.parent
+from benchmarks.harness import (
+    MISSIONS,
+    ROOT,
+    load_average,
+    package_at,
+    plan_of,
+    ratio,
+    run_child,
+)
 
 # Runs one study in a fresh interpreter and writes what it found; `jobs` only where the
 # code has it (the baseline does not).
@@ -64,33 +67,18 @@ json.dump({
 """
 
 
-def _baseline(commit: str, folder: Path) -> Path:
-    """The ``stlmission`` package of ``commit`` in ``folder`` (git archive)."""
-    archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", commit, "stlmission"],
-        check=True,
-        capture_output=True,
-    ).stdout
-    with tarfile.open(fileobj=BytesIO(archive)) as tar:
-        tar.extractall(folder, filter="data")
-    return folder
-
-
 def _study(path: Path, plan: Path, args: argparse.Namespace, jobs: str) -> tuple[float, float, Any]:
     with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as handle:
         out = Path(handle.name)
     env = {**os.environ, "PYTHONPATH": str(path)}
     command = ["nice", sys.executable, "-c", _DRIVER, str(plan), args.vehicle, args.wind]
     command += [args.headings, str(args.flights), jobs, str(out)]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    wall = time.perf_counter()
-    subprocess.run(command, check=True, env=env, cwd=str(path))
-    wall = time.perf_counter() - wall
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    done = run_child(command, env, capture_stderr=True, cwd=path)  # CPU: with its workers
+    if done.exit_code != 0:
+        raise SystemExit(f"the study of {path} exited {done.exit_code}:\n{done.stderr}")
     found = json.loads(out.read_text())
     out.unlink()
-    return wall, cpu, found
+    return done.wall_s, done.cpu_s, found
 
 
 def _difference(a: Any, b: Any) -> float:
@@ -101,7 +89,7 @@ def _difference(a: Any, b: Any) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--mission", default=str(ROOT / "missions" / "nrel5mw_3uav.yaml"))
+    parser.add_argument("--mission", default=str(MISSIONS / "nrel5mw_3uav.yaml"))
     parser.add_argument("--vehicle", default="inspection")
     parser.add_argument("--wind", default="dryden:8,1.5")
     parser.add_argument("--headings", default="0,90")
@@ -112,16 +100,12 @@ def main() -> None:
     parser.add_argument("--out", default="margin_speed_bench_out")
     args = parser.parse_args()
 
-    folder = Path(args.out) / Path(args.mission).stem
-    plan = (folder / "plan.json").resolve()
-    if not plan.exists():
-        command = [sys.executable, "-m", "stlmission", "-q", "run", args.mission]
-        subprocess.run([*command, "-o", str(folder), "--no-plots"], check=True)
-    load_before = os.getloadavg()
+    plan = plan_of(args.mission, args.out).resolve()
+    load_before = load_average()
     runs: dict[str, list[tuple[float, float]]] = {}
     found: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        old = _baseline(args.baseline, Path(tmp))
+        old = package_at(args.baseline, Path(tmp))
         variants = {
             f"old ({args.baseline}, a batch per heading)": (old, "-"),
             "today, jobs=1 (one batch)": (ROOT, "1"),
@@ -143,8 +127,8 @@ def main() -> None:
         wall = statistics.median(w for w, _ in runs[name])
         cpu = statistics.median(c for _, c in runs[name])
         print(
-            f"  {name:40s} median {wall:6.1f} s wall ({base_wall / wall:.2f}x), "
-            f"{cpu:6.1f} s CPU ({base_cpu / cpu:.2f}x)"
+            f"  {name:40s} median {wall:6.1f} s wall ({ratio(base_wall, wall):.2f}x), "
+            f"{cpu:6.1f} s CPU ({ratio(base_cpu, cpu):.2f}x)"
         )
     print(f"  {found[names[1]]['summary']}")
     print(
@@ -152,7 +136,7 @@ def main() -> None:
         f"worst): {_difference(found[names[0]], found[names[1]]):.2e} m; jobs=1 vs "
         f"jobs={args.jobs}: {_difference(found[names[1]], found[names[2]]):.2e} m"
     )
-    print(f"  load average before {load_before}, after {os.getloadavg()}")
+    print(f"  load average before {load_before}, after {load_average()}")
 
 
 if __name__ == "__main__":
