@@ -199,6 +199,6 @@ def assemble_farm(
 
 
 def sortie_names(path: str | Path) -> list[str]:
-    """The sorties of a ``farm_schedule`` file, in its order (for a workflow's DAG)."""
+    """The sorties of a ``farm_schedule`` file, in its order."""
     data: dict[str, Any] = load_document(path, "farm_schedule").data
     return [s["name"] for s in data["sorties"]]

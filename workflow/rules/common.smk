@@ -108,7 +108,7 @@ def schedule_of(farm):
 
 def sortie_files(wc, leaf):
     """Every sortie's ``leaf`` artefact: known once the farm's schedule exists."""
-    path = checkpoints.farm_schedule.get(farm=wc.farm).output[0]
+    checkpoints.farm_schedule.get(farm=wc.farm)  # until it has run: the DAG waits for it
     return [f"{FARM_OUT}/{wc.farm}/sorties/{name}/{leaf}" for name in schedule_of(wc.farm)]
 
 
