@@ -71,8 +71,8 @@ def _predicate_rule_name(node: type[f.Formula]) -> str:
 
 Rules = dict[tuple[type, type], Callable[..., Any]]
 # (visitor class, node class) -> the visitor class's rule function: found once per pair.
-_OPERATOR_RULES: Rules = {}
-_PREDICATE_RULES: Rules = {}
+_FOUND_OPERATOR_RULES: Rules = {}
+_FOUND_PREDICATE_RULES: Rules = {}
 
 
 def _rule(
@@ -89,7 +89,7 @@ class PredicateVisitor(ABC, Generic[P, T]):
 
     def visit(self, node: f.Formula, *args: P.args, **kwargs: P.kwargs) -> T:
         """The rule of ``node``'s type applied to ``node`` and the extra arguments."""
-        rule = _rule(_PREDICATE_RULES, type(self), type(node), _predicate_rule_name)
+        rule = _rule(_FOUND_PREDICATE_RULES, type(self), type(node), _predicate_rule_name)
         result: T = rule(self, node, *args, **kwargs)
         return result
 
@@ -124,7 +124,7 @@ class OperatorVisitor(ABC, Generic[P, T]):
     def visit(self, node: f.Formula, *args: P.args, **kwargs: P.kwargs) -> T:
         """The rule of ``node``'s type applied to ``node`` (``predicate`` for a predicate)
         and the extra arguments."""
-        rule = _rule(_OPERATOR_RULES, type(self), type(node), _operator_rule_name)
+        rule = _rule(_FOUND_OPERATOR_RULES, type(self), type(node), _operator_rule_name)
         result: T = rule(self, node, *args, **kwargs)
         return result
 
