@@ -408,11 +408,16 @@ def _check_consistency(m: Mission, top: Fields) -> None:
     for key in m.weights:
         if key not in tasks:
             top.fail(f"no task is named {key!r} (tasks: {', '.join(tasks)})", f"weights.{key}")
-    dwells = ([m.pylon.dwell_s] if m.pylon else []) + ([m.blades.dwell_s] if m.blades else [])
-    min_dwell = min(dwells)
-    if m.horizon_s <= min_dwell or m.horizon_s <= m.home_hold_s:
+    # Every task's window ends at horizon_s - dwell, and after its dwell the drone still
+    # has to fly home and hold there: a horizon within the longest dwell plus the hold
+    # leaves a task no time (its window would end before it starts).
+    dwells = [("tasks.pylon.dwell_s", m.pylon.dwell_s)] if m.pylon else []
+    dwells += [("tasks.blades.dwell_s", m.blades.dwell_s)] if m.blades else []
+    longest, dwell = max(dwells, key=lambda named: named[1])
+    if m.horizon_s <= dwell + m.home_hold_s:
         top.fail(
-            f"expected horizon_s > the task dwell {min_dwell:g} s and tasks.home_hold_s",
+            f"expected horizon_s > {longest} + tasks.home_hold_s = "
+            f"{dwell:g} + {m.home_hold_s:g} s, got {m.horizon_s:g}",
             "horizon_s",
         )
     step = m.solver.segment_time_s

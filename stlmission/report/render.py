@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
+from stlmission.model.verdict import verdict
 from stlmission.report.checks import LIMIT_RTOL
 from stlmission.report.results import Report
 
@@ -150,11 +151,12 @@ def _coverage_table(report: Report) -> Iterator[tuple[str, list[str], list[list[
 
 
 def _headline(report: Report) -> list[str]:
-    verdict = "SATISFIED" if report.satisfied else "NOT SATISFIED"
+    within = report.satisfied if report.within_margin is None else report.within_margin
+    said = verdict(report.satisfied, within)
     claim = report.plan_claim.get("robustness")
     solver = report.solver
     lines = [
-        f"Mission {report.mission}: {verdict}",
+        f"Mission {report.mission}: {said}",
         f"Robustness {_fmt(report.robustness)} m between samples, "
         f"{_fmt(report.sampled_robustness)} m at the samples (threshold ζ = "
         f"{report.threshold:g}; the plan claimed {_fmt(claim)}); solver "

@@ -60,7 +60,7 @@ def test_unsatisfied_plan_exits_4_after_writing(cli, tmp_path: Path) -> None:  #
     data = json.loads(out.read_text())
     assert data["satisfied"] is False and data["within_margin"] is False
     assert data["reason"].startswith("clause separation_uav1_uav2")
-    assert "NOT SATISFIED" in result.stderr and "✗" in result.stderr
+    assert "Mission mockup_2uav: NOT satisfied" in result.stderr and "✗" in result.stderr
     assert "separation_uav1_uav2" in result.stderr
     error = f"stlmission: error: the plan is NOT satisfied: {data['reason']}"
     assert result.stderr.rstrip().endswith(error)
@@ -89,7 +89,7 @@ def test_markdown_to_stdout(cli, good_plan: Path) -> None:  # type: ignore[no-un
     result = cli("report", str(good_plan), "--format", "markdown", "-o", "-")
     assert result.returncode == 0, result.stderr
     text = result.stdout
-    assert text.startswith("## Mission mockup_2uav: SATISFIED")
+    assert text.startswith("## Mission mockup_2uav: satisfied and within margin")
     assert "| clause | kind | drone | robustness (m) | at samples (m) | worst t (s) | ok |" in text
     assert "| separation_uav1_uav2 | separation | uav1, uav2 | 0.2 | 0.2 | 8.00 | ✓ |" in text
     assert "### Checks" in text and "### Durations" in text
