@@ -78,32 +78,9 @@ from numpy.typing import NDArray
 
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import SpecError
+from stlmission.maths.stl import formula as f
 from stlmission.maths.stl.environment import Environment
 from stlmission.maths.stl.exact import path_offset, predicate_signal, robustness
-from stlmission.maths.stl.formula import (
-    Aim,
-    Always,
-    And,
-    Band,
-    Compare,
-    Dist,
-    Eventually,
-    FalseF,
-    Formula,
-    Implies,
-    InBox,
-    LinExpr,
-    Next,
-    Not,
-    Or,
-    OutBox,
-    Predicate,
-    Speed,
-    TrueF,
-    Tube,
-    Until,
-    interval_samples,
-)
 from stlmission.maths.stl.polynomials import (
     norm_range,
     poly_der,
@@ -294,12 +271,14 @@ class _Needs(OperatorVisitor[[BoolArray, BoolArray, bool], None]):
     def __init__(self, n: int, dt: float) -> None:
         self.n = n
         self.dt = dt
-        self.points: dict[Formula, BoolArray] = {}
-        self.cells: dict[Formula, BoolArray] = {}
-        self.lower: set[Formula] = set()
-        self.upper: set[Formula] = set()
+        self.points: dict[f.Formula, BoolArray] = {}
+        self.cells: dict[f.Formula, BoolArray] = {}
+        self.lower: set[f.Formula] = set()
+        self.upper: set[f.Formula] = set()
 
-    def mark(self, node: Formula, points: BoolArray, cells: BoolArray, lower: bool = True) -> None:
+    def mark(
+        self, node: f.Formula, points: BoolArray, cells: BoolArray, lower: bool = True
+    ) -> None:
         """Record that ``node`` is needed at ``points``/``cells`` for its lower bound
         (``lower``) or its upper bound, and pass the need on to its children."""
         n, c = self.n, self.n - 1
@@ -313,44 +292,46 @@ class _Needs(OperatorVisitor[[BoolArray, BoolArray, bool], None]):
         (self.lower if lower else self.upper).add(node)
         self.visit(node, points, cells, lower)
 
-    def predicate(self, node: Predicate, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+    def predicate(
+        self, node: f.Predicate, points: BoolArray, cells: BoolArray, lower: bool
+    ) -> None:
         return None
 
-    def true(self, node: TrueF, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+    def true(self, node: f.TrueF, points: BoolArray, cells: BoolArray, lower: bool) -> None:
         return None
 
-    def false(self, node: FalseF, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+    def false(self, node: f.FalseF, points: BoolArray, cells: BoolArray, lower: bool) -> None:
         return None
 
-    def not_(self, node: Not, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+    def not_(self, node: f.Not, points: BoolArray, cells: BoolArray, lower: bool) -> None:
         self.mark(node.child, points, cells, not lower)
 
-    def implies(self, node: Implies, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+    def implies(self, node: f.Implies, points: BoolArray, cells: BoolArray, lower: bool) -> None:
         self.mark(node.left, points, cells, not lower)
         self.mark(node.right, points, cells, lower)
 
-    def and_(self, node: And, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+    def and_(self, node: f.And, points: BoolArray, cells: BoolArray, lower: bool) -> None:
         for child in node.operands:
             self.mark(child, points, cells, lower)
 
-    def or_(self, node: Or, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+    def or_(self, node: f.Or, points: BoolArray, cells: BoolArray, lower: bool) -> None:
         for child in node.operands:
             self.mark(child, points, cells, lower)
 
-    def next_(self, node: Next, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+    def next_(self, node: f.Next, points: BoolArray, cells: BoolArray, lower: bool) -> None:
         n, c = self.n, self.n - 1
         self.mark(node.child, _dilate(points, (1, 1), n), _dilate(cells, (1, 1), c), lower)
 
-    def always(self, node: Always, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+    def always(self, node: f.Always, points: BoolArray, cells: BoolArray, lower: bool) -> None:
         self._window(node, points, cells, lower)
 
     def eventually(
-        self, node: Eventually, points: BoolArray, cells: BoolArray, lower: bool
+        self, node: f.Eventually, points: BoolArray, cells: BoolArray, lower: bool
     ) -> None:
         self._window(node, points, cells, lower)
 
     def _window(
-        self, node: Always | Eventually, points: BoolArray, cells: BoolArray, lower: bool
+        self, node: f.Always | f.Eventually, points: BoolArray, cells: BoolArray, lower: bool
     ) -> None:
         n, c = self.n, self.n - 1
         w = _Window.of(node.interval.lo, node.interval.hi, self.dt)
@@ -358,7 +339,7 @@ class _Needs(OperatorVisitor[[BoolArray, BoolArray, bool], None]):
         child_c = _dilate(points, w.over, c) | _dilate(cells, w.cell_over, c)
         self.mark(node.child, child_p, child_c, lower)
 
-    def until(self, node: Until, points: BoolArray, cells: BoolArray, lower: bool) -> None:
+    def until(self, node: f.Until, points: BoolArray, cells: BoolArray, lower: bool) -> None:
         n, c = self.n, self.n - 1
         w = _Window.of(node.interval.lo, node.interval.hi, self.dt)
         self.mark(
@@ -397,35 +378,35 @@ class _CellBounds(PredicateVisitor[[IntArray], tuple[FloatArray, FloatArray]]):
         #: Per drone, the exact range of each coordinate on each cell (shared).
         self.ranges = ranges
 
-    def compare(self, node: Compare, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+    def compare(self, node: f.Compare, cells: IntArray) -> tuple[FloatArray, FloatArray]:
         poly = self._linear(node.rhs, cells) - self._linear(node.lhs, cells)
         lo, hi = unit_range(poly)
         return (lo, hi) if node.op in ("<=", "<") else (-hi, -lo)
 
-    def in_box(self, node: InBox, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+    def in_box(self, node: f.InBox, cells: IntArray) -> tuple[FloatArray, FloatArray]:
         # in_box's supremum is what a negated in_box's lower bound needs.
         return self._box(node.drone, node.box, cells, node in self.needs.upper)
 
-    def out_box(self, node: OutBox, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+    def out_box(self, node: f.OutBox, cells: IntArray) -> tuple[FloatArray, FloatArray]:
         # ρ(out_box) = −ρ(in_box): its lower bound needs in_box's supremum.
         lo, hi = self._box(node.drone, node.box, cells, node in self.needs.lower)
         return -hi, -lo
 
-    def dist(self, node: Dist, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+    def dist(self, node: f.Dist, cells: IntArray) -> tuple[FloatArray, FloatArray]:
         gap = self.trace.position(node.drone1)[cells] - self.trace.position(node.drone2)[cells]
         lo, hi = norm_range(gap)
         if node.op in (">=", ">"):
             return lo - node.bound, hi - node.bound
         return node.bound - hi, node.bound - lo
 
-    def speed(self, node: Speed, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+    def speed(self, node: f.Speed, cells: IntArray) -> tuple[FloatArray, FloatArray]:
         lo, hi = norm_range(self.trace.velocity(node.drone)[cells])
         tau = node.time_constant_s
         if node.op in (">=", ">"):
             return tau * (lo - node.bound), tau * (hi - node.bound)
         return tau * (node.bound - hi), tau * (node.bound - lo)
 
-    def _linear(self, expr: LinExpr, cells: IntArray) -> FloatArray:
+    def _linear(self, expr: f.LinExpr, cells: IntArray) -> FloatArray:
         """The polynomial of a linear expression on ``cells``, (k, D + 1)."""
         degree = max(c.shape[-1] for c in self.trace.positions.values())
         total = np.zeros((cells.size, degree))
@@ -466,7 +447,7 @@ class _CellBounds(PredicateVisitor[[IntArray], tuple[FloatArray, FloatArray]]):
             sup_bound[refine] = _box_sup(polys, centre, half)
         return inf_value, sup_bound
 
-    def tube(self, node: Tube, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+    def tube(self, node: f.Tube, cells: IntArray) -> tuple[FloatArray, FloatArray]:
         path = self.env.path(node.path)
         polys = self.trace.position(node.drone)[cells]  # (k, 3, D+1)
         u_dir = np.asarray(path.direction)
@@ -512,7 +493,7 @@ class _CellBounds(PredicateVisitor[[IntArray], tuple[FloatArray, FloatArray]]):
         dist = np.where(np.isnan(u), np.nan, dist)
         return node.radius - np.nanmax(dist, axis=1), node.radius - np.nanmin(dist, axis=1)
 
-    def band(self, node: Band, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+    def band(self, node: f.Band, cells: IntArray) -> tuple[FloatArray, FloatArray]:
         seg = self.env.segment(node.segment)
         points = predicate_signal(node, self.trace.samples, self.env)
         axis = np.asarray(seg.b) - np.asarray(seg.a)
@@ -525,7 +506,7 @@ class _CellBounds(PredicateVisitor[[IntArray], tuple[FloatArray, FloatArray]]):
         ends_hi = np.maximum(points[cells], points[cells + 1])
         return ends_lo - reach, ends_hi + reach
 
-    def aim(self, node: Aim, cells: IntArray) -> tuple[FloatArray, FloatArray]:
+    def aim(self, node: f.Aim, cells: IntArray) -> tuple[FloatArray, FloatArray]:
         rates = self.trace.heading_rates.get(node.drone)
         if rates is None:
             raise SpecError(
@@ -559,16 +540,16 @@ class _Evaluator(OperatorVisitor[[], _Bounds]):
         self.cell_bounds = cell_bounds
         self.n = trace.n_samples
         self.dt = trace.dt
-        self.bounds: dict[Formula, _Bounds] = {}
+        self.bounds: dict[f.Formula, _Bounds] = {}
 
-    def signal(self, node: Formula) -> _Bounds:
+    def signal(self, node: f.Formula) -> _Bounds:
         found = self.bounds.get(node)
         if found is None:
             found = self.visit(node)
             self.bounds[node] = found
         return found
 
-    def predicate(self, node: Predicate) -> _Bounds:
+    def predicate(self, node: f.Predicate) -> _Bounds:
         points = predicate_signal(node, self.trace.samples, self.env)
         cells = np.flatnonzero(self.needs.cells.get(node, np.zeros(0, dtype=bool)))
         cl = np.full(self.n - 1, -np.inf)
@@ -580,54 +561,54 @@ class _Evaluator(OperatorVisitor[[], _Bounds]):
             cu[cells] = np.maximum(hi, np.maximum(points[cells], points[cells + 1]))
         return _Bounds(points, points, cl, cu)
 
-    def true(self, node: TrueF) -> _Bounds:
+    def true(self, node: f.TrueF) -> _Bounds:
         return self._constant(np.inf)
 
-    def false(self, node: FalseF) -> _Bounds:
+    def false(self, node: f.FalseF) -> _Bounds:
         return self._constant(-np.inf)
 
     def _constant(self, value: float) -> _Bounds:
         p, c = np.full(self.n, value), np.full(self.n - 1, value)
         return _Bounds(p, p, c, c)
 
-    def not_(self, node: Not) -> _Bounds:
+    def not_(self, node: f.Not) -> _Bounds:
         b = self.signal(node.child)
         return _Bounds(-b.pu, -b.pl, -b.cu, -b.cl)
 
-    def implies(self, node: Implies) -> _Bounds:
+    def implies(self, node: f.Implies) -> _Bounds:
         left, right = self.signal(node.left), self.signal(node.right)
         return _combine([_Bounds(-left.pu, -left.pl, -left.cu, -left.cl), right], False)
 
-    def and_(self, node: And) -> _Bounds:
+    def and_(self, node: f.And) -> _Bounds:
         return self._nary(node)
 
-    def or_(self, node: Or) -> _Bounds:
+    def or_(self, node: f.Or) -> _Bounds:
         return self._nary(node)
 
-    def _nary(self, node: And | Or) -> _Bounds:
-        conj = isinstance(node, And)
+    def _nary(self, node: f.And | f.Or) -> _Bounds:
+        conj = isinstance(node, f.And)
         parts = [self.signal(c) for c in node.operands]
         if node.weights is not None:
             omegas = normalized(node.weights)
             factors = [float(w) if conj else 1.0 / float(w) for w in omegas]
-            parts = [_scaled(b, f) for f, b in zip(factors, parts, strict=True)]
+            parts = [_scaled(b, factor) for factor, b in zip(factors, parts, strict=True)]
         return _combine(parts, conj)
 
-    def next_(self, node: Next) -> _Bounds:
+    def next_(self, node: f.Next) -> _Bounds:
         b = self.signal(node.child)
         return _Bounds(b.pl[1:], b.pu[1:], b.cl[1:], b.cu[1:])
 
-    def always(self, node: Always) -> _Bounds:
+    def always(self, node: f.Always) -> _Bounds:
         return self._temporal(node)
 
-    def eventually(self, node: Eventually) -> _Bounds:
+    def eventually(self, node: f.Eventually) -> _Bounds:
         return self._temporal(node)
 
-    def _temporal(self, node: Always | Eventually) -> _Bounds:
-        conj = isinstance(node, Always)
+    def _temporal(self, node: f.Always | f.Eventually) -> _Bounds:
+        conj = isinstance(node, f.Always)
         child = self.signal(node.child)
         if node.weights is not None:
-            a_idx, b_idx = interval_samples(node.interval, self.dt)
+            a_idx, b_idx = f.interval_samples(node.interval, self.dt)
             omegas = time_weights(node.weights, b_idx - a_idx + 1)
             # The least favourable weight on the whole window (see the module docstring).
             low = float(omegas.max()) if conj else 1.0 / float(omegas.min())
@@ -689,7 +670,7 @@ class _Evaluator(OperatorVisitor[[], _Bounds]):
             cu = on_cells(child.cu, w.cell_over, False, -inf)
         return _Bounds(pl, pu, cl, cu)
 
-    def until(self, node: Until) -> _Bounds:
+    def until(self, node: f.Until) -> _Bounds:
         left, right = self.signal(node.left), self.signal(node.right)
         w = _Window.of(node.interval.lo, node.interval.hi, self.dt)
         hi_p, hi_c = w.points[1], w.cell_points[1]
@@ -792,12 +773,12 @@ def _box_sup(polys: FloatArray, centre: FloatArray, half: FloatArray) -> FloatAr
     return result
 
 
-def _has_weights(formula: Formula) -> bool:
+def _has_weights(formula: f.Formula) -> bool:
     return any(getattr(node, "weights", None) is not None for node in formula.subformulas())
 
 
 def _evaluate(
-    formula: Formula,
+    formula: f.Formula,
     trace: PiecewiseTrace,
     env: Environment,
     exact_below: float | None,
@@ -819,7 +800,7 @@ def _evaluate(
 
 
 def continuous_clauses(
-    formula: Formula,
+    formula: f.Formula,
     trace: PiecewiseTrace,
     env: Environment | None = None,
     exact_below: float | None = None,
@@ -837,10 +818,10 @@ def continuous_clauses(
         The formula's horizon exceeds the trace, a region or drone is unknown.
     """
     env = env if env is not None else Environment()
-    operands = formula.operands if isinstance(formula, And) else (formula,)
+    operands = formula.operands if isinstance(formula, f.And) else (formula,)
     ranges: dict[str, tuple[FloatArray, FloatArray]] = {}
     values = tuple(_evaluate(op, trace, env, exact_below, ranges) for op in operands)
-    if not isinstance(formula, And):
+    if not isinstance(formula, f.And):
         return values[0], values
     array = np.asarray(values)
     if formula.weights is not None:
@@ -850,7 +831,7 @@ def continuous_clauses(
 
 
 def continuous_robustness(
-    formula: Formula,
+    formula: f.Formula,
     trace: PiecewiseTrace,
     env: Environment | None = None,
     exact_below: float | None = None,

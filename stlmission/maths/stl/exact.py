@@ -34,32 +34,8 @@ import numpy as np
 
 from stlmission.kernel._types import FloatArray
 from stlmission.kernel.errors import SpecError
+from stlmission.maths.stl import formula as f
 from stlmission.maths.stl.environment import Box, Environment, Path, Segment
-from stlmission.maths.stl.formula import (
-    Aim,
-    Always,
-    And,
-    Band,
-    Compare,
-    Dist,
-    Eventually,
-    FalseF,
-    Formula,
-    Implies,
-    InBox,
-    LinExpr,
-    Next,
-    Not,
-    Or,
-    OutBox,
-    Predicate,
-    Speed,
-    TrueF,
-    Tube,
-    Until,
-    horizon_samples,
-    interval_samples,
-)
 from stlmission.maths.stl.trace import Trace
 from stlmission.maths.stl.visitor import FormulaVisitor
 from stlmission.maths.stl.weights import gamma, normalized, time_groups, time_weights
@@ -133,16 +109,16 @@ class _Evaluator(FormulaVisitor[[], FloatArray]):
         self.trace = trace
         self.env = env
         self.n = trace.n_samples
-        self.signals: dict[Formula, FloatArray] = {}
-        self.horizons: dict[Formula, int] = {}
+        self.signals: dict[f.Formula, FloatArray] = {}
+        self.horizons: dict[f.Formula, int] = {}
 
-    def horizon(self, node: Formula) -> int:
-        return horizon_samples(node, self.trace.dt, self.horizons)
+    def horizon(self, node: f.Formula) -> int:
+        return f.horizon_samples(node, self.trace.dt, self.horizons)
 
-    def length(self, node: Formula) -> int:
+    def length(self, node: f.Formula) -> int:
         return max(0, self.n - self.horizon(node))
 
-    def signal(self, node: Formula) -> FloatArray:
+    def signal(self, node: f.Formula) -> FloatArray:
         found = self.signals.get(node)
         if found is None:
             found = self.visit(node)
@@ -150,7 +126,7 @@ class _Evaluator(FormulaVisitor[[], FloatArray]):
             self.signals[node] = found
         return found
 
-    def _linexpr(self, expr: LinExpr) -> FloatArray:
+    def _linexpr(self, expr: f.LinExpr) -> FloatArray:
         total = np.full(self.n, expr.const, dtype=np.float64)
         for coef, sig in expr.terms:
             states = (
@@ -163,77 +139,77 @@ class _Evaluator(FormulaVisitor[[], FloatArray]):
 
     # ------------------------------------------------------------------ predicates
 
-    def compare(self, node: Compare) -> FloatArray:
+    def compare(self, node: f.Compare) -> FloatArray:
         lhs = self._linexpr(node.lhs)
         rhs = self._linexpr(node.rhs)
         result: FloatArray = rhs - lhs if node.op in ("<=", "<") else lhs - rhs
         return result
 
-    def in_box(self, node: InBox) -> FloatArray:
+    def in_box(self, node: f.InBox) -> FloatArray:
         return box_robustness(self.trace.position(node.drone), self.env.box(node.box))
 
-    def out_box(self, node: OutBox) -> FloatArray:
+    def out_box(self, node: f.OutBox) -> FloatArray:
         return -box_robustness(self.trace.position(node.drone), self.env.box(node.box))
 
-    def dist(self, node: Dist) -> FloatArray:
+    def dist(self, node: f.Dist) -> FloatArray:
         dist = _norm(self.trace.position(node.drone1) - self.trace.position(node.drone2))
         return dist - node.bound if node.op in (">=", ">") else node.bound - dist
 
-    def speed(self, node: Speed) -> FloatArray:
+    def speed(self, node: f.Speed) -> FloatArray:
         speed = _norm(self.trace.velocity(node.drone))
         margin = speed - node.bound if node.op in (">=", ">") else node.bound - speed
         return node.time_constant_s * margin
 
-    def aim(self, node: Aim) -> FloatArray:
+    def aim(self, node: f.Aim) -> FloatArray:
         return node.radius - aim_miss(
             self.trace.position(node.drone),
             self.trace.heading(node.drone),
             self.env.path(node.path),
         )
 
-    def tube(self, node: Tube) -> FloatArray:
+    def tube(self, node: f.Tube) -> FloatArray:
         offset = path_offset(self.trace.position(node.drone), self.env.path(node.path))
         return node.radius - _norm(offset)
 
-    def band(self, node: Band) -> FloatArray:
+    def band(self, node: f.Band) -> FloatArray:
         dist = segment_distance(self.trace.position(node.drone), self.env.segment(node.segment))
         return np.minimum(dist - node.lo, node.hi - dist)
 
     # ------------------------------------------------------------------ operators
 
-    def true(self, node: TrueF) -> FloatArray:
+    def true(self, node: f.TrueF) -> FloatArray:
         return np.full(self.length(node), np.inf)
 
-    def false(self, node: FalseF) -> FloatArray:
+    def false(self, node: f.FalseF) -> FloatArray:
         return np.full(self.length(node), -np.inf)
 
-    def not_(self, node: Not) -> FloatArray:
+    def not_(self, node: f.Not) -> FloatArray:
         return -self.signal(node.child)
 
-    def next_(self, node: Next) -> FloatArray:
+    def next_(self, node: f.Next) -> FloatArray:
         return self.signal(node.child)[1 : 1 + self.length(node)].copy()
 
-    def implies(self, node: Implies) -> FloatArray:
+    def implies(self, node: f.Implies) -> FloatArray:
         m = self.length(node)
         return np.maximum(-self.signal(node.left)[:m], self.signal(node.right)[:m])
 
-    def and_(self, node: And) -> FloatArray:
+    def and_(self, node: f.And) -> FloatArray:
         return self._nary(node, self.length(node))
 
-    def or_(self, node: Or) -> FloatArray:
+    def or_(self, node: f.Or) -> FloatArray:
         return self._nary(node, self.length(node))
 
-    def always(self, node: Always) -> FloatArray:
+    def always(self, node: f.Always) -> FloatArray:
         return self._temporal(node, self.length(node))
 
-    def eventually(self, node: Eventually) -> FloatArray:
+    def eventually(self, node: f.Eventually) -> FloatArray:
         return self._temporal(node, self.length(node))
 
-    def until(self, node: Until) -> FloatArray:
+    def until(self, node: f.Until) -> FloatArray:
         return self._until(node, self.length(node))
 
-    def _nary(self, node: And | Or, m: int) -> FloatArray:
-        conj = isinstance(node, And)
+    def _nary(self, node: f.And | f.Or, m: int) -> FloatArray:
+        conj = isinstance(node, f.And)
         parts = [self.signal(c)[:m] for c in node.operands]
         if node.weights is not None:
             omegas = normalized(node.weights)
@@ -245,10 +221,10 @@ class _Evaluator(FormulaVisitor[[], FloatArray]):
         result: FloatArray = stacked.min(axis=0) if conj else stacked.max(axis=0)
         return result
 
-    def _temporal(self, node: Always | Eventually, m: int) -> FloatArray:
-        conj = isinstance(node, Always)
+    def _temporal(self, node: f.Always | f.Eventually, m: int) -> FloatArray:
+        conj = isinstance(node, f.Always)
         child = self.signal(node.child)
-        a_idx, b_idx = interval_samples(node.interval, self.trace.dt)
+        a_idx, b_idx = f.interval_samples(node.interval, self.trace.dt)
         window = sliding_min if conj else sliding_max
         if node.weights is None:
             return window(child, a_idx, b_idx)[:m]
@@ -262,10 +238,10 @@ class _Evaluator(FormulaVisitor[[], FloatArray]):
             result = np.minimum(result, part) if conj else np.maximum(result, part)
         return result
 
-    def _until(self, node: Until, m: int) -> FloatArray:
+    def _until(self, node: f.Until, m: int) -> FloatArray:
         left = self.signal(node.left)
         right = self.signal(node.right)
-        a_idx, b_idx = interval_samples(node.interval, self.trace.dt)
+        a_idx, b_idx = f.interval_samples(node.interval, self.trace.dt)
         # O(m · b) but vectorised over t: offset j adds ψ(t + j) against the running
         # min of φ over [t, t + j).
         best = np.full(m, -np.inf)
@@ -278,7 +254,7 @@ class _Evaluator(FormulaVisitor[[], FloatArray]):
         return best
 
 
-def _check_horizon(formula: Formula, trace: Trace, evaluator: _Evaluator) -> None:
+def _check_horizon(formula: f.Formula, trace: Trace, evaluator: _Evaluator) -> None:
     horizon = evaluator.horizon(formula)
     if horizon > trace.n_samples - 1:
         raise SpecError(
@@ -288,8 +264,8 @@ def _check_horizon(formula: Formula, trace: Trace, evaluator: _Evaluator) -> Non
 
 
 def robustness_signals(
-    formula: Formula, trace: Trace, env: Environment | None = None
-) -> dict[Formula, FloatArray]:
+    formula: f.Formula, trace: Trace, env: Environment | None = None
+) -> dict[f.Formula, FloatArray]:
     """Return the robustness signal of ``formula`` and of every subformula.
 
     The signal of a subformula with horizon H covers samples 0..n−1−H, i.e. the times
@@ -307,18 +283,20 @@ def robustness_signals(
     return {node: evaluator.signals[node] for node in formula.subformulas()}
 
 
-def predicate_signal(node: Predicate, trace: Trace, env: Environment | None = None) -> FloatArray:
+def predicate_signal(node: f.Predicate, trace: Trace, env: Environment | None = None) -> FloatArray:
     """The robustness of predicate ``node`` at every sample of ``trace``."""
     return _Evaluator(trace, env if env is not None else Environment()).signal(node)
 
 
-def robustness_signal(formula: Formula, trace: Trace, env: Environment | None = None) -> FloatArray:
+def robustness_signal(
+    formula: f.Formula, trace: Trace, env: Environment | None = None
+) -> FloatArray:
     """Return ρ(formula, t) at samples 0..n−1−H (H the horizon of ``formula``)."""
     evaluator = _Evaluator(trace, env if env is not None else Environment())
     _check_horizon(formula, trace, evaluator)
     return evaluator.signal(formula)
 
 
-def robustness(formula: Formula, trace: Trace, env: Environment | None = None) -> float:
+def robustness(formula: f.Formula, trace: Trace, env: Environment | None = None) -> float:
     """Return the robustness of ``formula`` at the start of ``trace``."""
     return float(robustness_signal(formula, trace, env)[0])

@@ -8,30 +8,8 @@ shape is preserved.
 
 from __future__ import annotations
 
+from stlmission.maths.stl import formula as f
 from stlmission.maths.stl.environment import Box, Segment
-from stlmission.maths.stl.formula import (
-    Aim,
-    Always,
-    And,
-    Band,
-    Compare,
-    Dist,
-    Eventually,
-    FalseF,
-    Formula,
-    Implies,
-    InBox,
-    Interval,
-    LinExpr,
-    Next,
-    Not,
-    Or,
-    OutBox,
-    Speed,
-    TrueF,
-    Tube,
-    Until,
-)
 from stlmission.maths.stl.visitor import FormulaVisitor
 
 # Binding strength of each construct; a child binding no tighter than its parent's
@@ -50,7 +28,7 @@ def _vec(values: tuple[float, float, float]) -> str:
     return "[" + ", ".join(fmt_number(v) for v in values) + "]"
 
 
-def _interval(interval: Interval) -> str:
+def _interval(interval: f.Interval) -> str:
     return f"[{fmt_number(interval.lo)}, {fmt_number(interval.hi)}]"
 
 
@@ -58,7 +36,7 @@ def _weights(weights: tuple[float, ...]) -> str:
     return "{" + ", ".join(fmt_number(w) for w in weights) + "}"
 
 
-def _linexpr(expr: LinExpr) -> str:
+def _linexpr(expr: f.LinExpr) -> str:
     parts: list[str] = []
     for coef, sig in expr.terms:
         atom = f"{sig.var}({sig.drone})"
@@ -92,78 +70,78 @@ def _segment(seg: str | Segment) -> str:
 class _Printer(FormulaVisitor[[], tuple[str, int]]):
     """The rule of each node: its text and its binding strength."""
 
-    def wrap(self, node: Formula, needs_more_than: int) -> str:
+    def wrap(self, node: f.Formula, needs_more_than: int) -> str:
         """The text of ``node``, in parentheses unless it binds tighter than
         ``needs_more_than``."""
         text, level = self.visit(node)
         return f"({text})" if level <= needs_more_than else text
 
-    def compare(self, node: Compare) -> tuple[str, int]:
+    def compare(self, node: f.Compare) -> tuple[str, int]:
         return f"{_linexpr(node.lhs)} {node.op} {_linexpr(node.rhs)}", _ATOM
 
-    def in_box(self, node: InBox) -> tuple[str, int]:
+    def in_box(self, node: f.InBox) -> tuple[str, int]:
         return f"in_box({node.drone}, {_box(node.box)})", _ATOM
 
-    def out_box(self, node: OutBox) -> tuple[str, int]:
+    def out_box(self, node: f.OutBox) -> tuple[str, int]:
         return f"out_box({node.drone}, {_box(node.box)})", _ATOM
 
-    def dist(self, node: Dist) -> tuple[str, int]:
+    def dist(self, node: f.Dist) -> tuple[str, int]:
         return f"dist({node.drone1}, {node.drone2}) {node.op} {fmt_number(node.bound)}", _ATOM
 
-    def speed(self, node: Speed) -> tuple[str, int]:
+    def speed(self, node: f.Speed) -> tuple[str, int]:
         tau = "" if node.time_constant_s == 1.0 else f", {fmt_number(node.time_constant_s)}"
         return f"speed({node.drone}{tau}) {node.op} {fmt_number(node.bound)}", _ATOM
 
-    def aim(self, node: Aim) -> tuple[str, int]:
+    def aim(self, node: f.Aim) -> tuple[str, int]:
         return f"aim({node.drone}, {node.path}, {fmt_number(node.radius)})", _ATOM
 
-    def tube(self, node: Tube) -> tuple[str, int]:
+    def tube(self, node: f.Tube) -> tuple[str, int]:
         return f"tube({node.drone}, {node.path}, {fmt_number(node.radius)})", _ATOM
 
-    def band(self, node: Band) -> tuple[str, int]:
+    def band(self, node: f.Band) -> tuple[str, int]:
         bounds = f"{fmt_number(node.lo)}, {fmt_number(node.hi)}"
         return f"band({node.drone}, {_segment(node.segment)}, {bounds})", _ATOM
 
-    def true(self, node: TrueF) -> tuple[str, int]:
+    def true(self, node: f.TrueF) -> tuple[str, int]:
         return "true", _ATOM
 
-    def false(self, node: FalseF) -> tuple[str, int]:
+    def false(self, node: f.FalseF) -> tuple[str, int]:
         return "false", _ATOM
 
-    def not_(self, node: Not) -> tuple[str, int]:
+    def not_(self, node: f.Not) -> tuple[str, int]:
         return "!" + self.wrap(node.child, _UNARY - 1), _UNARY
 
-    def next_(self, node: Next) -> tuple[str, int]:
+    def next_(self, node: f.Next) -> tuple[str, int]:
         return "X " + self.wrap(node.child, _UNARY - 1), _UNARY
 
-    def always(self, node: Always) -> tuple[str, int]:
+    def always(self, node: f.Always) -> tuple[str, int]:
         return self._temporal("G", node), _UNARY
 
-    def eventually(self, node: Eventually) -> tuple[str, int]:
+    def eventually(self, node: f.Eventually) -> tuple[str, int]:
         return self._temporal("F", node), _UNARY
 
-    def _temporal(self, op: str, node: Always | Eventually) -> str:
+    def _temporal(self, op: str, node: f.Always | f.Eventually) -> str:
         weights = "" if node.weights is None else _weights(node.weights)
         return f"{op}{_interval(node.interval)}{weights} " + self.wrap(node.child, _UNARY - 1)
 
-    def and_(self, node: And) -> tuple[str, int]:
+    def and_(self, node: f.And) -> tuple[str, int]:
         return self._nary("&", _AND, node)
 
-    def or_(self, node: Or) -> tuple[str, int]:
+    def or_(self, node: f.Or) -> tuple[str, int]:
         return self._nary("|", _OR, node)
 
-    def _nary(self, symbol: str, level: int, node: And | Or) -> tuple[str, int]:
+    def _nary(self, symbol: str, level: int, node: f.And | f.Or) -> tuple[str, int]:
         if node.weights is not None:
             # A weighted chain prints as a call, &{w}(a, b): an atom.
             inner = ", ".join(self.visit(c)[0] for c in node.operands)
             return f"{symbol}{_weights(node.weights)}({inner})", _ATOM
         return f" {symbol} ".join(self.wrap(c, level) for c in node.operands), level
 
-    def until(self, node: Until) -> tuple[str, int]:
+    def until(self, node: f.Until) -> tuple[str, int]:
         left, right = self.wrap(node.left, _UNTIL), self.wrap(node.right, _UNTIL)
         return f"{left} U{_interval(node.interval)} {right}", _UNTIL
 
-    def implies(self, node: Implies) -> tuple[str, int]:
+    def implies(self, node: f.Implies) -> tuple[str, int]:
         left, right = self.wrap(node.left, _IMPLIES), self.wrap(node.right, _IMPLIES - 1)
         return f"{left} -> {right}", _IMPLIES
 
@@ -171,6 +149,6 @@ class _Printer(FormulaVisitor[[], tuple[str, int]]):
 _PRINTER = _Printer()
 
 
-def to_text(node: Formula) -> str:
+def to_text(node: f.Formula) -> str:
     """Return the canonical text of ``node``."""
     return _PRINTER.visit(node)[0]

@@ -52,31 +52,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from stlmission.kernel.errors import SpecError
+from stlmission.maths.stl import formula as f
 from stlmission.maths.stl.environment import Box, Environment, Path, Segment
-from stlmission.maths.stl.formula import (
-    Aim,
-    Always,
-    And,
-    Band,
-    Compare,
-    Dist,
-    Eventually,
-    FalseF,
-    Formula,
-    Implies,
-    InBox,
-    LinExpr,
-    Next,
-    Not,
-    Or,
-    OutBox,
-    Speed,
-    TrueF,
-    Tube,
-    Until,
-    horizon_samples,
-    interval_samples,
-)
 from stlmission.maths.stl.visitor import FormulaVisitor
 from stlmission.maths.stl.weights import normalized, time_weights
 
@@ -169,51 +146,51 @@ class SymbolicTrace:
         return int(next(iter(self.positions.values())).shape[0])
 
 
-def _fold_constants(node: Formula) -> Formula:
+def _fold_constants(node: f.Formula) -> f.Formula:
     """Remove ``true``/``false`` where the result does not change; raise if one remains."""
-    if isinstance(node, Not):
+    if isinstance(node, f.Not):
         child = _fold_constants(node.child)
-        if isinstance(child, TrueF | FalseF):
-            return FalseF() if isinstance(child, TrueF) else TrueF()
-        return Not(child)
-    if isinstance(node, And | Or):
-        absorbing = FalseF if isinstance(node, And) else TrueF
-        neutral = TrueF if isinstance(node, And) else FalseF
+        if isinstance(child, f.TrueF | f.FalseF):
+            return f.FalseF() if isinstance(child, f.TrueF) else f.TrueF()
+        return f.Not(child)
+    if isinstance(node, f.And | f.Or):
+        absorbing = f.FalseF if isinstance(node, f.And) else f.TrueF
+        neutral = f.TrueF if isinstance(node, f.And) else f.FalseF
         folded_all = [_fold_constants(child) for child in node.operands]
-        if any(isinstance(f, absorbing) for f in folded_all):
+        if any(isinstance(sub, absorbing) for sub in folded_all):
             return absorbing()
-        kept = [f for f in folded_all if not isinstance(f, neutral)]
+        kept = [sub for sub in folded_all if not isinstance(sub, neutral)]
         if not kept:
             return neutral()
-        ctor = And if isinstance(node, And) else Or
+        ctor = f.And if isinstance(node, f.And) else f.Or
         if node.weights is not None:
             # Neutral operands stay so the weights keep their normalisation; the
             # compiler skips them.
             return ctor(tuple(folded_all), node.weights)
         return kept[0] if len(kept) == 1 else ctor(tuple(kept))
-    if isinstance(node, Always | Eventually | Next):
+    if isinstance(node, f.Always | f.Eventually | f.Next):
         child = _fold_constants(node.child)
-        if isinstance(child, TrueF | FalseF):
+        if isinstance(child, f.TrueF | f.FalseF):
             return child
-        if isinstance(node, Next):
-            return Next(child)
+        if isinstance(node, f.Next):
+            return f.Next(child)
         return type(node)(node.interval, child, node.weights)
-    if isinstance(node, Implies):
+    if isinstance(node, f.Implies):
         left = _fold_constants(node.left)
         right = _fold_constants(node.right)
-        if isinstance(left, FalseF) or isinstance(right, TrueF):
-            return TrueF()
-        if isinstance(left, TrueF):
+        if isinstance(left, f.FalseF) or isinstance(right, f.TrueF):
+            return f.TrueF()
+        if isinstance(left, f.TrueF):
             return right
-        if isinstance(right, FalseF):
-            return _fold_constants(Not(left))
-        return Implies(left, right)
-    if isinstance(node, Until):
+        if isinstance(right, f.FalseF):
+            return _fold_constants(f.Not(left))
+        return f.Implies(left, right)
+    if isinstance(node, f.Until):
         left = _fold_constants(node.left)
         right = _fold_constants(node.right)
-        if isinstance(left, TrueF | FalseF) or isinstance(right, TrueF | FalseF):
+        if isinstance(left, f.TrueF | f.FalseF) or isinstance(right, f.TrueF | f.FalseF):
             raise SpecError("smooth robustness does not support true/false operands of 'U'")
-        return Until(node.interval, left, right)
+        return f.Until(node.interval, left, right)
     return node
 
 
@@ -309,8 +286,8 @@ class _Compiler(FormulaVisitor[[bool], Expr]):
         self.env = env
         self.s = smoothing
         self.n = trace.n_samples
-        self.horizons: dict[Formula, int] = {}
-        self.cache: dict[tuple[Formula, bool], Expr] = {}
+        self.horizons: dict[f.Formula, int] = {}
+        self.cache: dict[tuple[f.Formula, bool], Expr] = {}
 
     # ------------------------------------------------------------------- soft operators
 
@@ -354,10 +331,10 @@ class _Compiler(FormulaVisitor[[bool], Expr]):
 
     # ------------------------------------------------------------------------- compile
 
-    def horizon(self, node: Formula) -> int:
-        return horizon_samples(node, self.trace.dt, self.horizons)
+    def horizon(self, node: f.Formula) -> int:
+        return f.horizon_samples(node, self.trace.dt, self.horizons)
 
-    def compile(self, node: Formula, lower: bool) -> Expr:
+    def compile(self, node: f.Formula, lower: bool) -> Expr:
         key = (node, lower)
         found = self.cache.get(key)
         if found is None:
@@ -373,7 +350,7 @@ class _Compiler(FormulaVisitor[[bool], Expr]):
             raise SpecError(f"trace has no velocities for drone '{drone}'")
         return table[drone]
 
-    def _linexpr(self, expr: LinExpr) -> Expr:
+    def _linexpr(self, expr: f.LinExpr) -> Expr:
         total: Expr = self.ca.DM.ones(self.n, 1) * expr.const
         for coef, sig in expr.terms:
             states = self._states(sig.drone, sig.var.startswith("v"))
@@ -387,7 +364,7 @@ class _Compiler(FormulaVisitor[[bool], Expr]):
             cols.append(box.hi[j] - p[:, j])
         return self.soft_min(cols, self.s.sharpness("predicate", 6), lower)
 
-    def _band(self, p: Expr, seg: Segment, node: Band, lower: bool) -> Expr:
+    def _band(self, p: Expr, seg: Segment, node: f.Band, lower: bool) -> Expr:
         ca = self.ca
         a = ca.DM(seg.a).T
         axis = ca.DM(seg.b).T - a
@@ -408,26 +385,26 @@ class _Compiler(FormulaVisitor[[bool], Expr]):
 
     # ------------------------------------------------------------------ predicates
 
-    def compare(self, node: Compare, lower: bool) -> Expr:
+    def compare(self, node: f.Compare, lower: bool) -> Expr:
         lhs = self._linexpr(node.lhs)
         rhs = self._linexpr(node.rhs)
         return rhs - lhs if node.op in ("<=", "<") else lhs - rhs
 
-    def in_box(self, node: InBox, lower: bool) -> Expr:
+    def in_box(self, node: f.InBox, lower: bool) -> Expr:
         return self._box(self._states(node.drone, False), self.env.box(node.box), lower)
 
-    def out_box(self, node: OutBox, lower: bool) -> Expr:
+    def out_box(self, node: f.OutBox, lower: bool) -> Expr:
         p = self._states(node.drone, False)
         return -self._box(p, self.env.box(node.box), not lower)
 
-    def dist(self, node: Dist, lower: bool) -> Expr:
+    def dist(self, node: f.Dist, lower: bool) -> Expr:
         gap = self._states(node.drone1, False) - self._states(node.drone2, False)
         squared = self.ca.sum2(gap * gap)
         if node.op in (">=", ">"):
             return self.norm(squared, lower) - node.bound
         return node.bound - self.norm(squared, not lower)
 
-    def speed(self, node: Speed, lower: bool) -> Expr:
+    def speed(self, node: f.Speed, lower: bool) -> Expr:
         v = self._states(node.drone, True)
         squared = self.ca.sum2(v * v)
         tau = node.time_constant_s
@@ -435,15 +412,15 @@ class _Compiler(FormulaVisitor[[bool], Expr]):
             return tau * (self.norm(squared, lower) - node.bound)
         return tau * (node.bound - self.norm(squared, not lower))
 
-    def band(self, node: Band, lower: bool) -> Expr:
+    def band(self, node: f.Band, lower: bool) -> Expr:
         p = self._states(node.drone, False)
         return self._band(p, self.env.segment(node.segment), node, lower)
 
-    def tube(self, node: Tube, lower: bool) -> Expr:
+    def tube(self, node: f.Tube, lower: bool) -> Expr:
         offset = path_offset_expr(self._states(node.drone, False), self.env.path(node.path))
         return node.radius - self.norm(self.ca.sum2(offset * offset), not lower)
 
-    def aim(self, node: Aim, lower: bool) -> Expr:
+    def aim(self, node: f.Aim, lower: bool) -> Expr:
         raise SpecError(
             "aim predicates are not optimised over positions: the heading is planned "
             "after the positions (stlmission.camera.planning)"
@@ -451,52 +428,52 @@ class _Compiler(FormulaVisitor[[bool], Expr]):
 
     # ------------------------------------------------------------------ operators
 
-    def length(self, node: Formula) -> int:
+    def length(self, node: f.Formula) -> int:
         # Clamped at 0 as the exact evaluator does: a subformula whose horizon exceeds
         # the trace has an empty signal (it can only be an unused operand, e.g. the left
         # one of U[0, 0]; a negative length would make casadi's slices disagree).
         return max(0, self.n - self.horizon(node))
 
-    def true(self, node: TrueF, lower: bool) -> Expr:
+    def true(self, node: f.TrueF, lower: bool) -> Expr:
         raise SpecError("smooth robustness has no rule for 'true' (constants are folded first)")
 
-    def false(self, node: FalseF, lower: bool) -> Expr:
+    def false(self, node: f.FalseF, lower: bool) -> Expr:
         raise SpecError("smooth robustness has no rule for 'false' (constants are folded first)")
 
-    def not_(self, node: Not, lower: bool) -> Expr:
+    def not_(self, node: f.Not, lower: bool) -> Expr:
         return -self.compile(node.child, not lower)
 
-    def next_(self, node: Next, lower: bool) -> Expr:
+    def next_(self, node: f.Next, lower: bool) -> Expr:
         return self.compile(node.child, lower)[1 : 1 + self.length(node)]
 
-    def implies(self, node: Implies, lower: bool) -> Expr:
+    def implies(self, node: f.Implies, lower: bool) -> Expr:
         m = self.length(node)
         left = -self.compile(node.left, not lower)[:m]
         right = self.compile(node.right, lower)[:m]
         return self.soft_max([left, right], self.s.sharpness("or", 2), lower)
 
-    def and_(self, node: And, lower: bool) -> Expr:
+    def and_(self, node: f.And, lower: bool) -> Expr:
         return self._nary(node, lower)
 
-    def or_(self, node: Or, lower: bool) -> Expr:
+    def or_(self, node: f.Or, lower: bool) -> Expr:
         return self._nary(node, lower)
 
-    def always(self, node: Always, lower: bool) -> Expr:
+    def always(self, node: f.Always, lower: bool) -> Expr:
         return self._temporal(node, lower)
 
-    def eventually(self, node: Eventually, lower: bool) -> Expr:
+    def eventually(self, node: f.Eventually, lower: bool) -> Expr:
         return self._temporal(node, lower)
 
-    def until(self, node: Until, lower: bool) -> Expr:
+    def until(self, node: f.Until, lower: bool) -> Expr:
         return self._until(node, self.length(node), lower)
 
-    def _nary(self, node: And | Or, lower: bool) -> Expr:
+    def _nary(self, node: f.And | f.Or, lower: bool) -> Expr:
         m = self.length(node)
-        conj = isinstance(node, And)
+        conj = isinstance(node, f.And)
         omegas = normalized(node.weights) if node.weights is not None else None
         cols = []
         for i, child in enumerate(node.operands):
-            if isinstance(child, TrueF | FalseF):
+            if isinstance(child, f.TrueF | f.FalseF):
                 continue  # neutral (folding removed absorbing ones)
             col = self.compile(child, lower)[:m]
             if omegas is not None:
@@ -507,11 +484,11 @@ class _Compiler(FormulaVisitor[[bool], Expr]):
         op = self.soft_min if conj else self.soft_max
         return op(cols, self.s.sharpness(kind, len(cols)), lower)
 
-    def _temporal(self, node: Always | Eventually, lower: bool) -> Expr:
+    def _temporal(self, node: f.Always | f.Eventually, lower: bool) -> Expr:
         m = self.length(node)
-        conj = isinstance(node, Always)
+        conj = isinstance(node, f.Always)
         child = self.compile(node.child, lower)
-        a_idx, b_idx = interval_samples(node.interval, self.trace.dt)
+        a_idx, b_idx = f.interval_samples(node.interval, self.trace.dt)
         length = b_idx - a_idx + 1
         cols = [child[a_idx + j : a_idx + j + m] for j in range(length)]
         if node.weights is not None:
@@ -524,8 +501,8 @@ class _Compiler(FormulaVisitor[[bool], Expr]):
         op = self.soft_min if conj else self.soft_max
         return op(cols, self.s.sharpness(kind, length), lower)
 
-    def _until(self, node: Until, m: int, lower: bool) -> Expr:
-        a_idx, b_idx = interval_samples(node.interval, self.trace.dt)
+    def _until(self, node: f.Until, m: int, lower: bool) -> Expr:
+        a_idx, b_idx = f.interval_samples(node.interval, self.trace.dt)
         right = self.compile(node.right, lower)
         # With b = 0 the left operand is never consulted (the horizon leaves it out too).
         left = self.compile(node.left, lower) if b_idx >= 1 else right
@@ -545,7 +522,7 @@ class _Compiler(FormulaVisitor[[bool], Expr]):
 
 
 def smooth_robustness_signal(
-    formula: Formula,
+    formula: f.Formula,
     trace: SymbolicTrace,
     env: Environment | None = None,
     smoothing: Smoothing | None = None,
@@ -560,7 +537,7 @@ def smooth_robustness_signal(
     """
     compiler = _Compiler(trace, env if env is not None else Environment(), smoothing or Smoothing())
     folded = _fold_constants(formula)
-    if isinstance(folded, TrueF | FalseF):
+    if isinstance(folded, f.TrueF | f.FalseF):
         raise SpecError("formula is constant; smooth robustness needs a predicate")
     horizon = compiler.horizon(folded)
     if horizon > trace.n_samples - 1:
@@ -572,7 +549,7 @@ def smooth_robustness_signal(
 
 
 def smooth_robustness(
-    formula: Formula,
+    formula: f.Formula,
     trace: SymbolicTrace,
     env: Environment | None = None,
     smoothing: Smoothing | None = None,
