@@ -73,8 +73,25 @@ __all__ = [
     "Route",
     "Visit",
     "allocate",
+    "check_feasible",
     "fit_limits",
 ]
+
+
+def check_feasible(scene: Scene) -> None:
+    """What allocation can prove impossible before it searches (``validate`` runs it).
+
+    Each task must be doable by some drone alone (there, the dwell, back home within
+    its limit), and the makespan's lower bound must be within ``horizon_s``.
+
+    Raises
+    ------
+    InfeasibleError
+        The first task no drone can do, or the lower bound beyond the horizon.
+    """
+    grid = scene.mission.solver.grid
+    graph = build_task_graph(scene, grid)
+    check_possible(scene, graph, routing_problem(scene, graph, grid=grid))
 
 
 def allocate(

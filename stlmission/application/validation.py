@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from stlmission.allocation import check_feasible
 from stlmission.application.api import plan_of
 from stlmission.application.farm import check_farm_plan
 from stlmission.geometry import extract_scene
@@ -140,9 +141,11 @@ def check_mission_spec(mission: Mission, source: str) -> None:
     """What can be checked of a mission's specification without solving.
 
     Every ``extra_clauses`` entry parses (checked on loading, errors give the clause
-    index, line and column); here the scene is extracted (geometry only) and the
+    index, line and column); here the scene is extracted (geometry only), the
     specification built with :func:`stlmission.spec.build_spec`, which checks that
-    each clause names only drones of the fleet and regions the specification defines.
+    each clause names only drones of the fleet and regions the specification defines,
+    and what allocation proves before it searches is checked
+    (:func:`stlmission.allocation.check_feasible`).
 
     Raises
     ------
@@ -152,10 +155,13 @@ def check_mission_spec(mission: Mission, source: str) -> None:
         The structure cannot be extracted.
     InfeasibleError
         A scan or target cannot keep its clearance from the other parts (``targets``
-        refuses it the same way).
+        refuses it the same way), or the horizon is provably too short for a task or
+        for the fleet (``allocate`` refuses it the same way).
     """
     # Each clause was parsed (within the limits) when the mission was loaded.
     try:
-        build_spec(extract_scene(mission))
+        scene = extract_scene(mission)
+        build_spec(scene)
+        check_feasible(scene)
     except (InfeasibleError, InputError) as exc:
         raise naming_file(exc, source) from None

@@ -43,9 +43,9 @@ def validate(
     match the file given before it; a mission's geometry is extracted and its
     specification built; a plan is re-checked against each drone's endurance. Every file
     is checked; the exit code is the first bad file's: 2 bad input, 3 a mission proven
-    infeasible (a scan or target that cannot keep its clearance), 4 a plan that breaks an
-    endurance. Example: stlmission validate out/targets.json out/allocation.json
-    out/plan.json
+    infeasible (a scan or target that cannot keep its clearance, a horizon too short for
+    a task or for the fleet's lower bound), 4 a plan that breaks an endurance.
+    Example: stlmission validate out/targets.json out/allocation.json out/plan.json
     """
     from stlmission.application.junit import validation_cases, write_junit
     from stlmission.application.validation import check_files

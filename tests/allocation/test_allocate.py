@@ -5,10 +5,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from stlmission.allocation import Allocation, allocate
 from stlmission.allocation.graph import build_task_graph, polyline_times, route_polyline
@@ -239,6 +241,16 @@ def test_cli_infeasible_deadline(mockup: Scene, tmp_path: Path) -> None:
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("stlmission: error")]
     assert len(lines) == 1 and "horizon_s = 20 s" in lines[0]
     assert not out.exists()
+    # validate proves it before any search, naming the mission file, with the same exit code.
+    mission = tmp_path / "short.yaml"
+    mission.write_text(yaml.safe_dump(short.mission.to_dict()))
+    checked = run_cli("validate", str(mission))
+    assert checked.returncode == 3
+    assert re.fullmatch(
+        rf"stlmission: error: {re.escape(str(mission))}: task \w+ cannot be done: .*uav\d, "
+        r".* s needed, horizon_s = 20 s\); lengthen horizon_s.*",
+        checked.stderr.strip(),
+    ), checked.stderr
 
 
 def test_cli_bad_objective(mockup: Scene, tmp_path: Path) -> None:
