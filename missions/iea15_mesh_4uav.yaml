@@ -33,6 +33,20 @@ fleet:
     max_velocity_mps: [6.0, 6.0, 4.0]
     max_acceleration_mps2: [2.5, 2.5, 1.5]
 
+# The camera (docs/camera.md): a 45 MP full-frame inspection camera of the DJI Zenmuse
+# P1 class (35.9 x 24 mm sensor, 8192 x 5460 px, 0.7 s fastest interval) with a 50 mm
+# lens, on a gimbal that pitches from straight down to straight up (upper blades' edges
+# face down: they are seen from below). Yaw limits are a cautious inspection setting.
+camera:
+  model: full-frame 45 MP, 50 mm lens
+  sensor_size_mm: [35.9, 24.0]
+  resolution_px: [8192, 5460]
+  focal_length_mm: 50.0
+  gimbal_pitch_range_deg: [-90.0, 90.0]
+  min_trigger_interval_s: 0.7
+  max_yaw_rate_degps: 30.0
+  max_yaw_acceleration_degps2: 30.0
+
 structure:
   mesh:
     path: meshes/iea15_turbine.glb   # named parts: tower, nacelle, hub, blade_1..3
@@ -48,6 +62,11 @@ tasks:
     standoff_m: 10.0
     dwell_s: 8.0
     half_size_m: 1.0
+    imaging:                 # what every photo must achieve (docs/camera.md)
+      max_gsd_mm: 2.0
+      forward_overlap: 0.7
+      max_incidence_deg: 60.0
+      pointing_tolerance_m: 0.5
     targets:
       - {height_m: 40.0, azimuth_deg: 180}
       - {height_m: 90.0, azimuth_deg: 90}
@@ -59,6 +78,11 @@ tasks:
     max_scan_speed_mps: 1.5
     span_start_m: 40.0
     span_end_m: 110.0
+    imaging:                 # what every photo must achieve (docs/camera.md)
+      max_gsd_mm: 3.0
+      forward_overlap: 0.7
+      max_incidence_deg: 60.0
+      pointing_tolerance_m: 0.5
     scans:
       - {blade: 1, side: pressure}
       - {blade: 1, side: leading}

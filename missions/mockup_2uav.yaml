@@ -19,6 +19,19 @@ fleet:
     max_velocity_mps: [0.7, 0.7, 0.5]
     max_acceleration_mps2: [0.6, 0.6, 0.5]
 
+# The camera (docs/camera.md): a stand-in for the Crazyflie's AI-deck camera (Himax
+# HM01B0, 324 x 324 px), fixed level on the airframe (no gimbal); its field of view and
+# frame interval are assumptions, not datasheet values.
+camera:
+  model: Crazyflie AI-deck stand-in (HM01B0 324 x 324, fixed)
+  field_of_view_deg: [60.0, 60.0]
+  resolution_px: [324, 324]
+  focal_length_mm: 1.0
+  gimbal_pitch_range_deg: [0.0, 0.0]
+  min_trigger_interval_s: 0.1
+  max_yaw_rate_degps: 90.0
+  max_yaw_acceleration_degps2: 90.0
+
 structure:
   turbine:
     position_m: [0.0, 0.0, 0.0]
@@ -45,6 +58,12 @@ tasks:
     standoff_m: 1.0
     dwell_s: 3.0
     half_size_m: 0.25
+    imaging:                 # what every photo must achieve (docs/camera.md)
+      max_gsd_mm: 8.0
+      forward_overlap: 0.7
+      max_incidence_deg: 60.0
+      pointing_tolerance_m: 0.15
+      patch_radius_m: 0.1
     targets:
       - {height_m: 1.2, azimuth_deg: 180}
       - {height_m: 2.4, azimuth_deg: 90}
@@ -56,6 +75,12 @@ tasks:
     max_scan_speed_mps: 0.5
     span_start_m: 0.4
     span_end_m: 1.9
+    imaging:                 # what every photo must achieve (docs/camera.md)
+      max_gsd_mm: 8.0
+      forward_overlap: 0.7
+      max_incidence_deg: 60.0
+      pointing_tolerance_m: 0.15
+      patch_radius_m: 0.1
     scans:
       - {blade: 1, side: pressure}
       - {blade: 2, side: pressure}
@@ -68,3 +93,15 @@ safety:
 solver:
   segment_time_s: 1.0
   sample_period_s: 0.5
+
+# How the plan is certified in flight (docs/flight.md): `stlmission run` flies it 59 seeded
+# times on rotorpy's Crazyflie with the `dob` controller in Dryden 2 m/s wind with 0.5 m/s
+# gusts, blowing towards +x and +y in turn, and re-plans with the measured losses until
+# every flight keeps ζ (59 without a failure: a 95 %/95 % statement). `run --no-fly` skips it.
+flight:
+  vehicle: crazyflie
+  controller: dob
+  wind: {mean_mps: 2.0, gust_mps: 0.5, headings_deg: [0, 90]}
+  flights: 59
+  confidence: 0.95
+  max_rounds: 3

@@ -24,6 +24,20 @@ fleet:
     max_velocity_mps: [5.0, 5.0, 3.0]
     max_acceleration_mps2: [2.0, 2.0, 1.5]
 
+# The camera (docs/camera.md): a 45 MP full-frame inspection camera of the DJI Zenmuse
+# P1 class (35.9 x 24 mm sensor, 8192 x 5460 px, 0.7 s fastest interval) with a 35 mm
+# lens, on a gimbal that pitches from straight down to straight up (upper blades' edges
+# face down: they are seen from below). Yaw limits are a cautious inspection setting.
+camera:
+  model: full-frame 45 MP, 35 mm lens
+  sensor_size_mm: [35.9, 24.0]
+  resolution_px: [8192, 5460]
+  focal_length_mm: 35.0
+  gimbal_pitch_range_deg: [-90.0, 90.0]
+  min_trigger_interval_s: 0.7
+  max_yaw_rate_degps: 30.0
+  max_yaw_acceleration_degps2: 30.0
+
 structure:
   turbine:                   # NREL 5-MW defaults; the nacelle box is our choice
     position_m: [0.0, 0.0, 0.0]
@@ -50,6 +64,11 @@ tasks:
     standoff_m: 8.0
     dwell_s: 10.0
     half_size_m: 1.0
+    imaging:                 # what every photo must achieve (docs/camera.md)
+      max_gsd_mm: 2.0
+      forward_overlap: 0.7
+      max_incidence_deg: 60.0
+      pointing_tolerance_m: 0.5
     targets:
       - {height_m: 20.0, azimuth_deg: 180}
       - {height_m: 45.0, azimuth_deg: 90}
@@ -62,6 +81,11 @@ tasks:
     max_scan_speed_mps: 1.5
     span_start_m: 12.5
     span_end_m: 59.0
+    imaging:                 # what every photo must achieve (docs/camera.md)
+      max_gsd_mm: 2.5
+      forward_overlap: 0.7
+      max_incidence_deg: 60.0
+      pointing_tolerance_m: 0.5
     scans:
       - {blade: 1, side: pressure}
       - {blade: 1, side: leading}
@@ -80,3 +104,17 @@ safety:
 solver:
   segment_time_s: 1.0
   sample_period_s: 1.0
+
+# How the plan is certified in flight (docs/flight.md): `stlmission run` flies it 59 seeded
+# times on the `inspection` quadrotor with the `dob` controller in Dryden 5 m/s wind with
+# 1 m/s gusts, blowing towards +x and +y in turn, and re-plans with the measured losses
+# until every flight keeps ζ (59 without a failure: a 95 %/95 % statement). Measured: the
+# plan keeps ζ in 59/59 flights (lowest 0.272). It is not certified for 8 m/s: there a
+# ~4σ gust pins the tilt at its limit (docs/flight.md). `run --no-fly` skips the flights.
+flight:
+  vehicle: inspection
+  controller: dob
+  wind: {mean_mps: 5.0, gust_mps: 1.0, headings_deg: [0, 90]}
+  flights: 59
+  confidence: 0.95
+  max_rounds: 3

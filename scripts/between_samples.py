@@ -33,13 +33,18 @@ def main() -> None:
         plan = load_plan(path)
         spec = certified_spec(plan, path)
         traj = {d.name: d.waypoints for d in plan.drones}
+        camera = (  # a camera plan's headings, scene and windows, for its pointing clauses
+            {d.name: d.heading for d in plan.drones if d.heading is not None},
+            plan.scene,
+            plan.windows,
+        )
         times = []
         for _ in range(args.repeat):
             started = time.perf_counter()
-            found = certify(spec, traj, plan.sample_period_s)
+            found = certify(spec, traj, plan.sample_period_s, *camera)
             times.append(time.perf_counter() - started)
         dense = [
-            robustness(spec.formula, trace_of(traj, period), spec.environment)
+            robustness(spec.formula, trace_of(traj, period, *camera), spec.environment)
             for period in (0.05, 0.001)
         ]
         print(

@@ -71,7 +71,7 @@ def main() -> None:
     path = folder / "plan.json"
     if not path.exists():
         command = [sys.executable, "-m", "stlmission", "-q", "run", args.mission]
-        subprocess.run([*command, "-o", str(folder), "--no-plots"], check=True)
+        subprocess.run([*command, "-o", str(folder), "--no-plots", "--no-fly"], check=True)
     plan = Plan.from_dict(load_document(path, "plan").data, str(path))
     vehicle = load_vehicle(args.vehicle)
     wind = parse_wind(args.wind)

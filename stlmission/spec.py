@@ -485,9 +485,15 @@ def with_pointing(
 
 
 def plans_camera(plan: Any) -> bool:
-    """Whether ``plan`` is certified with its camera: a camera mission's plan, except a
-    replan's (the heading is planned with the first plan only)."""
-    return bool(plan.scene.mission.has_camera and plan.replan is None)
+    """Whether ``plan`` is certified with its camera: a camera mission's plan whose every
+    drone carries its heading, except a replan's (the heading is planned with the first
+    plan only; a replan in memory has no ``replan`` section yet, and no heading)."""
+    return bool(
+        plan.scene.mission.has_camera
+        and plan.replan is None
+        and plan.drones
+        and all(d.heading is not None for d in plan.drones)
+    )
 
 
 def plan_spec(plan: Any, grid: Grid | None = None) -> MissionSpec:

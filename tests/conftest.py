@@ -54,6 +54,18 @@ def run_cli(
     )
 
 
+def without_camera(mission: dict[str, Any]) -> dict[str, Any]:
+    """A mission's YAML data without its camera, imaging and flight sections: the shipped
+    mission as it plans positions only (for tests of what the camera does not touch)."""
+    data = {k: v for k, v in mission.items() if k not in ("camera", "flight")}
+    tasks = data["tasks"] = dict(data["tasks"])
+    for kind in ("pylon", "blades"):
+        if kind in tasks:
+            tasks[kind] = {k: v for k, v in tasks[kind].items() if k != "imaging"}
+    data["fleet"] = [{k: v for k, v in d.items() if k != "camera"} for d in data["fleet"]]
+    return data
+
+
 @pytest.fixture
 def cli():  # type: ignore[no-untyped-def]
     return run_cli

@@ -49,7 +49,10 @@ def test_the_api_example_runs_on_the_mockup_mission(tmp_path: Path) -> None:
     assert result.stdout.startswith("plan satisfied and within margin: robustness")
     assert "report satisfied and within margin" in result.stdout
     written = sorted(p.name for p in (tmp_path / "out" / "csv").iterdir())
-    assert written == ["export-report.json", "uav1.csv", "uav2.csv"]  # and its certificate
+    # the trajectories, the camera's photos and the certificate
+    assert written == [
+        "export-report.json", "uav1.csv", "uav1.photos.csv", "uav2.csv", "uav2.photos.csv",
+    ]  # fmt: skip
 
 
 def test_import_stlmission_loads_no_heavy_library(tmp_path: Path) -> None:

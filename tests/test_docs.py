@@ -2,7 +2,8 @@
 
 Each page's ```sh blocks run in order, with bash (``-e -o pipefail``), in a fresh folder
 holding copies of the shipped missions, scenarios, examples and scripts and the output of
-``stlmission run missions/mockup_2uav.yaml -o out/`` (what the set-up command leaves).
+``stlmission run missions/mockup_2uav.yaml -o out/ --no-fly`` (what the set-up command
+leaves, without the flights of its flight section).
 A comment on the line before a block says otherwise:
 
 * ``<!-- doctest: ci -->``: the block is run by ``.ci/run``, which must contain it verbatim;
@@ -68,7 +69,9 @@ def test_ci_blocks_are_what_ci_runs() -> None:
 @pytest.fixture(scope="module")
 def mockup_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("docs-out") / "out"
-    result = run_cli("run", str(MISSIONS / "mockup_2uav.yaml"), "-o", str(out), "--no-plots")
+    result = run_cli(
+        "run", str(MISSIONS / "mockup_2uav.yaml"), "-o", str(out), "--no-plots", "--no-fly"
+    )
     assert result.returncode == 0, result.stderr
     return out
 

@@ -378,7 +378,7 @@ def test_a_second_run_into_a_locked_folder_fails_fast(tmp_path: Path) -> None:
 @pytest.fixture(scope="module")
 def chain(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("chain")
-    result = run_cli("-q", "run", str(MOCKUP), "-o", str(out))
+    result = run_cli("-q", "run", str(MOCKUP), "-o", str(out), "--no-fly")
     assert result.returncode == 0, result.stderr
     return out
 

@@ -23,7 +23,7 @@ def without_timings(path: Path) -> dict[str, object]:
 @pytest.fixture(scope="module")
 def mockup_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
-    result = run_cli("run", str(MOCKUP), "-o", str(out), "--json")
+    result = run_cli("run", str(MOCKUP), "-o", str(out), "--json", "--no-fly")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["verdict"] == "pass" and summary["exit_code"] == 0
@@ -39,6 +39,7 @@ def test_run_writes_every_artefact_and_figure(mockup_run: Path) -> None:
         assert (mockup_run / name).is_file()
     figures = sorted(p.name for p in (mockup_run / "figures").iterdir())
     assert figures == [
+        "coverage.png",  # the camera's coverage of every blade side
         "dynamics.png",
         "gantt.png",
         "robustness.png",
@@ -52,6 +53,9 @@ def test_run_writes_every_artefact_and_figure(mockup_run: Path) -> None:
     report = json.loads((mockup_run / "report.json").read_text())
     assert report["satisfied"] is True and report["within_margin"] is True
     assert report["robustness"] == pytest.approx(plan["robustness"], abs=1e-9)
+    # --no-fly: the mission's flight section is not flown, and the report says so
+    assert "flight" not in report
+    assert [n for n in report["notes"] if n.startswith("not flown (run --no-fly)")]
 
 
 def test_run_output_is_a_valid_chain(mockup_run: Path) -> None:
@@ -114,7 +118,7 @@ def test_plan_below_its_margin_exits_4_and_is_marked(tmp_path: Path) -> None:
     path = tmp_path / "strict.yaml"
     path.write_text(yaml.safe_dump(mission))
     out = tmp_path / "out"
-    result = run_cli("run", str(path), "-o", str(out), "--no-plots")
+    result = run_cli("run", str(path), "-o", str(out), "--no-plots", "--no-fly")
     assert result.returncode == 4, result.stderr
     plan = json.loads((out / "plan.json").read_text())
     assert 0 <= plan["robustness"] < 0.3
@@ -134,7 +138,7 @@ def test_plan_below_its_margin_exits_4_and_is_marked(tmp_path: Path) -> None:
 
 
 def test_two_runs_give_identical_artefacts(mockup_run: Path, tmp_path: Path) -> None:
-    result = run_cli("-q", "run", str(MOCKUP), "-o", str(tmp_path), "--no-plots")
+    result = run_cli("-q", "run", str(MOCKUP), "-o", str(tmp_path), "--no-plots", "--no-fly")
     assert result.returncode == 0, result.stderr
     for name in ARTEFACTS:
         assert without_timings(tmp_path / name) == without_timings(mockup_run / name), name
@@ -161,10 +165,13 @@ def test_mesh_file_mission_plans_like_the_parametric_one(tmp_path: Path) -> None
     assert report["satisfied"] is True and report["within_margin"] is True
     # The clearance to the real mesh was measured, not skipped.
     assert report["checks"]["structure"]["min_m"] >= 0.2
+    # No flight section: nothing was skipped, no note says so.
+    assert not [n for n in report["notes"] if n.startswith("not flown")]
 
 
 def test_library_run_writes_what_the_cli_run_writes(mockup_run: Path, tmp_path: Path) -> None:
-    """``pipeline.run_stages`` is the whole of ``run``: the CLI only adds options and exit codes.
+    """``pipeline.run_stages`` is the whole of ``run``: the CLI only adds options and exit codes
+    (``fly=False`` is ``--no-fly``).
 
     In a fresh interpreter with one BLAS thread, as ``stlmission`` runs (see ``cli.main``).
     """
@@ -179,7 +186,8 @@ def test_library_run_writes_what_the_cli_run_writes(mockup_run: Path, tmp_path: 
         "from stlmission.application.stages import load_plan_input, run_stages\n"
         "lines = []\n"
         "out = Path(sys.argv[2])\n"
-        "result = run_stages(load_mission(sys.argv[1]), out, progress=lines.append)\n"
+        "mission = load_mission(sys.argv[1])\n"
+        "result = run_stages(mission, out, progress=lines.append, fly=False)\n"
         "assert result.report.passed and set(result.stage_times_s) == "
         "{'targets', 'allocate', 'refine', 'report'}\n"
         "assert lines[0].startswith('[targets] done in '), lines\n"

@@ -22,7 +22,7 @@ from typing import Any
 
 from stlmission.allocation import Allocation, allocate
 from stlmission.application.api import plan_of, refine
-from stlmission.application.flown import fly_and_tighten
+from stlmission.application.flown import envelope_of, fly_and_tighten
 from stlmission.fly.flight import FlightOptions, FlightResult, fly_plan
 from stlmission.fly.vehicle import Vehicle
 from stlmission.geometry import extract_scene
@@ -32,7 +32,7 @@ from stlmission.kernel.artefacts.io import dumps, write_text_atomic
 from stlmission.kernel.errors import ArtefactError, InfeasibleError, InputError
 from stlmission.kernel.progress import finished, status
 from stlmission.model.events import Event
-from stlmission.model.mission import Mission
+from stlmission.model.mission import FlightSettings, Mission
 from stlmission.model.mission_parsing import load_mission
 from stlmission.model.plan import Plan
 from stlmission.model.scene import Obstacle, Scene
@@ -172,12 +172,16 @@ def report_stage(
     mesh_path: str | None = None,
     source: str = "plan",
     flight: FlightCheck | None = None,
+    notes: tuple[str, ...] = (),
 ) -> tuple[Report, Document]:
     """Certify a plan independently (``stlmission report``); ``source`` names its file;
-    ``flight`` is the flight section ``run`` measured (:mod:`.flown`)."""
+    ``flight`` is the flight section ``run`` measured (:mod:`.flown`); ``notes`` are
+    added to the report's."""
     result = make_report(plan, rate_hz=rate_hz, mesh_path=mesh_path, source=source)
     if flight is not None:  # flown from the plan's mission, seeded: the plan's hash pins it
         result = dataclasses.replace(result, flight=flight)
+    if notes:
+        result = dataclasses.replace(result, notes=result.notes + notes)
     provenance = make_provenance("report", {"plan": plan_doc}, options={"rate_hz": rate_hz})
     if mesh_path is not None:
         provenance["inputs"]["mesh"] = hashlib.sha256(read_input_bytes(mesh_path)).hexdigest()
@@ -240,10 +244,15 @@ def run_stages(
     figures: Path | None = None,
     time_limit_s: float | None = None,
     progress: Progress | None = None,
+    fly: bool = True,
 ) -> RunResult:
     """Every stage of ``stlmission run`` on ``mission``, writing targets.json,
     allocation.json, plan.json and report.json into the existing ``folder``, and the
     figures into ``figures`` (created; ``None``: no figures).
+
+    A mission with a ``flight`` section is flown and re-planned (:mod:`.flown`) unless
+    ``fly`` is false: then it is planned as without one, and the report's notes say that
+    its flight section was not flown.
 
     ``progress`` receives each stage's timing and summary lines and the refine progress.
     The caller decides what an unsatisfied report means (the CLI exits 4).
@@ -279,7 +288,11 @@ def run_stages(
     started = time.perf_counter()
     settings = RefineSettings.from_mission(mission, time_limit_s=time_limit_s)
     flown = None
-    if mission.flight is None:
+    notes: tuple[str, ...] = ()
+    if mission.flight is not None and not fly:
+        notes = (not_flown(mission.flight),)
+        say(f"[flight] {notes[0]}")
+    if mission.flight is None or not fly:
         plan, plan_doc = refine_stage(alloc, alloc_doc, settings, progress=progress)
     else:
         flown = fly_and_tighten(
@@ -293,7 +306,9 @@ def run_stages(
     stage("refine", started)
     started = time.perf_counter()
     status(progress, "report", "re-checking the plan on the fine samples")
-    result, report_doc = report_stage(plan, plan_doc, flight=None if flown is None else flown.check)
+    result, report_doc = report_stage(
+        plan, plan_doc, flight=None if flown is None else flown.check, notes=notes
+    )
     save_document(report_doc, folder / "report.json")
     stage("report", started)
     if figures is not None:
@@ -308,6 +323,15 @@ def run_stages(
         say(result.flight.summary())
     say(f"artefacts in {folder}/ (total {sum(times.values()):.1f} s)")
     return RunResult(plan, result, times, cpu)
+
+
+def not_flown(flight: FlightSettings) -> str:
+    """The report's note for a flight section ``run --no-fly`` skipped."""
+    return (
+        f"not flown (run --no-fly): the mission's flight section ({flight.flights} flights of "
+        f"{flight.vehicle} with {flight.controller}, {envelope_of(flight).text()}) was "
+        "skipped; the plan is certified, not flown"
+    )
 
 
 def replan_stage(

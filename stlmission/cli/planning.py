@@ -347,6 +347,14 @@ def run(
         float | None,
         typer.Option("--time-limit", help="Wall-clock limit of refine (s), as in refine."),
     ] = None,
+    no_fly: Annotated[
+        bool,
+        typer.Option(
+            "--no-fly",
+            help="Plan without the mission's flight loop (no flights, no re-plans); the "
+            "report's notes say the flight section was not flown.",
+        ),
+    ] = False,
     as_json: JsonOption = False,
 ) -> None:
     """Plan a mission end to end, every artefact and figure.
@@ -357,7 +365,7 @@ def run(
     not, naming the clause (every artefact is still written), 3 when the mission is
     proven infeasible. With a mission flight section each plan is flown in its wind
     envelope and re-planned with the measured losses until every flight keeps ζ; exit 4
-    when it cannot (docs/flight.md).
+    when it cannot (docs/flight.md); --no-fly plans it without flying.
     Example: stlmission run missions/mockup_2uav.yaml -o out/
     """
     from pathlib import Path
@@ -382,6 +390,7 @@ def run(
             figures=figures,
             time_limit_s=time_limit,
             progress=progress,
+            fly=not no_fly,
         )
         report = result.report
         if as_json:

@@ -6,6 +6,13 @@ One header row and then numbers only, so ``pandas.read_csv(path)``,
 with their defaults. What the numbers mean (frame, origin, the drone's launch point,
 the geodetic origin, where the yaw comes from) is in the export report written beside
 the files (``export-report.json``), not in the CSV.
+
+A camera plan's photos go in a companion file per drone, ``<drone>.photos.csv``
+(:data:`PHOTO_COLUMNS`): one row per photo at its exact planned time, in the same axes
+and about the same origin as the trajectory file. A companion file rather than a column
+of the trajectory rows because photos do not fall on the rows' grid: a flag column would
+move each photo to the nearest row (up to half a row period, 2.5 cm at 0.5 m/s and 20 Hz),
+and the trajectory file stays purely numeric and unchanged.
 """
 
 from __future__ import annotations
@@ -32,6 +39,11 @@ FRAMES: tuple[str, ...] = ("enu", "ned")
 CSV_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az", "yaw", "yaw_rate")
 CSV_DECIMALS = 6
 MAX_RATE_HZ = 1000.0
+
+#: Photo file columns: the photo's index in plan.json ``photos``, its time, the camera
+#: position, the drone's yaw, the gimbal pitch (rad, + up, 0 level) and the task.
+PHOTO_COLUMNS = ("photo", "t", "x", "y", "z", "yaw", "gimbal_pitch", "task")
+PHOTO_SUFFIX = ".photos.csv"
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,6 +103,56 @@ def sample_trajectory(
         yaw = np.angle(np.exp(1j * (np.pi / 2 - yaw)))
         yaw_rate = -yaw_rate
     return TrajectoryTable(drone, axes, rate_hz, t, pos, vel, acc, jerk, yaw, yaw_rate)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True, eq=False)
+class PhotoTable:
+    """One drone's photos on ``axes`` about the export origin: ``photo`` (n,) their
+    indices in :attr:`Plan.photos`, ``t`` (n,) s, ``p`` (n, 3), ``yaw`` and
+    ``gimbal_pitch`` (n,) rad, ``task`` (n,) the task each photo is taken for."""
+
+    drone: str
+    axes: Axes
+    photo: tuple[int, ...]
+    t: FloatArray
+    p: FloatArray
+    yaw: FloatArray
+    gimbal_pitch: FloatArray
+    task: tuple[str, ...]
+
+
+def photo_table(
+    plan: Plan, drone: str, axes: str = "enu", frame: ExportFrame | None = None
+) -> PhotoTable:
+    """``drone``'s photos of ``plan`` in the axes and frame of its trajectory CSV
+    (:func:`sample_trajectory`): positions about the export origin, the yaw turned by
+    the frame's heading (and to NED's :math:`\\pi/2 - \\psi`, wrapped, for ``ned``);
+    the gimbal pitch is about the horizontal, the same in every frame."""
+    _check_frame(axes)
+    frame = frame or ExportFrame()
+    chosen = [(i, ph) for i, ph in enumerate(plan.photos) if ph.drone == drone]
+    t = np.array([ph.time_s for _, ph in chosen], dtype=float)
+    local = np.array([ph.position_m for _, ph in chosen], dtype=float).reshape(-1, 3)
+    pos = frame.to_enu(plan, drone, local)
+    yaw = np.array([ph.yaw_rad for _, ph in chosen], dtype=float) + np.radians(frame.heading_deg)
+    if axes == "ned":
+        pos = enu_to_ned(pos)
+        yaw = np.angle(np.exp(1j * (np.pi / 2 - yaw)))
+    pitch = np.array([ph.gimbal_pitch_rad for _, ph in chosen], dtype=float)
+    indices = tuple(i for i, _ in chosen)
+    tasks = tuple(ph.task for _, ph in chosen)
+    return PhotoTable(drone, axes, indices, t, pos, yaw, pitch, tasks)  # type: ignore[arg-type]
+
+
+def format_photos(table: PhotoTable) -> str:
+    """The CSV text of ``table``: a header row, then one row per photo (a drone without
+    photos: the header only)."""
+    numbers = [table.t, *table.p.T, table.yaw, table.gimbal_pitch]
+    cells = [fixed(c, CSV_DECIMALS) for c in numbers]
+    lines = [",".join(PHOTO_COLUMNS)]
+    for i, index in enumerate(table.photo):
+        lines.append(",".join([str(index), *(c[i] for c in cells), table.task[i]]))
+    return "\n".join(lines) + "\n"
 
 
 def fixed(values: FloatArray, decimals: int) -> list[str]:

@@ -16,9 +16,12 @@ import numpy as np
 from stlmission.export.between import Pieces
 from stlmission.export.certify import ExportReport, Flown, certify_export
 from stlmission.export.csv import (
+    PHOTO_SUFFIX,
     _check_frame,
     _check_rate,
     format_csv,
+    format_photos,
+    photo_table,
     sample_trajectory,
 )
 from stlmission.export.follower import FollowedPath, follow
@@ -79,11 +82,16 @@ class ExportResult:
     files: tuple[ExportedFile, ...]
     report: ExportReport | None = None
     report_path: Path | None = None
+    #: A camera plan's ``<drone>.photos.csv`` (``csv`` only), ``count`` its photos.
+    photos: tuple[ExportedFile, ...] = ()
 
     def summary(self) -> str:
         unit = {"qgc": "mission items", "wpml": "waypoints"}.get(self.format, "rows")
         parts = ", ".join(f"{f.path.name} ({f.count} {unit})" for f in self.files)
-        return f"exported {len(self.files)} {self.format} file(s) to {self.folder}: {parts}"
+        text = f"exported {len(self.files)} {self.format} file(s) to {self.folder}: {parts}"
+        if self.photos:
+            text += "; photos: " + ", ".join(f"{f.path.name} ({f.count})" for f in self.photos)
+        return text
 
 
 def export_plan(
@@ -153,10 +161,14 @@ def export_plan(
         check_wpml_options(qgc.acceptance_radius_m, qgc.start_utc)
     missions: dict[str, DroneMission] = {}
     texts: list[tuple[str, str | bytes, int]] = []
+    photo_texts: list[tuple[str, str, int]] = []
     for d in plan.drones:
         if fmt == "csv":
             table = sample_trajectory(plan, d.name, rate_hz, frame, export_frame)
             texts.append((d.name, format_csv(table), int(table.t.shape[0])))
+            if plan.photos:
+                photos = photo_table(plan, d.name, frame, export_frame)
+                photo_texts.append((d.name, format_photos(photos), len(photos.photo)))
         elif fmt == "px4":
             table = sample_trajectory(plan, d.name, rate_hz, "ned", export_frame)
             texts.append((d.name, format_offboard(table), int(table.t.shape[0])))
@@ -183,7 +195,12 @@ def export_plan(
         path = out / f"{name}{SUFFIXES[fmt]}"
         write_output(text, path)
         files.append(ExportedFile(name, path, count))
-    result = ExportResult(fmt, out, tuple(files))
+    photo_files = []
+    for name, text, count in photo_texts:
+        path = out / f"{name}{PHOTO_SUFFIX}"
+        write_output(text, path)
+        photo_files.append(ExportedFile(name, path, count))
+    result = ExportResult(fmt, out, tuple(files), photos=tuple(photo_files))
     if not certify:
         return result
     if fmt in WAYPOINT_FORMATS:
@@ -193,7 +210,7 @@ def export_plan(
         report = _certify_timed(plan, fmt, result, export_frame, frame, origin, source)
     path = out / REPORT_NAME
     _write_report(report, path, plan_document, fmt, rate_hz, export_frame)
-    return ExportResult(fmt, out, result.files, report, path)
+    return replace(result, report=report, report_path=path)
 
 
 def _certify_timed(
@@ -236,6 +253,13 @@ def _certify_timed(
                 f"{f.drone}: the file's origin is at WGS-84 lat {float(lat):.9f}, lon "
                 f"{float(lon):.9f}, ellipsoidal height {float(h):.3f} m"
             )
+    for f in result.photos:
+        notes.append(
+            f"{f.drone}: {f.count} photos in {f.path.name} (photo = index in plan.json "
+            "photos, t on the plan's clock, the camera position in the frame and about the "
+            "origin of the trajectory file, yaw as its yaw column, gimbal_pitch radians up "
+            "from level, task)"
+        )
     return certify_export(
         plan,
         fmt,
@@ -311,6 +335,13 @@ def _certify_waypoints(
     if wpml:
         start = WPML_START
         notes = [*WPML_NOTES, *_launch_notes(missions, origin, heading_deg)]
+        notes.append(
+            "the plan's gimbal pitch (gimbalRotate) at every waypoint and its photos "
+            "(takePhoto) at the waypoints nearest them; the certificate points the gimbal "
+            "by the plan's pitch rule at the flown positions"
+            if plan.photos
+            else "no gimbal or photo actions: the plan has no camera"
+        )
         yaw = WPML_YAW if not any(d.heading is not None for d in plan.drones) else WPML_PLANNED
     else:
         _, notes = geofence(plan, origin, heading_deg)
@@ -322,7 +353,13 @@ def _certify_waypoints(
             "all reach their first waypoint at one instant, the plan's t = 0 (the "
             "certificate assumes so)"
         )
-        notes.append("no region-of-interest, gimbal or camera-trigger items (not exported yet)")
+        notes.append(
+            "the plan's gimbal pitch (DO_GIMBAL_MANAGER_PITCHYAW) after every waypoint and "
+            "its photos (IMAGE_START_CAPTURE) at the waypoints nearest them; no "
+            "region-of-interest item"
+            if plan.photos
+            else "no region-of-interest, gimbal or camera-trigger items: the plan has no camera"
+        )
         yaw = QGC_YAW
     notes.append(
         "the certificate starts at the plan's start, over the start point after the take-off, "
@@ -361,8 +398,6 @@ WPML_NOTES = (
     "heights are relative to the take-off point (executeHeightMode relativeToStartPoint): "
     "take off from the drone's launch point",
     "no geofence: WPML carries none (set the aircraft's altitude and distance limits)",
-    "no gimbal or photo actions (not exported yet): the certificate points the gimbal by "
-    "the plan's pitch rule at the flown positions",
     "the certificate's follower stops at the holds and passes the other waypoints "
     "through (crossing the plane across the leg, or within 5 cm); it flies through the "
     "waypoint where DJI's turn (waypointTurnDampingDist before it) rounds the corner, by "

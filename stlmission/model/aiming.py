@@ -67,7 +67,10 @@ def aim_paths(scene: Any) -> dict[str, Path]:
     """
     if not scene.mission.has_camera:
         return {}
-    out = {aim_path_name(t.name): pylon_aim_path(t) for t in scene.pylons}
+    # A pylon target an event added has no surface point: a replan plans no camera.
+    out = {
+        aim_path_name(t.name): pylon_aim_path(t) for t in scene.pylons if t.surface_m is not None
+    }
     out.update({aim_path_name(s.name): scan_aim_path(s) for s in scene.scans})
     return out
 
@@ -184,6 +187,8 @@ def pointing_formulas(
     m = scene.mission
     if not m.has_camera:
         return []
+    for t in scene.pylons:
+        pylon_aim_path(t)  # refuses a target without its surface point, naming it
     dwell = {t.name: t.dwell_s for t in (*scene.pylons, *scene.scans)}
     out: list[tuple[Any, Formula]] = []
     for w in sorted(windows, key=lambda w: (w.start_s, w.task)):

@@ -152,3 +152,24 @@ def test_run_refuses_a_vehicle_that_cannot_fly_the_plan(tmp_path: Path, cli) -> 
     assert result.returncode == 3, result.stderr
     assert "the crazyflie allows 20°" in result.stderr
     assert not (tmp_path / "out" / "report.json").exists()
+
+
+@pytest.mark.slow
+def test_the_shipped_mockup_keeps_its_flight_certificate(tmp_path: Path, cli) -> None:  # type: ignore[no-untyped-def]
+    """missions/mockup_2uav.yaml's flight section (Crazyflie, Dryden 2 + 0.5 m/s towards
+    +x and +y, 59 flights): the first plan keeps ζ in every flight, so ``run`` reports it
+    after one round, and it is the plan ``run --no-fly`` makes."""
+    mission = ROOT / "missions" / "mockup_2uav.yaml"
+    flown = cli("run", str(mission), "-o", str(tmp_path / "flown"), "--no-plots")
+    assert flown.returncode == 0, flown.stderr
+    report = json.loads((tmp_path / "flown" / "report.json").read_text())
+    flight = report["flight"]
+    assert flight["kept"] and flight["vehicle"] == "crazyflie" and flight["flights"] == 59
+    assert flight["passes"] == flight["within_margin"] == 59 and len(flight["rounds"]) == 1
+    assert flight["flown_lower_bound"] >= report["robustness_threshold"]
+    planned = cli("run", str(mission), "-o", str(tmp_path / "planned"), "--no-plots", "--no-fly")
+    assert planned.returncode == 0, planned.stderr
+    for name in ("plan.json", "allocation.json"):
+        a, b = (json.loads((tmp_path / o / name).read_text()) for o in ("flown", "planned"))
+        a.pop("timings", None), b.pop("timings", None)
+        assert a == b, name

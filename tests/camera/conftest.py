@@ -7,9 +7,12 @@ import pytest
 from stlmission.model.mission_parsing import load_mission
 from stlmission.model.plan import Plan
 
-from ..conftest import DATA
+from ..conftest import MISSIONS
 
-MISSIONS = DATA / "camera"  # the shipped missions with the camera of docs/camera.md
+#: The shipped missions that carry a camera (docs/camera.md).
+CAMERA_MISSIONS = tuple(
+    MISSIONS / f"{name}.yaml" for name in ("mockup_2uav", "nrel5mw_3uav", "iea15_mesh_4uav")
+)
 
 
 @pytest.fixture(scope="session")

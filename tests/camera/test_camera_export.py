@@ -166,3 +166,36 @@ def test_qgc_carries_the_gimbal_pitch_and_photos(plan: Plan, tmp_path: Path) -> 
             j = int(np.clip(np.searchsorted(times, ph.time_s, side="right") - 1, 0, len(at)))
             leg = float(np.linalg.norm(local[min(j + 1, len(local) - 1)] - local[j]))
             assert float(np.linalg.norm(local[i] - np.asarray(ph.position_m))) <= 0.5 * leg + 1e-3
+
+
+def test_csv_photo_files_read_back_against_plan_json(plan: Plan, tmp_path: Path) -> None:
+    import pandas as pd
+
+    from stlmission.kernel.artefacts.io import dumps
+
+    heading = 25.0
+    result = export_plan(plan, "csv", tmp_path, frame="ned", heading_deg=heading)
+    photos = json.loads(dumps(plan.to_dict()))["photos"]
+    assert photos and {f.drone for f in result.photos} == {d.name for d in plan.drones}
+    seen = []
+    for f in result.photos:
+        table = pd.read_csv(f.path)
+        assert list(table.columns) == ["photo", "t", "x", "y", "z", "yaw", "gimbal_pitch", "task"]
+        assert f.count == len(table) and f.path.name == f"{f.drone}.photos.csv"
+        rows = pd.read_csv(tmp_path / f"{f.drone}.csv")  # the drone's trajectory file
+        for r in table.itertuples():
+            ph = photos[r.photo]
+            seen.append(r.photo)
+            assert (ph["drone"], ph["task"]) == (f.drone, r.task)
+            assert r.t == pytest.approx(ph["time_s"], abs=1e-6)
+            assert r.gimbal_pitch == pytest.approx(ph["gimbal_pitch_rad"], abs=1e-6)
+            # NED yaw from north towards east: pi/2 - (yaw + heading), wrapped
+            want = np.pi / 2 - ph["yaw_rad"] - np.radians(heading)
+            assert np.angle(np.exp(1j * (r.yaw - want))) == pytest.approx(0.0, abs=1e-6)
+            # the same frame and origin as the trajectory file: its rows around the photo
+            for axis in "xyz":
+                here = np.interp(r.t, rows["t"], rows[axis])
+                assert getattr(r, axis) == pytest.approx(here, abs=2e-3), (r.photo, axis)
+    assert sorted(seen) == list(range(len(photos)))  # every photo once
+    report = json.loads((tmp_path / "export-report.json").read_text())
+    assert any(".photos.csv" in note for note in report["notes"])

@@ -14,9 +14,7 @@ from stlmission.kernel.errors import MissionError
 from stlmission.model.camera import Camera
 from stlmission.model.mission_parsing import load_mission, mission_from_dict
 
-from ..conftest import DATA
-
-MISSIONS = DATA / "camera"  # the shipped missions with the camera of docs/camera.md
+from .conftest import CAMERA_MISSIONS, MISSIONS
 
 
 def _mockup() -> dict[str, Any]:
@@ -24,7 +22,7 @@ def _mockup() -> dict[str, Any]:
     return data
 
 
-@pytest.mark.parametrize("path", sorted(MISSIONS.glob("*.yaml")), ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", CAMERA_MISSIONS, ids=lambda p: p.stem)
 def test_every_camera_mission_plans_its_camera(path: Path) -> None:
     mission = load_mission(path)
     assert mission.has_camera
@@ -111,7 +109,7 @@ def test_bad_camera_through_the_cli_exits_2(tmp_path: Path, cli) -> None:  # typ
     assert "Traceback" not in result.stderr
 
 
-@pytest.mark.parametrize("path", sorted(MISSIONS.glob("*.yaml")), ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", CAMERA_MISSIONS, ids=lambda p: p.stem)
 def test_camera_missions_are_valid_against_the_mission_schema(path: Path) -> None:
     import jsonschema
 

@@ -15,7 +15,7 @@ def plan_mission(name: str, folder: Path) -> tuple[Path, Any, Any]:
     from stlmission.application.stages import load_plan_input, run_stages
     from stlmission.model.mission_parsing import load_mission
 
-    run_stages(load_mission(MISSIONS / f"{name}.yaml"), folder)
+    run_stages(load_mission(MISSIONS / f"{name}.yaml"), folder, fly=False)
     path = folder / "plan.json"
     doc, plan = load_plan_input(str(path))
     return path, doc, plan

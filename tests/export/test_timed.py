@@ -123,7 +123,13 @@ def test_csv_is_read_by_pandas_defaults_about_the_launch_point(
     home = np.array([-2.0, -4.0, 0.0])  # mockup_2uav.yaml: uav1 home (-2, -4), floor z = 0
     got = frame[["x", "y", "z"]].to_numpy() + home
     np.testing.assert_allclose(got, exact.p, atol=1e-6)
-    assert (frame["yaw"] == 0).all() and (frame["yaw_rate"] == 0).all()
+    # The mock-up has a camera: the yaw columns are its planned heading (ENU, from +x).
+    from stlmission.camera.heading import heading_at
+
+    heading = heading_at(plan, "uav1", frame["t"].to_numpy())
+    np.testing.assert_allclose(frame["yaw"], heading.yaw, atol=1e-6)
+    np.testing.assert_allclose(frame["yaw_rate"], heading.rate, atol=1e-6)
+    assert np.ptp(heading.yaw) > 0.1  # it does turn
     # The mission frame on request: the tower base is the origin again.
     export_plan(plan, "csv", tmp_path / "mission", rate_hz=10.0, relative_to="mission")
     again = pandas.read_csv(tmp_path / "mission" / "uav1.csv")
@@ -140,7 +146,13 @@ def test_report_certifies_the_time_exact_files(mockup_planned: Any, tmp_path: Pa
     # differs from the plan's by the rows' rounding over the row period (5e-8 m / 0.02 s,
     # a few times), which the scan-speed clauses (time constant 1 s) see: 1e-5 m.
     assert data["between_samples"] is True
-    assert data["exported_robustness"] == pytest.approx(data["planned_robustness"], abs=2e-5)
+    # ... every clause but the camera's pointing ones, which the export scores at the
+    # plan's samples (0.0796 for blade 3, bounded 0.0730 between samples in the plan).
+    positional = [c for c in data["clauses"] if c["kind"] != "pointing"]
+    assert positional and len(positional) < len(data["clauses"])
+    lowest = min(c["exported_robustness"] for c in data["clauses"])
+    assert data["exported_robustness"] == pytest.approx(lowest, abs=1e-12)
+    assert data["exported_robustness"] >= data["planned_robustness"] - 2e-5
     assert report.provenance["inputs"]["plan"] == doc.sha256
     assert [c["name"] for c in data["clauses"]] == [c.name for c in plan.clauses]
     for clause in data["clauses"]:
@@ -149,7 +161,7 @@ def test_report_certifies_the_time_exact_files(mockup_planned: Any, tmp_path: Pa
         )
     assert {f["file"] for f in data["files"]} == {"uav1.px4.csv", "uav2.px4.csv"}
     assert all(f["frame"] == "ned" and f["origin"] == "launch" for f in data["files"])
-    assert "not planned" in data["yaw"]
+    assert data["yaw"].startswith("planned: the camera mission's heading")
     assert result.report is not None and result.report.within_margin
 
 

@@ -39,9 +39,19 @@ def test_a_full_section_is_read_and_round_trips() -> None:
 
 
 def test_without_a_section_the_normalised_mission_has_no_flight_key() -> None:
-    mission = load_mission(MISSIONS / "mockup_2uav.yaml")
+    mission = load_mission(MISSIONS / "mockup_2uav_mesh.yaml")  # shipped without one
     assert mission.flight is None
     assert "flight" not in mission.to_dict()
+
+
+@pytest.mark.parametrize(
+    ("name", "vehicle"), [("mockup_2uav", "crazyflie"), ("nrel5mw_3uav", "inspection")]
+)
+def test_shipped_missions_carry_a_flight_section_for_their_vehicle(name: str, vehicle: str) -> None:
+    flight = load_mission(MISSIONS / f"{name}.yaml").flight
+    assert flight is not None and flight.vehicle == vehicle
+    assert flight.flights == 59 and flight.confidence == 0.95  # a 95 %/95 % statement
+    assert flight.wind_headings_deg == (0.0, 90.0)  # along and across the rotor axis
 
 
 def test_schema_defaults_are_the_readers_defaults() -> None:

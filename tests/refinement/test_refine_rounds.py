@@ -88,7 +88,9 @@ def test_a_round_follows_only_missing_terms_or_a_tight_face_change(
 ) -> None:
     """On mockup_2uav rounds 1 and 2 change faces of rows that held r (r rises from 0.077
     to 0.083); round 3 changes 80-odd faces, none tight, and refine stops there, where the
-    rule that counted every changed face solved a fourth round (1 iteration, r unchanged)."""
+    rule that counted every changed face solved a fourth round (1 iteration, r unchanged).
+    The camera's pointing clause of blade 3, planned after the positions, then certifies
+    the plan at 0.0730."""
     from stlmission.allocation import allocate
     from stlmission.geometry import extract_scene
     from stlmission.refinement import problem_from_allocation
@@ -104,7 +106,7 @@ def test_a_round_follows_only_missing_terms_or_a_tight_face_change(
     assert rounds.missing[-1] == 0 and rounds.tight[-1] == 0
     assert rounds.changed[-1] > 0  # faces did change: the old rule would have gone on
     assert solved >= 2 and rounds.solves[-1][2] > rounds.solves[0][2] + 1e-3
-    assert plan.passed and plan.robustness == pytest.approx(0.08333, abs=5e-5)
+    assert plan.passed and plan.robustness == pytest.approx(0.07302, abs=5e-5)
 
 
 def test_tight_face_changes_counts_only_changed_faces_of_tight_rows() -> None:

@@ -21,10 +21,19 @@ def _strip_timings(data: dict[str, Any]) -> dict[str, Any]:
 
 def test_nominal_flight_keeps_the_plan_robustness(mock_plan: Any) -> None:
     _, plan, _ = mock_plan
+    from stlmission.maths.stl import robustness
+    from stlmission.spec import build_spec, trace_of
+
     result = simulate(plan, Scenario(name="calm"))
     assert not result.triggers and not result.replans
-    # Feed-forward of the primitives' acceleration: only integration error is left.
-    assert result.final_robustness == pytest.approx(plan.robustness, abs=2e-3)
+    # Feed-forward of the primitives' acceleration: only integration error is left. The
+    # simulation has no yaw: it scores the mission's clauses without the camera's
+    # pointing, here evaluated on the plan's own samples.
+    spec = build_spec(plan.scene, 0.0)
+    planned = {d.name: d.waypoints for d in plan.drones}
+    positional = robustness(spec.formula, trace_of(planned, plan.sample_period_s), spec.environment)
+    assert positional >= plan.robustness
+    assert result.final_robustness == pytest.approx(positional, abs=2e-3)
     for d in plan.drones:
         reference = d.waypoints.evaluate(result.times).p
         assert np.max(np.abs(result.positions[d.name] - reference)) < 2e-3
