@@ -32,7 +32,7 @@ def _plan(args: argparse.Namespace) -> Path:
     plan = folder / "plan.json"
     if not plan.exists():
         command = [sys.executable, "-m", "stlmission", "-q", "run", args.mission]
-        subprocess.run([*command, "-o", str(folder), "--no-plots"], check=True)
+        subprocess.run([*command, "-o", str(folder), "--no-plots", "--no-fly"], check=True)
     return plan
 
 

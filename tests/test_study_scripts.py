@@ -1,13 +1,14 @@
-"""Checks of the benchmark and study helpers in scripts/: fast ones without solver runs,
-and (slow) a two-cell Snakemake study of the mock-up mission through the installed CLI."""
+"""Checks of the Snakemake workflow in workflow/ (its helper scripts, its config reader,
+its dry runs and lint): fast ones without solver runs, and (slow) a two-cell study of the
+mock-up mission through the installed CLI. The benchmarks' are in tests/benchmarks/."""
 
 from __future__ import annotations
 
 import csv
 import importlib.util
-import itertools
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -18,10 +19,12 @@ import pytest
 import yaml
 
 from stlmission.model.mission_parsing import load_mission
+from tests.conftest import run_cli
 
 ROOT = Path(__file__).resolve().parent.parent
-SCRIPTS = ROOT / "scripts"
-STUDY = SCRIPTS / "study"
+WORKFLOW = ROOT / "workflow"
+STUDY = WORKFLOW / "scripts"
+CONFIG = ROOT / "config"
 BASE = ROOT / "missions" / "nrel5mw_3uav.yaml"
 
 
@@ -35,11 +38,6 @@ def _module(path: Path) -> ModuleType:
 
 
 @pytest.fixture(scope="module")
-def bench() -> ModuleType:
-    return _module(SCRIPTS / "bench.py")
-
-
-@pytest.fixture(scope="module")
 def collect() -> ModuleType:
     return _module(STUDY / "collect.py")
 
@@ -47,43 +45,6 @@ def collect() -> ModuleType:
 @pytest.fixture(scope="module")
 def study_config() -> ModuleType:
     return _module(STUDY / "study_config.py")
-
-
-@pytest.mark.parametrize(("drones", "tasks"), [(2, 10), (4, 40), (8, 100)])
-def test_sweep_missions_are_valid(
-    bench: ModuleType, tmp_path: Path, drones: int, tasks: int
-) -> None:
-    path = bench.write_sweep_mission(tmp_path, drones, tasks)
-    mission = load_mission(path)
-    assert len(mission.fleet) == drones
-    assert mission.pylon is not None and mission.blades is not None
-    assert len(mission.pylon.targets) + len(mission.blades.scans) == tasks
-    # Pylon targets stay on the side away from the hanging blade 1.
-    assert all(90 <= t.azimuth_deg <= 270 for t in mission.pylon.targets)
-    xs = sorted(d.home_m[0] for d in mission.fleet)
-    assert all(d.home_m[1] == -45.0 for d in mission.fleet)
-    sep = mission.safety.separation_m
-    assert all(b - a >= 2 * sep for a, b in itertools.pairwise(xs))
-
-
-def test_nlp_size_probe_records_the_largest_nlp_and_restores_nlpsol(bench: ModuleType) -> None:
-    import casadi as ca
-    import numpy as np
-
-    from stlmission.refinement.ipopt import derivative_functions
-
-    original = ca.nlpsol
-    with bench.nlp_size_probe() as sizes:
-        for n in (3, 2):  # the larger NLP first: the smaller one must not overwrite it
-            x, p = ca.SX.sym("x", n), ca.SX.sym("p", 0)
-            f, g = ca.sumsqr(x), ca.vertcat(x[0] * x[1], x[0] + x[1])
-            options = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
-            options.update(derivative_functions(x, p, f, g, np.array([0]), True))
-            ca.nlpsol("probe", "ipopt", {"x": x, "f": f, "g": g, "p": p}, options)
-    assert ca.nlpsol is original
-    # Jacobian: x0*x1 and x0+x1 (4 entries); Hessian's upper triangle: 3 diagonal
-    # entries from the objective plus x0*x1's cross term.
-    assert sizes == {"builds": 2, "variables": 3, "rows": 2, "jac_nnz": 4, "hess_nnz": 4}
 
 
 def test_make_case(tmp_path: Path) -> None:
@@ -102,6 +63,13 @@ def test_make_case(tmp_path: Path) -> None:
         [*cmd, "--drones", "2", "--separation", "20"], capture_output=True, text=True
     )
     assert bad.returncode == 2 and "home-spacing" in bad.stderr
+    # The optional sweep axes: margin ζ, standoff and scan speed.
+    axes = ["--margin", "0.3", "--standoff", "10", "--scan-speed", "1"]
+    subprocess.run([*cmd, "--drones", "2", "--separation", "5", *axes], check=True)
+    mission = load_mission(out)
+    assert mission.robustness_threshold == 0.3
+    assert mission.pylon.standoff_m == mission.blades.standoff_m == 10.0
+    assert mission.blades.max_scan_speed_mps == 1.0
 
 
 def _fake_cli(tmp_path: Path, code: int) -> Path:
@@ -127,8 +95,8 @@ def test_run_stage_records_results_and_fails_on_errors(tmp_path: Path) -> None:
             check=True,
         )  # fmt: skip
         assert status.read_text().split()[:2] == ["allocate", str(code)]
-        # Exit 3 leaves no artefact; 0 and 4 keep it.
-        assert (tmp_path / "a.json").exists() == (code != 3)
+        # Exit 3 leaves an empty artefact (the rule's declared output); 0 and 4 keep it.
+        assert (tmp_path / "a.json").read_text() == ("" if code == 3 else "{}\n")
     # Downstream of an infeasible stage: skipped, not run.
     (tmp_path / "p.json").write_text("stale")
     status.write_text("allocate 3 1.0\n")
@@ -139,7 +107,7 @@ def test_run_stage_records_results_and_fails_on_errors(tmp_path: Path) -> None:
         check=True,
     )  # fmt: skip
     assert refine.read_text().split() == ["refine", "skipped", "allocate:3"]
-    assert not (tmp_path / "p.json").exists()
+    assert (tmp_path / "p.json").read_text() == ""  # no stale artefact
     # A real error (bad input, a bug) stops make.
     bad = subprocess.run(
         [*stage, str(_fake_cli(tmp_path, 2)), "refine", "a.json", str(tmp_path / "p.json"),
@@ -220,18 +188,31 @@ def test_make_scenario_is_a_valid_scenario(tmp_path: Path) -> None:
     assert bad.returncode == 2 and "--gust-std" in bad.stderr
 
 
+def _merged(*configs: dict) -> dict:
+    """The configs merged as Snakemake merges config/config.yaml, --configfile and --config."""
+    update_config = pytest.importorskip("snakemake.utils").update_config
+    out: dict = {}
+    for c in configs:
+        update_config(out, c)
+    return out
+
+
+def _shipped() -> dict:
+    return yaml.safe_load((CONFIG / "config.yaml").read_text())
+
+
 def test_shipped_study_config(study_config: ModuleType) -> None:
-    source = STUDY / "study.yaml"
-    study = study_config.load_study(yaml.safe_load(source.read_text()), str(source), ROOT)
+    study = study_config.load_study(_shipped(), "config/config.yaml", ROOT)
     assert len(study.cases) == 5 * 4  # the fleet-size x separation study
     assert {c.path for c in study.cases} >= {"nrel5mw/h600/d1_s3", "nrel5mw/h600/d6_s12"}
     assert len(study.flights()) == 20 * len(study.winds) * len(study.seeds) > 0
-    case = study.case("nrel5mw", "600", "4", "8")
+    assert study.margin is None and list(study.groups()) == ["nrel5mw_h600"]
+    case = study.case("nrel5mw/h600/d4_s8")
     assert (case.drones, case.separation_m, case.horizon_s) == (4, 8.0, 600.0)
     assert case.mission.tasks == 13
     # Estimates grow with the mission size, and a flight (up to 5 replans) is the longest.
-    small, big = study.case("nrel5mw", "600", "1", "3"), study.case("nrel5mw", "600", "6", "3")
-    for stage in ("allocate", "refine", "report", "simulate"):
+    small, big = study.case("nrel5mw/h600/d1_s3"), study.case("nrel5mw/h600/d6_s3")
+    for stage in ("allocate", "refine", "report", "simulate", "margin"):
         assert study_config.runtime_minutes(stage, small) <= study_config.runtime_minutes(
             stage, big
         )
@@ -239,19 +220,52 @@ def test_shipped_study_config(study_config: ModuleType) -> None:
     assert study_config.runtime_minutes("simulate", big) > study_config.runtime_minutes(
         "refine", big
     )
-    quick = STUDY / "study-quick.yaml"
-    q = study_config.load_study(yaml.safe_load(quick.read_text()), str(quick), ROOT)
+
+
+def test_quick_config_merges_on_top_of_the_shipped_one(study_config: ModuleType) -> None:
+    quick = yaml.safe_load((CONFIG / "quick.yaml").read_text())
+    q = study_config.load_study(_merged(_shipped(), quick), "quick", ROOT)
     assert [c.path for c in q.cases] == [
         "nrel5mw/h600/d2_s5", "nrel5mw/h600/d3_s5", "nrel5mw/h600/d2_s12", "nrel5mw/h600/d3_s12"
     ]  # fmt: skip
+    # Inherited from config.yaml: the mission, its home layout and the light wind; the
+    # strong wind is set to null, so left out.
+    assert q.missions[0].home_spacing_m == 25.0 and [w.name for w in q.winds] == ["light"]
+    assert q.seeds == (1,) and q.out == ROOT / "out" / "study-quick"
+
+
+def test_optional_axes_and_the_margin_study(study_config: ModuleType) -> None:
+    extra = {
+        "fleets": [2], "separations_m": [5], "margins_m": [0.1, 0.3], "standoffs_m": [8],
+        "scan_speeds_mps": [1, 1.5], "flights": None,
+        "margin": {"vehicle": "inspection", "wind": "dryden:8,1.5", "flights": 20},
+        # --config gives every value as text
+        "missions": {"nrel5mw": {"horizons_s": ["600"]}},
+    }  # fmt: skip
+    study = study_config.load_study(_merged(_shipped(), extra), "x", ROOT)
+    assert [c.path for c in study.cases] == [
+        "nrel5mw/h600/d2_s5_z0.1_o8_v1", "nrel5mw/h600/d2_s5_z0.1_o8_v1.5",
+        "nrel5mw/h600/d2_s5_z0.3_o8_v1", "nrel5mw/h600/d2_s5_z0.3_o8_v1.5",
+    ]  # fmt: skip
+    assert next(iter(study.groups())) == "nrel5mw_h600_z0.1_o8_v1" and not study.winds
+    case = study.case("nrel5mw/h600/d2_s5_z0.3_o8_v1.5")
+    assert case.case_options() == ["--margin", "0.3", "--standoff", "8.0", "--scan-speed", "1.5"]
+    assert study.margin.cli_args() == [
+        "--vehicle", "inspection", "--wind", "dryden:8,1.5", "--flights", "20"
+    ]  # fmt: skip
+    assert study_config.runtime_minutes("margin", case, flights=59) > study_config.runtime_minutes(
+        "margin", case, flights=20
+    )
 
 
 @pytest.mark.parametrize(
     ("change", "message"),
     [
         ({"fleets": [2, 0]}, "study.yaml: fleets[1]: expected an integer >= 1, got 0"),
-        ({"separations_m": [3, "x"]}, "study.yaml: separations_m[1]: expected a number > 0"),
-        ({"fleet": [2]}, "study.yaml: fleet: unknown key"),
+        ({"separations_m": [3, "x"]},
+         "study.yaml: separations_m[1]: expected a number, got the string 'x'"),
+        ({"separations_m": [3, -1]}, "study.yaml: separations_m[1]: expected a number > 0"),
+        ({"fleet": [2]}, "study.yaml: (top level): unknown key 'fleet' (did you mean 'fleets'?)"),
         ({"flights": {"winds": {"a b": {"gust_std_mps2": [0, 0, 0]}}, "seeds": [1]}},
          "study.yaml: flights.winds.a b: a wind name is letters"),
         ({"flights": {"winds": {"w": {"gust_std_mps2": [0, -1, 0]}}, "seeds": [1]}},
@@ -259,16 +273,21 @@ def test_shipped_study_config(study_config: ModuleType) -> None:
         ({"missions": {"m": {"base": "missions/none.yaml"}}}, "study.yaml: missions.m.base:"),
         ({"missions": {"m": {"base": "missions/nrel5mw_3uav.yaml", "home_spacing_m": 10}}},
          "study.yaml: missions.m.home_spacing_m: expected >= 2 x the largest separation"),
+        ({"missions": {"m": {"base": "missions/nrel5mw_3uav.yaml", "standoff_m": [3]}}},
+         "study.yaml: missions.m: unknown key 'standoff_m' (did you mean 'standoffs_m'?)"),
+        ({"missions": {"nrel5mw": None}}, "study.yaml: missions: expected at least one mission"),
         ({"options": {"refine": "--max-iterations 5"}},
          "study.yaml: options.refine: expected a list of CLI arguments"),
+        ({"margin": {"flights": 0}},
+         "study.yaml: margin.flights: expected an integer >= 1, got 0"),
     ],
 )  # fmt: skip
 def test_study_config_errors(study_config: ModuleType, change: dict, message: str) -> None:
-    config = yaml.safe_load((STUDY / "study.yaml").read_text())
+    config = _shipped()
     config.update(change)
     with pytest.raises(study_config.StudyConfigError) as err:
         study_config.load_study(config, "study.yaml", ROOT)
-    assert str(err.value).startswith(message)
+    assert str(err.value).startswith(message), str(err.value)
     assert "\n" not in str(err.value)
 
 
@@ -342,17 +361,20 @@ needs_snakemake = pytest.mark.skipif(
 
 def _mockup_study(tmp_path: Path, **extra: object) -> Path:
     """Two cells of the mock-up mission: 2 drones with a 60 s deadline (plans) and with a
-    20 s deadline (infeasible: exit 3), each flown once in light wind."""
+    20 s deadline (infeasible: exit 3), each flown once in light wind. A --configfile
+    merged on top of config/config.yaml: its NREL-5MW mission and strong wind left out."""
     config = {
         "out": str(tmp_path / "out"),
         "missions": {
+            "nrel5mw": None,
             "mockup": {"base": "missions/mockup_2uav.yaml", "home_spacing_m": 2,
                        "home_y_m": -4, "home_z_m": 0.5, "workspace_margin_m": 1},
         },
         "fleets": [2],
         "separations_m": [0.8],
         "horizons_s": [60, 20],
-        "flights": {"winds": {"light": {"gust_std_mps2": [0.05, 0.05, 0.02]}}, "seeds": [1]},
+        "flights": {"winds": {"light": {"gust_std_mps2": [0.05, 0.05, 0.02]}, "strong": None},
+                    "seeds": [1]},
         **extra,
     }  # fmt: skip
     path = tmp_path / "study.yaml"
@@ -365,7 +387,7 @@ def _snakemake(
 ) -> subprocess.CompletedProcess[str]:
     assert SNAKEMAKE is not None
     return subprocess.run(
-        [SNAKEMAKE, "-s", str(STUDY / "Snakefile"), "--cores", "2", "--configfile", str(config),
+        [SNAKEMAKE, "-s", str(WORKFLOW / "Snakefile"), "--cores", "2", "--configfile", str(config),
          "--directory", str(tmp_path), *args],
         capture_output=True, text=True, env=env, timeout=900,
     )  # fmt: skip
@@ -394,6 +416,35 @@ def test_snakefile_dry_run_declares_jobs_and_resources(tmp_path: Path) -> None:
     }  # fmt: skip
     assert "runtime=" in out and "mem_mb=" in out
     assert "Using workflow specific profile" in out  # keep-going from profiles/default
+    # The artefacts are declared outputs, so Snakemake can be asked for one of them.
+    plan = tmp_path / "out" / "mockup" / "h60" / "d2_s0.8" / "plan.json"
+    run = _snakemake(tmp_path, _mockup_study(tmp_path), "--dry-run", str(plan))
+    assert _jobs(run.stdout + run.stderr) == {
+        "mission": 1, "targets": 1, "allocate": 1, "refine": 1, "total": 4
+    }  # fmt: skip
+
+
+@needs_snakemake
+def test_dry_run_of_the_swept_axes_and_margin_study_on_the_slurm_profile(tmp_path: Path) -> None:
+    """Margins x standoffs x scan speeds, a margin study per plan, through the Slurm
+    profile with its executor replaced (the Slurm plugin is not needed to list the jobs)."""
+    config = _mockup_study(
+        tmp_path, horizons_s=[60], margins_m=[0.05, 0.1], standoffs_m=[0.8, 1.0],
+        scan_speeds_mps=[0.5], flights=None, margin={"vehicle": "crazyflie", "flights": 3},
+    )  # fmt: skip
+    run = _snakemake(
+        tmp_path, config, "--dry-run", "--profile", str(WORKFLOW / "profiles" / "slurm"),
+        "--executor", "dryrun",
+    )  # fmt: skip
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out
+    assert _jobs(out) == {
+        "mission": 4, "targets": 4, "allocate": 4, "refine": 4, "report": 4, "margin": 4,
+        "collect": 1, "figure": 4, "all": 1, "total": 30,
+    }  # fmt: skip
+    assert "mockup/h60/d2_s0.8_z0.1_o1_v0.5/margin.json" in out
+    margin = out.split("rule margin:")[1].split("rule ")[0]
+    assert "mem_mb=" in margin and "runtime=" in margin
 
 
 @needs_snakemake
@@ -410,7 +461,7 @@ def test_snakefile_stops_a_branch_on_exit_2(tmp_path: Path) -> None:
         'echo "{}" > "$out"\n'
     )  # fmt: skip
     cli.chmod(0o755)
-    config = _mockup_study(tmp_path, stlmission=str(cli), flights={})
+    config = _mockup_study(tmp_path, stlmission=str(cli), flights=None)
     run = _snakemake(tmp_path, config)
     assert run.returncode != 0
     out = tmp_path / "out" / "mockup"
@@ -469,10 +520,20 @@ def test_snakemake_two_cell_study(tmp_path: Path) -> None:
 
 
 @needs_snakemake
+def test_a_bad_config_value_stops_snakemake_with_one_line(tmp_path: Path) -> None:
+    run = _snakemake(tmp_path, _mockup_study(tmp_path), "--dry-run", "--config", "fleets=[2,0]")
+    out = run.stdout + run.stderr
+    assert run.returncode != 0
+    line = f"config/config.yaml + {tmp_path}/study.yaml + --config: fleets[1]: expected an "
+    assert line + "integer >= 1, got 0\n" in out, out
+    assert "Traceback" not in out and "study_config.py" not in out
+
+
+@needs_snakemake
 def test_snakefile_passes_snakemake_lint() -> None:
     assert SNAKEMAKE is not None
     run = subprocess.run(
-        [SNAKEMAKE, "-s", str(STUDY / "Snakefile"), "--lint"],
+        [SNAKEMAKE, "-s", str(WORKFLOW / "Snakefile"), "--lint"],
         capture_output=True,
         text=True,
         timeout=600,
@@ -481,3 +542,105 @@ def test_snakefile_passes_snakemake_lint() -> None:
     )
     assert run.returncode == 0, run.stdout + run.stderr
     assert "Lints for" not in run.stdout + run.stderr
+
+
+# --------------------------------------------------------------------- farms
+
+TINY_FARM = ROOT / "tests" / "farm" / "tiny_farm.yaml"
+
+
+def test_make_farm_writes_the_shipped_100_turbine_farm(tmp_path: Path) -> None:
+    from stlmission.farm.sorties import station_of
+    from stlmission.model.farm_parsing import load_farm
+
+    out = tmp_path / "farm100.yaml"
+    subprocess.run(
+        [sys.executable, str(STUDY / "make_farm.py"), str(out), "--turbines", "100"], check=True
+    )
+    shipped = ROOT / "missions" / "farms" / "nrel5mw_farm100.yaml"
+    assert out.read_bytes() == shipped.read_bytes()
+    farm = load_farm(shipped)
+    assert (len(farm.turbines), len(farm.stations), len(farm.fleet)) == (100, 10, 40)
+    # Each van serves its block of 2 x 5 turbines: its ten are nearest to it.
+    served: dict[str, int] = {}
+    for t in farm.turbines:
+        served[station_of(farm, t)] = served.get(station_of(farm, t), 0) + 1
+    assert served == {s.name: 10 for s in farm.stations}
+
+
+def _farm_config(tmp_path: Path) -> Path:
+    path = tmp_path / "farm.yaml"
+    path.write_text(
+        yaml.safe_dump({"farms": {"tiny": str(TINY_FARM)}, "farm_out": str(tmp_path / "farms")})
+    )
+    return path
+
+
+def _farm_snakemake(tmp_path: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    assert SNAKEMAKE is not None
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    return subprocess.run(
+        [SNAKEMAKE, "-s", str(WORKFLOW / "Snakefile"), "farms", "--configfile",
+         str(_farm_config(tmp_path)), "--directory", str(tmp_path), *args],
+        capture_output=True, text=True, env=env, timeout=900,
+    )  # fmt: skip
+
+
+def _job_blocks(out: str, rule: str) -> list[str]:
+    """The dry run's listing of each job of ``rule`` (or checkpoint)."""
+    return [b.split("\n[")[0] for b in re.split(f"(?:rule|checkpoint) {rule}:", out)[1:]]
+
+
+@needs_snakemake
+def test_farm_dry_run_on_the_slurm_profile(tmp_path: Path) -> None:
+    """Before the schedule: the schedule (a checkpoint), assemble and validate jobs; once
+    it exists, one job per sortie, each with its threads, memory and runtime."""
+    slurm = ("--profile", str(WORKFLOW / "profiles" / "slurm"), "--executor", "dryrun")
+    args = ("--dry-run", *slurm, "--cores", "8")
+    run = _farm_snakemake(tmp_path, *args)
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out
+    assert _jobs(out) == {
+        "farm_schedule": 1, "farm_assemble": 1, "farm_validate": 1, "farms": 1, "total": 4
+    }  # fmt: skip
+    (schedule,) = _job_blocks(out, "farm_schedule")
+    assert "threads: 2" in schedule and "runtime=" in schedule and "mem_mb=1500" in schedule
+    done = run_cli(
+        "farm", str(TINY_FARM), "-o", str(tmp_path / "farms" / "tiny"), "--schedule-only"
+    )
+    assert done.returncode == 0, done.stderr
+    run = _farm_snakemake(tmp_path, *args)
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out
+    assert _jobs(out) == {
+        "farm_sortie": 4, "farm_assemble": 1, "farm_validate": 1, "farms": 1, "total": 7
+    }  # fmt: skip
+    sorties = _job_blocks(out, "farm_sortie")
+    assert len(sorties) == 4
+    for block in sorties:
+        assert "sorties/" in block and "plan.json" in block
+        assert "mem_mb=" in block and "runtime=" in block
+
+
+@pytest.mark.slow
+@needs_snakemake
+def test_a_farm_through_the_workflow_end_to_end(tmp_path: Path) -> None:
+    """The tiny farm's day as Snakemake jobs (local profile, one core): the farm plan is
+    the bytes `stlmission farm` writes, and the validate job's JUnit report has no
+    failure (every sortie's artefacts re-checked)."""
+    import xml.etree.ElementTree as ET
+
+    run = _farm_snakemake(tmp_path, "--cores", "1")
+    assert run.returncode == 0, (run.stdout + run.stderr)[-3000:]
+    folder = tmp_path / "farms" / "tiny"
+    one = tmp_path / "one"
+    done = run_cli("farm", str(TINY_FARM), "-o", str(one), "--no-plots")
+    assert done.returncode == 0, done.stderr
+    assert (folder / "farm_plan.json").read_bytes() == (one / "farm_plan.json").read_bytes()
+    suite = ET.parse(folder / "validate.xml").getroot()
+    assert len(list(suite.iter("testcase"))) == 3  # the farm, its schedule, its farm plan
+    assert not list(suite.iter("failure")) and not list(suite.iter("error"))
+    for name in ("gantt.png", "map.png"):
+        assert (folder / "figures" / name).stat().st_size > 0
+    again = _farm_snakemake(tmp_path, "--cores", "1", "--dry-run")
+    assert "Nothing to be done" in again.stdout + again.stderr

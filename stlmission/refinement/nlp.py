@@ -29,7 +29,7 @@ from stlmission.refinement.groups import (
     objective_function,
     solver_functions,
 )
-from stlmission.refinement.ipopt import WARM_START_OPTIONS, _progress_callback
+from stlmission.refinement.ipopt import WARM_START_OPTIONS, _progress_callback, report_build
 from stlmission.refinement.model import _SXModel
 from stlmission.refinement.primitive import Effort, effort_hessian, primitive_rows
 from stlmission.refinement.problem import Progress, RefineProblem, RefineSettings, StartState
@@ -120,6 +120,9 @@ class _FixedNLP(_TubeRows):
             if spec is not None
             else fixed_spec(scene, problem.windows, problem.home_from_s, problem.start_time_s)
         )
+        #: The fixed spec's separation clauses, {pair: bound}: what the separation
+        #: rows and their pruning are built from.
+        self.separations = self.fixed.separations()
         # Obstacle rows in the order they were added: (terms, face parameters, rows).
         self._obstacle_blocks: list[tuple[list[tuple[str, int, int]], Any, Any]] = []
         self._solver: Any = None
@@ -381,16 +384,19 @@ class _FixedNLP(_TubeRows):
         return self.ca.DM(self._fixed_fine[name][list(indices)])
 
     def add_separation_terms(self, terms: set[tuple[str, str, int]]) -> int:
+        """Add the rows ``‖p_a − p_b‖ − r_ab >= r`` of the (a, b, fine sample) ``terms``
+        not in the NLP yet, one block per pair; ``r_ab`` is the bound of the pair's
+        separation clause of the fixed spec (:attr:`separations`). Returns how many."""
         ca = self.ca
         new = sorted(terms - self.separation_terms)
-        gamma = self.mission.safety.separation_m
         by_pair: dict[tuple[str, str], list[int]] = {}
         for a, b, i in new:
             by_pair.setdefault((a, b), []).append(i)
         for (a, b), samples in by_pair.items():
             diff = self._separation_rows(a, samples) - self._separation_rows(b, samples)
             distance = ca.sqrt(ca.sum2(diff**2) + 1e-9)
-            self.model.at_least(distance - gamma, self.r, nonlinear=True)
+            bound = self.separations[frozenset((a, b))]
+            self.model.at_least(distance - bound, self.r, nonlinear=True)
         self.separation_terms |= set(new)
         return len(new)
 
@@ -470,6 +476,7 @@ class _FixedNLP(_TubeRows):
         options.update(self._derivatives)
         options.update({"calc_lam_p": False, "no_nlp_grad": True})
         self._solver = ca.nlpsol("refine", "ipopt", nlp, options)
+        report_build(nlp, self._derivatives)
         if self._warm is not None:
             lam = self._warm["lam_g0"]
             self._warm["lam_g0"] = np.concatenate([lam, np.zeros(ng - lam.size)])
