@@ -75,7 +75,12 @@ def test_single_commands_chain_to_the_same_bytes_as_run(mockup_run: Path, tmp_pa
         source_path = source if command == "targets" else str(tmp_path / source)
         result = run_cli("-q", command, source_path, "-o", str(tmp_path / target))
         assert result.returncode == 0, result.stderr
-        assert without_timings(tmp_path / target) == without_timings(mockup_run / target)
+        ran = without_timings(mockup_run / target)
+        if command == "report":  # only run knows the mission's flight section it skipped
+            notes = [n for n in ran["notes"] if not n.startswith("not flown (run --no-fly)")]  # type: ignore[attr-defined]
+            assert len(notes) == len(ran["notes"]) - 1  # type: ignore[arg-type]
+            ran["notes"] = notes
+        assert without_timings(tmp_path / target) == ran
 
 
 def test_stages_pipe_through_stdin_and_stdout(tmp_path: Path) -> None:

@@ -100,9 +100,16 @@ def _nlp_trace(plan: Plan) -> tuple[Any, float]:
 def test_nlp_rows_agree_with_the_exact_evaluator(shipped_plan: Plan) -> None:
     """Where refine encodes a predicate exactly (boxes, span bounds, the tube), its rows
     are the predicate's robustness on ``S``; so evaluating every clause on the NLP's
-    rows must give the exact evaluator's value at the solution, to 1e-9."""
+    rows must give the exact evaluator's value at the solution, to 1e-9. A camera plan's
+    pointing clauses have no NLP rows (the heading is planned after the positions)."""
+    from stlmission.spec import MissionSpec
+
     plan = shipped_plan
-    spec = plan_spec(plan)
+    full = plan_spec(plan)
+    spec = MissionSpec(
+        tuple(c for c in full.clauses if c.kind is not ClauseKind.POINTING), full.environment
+    )
+    assert len(spec.clauses) < len(full.clauses) or not plan.scene.mission.has_camera
     trace, gap = _nlp_trace(plan)
     assert gap <= 1e-9
     on_rows = evaluate_clauses(spec, trace)
