@@ -45,10 +45,9 @@ def test_make_study_chains_the_stages_and_reruns_only_what_changed(tmp_path: Pat
     for name in NAMES:
         for artefact in ("targets.json", "allocation.json", "plan.json", "report.json"):
             assert (out / name / artefact).is_file()
-        assert sorted(p.name for p in (out / name / "csv").glob("*.csv")) == [
-            "uav1.csv",
-            "uav2.csv",
-        ]
+        trajectories = {p.name for p in (out / name / "csv").glob("*.csv")}
+        trajectories -= {p.name for p in (out / name / "csv").glob("*.photos.csv")}
+        assert sorted(trajectories) == ["uav1.csv", "uav2.csv"]  # (+ the camera's photos)
         suite = ET.parse(out / name / "report.xml").getroot().find("testsuite")
         assert suite is not None and suite.get("failures") == "0"
     assert (out / "verdicts.txt").read_text().split() == [NAMES[0], "pass", NAMES[1], "pass"]
