@@ -127,12 +127,13 @@ def python_with(package: Path, *args: str) -> tuple[list[str], dict[str, str]]:
 
 def plan_of(mission: str, out: str) -> Path:
     """The plan of ``mission``: ``out/<mission stem>/plan.json``, planned there with
-    ``stlmission run --no-plots`` unless it is there already."""
+    ``stlmission run --no-plots --no-fly`` unless it is there already (the benchmarks fly
+    it themselves)."""
     folder = Path(out) / Path(mission).stem
     plan = folder / "plan.json"
     if not plan.exists():
         command = [sys.executable, "-m", "stlmission", "-q", "run", mission]
-        subprocess.run([*command, "-o", str(folder), "--no-plots"], check=True)
+        subprocess.run([*command, "-o", str(folder), "--no-plots", "--no-fly"], check=True)
     return plan
 
 

@@ -66,6 +66,7 @@ def _plan_path(args: argparse.Namespace) -> Path:
             "-o",
             str(folder),
             "--no-plots",
+            "--no-fly",
         ]
         subprocess.run(command, check=True)
     return plan
