@@ -58,6 +58,7 @@ def test_envelopes_are_parsed_and_validated() -> None:
         WindEnvelope(-1.0, 0.0)
 
 
+@pytest.mark.slow  # a minute or more of rotorpy flight: CI's slow suite
 def test_margin_flights_are_single_rotorpy_flights_and_losses_their_worst() -> None:
     plan = handmade_plan()
     vehicle = builtin_vehicle("crazyflie")

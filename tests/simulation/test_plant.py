@@ -59,6 +59,7 @@ def test_hover_and_straight_leg_stay_on_the_plan_without_events() -> None:
     assert result.plant["controller"] == "dob"
 
 
+@pytest.mark.slow  # a minute or more of rotorpy flight: CI's slow suite
 def test_scenario_disturbance_pushes_the_quadrotor_as_it_pushes_the_point_mass() -> None:
     # A constant 0.2 m/s² push along x: the PD loops (point mass, stock SE(3)) settle at
     # push / k_p; the disturbance observer of the default controller takes it out.
@@ -83,6 +84,7 @@ def _write_plan(path: Path, **kwargs: Any) -> Path:
     return path
 
 
+@pytest.mark.slow  # a minute or more of rotorpy flight: CI's slow suite
 def test_cli_rotorpy_plant_is_deterministic_under_a_seed(tmp_path: Path, cli: Any) -> None:
     plan = _write_plan(tmp_path / "plan.json")
     docs = []

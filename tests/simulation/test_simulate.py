@@ -142,6 +142,7 @@ def test_gusty_wind_mockup(mock_plan: Any, name: str) -> None:
     assert not simulate(plan, scenario, replanning=False).satisfied
 
 
+@pytest.mark.slow  # a minute or more of rotorpy flight: CI's slow suite
 def test_rotorpy_plant_on_a_shipped_scenario_replans_from_the_flown_state(mock_plan: Any) -> None:
     """The lost-drone scenario on the Crazyflie, with no latency: the replan starts at the
     trigger, from exactly the state the quadrotor flew to."""
