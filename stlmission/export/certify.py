@@ -194,7 +194,9 @@ def certify_export(
     the deviation (computed here) and ``completion_s``. With ``pieces`` (the consumers'
     positions as polynomial pieces) every clause but the pointing ones is certified
     between samples (:mod:`stlmission.export.between`) and compared with the plan's own
-    certificate between samples; otherwise both at the plan's samples.
+    certificate between samples; a pointing clause is scored at the samples and capped at
+    the plan's certificate between samples; without ``pieces``, every clause at the
+    plan's samples.
     """
     planned_trace = plan_trace(plan)
     grid = plan_grid(plan)
@@ -226,7 +228,7 @@ def certify_export(
         )
     certified: list[ClauseCertificate] = []
     for pc, ec in zip(planned.clauses, exported.clauses, strict=True):
-        if between is None or ec.name not in between:
+        if between is None:
             # At the plan's samples: the consumer's trajectory is known there (as a
             # flight's is), so the plan's sampled robustness is what it is compared with.
             sampled = pc.sampled_robustness if pc.sampled_robustness is not None else pc.robustness
@@ -237,7 +239,14 @@ def certify_export(
                 )
             )  # fmt: skip
             continue
-        value = min(between[ec.name], -math.inf if ec.robustness is None else ec.robustness)
+        at_samples = -math.inf if ec.robustness is None else ec.robustness
+        # A pointing clause has no bound between samples on the file (none carries the
+        # gimbal's rates it needs): it is scored at the samples and never claimed above
+        # the plan's certificate between samples, which holds for the same positions and
+        # heading (the file's, to its rounding).
+        planned_bound = -math.inf if pc.robustness is None else pc.robustness
+        bound = between.get(ec.name, planned_bound)
+        value = min(bound, at_samples)
         certified.append(
             ClauseCertificate(
                 ec.name, str(ec.kind), ec.drone, pc.robustness, _finite(value),

@@ -34,7 +34,13 @@ def test_timed_formats_are_certified(cli, mockup_planned: Any, tmp_path: Path) -
     assert "uav1.csv (901 rows)" in result.stderr
     assert "satisfied and within margin: robustness" in result.stderr
     assert "separation" in result.stderr  # one line per clause
-    assert sorted(p.name for p in out.iterdir()) == ["export-report.json", "uav1.csv", "uav2.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "export-report.json",
+        "uav1.csv",
+        "uav1.photos.csv",  # the mock-up has a camera: its photos beside each trajectory
+        "uav2.csv",
+        "uav2.photos.csv",
+    ]
     data = np.loadtxt(out / "uav1.csv", delimiter=",", skiprows=1)
     assert data.shape == (901, 12)
     report = load_document(out / "export-report.json", "export")

@@ -147,9 +147,19 @@ def test_report_certifies_the_time_exact_files(mockup_planned: Any, tmp_path: Pa
     # a few times), which the scan-speed clauses (time constant 1 s) see: 1e-5 m.
     assert data["between_samples"] is True
     # ... every clause but the camera's pointing ones, which the export scores at the
-    # plan's samples (0.0796 for blade 3, bounded 0.0730 between samples in the plan).
+    # plan's samples (0.0796 for blade 3) and caps at the plan's certificate between
+    # samples (0.0730): the export never claims more than the plan.
     positional = [c for c in data["clauses"] if c["kind"] != "pointing"]
     assert positional and len(positional) < len(data["clauses"])
+    for clause in data["clauses"]:
+        if clause["kind"] == "pointing":
+            assert clause["exported_robustness"] <= clause["planned_robustness"]
+            assert clause["exported_robustness"] <= clause["exported_sampled_robustness"]
+    assert any(
+        c["exported_sampled_robustness"] > c["planned_robustness"] + 1e-3
+        for c in data["clauses"]
+        if c["kind"] == "pointing"
+    )
     lowest = min(c["exported_robustness"] for c in data["clauses"])
     assert data["exported_robustness"] == pytest.approx(lowest, abs=1e-12)
     assert data["exported_robustness"] >= data["planned_robustness"] - 2e-5

@@ -355,7 +355,7 @@ def test_certificate_of_the_mockup_mission(mockup_planned: Any, tmp_path: Path) 
         assert f.takeoff and f.lands
     saved = load_document(tmp_path / "export-report.json", "export")
     assert saved.data["format"] == "wpml" and saved.data["schema_version"] == "1.1"
-    assert "followWayline" in report.yaw
+    assert "camera heading" in report.yaw  # the mock-up has a camera: its nose is planned
     assert not report.within_margin or report.exported_robustness is not None
 
 
