@@ -49,9 +49,16 @@ def measure(plan_path: str, repeats: int) -> dict[str, float]:
     _, plan = load_plan_input(plan_path)
     spec, trace = plan_spec(plan), plan_trace(plan)
     trajectories = {d.name: d.waypoints for d in plan.drones}
+    headings = {d.name: d.heading for d in plan.drones if d.heading is not None}
+
+    def certified() -> float:
+        # A camera plan's pointing clauses need its headings, as the plan's certificate.
+        period = plan.sample_period_s
+        return certify(spec, trajectories, period, headings, plan.scene, plan.windows).continuous
+
     calls = {
         "exact": lambda: robustness(spec.formula, trace, spec.environment),
-        "certify": lambda: certify(spec, trajectories, plan.sample_period_s).continuous,
+        "certify": certified,
         "text": lambda: len(spec.formula.to_text()),
     }
     found: dict[str, float] = {}
