@@ -25,8 +25,8 @@ stl
     :mod:`benchmarks.bench_stl`'s mission-like formula and random trace: stlmission's exact
     robustness vs rtamt's discrete-time offline monitor, same formula and raw signals.
 run
-    ``stlmission run <--run-mission> -o <tmp> --no-plots`` (default nrel5mw_3uav), as a
-    user runs it, ``--runs`` times: the whole command's wall and CPU time (user + system
+    ``stlmission run <--run-mission> -o <tmp> --no-plots --no-fly`` (default nrel5mw_3uav;
+    ``--no-fly`` only where the timed stlmission has it), as a user plans it, ``--runs`` times: the whole command's wall and CPU time (user + system
     of the child, from ``os.wait4``), and per stage (``startup`` = interpreter and imports
     up to the mission loaded, then targets, allocate, refine, report) the wall and CPU
     time of a second child that runs :func:`stlmission.application.stages.run_stages` exactly as
@@ -684,21 +684,31 @@ def _timed_child(command: list[str], env: dict[str, str] | None = None) -> tuple
     return done.exit_code, done.wall_s, done.cpu_s
 
 
+def _planning_only(cli: list[str], env: dict[str, str]) -> list[str]:
+    """``--no-fly`` when the timed ``stlmission`` has it: a mission's flight section would
+    otherwise fly its 59 flights inside the timed run (older checkouts have neither)."""
+    shown = subprocess.run(
+        [*cli, "run", "--help"], env=env, capture_output=True, text=True, check=False
+    )
+    return ["--no-fly"] if "--no-fly" in shown.stdout else []
+
+
 def bench_run(mission: Path, runs: int, folder: Path, from_source: bool = False) -> dict[str, Any]:
     """The ``run`` section: see the module docstring."""
     cli = [sys.executable, "-m", "stlmission"]
     env = dict(os.environ)
+    options = ["--no-plots", *_planning_only(cli, env)]
     if not from_source:
         env.pop("PYTHONDONTWRITEBYTECODE", None)
         warm = folder / "warm-up"
         warm.mkdir(parents=True, exist_ok=True)
-        _timed_child([*cli, "run", str(mission), "-o", str(warm), "--no-plots"], env)
+        _timed_child([*cli, "run", str(mission), "-o", str(warm), *options], env)
     totals: list[dict[str, float]] = []
     stages: list[dict[str, Any]] = []
     for i in range(runs):
         out = folder / f"run_{i}"
         out.mkdir(parents=True, exist_ok=True)
-        command = [*cli, "run", str(mission), "-o", str(out), "--no-plots"]
+        command = [*cli, "run", str(mission), "-o", str(out), *options]
         code, wall, cpu = _timed_child(command, env)
         totals.append({"exit": code, "wall": wall, "cpu": cpu})
         result = folder / f"run_{i}.json"
