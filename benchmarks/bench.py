@@ -26,8 +26,9 @@ stl
     robustness vs rtamt's discrete-time offline monitor, same formula and raw signals.
 run
     ``stlmission run <--run-mission> -o <tmp> --no-plots --no-fly`` (default nrel5mw_3uav;
-    ``--no-fly`` only where the timed stlmission has it), as a user plans it, ``--runs`` times: the whole command's wall and CPU time (user + system
-    of the child, from ``os.wait4``), and per stage (``startup`` = interpreter and imports
+    ``--no-fly`` only where the timed stlmission has it), as a user plans it, ``--runs``
+    times: the whole command's wall and CPU time (user + system of the child, from
+    ``os.wait4``), and per stage (``startup`` = interpreter and imports
     up to the mission loaded, then targets, allocate, refine, report) the wall and CPU
     time of a second child that runs :func:`stlmission.application.stages.run_stages` exactly as
     the command does. Medians, min and max; also ``stlmission --help`` (median of 5).
