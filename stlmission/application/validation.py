@@ -37,8 +37,7 @@ class FileCheck:
 
     ``message`` is what was found (``ok (plan 1.5, linked to ...)``) or the one-line
     error; ``error`` the exception, kept for its exit code (2 for a bad file, 3 for a
-    mission whose geometry is proven infeasible, 4 for a plan that breaks a drone's
-    endurance).
+    mission proven infeasible, 4 for a plan that breaks a drone's endurance).
     """
 
     path: str
