@@ -45,9 +45,13 @@ def shipped_plan(request: pytest.FixtureRequest) -> Plan:
     return Plan.from_dict(doc.data)
 
 
-def test_report_clauses_equal_the_exact_evaluator(shipped_plan: Plan) -> None:
+def test_report_clauses_equal_the_exact_evaluator(
+    shipped_plan: Plan, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from stlmission.report import make_report
 
+    # A camera plan's coverage reloads its mesh file, named relative to the mission's folder.
+    monkeypatch.chdir(MISSIONS)
     plan = shipped_plan
     exact = evaluate_clauses(plan_spec(plan), plan_trace(plan))
     report = make_report(plan, check_structure=False)

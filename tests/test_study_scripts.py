@@ -363,11 +363,19 @@ def _mockup_study(tmp_path: Path, **extra: object) -> Path:
     """Two cells of the mock-up mission: 2 drones with a 60 s deadline (plans) and with a
     20 s deadline (infeasible: exit 3), each flown once in light wind. A --configfile
     merged on top of config/config.yaml: its NREL-5MW mission and strong wind left out."""
+    # The mock-up without its camera: the study's homes and 60 s deadline leave its pointing
+    # clauses below ζ (0.039 < 0.05), and this study is about the workflow, not the camera.
+    mission = yaml.safe_load((ROOT / "missions" / "mockup_2uav.yaml").read_text())
+    mission.pop("camera")
+    for task in ("pylon", "blades"):
+        mission["tasks"][task].pop("imaging")
+    base = tmp_path / "mockup_2uav.yaml"
+    base.write_text(yaml.safe_dump(mission))
     config = {
         "out": str(tmp_path / "out"),
         "missions": {
             "nrel5mw": None,
-            "mockup": {"base": "missions/mockup_2uav.yaml", "home_spacing_m": 2,
+            "mockup": {"base": str(base), "home_spacing_m": 2,
                        "home_y_m": -4, "home_z_m": 0.5, "workspace_margin_m": 1},
         },
         "fleets": [2],

@@ -204,7 +204,13 @@ def make_report(
         _endurance(plan, fine),
     )
     durations = _durations(plan, fine)
-    coverage = plan_coverage(plan) if plan.photos else ()
+    try:
+        coverage = plan_coverage(plan) if plan.photos else ()
+    except GeometryError as exc:
+        raise GeometryError(
+            f"{exc}; the photos' coverage cannot be measured without it: run from the "
+            "mission's folder (the mesh path is relative to it)"
+        ) from None
     t4 = clock()
     rho = evaluation.robustness
     held = checks.passed and all(c.passed for c in coverage)
